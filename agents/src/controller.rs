@@ -1,0 +1,237 @@
+//! Controllers: what an agent does with what it perceives.
+//!
+//! [`Controller`] is the plug-in point for users' own control laws; [`Flocking`] is the
+//! paper's law (reactive when theta = 0, FDA otherwise).
+
+use glam::DVec3;
+
+use crate::params::{AgentParams, Neighbors};
+use crate::sat::sat;
+
+/// What agent i perceives of one other roster agent j at step k.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observed {
+    pub id: u32,
+    /// Perceived (delayed, noisy) position p~_j.
+    pub p: DVec3,
+    /// Perceived velocity v~_j.
+    pub v: DVec3,
+    /// Perceived acceleration u~_j (the one j applied on the step before its sample).
+    pub u: DVec3,
+    /// True current position p_j[k], for the `neighbors = "true"` reading only.
+    pub p_true: DVec3,
+}
+
+/// Everything a controller may use at one step.
+#[derive(Clone, Copy, Debug)]
+pub struct Perception<'a> {
+    pub step: u64,
+    /// t = step · dt, the time of perception.
+    pub t: f64,
+    /// Own position as the law uses it (current, or delayed under `own_state = "delayed"`).
+    pub p: DVec3,
+    /// Own velocity as the law uses it.
+    pub v: DVec3,
+    /// Own true current position.
+    pub p_true: DVec3,
+    /// Which positions decide the neighbourhood.
+    pub neighbors: Neighbors,
+    /// The other roster agents in ascending id order.
+    pub others: &'a [Observed],
+}
+
+/// A control law: perception in, acceleration (applied, i.e. already bounded) out.
+///
+/// It must be a pure function of its arguments: the engines rely on that to give
+/// bit-identical results in one process and in many.
+pub trait Controller: Send + Sync {
+    /// A short name for logs and run files.
+    fn name(&self) -> &str;
+    /// The control u_i[k] applied from step k to k + 1.
+    fn control(&self, params: &AgentParams, perception: &Perception<'_>) -> DVec3;
+}
+
+/// The paper's flocking law (eq. 5 with eq. 7's perceived states), as fixed by model.md:
+///
+/// u_cmd = Σ psi_ij (p~_j − p_i) + (1 − θ) phi Σ (v~_j − v_i) + θ phi Σ (v_pred_j − v_i),
+/// psi_ij = 1 − δ|N_i| / ‖p~_j − p_i‖, phi = 1/|N_i|, v_pred_j = sat(v~_j + t_ph u~_j, v_max),
+/// u = sat(u_cmd, u_max).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Flocking;
+
+impl Flocking {
+    fn is_neighbor(params: &AgentParams, view: &Perception<'_>, o: &Observed) -> bool {
+        match view.neighbors {
+            Neighbors::Perceived => (o.p - view.p).length() <= params.r,
+            Neighbors::True => (o.p_true - view.p_true).length() <= params.r,
+        }
+    }
+}
+
+impl Controller for Flocking {
+    fn name(&self) -> &str {
+        "flocking"
+    }
+
+    fn control(&self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
+        let neighbors = || {
+            view.others
+                .iter()
+                .filter(|o| Self::is_neighbor(params, view, o))
+        };
+        let count = neighbors().count();
+        if count == 0 {
+            return DVec3::ZERO;
+        }
+        let size = count as f64;
+        let phi = 1.0 / size;
+        let mut cohesion = DVec3::ZERO;
+        let mut alignment = DVec3::ZERO;
+        let mut predicted = DVec3::ZERO;
+        for o in neighbors() {
+            let offset = o.p - view.p;
+            let dist = offset.length();
+            if dist > 0.0 {
+                let psi = 1.0 - params.delta * size / dist;
+                cohesion += psi * offset;
+            }
+            alignment += o.v - view.v;
+            let v_pred = sat(o.v + params.t_ph * o.u, params.v_max);
+            predicted += v_pred - view.v;
+        }
+        let theta = params.theta;
+        let cmd = cohesion + (1.0 - theta) * phi * alignment + theta * phi * predicted;
+        sat(cmd, params.u_max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(theta: f64) -> AgentParams {
+        AgentParams {
+            u_max: 1e9, // effectively unsaturated, to read the raw law
+            v_max: 1e9,
+            theta,
+            ..AgentParams::PAPER_FDA
+        }
+    }
+
+    fn still(id: u32, p: DVec3) -> Observed {
+        Observed {
+            id,
+            p,
+            v: DVec3::ZERO,
+            u: DVec3::ZERO,
+            p_true: p,
+        }
+    }
+
+    fn view(others: &[Observed]) -> Perception<'_> {
+        Perception {
+            step: 0,
+            t: 0.0,
+            p: DVec3::ZERO,
+            v: DVec3::ZERO,
+            p_true: DVec3::ZERO,
+            neighbors: Neighbors::Perceived,
+            others,
+        }
+    }
+
+    #[test]
+    fn psi_changes_sign_at_the_equilibrium_distance() {
+        // One neighbour, delta = 1: equilibrium at distance delta·|N| = 1.
+        let p = params(0.0);
+        let u_at = |x: f64| Flocking.control(&p, &view(&[still(1, DVec3::new(x, 0.0, 0.0))]));
+        assert!(u_at(0.5).x < 0.0, "repulsive inside equilibrium");
+        assert!(u_at(2.0).x > 0.0, "attractive outside equilibrium");
+        assert_eq!(u_at(1.0), DVec3::ZERO, "zero at equilibrium");
+        // psi(0.5) = 1 - 1/0.5 = -1, so u = -1 · 0.5
+        assert!((u_at(0.5).x + 0.5).abs() < 1e-6);
+        // With two neighbours the equilibrium moves to 2.
+        let two = [
+            still(1, DVec3::new(2.0, 0.0, 0.0)),
+            still(2, DVec3::new(-2.0, 0.0, 0.0)),
+        ];
+        assert_eq!(Flocking.control(&p, &view(&two)), DVec3::ZERO);
+        let two = [
+            still(1, DVec3::new(1.5, 0.0, 0.0)),
+            still(2, DVec3::new(0.0, 3.0, 0.0)),
+        ];
+        let u = Flocking.control(&p, &view(&two));
+        assert!(u.x < 0.0 && u.y > 0.0);
+    }
+
+    #[test]
+    fn no_neighbours_and_out_of_range_give_zero() {
+        let p = params(0.8);
+        assert_eq!(Flocking.control(&p, &view(&[])), DVec3::ZERO);
+        let far = [still(1, DVec3::new(7.5001, 0.0, 0.0))];
+        assert_eq!(Flocking.control(&p, &view(&far)), DVec3::ZERO);
+        let edge = [still(1, DVec3::new(7.5, 0.0, 0.0))];
+        assert_ne!(Flocking.control(&p, &view(&edge)), DVec3::ZERO);
+    }
+
+    #[test]
+    fn zero_distance_term_contributes_nothing() {
+        let p = params(0.0);
+        let on_top = [still(1, DVec3::ZERO)];
+        assert_eq!(Flocking.control(&p, &view(&on_top)), DVec3::ZERO);
+    }
+
+    #[test]
+    fn prediction_extrapolates_velocity_with_the_horizon() {
+        // Neighbour at the equilibrium distance, at rest, accelerating along x.
+        let mut n = still(1, DVec3::new(0.0, 1.0, 0.0));
+        n.u = DVec3::new(1.0, 0.0, 0.0);
+        let mut p = params(1.0);
+        p.t_ph = 2.0;
+        p.v_max = 4.0;
+        let u = Flocking.control(&p, &view(&[n]));
+        // theta = 1, phi = 1: u = sat(v + t_ph·u, v_max) = sat((2,0,0), 4)
+        let expected = sat(DVec3::new(2.0, 0.0, 0.0), 4.0);
+        assert!((u - expected).length() < 1e-12, "{u:?}");
+        // Reactive ignores the neighbour's acceleration.
+        assert_eq!(Flocking.control(&params(0.0), &view(&[n])), DVec3::ZERO);
+        // theta blends linearly.
+        let half = Flocking.control(&params(0.5), &view(&[n]));
+        let full = Flocking.control(&params(1.0), &view(&[n]));
+        assert!((half - 0.5 * full).length() < 1e-12);
+    }
+
+    #[test]
+    fn prediction_is_saturated_at_v_max() {
+        let mut n = still(1, DVec3::new(0.0, 1.0, 0.0));
+        n.u = DVec3::new(100.0, 0.0, 0.0);
+        let mut p = params(1.0);
+        p.v_max = 4.0;
+        let u = Flocking.control(&p, &view(&[n]));
+        assert!(u.x <= 4.0 && u.x > 3.99 && u.y == 0.0, "{u:?}");
+    }
+
+    #[test]
+    fn control_is_bounded_by_u_max() {
+        let p = AgentParams::PAPER_FDA;
+        let crowd: Vec<Observed> = (1..6)
+            .map(|i| still(i, DVec3::new(0.01 * i as f64, 0.0, 0.0)))
+            .collect();
+        let u = Flocking.control(&p, &view(&crowd));
+        assert!(u.length() <= p.u_max);
+        assert!(u.length() > 0.9 * p.u_max);
+    }
+
+    #[test]
+    fn true_neighbourhood_uses_true_positions() {
+        let p = params(0.0);
+        let mut o = still(1, DVec3::new(20.0, 0.0, 0.0)); // perceived far away
+        o.p_true = DVec3::new(2.0, 0.0, 0.0); // but truly close
+        let mut v = view(std::slice::from_ref(&o));
+        assert_eq!(Flocking.control(&p, &v), DVec3::ZERO);
+        v.neighbors = Neighbors::True;
+        // Selected by truth, weighted by perception: psi = 1 - 1/20.
+        let u = Flocking.control(&p, &v);
+        assert!((u.x - (1.0 - 1.0 / 20.0) * 20.0).abs() < 1e-9, "{u:?}");
+    }
+}

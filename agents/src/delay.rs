@@ -1,0 +1,199 @@
+//! Timestamped delay queues: what an agent received, keyed by the step it was taken at.
+//!
+//! The queue answers one question, the one model.md's delay needs: *the newest entry
+//! whose step is ≤ s*. Keying by the sample's own step stamp (not by arrival) is what
+//! makes delay exact: a late or stale sample is simply an older key, and a perceiver
+//! with delay d asks for step k − d whatever the transport did.
+
+use std::collections::VecDeque;
+
+use crate::sample::Sample;
+
+/// Entries keyed by step, oldest first, pruned to what a lookup `horizon` steps back
+/// can still need.
+#[derive(Clone, Debug)]
+pub struct DelayQueue<T> {
+    horizon: u64,
+    entries: VecDeque<(u64, T)>,
+}
+
+impl<T> DelayQueue<T> {
+    /// A queue that will be asked for steps at most `horizon` behind the newest push.
+    pub fn new(horizon: u64) -> Self {
+        DelayQueue {
+            horizon,
+            entries: VecDeque::with_capacity(horizon as usize + 2),
+        }
+    }
+
+    /// Adds the entry of `step`. An entry not newer than the newest one is a stale
+    /// duplicate (a snapshot repeats a sample that missed its deadline) and is ignored.
+    /// Returns whether it was stored.
+    pub fn push(&mut self, step: u64, value: T) -> bool {
+        if let Some(&(last, _)) = self.entries.back() {
+            if step <= last {
+                return false;
+            }
+        }
+        self.entries.push_back((step, value));
+        // Keep the newest entry at or before `step - horizon` (the oldest a lookup can
+        // still want) and everything after it.
+        let oldest_needed = step.saturating_sub(self.horizon);
+        while self.entries.len() >= 2 && self.entries[1].0 <= oldest_needed {
+            self.entries.pop_front();
+        }
+        true
+    }
+
+    /// The newest entry whose step is ≤ `step`, with its step; `None` if every entry is
+    /// newer (or the queue is empty).
+    pub fn at(&self, step: u64) -> Option<(u64, &T)> {
+        let idx = self.entries.partition_point(|&(s, _)| s <= step);
+        if idx == 0 {
+            return None;
+        }
+        let (s, v) = &self.entries[idx - 1];
+        Some((*s, v))
+    }
+
+    /// The newest entry.
+    pub fn newest(&self) -> Option<(u64, &T)> {
+        self.entries.back().map(|(s, v)| (*s, v))
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    pub fn clear(&mut self) {
+        self.entries.clear();
+    }
+}
+
+/// One delay queue of samples per agent id: everything one perceiver knows of the swarm.
+///
+/// The in-process engine keeps one of these for the whole swarm (every perceiver has
+/// received the same samples at the same steps); an agent process keeps its own,
+/// filled from the clock's snapshots. Both look up the same way.
+#[derive(Clone, Debug)]
+pub struct SampleHistory {
+    queues: Vec<DelayQueue<Sample>>,
+}
+
+impl SampleHistory {
+    /// `agents` queues, each able to answer lookups `horizon` steps back.
+    pub fn new(agents: usize, horizon: u64) -> Self {
+        SampleHistory {
+            queues: (0..agents).map(|_| DelayQueue::new(horizon)).collect(),
+        }
+    }
+
+    /// Stores `sample` of agent `id` under its own step stamp.
+    pub fn push(&mut self, id: u32, sample: Sample) -> bool {
+        match self.queues.get_mut(id as usize) {
+            Some(q) => q.push(sample.step, sample),
+            None => false,
+        }
+    }
+
+    /// The newest sample of `id` taken at or before `step`.
+    pub fn at(&self, id: u32, step: u64) -> Option<&Sample> {
+        self.queues.get(id as usize)?.at(step).map(|(_, s)| s)
+    }
+
+    /// The newest sample of `id`.
+    pub fn newest(&self, id: u32) -> Option<&Sample> {
+        self.queues.get(id as usize)?.newest().map(|(_, s)| s)
+    }
+
+    /// Forgets everything of `id` (it died; a respawn refills it).
+    pub fn forget(&mut self, id: u32) {
+        if let Some(q) = self.queues.get_mut(id as usize) {
+            q.clear();
+        }
+    }
+
+    pub fn agents(&self) -> usize {
+        self.queues.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn returns_newest_entry_at_or_before_the_step() {
+        let mut q = DelayQueue::new(20);
+        for s in 0..50u64 {
+            q.push(s, s * 10);
+        }
+        assert_eq!(q.at(49), Some((49, &490)));
+        assert_eq!(q.at(30), Some((30, &300)));
+        assert_eq!(q.at(1000), Some((49, &490)));
+        // Pruned to what a lookup 20 steps back needs.
+        assert_eq!(q.at(29), Some((29, &290)));
+        assert!(q.len() <= 22, "len {}", q.len());
+    }
+
+    #[test]
+    fn start_up_returns_step_zero_before_d_steps_exist() {
+        let d = 20u64;
+        let mut q = DelayQueue::new(d);
+        q.push(0, "s0");
+        for k in 0..d {
+            let target = k.saturating_sub(d);
+            assert_eq!(q.at(target), Some((0, &"s0")), "k = {k}");
+            q.push(k + 1, "later");
+        }
+        assert_eq!(q.at(0), Some((0, &"s0")));
+    }
+
+    #[test]
+    fn gaps_give_the_older_sample_and_stale_duplicates_are_ignored() {
+        let mut q = DelayQueue::new(5);
+        q.push(0, 'a');
+        q.push(1, 'b');
+        q.push(4, 'e'); // steps 2 and 3 missed their deadline
+        assert!(!q.push(4, 'X'));
+        assert!(!q.push(3, 'Y'));
+        assert_eq!(q.at(2), Some((1, &'b')));
+        assert_eq!(q.at(3), Some((1, &'b')));
+        assert_eq!(q.at(4), Some((4, &'e')));
+    }
+
+    #[test]
+    fn a_lookup_before_every_entry_is_none() {
+        let mut q = DelayQueue::new(5);
+        assert_eq!(q.at(3), None);
+        q.push(10, 1);
+        assert_eq!(q.at(9), None);
+        assert_eq!(q.at(10), Some((10, &1)));
+    }
+
+    #[test]
+    fn history_keys_samples_by_their_own_step() {
+        use glam::DVec3;
+        let mut h = SampleHistory::new(2, 3);
+        let s = |step| Sample {
+            step,
+            p: DVec3::splat(step as f64),
+            v: DVec3::ZERO,
+            u: DVec3::ZERO,
+        };
+        for k in 0..10 {
+            h.push(0, s(k));
+        }
+        h.push(1, s(2));
+        assert_eq!(h.at(0, 7).unwrap().step, 7);
+        assert_eq!(h.at(1, 7).unwrap().step, 2);
+        assert!(h.at(1, 1).is_none());
+        h.forget(1);
+        assert!(h.newest(1).is_none());
+        assert!(h.at(5, 0).is_none());
+    }
+}

@@ -1,0 +1,157 @@
+//! Sensor noise: the time-varying sigma schedule and the per-agent generator.
+//!
+//! Reproducibility across engines rests on the draw order, fixed by model.md: agent i
+//! draws from its own generator, every step, for every other roster agent j in
+//! ascending id order, 3 normals for p, then 3 for v, then 3 for u. One process or
+//! many, the numbers are the same.
+
+use glam::DVec3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// `mean + amp · sin(freq · t + phase)`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sine {
+    pub mean: f64,
+    #[serde(default)]
+    pub amp: f64,
+    #[serde(default)]
+    pub freq: f64,
+    #[serde(default)]
+    pub phase: f64,
+}
+
+impl Sine {
+    pub fn at(&self, t: f64) -> f64 {
+        self.mean + self.amp * (self.freq * t + self.phase).sin()
+    }
+}
+
+/// Standard deviations of the noise added to perceived p, v and u.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSchedule {
+    pub sigma_p: Sine,
+    pub sigma_v: Sine,
+    pub sigma_u: Sine,
+}
+
+impl NoiseSchedule {
+    /// The paper's schedule: sigma_p = 0.5 + 0.10 sin(5t), sigma_v = 0.2 + 0.05 sin(5t + π/4),
+    /// sigma_u = 0.1 + 0.02 sin(5t + π/2).
+    pub const PAPER: NoiseSchedule = NoiseSchedule {
+        sigma_p: Sine {
+            mean: 0.5,
+            amp: 0.10,
+            freq: 5.0,
+            phase: 0.0,
+        },
+        sigma_v: Sine {
+            mean: 0.2,
+            amp: 0.05,
+            freq: 5.0,
+            phase: std::f64::consts::FRAC_PI_4,
+        },
+        sigma_u: Sine {
+            mean: 0.1,
+            amp: 0.02,
+            freq: 5.0,
+            phase: std::f64::consts::FRAC_PI_2,
+        },
+    };
+
+    /// (sigma_p, sigma_v, sigma_u) at time t.
+    pub fn sigmas(&self, t: f64) -> (f64, f64, f64) {
+        (self.sigma_p.at(t), self.sigma_v.at(t), self.sigma_u.at(t))
+    }
+}
+
+/// A ChaCha8 generator on a stream chosen by purpose, so that the initial state and
+/// every agent's noise are independent yet all derive from the one run seed.
+///
+/// Stream 0 draws the initial state; agent i's noise is stream i + 1.
+#[derive(Clone, Debug)]
+pub struct NoiseRng(ChaCha8Rng);
+
+impl NoiseRng {
+    /// The generator of the initial state.
+    pub fn for_init(seed: u64) -> Self {
+        Self::on_stream(seed, 0)
+    }
+
+    /// The noise generator of agent `id`.
+    pub fn for_agent(seed: u64, id: u32) -> Self {
+        Self::on_stream(seed, u64::from(id) + 1)
+    }
+
+    fn on_stream(seed: u64, stream: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        NoiseRng(rng)
+    }
+
+    /// Three independent N(0, sigma²) components, x then y then z.
+    pub fn gaussian3(&mut self, sigma: f64) -> DVec3 {
+        let x: f64 = StandardNormal.sample(&mut self.0);
+        let y: f64 = StandardNormal.sample(&mut self.0);
+        let z: f64 = StandardNormal.sample(&mut self.0);
+        sigma * DVec3::new(x, y, z)
+    }
+
+    /// The underlying generator, for other draws (the initial state).
+    pub fn rng(&mut self) -> &mut ChaCha8Rng {
+        &mut self.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_schedule_values() {
+        let n = NoiseSchedule::PAPER;
+        let (p, v, u) = n.sigmas(0.0);
+        assert!((p - 0.5).abs() < 1e-15);
+        assert!((v - (0.2 + 0.05 * std::f64::consts::FRAC_PI_4.sin())).abs() < 1e-15);
+        assert!((u - 0.12).abs() < 1e-15);
+        let t = std::f64::consts::PI / 10.0; // 5t = pi/2
+        assert!((n.sigma_p.at(t) - 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn draw_order_is_p_then_v_then_u_per_component_xyz() {
+        // gaussian3(sigma) must equal sigma times three consecutive standard normals.
+        let mut a = NoiseRng::for_agent(7, 3);
+        let mut b = NoiseRng::for_agent(7, 3);
+        let g = a.gaussian3(0.5);
+        let raw: Vec<f64> = (0..3)
+            .map(|_| StandardNormal.sample(b.rng()))
+            .collect::<Vec<f64>>();
+        assert_eq!(g, 0.5 * DVec3::new(raw[0], raw[1], raw[2]));
+    }
+
+    #[test]
+    fn streams_are_distinct_and_reproducible() {
+        let first = |rng: &mut NoiseRng| rng.gaussian3(1.0);
+        assert_eq!(
+            first(&mut NoiseRng::for_agent(1, 0)),
+            first(&mut NoiseRng::for_agent(1, 0))
+        );
+        assert_ne!(
+            first(&mut NoiseRng::for_agent(1, 0)),
+            first(&mut NoiseRng::for_agent(1, 1))
+        );
+        assert_ne!(
+            first(&mut NoiseRng::for_agent(1, 0)),
+            first(&mut NoiseRng::for_agent(2, 0))
+        );
+        assert_ne!(
+            first(&mut NoiseRng::for_init(1)),
+            first(&mut NoiseRng::for_agent(1, 0))
+        );
+    }
+}
