@@ -1,1 +1,30 @@
-fn main() {}
+//! The `swarmrt` command line: the edge where errors become messages and exit codes.
+//!
+//! Exit codes: 0 success, 1 a run failed, 2 bad input (scenario, flag, file).
+
+mod cli;
+
+use std::process::ExitCode;
+
+use swarmrt_runtime::{Error, InputError};
+
+fn main() -> ExitCode {
+    match cli::main() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("swarmrt: error: {e:#}");
+            if is_input_error(&e) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+fn is_input_error(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<InputError>().is_some()
+            || matches!(c.downcast_ref::<Error>(), Some(Error::Input(_)))
+    })
+}

@@ -216,10 +216,7 @@ mod tests {
         let mut fresh = SampleHistory::new(2, 5);
         fresh.push(1, sample(0, DVec3::splat(0.5)));
         fresh.push(1, sample(1, DVec3::splat(1.5)));
-        assert_eq!(
-            agent.control(&Spy, &ctx(3), own, &fresh),
-            DVec3::splat(0.5)
-        );
+        assert_eq!(agent.control(&Spy, &ctx(3), own, &fresh), DVec3::splat(0.5));
     }
 
     #[test]
@@ -269,7 +266,11 @@ mod tests {
     #[test]
     fn step_is_deterministic() {
         let mut history = SampleHistory::new(3, 20);
-        let pos = [DVec3::ZERO, DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 3.0, 1.0)];
+        let pos = [
+            DVec3::ZERO,
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(0.0, 3.0, 1.0),
+        ];
         for (j, p) in pos.iter().enumerate() {
             history.push(j as u32, sample(0, *p));
         }

@@ -1,1 +1,16 @@
+//! swarmrt's runtime: scenarios, the in-process engine, run files and (in later
+//! modules) the multi-process runtime over iceoryx2.
+//!
+//! - [`scenario`], [`init`]: what a run is, validated;
+//! - [`engine`]: the whole swarm in one process (`swarmrt simulate`);
+//! - [`metrics`], [`record`]: what a run writes.
 
+pub mod engine;
+pub mod error;
+pub mod init;
+pub mod metrics;
+pub mod record;
+pub mod scenario;
+
+pub use error::{Error, InputError, Result};
+pub use scenario::Scenario;

@@ -1,0 +1,219 @@
+//! The in-process engine: the whole swarm in one process, step by step.
+//!
+//! It is the reference the multi-process runtime is checked against: both call the same
+//! [`Agent::step`](swarmrt_agents::Agent) on the same histories, so lockstep runs are
+//! bit-identical. For large swarms the agents of a step are split over threads; each
+//! agent owns its generator, so the split never changes a number.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use swarmrt_agents::agent::integrate;
+use swarmrt_agents::{
+    Agent, AgentParams, Controller, DVec3, Flocking, Kinematics, Sample, SampleHistory, StepContext,
+};
+
+use crate::error::Result;
+use crate::init;
+use crate::metrics::AgentFrame;
+use crate::record::{create_run_dir, RunWriter, Summary};
+use crate::scenario::Scenario;
+
+/// Below this many agents a step runs on one thread (spawning costs more than it saves).
+const PARALLEL_FROM: usize = 128;
+
+/// The swarm of one run, in one process.
+pub struct Engine {
+    scenario: Scenario,
+    controller: Arc<dyn Controller>,
+    agents: Vec<Agent>,
+    state: Vec<Kinematics>,
+    control: Vec<DVec3>,
+    history: SampleHistory,
+    roster: Vec<u32>,
+    /// (step, agent) of scheduled kills, by step.
+    kills: Vec<(u64, u32)>,
+    threads: usize,
+    frames: Vec<AgentFrame>,
+}
+
+impl Engine {
+    /// A swarm at step 0 in `initial` (validated scenario, one state per agent).
+    pub fn new(
+        scenario: &Scenario,
+        initial: Vec<Kinematics>,
+        controller: Arc<dyn Controller>,
+    ) -> Self {
+        let n = scenario.agents;
+        let params: Vec<AgentParams> = scenario.agent_params();
+        let agents = params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| Agent::new(i as u32, *p, scenario.seed))
+            .collect();
+        let mut history = SampleHistory::new(n, scenario.max_delay_steps());
+        for (i, k) in initial.iter().enumerate() {
+            history.push(
+                i as u32,
+                Sample {
+                    step: 0,
+                    p: k.p,
+                    v: k.v,
+                    u: DVec3::ZERO,
+                },
+            );
+        }
+        let mut kills: Vec<(u64, u32)> = scenario
+            .kills
+            .iter()
+            .map(|k| (kill_step(k.at, scenario.dt), k.agent as u32))
+            .collect();
+        kills.sort_unstable();
+        Engine {
+            scenario: scenario.clone(),
+            controller,
+            agents,
+            state: initial,
+            control: vec![DVec3::ZERO; n],
+            history,
+            roster: (0..n as u32).collect(),
+            kills,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            frames: Vec::with_capacity(n),
+        }
+    }
+
+    /// Sets how many threads a step may use (1 = sequential). Results do not depend on it.
+    pub fn threads(mut self, threads: usize) -> Self {
+        self.threads = threads.max(1);
+        self
+    }
+
+    /// Runs steps 0..=K, handing each step's live agents to `sink`, and stops at the
+    /// sink's first error.
+    pub fn run<E>(
+        &mut self,
+        mut sink: impl FnMut(u64, &[AgentFrame]) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let last = self.scenario.steps();
+        for k in 0..=last {
+            self.step(k);
+            sink(k, &self.frames)?;
+            if k < last {
+                self.advance(k);
+            }
+        }
+        Ok(())
+    }
+
+    /// The live agents, in ascending id order.
+    pub fn roster(&self) -> &[u32] {
+        &self.roster
+    }
+
+    /// Perceive and control every live agent at step k; fills the frames of step k.
+    fn step(&mut self, k: u64) {
+        while let Some(&(step, id)) = self.kills.first() {
+            if step > k {
+                break;
+            }
+            self.roster.retain(|&j| j != id);
+            self.kills.remove(0);
+        }
+        let ctx = StepContext {
+            step: k,
+            dt: self.scenario.dt,
+            reading: self.scenario.reading,
+            noise: self.scenario.noise.as_ref(),
+            roster: &self.roster,
+        };
+        let controller = self.controller.as_ref();
+        let history = &self.history;
+        let state = &self.state;
+        let alive = |a: &Agent| ctx.roster.binary_search(&a.id).is_ok();
+        let work = |agents: &mut [Agent], control: &mut [DVec3]| {
+            for (a, u) in agents.iter_mut().zip(control.iter_mut()) {
+                if alive(a) {
+                    *u = a.control(controller, &ctx, state[a.id as usize], history);
+                }
+            }
+        };
+        if self.threads > 1 && self.roster.len() >= PARALLEL_FROM {
+            let chunk = self.agents.len().div_ceil(self.threads);
+            std::thread::scope(|s| {
+                for (agents, control) in self
+                    .agents
+                    .chunks_mut(chunk)
+                    .zip(self.control.chunks_mut(chunk))
+                {
+                    s.spawn(|| work(agents, control));
+                }
+            });
+        } else {
+            work(&mut self.agents, &mut self.control);
+        }
+        self.frames.clear();
+        for &i in &self.roster {
+            let s = self.state[i as usize];
+            self.frames.push(AgentFrame {
+                id: i,
+                p: s.p,
+                v: s.v,
+                u: self.control[i as usize],
+            });
+        }
+    }
+
+    /// Integrate every live agent from step k to k + 1 and publish its sample.
+    fn advance(&mut self, k: u64) {
+        for &i in &self.roster {
+            let i = i as usize;
+            let u = self.control[i];
+            let next = integrate(
+                self.state[i],
+                u,
+                self.scenario.dt,
+                self.agents[i].params.v_max,
+            );
+            self.state[i] = next;
+            self.history.push(
+                i as u32,
+                Sample {
+                    step: k + 1,
+                    p: next.p,
+                    v: next.v,
+                    u,
+                },
+            );
+        }
+    }
+}
+
+/// The step at which a kill scheduled at sim time `at` takes effect.
+pub fn kill_step(at: f64, dt: f64) -> u64 {
+    (at / dt).round() as u64
+}
+
+/// `swarmrt simulate`: runs a validated scenario in one process into `dir`, on
+/// `threads` threads (default: all cores).
+pub fn simulate(
+    scenario: &Scenario,
+    dir: &Path,
+    controller: Arc<dyn Controller>,
+    threads: Option<usize>,
+) -> Result<Summary> {
+    let initial = init::initial_state(scenario)?;
+    create_run_dir(dir)?;
+    let mut writer = RunWriter::create(dir, scenario, &initial)?;
+    let mut engine = Engine::new(scenario, initial, controller);
+    if let Some(t) = threads {
+        engine = engine.threads(t);
+    }
+    engine.run(|k, frames| writer.step(k, frames).map(|_| ()))?;
+    Ok(writer.finish("simulate", true, Default::default())?)
+}
+
+/// The paper's controller.
+pub fn default_controller() -> Arc<dyn Controller> {
+    Arc::new(Flocking)
+}

@@ -1,0 +1,219 @@
+//! Per-step swarm metrics on true current states, and the run summary built from them.
+
+use serde::{Deserialize, Serialize};
+use swarmrt_agents::DVec3;
+
+/// One agent's row of a step: its true state and the control it applied from k to k+1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AgentFrame {
+    pub id: u32,
+    pub p: DVec3,
+    pub v: DVec3,
+    pub u: DVec3,
+}
+
+/// model.md's metrics of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepMetrics {
+    /// Alignment; NaN when no agent has a neighbour.
+    pub gamma: f64,
+    pub dmin: f64,
+    pub dmean: f64,
+    pub dmax: f64,
+    pub centroid: DVec3,
+}
+
+fn cos(a: DVec3, b: DVec3) -> f64 {
+    let na = a.length();
+    let nb = b.length();
+    if na == 0.0 || nb == 0.0 {
+        0.0
+    } else {
+        a.dot(b) / (na * nb)
+    }
+}
+
+/// The metrics of the live agents of one step. `radius[id]` is agent id's r.
+pub fn step_metrics(agents: &[AgentFrame], radius: &[f64]) -> StepMetrics {
+    let n = agents.len();
+    let mut gamma_sum = 0.0;
+    let mut gamma_agents = 0usize;
+    for a in agents {
+        let r = radius[a.id as usize];
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        for b in agents {
+            if b.id != a.id && (b.p - a.p).length() <= r {
+                sum += cos(a.v, b.v);
+                count += 1;
+            }
+        }
+        if count > 0 {
+            gamma_sum += sum / count as f64;
+            gamma_agents += 1;
+        }
+    }
+    let (mut dmin, mut dmax, mut dsum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+    let mut pairs = 0usize;
+    for i in 0..n {
+        for j in i + 1..n {
+            let d = (agents[j].p - agents[i].p).length();
+            dmin = dmin.min(d);
+            dmax = dmax.max(d);
+            dsum += d;
+            pairs += 1;
+        }
+    }
+    let centroid = if n == 0 {
+        DVec3::splat(f64::NAN)
+    } else {
+        agents.iter().fold(DVec3::ZERO, |c, a| c + a.p) / n as f64
+    };
+    let nan_if_none = |x: f64| if pairs == 0 { f64::NAN } else { x };
+    StepMetrics {
+        gamma: if gamma_agents == 0 {
+            f64::NAN
+        } else {
+            gamma_sum / gamma_agents as f64
+        },
+        dmin: nan_if_none(dmin),
+        dmean: nan_if_none(dsum / pairs.max(1) as f64),
+        dmax: nan_if_none(dmax),
+        centroid,
+    }
+}
+
+/// The swarm-level figures of a run (the model part of summary.json).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    /// gamma at the last recorded step.
+    pub final_gamma: Option<f64>,
+    /// Mean gamma over the steps with t ≥ T − 5 s.
+    pub gamma_last5s_mean: Option<f64>,
+    /// First time gamma ≥ 0.95.
+    pub t_gamma95: Option<f64>,
+    /// S = Σ ‖c[k+1] − c[k]‖.
+    pub path_length: f64,
+    /// The smallest inter-agent distance over the run.
+    pub dmin_run: Option<f64>,
+}
+
+/// Accumulates an [`Outcome`] step by step, in O(1) memory.
+#[derive(Clone, Debug)]
+pub struct OutcomeAcc {
+    dt: f64,
+    last5_from: u64,
+    out: Outcome,
+    last5: (f64, usize),
+    prev_centroid: Option<DVec3>,
+}
+
+impl OutcomeAcc {
+    /// For a run of `steps` steps of `dt`.
+    pub fn new(steps: u64, dt: f64) -> Self {
+        OutcomeAcc {
+            dt,
+            last5_from: steps.saturating_sub((5.0 / dt).round() as u64),
+            out: Outcome::default(),
+            last5: (0.0, 0),
+            prev_centroid: None,
+        }
+    }
+
+    pub fn add(&mut self, step: u64, m: &StepMetrics) {
+        let finite = |x: f64| x.is_finite().then_some(x);
+        self.out.final_gamma = finite(m.gamma);
+        if m.gamma.is_finite() {
+            if step >= self.last5_from {
+                self.last5.0 += m.gamma;
+                self.last5.1 += 1;
+            }
+            if self.out.t_gamma95.is_none() && m.gamma >= 0.95 {
+                self.out.t_gamma95 = Some(step as f64 * self.dt);
+            }
+        }
+        if m.centroid.is_finite() {
+            if let Some(prev) = self.prev_centroid {
+                self.out.path_length += (m.centroid - prev).length();
+            }
+            self.prev_centroid = Some(m.centroid);
+        }
+        if m.dmin.is_finite() {
+            self.out.dmin_run = Some(self.out.dmin_run.map_or(m.dmin, |d: f64| d.min(m.dmin)));
+        }
+    }
+
+    pub fn outcome(&self) -> Outcome {
+        let mut o = self.out.clone();
+        o.gamma_last5s_mean = (self.last5.1 > 0).then(|| self.last5.0 / self.last5.1 as f64);
+        o
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn agent(id: u32, p: DVec3, v: DVec3) -> AgentFrame {
+        AgentFrame {
+            id,
+            p,
+            v,
+            u: DVec3::ZERO,
+        }
+    }
+
+    #[test]
+    fn gamma_distances_and_centroid() {
+        let x = DVec3::X;
+        let agents = [
+            agent(0, DVec3::ZERO, x),
+            agent(1, DVec3::new(3.0, 0.0, 0.0), x),
+            agent(2, DVec3::new(0.0, 4.0, 0.0), -x),
+            agent(3, DVec3::new(100.0, 0.0, 0.0), DVec3::ZERO), // isolated
+        ];
+        let m = step_metrics(&agents, &[7.5; 4]);
+        // agent 0: cos(x,x)=1, cos(x,-x)=-1 -> 0; agent 1: nbrs 0 (1) and 2 (dist 5, -1) -> 0;
+        // agent 2: nbrs 0 and 1, both -1 -> -1. Agent 3 has none.
+        assert!((m.gamma - (-1.0 / 3.0)).abs() < 1e-12, "{}", m.gamma);
+        assert_eq!(m.dmin, 3.0);
+        assert!((m.dmax - 10016f64.sqrt()).abs() < 1e-12);
+        assert_eq!(m.centroid, DVec3::new(103.0 / 4.0, 1.0, 0.0));
+    }
+
+    #[test]
+    fn zero_velocity_counts_as_zero_cos_and_lonely_swarm_is_nan() {
+        let a = [
+            agent(0, DVec3::ZERO, DVec3::ZERO),
+            agent(1, DVec3::X, DVec3::X),
+        ];
+        assert_eq!(step_metrics(&a, &[7.5; 2]).gamma, 0.0);
+        let far = [
+            agent(0, DVec3::ZERO, DVec3::X),
+            agent(1, DVec3::splat(50.0), DVec3::X),
+        ];
+        assert!(step_metrics(&far, &[7.5; 2]).gamma.is_nan());
+    }
+
+    #[test]
+    fn outcome_accumulates_path_length_and_thresholds() {
+        let mut acc = OutcomeAcc::new(500, 0.02);
+        for k in 0..=500u64 {
+            let m = StepMetrics {
+                gamma: k as f64 / 500.0,
+                dmin: 2.0 - k as f64 / 1000.0,
+                dmean: 3.0,
+                dmax: 4.0,
+                centroid: DVec3::new(k as f64 * 0.1, 0.0, 0.0),
+            };
+            acc.add(k, &m);
+        }
+        let o = acc.outcome();
+        assert!((o.path_length - 50.0).abs() < 1e-9);
+        assert_eq!(o.final_gamma, Some(1.0));
+        assert_eq!(o.t_gamma95, Some(475.0 * 0.02));
+        assert_eq!(o.dmin_run, Some(1.5));
+        // mean of k/500 for k in 250..=500
+        assert!((o.gamma_last5s_mean.unwrap() - 0.75).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,549 @@
+//! Scenarios: what a run is, as an editable TOML file, and the paper's built-ins.
+//!
+//! A scenario is parsed strictly (unknown keys are errors), validated field by field
+//! with the accepted range in every message, and written back fully resolved into the
+//! run directory so that `swarmrt simulate RUN/scenario.toml` reruns the same run.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use swarmrt_agents::{AgentParams, NoiseSchedule, Reading, Sine};
+
+use crate::error::InputError;
+
+/// A whole run description.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Names the run directory and the run's iceoryx2 services: [A-Za-z0-9._-].
+    pub name: String,
+    /// Number of agents n (ids 0..n-1).
+    pub agents: usize,
+    /// Simulated time T (s); the run has K = round(T / dt) steps after step 0.
+    pub duration: f64,
+    /// Step dt (s).
+    pub dt: f64,
+    /// Seeds the initial state and every agent's noise generator.
+    #[serde(default)]
+    pub seed: u64,
+    /// The reading variants of model.md.
+    #[serde(default)]
+    pub reading: Reading,
+    /// Parameters of every agent unless an `[[agent]]` entry overrides them.
+    pub params: AgentParams,
+    /// Perception noise; absent means none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseSchedule>,
+    /// Where the initial state comes from.
+    #[serde(default)]
+    pub init: Init,
+    /// Per-agent parameter overrides.
+    #[serde(default, rename = "agent", skip_serializing_if = "Vec::is_empty")]
+    pub overrides: Vec<AgentOverride>,
+    /// Agents killed during the run (fault injection).
+    #[serde(default, rename = "kill", skip_serializing_if = "Vec::is_empty")]
+    pub kills: Vec<Kill>,
+}
+
+/// The initial state: a CSV file, or random from the run seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Init {
+    /// `id,px,py,pz,vx,vy,vz` CSV; relative paths are relative to the scenario file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<PathBuf>,
+    /// Positions are uniform in [0, side)^3 (m).
+    #[serde(default = "default_side")]
+    pub side: f64,
+    /// Velocity components are N(0, speed_sigma²) (m/s).
+    #[serde(default = "default_speed_sigma")]
+    pub speed_sigma: f64,
+}
+
+fn default_side() -> f64 {
+    10.0
+}
+fn default_speed_sigma() -> f64 {
+    1.0
+}
+
+impl Default for Init {
+    fn default() -> Self {
+        Init {
+            file: None,
+            side: default_side(),
+            speed_sigma: default_speed_sigma(),
+        }
+    }
+}
+
+/// Any subset of the parameters, for one agent.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentOverride {
+    pub id: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delta: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_ph: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max: Option<f64>,
+}
+
+/// SIGKILL agent `agent` at sim time `at` (s): it leaves the roster from the step
+/// nearest to `at`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Kill {
+    pub agent: usize,
+    pub at: f64,
+}
+
+/// What the common CLI flags change.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    pub agents: Option<usize>,
+    pub seed: Option<u64>,
+    pub duration: Option<f64>,
+    pub init: Option<PathBuf>,
+    pub kills: Vec<Kill>,
+}
+
+/// The built-in scenarios: name and one-line description.
+pub const BUILTINS: &[(&str, &str)] = &[
+    (
+        "nominal-reactive",
+        "paper, reactive flocking (theta = 0), no delay, no noise",
+    ),
+    (
+        "nominal-fda",
+        "paper, FDA flocking (theta = 0.8, t_ph = 1 s), no delay, no noise",
+    ),
+    (
+        "perturbed-reactive",
+        "paper, reactive flocking with tau = 0.4 s delay and the noise schedule",
+    ),
+    (
+        "perturbed-fda",
+        "paper, FDA flocking with tau = 0.4 s delay and the noise schedule",
+    ),
+];
+
+/// The largest swarm a scenario may ask for.
+pub const MAX_AGENTS: usize = 100_000;
+
+/// The largest number of steps a run may have.
+pub const MAX_STEPS: u64 = 100_000_000;
+
+impl Scenario {
+    /// One of the paper's four configurations (see [`BUILTINS`]).
+    pub fn builtin(name: &str) -> Option<Scenario> {
+        let (theta, perturbed) = match name {
+            "nominal-reactive" => (0.0, false),
+            "nominal-fda" => (0.8, false),
+            "perturbed-reactive" => (0.0, true),
+            "perturbed-fda" => (0.8, true),
+            _ => return None,
+        };
+        Some(Scenario {
+            name: name.to_string(),
+            agents: 10,
+            duration: 25.0,
+            dt: 0.02,
+            seed: 0,
+            reading: Reading::default(),
+            params: AgentParams {
+                theta,
+                tau: if perturbed { 0.4 } else { 0.0 },
+                ..AgentParams::PAPER_FDA
+            },
+            noise: perturbed.then_some(NoiseSchedule::PAPER),
+            init: Init::default(),
+            overrides: Vec::new(),
+            kills: Vec::new(),
+        })
+    }
+
+    /// A TOML file, or the name of a built-in.
+    pub fn load(spec: &str) -> Result<Scenario, InputError> {
+        let path = Path::new(spec);
+        if path.is_file() {
+            return Self::from_file(path);
+        }
+        if let Some(s) = Self::builtin(spec) {
+            return Ok(s);
+        }
+        if spec.ends_with(".toml") || spec.contains('/') {
+            return Err(InputError::Read {
+                path: path.to_path_buf(),
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+            });
+        }
+        Err(InputError::UnknownScenario(spec.to_string()))
+    }
+
+    /// Parses and validates a scenario file; a relative init file is made relative to it.
+    pub fn from_file(path: &Path) -> Result<Scenario, InputError> {
+        let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut s = Self::from_toml(&text, &path.display().to_string())?;
+        if let Some(file) = &s.init.file {
+            if file.is_relative() {
+                let base = path.parent().unwrap_or(Path::new("."));
+                s.init.file = Some(base.join(file));
+            }
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Parses TOML strictly. `label` names the source in errors. Does not validate ranges.
+    pub fn from_toml(text: &str, label: &str) -> Result<Scenario, InputError> {
+        toml::from_str(text).map_err(|e| {
+            let message = e.message().replace('\n', " ").trim().to_string();
+            match e.span() {
+                Some(span) => InputError::Line {
+                    file: label.to_string(),
+                    line: text[..span.start.min(text.len())].lines().count().max(1)
+                        + usize::from(text[..span.start.min(text.len())].ends_with('\n')),
+                    message,
+                },
+                None => InputError::Parse {
+                    file: label.to_string(),
+                    message,
+                },
+            }
+        })
+    }
+
+    /// The scenario as TOML, as `scenario show` prints it and the run directory keeps it.
+    pub fn to_toml(&self) -> String {
+        // Serialising plain data into a string cannot fail.
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+    }
+
+    /// Applies the common CLI flags, then validates.
+    pub fn apply(&mut self, o: &Overrides) -> Result<(), InputError> {
+        if let Some(n) = o.agents {
+            self.agents = n;
+        }
+        if let Some(seed) = o.seed {
+            self.seed = seed;
+        }
+        if let Some(t) = o.duration {
+            self.duration = t;
+        }
+        if let Some(file) = &o.init {
+            self.init.file = Some(file.clone());
+        }
+        self.kills.extend(o.kills.iter().copied());
+        self.validate()
+    }
+
+    /// K = round(T / dt).
+    pub fn steps(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+
+    /// The parameters of every agent, overrides applied.
+    pub fn agent_params(&self) -> Vec<AgentParams> {
+        let mut all = vec![self.params; self.agents];
+        for o in &self.overrides {
+            if let Some(p) = all.get_mut(o.id) {
+                let set = |field: &mut f64, v: Option<f64>| {
+                    if let Some(v) = v {
+                        *field = v;
+                    }
+                };
+                set(&mut p.r, o.r);
+                set(&mut p.delta, o.delta);
+                set(&mut p.theta, o.theta);
+                set(&mut p.t_ph, o.t_ph);
+                set(&mut p.tau, o.tau);
+                set(&mut p.v_max, o.v_max);
+                set(&mut p.u_max, o.u_max);
+            }
+        }
+        all
+    }
+
+    /// The largest delay of any agent, in steps: how far back histories must reach.
+    pub fn max_delay_steps(&self) -> u64 {
+        self.agent_params()
+            .iter()
+            .map(|p| p.delay_steps(self.dt))
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// Checks every field; the error names the field and the accepted range.
+    pub fn validate(&self) -> Result<(), InputError> {
+        let name_ok = !self.name.is_empty()
+            && self.name.len() <= 64
+            && self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+        if !name_ok {
+            return Err(InputError::range(
+                "name",
+                format!("{:?}", self.name),
+                "must be 1 to 64 characters of A-Z a-z 0-9 . _ -",
+            ));
+        }
+        if !(2..=MAX_AGENTS).contains(&self.agents) {
+            return Err(InputError::range(
+                "agents",
+                self.agents,
+                format!("must be an integer in 2..={MAX_AGENTS}"),
+            ));
+        }
+        positive("dt", self.dt)?;
+        positive("duration", self.duration)?;
+        let k = self.duration / self.dt;
+        if !(0.5..=MAX_STEPS as f64).contains(&k) {
+            return Err(InputError::range(
+                "duration",
+                self.duration,
+                format!(
+                    "duration / dt must round to 1..={MAX_STEPS} steps (dt = {})",
+                    self.dt
+                ),
+            ));
+        }
+        check_params("params", &self.params)?;
+        for (i, o) in self.overrides.iter().enumerate() {
+            if o.id >= self.agents {
+                return Err(InputError::range(
+                    format!("agent[{i}].id"),
+                    o.id,
+                    format!("must be an agent id in 0..={}", self.agents - 1),
+                ));
+            }
+        }
+        for (id, p) in self.agent_params().iter().enumerate() {
+            if self.overrides.iter().any(|o| o.id == id) {
+                check_params(&format!("agent[id = {id}]"), p)?;
+            }
+        }
+        if let Some(n) = &self.noise {
+            check_sine("noise.sigma_p", &n.sigma_p)?;
+            check_sine("noise.sigma_v", &n.sigma_v)?;
+            check_sine("noise.sigma_u", &n.sigma_u)?;
+        }
+        if self.init.file.is_none() {
+            positive("init.side", self.init.side)?;
+            non_negative("init.speed_sigma", self.init.speed_sigma)?;
+        }
+        for (i, kill) in self.kills.iter().enumerate() {
+            if kill.agent >= self.agents {
+                return Err(InputError::range(
+                    format!("kill[{i}].agent"),
+                    kill.agent,
+                    format!("must be an agent id in 0..={}", self.agents - 1),
+                ));
+            }
+            if !(kill.at.is_finite() && kill.at >= 0.0 && kill.at <= self.duration) {
+                return Err(InputError::range(
+                    format!("kill[{i}].at"),
+                    kill.at,
+                    format!("must be a time in [0, {}] s", self.duration),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), InputError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::range(field, v, "must be finite and > 0"))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), InputError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::range(field, v, "must be finite and >= 0"))
+    }
+}
+
+fn check_params(prefix: &str, p: &AgentParams) -> Result<(), InputError> {
+    positive(&format!("{prefix}.r"), p.r)?;
+    non_negative(&format!("{prefix}.delta"), p.delta)?;
+    if !(p.theta.is_finite() && (0.0..=1.0).contains(&p.theta)) {
+        return Err(InputError::range(
+            format!("{prefix}.theta"),
+            p.theta,
+            "must be in [0, 1]",
+        ));
+    }
+    non_negative(&format!("{prefix}.t_ph"), p.t_ph)?;
+    non_negative(&format!("{prefix}.tau"), p.tau)?;
+    positive(&format!("{prefix}.v_max"), p.v_max)?;
+    positive(&format!("{prefix}.u_max"), p.u_max)?;
+    Ok(())
+}
+
+fn check_sine(prefix: &str, s: &Sine) -> Result<(), InputError> {
+    non_negative(&format!("{prefix}.mean"), s.mean)?;
+    if !(s.amp.is_finite() && s.amp.abs() <= s.mean) {
+        return Err(InputError::range(
+            format!("{prefix}.amp"),
+            s.amp,
+            format!(
+                "must satisfy |amp| <= mean = {} (a sigma is never negative)",
+                s.mean
+            ),
+        ));
+    }
+    for (field, v) in [("freq", s.freq), ("phase", s.phase)] {
+        if !v.is_finite() {
+            return Err(InputError::range(
+                format!("{prefix}.{field}"),
+                v,
+                "must be finite",
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtins_validate_and_round_trip_through_toml() {
+        for (name, _) in BUILTINS {
+            let s = Scenario::builtin(name).unwrap();
+            s.validate().unwrap();
+            let text = s.to_toml();
+            let back = Scenario::from_toml(&text, "x").unwrap();
+            assert_eq!(back, s, "{text}");
+            assert_eq!(s.steps(), 1250);
+        }
+        let p = Scenario::builtin("perturbed-fda").unwrap();
+        assert_eq!(p.max_delay_steps(), 20);
+        assert!(p.noise.is_some());
+    }
+
+    #[test]
+    fn unknown_keys_name_the_line() {
+        let mut text = Scenario::builtin("nominal-fda").unwrap().to_toml();
+        text.push_str("\n[params2]\nx = 1\n");
+        let e = Scenario::from_toml(&text, "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("s.toml line "), "{e}");
+        assert!(e.contains("params2"), "{e}");
+        assert!(!e.contains('\n'));
+    }
+
+    #[test]
+    fn out_of_range_fields_are_named_with_their_range() {
+        let base = Scenario::builtin("nominal-fda").unwrap();
+        let cases: Vec<(Box<dyn Fn(&mut Scenario)>, &str)> = vec![
+            (Box::new(|s| s.agents = 1), "agents = 1"),
+            (Box::new(|s| s.dt = 0.0), "dt = 0"),
+            (Box::new(|s| s.dt = f64::NAN), "dt = NaN"),
+            (Box::new(|s| s.params.theta = 1.5), "params.theta = 1.5"),
+            (Box::new(|s| s.params.tau = -0.1), "params.tau = -0.1"),
+            (Box::new(|s| s.params.r = 0.0), "params.r = 0"),
+            (
+                Box::new(|s| s.params.v_max = f64::INFINITY),
+                "params.v_max = inf",
+            ),
+            (Box::new(|s| s.name = "a b".into()), "name"),
+            (
+                Box::new(|s| {
+                    s.overrides.push(AgentOverride {
+                        id: 3,
+                        theta: Some(-1.0),
+                        ..Default::default()
+                    })
+                }),
+                "agent[id = 3].theta = -1",
+            ),
+            (
+                Box::new(|s| {
+                    s.overrides.push(AgentOverride {
+                        id: 10,
+                        ..Default::default()
+                    })
+                }),
+                "agent[0].id = 10",
+            ),
+            (
+                Box::new(|s| {
+                    s.noise = Some(NoiseSchedule {
+                        sigma_p: Sine {
+                            mean: 0.1,
+                            amp: 0.2,
+                            freq: 1.0,
+                            phase: 0.0,
+                        },
+                        ..NoiseSchedule::PAPER
+                    })
+                }),
+                "noise.sigma_p.amp = 0.2",
+            ),
+            (
+                Box::new(|s| s.kills.push(Kill { agent: 20, at: 1.0 })),
+                "kill[0].agent = 20",
+            ),
+            (
+                Box::new(|s| s.kills.push(Kill { agent: 2, at: 99.0 })),
+                "kill[0].at = 99",
+            ),
+        ];
+        for (mutate, expected) in cases {
+            let mut s = base.clone();
+            mutate(&mut s);
+            let e = s.validate().unwrap_err().to_string();
+            assert!(
+                e.starts_with(expected),
+                "{e:?} should start with {expected:?}"
+            );
+            assert!(e.contains("must"), "{e}");
+        }
+    }
+
+    #[test]
+    fn overrides_apply_per_agent() {
+        let mut s = Scenario::builtin("nominal-fda").unwrap();
+        s.overrides.push(AgentOverride {
+            id: 2,
+            theta: Some(0.0),
+            tau: Some(0.1),
+            ..Default::default()
+        });
+        let p = s.agent_params();
+        assert_eq!(p[2].theta, 0.0);
+        assert_eq!(p[2].tau, 0.1);
+        assert_eq!(p[1], s.params);
+        assert_eq!(s.max_delay_steps(), 5);
+    }
+
+    #[test]
+    fn load_tells_files_builtins_and_unknowns_apart() {
+        assert!(Scenario::load("nominal-fda").is_ok());
+        let e = Scenario::load("nominal-fdx").unwrap_err().to_string();
+        assert!(e.contains("unknown scenario"), "{e}");
+        let e = Scenario::load("missing/file.toml").unwrap_err().to_string();
+        assert!(e.contains("cannot read"), "{e}");
+    }
+}
