@@ -25,6 +25,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run the whole swarm in this one process (the reference engine).
+    #[command(allow_negative_numbers = true)]
     Simulate {
         /// A scenario TOML file or a built-in name (see `swarmrt scenario list`).
         #[arg(default_value = "perturbed-fda")]
@@ -117,7 +118,22 @@ pub fn parse_seconds(s: &str) -> Option<f64> {
 }
 
 pub fn main() -> Result<ExitCode> {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help and --version
+            e.print()?;
+            return Ok(ExitCode::SUCCESS);
+        }
+        Err(e) => {
+            // One line, like every other bad input.
+            let rendered = e.to_string();
+            let first = rendered.lines().next().unwrap_or("invalid arguments");
+            let first = first.strip_prefix("error: ").unwrap_or(first);
+            eprintln!("swarmrt: error: {first} (see `swarmrt --help`)");
+            return Ok(ExitCode::from(2));
+        }
+    };
     match cli.command {
         Command::Simulate {
             scenario,

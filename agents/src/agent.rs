@@ -6,7 +6,7 @@ use glam::DVec3;
 use crate::controller::{Controller, Observed, Perception};
 use crate::delay::SampleHistory;
 use crate::noise::{NoiseRng, NoiseSchedule};
-use crate::params::{AgentParams, OwnState, Reading};
+use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
 
 /// Position and velocity.
@@ -45,10 +45,15 @@ pub struct Agent {
 
 impl Agent {
     pub fn new(id: u32, params: AgentParams, seed: u64) -> Self {
+        Self::with_rng(id, params, NoiseRng::for_agent(seed, id))
+    }
+
+    /// An agent with its noise generator given (see [`NoiseRng::for_agents`]).
+    pub fn with_rng(id: u32, params: AgentParams, rng: NoiseRng) -> Self {
         Agent {
             id,
             params,
-            rng: NoiseRng::for_agent(seed, id),
+            rng,
             others: Vec::new(),
         }
     }
@@ -102,7 +107,11 @@ impl Agent {
             let Some(sample) = history.at(j, seen) else {
                 continue;
             };
-            let p_true = history.at(j, k).map_or(sample.p, |s| s.p);
+            let p_true = match ctx.reading.neighbors {
+                Neighbors::True => history.at(j, k).map_or(sample.p, |s| s.p),
+                // Not read by the law: skip the lookup.
+                Neighbors::Perceived => sample.p,
+            };
             let (np, nv, nu) = noise.unwrap_or((DVec3::ZERO, DVec3::ZERO, DVec3::ZERO));
             let (p, v, u) = if sigmas.is_some() {
                 (sample.p + np, sample.v + nv, sample.u + nu)

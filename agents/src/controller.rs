@@ -96,8 +96,12 @@ impl Controller for Flocking {
                 cohesion += psi * offset;
             }
             alignment += o.v - view.v;
-            let v_pred = sat(o.v + params.t_ph * o.u, params.v_max);
-            predicted += v_pred - view.v;
+            // With theta = 0 the term is multiplied by zero: skip its tanh. The sum is
+            // unchanged but for the sign of an exact zero, which sat() maps to +0.
+            if params.theta != 0.0 {
+                let v_pred = sat(o.v + params.t_ph * o.u, params.v_max);
+                predicted += v_pred - view.v;
+            }
         }
         let theta = params.theta;
         let cmd = cohesion + (1.0 - theta) * phi * alignment + theta * phi * predicted;

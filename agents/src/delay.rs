@@ -48,6 +48,16 @@ impl<T> DelayQueue<T> {
     /// The newest entry whose step is ≤ `step`, with its step; `None` if every entry is
     /// newer (or the queue is empty).
     pub fn at(&self, step: u64) -> Option<(u64, &T)> {
+        // Fast path: with no gaps (the usual case) the entry of `step` sits at a known
+        // index. Otherwise, binary search.
+        let front = self.entries.front()?.0;
+        if let Some(off) = step.checked_sub(front) {
+            if let Some((s, v)) = self.entries.get(off as usize) {
+                if *s == step {
+                    return Some((*s, v));
+                }
+            }
+        }
         let idx = self.entries.partition_point(|&(s, _)| s <= step);
         if idx == 0 {
             return None;

@@ -10,13 +10,15 @@ use std::sync::Arc;
 
 use swarmrt_agents::agent::integrate;
 use swarmrt_agents::{
-    Agent, AgentParams, Controller, DVec3, Flocking, Kinematics, Sample, SampleHistory, StepContext,
+    Agent, AgentParams, Controller, DVec3, Flocking, Kinematics, NoiseRng, Sample, SampleHistory,
+    StepContext,
 };
 
 use crate::error::Result;
 use crate::init;
 use crate::metrics::AgentFrame;
 use crate::record::{create_run_dir, RunWriter, Summary};
+use crate::recorder::Recorder;
 use crate::scenario::Scenario;
 
 /// Below this many agents a step runs on one thread (spawning costs more than it saves).
@@ -48,8 +50,9 @@ impl Engine {
         let params: Vec<AgentParams> = scenario.agent_params();
         let agents = params
             .iter()
+            .zip(NoiseRng::for_agents(scenario.seed, n))
             .enumerate()
-            .map(|(i, p)| Agent::new(i as u32, *p, scenario.seed))
+            .map(|(i, (p, rng))| Agent::with_rng(i as u32, *p, rng))
             .collect();
         let mut history = SampleHistory::new(n, scenario.max_delay_steps());
         for (i, k) in initial.iter().enumerate() {
@@ -111,8 +114,9 @@ impl Engine {
         &self.roster
     }
 
-    /// Perceive and control every live agent at step k; fills the frames of step k.
-    fn step(&mut self, k: u64) {
+    /// Perceive and control every live agent at step k (applying kills due at k), and
+    /// return the live agents' frames of step k.
+    pub fn step(&mut self, k: u64) -> &[AgentFrame] {
         while let Some(&(step, id)) = self.kills.first() {
             if step > k {
                 break;
@@ -162,10 +166,11 @@ impl Engine {
                 u: self.control[i as usize],
             });
         }
+        &self.frames
     }
 
     /// Integrate every live agent from step k to k + 1 and publish its sample.
-    fn advance(&mut self, k: u64) {
+    pub fn advance(&mut self, k: u64) {
         for &i in &self.roster {
             let i = i as usize;
             let u = self.control[i];
@@ -204,13 +209,20 @@ pub fn simulate(
 ) -> Result<Summary> {
     let initial = init::initial_state(scenario)?;
     create_run_dir(dir)?;
-    let mut writer = RunWriter::create(dir, scenario, &initial)?;
+    let recorder = Recorder::spawn(RunWriter::create(dir, scenario, &initial)?, 64);
     let mut engine = Engine::new(scenario, initial, controller);
     if let Some(t) = threads {
         engine = engine.threads(t);
     }
-    engine.run(|k, frames| writer.step(k, frames).map(|_| ()))?;
-    Ok(writer.finish("simulate", true, Default::default())?)
+    // A refused step means the writer failed; finish() reports its error.
+    let _ = engine.run(|k, frames| {
+        if recorder.step(k, frames.to_vec()) {
+            Ok(())
+        } else {
+            Err(())
+        }
+    });
+    Ok(recorder.finish("simulate", true, Default::default())?)
 }
 
 /// The paper's controller.

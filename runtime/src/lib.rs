@@ -10,6 +10,7 @@ pub mod error;
 pub mod init;
 pub mod metrics;
 pub mod record;
+pub mod recorder;
 pub mod scenario;
 
 pub use error::{Error, InputError, Result};

@@ -23,47 +23,53 @@ pub struct StepMetrics {
     pub centroid: DVec3,
 }
 
-fn cos(a: DVec3, b: DVec3) -> f64 {
-    let na = a.length();
-    let nb = b.length();
-    if na == 0.0 || nb == 0.0 {
-        0.0
-    } else {
-        a.dot(b) / (na * nb)
-    }
-}
-
 /// The metrics of the live agents of one step. `radius[id]` is agent id's r.
+///
+/// One pass over unordered pairs. Agent i's cosine sum still adds its neighbours in
+/// ascending order (the contributions of j < i arrive, in order, before i's own row),
+/// so the result equals the naive per-agent double loop bit for bit.
 pub fn step_metrics(agents: &[AgentFrame], radius: &[f64]) -> StepMetrics {
     let n = agents.len();
-    let mut gamma_sum = 0.0;
-    let mut gamma_agents = 0usize;
-    for a in agents {
-        let r = radius[a.id as usize];
-        let mut sum = 0.0;
-        let mut count = 0usize;
-        for b in agents {
-            if b.id != a.id && (b.p - a.p).length() <= r {
-                sum += cos(a.v, b.v);
-                count += 1;
-            }
-        }
-        if count > 0 {
-            gamma_sum += sum / count as f64;
-            gamma_agents += 1;
-        }
-    }
+    let speed: Vec<f64> = agents.iter().map(|a| a.v.length()).collect();
+    let mut cos_sum = vec![0.0f64; n];
+    let mut neighbors = vec![0usize; n];
     let (mut dmin, mut dmax, mut dsum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
-    let mut pairs = 0usize;
     for i in 0..n {
+        let a = &agents[i];
+        let r_i = radius[a.id as usize];
         for j in i + 1..n {
-            let d = (agents[j].p - agents[i].p).length();
+            let b = &agents[j];
+            let d = (b.p - a.p).length();
             dmin = dmin.min(d);
             dmax = dmax.max(d);
             dsum += d;
-            pairs += 1;
+            let (in_i, in_j) = (d <= r_i, d <= radius[b.id as usize]);
+            if in_i || in_j {
+                let c = if speed[i] == 0.0 || speed[j] == 0.0 {
+                    0.0
+                } else {
+                    a.v.dot(b.v) / (speed[i] * speed[j])
+                };
+                if in_i {
+                    cos_sum[i] += c;
+                    neighbors[i] += 1;
+                }
+                if in_j {
+                    cos_sum[j] += c;
+                    neighbors[j] += 1;
+                }
+            }
         }
     }
+    let mut gamma_sum = 0.0;
+    let mut gamma_agents = 0usize;
+    for (sum, count) in cos_sum.iter().zip(&neighbors) {
+        if *count > 0 {
+            gamma_sum += sum / *count as f64;
+            gamma_agents += 1;
+        }
+    }
+    let pairs = n * n.saturating_sub(1) / 2;
     let centroid = if n == 0 {
         DVec3::splat(f64::NAN)
     } else {
@@ -121,8 +127,7 @@ impl OutcomeAcc {
     }
 
     pub fn add(&mut self, step: u64, m: &StepMetrics) {
-        let finite = |x: f64| x.is_finite().then_some(x);
-        self.out.final_gamma = finite(m.gamma);
+        self.out.final_gamma = m.gamma.is_finite().then_some(m.gamma);
         if m.gamma.is_finite() {
             if step >= self.last5_from {
                 self.last5.0 += m.gamma;
@@ -179,6 +184,44 @@ mod tests {
         assert_eq!(m.dmin, 3.0);
         assert!((m.dmax - 10016f64.sqrt()).abs() < 1e-12);
         assert_eq!(m.centroid, DVec3::new(103.0 / 4.0, 1.0, 0.0));
+    }
+
+    /// model.md's definition, literally: the fast pass must equal it bit for bit.
+    fn naive_gamma(agents: &[AgentFrame], radius: &[f64]) -> f64 {
+        let cos = |a: DVec3, b: DVec3| {
+            let (na, nb) = (a.length(), b.length());
+            if na == 0.0 || nb == 0.0 {
+                0.0
+            } else {
+                a.dot(b) / (na * nb)
+            }
+        };
+        let (mut sum, mut count) = (0.0, 0usize);
+        for a in agents {
+            let nb: Vec<f64> = agents
+                .iter()
+                .filter(|b| b.id != a.id && (b.p - a.p).length() <= radius[a.id as usize])
+                .map(|b| cos(a.v, b.v))
+                .collect();
+            if !nb.is_empty() {
+                sum += nb.iter().fold(0.0, |s, c| s + c) / nb.len() as f64;
+                count += 1;
+            }
+        }
+        sum / count as f64
+    }
+
+    #[test]
+    fn pair_pass_equals_the_naive_definition_bitwise() {
+        let state = crate::init::random(60, 11, 10.0, 1.0);
+        let agents: Vec<AgentFrame> = state
+            .iter()
+            .enumerate()
+            .map(|(i, k)| agent(i as u32, k.p, k.v))
+            .collect();
+        let radius: Vec<f64> = (0..60).map(|i| 3.0 + (i % 5) as f64).collect();
+        let m = step_metrics(&agents, &radius);
+        assert_eq!(m.gamma.to_bits(), naive_gamma(&agents, &radius).to_bits());
     }
 
     #[test]

@@ -456,7 +456,8 @@ mod tests {
     #[test]
     fn out_of_range_fields_are_named_with_their_range() {
         let base = Scenario::builtin("nominal-fda").unwrap();
-        let cases: Vec<(Box<dyn Fn(&mut Scenario)>, &str)> = vec![
+        type Edit = Box<dyn Fn(&mut Scenario)>;
+        let cases: Vec<(Edit, &str)> = vec![
             (Box::new(|s| s.agents = 1), "agents = 1"),
             (Box::new(|s| s.dt = 0.0), "dt = 0"),
             (Box::new(|s| s.dt = f64::NAN), "dt = NaN"),

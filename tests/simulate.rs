@@ -1,0 +1,376 @@
+//! `swarmrt simulate` end to end: run files, reproducibility, and bad input.
+
+mod common;
+use common::*;
+
+const RUN_FILES: &[&str] = &[
+    "scenario.toml",
+    "trajectories.csv",
+    "metrics.csv",
+    "summary.json",
+];
+
+#[test]
+fn builtins_write_every_run_file() {
+    let tmp = tempdir();
+    for name in [
+        "nominal-reactive",
+        "nominal-fda",
+        "perturbed-reactive",
+        "perturbed-fda",
+    ] {
+        let dir = out(&tmp, name);
+        let o = run(&["simulate", name, "--out", dir.to_str().unwrap()]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        for f in RUN_FILES {
+            assert!(dir.join(f).is_file(), "{name}: missing {f}");
+        }
+        let s = summary(&dir);
+        assert_eq!(s["agents"], 10);
+        assert_eq!(s["steps"], 1250);
+        assert_eq!(s["completed"], true);
+        assert_eq!(
+            s["trajectory_sha256"],
+            sha256(&dir.join("trajectories.csv"))
+        );
+        for key in [
+            "final_gamma",
+            "gamma_last5s_mean",
+            "t_gamma95",
+            "path_length",
+            "dmin_run",
+            "dt",
+            "seed",
+        ] {
+            assert!(s.get(key).is_some(), "{name}: summary lacks {key}");
+        }
+        let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+        assert_eq!(
+            traj.lines().next(),
+            Some("step,t,id,px,py,pz,vx,vy,vz,ux,uy,uz")
+        );
+        assert_eq!(traj.lines().count(), 1 + 1251 * 10);
+        let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+        assert_eq!(
+            metrics.lines().next(),
+            Some("step,t,gamma,dmin,dmean,dmax,cx,cy,cz")
+        );
+        assert_eq!(metrics.lines().count(), 1 + 1251);
+        assert!(stdout(&o).contains("path length"), "{}", stdout(&o));
+    }
+}
+
+#[test]
+fn same_scenario_and_seed_give_identical_files_and_resolved_scenario_reruns() {
+    let tmp = tempdir();
+    let a = out(&tmp, "a");
+    let b = out(&tmp, "b");
+    let c = out(&tmp, "c");
+    for d in [&a, &b] {
+        let o = run(&[
+            "simulate",
+            "perturbed-fda",
+            "--seed",
+            "7",
+            "--duration",
+            "5",
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    for f in RUN_FILES {
+        assert_eq!(sha256(&a.join(f)), sha256(&b.join(f)), "{f} differs");
+    }
+    // The resolved scenario in the run directory reruns the same run.
+    let o = run(&[
+        "simulate",
+        a.join("scenario.toml").to_str().unwrap(),
+        "--out",
+        c.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        sha256(&a.join("trajectories.csv")),
+        sha256(&c.join("trajectories.csv"))
+    );
+    // Thread count does not change a bit.
+    let d = out(&tmp, "d");
+    let o = run(&[
+        "simulate",
+        "perturbed-fda",
+        "--seed",
+        "7",
+        "--duration",
+        "5",
+        "--agents",
+        "10",
+        "--threads",
+        "1",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert_eq!(
+        sha256(&a.join("trajectories.csv")),
+        sha256(&d.join("trajectories.csv"))
+    );
+}
+
+#[test]
+fn parallel_steps_equal_sequential_ones_at_large_n() {
+    let tmp = tempdir();
+    let one = out(&tmp, "one");
+    let two = out(&tmp, "two");
+    for (d, t) in [(&one, "1"), (&two, "2")] {
+        let o = run(&[
+            "simulate",
+            "perturbed-fda",
+            "--agents",
+            "200",
+            "--duration",
+            "0.4",
+            "--threads",
+            t,
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_eq!(
+        sha256(&one.join("trajectories.csv")),
+        sha256(&two.join("trajectories.csv"))
+    );
+}
+
+#[test]
+fn init_file_is_used_and_copied_into_the_run() {
+    let tmp = tempdir();
+    let init = tmp.path().join("init.csv");
+    let mut text = String::from("id,px,py,pz,vx,vy,vz\n");
+    for i in 0..3 {
+        text.push_str(&format!("{i},{},0,0,1,0,0\n", 2 * i));
+    }
+    std::fs::write(&init, text).unwrap();
+    let dir = out(&tmp, "run");
+    let o = run(&[
+        "simulate",
+        "nominal-fda",
+        "--agents",
+        "3",
+        "--duration",
+        "1",
+        "--init",
+        init.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    assert!(
+        traj.lines()
+            .nth(2)
+            .unwrap()
+            .starts_with("0,0,1,2,0,0,1,0,0,"),
+        "{traj:.200}"
+    );
+    assert!(dir.join("init.csv").is_file());
+    let again = out(&tmp, "again");
+    let o = run(&[
+        "simulate",
+        dir.join("scenario.toml").to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        sha256(&dir.join("trajectories.csv")),
+        sha256(&again.join("trajectories.csv"))
+    );
+}
+
+#[test]
+fn scenario_show_prints_an_editable_scenario() {
+    let o = run(&["scenario", "list"]);
+    assert!(o.status.success());
+    for name in [
+        "nominal-reactive",
+        "nominal-fda",
+        "perturbed-reactive",
+        "perturbed-fda",
+    ] {
+        assert!(stdout(&o).contains(name));
+    }
+    let o = run(&["scenario", "show", "perturbed-fda"]);
+    assert!(o.status.success());
+    let text = stdout(&o);
+    assert!(
+        text.contains("tau = 0.4") && text.contains("[noise.sigma_p]"),
+        "{text}"
+    );
+    let tmp = tempdir();
+    let file = tmp.path().join("edited.toml");
+    std::fs::write(&file, text.replace("theta = 0.8", "theta = 0.5")).unwrap();
+    let dir = out(&tmp, "run");
+    let o = run(&[
+        "simulate",
+        file.to_str().unwrap(),
+        "--duration",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read_to_string(dir.join("scenario.toml"))
+        .unwrap()
+        .contains("theta = 0.5"));
+}
+
+/// Asserts exit code 2 and a single-line error that contains `needle`.
+fn assert_bad_input(args: &[&str], needle: &str) {
+    let o = run(args);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains(needle), "{args:?}: {err:?} lacks {needle:?}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {err:?}"
+    );
+}
+
+#[test]
+fn bad_input_gets_one_line_and_exit_code_2() {
+    let tmp = tempdir();
+    let o = |n: &str| out(&tmp, n).to_str().unwrap().to_string();
+    let scenario = |edit: &dyn Fn(String) -> String| {
+        let text = stdout(&run(&["scenario", "show", "nominal-fda"]));
+        let path = tmp.path().join(unique("s") + ".toml");
+        std::fs::write(&path, edit(text)).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["--agents".into(), "1".into()],
+            "agents = 1: must be an integer in 2..=",
+        ),
+        (
+            vec!["--duration".into(), "-1".into()],
+            "duration = -1: must be finite and > 0",
+        ),
+        (vec!["--duration".into(), "NaN".into()], "duration = NaN"),
+        (vec!["--kill".into(), "40@1s".into()], "kill[0].agent = 40"),
+        (vec!["--kill".into(), "x@1s".into()], "expected ID@T"),
+    ];
+    for (flags, needle) in cases {
+        let mut args = vec!["simulate".to_string(), "nominal-fda".into()];
+        args.extend(flags);
+        args.push("--out".into());
+        args.push(o(&unique("x")));
+        assert_bad_input(&args.iter().map(String::as_str).collect::<Vec<_>>(), needle);
+    }
+    let files: Vec<(String, &str)> = vec![
+        (scenario(&|t| t + "\nbogus = 1\n"), "unknown field `bogus`"),
+        (
+            scenario(&|t| t.replace("theta = 0.8", "theta = 1.2")),
+            "params.theta = 1.2: must be in [0, 1]",
+        ),
+        (
+            scenario(&|t| t.replace("dt = 0.02", "dt = 0.0")),
+            "dt = 0: must be finite and > 0",
+        ),
+        (
+            scenario(&|t| t.replace("tau = 0.0", "tau = -0.4")),
+            "params.tau = -0.4",
+        ),
+        (
+            scenario(&|t| t.replace("r = 7.5", "r = 0.0")),
+            "params.r = 0",
+        ),
+        (
+            scenario(&|t| t.replace("dt = 0.02", "dt = nan")),
+            "dt = NaN",
+        ),
+        (
+            scenario(&|t| t.replace("agents = 10", "agents = \"ten\"")),
+            "line 2",
+        ),
+        (
+            scenario(&|t| t + "\n[[agent]]\nid = 99\n"),
+            "agent[0].id = 99",
+        ),
+    ];
+    for (file, needle) in files {
+        assert_bad_input(&["simulate", &file, "--out", &o(&unique("x"))], needle);
+    }
+    assert_bad_input(
+        &["simulate", "no-such-scenario"],
+        "unknown scenario `no-such-scenario`",
+    );
+    assert_bad_input(&["simulate", "missing.toml"], "cannot read missing.toml");
+}
+
+#[test]
+fn bad_initial_state_csv_names_the_line_and_field() {
+    let tmp = tempdir();
+    let cases = [
+        (
+            "id,px,py,pz\n0,1,2,3\n",
+            "line 1: header must be `id,px,py,pz,vx,vy,vz`",
+        ),
+        ("id,px,py,pz,vx,vy,vz\n0,1,2,3,0,0,0\n", "missing ids 1"),
+        (
+            "id,px,py,pz,vx,vy,vz\n0,1,2,3,0,0,0\n1,1,NaN,3,0,0,0\n",
+            "line 3: py = `NaN`: must be a finite number",
+        ),
+        (
+            "id,px,py,pz,vx,vy,vz\n0,1,2,3,0,0,0\n1,1,2,3,0,0\n",
+            "line 3: expected 7 fields",
+        ),
+    ];
+    for (i, (text, needle)) in cases.iter().enumerate() {
+        let init = tmp.path().join(format!("init{i}.csv"));
+        std::fs::write(&init, text).unwrap();
+        let dir = out(&tmp, &format!("run{i}"));
+        assert_bad_input(
+            &[
+                "simulate",
+                "nominal-fda",
+                "--agents",
+                "2",
+                "--init",
+                init.to_str().unwrap(),
+                "--out",
+                dir.to_str().unwrap(),
+            ],
+            needle,
+        );
+    }
+}
+
+#[test]
+fn unwritable_output_directory_is_an_input_error() {
+    let tmp = tempdir();
+    let file = tmp.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let under_file = file.join("run");
+    assert_bad_input(
+        &[
+            "simulate",
+            "nominal-fda",
+            "--out",
+            under_file.to_str().unwrap(),
+        ],
+        "cannot write the output directory",
+    );
+    // A non-empty directory is refused rather than mixed with another run's files.
+    assert_bad_input(
+        &[
+            "simulate",
+            "nominal-fda",
+            "--out",
+            tmp.path().to_str().unwrap(),
+        ],
+        "not empty",
+    );
+}
