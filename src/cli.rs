@@ -6,9 +6,14 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use swarmrt_runtime::clock::{run_clock, ClockOptions, Mode};
 use swarmrt_runtime::engine::{default_controller, simulate};
+use swarmrt_runtime::host::{run_agent, AgentOptions};
+use swarmrt_runtime::latency::LatencyReport;
+use swarmrt_runtime::record::create_run_dir;
 use swarmrt_runtime::record::{default_run_dir, Summary};
 use swarmrt_runtime::scenario::{Kill, Overrides, BUILTINS};
+use swarmrt_runtime::supervisor::{self, RunOptions};
 use swarmrt_runtime::Scenario;
 
 #[derive(Parser)]
@@ -35,6 +40,58 @@ enum Command {
         /// Threads for one step (results do not depend on it; default: all cores).
         #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
         threads: Option<u16>,
+    },
+    /// Run the swarm as separate OS processes: a clock and one process per agent.
+    #[command(allow_negative_numbers = true)]
+    Run {
+        /// A scenario TOML file or a built-in name (see `swarmrt scenario list`).
+        #[arg(default_value = "perturbed-fda")]
+        scenario: String,
+        #[command(flatten)]
+        common: Common,
+        /// lockstep: wait for every agent (equals `simulate`); realtime: paced at dt,
+        /// late states are deadline misses; fast: lockstep, unpaced.
+        #[arg(long, value_enum, default_value = "realtime")]
+        mode: Mode,
+        /// Run name: names the iceoryx2 services and files (default: <scenario>-<pid>).
+        #[arg(long)]
+        run: Option<String>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// The clock process of a run (what `run` spawns); start agents with `swarmrt agent`.
+    #[command(allow_negative_numbers = true)]
+    Clock {
+        #[arg(default_value = "perturbed-fda")]
+        scenario: String,
+        #[command(flatten)]
+        common: Common,
+        #[arg(long, value_enum, default_value = "realtime")]
+        mode: Mode,
+        /// The run name shared by the clock and its agents.
+        #[arg(long)]
+        run: String,
+        /// Seconds to wait for every agent to start.
+        #[arg(long, default_value_t = 60.0)]
+        startup_timeout: f64,
+        /// Started by `run`: the run directory exists already.
+        #[arg(long, hide = true)]
+        spawned: bool,
+    },
+    /// One agent process of a run (what `run` spawns).
+    #[command(allow_negative_numbers = true)]
+    Agent {
+        #[arg(default_value = "perturbed-fda")]
+        scenario: String,
+        #[command(flatten)]
+        common: Common,
+        /// The run name shared by the clock and its agents.
+        #[arg(long)]
+        run: String,
+        /// This agent's id, 0..n-1.
+        #[arg(long)]
+        id: u32,
     },
     /// List or print the built-in scenarios.
     Scenario {
@@ -152,6 +209,120 @@ pub fn main() -> Result<ExitCode> {
             print_summary(&summary, &dir, wall);
             Ok(ExitCode::SUCCESS)
         }
+        Command::Run {
+            scenario,
+            common,
+            mode,
+            run,
+            quiet,
+        } => {
+            let (scenario, dir) = common.resolve(&scenario)?;
+            let started = Instant::now();
+            let opts = RunOptions {
+                mode,
+                run,
+                out: dir.clone(),
+                exe: std::env::current_exe()?,
+                progress: !quiet,
+            };
+            println!(
+                "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
+                scenario.name,
+                scenario.agents,
+                mode.name(),
+                scenario.duration
+            );
+            let report = supervisor::run(&scenario, &opts)?;
+            println!(
+                "  run `{}`: clock pid {}, agent pids {} (all in {}/pids.json)",
+                report.run,
+                report.clock_pid,
+                pid_range(&report.agent_pids),
+                dir.display()
+            );
+            print_summary(&report.summary, &dir, started.elapsed().as_secs_f64());
+            if let Some(latency) = report.summary.extra.get("latency") {
+                if let Ok(l) = serde_json::from_value::<LatencyReport>(latency.clone()) {
+                    print_latency(&l, &report.summary.extra);
+                }
+            }
+            if !report.leftovers.is_empty() {
+                eprintln!(
+                    "swarmrt: warning: {} iceoryx2 files of the run were left behind",
+                    report.leftovers.len()
+                );
+            }
+            if report.interrupted || !report.summary.completed {
+                eprintln!("swarmrt: run interrupted; the run files hold every completed step");
+                return Ok(ExitCode::from(130));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Clock {
+            scenario,
+            common,
+            mode,
+            run,
+            startup_timeout,
+            spawned,
+        } => {
+            let (scenario, dir) = common.resolve(&scenario)?;
+            if !spawned {
+                create_run_dir(&dir)?;
+            }
+            let mut opts = ClockOptions::new(&run, mode, &dir);
+            if !(startup_timeout.is_finite() && startup_timeout > 0.0) {
+                return Err(swarmrt_runtime::InputError::range(
+                    "--startup-timeout",
+                    startup_timeout,
+                    "must be > 0 s",
+                )
+                .into());
+            }
+            opts.startup_timeout = std::time::Duration::from_secs_f64(startup_timeout);
+            let summary = run_clock(&scenario, &opts);
+            if !spawned {
+                // By hand, the clock is normally the last to leave: it cleans up the run.
+                let left = swarmrt_runtime::transport::finish_run(
+                    &run,
+                    std::time::Duration::from_secs(2),
+                )?;
+                if !left.is_empty() {
+                    eprintln!(
+                        "swarmrt: {} iceoryx2 files of run `{run}` remain while its agents live",
+                        left.len()
+                    );
+                }
+            }
+            let summary = summary?;
+            if !spawned {
+                print_summary(&summary, &dir, 0.0);
+            }
+            Ok(if summary.completed {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(130)
+            })
+        }
+        Command::Agent {
+            scenario,
+            common,
+            run,
+            id,
+        } => {
+            let (scenario, _) = common.resolve(&scenario)?;
+            let result = run_agent(
+                &scenario,
+                &AgentOptions::new(&run, id),
+                default_controller(),
+            );
+            // If the clock died, the last agent out cleans up.
+            if result.is_err() {
+                let _ = swarmrt_runtime::transport::finish_run(&run, std::time::Duration::ZERO);
+            }
+            result?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Scenario { action } => {
             match action {
                 ScenarioAction::List => {
@@ -163,6 +334,45 @@ pub fn main() -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+    }
+}
+
+/// "1200-1209" for consecutive pids, else a list.
+fn pid_range(pids: &[u32]) -> String {
+    match (pids.first(), pids.last()) {
+        (Some(a), Some(b)) if pids.windows(2).all(|w| w[1] == w[0] + 1) => format!("{a}-{b}"),
+        _ => pids
+            .iter()
+            .map(u32::to_string)
+            .collect::<Vec<_>>()
+            .join(","),
+    }
+}
+
+/// The stage table printed at the end of a multi-process run.
+fn print_latency(l: &LatencyReport, extra: &serde_json::Map<String, serde_json::Value>) {
+    println!(
+        "  latency (µs)  {:<12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "stage", "count", "p50", "p90", "p99", "p99.9", "max"
+    );
+    for (name, s) in &l.stages {
+        println!(
+            "                {:<12} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            name, s.count, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us
+        );
+    }
+    println!(
+        "  budget        step p99 uses {:.1}% of the {:.0} ms budget; deadline misses: {}",
+        100.0 * l.step_p99_budget_share,
+        l.budget_us / 1000.0,
+        l.deadline_misses
+    );
+    if let (Some(sps), Some(rtf)) = (extra.get("steps_per_s"), extra.get("realtime_factor")) {
+        println!(
+            "  pace          {:.0} steps/s, {:.2}x real time",
+            sps.as_f64().unwrap_or(0.0),
+            rtf.as_f64().unwrap_or(0.0)
+        );
     }
 }
 

@@ -5,13 +5,19 @@
 //! - [`engine`]: the whole swarm in one process (`swarmrt simulate`);
 //! - [`metrics`], [`record`]: what a run writes.
 
+pub mod clock;
 pub mod engine;
 pub mod error;
+pub mod host;
 pub mod init;
+pub mod latency;
 pub mod metrics;
 pub mod record;
 pub mod recorder;
 pub mod scenario;
+pub mod supervisor;
+pub mod transport;
+pub mod wire;
 
 pub use error::{Error, InputError, Result};
 pub use scenario::Scenario;

@@ -89,6 +89,24 @@ pub fn default_run_dir(scenario: &str) -> PathBuf {
     dir
 }
 
+/// Writes `scenario.toml`, and `init.csv` beside it when the initial state came from a
+/// file, so that `swarmrt simulate DIR/scenario.toml` reruns the same run. Returns the
+/// path of scenario.toml.
+pub fn write_resolved_scenario(
+    dir: &Path,
+    scenario: &Scenario,
+    initial: &[Kinematics],
+) -> io::Result<PathBuf> {
+    let mut resolved = scenario.clone();
+    if resolved.init.file.is_some() {
+        std::fs::write(dir.join("init.csv"), init::to_csv(initial))?;
+        resolved.init.file = Some(PathBuf::from("init.csv"));
+    }
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, resolved.to_toml())?;
+    Ok(path)
+}
+
 /// A writer that hashes what passes through it.
 struct Hashing<W> {
     inner: W,
@@ -121,12 +139,7 @@ impl RunWriter {
     /// Writes scenario.toml (and init.csv, so the resolved scenario reruns the same
     /// run) and opens the CSVs. `dir` must exist (see [`create_run_dir`]).
     pub fn create(dir: &Path, scenario: &Scenario, initial: &[Kinematics]) -> io::Result<Self> {
-        let mut resolved = scenario.clone();
-        if resolved.init.file.is_some() {
-            std::fs::write(dir.join("init.csv"), init::to_csv(initial))?;
-            resolved.init.file = Some(PathBuf::from("init.csv"));
-        }
-        std::fs::write(dir.join("scenario.toml"), resolved.to_toml())?;
+        write_resolved_scenario(dir, scenario, initial)?;
         let mut trajectories = Hashing {
             inner: BufWriter::with_capacity(1 << 16, File::create(dir.join("trajectories.csv"))?),
             hash: Sha256::new(),

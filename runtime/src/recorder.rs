@@ -20,6 +20,7 @@ pub struct Recorded {
 
 enum Msg {
     Step(u64, Vec<AgentFrame>),
+    Event(serde_json::Value),
 }
 
 /// A [`RunWriter`] running on its own thread.
@@ -38,12 +39,24 @@ impl Recorder {
         let handle = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || {
+                let mut events: Option<std::io::BufWriter<std::fs::File>> = None;
                 for msg in rx {
                     match msg {
                         Msg::Step(step, frames) => {
                             let metrics = writer.step(step, &frames)?;
                             // A full progress queue only means nobody is looking.
                             let _ = rec_tx.try_send(Recorded { step, metrics });
+                        }
+                        Msg::Event(event) => {
+                            if events.is_none() {
+                                let f = std::fs::File::create(writer.dir().join("events.jsonl"))?;
+                                events = Some(std::io::BufWriter::new(f));
+                            }
+                            if let Some(w) = events.as_mut() {
+                                use std::io::Write;
+                                writeln!(w, "{event}")?;
+                                w.flush()?;
+                            }
                         }
                     }
                 }
@@ -63,6 +76,13 @@ impl Recorder {
         self.tx
             .as_ref()
             .is_some_and(|tx| tx.send(Msg::Step(step, frames)).is_ok())
+    }
+
+    /// Queues one line of events.jsonl.
+    pub fn event(&self, event: serde_json::Value) -> bool {
+        self.tx
+            .as_ref()
+            .is_some_and(|tx| tx.send(Msg::Event(event)).is_ok())
     }
 
     /// Steps recorded since the last call (newest last).

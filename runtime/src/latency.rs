@@ -1,0 +1,262 @@
+//! Control-loop latency: HdrHistograms per stage and per agent, recorded in O(1) on the
+//! clock's hot path, reported only at the end.
+//!
+//! Stages of one step k (all CLOCK_MONOTONIC, shared by every process):
+//! - `wake`: tick k published → the agent has woken and read it;
+//! - `compute`: the agent's perceive → control → integrate;
+//! - `publish`: the agent hands its state to iceoryx2 → the clock has it;
+//! - `step`: tick k published → the last live agent's state is in (the control-loop
+//!   latency, set against the budget dt);
+//! - `tick_jitter` (realtime): the tick's actual publish time − its scheduled deadline.
+
+use std::io::Write;
+use std::path::Path;
+
+use hdrhistogram::Histogram;
+use serde::{Deserialize, Serialize};
+
+/// The stages, in report order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    Wake = 0,
+    Compute = 1,
+    Publish = 2,
+    Step = 3,
+    TickJitter = 4,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 5] = [
+        Stage::Wake,
+        Stage::Compute,
+        Stage::Publish,
+        Stage::Step,
+        Stage::TickJitter,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Wake => "wake",
+            Stage::Compute => "compute",
+            Stage::Publish => "publish",
+            Stage::Step => "step",
+            Stage::TickJitter => "tick_jitter",
+        }
+    }
+}
+
+/// 1 ns to 100 s at 3 significant digits.
+fn histogram(sigfig: u8) -> Histogram<u64> {
+    // Bounds are constants that Histogram accepts.
+    Histogram::new_with_bounds(1, 100_000_000_000, sigfig)
+        .unwrap_or_else(|_| Histogram::new(sigfig).unwrap())
+}
+
+/// The figures of one histogram, in µs.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageStats {
+    pub count: u64,
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+}
+
+impl StageStats {
+    pub fn of(h: &Histogram<u64>) -> Self {
+        let us = |ns: u64| ns as f64 / 1000.0;
+        if h.is_empty() {
+            return StageStats::default();
+        }
+        StageStats {
+            count: h.len(),
+            p50_us: us(h.value_at_quantile(0.50)),
+            p90_us: us(h.value_at_quantile(0.90)),
+            p99_us: us(h.value_at_quantile(0.99)),
+            p999_us: us(h.value_at_quantile(0.999)),
+            max_us: us(h.max()),
+        }
+    }
+}
+
+/// All latency data of one run.
+pub struct Latency {
+    stages: Vec<Histogram<u64>>,
+    /// Per agent: tick published → that agent's state received.
+    per_agent: Vec<Histogram<u64>>,
+    misses: Vec<u64>,
+    budget_ns: u64,
+}
+
+impl Latency {
+    pub fn new(agents: usize, budget_ns: u64) -> Self {
+        Latency {
+            stages: Stage::ALL.iter().map(|_| histogram(3)).collect(),
+            // Two digits per agent keeps 500 agents' histograms small.
+            per_agent: (0..agents).map(|_| histogram(2)).collect(),
+            misses: vec![0; agents],
+            budget_ns,
+        }
+    }
+
+    #[inline]
+    pub fn record(&mut self, stage: Stage, ns: u64) {
+        self.stages[stage as usize].saturating_record(ns.max(1));
+    }
+
+    #[inline]
+    pub fn record_agent(&mut self, id: usize, ns: u64) {
+        if let Some(h) = self.per_agent.get_mut(id) {
+            h.saturating_record(ns.max(1));
+        }
+    }
+
+    #[inline]
+    pub fn miss(&mut self, id: usize) {
+        if let Some(m) = self.misses.get_mut(id) {
+            *m += 1;
+        }
+    }
+
+    pub fn total_misses(&self) -> u64 {
+        self.misses.iter().sum()
+    }
+
+    pub fn stage(&self, stage: Stage) -> &Histogram<u64> {
+        &self.stages[stage as usize]
+    }
+
+    pub fn worst_step_ns(&self) -> u64 {
+        self.stage(Stage::Step).max()
+    }
+
+    /// The summary.json `latency` object.
+    pub fn report(&self) -> LatencyReport {
+        let step = StageStats::of(self.stage(Stage::Step));
+        LatencyReport {
+            budget_us: self.budget_ns as f64 / 1000.0,
+            step_p99_budget_share: step.p99_us * 1000.0 / self.budget_ns as f64,
+            deadline_misses: self.total_misses(),
+            stages: Stage::ALL
+                .iter()
+                .map(|s| (s.name().to_string(), StageStats::of(self.stage(*s))))
+                .filter(|(_, st)| st.count > 0)
+                .collect(),
+        }
+    }
+
+    /// Writes `latency/<stage>.hgrm` and `latency/agents.csv` into the run directory.
+    pub fn write(&self, dir: &Path) -> std::io::Result<()> {
+        let dir = dir.join("latency");
+        std::fs::create_dir_all(&dir)?;
+        for s in Stage::ALL {
+            let h = self.stage(s);
+            if h.is_empty() {
+                continue;
+            }
+            let mut f = std::io::BufWriter::new(std::fs::File::create(
+                dir.join(format!("{}.hgrm", s.name())),
+            )?);
+            write_percentile_distribution(&mut f, h, 1000.0)?;
+            f.flush()?;
+        }
+        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("agents.csv"))?);
+        writeln!(f, "id,count,p50_us,p99_us,max_us,misses")?;
+        for (id, h) in self.per_agent.iter().enumerate() {
+            let st = StageStats::of(h);
+            writeln!(
+                f,
+                "{id},{},{},{},{},{}",
+                st.count, st.p50_us, st.p99_us, st.max_us, self.misses[id]
+            )?;
+        }
+        f.flush()
+    }
+}
+
+/// What summary.json holds of the latency.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LatencyReport {
+    pub budget_us: f64,
+    /// step p99 ÷ dt.
+    pub step_p99_budget_share: f64,
+    pub deadline_misses: u64,
+    pub stages: std::collections::BTreeMap<String, StageStats>,
+}
+
+/// HdrHistogram's percentile-distribution text format (what `outputPercentileDistribution`
+/// prints and the HdrHistogram plotter reads), values scaled by `1/scale` (ns → µs).
+pub fn write_percentile_distribution(
+    w: &mut impl Write,
+    h: &Histogram<u64>,
+    scale: f64,
+) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "{:>12} {:>14} {:>10} {:>14}\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    )?;
+    let mut total = 0u64;
+    for v in h.iter_quantiles(5) {
+        total += v.count_since_last_iteration();
+        let value = v.value_iterated_to() as f64 / scale;
+        let q = v.quantile_iterated_to();
+        if q < 1.0 {
+            writeln!(
+                w,
+                "{value:12.3} {q:2.12} {total:10} {:14.2}",
+                1.0 / (1.0 - q)
+            )?;
+        } else {
+            writeln!(w, "{value:12.3} {q:2.12} {total:10}")?;
+        }
+    }
+    let mean = h.mean() / scale;
+    let stddev = h.stdev() / scale;
+    writeln!(
+        w,
+        "#[Mean    = {mean:12.3}, StdDeviation   = {stddev:12.3}]"
+    )?;
+    writeln!(
+        w,
+        "#[Max     = {:12.3}, Total count    = {:12}]",
+        h.max() as f64 / scale,
+        h.len()
+    )?;
+    // HdrHistogram's sub-bucket count: the power of two above 2·10^digits.
+    let sub_buckets = (2 * 10u64.pow(u32::from(h.sigfig()))).next_power_of_two();
+    writeln!(
+        w,
+        "#[Buckets = {:12}, SubBuckets     = {:12}]",
+        h.buckets(),
+        sub_buckets
+    )?;
+    Ok(())
+}
+
+/// Reads a percentile-distribution file back: (value, percentile, total count) rows.
+pub fn parse_percentile_distribution(text: &str) -> Result<Vec<(f64, f64, u64)>, String> {
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') || line.starts_with("Value") {
+            continue;
+        }
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.len() < 3 {
+            return Err(format!("line {}: expected value, percentile, count", i + 1));
+        }
+        let parse = |s: &str| {
+            s.parse::<f64>()
+                .map_err(|_| format!("line {}: `{s}` is not a number", i + 1))
+        };
+        rows.push((
+            parse(f[0])?,
+            parse(f[1])?,
+            f[2].parse::<u64>()
+                .map_err(|_| format!("line {}: bad count", i + 1))?,
+        ));
+    }
+    Ok(rows)
+}

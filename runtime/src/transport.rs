@@ -1,0 +1,307 @@
+//! iceoryx2 transport: one run's services, their limits, and cleanup.
+//!
+//! Topology (measured: a full mesh does not scale, see shared/iceoryx2-notes.md):
+//! - `state`: every agent publishes its sample; only the clock subscribes (N connections).
+//!   The supervisor also publishes on it, to report deaths and to ask for a stop.
+//! - `tick`: the clock publishes one slice per step, the swarm snapshot (every agent's
+//!   newest sample and roster flag), to N subscribers.
+//! - `tick-ready` / `state-ready` events wake the agents and the clock: nobody polls.
+//! - `progress`: the clock reports to the supervisor.
+//!
+//! Every name and the iceoryx2 file prefix derive from the run name, so two runs never
+//! see each other's services or files.
+
+use std::time::Duration;
+
+use iceoryx2::node::{NodeState, NodeView};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::error::{Error, InputError, Result};
+use crate::wire::{Progress, TickHeader, WireSample};
+
+pub type Svc = ipc::Service;
+
+/// Map any iceoryx2 error into ours, with context.
+pub(crate) fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Error + '_ {
+    move |e| Error::Ipc(format!("{what}: {e:?}"))
+}
+
+/// The longest run name (it goes into file names).
+pub const MAX_RUN_NAME: usize = 40;
+
+/// Checks a run name: 1..=40 characters of [A-Za-z0-9_-].
+pub fn check_run_name(run: &str) -> Result<(), InputError> {
+    let ok = !run.is_empty()
+        && run.len() <= MAX_RUN_NAME
+        && run
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if ok {
+        Ok(())
+    } else {
+        Err(InputError::range(
+            "--run",
+            format!("{run:?}"),
+            format!("must be 1 to {MAX_RUN_NAME} characters of A-Z a-z 0-9 _ -"),
+        ))
+    }
+}
+
+/// The iceoryx2 file prefix of a run: every file it makes in /dev/shm and
+/// /tmp/iceoryx2 starts with this.
+pub fn file_prefix(run: &str) -> String {
+    format!("iox2_swarmrt_{run}_")
+}
+
+/// The iceoryx2 config of a run: defaults, with the run's own file prefix.
+pub fn config(run: &str) -> Result<Config> {
+    check_run_name(run)?;
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(file_prefix(run).as_bytes()).map_err(ipc("prefix"))?;
+    Ok(config)
+}
+
+fn service_name(run: &str, what: &str) -> Result<ServiceName> {
+    ServiceName::new(&format!("swarmrt/{run}/{what}")).map_err(ipc("service name"))
+}
+
+/// A node of the run, with iceoryx2's own signal handling off (we install ours).
+pub fn node(config: &Config, name: &str) -> Result<Node<Svc>> {
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(ipc("node name"))?)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(ipc("create node"))
+}
+
+/// How many samples per agent the clock's state subscriber buffers (a late agent may
+/// publish several catch-up steps at once).
+const STATE_BUFFER: usize = 16;
+
+/// Head-room for the supervisor and a hand-started extra process on every service.
+const SPARE: usize = 4;
+
+/// The ports every process of a run opens, sized from the agent count.
+pub struct Services {
+    pub state: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSample, ()>,
+    pub tick: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        Svc,
+        [WireSample],
+        TickHeader,
+    >,
+    pub tick_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
+    pub state_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
+    pub progress:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Progress, ()>,
+}
+
+impl Services {
+    /// Opens (or creates) the run's services with limits for `agents` agents.
+    pub fn open(node: &Node<Svc>, run: &str, agents: usize) -> Result<Self> {
+        let ports = agents + SPARE;
+        let nodes = agents + SPARE;
+        let state = node
+            .service_builder(&service_name(run, "state")?)
+            .publish_subscribe::<WireSample>()
+            .max_publishers(ports)
+            .max_subscribers(SPARE)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(STATE_BUFFER)
+            .history_size(0)
+            .open_or_create()
+            .map_err(ipc("state service"))?;
+        let tick = node
+            .service_builder(&service_name(run, "tick")?)
+            .publish_subscribe::<[WireSample]>()
+            .user_header::<TickHeader>()
+            .max_publishers(SPARE)
+            .max_subscribers(ports)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(2)
+            .subscriber_max_borrowed_samples(1)
+            .history_size(0)
+            .open_or_create()
+            .map_err(ipc("tick service"))?;
+        let tick_ready = node
+            .service_builder(&service_name(run, "tick-ready")?)
+            .event()
+            .max_notifiers(SPARE)
+            .max_listeners(ports)
+            .max_nodes(nodes)
+            .open_or_create()
+            .map_err(ipc("tick-ready event"))?;
+        let state_ready = node
+            .service_builder(&service_name(run, "state-ready")?)
+            .event()
+            .max_notifiers(ports)
+            .max_listeners(SPARE)
+            .max_nodes(nodes)
+            .open_or_create()
+            .map_err(ipc("state-ready event"))?;
+        let progress = node
+            .service_builder(&service_name(run, "progress")?)
+            .publish_subscribe::<Progress>()
+            .max_publishers(SPARE)
+            .max_subscribers(SPARE)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(4)
+            .open_or_create()
+            .map_err(ipc("progress service"))?;
+        Ok(Services {
+            state,
+            tick,
+            tick_ready,
+            state_ready,
+            progress,
+        })
+    }
+
+    pub fn state_publisher(&self) -> Result<Publisher<Svc, WireSample, ()>> {
+        self.state
+            .publisher_builder()
+            .create()
+            .map_err(ipc("state publisher"))
+    }
+
+    pub fn state_subscriber(&self) -> Result<Subscriber<Svc, WireSample, ()>> {
+        self.state
+            .subscriber_builder()
+            .buffer_size(STATE_BUFFER)
+            .create()
+            .map_err(ipc("state subscriber"))
+    }
+
+    pub fn tick_publisher(
+        &self,
+        agents: usize,
+    ) -> Result<Publisher<Svc, [WireSample], TickHeader>> {
+        self.tick
+            .publisher_builder()
+            .initial_max_slice_len(agents)
+            .create()
+            .map_err(ipc("tick publisher"))
+    }
+
+    pub fn tick_subscriber(&self) -> Result<Subscriber<Svc, [WireSample], TickHeader>> {
+        self.tick
+            .subscriber_builder()
+            .buffer_size(2)
+            .create()
+            .map_err(ipc("tick subscriber"))
+    }
+
+    pub fn notifier(
+        factory: &iceoryx2::service::port_factory::event::PortFactory<Svc>,
+    ) -> Result<Notifier<Svc>> {
+        factory.notifier_builder().create().map_err(ipc("notifier"))
+    }
+
+    pub fn listener(
+        factory: &iceoryx2::service::port_factory::event::PortFactory<Svc>,
+    ) -> Result<Listener<Svc>> {
+        factory.listener_builder().create().map_err(ipc("listener"))
+    }
+}
+
+/// Waits on `listener` up to `timeout`, discarding the event ids (the data is in the
+/// pub/sub services; the event only wakes us).
+pub fn wait(listener: &Listener<Svc>, timeout: Duration) -> Result<()> {
+    listener
+        .timed_wait(|_| {}, timeout)
+        .map(|_| ())
+        .map_err(ipc("wait"))
+}
+
+/// Names of the dead nodes of a run, after removing their stale resources.
+pub fn reap_dead_nodes(config: &Config) -> Vec<String> {
+    let mut dead = Vec::new();
+    let _ = Node::<Svc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let name = view
+                .details()
+                .as_ref()
+                .map(|d| d.name().to_string())
+                .unwrap_or_default();
+            let _ = view.try_remove_stale_resources();
+            dead.push(name);
+        }
+        CallbackProgression::Continue
+    });
+    dead
+}
+
+/// Every file of the run still in /dev/shm or under /tmp/iceoryx2.
+pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
+    let prefix = file_prefix(run);
+    let mut found = Vec::new();
+    let mut stack = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            if path.is_dir() && path.starts_with("/tmp/iceoryx2") {
+                stack.push(path);
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(path);
+            }
+        }
+    }
+    found
+}
+
+/// Whether any node of the run is alive.
+pub fn any_node_alive(config: &Config) -> bool {
+    let mut alive = false;
+    let _ = Node::<Svc>::list(config, |state| {
+        if matches!(state, NodeState::Alive(_)) {
+            alive = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+/// Ends a run's life on the machine: cleans dead nodes, then, once no node of the run is
+/// alive, removes the files iceoryx2 keeps for the prefix (the global management
+/// segment outlives its nodes by design). The prefix is the run's own, so no other run
+/// can be using them. Waits up to `patience` for live nodes to go. Returns what is left.
+pub fn finish_run(run: &str, patience: std::time::Duration) -> Result<Vec<std::path::PathBuf>> {
+    let config = config(run)?;
+    let until = std::time::Instant::now() + patience;
+    loop {
+        reap_dead_nodes(&config);
+        if !any_node_alive(&config) {
+            break;
+        }
+        if std::time::Instant::now() >= until {
+            return Ok(leftover_files(run));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    for path in leftover_files(run) {
+        let _ = std::fs::remove_file(path);
+    }
+    Ok(leftover_files(run))
+}
+
+/// Removes what dead processes of the run left behind. A node is created and dropped
+/// (which also cleans dead nodes), then dead nodes are listed and removed.
+pub fn cleanup_run(run: &str) -> Result<Vec<String>> {
+    let config = config(run)?;
+    let dead = reap_dead_nodes(&config);
+    if let Ok(n) = node(&config, "swarmrt-cleanup") {
+        let _ = n.try_cleanup_dead_nodes();
+    }
+    Ok(dead)
+}
