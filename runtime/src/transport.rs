@@ -60,6 +60,9 @@ pub fn file_prefix(run: &str) -> String {
 /// The iceoryx2 config of a run: defaults, with the run's own file prefix.
 pub fn config(run: &str) -> Result<Config> {
     check_run_name(run)?;
+    // iceoryx2 warns on stderr that no config file was found; we configure in code.
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| set_log_level(LogLevel::Error));
     let mut config = Config::default();
     config.global.prefix = FileName::new(file_prefix(run).as_bytes()).map_err(ipc("prefix"))?;
     Ok(config)

@@ -1,0 +1,273 @@
+//! The multi-process runtime end to end, with real processes: lockstep equals simulate,
+//! realtime pacing, Ctrl-C, isolation of parallel runs, nothing left behind.
+
+mod common;
+use common::*;
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+fn pids(dir: &Path) -> Vec<i32> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("pids.json")).unwrap()).unwrap();
+    let mut p = vec![v["clock"].as_i64().unwrap() as i32];
+    p.extend(
+        v["agents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_i64().unwrap() as i32),
+    );
+    p
+}
+
+fn alive(pid: i32) -> bool {
+    // SAFETY: signal 0 only probes.
+    unsafe { libc::kill(pid, 0) == 0 }
+}
+
+/// Files of run `run` in /dev/shm or /tmp/iceoryx2.
+fn leftovers(run: &str) -> Vec<String> {
+    let prefix = format!("iox2_swarmrt_{run}_");
+    let mut found = Vec::new();
+    let mut stack = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            if e.path().is_dir() {
+                stack.push(e.path());
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(e.path().display().to_string());
+            }
+        }
+    }
+    found
+}
+
+fn assert_clean(dir: &Path, run: &str) {
+    for pid in pids(dir) {
+        assert!(!alive(pid), "process {pid} outlived the run");
+    }
+    let left = leftovers(run);
+    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
+}
+
+fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> String {
+    let dir = out(tmp, &unique("sim"));
+    let mut a = vec!["simulate"];
+    a.extend_from_slice(args);
+    a.extend(["--out", dir.to_str().unwrap()]);
+    let o = run(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    summary(&dir)["trajectory_sha256"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+fn run_processes(
+    tmp: &tempfile::TempDir,
+    run_name: &str,
+    args: &[&str],
+) -> (std::path::PathBuf, serde_json::Value) {
+    let dir = out(tmp, run_name);
+    let mut a = vec!["run", "--quiet", "--run", run_name];
+    a.extend_from_slice(args);
+    a.extend(["--out", dir.to_str().unwrap()]);
+    let o = run(&a);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}\n{}",
+        stderr(&o),
+        stdout(&o)
+    );
+    let s = summary(&dir);
+    assert_clean(&dir, run_name);
+    (dir, s)
+}
+
+#[test]
+fn fast_lockstep_equals_simulate_bit_for_bit() {
+    let tmp = tempdir();
+    for name in ["nominal-fda", "perturbed-fda"] {
+        let run_name = unique("fast");
+        let (dir, s) = run_processes(&tmp, &run_name, &[name, "--mode", "fast"]);
+        assert_eq!(s["completed"], true);
+        assert_eq!(
+            s["trajectory_sha256"],
+            simulate_hash(&tmp, &[name]),
+            "{name}"
+        );
+        assert_eq!(
+            s["trajectory_sha256"],
+            sha256(&dir.join("trajectories.csv"))
+        );
+        assert!(s["steps_per_s"].as_f64().unwrap() > 0.0);
+        // One latency entry per agent per step (step 0..=K answers K+1 ticks).
+        let lat = &s["latency"]["stages"];
+        assert_eq!(lat["compute"]["count"], 10 * 1251);
+        assert_eq!(lat["step"]["count"], 1251);
+    }
+}
+
+#[test]
+fn paced_lockstep_equals_simulate_and_takes_real_time() {
+    let tmp = tempdir();
+    let run_name = unique("lock");
+    let started = Instant::now();
+    let (_, s) = run_processes(
+        &tmp,
+        &run_name,
+        &[
+            "perturbed-fda",
+            "--mode",
+            "lockstep",
+            "--duration",
+            "2",
+            "--seed",
+            "3",
+        ],
+    );
+    let wall = started.elapsed();
+    assert_eq!(
+        s["trajectory_sha256"],
+        simulate_hash(&tmp, &["perturbed-fda", "--duration", "2", "--seed", "3"])
+    );
+    assert!(
+        wall >= Duration::from_secs(2),
+        "paced lockstep ran faster than real time: {wall:?}"
+    );
+}
+
+#[test]
+fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
+    let tmp = tempdir();
+    let run_name = unique("rt");
+    let started = Instant::now();
+    let (dir, s) = run_processes(
+        &tmp,
+        &run_name,
+        &["nominal-fda", "--mode", "realtime", "--duration", "3"],
+    );
+    let wall = started.elapsed();
+    assert!(wall >= Duration::from_secs(3), "{wall:?}");
+    assert!(
+        wall < Duration::from_secs(12),
+        "realtime took {wall:?} for 3 s"
+    );
+    let rt = s["realtime_factor"].as_f64().unwrap();
+    assert!((0.8..1.05).contains(&rt), "real-time factor {rt}");
+    let lat = &s["latency"];
+    assert_eq!(lat["stages"]["tick_jitter"]["count"], 151);
+    for stage in ["wake", "compute", "publish", "step", "tick_jitter"] {
+        let text =
+            std::fs::read_to_string(dir.join("latency").join(format!("{stage}.hgrm"))).unwrap();
+        assert!(
+            text.contains("Percentile") && text.contains("#[Max"),
+            "{stage}.hgrm"
+        );
+    }
+    if lat["deadline_misses"] == 0 {
+        assert_eq!(
+            s["trajectory_sha256"],
+            simulate_hash(&tmp, &["nominal-fda", "--duration", "3"])
+        );
+    }
+}
+
+#[test]
+fn ctrl_c_stops_everything_within_a_second_and_keeps_complete_steps() {
+    let tmp = tempdir();
+    let run_name = unique("int");
+    let dir = out(&tmp, &run_name);
+    let child = swarmrt()
+        .args([
+            "run",
+            "nominal-fda",
+            "--quiet",
+            "--mode",
+            "realtime",
+            "--duration",
+            "60",
+            "--run",
+            &run_name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = child.id() as i32;
+    // SAFETY: SIGINT to our own child.
+    unsafe { libc::kill(pid, libc::SIGINT) };
+    let sent = Instant::now();
+    let o = child.wait_with_output().unwrap();
+    let took = sent.elapsed();
+    assert!(took < Duration::from_millis(1000), "stopping took {took:?}");
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s = summary(&dir);
+    assert_eq!(s["completed"], false);
+    let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    assert!(traj.ends_with('\n'), "torn last row");
+    let rows = traj.lines().count() - 1;
+    assert!(rows >= 10 * 20, "only {rows} rows after 1.5 s");
+    assert_eq!(rows % 10, 0, "a step was written partly");
+    assert_eq!(
+        s["trajectory_sha256"],
+        sha256(&dir.join("trajectories.csv"))
+    );
+    assert_clean(&dir, &run_name);
+}
+
+#[test]
+fn two_runs_at_once_are_isolated() {
+    let tmp = tempdir();
+    let a = unique("iso-a");
+    let b = unique("iso-b");
+    let spawn = |name: &str, seed: &str| {
+        let dir = out(&tmp, name);
+        let child = swarmrt()
+            .args([
+                "run",
+                "perturbed-fda",
+                "--quiet",
+                "--mode",
+                "fast",
+                "--duration",
+                "4",
+                "--seed",
+                seed,
+                "--run",
+                name,
+                "--out",
+                dir.to_str().unwrap(),
+            ])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        (dir, child)
+    };
+    let (da, ca) = spawn(&a, "1");
+    let (db, cb) = spawn(&b, "2");
+    assert!(ca.wait_with_output().unwrap().status.success());
+    assert!(cb.wait_with_output().unwrap().status.success());
+    assert_eq!(
+        summary(&da)["trajectory_sha256"],
+        simulate_hash(&tmp, &["perturbed-fda", "--duration", "4", "--seed", "1"])
+    );
+    assert_eq!(
+        summary(&db)["trajectory_sha256"],
+        simulate_hash(&tmp, &["perturbed-fda", "--duration", "4", "--seed", "2"])
+    );
+    assert_clean(&da, &a);
+    assert_clean(&db, &b);
+}
