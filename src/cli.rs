@@ -1,18 +1,16 @@
 //! Subcommands and their flags.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Result;
-use clap::{Args, Parser, Subcommand};
-use swarmrt_runtime::clock::{run_clock, ClockOptions, Mode};
+use clap::{Parser, Subcommand};
+use swarmrt_runtime::clock::Mode;
+use swarmrt_runtime::command::{AgentArgs, ClockArgs, ScenarioArgs};
 use swarmrt_runtime::engine::{default_controller, simulate};
-use swarmrt_runtime::host::{run_agent, AgentOptions};
 use swarmrt_runtime::latency::LatencyReport;
-use swarmrt_runtime::record::create_run_dir;
-use swarmrt_runtime::record::{default_run_dir, Summary};
-use swarmrt_runtime::scenario::{Kill, Overrides, BUILTINS};
+use swarmrt_runtime::record::Summary;
+use swarmrt_runtime::scenario::BUILTINS;
 use swarmrt_runtime::supervisor::{self, RunOptions};
 use swarmrt_runtime::Scenario;
 
@@ -32,11 +30,11 @@ enum Command {
     /// Run the whole swarm in this one process (the reference engine).
     #[command(allow_negative_numbers = true)]
     Simulate {
-        /// A scenario TOML file or a built-in name (see `swarmrt scenario list`).
-        #[arg(default_value = "perturbed-fda")]
-        scenario: String,
         #[command(flatten)]
-        common: Common,
+        scenario: ScenarioArgs,
+        /// Do not draw the figures at the end.
+        #[arg(long)]
+        no_plots: bool,
         /// Threads for one step (results do not depend on it; default: all cores).
         #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
         threads: Option<u16>,
@@ -44,11 +42,8 @@ enum Command {
     /// Run the swarm as separate OS processes: a clock and one process per agent.
     #[command(allow_negative_numbers = true)]
     Run {
-        /// A scenario TOML file or a built-in name (see `swarmrt scenario list`).
-        #[arg(default_value = "perturbed-fda")]
-        scenario: String,
         #[command(flatten)]
-        common: Common,
+        scenario: ScenarioArgs,
         /// lockstep: wait for every agent (equals `simulate`); realtime: paced at dt,
         /// late states are deadline misses; fast: lockstep, unpaced.
         #[arg(long, value_enum, default_value = "realtime")]
@@ -59,40 +54,21 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Do not draw the figures at the end.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Draw a run directory's figures: trajectories.svg, metrics.svg, latency.svg.
+    Report {
+        /// The run directory.
+        dir: std::path::PathBuf,
     },
     /// The clock process of a run (what `run` spawns); start agents with `swarmrt agent`.
     #[command(allow_negative_numbers = true)]
-    Clock {
-        #[arg(default_value = "perturbed-fda")]
-        scenario: String,
-        #[command(flatten)]
-        common: Common,
-        #[arg(long, value_enum, default_value = "realtime")]
-        mode: Mode,
-        /// The run name shared by the clock and its agents.
-        #[arg(long)]
-        run: String,
-        /// Seconds to wait for every agent to start.
-        #[arg(long, default_value_t = 60.0)]
-        startup_timeout: f64,
-        /// Started by `run`: the run directory exists already.
-        #[arg(long, hide = true)]
-        spawned: bool,
-    },
+    Clock(ClockArgs),
     /// One agent process of a run (what `run` spawns).
     #[command(allow_negative_numbers = true)]
-    Agent {
-        #[arg(default_value = "perturbed-fda")]
-        scenario: String,
-        #[command(flatten)]
-        common: Common,
-        /// The run name shared by the clock and its agents.
-        #[arg(long)]
-        run: String,
-        /// This agent's id, 0..n-1.
-        #[arg(long)]
-        id: u32,
-    },
+    Agent(AgentArgs),
     /// List or print the built-in scenarios.
     Scenario {
         #[command(subcommand)]
@@ -106,72 +82,6 @@ enum ScenarioAction {
     List,
     /// Print the full TOML of a scenario (built-in or file), to save and edit.
     Show { name: String },
-}
-
-/// Flags that override the scenario.
-#[derive(Args, Clone, Debug)]
-struct Common {
-    /// Number of agents (>= 2).
-    #[arg(long)]
-    agents: Option<usize>,
-    /// Seed of the initial state and of the noise.
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Simulated duration T in seconds.
-    #[arg(long)]
-    duration: Option<f64>,
-    /// Initial-state CSV (`id,px,py,pz,vx,vy,vz`, ids 0..n-1).
-    #[arg(long)]
-    init: Option<PathBuf>,
-    /// Run directory (default: runs/<scenario>-<timestamp>).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Kill agent ID at sim time T: `ID@T`, T in s (`10`, `10s`) or ms (`500ms`). Repeatable.
-    #[arg(long = "kill", value_name = "ID@T", value_parser = parse_kill)]
-    kills: Vec<Kill>,
-}
-
-impl Common {
-    fn resolve(&self, spec: &str) -> Result<(Scenario, PathBuf)> {
-        let mut scenario = Scenario::load(spec)?;
-        scenario.apply(&Overrides {
-            agents: self.agents,
-            seed: self.seed,
-            duration: self.duration,
-            init: self.init.clone(),
-            kills: self.kills.clone(),
-        })?;
-        let dir = self
-            .out
-            .clone()
-            .unwrap_or_else(|| default_run_dir(&scenario.name));
-        Ok((scenario, dir))
-    }
-}
-
-/// `ID@T` with T in seconds (`10`, `10s`, `2.5s`) or milliseconds (`500ms`).
-fn parse_kill(s: &str) -> Result<Kill, String> {
-    let err = || format!("`{s}`: expected ID@T, e.g. 3@10s or 3@500ms");
-    let (id, at) = s.split_once('@').ok_or_else(err)?;
-    let agent = id.trim().parse::<usize>().map_err(|_| err())?;
-    Ok(Kill {
-        agent,
-        at: parse_seconds(at).ok_or_else(err)?,
-    })
-}
-
-/// A duration in seconds: `10`, `10s`, `2.5s` or `500ms`.
-pub fn parse_seconds(s: &str) -> Option<f64> {
-    let s = s.trim();
-    let (num, scale) = if let Some(ms) = s.strip_suffix("ms") {
-        (ms, 1e-3)
-    } else if let Some(sec) = s.strip_suffix('s') {
-        (sec, 1.0)
-    } else {
-        (s, 1.0)
-    };
-    let v = num.trim().parse::<f64>().ok()? * scale;
-    (v.is_finite() && v >= 0.0).then_some(v)
 }
 
 pub fn main() -> Result<ExitCode> {
@@ -194,10 +104,10 @@ pub fn main() -> Result<ExitCode> {
     match cli.command {
         Command::Simulate {
             scenario,
-            common,
             threads,
+            no_plots,
         } => {
-            let (scenario, dir) = common.resolve(&scenario)?;
+            let (scenario, dir) = scenario.resolve()?;
             let started = Instant::now();
             let summary = simulate(
                 &scenario,
@@ -207,16 +117,19 @@ pub fn main() -> Result<ExitCode> {
             )?;
             let wall = started.elapsed().as_secs_f64();
             print_summary(&summary, &dir, wall);
+            if !no_plots {
+                draw(&dir)?;
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Run {
             scenario,
-            common,
             mode,
             run,
             quiet,
+            no_plots,
         } => {
-            let (scenario, dir) = common.resolve(&scenario)?;
+            let (scenario, dir) = scenario.resolve()?;
             let started = Instant::now();
             let opts = RunOptions {
                 mode,
@@ -246,6 +159,9 @@ pub fn main() -> Result<ExitCode> {
                     print_latency(&l, &report.summary.extra);
                 }
             }
+            if !no_plots {
+                draw(&dir)?;
+            }
             if !report.leftovers.is_empty() {
                 eprintln!(
                     "swarmrt: warning: {} iceoryx2 files of the run were left behind",
@@ -258,44 +174,10 @@ pub fn main() -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Clock {
-            scenario,
-            common,
-            mode,
-            run,
-            startup_timeout,
-            spawned,
-        } => {
-            let (scenario, dir) = common.resolve(&scenario)?;
-            if !spawned {
-                create_run_dir(&dir)?;
-            }
-            let mut opts = ClockOptions::new(&run, mode, &dir);
-            if !(startup_timeout.is_finite() && startup_timeout > 0.0) {
-                return Err(swarmrt_runtime::InputError::range(
-                    "--startup-timeout",
-                    startup_timeout,
-                    "must be > 0 s",
-                )
-                .into());
-            }
-            opts.startup_timeout = std::time::Duration::from_secs_f64(startup_timeout);
-            let summary = run_clock(&scenario, &opts);
-            if !spawned {
-                // By hand, the clock is normally the last to leave: it cleans up the run.
-                let left = swarmrt_runtime::transport::finish_run(
-                    &run,
-                    std::time::Duration::from_secs(2),
-                )?;
-                if !left.is_empty() {
-                    eprintln!(
-                        "swarmrt: {} iceoryx2 files of run `{run}` remain while its agents live",
-                        left.len()
-                    );
-                }
-            }
-            let summary = summary?;
-            if !spawned {
+        Command::Clock(args) => {
+            let summary = args.execute()?;
+            if !args.spawned {
+                let dir = args.scenario.resolve()?.1;
                 print_summary(&summary, &dir, 0.0);
             }
             Ok(if summary.completed {
@@ -304,23 +186,12 @@ pub fn main() -> Result<ExitCode> {
                 ExitCode::from(130)
             })
         }
-        Command::Agent {
-            scenario,
-            common,
-            run,
-            id,
-        } => {
-            let (scenario, _) = common.resolve(&scenario)?;
-            let result = run_agent(
-                &scenario,
-                &AgentOptions::new(&run, id),
-                default_controller(),
-            );
-            // If the clock died, the last agent out cleans up.
-            if result.is_err() {
-                let _ = swarmrt_runtime::transport::finish_run(&run, std::time::Duration::ZERO);
-            }
-            result?;
+        Command::Agent(args) => {
+            args.execute(default_controller())?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Report { dir } => {
+            draw(&dir)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Scenario { action } => {
@@ -335,6 +206,17 @@ pub fn main() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// Draws a run directory's figures and says where they are.
+fn draw(dir: &std::path::Path) -> Result<()> {
+    let files = swarmrt_runtime::plot::report(dir)?;
+    let names: Vec<String> = files
+        .iter()
+        .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    println!("  figures       {}", names.join(", "));
+    Ok(())
 }
 
 /// "1200-1209" for consecutive pids, else a list.

@@ -129,6 +129,7 @@ struct Clock<'a> {
 pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let stop = stop_flag();
     let n = scenario.agents;
+    transport::raise_fd_limit();
     let config = transport::config(&opts.run)?;
     let node = transport::node(&config, "clock")?;
     let services = Services::open(&node, &opts.run, n)?;

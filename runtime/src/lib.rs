@@ -6,12 +6,14 @@
 //! - [`metrics`], [`record`]: what a run writes.
 
 pub mod clock;
+pub mod command;
 pub mod engine;
 pub mod error;
 pub mod host;
 pub mod init;
 pub mod latency;
 pub mod metrics;
+pub mod plot;
 pub mod record;
 pub mod recorder;
 pub mod scenario;

@@ -69,9 +69,10 @@ pub fn default_run_name(scenario: &str) -> String {
 }
 
 /// A child exit seen by the reaper: pid, exit code (or 128 + signal), when.
-type Exit = (u32, i32, u64);
+pub type Exit = (u32, i32, u64);
 
-fn spawn_reaper() -> Receiver<Exit> {
+/// A thread that reaps every child and reports (pid, exit code, when).
+pub fn spawn_reaper() -> Receiver<Exit> {
     let (tx, rx) = channel::unbounded();
     std::thread::Builder::new()
         .name("reaper".into())
@@ -100,8 +101,9 @@ fn spawn_reaper() -> Receiver<Exit> {
     rx
 }
 
-/// Starts one child: its own process group, killed if we die.
-fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
+/// Starts one child: its own process group, killed if we die. Never `wait()` on it
+/// through std: reap it with `waitpid`.
+pub fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
     let parent = std::process::id() as libc::pid_t;
     let mut cmd = Command::new(exe);
     cmd.args(args)
@@ -141,6 +143,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
         .clone()
         .unwrap_or_else(|| default_run_name(&scenario.name));
     transport::check_run_name(&run)?;
+    transport::raise_fd_limit();
     let initial = init::initial_state(scenario)?;
     create_run_dir(&opts.out)?;
     let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;
