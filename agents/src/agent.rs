@@ -4,7 +4,7 @@
 use glam::DVec3;
 
 use crate::controller::{Controller, Observed, Perception};
-use crate::delay::SampleHistory;
+use crate::delay::History;
 use crate::noise::{NoiseRng, NoiseSchedule};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
@@ -67,7 +67,7 @@ impl Agent {
         controller: &dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
-        history: &SampleHistory,
+        history: &impl History,
     ) -> (DVec3, Kinematics) {
         let u = self.control(controller, ctx, own, history);
         (u, integrate(own, u, ctx.dt, self.params.v_max))
@@ -79,7 +79,7 @@ impl Agent {
         controller: &dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
-        history: &SampleHistory,
+        history: &impl History,
     ) -> DVec3 {
         let k = ctx.step;
         let t = ctx.time();
@@ -159,6 +159,7 @@ pub fn integrate(own: Kinematics, u: DVec3, dt: f64, v_max: f64) -> Kinematics {
 mod tests {
     use super::*;
     use crate::controller::Flocking;
+    use crate::delay::SampleHistory;
     use crate::sample::Sample;
 
     fn sample(step: u64, p: DVec3) -> Sample {

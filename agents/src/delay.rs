@@ -84,6 +84,12 @@ impl<T> DelayQueue<T> {
     }
 }
 
+/// What a perceiver can look up of the samples it received.
+pub trait History {
+    /// The newest sample of agent `id` whose step is ≤ `step`.
+    fn at(&self, id: u32, step: u64) -> Option<&Sample>;
+}
+
 /// One delay queue of samples per agent id: everything one perceiver knows of the swarm.
 ///
 /// The in-process engine keeps one of these for the whole swarm (every perceiver has
@@ -129,6 +135,121 @@ impl SampleHistory {
 
     pub fn agents(&self) -> usize {
         self.queues.len()
+    }
+}
+
+impl History for SampleHistory {
+    fn at(&self, id: u32, step: u64) -> Option<&Sample> {
+        SampleHistory::at(self, id, step)
+    }
+}
+
+/// A step stamp no sample has: marks an empty entry.
+const NONE: u64 = u64::MAX;
+
+/// The delay queue of the snapshots one agent received (one per tick), plus its own
+/// samples.
+///
+/// Why not one queue per other agent: an agent receives the whole swarm every tick, and
+/// scattering N samples into N queues costs about N cache misses per tick (measured: 21 %
+/// of all CPU at N = 200). A snapshot is stored as one contiguous row instead, and
+/// the lookup — the newest sample of j whose step is ≤ s — reads the row of tick s and,
+/// only if a later snapshot brought a late sample of j still stamped ≤ s, the rows after.
+#[derive(Clone, Debug)]
+pub struct SnapshotHistory {
+    agents: usize,
+    /// (tick, row) oldest first; row indexes `rows`.
+    ticks: VecDeque<(u64, usize)>,
+    rows: Vec<Sample>,
+    capacity: usize,
+    own_id: u32,
+    own: DelayQueue<Sample>,
+}
+
+impl SnapshotHistory {
+    /// For agent `own_id` of `agents`, looking up to `horizon` steps back.
+    pub fn new(agents: usize, horizon: u64, own_id: u32) -> Self {
+        let capacity = horizon as usize + 2;
+        SnapshotHistory {
+            agents,
+            ticks: VecDeque::with_capacity(capacity),
+            rows: Vec::with_capacity(capacity * agents),
+            capacity,
+            own_id,
+            own: DelayQueue::new(horizon),
+        }
+    }
+
+    /// Stores the snapshot of `tick`: `fill` writes the entries it has into the row (one
+    /// per agent id, every entry starts empty). Ticks must come in increasing order; an
+    /// older or repeated tick is ignored.
+    pub fn push_snapshot(&mut self, tick: u64, fill: impl FnOnce(&mut [Sample])) -> bool {
+        if self.ticks.back().is_some_and(|&(t, _)| tick <= t) {
+            return false;
+        }
+        let row = if self.ticks.len() == self.capacity {
+            self.ticks.pop_front().map_or(0, |(_, r)| r)
+        } else {
+            let r = self.ticks.len();
+            self.rows.resize((r + 1) * self.agents, Self::empty());
+            r
+        };
+        let slice = &mut self.rows[row * self.agents..(row + 1) * self.agents];
+        slice.fill(Self::empty());
+        fill(slice);
+        self.ticks.push_back((tick, row));
+        true
+    }
+
+    /// Stores one of the agent's own samples (its own state is always exact).
+    pub fn push_own(&mut self, sample: Sample) -> bool {
+        self.own.push(sample.step, sample)
+    }
+
+    fn empty() -> Sample {
+        Sample {
+            step: NONE,
+            p: glam::DVec3::ZERO,
+            v: glam::DVec3::ZERO,
+            u: glam::DVec3::ZERO,
+        }
+    }
+
+    /// Index in `ticks` of the newest snapshot with tick ≤ `step`.
+    fn slot_at(&self, step: u64) -> Option<usize> {
+        let &(front, _) = self.ticks.front()?;
+        let off = step.checked_sub(front)? as usize;
+        if let Some(&(t, _)) = self.ticks.get(off) {
+            if t == step {
+                return Some(off); // contiguous ticks: the usual case
+            }
+        }
+        self.ticks.partition_point(|&(t, _)| t <= step).checked_sub(1)
+    }
+}
+
+impl History for SnapshotHistory {
+    fn at(&self, id: u32, step: u64) -> Option<&Sample> {
+        if id == self.own_id {
+            return self.own.at(step).map(|(_, s)| s);
+        }
+        let j = id as usize;
+        if j >= self.agents {
+            return None;
+        }
+        let start = self.slot_at(step).unwrap_or(0);
+        let mut best = None;
+        for i in start..self.ticks.len() {
+            let e = &self.rows[self.ticks[i].1 * self.agents + j];
+            if e.step == NONE {
+                continue;
+            }
+            if e.step > step {
+                break; // a snapshot's entries only get newer
+            }
+            best = Some(e);
+        }
+        best
     }
 }
 
@@ -183,6 +304,62 @@ mod tests {
         q.push(10, 1);
         assert_eq!(q.at(9), None);
         assert_eq!(q.at(10), Some((10, &1)));
+    }
+
+    fn sample(step: u64, x: f64) -> Sample {
+        Sample {
+            step,
+            p: glam::DVec3::splat(x),
+            v: glam::DVec3::ZERO,
+            u: glam::DVec3::ZERO,
+        }
+    }
+
+    #[test]
+    fn snapshot_history_answers_like_per_agent_queues() {
+        // Agent 1 is late at ticks 5..7 (stale samples), agent 2 misses ticks entirely.
+        let d = 4u64;
+        let mut snaps = SnapshotHistory::new(3, d, 0);
+        let mut queues = SampleHistory::new(3, d);
+        for tick in 0..30u64 {
+            if tick == 12 || tick == 13 {
+                continue; // the agent overslept these ticks
+            }
+            let s1 = if (5..8).contains(&tick) { 4 } else { tick };
+            let entries = [(1u32, sample(s1, s1 as f64)), (2u32, sample(tick / 3, (tick / 3) as f64))];
+            snaps.push_snapshot(tick, |row| {
+                for (id, s) in entries {
+                    row[id as usize] = s;
+                }
+            });
+            for (id, s) in entries {
+                queues.push(id, s);
+            }
+            snaps.push_own(sample(tick, -1.0));
+            queues.push(0, sample(tick, -1.0));
+            for back in 0..=d {
+                let s = tick.saturating_sub(back);
+                for id in 0..3 {
+                    assert_eq!(
+                        History::at(&snaps, id, s).map(|x| (x.step, x.p)),
+                        History::at(&queues, id, s).map(|x| (x.step, x.p)),
+                        "tick {tick} id {id} step {s}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn snapshot_history_ignores_old_ticks_and_knows_nothing_before_its_first() {
+        let mut h = SnapshotHistory::new(2, 3, 0);
+        assert!(h.push_snapshot(10, |row| row[1] = sample(10, 1.0)));
+        assert!(!h.push_snapshot(10, |row| row[1] = sample(10, 2.0)));
+        assert!(!h.push_snapshot(9, |_| {}));
+        assert_eq!(History::at(&h, 1, 10).unwrap().p.x, 1.0);
+        assert!(History::at(&h, 1, 9).is_none());
+        assert!(History::at(&h, 0, 10).is_none());
+        assert!(History::at(&h, 7, 10).is_none());
     }
 
     #[test]

@@ -22,7 +22,7 @@ pub mod sat;
 
 pub use agent::{Agent, Kinematics, StepContext};
 pub use controller::{Controller, Flocking, Observed, Perception};
-pub use delay::{DelayQueue, SampleHistory};
+pub use delay::{DelayQueue, History, SampleHistory, SnapshotHistory};
 pub use glam::DVec3;
 pub use noise::{NoiseRng, NoiseSchedule, Sine};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};

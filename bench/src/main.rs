@@ -1,1 +1,85 @@
-fn main() {}
+//! `swarmrt-bench`: the process-scaling benchmark (`scale`), and the child processes it
+//! starts: the real runtime's `clock` and `agent` (the same code as `swarmrt`), and the
+//! bare iceoryx2 baseline's.
+
+mod baseline;
+mod scale;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use swarmrt_runtime::command::{AgentArgs, ClockArgs};
+use swarmrt_runtime::engine::default_controller;
+
+#[derive(Parser)]
+#[command(name = "swarmrt-bench", about = "swarmrt benchmarks")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Runtime (fast and realtime) against the bare iceoryx2 baseline, per agent count.
+    Scale {
+        /// Agent counts to measure.
+        #[arg(long, value_delimiter = ',', default_value = "10,50,100,200,500")]
+        agents: Vec<usize>,
+        /// Seconds of each realtime run.
+        #[arg(long, default_value_t = 25.0)]
+        duration: f64,
+        /// Sim seconds of each fast run.
+        #[arg(long, default_value_t = 25.0)]
+        fast_duration: f64,
+        /// Where the markdown table goes.
+        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/scale.md"))]
+        out: PathBuf,
+    },
+    #[command(hide = true)]
+    Clock(ClockArgs),
+    #[command(hide = true)]
+    Agent(AgentArgs),
+    #[command(hide = true)]
+    BaselineClock {
+        #[arg(long)]
+        run: String,
+        #[arg(long)]
+        agents: usize,
+        #[arg(long)]
+        steps: u64,
+        #[arg(long)]
+        realtime: bool,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    #[command(hide = true)]
+    BaselineAgent {
+        #[arg(long)]
+        run: String,
+        #[arg(long)]
+        agents: usize,
+        #[arg(long)]
+        id: u32,
+    },
+}
+
+fn main() -> ExitCode {
+    let result = match Cli::parse().command {
+        Command::Scale { agents, duration, fast_duration, out } => scale::scale(&agents, duration, fast_duration, &out).map(|t| {
+            println!("{t}");
+            eprintln!("written to {}", out.display());
+        }),
+        Command::Clock(args) => args.execute().map(|_| ()).map_err(Into::into),
+        Command::Agent(args) => args.execute(default_controller()).map(|_| ()).map_err(Into::into),
+        Command::BaselineClock { run, agents, steps, realtime, out } => baseline::clock(&run, agents, steps, realtime, &out),
+        Command::BaselineAgent { run, agents, id } => baseline::agent(&run, agents, id),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("swarmrt-bench: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

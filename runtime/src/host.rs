@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use swarmrt_agents::{Agent, Controller, DVec3, Kinematics, Sample, SampleHistory, StepContext};
+use swarmrt_agents::{Agent, Controller, DVec3, Kinematics, Sample, SnapshotHistory, StepContext};
 
 use crate::error::{Error, Result};
 use crate::init;
@@ -120,7 +120,7 @@ pub fn run_agent(
     let initial = init::initial_state(scenario)?[id as usize];
     let mut agent = Agent::new(id, params, scenario.seed);
     let horizon = params.delay_steps(scenario.dt);
-    let mut history = SampleHistory::new(n, horizon);
+    let mut history = SnapshotHistory::new(n, horizon, id);
     let mut own = initial;
     let mut own_sample = Sample {
         step: 0,
@@ -128,7 +128,7 @@ pub fn run_agent(
         v: own.v,
         u: DVec3::ZERO,
     };
-    history.push(id, own_sample);
+    history.push_own(own_sample);
     let mut roster: Vec<u32> = Vec::with_capacity(n);
 
     let send = |sample: &Sample, tick: u64, woke: u64, computed: u64| -> Result<()> {
@@ -196,14 +196,15 @@ pub fn run_agent(
         }
         let k = header.step;
         roster.clear();
-        for entry in tick.payload() {
-            if entry.is(flags::ALIVE) {
-                roster.push(entry.id);
+        let entries = tick.payload();
+        history.push_snapshot(k, |row| {
+            for (slot, entry) in row.iter_mut().zip(entries) {
                 if entry.is(flags::VALID) && entry.id != id {
-                    history.push(entry.id, entry.sample());
+                    *slot = entry.sample();
                 }
             }
-        }
+        });
+        roster.extend(entries.iter().filter(|e| e.is(flags::ALIVE)).map(|e| e.id));
         drop(tick);
         if own_sample.step > k {
             continue; // a tick we already answered
@@ -226,7 +227,7 @@ pub fn run_agent(
                 v: next.v,
                 u,
             };
-            history.push(id, own_sample);
+            history.push_own(own_sample);
             send(&own_sample, k, woke, monotonic_ns())?;
         }
     }

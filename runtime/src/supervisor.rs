@@ -237,7 +237,8 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
                         // Tell the clock at once: it leaves the roster from the next step.
                         tell_clock(WireSample { id: *id as u32, flags: flags::DEAD, pid, t_sent_ns: monotonic_ns(), ..Default::default() });
                         if code != 0 && !interrupted {
-                            bar.println(format!("agent {id} (pid {pid}) exited with {code}"));
+                            // Printed even without a progress bar: a lost agent is news.
+                            bar.suspend(|| eprintln!("swarmrt: agent {id} (pid {pid}) exited with {code}; the run goes on without it"));
                         }
                     }
                     None => {}

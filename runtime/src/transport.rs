@@ -126,7 +126,8 @@ impl Services {
             .max_subscribers(ports)
             .max_nodes(nodes)
             .subscriber_max_buffer_size(2)
-            .subscriber_max_borrowed_samples(1)
+            // An agent draining to the newest tick holds one while receiving the next.
+            .subscriber_max_borrowed_samples(2)
             .history_size(0)
             .open_or_create()
             .map_err(ipc("tick service"))?;

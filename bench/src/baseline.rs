@@ -1,0 +1,155 @@
+//! The bare iceoryx2 pattern the runtime is measured against: the same services, the
+//! same process count and the same wake-ups (the clock ticks a snapshot slice, each
+//! agent answers with one sample), and nothing else: no model, no delay queues, no
+//! recording, no latency bookkeeping but the clock's step histogram.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use hdrhistogram::Histogram;
+use swarmrt_runtime::transport::{self, Services};
+use swarmrt_runtime::wire::{flags, monotonic_ns, sleep_until_ns, TickHeader, WireSample, TICK_STOP};
+
+/// What a baseline clock measured.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct BaselineResult {
+    pub steps: u64,
+    pub step_p50_us: f64,
+    pub step_p99_us: f64,
+    pub step_p999_us: f64,
+    pub step_max_us: f64,
+    pub steps_per_s: f64,
+    pub misses: u64,
+}
+
+fn ipc<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("{e:?}")
+}
+
+pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::Path) -> Result<()> {
+    transport::raise_fd_limit();
+    let config = transport::config(run)?;
+    let node = transport::node(&config, "clock")?;
+    let services = Services::open(&node, run, n)?;
+    let states = services.state_subscriber()?;
+    let ready = Services::listener(&services.state_ready)?;
+    let ticks = services.tick_publisher(n)?;
+    let notify = Services::notifier(&services.tick_ready)?;
+    let mut latest = vec![WireSample::default(); n];
+    let mut seen = vec![0u64; n];
+    let mut have = vec![false; n];
+    let started = std::time::Instant::now();
+    while have.iter().any(|h| !h) {
+        while let Some(s) = states.receive().map_err(ipc)? {
+            let id = s.id as usize;
+            if id < n {
+                have[id] = true;
+                latest[id] = *s;
+            }
+        }
+        anyhow::ensure!(started.elapsed() < Duration::from_secs(60), "baseline agents did not start");
+        transport::wait(&ready, Duration::from_millis(20))?;
+    }
+    let mut h = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3)?;
+    let dt = 20_000_000u64;
+    let t0 = monotonic_ns();
+    let mut misses = 0;
+    let publish = |step: u64, tick_flags: u32, latest: &[WireSample]| -> Result<u64> {
+        let mut loan = ticks.loan_slice_uninit(n).map_err(ipc)?;
+        let t = monotonic_ns();
+        *loan.user_header_mut() = TickHeader { step, t_published_ns: t, flags: tick_flags, agents: n as u32, ..Default::default() };
+        let s = loan.write_from_fn(|j| {
+            let mut w = latest[j];
+            w.flags |= flags::ALIVE;
+            w
+        });
+        s.send().map_err(ipc)?;
+        notify.notify().map_err(ipc)?;
+        Ok(t)
+    };
+    for k in 0..steps {
+        if realtime {
+            sleep_until_ns(t0 + k * dt);
+        }
+        let published = publish(k, 0, &latest)?;
+        let deadline = t0 + (k + 1) * dt;
+        let mut last = published;
+        loop {
+            while let Some(s) = states.receive().map_err(ipc)? {
+                let id = s.id as usize;
+                if id < n && s.step > seen[id] {
+                    seen[id] = s.step;
+                    latest[id] = *s;
+                    last = monotonic_ns();
+                }
+            }
+            if seen.iter().all(|&s| s > k) {
+                h.saturating_record(last - published);
+                break;
+            }
+            let now = monotonic_ns();
+            if realtime && now >= deadline {
+                misses += seen.iter().filter(|&&s| s <= k).count() as u64;
+                break;
+            }
+            let wait = if realtime { Duration::from_nanos(deadline - now) } else { Duration::from_millis(20) };
+            transport::wait(&ready, wait)?;
+        }
+    }
+    let wall = (monotonic_ns() - t0) as f64 / 1e9;
+    publish(steps, TICK_STOP, &latest)?;
+    let us = |v: u64| v as f64 / 1000.0;
+    let result = BaselineResult {
+        steps,
+        step_p50_us: us(h.value_at_quantile(0.5)),
+        step_p99_us: us(h.value_at_quantile(0.99)),
+        step_p999_us: us(h.value_at_quantile(0.999)),
+        step_max_us: us(h.max()),
+        steps_per_s: steps as f64 / wall,
+        misses,
+    };
+    std::fs::write(out, serde_json::to_string_pretty(&result)?).with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
+}
+
+pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
+    let config = transport::config(run)?;
+    let node = transport::node(&config, &format!("agent-{id}"))?;
+    let services = Services::open(&node, run, n)?;
+    let ticks = services.tick_subscriber()?;
+    let ready = Services::listener(&services.tick_ready)?;
+    let states = services.state_publisher()?;
+    let notify = Services::notifier(&services.state_ready)?;
+    let send = |step: u64| -> Result<()> {
+        let w = WireSample { id, flags: flags::VALID, step, ..Default::default() };
+        states.loan_uninit().map_err(ipc)?.write_payload(w).send().map_err(ipc)?;
+        notify.notify().map_err(ipc)?;
+        Ok(())
+    };
+    send(0)?;
+    let mut got = false;
+    let started = std::time::Instant::now();
+    let mut last_tick = std::time::Instant::now();
+    loop {
+        anyhow::ensure!(last_tick.elapsed() < Duration::from_secs(5), "baseline clock gone");
+        transport::wait(&ready, Duration::from_millis(100))?;
+        let mut newest = None;
+        while let Some(t) = ticks.receive().map_err(ipc)? {
+            newest = Some(*t.user_header());
+        }
+        match newest {
+            Some(h) if h.flags & TICK_STOP != 0 => return Ok(()),
+            Some(h) => {
+                got = true;
+                last_tick = std::time::Instant::now();
+                send(h.step + 1)?;
+            }
+            None if !got => {
+                last_tick = std::time::Instant::now();
+                send(0)?;
+                anyhow::ensure!(started.elapsed() < Duration::from_secs(60), "no baseline clock");
+            }
+            None => {}
+        }
+    }
+}

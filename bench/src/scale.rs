@@ -1,0 +1,191 @@
+//! The process-scaling benchmark: the real runtime in `fast` and `realtime` mode, and
+//! the bare iceoryx2 baseline with the same processes and wake-ups, for each N, in one
+//! run (ratios from one run, on one noisy machine, are what can be compared).
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use swarmrt_runtime::clock::Mode;
+use swarmrt_runtime::latency::LatencyReport;
+use swarmrt_runtime::supervisor::{self, RunOptions};
+use swarmrt_runtime::Scenario;
+
+use crate::baseline::BaselineResult;
+
+/// One runtime run's figures.
+#[derive(Debug, Default)]
+struct Measured {
+    p50: f64,
+    p99: f64,
+    p999: f64,
+    max: f64,
+    steps_per_s: f64,
+    misses: u64,
+    cpu_cores: f64,
+    rss_mib: f64,
+    pss_mib: f64,
+}
+
+/// User + system CPU seconds of this process and its reaped children.
+fn cpu_seconds() -> f64 {
+    let secs = |who| {
+        // SAFETY: getrusage into a struct we own.
+        let mut r: libc::rusage = unsafe { std::mem::zeroed() };
+        unsafe { libc::getrusage(who, &mut r) };
+        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+        tv(r.ru_utime) + tv(r.ru_stime)
+    };
+    secs(libc::RUSAGE_SELF) + secs(libc::RUSAGE_CHILDREN)
+}
+
+/// (RSS, PSS) in KiB of a process.
+fn memory_kib(pid: u32) -> Option<(u64, u64)> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let field = |name: &str| {
+        text.lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<u64>().ok())
+    };
+    Some((field("Rss:")?, field("Pss:")?))
+}
+
+/// Mean (RSS, PSS) per agent in MiB, read from the run's pids.json `after` into the run.
+fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64, f64)> {
+    std::thread::spawn(move || {
+        std::thread::sleep(after);
+        let Ok(text) = std::fs::read_to_string(dir.join("pids.json")) else { return (0.0, 0.0) };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { return (0.0, 0.0) };
+        let pids: Vec<u32> = v["agents"].as_array().map(|a| a.iter().filter_map(|p| p.as_u64()).map(|p| p as u32).collect()).unwrap_or_default();
+        let m: Vec<(u64, u64)> = pids.iter().filter_map(|p| memory_kib(*p)).collect();
+        if m.is_empty() {
+            return (0.0, 0.0);
+        }
+        let n = m.len() as f64;
+        (m.iter().map(|x| x.0).sum::<u64>() as f64 / n / 1024.0, m.iter().map(|x| x.1).sum::<u64>() as f64 / n / 1024.0)
+    })
+}
+
+fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Result<Measured> {
+    let mut s = Scenario::builtin("perturbed-fda").context("built-in")?;
+    s.agents = n;
+    s.duration = duration;
+    s.name = format!("scale-{tag}");
+    s.validate()?;
+    let out = work.join(format!("{tag}-{n}-{}", mode.name()));
+    let sampler = sample_memory(out.clone(), Duration::from_secs_f64((duration / 2.0).clamp(0.5, 10.0)));
+    let cpu0 = cpu_seconds();
+    let t0 = Instant::now();
+    let report = supervisor::run(
+        &s,
+        &RunOptions {
+            mode,
+            run: Some(format!("scale-{tag}-{n}-{}-{}", mode.name(), std::process::id())),
+            out: out.clone(),
+            exe: std::env::current_exe()?,
+            progress: false,
+        },
+    )?;
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - cpu0;
+    let (rss, pss) = sampler.join().unwrap_or((0.0, 0.0));
+    anyhow::ensure!(report.leftovers.is_empty(), "run left iceoryx2 files: {:?}", report.leftovers);
+    let latency: LatencyReport = serde_json::from_value(report.summary.extra.get("latency").cloned().unwrap_or_default())?;
+    let step = latency.stages.get("step").cloned().unwrap_or_default();
+    let _ = std::fs::remove_dir_all(&out);
+    Ok(Measured {
+        p50: step.p50_us / 1000.0,
+        p99: step.p99_us / 1000.0,
+        p999: step.p999_us / 1000.0,
+        max: step.max_us / 1000.0,
+        steps_per_s: report.summary.extra.get("steps_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0),
+        misses: latency.deadline_misses,
+        cpu_cores: cpu / wall,
+        rss_mib: rss,
+        pss_mib: pss,
+    })
+}
+
+fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<BaselineResult> {
+    let exe = std::env::current_exe()?;
+    let run = format!("base-{n}-{}-{}", if realtime { "rt" } else { "fast" }, std::process::id());
+    swarmrt_runtime::transport::raise_fd_limit();
+    swarmrt_runtime::transport::cleanup_run(&run)?;
+    let out = work.join(format!("{run}.json"));
+    let reaper_rx;
+    let mut pids = vec![supervisor::spawn(
+        &exe,
+        &["baseline-clock".into(), "--run".into(), run.clone(), "--agents".into(), n.to_string(), "--steps".into(), steps.to_string(), "--out".into(), out.display().to_string()]
+            .into_iter()
+            .chain(realtime.then(|| "--realtime".to_string()))
+            .collect::<Vec<_>>(),
+    )?];
+    for id in 0..n {
+        pids.push(supervisor::spawn(&exe, &["baseline-agent".into(), "--run".into(), run.clone(), "--agents".into(), n.to_string(), "--id".into(), id.to_string()])?);
+    }
+    reaper_rx = supervisor::spawn_reaper();
+    let mut left = pids.len();
+    while left > 0 {
+        let (pid, code, _) = reaper_rx.recv_timeout(Duration::from_secs(120)).context("baseline hung")?;
+        anyhow::ensure!(code == 0, "baseline process {pid} exited with {code}");
+        left -= 1;
+    }
+    swarmrt_runtime::transport::finish_run(&run, Duration::from_secs(1))?;
+    let text = std::fs::read_to_string(&out)?;
+    let _ = std::fs::remove_file(&out);
+    Ok(serde_json::from_str(&text)?)
+}
+
+/// Runs the benchmark and writes `out` (markdown).
+pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) -> Result<String> {
+    let work = std::env::temp_dir().join(format!("swarmrt-scale-{}", std::process::id()));
+    std::fs::create_dir_all(&work)?;
+    let steps_rt = (duration / 0.02).round() as u64 + 1;
+    let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
+    let mut rows = Vec::new();
+    for &n in agents {
+        eprintln!("N = {n}: runtime fast ...");
+        let fast = runtime(n, Mode::Fast, fast_duration, &work, "rt")?;
+        eprintln!("N = {n}: baseline fast ...");
+        let base_fast = baseline(n, false, steps_fast, &work)?;
+        eprintln!("N = {n}: runtime realtime ({duration} s) ...");
+        let rt = runtime(n, Mode::Realtime, duration, &work, "rt")?;
+        eprintln!("N = {n}: baseline realtime ({duration} s) ...");
+        let base_rt = baseline(n, true, steps_rt, &work)?;
+        rows.push(format!(
+            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} |",
+            rt.p50, rt.p99, rt.p999, rt.max,
+            base_rt.step_p50_us / 1000.0,
+            rt.p50 / (base_rt.step_p50_us / 1000.0),
+            fast.steps_per_s,
+            base_fast.steps_per_s,
+            fast.p50 / (base_fast.step_p50_us / 1000.0),
+            rt.misses,
+            base_rt.misses,
+            rt.cpu_cores,
+            rt.rss_mib,
+            rt.pss_mib,
+        ));
+        eprintln!("{}", rows.last().map(String::as_str).unwrap_or(""));
+    }
+    let _ = std::fs::remove_dir_all(&work);
+    let host = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_default();
+    let cores = std::thread::available_parallelism().map_or(0, |c| c.get());
+    let date = std::process::Command::new("date").arg("-u").arg("+%Y-%m-%d").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
+    let table = format!(
+        "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
+         Realtime: {duration} s per run; fast: {fast_duration} s of sim time.\n\n\
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS per agent (MiB) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+        rows.join("\n")
+    );
+    if let Some(parent) = out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(out, &table)?;
+    Ok(table)
+}
