@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use swarmrt_runtime::clock::Mode;
-use swarmrt_runtime::command::{AgentArgs, ClockArgs, ScenarioArgs};
+use swarmrt_runtime::command::{seconds_arg, AgentArgs, ClockArgs, ScenarioArgs};
 use swarmrt_runtime::engine::{default_controller, simulate};
 use swarmrt_runtime::latency::LatencyReport;
 use swarmrt_runtime::record::Summary;
@@ -57,6 +57,30 @@ enum Command {
         /// Do not draw the figures at the end.
         #[arg(long)]
         no_plots: bool,
+        /// Restart a dead agent after this delay (`0.5s`, `500ms`); it resumes from its
+        /// last published sample and rejoins the roster.
+        #[arg(long, value_name = "AFTER", value_parser = seconds_arg)]
+        respawn: Option<f64>,
+        /// SIGKILL the clock at this sim time (fault injection): every agent exits, and
+        /// `run` reports the fault and exits with 1.
+        #[arg(long, value_name = "T", value_parser = seconds_arg)]
+        kill_clock_at: Option<f64>,
+    },
+    /// Remove what runs killed outright (every process SIGKILLed) left in /dev/shm and
+    /// /tmp/iceoryx2. Runs with a live process are left alone.
+    Clean,
+    /// Reproduce the paper: its four configurations over many seeds, the reading
+    /// variants, the figures, a table and a verdict on each claim.
+    Paper {
+        /// Seeds per configuration.
+        #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        seeds: u64,
+        /// Output directory (default: runs/paper-<timestamp>).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Threads (default: all cores).
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+        threads: Option<u16>,
     },
     /// Draw a run directory's figures: trajectories.svg, metrics.svg, latency.svg.
     Report {
@@ -128,16 +152,16 @@ pub fn main() -> Result<ExitCode> {
             run,
             quiet,
             no_plots,
+            respawn,
+            kill_clock_at,
         } => {
             let (scenario, dir) = scenario.resolve()?;
             let started = Instant::now();
-            let opts = RunOptions {
-                mode,
-                run,
-                out: dir.clone(),
-                exe: std::env::current_exe()?,
-                progress: !quiet,
-            };
+            let mut opts = RunOptions::new(mode, &dir, &std::env::current_exe()?);
+            opts.run = run;
+            opts.progress = !quiet;
+            opts.respawn = respawn.map(std::time::Duration::from_secs_f64);
+            opts.kill_clock_at = kill_clock_at;
             println!(
                 "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
                 scenario.name,
@@ -157,6 +181,15 @@ pub fn main() -> Result<ExitCode> {
             if let Some(latency) = report.summary.extra.get("latency") {
                 if let Ok(l) = serde_json::from_value::<LatencyReport>(latency.clone()) {
                     print_latency(&l, &report.summary.extra);
+                }
+            }
+            if let Some(f) = report.summary.extra.get("faults") {
+                if f["kills"].as_u64().unwrap_or(0) + f["deaths"].as_u64().unwrap_or(0) > 0 {
+                    let ms = |k: &str| f[k].as_f64().map_or("n/a".into(), |v| format!("{v:.2} ms"));
+                    println!(
+                        "  faults        {} kills, {} deaths detected (detection p50 {}, max {}), {} respawns, {} rejoins, {} rows lost",
+                        f["kills"], f["deaths"], ms("detection_ms_p50"), ms("detection_ms_max"), f["respawns"], f["rejoins"], f["rows_lost"]
+                    );
                 }
             }
             if !no_plots {
@@ -188,6 +221,41 @@ pub fn main() -> Result<ExitCode> {
         }
         Command::Agent(args) => {
             args.execute(default_controller())?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Paper {
+            seeds,
+            out,
+            threads,
+        } => {
+            let out = out.unwrap_or_else(|| swarmrt_runtime::record::default_run_dir("paper"));
+            let threads = threads.map_or_else(
+                || std::thread::available_parallelism().map_or(1, |n| n.get()),
+                usize::from,
+            );
+            let started = Instant::now();
+            let (report, files) = swarmrt_runtime::paper::paper(seeds, &out, threads)?;
+            print!("{}", swarmrt_runtime::paper::markdown(&report));
+            println!(
+                "\n{} runs in {:.2} s; files in {}: {}",
+                report.rows.len(),
+                started.elapsed().as_secs_f64(),
+                out.display(),
+                files
+                    .iter()
+                    .filter_map(|f| f.file_name())
+                    .map(|f| f.to_string_lossy())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Clean => {
+            let cleaned = swarmrt_runtime::transport::clean_all()?;
+            println!("removed the leftovers of {} runs", cleaned.len());
+            for run in cleaned {
+                println!("  {run}");
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Report { dir } => {

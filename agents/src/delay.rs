@@ -224,7 +224,9 @@ impl SnapshotHistory {
                 return Some(off); // contiguous ticks: the usual case
             }
         }
-        self.ticks.partition_point(|&(t, _)| t <= step).checked_sub(1)
+        self.ticks
+            .partition_point(|&(t, _)| t <= step)
+            .checked_sub(1)
     }
 }
 
@@ -326,7 +328,10 @@ mod tests {
                 continue; // the agent overslept these ticks
             }
             let s1 = if (5..8).contains(&tick) { 4 } else { tick };
-            let entries = [(1u32, sample(s1, s1 as f64)), (2u32, sample(tick / 3, (tick / 3) as f64))];
+            let entries = [
+                (1u32, sample(s1, s1 as f64)),
+                (2u32, sample(tick / 3, (tick / 3) as f64)),
+            ];
             snaps.push_snapshot(tick, |row| {
                 for (id, s) in entries {
                     row[id as usize] = s;

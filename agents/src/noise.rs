@@ -95,6 +95,14 @@ impl NoiseRng {
         NoiseRng(rng)
     }
 
+    /// The generator of random fault injection (`--kill-random`): one `long_jump()` from
+    /// the seed, 2^192 draws away from every `jump()` stream.
+    pub fn for_faults(seed: u64) -> Self {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        rng.long_jump();
+        NoiseRng(rng)
+    }
+
     /// The noise generators of agents 0..n, in O(n) jumps (for_agent each would be O(n²)).
     pub fn for_agents(seed: u64, n: usize) -> Vec<Self> {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);

@@ -8,7 +8,9 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use swarmrt_runtime::transport::{self, Services};
-use swarmrt_runtime::wire::{flags, monotonic_ns, sleep_until_ns, TickHeader, WireSample, TICK_STOP};
+use swarmrt_runtime::wire::{
+    flags, monotonic_ns, sleep_until_ns, TickHeader, WireSample, TICK_STOP,
+};
 
 /// What a baseline clock measured.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
@@ -47,7 +49,10 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
                 latest[id] = *s;
             }
         }
-        anyhow::ensure!(started.elapsed() < Duration::from_secs(60), "baseline agents did not start");
+        anyhow::ensure!(
+            started.elapsed() < Duration::from_secs(60),
+            "baseline agents did not start"
+        );
         transport::wait(&ready, Duration::from_millis(20))?;
     }
     let mut h = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3)?;
@@ -57,7 +62,13 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     let publish = |step: u64, tick_flags: u32, latest: &[WireSample]| -> Result<u64> {
         let mut loan = ticks.loan_slice_uninit(n).map_err(ipc)?;
         let t = monotonic_ns();
-        *loan.user_header_mut() = TickHeader { step, t_published_ns: t, flags: tick_flags, agents: n as u32, ..Default::default() };
+        *loan.user_header_mut() = TickHeader {
+            step,
+            t_published_ns: t,
+            flags: tick_flags,
+            agents: n as u32,
+            ..Default::default()
+        };
         let s = loan.write_from_fn(|j| {
             let mut w = latest[j];
             w.flags |= flags::ALIVE;
@@ -92,7 +103,11 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
                 misses += seen.iter().filter(|&&s| s <= k).count() as u64;
                 break;
             }
-            let wait = if realtime { Duration::from_nanos(deadline - now) } else { Duration::from_millis(20) };
+            let wait = if realtime {
+                Duration::from_nanos(deadline - now)
+            } else {
+                Duration::from_millis(20)
+            };
             transport::wait(&ready, wait)?;
         }
     }
@@ -108,7 +123,8 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
         steps_per_s: steps as f64 / wall,
         misses,
     };
-    std::fs::write(out, serde_json::to_string_pretty(&result)?).with_context(|| format!("writing {}", out.display()))?;
+    std::fs::write(out, serde_json::to_string_pretty(&result)?)
+        .with_context(|| format!("writing {}", out.display()))?;
     Ok(())
 }
 
@@ -121,8 +137,18 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
     let states = services.state_publisher()?;
     let notify = Services::notifier(&services.state_ready)?;
     let send = |step: u64| -> Result<()> {
-        let w = WireSample { id, flags: flags::VALID, step, ..Default::default() };
-        states.loan_uninit().map_err(ipc)?.write_payload(w).send().map_err(ipc)?;
+        let w = WireSample {
+            id,
+            flags: flags::VALID,
+            step,
+            ..Default::default()
+        };
+        states
+            .loan_uninit()
+            .map_err(ipc)?
+            .write_payload(w)
+            .send()
+            .map_err(ipc)?;
         notify.notify().map_err(ipc)?;
         Ok(())
     };
@@ -131,7 +157,10 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
     let started = std::time::Instant::now();
     let mut last_tick = std::time::Instant::now();
     loop {
-        anyhow::ensure!(last_tick.elapsed() < Duration::from_secs(5), "baseline clock gone");
+        anyhow::ensure!(
+            last_tick.elapsed() < Duration::from_secs(5),
+            "baseline clock gone"
+        );
         transport::wait(&ready, Duration::from_millis(100))?;
         let mut newest = None;
         while let Some(t) = ticks.receive().map_err(ipc)? {
@@ -147,7 +176,10 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
             None if !got => {
                 last_tick = std::time::Instant::now();
                 send(0)?;
-                anyhow::ensure!(started.elapsed() < Duration::from_secs(60), "no baseline clock");
+                anyhow::ensure!(
+                    started.elapsed() < Duration::from_secs(60),
+                    "no baseline clock"
+                );
             }
             None => {}
         }

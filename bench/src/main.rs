@@ -66,13 +66,27 @@ enum Command {
 
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
-        Command::Scale { agents, duration, fast_duration, out } => scale::scale(&agents, duration, fast_duration, &out).map(|t| {
+        Command::Scale {
+            agents,
+            duration,
+            fast_duration,
+            out,
+        } => scale::scale(&agents, duration, fast_duration, &out).map(|t| {
             println!("{t}");
             eprintln!("written to {}", out.display());
         }),
         Command::Clock(args) => args.execute().map(|_| ()).map_err(Into::into),
-        Command::Agent(args) => args.execute(default_controller()).map(|_| ()).map_err(Into::into),
-        Command::BaselineClock { run, agents, steps, realtime, out } => baseline::clock(&run, agents, steps, realtime, &out),
+        Command::Agent(args) => args
+            .execute(default_controller())
+            .map(|_| ())
+            .map_err(Into::into),
+        Command::BaselineClock {
+            run,
+            agents,
+            steps,
+            realtime,
+            out,
+        } => baseline::clock(&run, agents, steps, realtime, &out),
         Command::BaselineAgent { run, agents, id } => baseline::agent(&run, agents, id),
     };
     match result {

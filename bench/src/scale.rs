@@ -55,15 +55,30 @@ fn memory_kib(pid: u32) -> Option<(u64, u64)> {
 fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64, f64)> {
     std::thread::spawn(move || {
         std::thread::sleep(after);
-        let Ok(text) = std::fs::read_to_string(dir.join("pids.json")) else { return (0.0, 0.0) };
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { return (0.0, 0.0) };
-        let pids: Vec<u32> = v["agents"].as_array().map(|a| a.iter().filter_map(|p| p.as_u64()).map(|p| p as u32).collect()).unwrap_or_default();
+        let Ok(text) = std::fs::read_to_string(dir.join("pids.json")) else {
+            return (0.0, 0.0);
+        };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+            return (0.0, 0.0);
+        };
+        let pids: Vec<u32> = v["agents"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|p| p.as_u64())
+                    .map(|p| p as u32)
+                    .collect()
+            })
+            .unwrap_or_default();
         let m: Vec<(u64, u64)> = pids.iter().filter_map(|p| memory_kib(*p)).collect();
         if m.is_empty() {
             return (0.0, 0.0);
         }
         let n = m.len() as f64;
-        (m.iter().map(|x| x.0).sum::<u64>() as f64 / n / 1024.0, m.iter().map(|x| x.1).sum::<u64>() as f64 / n / 1024.0)
+        (
+            m.iter().map(|x| x.0).sum::<u64>() as f64 / n / 1024.0,
+            m.iter().map(|x| x.1).sum::<u64>() as f64 / n / 1024.0,
+        )
     })
 }
 
@@ -74,24 +89,35 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
     s.name = format!("scale-{tag}");
     s.validate()?;
     let out = work.join(format!("{tag}-{n}-{}", mode.name()));
-    let sampler = sample_memory(out.clone(), Duration::from_secs_f64((duration / 2.0).clamp(0.5, 10.0)));
+    let sampler = sample_memory(
+        out.clone(),
+        Duration::from_secs_f64((duration / 2.0).clamp(0.5, 10.0)),
+    );
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
-    let report = supervisor::run(
-        &s,
-        &RunOptions {
-            mode,
-            run: Some(format!("scale-{tag}-{n}-{}-{}", mode.name(), std::process::id())),
-            out: out.clone(),
-            exe: std::env::current_exe()?,
-            progress: false,
-        },
-    )?;
+    let mut opts = RunOptions::new(mode, &out, &std::env::current_exe()?);
+    opts.run = Some(format!(
+        "scale-{tag}-{n}-{}-{}",
+        mode.name(),
+        std::process::id()
+    ));
+    let report = supervisor::run(&s, &opts)?;
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
     let (rss, pss) = sampler.join().unwrap_or((0.0, 0.0));
-    anyhow::ensure!(report.leftovers.is_empty(), "run left iceoryx2 files: {:?}", report.leftovers);
-    let latency: LatencyReport = serde_json::from_value(report.summary.extra.get("latency").cloned().unwrap_or_default())?;
+    anyhow::ensure!(
+        report.leftovers.is_empty(),
+        "run left iceoryx2 files: {:?}",
+        report.leftovers
+    );
+    let latency: LatencyReport = serde_json::from_value(
+        report
+            .summary
+            .extra
+            .get("latency")
+            .cloned()
+            .unwrap_or_default(),
+    )?;
     let step = latency.stages.get("step").cloned().unwrap_or_default();
     let _ = std::fs::remove_dir_all(&out);
     Ok(Measured {
@@ -99,7 +125,12 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
         p99: step.p99_us / 1000.0,
         p999: step.p999_us / 1000.0,
         max: step.max_us / 1000.0,
-        steps_per_s: report.summary.extra.get("steps_per_s").and_then(|v| v.as_f64()).unwrap_or(0.0),
+        steps_per_s: report
+            .summary
+            .extra
+            .get("steps_per_s")
+            .and_then(|v| v.as_f64())
+            .unwrap_or(0.0),
         misses: latency.deadline_misses,
         cpu_cores: cpu / wall,
         rss_mib: rss,
@@ -109,25 +140,51 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
 
 fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<BaselineResult> {
     let exe = std::env::current_exe()?;
-    let run = format!("base-{n}-{}-{}", if realtime { "rt" } else { "fast" }, std::process::id());
+    let run = format!(
+        "base-{n}-{}-{}",
+        if realtime { "rt" } else { "fast" },
+        std::process::id()
+    );
     swarmrt_runtime::transport::raise_fd_limit();
     swarmrt_runtime::transport::cleanup_run(&run)?;
     let out = work.join(format!("{run}.json"));
-    let reaper_rx;
     let mut pids = vec![supervisor::spawn(
         &exe,
-        &["baseline-clock".into(), "--run".into(), run.clone(), "--agents".into(), n.to_string(), "--steps".into(), steps.to_string(), "--out".into(), out.display().to_string()]
-            .into_iter()
-            .chain(realtime.then(|| "--realtime".to_string()))
-            .collect::<Vec<_>>(),
+        &[
+            "baseline-clock".into(),
+            "--run".into(),
+            run.clone(),
+            "--agents".into(),
+            n.to_string(),
+            "--steps".into(),
+            steps.to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+        .into_iter()
+        .chain(realtime.then(|| "--realtime".to_string()))
+        .collect::<Vec<_>>(),
     )?];
     for id in 0..n {
-        pids.push(supervisor::spawn(&exe, &["baseline-agent".into(), "--run".into(), run.clone(), "--agents".into(), n.to_string(), "--id".into(), id.to_string()])?);
+        pids.push(supervisor::spawn(
+            &exe,
+            &[
+                "baseline-agent".into(),
+                "--run".into(),
+                run.clone(),
+                "--agents".into(),
+                n.to_string(),
+                "--id".into(),
+                id.to_string(),
+            ],
+        )?);
     }
-    reaper_rx = supervisor::spawn_reaper();
+    let reaper_rx = supervisor::spawn_reaper();
     let mut left = pids.len();
     while left > 0 {
-        let (pid, code, _) = reaper_rx.recv_timeout(Duration::from_secs(120)).context("baseline hung")?;
+        let (pid, code, _) = reaper_rx
+            .recv_timeout(Duration::from_secs(120))
+            .context("baseline hung")?;
         anyhow::ensure!(code == 0, "baseline process {pid} exited with {code}");
         left -= 1;
     }
@@ -172,10 +229,19 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     let _ = std::fs::remove_dir_all(&work);
     let host = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_default();
     let cores = std::thread::available_parallelism().map_or(0, |c| c.get());
-    let date = std::process::Command::new("date").arg("-u").arg("+%Y-%m-%d").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
+    let date = std::process::Command::new("date")
+        .arg("-u")
+        .arg("+%Y-%m-%d")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default();
     let table = format!(
         "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
          Realtime: {duration} s per run; fast: {fast_duration} s of sim time.\n\n\

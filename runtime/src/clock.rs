@@ -88,16 +88,34 @@ const GRACE: u64 = 50;
 /// Per-agent bookkeeping of the clock.
 struct Roster {
     alive: Vec<bool>,
-    /// The first step agent j is out of the roster.
-    died_at: Vec<Option<u64>>,
+    /// Steps [from, to) agent j was out of the roster (to = u64::MAX: still out).
+    absent: Vec<Vec<(u64, u64)>>,
     pids: Vec<u32>,
     epoch: u64,
+    /// When the clock killed agent j (scheduled faults), CLOCK_MONOTONIC ns.
+    killed_ns: Vec<Option<u64>>,
 }
 
 impl Roster {
     fn live(&self) -> usize {
         self.alive.iter().filter(|a| **a).count()
     }
+
+    /// Whether agent j has a row at step r.
+    fn in_row(&self, j: usize, r: u64) -> bool {
+        !self.absent[j].iter().any(|&(a, b)| a <= r && r < b)
+    }
+}
+
+/// What the clock counts of faults, for summary.json.
+#[derive(Default)]
+struct Faults {
+    kills: u64,
+    deaths: u64,
+    /// Death (kill, or exit seen by the supervisor) → roster update, in ms.
+    detection_ms: Vec<f64>,
+    respawns: u64,
+    rejoins: u64,
 }
 
 /// The clock of one run.
@@ -116,6 +134,7 @@ struct Clock<'a> {
     next_row: u64,
     rows_lost: u64,
     stop_requested: bool,
+    faults: Faults,
     /// Tick k's publish time, for the latency of its answers.
     tick_published_ns: u64,
     /// The step the states being gathered belong to.
@@ -155,10 +174,12 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         pending: vec![VecDeque::new(); n],
         roster: Roster {
             alive: vec![true; n],
-            died_at: vec![None; n],
+            absent: vec![Vec::new(); n],
             pids: vec![0; n],
             epoch: 0,
+            killed_ns: vec![None; n],
         },
+        faults: Faults::default(),
         latency: Latency::new(n, (scenario.dt * 1e9).round() as u64),
         recorder: Recorder::spawn(writer, 256),
         next_row: 0,
@@ -321,9 +342,21 @@ impl Clock<'_> {
                 continue;
             }
             if w.is(flags::DEAD) {
-                // The supervisor saw agent j exit. It was in tick `gathering - 1`.
-                self.mark_dead(j, self.gathering, "supervisor");
+                // The supervisor saw agent j exit (t_woke_ns: when waitpid returned).
+                // It was in tick `gathering - 1`, so it leaves from `gathering`.
+                let died = self.roster.killed_ns[j].unwrap_or(w.t_woke_ns);
+                self.mark_dead(j, self.gathering, "supervisor", died);
                 continue;
+            }
+            if w.is(flags::RESPAWNED) {
+                self.faults.respawns += 1;
+                self.event(
+                    json!({"event": "respawn", "agent": j, "pid": w.pid, "step": self.gathering}),
+                );
+                continue;
+            }
+            if w.is(flags::REJOIN) && !self.roster.alive[j] && w.is(flags::VALID) {
+                self.rejoin(j, &w);
             }
             if !self.roster.alive[j] || !w.is(flags::VALID) {
                 continue;
@@ -394,6 +427,33 @@ impl Clock<'_> {
         Ok(())
     }
 
+    /// Logs one line of events.jsonl, with the wall time and sim time added.
+    fn event(&self, mut e: serde_json::Value) {
+        if let Some(step) = e.get("step").and_then(|s| s.as_u64()) {
+            e["t"] = json!(step as f64 * self.scenario.dt);
+        }
+        e["wall_ns"] = json!(monotonic_ns());
+        self.recorder.event(e);
+    }
+
+    /// A respawned agent's first sample: it is in the roster again from its step.
+    fn rejoin(&mut self, j: usize, w: &WireSample) {
+        self.roster.alive[j] = true;
+        if let Some(last) = self.roster.absent[j].last_mut() {
+            last.1 = w.step;
+        }
+        self.roster.epoch += 1;
+        self.roster.killed_ns[j] = None;
+        self.faults.rejoins += 1;
+        // Its old samples are history: rows restart from the rejoin step.
+        self.pending[j].clear();
+        self.latest[j] = WireSample::default();
+        self.event(json!({
+            "event": "rejoin", "agent": j, "pid": w.pid, "step": w.step,
+            "epoch": self.roster.epoch, "live": self.roster.live(),
+        }));
+    }
+
     /// Realtime: the states of `step` not in by the deadline.
     fn deadline_missed(&mut self, step: u64) {
         for j in 0..self.n {
@@ -401,10 +461,7 @@ impl Clock<'_> {
                 && !(self.latest[j].is(flags::VALID) && self.latest[j].step >= step)
             {
                 self.latency.miss(j);
-                self.recorder.event(json!({
-                    "event": "deadline_miss", "agent": j, "step": step - 1,
-                    "t": (step - 1) as f64 * self.scenario.dt, "wall_ns": monotonic_ns(),
-                }));
+                self.event(json!({"event": "deadline_miss", "agent": j, "step": step - 1}));
             }
         }
     }
@@ -419,24 +476,41 @@ impl Clock<'_> {
             // SAFETY: plain syscall; the pid is the agent's own, reported in its samples.
             unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
         }
-        self.recorder.event(json!({
-            "event": "kill", "agent": j, "pid": pid, "step": step,
-            "t": step as f64 * self.scenario.dt, "wall_ns": monotonic_ns(),
-        }));
-        self.mark_dead(j, step, "scheduled");
+        let now = monotonic_ns();
+        self.roster.killed_ns[j] = Some(now);
+        self.faults.kills += 1;
+        self.event(json!({"event": "kill", "agent": j, "pid": pid, "step": step}));
+        self.mark_dead(j, step, "scheduled", now);
     }
 
-    fn mark_dead(&mut self, j: usize, step: u64, how: &str) {
+    /// Takes agent j out of the roster from `step`. `died_ns`: when it died (or was
+    /// killed), for the detection latency.
+    fn mark_dead(&mut self, j: usize, step: u64, how: &str, died_ns: u64) {
+        let now = monotonic_ns();
         if !self.roster.alive[j] {
+            // Already out (a scheduled kill): the supervisor confirms the exit.
+            if how == "supervisor" {
+                let confirm_ms = now.saturating_sub(died_ns) as f64 / 1e6;
+                self.event(json!({"event": "death_detected", "agent": j, "detected_by": how, "step": step, "since_kill_ms": confirm_ms}));
+            }
             return;
         }
         self.roster.alive[j] = false;
-        self.roster.died_at[j] = Some(step);
+        self.roster.absent[j].push((step, u64::MAX));
         self.roster.epoch += 1;
-        self.recorder.event(json!({
-            "event": "roster_change", "agent": j, "change": "left", "detected_by": how,
-            "step": step, "t": step as f64 * self.scenario.dt, "epoch": self.roster.epoch,
-            "live": self.roster.live(), "wall_ns": monotonic_ns(),
+        self.faults.deaths += 1;
+        let detect_ms = if died_ns > 0 {
+            now.saturating_sub(died_ns) as f64 / 1e6
+        } else {
+            f64::NAN
+        };
+        if detect_ms.is_finite() {
+            self.faults.detection_ms.push(detect_ms);
+        }
+        self.event(json!({"event": "death_detected", "agent": j, "pid": self.roster.pids[j], "detected_by": how, "step": step, "detection_ms": detect_ms}));
+        self.event(json!({
+            "event": "roster_change", "agent": j, "change": "left", "step": step,
+            "epoch": self.roster.epoch, "live": self.roster.live(),
         }));
     }
 
@@ -449,7 +523,7 @@ impl Clock<'_> {
                 .and_then(|s| s.parse::<usize>().ok())
             {
                 if j < self.n {
-                    self.mark_dead(j, step, "dead_node");
+                    self.mark_dead(j, step, "dead_node", 0);
                 }
             }
         }
@@ -461,7 +535,7 @@ impl Clock<'_> {
                 let gone = unsafe { libc::kill(pid as libc::pid_t, 0) } != 0
                     && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH);
                 if gone {
-                    self.mark_dead(j, step, "pid_gone");
+                    self.mark_dead(j, step, "pid_gone", 0);
                 }
             }
         }
@@ -478,7 +552,7 @@ impl Clock<'_> {
     fn emit_rows(&mut self, current: u64, flush: bool) {
         while self.next_row <= self.last && self.next_row <= current {
             let r = self.next_row;
-            let in_row = |c: &Self, j: usize| c.roster.died_at[j].is_none_or(|d| d > r);
+            let in_row = |c: &Self, j: usize| c.roster.in_row(j, r);
             let find =
                 |q: &VecDeque<WireSample>, step: u64| q.iter().find(|w| w.step == step).copied();
             let waiting = (0..self.n).any(|j| {
@@ -527,7 +601,6 @@ impl Clock<'_> {
             "realtime_factor".into(),
             json!(steps_per_s * self.scenario.dt),
         );
-        extra.insert("rows_lost".into(), json!(self.rows_lost));
         extra.insert("live_at_end".into(), json!(self.roster.live()));
         extra.insert("roster_epoch".into(), json!(self.roster.epoch));
         extra.insert(

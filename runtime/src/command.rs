@@ -43,6 +43,10 @@ pub struct ScenarioArgs {
     /// Kill agent ID at sim time T: `ID@T`, T in s (`10`, `10s`) or ms (`500ms`). Repeatable.
     #[arg(long = "kill", value_name = "ID@T", value_parser = parse_kill)]
     pub kills: Vec<Kill>,
+    /// Kill random agents at random times: RATE kills per second of sim time, drawn
+    /// from the seed (reproducible; written into the resolved scenario).
+    #[arg(long, value_name = "RATE")]
+    pub kill_random: Option<f64>,
 }
 
 impl ScenarioArgs {
@@ -55,6 +59,7 @@ impl ScenarioArgs {
             duration: self.duration,
             init: self.init.clone(),
             kills: self.kills.clone(),
+            kill_random: self.kill_random,
         })?;
         let dir = self
             .out
@@ -130,8 +135,13 @@ impl ClockArgs {
             .into());
         }
         opts.startup_timeout = Duration::from_secs_f64(self.startup_timeout);
+        // SAFETY: getppid cannot fail.
+        let parent = unsafe { libc::getppid() };
         let summary = run_clock(&scenario, &opts);
-        if !self.spawned {
+        // By hand, or when our supervisor died (we got SIGTERM from PR_SET_PDEATHSIG),
+        // nobody else will remove the run's files: we are the last to leave.
+        // SAFETY: as above.
+        if !self.spawned || unsafe { libc::getppid() } != parent {
             transport::finish_run(&self.run, Duration::from_secs(2))?;
         }
         summary
@@ -149,6 +159,9 @@ pub struct AgentArgs {
     /// This agent's id, 0..n-1.
     #[arg(long)]
     pub id: u32,
+    /// Restart a dead agent: resume from its last published sample and rejoin the roster.
+    #[arg(long)]
+    pub rejoin: bool,
 }
 
 impl AgentArgs {

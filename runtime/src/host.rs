@@ -35,6 +35,9 @@ pub struct AgentOptions {
     pub clock_timeout: Duration,
     /// Give up if no clock ever appears within this time.
     pub startup_timeout: Duration,
+    /// A respawned agent: resume from the last sample the clock has of it, and rejoin
+    /// the roster, instead of starting from the initial state.
+    pub rejoin: bool,
 }
 
 impl AgentOptions {
@@ -44,6 +47,7 @@ impl AgentOptions {
             id,
             clock_timeout: Duration::from_millis(500),
             startup_timeout: Duration::from_secs(60),
+            rejoin: false,
         }
     }
 }
@@ -131,8 +135,9 @@ pub fn run_agent(
     history.push_own(own_sample);
     let mut roster: Vec<u32> = Vec::with_capacity(n);
 
-    let send = |sample: &Sample, tick: u64, woke: u64, computed: u64| -> Result<()> {
+    let send = |sample: &Sample, tick: u64, woke: u64, computed: u64, extra: u32| -> Result<()> {
         let mut wire = WireSample::from_sample(id, sample);
+        wire.flags |= extra;
         wire.tick = tick;
         wire.t_woke_ns = woke;
         wire.t_computed_ns = computed;
@@ -146,7 +151,11 @@ pub fn run_agent(
     };
 
     // Announce step 0, and repeat until the first tick: the clock may start after us.
-    send(&own_sample, 0, 0, 0)?;
+    // A rejoining agent waits for a tick instead: the run is under way.
+    if !opts.rejoin {
+        send(&own_sample, 0, 0, 0, 0)?;
+    }
+    let mut rejoin_flag = 0;
     let started = Instant::now();
     let mut last_tick = Instant::now();
     let mut last_announce = Instant::now();
@@ -164,8 +173,8 @@ pub fn run_agent(
         }
         let Some(tick) = newest else {
             if !got_tick {
-                if last_announce.elapsed() > Duration::from_millis(100) {
-                    send(&own_sample, 0, 0, 0)?;
+                if !opts.rejoin && last_announce.elapsed() > Duration::from_millis(100) {
+                    send(&own_sample, 0, 0, 0, 0)?;
                     last_announce = Instant::now();
                 }
                 if started.elapsed() > opts.startup_timeout {
@@ -184,6 +193,7 @@ pub fn run_agent(
         };
         let woke = monotonic_ns();
         last_tick = Instant::now();
+        let first_tick = !got_tick;
         got_tick = true;
         let header = *tick.user_header();
         if header.scenario_hash != hash {
@@ -197,6 +207,26 @@ pub fn run_agent(
         let k = header.step;
         roster.clear();
         let entries = tick.payload();
+        if first_tick && opts.rejoin {
+            // Resume from the last sample we published before we died, at this step.
+            if let Some(e) = entries.get(id as usize).filter(|e| e.is(flags::VALID)) {
+                let last = e.sample();
+                own = Kinematics {
+                    p: last.p,
+                    v: last.v,
+                };
+                own_sample = Sample {
+                    step: k,
+                    p: last.p,
+                    v: last.v,
+                    u: last.u,
+                };
+            } else {
+                own_sample.step = k;
+            }
+            history.push_own(own_sample);
+            rejoin_flag = flags::REJOIN;
+        }
         history.push_snapshot(k, |row| {
             for (slot, entry) in row.iter_mut().zip(entries) {
                 if entry.is(flags::VALID) && entry.id != id {
@@ -228,7 +258,8 @@ pub fn run_agent(
                 u,
             };
             history.push_own(own_sample);
-            send(&own_sample, k, woke, monotonic_ns())?;
+            send(&own_sample, k, woke, monotonic_ns(), rejoin_flag)?;
+            rejoin_flag = 0;
         }
     }
 }

@@ -13,6 +13,7 @@ pub mod host;
 pub mod init;
 pub mod latency;
 pub mod metrics;
+pub mod paper;
 pub mod plot;
 pub mod record;
 pub mod recorder;

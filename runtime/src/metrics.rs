@@ -96,6 +96,8 @@ pub struct Outcome {
     pub final_gamma: Option<f64>,
     /// Mean gamma over the steps with t ≥ T − 5 s.
     pub gamma_last5s_mean: Option<f64>,
+    /// Mean gamma over the whole run: higher when alignment comes sooner.
+    pub gamma_mean: Option<f64>,
     /// First time gamma ≥ 0.95.
     pub t_gamma95: Option<f64>,
     /// S = Σ ‖c[k+1] − c[k]‖.
@@ -111,6 +113,7 @@ pub struct OutcomeAcc {
     last5_from: u64,
     out: Outcome,
     last5: (f64, usize),
+    all: (f64, usize),
     prev_centroid: Option<DVec3>,
 }
 
@@ -122,6 +125,7 @@ impl OutcomeAcc {
             last5_from: steps.saturating_sub((5.0 / dt).round() as u64),
             out: Outcome::default(),
             last5: (0.0, 0),
+            all: (0.0, 0),
             prev_centroid: None,
         }
     }
@@ -129,6 +133,8 @@ impl OutcomeAcc {
     pub fn add(&mut self, step: u64, m: &StepMetrics) {
         self.out.final_gamma = m.gamma.is_finite().then_some(m.gamma);
         if m.gamma.is_finite() {
+            self.all.0 += m.gamma;
+            self.all.1 += 1;
             if step >= self.last5_from {
                 self.last5.0 += m.gamma;
                 self.last5.1 += 1;
@@ -151,6 +157,7 @@ impl OutcomeAcc {
     pub fn outcome(&self) -> Outcome {
         let mut o = self.out.clone();
         o.gamma_last5s_mean = (self.last5.1 > 0).then(|| self.last5.0 / self.last5.1 as f64);
+        o.gamma_mean = (self.all.1 > 0).then(|| self.all.0 / self.all.1 as f64);
         o
     }
 }
@@ -258,5 +265,6 @@ mod tests {
         assert_eq!(o.dmin_run, Some(1.5));
         // mean of k/500 for k in 250..=500
         assert!((o.gamma_last5s_mean.unwrap() - 0.75).abs() < 1e-12);
+        assert!((o.gamma_mean.unwrap() - 0.5).abs() < 1e-12);
     }
 }

@@ -144,7 +144,7 @@ fn thin<T: Copy>(v: &[T]) -> Vec<T> {
     }
     let stride = v.len().div_ceil(MAX_POINTS).max(1);
     let mut out: Vec<T> = v.iter().step_by(stride).copied().collect();
-    if (v.len() - 1) % stride != 0 {
+    if !(v.len() - 1).is_multiple_of(stride) {
         out.extend(v.last().copied());
     }
     out

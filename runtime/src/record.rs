@@ -5,7 +5,7 @@
 //! interrupted run keeps every completed step, and finishing costs nothing extra.
 
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -125,12 +125,16 @@ impl<W: Write> Write for Hashing<W> {
 }
 
 /// Writes a run directory step by step.
+///
+/// Each step's rows go out in one `write` of whole lines, so whatever kills the writer
+/// (even SIGKILL) leaves only complete steps behind.
 pub struct RunWriter {
     dir: PathBuf,
     scenario: Scenario,
     radius: Vec<f64>,
-    trajectories: Hashing<BufWriter<File>>,
-    metrics: BufWriter<File>,
+    trajectories: Hashing<File>,
+    metrics: File,
+    line: String,
     outcome: OutcomeAcc,
     last_step: Option<u64>,
 }
@@ -141,12 +145,12 @@ impl RunWriter {
     pub fn create(dir: &Path, scenario: &Scenario, initial: &[Kinematics]) -> io::Result<Self> {
         write_resolved_scenario(dir, scenario, initial)?;
         let mut trajectories = Hashing {
-            inner: BufWriter::with_capacity(1 << 16, File::create(dir.join("trajectories.csv"))?),
+            inner: File::create(dir.join("trajectories.csv"))?,
             hash: Sha256::new(),
         };
-        writeln!(trajectories, "{TRAJECTORIES_HEADER}")?;
-        let mut metrics = BufWriter::new(File::create(dir.join("metrics.csv"))?);
-        writeln!(metrics, "{METRICS_HEADER}")?;
+        trajectories.write_all(format!("{TRAJECTORIES_HEADER}\n").as_bytes())?;
+        let mut metrics = File::create(dir.join("metrics.csv"))?;
+        metrics.write_all(format!("{METRICS_HEADER}\n").as_bytes())?;
         Ok(RunWriter {
             dir: dir.to_path_buf(),
             radius: scenario.agent_params().iter().map(|p| p.r).collect(),
@@ -154,6 +158,7 @@ impl RunWriter {
             scenario: scenario.clone(),
             trajectories,
             metrics,
+            line: String::new(),
             last_step: None,
         })
     }
@@ -164,21 +169,26 @@ impl RunWriter {
 
     /// Records step `step`: the live agents in ascending id order.
     pub fn step(&mut self, step: u64, agents: &[AgentFrame]) -> io::Result<StepMetrics> {
+        use std::fmt::Write as _;
         let t = step as f64 * self.scenario.dt;
-        let w = &mut self.trajectories;
+        let line = &mut self.line;
+        line.clear();
         for a in agents {
-            writeln!(
-                w,
+            let _ = writeln!(
+                line,
                 "{step},{t},{},{},{},{},{},{},{},{},{},{}",
                 a.id, a.p.x, a.p.y, a.p.z, a.v.x, a.v.y, a.v.z, a.u.x, a.u.y, a.u.z
-            )?;
+            );
         }
+        self.trajectories.write_all(line.as_bytes())?;
         let m = step_metrics(agents, &self.radius);
-        writeln!(
-            self.metrics,
+        line.clear();
+        let _ = writeln!(
+            line,
             "{step},{t},{},{},{},{},{},{},{}",
             m.gamma, m.dmin, m.dmean, m.dmax, m.centroid.x, m.centroid.y, m.centroid.z
-        )?;
+        );
+        self.metrics.write_all(line.as_bytes())?;
         self.outcome.add(step, &m);
         self.last_step = Some(step);
         Ok(m)
@@ -224,6 +234,63 @@ pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<()> {
     text.push('\n');
     std::fs::write(&tmp, text)?;
     std::fs::rename(tmp, dir.join("summary.json"))
+}
+
+/// Rebuilds summary.json from the run files of a run whose clock died before writing
+/// it: every complete step of trajectories.csv and metrics.csv counts, and a torn last
+/// line (if any) is cut off first.
+pub fn recover_summary(
+    dir: &Path,
+    scenario: &Scenario,
+    engine: &str,
+    fault: &str,
+) -> io::Result<Summary> {
+    let mut outcome = OutcomeAcc::new(scenario.steps(), scenario.dt);
+    let mut last_step = None;
+    for name in ["trajectories.csv", "metrics.csv"] {
+        let path = dir.join(name);
+        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        if !text.is_empty() && !text.ends_with('\n') {
+            let keep = text.rfind('\n').map_or(0, |i| i + 1);
+            std::fs::write(&path, &text[..keep])?;
+        }
+    }
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap_or_default();
+    for line in metrics.lines().skip(1) {
+        let f: Vec<f64> = line.split(',').filter_map(|x| x.parse().ok()).collect();
+        if f.len() == 9 {
+            let step = f[0] as u64;
+            outcome.add(
+                step,
+                &StepMetrics {
+                    gamma: f[2],
+                    dmin: f[3],
+                    dmean: f[4],
+                    dmax: f[5],
+                    centroid: swarmrt_agents::DVec3::new(f[6], f[7], f[8]),
+                },
+            );
+            last_step = Some(step);
+        }
+    }
+    let bytes = std::fs::read(dir.join("trajectories.csv")).unwrap_or_default();
+    let mut extra = serde_json::Map::new();
+    extra.insert("fault".into(), serde_json::Value::String(fault.to_string()));
+    let summary = Summary {
+        scenario: scenario.name.clone(),
+        engine: engine.to_string(),
+        completed: false,
+        agents: scenario.agents,
+        steps: scenario.steps(),
+        last_step,
+        dt: scenario.dt,
+        seed: scenario.seed,
+        outcome: outcome.outcome(),
+        trajectory_sha256: hex(&Sha256::digest(&bytes)),
+        extra,
+    };
+    write_summary(dir, &summary)?;
+    Ok(summary)
 }
 
 /// Reads a run directory's summary.json.

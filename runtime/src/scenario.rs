@@ -115,6 +115,32 @@ pub struct Overrides {
     pub duration: Option<f64>,
     pub init: Option<PathBuf>,
     pub kills: Vec<Kill>,
+    /// Random kills per second of sim time (`--kill-random`), drawn from the seed.
+    pub kill_random: Option<f64>,
+}
+
+/// A reproducible random kill schedule: a Poisson process of `rate` kills per second
+/// of sim time, each taking a random agent not killed yet, from the fault stream of
+/// `seed`, never killing the last agent. Times fall on step boundaries.
+pub fn random_kills(agents: usize, duration: f64, dt: f64, rate: f64, seed: u64) -> Vec<Kill> {
+    use rand::Rng;
+    let mut g = swarmrt_agents::NoiseRng::for_faults(seed);
+    let rng = g.rng();
+    let mut left: Vec<usize> = (0..agents).collect();
+    let mut kills = Vec::new();
+    let mut t = 0.0;
+    while rate > 0.0 && left.len() > 1 {
+        // Exponential inter-arrival time, by inversion.
+        let u: f64 = rng.random::<f64>();
+        t += -(1.0 - u).ln() / rate;
+        let at = (t / dt).round() * dt;
+        if at > duration {
+            break;
+        }
+        let agent = left.swap_remove(rng.random_range(0..left.len()));
+        kills.push(Kill { agent, at });
+    }
+    kills
 }
 
 /// The built-in scenarios: name and one-line description.
@@ -247,6 +273,18 @@ impl Scenario {
             self.init.file = Some(file.clone());
         }
         self.kills.extend(o.kills.iter().copied());
+        if let Some(rate) = o.kill_random {
+            if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
+                return Err(InputError::range(
+                    "--kill-random",
+                    rate,
+                    "must be a rate in (0, 1000] kills per second",
+                ));
+            }
+            self.validate()?;
+            let random = random_kills(self.agents, self.duration, self.dt, rate, self.seed);
+            self.kills.extend(random);
+        }
         self.validate()
     }
 
@@ -537,6 +575,24 @@ mod tests {
         assert_eq!(p[2].tau, 0.1);
         assert_eq!(p[1], s.params);
         assert_eq!(s.max_delay_steps(), 5);
+    }
+
+    #[test]
+    fn random_kills_are_reproducible_distinct_and_in_range() {
+        let a = random_kills(10, 25.0, 0.02, 0.3, 7);
+        assert_eq!(a, random_kills(10, 25.0, 0.02, 0.3, 7));
+        assert_ne!(a, random_kills(10, 25.0, 0.02, 0.3, 8));
+        assert!(!a.is_empty());
+        let mut ids: Vec<usize> = a.iter().map(|k| k.agent).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids.len(), a.len(), "an agent is killed twice");
+        assert!(a
+            .iter()
+            .all(|k| k.at >= 0.0 && k.at <= 25.0 && k.agent < 10));
+        assert!(a.windows(2).all(|w| w[0].at <= w[1].at));
+        // Never the last agent.
+        assert!(random_kills(3, 1000.0, 0.02, 10.0, 1).len() == 2);
     }
 
     #[test]

@@ -21,7 +21,9 @@ use crate::clock::Mode;
 use crate::error::{Error, Result};
 use crate::host::stop_flag;
 use crate::init;
-use crate::record::{create_run_dir, read_summary, write_resolved_scenario, Summary};
+use crate::record::{
+    create_run_dir, read_summary, recover_summary, write_resolved_scenario, Summary,
+};
 use crate::scenario::Scenario;
 use crate::transport::{self, ipc, Services};
 use crate::wire::{flags, monotonic_ns, WireSample};
@@ -37,6 +39,24 @@ pub struct RunOptions {
     pub exe: PathBuf,
     /// Show a progress bar (only when stdout is a terminal).
     pub progress: bool,
+    /// Restart a dead agent after this delay (it resumes from its last sample).
+    pub respawn: Option<Duration>,
+    /// SIGKILL the clock once the run reaches this sim time (fault injection).
+    pub kill_clock_at: Option<f64>,
+}
+
+impl RunOptions {
+    pub fn new(mode: Mode, out: &Path, exe: &Path) -> Self {
+        RunOptions {
+            mode,
+            run: None,
+            out: out.to_path_buf(),
+            exe: exe.to_path_buf(),
+            progress: false,
+            respawn: None,
+            kill_clock_at: None,
+        }
+    }
 }
 
 /// What `run` observed.
@@ -101,8 +121,9 @@ pub fn spawn_reaper() -> Receiver<Exit> {
     rx
 }
 
-/// Starts one child: its own process group, killed if we die. Never `wait()` on it
-/// through std: reap it with `waitpid`.
+/// Starts one child in its own process group. If we die it gets SIGTERM, on which it
+/// stops cleanly (the clock then tells the agents and removes the run's files). Never
+/// `wait()` on it through std: reap it with `waitpid`.
 pub fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
     let parent = std::process::id() as libc::pid_t;
     let mut cmd = Command::new(exe);
@@ -114,7 +135,7 @@ pub fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
     // SAFETY: only async-signal-safe calls between fork and exec.
     unsafe {
         cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
             // The parent may have died before prctl took effect.
@@ -223,19 +244,31 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
 
     let mut alive: usize = scenario.agents;
     let mut clock_exit = None;
+    let mut clock_died_ns = 0;
     let mut interrupted = false;
     let mut stop_sent_at: Option<Instant> = None;
-    let ticker = channel::tick(Duration::from_millis(50));
+    let mut clock_killed = false;
+    let mut last_step = 0u64;
+    // (when, agent) of pending restarts.
+    let mut respawns: Vec<(Instant, usize)> = Vec::new();
+    let ticker = channel::tick(Duration::from_millis(10));
+    let mut last_progress = Instant::now();
     while clock_exit.is_none() {
         channel::select! {
             recv(reaper) -> msg => {
-                let Ok((pid, code, _at)) = msg else { break };
+                let Ok((pid, code, at)) = msg else { break };
                 match who.get(&pid) {
-                    Some(None) => clock_exit = Some(code),
+                    Some(None) => {
+                        clock_exit = Some(code);
+                        clock_died_ns = at;
+                    }
                     Some(Some(id)) => {
                         alive -= 1;
                         // Tell the clock at once: it leaves the roster from the next step.
-                        tell_clock(WireSample { id: *id as u32, flags: flags::DEAD, pid, t_sent_ns: monotonic_ns(), ..Default::default() });
+                        tell_clock(WireSample { id: *id as u32, flags: flags::DEAD, pid, t_woke_ns: at, t_sent_ns: monotonic_ns(), ..Default::default() });
+                        if let Some(after) = opts.respawn.filter(|_| !interrupted) {
+                            respawns.push((Instant::now() + after, *id));
+                        }
                         if code != 0 && !interrupted {
                             // Printed even without a progress bar: a lost agent is news.
                             bar.suspend(|| eprintln!("swarmrt: agent {id} (pid {pid}) exited with {code}; the run goes on without it"));
@@ -245,11 +278,35 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
                 }
             }
             recv(ticker) -> _ => {
+                for (_, id) in respawns.iter().filter(|(when, _)| *when <= Instant::now()) {
+                    let mut args = vec!["agent".into(), scenario_arg.clone(), "--run".into(), run.clone(), "--id".into(), id.to_string(), "--rejoin".into()];
+                    args.shrink_to_fit();
+                    match spawn(&opts.exe, &args) {
+                        Ok(pid) => {
+                            who.insert(pid, Some(*id));
+                            agent_pids.push(pid);
+                            alive += 1;
+                            tell_clock(WireSample { id: *id as u32, flags: flags::RESPAWNED, pid, ..Default::default() });
+                        }
+                        Err(e) => bar.suspend(|| eprintln!("swarmrt: cannot respawn agent {id}: {e}")),
+                    }
+                }
+                respawns.retain(|(when, _)| *when > Instant::now());
                 let mut newest = None;
                 while let Ok(Some(p)) = progress.receive() {
                     newest = Some(*p);
                 }
                 if let Some(p) = newest {
+                    last_step = p.step;
+                    if let Some(t) = opts.kill_clock_at {
+                        if !clock_killed && p.step as f64 * scenario.dt >= t {
+                            kill(clock_pid, libc::SIGKILL);
+                            clock_killed = true;
+                        }
+                    }
+                }
+                if let Some(p) = newest.filter(|_| last_progress.elapsed() >= Duration::from_millis(50)) {
+                    last_progress = Instant::now();
                     bar.set_position(p.step);
                     bar.set_message(format!(
                         "t = {:.2} s  gamma {:.3}  live {}  misses {}  worst step {:.2} ms",
@@ -272,14 +329,17 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
     }
     bar.finish_and_clear();
 
-    // The clock is gone: agents were told to stop; give them a moment, then force.
+    // The clock is gone: agents were told to stop (or notice a dead clock on their
+    // own); give them a moment, then force.
     let deadline = Instant::now() + Duration::from_secs(2);
+    let mut agents_gone_ns = monotonic_ns();
     while alive > 0 {
         let left = deadline.saturating_duration_since(Instant::now());
         match reaper.recv_timeout(left) {
-            Ok((pid, _, _)) => {
+            Ok((pid, _, at)) => {
                 if matches!(who.get(&pid), Some(Some(_))) {
                     alive -= 1;
+                    agents_gone_ns = at;
                 }
             }
             Err(_) => {
@@ -305,12 +365,35 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
     drop(node);
     let leftovers = transport::finish_run(&run, Duration::from_secs(1))?;
 
-    let summary = read_summary(&opts.out).map_err(|e| match clock_exit {
-        Some(code) if code != 0 => Error::Fault(format!(
-            "the clock exited with {code} before writing summary.json"
-        )),
-        _ => e.into(),
-    })?;
+    let clock_fault = match clock_exit {
+        Some(code) if code != 0 && code != 130 => Some(code),
+        _ => None,
+    };
+    if let Some(code) = clock_fault {
+        // The clock died: keep what it wrote, and say so.
+        let after_ms = agents_gone_ns.saturating_sub(clock_died_ns) as f64 / 1e6;
+        let fault = format!(
+            "the clock died (exit {code}) near step {last_step}; every agent had exited {after_ms:.0} ms after it"
+        );
+        if !opts.out.join("summary.json").exists() {
+            recover_summary(
+                &opts.out,
+                scenario,
+                &format!("run {}", opts.mode.name()),
+                &fault,
+            )?;
+        }
+        return Err(Error::Fault(format!(
+            "{fault}; the run files in {} keep every complete step{}",
+            opts.out.display(),
+            if leftovers.is_empty() {
+                ""
+            } else {
+                " (some iceoryx2 files remain)"
+            }
+        )));
+    }
+    let summary = read_summary(&opts.out)?;
     Ok(RunReport {
         summary,
         run,

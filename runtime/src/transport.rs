@@ -46,7 +46,7 @@ pub fn check_run_name(run: &str) -> Result<(), InputError> {
         Err(InputError::range(
             "--run",
             format!("{run:?}"),
-            format!("must be 1 to {MAX_RUN_NAME} characters of A-Z a-z 0-9 _ -"),
+            format!("must be 1 to {MAX_RUN_NAME} characters of A-Z a-z 0-9 -"),
         ))
     }
 }
@@ -320,6 +320,42 @@ pub fn finish_run(run: &str, patience: std::time::Duration) -> Result<Vec<std::p
         let _ = std::fs::remove_file(path);
     }
     Ok(leftover_files(run))
+}
+
+/// Every run that has files in /dev/shm or /tmp/iceoryx2 but no live node: cleans each
+/// (see [`finish_run`]) and returns their names.
+pub fn clean_all() -> Result<Vec<String>> {
+    let mut runs = std::collections::BTreeSet::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![std::path::PathBuf::from(dir)];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+                if e.path().is_dir() {
+                    stack.push(e.path());
+                    continue;
+                }
+                let name = e.file_name().to_string_lossy().into_owned();
+                // Run names have no '_': the first one after the prefix ends it.
+                if let Some((run, _)) = name
+                    .strip_prefix("iox2_swarmrt_")
+                    .and_then(|r| r.split_once('_'))
+                {
+                    if check_run_name(run).is_ok() {
+                        runs.insert(run.to_string());
+                    }
+                }
+            }
+        }
+    }
+    let mut cleaned = Vec::new();
+    for run in runs {
+        if any_node_alive(&config(&run)?) {
+            continue;
+        }
+        finish_run(&run, std::time::Duration::ZERO)?;
+        cleaned.push(run);
+    }
+    Ok(cleaned)
 }
 
 /// Removes what dead processes of the run left behind. A node is created and dropped

@@ -16,6 +16,10 @@ pub mod flags {
     pub const DEAD: u32 = 1 << 2;
     /// From the supervisor: stop the run now (Ctrl-C).
     pub const STOP: u32 = 1 << 3;
+    /// From a respawned agent: its first sample, asking to rejoin the roster.
+    pub const REJOIN: u32 = 1 << 4;
+    /// From the supervisor: agent `id` was restarted as process `pid`.
+    pub const RESPAWNED: u32 = 1 << 5;
 }
 
 /// One agent's state sample, as published on the state service and carried in ticks.
