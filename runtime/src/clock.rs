@@ -82,6 +82,9 @@ impl ClockOptions {
     }
 }
 
+/// How long before a tick's deadline the clock stops listening and sleeps precisely.
+const LISTEN_MARGIN_NS: u64 = 300_000;
+
 /// Steps a realtime row may wait for a late sample before it is written without it.
 const GRACE: u64 = 50;
 
@@ -240,6 +243,19 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         }
         let deadline = t0 + k * clock.dt_ns;
         if opts.mode.paced() {
+            // Listen while we wait (a death or a stop is handled at once), then sleep
+            // the last stretch with clock_nanosleep for a precise tick.
+            loop {
+                let now = monotonic_ns();
+                if now + LISTEN_MARGIN_NS >= deadline {
+                    break;
+                }
+                transport::wait(
+                    &state_ready,
+                    Duration::from_nanos(deadline - now - LISTEN_MARGIN_NS),
+                )?;
+                clock.drain(&states)?;
+            }
             sleep_until_ns(deadline);
         }
         clock.publish_tick(&tick_pub, &tick_ready, k, hash, 0)?;
@@ -606,6 +622,17 @@ impl Clock<'_> {
         extra.insert(
             "latency".into(),
             serde_json::to_value(self.latency.report()).unwrap_or_default(),
+        );
+        let f = &self.faults;
+        let mut det = f.detection_ms.clone();
+        det.sort_by(f64::total_cmp);
+        extra.insert(
+            "faults".into(),
+            json!({
+                "kills": f.kills, "deaths": f.deaths, "respawns": f.respawns, "rejoins": f.rejoins,
+                "detection_ms_max": det.last(), "detection_ms_p50": det.get(det.len() / 2),
+                "rows_lost": self.rows_lost,
+            }),
         );
         Ok(self
             .recorder

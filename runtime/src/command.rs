@@ -168,11 +168,9 @@ impl AgentArgs {
     /// Runs the agent with `controller` until the clock stops it.
     pub fn execute(&self, controller: Arc<dyn Controller>) -> Result<AgentExit> {
         let (scenario, _) = self.scenario.resolve()?;
-        let result = run_agent(
-            &scenario,
-            &AgentOptions::new(&self.run, self.id),
-            controller,
-        );
+        let mut opts = AgentOptions::new(&self.run, self.id);
+        opts.rejoin = self.rejoin;
+        let result = run_agent(&scenario, &opts, controller);
         if result.is_err() {
             // The clock died: the last agent out cleans up.
             let _ = transport::finish_run(&self.run, Duration::ZERO);

@@ -214,11 +214,34 @@ impl Services {
 
 /// Waits on `listener` up to `timeout`, discarding the event ids (the data is in the
 /// pub/sub services; the event only wakes us).
+///
+/// Blocks in `ppoll` on the listener's socket rather than in `timed_wait`: a socket
+/// receive timeout is rounded to the kernel's tick (4 ms here), which made the realtime
+/// clock overshoot its deadlines; `ppoll` takes a high-resolution timeout.
 pub fn wait(listener: &Listener<Svc>, timeout: Duration) -> Result<()> {
-    listener
-        .timed_wait(|_| {}, timeout)
-        .map(|_| ())
-        .map_err(ipc("wait"))
+    // SAFETY: the descriptor belongs to the listener, which outlives this call.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one pollfd we own, a timespec we own, no signal mask change.
+    let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if rc < 0 && std::io::Error::last_os_error().raw_os_error() != Some(libc::EINTR) {
+        return Err(Error::Ipc(format!(
+            "ppoll: {}",
+            std::io::Error::last_os_error()
+        )));
+    }
+    if rc > 0 {
+        listener.try_wait(|_| {}).map_err(ipc("wait"))?;
+    }
+    Ok(())
 }
 
 /// Names of the dead nodes of a run, after removing their stale resources.
