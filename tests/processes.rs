@@ -153,6 +153,9 @@ fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
     );
     let wall = started.elapsed();
     assert!(wall >= Duration::from_secs(3), "{wall:?}");
+    for figure in ["latency.svg", "trajectories.svg", "metrics.svg"] {
+        assert!(dir.join(figure).is_file(), "run did not draw {figure}");
+    }
     assert!(
         wall < Duration::from_secs(12),
         "realtime took {wall:?} for 3 s"
@@ -164,10 +167,25 @@ fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
     for stage in ["wake", "compute", "publish", "step", "tick_jitter"] {
         let text =
             std::fs::read_to_string(dir.join("latency").join(format!("{stage}.hgrm"))).unwrap();
-        assert!(
-            text.contains("Percentile") && text.contains("#[Max"),
+        let rows = swarmrt_runtime::latency::parse_percentile_distribution(&text).unwrap();
+        let total = rows.last().unwrap().2;
+        assert_eq!(
+            total,
+            lat["stages"][stage]["count"].as_u64().unwrap(),
             "{stage}.hgrm"
         );
+    }
+    // One entry per agent per step: ticks 0..=K, each answered by all 10 agents (late
+    // answers count too; only a tick an agent overslept entirely has none).
+    let compute = lat["stages"]["compute"]["count"].as_u64().unwrap();
+    assert!(compute <= 10 * 151);
+    if lat["deadline_misses"] == 0 {
+        assert_eq!(compute, 10 * 151);
+        assert_eq!(lat["stages"]["step"]["count"], 151);
+        let agents = std::fs::read_to_string(dir.join("latency/agents.csv")).unwrap();
+        for line in agents.lines().skip(1) {
+            assert_eq!(line.split(',').nth(1), Some("151"), "{line}");
+        }
     }
     if lat["deadline_misses"] == 0 {
         assert_eq!(

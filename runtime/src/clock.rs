@@ -88,6 +88,15 @@ const LISTEN_MARGIN_NS: u64 = 300_000;
 /// Steps a realtime row may wait for a late sample before it is written without it.
 const GRACE: u64 = 50;
 
+/// A published tick awaiting its answers: its step latency is recorded when the last
+/// of the agents live at publication has answered.
+struct TickTrack {
+    step: u64,
+    published: u64,
+    expected: usize,
+    received: usize,
+}
+
 /// Per-agent bookkeeping of the clock.
 struct Roster {
     alive: Vec<bool>,
@@ -142,7 +151,8 @@ struct Clock<'a> {
     tick_published_ns: u64,
     /// The step the states being gathered belong to.
     gathering: u64,
-    last_state_ns: u64,
+    /// The recent ticks and how many of their answers are in.
+    ticks: VecDeque<TickTrack>,
     gamma: f64,
 }
 
@@ -190,7 +200,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         stop_requested: false,
         tick_published_ns: 0,
         gathering: 0,
-        last_state_ns: 0,
+        ticks: VecDeque::new(),
         gamma: f64::NAN,
     };
     let hash = scenario_hash(scenario);
@@ -267,7 +277,6 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         }
         // Gather the step-(k+1) states.
         clock.gathering = k + 1;
-        clock.last_state_ns = clock.tick_published_ns;
         let next_deadline = deadline + clock.dt_ns;
         loop {
             clock.drain(&states)?;
@@ -275,10 +284,6 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
                 break;
             }
             if clock.all_in(k + 1) {
-                clock.latency.record(
-                    Stage::Step,
-                    clock.last_state_ns.saturating_sub(clock.tick_published_ns),
-                );
                 break;
             }
             let now = monotonic_ns();
@@ -387,16 +392,25 @@ impl Clock<'_> {
             while q.len() > (GRACE + 2) as usize {
                 q.pop_front();
             }
-            if w.step == self.gathering && w.tick + 1 == self.gathering && w.t_woke_ns != 0 {
-                let published = self.tick_published_ns;
-                self.latency
-                    .record(Stage::Wake, w.t_woke_ns.saturating_sub(published));
-                self.latency
-                    .record(Stage::Compute, w.t_computed_ns.saturating_sub(w.t_woke_ns));
-                self.latency
-                    .record(Stage::Publish, now.saturating_sub(w.t_sent_ns));
-                self.latency.record_agent(j, now.saturating_sub(published));
-                self.last_state_ns = now;
+            // The answer to a tick (not a catch-up step): record it against that tick,
+            // late or not, so a miss shows in the histograms instead of vanishing.
+            if w.step == w.tick + 1 && w.t_woke_ns != 0 {
+                if let Some(t) = self.ticks.iter_mut().rev().find(|t| t.step == w.tick) {
+                    let published = t.published;
+                    t.received += 1;
+                    let complete = t.received == t.expected;
+                    self.latency
+                        .record(Stage::Wake, w.t_woke_ns.saturating_sub(published));
+                    self.latency
+                        .record(Stage::Compute, w.t_computed_ns.saturating_sub(w.t_woke_ns));
+                    self.latency
+                        .record(Stage::Publish, now.saturating_sub(w.t_sent_ns));
+                    self.latency.record_agent(j, now.saturating_sub(published));
+                    if complete {
+                        self.latency
+                            .record(Stage::Step, now.saturating_sub(published));
+                    }
+                }
             }
         }
         Ok(())
@@ -440,6 +454,17 @@ impl Clock<'_> {
         sample.send().map_err(ipc("send tick"))?;
         notifier.notify().map_err(ipc("notify agents"))?;
         self.tick_published_ns = published;
+        if tick_flags & TICK_STOP == 0 {
+            self.ticks.push_back(TickTrack {
+                step,
+                published,
+                expected: self.roster.live(),
+                received: 0,
+            });
+            while self.ticks.len() > GRACE as usize {
+                self.ticks.pop_front();
+            }
+        }
         Ok(())
     }
 

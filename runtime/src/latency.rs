@@ -260,3 +260,54 @@ pub fn parse_percentile_distribution(text: &str) -> Result<Vec<(f64, f64, u64)>,
     }
     Ok(rows)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentile_files_round_trip_and_report_counts() {
+        let mut l = Latency::new(3, 20_000_000);
+        for i in 1..=1000u64 {
+            l.record(Stage::Step, i * 1000); // 1 µs .. 1 ms
+            l.record_agent((i % 3) as usize, i * 1000);
+        }
+        l.miss(1);
+        let dir = tempfile::tempdir().unwrap();
+        l.write(dir.path()).unwrap();
+        let text = std::fs::read_to_string(dir.path().join("latency/step.hgrm")).unwrap();
+        let rows = parse_percentile_distribution(&text).unwrap();
+        let (max_value, last_q, total) = *rows.last().unwrap();
+        assert_eq!(total, 1000);
+        assert_eq!(last_q, 1.0);
+        assert!((max_value - 1000.0).abs() < 1.0, "max {max_value} µs");
+        // Percentiles rise, counts accumulate.
+        assert!(rows
+            .windows(2)
+            .all(|w| w[0].1 <= w[1].1 && w[0].2 <= w[1].2));
+        let p50 = rows.iter().find(|r| r.1 >= 0.5).unwrap().0;
+        assert!((p50 - 500.0).abs() < 2.0, "p50 {p50}");
+        assert!(text.contains("#[Max") && text.contains("SubBuckets     =         2048"));
+        let report = l.report();
+        assert_eq!(report.deadline_misses, 1);
+        assert_eq!(report.stages["step"].count, 1000);
+        assert!((report.step_p99_budget_share - 990.0 / 20_000.0).abs() < 0.001);
+        let agents = std::fs::read_to_string(dir.path().join("latency/agents.csv")).unwrap();
+        assert_eq!(agents.lines().count(), 4);
+        assert!(agents.lines().nth(2).unwrap().ends_with(",1"), "{agents}");
+        assert!(
+            !dir.path().join("latency/wake.hgrm").exists(),
+            "empty stages are not written"
+        );
+    }
+
+    #[test]
+    fn malformed_percentile_files_are_reported_by_line() {
+        assert!(parse_percentile_distribution("Value Percentile\n1.0 x 3\n")
+            .unwrap_err()
+            .contains("line 2"));
+        assert!(parse_percentile_distribution("1.0\n")
+            .unwrap_err()
+            .contains("line 1"));
+    }
+}

@@ -1,0 +1,412 @@
+//! Fault injection end to end, with real processes: scheduled kills equal simulate,
+//! external kill -9, respawn and rejoin, clock death, supervisor death, random kills.
+
+mod common;
+use common::*;
+
+use std::path::Path;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: writes into our timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn alive(pid: i32) -> bool {
+    // SAFETY: signal 0 only probes.
+    unsafe { libc::kill(pid, 0) == 0 }
+}
+
+fn all_pids(dir: &Path) -> Vec<i32> {
+    let v = json(&dir.join("pids.json"));
+    let mut p = vec![v["clock"].as_i64().unwrap() as i32];
+    p.extend(
+        v["agents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_i64().unwrap() as i32),
+    );
+    p
+}
+
+fn leftovers(run: &str) -> Vec<String> {
+    let prefix = format!("iox2_swarmrt_{run}_");
+    let mut found = Vec::new();
+    let mut stack = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            if e.path().is_dir() {
+                stack.push(e.path());
+            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                found.push(e.path().display().to_string());
+            }
+        }
+    }
+    found
+}
+
+/// Waits until the run directory lists its pids (the processes are up).
+fn wait_for_pids(dir: &Path) -> Vec<i32> {
+    let until = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < until {
+        if let Ok(text) = std::fs::read_to_string(dir.join("pids.json")) {
+            if serde_json::from_str::<serde_json::Value>(&text).is_ok() {
+                return all_pids(dir);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("no pids.json in {}", dir.display());
+}
+
+fn wait_timeout(child: &mut std::process::Child, limit: Duration) -> std::process::ExitStatus {
+    let until = Instant::now() + limit;
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            panic!("run hung for more than {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn rows_of(dir: &Path, id: u32) -> Vec<u64> {
+    std::fs::read_to_string(dir.join("trajectories.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(2) == Some(&id.to_string()))
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn scheduled_kills_in_lockstep_equal_simulate() {
+    let tmp = tempdir();
+    let kills = ["--kill", "3@1s", "--kill", "7@2.5s"];
+    let sim = out(&tmp, "sim");
+    let mut a = vec![
+        "simulate",
+        "perturbed-fda",
+        "--duration",
+        "4",
+        "--no-plots",
+        "--out",
+        sim.to_str().unwrap(),
+    ];
+    a.extend(kills);
+    assert!(run(&a).status.success());
+    let name = unique("kill");
+    let dir = out(&tmp, &name);
+    let mut a = vec![
+        "run",
+        "perturbed-fda",
+        "--mode",
+        "fast",
+        "--duration",
+        "4",
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    a.extend(kills);
+    let o = run(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        summary(&dir)["trajectory_sha256"],
+        summary(&sim)["trajectory_sha256"]
+    );
+    // Agent 3's last row is the step before its kill (step 50).
+    assert_eq!(rows_of(&dir, 3).last(), Some(&49));
+    let s = summary(&dir);
+    assert_eq!(s["faults"]["kills"], 2);
+    assert_eq!(s["live_at_end"], 8);
+    assert!(events(&dir)
+        .iter()
+        .any(|e| e["event"] == "kill" && e["agent"] == 7 && e["step"] == 125));
+    assert!(leftovers(&name).is_empty());
+}
+
+#[test]
+fn random_kills_are_reproducible_and_equal_simulate() {
+    let tmp = tempdir();
+    let sim = out(&tmp, "sim");
+    let o = run(&[
+        "simulate",
+        "nominal-fda",
+        "--duration",
+        "3",
+        "--seed",
+        "11",
+        "--kill-random",
+        "2",
+        "--no-plots",
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scenario = std::fs::read_to_string(sim.join("scenario.toml")).unwrap();
+    let kills = scenario.matches("[[kill]]").count();
+    assert!(
+        kills >= 2,
+        "expected random kills in the resolved scenario:\n{scenario}"
+    );
+    let name = unique("rand");
+    let dir = out(&tmp, &name);
+    let mut child = swarmrt()
+        .args([
+            "run",
+            "nominal-fda",
+            "--mode",
+            "fast",
+            "--duration",
+            "3",
+            "--seed",
+            "11",
+            "--kill-random",
+            "2",
+            "--quiet",
+            "--no-plots",
+            "--run",
+            &name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_timeout(&mut child, Duration::from_secs(60)).success());
+    let s = summary(&dir);
+    assert_eq!(s["faults"]["kills"], kills);
+    assert_eq!(s["trajectory_sha256"], summary(&sim)["trajectory_sha256"]);
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+}
+
+#[test]
+fn external_kill_is_detected_within_a_step_and_the_run_completes() {
+    let tmp = tempdir();
+    let name = unique("ext");
+    let dir = out(&tmp, &name);
+    let mut child = swarmrt()
+        .args([
+            "run",
+            "nominal-fda",
+            "--duration",
+            "3",
+            "--quiet",
+            "--no-plots",
+            "--run",
+            &name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pids = wait_for_pids(&dir);
+    std::thread::sleep(Duration::from_millis(1000));
+    let killed_at = monotonic_ns();
+    // SAFETY: SIGKILL to agent 4, a grandchild we started.
+    unsafe { libc::kill(pids[1 + 4], libc::SIGKILL) };
+    assert!(wait_timeout(&mut child, Duration::from_secs(30)).success());
+    let s = summary(&dir);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["faults"]["deaths"], 1);
+    let ev = events(&dir);
+    let change = ev
+        .iter()
+        .find(|e| e["event"] == "roster_change" && e["agent"] == 4)
+        .expect("roster change");
+    let after_ms = (change["wall_ns"].as_u64().unwrap() - killed_at) as f64 / 1e6;
+    assert!(
+        after_ms <= 20.0,
+        "roster updated {after_ms} ms after the kill"
+    );
+    let detected = ev
+        .iter()
+        .find(|e| e["event"] == "death_detected" && e["agent"] == 4)
+        .unwrap();
+    assert!(detected["detection_ms"].as_f64().unwrap() <= 20.0);
+    // Every sample up to the death is kept; none after.
+    let rows = rows_of(&dir, 4);
+    let left = change["step"].as_u64().unwrap();
+    assert_eq!(rows.last(), Some(&(left - 1)));
+    assert_eq!(rows.len() as u64, left);
+    for pid in all_pids(&dir) {
+        assert!(!alive(pid), "process {pid} left behind");
+    }
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+}
+
+#[test]
+fn a_respawned_agent_rejoins_the_roster() {
+    let tmp = tempdir();
+    let name = unique("resp");
+    let dir = out(&tmp, &name);
+    let mut child = swarmrt()
+        .args([
+            "run",
+            "nominal-fda",
+            "--duration",
+            "3",
+            "--respawn",
+            "200ms",
+            "--quiet",
+            "--no-plots",
+            "--run",
+            &name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pids = wait_for_pids(&dir);
+    std::thread::sleep(Duration::from_millis(800));
+    // SAFETY: SIGKILL to agent 2.
+    unsafe { libc::kill(pids[1 + 2], libc::SIGKILL) };
+    assert!(wait_timeout(&mut child, Duration::from_secs(30)).success());
+    let s = summary(&dir);
+    assert_eq!(s["faults"]["respawns"], 1);
+    assert_eq!(s["faults"]["rejoins"], 1);
+    assert_eq!(s["live_at_end"], 10);
+    let ev = events(&dir);
+    let left = ev
+        .iter()
+        .find(|e| e["event"] == "roster_change" && e["agent"] == 2)
+        .unwrap()["step"]
+        .as_u64()
+        .unwrap();
+    let back = ev
+        .iter()
+        .find(|e| e["event"] == "rejoin" && e["agent"] == 2)
+        .unwrap()["step"]
+        .as_u64()
+        .unwrap();
+    assert!(back > left);
+    let rows = rows_of(&dir, 2);
+    assert!(rows.contains(&(left - 1)) && !rows.contains(&left));
+    assert!(
+        rows.contains(&back) && rows.contains(&150),
+        "rows after rejoin"
+    );
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+}
+
+#[test]
+fn clock_death_makes_every_agent_exit_and_run_fail() {
+    let tmp = tempdir();
+    let name = unique("clk");
+    let dir = out(&tmp, &name);
+    let started = Instant::now();
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--duration",
+        "30",
+        "--kill-clock-at",
+        "0.6s",
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(started.elapsed() < Duration::from_secs(10));
+    let err = stderr(&o);
+    let line = err
+        .lines()
+        .find(|l| l.contains("the clock died"))
+        .expect("fault reported");
+    // "every agent had exited N ms after it"
+    let ms: f64 = line
+        .split("exited ")
+        .nth(1)
+        .unwrap()
+        .split(" ms")
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(ms <= 1000.0, "agents took {ms} ms to notice");
+    let s = summary(&dir);
+    assert_eq!(s["completed"], false);
+    assert!(s["last_step"].as_u64().unwrap() >= 25);
+    for pid in all_pids(&dir) {
+        assert!(!alive(pid), "process {pid} outlived the clock");
+    }
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+}
+
+#[test]
+fn supervisor_death_leaves_no_orphan_and_no_file() {
+    let tmp = tempdir();
+    let name = unique("sup");
+    let dir = out(&tmp, &name);
+    let mut child = swarmrt()
+        .args([
+            "run",
+            "nominal-fda",
+            "--duration",
+            "30",
+            "--quiet",
+            "--no-plots",
+            "--run",
+            &name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pids = wait_for_pids(&dir);
+    std::thread::sleep(Duration::from_millis(500));
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let until = Instant::now() + Duration::from_secs(5);
+    while pids.iter().any(|p| alive(*p)) && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for pid in &pids {
+        assert!(!alive(*pid), "process {pid} outlived its supervisor");
+    }
+    let until = Instant::now() + Duration::from_secs(3);
+    while !leftovers(&name).is_empty() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+    assert_eq!(summary(&dir)["completed"], false);
+}
