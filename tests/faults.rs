@@ -256,11 +256,17 @@ fn external_kill_is_detected_within_a_step_and_the_run_completes() {
         .find(|e| e["event"] == "death_detected" && e["agent"] == 4)
         .unwrap();
     assert!(detected["detection_ms"].as_f64().unwrap() <= 20.0);
-    // Every sample up to the death is kept; none after.
+    // Every row up to the death is kept, none after. A death seen just after the
+    // agent's last sample costs that one row (it needs the u the agent never computed).
     let rows = rows_of(&dir, 4);
     let left = change["step"].as_u64().unwrap();
-    assert_eq!(rows.last(), Some(&(left - 1)));
-    assert_eq!(rows.len() as u64, left);
+    let last = *rows.last().unwrap();
+    assert!(
+        last + 2 >= left && last < left,
+        "rows stop at {last}, left at {left}"
+    );
+    assert_eq!(rows.len() as u64, last + 1, "a gap before the death");
+    assert!(summary(&dir)["faults"]["rows_lost"].as_u64().unwrap() <= 1);
     for pid in all_pids(&dir) {
         assert!(!alive(pid), "process {pid} left behind");
     }
@@ -315,7 +321,14 @@ fn a_respawned_agent_rejoins_the_roster() {
         .unwrap();
     assert!(back > left);
     let rows = rows_of(&dir, 2);
-    assert!(rows.contains(&(left - 1)) && !rows.contains(&left));
+    // Its rows stop at the death (the last may be lost: a row needs the u the dead
+    // agent never computed) and resume at the rejoin.
+    let last_before = *rows.iter().filter(|r| **r < left).max().unwrap();
+    assert!(
+        last_before + 2 >= left,
+        "rows stop at {last_before}, left at {left}"
+    );
+    assert!(!rows.iter().any(|r| (left..back).contains(r)));
     assert!(
         rows.contains(&back) && rows.contains(&150),
         "rows after rejoin"

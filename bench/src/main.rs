@@ -3,7 +3,9 @@
 //! bare iceoryx2 baseline's.
 
 mod baseline;
+mod engine;
 mod scale;
+mod soak;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -35,6 +37,24 @@ enum Command {
         /// Where the markdown table goes.
         #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/scale.md"))]
         out: PathBuf,
+    },
+    /// Fault soak: many short realtime runs with random kills, external kill -9s and
+    /// respawns; counts hangs and stale files, measures detection latency.
+    Soak {
+        #[arg(long, default_value_t = 100)]
+        trials: usize,
+        /// Seconds of each trial.
+        #[arg(long, default_value_t = 2.0)]
+        duration: f64,
+        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/soak.md"))]
+        out: PathBuf,
+    },
+    /// In-process engine timings: the paper study and n = 1000 runs.
+    Engine {
+        #[arg(long, default_value_t = 100)]
+        seeds: u64,
+        #[arg(long, default_value_t = 1000)]
+        agents: usize,
     },
     #[command(hide = true)]
     Clock(ClockArgs),
@@ -75,6 +95,15 @@ fn main() -> ExitCode {
             println!("{t}");
             eprintln!("written to {}", out.display());
         }),
+        Command::Soak {
+            trials,
+            duration,
+            out,
+        } => soak::soak(trials, duration, &out).map(|t| {
+            println!("{t}");
+            eprintln!("written to {}", out.display());
+        }),
+        Command::Engine { seeds, agents } => engine::engine(seeds, agents).map(|t| println!("{t}")),
         Command::Clock(args) => args.execute().map(|_| ()).map_err(Into::into),
         Command::Agent(args) => args
             .execute(default_controller())

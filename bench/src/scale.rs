@@ -54,6 +54,11 @@ fn memory_kib(pid: u32) -> Option<(u64, u64)> {
 /// Mean (RSS, PSS) per agent in MiB, read from the run's pids.json `after` into the run.
 fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64, f64)> {
     std::thread::spawn(move || {
+        // Start-up of hundreds of processes takes a while: wait for the run to begin.
+        let until = Instant::now() + Duration::from_secs(120);
+        while !dir.join("pids.json").is_file() && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(50));
+        }
         std::thread::sleep(after);
         let Ok(text) = std::fs::read_to_string(dir.join("pids.json")) else {
             return (0.0, 0.0);

@@ -89,12 +89,27 @@ const LISTEN_MARGIN_NS: u64 = 300_000;
 const GRACE: u64 = 50;
 
 /// A published tick awaiting its answers: its step latency is recorded when the last
-/// of the agents live at publication has answered.
+/// of the agents live at publication has answered. An agent that overslept the tick
+/// answers it with its next state (an upper bound: it was late); one that died no
+/// longer owes an answer.
 struct TickTrack {
     step: u64,
     published: u64,
-    expected: usize,
-    received: usize,
+    /// Agents that still owe an answer.
+    owed: Vec<bool>,
+    left: usize,
+}
+
+impl TickTrack {
+    /// Agent j's answer is in; returns whether the tick is now complete.
+    fn settle(&mut self, j: usize) -> bool {
+        if self.owed.get(j).copied().unwrap_or(false) {
+            self.owed[j] = false;
+            self.left -= 1;
+            return self.left == 0;
+        }
+        false
+    }
 }
 
 /// Per-agent bookkeeping of the clock.
@@ -227,9 +242,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         }
         if started.elapsed() > opts.startup_timeout {
             let shown: Vec<String> = missing.iter().take(10).map(|j| j.to_string()).collect();
-            clock
-                .recorder
-                .event(json!({"event": "startup_timeout", "missing": missing}));
+            clock.event(json!({"event": "startup_timeout", "missing": missing}));
             let _ = clock.finish(false, 0, 0);
             return Err(Error::Fault(format!(
                 "agents {} did not start within {:?} (start them with `swarmrt agent --run {} --id I`)",
@@ -395,10 +408,8 @@ impl Clock<'_> {
             // The answer to a tick (not a catch-up step): record it against that tick,
             // late or not, so a miss shows in the histograms instead of vanishing.
             if w.step == w.tick + 1 && w.t_woke_ns != 0 {
-                if let Some(t) = self.ticks.iter_mut().rev().find(|t| t.step == w.tick) {
+                if let Some(t) = self.ticks.iter().find(|t| t.step == w.tick) {
                     let published = t.published;
-                    t.received += 1;
-                    let complete = t.received == t.expected;
                     self.latency
                         .record(Stage::Wake, w.t_woke_ns.saturating_sub(published));
                     self.latency
@@ -406,11 +417,9 @@ impl Clock<'_> {
                     self.latency
                         .record(Stage::Publish, now.saturating_sub(w.t_sent_ns));
                     self.latency.record_agent(j, now.saturating_sub(published));
-                    if complete {
-                        self.latency
-                            .record(Stage::Step, now.saturating_sub(published));
-                    }
                 }
+                // This state settles the tick it answers and any earlier one j overslept.
+                self.settle(j, w.tick, now);
             }
         }
         Ok(())
@@ -455,17 +464,30 @@ impl Clock<'_> {
         notifier.notify().map_err(ipc("notify agents"))?;
         self.tick_published_ns = published;
         if tick_flags & TICK_STOP == 0 {
+            let owed = self.roster.alive.clone();
+            let left = owed.iter().filter(|a| **a).count();
             self.ticks.push_back(TickTrack {
                 step,
                 published,
-                expected: self.roster.live(),
-                received: 0,
+                owed,
+                left,
             });
             while self.ticks.len() > GRACE as usize {
                 self.ticks.pop_front();
             }
         }
         Ok(())
+    }
+
+    /// Agent j has answered every tracked tick up to `through`; records the step latency
+    /// of the ticks that completes.
+    fn settle(&mut self, j: usize, through: u64, now: u64) {
+        for t in self.ticks.iter_mut().filter(|t| t.step <= through) {
+            if t.settle(j) {
+                self.latency
+                    .record(Stage::Step, now.saturating_sub(t.published));
+            }
+        }
     }
 
     /// Logs one line of events.jsonl, with the wall time and sim time added.
@@ -538,6 +560,8 @@ impl Clock<'_> {
         }
         self.roster.alive[j] = false;
         self.roster.absent[j].push((step, u64::MAX));
+        // A dead agent owes no answer: the ticks it held up complete now.
+        self.settle(j, u64::MAX, now);
         self.roster.epoch += 1;
         self.faults.deaths += 1;
         let detect_ms = if died_ns > 0 {

@@ -17,7 +17,6 @@ use crate::error::{Error, Result};
 use crate::init;
 use crate::metrics::{step_metrics, Outcome, OutcomeAcc};
 use crate::plot;
-use crate::record::create_run_dir;
 use crate::scenario::Scenario;
 
 /// The four configurations, in the paper's order.
@@ -139,13 +138,18 @@ pub struct PaperReport {
     pub rows: Vec<RunRow>,
 }
 
-/// The outcome of one scenario run in memory (no files).
+/// The outcome of one scenario run in memory (no files), on one thread.
 pub fn outcome(s: &Scenario) -> Result<Outcome> {
+    outcome_threads(s, 1)
+}
+
+/// The outcome of one scenario run in memory, its steps split over `threads`.
+pub fn outcome_threads(s: &Scenario, threads: usize) -> Result<Outcome> {
     let initial = init::initial_state(s)?;
     let radius: Vec<f64> = s.agent_params().iter().map(|p| p.r).collect();
     let mut acc = OutcomeAcc::new(s.steps(), s.dt);
     Engine::new(s, initial, default_controller())
-        .threads(1)
+        .threads(threads)
         .run(|k, frames| {
             acc.add(k, &step_metrics(frames, &radius));
             Ok::<(), ()>(())
@@ -452,8 +456,14 @@ pub fn markdown(r: &PaperReport) -> String {
 
 /// `swarmrt paper`: runs the study and writes paper.md, paper.json, paper-runs.csv,
 /// the figures of seed 0 and their run directories into `out`.
+///
+/// Unlike a run directory, `out` may exist: the study overwrites its own files there
+/// (so `--out docs/results` regenerates the committed results).
 pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec<PathBuf>)> {
-    create_run_dir(out)?;
+    std::fs::create_dir_all(out).map_err(|source| crate::error::InputError::OutputDir {
+        path: out.to_path_buf(),
+        source,
+    })?;
     let report = study(seeds, threads)?;
     let mut files = Vec::new();
     let md = markdown(&report);
@@ -492,6 +502,9 @@ pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec
 /// above delay + noise.
 fn figures(out: &Path) -> Result<Vec<PathBuf>> {
     let seed_dir = out.join("seed0");
+    if seed_dir.is_dir() {
+        std::fs::remove_dir_all(&seed_dir)?; // the study's own, from an earlier run
+    }
     let mut runs = Vec::new();
     for config in CONFIGS {
         let dir = seed_dir.join(config);

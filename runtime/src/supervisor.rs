@@ -269,7 +269,9 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
                         if let Some(after) = opts.respawn.filter(|_| !interrupted) {
                             respawns.push((Instant::now() + after, *id));
                         }
-                        if code != 0 && !interrupted {
+                        // A scheduled kill is the clock's doing, not news.
+                        let scheduled = code == 128 + libc::SIGKILL && scenario.kills.iter().any(|k| k.agent == *id);
+                        if code != 0 && !interrupted && !scheduled {
                             // Printed even without a progress bar: a lost agent is news.
                             bar.suspend(|| eprintln!("swarmrt: agent {id} (pid {pid}) exited with {code}; the run goes on without it"));
                         }

@@ -1,0 +1,57 @@
+//! In-process engine timings: the paper study (100 seeds × 4 configurations, n = 10)
+//! and single runs at n = 1000.
+
+use std::time::Instant;
+
+use anyhow::Result;
+use swarmrt_agents::Reading;
+use swarmrt_runtime::paper::{self, CONFIGS};
+
+/// Prints the timings as a markdown table.
+pub fn engine(seeds: u64, large: usize) -> Result<String> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut rows = Vec::new();
+    // The study: every configuration for every seed, spread over the cores by seed.
+    let t = Instant::now();
+    let chunks: Vec<Vec<u64>> = (0..threads)
+        .map(|i| (0..seeds).filter(|s| *s as usize % threads == i).collect())
+        .collect();
+    std::thread::scope(|scope| -> Result<()> {
+        let handles: Vec<_> = chunks
+            .iter()
+            .map(|seeds| {
+                scope.spawn(move || -> Result<()> {
+                    for &seed in seeds {
+                        for c in CONFIGS {
+                            paper::outcome(&paper::scenario(c, seed, Reading::default())?)?;
+                        }
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        for h in handles {
+            h.join().map_err(|_| anyhow::anyhow!("worker panicked"))??;
+        }
+        Ok(())
+    })?;
+    rows.push(format!(
+        "| paper study: {seeds} seeds × 4 configurations, n = 10, T = 25 s | {} runs | {:.2} s |",
+        seeds * 4,
+        t.elapsed().as_secs_f64()
+    ));
+    for c in ["nominal-fda", "perturbed-fda"] {
+        let mut s = paper::scenario(c, 0, Reading::default())?;
+        s.agents = large;
+        let t = Instant::now();
+        paper::outcome_threads(&s, threads)?;
+        rows.push(format!(
+            "| {c}, n = {large}, T = 25 s (1251 steps, metrics included) | 1 run | {:.2} s |",
+            t.elapsed().as_secs_f64()
+        ));
+    }
+    Ok(format!(
+        "| job | size | wall time ({threads} threads) |\n| --- | --- | --- |\n{}\n",
+        rows.join("\n")
+    ))
+}

@@ -1,0 +1,188 @@
+//! The fault soak: many short realtime runs, each with a random kill schedule (the
+//! clock's SIGKILLs) and random external `kill -9`s from here, half of them with
+//! respawn. It counts hangs, failed runs and stale iceoryx2 files, and measures how long
+//! every death took to reach the roster.
+
+use std::path::Path;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use rand::Rng;
+use swarmrt_agents::NoiseRng;
+use swarmrt_runtime::clock::Mode;
+use swarmrt_runtime::supervisor::{self, RunOptions};
+use swarmrt_runtime::transport;
+use swarmrt_runtime::wire::monotonic_ns;
+use swarmrt_runtime::Scenario;
+
+#[derive(Default)]
+struct Tally {
+    trials: usize,
+    hangs: usize,
+    failed: usize,
+    stale_runs: usize,
+    scheduled: u64,
+    external: usize,
+    respawns: u64,
+    rejoins: u64,
+    /// Kill → roster update, ms, for every death.
+    detection_ms: Vec<f64>,
+}
+
+fn events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// Runs the soak and writes the markdown report to `out`.
+pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
+    let work = std::env::temp_dir().join(format!("swarmrt-soak-{}", std::process::id()));
+    std::fs::create_dir_all(&work)?;
+    let exe = std::env::current_exe()?;
+    let mut t = Tally::default();
+    for trial in 0..trials {
+        let mut s = Scenario::builtin("nominal-fda").ok_or_else(|| anyhow::anyhow!("built-in"))?;
+        s.duration = duration;
+        s.seed = trial as u64;
+        s.name = "soak".into();
+        s.kills = swarmrt_runtime::scenario::random_kills(s.agents, duration, s.dt, 1.0, s.seed);
+        s.validate()?;
+        let run = format!("soak-{trial}-{}", std::process::id());
+        let dir = work.join(&run);
+        let mut opts = RunOptions::new(Mode::Realtime, &dir, &exe);
+        opts.run = Some(run.clone());
+        opts.respawn = (trial % 2 == 1).then(|| Duration::from_millis(200));
+        // External kills: 1 or 2 agents not on the schedule, at random wall times.
+        let mut g = NoiseRng::for_agent(trial as u64, 999);
+        let rng = g.rng();
+        let scheduled: Vec<usize> = s.kills.iter().map(|k| k.agent).collect();
+        let mut victims: Vec<usize> = (0..s.agents).filter(|a| !scheduled.contains(a)).collect();
+        let count = rng.random_range(1..=2usize).min(victims.len());
+        let plan: Vec<(usize, f64)> = (0..count)
+            .map(|_| {
+                let v = victims.swap_remove(rng.random_range(0..victims.len()));
+                (v, rng.random_range(0.3..duration * 0.8))
+            })
+            .collect();
+        let (done_tx, done_rx) = mpsc::channel();
+        let (s2, opts2) = (s.clone(), opts.clone());
+        std::thread::spawn(move || {
+            let _ = done_tx.send(supervisor::run(&s2, &opts2).map(|r| (r.summary, r.leftovers)));
+        });
+        // The killer: wait for the pids, then kill -9 on schedule.
+        let started = Instant::now();
+        let mut kills_ns = Vec::new();
+        let pids = loop {
+            if let Ok(v) = std::fs::read_to_string(dir.join("pids.json"))
+                .map(|t| serde_json::from_str::<serde_json::Value>(&t))
+            {
+                if let Ok(v) = v {
+                    break v["agents"]
+                        .as_array()
+                        .map(|a| a.iter().filter_map(|p| p.as_u64()).collect::<Vec<_>>())
+                        .unwrap_or_default();
+                }
+            }
+            if started.elapsed() > Duration::from_secs(20) {
+                break Vec::new();
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        let t0 = Instant::now();
+        let mut plan = plan;
+        plan.sort_by(|a, b| a.1.total_cmp(&b.1));
+        for (agent, at) in &plan {
+            let wait = Duration::from_secs_f64(*at).saturating_sub(t0.elapsed());
+            std::thread::sleep(wait);
+            if let Some(pid) = pids.get(*agent) {
+                kills_ns.push((*agent, monotonic_ns()));
+                // SAFETY: SIGKILL to an agent process of this trial.
+                unsafe { libc::kill(*pid as libc::pid_t, libc::SIGKILL) };
+            }
+        }
+        t.trials += 1;
+        t.external += kills_ns.len();
+        match done_rx.recv_timeout(Duration::from_secs_f64(duration + 30.0)) {
+            Err(_) => {
+                t.hangs += 1;
+                eprintln!("trial {trial}: HANG");
+                continue;
+            }
+            Ok(Err(e)) => {
+                t.failed += 1;
+                eprintln!("trial {trial}: failed: {e}");
+            }
+            Ok(Ok((summary, leftovers))) => {
+                if !leftovers.is_empty() {
+                    t.stale_runs += 1;
+                }
+                let f = summary.extra.get("faults").cloned().unwrap_or_default();
+                t.scheduled += f["kills"].as_u64().unwrap_or(0);
+                t.respawns += f["respawns"].as_u64().unwrap_or(0);
+                t.rejoins += f["rejoins"].as_u64().unwrap_or(0);
+                let ev = events(&dir);
+                for e in &ev {
+                    // Scheduled kills (the clock's own); external ones are measured below.
+                    if e["event"] == "death_detected" && e["detected_by"] == "scheduled" {
+                        if let Some(ms) = e["detection_ms"].as_f64() {
+                            t.detection_ms.push(ms);
+                        }
+                    }
+                }
+                // External kills: from our kill to the clock's roster update.
+                for (agent, at) in &kills_ns {
+                    if let Some(change) = ev.iter().find(|e| {
+                        e["event"] == "roster_change"
+                            && e["agent"] == *agent
+                            && e["wall_ns"].as_u64().unwrap_or(0) >= *at
+                    }) {
+                        t.detection_ms
+                            .push((change["wall_ns"].as_u64().unwrap_or(*at) - at) as f64 / 1e6);
+                    }
+                }
+            }
+        }
+        if !transport::leftover_files(&run).is_empty() {
+            t.stale_runs += 1;
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        if trial % 10 == 9 {
+            eprintln!(
+                "{} trials, {} hangs, {} failed",
+                t.trials, t.hangs, t.failed
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&work);
+    t.detection_ms.sort_by(f64::total_cmp);
+    let pct = |q: f64| {
+        t.detection_ms
+            .get(((t.detection_ms.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    let date = std::process::Command::new("date")
+        .arg("-u")
+        .arg("+%Y-%m-%d")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default();
+    let report = format!(
+        "Measured {date}: {} realtime trials of {duration} s (nominal-fda, 10 agents), each with a random kill schedule \
+         (1 kill/s, executed by the clock) and 1–2 external `kill -9`s at random times; every other trial with `--respawn 200ms`.\n\n\
+         | trials | hangs | failed runs | runs with stale iceoryx2 files | scheduled kills | external kills | respawns | rejoins | deaths measured | detection p50 | p99 | worst |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n\
+         | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} ms | {:.2} ms | {:.2} ms |\n",
+        t.trials, t.trials, t.hangs, t.failed, t.stale_runs, t.scheduled, t.external, t.respawns, t.rejoins,
+        t.detection_ms.len(), pct(0.5), pct(0.99), t.detection_ms.last().copied().unwrap_or(f64::NAN)
+    );
+    if let Some(parent) = out.parent() {
+        std::fs::create_dir_all(parent)?;
+    }
+    std::fs::write(out, &report)?;
+    Ok(report)
+}
