@@ -77,15 +77,14 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
         let started = Instant::now();
         let mut kills_ns = Vec::new();
         let pids = loop {
-            if let Ok(v) = std::fs::read_to_string(dir.join("pids.json"))
-                .map(|t| serde_json::from_str::<serde_json::Value>(&t))
-            {
-                if let Ok(v) = v {
-                    break v["agents"]
-                        .as_array()
-                        .map(|a| a.iter().filter_map(|p| p.as_u64()).collect::<Vec<_>>())
-                        .unwrap_or_default();
-                }
+            let parsed = std::fs::read_to_string(dir.join("pids.json"))
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+            if let Some(v) = parsed {
+                break v["agents"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|p| p.as_u64()).collect::<Vec<_>>())
+                    .unwrap_or_default();
             }
             if started.elapsed() > Duration::from_secs(20) {
                 break Vec::new();
