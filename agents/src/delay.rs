@@ -47,6 +47,7 @@ impl<T> DelayQueue<T> {
 
     /// The newest entry whose step is ≤ `step`, with its step; `None` if every entry is
     /// newer (or the queue is empty).
+    #[inline]
     pub fn at(&self, step: u64) -> Option<(u64, &T)> {
         // Fast path: with no gaps (the usual case) the entry of `step` sits at a known
         // index. Otherwise, binary search.
@@ -117,6 +118,7 @@ impl SampleHistory {
     }
 
     /// The newest sample of `id` taken at or before `step`.
+    #[inline]
     pub fn at(&self, id: u32, step: u64) -> Option<&Sample> {
         self.queues.get(id as usize)?.at(step).map(|(_, s)| s)
     }
@@ -139,6 +141,7 @@ impl SampleHistory {
 }
 
 impl History for SampleHistory {
+    #[inline]
     fn at(&self, id: u32, step: u64) -> Option<&Sample> {
         SampleHistory::at(self, id, step)
     }

@@ -115,7 +115,9 @@ impl NoiseRng {
     }
 
     /// Three independent N(0, sigma²) components, x then y then z.
-    #[inline]
+    // Always: it is the hot loop of a perturbed step (9 normals per ordered pair), and
+    // LLVM stops inlining it across crates once the agent step is generic.
+    #[inline(always)]
     pub fn gaussian3(&mut self, sigma: f64) -> DVec3 {
         let x: f64 = StandardNormal.sample(&mut self.0);
         let y: f64 = StandardNormal.sample(&mut self.0);

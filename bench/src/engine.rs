@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use swarmrt_agents::Reading;
+use swarmrt_runtime::engine::{default_controller, simulate};
 use swarmrt_runtime::paper::{self, CONFIGS};
 
 /// Prints the timings as a markdown table.
@@ -43,11 +44,13 @@ pub fn engine(seeds: u64, large: usize) -> Result<String> {
     for c in ["nominal-fda", "perturbed-fda"] {
         let mut s = paper::scenario(c, 0, Reading::default())?;
         s.agents = large;
+        let dir = std::env::temp_dir().join(format!("swarmrt-engine-{c}-{}", std::process::id()));
         let t = Instant::now();
-        paper::outcome_threads(&s, threads)?;
+        simulate(&s, &dir, default_controller(), None)?;
+        let wall = t.elapsed().as_secs_f64();
+        let _ = std::fs::remove_dir_all(&dir);
         rows.push(format!(
-            "| {c}, n = {large}, T = 25 s (1251 steps, metrics included) | 1 run | {:.2} s |",
-            t.elapsed().as_secs_f64()
+            "| `swarmrt simulate {c} --agents {large}` (1251 steps, all run files) | 1 run | {wall:.2} s |"
         ));
     }
     Ok(format!(
