@@ -7,47 +7,8 @@ use common::*;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-fn pids(dir: &Path) -> Vec<i32> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("pids.json")).unwrap()).unwrap();
-    let mut p = vec![v["clock"].as_i64().unwrap() as i32];
-    p.extend(
-        v["agents"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_i64().unwrap() as i32),
-    );
-    p
-}
-
-fn alive(pid: i32) -> bool {
-    // SAFETY: signal 0 only probes.
-    unsafe { libc::kill(pid, 0) == 0 }
-}
-
-/// Files of run `run` in /dev/shm or /tmp/iceoryx2.
-fn leftovers(run: &str) -> Vec<String> {
-    let prefix = format!("iox2_swarmrt_{run}_");
-    let mut found = Vec::new();
-    let mut stack = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-            if e.path().is_dir() {
-                stack.push(e.path());
-            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
-                found.push(e.path().display().to_string());
-            }
-        }
-    }
-    found
-}
-
 fn assert_clean(dir: &Path, run: &str) {
-    for pid in pids(dir) {
+    for pid in all_pids(dir) {
         assert!(!alive(pid), "process {pid} outlived the run");
     }
     let left = leftovers(run);

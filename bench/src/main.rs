@@ -84,6 +84,13 @@ enum Command {
     },
 }
 
+/// Today's UTC date, for the "measured on" line of a result file.
+pub fn today() -> String {
+    time::OffsetDateTime::now_utc()
+        .format(time::macros::format_description!("[year]-[month]-[day]"))
+        .unwrap_or_default()
+}
+
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Command::Scale {

@@ -164,12 +164,7 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
             .copied()
             .unwrap_or(f64::NAN)
     };
-    let date = std::process::Command::new("date")
-        .arg("-u")
-        .arg("+%Y-%m-%d")
-        .output()
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_default();
+    let date = crate::today();
     let report = format!(
         "Measured {date}: {} realtime trials of {duration} s (nominal-fda, 10 agents), each with a random kill schedule \
          (1 kill/s, executed by the clock) and 1–2 external `kill -9`s at random times; every other trial with `--respawn 200ms`.\n\n\

@@ -72,6 +72,40 @@ pub fn stop_flag() -> Arc<AtomicBool> {
     .clone()
 }
 
+/// Gives back what start-up left resident: freed heap (`malloc_trim`), and the pages
+/// of code mapped from files (argument parsing, TOML, service set-up) that the step
+/// loop never runs. Read-only private file mappings lose nothing: a page the loop does
+/// use is faulted back in from the page cache on first touch. Returns the KiB of RSS
+/// released (0 where /proc is not readable).
+pub fn trim_startup_memory() -> u64 {
+    let rss = || {
+        std::fs::read_to_string("/proc/self/statm")
+            .ok()
+            .and_then(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok())
+            .unwrap_or(0)
+            * 4
+    };
+    let before = rss();
+    // SAFETY: malloc_trim only returns free heap to the kernel.
+    unsafe { libc::malloc_trim(0) };
+    let maps = std::fs::read_to_string("/proc/self/maps").unwrap_or_default();
+    for line in maps.lines() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        // address perms offset dev inode path: code (r-xp) mapped from a file.
+        if f.len() < 6 || f[1] != "r-xp" || !f[5].starts_with('/') {
+            continue;
+        }
+        let Some((a, b)) = f[0].split_once('-') else { continue };
+        let (Ok(a), Ok(b)) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16)) else {
+            continue;
+        };
+        // SAFETY: the range is one of our own read-only, private file mappings; dropping
+        // its pages only makes the next access re-read them from the page cache.
+        unsafe { libc::madvise(a as *mut libc::c_void, b - a, libc::MADV_DONTNEED) };
+    }
+    before.saturating_sub(rss())
+}
+
 /// Whether a node named `name` of the run is alive.
 fn node_alive(config: &Config, name: &str) -> bool {
     let mut alive = false;
@@ -134,6 +168,7 @@ pub fn run_agent(
     };
     history.push_own(own_sample);
     let mut roster: Vec<u32> = Vec::with_capacity(n);
+    trim_startup_memory();
 
     let send = |sample: &Sample, tick: u64, woke: u64, computed: u64, extra: u32| -> Result<()> {
         let mut wire = WireSample::from_sample(id, sample);

@@ -13,6 +13,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use plotters::coord::ranged3d::Cartesian3d;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use swarmrt_agents::DVec3;
@@ -182,19 +184,16 @@ pub fn palette(i: usize) -> RGBColor {
 
 type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 
-/// The 3D agent paths of one run.
-pub fn draw_trajectories(area: &Area<'_>, title: &str, run: &RunData) -> Result<()> {
-    let stride = run.paths.len().div_ceil(MAX_AGENTS_DRAWN).max(1);
-    let drawn: Vec<(&u32, &Vec<(f64, DVec3)>)> = run.paths.iter().step_by(stride).collect();
-    let all = || drawn.iter().flat_map(|(_, p)| p.iter().map(|(_, x)| *x));
-    let (x0, x1) = range(all().map(|p| p.x));
-    let (y0, y1) = range(all().map(|p| p.y));
-    let (z0, z1) = range(all().map(|p| p.z));
-    let caption = if stride > 1 {
-        format!("{title} ({} of {} agents)", drawn.len(), run.paths.len())
-    } else {
-        title.to_string()
-    };
+/// A 3D chart around `points` (plotted as x, z, y: z up), axes drawn.
+fn chart_3d<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: &str,
+    points: impl Iterator<Item = DVec3> + Clone,
+    scale: f64,
+) -> Result<ChartContext<'a, SVGBackend<'b>, Cartesian3d<RangedCoordf64, RangedCoordf64, RangedCoordf64>>> {
+    let (x0, x1) = range(points.clone().map(|p| p.x));
+    let (y0, y1) = range(points.clone().map(|p| p.y));
+    let (z0, z1) = range(points.map(|p| p.z));
     let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 18))
         .margin(10)
@@ -203,7 +202,7 @@ pub fn draw_trajectories(area: &Area<'_>, title: &str, run: &RunData) -> Result<
     chart.with_projection(|mut p| {
         p.pitch = 0.35;
         p.yaw = 0.65;
-        p.scale = 0.85;
+        p.scale = scale;
         p.into_matrix()
     });
     chart
@@ -212,6 +211,20 @@ pub fn draw_trajectories(area: &Area<'_>, title: &str, run: &RunData) -> Result<
         .max_light_lines(3)
         .draw()
         .map_err(plot_err)?;
+    Ok(chart)
+}
+
+/// The 3D agent paths of one run.
+pub fn draw_trajectories(area: &Area<'_>, title: &str, run: &RunData) -> Result<()> {
+    let stride = run.paths.len().div_ceil(MAX_AGENTS_DRAWN).max(1);
+    let drawn: Vec<(&u32, &Vec<(f64, DVec3)>)> = run.paths.iter().step_by(stride).collect();
+    let caption = if stride > 1 {
+        format!("{title} ({} of {} agents)", drawn.len(), run.paths.len())
+    } else {
+        title.to_string()
+    };
+    let all = drawn.iter().flat_map(|(_, p)| p.iter().map(|(_, x)| *x));
+    let mut chart = chart_3d(area, &caption, all, 0.85)?;
     for (i, (_, path)) in drawn.iter().enumerate() {
         let color = palette(i);
         let pts: Vec<(f64, f64, f64)> = thin(path).iter().map(|(_, p)| (p.x, p.z, p.y)).collect();
@@ -356,31 +369,8 @@ pub fn draw_distances(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -
 
 /// The flock centroid paths of several runs, with S.
 pub fn draw_centroids(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -> Result<()> {
-    let all = || {
-        runs.iter()
-            .flat_map(|(_, r)| r.metrics.iter().map(|m| m.c))
-            .filter(|c| c.is_finite())
-    };
-    let (x0, x1) = range(all().map(|c| c.x));
-    let (y0, y1) = range(all().map(|c| c.y));
-    let (z0, z1) = range(all().map(|c| c.z));
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 18))
-        .margin(10)
-        .build_cartesian_3d(x0..x1, z0..z1, y0..y1)
-        .map_err(plot_err)?;
-    chart.with_projection(|mut p| {
-        p.pitch = 0.35;
-        p.yaw = 0.65;
-        p.scale = 0.8;
-        p.into_matrix()
-    });
-    chart
-        .configure_axes()
-        .light_grid_style(BLACK.mix(0.08))
-        .max_light_lines(3)
-        .draw()
-        .map_err(plot_err)?;
+    let all = runs.iter().flat_map(|(_, r)| r.metrics.iter().map(|m| m.c));
+    let mut chart = chart_3d(area, title, all.filter(|c| c.is_finite()), 0.8)?;
     for (i, (label, r)) in runs.iter().enumerate() {
         let color = palette(i);
         let pts: Vec<(f64, f64, f64)> = thin(&r.metrics)
