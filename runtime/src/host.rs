@@ -95,7 +95,9 @@ pub fn trim_startup_memory() -> u64 {
         if f.len() < 6 || f[1] != "r-xp" || !f[5].starts_with('/') {
             continue;
         }
-        let Some((a, b)) = f[0].split_once('-') else { continue };
+        let Some((a, b)) = f[0].split_once('-') else {
+            continue;
+        };
         let (Ok(a), Ok(b)) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16)) else {
             continue;
         };

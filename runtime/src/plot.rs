@@ -190,7 +190,9 @@ fn chart_3d<'a, 'b>(
     caption: &str,
     points: impl Iterator<Item = DVec3> + Clone,
     scale: f64,
-) -> Result<ChartContext<'a, SVGBackend<'b>, Cartesian3d<RangedCoordf64, RangedCoordf64, RangedCoordf64>>> {
+) -> Result<
+    ChartContext<'a, SVGBackend<'b>, Cartesian3d<RangedCoordf64, RangedCoordf64, RangedCoordf64>>,
+> {
     let (x0, x1) = range(points.clone().map(|p| p.x));
     let (y0, y1) = range(points.clone().map(|p| p.y));
     let (z0, z1) = range(points.map(|p| p.z));

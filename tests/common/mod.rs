@@ -145,4 +145,3 @@ pub fn wait_timeout(child: &mut std::process::Child, limit: Duration) -> std::pr
         std::thread::sleep(Duration::from_millis(20));
     }
 }
-
