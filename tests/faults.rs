@@ -180,10 +180,7 @@ fn external_kill_is_detected_within_a_step_and_the_run_completes() {
     );
     assert_eq!(rows.len() as u64, last + 1, "a gap before the death");
     assert!(summary(&dir)["faults"]["rows_lost"].as_u64().unwrap() <= 1);
-    for pid in all_pids(&dir) {
-        assert!(!alive(pid), "process {pid} left behind");
-    }
-    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+    assert_clean(&dir, &name);
 }
 
 #[test]
@@ -290,10 +287,7 @@ fn clock_death_makes_every_agent_exit_and_run_fail() {
     let s = summary(&dir);
     assert_eq!(s["completed"], false);
     assert!(s["last_step"].as_u64().unwrap() >= 25);
-    for pid in all_pids(&dir) {
-        assert!(!alive(pid), "process {pid} outlived the clock");
-    }
-    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+    assert_clean(&dir, &name);
 }
 
 #[test]

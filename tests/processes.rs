@@ -4,16 +4,7 @@
 mod common;
 use common::*;
 
-use std::path::Path;
 use std::time::{Duration, Instant};
-
-fn assert_clean(dir: &Path, run: &str) {
-    for pid in all_pids(dir) {
-        assert!(!alive(pid), "process {pid} outlived the run");
-    }
-    let left = leftovers(run);
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-}
 
 fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> String {
     let dir = out(tmp, &unique("sim"));

@@ -71,14 +71,9 @@ pub fn events(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// CLOCK_MONOTONIC ns, the clock every swarmrt process stamps with.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: writes into our timespec.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    swarmrt_runtime::wire::monotonic_ns()
 }
 
 pub fn alive(pid: i32) -> bool {
@@ -144,4 +139,13 @@ pub fn wait_timeout(child: &mut std::process::Child, limit: Duration) -> std::pr
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// No process of the run outlived it, and no iceoryx2 file of it remains.
+pub fn assert_clean(dir: &Path, run: &str) {
+    for pid in all_pids(dir) {
+        assert!(!alive(pid), "process {pid} outlived the run");
+    }
+    let left = leftovers(run);
+    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
 }
