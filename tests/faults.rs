@@ -5,7 +5,6 @@ mod common;
 use common::*;
 
 use std::path::Path;
-use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 fn rows_of(dir: &Path, id: u32) -> Vec<u64> {
@@ -92,11 +91,10 @@ fn random_kills_are_reproducible_and_equal_simulate() {
         kills >= 2,
         "expected random kills in the resolved scenario:\n{scenario}"
     );
-    let name = unique("rand");
-    let dir = out(&tmp, &name);
-    let mut child = swarmrt()
-        .args([
-            "run",
+    let (mut child, dir, name) = start_run(
+        &tmp,
+        "rand",
+        &[
             "nominal-fda",
             "--mode",
             "fast",
@@ -106,16 +104,8 @@ fn random_kills_are_reproducible_and_equal_simulate() {
             "11",
             "--kill-random",
             "2",
-            "--quiet",
-            "--no-plots",
-            "--run",
-            &name,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
+        ],
+    );
     assert!(wait_timeout(&mut child, Duration::from_secs(60)).success());
     let s = summary(&dir);
     assert_eq!(s["faults"]["kills"], kills);
@@ -126,25 +116,7 @@ fn random_kills_are_reproducible_and_equal_simulate() {
 #[test]
 fn external_kill_is_detected_within_a_step_and_the_run_completes() {
     let tmp = tempdir();
-    let name = unique("ext");
-    let dir = out(&tmp, &name);
-    let mut child = swarmrt()
-        .args([
-            "run",
-            "nominal-fda",
-            "--duration",
-            "3",
-            "--quiet",
-            "--no-plots",
-            "--run",
-            &name,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let (mut child, dir, name) = start_run(&tmp, "ext", &["nominal-fda", "--duration", "3"]);
     let pids = wait_for_pids(&dir);
     std::thread::sleep(Duration::from_millis(1000));
     let killed_at = monotonic_ns();
@@ -186,27 +158,11 @@ fn external_kill_is_detected_within_a_step_and_the_run_completes() {
 #[test]
 fn a_respawned_agent_rejoins_the_roster() {
     let tmp = tempdir();
-    let name = unique("resp");
-    let dir = out(&tmp, &name);
-    let mut child = swarmrt()
-        .args([
-            "run",
-            "nominal-fda",
-            "--duration",
-            "3",
-            "--respawn",
-            "200ms",
-            "--quiet",
-            "--no-plots",
-            "--run",
-            &name,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let (mut child, dir, name) = start_run(
+        &tmp,
+        "resp",
+        &["nominal-fda", "--duration", "3", "--respawn", "200ms"],
+    );
     let pids = wait_for_pids(&dir);
     std::thread::sleep(Duration::from_millis(800));
     // SAFETY: SIGKILL to agent 2.
@@ -293,25 +249,7 @@ fn clock_death_makes_every_agent_exit_and_run_fail() {
 #[test]
 fn supervisor_death_leaves_no_orphan_and_no_file() {
     let tmp = tempdir();
-    let name = unique("sup");
-    let dir = out(&tmp, &name);
-    let mut child = swarmrt()
-        .args([
-            "run",
-            "nominal-fda",
-            "--duration",
-            "30",
-            "--quiet",
-            "--no-plots",
-            "--run",
-            &name,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let (mut child, dir, name) = start_run(&tmp, "sup", &["nominal-fda", "--duration", "30"]);
     let pids = wait_for_pids(&dir);
     std::thread::sleep(Duration::from_millis(500));
     child.kill().unwrap(); // SIGKILL
@@ -329,4 +267,52 @@ fn supervisor_death_leaves_no_orphan_and_no_file() {
     }
     assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
     assert_eq!(summary(&dir)["completed"], false);
+}
+
+#[test]
+fn a_hand_started_agent_killed_in_realtime_leaves_the_roster() {
+    let tmp = tempdir();
+    let name = unique("hand");
+    let dir = out(&tmp, &name);
+    let scenario = ["nominal-fda", "--duration", "3"];
+    let mut clock = swarmrt()
+        .args([
+            "clock",
+            "--mode",
+            "realtime",
+            "--run",
+            &name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .args(scenario)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut agents: Vec<std::process::Child> = (0..10)
+        .map(|id| {
+            swarmrt()
+                .args(["agent", "--run", &name, "--id", &id.to_string()])
+                .args(scenario)
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(1200));
+    agents[3].kill().unwrap(); // SIGKILL, and nobody supervises it
+    assert!(wait_timeout(&mut clock, Duration::from_secs(30)).success());
+    for a in &mut agents {
+        wait_timeout(a, Duration::from_secs(5));
+    }
+    let s = summary(&dir);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["faults"]["deaths"], 1);
+    let left = events(&dir)
+        .into_iter()
+        .find(|e| e["event"] == "death_detected" && e["agent"] == 3)
+        .expect("the dead agent was found");
+    assert_eq!(left["detected_by"], "dead_node");
+    assert_eq!(s["live_at_end"], 9);
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
 }

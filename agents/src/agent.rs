@@ -87,11 +87,11 @@ impl Agent {
         let sigmas = ctx.noise.map(|n| n.sigmas(t));
 
         self.others.clear();
+        debug_assert!(
+            ctx.roster.windows(2).all(|w| w[0] < w[1]),
+            "roster must be ascending"
+        );
         for &j in ctx.roster {
-            debug_assert!(
-                ctx.roster.windows(2).all(|w| w[0] < w[1]),
-                "roster must be ascending"
-            );
             if j == self.id {
                 continue;
             }

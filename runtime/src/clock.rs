@@ -82,6 +82,9 @@ impl ClockOptions {
     }
 }
 
+/// Realtime: an agent this many steps behind makes the clock look for dead nodes.
+const SILENT_STEPS: u64 = 5;
+
 /// How long before a tick's deadline the clock stops listening and sleeps precisely.
 const LISTEN_MARGIN_NS: u64 = 300_000;
 
@@ -168,6 +171,8 @@ struct Clock<'a> {
     gathering: u64,
     /// The recent ticks and how many of their answers are in.
     ticks: VecDeque<TickTrack>,
+    /// When the clock last looked for dead nodes (CLOCK_MONOTONIC ns).
+    last_reap_ns: u64,
     gamma: f64,
 }
 
@@ -216,6 +221,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         tick_published_ns: 0,
         gathering: 0,
         ticks: VecDeque::new(),
+        last_reap_ns: 0,
         gamma: f64::NAN,
     };
     let hash = scenario_hash(scenario);
@@ -304,6 +310,14 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
                 Mode::Realtime => {
                     if now >= next_deadline {
                         clock.deadline_missed(k + 1);
+                        // An agent silent for several steps may be dead without anyone
+                        // to report it (started by hand): ask iceoryx2, but rarely.
+                        if clock.silent_for(k + 1, SILENT_STEPS)
+                            && now - clock.last_reap_ns > opts.stall_timeout.as_nanos() as u64
+                        {
+                            clock.last_reap_ns = now;
+                            clock.find_dead(&config, k + 1);
+                        }
                         break;
                     }
                     Duration::from_nanos((next_deadline - now).min(50_000_000))
@@ -332,7 +346,6 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
             misses: clock.latency.total_misses(),
             worst_step_ns: clock.latency.worst_step_ns(),
             live: clock.roster.live() as u32,
-            done: 0,
         });
         k += 1;
     }
@@ -352,7 +365,6 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         misses: clock.latency.total_misses(),
         worst_step_ns: clock.latency.worst_step_ns(),
         live: clock.roster.live() as u32,
-        done: 1,
     });
     clock.finish(completed, k, wall_ns)
 }
@@ -604,6 +616,11 @@ impl Clock<'_> {
                 }
             }
         }
+    }
+
+    /// Whether a live agent's newest state is more than `steps` behind `step`.
+    fn silent_for(&self, step: u64, steps: u64) -> bool {
+        (0..self.n).any(|j| self.roster.alive[j] && self.latest[j].step + steps < step)
     }
 
     fn latest_is(&self, j: usize, step: u64) -> bool {

@@ -281,8 +281,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
             }
             recv(ticker) -> _ => {
                 for (_, id) in respawns.iter().filter(|(when, _)| *when <= Instant::now()) {
-                    let mut args = vec!["agent".into(), scenario_arg.clone(), "--run".into(), run.clone(), "--id".into(), id.to_string(), "--rejoin".into()];
-                    args.shrink_to_fit();
+                    let args = vec!["agent".into(), scenario_arg.clone(), "--run".into(), run.clone(), "--id".into(), id.to_string(), "--rejoin".into()];
                     match spawn(&opts.exe, &args) {
                         Ok(pid) => {
                             who.insert(pid, Some(*id));

@@ -381,13 +381,7 @@ pub fn clean_all() -> Result<Vec<String>> {
     Ok(cleaned)
 }
 
-/// Removes what dead processes of the run left behind. A node is created and dropped
-/// (which also cleans dead nodes), then dead nodes are listed and removed.
+/// Removes what dead processes of the run left behind; returns the dead nodes' names.
 pub fn cleanup_run(run: &str) -> Result<Vec<String>> {
-    let config = config(run)?;
-    let dead = reap_dead_nodes(&config);
-    if let Ok(n) = node(&config, "swarmrt-cleanup") {
-        let _ = n.try_cleanup_dead_nodes();
-    }
-    Ok(dead)
+    Ok(reap_dead_nodes(&config(run)?))
 }

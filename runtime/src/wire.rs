@@ -78,7 +78,6 @@ pub struct Progress {
     pub misses: u64,
     pub worst_step_ns: u64,
     pub live: u32,
-    pub done: u32,
 }
 
 impl WireSample {

@@ -149,3 +149,30 @@ pub fn assert_clean(dir: &Path, run: &str) {
     let left = leftovers(run);
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
 }
+
+/// Starts `swarmrt run ARGS --quiet --no-plots` in the background under a unique run
+/// name and run directory; returns the child, the directory and the run name.
+pub fn start_run(
+    tmp: &tempfile::TempDir,
+    prefix: &str,
+    args: &[&str],
+) -> (std::process::Child, PathBuf, String) {
+    let name = unique(prefix);
+    let dir = out(tmp, &name);
+    let child = swarmrt()
+        .arg("run")
+        .args(args)
+        .args([
+            "--quiet",
+            "--no-plots",
+            "--run",
+            &name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("cannot start swarmrt run");
+    (child, dir, name)
+}
