@@ -14,11 +14,11 @@
 use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
+use swarmrt::args::{AgentArgs, ClockArgs, ScenarioArgs};
 use swarmrt_agents::{sat, AgentParams, Controller, DVec3, Perception};
-use swarmrt_runtime::clock::Mode;
-use swarmrt_runtime::command::{AgentArgs, ClockArgs, ScenarioArgs};
 use swarmrt_runtime::engine::simulate;
-use swarmrt_runtime::supervisor::{self, RunOptions};
+use swarmrt_runtime::supervisor::{self, Quiet, RunOptions};
+use swarmrt_scenario::Mode;
 
 /// Steer towards the perceived centroid of the neighbours within r, bounded by u_max.
 struct Cohesion;
@@ -76,7 +76,9 @@ fn main() -> anyhow::Result<()> {
         Command::Run(args) => {
             let (scenario, dir) = args.resolve()?;
             let exe = std::env::current_exe()?;
-            let report = supervisor::run(&scenario, &RunOptions::new(Mode::Fast, &dir, &exe))?;
+            let mut opts = RunOptions::new(Mode::Fast, &dir, &exe);
+            opts.controller = Cohesion.name().into();
+            let report = supervisor::run(&scenario, &opts, &mut Quiet)?;
             let s = &report.summary;
             println!(
                 "{} S = {:.3} m, sha256 {}",
@@ -86,7 +88,7 @@ fn main() -> anyhow::Result<()> {
             );
         }
         Command::Clock(args) => {
-            args.execute()?;
+            args.execute(Cohesion.name())?;
         }
         Command::Agent(args) => {
             args.execute(Arc::new(Cohesion))?;

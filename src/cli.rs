@@ -5,14 +5,12 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-use swarmrt_runtime::clock::Mode;
-use swarmrt_runtime::command::{seconds_arg, AgentArgs, ClockArgs, ScenarioArgs};
+use swarmrt::args::{seconds_arg, AgentArgs, ClockArgs, ModeArg, ScenarioArgs};
+use swarmrt::output::{draw, pid_range, print_faults, print_latency, print_summary};
+use swarmrt::progress::Bar;
 use swarmrt_runtime::engine::{default_controller, simulate};
-use swarmrt_runtime::latency::LatencyReport;
-use swarmrt_runtime::record::Summary;
-use swarmrt_runtime::scenario::BUILTINS;
 use swarmrt_runtime::supervisor::{self, RunOptions};
-use swarmrt_runtime::Scenario;
+use swarmrt_scenario::{Mode, Scenario, BUILTINS};
 
 #[derive(Parser)]
 #[command(
@@ -47,7 +45,7 @@ enum Command {
         /// lockstep: wait for every agent (equals `simulate`); realtime: paced at dt,
         /// late states are deadline misses; fast: lockstep, unpaced.
         #[arg(long, value_enum, default_value = "realtime")]
-        mode: Mode,
+        mode: ModeArg,
         /// Run name: names the iceoryx2 services and files (default: <scenario>-<pid>).
         #[arg(long)]
         run: Option<String>,
@@ -156,41 +154,29 @@ pub fn main() -> Result<ExitCode> {
             kill_clock_at,
         } => {
             let (scenario, dir) = scenario.resolve()?;
+            let mode = Mode::from(mode);
             let started = Instant::now();
             let mut opts = RunOptions::new(mode, &dir, &std::env::current_exe()?);
             opts.run = run;
-            opts.progress = !quiet;
             opts.respawn = respawn.map(std::time::Duration::from_secs_f64);
             opts.kill_clock_at = kill_clock_at;
             println!(
                 "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
-                scenario.name,
-                scenario.agents,
-                mode.name(),
-                scenario.duration
+                scenario.name, scenario.agents, mode, scenario.duration
             );
-            let report = supervisor::run(&scenario, &opts)?;
+            let mut bar = Bar::new(scenario.steps(), scenario.dt, !quiet);
+            let report = supervisor::run(&scenario, &opts, &mut bar)?;
             println!(
                 "  run `{}`: clock pid {}, agent pids {} (all in {}/pids.json)",
-                report.run,
-                report.clock_pid,
-                pid_range(&report.agent_pids),
+                report.pids.run,
+                report.pids.clock,
+                pid_range(&report.pids.agents),
                 dir.display()
             );
             print_summary(&report.summary, &dir, started.elapsed().as_secs_f64());
-            if let Some(latency) = report.summary.extra.get("latency") {
-                if let Ok(l) = serde_json::from_value::<LatencyReport>(latency.clone()) {
-                    print_latency(&l, &report.summary.extra);
-                }
-            }
-            if let Some(f) = report.summary.extra.get("faults") {
-                if f["kills"].as_u64().unwrap_or(0) + f["deaths"].as_u64().unwrap_or(0) > 0 {
-                    let ms = |k: &str| f[k].as_f64().map_or("n/a".into(), |v| format!("{v:.2} ms"));
-                    println!(
-                        "  faults        {} kills, {} deaths detected (detection p50 {}, max {}), {} respawns, {} rejoins, {} rows lost",
-                        f["kills"], f["deaths"], ms("detection_ms_p50"), ms("detection_ms_max"), f["respawns"], f["rejoins"], f["rows_lost"]
-                    );
-                }
+            if let Some(p) = &report.summary.process {
+                print_latency(p);
+                print_faults(p);
             }
             if !no_plots {
                 draw(&dir)?;
@@ -208,7 +194,7 @@ pub fn main() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Clock(args) => {
-            let summary = args.execute()?;
+            let summary = args.execute(default_controller().name())?;
             if !args.spawned {
                 let dir = args.scenario.resolve()?.1;
                 print_summary(&summary, &dir, 0.0);
@@ -228,14 +214,14 @@ pub fn main() -> Result<ExitCode> {
             out,
             threads,
         } => {
-            let out = out.unwrap_or_else(|| swarmrt_runtime::record::default_run_dir("paper"));
+            let out = out.unwrap_or_else(|| swarmrt_record::default_run_dir("paper"));
             let threads = threads.map_or_else(
                 || std::thread::available_parallelism().map_or(1, |n| n.get()),
                 usize::from,
             );
             let started = Instant::now();
-            let (report, files) = swarmrt_runtime::paper::paper(seeds, &out, threads)?;
-            print!("{}", swarmrt_runtime::paper::markdown(&report));
+            let (report, files) = swarmrt::paper::paper(seeds, &out, threads)?;
+            print!("{}", swarmrt::paper::markdown(&report));
             println!(
                 "\n{} runs in {:.2} s; files in {}: {}",
                 report.rows.len(),
@@ -274,90 +260,4 @@ pub fn main() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
-}
-
-/// Draws a run directory's figures and says where they are.
-fn draw(dir: &std::path::Path) -> Result<()> {
-    let files = swarmrt_runtime::plot::report(dir)?;
-    let names: Vec<String> = files
-        .iter()
-        .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
-        .collect();
-    println!("  figures       {}", names.join(", "));
-    Ok(())
-}
-
-/// "1200-1209" for consecutive pids, else a list.
-fn pid_range(pids: &[u32]) -> String {
-    match (pids.first(), pids.last()) {
-        (Some(a), Some(b)) if pids.windows(2).all(|w| w[1] == w[0] + 1) => format!("{a}-{b}"),
-        _ => pids
-            .iter()
-            .map(u32::to_string)
-            .collect::<Vec<_>>()
-            .join(","),
-    }
-}
-
-/// The stage table printed at the end of a multi-process run.
-fn print_latency(l: &LatencyReport, extra: &serde_json::Map<String, serde_json::Value>) {
-    println!(
-        "  latency (µs)  {:<12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "stage", "count", "p50", "p90", "p99", "p99.9", "max"
-    );
-    for (name, s) in &l.stages {
-        println!(
-            "                {:<12} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
-            name, s.count, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us
-        );
-    }
-    println!(
-        "  budget        step p99 uses {:.1}% of the {:.0} ms budget; deadline misses: {}",
-        100.0 * l.step_p99_budget_share,
-        l.budget_us / 1000.0,
-        l.deadline_misses
-    );
-    if let (Some(sps), Some(rtf)) = (extra.get("steps_per_s"), extra.get("realtime_factor")) {
-        println!(
-            "  pace          {:.0} steps/s, {:.2}x real time",
-            sps.as_f64().unwrap_or(0.0),
-            rtf.as_f64().unwrap_or(0.0)
-        );
-    }
-}
-
-fn fmt_opt(v: Option<f64>, digits: usize) -> String {
-    v.map_or("n/a".to_string(), |x| format!("{x:.digits$}"))
-}
-
-/// The human summary printed at the end of a run.
-pub fn print_summary(s: &Summary, dir: &std::path::Path, wall: f64) {
-    let o = &s.outcome;
-    println!(
-        "{} ({}): {} agents, {} steps of {} s, seed {}{}",
-        s.scenario,
-        s.engine,
-        s.agents,
-        s.steps,
-        s.dt,
-        s.seed,
-        if s.completed { "" } else { " — INTERRUPTED" }
-    );
-    println!(
-        "  alignment     final gamma {}, mean over the last 5 s {}, gamma >= 0.95 at {}",
-        fmt_opt(o.final_gamma, 4),
-        fmt_opt(o.gamma_last5s_mean, 4),
-        o.t_gamma95
-            .map_or("never".to_string(), |t| format!("t = {t:.2} s")),
-    );
-    println!(
-        "  path length   S = {:.3} m (flock centroid)",
-        o.path_length
-    );
-    println!(
-        "  distance      min over the run {} m",
-        fmt_opt(o.dmin_run, 3)
-    );
-    println!("  trajectory    sha256 {}", s.trajectory_sha256);
-    println!("  run files     {}  ({wall:.3} s wall)", dir.display());
 }

@@ -26,5 +26,9 @@ fn is_input_error(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
         c.downcast_ref::<InputError>().is_some()
             || matches!(c.downcast_ref::<Error>(), Some(Error::Input(_)))
+            || matches!(
+                c.downcast_ref::<swarmrt_figures::Error>(),
+                Some(swarmrt_figures::Error::Input(_))
+            )
     })
 }

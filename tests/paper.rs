@@ -56,7 +56,7 @@ fn paper_table_agrees_with_per_run_summaries() {
         .skip(1)
         .map(|l| l.split(',').map(String::from).collect())
         .collect();
-    // 4 configs + 3 variants × 2 perturbed configs, × 3 seeds.
+    // 4 configs + 3 other readings × 2 perturbed configs, × 3 seeds.
     assert_eq!(rows.len(), (4 + 6) * 3);
 
     for config in [
@@ -103,7 +103,7 @@ fn paper_table_agrees_with_per_run_summaries() {
             .as_array()
             .unwrap()
             .iter()
-            .find(|s| s["config"] == config && s["variant"] == "default")
+            .find(|s| s["config"] == config && s["reading"] == "default")
             .unwrap();
         assert_eq!(stats["runs"], 3);
         assert_eq!(
@@ -112,15 +112,49 @@ fn paper_table_agrees_with_per_run_summaries() {
         );
     }
     // Verdicts are generated from the numbers, one per claim (the third per reading).
+    // Seeds 0..3 are fixed, so the words are too: a change to them is a visible decision.
     let verdicts = report["verdicts"].as_array().unwrap();
-    assert_eq!(verdicts.len(), 2 + 4);
-    for v in verdicts {
-        let word = v["verdict"].as_str().unwrap();
-        assert!(
-            ["reproduced", "partly", "not reproduced"].contains(&word),
-            "{word}"
-        );
-    }
+    let got: Vec<(&str, &str)> = verdicts
+        .iter()
+        .map(|v| {
+            (
+                v["reading"].as_str().unwrap(),
+                v["verdict"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![
+            ("default", "reproduced"),
+            ("default", "reproduced"),
+            ("default", "not reproduced"),
+            ("neighbors=true", "partly"),
+            ("own_state=delayed", "not reproduced"),
+            ("both", "reproduced"),
+        ]
+    );
+    // The S-ratio verdict follows its rule (a median in 1.3..=1.5 reproduces the paper's
+    // "about 40 %"), with the median recomputed here from the per-run path lengths.
+    let s_of = |config: &str, seed: u64| {
+        rows.iter()
+            .find(|r| r[0] == config && r[1] == "default" && r[2] == seed.to_string())
+            .map(|r| r[3].parse::<f64>().unwrap())
+            .unwrap()
+    };
+    let ratio = median(
+        (0..3)
+            .map(|seed| s_of("nominal-fda", seed) / s_of("nominal-reactive", seed))
+            .collect(),
+    );
+    let expected = if (1.3..=1.5).contains(&ratio) {
+        "reproduced"
+    } else if ratio > 1.0 {
+        "partly"
+    } else {
+        "not reproduced"
+    };
+    assert_eq!(verdicts[1]["verdict"], expected, "median S ratio {ratio}");
 }
 
 #[test]

@@ -119,7 +119,7 @@ fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
     for stage in ["wake", "compute", "publish", "step", "tick_jitter"] {
         let text =
             std::fs::read_to_string(dir.join("latency").join(format!("{stage}.hgrm"))).unwrap();
-        let rows = swarmrt_runtime::latency::parse_percentile_distribution(&text).unwrap();
+        let rows = swarmrt_record::latency::parse_percentile_distribution(&text).unwrap();
         let total = rows.last().unwrap().2;
         assert_eq!(
             total,

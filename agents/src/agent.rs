@@ -4,8 +4,8 @@
 use glam::DVec3;
 
 use crate::controller::{Controller, Observed, Perception};
-use crate::delay::History;
-use crate::noise::{NoiseRng, NoiseSchedule};
+use crate::delay::DelayQueues;
+use crate::noise::{NoiseSchedule, SeedStream};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
 
@@ -39,17 +39,17 @@ impl StepContext<'_> {
 pub struct Agent {
     pub id: u32,
     pub params: AgentParams,
-    rng: NoiseRng,
+    rng: SeedStream,
     others: Vec<Observed>,
 }
 
 impl Agent {
     pub fn new(id: u32, params: AgentParams, seed: u64) -> Self {
-        Self::with_rng(id, params, NoiseRng::for_agent(seed, id))
+        Self::with_rng(id, params, SeedStream::for_agent(seed, id))
     }
 
-    /// An agent with its noise generator given (see [`NoiseRng::for_agents`]).
-    pub fn with_rng(id: u32, params: AgentParams, rng: NoiseRng) -> Self {
+    /// An agent with its noise generator given (see [`SeedStream::for_agents`]).
+    pub fn with_rng(id: u32, params: AgentParams, rng: SeedStream) -> Self {
         Agent {
             id,
             params,
@@ -60,16 +60,16 @@ impl Agent {
 
     /// Runs step k: returns the control u_i[k] and the next state (p_i[k+1], v_i[k+1]).
     ///
-    /// `own` is the agent's true current state; `history` holds every sample it has
+    /// `own` is the agent's true current state; `queues` holds every sample it has
     /// received (its own included), keyed by the step they were taken at.
     pub fn step(
         &mut self,
         controller: &dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
-        history: &impl History,
+        queues: &impl DelayQueues,
     ) -> (DVec3, Kinematics) {
-        let u = self.control(controller, ctx, own, history);
+        let u = self.control(controller, ctx, own, queues);
         (u, integrate(own, u, ctx.dt, self.params.v_max))
     }
 
@@ -79,7 +79,7 @@ impl Agent {
         controller: &dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
-        history: &impl History,
+        queues: &impl DelayQueues,
     ) -> DVec3 {
         let k = ctx.step;
         let t = ctx.time();
@@ -104,11 +104,11 @@ impl Agent {
                     self.rng.gaussian3(su),
                 )
             });
-            let Some(sample) = history.at(j, seen) else {
+            let Some(sample) = queues.at(j, seen) else {
                 continue;
             };
             let p_true = match ctx.reading.neighbors {
-                Neighbors::True => history.at(j, k).map_or(sample.p, |s| s.p),
+                Neighbors::True => queues.at(j, k).map_or(sample.p, |s| s.p),
                 // Not read by the law: skip the lookup.
                 Neighbors::Perceived => sample.p,
             };
@@ -129,7 +129,7 @@ impl Agent {
 
         let (p, v) = match ctx.reading.own_state {
             OwnState::Current => (own.p, own.v),
-            OwnState::Delayed => history
+            OwnState::Delayed => queues
                 .at(self.id, seen)
                 .map_or((own.p, own.v), |s| (s.p, s.v)),
         };
@@ -159,7 +159,7 @@ pub fn integrate(own: Kinematics, u: DVec3, dt: f64, v_max: f64) -> Kinematics {
 mod tests {
     use super::*;
     use crate::controller::Flocking;
-    use crate::delay::SampleHistory;
+    use crate::delay::SwarmQueues;
     use crate::sample::Sample;
 
     fn sample(step: u64, p: DVec3) -> Sample {
@@ -200,10 +200,10 @@ mod tests {
             tau: 0.1,
             ..AgentParams::PAPER_FDA
         }; // d = 5 at dt = 0.02
-        let mut history = SampleHistory::new(2, 5);
+        let mut queues = SwarmQueues::new(2, 5);
         for s in 0..=12 {
-            history.push(1, sample(s, DVec3::splat(s as f64)));
-            history.push(0, sample(s, DVec3::ZERO));
+            queues.push(1, sample(s, DVec3::splat(s as f64)));
+            queues.push(0, sample(s, DVec3::ZERO));
         }
         let mut agent = Agent::new(0, params, 1);
         let roster = [0, 1];
@@ -219,11 +219,11 @@ mod tests {
             v: DVec3::ZERO,
         };
         assert_eq!(
-            agent.control(&Spy, &ctx(12), own, &history),
+            agent.control(&Spy, &ctx(12), own, &queues),
             DVec3::splat(7.0)
         );
-        // Before d steps exist it sees step 0... of what is still kept: a fresh history.
-        let mut fresh = SampleHistory::new(2, 5);
+        // Before d steps exist it sees step 0... of what is still kept: a fresh queues.
+        let mut fresh = SwarmQueues::new(2, 5);
         fresh.push(1, sample(0, DVec3::splat(0.5)));
         fresh.push(1, sample(1, DVec3::splat(1.5)));
         assert_eq!(agent.control(&Spy, &ctx(3), own, &fresh), DVec3::splat(0.5));
@@ -233,9 +233,9 @@ mod tests {
     fn noise_is_drawn_for_every_roster_agent_in_id_order() {
         let params = AgentParams::PAPER_FDA;
         let noise = NoiseSchedule::PAPER;
-        let mut history = SampleHistory::new(3, 0);
+        let mut queues = SwarmQueues::new(3, 0);
         for j in 0..3 {
-            history.push(j, sample(0, DVec3::splat(j as f64)));
+            queues.push(j, sample(0, DVec3::splat(j as f64)));
         }
         let roster = [0, 1, 2];
         let ctx = StepContext {
@@ -262,10 +262,10 @@ mod tests {
             }
         }
         let mut agent = Agent::new(0, params, 42);
-        let got = agent.control(&All, &ctx, own, &history);
+        let got = agent.control(&All, &ctx, own, &queues);
         let (sp, sv, su) = noise.sigmas(0.0);
         // The second other's u-noise is the 6th triple: p1 v1 u1 p2 v2 u2.
-        let mut rng = NoiseRng::for_agent(42, 0);
+        let mut rng = SeedStream::for_agent(42, 0);
         let triples: Vec<DVec3> = [sp, sv, su, sp, sv, su]
             .iter()
             .map(|&s| rng.gaussian3(s))
@@ -275,14 +275,14 @@ mod tests {
 
     #[test]
     fn step_is_deterministic() {
-        let mut history = SampleHistory::new(3, 20);
+        let mut queues = SwarmQueues::new(3, 20);
         let pos = [
             DVec3::ZERO,
             DVec3::new(2.0, 0.0, 0.0),
             DVec3::new(0.0, 3.0, 1.0),
         ];
         for (j, p) in pos.iter().enumerate() {
-            history.push(j as u32, sample(0, *p));
+            queues.push(j as u32, sample(0, *p));
         }
         let roster = [0, 1, 2];
         let noise = NoiseSchedule::PAPER;
@@ -301,10 +301,10 @@ mod tests {
             tau: 0.4,
             ..AgentParams::PAPER_FDA
         };
-        let a = Agent::new(0, params, 9).step(&Flocking, &ctx, own, &history);
-        let b = Agent::new(0, params, 9).step(&Flocking, &ctx, own, &history);
+        let a = Agent::new(0, params, 9).step(&Flocking, &ctx, own, &queues);
+        let b = Agent::new(0, params, 9).step(&Flocking, &ctx, own, &queues);
         assert_eq!(a, b);
-        let c = Agent::new(0, params, 10).step(&Flocking, &ctx, own, &history);
+        let c = Agent::new(0, params, 10).step(&Flocking, &ctx, own, &queues);
         assert_ne!(a, c);
     }
 }

@@ -86,7 +86,7 @@ impl<T> DelayQueue<T> {
 }
 
 /// What a perceiver can look up of the samples it received.
-pub trait History {
+pub trait DelayQueues {
     /// The newest sample of agent `id` whose step is ≤ `step`.
     fn at(&self, id: u32, step: u64) -> Option<&Sample>;
 }
@@ -97,14 +97,14 @@ pub trait History {
 /// received the same samples at the same steps); an agent process keeps its own,
 /// filled from the clock's snapshots. Both look up the same way.
 #[derive(Clone, Debug)]
-pub struct SampleHistory {
+pub struct SwarmQueues {
     queues: Vec<DelayQueue<Sample>>,
 }
 
-impl SampleHistory {
+impl SwarmQueues {
     /// `agents` queues, each able to answer lookups `horizon` steps back.
     pub fn new(agents: usize, horizon: u64) -> Self {
-        SampleHistory {
+        SwarmQueues {
             queues: (0..agents).map(|_| DelayQueue::new(horizon)).collect(),
         }
     }
@@ -140,10 +140,10 @@ impl SampleHistory {
     }
 }
 
-impl History for SampleHistory {
+impl DelayQueues for SwarmQueues {
     #[inline]
     fn at(&self, id: u32, step: u64) -> Option<&Sample> {
-        SampleHistory::at(self, id, step)
+        SwarmQueues::at(self, id, step)
     }
 }
 
@@ -159,7 +159,7 @@ const NONE: u64 = u64::MAX;
 /// the lookup — the newest sample of j whose step is ≤ s — reads the row of tick s and,
 /// only if a later snapshot brought a late sample of j still stamped ≤ s, the rows after.
 #[derive(Clone, Debug)]
-pub struct SnapshotHistory {
+pub struct SnapshotQueue {
     agents: usize,
     /// (tick, row) oldest first; row indexes `rows`.
     ticks: VecDeque<(u64, usize)>,
@@ -169,11 +169,11 @@ pub struct SnapshotHistory {
     own: DelayQueue<Sample>,
 }
 
-impl SnapshotHistory {
+impl SnapshotQueue {
     /// For agent `own_id` of `agents`, looking up to `horizon` steps back.
     pub fn new(agents: usize, horizon: u64, own_id: u32) -> Self {
         let capacity = horizon as usize + 2;
-        SnapshotHistory {
+        SnapshotQueue {
             agents,
             ticks: VecDeque::with_capacity(capacity),
             rows: Vec::with_capacity(capacity * agents),
@@ -233,7 +233,7 @@ impl SnapshotHistory {
     }
 }
 
-impl History for SnapshotHistory {
+impl DelayQueues for SnapshotQueue {
     fn at(&self, id: u32, step: u64) -> Option<&Sample> {
         if id == self.own_id {
             return self.own.at(step).map(|(_, s)| s);
@@ -324,8 +324,8 @@ mod tests {
     fn snapshot_history_answers_like_per_agent_queues() {
         // Agent 1 is late at ticks 5..7 (stale samples), agent 2 misses ticks entirely.
         let d = 4u64;
-        let mut snaps = SnapshotHistory::new(3, d, 0);
-        let mut queues = SampleHistory::new(3, d);
+        let mut snaps = SnapshotQueue::new(3, d, 0);
+        let mut queues = SwarmQueues::new(3, d);
         for tick in 0..30u64 {
             if tick == 12 || tick == 13 {
                 continue; // the agent overslept these ticks
@@ -349,8 +349,8 @@ mod tests {
                 let s = tick.saturating_sub(back);
                 for id in 0..3 {
                     assert_eq!(
-                        History::at(&snaps, id, s).map(|x| (x.step, x.p)),
-                        History::at(&queues, id, s).map(|x| (x.step, x.p)),
+                        DelayQueues::at(&snaps, id, s).map(|x| (x.step, x.p)),
+                        DelayQueues::at(&queues, id, s).map(|x| (x.step, x.p)),
                         "tick {tick} id {id} step {s}"
                     );
                 }
@@ -360,20 +360,20 @@ mod tests {
 
     #[test]
     fn snapshot_history_ignores_old_ticks_and_knows_nothing_before_its_first() {
-        let mut h = SnapshotHistory::new(2, 3, 0);
+        let mut h = SnapshotQueue::new(2, 3, 0);
         assert!(h.push_snapshot(10, |row| row[1] = sample(10, 1.0)));
         assert!(!h.push_snapshot(10, |row| row[1] = sample(10, 2.0)));
         assert!(!h.push_snapshot(9, |_| {}));
-        assert_eq!(History::at(&h, 1, 10).unwrap().p.x, 1.0);
-        assert!(History::at(&h, 1, 9).is_none());
-        assert!(History::at(&h, 0, 10).is_none());
-        assert!(History::at(&h, 7, 10).is_none());
+        assert_eq!(DelayQueues::at(&h, 1, 10).unwrap().p.x, 1.0);
+        assert!(DelayQueues::at(&h, 1, 9).is_none());
+        assert!(DelayQueues::at(&h, 0, 10).is_none());
+        assert!(DelayQueues::at(&h, 7, 10).is_none());
     }
 
     #[test]
     fn history_keys_samples_by_their_own_step() {
         use glam::DVec3;
-        let mut h = SampleHistory::new(2, 3);
+        let mut h = SwarmQueues::new(2, 3);
         let s = |step| Sample {
             step,
             p: DVec3::splat(step as f64),

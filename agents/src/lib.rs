@@ -22,9 +22,9 @@ pub mod sat;
 
 pub use agent::{Agent, Kinematics, StepContext};
 pub use controller::{Controller, Flocking, Observed, Perception};
-pub use delay::{DelayQueue, History, SampleHistory, SnapshotHistory};
+pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SwarmQueues};
 pub use glam::DVec3;
-pub use noise::{NoiseRng, NoiseSchedule, Sine};
+pub use noise::{NoiseSchedule, SeedStream, Sine};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};
 pub use sample::Sample;
 pub use sat::sat;

@@ -78,12 +78,12 @@ impl NoiseSchedule {
 /// hot loop of a perturbed step (9 normals per ordered pair): it draws a normal in
 /// 2.5 ns here against ChaCha8's 4.2 ns.
 #[derive(Clone, Debug)]
-pub struct NoiseRng(Xoshiro256PlusPlus);
+pub struct SeedStream(Xoshiro256PlusPlus);
 
-impl NoiseRng {
+impl SeedStream {
     /// The generator of the initial state.
     pub fn for_init(seed: u64) -> Self {
-        NoiseRng(Xoshiro256PlusPlus::seed_from_u64(seed))
+        SeedStream(Xoshiro256PlusPlus::seed_from_u64(seed))
     }
 
     /// The noise generator of agent `id`.
@@ -92,7 +92,7 @@ impl NoiseRng {
         for _ in 0..=id {
             rng.jump();
         }
-        NoiseRng(rng)
+        SeedStream(rng)
     }
 
     /// The generator of random fault injection (`--kill-random`): one `long_jump()` from
@@ -100,7 +100,7 @@ impl NoiseRng {
     pub fn for_faults(seed: u64) -> Self {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         rng.long_jump();
-        NoiseRng(rng)
+        SeedStream(rng)
     }
 
     /// The noise generators of agents 0..n, in O(n) jumps (for_agent each would be O(n²)).
@@ -109,7 +109,7 @@ impl NoiseRng {
         (0..n)
             .map(|_| {
                 rng.jump();
-                NoiseRng(rng.clone())
+                SeedStream(rng.clone())
             })
             .collect()
     }
@@ -149,8 +149,8 @@ mod tests {
     #[test]
     fn draw_order_is_p_then_v_then_u_per_component_xyz() {
         // gaussian3(sigma) must equal sigma times three consecutive standard normals.
-        let mut a = NoiseRng::for_agent(7, 3);
-        let mut b = NoiseRng::for_agent(7, 3);
+        let mut a = SeedStream::for_agent(7, 3);
+        let mut b = SeedStream::for_agent(7, 3);
         let g = a.gaussian3(0.5);
         let raw: Vec<f64> = (0..3)
             .map(|_| StandardNormal.sample(b.rng()))
@@ -160,33 +160,33 @@ mod tests {
 
     #[test]
     fn bulk_streams_equal_single_ones() {
-        let all = NoiseRng::for_agents(5, 4);
+        let all = SeedStream::for_agents(5, 4);
         for (i, mut g) in all.into_iter().enumerate() {
             assert_eq!(
                 g.gaussian3(1.0),
-                NoiseRng::for_agent(5, i as u32).gaussian3(1.0)
+                SeedStream::for_agent(5, i as u32).gaussian3(1.0)
             );
         }
     }
 
     #[test]
     fn streams_are_distinct_and_reproducible() {
-        let first = |rng: &mut NoiseRng| rng.gaussian3(1.0);
+        let first = |rng: &mut SeedStream| rng.gaussian3(1.0);
         assert_eq!(
-            first(&mut NoiseRng::for_agent(1, 0)),
-            first(&mut NoiseRng::for_agent(1, 0))
+            first(&mut SeedStream::for_agent(1, 0)),
+            first(&mut SeedStream::for_agent(1, 0))
         );
         assert_ne!(
-            first(&mut NoiseRng::for_agent(1, 0)),
-            first(&mut NoiseRng::for_agent(1, 1))
+            first(&mut SeedStream::for_agent(1, 0)),
+            first(&mut SeedStream::for_agent(1, 1))
         );
         assert_ne!(
-            first(&mut NoiseRng::for_agent(1, 0)),
-            first(&mut NoiseRng::for_agent(2, 0))
+            first(&mut SeedStream::for_agent(1, 0)),
+            first(&mut SeedStream::for_agent(2, 0))
         );
         assert_ne!(
-            first(&mut NoiseRng::for_init(1)),
-            first(&mut NoiseRng::for_agent(1, 0))
+            first(&mut SeedStream::for_init(1)),
+            first(&mut SeedStream::for_agent(1, 0))
         );
     }
 }

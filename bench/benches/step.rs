@@ -3,7 +3,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use swarmrt_runtime::engine::{default_controller, Engine};
-use swarmrt_runtime::{init, Scenario};
+use swarmrt_scenario::{init, Scenario};
 
 fn engine(name: &str, n: usize, threads: usize) -> Engine {
     let mut s = Scenario::builtin(name).expect("built-in");

@@ -7,10 +7,9 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
+use swarmrt_protocol::{flags, StateSample, TickHeader, TICK_STOP};
 use swarmrt_runtime::transport::{self, Services};
-use swarmrt_runtime::wire::{
-    flags, monotonic_ns, sleep_until_ns, TickHeader, WireSample, TICK_STOP,
-};
+use swarmrt_runtime::wire::{monotonic_ns, sleep_until_ns, WireSample, WireTick};
 
 /// What a baseline clock measured.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
@@ -37,16 +36,16 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     let ready = Services::listener(&services.state_ready)?;
     let ticks = services.tick_publisher(n)?;
     let notify = Services::notifier(&services.tick_ready)?;
-    let mut latest = vec![WireSample::default(); n];
+    let mut latest = vec![StateSample::default(); n];
     let mut seen = vec![0u64; n];
     let mut have = vec![false; n];
     let started = std::time::Instant::now();
     while have.iter().any(|h| !h) {
         while let Some(s) = states.receive().map_err(ipc)? {
-            let id = s.id as usize;
+            let id = s.0.id as usize;
             if id < n {
                 have[id] = true;
-                latest[id] = *s;
+                latest[id] = s.0;
             }
         }
         anyhow::ensure!(
@@ -59,20 +58,20 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     let dt = 20_000_000u64;
     let t0 = monotonic_ns();
     let mut misses = 0;
-    let publish = |step: u64, tick_flags: u32, latest: &[WireSample]| -> Result<u64> {
+    let publish = |step: u64, tick_flags: u32, latest: &[StateSample]| -> Result<u64> {
         let mut loan = ticks.loan_slice_uninit(n).map_err(ipc)?;
         let t = monotonic_ns();
-        *loan.user_header_mut() = TickHeader {
+        *loan.user_header_mut() = WireTick(TickHeader {
             step,
             t_published_ns: t,
             flags: tick_flags,
             agents: n as u32,
             ..Default::default()
-        };
+        });
         let s = loan.write_from_fn(|j| {
             let mut w = latest[j];
             w.flags |= flags::ALIVE;
-            w
+            WireSample(w)
         });
         s.send().map_err(ipc)?;
         notify.notify().map_err(ipc)?;
@@ -87,10 +86,11 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
         let mut last = published;
         loop {
             while let Some(s) = states.receive().map_err(ipc)? {
+                let s = s.0;
                 let id = s.id as usize;
                 if id < n && s.step > seen[id] {
                     seen[id] = s.step;
-                    latest[id] = *s;
+                    latest[id] = s;
                     last = monotonic_ns();
                 }
             }
@@ -137,12 +137,12 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
     let states = services.state_publisher()?;
     let notify = Services::notifier(&services.state_ready)?;
     let send = |step: u64| -> Result<()> {
-        let w = WireSample {
+        let w = WireSample(StateSample {
             id,
             flags: flags::VALID,
             step,
             ..Default::default()
-        };
+        });
         states
             .loan_uninit()
             .map_err(ipc)?
@@ -164,7 +164,7 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
         transport::wait(&ready, Duration::from_millis(100))?;
         let mut newest = None;
         while let Some(t) = ticks.receive().map_err(ipc)? {
-            newest = Some(*t.user_header());
+            newest = Some(t.user_header().0);
         }
         match newest {
             Some(h) if h.flags & TICK_STOP != 0 => return Ok(()),

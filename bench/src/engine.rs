@@ -4,9 +4,9 @@
 use std::time::Instant;
 
 use anyhow::Result;
+use swarmrt::paper::{self, CONFIGS};
 use swarmrt_agents::Reading;
 use swarmrt_runtime::engine::{default_controller, simulate};
-use swarmrt_runtime::paper::{self, CONFIGS};
 
 /// Prints the timings as a markdown table.
 pub fn engine(seeds: u64, large: usize) -> Result<String> {

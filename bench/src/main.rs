@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use swarmrt_runtime::command::{AgentArgs, ClockArgs};
+use swarmrt::args::{AgentArgs, ClockArgs};
 use swarmrt_runtime::engine::default_controller;
 
 #[derive(Parser)]
@@ -111,7 +111,7 @@ fn main() -> ExitCode {
             eprintln!("written to {}", out.display());
         }),
         Command::Engine { seeds, agents } => engine::engine(seeds, agents).map(|t| println!("{t}")),
-        Command::Clock(args) => args.execute().map(|_| ()).map_err(Into::into),
+        Command::Clock(args) => args.execute("flocking").map(|_| ()).map_err(Into::into),
         Command::Agent(args) => args
             .execute(default_controller())
             .map(|_| ())

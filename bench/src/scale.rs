@@ -6,10 +6,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use swarmrt_runtime::clock::Mode;
-use swarmrt_runtime::latency::LatencyReport;
-use swarmrt_runtime::supervisor::{self, RunOptions};
-use swarmrt_runtime::Scenario;
+use swarmrt_runtime::process;
+use swarmrt_runtime::supervisor::{self, Quiet, RunOptions};
+use swarmrt_scenario::{Mode, Scenario};
 
 use crate::baseline::BaselineResult;
 
@@ -106,7 +105,7 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
         mode.name(),
         std::process::id()
     ));
-    let report = supervisor::run(&s, &opts)?;
+    let report = supervisor::run(&s, &opts, &mut Quiet)?;
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
     let (rss, pss) = sampler.join().unwrap_or((0.0, 0.0));
@@ -115,14 +114,11 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
         "run left iceoryx2 files: {:?}",
         report.leftovers
     );
-    let latency: LatencyReport = serde_json::from_value(
-        report
-            .summary
-            .extra
-            .get("latency")
-            .cloned()
-            .unwrap_or_default(),
-    )?;
+    let process = report
+        .summary
+        .process
+        .ok_or_else(|| anyhow::anyhow!("the run's summary has no process report"))?;
+    let latency = &process.latency;
     let step = latency.stages.get("step").cloned().unwrap_or_default();
     let _ = std::fs::remove_dir_all(&out);
     Ok(Measured {
@@ -130,12 +126,7 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
         p99: step.p99_us / 1000.0,
         p999: step.p999_us / 1000.0,
         max: step.max_us / 1000.0,
-        steps_per_s: report
-            .summary
-            .extra
-            .get("steps_per_s")
-            .and_then(|v| v.as_f64())
-            .unwrap_or(0.0),
+        steps_per_s: process.steps_per_s,
         misses: latency.deadline_misses,
         cpu_cores: cpu / wall,
         rss_mib: rss,
@@ -153,7 +144,7 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
     swarmrt_runtime::transport::raise_fd_limit();
     swarmrt_runtime::transport::cleanup_run(&run)?;
     let out = work.join(format!("{run}.json"));
-    let mut pids = vec![supervisor::spawn(
+    let mut pids = vec![process::spawn(
         &exe,
         &[
             "baseline-clock".into(),
@@ -171,7 +162,7 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
         .collect::<Vec<_>>(),
     )?];
     for id in 0..n {
-        pids.push(supervisor::spawn(
+        pids.push(process::spawn(
             &exe,
             &[
                 "baseline-agent".into(),
@@ -184,7 +175,7 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
             ],
         )?);
     }
-    let reaper_rx = supervisor::spawn_reaper();
+    let reaper_rx = process::spawn_reaper();
     let mut left = pids.len();
     while left > 0 {
         let (pid, code, _) = reaper_rx

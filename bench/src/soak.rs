@@ -9,12 +9,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use rand::Rng;
-use swarmrt_agents::NoiseRng;
-use swarmrt_runtime::clock::Mode;
-use swarmrt_runtime::supervisor::{self, RunOptions};
+use swarmrt_agents::SeedStream;
+use swarmrt_runtime::supervisor::{self, Quiet, RunOptions};
 use swarmrt_runtime::transport;
 use swarmrt_runtime::wire::monotonic_ns;
-use swarmrt_runtime::Scenario;
+use swarmrt_scenario::{Mode, Scenario};
 
 #[derive(Default)]
 struct Tally {
@@ -49,7 +48,7 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
         s.duration = duration;
         s.seed = trial as u64;
         s.name = "soak".into();
-        s.kills = swarmrt_runtime::scenario::random_kills(s.agents, duration, s.dt, 1.0, s.seed);
+        s.kills = swarmrt_scenario::scenario::random_kills(s.agents, duration, s.dt, 1.0, s.seed);
         s.validate()?;
         let run = format!("soak-{trial}-{}", std::process::id());
         let dir = work.join(&run);
@@ -57,7 +56,7 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
         opts.run = Some(run.clone());
         opts.respawn = (trial % 2 == 1).then(|| Duration::from_millis(200));
         // External kills: 1 or 2 agents not on the schedule, at random wall times.
-        let mut g = NoiseRng::for_agent(trial as u64, 999);
+        let mut g = SeedStream::for_agent(trial as u64, 999);
         let rng = g.rng();
         let scheduled: Vec<usize> = s.kills.iter().map(|k| k.agent).collect();
         let mut victims: Vec<usize> = (0..s.agents).filter(|a| !scheduled.contains(a)).collect();
@@ -71,7 +70,8 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
         let (done_tx, done_rx) = mpsc::channel();
         let (s2, opts2) = (s.clone(), opts.clone());
         std::thread::spawn(move || {
-            let _ = done_tx.send(supervisor::run(&s2, &opts2).map(|r| (r.summary, r.leftovers)));
+            let _ = done_tx
+                .send(supervisor::run(&s2, &opts2, &mut Quiet).map(|r| (r.summary, r.leftovers)));
         });
         // The killer: wait for the pids, then kill -9 on schedule.
         let started = Instant::now();
@@ -119,10 +119,10 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
                 if !leftovers.is_empty() {
                     t.stale_runs += 1;
                 }
-                let f = summary.extra.get("faults").cloned().unwrap_or_default();
-                t.scheduled += f["kills"].as_u64().unwrap_or(0);
-                t.respawns += f["respawns"].as_u64().unwrap_or(0);
-                t.rejoins += f["rejoins"].as_u64().unwrap_or(0);
+                let f = summary.process.map(|p| p.faults).unwrap_or_default();
+                t.scheduled += f.kills;
+                t.respawns += f.respawns;
+                t.rejoins += f.rejoins;
                 let ev = events(&dir);
                 for e in &ev {
                     // Scheduled kills (the clock's own); external ones are measured below.

@@ -1,8 +1,8 @@
 //! The in-process engine: the whole swarm in one process, step by step.
 //!
 //! It is the reference the multi-process runtime is checked against: both call the same
-//! [`Agent::step`](swarmrt_agents::Agent) on the same histories, so lockstep runs are
-//! bit-identical. For large swarms the agents of a step are split over threads; each
+//! [`Agent::step`](swarmrt_agents::Agent) on the same delay queues, and both take the
+//! kill schedule from [`Scenario::kill_schedule`], so lockstep runs are bit-identical. For large swarms the agents of a step are split over threads; each
 //! agent owns its generator, so the split never changes a number.
 
 use std::path::Path;
@@ -10,16 +10,14 @@ use std::sync::Arc;
 
 use swarmrt_agents::agent::integrate;
 use swarmrt_agents::{
-    Agent, AgentParams, Controller, DVec3, Flocking, Kinematics, NoiseRng, Sample, SampleHistory,
-    StepContext,
+    Agent, AgentParams, Controller, DVec3, Flocking, Kinematics, Sample, SeedStream, StepContext,
+    SwarmQueues,
 };
 
+use swarmrt_record::{create_run_dir, AgentFrame, Recorder, RunEnd, RunWriter, Summary};
+use swarmrt_scenario::{init, Scenario};
+
 use crate::error::Result;
-use crate::init;
-use crate::metrics::AgentFrame;
-use crate::record::{create_run_dir, RunWriter, Summary};
-use crate::recorder::Recorder;
-use crate::scenario::Scenario;
 
 /// Below this many agents a step runs on one thread (spawning costs more than it saves).
 const PARALLEL_FROM: usize = 128;
@@ -31,7 +29,7 @@ pub struct Engine {
     agents: Vec<Agent>,
     state: Vec<Kinematics>,
     control: Vec<DVec3>,
-    history: SampleHistory,
+    queues: SwarmQueues,
     roster: Vec<u32>,
     /// (step, agent) of scheduled kills, by step.
     kills: Vec<(u64, u32)>,
@@ -50,13 +48,13 @@ impl Engine {
         let params: Vec<AgentParams> = scenario.agent_params();
         let agents = params
             .iter()
-            .zip(NoiseRng::for_agents(scenario.seed, n))
+            .zip(SeedStream::for_agents(scenario.seed, n))
             .enumerate()
             .map(|(i, (p, rng))| Agent::with_rng(i as u32, *p, rng))
             .collect();
-        let mut history = SampleHistory::new(n, scenario.max_delay_steps());
+        let mut queues = SwarmQueues::new(n, scenario.max_delay_steps());
         for (i, k) in initial.iter().enumerate() {
-            history.push(
+            queues.push(
                 i as u32,
                 Sample {
                     step: 0,
@@ -66,19 +64,18 @@ impl Engine {
                 },
             );
         }
-        let mut kills: Vec<(u64, u32)> = scenario
-            .kills
-            .iter()
-            .map(|k| (kill_step(k.at, scenario.dt), k.agent as u32))
+        let kills = scenario
+            .kill_schedule()
+            .into_iter()
+            .map(|(step, j)| (step, j as u32))
             .collect();
-        kills.sort_unstable();
         Engine {
             scenario: scenario.clone(),
             controller,
             agents,
             state: initial,
             control: vec![DVec3::ZERO; n],
-            history,
+            queues,
             roster: (0..n as u32).collect(),
             kills,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -109,11 +106,6 @@ impl Engine {
         Ok(())
     }
 
-    /// The live agents, in ascending id order.
-    pub fn roster(&self) -> &[u32] {
-        &self.roster
-    }
-
     /// Perceive and control every live agent at step k (applying kills due at k), and
     /// return the live agents' frames of step k.
     pub fn step(&mut self, k: u64) -> &[AgentFrame] {
@@ -132,13 +124,13 @@ impl Engine {
             roster: &self.roster,
         };
         let controller = self.controller.as_ref();
-        let history = &self.history;
+        let queues = &self.queues;
         let state = &self.state;
         let alive = |a: &Agent| ctx.roster.binary_search(&a.id).is_ok();
         let work = |agents: &mut [Agent], control: &mut [DVec3]| {
             for (a, u) in agents.iter_mut().zip(control.iter_mut()) {
                 if alive(a) {
-                    *u = a.control(controller, &ctx, state[a.id as usize], history);
+                    *u = a.control(controller, &ctx, state[a.id as usize], queues);
                 }
             }
         };
@@ -181,7 +173,7 @@ impl Engine {
                 self.agents[i].params.v_max,
             );
             self.state[i] = next;
-            self.history.push(
+            self.queues.push(
                 i as u32,
                 Sample {
                     step: k + 1,
@@ -194,11 +186,6 @@ impl Engine {
     }
 }
 
-/// The step at which a kill scheduled at sim time `at` takes effect.
-pub fn kill_step(at: f64, dt: f64) -> u64 {
-    (at / dt).round() as u64
-}
-
 /// `swarmrt simulate`: runs a validated scenario in one process into `dir`, on
 /// `threads` threads (default: all cores).
 pub fn simulate(
@@ -209,6 +196,7 @@ pub fn simulate(
 ) -> Result<Summary> {
     let initial = init::initial_state(scenario)?;
     create_run_dir(dir)?;
+    let name = controller.name().to_string();
     let recorder = Recorder::spawn(RunWriter::create(dir, scenario, &initial)?, 64);
     let mut engine = Engine::new(scenario, initial, controller);
     if let Some(t) = threads {
@@ -222,7 +210,12 @@ pub fn simulate(
             Err(())
         }
     });
-    Ok(recorder.finish("simulate", true, Default::default())?)
+    Ok(recorder.finish(RunEnd {
+        engine: "simulate".into(),
+        controller: name,
+        completed: true,
+        process: None,
+    })?)
 }
 
 /// The paper's controller.

@@ -1,26 +1,22 @@
-//! swarmrt's runtime: scenarios, the in-process engine, run files and (in later
-//! modules) the multi-process runtime over iceoryx2.
+//! swarmrt's runtime: how a run is executed, in one process or as one process per agent.
 //!
-//! - [`scenario`], [`init`]: what a run is, validated;
-//! - [`engine`]: the whole swarm in one process (`swarmrt simulate`);
-//! - [`metrics`], [`record`]: what a run writes.
+//! - [`engine`]: the whole swarm in one process (`swarmrt simulate`), the reference;
+//! - [`wire`], [`transport`]: the protocol's messages as iceoryx2 payloads, and the
+//!   services, limits and cleanup of one run;
+//! - [`clock`], [`agent`], [`supervisor`]: the three kinds of process, each a thin
+//!   shell around the pure rules of `swarmrt-protocol`;
+//! - [`process`]: spawning, reaping, signals.
+//!
+//! The library prints nothing and parses no command line: the application does (a
+//! [`supervisor::Observer`] shows a run as it goes).
 
+pub mod agent;
 pub mod clock;
-pub mod command;
 pub mod engine;
 pub mod error;
-pub mod host;
-pub mod init;
-pub mod latency;
-pub mod metrics;
-pub mod paper;
-pub mod plot;
-pub mod record;
-pub mod recorder;
-pub mod scenario;
+pub mod process;
 pub mod supervisor;
 pub mod transport;
 pub mod wire;
 
 pub use error::{Error, InputError, Result};
-pub use scenario::Scenario;

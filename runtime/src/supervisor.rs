@@ -1,32 +1,29 @@
 //! The supervisor: `swarmrt run` itself. It spawns the clock and one process per agent,
-//! watches them, reports deaths to the clock, forwards Ctrl-C, and leaves nothing behind.
+//! watches them, tells the clock of deaths and respawns, forwards Ctrl-C, and leaves
+//! nothing behind.
 //!
-//! Children get `PR_SET_PDEATHSIG(SIGKILL)` (no orphan outlives a killed supervisor) and
-//! their own process groups (a terminal Ctrl-C reaches only the supervisor, which stops
-//! the run in order). A reaper thread blocks in `waitpid`, so deaths are seen at once.
+//! Children get `PR_SET_PDEATHSIG(SIGTERM)` (on which they stop cleanly, so no orphan
+//! outlives a killed supervisor) and their own process groups (a terminal Ctrl-C reaches
+//! only the supervisor, which stops the run in order). A reaper thread blocks in
+//! `waitpid`, so deaths are seen at once. What a person sees of the run is an
+//! [`Observer`]'s business: the library prints nothing.
 
 use std::collections::HashMap;
-use std::io::IsTerminal;
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver};
-use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::json;
-
-use crate::clock::Mode;
-use crate::error::{Error, Result};
-use crate::host::stop_flag;
-use crate::init;
-use crate::record::{
+use swarmrt_protocol::{Control, Progress};
+use swarmrt_record::{
     create_run_dir, read_summary, recover_summary, write_resolved_scenario, Summary,
 };
-use crate::scenario::Scenario;
+use swarmrt_scenario::{init, Mode, Scenario};
+
+use crate::error::{Error, Result};
+use crate::process::{spawn, spawn_reaper, Exit};
 use crate::transport::{self, ipc, Services};
-use crate::wire::{flags, monotonic_ns, WireSample};
+use crate::wire::{monotonic_ns, WireControl};
 
 /// How `swarmrt run` runs.
 #[derive(Clone, Debug)]
@@ -37,12 +34,14 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// The binary that has the `clock` and `agent` subcommands (normally `swarmrt`).
     pub exe: PathBuf,
-    /// Show a progress bar (only when stdout is a terminal).
-    pub progress: bool,
     /// Restart a dead agent after this delay (it resumes from its last sample).
     pub respawn: Option<Duration>,
     /// SIGKILL the clock once the run reaches this sim time (fault injection).
     pub kill_clock_at: Option<f64>,
+    /// Extra arguments for every `agent` process (a custom binary's own flags).
+    pub agent_args: Vec<String>,
+    /// The controller's name, for a summary recovered after the clock died.
+    pub controller: String,
 }
 
 impl RunOptions {
@@ -52,20 +51,48 @@ impl RunOptions {
             run: None,
             out: out.to_path_buf(),
             exe: exe.to_path_buf(),
-            progress: false,
             respawn: None,
             kill_clock_at: None,
+            agent_args: Vec::new(),
+            controller: "flocking".into(),
         }
     }
 }
+
+/// The processes of a run.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Pids {
+    pub run: String,
+    pub supervisor: u32,
+    pub clock: u32,
+    /// Every agent process started, in start order (respawns appended).
+    pub agents: Vec<u32>,
+}
+
+/// What a person may want to see of a run while it goes. Every method has a default
+/// that does nothing.
+pub trait Observer {
+    /// Every process has been started.
+    fn started(&mut self, _pids: &Pids) {}
+    /// The clock finished a step.
+    fn progress(&mut self, _p: &Progress) {}
+    /// Agent `id` (process `pid`) exited with `code` on its own (not a scheduled kill).
+    fn agent_lost(&mut self, _id: usize, _pid: u32, _code: i32) {}
+    /// A respawn failed.
+    fn respawn_failed(&mut self, _id: usize, _error: &Error) {}
+    /// The clock is gone; the run is winding down.
+    fn finished(&mut self) {}
+}
+
+/// An observer that shows nothing.
+pub struct Quiet;
+impl Observer for Quiet {}
 
 /// What `run` observed.
 #[derive(Clone, Debug)]
 pub struct RunReport {
     pub summary: Summary,
-    pub run: String,
-    pub clock_pid: u32,
-    pub agent_pids: Vec<u32>,
+    pub pids: Pids,
     pub interrupted: bool,
     /// iceoryx2 files of the run still present after cleanup (should be empty).
     pub leftovers: Vec<PathBuf>,
@@ -88,77 +115,189 @@ pub fn default_run_name(scenario: &str) -> String {
     format!("{base}-{}", std::process::id())
 }
 
-/// A child exit seen by the reaper: pid, exit code (or 128 + signal), when.
-pub type Exit = (u32, i32, u64);
-
-/// A thread that reaps every child and reports (pid, exit code, when).
-pub fn spawn_reaper() -> Receiver<Exit> {
-    let (tx, rx) = channel::unbounded();
-    std::thread::Builder::new()
-        .name("reaper".into())
-        .spawn(move || loop {
-            let mut status = 0;
-            // SAFETY: waitpid on our own children; status is ours.
-            let pid = unsafe { libc::waitpid(-1, &mut status, 0) };
-            if pid < 0 {
-                if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
-                    continue;
-                }
-                break; // ECHILD: no children left
-            }
-            let code = if libc::WIFEXITED(status) {
-                libc::WEXITSTATUS(status)
-            } else if libc::WIFSIGNALED(status) {
-                128 + libc::WTERMSIG(status)
-            } else {
-                continue;
-            };
-            if tx.send((pid as u32, code, monotonic_ns())).is_err() {
-                break;
-            }
-        })
-        .ok();
-    rx
-}
-
-/// Starts one child in its own process group. If we die it gets SIGTERM, on which it
-/// stops cleanly (the clock then tells the agents and removes the run's files). Never
-/// `wait()` on it through std: reap it with `waitpid`.
-pub fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
-    let parent = std::process::id() as libc::pid_t;
-    let mut cmd = Command::new(exe);
-    cmd.args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit());
-    cmd.process_group(0);
-    // SAFETY: only async-signal-safe calls between fork and exec.
-    unsafe {
-        cmd.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            // The parent may have died before prctl took effect.
-            if libc::getppid() != parent {
-                libc::_exit(1);
-            }
-            Ok(())
-        });
-    }
-    let child = cmd
-        .spawn()
-        .map_err(|e| Error::Fault(format!("cannot start {}: {e}", exe.display())))?;
-    // The reaper thread collects it; never wait() on the Child.
-    Ok(child.id())
-}
-
 fn kill(pid: u32, signal: i32) {
     // SAFETY: plain syscall on our own child.
     unsafe { libc::kill(pid as libc::pid_t, signal) };
 }
 
-/// Runs `scenario` as separate processes into `opts.out`.
-pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
+/// One running run, as the supervisor sees it.
+struct Supervision<'a> {
+    scenario: &'a Scenario,
+    opts: &'a RunOptions,
+    scenario_arg: String,
+    pids: Pids,
+    /// pid → agent id (None: the clock).
+    who: HashMap<u32, Option<usize>>,
+    alive: usize,
+    clock_exit: Option<(i32, u64)>,
+    interrupted: bool,
+    stop_sent_at: Option<Instant>,
+    clock_killed: bool,
+    last_step: u64,
+    /// (when, agent) of pending restarts.
+    respawns: Vec<(Instant, usize)>,
+}
+
+impl Supervision<'_> {
+    fn agent_args(&self, id: usize, rejoin: bool) -> Vec<String> {
+        let mut args = vec!["agent".into(), self.scenario_arg.clone(), "--run".into()];
+        args.extend([self.pids.run.clone(), "--id".into(), id.to_string()]);
+        if rejoin {
+            args.push("--rejoin".into());
+        }
+        args.extend(self.opts.agent_args.iter().cloned());
+        args
+    }
+
+    /// Starts the clock and every agent. If any fails to start, the ones started are
+    /// stopped before the error returns.
+    fn start(&mut self) -> Result<()> {
+        let clock = vec![
+            "clock".into(),
+            self.scenario_arg.clone(),
+            "--run".into(),
+            self.pids.run.clone(),
+            "--mode".into(),
+            self.opts.mode.name().into(),
+            "--out".into(),
+            self.opts.out.display().to_string(),
+            "--spawned".into(),
+        ];
+        self.pids.clock = spawn(&self.opts.exe, &clock)?;
+        self.who.insert(self.pids.clock, None);
+        for id in 0..self.scenario.agents {
+            match spawn(&self.opts.exe, &self.agent_args(id, false)) {
+                Ok(pid) => {
+                    self.pids.agents.push(pid);
+                    self.who.insert(pid, Some(id));
+                }
+                Err(e) => {
+                    for &pid in self.who.keys() {
+                        kill(pid, libc::SIGKILL);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        self.alive = self.scenario.agents;
+        Ok(())
+    }
+
+    /// A child exited.
+    fn on_exit(&mut self, (pid, code, at): Exit, tell: &impl Fn(Control), ui: &mut dyn Observer) {
+        match self.who.get(&pid).copied() {
+            Some(None) => self.clock_exit = Some((code, at)),
+            Some(Some(id)) => {
+                self.alive -= 1;
+                // Tell the clock at once: it leaves the roster from the next step.
+                tell(Control::Dead {
+                    agent: id as u32,
+                    pid,
+                    exited_ns: at,
+                });
+                if let Some(after) = self.opts.respawn.filter(|_| !self.interrupted) {
+                    self.respawns.push((Instant::now() + after, id));
+                }
+                // A scheduled kill is the clock's doing, not news.
+                let scheduled = code == 128 + libc::SIGKILL
+                    && self.scenario.kills.iter().any(|k| k.agent == id);
+                if code != 0 && !self.interrupted && !scheduled {
+                    ui.agent_lost(id, pid, code);
+                }
+            }
+            None => {}
+        }
+    }
+
+    /// Restarts the agents whose respawn is due.
+    fn respawn_due(&mut self, tell: &impl Fn(Control), ui: &mut dyn Observer) {
+        let now = Instant::now();
+        let due: Vec<usize> = self
+            .respawns
+            .iter()
+            .filter(|(when, _)| *when <= now)
+            .map(|(_, id)| *id)
+            .collect();
+        self.respawns.retain(|(when, _)| *when > now);
+        for id in due {
+            match spawn(&self.opts.exe, &self.agent_args(id, true)) {
+                Ok(pid) => {
+                    self.who.insert(pid, Some(id));
+                    self.pids.agents.push(pid);
+                    self.alive += 1;
+                    tell(Control::Respawned {
+                        agent: id as u32,
+                        pid,
+                    });
+                }
+                Err(e) => ui.respawn_failed(id, &e),
+            }
+        }
+    }
+
+    /// The clock reported a step.
+    fn on_progress(&mut self, p: &Progress, ui: &mut dyn Observer) {
+        self.last_step = p.step;
+        if let Some(t) = self.opts.kill_clock_at {
+            if !self.clock_killed && p.step as f64 * self.scenario.dt >= t {
+                kill(self.pids.clock, libc::SIGKILL);
+                self.clock_killed = true;
+            }
+        }
+        ui.progress(p);
+    }
+
+    /// Ctrl-C: ask the clock to stop; kill it if it does not within 1.5 s.
+    fn on_stop_signal(&mut self, tell: &impl Fn(Control)) {
+        if self.stop_sent_at.is_none() {
+            self.interrupted = true;
+            tell(Control::Stop);
+            self.stop_sent_at = Some(Instant::now());
+        }
+        if self
+            .stop_sent_at
+            .is_some_and(|t| t.elapsed() > Duration::from_millis(1500))
+        {
+            kill(self.pids.clock, libc::SIGKILL);
+        }
+    }
+
+    /// The clock is gone: agents were told to stop (or notice a dead clock on their
+    /// own); give them 2 s, then force. Returns when the last agent exited.
+    fn wind_down(&mut self, reaper: &Receiver<Exit>) -> u64 {
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let mut gone_ns = monotonic_ns();
+        while self.alive > 0 {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match reaper.recv_timeout(left) {
+                Ok((pid, _, at)) if matches!(self.who.get(&pid), Some(Some(_))) => {
+                    self.alive -= 1;
+                    gone_ns = at;
+                }
+                Ok(_) => {}
+                Err(_) => {
+                    for pid in &self.pids.agents {
+                        kill(*pid, libc::SIGKILL);
+                    }
+                    while let Ok((pid, _, _)) = reaper.recv_timeout(Duration::from_secs(1)) {
+                        if matches!(self.who.get(&pid), Some(Some(_))) {
+                            self.alive -= 1;
+                        }
+                        if self.alive == 0 {
+                            break;
+                        }
+                    }
+                    break;
+                }
+            }
+        }
+        gone_ns
+    }
+}
+
+/// Runs `scenario` as separate processes into the new directory `opts.out`, showing it
+/// to `ui`.
+pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Result<RunReport> {
     let run = opts
         .run
         .clone()
@@ -170,8 +309,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
     let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;
     // A crashed earlier run of the same name may have left resources.
     transport::cleanup_run(&run)?;
-    let stop = stop_flag();
-
+    let stop = crate::process::stop_flag();
     let config = transport::config(&run)?;
     let node = transport::node(&config, "supervisor")?;
     let services = Services::open(&node, &run, scenario.agents)?;
@@ -180,228 +318,108 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunReport> {
         .subscriber_builder()
         .create()
         .map_err(ipc("progress subscriber"))?;
-    let to_clock = services.state_publisher()?;
+    let to_clock = services.control_publisher()?;
     let wake_clock = Services::notifier(&services.state_ready)?;
-    let tell_clock = |w: WireSample| {
+    let tell = |c: Control| {
         if let Ok(loan) = to_clock.loan_uninit() {
-            let _ = loan.write_payload(w).send();
+            let _ = loan.write_payload(WireControl(c.into())).send();
             let _ = wake_clock.notify();
         }
     };
-
-    let scenario_arg = scenario_file.display().to_string();
-    let out_arg = opts.out.display().to_string();
-    let clock_pid = spawn(
-        &opts.exe,
-        &[
-            "clock".into(),
-            scenario_arg.clone(),
-            "--run".into(),
-            run.clone(),
-            "--mode".into(),
-            opts.mode.name().into(),
-            "--out".into(),
-            out_arg,
-            "--spawned".into(),
-        ],
-    )?;
-    let mut agent_pids = Vec::with_capacity(scenario.agents);
-    let mut who: HashMap<u32, Option<usize>> = HashMap::new();
-    who.insert(clock_pid, None);
-    for id in 0..scenario.agents {
-        let pid = spawn(
-            &opts.exe,
-            &[
-                "agent".into(),
-                scenario_arg.clone(),
-                "--run".into(),
-                run.clone(),
-                "--id".into(),
-                id.to_string(),
-            ],
-        )?;
-        agent_pids.push(pid);
-        who.insert(pid, Some(id));
-    }
-    let reaper = spawn_reaper();
-    std::fs::write(
-        opts.out.join("pids.json"),
-        serde_json::to_string_pretty(&json!({"supervisor": std::process::id(), "clock": clock_pid, "agents": agent_pids, "run": run}))
-            .unwrap_or_default(),
-    )?;
-
-    let bar = if opts.progress && std::io::stdout().is_terminal() {
-        let bar = ProgressBar::new(scenario.steps());
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} [{bar:30}] step {pos}/{len} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar
-    } else {
-        ProgressBar::hidden()
+    let mut sup = Supervision {
+        scenario,
+        opts,
+        scenario_arg: scenario_file.display().to_string(),
+        pids: Pids {
+            run: run.clone(),
+            supervisor: std::process::id(),
+            ..Pids::default()
+        },
+        who: HashMap::new(),
+        alive: 0,
+        clock_exit: None,
+        interrupted: false,
+        stop_sent_at: None,
+        clock_killed: false,
+        last_step: 0,
+        respawns: Vec::new(),
     };
+    sup.start()?;
+    let reaper = spawn_reaper();
+    write_pids(&opts.out, &sup.pids)?;
+    ui.started(&sup.pids);
 
-    let mut alive: usize = scenario.agents;
-    let mut clock_exit = None;
-    let mut clock_died_ns = 0;
-    let mut interrupted = false;
-    let mut stop_sent_at: Option<Instant> = None;
-    let mut clock_killed = false;
-    let mut last_step = 0u64;
-    // (when, agent) of pending restarts.
-    let mut respawns: Vec<(Instant, usize)> = Vec::new();
     let ticker = channel::tick(Duration::from_millis(10));
-    let mut last_progress = Instant::now();
-    while clock_exit.is_none() {
+    while sup.clock_exit.is_none() {
         channel::select! {
-            recv(reaper) -> msg => {
-                let Ok((pid, code, at)) = msg else { break };
-                match who.get(&pid) {
-                    Some(None) => {
-                        clock_exit = Some(code);
-                        clock_died_ns = at;
-                    }
-                    Some(Some(id)) => {
-                        alive -= 1;
-                        // Tell the clock at once: it leaves the roster from the next step.
-                        tell_clock(WireSample { id: *id as u32, flags: flags::DEAD, pid, t_woke_ns: at, t_sent_ns: monotonic_ns(), ..Default::default() });
-                        if let Some(after) = opts.respawn.filter(|_| !interrupted) {
-                            respawns.push((Instant::now() + after, *id));
-                        }
-                        // A scheduled kill is the clock's doing, not news.
-                        let scheduled = code == 128 + libc::SIGKILL && scenario.kills.iter().any(|k| k.agent == *id);
-                        if code != 0 && !interrupted && !scheduled {
-                            // Printed even without a progress bar: a lost agent is news.
-                            bar.suspend(|| eprintln!("swarmrt: agent {id} (pid {pid}) exited with {code}; the run goes on without it"));
-                        }
-                    }
-                    None => {}
-                }
-            }
+            recv(reaper) -> msg => match msg {
+                Ok(exit) => sup.on_exit(exit, &tell, ui),
+                Err(_) => break,
+            },
             recv(ticker) -> _ => {
-                for (_, id) in respawns.iter().filter(|(when, _)| *when <= Instant::now()) {
-                    let args = vec!["agent".into(), scenario_arg.clone(), "--run".into(), run.clone(), "--id".into(), id.to_string(), "--rejoin".into()];
-                    match spawn(&opts.exe, &args) {
-                        Ok(pid) => {
-                            who.insert(pid, Some(*id));
-                            agent_pids.push(pid);
-                            alive += 1;
-                            tell_clock(WireSample { id: *id as u32, flags: flags::RESPAWNED, pid, ..Default::default() });
-                        }
-                        Err(e) => bar.suspend(|| eprintln!("swarmrt: cannot respawn agent {id}: {e}")),
-                    }
-                }
-                respawns.retain(|(when, _)| *when > Instant::now());
+                sup.respawn_due(&tell, ui);
                 let mut newest = None;
                 while let Ok(Some(p)) = progress.receive() {
-                    newest = Some(*p);
+                    newest = Some(p.0);
                 }
                 if let Some(p) = newest {
-                    last_step = p.step;
-                    if let Some(t) = opts.kill_clock_at {
-                        if !clock_killed && p.step as f64 * scenario.dt >= t {
-                            kill(clock_pid, libc::SIGKILL);
-                            clock_killed = true;
-                        }
-                    }
-                }
-                if let Some(p) = newest.filter(|_| last_progress.elapsed() >= Duration::from_millis(50)) {
-                    last_progress = Instant::now();
-                    bar.set_position(p.step);
-                    bar.set_message(format!(
-                        "t = {:.2} s  gamma {:.3}  live {}  misses {}  worst step {:.2} ms",
-                        p.step as f64 * scenario.dt, p.gamma, p.live, p.misses, p.worst_step_ns as f64 / 1e6
-                    ));
+                    sup.on_progress(&p, ui);
                 }
             }
         }
-        if stop.load(Ordering::SeqCst) && stop_sent_at.is_none() {
-            interrupted = true;
-            tell_clock(WireSample {
-                flags: flags::STOP,
-                ..Default::default()
-            });
-            stop_sent_at = Some(Instant::now());
-        }
-        if stop_sent_at.is_some_and(|t| t.elapsed() > Duration::from_millis(1500)) {
-            kill(clock_pid, libc::SIGKILL); // unresponsive clock
+        if stop.load(Ordering::SeqCst) {
+            sup.on_stop_signal(&tell);
         }
     }
-    bar.finish_and_clear();
-
-    // The clock is gone: agents were told to stop (or notice a dead clock on their
-    // own); give them a moment, then force.
-    let deadline = Instant::now() + Duration::from_secs(2);
-    let mut agents_gone_ns = monotonic_ns();
-    while alive > 0 {
-        let left = deadline.saturating_duration_since(Instant::now());
-        match reaper.recv_timeout(left) {
-            Ok((pid, _, at)) => {
-                if matches!(who.get(&pid), Some(Some(_))) {
-                    alive -= 1;
-                    agents_gone_ns = at;
-                }
-            }
-            Err(_) => {
-                for pid in &agent_pids {
-                    kill(*pid, libc::SIGKILL);
-                }
-                while let Ok((pid, _, _)) = reaper.recv_timeout(Duration::from_secs(1)) {
-                    if matches!(who.get(&pid), Some(Some(_))) {
-                        alive -= 1;
-                    }
-                    if alive == 0 {
-                        break;
-                    }
-                }
-                break;
-            }
-        }
-    }
-    drop(progress);
-    drop(to_clock);
-    drop(wake_clock);
-    drop(services);
-    drop(node);
+    ui.finished();
+    let agents_gone_ns = sup.wind_down(&reaper);
+    write_pids(&opts.out, &sup.pids)?;
+    drop((progress, to_clock, wake_clock, services, node));
     let leftovers = transport::finish_run(&run, Duration::from_secs(1))?;
+    conclude(sup, agents_gone_ns, leftovers)
+}
 
-    let clock_fault = match clock_exit {
-        Some(code) if code != 0 && code != 130 => Some(code),
-        _ => None,
-    };
-    if let Some(code) = clock_fault {
+/// The report of a run whose clock has exited.
+fn conclude(
+    sup: Supervision<'_>,
+    agents_gone_ns: u64,
+    leftovers: Vec<PathBuf>,
+) -> Result<RunReport> {
+    let opts = sup.opts;
+    let clock_exit = sup.clock_exit.map(|(code, _)| code);
+    if let Some((code, died_ns)) = sup.clock_exit.filter(|(c, _)| *c != 0 && *c != 130) {
         // The clock died: keep what it wrote, and say so.
-        let after_ms = agents_gone_ns.saturating_sub(clock_died_ns) as f64 / 1e6;
+        let after_ms = agents_gone_ns.saturating_sub(died_ns) as f64 / 1e6;
         let fault = format!(
-            "the clock died (exit {code}) near step {last_step}; every agent had exited {after_ms:.0} ms after it"
+            "the clock died (exit {code}) near step {}; every agent had exited {after_ms:.0} ms after it",
+            sup.last_step
         );
         if !opts.out.join("summary.json").exists() {
-            recover_summary(
-                &opts.out,
-                scenario,
-                &format!("run {}", opts.mode.name()),
-                &fault,
-            )?;
+            let engine = format!("run {}", opts.mode.name());
+            recover_summary(&opts.out, sup.scenario, &engine, &opts.controller, &fault)?;
         }
+        let left = if leftovers.is_empty() {
+            ""
+        } else {
+            " (some iceoryx2 files remain)"
+        };
         return Err(Error::Fault(format!(
-            "{fault}; the run files in {} keep every complete step{}",
-            opts.out.display(),
-            if leftovers.is_empty() {
-                ""
-            } else {
-                " (some iceoryx2 files remain)"
-            }
+            "{fault}; the run files in {} keep every complete step{left}",
+            opts.out.display()
         )));
     }
-    let summary = read_summary(&opts.out)?;
     Ok(RunReport {
-        summary,
-        run,
-        clock_pid,
-        agent_pids,
-        interrupted,
+        summary: read_summary(&opts.out)?,
+        pids: sup.pids,
+        interrupted: sup.interrupted,
         leftovers,
         clock_exit,
     })
+}
+
+/// Writes `pids.json`: every process of the run.
+fn write_pids(dir: &Path, pids: &Pids) -> Result<()> {
+    let text = serde_json::to_string_pretty(pids).map_err(|e| Error::Fault(e.to_string()))?;
+    std::fs::write(dir.join("pids.json"), text)?;
+    Ok(())
 }

@@ -1,8 +1,10 @@
 //! iceoryx2 transport: one run's services, their limits, and cleanup.
 //!
-//! Topology (measured: a full mesh does not scale, see shared/iceoryx2-notes.md):
+//! Topology (measured: a full mesh of N² connections does not scale past about 100
+//! agents, while a star through the clock does):
 //! - `state`: every agent publishes its sample; only the clock subscribes (N connections).
-//!   The supervisor also publishes on it, to report deaths and to ask for a stop.
+//! - `control`: the supervisor tells the clock of deaths, respawns and stops; one
+//!   publisher.
 //! - `tick`: the clock publishes one slice per step, the swarm snapshot (every agent's
 //!   newest sample and roster flag), to N subscribers.
 //! - `tick-ready` / `state-ready` events wake the agents and the clock: nobody polls.
@@ -21,7 +23,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::{Error, InputError, Result};
-use crate::wire::{Progress, TickHeader, WireSample};
+use crate::wire::{WireControl, WireProgress, WireSample, WireTick};
 
 pub type Svc = ipc::Service;
 
@@ -33,7 +35,8 @@ pub(crate) fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Error + '
 /// The longest run name (it goes into file names).
 pub const MAX_RUN_NAME: usize = 40;
 
-/// Checks a run name: 1..=40 characters of [A-Za-z0-9_-].
+/// Checks a run name: 1..=40 characters of [A-Za-z0-9_-]. Never a `.`: that ends the
+/// run's name in its file prefix.
 pub fn check_run_name(run: &str) -> Result<(), InputError> {
     let ok = !run.is_empty()
         && run.len() <= MAX_RUN_NAME
@@ -46,16 +49,20 @@ pub fn check_run_name(run: &str) -> Result<(), InputError> {
         Err(InputError::range(
             "--run",
             format!("{run:?}"),
-            format!("must be 1 to {MAX_RUN_NAME} characters of A-Z a-z 0-9 -"),
+            format!("must be 1 to {MAX_RUN_NAME} characters of A-Z a-z 0-9 _ -"),
         ))
     }
 }
 
 /// The iceoryx2 file prefix of a run: every file it makes in /dev/shm and
-/// /tmp/iceoryx2 starts with this.
+/// /tmp/iceoryx2 starts with this. It ends in `.`, which no run name has, so no other
+/// run's prefix extends it (`a` and `a_x` are `iox2_swarmrt_a.` and `iox2_swarmrt_a_x.`).
 pub fn file_prefix(run: &str) -> String {
-    format!("iox2_swarmrt_{run}_")
+    format!("{PREFIX}{run}.")
 }
+
+/// What every swarmrt file prefix starts with.
+const PREFIX: &str = "iox2_swarmrt_";
 
 /// The iceoryx2 config of a run: defaults, with the run's own file prefix.
 pub fn config(run: &str) -> Result<Config> {
@@ -92,15 +99,17 @@ const SPARE: usize = 4;
 /// The ports every process of a run opens, sized from the agent count.
 pub struct Services {
     pub state: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSample, ()>,
+    pub control:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireControl, ()>,
     pub tick: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
         Svc,
         [WireSample],
-        TickHeader,
+        WireTick,
     >,
     pub tick_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
     pub state_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
     pub progress:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Progress, ()>,
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireProgress, ()>,
 }
 
 impl Services {
@@ -118,10 +127,20 @@ impl Services {
             .history_size(0)
             .open_or_create()
             .map_err(ipc("state service"))?;
+        let control = node
+            .service_builder(&service_name(run, "control")?)
+            .publish_subscribe::<WireControl>()
+            .max_publishers(1)
+            .max_subscribers(SPARE)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(STATE_BUFFER)
+            .history_size(0)
+            .open_or_create()
+            .map_err(ipc("control service"))?;
         let tick = node
             .service_builder(&service_name(run, "tick")?)
             .publish_subscribe::<[WireSample]>()
-            .user_header::<TickHeader>()
+            .user_header::<WireTick>()
             .max_publishers(SPARE)
             .max_subscribers(ports)
             .max_nodes(nodes)
@@ -149,7 +168,7 @@ impl Services {
             .map_err(ipc("state-ready event"))?;
         let progress = node
             .service_builder(&service_name(run, "progress")?)
-            .publish_subscribe::<Progress>()
+            .publish_subscribe::<WireProgress>()
             .max_publishers(SPARE)
             .max_subscribers(SPARE)
             .max_nodes(nodes)
@@ -158,6 +177,7 @@ impl Services {
             .map_err(ipc("progress service"))?;
         Ok(Services {
             state,
+            control,
             tick,
             tick_ready,
             state_ready,
@@ -180,10 +200,22 @@ impl Services {
             .map_err(ipc("state subscriber"))
     }
 
-    pub fn tick_publisher(
-        &self,
-        agents: usize,
-    ) -> Result<Publisher<Svc, [WireSample], TickHeader>> {
+    pub fn control_publisher(&self) -> Result<Publisher<Svc, WireControl, ()>> {
+        self.control
+            .publisher_builder()
+            .create()
+            .map_err(ipc("control publisher"))
+    }
+
+    pub fn control_subscriber(&self) -> Result<Subscriber<Svc, WireControl, ()>> {
+        self.control
+            .subscriber_builder()
+            .buffer_size(STATE_BUFFER)
+            .create()
+            .map_err(ipc("control subscriber"))
+    }
+
+    pub fn tick_publisher(&self, agents: usize) -> Result<Publisher<Svc, [WireSample], WireTick>> {
         self.tick
             .publisher_builder()
             .initial_max_slice_len(agents)
@@ -191,7 +223,7 @@ impl Services {
             .map_err(ipc("tick publisher"))
     }
 
-    pub fn tick_subscriber(&self) -> Result<Subscriber<Svc, [WireSample], TickHeader>> {
+    pub fn tick_subscriber(&self) -> Result<Subscriber<Svc, [WireSample], WireTick>> {
         self.tick
             .subscriber_builder()
             .buffer_size(2)
@@ -309,6 +341,25 @@ pub fn raise_fd_limit() -> u64 {
     lim.rlim_cur
 }
 
+/// Whether a node named `name` of the run is alive.
+pub fn node_alive(config: &Config, name: &str) -> bool {
+    let mut alive = false;
+    let _ = Node::<Svc>::list(config, |state| {
+        if let NodeState::Alive(view) = &state {
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+            {
+                alive = true;
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
 /// Whether any node of the run is alive.
 pub fn any_node_alive(config: &Config) -> bool {
     let mut alive = false;
@@ -358,11 +409,8 @@ pub fn clean_all() -> Result<Vec<String>> {
                     continue;
                 }
                 let name = e.file_name().to_string_lossy().into_owned();
-                // Run names have no '_': the first one after the prefix ends it.
-                if let Some((run, _)) = name
-                    .strip_prefix("iox2_swarmrt_")
-                    .and_then(|r| r.split_once('_'))
-                {
+                // Run names have no '.': the first one after the prefix ends the name.
+                if let Some((run, _)) = name.strip_prefix(PREFIX).and_then(|r| r.split_once('.')) {
                     if check_run_name(run).is_ok() {
                         runs.insert(run.to_string());
                     }

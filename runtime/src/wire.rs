@@ -1,111 +1,55 @@
-//! What crosses process boundaries: fixed-size `#[repr(C)]` zero-copy payloads.
+//! The protocol's messages as iceoryx2 payloads, and the machine's monotonic clock.
 //!
-//! Timestamps are CLOCK_MONOTONIC nanoseconds, which every process on the machine shares,
-//! so one process can subtract another's stamp.
+//! Each wire type is the protocol's `#[repr(C)]` message itself behind
+//! `#[repr(transparent)]`, so what iceoryx2 maps into shared memory is byte for byte what
+//! the cores read: a tick's payload is borrowed as `&[StateSample]` without a copy.
 
 use iceoryx2::prelude::ZeroCopySend;
-use swarmrt_agents::{DVec3, Sample};
+use swarmrt_protocol::{ControlMessage, Progress, StateSample, TickHeader};
 
-/// Flags of a [`WireSample`].
-pub mod flags {
-    /// The entry holds a sample (in a tick: the agent has published at least once).
-    pub const VALID: u32 = 1;
-    /// In a tick: the agent is in the roster.
-    pub const ALIVE: u32 = 1 << 1;
-    /// From the supervisor: agent `id` is dead (its process exited).
-    pub const DEAD: u32 = 1 << 2;
-    /// From the supervisor: stop the run now (Ctrl-C).
-    pub const STOP: u32 = 1 << 3;
-    /// From a respawned agent: its first sample, asking to rejoin the roster.
-    pub const REJOIN: u32 = 1 << 4;
-    /// From the supervisor: agent `id` was restarted as process `pid`.
-    pub const RESPAWNED: u32 = 1 << 5;
-}
+macro_rules! wire_type {
+    ($(#[$doc:meta])* $wire:ident($inner:ty), $name:literal) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, Default, PartialEq)]
+        #[repr(transparent)]
+        pub struct $wire(pub $inner);
 
-/// One agent's state sample, as published on the state service and carried in ticks.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("swarmrt::WireSample")]
-#[repr(C)]
-pub struct WireSample {
-    pub id: u32,
-    pub flags: u32,
-    /// The step the state was taken at: p[step], v[step], u[step - 1].
-    pub step: u64,
-    pub p: [f64; 3],
-    pub v: [f64; 3],
-    pub u: [f64; 3],
-    /// The agent's process id (lets the clock inject kills and map deaths).
-    pub pid: u32,
-    pub _pad: u32,
-    /// The tick this sample answers.
-    pub tick: u64,
-    /// The agent woke and read the tick.
-    pub t_woke_ns: u64,
-    /// The agent finished perceive → control → integrate.
-    pub t_computed_ns: u64,
-    /// The agent handed the sample to iceoryx2.
-    pub t_sent_ns: u64,
-}
-
-/// The header of a tick: which step, which roster, when.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("swarmrt::TickHeader")]
-#[repr(C)]
-pub struct TickHeader {
-    pub step: u64,
-    /// Goes up at every roster change.
-    pub epoch: u64,
-    /// When the clock published the tick.
-    pub t_published_ns: u64,
-    /// A hash of the resolved scenario: an agent started with another refuses to run.
-    pub scenario_hash: u64,
-    /// `TICK_*` flags.
-    pub flags: u32,
-    pub agents: u32,
-}
-
-/// Tick flags.
-pub const TICK_STOP: u32 = 1;
-
-/// What the clock reports to the supervisor for the progress display.
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
-#[type_name("swarmrt::Progress")]
-#[repr(C)]
-pub struct Progress {
-    pub step: u64,
-    pub steps: u64,
-    pub gamma: f64,
-    pub misses: u64,
-    pub worst_step_ns: u64,
-    pub live: u32,
-}
-
-impl WireSample {
-    pub fn is(&self, flag: u32) -> bool {
-        self.flags & flag != 0
-    }
-
-    pub fn sample(&self) -> Sample {
-        Sample {
-            step: self.step,
-            p: DVec3::from_array(self.p),
-            v: DVec3::from_array(self.v),
-            u: DVec3::from_array(self.u),
+        // SAFETY: the inner type is #[repr(C)] plain data (integers and floats, no
+        // pointers into the sender's memory), the same layout in every process.
+        unsafe impl ZeroCopySend for $wire {
+            unsafe fn type_name() -> &'static str {
+                $name
+            }
         }
-    }
+    };
+}
 
-    pub fn from_sample(id: u32, s: &Sample) -> Self {
-        WireSample {
-            id,
-            flags: flags::VALID,
-            step: s.step,
-            p: s.p.to_array(),
-            v: s.v.to_array(),
-            u: s.u.to_array(),
-            pid: std::process::id(),
-            ..Default::default()
-        }
-    }
+wire_type!(
+    /// A state sample on the state service and in a tick's payload.
+    WireSample(StateSample),
+    "swarmrt::StateSample"
+);
+wire_type!(
+    /// A tick's user header.
+    WireTick(TickHeader),
+    "swarmrt::TickHeader"
+);
+wire_type!(
+    /// A control message, supervisor → clock.
+    WireControl(ControlMessage),
+    "swarmrt::ControlMessage"
+);
+wire_type!(
+    /// A progress report, clock → supervisor.
+    WireProgress(Progress),
+    "swarmrt::Progress"
+);
+
+/// A tick's payload as the protocol's samples.
+pub fn samples(entries: &[WireSample]) -> &[StateSample] {
+    // SAFETY: WireSample is #[repr(transparent)] over StateSample: same size, alignment
+    // and layout, so the slice reinterprets element for element.
+    unsafe { std::slice::from_raw_parts(entries.as_ptr().cast::<StateSample>(), entries.len()) }
 }
 
 /// CLOCK_MONOTONIC in nanoseconds.

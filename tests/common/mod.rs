@@ -95,22 +95,10 @@ pub fn all_pids(dir: &Path) -> Vec<i32> {
 }
 
 pub fn leftovers(run: &str) -> Vec<String> {
-    let prefix = format!("iox2_swarmrt_{run}_");
-    let mut found = Vec::new();
-    let mut stack = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-            if e.path().is_dir() {
-                stack.push(e.path());
-            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
-                found.push(e.path().display().to_string());
-            }
-        }
-    }
-    found
+    swarmrt_runtime::transport::leftover_files(run)
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect()
 }
 
 /// Waits until the run directory lists its pids (the processes are up).

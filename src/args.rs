@@ -9,15 +9,34 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use swarmrt_agents::Controller;
+use swarmrt_record::{create_run_dir, default_run_dir, Summary};
+use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions};
+use swarmrt_runtime::clock::{run_clock, ClockOptions};
+use swarmrt_runtime::{transport, Result};
+use swarmrt_scenario::{InputError, Kill, Mode, Scenario, ScenarioFlags};
 
-use crate::clock::{run_clock, ClockOptions, Mode};
-use crate::error::{InputError, Result};
-use crate::host::{run_agent, AgentExit, AgentOptions};
-use crate::record::{create_run_dir, default_run_dir, Summary};
-use crate::scenario::{Kill, Overrides, Scenario};
-use crate::transport;
+/// `--mode`: how the clock paces the steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Wait for every agent, paced at dt: deterministic, equals `simulate`.
+    Lockstep,
+    /// Paced at dt against absolute deadlines; late states are deadline misses.
+    Realtime,
+    /// Wait for every agent, unpaced: as fast as the machine allows.
+    Fast,
+}
+
+impl From<ModeArg> for Mode {
+    fn from(m: ModeArg) -> Mode {
+        match m {
+            ModeArg::Lockstep => Mode::Lockstep,
+            ModeArg::Realtime => Mode::Realtime,
+            ModeArg::Fast => Mode::Fast,
+        }
+    }
+}
 
 /// A scenario and the flags that override it.
 #[derive(Args, Clone, Debug)]
@@ -53,7 +72,7 @@ impl ScenarioArgs {
     /// The validated scenario and the run directory.
     pub fn resolve(&self) -> Result<(Scenario, PathBuf), InputError> {
         let mut scenario = Scenario::load(&self.scenario)?;
-        scenario.apply(&Overrides {
+        scenario.apply(&ScenarioFlags {
             agents: self.agents,
             seed: self.seed,
             duration: self.duration,
@@ -105,7 +124,7 @@ pub struct ClockArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     #[arg(long, value_enum, default_value = "realtime")]
-    pub mode: Mode,
+    pub mode: ModeArg,
     /// The run name shared by the clock and its agents.
     #[arg(long)]
     pub run: String,
@@ -118,14 +137,16 @@ pub struct ClockArgs {
 }
 
 impl ClockArgs {
-    /// Runs the clock. By hand (not spawned) it creates the run directory and, being
-    /// normally the last to leave, removes the run's iceoryx2 files at the end.
-    pub fn execute(&self) -> Result<Summary> {
+    /// Runs the clock; `controller` names the agents' controller in the summary. By
+    /// hand (not spawned) it creates the run directory and, being normally the last to
+    /// leave, removes the run's iceoryx2 files at the end.
+    pub fn execute(&self, controller: &str) -> Result<Summary> {
         let (scenario, dir) = self.scenario.resolve()?;
         if !self.spawned {
             create_run_dir(&dir)?;
         }
-        let mut opts = ClockOptions::new(&self.run, self.mode, &dir);
+        let mut opts = ClockOptions::new(&self.run, self.mode.into(), &dir);
+        opts.controller = controller.to_string();
         if self.startup_timeout <= 0.0 {
             return Err(InputError::range(
                 "--startup-timeout",

@@ -1,4 +1,4 @@
-//! The run directory: the files every engine writes, in the formats of model.md.
+//! The run directory: the files every engine writes, in the formats of docs/model.md.
 //!
 //! [`RunWriter`] is fed one step at a time and writes trajectories.csv and metrics.csv
 //! as it goes (through buffers, hashing the trajectory bytes on the way), so an
@@ -8,40 +8,13 @@ use std::fs::File;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-
-use crate::error::InputError;
-use crate::init;
-use crate::metrics::{step_metrics, AgentFrame, Outcome, OutcomeAcc, StepMetrics};
-use crate::scenario::Scenario;
 use swarmrt_agents::Kinematics;
+use swarmrt_scenario::{init, InputError, Scenario};
 
-pub const TRAJECTORIES_HEADER: &str = "step,t,id,px,py,pz,vx,vy,vz,ux,uy,uz";
-pub const METRICS_HEADER: &str = "step,t,gamma,dmin,dmean,dmax,cx,cy,cz";
-
-/// summary.json.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Summary {
-    pub scenario: String,
-    /// Which engine ran it: `simulate`, or `run` with its mode.
-    pub engine: String,
-    /// False when the run was interrupted (Ctrl-C) or lost its clock.
-    pub completed: bool,
-    pub agents: usize,
-    /// K: the last step index (the run has K + 1 recorded steps when complete).
-    pub steps: u64,
-    /// The last step actually recorded.
-    pub last_step: Option<u64>,
-    pub dt: f64,
-    pub seed: u64,
-    #[serde(flatten)]
-    pub outcome: Outcome,
-    pub trajectory_sha256: String,
-    /// Engine-specific sections (latency, faults, ...).
-    #[serde(flatten)]
-    pub extra: serde_json::Map<String, serde_json::Value>,
-}
+use crate::metrics::{step_metrics, AgentFrame, OutcomeAcc, StepMetrics};
+use crate::schema::{self, METRICS_HEADER, TRAJECTORIES_HEADER};
+use crate::summary::{hex, write_summary, ProcessReport, Summary};
 
 /// Creates `dir` (and parents). An existing non-empty directory is refused so that a
 /// run never mixes its files with another's.
@@ -169,50 +142,32 @@ impl RunWriter {
 
     /// Records step `step`: the live agents in ascending id order.
     pub fn step(&mut self, step: u64, agents: &[AgentFrame]) -> io::Result<StepMetrics> {
-        use std::fmt::Write as _;
         let t = step as f64 * self.scenario.dt;
         let line = &mut self.line;
         line.clear();
         for a in agents {
-            let _ = writeln!(
-                line,
-                "{step},{t},{},{},{},{},{},{},{},{},{},{}",
-                a.id, a.p.x, a.p.y, a.p.z, a.v.x, a.v.y, a.v.z, a.u.x, a.u.y, a.u.z
-            );
+            schema::trajectory_line(line, step, t, a);
         }
         self.trajectories.write_all(line.as_bytes())?;
         let m = step_metrics(agents, &self.radius);
         line.clear();
-        let _ = writeln!(
-            line,
-            "{step},{t},{},{},{},{},{},{},{}",
-            m.gamma, m.dmin, m.dmean, m.dmax, m.centroid.x, m.centroid.y, m.centroid.z
-        );
+        schema::metrics_line(line, step, t, &m);
         self.metrics.write_all(line.as_bytes())?;
         self.outcome.add(step, &m);
         self.last_step = Some(step);
         Ok(m)
     }
 
-    /// The figures so far.
-    pub fn outcome(&self) -> Outcome {
-        self.outcome.outcome()
-    }
-
     /// Flushes the CSVs and writes summary.json.
-    pub fn finish(
-        mut self,
-        engine: &str,
-        completed: bool,
-        extra: serde_json::Map<String, serde_json::Value>,
-    ) -> io::Result<Summary> {
+    pub fn finish(mut self, end: RunEnd) -> io::Result<Summary> {
         self.trajectories.flush()?;
         self.metrics.flush()?;
         let s = &self.scenario;
         let summary = Summary {
             scenario: s.name.clone(),
-            engine: engine.to_string(),
-            completed,
+            engine: end.engine,
+            controller: end.controller,
+            completed: end.completed,
             agents: s.agents,
             steps: s.steps(),
             last_step: self.last_step,
@@ -220,92 +175,20 @@ impl RunWriter {
             seed: s.seed,
             outcome: self.outcome.outcome(),
             trajectory_sha256: hex(&self.trajectories.hash.finalize_reset()),
-            extra,
+            process: end.process,
+            fault: None,
         };
         write_summary(&self.dir, &summary)?;
         Ok(summary)
     }
 }
 
-/// Writes `summary.json` atomically (write, then rename), so a reader never sees half.
-pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<()> {
-    let tmp = dir.join(".summary.json.tmp");
-    let mut text = serde_json::to_string_pretty(summary).map_err(io::Error::other)?;
-    text.push('\n');
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(tmp, dir.join("summary.json"))
-}
-
-/// Rebuilds summary.json from the run files of a run whose clock died before writing
-/// it: every complete step of trajectories.csv and metrics.csv counts, and a torn last
-/// line (if any) is cut off first.
-pub fn recover_summary(
-    dir: &Path,
-    scenario: &Scenario,
-    engine: &str,
-    fault: &str,
-) -> io::Result<Summary> {
-    let mut outcome = OutcomeAcc::new(scenario.steps(), scenario.dt);
-    let mut last_step = None;
-    for name in ["trajectories.csv", "metrics.csv"] {
-        let path = dir.join(name);
-        let text = std::fs::read_to_string(&path).unwrap_or_default();
-        if !text.is_empty() && !text.ends_with('\n') {
-            let keep = text.rfind('\n').map_or(0, |i| i + 1);
-            std::fs::write(&path, &text[..keep])?;
-        }
-    }
-    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap_or_default();
-    for line in metrics.lines().skip(1) {
-        let f: Vec<f64> = line.split(',').filter_map(|x| x.parse().ok()).collect();
-        if f.len() == 9 {
-            let step = f[0] as u64;
-            outcome.add(
-                step,
-                &StepMetrics {
-                    gamma: f[2],
-                    dmin: f[3],
-                    dmean: f[4],
-                    dmax: f[5],
-                    centroid: swarmrt_agents::DVec3::new(f[6], f[7], f[8]),
-                },
-            );
-            last_step = Some(step);
-        }
-    }
-    let bytes = std::fs::read(dir.join("trajectories.csv")).unwrap_or_default();
-    let mut extra = serde_json::Map::new();
-    extra.insert("fault".into(), serde_json::Value::String(fault.to_string()));
-    let summary = Summary {
-        scenario: scenario.name.clone(),
-        engine: engine.to_string(),
-        completed: false,
-        agents: scenario.agents,
-        steps: scenario.steps(),
-        last_step,
-        dt: scenario.dt,
-        seed: scenario.seed,
-        outcome: outcome.outcome(),
-        trajectory_sha256: hex(&Sha256::digest(&bytes)),
-        extra,
-    };
-    write_summary(dir, &summary)?;
-    Ok(summary)
-}
-
-/// Reads a run directory's summary.json.
-pub fn read_summary(dir: &Path) -> Result<Summary, InputError> {
-    let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path).map_err(|source| InputError::Read {
-        path: path.clone(),
-        source,
-    })?;
-    serde_json::from_str(&text).map_err(|e| InputError::Parse {
-        file: path.display().to_string(),
-        message: e.to_string(),
-    })
-}
-
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+/// How a run ended, for its summary.
+#[derive(Clone, Debug)]
+pub struct RunEnd {
+    /// `simulate` or `run <mode>`.
+    pub engine: String,
+    pub controller: String,
+    pub completed: bool,
+    pub process: Option<ProcessReport>,
 }

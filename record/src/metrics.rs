@@ -220,7 +220,7 @@ mod tests {
 
     #[test]
     fn pair_pass_equals_the_naive_definition_bitwise() {
-        let state = crate::init::random(60, 11, 10.0, 1.0);
+        let state = swarmrt_scenario::init::random(60, 11, 10.0, 1.0);
         let agents: Vec<AgentFrame> = state
             .iter()
             .enumerate()

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
-use swarmrt_agents::{DVec3, Kinematics, NoiseRng};
+use swarmrt_agents::{DVec3, Kinematics, SeedStream};
 
 use crate::error::InputError;
 use crate::scenario::Scenario;
@@ -23,7 +23,7 @@ pub fn initial_state(s: &Scenario) -> Result<Vec<Kinematics>, InputError> {
 /// Positions uniform in [0, side)^3, then velocities N(0, sigma²) per component, all
 /// from the init generator of `seed` (agent by agent, x then y then z).
 pub fn random(n: usize, seed: u64, side: f64, sigma: f64) -> Vec<Kinematics> {
-    let mut g = NoiseRng::for_init(seed);
+    let mut g = SeedStream::for_init(seed);
     let rng = g.rng();
     let mut pos = Vec::with_capacity(n);
     for _ in 0..n {

@@ -19,9 +19,23 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use swarmrt_agents::DVec3;
 
-use crate::error::{Error, InputError, Result};
-use crate::latency::{parse_percentile_distribution, Stage};
-use crate::record::read_summary;
+use swarmrt_record::latency::{parse_percentile_distribution, Stage};
+use swarmrt_record::read_summary;
+use swarmrt_record::schema::{self, MetricsRow};
+use swarmrt_scenario::InputError;
+
+/// Why a figure could not be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The run directory's files are missing or malformed.
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// Drawing or writing the SVG failed.
+    #[error("figure: {0}")]
+    Draw(String),
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// At most this many agents are drawn in a trajectory plot.
 const MAX_AGENTS_DRAWN: usize = 100;
@@ -29,18 +43,7 @@ const MAX_AGENTS_DRAWN: usize = 100;
 const MAX_POINTS: usize = 400;
 
 fn plot_err<E: std::fmt::Display>(e: E) -> Error {
-    Error::Fault(format!("plot: {e}"))
-}
-
-/// One row of metrics.csv.
-#[derive(Clone, Copy, Debug)]
-pub struct MetricsRow {
-    pub t: f64,
-    pub gamma: f64,
-    pub dmin: f64,
-    pub dmean: f64,
-    pub dmax: f64,
-    pub c: DVec3,
+    Error::Draw(e.to_string())
 }
 
 /// What the figures need of a run.
@@ -56,71 +59,16 @@ pub struct RunData {
     pub agents: usize,
 }
 
-fn parse_f64(field: &str, file: &str, line: usize) -> Result<f64, InputError> {
-    field.parse::<f64>().map_err(|_| InputError::Line {
-        file: file.into(),
-        line,
-        message: format!("`{field}` is not a number"),
-    })
-}
-
 /// Loads trajectories.csv, metrics.csv and summary.json of a run directory.
 pub fn load(dir: &Path) -> Result<RunData, InputError> {
-    let read = |name: &str| {
-        let path = dir.join(name);
-        std::fs::read_to_string(&path).map_err(|source| InputError::Read { path, source })
-    };
     let summary = read_summary(dir)?;
-    let traj = read("trajectories.csv")?;
-    let file = dir.join("trajectories.csv").display().to_string();
     let mut paths: BTreeMap<u32, Vec<(f64, DVec3)>> = BTreeMap::new();
     let mut last_t = f64::NEG_INFINITY;
-    for (i, line) in traj.lines().enumerate().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() < 6 {
-            return Err(InputError::Line {
-                file,
-                line: i + 1,
-                message: "expected step,t,id,px,py,pz,...".into(),
-            });
-        }
-        let t = parse_f64(f[1], &file, i + 1)?;
-        let id: u32 = f[2].parse().map_err(|_| InputError::Line {
-            file: file.clone(),
-            line: i + 1,
-            message: "bad id".into(),
-        })?;
-        let p = DVec3::new(
-            parse_f64(f[3], &file, i + 1)?,
-            parse_f64(f[4], &file, i + 1)?,
-            parse_f64(f[5], &file, i + 1)?,
-        );
-        paths.entry(id).or_default().push((t, p));
-        last_t = last_t.max(t);
+    for row in schema::read_trajectories(&dir.join("trajectories.csv"))? {
+        paths.entry(row.id).or_default().push((row.t, row.p()));
+        last_t = last_t.max(row.t);
     }
-    let mfile = dir.join("metrics.csv").display().to_string();
-    let mut metrics = Vec::new();
-    for (i, line) in read("metrics.csv")?.lines().enumerate().skip(1) {
-        let f: Vec<f64> = line
-            .split(',')
-            .map(|x| parse_f64(x, &mfile, i + 1))
-            .collect::<Result<_, _>>()?;
-        if f.len() != 9 {
-            return Err(InputError::Line {
-                file: mfile,
-                line: i + 1,
-                message: "expected 9 fields".into(),
-            });
-        }
-        metrics.push(MetricsRow {
-            t: f[1],
-            gamma: f[2],
-            dmin: f[3],
-            dmean: f[4],
-            dmax: f[5],
-            c: DVec3::new(f[6], f[7], f[8]),
-        });
-    }
+    let metrics = schema::read_metrics(&dir.join("metrics.csv"))?;
     let deaths = paths
         .iter()
         .filter_map(|(id, path)| {
@@ -371,14 +319,17 @@ pub fn draw_distances(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -
 
 /// The flock centroid paths of several runs, with S.
 pub fn draw_centroids(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -> Result<()> {
-    let all = runs.iter().flat_map(|(_, r)| r.metrics.iter().map(|m| m.c));
+    let all = runs
+        .iter()
+        .flat_map(|(_, r)| r.metrics.iter().map(|m| m.centroid()));
     let mut chart = chart_3d(area, title, all.filter(|c| c.is_finite()), 0.8)?;
     for (i, (label, r)) in runs.iter().enumerate() {
         let color = palette(i);
         let pts: Vec<(f64, f64, f64)> = thin(&r.metrics)
             .iter()
-            .filter(|m| m.c.is_finite())
-            .map(|m| (m.c.x, m.c.z, m.c.y))
+            .filter(|m| m.centroid().is_finite())
+            .map(|m| m.centroid())
+            .map(|c| (c.x, c.z, c.y))
             .collect();
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
@@ -473,7 +424,7 @@ pub fn latency_figure(dir: &Path) -> Result<Option<PathBuf>> {
     }
     let budget_us = read_summary(dir)
         .ok()
-        .and_then(|s| s.extra.get("latency").and_then(|l| l["budget_us"].as_f64()))
+        .and_then(|s| s.process.map(|p| p.latency.budget_us))
         .unwrap_or(20_000.0);
     // x = log10(1 / (1 - percentile)): 0 → 0 %, 1 → 90 %, 2 → 99 %, 3 → 99.9 % ...
     let x_of = |q: f64| (1.0 / (1.0 - q.min(0.999_999))).log10();
@@ -562,4 +513,53 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut files = run_figures(dir)?;
     files.extend(latency_figure(dir)?);
     Ok(files)
+}
+
+/// The paper's Fig. 2 and Fig. 3 from the runs of its four configurations (nominal
+/// reactive, nominal FDA, delay + noise reactive, delay + noise FDA), into `out`.
+pub fn paper_figures(out: &Path, runs: &[RunData]) -> Result<Vec<PathBuf>> {
+    if runs.len() != 4 {
+        return Err(Error::Draw(format!(
+            "paper figures need 4 runs, got {}",
+            runs.len()
+        )));
+    }
+    let traj = out.join("fig2-trajectories.svg");
+    {
+        let root = SVGBackend::new(&traj, (1400, 1250)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let cells = root.split_evenly((2, 2));
+        let titles = [
+            "nominal, reactive",
+            "nominal, FDA",
+            "delay + noise, reactive",
+            "delay + noise, FDA",
+        ];
+        for ((cell, run), title) in cells.iter().zip(runs).zip(titles) {
+            draw_trajectories(
+                cell,
+                &format!("{title} (S = {:.2} m)", run.path_length),
+                run,
+            )?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    let metrics = out.join("fig3-metrics.svg");
+    {
+        let root = SVGBackend::new(&metrics, (1500, 900)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let rows = root.split_evenly((2, 1));
+        draw_metrics_row(
+            &rows[0],
+            "nominal ",
+            &[("reactive", &runs[0]), ("FDA", &runs[1])],
+        )?;
+        draw_metrics_row(
+            &rows[1],
+            "delay + noise ",
+            &[("reactive", &runs[2]), ("FDA", &runs[3])],
+        )?;
+        root.present().map_err(plot_err)?;
+    }
+    Ok(vec![traj, metrics])
 }

@@ -107,9 +107,9 @@ pub struct Kill {
     pub at: f64,
 }
 
-/// What the common CLI flags change.
+/// What the scenario flags of the command line (`--agents`, `--seed`, `--kill`, ...) change.
 #[derive(Clone, Debug, Default)]
-pub struct Overrides {
+pub struct ScenarioFlags {
     pub agents: Option<usize>,
     pub seed: Option<u64>,
     pub duration: Option<f64>,
@@ -119,12 +119,17 @@ pub struct Overrides {
     pub kill_random: Option<f64>,
 }
 
+/// The step at which a kill scheduled at sim time `at` takes effect.
+pub fn kill_step(at: f64, dt: f64) -> u64 {
+    (at / dt).round() as u64
+}
+
 /// A reproducible random kill schedule: a Poisson process of `rate` kills per second
 /// of sim time, each taking a random agent not killed yet, from the fault stream of
 /// `seed`, never killing the last agent. Times fall on step boundaries.
 pub fn random_kills(agents: usize, duration: f64, dt: f64, rate: f64, seed: u64) -> Vec<Kill> {
     use rand::Rng;
-    let mut g = swarmrt_agents::NoiseRng::for_faults(seed);
+    let mut g = swarmrt_agents::SeedStream::for_faults(seed);
     let rng = g.rng();
     let mut left: Vec<usize> = (0..agents).collect();
     let mut kills = Vec::new();
@@ -259,7 +264,7 @@ impl Scenario {
     }
 
     /// Applies the common CLI flags, then validates.
-    pub fn apply(&mut self, o: &Overrides) -> Result<(), InputError> {
+    pub fn apply(&mut self, o: &ScenarioFlags) -> Result<(), InputError> {
         if let Some(n) = o.agents {
             self.agents = n;
         }
@@ -313,6 +318,28 @@ impl Scenario {
             }
         }
         all
+    }
+
+    /// The scheduled kills as (step, agent), in the order they happen. A kill at sim time
+    /// `at` takes effect at the step boundary nearest to it, before that step's tick.
+    pub fn kill_schedule(&self) -> Vec<(u64, usize)> {
+        let mut kills: Vec<(u64, usize)> = self
+            .kills
+            .iter()
+            .map(|k| (kill_step(k.at, self.dt), k.agent))
+            .collect();
+        kills.sort_unstable();
+        kills
+    }
+
+    /// A stable hash of the resolved scenario: every process of a run must agree on it,
+    /// so an agent started with another scenario is refused.
+    pub fn hash(&self) -> u64 {
+        use sha2::{Digest, Sha256};
+        let digest = Sha256::digest(self.to_toml().as_bytes());
+        let mut first = [0u8; 8];
+        first.copy_from_slice(&digest[..8]);
+        u64::from_le_bytes(first)
     }
 
     /// The largest delay of any agent, in steps: how far back histories must reach.

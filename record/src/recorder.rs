@@ -8,8 +8,10 @@ use std::thread::JoinHandle;
 
 use crossbeam::channel::{bounded, Receiver, Sender};
 
+use crate::event::EventRecord;
+use crate::files::{RunEnd, RunWriter};
 use crate::metrics::{AgentFrame, StepMetrics};
-use crate::record::{RunWriter, Summary};
+use crate::summary::Summary;
 
 /// What the writer thread reports back for each recorded step (for progress displays).
 #[derive(Clone, Copy, Debug)]
@@ -20,7 +22,7 @@ pub struct Recorded {
 
 enum Msg {
     Step(u64, Vec<AgentFrame>),
-    Event(serde_json::Value),
+    Event(EventRecord),
 }
 
 /// A [`RunWriter`] running on its own thread.
@@ -54,7 +56,7 @@ impl Recorder {
                             }
                             if let Some(w) = events.as_mut() {
                                 use std::io::Write;
-                                writeln!(w, "{event}")?;
+                                writeln!(w, "{}", event.to_line())?;
                                 w.flush()?;
                             }
                         }
@@ -79,7 +81,7 @@ impl Recorder {
     }
 
     /// Queues one line of events.jsonl.
-    pub fn event(&self, event: serde_json::Value) -> bool {
+    pub fn event(&self, event: EventRecord) -> bool {
         self.tx
             .as_ref()
             .is_some_and(|tx| tx.send(Msg::Event(event)).is_ok())
@@ -91,14 +93,9 @@ impl Recorder {
     }
 
     /// Drains the queue, then writes summary.json.
-    pub fn finish(
-        mut self,
-        engine: &str,
-        completed: bool,
-        extra: serde_json::Map<String, serde_json::Value>,
-    ) -> std::io::Result<Summary> {
+    pub fn finish(mut self, end: RunEnd) -> std::io::Result<Summary> {
         let writer = self.join()?;
-        writer.finish(engine, completed, extra)
+        writer.finish(end)
     }
 
     /// Drains the queue and returns the writer with the outcome so far.

@@ -2,7 +2,7 @@
 //!
 //! The four configurations (reactive / FDA × nominal / delay + noise) run on the same
 //! initial states for N seeds; then the delay + noise configurations again under the
-//! reading variants of model.md. Out come the paper's two figures (seed 0), a table of
+//! readings of docs/model.md. Out come the paper's two figures (seed 0), a table of
 //! medians and IQRs, the per-seed FDA/reactive S ratios, and a verdict on each claim,
 //! generated from the numbers.
 
@@ -12,12 +12,12 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use swarmrt_agents::{Neighbors, OwnState, Reading};
 
-use crate::engine::{default_controller, simulate, Engine};
-use crate::error::{Error, Result};
-use crate::init;
-use crate::metrics::{step_metrics, Outcome, OutcomeAcc};
-use crate::plot;
-use crate::scenario::Scenario;
+use swarmrt_figures as plot;
+use swarmrt_record::metrics::step_metrics;
+use swarmrt_record::{Outcome, OutcomeAcc};
+use swarmrt_runtime::engine::{default_controller, simulate, Engine};
+use swarmrt_runtime::{Error, Result};
+use swarmrt_scenario::{init, Scenario};
 
 /// The four configurations, in the paper's order.
 pub const CONFIGS: [&str; 4] = [
@@ -27,8 +27,8 @@ pub const CONFIGS: [&str; 4] = [
     "perturbed-fda",
 ];
 
-/// The readings of model.md: the default and its variants.
-pub const VARIANTS: [(&str, Reading); 4] = [
+/// The readings of docs/model.md: the default and the three others.
+pub const READINGS: [(&str, Reading); 4] = [
     (
         "default",
         Reading {
@@ -63,7 +63,7 @@ pub const VARIANTS: [(&str, Reading); 4] = [
 #[derive(Clone, Debug, Serialize)]
 pub struct RunRow {
     pub config: String,
-    pub variant: String,
+    pub reading: String,
     pub seed: u64,
     #[serde(flatten)]
     pub outcome: Outcome,
@@ -104,7 +104,7 @@ impl Spread {
 #[derive(Clone, Debug, Serialize)]
 pub struct ConfigStats {
     pub config: String,
-    pub variant: String,
+    pub reading: String,
     pub runs: usize,
     pub path_length: Option<Spread>,
     pub final_gamma: Option<Spread>,
@@ -120,7 +120,7 @@ pub struct ConfigStats {
 #[derive(Clone, Debug, Serialize)]
 pub struct Verdict {
     pub claim: String,
-    pub variant: String,
+    pub reading: String,
     /// "reproduced", "partly" or "not reproduced".
     pub verdict: String,
     pub evidence: String,
@@ -131,7 +131,7 @@ pub struct Verdict {
 pub struct PaperReport {
     pub seeds: u64,
     pub stats: Vec<ConfigStats>,
-    /// Per variant and regime ("nominal", "perturbed"): the FDA/reactive S ratio per seed.
+    /// Per reading and regime ("nominal", "perturbed"): the FDA/reactive S ratio per seed.
     pub s_ratio: Vec<(String, String, Spread)>,
     pub verdicts: Vec<Verdict>,
     #[serde(skip)]
@@ -167,14 +167,14 @@ pub fn scenario(config: &str, seed: u64, reading: Reading) -> Result<Scenario> {
     Ok(s)
 }
 
-/// Every (config, variant) the study runs: all four configs under the default reading,
-/// the delay + noise ones under each variant (without delay and noise, readings agree).
+/// Every (config, reading) the study runs: all four configs under the default reading,
+/// the delay + noise ones under each reading (without delay and noise, readings agree).
 fn jobs() -> Vec<(&'static str, &'static str, Reading)> {
     let mut jobs: Vec<_> = CONFIGS
         .iter()
-        .map(|c| (*c, VARIANTS[0].0, VARIANTS[0].1))
+        .map(|c| (*c, READINGS[0].0, READINGS[0].1))
         .collect();
-    for (name, reading) in &VARIANTS[1..] {
+    for (name, reading) in &READINGS[1..] {
         for c in &CONFIGS[2..] {
             jobs.push((c, name, *reading));
         }
@@ -197,11 +197,11 @@ pub fn run_all(seeds: u64, threads: usize) -> Result<Vec<RunRow>> {
                 scope.spawn(move |_| {
                     let mut rows = Vec::new();
                     for &seed in seeds {
-                        for (config, variant, reading) in jobs {
-                            let o = outcome(&scenario(config, seed, *reading)?)?;
+                        for (config, name, value) in jobs {
+                            let o = outcome(&scenario(config, seed, *value)?)?;
                             rows.push(RunRow {
                                 config: config.to_string(),
-                                variant: variant.to_string(),
+                                reading: name.to_string(),
                                 seed,
                                 outcome: o,
                             });
@@ -225,8 +225,8 @@ pub fn run_all(seeds: u64, threads: usize) -> Result<Vec<RunRow>> {
         rows.extend(r?);
     }
     rows.sort_by(|a, b| {
-        (a.variant.as_str(), a.config.as_str(), a.seed).cmp(&(
-            b.variant.as_str(),
+        (a.reading.as_str(), a.config.as_str(), a.seed).cmp(&(
+            b.reading.as_str(),
             b.config.as_str(),
             b.seed,
         ))
@@ -234,10 +234,10 @@ pub fn run_all(seeds: u64, threads: usize) -> Result<Vec<RunRow>> {
     Ok(rows)
 }
 
-fn stats_of(rows: &[RunRow], config: &str, variant: &str) -> ConfigStats {
+fn stats_of(rows: &[RunRow], config: &str, reading: &str) -> ConfigStats {
     let sel: Vec<&Outcome> = rows
         .iter()
-        .filter(|r| r.config == config && r.variant == variant)
+        .filter(|r| r.config == config && r.reading == reading)
         .map(|r| &r.outcome)
         .collect();
     let col = |f: &dyn Fn(&Outcome) -> Option<f64>| {
@@ -245,7 +245,7 @@ fn stats_of(rows: &[RunRow], config: &str, variant: &str) -> ConfigStats {
     };
     ConfigStats {
         config: config.into(),
-        variant: variant.into(),
+        reading: reading.into(),
         runs: sel.len(),
         path_length: col(&|o| Some(o.path_length)),
         final_gamma: col(&|o| o.final_gamma),
@@ -257,16 +257,16 @@ fn stats_of(rows: &[RunRow], config: &str, variant: &str) -> ConfigStats {
     }
 }
 
-/// Per-seed S_fda / S_reactive for one regime and variant.
-fn ratio(rows: &[RunRow], regime: &str, variant: &str) -> Vec<f64> {
+/// Per-seed S_fda / S_reactive for one regime and reading.
+fn ratio(rows: &[RunRow], regime: &str, reading: &str) -> Vec<f64> {
     let s = |config: &str, seed: u64| {
         rows.iter()
-            .find(|r| r.config == config && r.variant == variant && r.seed == seed)
+            .find(|r| r.config == config && r.reading == reading && r.seed == seed)
             .map(|r| r.outcome.path_length)
     };
     let seeds: Vec<u64> = rows
         .iter()
-        .filter(|r| r.variant == variant && r.config == format!("{regime}-fda"))
+        .filter(|r| r.reading == reading && r.config == format!("{regime}-fda"))
         .map(|r| r.seed)
         .collect();
     seeds
@@ -291,11 +291,11 @@ fn verdict(score: usize, of: usize) -> String {
 
 /// The verdicts, generated from the table.
 fn verdicts(report: &PaperReport) -> Vec<Verdict> {
-    let get = |config: &str, variant: &str| {
+    let get = |config: &str, reading: &str| {
         report
             .stats
             .iter()
-            .find(|s| s.config == config && s.variant == variant)
+            .find(|s| s.config == config && s.reading == reading)
     };
     let mut out = Vec::new();
     if let (Some(r), Some(f)) = (
@@ -307,7 +307,7 @@ fn verdicts(report: &PaperReport) -> Vec<Verdict> {
         let higher = med(&f.gamma_mean) > med(&r.gamma_mean);
         out.push(Verdict {
             claim: "FDA aligns faster and higher than reactive (nominal)".into(),
-            variant: "default".into(),
+            reading: "default".into(),
             verdict: verdict(usize::from(faster) + usize::from(higher), 2),
             evidence: format!(
                 "median time to gamma >= 0.95: FDA {:.2} s vs reactive {:.2} s (reached {}/{} vs {}/{}); median mean gamma over the run: FDA {:.3} vs reactive {:.3}; over the last 5 s: FDA {:.4} vs reactive {:.4}",
@@ -332,7 +332,7 @@ fn verdicts(report: &PaperReport) -> Vec<Verdict> {
         out.push(Verdict {
             claim: "FDA's centroid path length S is about 40% larger than reactive's (nominal)"
                 .into(),
-            variant: "default".into(),
+            reading: "default".into(),
             verdict: verdict(score, 2),
             evidence: format!(
                 "per-seed S_FDA / S_reactive: median {:.3} (IQR {:.3} to {:.3}, {} seeds)",
@@ -340,11 +340,11 @@ fn verdicts(report: &PaperReport) -> Vec<Verdict> {
             ),
         });
     }
-    for (variant, _) in VARIANTS {
+    for (reading, _) in READINGS {
         let (Some(fn_), Some(fp), Some(rp)) = (
             get("nominal-fda", "default"),
-            get("perturbed-fda", variant),
-            get("perturbed-reactive", variant),
+            get("perturbed-fda", reading),
+            get("perturbed-reactive", reading),
         ) else {
             continue;
         };
@@ -356,7 +356,7 @@ fn verdicts(report: &PaperReport) -> Vec<Verdict> {
         let fda_better = fda > reactive;
         out.push(Verdict {
             claim: "Under delay and noise FDA degrades little while reactive fails to align fully".into(),
-            variant: variant.into(),
+            reading: reading.into(),
             verdict: verdict(usize::from(fda_holds) + usize::from(reactive_fails && fda_better), 2),
             evidence: format!(
                 "median mean gamma over the last 5 s: FDA {fda:.3} (nominal {nominal:.3}, {}), reactive {reactive:.3} ({}); gamma >= 0.95 reached by FDA {}/{}, reactive {}/{}",
@@ -377,13 +377,13 @@ pub fn study(seeds: u64, threads: usize) -> Result<PaperReport> {
         .map(|(c, v, _)| stats_of(&rows, c, v))
         .collect();
     let mut s_ratio = Vec::new();
-    for (variant, _) in VARIANTS {
+    for (reading, _) in READINGS {
         for regime in ["nominal", "perturbed"] {
-            if regime == "nominal" && variant != "default" {
+            if regime == "nominal" && reading != "default" {
                 continue;
             }
-            if let Some(sp) = Spread::of(&ratio(&rows, regime, variant)) {
-                s_ratio.push((variant.to_string(), regime.to_string(), sp));
+            if let Some(sp) = Spread::of(&ratio(&rows, regime, reading)) {
+                s_ratio.push((reading.to_string(), regime.to_string(), sp));
             }
         }
     }
@@ -407,13 +407,13 @@ fn fmt_spread(s: &Option<Spread>, digits: usize) -> String {
 /// The markdown of the report.
 pub fn markdown(r: &PaperReport) -> String {
     let mut md = String::new();
-    let _ = writeln!(md, "Median (IQR) over {} seeds; n = 10, T = 25 s, dt = 0.02 s; in-process engine, model.md semantics.\n", r.seeds);
-    for (variant, _) in VARIANTS {
-        let rows: Vec<&ConfigStats> = r.stats.iter().filter(|s| s.variant == variant).collect();
+    let _ = writeln!(md, "Median (IQR) over {} seeds; n = 10, T = 25 s, dt = 0.02 s; in-process engine, docs/model.md semantics.\n", r.seeds);
+    for (reading, _) in READINGS {
+        let rows: Vec<&ConfigStats> = r.stats.iter().filter(|s| s.reading == reading).collect();
         if rows.is_empty() {
             continue;
         }
-        let _ = writeln!(md, "#### Reading: {variant}\n");
+        let _ = writeln!(md, "#### Reading: {reading}\n");
         let _ = writeln!(md, "| configuration | S (m) | final gamma | mean gamma, last 5 s | mean gamma, whole run | t(gamma >= 0.95) (s) | reached | min distance (m) |");
         let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- |");
         for s in rows {
@@ -436,10 +436,10 @@ pub fn markdown(r: &PaperReport) -> String {
     let _ = writeln!(md, "Per-seed FDA/reactive S ratio (same initial state):\n");
     let _ = writeln!(md, "| reading | regime | median | IQR | seeds |");
     let _ = writeln!(md, "| --- | --- | --- | --- | --- |");
-    for (variant, regime, s) in &r.s_ratio {
+    for (reading, regime, s) in &r.s_ratio {
         let _ = writeln!(
             md,
-            "| {variant} | {regime} | {:.3} | {:.3}–{:.3} | {} |",
+            "| {reading} | {regime} | {:.3} | {:.3}–{:.3} | {} |",
             s.median, s.q1, s.q3, s.n
         );
     }
@@ -448,7 +448,7 @@ pub fn markdown(r: &PaperReport) -> String {
         let _ = writeln!(
             md,
             "- **{}** — {} (reading: {}). {}.",
-            v.verdict, v.claim, v.variant, v.evidence
+            v.verdict, v.claim, v.reading, v.evidence
         );
     }
     md
@@ -460,7 +460,7 @@ pub fn markdown(r: &PaperReport) -> String {
 /// Unlike a run directory, `out` may exist: the study overwrites its own files there
 /// (so `--out docs/results` regenerates the committed results).
 pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec<PathBuf>)> {
-    std::fs::create_dir_all(out).map_err(|source| crate::error::InputError::OutputDir {
+    std::fs::create_dir_all(out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
         path: out.to_path_buf(),
         source,
     })?;
@@ -474,7 +474,7 @@ pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec
         serde_json::to_string_pretty(&report).map_err(std::io::Error::other)? + "\n",
     )?;
     files.push(out.join("paper.json"));
-    let mut csv = String::from("config,variant,seed,path_length,final_gamma,gamma_last5s_mean,gamma_mean,t_gamma95,dmin_run\n");
+    let mut csv = String::from("config,reading,seed,path_length,final_gamma,gamma_last5s_mean,gamma_mean,t_gamma95,dmin_run\n");
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
     for r in &report.rows {
         let o = &r.outcome;
@@ -482,7 +482,7 @@ pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec
             csv,
             "{},{},{},{},{},{},{},{},{}",
             r.config,
-            r.variant,
+            r.reading,
             r.seed,
             o.path_length,
             opt(o.final_gamma),
@@ -516,47 +516,12 @@ fn figures(out: &Path) -> Result<Vec<PathBuf>> {
         )?;
         runs.push(plot::load(&dir)?);
     }
-    use plotters::prelude::*;
-    let traj = out.join("fig2-trajectories.svg");
-    {
-        let root = SVGBackend::new(&traj, (1400, 1250)).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| Error::Fault(format!("plot: {e}")))?;
-        let cells = root.split_evenly((2, 2));
-        let titles = [
-            "nominal, reactive",
-            "nominal, FDA",
-            "delay + noise, reactive",
-            "delay + noise, FDA",
-        ];
-        for ((cell, run), title) in cells.iter().zip(&runs).zip(titles) {
-            plot::draw_trajectories(
-                cell,
-                &format!("{title} (S = {:.2} m)", run.path_length),
-                run,
-            )?;
-        }
-        root.present()
-            .map_err(|e| Error::Fault(format!("plot: {e}")))?;
+    plot::paper_figures(out, &runs).map_err(figure_error)
+}
+
+fn figure_error(e: plot::Error) -> Error {
+    match e {
+        plot::Error::Input(e) => Error::Input(e),
+        plot::Error::Draw(m) => Error::Fault(format!("figure: {m}")),
     }
-    let metrics = out.join("fig3-metrics.svg");
-    {
-        let root = SVGBackend::new(&metrics, (1500, 900)).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| Error::Fault(format!("plot: {e}")))?;
-        let rows = root.split_evenly((2, 1));
-        plot::draw_metrics_row(
-            &rows[0],
-            "nominal ",
-            &[("reactive", &runs[0]), ("FDA", &runs[1])],
-        )?;
-        plot::draw_metrics_row(
-            &rows[1],
-            "delay + noise ",
-            &[("reactive", &runs[2]), ("FDA", &runs[3])],
-        )?;
-        root.present()
-            .map_err(|e| Error::Fault(format!("plot: {e}")))?;
-    }
-    Ok(vec![traj, metrics])
 }

@@ -1,0 +1,285 @@
+//! One agent's rules of a run, as a pure state machine.
+//!
+//! The shell (the agent process) blocks on the tick event. It hands every tick to
+//! [`AgentCore::on_tick`] with the time it woke, sends the samples the core queues, and
+//! between ticks asks [`AgentCore::on_idle`] whether to announce itself again, give up
+//! waiting for a clock, or check that the clock is still there.
+//!
+//! Each tick carries the swarm snapshot. The core stores it under its own step stamps
+//! in the agent's delay queue ([`SnapshotQueue`]), runs the very same
+//! [`Agent::step`] as the in-process engine, and queues its next sample.
+
+use std::sync::Arc;
+
+use swarmrt_agents::{
+    Agent, Controller, DVec3, DelayQueues, Kinematics, Sample, SnapshotQueue, StepContext,
+};
+use swarmrt_scenario::Scenario;
+
+use crate::message::{flags, StateSample, TickHeader, TICK_STOP};
+
+const MS: u64 = 1_000_000;
+
+/// What an agent of one run needs to know.
+#[derive(Clone, Debug)]
+pub struct AgentConfig {
+    pub id: u32,
+    /// This process's id, carried in every sample.
+    pub pid: u32,
+    /// A respawned agent: resume from the last sample the clock has of it, and rejoin
+    /// the roster, instead of starting from the initial state.
+    pub rejoin: bool,
+    /// Give up if no tick arrives within this time of the start.
+    pub startup_timeout_ns: u64,
+    /// No tick for this long: ask the shell whether the clock is still there.
+    pub clock_timeout_ns: u64,
+    /// Before the first tick, repeat the step-0 sample this often (the clock may start
+    /// after the agent).
+    pub announce_every_ns: u64,
+}
+
+impl AgentConfig {
+    pub fn new(id: u32, pid: u32) -> Self {
+        AgentConfig {
+            id,
+            pid,
+            rejoin: false,
+            startup_timeout_ns: 60_000 * MS,
+            clock_timeout_ns: 500 * MS,
+            announce_every_ns: 100 * MS,
+        }
+    }
+}
+
+/// What a tick meant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TickReply {
+    /// Answered: the samples are queued (more than one when ticks were overslept).
+    Answered,
+    /// A tick already answered (an older or repeated one): nothing to do.
+    Ignored,
+    /// The run is over.
+    Stop,
+    /// The clock runs another scenario: this agent must not take part.
+    WrongScenario,
+}
+
+/// What to do while no tick arrives.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Idle {
+    /// Keep waiting.
+    Wait,
+    /// Send this sample (the step-0 announcement, repeated until the first tick).
+    Announce(StateSample),
+    /// No tick from any clock within the start-up timeout.
+    StartupTimeout,
+    /// No tick for a while: check that the clock is alive; if it is not, exit.
+    CheckClock { silent_ns: u64 },
+}
+
+/// One agent of one run, without I/O.
+pub struct AgentCore {
+    cfg: AgentConfig,
+    scenario: Scenario,
+    scenario_hash: u64,
+    controller: Arc<dyn Controller>,
+    agent: Agent,
+    queues: SnapshotQueue,
+    own: Kinematics,
+    own_sample: Sample,
+    roster: Vec<u32>,
+    /// Set on the samples until the clock has seen the rejoin.
+    rejoin_flag: u32,
+    started_ns: Option<u64>,
+    last_tick_ns: Option<u64>,
+    last_announce_ns: u64,
+    outbox: Vec<StateSample>,
+}
+
+impl AgentCore {
+    /// Agent `cfg.id` of a validated `scenario`, at its initial state `initial`.
+    pub fn new(
+        scenario: &Scenario,
+        initial: Kinematics,
+        controller: Arc<dyn Controller>,
+        cfg: AgentConfig,
+    ) -> Self {
+        let id = cfg.id;
+        let n = scenario.agents;
+        let params = scenario.agent_params()[id as usize];
+        let horizon = params.delay_steps(scenario.dt);
+        let mut queues = SnapshotQueue::new(n, horizon, id);
+        let own_sample = Sample {
+            step: 0,
+            p: initial.p,
+            v: initial.v,
+            u: DVec3::ZERO,
+        };
+        queues.push_own(own_sample);
+        AgentCore {
+            agent: Agent::new(id, params, scenario.seed),
+            scenario_hash: scenario.hash(),
+            scenario: scenario.clone(),
+            controller,
+            queues,
+            own: initial,
+            own_sample,
+            roster: Vec::with_capacity(n),
+            rejoin_flag: 0,
+            started_ns: None,
+            last_tick_ns: None,
+            last_announce_ns: 0,
+            outbox: Vec::new(),
+            cfg,
+        }
+    }
+
+    /// The newest own sample (step, state).
+    pub fn own(&self) -> Sample {
+        self.own_sample
+    }
+
+    /// The sample of agent `j` this agent's delay queue returns for `step` (before
+    /// noise): the newest one stamped at or before `step`.
+    pub fn perceived(&self, j: u32, step: u64) -> Option<Sample> {
+        self.queues.at(j, step).copied()
+    }
+
+    /// The samples queued by the last call, to send in order (stamp `t_sent_ns`).
+    pub fn take_outbox(&mut self) -> std::vec::Drain<'_, StateSample> {
+        self.outbox.drain(..)
+    }
+
+    /// The first sample to send: step 0, announcing the agent (none when rejoining: the
+    /// run is under way and the clock has its last sample).
+    pub fn announce(&mut self, now: u64) -> Option<StateSample> {
+        self.started_ns.get_or_insert(now);
+        self.last_announce_ns = now;
+        (!self.cfg.rejoin).then(|| self.wire(&self.own_sample))
+    }
+
+    fn wire(&self, s: &Sample) -> StateSample {
+        let mut w = StateSample::new(self.cfg.id, self.cfg.pid, s);
+        w.flags |= self.rejoin_flag;
+        w
+    }
+
+    /// Nothing arrived by `now`.
+    pub fn on_idle(&mut self, now: u64) -> Idle {
+        let started = *self.started_ns.get_or_insert(now);
+        match self.last_tick_ns {
+            None => {
+                if now.saturating_sub(started) > self.cfg.startup_timeout_ns {
+                    return Idle::StartupTimeout;
+                }
+                if !self.cfg.rejoin
+                    && now.saturating_sub(self.last_announce_ns) > self.cfg.announce_every_ns
+                {
+                    self.last_announce_ns = now;
+                    return Idle::Announce(self.wire(&self.own_sample));
+                }
+                Idle::Wait
+            }
+            Some(last) => {
+                let silent_ns = now.saturating_sub(last);
+                if silent_ns > self.cfg.clock_timeout_ns {
+                    Idle::CheckClock { silent_ns }
+                } else {
+                    Idle::Wait
+                }
+            }
+        }
+    }
+
+    /// The newest tick arrived; the agent woke at `woke_ns`. `now` reads the clock
+    /// (each answer is stamped when its compute finished).
+    pub fn on_tick(
+        &mut self,
+        header: &TickHeader,
+        entries: &[StateSample],
+        woke_ns: u64,
+        now: &mut dyn FnMut() -> u64,
+    ) -> TickReply {
+        if header.scenario_hash != self.scenario_hash {
+            return TickReply::WrongScenario;
+        }
+        let first = self.last_tick_ns.is_none();
+        self.last_tick_ns = Some(woke_ns);
+        if header.flags & TICK_STOP != 0 {
+            return TickReply::Stop;
+        }
+        let k = header.step;
+        let id = self.cfg.id;
+        if first && self.cfg.rejoin {
+            self.resume(k, entries);
+        }
+        self.queues.push_snapshot(k, |row| {
+            for (slot, entry) in row.iter_mut().zip(entries) {
+                if entry.is(flags::VALID) && entry.id != id {
+                    *slot = entry.sample();
+                }
+            }
+        });
+        self.roster.clear();
+        self.roster
+            .extend(entries.iter().filter(|e| e.is(flags::ALIVE)).map(|e| e.id));
+        if self.own_sample.step > k {
+            return TickReply::Ignored;
+        }
+        // Normally one step; more if ticks were overslept (realtime), to stay on the
+        // true path.
+        while self.own_sample.step <= k {
+            let mut w = self.step(k, woke_ns);
+            w.t_computed_ns = now();
+            self.outbox.push(w);
+            self.rejoin_flag = 0;
+        }
+        TickReply::Answered
+    }
+
+    /// A rejoining agent resumes, at tick `k`, from the last sample the clock has of it.
+    fn resume(&mut self, k: u64, entries: &[StateSample]) {
+        let mine = entries
+            .get(self.cfg.id as usize)
+            .filter(|e| e.is(flags::VALID));
+        if let Some(e) = mine {
+            let last = e.sample();
+            self.own = Kinematics {
+                p: last.p,
+                v: last.v,
+            };
+            self.own_sample = Sample { step: k, ..last };
+        } else {
+            self.own_sample.step = k;
+        }
+        self.queues.push_own(self.own_sample);
+        self.rejoin_flag = flags::REJOIN;
+    }
+
+    /// One step from `own_sample.step`, answering tick `tick`: the sample to send.
+    fn step(&mut self, tick: u64, woke_ns: u64) -> StateSample {
+        let s = &self.scenario;
+        let ctx = StepContext {
+            step: self.own_sample.step,
+            dt: s.dt,
+            reading: s.reading,
+            noise: s.noise.as_ref(),
+            roster: &self.roster,
+        };
+        let (u, next) = self
+            .agent
+            .step(self.controller.as_ref(), &ctx, self.own, &self.queues);
+        self.own = next;
+        self.own_sample = Sample {
+            step: self.own_sample.step + 1,
+            p: next.p,
+            v: next.v,
+            u,
+        };
+        self.queues.push_own(self.own_sample);
+        let mut w = self.wire(&self.own_sample);
+        w.tick = tick;
+        w.t_woke_ns = woke_ns;
+        w
+    }
+}

@@ -1,0 +1,708 @@
+//! The clock's rules of a run, as a pure state machine.
+//!
+//! The shell (the clock process) owns the transport and the OS clock. It asks the core
+//! what to do next with [`ClockCore::poll`], feeds it what arrives ([`ClockCore::on_state`],
+//! [`ClockCore::on_control`], [`ClockCore::on_death`]) stamped with the time it arrived,
+//! and carries out the [`Action`]s the core queues. The core never reads a clock, so a
+//! test drives a whole run, deadlines included, with made-up times.
+//!
+//! A step k: scheduled kills happen at the step boundary; tick k (the snapshot: every
+//! agent's newest sample and the roster) is published at t0 + k·dt when paced; then the
+//! step-(k+1) states are gathered. How long the gather waits is the [`Mode`]:
+//! lockstep and fast until every live agent has answered; realtime until the next
+//! deadline, when a missing state is a deadline miss and the neighbours perceive the
+//! agent's previous (stale) sample in the next tick.
+
+use swarmrt_record::{
+    AgentFrame, Change, Detection, Event, EventRecord, FaultReport, Latency, ProcessReport, Stage,
+};
+use swarmrt_scenario::{Mode, Scenario};
+
+use crate::ledger::TickLedger;
+use crate::message::{flags, Control, Progress, StateSample, TickHeader, TICK_STOP};
+use crate::roster::Roster;
+use crate::rows::{RowAssembler, GRACE};
+
+const MS: u64 = 1_000_000;
+
+/// How long before a tick's instant the clock stops listening and sleeps precisely.
+pub const LISTEN_MARGIN_NS: u64 = 300_000;
+
+/// Realtime: an agent this many steps behind makes the clock look for dead nodes.
+pub const SILENT_STEPS: u64 = 5;
+
+/// Lockstep/fast: how often a stalled gather looks for dead nodes.
+const REAP_EVERY_NS: u64 = 20 * MS;
+
+/// The longest the core lets the shell wait without polling again.
+const MAX_WAIT_NS: u64 = 50 * MS;
+
+/// What the clock of one run needs to know.
+#[derive(Clone, Debug)]
+pub struct ClockConfig {
+    pub agents: usize,
+    /// K: the last step.
+    pub last: u64,
+    pub dt: f64,
+    pub mode: Mode,
+    pub scenario_hash: u64,
+    /// Scheduled kills as (step, agent), in order.
+    pub kills: Vec<(u64, usize)>,
+    /// How long to wait for every agent's first sample.
+    pub startup_timeout_ns: u64,
+    /// Lockstep/fast: a gather this old makes the clock look for dead nodes. Realtime:
+    /// the least time between two such looks.
+    pub stall_timeout_ns: u64,
+}
+
+impl ClockConfig {
+    /// The clock of `scenario` in `mode`, with the default timeouts.
+    pub fn new(scenario: &Scenario, mode: Mode) -> Self {
+        ClockConfig {
+            agents: scenario.agents,
+            last: scenario.steps(),
+            dt: scenario.dt,
+            mode,
+            scenario_hash: scenario.hash(),
+            kills: scenario.kill_schedule(),
+            startup_timeout_ns: 60_000 * MS,
+            stall_timeout_ns: 100 * MS,
+        }
+    }
+
+    fn dt_ns(&self) -> u64 {
+        (self.dt * 1e9).round() as u64
+    }
+}
+
+/// What the shell should do next.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Poll {
+    /// Take what arrives (states, control) until `until` (ns), then poll again.
+    Wait { until: u64 },
+    /// Publish a tick, after sleeping precisely until `at` if given: the header is
+    /// [`ClockCore::tick_header`], entry j is [`ClockCore::tick_entry`]. Then call
+    /// [`ClockCore::published`].
+    Publish { at: Option<u64> },
+    /// Look for agents that died unseen (dead nodes, vanished pids), report them with
+    /// [`ClockCore::on_death`] as leaving from `step`, then poll again.
+    FindDead { step: u64 },
+    /// These agents never announced themselves within the start-up timeout. The run
+    /// stops: poll on to publish the stop tick.
+    StartupTimeout { missing: Vec<usize> },
+    /// The run is over: the stop tick is out and every row is queued.
+    Done,
+}
+
+/// What the core asks the shell to carry out.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Action {
+    /// SIGKILL agent `agent`, process `pid` (a scheduled kill).
+    Kill { agent: usize, pid: u32 },
+    /// Record the rows of `step`.
+    Rows { step: u64, frames: Vec<AgentFrame> },
+    /// Append a line to events.jsonl.
+    Event(EventRecord),
+    /// Step `step` is done: report progress.
+    StepDone { step: u64 },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    /// Waiting for every agent's step-0 sample.
+    Startup {
+        since: Option<u64>,
+    },
+    /// Tick `step` is next; its kills are done.
+    Tick {
+        step: u64,
+    },
+    /// Gathering the states of `step + 1`.
+    Gather {
+        step: u64,
+        deadline: u64,
+        missed: bool,
+        reaped: bool,
+    },
+    /// The stop tick is next; `step` ticks were run.
+    Stopping {
+        step: u64,
+        completed: bool,
+    },
+    Done,
+}
+
+/// The clock of one run, without I/O.
+pub struct ClockCore {
+    cfg: ClockConfig,
+    dt_ns: u64,
+    phase: Phase,
+    /// Each agent's newest sample.
+    latest: Vec<StateSample>,
+    roster: Roster,
+    rows: RowAssembler,
+    ledger: TickLedger,
+    latency: Latency,
+    faults: FaultReport,
+    detection_ms: Vec<f64>,
+    /// Index into `cfg.kills` of the next kill.
+    next_kill: usize,
+    stop_requested: bool,
+    /// When step 0's tick was due, and when the run ended.
+    t0: Option<u64>,
+    ended_ns: u64,
+    /// Ticks run before the stop tick, and whether that was all of them.
+    ran: u64,
+    completed: bool,
+    tick_published_ns: u64,
+    last_reap_ns: u64,
+    actions: Vec<Action>,
+}
+
+impl ClockCore {
+    pub fn new(cfg: ClockConfig) -> Self {
+        let n = cfg.agents;
+        ClockCore {
+            dt_ns: cfg.dt_ns(),
+            latency: Latency::new(n, cfg.dt_ns()),
+            rows: RowAssembler::new(n, cfg.last),
+            ledger: TickLedger::new(GRACE as usize),
+            latest: vec![StateSample::default(); n],
+            roster: Roster::new(n),
+            faults: FaultReport::default(),
+            detection_ms: Vec::new(),
+            next_kill: 0,
+            stop_requested: false,
+            t0: None,
+            ended_ns: 0,
+            ran: 0,
+            completed: false,
+            tick_published_ns: 0,
+            last_reap_ns: 0,
+            phase: Phase::Startup { since: None },
+            actions: Vec::new(),
+            cfg,
+        }
+    }
+
+    pub fn config(&self) -> &ClockConfig {
+        &self.cfg
+    }
+
+    pub fn roster(&self) -> &Roster {
+        &self.roster
+    }
+
+    pub fn latency(&self) -> &Latency {
+        &self.latency
+    }
+
+    /// The actions queued since the last call, in order.
+    pub fn take_actions(&mut self) -> Vec<Action> {
+        std::mem::take(&mut self.actions)
+    }
+
+    /// The step whose states are being gathered (deaths count from it).
+    fn gathering(&self) -> u64 {
+        match self.phase {
+            Phase::Gather { step, .. } => step + 1,
+            Phase::Tick { step } | Phase::Stopping { step, .. } => step,
+            Phase::Startup { .. } | Phase::Done => 0,
+        }
+    }
+
+    /// What to do next, at time `now`.
+    pub fn poll(&mut self, now: u64) -> Poll {
+        loop {
+            match self.phase {
+                Phase::Startup { since } => {
+                    let since = since.unwrap_or(now);
+                    self.phase = Phase::Startup { since: Some(since) };
+                    if self.stop_requested {
+                        self.stop(0, false, now);
+                        continue;
+                    }
+                    let missing = self.missing();
+                    if missing.is_empty() {
+                        self.t0 = Some(now);
+                        self.enter_tick(0, now);
+                        continue;
+                    }
+                    if now.saturating_sub(since) > self.cfg.startup_timeout_ns {
+                        self.event(
+                            Event::StartupTimeout {
+                                missing: missing.clone(),
+                            },
+                            now,
+                        );
+                        self.stop(0, false, now);
+                        return Poll::StartupTimeout { missing };
+                    }
+                    return Poll::Wait {
+                        until: now + 20 * MS,
+                    };
+                }
+                Phase::Tick { step } => {
+                    if self.stop_requested {
+                        self.stop(step, false, now);
+                        continue;
+                    }
+                    if !self.cfg.mode.paced() {
+                        return Poll::Publish { at: None };
+                    }
+                    let due = self.due(step);
+                    if now + LISTEN_MARGIN_NS < due {
+                        return Poll::Wait {
+                            until: due - LISTEN_MARGIN_NS,
+                        };
+                    }
+                    return Poll::Publish { at: Some(due) };
+                }
+                Phase::Gather { step, .. } => {
+                    if let Some(p) = self.poll_gather(step, now) {
+                        return p;
+                    }
+                }
+                Phase::Stopping { .. } => return Poll::Publish { at: None },
+                Phase::Done => return Poll::Done,
+            }
+        }
+    }
+
+    /// One look at a gather: `None` when the step ended (the phase moved on).
+    fn poll_gather(&mut self, step: u64, now: u64) -> Option<Poll> {
+        let Phase::Gather {
+            deadline,
+            missed,
+            reaped,
+            ..
+        } = self.phase
+        else {
+            return None;
+        };
+        if self.stop_requested {
+            self.stop(step, false, now);
+            return None;
+        }
+        if self.gathered(step + 1) {
+            self.end_step(step, now);
+            return None;
+        }
+        match self.cfg.mode {
+            Mode::Realtime if now >= deadline => {
+                if !missed {
+                    self.deadline_missed(step + 1, now);
+                }
+                // An agent silent for several steps may be dead without anyone to
+                // report it (started by hand): look, but rarely.
+                let look = !reaped
+                    && self.silent_for(step + 1, SILENT_STEPS)
+                    && now.saturating_sub(self.last_reap_ns) > self.cfg.stall_timeout_ns;
+                self.phase = Phase::Gather {
+                    step,
+                    deadline,
+                    missed: true,
+                    reaped: true,
+                };
+                if look {
+                    self.last_reap_ns = now;
+                    return Some(Poll::FindDead { step: step + 1 });
+                }
+                self.end_step(step, now);
+                None
+            }
+            Mode::Realtime => Some(Poll::Wait {
+                until: deadline.min(now + MAX_WAIT_NS),
+            }),
+            Mode::Lockstep | Mode::Fast => {
+                let stalled =
+                    now.saturating_sub(self.tick_published_ns) > self.cfg.stall_timeout_ns;
+                if stalled && now.saturating_sub(self.last_reap_ns) >= REAP_EVERY_NS {
+                    self.last_reap_ns = now;
+                    return Some(Poll::FindDead { step: step + 1 });
+                }
+                Some(Poll::Wait {
+                    until: now + REAP_EVERY_NS,
+                })
+            }
+        }
+    }
+
+    /// When tick `step` is due (paced modes).
+    fn due(&self, step: u64) -> u64 {
+        self.t0.unwrap_or(0) + step * self.dt_ns
+    }
+
+    /// Moves to tick `step`, doing the kills scheduled for it first (at the step
+    /// boundary: deterministic).
+    fn enter_tick(&mut self, step: u64, now: u64) {
+        while let Some(&(at, j)) = self.cfg.kills.get(self.next_kill) {
+            if at > step {
+                break;
+            }
+            self.next_kill += 1;
+            self.kill(j, step, now);
+        }
+        self.phase = Phase::Tick { step };
+    }
+
+    fn stop(&mut self, step: u64, completed: bool, now: u64) {
+        self.ended_ns = now;
+        self.ran = step;
+        self.completed = completed;
+        self.phase = Phase::Stopping { step, completed };
+    }
+
+    fn end_step(&mut self, step: u64, now: u64) {
+        self.emit_rows(step, false);
+        self.actions.push(Action::StepDone { step });
+        if step >= self.cfg.last {
+            self.stop(step + 1, true, now);
+        } else {
+            self.enter_tick(step + 1, now);
+        }
+    }
+
+    /// The header of the tick [`Poll::Publish`] asked for.
+    pub fn tick_header(&self, published_ns: u64) -> TickHeader {
+        let (step, tick_flags) = match self.phase {
+            Phase::Stopping { step, .. } => (step, TICK_STOP),
+            Phase::Tick { step } => (step, 0),
+            _ => (self.gathering(), TICK_STOP),
+        };
+        TickHeader {
+            step,
+            epoch: self.roster.epoch(),
+            t_published_ns: published_ns,
+            scenario_hash: self.cfg.scenario_hash,
+            flags: tick_flags,
+            agents: self.cfg.agents as u32,
+        }
+    }
+
+    /// Entry j of the tick: agent j's newest sample (stale if it missed a deadline)
+    /// and whether it is in the roster.
+    pub fn tick_entry(&self, j: usize) -> StateSample {
+        let mut w = self.latest[j];
+        w.id = j as u32;
+        w.flags = (w.flags & flags::VALID)
+            | if self.roster.is_alive(j) {
+                flags::ALIVE
+            } else {
+                0
+            };
+        w
+    }
+
+    /// The tick [`Poll::Publish`] asked for went out at `published_ns`.
+    pub fn published(&mut self, published_ns: u64) {
+        match self.phase {
+            Phase::Tick { step } => {
+                self.ledger
+                    .published(step, published_ns, self.roster.alive());
+                self.tick_published_ns = published_ns;
+                if self.cfg.mode == Mode::Realtime {
+                    let late = published_ns.saturating_sub(self.due(step));
+                    self.latency.record(Stage::TickJitter, late);
+                }
+                self.phase = Phase::Gather {
+                    step,
+                    deadline: self.due(step + 1),
+                    missed: false,
+                    reaped: false,
+                };
+            }
+            Phase::Stopping { step, completed } => {
+                if completed {
+                    self.emit_rows(self.cfg.last, true);
+                } else {
+                    // Interrupted: only complete steps, never a torn one.
+                    self.emit_rows(step, false);
+                }
+                self.phase = Phase::Done;
+            }
+            _ => {}
+        }
+    }
+
+    /// Agents that have not announced their step-0 sample yet.
+    pub fn missing(&self) -> Vec<usize> {
+        (0..self.cfg.agents)
+            .filter(|&j| self.roster.is_alive(j) && !self.latest[j].is(flags::VALID))
+            .collect()
+    }
+
+    /// Whether every live agent's state of `step` is in.
+    pub fn gathered(&self, step: u64) -> bool {
+        (0..self.cfg.agents).all(|j| !self.roster.is_alive(j) || self.has(j, step))
+    }
+
+    fn has(&self, j: usize, step: u64) -> bool {
+        self.latest[j].is(flags::VALID) && self.latest[j].step >= step
+    }
+
+    /// Whether a live agent's newest state is more than `steps` behind `step`.
+    fn silent_for(&self, step: u64, steps: u64) -> bool {
+        (0..self.cfg.agents).any(|j| self.roster.is_alive(j) && self.latest[j].step + steps < step)
+    }
+
+    /// Live agents whose process may have died unseen: known pid, state of `step`
+    /// not in. The shell checks their pids.
+    pub fn suspects(&self, step: u64) -> Vec<(usize, u32)> {
+        (0..self.cfg.agents)
+            .filter(|&j| self.roster.is_alive(j) && self.roster.pid(j) != 0 && !self.has(j, step))
+            .map(|j| (j, self.roster.pid(j)))
+            .collect()
+    }
+
+    /// A state sample arrived at `now`.
+    pub fn on_state(&mut self, w: StateSample, now: u64) {
+        let j = w.id as usize;
+        if j >= self.cfg.agents || !w.is(flags::VALID) {
+            return;
+        }
+        if w.is(flags::REJOIN) && !self.roster.is_alive(j) {
+            self.rejoin(j, &w, now);
+        }
+        if !self.roster.is_alive(j) {
+            return;
+        }
+        self.roster.set_pid(j, w.pid);
+        if self.latest[j].is(flags::VALID) && w.step <= self.latest[j].step {
+            return;
+        }
+        self.latest[j] = w;
+        self.rows.push(j, w);
+        // The answer to a tick (not a catch-up step): record it against that tick, late
+        // or not, so a miss shows in the histograms instead of vanishing.
+        if w.step == w.tick + 1 && w.t_woke_ns != 0 {
+            if let Some(published) = self.ledger.published_ns(w.tick) {
+                let l = &mut self.latency;
+                l.record(Stage::Wake, w.t_woke_ns.saturating_sub(published));
+                l.record(Stage::Compute, w.t_computed_ns.saturating_sub(w.t_woke_ns));
+                l.record(Stage::Publish, now.saturating_sub(w.t_sent_ns));
+                l.record_agent(j, now.saturating_sub(published));
+            }
+            // It settles the tick it answers and any earlier one it overslept.
+            self.settle(j, w.tick, now);
+        }
+    }
+
+    /// A control message from the supervisor arrived at `now`.
+    pub fn on_control(&mut self, c: Control, now: u64) {
+        match c {
+            Control::Stop => self.stop_requested = true,
+            Control::Dead {
+                agent, exited_ns, ..
+            } => {
+                let j = agent as usize;
+                if j < self.cfg.agents {
+                    // It was in the tick before the gathered step: it leaves from that step.
+                    let died = self.roster.killed_ns(j).unwrap_or(exited_ns);
+                    self.mark_dead(j, self.gathering(), Detection::Supervisor, died, now);
+                }
+            }
+            Control::Respawned { agent, pid } => {
+                if (agent as usize) < self.cfg.agents {
+                    self.faults.respawns += 1;
+                    let step = self.gathering();
+                    self.event(
+                        Event::Respawn {
+                            agent: agent as usize,
+                            pid,
+                            step,
+                        },
+                        now,
+                    );
+                }
+            }
+        }
+    }
+
+    /// The shell found agent j gone (after [`Poll::FindDead`]); it leaves from `step`.
+    pub fn on_death(&mut self, j: usize, step: u64, how: Detection, now: u64) {
+        if j < self.cfg.agents {
+            self.mark_dead(j, step, how, 0, now);
+        }
+    }
+
+    fn settle(&mut self, j: usize, through: u64, now: u64) {
+        let latency = &mut self.latency;
+        self.ledger.settle(j, through, |published| {
+            latency.record(Stage::Step, now.saturating_sub(published));
+        });
+    }
+
+    fn event(&mut self, e: Event, now: u64) {
+        self.actions
+            .push(Action::Event(EventRecord::new(e, self.cfg.dt, now)));
+    }
+
+    /// A respawned agent's first sample: it is in the roster again from its step.
+    fn rejoin(&mut self, j: usize, w: &StateSample, now: u64) {
+        if !self.roster.join(j, w.step) {
+            return;
+        }
+        self.faults.rejoins += 1;
+        // Its old samples are history: rows restart from the rejoin step.
+        self.rows.clear(j);
+        self.latest[j] = StateSample::default();
+        let (epoch, live) = (self.roster.epoch(), self.roster.live());
+        self.event(
+            Event::Rejoin {
+                agent: j,
+                pid: w.pid,
+                step: w.step,
+            },
+            now,
+        );
+        self.event(
+            Event::RosterChange {
+                agent: j,
+                change: Change::Joined,
+                step: w.step,
+                epoch,
+                live,
+            },
+            now,
+        );
+    }
+
+    /// Realtime: the states of `step` not in by the deadline.
+    fn deadline_missed(&mut self, step: u64, now: u64) {
+        for j in 0..self.cfg.agents {
+            if self.roster.is_alive(j) && !self.has(j, step) {
+                self.latency.miss(j);
+                self.event(
+                    Event::DeadlineMiss {
+                        agent: j,
+                        step: step - 1,
+                    },
+                    now,
+                );
+            }
+        }
+    }
+
+    /// Kills agent j (scheduled) and takes it out of the roster from `step`.
+    fn kill(&mut self, j: usize, step: u64, now: u64) {
+        if !self.roster.is_alive(j) {
+            return;
+        }
+        let pid = self.roster.pid(j);
+        if pid != 0 {
+            self.actions.push(Action::Kill { agent: j, pid });
+        }
+        self.roster.set_killed(j, now);
+        self.faults.kills += 1;
+        self.event(
+            Event::Kill {
+                agent: j,
+                pid,
+                step,
+            },
+            now,
+        );
+        self.mark_dead(j, step, Detection::Scheduled, now, now);
+    }
+
+    /// Takes agent j out of the roster from `step`. `died_ns`: when it died (0: not
+    /// known), for the detection latency.
+    fn mark_dead(&mut self, j: usize, step: u64, how: Detection, died_ns: u64, now: u64) {
+        if !self.roster.leave(j, step) {
+            // Out already (a scheduled kill): the supervisor confirms the exit.
+            if how == Detection::Supervisor {
+                let exit_ms = now.saturating_sub(died_ns) as f64 / 1e6;
+                self.event(
+                    Event::ExitConfirmed {
+                        agent: j,
+                        step,
+                        exit_ms,
+                    },
+                    now,
+                );
+            }
+            return;
+        }
+        // A dead agent owes no answer: the ticks it held up complete now.
+        self.settle(j, u64::MAX, now);
+        self.faults.deaths += 1;
+        let detection_ms = (died_ns > 0).then(|| now.saturating_sub(died_ns) as f64 / 1e6);
+        self.detection_ms.extend(detection_ms);
+        let pid = self.roster.pid(j);
+        self.event(
+            Event::DeathDetected {
+                agent: j,
+                pid,
+                detected_by: how,
+                step,
+                detection_ms,
+            },
+            now,
+        );
+        let (epoch, live) = (self.roster.epoch(), self.roster.live());
+        self.event(
+            Event::RosterChange {
+                agent: j,
+                change: Change::Left,
+                step,
+                epoch,
+                live,
+            },
+            now,
+        );
+    }
+
+    fn emit_rows(&mut self, current: u64, flush: bool) {
+        for (step, frames) in self.rows.emit(current, flush, &self.roster) {
+            self.actions.push(Action::Rows { step, frames });
+        }
+    }
+
+    /// The progress report after a step, with the newest recorded `gamma`.
+    pub fn progress(&self, step: u64, gamma: f64) -> Progress {
+        Progress {
+            step: step.min(self.cfg.last),
+            steps: self.cfg.last,
+            gamma,
+            misses: self.latency.total_misses(),
+            worst_step_ns: self.latency.worst_step_ns(),
+            live: self.roster.live() as u32,
+            _pad: 0,
+        }
+    }
+
+    /// Whether the run went to its last step.
+    pub fn completed(&self) -> bool {
+        self.completed
+    }
+
+    /// What summary.json records of the processes of run `run`.
+    pub fn report(&self, run: &str) -> ProcessReport {
+        let wall_ns = self.t0.map_or(0, |t0| self.ended_ns.saturating_sub(t0));
+        let wall_s = wall_ns as f64 / 1e9;
+        let steps_per_s = if wall_s > 0.0 {
+            self.ran as f64 / wall_s
+        } else {
+            0.0
+        };
+        let mut det = self.detection_ms.clone();
+        det.sort_by(f64::total_cmp);
+        ProcessReport {
+            mode: self.cfg.mode,
+            run: run.to_string(),
+            wall_s,
+            steps_per_s,
+            realtime_factor: steps_per_s * self.cfg.dt,
+            live_at_end: self.roster.live(),
+            roster_epoch: self.roster.epoch(),
+            latency: self.latency.report(),
+            faults: FaultReport {
+                detection_ms_max: det.last().copied(),
+                detection_ms_p50: det.get(det.len() / 2).copied(),
+                rows_lost: self.rows.lost(),
+                ..self.faults.clone()
+            },
+        }
+    }
+}

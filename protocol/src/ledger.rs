@@ -1,0 +1,92 @@
+//! The tick ledger: which published ticks still await answers, for the step latency.
+//!
+//! A tick's step latency is recorded when the last of the agents live at its
+//! publication has answered. An agent that overslept a tick answers it with its next
+//! state (an upper bound: it was late); one that died no longer owes an answer.
+
+use std::collections::VecDeque;
+
+/// One published tick awaiting its answers.
+#[derive(Clone, Debug)]
+struct Track {
+    step: u64,
+    published_ns: u64,
+    /// Agents that still owe an answer.
+    owed: Vec<bool>,
+    left: usize,
+}
+
+/// The recent ticks, newest last.
+#[derive(Clone, Debug)]
+pub struct TickLedger {
+    ticks: VecDeque<Track>,
+    keep: usize,
+}
+
+impl TickLedger {
+    /// Remembers the newest `keep` ticks.
+    pub fn new(keep: usize) -> Self {
+        TickLedger {
+            ticks: VecDeque::with_capacity(keep + 1),
+            keep,
+        }
+    }
+
+    /// Tick `step` was published at `published_ns` to the agents marked in `alive`.
+    pub fn published(&mut self, step: u64, published_ns: u64, alive: &[bool]) {
+        let left = alive.iter().filter(|a| **a).count();
+        self.ticks.push_back(Track {
+            step,
+            published_ns,
+            owed: alive.to_vec(),
+            left,
+        });
+        while self.ticks.len() > self.keep {
+            self.ticks.pop_front();
+        }
+    }
+
+    /// When tick `step` was published, if it is still remembered.
+    pub fn published_ns(&self, step: u64) -> Option<u64> {
+        self.ticks
+            .iter()
+            .find(|t| t.step == step)
+            .map(|t| t.published_ns)
+    }
+
+    /// Agent j has answered every tick up to `through`: calls `complete(published_ns)`
+    /// for each tick that this answer completes.
+    pub fn settle(&mut self, j: usize, through: u64, mut complete: impl FnMut(u64)) {
+        for t in self.ticks.iter_mut().filter(|t| t.step <= through) {
+            if t.owed.get(j).copied().unwrap_or(false) {
+                t.owed[j] = false;
+                t.left -= 1;
+                if t.left == 0 {
+                    complete(t.published_ns);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tick_completes_with_its_last_owed_answer_and_an_answer_settles_older_ticks() {
+        let mut l = TickLedger::new(4);
+        l.published(0, 100, &[true, true, false]);
+        l.published(1, 200, &[true, true, false]);
+        let mut done = Vec::new();
+        l.settle(0, 0, |p| done.push(p));
+        assert!(done.is_empty());
+        // Agent 1 overslept tick 0: its answer to tick 1 settles both.
+        l.settle(1, 1, |p| done.push(p));
+        assert_eq!(done, vec![100]);
+        l.settle(2, 1, |p| done.push(p)); // owes nothing
+        l.settle(0, 1, |p| done.push(p));
+        assert_eq!(done, vec![100, 200]);
+        assert_eq!(l.published_ns(1), Some(200));
+    }
+}

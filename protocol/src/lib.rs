@@ -1,0 +1,28 @@
+//! swarmrt's step protocol as pure code: every rule of a step, with no transport, no
+//! clock reads and no files.
+//!
+//! - [`message`]: what crosses process boundaries (state samples, ticks, control);
+//! - [`clock`]: [`ClockCore`], the clock's rules: start-up barrier, ticks, gather,
+//!   deadlines and misses, kills, deaths, respawn, rejoin, stop, and the rows;
+//! - [`agent`]: [`AgentCore`], an agent's rules: announce, perceive a tick, catch up on
+//!   overslept ticks, rejoin, stop;
+//! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping.
+//!
+//! The cores take inputs stamped with the time they arrived and return what to do, so
+//! the processes are thin shells around them (`swarmrt-runtime`) and the unit tests
+//! below drive whole runs with a fake clock.
+
+pub mod agent;
+pub mod clock;
+pub mod ledger;
+pub mod message;
+pub mod roster;
+pub mod rows;
+
+pub use agent::{AgentConfig, AgentCore, Idle, TickReply};
+pub use clock::{Action, ClockConfig, ClockCore, Poll};
+pub use message::{flags, Control, ControlMessage, Progress, StateSample, TickHeader, TICK_STOP};
+pub use roster::Roster;
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,214 @@
+//! The messages of the step protocol: fixed-size `#[repr(C)]` plain data, so the IPC
+//! layer can send them zero-copy as they are (it wraps them for iceoryx2).
+//!
+//! Timestamps are CLOCK_MONOTONIC nanoseconds, which every process of a machine shares,
+//! so one process can subtract another's stamp.
+
+use swarmrt_agents::{DVec3, Sample};
+
+/// Flags of a [`StateSample`].
+pub mod flags {
+    /// The entry holds a sample (in a tick: the agent has published at least once).
+    pub const VALID: u32 = 1;
+    /// In a tick: the agent is in the roster.
+    pub const ALIVE: u32 = 1 << 1;
+    /// From a respawned agent: its first sample, asking to rejoin the roster.
+    pub const REJOIN: u32 = 1 << 2;
+}
+
+/// One agent's state sample: what an agent publishes each step, and what a tick
+/// carries of every agent.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+pub struct StateSample {
+    pub id: u32,
+    pub flags: u32,
+    /// The step the state was taken at: p[step], v[step], u[step - 1].
+    pub step: u64,
+    pub p: [f64; 3],
+    pub v: [f64; 3],
+    pub u: [f64; 3],
+    /// The sending agent's process id (the clock's kills go to it).
+    pub pid: u32,
+    pub _pad: u32,
+    /// The tick this sample answers.
+    pub tick: u64,
+    /// The agent woke and read the tick.
+    pub t_woke_ns: u64,
+    /// The agent finished perceive → control → integrate.
+    pub t_computed_ns: u64,
+    /// The agent handed the sample to the transport.
+    pub t_sent_ns: u64,
+}
+
+impl StateSample {
+    pub fn is(&self, flag: u32) -> bool {
+        self.flags & flag != 0
+    }
+
+    pub fn sample(&self) -> Sample {
+        Sample {
+            step: self.step,
+            p: DVec3::from_array(self.p),
+            v: DVec3::from_array(self.v),
+            u: DVec3::from_array(self.u),
+        }
+    }
+
+    /// A valid sample of agent `id`, sent by process `pid`.
+    pub fn new(id: u32, pid: u32, s: &Sample) -> Self {
+        StateSample {
+            id,
+            flags: flags::VALID,
+            step: s.step,
+            p: s.p.to_array(),
+            v: s.v.to_array(),
+            u: s.u.to_array(),
+            pid,
+            ..Default::default()
+        }
+    }
+
+    /// Whether every number of the state is finite.
+    pub fn is_finite(&self) -> bool {
+        self.p
+            .iter()
+            .chain(&self.v)
+            .chain(&self.u)
+            .all(|x| x.is_finite())
+    }
+}
+
+/// The header of a tick; its payload is one [`StateSample`] per agent id.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+pub struct TickHeader {
+    pub step: u64,
+    /// Goes up at every roster change.
+    pub epoch: u64,
+    /// When the clock published the tick.
+    pub t_published_ns: u64,
+    /// [`swarmrt_scenario::Scenario::hash`]: an agent started with another scenario
+    /// refuses to run.
+    pub scenario_hash: u64,
+    /// `TICK_*` flags.
+    pub flags: u32,
+    pub agents: u32,
+}
+
+/// Tick flag: the run is over; every agent exits.
+pub const TICK_STOP: u32 = 1;
+
+/// What the supervisor tells the clock. Its own service, one publisher: the supervisor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    /// Stop the run now (Ctrl-C, or a fault).
+    Stop,
+    /// Agent `agent`'s process `pid` exited at `exited_ns`.
+    Dead {
+        agent: u32,
+        pid: u32,
+        exited_ns: u64,
+    },
+    /// Agent `agent` was restarted as process `pid`.
+    Respawned { agent: u32, pid: u32 },
+}
+
+/// [`Control`] as fixed-size plain data.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct ControlMessage {
+    pub kind: u32,
+    pub agent: u32,
+    pub pid: u32,
+    pub _pad: u32,
+    pub at_ns: u64,
+}
+
+impl From<Control> for ControlMessage {
+    fn from(c: Control) -> Self {
+        match c {
+            Control::Stop => ControlMessage {
+                kind: 1,
+                ..Default::default()
+            },
+            Control::Dead {
+                agent,
+                pid,
+                exited_ns,
+            } => ControlMessage {
+                kind: 2,
+                agent,
+                pid,
+                _pad: 0,
+                at_ns: exited_ns,
+            },
+            Control::Respawned { agent, pid } => ControlMessage {
+                kind: 3,
+                agent,
+                pid,
+                ..Default::default()
+            },
+        }
+    }
+}
+
+impl ControlMessage {
+    /// The control it carries; `None` for an unknown kind.
+    pub fn control(&self) -> Option<Control> {
+        match self.kind {
+            1 => Some(Control::Stop),
+            2 => Some(Control::Dead {
+                agent: self.agent,
+                pid: self.pid,
+                exited_ns: self.at_ns,
+            }),
+            3 => Some(Control::Respawned {
+                agent: self.agent,
+                pid: self.pid,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// What the clock reports to the supervisor after each step, for the progress display.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+pub struct Progress {
+    pub step: u64,
+    pub steps: u64,
+    pub gamma: f64,
+    pub misses: u64,
+    pub worst_step_ns: u64,
+    pub live: u32,
+    pub _pad: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn control_round_trips_through_its_plain_form() {
+        for c in [
+            Control::Stop,
+            Control::Dead {
+                agent: 3,
+                pid: 99,
+                exited_ns: 12,
+            },
+            Control::Respawned { agent: 1, pid: 7 },
+        ] {
+            assert_eq!(ControlMessage::from(c).control(), Some(c));
+        }
+        assert_eq!(
+            ControlMessage {
+                kind: 9,
+                ..Default::default()
+            }
+            .control(),
+            None
+        );
+    }
+}

@@ -1,0 +1,146 @@
+//! Row assembly: the clock turns the samples it gathered into the rows of the run files.
+//!
+//! Row r of agent j is (p, v) of its sample of step r and u of its sample of step r + 1
+//! (the control applied from r to r + 1). A row waits for a live agent's late sample
+//! for up to [`GRACE`] steps before it is written without that agent.
+
+use std::collections::VecDeque;
+
+use swarmrt_record::AgentFrame;
+
+use crate::message::StateSample;
+use crate::roster::Roster;
+
+/// Steps a row may wait for a late sample.
+pub const GRACE: u64 = 50;
+
+/// The samples awaiting their rows.
+#[derive(Clone, Debug)]
+pub struct RowAssembler {
+    /// Per agent, by step.
+    pending: Vec<VecDeque<StateSample>>,
+    next_row: u64,
+    last: u64,
+    lost: u64,
+}
+
+impl RowAssembler {
+    /// For `agents` agents and a run whose last step is `last`.
+    pub fn new(agents: usize, last: u64) -> Self {
+        RowAssembler {
+            pending: vec![VecDeque::new(); agents],
+            next_row: 0,
+            last,
+            lost: 0,
+        }
+    }
+
+    /// Keeps agent j's sample `w` for its rows.
+    pub fn push(&mut self, j: usize, w: StateSample) {
+        let q = &mut self.pending[j];
+        q.push_back(w);
+        while q.len() > (GRACE + 2) as usize {
+            q.pop_front();
+        }
+    }
+
+    /// Forgets agent j's samples (it rejoined: rows restart from its rejoin step).
+    pub fn clear(&mut self, j: usize) {
+        self.pending[j].clear();
+    }
+
+    /// Rows that could not be written (a sample never arrived).
+    pub fn lost(&self) -> u64 {
+        self.lost
+    }
+
+    fn find(q: &VecDeque<StateSample>, step: u64) -> Option<StateSample> {
+        q.iter().find(|w| w.step == step).copied()
+    }
+
+    /// Every row up to `current` that is complete (or has waited long enough), as
+    /// (step, frames in ascending id order); with `flush`, incomplete ones too.
+    pub fn emit(
+        &mut self,
+        current: u64,
+        flush: bool,
+        roster: &Roster,
+    ) -> Vec<(u64, Vec<AgentFrame>)> {
+        let mut out = Vec::new();
+        while self.next_row <= self.last && self.next_row <= current {
+            let r = self.next_row;
+            let n = self.pending.len();
+            let waiting = (0..n).any(|j| {
+                roster.in_row(j, r)
+                    && roster.is_alive(j)
+                    && Self::find(&self.pending[j], r + 1).is_none()
+            });
+            if waiting && !flush && r + GRACE > current {
+                break;
+            }
+            let mut frames = Vec::with_capacity(n);
+            for j in (0..n).filter(|&j| roster.in_row(j, r)) {
+                match (
+                    Self::find(&self.pending[j], r),
+                    Self::find(&self.pending[j], r + 1),
+                ) {
+                    (Some(a), Some(b)) => frames.push(AgentFrame {
+                        id: j as u32,
+                        p: a.sample().p,
+                        v: a.sample().v,
+                        u: b.sample().u,
+                    }),
+                    _ => self.lost += 1,
+                }
+            }
+            for q in &mut self.pending {
+                while q.front().is_some_and(|w| w.step < r) {
+                    q.pop_front();
+                }
+            }
+            out.push((r, frames));
+            self.next_row += 1;
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(id: u32, step: u64, x: f64) -> StateSample {
+        StateSample {
+            id,
+            step,
+            p: [x, 0.0, 0.0],
+            u: [step as f64, 0.0, 0.0],
+            flags: crate::message::flags::VALID,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_row_takes_u_from_the_next_sample_and_waits_for_a_late_one() {
+        let roster = Roster::new(2);
+        let mut rows = RowAssembler::new(2, 10);
+        for s in 0..=2 {
+            rows.push(0, at(0, s, 1.0));
+        }
+        rows.push(1, at(1, 0, 2.0));
+        rows.push(1, at(1, 1, 2.0));
+        let out = rows.emit(1, false, &roster);
+        // Row 0 complete; row 1 waits for agent 1's sample of step 2.
+        assert_eq!(out.len(), 1);
+        assert_eq!(
+            out[0].1[1].u.x, 1.0,
+            "u of row 0 is the control of sample 1"
+        );
+        assert!(rows.emit(GRACE, false, &roster).is_empty());
+        // After GRACE steps the row is written without it.
+        let out = rows.emit(GRACE + 1, false, &roster);
+        assert_eq!(out[0].0, 1);
+        assert_eq!(out[0].1.len(), 1);
+        assert_eq!(rows.lost(), 1);
+    }
+}

@@ -1,0 +1,574 @@
+//! The rules of a step, driven without processes: a [`ClockCore`] and one [`AgentCore`]
+//! per agent wired together in memory, on a fake clock that a test moves by hand.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use swarmrt_agents::{Agent, DVec3, Flocking, Sample, StepContext, SwarmQueues};
+use swarmrt_record::{AgentFrame, Change, Detection, Event};
+use swarmrt_scenario::{init, Kill, Mode, Scenario};
+
+use crate::*;
+
+const MS: u64 = 1_000_000;
+/// 20 ms, the scenarios' dt.
+const DT: u64 = 20 * MS;
+
+/// A small scenario: `agents` agents, 5 steps after step 0.
+fn scenario(agents: usize, kills: &[(usize, f64)]) -> Scenario {
+    let mut s = Scenario::builtin("perturbed-fda").unwrap();
+    s.agents = agents;
+    s.duration = 0.1;
+    s.kills = kills
+        .iter()
+        .map(|&(agent, at)| Kill { agent, at })
+        .collect();
+    s.validate().unwrap();
+    s
+}
+
+/// The clock, the agents (None: dead), the fake time, and what came out.
+struct Swarm {
+    scenario: Scenario,
+    clock: ClockCore,
+    agents: Vec<Option<AgentCore>>,
+    now: u64,
+    tick: Option<(TickHeader, Vec<StateSample>)>,
+    rows: BTreeMap<u64, Vec<AgentFrame>>,
+    events: Vec<Event>,
+    kills: Vec<(usize, u32)>,
+}
+
+impl Swarm {
+    fn new(scenario: Scenario, mode: Mode) -> Self {
+        let clock = ClockCore::new(ClockConfig::new(&scenario, mode));
+        let initial = init::initial_state(&scenario).unwrap();
+        let agents = (0..scenario.agents)
+            .map(|j| Some(Self::agent(&scenario, initial[j], j, false)))
+            .collect();
+        Swarm {
+            scenario,
+            clock,
+            agents,
+            now: 1_000 * MS,
+            tick: None,
+            rows: BTreeMap::new(),
+            events: Vec::new(),
+            kills: Vec::new(),
+        }
+    }
+
+    fn agent(s: &Scenario, at: swarmrt_agents::Kinematics, j: usize, rejoin: bool) -> AgentCore {
+        let mut cfg = AgentConfig::new(j as u32, 100 + j as u32);
+        cfg.rejoin = rejoin;
+        AgentCore::new(s, at, Arc::new(Flocking), cfg)
+    }
+
+    /// Carries out the clock's actions.
+    fn collect(&mut self) {
+        for a in self.clock.take_actions() {
+            match a {
+                Action::Rows { step, frames } => {
+                    assert!(self.rows.insert(step, frames).is_none(), "row {step} twice");
+                }
+                Action::Event(e) => self.events.push(e.event),
+                Action::Kill { agent, pid } => {
+                    self.kills.push((agent, pid));
+                    self.agents[agent] = None;
+                }
+                Action::StepDone { .. } => {}
+            }
+        }
+    }
+
+    fn poll(&mut self) -> Poll {
+        let p = self.clock.poll(self.now);
+        self.collect();
+        p
+    }
+
+    /// Every live agent announces its step-0 sample.
+    fn announce(&mut self, which: impl Iterator<Item = usize>) {
+        for j in which {
+            if let Some(a) = self.agents[j].as_mut() {
+                if let Some(w) = a.announce(self.now) {
+                    self.clock.on_state(w, self.now);
+                }
+            }
+        }
+    }
+
+    /// Polls until the clock asks to publish, moving the time to where it waits, then
+    /// publishes.
+    fn publish(&mut self) -> TickHeader {
+        loop {
+            match self.poll() {
+                Poll::Publish { at } => {
+                    self.now = self.now.max(at.unwrap_or(0));
+                    break;
+                }
+                Poll::Wait { until } => self.now = self.now.max(until),
+                other => panic!("expected a tick, got {other:?}"),
+            }
+        }
+        let header = self.clock.tick_header(self.now);
+        let entries = (0..self.scenario.agents)
+            .map(|j| self.clock.tick_entry(j))
+            .collect();
+        self.clock.published(self.now);
+        self.collect();
+        self.tick = Some((header, entries));
+        header
+    }
+
+    /// Agent j gets the last tick (woken `delay` after it) and its answers reach the
+    /// clock at once.
+    fn deliver(&mut self, j: usize, delay: u64) -> Option<TickReply> {
+        let (header, entries) = self.tick.clone()?;
+        let woke = self.now + delay;
+        let agent = self.agents[j].as_mut()?;
+        let reply = agent.on_tick(&header, &entries, woke, &mut || woke + 1000);
+        let out: Vec<StateSample> = agent.take_outbox().collect();
+        for mut w in out {
+            w.t_sent_ns = woke + 2000;
+            self.clock.on_state(w, woke + 3000);
+        }
+        Some(reply)
+    }
+
+    fn deliver_all(&mut self) {
+        for j in 0..self.scenario.agents {
+            self.deliver(j, 10_000);
+        }
+    }
+
+    /// Runs to the end in lockstep, every live agent answering every tick.
+    fn run_to_end(&mut self) {
+        loop {
+            match self.poll() {
+                Poll::Done => return,
+                Poll::Wait { until } => self.now = self.now.max(until),
+                Poll::Publish { .. } => {
+                    let header = self.publish();
+                    if header.flags & TICK_STOP == 0 {
+                        self.deliver_all();
+                    }
+                }
+                other => panic!("unexpected {other:?}"),
+            }
+        }
+    }
+}
+
+/// The model stepped directly, the way the in-process engine does: every agent's
+/// frames per step, with the kills of the schedule.
+fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
+    let n = s.agents;
+    let mut state = init::initial_state(s).unwrap();
+    let mut agents: Vec<Agent> = (0..n as u32)
+        .map(|i| Agent::new(i, s.agent_params()[i as usize], s.seed))
+        .collect();
+    let mut queues = SwarmQueues::new(n, s.max_delay_steps());
+    for (i, k) in state.iter().enumerate() {
+        let first = Sample {
+            step: 0,
+            p: k.p,
+            v: k.v,
+            u: DVec3::ZERO,
+        };
+        queues.push(i as u32, first);
+    }
+    let kills = s.kill_schedule();
+    let mut roster: Vec<u32> = (0..n as u32).collect();
+    let mut out = BTreeMap::new();
+    for k in 0..=s.steps() {
+        roster.retain(|&j| !kills.iter().any(|&(at, a)| at <= k && a as u32 == j));
+        let ctx = StepContext {
+            step: k,
+            dt: s.dt,
+            reading: s.reading,
+            noise: s.noise.as_ref(),
+            roster: &roster,
+        };
+        let mut frames = Vec::new();
+        let mut next = Vec::new();
+        for &i in &roster {
+            let a = &mut agents[i as usize];
+            let (u, kin) = a.step(&Flocking, &ctx, state[i as usize], &queues);
+            let now = state[i as usize];
+            frames.push(AgentFrame {
+                id: i,
+                p: now.p,
+                v: now.v,
+                u,
+            });
+            next.push((i, u, kin));
+        }
+        for (i, u, kin) in next {
+            state[i as usize] = kin;
+            let sample = Sample {
+                step: k + 1,
+                p: kin.p,
+                v: kin.v,
+                u,
+            };
+            queues.push(i, sample);
+        }
+        out.insert(k, frames);
+    }
+    out
+}
+
+#[test]
+fn the_cores_in_lockstep_step_exactly_like_the_model_loop() {
+    for kills in [vec![], vec![(1, 0.04)]] {
+        let s = scenario(4, &kills);
+        let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
+        swarm.announce(0..4);
+        swarm.run_to_end();
+        assert!(swarm.clock.completed());
+        assert_eq!(swarm.rows, reference(&s), "kills {kills:?}");
+    }
+}
+
+#[test]
+fn start_up_waits_for_every_agent_and_times_out_naming_the_missing() {
+    let mut swarm = Swarm::new(scenario(3, &[]), Mode::Lockstep);
+    swarm.announce([0, 2].into_iter());
+    assert!(matches!(swarm.poll(), Poll::Wait { .. }));
+    swarm.now += 61_000 * MS;
+    assert_eq!(swarm.poll(), Poll::StartupTimeout { missing: vec![1] });
+    assert_eq!(
+        swarm.events,
+        vec![Event::StartupTimeout { missing: vec![1] }]
+    );
+    // The agents that did start are told to stop.
+    let header = swarm.publish();
+    assert_eq!(header.flags, TICK_STOP);
+    assert_eq!(swarm.deliver(0, 0), Some(TickReply::Stop));
+    assert_eq!(swarm.poll(), Poll::Done);
+    assert!(!swarm.clock.completed());
+}
+
+#[test]
+fn a_stop_during_start_up_ends_the_run_with_a_stop_tick_and_no_rows() {
+    let mut swarm = Swarm::new(scenario(3, &[]), Mode::Realtime);
+    swarm.announce(0..1);
+    assert!(matches!(swarm.poll(), Poll::Wait { .. }));
+    swarm.clock.on_control(Control::Stop, swarm.now);
+    let header = swarm.publish();
+    assert_eq!((header.step, header.flags), (0, TICK_STOP));
+    assert_eq!(swarm.deliver(0, 0), Some(TickReply::Stop));
+    assert_eq!(swarm.poll(), Poll::Done);
+    assert!(swarm.rows.is_empty());
+    assert!(!swarm.clock.completed());
+    assert_eq!(swarm.clock.report("r").steps_per_s, 0.0);
+}
+
+#[test]
+fn ticks_are_paced_at_dt_from_the_first() {
+    let mut swarm = Swarm::new(scenario(2, &[]), Mode::Realtime);
+    swarm.announce(0..2);
+    let t0 = swarm.now;
+    swarm.publish();
+    swarm.deliver_all();
+    // Tick 1 is due at t0 + dt: the clock listens until just before, then asks for a
+    // precise sleep.
+    assert_eq!(
+        swarm.poll(),
+        Poll::Wait {
+            until: t0 + DT - clock::LISTEN_MARGIN_NS
+        }
+    );
+    swarm.now = t0 + DT - clock::LISTEN_MARGIN_NS;
+    assert_eq!(swarm.poll(), Poll::Publish { at: Some(t0 + DT) });
+}
+
+#[test]
+fn a_late_agent_misses_its_deadline_and_its_neighbours_perceive_the_stale_sample() {
+    let mut swarm = Swarm::new(scenario(3, &[]), Mode::Realtime);
+    swarm.announce(0..3);
+    swarm.publish(); // tick 0
+    swarm.deliver(0, 10_000);
+    swarm.deliver(1, 10_000);
+    // Agent 2 is late: nothing from it by the deadline of step 1.
+    let deadline = swarm.now + DT;
+    assert!(matches!(swarm.poll(), Poll::Wait { until } if until <= deadline));
+    swarm.now = deadline;
+    let tick1 = swarm.publish();
+    assert_eq!(tick1.step, 1);
+    assert_eq!(swarm.clock.latency().total_misses(), 1);
+    assert_eq!(
+        swarm.events,
+        vec![Event::DeadlineMiss { agent: 2, step: 0 }]
+    );
+    // Tick 1 carries agent 2's step-0 sample: stale, still in the roster.
+    let (_, entries) = swarm.tick.clone().unwrap();
+    assert_eq!(entries[2].step, 0);
+    assert!(entries[2].is(flags::ALIVE));
+    swarm.deliver(0, 10_000);
+    let perceived = swarm.agents[0].as_ref().unwrap().perceived(2, 1).unwrap();
+    assert_eq!(
+        perceived.step, 0,
+        "agent 0 sees the stale sample of step 0 at step 1"
+    );
+    // Agent 2 overslept tick 0 and answers tick 1 with two steps at once.
+    swarm.deliver(2, 10_000);
+    assert_eq!(swarm.agents[2].as_ref().unwrap().own().step, 2);
+    swarm.deliver(1, 10_000);
+    // Its answer settles both ticks: every tick has its step latency.
+    assert!(swarm.clock.gathered(2));
+    assert_eq!(
+        swarm
+            .clock
+            .latency()
+            .stage(swarmrt_record::Stage::Step)
+            .len(),
+        2
+    );
+}
+
+#[test]
+fn an_overslept_tick_is_caught_up_on_the_true_path() {
+    // Agent 1 never sees tick 1: it answers tick 2 with steps 2 and 3, and ends where
+    // an agent that saw every tick ends.
+    let s = scenario(2, &[]);
+    let mut late = Swarm::new(s.clone(), Mode::Lockstep);
+    let mut ontime = Swarm::new(s, Mode::Lockstep);
+    for swarm in [&mut late, &mut ontime] {
+        swarm.announce(0..2);
+        swarm.publish();
+        swarm.deliver_all();
+    }
+    late.publish(); // tick 1
+    late.deliver(0, 0);
+    // Agent 1 is asleep; in lockstep the clock waits, so give the core agent 1's
+    // answer to tick 1 only through the catch-up below.
+    let (h1, e1) = late.tick.clone().unwrap();
+    let mut h2 = h1;
+    h2.step = 2;
+    let mut e2 = e1.clone();
+    e2[0] = late.clock.tick_entry(0);
+    let a1 = late.agents[1].as_mut().unwrap();
+    assert_eq!(a1.on_tick(&h2, &e2, 5, &mut || 6), TickReply::Answered);
+    let steps: Vec<u64> = a1.take_outbox().map(|w| w.step).collect();
+    assert_eq!(steps, vec![2, 3]);
+    // An older tick after that is ignored.
+    assert_eq!(a1.on_tick(&h1, &e1, 7, &mut || 8), TickReply::Ignored);
+    assert_eq!(a1.take_outbox().count(), 0);
+}
+
+#[test]
+fn a_scheduled_kill_happens_at_the_step_boundary_before_the_tick() {
+    // Kill agent 1 at t = 0.04 s: step 2.
+    let mut swarm = Swarm::new(scenario(3, &[(1, 0.04)]), Mode::Lockstep);
+    swarm.announce(0..3);
+    for _ in 0..2 {
+        swarm.publish();
+        swarm.deliver_all();
+    }
+    assert!(swarm.kills.is_empty());
+    let tick2 = swarm.publish();
+    assert_eq!(tick2.step, 2);
+    assert_eq!(swarm.kills, vec![(1, 101)]);
+    let (_, entries) = swarm.tick.clone().unwrap();
+    assert!(!entries[1].is(flags::ALIVE));
+    assert_eq!(tick2.epoch, 1);
+    assert!(swarm.events.contains(&Event::Kill {
+        agent: 1,
+        pid: 101,
+        step: 2
+    }));
+    assert!(swarm.events.iter().any(|e| matches!(
+        e,
+        Event::DeathDetected {
+            agent: 1,
+            detected_by: Detection::Scheduled,
+            step: 2,
+            ..
+        }
+    )));
+    // The gather of step 3 does not wait for it.
+    swarm.deliver_all();
+    assert!(swarm.clock.gathered(3));
+    swarm.run_to_end();
+    assert!(swarm.rows[&1].iter().any(|f| f.id == 1));
+    assert!(swarm.rows[&2].iter().all(|f| f.id != 1));
+    assert_eq!(swarm.clock.report("r").faults.kills, 1);
+}
+
+#[test]
+fn a_death_reported_mid_gather_completes_the_step_without_that_agent() {
+    let mut swarm = Swarm::new(scenario(3, &[]), Mode::Lockstep);
+    swarm.announce(0..3);
+    swarm.publish();
+    swarm.deliver(0, 0);
+    swarm.deliver(1, 0);
+    assert!(!swarm.clock.gathered(1));
+    let exited = swarm.now;
+    swarm.now += 2 * MS;
+    swarm.clock.on_control(
+        Control::Dead {
+            agent: 2,
+            pid: 102,
+            exited_ns: exited,
+        },
+        swarm.now,
+    );
+    swarm.collect();
+    swarm.agents[2] = None;
+    assert!(swarm.clock.gathered(1));
+    assert_eq!(
+        swarm.events,
+        vec![
+            Event::DeathDetected {
+                agent: 2,
+                pid: 102,
+                detected_by: Detection::Supervisor,
+                step: 1,
+                detection_ms: Some(2.0),
+            },
+            Event::RosterChange {
+                agent: 2,
+                change: Change::Left,
+                step: 1,
+                epoch: 1,
+                live: 2,
+            },
+        ]
+    );
+    swarm.run_to_end();
+    // Agent 2 died before its control of step 0 reached the clock: that row is lost.
+    assert_eq!(swarm.rows[&0].len(), 2);
+    assert!(swarm.rows[&1].iter().all(|f| f.id != 2));
+    let report = swarm.clock.report("r");
+    assert_eq!(report.faults.rows_lost, 1);
+    assert_eq!((report.faults.deaths, report.live_at_end), (1, 2));
+    assert_eq!(report.faults.detection_ms_max, Some(2.0));
+}
+
+#[test]
+fn a_stalled_lockstep_gather_looks_for_dead_agents() {
+    let mut swarm = Swarm::new(scenario(2, &[]), Mode::Lockstep);
+    swarm.announce(0..2);
+    swarm.publish();
+    swarm.deliver(0, 0);
+    assert!(matches!(swarm.poll(), Poll::Wait { .. }));
+    swarm.now += 150 * MS;
+    assert_eq!(swarm.poll(), Poll::FindDead { step: 1 });
+    assert_eq!(swarm.clock.suspects(1), vec![(1, 101)]);
+    swarm.clock.on_death(1, 1, Detection::PidGone, swarm.now);
+    swarm.collect();
+    assert!(swarm.clock.gathered(1));
+}
+
+#[test]
+fn a_respawned_agent_resumes_from_its_last_sample_and_rejoins() {
+    let s = scenario(3, &[]);
+    let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
+    swarm.announce(0..3);
+    swarm.publish();
+    swarm.deliver_all();
+    let last = swarm.clock.tick_entry(2);
+    assert_eq!(last.step, 1);
+    // Agent 2 dies in the gather of step 2.
+    swarm.publish();
+    swarm.deliver(0, 0);
+    swarm.deliver(1, 0);
+    swarm.agents[2] = None;
+    let dead = Control::Dead {
+        agent: 2,
+        pid: 102,
+        exited_ns: swarm.now,
+    };
+    swarm.clock.on_control(dead, swarm.now);
+    swarm
+        .clock
+        .on_control(Control::Respawned { agent: 2, pid: 202 }, swarm.now);
+    swarm.collect();
+    assert!(swarm.events.contains(&Event::Respawn {
+        agent: 2,
+        pid: 202,
+        step: 2
+    }));
+    // The new process knows nothing yet; the next tick has its last sample.
+    let dummy = init::initial_state(&s).unwrap()[2];
+    let mut again = Swarm::agent(&s, dummy, 2, true);
+    assert_eq!(
+        again.announce(swarm.now),
+        None,
+        "a rejoining agent does not announce"
+    );
+    swarm.agents[2] = Some(again);
+    let tick = swarm.publish();
+    assert_eq!(tick.step, 2);
+    swarm.deliver_all();
+    swarm.collect();
+    let own = swarm.agents[2].as_ref().unwrap().own();
+    assert_eq!(own.step, 3);
+    assert!(swarm.clock.roster().is_alive(2));
+    assert!(
+        swarm.events.contains(&Event::Rejoin {
+            agent: 2,
+            pid: 102,
+            step: 3
+        }),
+        "{:?}",
+        swarm.events
+    );
+    assert!(swarm.events.iter().any(|e| matches!(
+        e,
+        Event::RosterChange {
+            agent: 2,
+            change: Change::Joined,
+            step: 3,
+            epoch: 2,
+            live: 3
+        }
+    )));
+    swarm.run_to_end();
+    let has = |r: u64| swarm.rows[&r].iter().any(|f| f.id == 2);
+    assert!(has(0) && !has(1) && !has(2) && has(3) && has(5));
+    let report = swarm.clock.report("r");
+    assert_eq!((report.faults.respawns, report.faults.rejoins), (1, 1));
+}
+
+#[test]
+fn an_agent_refuses_a_clock_of_another_scenario() {
+    let s = scenario(2, &[]);
+    let mut swarm = Swarm::new(s, Mode::Lockstep);
+    swarm.announce(0..2);
+    let mut header = swarm.publish();
+    header.scenario_hash ^= 1;
+    let (_, entries) = swarm.tick.clone().unwrap();
+    let a = swarm.agents[0].as_mut().unwrap();
+    assert_eq!(
+        a.on_tick(&header, &entries, 0, &mut || 0),
+        TickReply::WrongScenario
+    );
+}
+
+#[test]
+fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
+    let s = scenario(2, &[]);
+    let initial = init::initial_state(&s).unwrap()[0];
+    let mut a = Swarm::agent(&s, initial, 0, false);
+    let t = 1_000 * MS;
+    assert!(a.announce(t).is_some());
+    assert_eq!(a.on_idle(t + 50 * MS), Idle::Wait);
+    assert!(matches!(a.on_idle(t + 150 * MS), Idle::Announce(w) if w.step == 0));
+    assert_eq!(a.on_idle(t + 61_000 * MS), Idle::StartupTimeout);
+    let mut swarm = Swarm::new(s, Mode::Lockstep);
+    swarm.announce(0..2);
+    swarm.publish();
+    swarm.deliver(0, 0);
+    let woke = swarm.now;
+    let a = swarm.agents[0].as_mut().unwrap();
+    assert_eq!(a.on_idle(woke + 100 * MS), Idle::Wait);
+    assert_eq!(
+        a.on_idle(woke + 600 * MS),
+        Idle::CheckClock {
+            silent_ns: 600 * MS
+        }
+    );
+}

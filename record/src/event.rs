@@ -1,0 +1,139 @@
+//! events.jsonl: one JSON object per line, one [`Event`] per thing that happened to the
+//! roster or the deadline.
+//!
+//! Every line carries `event` (the kind), `wall_ns` (CLOCK_MONOTONIC when the clock saw
+//! it) and, for events tied to a step, `step` and its sim time `t`. A key means the
+//! same in every event: `detection_ms` is always death → roster update.
+
+use serde::{Deserialize, Serialize};
+
+/// Who noticed that an agent was gone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Detection {
+    /// The clock killed it (a scheduled kill): known at once.
+    Scheduled,
+    /// The supervisor reaped its process.
+    Supervisor,
+    /// iceoryx2 reported its node dead (an agent started by hand).
+    DeadNode,
+    /// Its pid no longer exists.
+    PidGone,
+}
+
+/// How the roster changed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Change {
+    Left,
+    Joined,
+}
+
+/// One thing that happened during a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// Agents that never announced themselves within the start-up timeout.
+    StartupTimeout { missing: Vec<usize> },
+    /// The clock SIGKILLed an agent (a scheduled kill), before the tick of `step`.
+    Kill { agent: usize, pid: u32, step: u64 },
+    /// An agent was found gone and leaves the roster from `step`. `detection_ms`: from
+    /// its death (or kill) to this event, when the death time is known.
+    DeathDetected {
+        agent: usize,
+        pid: u32,
+        detected_by: Detection,
+        step: u64,
+        detection_ms: Option<f64>,
+    },
+    /// The supervisor reaped an agent the clock had already killed: `exit_ms` from the
+    /// kill to the reaped exit.
+    ExitConfirmed {
+        agent: usize,
+        step: u64,
+        exit_ms: f64,
+    },
+    /// The roster changed at `step`; `epoch` counts the changes, `live` the agents in it.
+    RosterChange {
+        agent: usize,
+        change: Change,
+        step: u64,
+        epoch: u64,
+        live: usize,
+    },
+    /// The supervisor restarted a dead agent as process `pid`.
+    Respawn { agent: usize, pid: u32, step: u64 },
+    /// A respawned agent's first sample arrived: it is back in the roster from `step`.
+    Rejoin { agent: usize, pid: u32, step: u64 },
+    /// Realtime: the agent's state of step `step + 1` was not in by the deadline of the
+    /// tick of `step`; its neighbours perceive its previous (stale) sample.
+    DeadlineMiss { agent: usize, step: u64 },
+}
+
+impl Event {
+    /// The step the event belongs to, if any.
+    pub fn step(&self) -> Option<u64> {
+        match self {
+            Event::StartupTimeout { .. } => None,
+            Event::Kill { step, .. }
+            | Event::DeathDetected { step, .. }
+            | Event::ExitConfirmed { step, .. }
+            | Event::RosterChange { step, .. }
+            | Event::Respawn { step, .. }
+            | Event::Rejoin { step, .. }
+            | Event::DeadlineMiss { step, .. } => Some(*step),
+        }
+    }
+}
+
+/// One line of events.jsonl: the event, its sim time and when it was seen.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EventRecord {
+    #[serde(flatten)]
+    pub event: Event,
+    /// Sim time of the event's step (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t: Option<f64>,
+    /// CLOCK_MONOTONIC (ns) when the clock saw it.
+    pub wall_ns: u64,
+}
+
+impl EventRecord {
+    pub fn new(event: Event, dt: f64, wall_ns: u64) -> Self {
+        let t = event.step().map(|s| s as f64 * dt);
+        EventRecord { event, t, wall_ns }
+    }
+
+    /// The JSON line (without the newline).
+    pub fn to_line(&self) -> String {
+        // Plain data with string keys: serialising cannot fail.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_line_has_the_kind_the_step_its_time_and_one_key_per_meaning() {
+        let e = EventRecord::new(
+            Event::DeathDetected {
+                agent: 3,
+                pid: 77,
+                detected_by: Detection::DeadNode,
+                step: 50,
+                detection_ms: Some(1.5),
+            },
+            0.02,
+            9,
+        );
+        let v: serde_json::Value = serde_json::from_str(&e.to_line()).unwrap();
+        assert_eq!(v["event"], "death_detected");
+        assert_eq!(v["detected_by"], "dead_node");
+        assert_eq!(v["t"], 1.0);
+        assert_eq!(v["wall_ns"], 9);
+        let back: EventRecord = serde_json::from_str(&e.to_line()).unwrap();
+        assert_eq!(back, e);
+    }
+}

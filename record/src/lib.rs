@@ -1,0 +1,27 @@
+//! What a run leaves behind, and nothing else: every file of a run directory is defined,
+//! written and read here, whichever engine produced it.
+//!
+//! - [`metrics`]: model.md's per-step metrics and the run outcome built from them;
+//! - [`schema`]: the CSV schemas (trajectories.csv, metrics.csv), for writers and readers;
+//! - [`files`]: the run directory and its step-by-step writer;
+//! - [`summary`]: summary.json, typed;
+//! - [`event`]: events.jsonl, one typed line per event;
+//! - [`latency`]: the HdrHistograms of the step stages and their files;
+//! - [`recorder`]: the writer thread that keeps file I/O off the step loop.
+
+pub mod event;
+pub mod files;
+pub mod latency;
+pub mod metrics;
+pub mod recorder;
+pub mod schema;
+pub mod summary;
+
+pub use event::{Change, Detection, Event, EventRecord};
+pub use files::{create_run_dir, default_run_dir, write_resolved_scenario, RunEnd, RunWriter};
+pub use latency::{Latency, LatencyReport, Stage};
+pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};
+pub use recorder::Recorder;
+pub use summary::{
+    read_summary, recover_summary, write_summary, FaultReport, ProcessReport, Summary,
+};

@@ -1,0 +1,151 @@
+//! summary.json: what a run was and how it went, as one typed struct.
+//!
+//! Every engine writes the same base fields; a multi-process run adds a
+//! [`ProcessReport`] (mode, pace, latency, faults) flattened beside them, and a run
+//! whose clock died records the `fault` that ended it.
+
+use std::io;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use swarmrt_scenario::{InputError, Mode, Scenario};
+
+use crate::latency::LatencyReport;
+use crate::metrics::{Outcome, OutcomeAcc};
+use crate::schema;
+
+/// summary.json.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    /// Which engine ran it: `simulate`, or `run <mode>`.
+    pub engine: String,
+    /// The controller's name ([`swarmrt_agents::Controller::name`]).
+    pub controller: String,
+    /// False when the run was interrupted (Ctrl-C) or lost its clock.
+    pub completed: bool,
+    pub agents: usize,
+    /// K: the last step index (the run has K + 1 recorded steps when complete).
+    pub steps: u64,
+    /// The last step actually recorded.
+    pub last_step: Option<u64>,
+    pub dt: f64,
+    pub seed: u64,
+    #[serde(flatten)]
+    pub outcome: Outcome,
+    pub trajectory_sha256: String,
+    /// What the processes of a multi-process run measured.
+    #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
+    pub process: Option<ProcessReport>,
+    /// Why the run ended early, when it did not end by itself.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<String>,
+}
+
+/// The part of summary.json only a multi-process run has.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport {
+    pub mode: Mode,
+    pub run: String,
+    /// Wall time from the first tick to the last (s).
+    pub wall_s: f64,
+    pub steps_per_s: f64,
+    /// steps_per_s · dt: 1.0 is real time.
+    pub realtime_factor: f64,
+    pub live_at_end: usize,
+    /// Roster changes over the run.
+    pub roster_epoch: u64,
+    pub latency: LatencyReport,
+    pub faults: FaultReport,
+}
+
+/// What the clock counted of faults.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultReport {
+    pub kills: u64,
+    pub deaths: u64,
+    pub respawns: u64,
+    pub rejoins: u64,
+    /// Death → roster update (ms), over the deaths whose time is known.
+    pub detection_ms_max: Option<f64>,
+    pub detection_ms_p50: Option<f64>,
+    /// Rows that could not be written (a sample never arrived).
+    pub rows_lost: u64,
+}
+
+/// Writes `summary.json` atomically (write, then rename), so a reader never sees half.
+pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<()> {
+    let tmp = dir.join(".summary.json.tmp");
+    let mut text = serde_json::to_string_pretty(summary).map_err(io::Error::other)?;
+    text.push('\n');
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(tmp, dir.join("summary.json"))
+}
+
+/// Reads a run directory's summary.json.
+pub fn read_summary(dir: &Path) -> Result<Summary, InputError> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|source| InputError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| InputError::Parse {
+        file: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Cuts a torn last line (a writer killed mid-write) off a file.
+fn cut_torn_line(path: &Path) -> io::Result<()> {
+    let text = std::fs::read(path).unwrap_or_default();
+    if !text.is_empty() && !text.ends_with(b"\n") {
+        let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        std::fs::write(path, &text[..keep])?;
+    }
+    Ok(())
+}
+
+/// Rebuilds summary.json from the run files of a run whose clock died before writing
+/// it: every complete step of trajectories.csv and metrics.csv counts, and a torn last
+/// line (if any) is cut off first.
+pub fn recover_summary(
+    dir: &Path,
+    scenario: &Scenario,
+    engine: &str,
+    controller: &str,
+    fault: &str,
+) -> io::Result<Summary> {
+    cut_torn_line(&dir.join("trajectories.csv"))?;
+    cut_torn_line(&dir.join("metrics.csv"))?;
+    let mut outcome = OutcomeAcc::new(scenario.steps(), scenario.dt);
+    let mut last_step = None;
+    // A metrics file that cannot be read back recovers as an empty run.
+    for row in schema::read_metrics(&dir.join("metrics.csv")).unwrap_or_default() {
+        outcome.add(row.step, &row.metrics());
+        last_step = Some(row.step);
+    }
+    let bytes = std::fs::read(dir.join("trajectories.csv")).unwrap_or_default();
+    let summary = Summary {
+        scenario: scenario.name.clone(),
+        engine: engine.to_string(),
+        controller: controller.to_string(),
+        completed: false,
+        agents: scenario.agents,
+        steps: scenario.steps(),
+        last_step,
+        dt: scenario.dt,
+        seed: scenario.seed,
+        outcome: outcome.outcome(),
+        trajectory_sha256: hex(&Sha256::digest(&bytes)),
+        process: None,
+        fault: Some(fault.to_string()),
+    };
+    write_summary(dir, &summary)?;
+    Ok(summary)
+}
+
+/// Lower-case hex of a digest.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}

@@ -1,0 +1,146 @@
+//! The agent process: a thin shell that runs an [`AgentCore`] over iceoryx2.
+//!
+//! It blocks on the tick event (nothing polls), hands the newest tick to the core,
+//! and sends what the core queues. Between ticks it does what [`Idle`] says.
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Duration;
+
+use iceoryx2::port::publisher::Publisher;
+use swarmrt_agents::Controller;
+use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickReply};
+use swarmrt_scenario::{init, InputError, Scenario};
+
+use crate::error::{Error, Result};
+use crate::process::{stop_flag, trim_startup_memory};
+use crate::transport::{self, ipc, Services, Svc};
+use crate::wire::{monotonic_ns, samples, WireSample};
+
+/// How an agent process ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AgentExit {
+    /// The clock said stop (end of run or Ctrl-C on `run`).
+    Stopped,
+    /// SIGINT / SIGTERM to this process.
+    Interrupted,
+}
+
+/// How an agent process behaves.
+#[derive(Clone, Debug)]
+pub struct AgentOptions {
+    pub run: String,
+    pub id: u32,
+    /// Resume from the last sample the clock has of this agent, and rejoin the roster.
+    pub rejoin: bool,
+    /// Give up if no clock ever appears within this time.
+    pub startup_timeout: Duration,
+}
+
+impl AgentOptions {
+    pub fn new(run: &str, id: u32) -> Self {
+        AgentOptions {
+            run: run.to_string(),
+            id,
+            rejoin: false,
+            startup_timeout: Duration::from_secs(60),
+        }
+    }
+}
+
+/// Sends one sample to the clock, stamped as it leaves.
+fn send(
+    publisher: &Publisher<Svc, WireSample, ()>,
+    notifier: &iceoryx2::port::notifier::Notifier<Svc>,
+    mut w: StateSample,
+) -> Result<()> {
+    let loan = publisher.loan_uninit().map_err(ipc("loan state sample"))?;
+    w.t_sent_ns = monotonic_ns();
+    loan.write_payload(WireSample(w))
+        .send()
+        .map_err(ipc("send state sample"))?;
+    notifier.notify().map_err(ipc("notify clock"))?;
+    Ok(())
+}
+
+/// Runs agent `opts.id` of `scenario` until the clock stops it.
+pub fn run_agent(
+    scenario: &Scenario,
+    opts: &AgentOptions,
+    controller: Arc<dyn Controller>,
+) -> Result<AgentExit> {
+    let id = opts.id;
+    let n = scenario.agents;
+    if id as usize >= n {
+        let expected = format!("must be an agent id in 0..={}", n - 1);
+        return Err(InputError::range("--id", id, expected).into());
+    }
+    let stop = stop_flag();
+    let config = transport::config(&opts.run)?;
+    let node = transport::node(&config, &format!("agent-{id}"))?;
+    let services = Services::open(&node, &opts.run, n)?;
+    // Attach to the ticks before announcing ourselves: an event sent before a listener
+    // exists is lost.
+    let ticks = services.tick_subscriber()?;
+    let tick_ready = Services::listener(&services.tick_ready)?;
+    let publisher = services.state_publisher()?;
+    let state_ready = Services::notifier(&services.state_ready)?;
+
+    let initial = init::initial_state(scenario)?[id as usize];
+    let mut cfg = AgentConfig::new(id, std::process::id());
+    cfg.rejoin = opts.rejoin;
+    cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
+    let mut core = AgentCore::new(scenario, initial, controller, cfg);
+    trim_startup_memory();
+    if let Some(w) = core.announce(monotonic_ns()) {
+        send(&publisher, &state_ready, w)?;
+    }
+    loop {
+        transport::wait(&tick_ready, Duration::from_millis(100))?;
+        if stop.load(Ordering::SeqCst) {
+            return Ok(AgentExit::Interrupted);
+        }
+        // Newest tick only: with a buffer of two, an older one is a tick we overslept.
+        let mut newest = None;
+        while let Some(tick) = ticks.receive().map_err(ipc("receive tick"))? {
+            newest = Some(tick);
+        }
+        let Some(tick) = newest else {
+            match core.on_idle(monotonic_ns()) {
+                Idle::Wait => {}
+                Idle::Announce(w) => send(&publisher, &state_ready, w)?,
+                Idle::StartupTimeout => {
+                    return Err(Error::Fault(format!(
+                        "agent {id}: no tick from a clock within {:?} (is `swarmrt clock --run {}` running?)",
+                        opts.startup_timeout, opts.run
+                    )))
+                }
+                Idle::CheckClock { silent_ns } => {
+                    if !transport::node_alive(&config, "clock") {
+                        return Err(Error::Fault(format!(
+                            "agent {id}: the clock is gone (no tick for {} ms and its node is not alive)",
+                            silent_ns / 1_000_000
+                        )));
+                    }
+                }
+            }
+            continue;
+        };
+        let woke = monotonic_ns();
+        let header = tick.user_header().0;
+        let reply = core.on_tick(&header, samples(tick.payload()), woke, &mut monotonic_ns);
+        drop(tick);
+        match reply {
+            TickReply::Stop => return Ok(AgentExit::Stopped),
+            TickReply::WrongScenario => {
+                return Err(Error::Fault(format!(
+                    "agent {id}: this agent's scenario differs from the clock's (give both the same scenario and flags)"
+                )))
+            }
+            TickReply::Answered | TickReply::Ignored => {}
+        }
+        for w in core.take_outbox() {
+            send(&publisher, &state_ready, w)?;
+        }
+    }
+}

@@ -1,0 +1,125 @@
+//! Processes: starting and reaping children, signal handling, start-up memory.
+
+use std::os::unix::process::CommandExt;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use crossbeam::channel::{self, Receiver};
+
+use crate::error::{Error, Result};
+use crate::wire::monotonic_ns;
+
+/// Installs SIGINT/SIGTERM handling once per process; returns the flag it sets.
+pub fn stop_flag() -> Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = flag.clone();
+        // If a handler is already installed (a library user's), we just never see the flag.
+        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        flag
+    })
+    .clone()
+}
+
+/// Gives back what start-up left resident: freed heap (`malloc_trim`), and the pages
+/// of code mapped from files (argument parsing, TOML, service set-up) that the step
+/// loop never runs. Read-only private file mappings lose nothing: a page the loop does
+/// use is faulted back in from the page cache on first touch. Returns the KiB of RSS
+/// released (0 where /proc is not readable).
+pub fn trim_startup_memory() -> u64 {
+    let rss = || {
+        std::fs::read_to_string("/proc/self/statm")
+            .ok()
+            .and_then(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok())
+            .unwrap_or(0)
+            * 4
+    };
+    let before = rss();
+    // SAFETY: malloc_trim only returns free heap to the kernel.
+    unsafe { libc::malloc_trim(0) };
+    let maps = std::fs::read_to_string("/proc/self/maps").unwrap_or_default();
+    for line in maps.lines() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        // address perms offset dev inode path: code (r-xp) mapped from a file.
+        if f.len() < 6 || f[1] != "r-xp" || !f[5].starts_with('/') {
+            continue;
+        }
+        let Some((a, b)) = f[0].split_once('-') else {
+            continue;
+        };
+        let (Ok(a), Ok(b)) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16)) else {
+            continue;
+        };
+        // SAFETY: the range is one of our own read-only, private file mappings; dropping
+        // its pages only makes the next access re-read them from the page cache.
+        unsafe { libc::madvise(a as *mut libc::c_void, b - a, libc::MADV_DONTNEED) };
+    }
+    before.saturating_sub(rss())
+}
+
+/// A child exit seen by the reaper: pid, exit code (or 128 + signal), when.
+pub type Exit = (u32, i32, u64);
+
+/// A thread that reaps every child and reports (pid, exit code, when).
+pub fn spawn_reaper() -> Receiver<Exit> {
+    let (tx, rx) = channel::unbounded();
+    std::thread::Builder::new()
+        .name("reaper".into())
+        .spawn(move || loop {
+            let mut status = 0;
+            // SAFETY: waitpid on our own children; status is ours.
+            let pid = unsafe { libc::waitpid(-1, &mut status, 0) };
+            if pid < 0 {
+                if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) {
+                    continue;
+                }
+                break; // ECHILD: no children left
+            }
+            let code = if libc::WIFEXITED(status) {
+                libc::WEXITSTATUS(status)
+            } else if libc::WIFSIGNALED(status) {
+                128 + libc::WTERMSIG(status)
+            } else {
+                continue;
+            };
+            if tx.send((pid as u32, code, monotonic_ns())).is_err() {
+                break;
+            }
+        })
+        .ok();
+    rx
+}
+
+/// Starts one child in its own process group. If we die it gets SIGTERM, on which it
+/// stops cleanly (the clock then tells the agents and removes the run's files). Never
+/// `wait()` on it through std: reap it with `waitpid`.
+pub fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
+    let parent = std::process::id() as libc::pid_t;
+    let mut cmd = Command::new(exe);
+    cmd.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit());
+    cmd.process_group(0);
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The parent may have died before prctl took effect.
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+    let child = cmd
+        .spawn()
+        .map_err(|e| Error::Fault(format!("cannot start {}: {e}", exe.display())))?;
+    // The reaper thread collects it; never wait() on the Child.
+    Ok(child.id())
+}

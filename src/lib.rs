@@ -1,0 +1,13 @@
+//! The swarmrt application: what the `swarmrt` command is made of, for it and for any
+//! binary that plugs its own controller in (see `examples/custom_controller.rs`).
+//!
+//! - [`args`]: the clap arguments of a scenario, and the `clock` and `agent`
+//!   subcommands that `run` spawns;
+//! - [`progress`]: the progress bar of a multi-process run (a supervisor observer);
+//! - [`output`]: the summary, latency table and figures printed at the end of a run;
+//! - [`paper`]: the paper study.
+
+pub mod args;
+pub mod output;
+pub mod paper;
+pub mod progress;

@@ -1,0 +1,111 @@
+//! What a run prints at its end: the summary, the latency stage table, the faults and
+//! the figures.
+
+use std::path::Path;
+
+use anyhow::Result;
+use swarmrt_record::{LatencyReport, ProcessReport, Summary};
+
+/// Draws a run directory's figures and says where they are.
+pub fn draw(dir: &Path) -> Result<()> {
+    let files = swarmrt_figures::report(dir)?;
+    let names: Vec<String> = files
+        .iter()
+        .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    println!("  figures       {}", names.join(", "));
+    Ok(())
+}
+
+/// "1200-1209" for consecutive pids, else a list.
+pub fn pid_range(pids: &[u32]) -> String {
+    match (pids.first(), pids.last()) {
+        (Some(a), Some(b)) if pids.windows(2).all(|w| w[1] == w[0] + 1) => format!("{a}-{b}"),
+        _ => pids
+            .iter()
+            .map(u32::to_string)
+            .collect::<Vec<_>>()
+            .join(","),
+    }
+}
+
+/// The stage table printed at the end of a multi-process run.
+pub fn print_latency(p: &ProcessReport) {
+    let l: &LatencyReport = &p.latency;
+    println!(
+        "  latency (µs)  {:<12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "stage", "count", "p50", "p90", "p99", "p99.9", "max"
+    );
+    for (name, s) in &l.stages {
+        println!(
+            "                {:<12} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            name, s.count, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us
+        );
+    }
+    println!(
+        "  budget        step p99 uses {:.1}% of the {:.0} ms budget; deadline misses: {}",
+        100.0 * l.step_p99_budget_share,
+        l.budget_us / 1000.0,
+        l.deadline_misses
+    );
+    println!(
+        "  pace          {:.0} steps/s, {:.2}x real time",
+        p.steps_per_s, p.realtime_factor
+    );
+}
+
+/// The faults line, when anything happened.
+pub fn print_faults(p: &ProcessReport) {
+    let f = &p.faults;
+    if f.kills + f.deaths == 0 {
+        return;
+    }
+    let ms = |v: Option<f64>| v.map_or("n/a".into(), |v| format!("{v:.2} ms"));
+    println!(
+        "  faults        {} kills, {} deaths detected (detection p50 {}, max {}), {} respawns, {} rejoins, {} rows lost",
+        f.kills,
+        f.deaths,
+        ms(f.detection_ms_p50),
+        ms(f.detection_ms_max),
+        f.respawns,
+        f.rejoins,
+        f.rows_lost
+    );
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("n/a".to_string(), |x| format!("{x:.digits$}"))
+}
+
+/// The human summary printed at the end of a run.
+pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
+    let o = &s.outcome;
+    println!(
+        "{} ({}, controller {}): {} agents, {} steps of {} s, seed {}{}",
+        s.scenario,
+        s.engine,
+        s.controller,
+        s.agents,
+        s.steps,
+        s.dt,
+        s.seed,
+        if s.completed { "" } else { " — INTERRUPTED" }
+    );
+    println!(
+        "  alignment     final gamma {}, mean over the last 5 s {}, gamma >= 0.95 at {}",
+        fmt_opt(o.final_gamma, 4),
+        fmt_opt(o.gamma_last5s_mean, 4),
+        o.t_gamma95
+            .map_or("never".to_string(), |t| format!("t = {t:.2} s")),
+    );
+    println!(
+        "  path length   S = {:.3} m (flock centroid)",
+        o.path_length
+    );
+    println!(
+        "  distance      min over the run {} m",
+        fmt_opt(o.dmin_run, 3)
+    );
+    println!("  trajectory    sha256 {}", s.trajectory_sha256);
+    println!("  run files     {}  ({wall:.3} s wall)", dir.display());
+}
