@@ -127,19 +127,31 @@ fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
             "{stage}.hgrm"
         );
     }
-    // One entry per agent per step: ticks 0..=K, each answered by all 10 agents (late
-    // answers count too; only a tick an agent overslept entirely has none).
+    // Every tick settles in the step histogram, late or not: 151 ticks, 151 entries.
+    assert_eq!(lat["stages"]["step"]["count"], 151);
+    // One compute entry per agent per tick answered; only a tick an agent overslept
+    // entirely has none, and each of those is also a deadline miss.
+    let misses = lat["deadline_misses"].as_u64().unwrap();
     let compute = lat["stages"]["compute"]["count"].as_u64().unwrap();
-    assert!(compute <= 10 * 151);
-    if lat["deadline_misses"] == 0 {
-        assert_eq!(compute, 10 * 151);
-        assert_eq!(lat["stages"]["step"]["count"], 151);
-        let agents = std::fs::read_to_string(dir.join("latency/agents.csv")).unwrap();
-        for line in agents.lines().skip(1) {
-            assert_eq!(line.split(',').nth(1), Some("151"), "{line}");
-        }
-    }
-    if lat["deadline_misses"] == 0 {
+    assert!(
+        compute <= 10 * 151 && compute + misses >= 10 * 151,
+        "{compute} + {misses}"
+    );
+    let agents = std::fs::read_to_string(dir.join("latency/agents.csv")).unwrap();
+    let per_agent: u64 = agents
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse::<u64>().unwrap())
+        .sum();
+    assert_eq!(per_agent, compute);
+    // Every miss is logged, against its agent and step.
+    let logged = events(&dir)
+        .iter()
+        .filter(|e| e["event"] == "deadline_miss")
+        .count() as u64;
+    assert_eq!(logged, misses);
+    // Without a miss, realtime perceives exactly what lockstep does.
+    if misses == 0 {
         assert_eq!(
             s["trajectory_sha256"],
             simulate_hash(&tmp, &["nominal-fda", "--duration", "3"])

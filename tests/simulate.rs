@@ -374,3 +374,40 @@ fn unwritable_output_directory_is_an_input_error() {
         "not empty",
     );
 }
+
+/// The trajectory of every built-in scenario at seed 0, pinned: a change to the model's
+/// numbers (or to the noise streams) is a decision made here, visibly.
+#[test]
+fn builtin_trajectories_are_pinned() {
+    let tmp = tempdir();
+    for (name, sha) in [
+        (
+            "nominal-reactive",
+            "7be6d06f7551400988ff109316cdb4e4a7501b2370507cec855564690c2edc50",
+        ),
+        (
+            "nominal-fda",
+            "e2e18dc38796bedde8f5d1dabf407c297e54babd56c2d6115709a080fe4391ee",
+        ),
+        (
+            "perturbed-reactive",
+            "41b83c966499f7533c544ba75426f8068529bee0a21a025234715ac7388901f4",
+        ),
+        (
+            "perturbed-fda",
+            "6b85e0cceca6b99886c2ae38f3f6351774763949acd5b8957335f121ebdbbfdd",
+        ),
+    ] {
+        let dir = out(&tmp, name);
+        let o = run(&[
+            "simulate",
+            name,
+            "--no-plots",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(summary(&dir)["trajectory_sha256"], sha, "{name}");
+        assert_eq!(sha256(&dir.join("trajectories.csv")), sha, "{name}");
+    }
+}

@@ -134,10 +134,6 @@ impl SwarmQueues {
             q.clear();
         }
     }
-
-    pub fn agents(&self) -> usize {
-        self.queues.len()
-    }
 }
 
 impl DelayQueues for SwarmQueues {

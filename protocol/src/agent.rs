@@ -88,6 +88,8 @@ pub struct AgentCore {
     own: Kinematics,
     own_sample: Sample,
     roster: Vec<u32>,
+    /// The epoch `roster` was built at.
+    roster_epoch: Option<u64>,
     /// Set on the samples until the clock has seen the rejoin.
     rejoin_flag: u32,
     started_ns: Option<u64>,
@@ -125,6 +127,7 @@ impl AgentCore {
             own: initial,
             own_sample,
             roster: Vec::with_capacity(n),
+            roster_epoch: None,
             rejoin_flag: 0,
             started_ns: None,
             last_tick_ns: None,
@@ -220,9 +223,13 @@ impl AgentCore {
                 }
             }
         });
-        self.roster.clear();
-        self.roster
-            .extend(entries.iter().filter(|e| e.is(flags::ALIVE)).map(|e| e.id));
+        // The roster only changes with the epoch: rebuild it then, not every tick.
+        if self.roster_epoch != Some(header.epoch) {
+            self.roster_epoch = Some(header.epoch);
+            self.roster.clear();
+            let alive = entries.iter().filter(|e| e.is(flags::ALIVE));
+            self.roster.extend(alive.map(|e| e.id));
+        }
         if self.own_sample.step > k {
             return TickReply::Ignored;
         }

@@ -177,7 +177,6 @@ impl ControlMessage {
 #[repr(C)]
 pub struct Progress {
     pub step: u64,
-    pub steps: u64,
     pub gamma: f64,
     pub misses: u64,
     pub worst_step_ns: u64,

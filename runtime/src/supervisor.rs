@@ -138,7 +138,28 @@ struct Supervision<'a> {
     respawns: Vec<(Instant, usize)>,
 }
 
-impl Supervision<'_> {
+impl<'a> Supervision<'a> {
+    fn new(scenario: &'a Scenario, opts: &'a RunOptions, run: &str, scenario_file: &Path) -> Self {
+        Supervision {
+            scenario,
+            opts,
+            scenario_arg: scenario_file.display().to_string(),
+            pids: Pids {
+                run: run.to_string(),
+                supervisor: std::process::id(),
+                ..Pids::default()
+            },
+            who: HashMap::new(),
+            alive: 0,
+            clock_exit: None,
+            interrupted: false,
+            stop_sent_at: None,
+            clock_killed: false,
+            last_step: 0,
+            respawns: Vec::new(),
+        }
+    }
+
     fn agent_args(&self, id: usize, rejoin: bool) -> Vec<String> {
         let mut args = vec!["agent".into(), self.scenario_arg.clone(), "--run".into()];
         args.extend([self.pids.run.clone(), "--id".into(), id.to_string()]);
@@ -326,24 +347,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             let _ = wake_clock.notify();
         }
     };
-    let mut sup = Supervision {
-        scenario,
-        opts,
-        scenario_arg: scenario_file.display().to_string(),
-        pids: Pids {
-            run: run.clone(),
-            supervisor: std::process::id(),
-            ..Pids::default()
-        },
-        who: HashMap::new(),
-        alive: 0,
-        clock_exit: None,
-        interrupted: false,
-        stop_sent_at: None,
-        clock_killed: false,
-        last_step: 0,
-        respawns: Vec::new(),
-    };
+    let mut sup = Supervision::new(scenario, opts, &run, &scenario_file);
     sup.start()?;
     let reaper = spawn_reaper();
     write_pids(&opts.out, &sup.pids)?;

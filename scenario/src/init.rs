@@ -84,48 +84,14 @@ pub fn parse_csv(text: &str, file: &str, n: usize) -> Result<Vec<Kinematics>, In
             line_err(line, e.to_string())
         })?;
         let line = record.position().map_or(0, |p| p.line() as usize);
-        if record.len() != 7 {
-            return Err(line_err(
-                line,
-                format!("expected 7 fields ({INIT_HEADER}), found {}", record.len()),
-            ));
-        }
-        let id: usize = record[0].parse().map_err(|_| {
-            line_err(
-                line,
-                format!("id = `{}`: must be an integer in 0..={}", &record[0], n - 1),
-            )
-        })?;
-        if id >= n {
-            return Err(line_err(
-                line,
-                format!(
-                    "id = {id}: must be in 0..={} (the scenario has agents = {n})",
-                    n - 1
-                ),
-            ));
-        }
-        let mut v = [0.0f64; 6];
-        for (k, name) in ["px", "py", "pz", "vx", "vy", "vz"].iter().enumerate() {
-            let raw = &record[k + 1];
-            v[k] = raw
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| {
-                    line_err(line, format!("{name} = `{raw}`: must be a finite number"))
-                })?;
-        }
+        let (id, k) = parse_row(&record, n).map_err(|m| line_err(line, m))?;
         if state[id].is_some() {
             return Err(line_err(
                 line,
                 format!("id = {id} appears twice: one row per agent"),
             ));
         }
-        state[id] = Some(Kinematics {
-            p: DVec3::new(v[0], v[1], v[2]),
-            v: DVec3::new(v[3], v[4], v[5]),
-        });
+        state[id] = Some(k);
     }
     let missing: Vec<String> = state
         .iter()
@@ -150,6 +116,41 @@ pub fn parse_csv(text: &str, file: &str, n: usize) -> Result<Vec<Kinematics>, In
         });
     }
     Ok(state.into_iter().flatten().collect())
+}
+
+/// One data row: the agent id and its state, or what is wrong with the row.
+fn parse_row(record: &csv::StringRecord, n: usize) -> Result<(usize, Kinematics), String> {
+    if record.len() != 7 {
+        return Err(format!(
+            "expected 7 fields ({INIT_HEADER}), found {}",
+            record.len()
+        ));
+    }
+    let id: usize = record[0]
+        .parse()
+        .map_err(|_| format!("id = `{}`: must be an integer in 0..={}", &record[0], n - 1))?;
+    if id >= n {
+        return Err(format!(
+            "id = {id}: must be in 0..={} (the scenario has agents = {n})",
+            n - 1
+        ));
+    }
+    let mut v = [0.0f64; 6];
+    for (k, name) in ["px", "py", "pz", "vx", "vy", "vz"].iter().enumerate() {
+        let raw = &record[k + 1];
+        v[k] = raw
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("{name} = `{raw}`: must be a finite number"))?;
+    }
+    Ok((
+        id,
+        Kinematics {
+            p: DVec3::new(v[0], v[1], v[2]),
+            v: DVec3::new(v[3], v[4], v[5]),
+        },
+    ))
 }
 
 /// Writes the initial state in the format [`read_csv`] reads.

@@ -11,6 +11,7 @@ pub mod error;
 pub mod init;
 pub mod mode;
 pub mod scenario;
+mod validate;
 
 pub use error::InputError;
 pub use mode::Mode;

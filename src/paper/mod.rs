@@ -6,16 +6,18 @@
 //! medians and IQRs, the per-seed FDA/reactive S ratios, and a verdict on each claim,
 //! generated from the numbers.
 
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+mod output;
+mod verdict;
+
+pub use output::{markdown, paper};
+use verdict::verdicts;
 
 use serde::Serialize;
 use swarmrt_agents::{Neighbors, OwnState, Reading};
 
-use swarmrt_figures as plot;
 use swarmrt_record::metrics::step_metrics;
 use swarmrt_record::{Outcome, OutcomeAcc};
-use swarmrt_runtime::engine::{default_controller, simulate, Engine};
+use swarmrt_runtime::engine::{default_controller, Engine};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::{init, Scenario};
 
@@ -277,98 +279,6 @@ fn ratio(rows: &[RunRow], regime: &str, reading: &str) -> Vec<f64> {
         .collect()
 }
 
-fn med(s: &Option<Spread>) -> f64 {
-    s.map_or(f64::NAN, |s| s.median)
-}
-
-fn verdict(score: usize, of: usize) -> String {
-    match score {
-        s if s == of => "reproduced".into(),
-        0 => "not reproduced".into(),
-        _ => "partly".into(),
-    }
-}
-
-/// The verdicts, generated from the table.
-fn verdicts(report: &PaperReport) -> Vec<Verdict> {
-    let get = |config: &str, reading: &str| {
-        report
-            .stats
-            .iter()
-            .find(|s| s.config == config && s.reading == reading)
-    };
-    let mut out = Vec::new();
-    if let (Some(r), Some(f)) = (
-        get("nominal-reactive", "default"),
-        get("nominal-fda", "default"),
-    ) {
-        let faster =
-            med(&f.t_gamma95) < med(&r.t_gamma95) && f.reached_gamma95 >= r.reached_gamma95;
-        let higher = med(&f.gamma_mean) > med(&r.gamma_mean);
-        out.push(Verdict {
-            claim: "FDA aligns faster and higher than reactive (nominal)".into(),
-            reading: "default".into(),
-            verdict: verdict(usize::from(faster) + usize::from(higher), 2),
-            evidence: format!(
-                "median time to gamma >= 0.95: FDA {:.2} s vs reactive {:.2} s (reached {}/{} vs {}/{}); median mean gamma over the run: FDA {:.3} vs reactive {:.3}; over the last 5 s: FDA {:.4} vs reactive {:.4}",
-                med(&f.t_gamma95), med(&r.t_gamma95), f.reached_gamma95, f.runs, r.reached_gamma95, r.runs,
-                med(&f.gamma_mean), med(&r.gamma_mean),
-                med(&f.gamma_last5s_mean), med(&r.gamma_last5s_mean)
-            ),
-        });
-    }
-    if let Some((_, _, sr)) = report
-        .s_ratio
-        .iter()
-        .find(|(v, reg, _)| v == "default" && reg == "nominal")
-    {
-        let score = if (1.3..=1.5).contains(&sr.median) {
-            2
-        } else if sr.median > 1.0 {
-            1
-        } else {
-            0
-        };
-        out.push(Verdict {
-            claim: "FDA's centroid path length S is about 40% larger than reactive's (nominal)"
-                .into(),
-            reading: "default".into(),
-            verdict: verdict(score, 2),
-            evidence: format!(
-                "per-seed S_FDA / S_reactive: median {:.3} (IQR {:.3} to {:.3}, {} seeds)",
-                sr.median, sr.q1, sr.q3, sr.n
-            ),
-        });
-    }
-    for (reading, _) in READINGS {
-        let (Some(fn_), Some(fp), Some(rp)) = (
-            get("nominal-fda", "default"),
-            get("perturbed-fda", reading),
-            get("perturbed-reactive", reading),
-        ) else {
-            continue;
-        };
-        let nominal = med(&fn_.gamma_last5s_mean);
-        let fda = med(&fp.gamma_last5s_mean);
-        let reactive = med(&rp.gamma_last5s_mean);
-        let fda_holds = fda >= 0.9 * nominal;
-        let reactive_fails = reactive < 0.95;
-        let fda_better = fda > reactive;
-        out.push(Verdict {
-            claim: "Under delay and noise FDA degrades little while reactive fails to align fully".into(),
-            reading: reading.into(),
-            verdict: verdict(usize::from(fda_holds) + usize::from(reactive_fails && fda_better), 2),
-            evidence: format!(
-                "median mean gamma over the last 5 s: FDA {fda:.3} (nominal {nominal:.3}, {}), reactive {reactive:.3} ({}); gamma >= 0.95 reached by FDA {}/{}, reactive {}/{}",
-                if fda_holds { "within 10 %" } else { "degraded by more than 10 %" },
-                if reactive_fails { "below 0.95" } else { "aligns" },
-                fp.reached_gamma95, fp.runs, rp.reached_gamma95, rp.runs
-            ),
-        });
-    }
-    out
-}
-
 /// Runs the study and computes the table.
 pub fn study(seeds: u64, threads: usize) -> Result<PaperReport> {
     let rows = run_all(seeds, threads)?;
@@ -396,132 +306,4 @@ pub fn study(seeds: u64, threads: usize) -> Result<PaperReport> {
     };
     report.verdicts = verdicts(&report);
     Ok(report)
-}
-
-fn fmt_spread(s: &Option<Spread>, digits: usize) -> String {
-    s.map_or("n/a".into(), |s| {
-        format!("{:.d$} ({:.d$}–{:.d$})", s.median, s.q1, s.q3, d = digits)
-    })
-}
-
-/// The markdown of the report.
-pub fn markdown(r: &PaperReport) -> String {
-    let mut md = String::new();
-    let _ = writeln!(md, "Median (IQR) over {} seeds; n = 10, T = 25 s, dt = 0.02 s; in-process engine, docs/model.md semantics.\n", r.seeds);
-    for (reading, _) in READINGS {
-        let rows: Vec<&ConfigStats> = r.stats.iter().filter(|s| s.reading == reading).collect();
-        if rows.is_empty() {
-            continue;
-        }
-        let _ = writeln!(md, "#### Reading: {reading}\n");
-        let _ = writeln!(md, "| configuration | S (m) | final gamma | mean gamma, last 5 s | mean gamma, whole run | t(gamma >= 0.95) (s) | reached | min distance (m) |");
-        let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- |");
-        for s in rows {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} | {} | {} | {}/{} | {} |",
-                s.config,
-                fmt_spread(&s.path_length, 2),
-                fmt_spread(&s.final_gamma, 3),
-                fmt_spread(&s.gamma_last5s_mean, 3),
-                fmt_spread(&s.gamma_mean, 3),
-                fmt_spread(&s.t_gamma95, 2),
-                s.reached_gamma95,
-                s.runs,
-                fmt_spread(&s.dmin_run, 3)
-            );
-        }
-        md.push('\n');
-    }
-    let _ = writeln!(md, "Per-seed FDA/reactive S ratio (same initial state):\n");
-    let _ = writeln!(md, "| reading | regime | median | IQR | seeds |");
-    let _ = writeln!(md, "| --- | --- | --- | --- | --- |");
-    for (reading, regime, s) in &r.s_ratio {
-        let _ = writeln!(
-            md,
-            "| {reading} | {regime} | {:.3} | {:.3}–{:.3} | {} |",
-            s.median, s.q1, s.q3, s.n
-        );
-    }
-    let _ = writeln!(md, "\nVerdicts:\n");
-    for v in &r.verdicts {
-        let _ = writeln!(
-            md,
-            "- **{}** — {} (reading: {}). {}.",
-            v.verdict, v.claim, v.reading, v.evidence
-        );
-    }
-    md
-}
-
-/// `swarmrt paper`: runs the study and writes paper.md, paper.json, paper-runs.csv,
-/// the figures of seed 0 and their run directories into `out`.
-///
-/// Unlike a run directory, `out` may exist: the study overwrites its own files there
-/// (so `--out docs/results` regenerates the committed results).
-pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec<PathBuf>)> {
-    std::fs::create_dir_all(out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
-        path: out.to_path_buf(),
-        source,
-    })?;
-    let report = study(seeds, threads)?;
-    let mut files = Vec::new();
-    let md = markdown(&report);
-    std::fs::write(out.join("paper.md"), &md)?;
-    files.push(out.join("paper.md"));
-    std::fs::write(
-        out.join("paper.json"),
-        serde_json::to_string_pretty(&report).map_err(std::io::Error::other)? + "\n",
-    )?;
-    files.push(out.join("paper.json"));
-    let mut csv = String::from("config,reading,seed,path_length,final_gamma,gamma_last5s_mean,gamma_mean,t_gamma95,dmin_run\n");
-    let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
-    for r in &report.rows {
-        let o = &r.outcome;
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{}",
-            r.config,
-            r.reading,
-            r.seed,
-            o.path_length,
-            opt(o.final_gamma),
-            opt(o.gamma_last5s_mean),
-            opt(o.gamma_mean),
-            opt(o.t_gamma95),
-            opt(o.dmin_run)
-        );
-    }
-    std::fs::write(out.join("paper-runs.csv"), csv)?;
-    files.push(out.join("paper-runs.csv"));
-    files.extend(figures(out)?);
-    Ok((report, files))
-}
-
-/// The paper's Fig. 2 and Fig. 3 for seed 0: reactive and FDA side by side, nominal
-/// above delay + noise.
-fn figures(out: &Path) -> Result<Vec<PathBuf>> {
-    let seed_dir = out.join("seed0");
-    if seed_dir.is_dir() {
-        std::fs::remove_dir_all(&seed_dir)?; // the study's own, from an earlier run
-    }
-    let mut runs = Vec::new();
-    for config in CONFIGS {
-        let dir = seed_dir.join(config);
-        simulate(
-            &scenario(config, 0, Reading::default())?,
-            &dir,
-            default_controller(),
-            Some(1),
-        )?;
-        runs.push(plot::load(&dir)?);
-    }
-    plot::paper_figures(out, &runs).map_err(figure_error)
-}
-
-fn figure_error(e: plot::Error) -> Error {
-    match e {
-        plot::Error::Input(e) => Error::Input(e),
-        plot::Error::Draw(m) => Error::Fault(format!("figure: {m}")),
-    }
 }

@@ -1,0 +1,276 @@
+//! The panels: 3D trajectories, alignment, distances and centroid paths, each drawn
+//! into a given area for one run or several.
+
+use plotters::coord::ranged3d::Cartesian3d;
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+use swarmrt_agents::DVec3;
+
+use crate::{labelled_line, legend, plot_err, Area, Result, RunData};
+
+/// At most this many agents are drawn in a trajectory plot.
+const MAX_AGENTS_DRAWN: usize = 100;
+/// At most this many points per line.
+const MAX_POINTS: usize = 400;
+
+/// At most about MAX_POINTS evenly spaced elements, always with the last one.
+fn thin<T: Copy>(v: &[T]) -> Vec<T> {
+    if v.is_empty() {
+        return Vec::new();
+    }
+    let stride = v.len().div_ceil(MAX_POINTS).max(1);
+    let mut out: Vec<T> = v.iter().step_by(stride).copied().collect();
+    if !(v.len() - 1).is_multiple_of(stride) {
+        out.extend(v.last().copied());
+    }
+    out
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9);
+    (lo - pad, hi + pad)
+}
+
+/// A colour per agent (or per run).
+pub fn palette(i: usize) -> RGBColor {
+    const C: [RGBColor; 10] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+    ];
+    C[i % C.len()]
+}
+
+/// A 3D chart around `points` (plotted as x, z, y: z up), axes drawn.
+fn chart_3d<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: &str,
+    points: impl Iterator<Item = DVec3> + Clone,
+    scale: f64,
+) -> Result<
+    ChartContext<'a, SVGBackend<'b>, Cartesian3d<RangedCoordf64, RangedCoordf64, RangedCoordf64>>,
+> {
+    let (x0, x1) = range(points.clone().map(|p| p.x));
+    let (y0, y1) = range(points.clone().map(|p| p.y));
+    let (z0, z1) = range(points.map(|p| p.z));
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 18))
+        .margin(10)
+        .build_cartesian_3d(x0..x1, z0..z1, y0..y1)
+        .map_err(plot_err)?;
+    chart.with_projection(|mut p| {
+        p.pitch = 0.35;
+        p.yaw = 0.65;
+        p.scale = scale;
+        p.into_matrix()
+    });
+    chart
+        .configure_axes()
+        .light_grid_style(BLACK.mix(0.08))
+        .max_light_lines(3)
+        .draw()
+        .map_err(plot_err)?;
+    Ok(chart)
+}
+
+/// The 3D agent paths of one run.
+pub fn draw_trajectories(area: &Area<'_>, title: &str, run: &RunData) -> Result<()> {
+    let stride = run.paths.len().div_ceil(MAX_AGENTS_DRAWN).max(1);
+    let drawn: Vec<(&u32, &Vec<(f64, DVec3)>)> = run.paths.iter().step_by(stride).collect();
+    let caption = if stride > 1 {
+        format!("{title} ({} of {} agents)", drawn.len(), run.paths.len())
+    } else {
+        title.to_string()
+    };
+    let all = drawn.iter().flat_map(|(_, p)| p.iter().map(|(_, x)| *x));
+    let mut chart = chart_3d(area, &caption, all, 0.85)?;
+    for (i, (_, path)) in drawn.iter().enumerate() {
+        let color = palette(i);
+        let pts: Vec<(f64, f64, f64)> = thin(path).iter().map(|(_, p)| (p.x, p.z, p.y)).collect();
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(1)))
+            .map_err(plot_err)?;
+        if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
+            chart
+                .draw_series(std::iter::once(Circle::new(*first, 3, color.filled())))
+                .map_err(plot_err)?;
+            chart
+                .draw_series(std::iter::once(TriangleMarker::new(
+                    *last,
+                    5,
+                    color.filled(),
+                )))
+                .map_err(plot_err)?;
+        }
+    }
+    for (_, _, p) in &run.deaths {
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (p.x, p.z, p.y),
+                6,
+                BLACK.stroke_width(2),
+            )))
+            .map_err(plot_err)?;
+    }
+    Ok(())
+}
+
+/// The latest time any of `runs` reached (at least 1 s, for an axis).
+fn end_time(runs: &[(&str, &RunData)]) -> f64 {
+    runs.iter()
+        .flat_map(|(_, r)| r.metrics.last())
+        .map(|m| m.t)
+        .fold(1.0, f64::max)
+}
+
+/// Alignment gamma(t) of several runs.
+pub fn draw_gamma(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -> Result<()> {
+    let t1 = end_time(runs);
+    let lo = runs
+        .iter()
+        .flat_map(|(_, r)| r.metrics.iter().map(|m| m.gamma))
+        .filter(|g| g.is_finite())
+        .fold(0.0, f64::min);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(0.0..t1, (lo - 0.05).max(-1.05)..1.05)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("gamma")
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(plot_err)?;
+    for (i, (label, r)) in runs.iter().enumerate() {
+        let color = palette(i);
+        let pts: Vec<(f64, f64)> = thin(&r.metrics)
+            .iter()
+            .filter(|m| m.gamma.is_finite())
+            .map(|m| (m.t, m.gamma))
+            .collect();
+        labelled_line(&mut chart, pts, color, label)?;
+    }
+    legend(&mut chart, SeriesLabelPosition::LowerRight)?;
+    Ok(())
+}
+
+/// Min, mean and max inter-agent distance of several runs.
+pub fn draw_distances(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -> Result<()> {
+    let t1 = end_time(runs);
+    let (_, hi) = range(
+        runs.iter()
+            .flat_map(|(_, r)| r.metrics.iter().map(|m| m.dmax)),
+    );
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(0.0..t1, 0.0..hi.max(1.0))
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("distance (m)")
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(plot_err)?;
+    for (i, (label, r)) in runs.iter().enumerate() {
+        let color = palette(i);
+        let rows = thin(&r.metrics);
+        for (f, width) in [(0usize, 1u32), (1, 2), (2, 1)] {
+            let pts: Vec<(f64, f64)> = rows
+                .iter()
+                .map(|m| (m.t, [m.dmin, m.dmean, m.dmax][f]))
+                .filter(|(_, d)| d.is_finite())
+                .collect();
+            let style = if f == 1 {
+                color.stroke_width(width)
+            } else {
+                color.mix(0.6).stroke_width(width)
+            };
+            let s = chart
+                .draw_series(LineSeries::new(pts, style))
+                .map_err(plot_err)?;
+            if f == 1 {
+                s.label(format!("{label} (min/mean/max)"))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                    });
+            }
+        }
+    }
+    legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    Ok(())
+}
+
+/// The flock centroid paths of several runs, with S.
+pub fn draw_centroids(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -> Result<()> {
+    let all = runs
+        .iter()
+        .flat_map(|(_, r)| r.metrics.iter().map(|m| m.centroid()));
+    let mut chart = chart_3d(area, title, all.filter(|c| c.is_finite()), 0.8)?;
+    for (i, (label, r)) in runs.iter().enumerate() {
+        let color = palette(i);
+        let pts: Vec<(f64, f64, f64)> = thin(&r.metrics)
+            .iter()
+            .filter(|m| m.centroid().is_finite())
+            .map(|m| m.centroid())
+            .map(|c| (c.x, c.z, c.y))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+            .map_err(plot_err)?
+            .label(format!("{label}: S = {:.2} m", r.path_length))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+        if let Some(first) = pts.first() {
+            chart
+                .draw_series(std::iter::once(Circle::new(*first, 3, color.filled())))
+                .map_err(plot_err)?;
+        }
+    }
+    legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    Ok(())
+}
+
+/// The three panels of Fig. 3 for `runs`, in one row of `area`.
+pub fn draw_metrics_row(area: &Area<'_>, prefix: &str, runs: &[(&str, &RunData)]) -> Result<()> {
+    let panels = area.split_evenly((1, 3));
+    draw_gamma(&panels[0], &format!("{prefix}(a) alignment gamma"), runs)?;
+    draw_distances(
+        &panels[1],
+        &format!("{prefix}(b) inter-agent distance"),
+        runs,
+    )?;
+    let s = match runs {
+        [(_, r)] => format!("S = {:.2} m", r.path_length),
+        _ => runs
+            .iter()
+            .map(|(l, r)| format!("{l} {:.2} m", r.path_length))
+            .collect::<Vec<_>>()
+            .join(", "),
+    };
+    draw_centroids(&panels[2], &format!("{prefix}(c) centroid path, {s}"), runs)?;
+    Ok(())
+}

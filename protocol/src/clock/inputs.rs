@@ -1,0 +1,220 @@
+//! What arrives at the clock: state samples, control messages, deaths found; and what
+//! they do to the roster, the latency histograms and the rows.
+
+use swarmrt_record::{Change, Detection, Event, EventRecord, Stage};
+
+use super::{Action, ClockCore};
+use crate::message::{flags, Control, StateSample};
+
+impl ClockCore {
+    /// A state sample arrived at `now`.
+    pub fn on_state(&mut self, w: StateSample, now: u64) {
+        let j = w.id as usize;
+        if j >= self.cfg.agents || !w.is(flags::VALID) {
+            return;
+        }
+        if w.is(flags::REJOIN) && !self.roster.is_alive(j) {
+            self.rejoin(j, &w, now);
+        }
+        if !self.roster.is_alive(j) {
+            return;
+        }
+        self.roster.set_pid(j, w.pid);
+        if self.latest[j].is(flags::VALID) && w.step <= self.latest[j].step {
+            return;
+        }
+        self.latest[j] = w;
+        self.rows.push(j, w);
+        // The answer to a tick (not a catch-up step): record it against that tick, late
+        // or not, so a miss shows in the histograms instead of vanishing.
+        if w.step == w.tick + 1 && w.t_woke_ns != 0 {
+            if let Some(published) = self.ledger.published_ns(w.tick) {
+                let l = &mut self.latency;
+                l.record(Stage::Wake, w.t_woke_ns.saturating_sub(published));
+                l.record(Stage::Compute, w.t_computed_ns.saturating_sub(w.t_woke_ns));
+                l.record(Stage::Publish, now.saturating_sub(w.t_sent_ns));
+                l.record_agent(j, now.saturating_sub(published));
+            }
+            // It settles the tick it answers and any earlier one it overslept.
+            self.settle(j, w.tick, now);
+        }
+    }
+
+    /// A control message from the supervisor arrived at `now`.
+    pub fn on_control(&mut self, c: Control, now: u64) {
+        match c {
+            Control::Stop => self.stop_requested = true,
+            Control::Dead {
+                agent, exited_ns, ..
+            } => {
+                let j = agent as usize;
+                if j < self.cfg.agents {
+                    // It was in the tick before the gathered step: it leaves from that step.
+                    let died = self.roster.killed_ns(j).unwrap_or(exited_ns);
+                    self.mark_dead(j, self.gathering(), Detection::Supervisor, died, now);
+                }
+            }
+            Control::Respawned { agent, pid } => {
+                if (agent as usize) < self.cfg.agents {
+                    self.faults.respawns += 1;
+                    let step = self.gathering();
+                    self.event(
+                        Event::Respawn {
+                            agent: agent as usize,
+                            pid,
+                            step,
+                        },
+                        now,
+                    );
+                }
+            }
+        }
+    }
+
+    /// The shell found agent j gone (after [`Poll::FindDead`]); it leaves from `step`.
+    pub fn on_death(&mut self, j: usize, step: u64, how: Detection, now: u64) {
+        if j < self.cfg.agents {
+            self.mark_dead(j, step, how, 0, now);
+        }
+    }
+
+    pub(super) fn settle(&mut self, j: usize, through: u64, now: u64) {
+        let latency = &mut self.latency;
+        self.ledger.settle(j, through, |published| {
+            latency.record(Stage::Step, now.saturating_sub(published));
+        });
+    }
+
+    pub(super) fn event(&mut self, e: Event, now: u64) {
+        self.actions
+            .push(Action::Event(EventRecord::new(e, self.cfg.dt, now)));
+    }
+
+    /// A respawned agent's first sample: it is in the roster again from its step.
+    pub(super) fn rejoin(&mut self, j: usize, w: &StateSample, now: u64) {
+        if !self.roster.join(j, w.step) {
+            return;
+        }
+        self.faults.rejoins += 1;
+        // Its old samples are history: rows restart from the rejoin step.
+        self.rows.clear(j);
+        self.latest[j] = StateSample::default();
+        let (epoch, live) = (self.roster.epoch(), self.roster.live());
+        self.event(
+            Event::Rejoin {
+                agent: j,
+                pid: w.pid,
+                step: w.step,
+            },
+            now,
+        );
+        self.event(
+            Event::RosterChange {
+                agent: j,
+                change: Change::Joined,
+                step: w.step,
+                epoch,
+                live,
+            },
+            now,
+        );
+    }
+
+    /// Realtime: the states of `step` not in by the deadline.
+    pub(super) fn deadline_missed(&mut self, step: u64, now: u64) {
+        for j in 0..self.cfg.agents {
+            if self.roster.is_alive(j) && !self.has(j, step) {
+                self.latency.miss(j);
+                self.event(
+                    Event::DeadlineMiss {
+                        agent: j,
+                        step: step - 1,
+                    },
+                    now,
+                );
+            }
+        }
+    }
+
+    /// Kills agent j (scheduled) and takes it out of the roster from `step`.
+    pub(super) fn kill(&mut self, j: usize, step: u64, now: u64) {
+        if !self.roster.is_alive(j) {
+            return;
+        }
+        let pid = self.roster.pid(j);
+        if pid != 0 {
+            self.actions.push(Action::Kill { agent: j, pid });
+        }
+        self.roster.set_killed(j, now);
+        self.faults.kills += 1;
+        self.event(
+            Event::Kill {
+                agent: j,
+                pid,
+                step,
+            },
+            now,
+        );
+        self.mark_dead(j, step, Detection::Scheduled, now, now);
+    }
+
+    /// Takes agent j out of the roster from `step`. `died_ns`: when it died (0: not
+    /// known), for the detection latency.
+    pub(super) fn mark_dead(
+        &mut self,
+        j: usize,
+        step: u64,
+        how: Detection,
+        died_ns: u64,
+        now: u64,
+    ) {
+        if !self.roster.leave(j, step) {
+            // Out already (a scheduled kill): the supervisor confirms the exit.
+            if how == Detection::Supervisor {
+                let exit_ms = now.saturating_sub(died_ns) as f64 / 1e6;
+                self.event(
+                    Event::ExitConfirmed {
+                        agent: j,
+                        step,
+                        exit_ms,
+                    },
+                    now,
+                );
+            }
+            return;
+        }
+        // A dead agent owes no answer: the ticks it held up complete now.
+        self.settle(j, u64::MAX, now);
+        self.faults.deaths += 1;
+        let detection_ms = (died_ns > 0).then(|| now.saturating_sub(died_ns) as f64 / 1e6);
+        self.detection_ms.extend(detection_ms);
+        let pid = self.roster.pid(j);
+        self.event(
+            Event::DeathDetected {
+                agent: j,
+                pid,
+                detected_by: how,
+                step,
+                detection_ms,
+            },
+            now,
+        );
+        let (epoch, live) = (self.roster.epoch(), self.roster.live());
+        self.event(
+            Event::RosterChange {
+                agent: j,
+                change: Change::Left,
+                step,
+                epoch,
+                live,
+            },
+            now,
+        );
+    }
+
+    pub(super) fn emit_rows(&mut self, current: u64, flush: bool) {
+        for (step, frames) in self.rows.emit(current, flush, &self.roster) {
+            self.actions.push(Action::Rows { step, frames });
+        }
+    }
+}

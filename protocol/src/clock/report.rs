@@ -1,0 +1,54 @@
+//! What the clock reports: progress after each step, and the run's process report.
+
+use swarmrt_record::{FaultReport, ProcessReport};
+
+use super::ClockCore;
+use crate::message::Progress;
+
+impl ClockCore {
+    /// The progress report after a step, with the newest recorded `gamma`.
+    pub fn progress(&self, step: u64, gamma: f64) -> Progress {
+        Progress {
+            step: step.min(self.cfg.last),
+            gamma,
+            misses: self.latency.total_misses(),
+            worst_step_ns: self.latency.worst_step_ns(),
+            live: self.roster.live() as u32,
+            _pad: 0,
+        }
+    }
+
+    /// Whether the run went to its last step.
+    pub fn completed(&self) -> bool {
+        self.completed
+    }
+
+    /// What summary.json records of the processes of run `run`.
+    pub fn report(&self, run: &str) -> ProcessReport {
+        let wall_ns = self.t0.map_or(0, |t0| self.ended_ns.saturating_sub(t0));
+        let wall_s = wall_ns as f64 / 1e9;
+        let steps_per_s = if wall_s > 0.0 {
+            self.ran as f64 / wall_s
+        } else {
+            0.0
+        };
+        let mut det = self.detection_ms.clone();
+        det.sort_by(f64::total_cmp);
+        ProcessReport {
+            mode: self.cfg.mode,
+            run: run.to_string(),
+            wall_s,
+            steps_per_s,
+            realtime_factor: steps_per_s * self.cfg.dt,
+            live_at_end: self.roster.live(),
+            roster_epoch: self.roster.epoch(),
+            latency: self.latency.report(),
+            faults: FaultReport {
+                detection_ms_max: det.last().copied(),
+                detection_ms_p50: det.get(det.len() / 2).copied(),
+                rows_lost: self.rows.lost(),
+                ..self.faults.clone()
+            },
+        }
+    }
+}
