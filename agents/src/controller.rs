@@ -51,7 +51,7 @@ pub trait Controller: Send + Sync {
     fn control(&self, params: &AgentParams, perception: &Perception<'_>) -> DVec3;
 }
 
-/// The paper's flocking law (eq. 5 with eq. 7's perceived states), as fixed by model.md:
+/// The paper's flocking law (eq. 5 with eq. 7's perceived states), as fixed by docs/model.md:
 ///
 /// u_cmd = Σ psi_ij (p~_j − p_i) + (1 − θ) phi Σ (v~_j − v_i) + θ phi Σ (v_pred_j − v_i),
 /// psi_ij = 1 − δ|N_i| / ‖p~_j − p_i‖, phi = 1/|N_i|, v_pred_j = sat(v~_j + t_ph u~_j, v_max),

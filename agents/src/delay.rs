@@ -1,6 +1,6 @@
 //! Timestamped delay queues: what an agent received, keyed by the step it was taken at.
 //!
-//! The queue answers one question, the one model.md's delay needs: *the newest entry
+//! The queue answers one question, the one docs/model.md's delay needs: *the newest entry
 //! whose step is ≤ s*. Keying by the sample's own step stamp (not by arrival) is what
 //! makes delay exact: a late or stale sample is simply an older key, and a perceiver
 //! with delay d asks for step k − d whatever the transport did.

@@ -10,7 +10,7 @@
 //!
 //! Nothing here does IPC, files or clocks, so the in-process engine and the agent
 //! processes run the very same code, and their results are bit-identical.
-//! The exact semantics are those of `shared/model.md`.
+//! The exact semantics are those of `docs/model.md`.
 
 pub mod agent;
 pub mod controller;

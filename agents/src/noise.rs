@@ -1,6 +1,6 @@
 //! Sensor noise: the time-varying sigma schedule and the per-agent generator.
 //!
-//! Reproducibility across engines rests on the draw order, fixed by model.md: agent i
+//! Reproducibility across engines rests on the draw order, fixed by docs/model.md: agent i
 //! draws from its own generator, every step, for every other roster agent j in
 //! ascending id order, 3 normals for p, then 3 for v, then 3 for u. One process or
 //! many, the numbers are the same.

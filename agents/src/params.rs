@@ -1,4 +1,4 @@
-//! Per-agent parameters and the two reading variants of model.md.
+//! Per-agent parameters and the readings of docs/model.md.
 
 use serde::{Deserialize, Serialize};
 
@@ -68,7 +68,7 @@ pub enum OwnState {
     Delayed,
 }
 
-/// The reading of model.md that a run uses.
+/// The reading of docs/model.md that a run uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Reading {

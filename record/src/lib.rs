@@ -1,7 +1,7 @@
 //! What a run leaves behind, and nothing else: every file of a run directory is defined,
 //! written and read here, whichever engine produced it.
 //!
-//! - [`metrics`]: model.md's per-step metrics and the run outcome built from them;
+//! - [`metrics`]: docs/model.md's per-step metrics and the run outcome built from them;
 //! - [`schema`]: the CSV schemas (trajectories.csv, metrics.csv), for writers and readers;
 //! - [`files`]: the run directory and its step-by-step writer;
 //! - [`summary`]: summary.json, typed;

@@ -12,7 +12,7 @@ pub struct AgentFrame {
     pub u: DVec3,
 }
 
-/// model.md's metrics of one step.
+/// docs/model.md's metrics of one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepMetrics {
     /// Alignment; NaN when no agent has a neighbour.
@@ -193,7 +193,7 @@ mod tests {
         assert_eq!(m.centroid, DVec3::new(103.0 / 4.0, 1.0, 0.0));
     }
 
-    /// model.md's definition, literally: the fast pass must equal it bit for bit.
+    /// docs/model.md's definition, literally: the fast pass must equal it bit for bit.
     fn naive_gamma(agents: &[AgentFrame], radius: &[f64]) -> f64 {
         let cos = |a: DVec3, b: DVec3| {
             let (na, nb) = (a.length(), b.length());

@@ -26,7 +26,7 @@ pub struct Scenario {
     /// Seeds the initial state and every agent's noise generator.
     #[serde(default)]
     pub seed: u64,
-    /// The reading variants of model.md.
+    /// The reading of docs/model.md this run uses.
     #[serde(default)]
     pub reading: Reading,
     /// Parameters of every agent unless an `[[agent]]` entry overrides them.
