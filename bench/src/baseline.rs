@@ -23,21 +23,34 @@ pub struct BaselineResult {
     pub misses: u64,
 }
 
+impl BaselineResult {
+    fn of(h: &Histogram<u64>, steps: u64, wall: f64, misses: u64) -> Self {
+        let us = |v: u64| v as f64 / 1000.0;
+        BaselineResult {
+            steps,
+            step_p50_us: us(h.value_at_quantile(0.5)),
+            step_p99_us: us(h.value_at_quantile(0.99)),
+            step_p999_us: us(h.value_at_quantile(0.999)),
+            step_max_us: us(h.max()),
+            steps_per_s: steps as f64 / wall,
+            misses,
+        }
+    }
+}
+
 fn ipc<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("{e:?}")
 }
 
-pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::Path) -> Result<()> {
-    transport::raise_fd_limit();
-    let config = transport::config(run)?;
-    let node = transport::node(&config, "clock")?;
-    let services = Services::open(&node, run, n)?;
-    let states = services.state_subscriber()?;
-    let ready = Services::listener(&services.state_ready)?;
-    let ticks = services.tick_publisher(n)?;
-    let notify = Services::notifier(&services.tick_ready)?;
+type States = iceoryx2::port::subscriber::Subscriber<transport::Svc, WireSample, ()>;
+
+/// Every agent's first sample (the start-up barrier).
+fn wait_for_agents(
+    states: &States,
+    ready: &iceoryx2::port::listener::Listener<transport::Svc>,
+    n: usize,
+) -> Result<Vec<StateSample>> {
     let mut latest = vec![StateSample::default(); n];
-    let mut seen = vec![0u64; n];
     let mut have = vec![false; n];
     let started = std::time::Instant::now();
     while have.iter().any(|h| !h) {
@@ -52,8 +65,22 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
             started.elapsed() < Duration::from_secs(60),
             "baseline agents did not start"
         );
-        transport::wait(&ready, Duration::from_millis(20))?;
+        transport::wait(ready, Duration::from_millis(20))?;
     }
+    Ok(latest)
+}
+
+pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::Path) -> Result<()> {
+    transport::raise_fd_limit();
+    let config = transport::config(run)?;
+    let node = transport::node(&config, "clock")?;
+    let services = Services::open(&node, run, n)?;
+    let states = services.state_subscriber()?;
+    let ready = Services::listener(&services.state_ready)?;
+    let ticks = services.tick_publisher(n)?;
+    let notify = Services::notifier(&services.tick_ready)?;
+    let mut latest = wait_for_agents(&states, &ready, n)?;
+    let mut seen = vec![0u64; n];
     let mut h = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3)?;
     let dt = 20_000_000u64;
     let t0 = monotonic_ns();
@@ -113,16 +140,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     }
     let wall = (monotonic_ns() - t0) as f64 / 1e9;
     publish(steps, TICK_STOP, &latest)?;
-    let us = |v: u64| v as f64 / 1000.0;
-    let result = BaselineResult {
-        steps,
-        step_p50_us: us(h.value_at_quantile(0.5)),
-        step_p99_us: us(h.value_at_quantile(0.99)),
-        step_p999_us: us(h.value_at_quantile(0.999)),
-        step_max_us: us(h.max()),
-        steps_per_s: steps as f64 / wall,
-        misses,
-    };
+    let result = BaselineResult::of(&h, steps, wall, misses);
     std::fs::write(out, serde_json::to_string_pretty(&result)?)
         .with_context(|| format!("writing {}", out.display()))?;
     Ok(())

@@ -37,6 +37,119 @@ fn events(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// The scenario of trial `trial`: a random kill schedule of 1 kill/s from its seed.
+fn trial_scenario(trial: usize, duration: f64) -> Result<Scenario> {
+    let mut s = Scenario::builtin("nominal-fda").ok_or_else(|| anyhow::anyhow!("built-in"))?;
+    s.duration = duration;
+    s.seed = trial as u64;
+    s.name = "soak".into();
+    s.kills = swarmrt_scenario::scenario::random_kills(s.agents, duration, s.dt, 1.0, s.seed);
+    s.validate()?;
+    Ok(s)
+}
+
+/// External kills: 1 or 2 agents not on the schedule, at random wall times (s), sorted.
+fn external_plan(s: &Scenario, trial: usize, duration: f64) -> Vec<(usize, f64)> {
+    let mut g = SeedStream::for_agent(trial as u64, 999);
+    let rng = g.rng();
+    let scheduled: Vec<usize> = s.kills.iter().map(|k| k.agent).collect();
+    let mut victims: Vec<usize> = (0..s.agents).filter(|a| !scheduled.contains(a)).collect();
+    let count = rng.random_range(1..=2usize).min(victims.len());
+    let mut plan: Vec<(usize, f64)> = (0..count)
+        .map(|_| {
+            let v = victims.swap_remove(rng.random_range(0..victims.len()));
+            (v, rng.random_range(0.3..duration * 0.8))
+        })
+        .collect();
+    plan.sort_by(|a, b| a.1.total_cmp(&b.1));
+    plan
+}
+
+/// The agent pids of a run, once its pids.json exists (empty after 20 s without).
+fn wait_for_pids(dir: &Path) -> Vec<u64> {
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(20) {
+        let parsed = std::fs::read_to_string(dir.join("pids.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+        if let Some(v) = parsed {
+            return v["agents"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|p| p.as_u64()).collect())
+                .unwrap_or_default();
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Vec::new()
+}
+
+/// Kills the planned agents at their times; returns (agent, when) of each kill.
+fn kill_on_plan(plan: &[(usize, f64)], pids: &[u64]) -> Vec<(usize, u64)> {
+    let t0 = Instant::now();
+    let mut kills_ns = Vec::new();
+    for (agent, at) in plan {
+        std::thread::sleep(Duration::from_secs_f64(*at).saturating_sub(t0.elapsed()));
+        if let Some(pid) = pids.get(*agent) {
+            kills_ns.push((*agent, monotonic_ns()));
+            // SAFETY: SIGKILL to an agent process of this trial.
+            unsafe { libc::kill(*pid as libc::pid_t, libc::SIGKILL) };
+        }
+    }
+    kills_ns
+}
+
+impl Tally {
+    /// Counts a finished trial: its faults and every death's detection latency.
+    fn add(&mut self, summary: swarmrt_record::Summary, dir: &Path, kills_ns: &[(usize, u64)]) {
+        let f = summary.process.map(|p| p.faults).unwrap_or_default();
+        self.scheduled += f.kills;
+        self.respawns += f.respawns;
+        self.rejoins += f.rejoins;
+        let ev = events(dir);
+        for e in &ev {
+            // Scheduled kills (the clock's own); external ones are measured below.
+            if e["event"] == "death_detected" && e["detected_by"] == "scheduled" {
+                if let Some(ms) = e["detection_ms"].as_f64() {
+                    self.detection_ms.push(ms);
+                }
+            }
+        }
+        // External kills: from our kill to the clock's roster update.
+        for (agent, at) in kills_ns {
+            let change = ev.iter().find(|e| {
+                e["event"] == "roster_change"
+                    && e["agent"] == *agent
+                    && e["wall_ns"].as_u64().unwrap_or(0) >= *at
+            });
+            if let Some(change) = change {
+                let ns = change["wall_ns"].as_u64().unwrap_or(*at) - at;
+                self.detection_ms.push(ns as f64 / 1e6);
+            }
+        }
+    }
+
+    /// The markdown report.
+    fn report(mut self, duration: f64) -> String {
+        self.detection_ms.sort_by(f64::total_cmp);
+        let d = &self.detection_ms;
+        let pct = |q: f64| {
+            d.get(((d.len() as f64 - 1.0) * q).round() as usize)
+                .copied()
+                .unwrap_or(f64::NAN)
+        };
+        let date = crate::today();
+        format!(
+            "Measured {date}: {} realtime trials of {duration} s (nominal-fda, 10 agents), each with a random kill schedule \
+             (1 kill/s, executed by the clock) and 1–2 external `kill -9`s at random times; every other trial with `--respawn 200ms`.\n\n\
+             | trials | hangs | failed runs | runs with stale iceoryx2 files | scheduled kills | external kills | respawns | rejoins | deaths measured | detection p50 | p99 | worst |\n\
+             | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n\
+             | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} ms | {:.2} ms | {:.2} ms |\n",
+            self.trials, self.trials, self.hangs, self.failed, self.stale_runs, self.scheduled, self.external,
+            self.respawns, self.rejoins, d.len(), pct(0.5), pct(0.99), d.last().copied().unwrap_or(f64::NAN)
+        )
+    }
+}
+
 /// Runs the soak and writes the markdown report to `out`.
 pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
     let work = std::env::temp_dir().join(format!("swarmrt-soak-{}", std::process::id()));
@@ -44,65 +157,20 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
     let exe = std::env::current_exe()?;
     let mut t = Tally::default();
     for trial in 0..trials {
-        let mut s = Scenario::builtin("nominal-fda").ok_or_else(|| anyhow::anyhow!("built-in"))?;
-        s.duration = duration;
-        s.seed = trial as u64;
-        s.name = "soak".into();
-        s.kills = swarmrt_scenario::scenario::random_kills(s.agents, duration, s.dt, 1.0, s.seed);
-        s.validate()?;
+        let s = trial_scenario(trial, duration)?;
         let run = format!("soak-{trial}-{}", std::process::id());
         let dir = work.join(&run);
         let mut opts = RunOptions::new(Mode::Realtime, &dir, &exe);
         opts.run = Some(run.clone());
         opts.respawn = (trial % 2 == 1).then(|| Duration::from_millis(200));
-        // External kills: 1 or 2 agents not on the schedule, at random wall times.
-        let mut g = SeedStream::for_agent(trial as u64, 999);
-        let rng = g.rng();
-        let scheduled: Vec<usize> = s.kills.iter().map(|k| k.agent).collect();
-        let mut victims: Vec<usize> = (0..s.agents).filter(|a| !scheduled.contains(a)).collect();
-        let count = rng.random_range(1..=2usize).min(victims.len());
-        let plan: Vec<(usize, f64)> = (0..count)
-            .map(|_| {
-                let v = victims.swap_remove(rng.random_range(0..victims.len()));
-                (v, rng.random_range(0.3..duration * 0.8))
-            })
-            .collect();
+        let plan = external_plan(&s, trial, duration);
         let (done_tx, done_rx) = mpsc::channel();
         let (s2, opts2) = (s.clone(), opts.clone());
         std::thread::spawn(move || {
             let _ = done_tx
                 .send(supervisor::run(&s2, &opts2, &mut Quiet).map(|r| (r.summary, r.leftovers)));
         });
-        // The killer: wait for the pids, then kill -9 on schedule.
-        let started = Instant::now();
-        let mut kills_ns = Vec::new();
-        let pids = loop {
-            let parsed = std::fs::read_to_string(dir.join("pids.json"))
-                .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
-            if let Some(v) = parsed {
-                break v["agents"]
-                    .as_array()
-                    .map(|a| a.iter().filter_map(|p| p.as_u64()).collect::<Vec<_>>())
-                    .unwrap_or_default();
-            }
-            if started.elapsed() > Duration::from_secs(20) {
-                break Vec::new();
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        };
-        let t0 = Instant::now();
-        let mut plan = plan;
-        plan.sort_by(|a, b| a.1.total_cmp(&b.1));
-        for (agent, at) in &plan {
-            let wait = Duration::from_secs_f64(*at).saturating_sub(t0.elapsed());
-            std::thread::sleep(wait);
-            if let Some(pid) = pids.get(*agent) {
-                kills_ns.push((*agent, monotonic_ns()));
-                // SAFETY: SIGKILL to an agent process of this trial.
-                unsafe { libc::kill(*pid as libc::pid_t, libc::SIGKILL) };
-            }
-        }
+        let kills_ns = kill_on_plan(&plan, &wait_for_pids(&dir));
         t.trials += 1;
         t.external += kills_ns.len();
         match done_rx.recv_timeout(Duration::from_secs_f64(duration + 30.0)) {
@@ -116,33 +184,8 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
                 eprintln!("trial {trial}: failed: {e}");
             }
             Ok(Ok((summary, leftovers))) => {
-                if !leftovers.is_empty() {
-                    t.stale_runs += 1;
-                }
-                let f = summary.process.map(|p| p.faults).unwrap_or_default();
-                t.scheduled += f.kills;
-                t.respawns += f.respawns;
-                t.rejoins += f.rejoins;
-                let ev = events(&dir);
-                for e in &ev {
-                    // Scheduled kills (the clock's own); external ones are measured below.
-                    if e["event"] == "death_detected" && e["detected_by"] == "scheduled" {
-                        if let Some(ms) = e["detection_ms"].as_f64() {
-                            t.detection_ms.push(ms);
-                        }
-                    }
-                }
-                // External kills: from our kill to the clock's roster update.
-                for (agent, at) in &kills_ns {
-                    if let Some(change) = ev.iter().find(|e| {
-                        e["event"] == "roster_change"
-                            && e["agent"] == *agent
-                            && e["wall_ns"].as_u64().unwrap_or(0) >= *at
-                    }) {
-                        t.detection_ms
-                            .push((change["wall_ns"].as_u64().unwrap_or(*at) - at) as f64 / 1e6);
-                    }
-                }
+                t.stale_runs += usize::from(!leftovers.is_empty());
+                t.add(summary, &dir, &kills_ns);
             }
         }
         if !transport::leftover_files(&run).is_empty() {
@@ -157,23 +200,7 @@ pub fn soak(trials: usize, duration: f64, out: &Path) -> Result<String> {
         }
     }
     let _ = std::fs::remove_dir_all(&work);
-    t.detection_ms.sort_by(f64::total_cmp);
-    let pct = |q: f64| {
-        t.detection_ms
-            .get(((t.detection_ms.len() as f64 - 1.0) * q).round() as usize)
-            .copied()
-            .unwrap_or(f64::NAN)
-    };
-    let date = crate::today();
-    let report = format!(
-        "Measured {date}: {} realtime trials of {duration} s (nominal-fda, 10 agents), each with a random kill schedule \
-         (1 kill/s, executed by the clock) and 1–2 external `kill -9`s at random times; every other trial with `--respawn 200ms`.\n\n\
-         | trials | hangs | failed runs | runs with stale iceoryx2 files | scheduled kills | external kills | respawns | rejoins | deaths measured | detection p50 | p99 | worst |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n\
-         | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2} ms | {:.2} ms | {:.2} ms |\n",
-        t.trials, t.trials, t.hangs, t.failed, t.stale_runs, t.scheduled, t.external, t.respawns, t.rejoins,
-        t.detection_ms.len(), pct(0.5), pct(0.99), t.detection_ms.last().copied().unwrap_or(f64::NAN)
-    );
+    let report = t.report(duration);
     if let Some(parent) = out.parent() {
         std::fs::create_dir_all(parent)?;
     }

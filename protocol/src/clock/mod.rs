@@ -14,10 +14,13 @@
 //! agent's previous (stale) sample in the next tick.
 
 use swarmrt_record::{AgentFrame, Event, EventRecord, FaultReport, Latency, Stage};
-use swarmrt_scenario::{Mode, Scenario};
+use swarmrt_scenario::Mode;
 
+mod config;
 mod inputs;
 mod report;
+
+pub use config::ClockConfig;
 
 use crate::ledger::TickLedger;
 use crate::message::{flags, StateSample, TickHeader, TICK_STOP};
@@ -37,44 +40,6 @@ const REAP_EVERY_NS: u64 = 20 * MS;
 
 /// The longest the core lets the shell wait without polling again.
 const MAX_WAIT_NS: u64 = 50 * MS;
-
-/// What the clock of one run needs to know.
-#[derive(Clone, Debug)]
-pub struct ClockConfig {
-    pub agents: usize,
-    /// K: the last step.
-    pub last: u64,
-    pub dt: f64,
-    pub mode: Mode,
-    pub scenario_hash: u64,
-    /// Scheduled kills as (step, agent), in order.
-    pub kills: Vec<(u64, usize)>,
-    /// How long to wait for every agent's first sample.
-    pub startup_timeout_ns: u64,
-    /// Lockstep/fast: a gather this old makes the clock look for dead nodes. Realtime:
-    /// the least time between two such looks.
-    pub stall_timeout_ns: u64,
-}
-
-impl ClockConfig {
-    /// The clock of `scenario` in `mode`, with the default timeouts.
-    pub fn new(scenario: &Scenario, mode: Mode) -> Self {
-        ClockConfig {
-            agents: scenario.agents,
-            last: scenario.steps(),
-            dt: scenario.dt,
-            mode,
-            scenario_hash: scenario.hash(),
-            kills: scenario.kill_schedule(),
-            startup_timeout_ns: 60_000 * MS,
-            stall_timeout_ns: 100 * MS,
-        }
-    }
-
-    fn dt_ns(&self) -> u64 {
-        (self.dt * 1e9).round() as u64
-    }
-}
 
 /// What the shell should do next.
 #[derive(Clone, Debug, PartialEq, Eq)]
