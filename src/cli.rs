@@ -38,6 +38,9 @@ enum Command {
     /// Reproduce the paper: its four configurations over many seeds, the other
     /// readings, the figures, a table and a verdict on each claim.
     Paper(PaperArgs),
+    /// Sweep scenario parameters over a grid on the in-process engine: CSVs, tables and
+    /// maps of the outcome metrics.
+    Sweep(SweepArgs),
     /// Draw a run directory's figures: trajectories.svg, metrics.svg, latency.svg.
     Report {
         /// The run directory.
@@ -108,6 +111,25 @@ struct PaperArgs {
     threads: Option<u16>,
 }
 
+#[derive(Args)]
+struct SweepArgs {
+    /// A sweep spec (TOML) or a built-in: delay-noise, prediction, scale.
+    spec: String,
+    /// Output directory (default: runs/sweep-<name>-<timestamp>); must be new or empty
+    /// unless --force.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Overwrite the sweep's files in an existing --out directory.
+    #[arg(long)]
+    force: bool,
+    /// Threads (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+    threads: Option<u16>,
+    /// Print the spec's TOML (to save and edit) instead of running it.
+    #[arg(long)]
+    show: bool,
+}
+
 #[derive(Subcommand)]
 enum ScenarioAction {
     /// List the built-in scenarios.
@@ -149,6 +171,7 @@ pub fn main() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Paper(args) => paper_cmd(args),
+        Command::Sweep(args) => sweep_cmd(args),
         Command::Clean => {
             let cleaned = swarmrt_runtime::transport::clean_all()?;
             println!("removed the leftovers of {} runs", cleaned.len());
@@ -257,6 +280,58 @@ fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
     println!(
         "\n{} runs in {:.2} s; files in {}: {}",
         report.rows.len(),
+        started.elapsed().as_secs_f64(),
+        out.display(),
+        names.join(", ")
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn sweep_cmd(args: SweepArgs) -> Result<ExitCode> {
+    if args.show {
+        match swarmrt::sweep::builtin(&args.spec) {
+            Some(text) => print!("{text}"),
+            None => print!("{}", std::fs::read_to_string(&args.spec)?),
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let sweep = swarmrt::sweep::Sweep::load(&args.spec)?;
+    let out = args.out.unwrap_or_else(|| {
+        swarmrt_record::default_run_dir(&format!("sweep-{}", sweep.spec.name))
+    });
+    if args.force {
+        std::fs::create_dir_all(&out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
+            path: out.clone(),
+            source,
+        })?;
+    } else {
+        swarmrt_record::create_run_dir(&out)?;
+    }
+    let threads = args.threads.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        usize::from,
+    );
+    let runs = sweep.cells.len() as u64 * sweep.spec.seeds;
+    println!(
+        "swarmrt sweep {}: {} cells × {} seeds{} on {threads} threads",
+        sweep.spec.name,
+        sweep.cells.len(),
+        sweep.spec.seeds,
+        sweep.spec.reference.as_ref().map_or(String::new(), |r| format!(", each against {}", r.label)),
+    );
+    let bar = swarmrt::progress::counter();
+    let started = Instant::now();
+    let results = swarmrt::sweep::run(&sweep, threads, &mut |n| bar.set_length(n as u64), &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let files = swarmrt::sweep::output::write(&sweep, &results, &out)?;
+    let names: Vec<String> = files
+        .iter()
+        .filter_map(|f| f.file_name())
+        .map(|f| f.to_string_lossy().into_owned())
+        .collect();
+    println!(
+        "  {runs} cell runs ({} distinct runs) in {:.2} s; files in {}: {}",
+        results.distinct,
         started.elapsed().as_secs_f64(),
         out.display(),
         names.join(", ")

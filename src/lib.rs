@@ -5,9 +5,11 @@
 //!   subcommands that `run` spawns;
 //! - [`progress`]: the progress bar of a multi-process run (a supervisor observer);
 //! - [`output`]: the summary, latency table and figures printed at the end of a run;
-//! - [`paper`]: the paper study.
+//! - [`paper`]: the paper study;
+//! - [`sweep`]: parameter sweeps as tables and maps.
 
 pub mod args;
 pub mod output;
 pub mod paper;
 pub mod progress;
+pub mod sweep;

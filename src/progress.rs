@@ -73,3 +73,17 @@ impl Observer for Bar {
         self.bar.finish_and_clear();
     }
 }
+
+/// A bar counting finished jobs, on a terminal only.
+pub fn counter() -> ProgressBar {
+    if !std::io::stdout().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{bar:30}] {pos}/{len} runs, {eta} left")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar
+}

@@ -14,6 +14,7 @@ mod data;
 mod latency;
 mod panels;
 mod paper;
+pub mod sweep;
 
 use std::path::{Path, PathBuf};
 

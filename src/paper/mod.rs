@@ -81,9 +81,11 @@ pub struct Spread {
 }
 
 impl Spread {
-    /// Quantiles with linear interpolation between order statistics (R's type 7).
+    /// Quantiles with linear interpolation between order statistics (R's type 7), over
+    /// the values that are not NaN. An infinite value (a time never reached) sorts last,
+    /// so a median is infinite only when more than half never got there.
     pub fn of(values: &[f64]) -> Option<Spread> {
-        let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+        let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
         if v.is_empty() {
             return None;
         }
@@ -91,7 +93,11 @@ impl Spread {
         let q = |p: f64| {
             let h = (v.len() - 1) as f64 * p;
             let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-            v[lo] + (h - lo as f64) * (v[hi] - v[lo])
+            if v[lo] == v[hi] || h == lo as f64 {
+                v[lo]
+            } else {
+                v[lo] + (h - lo as f64) * (v[hi] - v[lo])
+            }
         };
         Some(Spread {
             median: q(0.5),

@@ -1,0 +1,544 @@
+//! A sweep specification (TOML) and its expansion into validated cells.
+//!
+//! Every axis value is applied to the base scenario and the result validated before
+//! anything runs, so a bad axis is one line naming it and nothing is run.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Deserialize;
+use swarmrt_agents::{NoiseSchedule, Sine};
+use swarmrt_scenario::{InputError, Scenario};
+
+use crate::paper::READINGS;
+
+/// The outcome metrics a sweep can map (the fields of summary.json's outcome).
+pub const METRICS: [&str; 6] = [
+    "final_gamma",
+    "gamma_last5s_mean",
+    "gamma_mean",
+    "t_gamma95",
+    "path_length",
+    "dmin_run",
+];
+
+/// Parameters that are not a plain scenario field.
+const SPECIAL: [&str; 3] = ["base", "reading", "noise.scale"];
+
+/// The spec as written.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    /// Names the sweep in titles and files.
+    pub name: String,
+    /// The scenario every cell starts from: a built-in name or a scenario file.
+    pub base: String,
+    /// What the cell's runs are called (e.g. "fda").
+    #[serde(default = "default_label")]
+    pub label: String,
+    /// Seeds per cell: 0..seeds.
+    #[serde(default = "default_seeds")]
+    pub seeds: u64,
+    /// The metrics to map: a metric of [`METRICS`], or with a reference `M_ref`,
+    /// `M_diff` (cell − reference) or `M_ratio` (cell / reference).
+    pub metrics: Vec<String>,
+    /// Parameters set in every cell before the axes (e.g. `duration = 10`).
+    #[serde(default)]
+    pub set: BTreeMap<String, toml::Value>,
+    /// One to three axes.
+    #[serde(default, rename = "axis")]
+    pub axes: Vec<AxisSpec>,
+    /// A reference run per cell and seed (same seed, same initial state), e.g. the
+    /// reactive controller against FDA.
+    #[serde(default)]
+    pub reference: Option<ReferenceSpec>,
+}
+
+fn default_label() -> String {
+    "cell".into()
+}
+
+fn default_seeds() -> u64 {
+    10
+}
+
+/// One axis: a parameter and its values, listed or as an evenly spaced range.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisSpec {
+    pub param: String,
+    #[serde(default)]
+    pub values: Vec<toml::Value>,
+    #[serde(default)]
+    pub range: Option<RangeSpec>,
+}
+
+/// `count` values from `from` to `to`, both included.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RangeSpec {
+    pub from: f64,
+    pub to: f64,
+    pub count: usize,
+}
+
+/// The reference run: its label and what it changes.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSpec {
+    pub label: String,
+    pub set: BTreeMap<String, toml::Value>,
+}
+
+/// An axis value: a number or a word.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Num(f64),
+    Text(String),
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Num(x) => write!(f, "{x}"),
+            Value::Text(t) => f.write_str(t),
+        }
+    }
+}
+
+impl Value {
+    fn of(v: &toml::Value) -> Option<Value> {
+        match v {
+            toml::Value::Float(x) => Some(Value::Num(*x)),
+            toml::Value::Integer(i) => Some(Value::Num(*i as f64)),
+            toml::Value::String(s) => Some(Value::Text(s.clone())),
+            toml::Value::Boolean(b) => Some(Value::Text(b.to_string())),
+            _ => None,
+        }
+    }
+
+    pub fn num(&self) -> Option<f64> {
+        match self {
+            Value::Num(x) => Some(*x),
+            Value::Text(_) => None,
+        }
+    }
+}
+
+/// A resolved axis.
+#[derive(Clone, Debug)]
+pub struct Axis {
+    pub param: String,
+    pub values: Vec<Value>,
+}
+
+/// One cell: its value index on each axis, its scenario, and its reference's.
+#[derive(Clone, Debug)]
+pub struct Cell {
+    pub index: Vec<usize>,
+    pub scenario: Scenario,
+    pub reference: Option<Scenario>,
+}
+
+/// A sweep, expanded and validated.
+#[derive(Clone, Debug)]
+pub struct Sweep {
+    pub spec: SweepSpec,
+    pub axes: Vec<Axis>,
+    /// Every combination of axis values, the last axis fastest.
+    pub cells: Vec<Cell>,
+}
+
+fn err(field: impl Into<String>, value: impl ToString, expected: impl Into<String>) -> InputError {
+    InputError::range(field, value, expected)
+}
+
+impl Sweep {
+    /// Reads a spec file, or a built-in spec by name.
+    pub fn load(spec: &str) -> Result<Sweep, InputError> {
+        let text = match super::builtin(spec) {
+            Some(text) => text.to_string(),
+            None if Path::new(spec).is_file() => {
+                std::fs::read_to_string(spec).map_err(|source| InputError::Read {
+                    path: spec.into(),
+                    source,
+                })?
+            }
+            None => {
+                let names: Vec<&str> = super::BUILTINS.iter().map(|(n, _, _)| *n).collect();
+                return Err(InputError::Other(format!(
+                    "unknown sweep `{spec}`: not a file, and not a built-in ({})",
+                    names.join(", ")
+                )));
+            }
+        };
+        Self::from_toml(&text, spec)
+    }
+
+    /// Parses and expands a spec; `label` names it in errors.
+    pub fn from_toml(text: &str, label: &str) -> Result<Sweep, InputError> {
+        let spec: SweepSpec = toml::from_str(text).map_err(|e| InputError::Parse {
+            file: label.to_string(),
+            message: e.message().to_string(),
+        })?;
+        Self::expand(spec)
+    }
+
+    /// Checks the spec and builds every cell.
+    pub fn expand(spec: SweepSpec) -> Result<Sweep, InputError> {
+        if !(1..=3).contains(&spec.axes.len()) {
+            return Err(err("axis", spec.axes.len(), "a sweep has 1 to 3 [[axis]] tables"));
+        }
+        if !(1..=10_000).contains(&spec.seeds) {
+            return Err(err("seeds", spec.seeds, "must be in 1..=10000"));
+        }
+        check_metrics(&spec)?;
+        let base = Scenario::load(&spec.base)?;
+        let axes = spec
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(i, a)| resolve_axis(i, a, &base))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut cells = Vec::new();
+        for index in combinations(&axes) {
+            cells.push(cell(&spec, &base, &axes, index)?);
+        }
+        Ok(Sweep { spec, axes, cells })
+    }
+
+    /// The axis values of a cell.
+    pub fn values(&self, cell: &Cell) -> Vec<&Value> {
+        cell.index
+            .iter()
+            .zip(&self.axes)
+            .map(|(&i, a)| &a.values[i])
+            .collect()
+    }
+}
+
+fn check_metrics(spec: &SweepSpec) -> Result<(), InputError> {
+    if spec.metrics.is_empty() {
+        return Err(err("metrics", "[]", "list at least one metric"));
+    }
+    for m in &spec.metrics {
+        let (base, derived) = split_metric(m);
+        let known = METRICS.contains(&base) && (derived.is_none() || spec.reference.is_some());
+        if !known {
+            return Err(err(
+                "metrics",
+                format!("`{m}`"),
+                format!(
+                    "must be one of {}{}",
+                    METRICS.join(", "),
+                    if spec.reference.is_some() {
+                        ", each optionally with _ref, _diff or _ratio"
+                    } else {
+                        " (_ref, _diff and _ratio need a [reference])"
+                    }
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `path_length_ratio` → ("path_length", Some("ratio")).
+pub fn split_metric(m: &str) -> (&str, Option<&str>) {
+    for suffix in ["ref", "diff", "ratio"] {
+        if let Some(base) = m.strip_suffix(&format!("_{suffix}")) {
+            if METRICS.contains(&base) {
+                return (base, Some(suffix));
+            }
+        }
+    }
+    (m, None)
+}
+
+/// Every index combination, the last axis fastest.
+fn combinations(axes: &[Axis]) -> Vec<Vec<usize>> {
+    let mut out = vec![Vec::new()];
+    for a in axes {
+        out = out
+            .into_iter()
+            .flat_map(|prefix| {
+                (0..a.values.len()).map(move |i| {
+                    let mut p = prefix.clone();
+                    p.push(i);
+                    p
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+fn resolve_axis(i: usize, a: &AxisSpec, base: &Scenario) -> Result<Axis, InputError> {
+    let field = format!("axis {} ({})", i + 1, a.param);
+    if !SPECIAL.contains(&a.param.as_str()) && leaf(base, &a.param).is_none() {
+        return Err(err(
+            field,
+            format!("`{}`", a.param),
+            format!("is not a scenario parameter; known: {}", known_params(base).join(", ")),
+        ));
+    }
+    let values: Vec<Value> = match (&a.range, a.values.is_empty()) {
+        (Some(_), false) => {
+            return Err(err(field, "values and range", "give either values or range"))
+        }
+        (Some(r), true) => {
+            if r.count == 0 || !(r.from.is_finite() && r.to.is_finite()) {
+                return Err(err(field, "range", "needs finite from, to and count >= 1"));
+            }
+            (0..r.count)
+                .map(|k| {
+                    let f = if r.count == 1 { 0.0 } else { k as f64 / (r.count - 1) as f64 };
+                    // Ten decimals: 0.1 · 3 is the 0.3 a person wrote, not 0.30000000000000004.
+                    Value::Num(((r.from + f * (r.to - r.from)) * 1e10).round() / 1e10)
+                })
+                .collect()
+        }
+        (None, _) => a
+            .values
+            .iter()
+            .map(|v| Value::of(v).ok_or_else(|| err(&field, v, "values must be numbers or words")))
+            .collect::<Result<_, _>>()?,
+    };
+    if values.is_empty() {
+        return Err(err(field, "[]", "an axis needs at least one value"));
+    }
+    Ok(Axis {
+        param: a.param.clone(),
+        values,
+    })
+}
+
+/// The scenario of one cell (and of its reference), validated.
+fn cell(spec: &SweepSpec, base: &Scenario, axes: &[Axis], index: Vec<usize>) -> Result<Cell, InputError> {
+    // The base axis first: every other value applies to the chosen base.
+    let mut order: Vec<usize> = (0..axes.len()).collect();
+    order.sort_by_key(|&i| axes[i].param != "base");
+    let mut s = base.clone();
+    for &i in order.iter().take_while(|&&i| axes[i].param == "base") {
+        s = apply(&s, "base", &axes[i].values[index[i]])
+            .map_err(|m| err(format!("axis {} (base)", i + 1), &axes[i].values[index[i]], m))?;
+    }
+    for (param, v) in &spec.set {
+        let v = Value::of(v).ok_or_else(|| err(format!("set.{param}"), v, "must be a number or a word"))?;
+        s = apply(&s, param, &v).map_err(|m| err(format!("set.{param}"), &v, m))?;
+    }
+    for &i in order.iter().filter(|&&i| axes[i].param != "base") {
+        let v = &axes[i].values[index[i]];
+        s = apply(&s, &axes[i].param, v)
+            .map_err(|m| err(format!("axis {} ({})", i + 1, axes[i].param), v, m))?;
+    }
+    let reference = match &spec.reference {
+        None => None,
+        Some(r) => {
+            let mut rs = s.clone();
+            for (param, v) in &r.set {
+                let v = Value::of(v)
+                    .ok_or_else(|| err(format!("reference.set.{param}"), v, "must be a number or a word"))?;
+                rs = apply(&rs, param, &v).map_err(|m| err(format!("reference.set.{param}"), &v, m))?;
+            }
+            Some(rs)
+        }
+    };
+    Ok(Cell {
+        index,
+        scenario: s,
+        reference,
+    })
+}
+
+/// The scenario as a TOML tree.
+fn tree(s: &Scenario) -> toml::Value {
+    toml::Value::try_from(s).unwrap_or(toml::Value::Table(Default::default()))
+}
+
+/// The value at a dotted path of the scenario, if it is a plain (non-table) field.
+fn leaf(s: &Scenario, path: &str) -> Option<toml::Value> {
+    let mut v = tree(s);
+    for key in path.split('.') {
+        v = v.get(key)?.clone();
+    }
+    (!v.is_table() && !v.is_array()).then_some(v)
+}
+
+/// Every plain field of the scenario, and the special parameters.
+fn known_params(s: &Scenario) -> Vec<String> {
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
+        if let toml::Value::Table(t) = v {
+            for (k, v) in t {
+                let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                walk(&path, v, out);
+            }
+        } else if !v.is_array() && prefix != "name" && prefix != "seed" {
+            out.push(prefix.to_string());
+        }
+    }
+    let mut out = Vec::new();
+    walk("", &tree(s), &mut out);
+    out.extend(SPECIAL.iter().map(|s| s.to_string()));
+    out
+}
+
+/// `s` with `param` set to `v`, validated; the message says what is wrong.
+pub fn apply(s: &Scenario, param: &str, v: &Value) -> Result<Scenario, String> {
+    let mut out = match (param, v) {
+        ("base", Value::Text(name)) => {
+            let mut b = Scenario::load(name).map_err(|e| e.to_string())?;
+            b.seed = s.seed;
+            b
+        }
+        ("reading", Value::Text(name)) => {
+            let reading = READINGS
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, r)| *r)
+                .ok_or_else(|| {
+                    let names: Vec<&str> = READINGS.iter().map(|(n, _)| *n).collect();
+                    format!("must be one of {}", names.join(", "))
+                })?;
+            Scenario { reading, ..s.clone() }
+        }
+        ("noise.scale", Value::Num(k)) => scale_noise(s, *k)?,
+        ("base" | "reading", Value::Num(_)) => return Err("must be a word".into()),
+        ("noise.scale", Value::Text(_)) => return Err("must be a number".into()),
+        _ => set_leaf(s, param, v)?,
+    };
+    out.validate().map_err(|e| e.to_string())?;
+    out.name = s.name.clone();
+    Ok(out)
+}
+
+/// The base noise schedule (the paper's when the base has none) times `k`.
+fn scale_noise(s: &Scenario, k: f64) -> Result<Scenario, String> {
+    if !(k.is_finite() && k >= 0.0) {
+        return Err("must be a finite factor >= 0".into());
+    }
+    let n = s.noise.unwrap_or(NoiseSchedule::PAPER);
+    let scale = |x: Sine| Sine {
+        mean: x.mean * k,
+        amp: x.amp * k,
+        ..x
+    };
+    let noise = NoiseSchedule {
+        sigma_p: scale(n.sigma_p),
+        sigma_v: scale(n.sigma_v),
+        sigma_u: scale(n.sigma_u),
+    };
+    Ok(Scenario {
+        noise: (k > 0.0).then_some(noise),
+        ..s.clone()
+    })
+}
+
+/// Sets a plain field by its dotted path, keeping its type.
+fn set_leaf(s: &Scenario, path: &str, v: &Value) -> Result<Scenario, String> {
+    let old = leaf(s, path).ok_or_else(|| format!("`{path}` is not a scenario parameter"))?;
+    let new = match (&old, v) {
+        (toml::Value::Integer(_), Value::Num(x)) if x.fract() == 0.0 && x.abs() < 9e15 => {
+            toml::Value::Integer(*x as i64)
+        }
+        (toml::Value::Integer(_), _) => return Err("must be a whole number".into()),
+        (toml::Value::Float(_), Value::Num(x)) => toml::Value::Float(*x),
+        (toml::Value::Float(_), Value::Text(_)) => return Err("must be a number".into()),
+        (toml::Value::String(_), Value::Text(t)) => toml::Value::String(t.clone()),
+        (toml::Value::Boolean(_), Value::Text(t)) if t == "true" || t == "false" => {
+            toml::Value::Boolean(t == "true")
+        }
+        _ => return Err(format!("must be like `{old}`")),
+    };
+    let mut root = tree(s);
+    let mut slot = &mut root;
+    for key in path.split('.') {
+        slot = slot
+            .get_mut(key)
+            .ok_or_else(|| format!("`{path}` is not a scenario parameter"))?;
+    }
+    *slot = new;
+    root.try_into::<Scenario>().map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(axes: &str) -> String {
+        format!(
+            "name = \"t\"\nbase = \"perturbed-fda\"\nseeds = 2\nmetrics = [\"path_length\"]\n{axes}"
+        )
+    }
+
+    #[test]
+    fn axis_values_reach_the_resolved_scenarios() {
+        let text = spec(
+            "[[axis]]\nparam = \"params.tau\"\nrange = { from = 0.0, to = 0.3, count = 4 }\n\
+             [[axis]]\nparam = \"noise.scale\"\nvalues = [0, 2]\n\
+             [[axis]]\nparam = \"reading\"\nvalues = [\"default\", \"both\"]\n\
+             [set]\nduration = 1.0\nagents = 4\n",
+        );
+        let s = Sweep::from_toml(&text, "t").unwrap();
+        assert_eq!(s.cells.len(), 4 * 2 * 2);
+        let taus: Vec<f64> = s.axes[0].values.iter().filter_map(Value::num).collect();
+        assert_eq!(taus, vec![0.0, 0.1, 0.2, 0.3], "ranges round to what a person writes");
+        for c in &s.cells {
+            let sc = &c.scenario;
+            assert_eq!(sc.params.tau, taus[c.index[0]]);
+            assert_eq!((sc.agents, sc.duration), (4, 1.0));
+            match c.index[1] {
+                0 => assert!(sc.noise.is_none()),
+                _ => assert_eq!(sc.noise.unwrap().sigma_p.mean, 2.0 * NoiseSchedule::PAPER.sigma_p.mean),
+            }
+            assert_eq!(sc.reading, READINGS[if c.index[2] == 0 { 0 } else { 3 }].1);
+        }
+        // The last axis varies fastest.
+        assert_eq!(s.cells[1].index, vec![0, 0, 1]);
+    }
+
+    #[test]
+    fn a_reference_and_a_base_axis_apply_in_order() {
+        let text = spec(
+            "[[axis]]\nparam = \"params.theta\"\nvalues = [0.5]\n\
+             [[axis]]\nparam = \"base\"\nvalues = [\"nominal-fda\", \"perturbed-fda\"]\n\
+             [reference]\nlabel = \"reactive\"\nset = { \"params.theta\" = 0.0 }\n",
+        );
+        let s = Sweep::from_toml(&text, "t").unwrap();
+        // The base is chosen first, then theta is applied to it.
+        assert_eq!(s.cells[0].scenario.params.theta, 0.5);
+        assert!(s.cells[0].scenario.noise.is_none());
+        assert!(s.cells[1].scenario.noise.is_some());
+        let r = s.cells[1].reference.as_ref().unwrap();
+        assert_eq!((r.params.theta, r.params.tau), (0.0, 0.4));
+    }
+
+    #[test]
+    fn bad_axes_are_one_line_naming_the_axis() {
+        let cases = [
+            ("param = \"params.thta\"\nvalues = [1]", "axis 1 (params.thta)", "not a scenario parameter"),
+            ("param = \"params.tau\"\nvalues = [-1.0]", "axis 1 (params.tau)", "params.tau"),
+            ("param = \"params.tau\"\nvalues = []", "axis 1 (params.tau)", "at least one value"),
+            ("param = \"params.tau\"\nvalues = [\"abc\"]", "axis 1 (params.tau)", "must be a number"),
+            ("param = \"agents\"\nvalues = [2.5]", "axis 1 (agents)", "whole number"),
+            ("param = \"reading\"\nvalues = [\"literal\"]", "axis 1 (reading)", "must be one of"),
+            ("param = \"params.tau\"\nrange = { from = 0.0, to = 1.0, count = 0 }", "axis 1 (params.tau)", "count >= 1"),
+        ];
+        for (axis, field, needle) in cases {
+            let e = Sweep::from_toml(&spec(&format!("[[axis]]\n{axis}\n")), "t")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field) && e.contains(needle), "{axis}: {e}");
+            assert_eq!(e.lines().count(), 1, "{e}");
+        }
+        let e = Sweep::from_toml(&spec(""), "t").unwrap_err().to_string();
+        assert!(e.contains("1 to 3 [[axis]]"), "{e}");
+        let e = Sweep::from_toml(
+            &spec("[[axis]]\nparam = \"params.tau\"\nvalues = [0]\n").replace("path_length", "path_length_diff"),
+            "t",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("need a [reference]"), "{e}");
+    }
+}
