@@ -296,13 +296,15 @@ fn sweep_cmd(args: SweepArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let sweep = swarmrt::sweep::Sweep::load(&args.spec)?;
-    let out = args.out.unwrap_or_else(|| {
-        swarmrt_record::default_run_dir(&format!("sweep-{}", sweep.spec.name))
-    });
+    let out = args
+        .out
+        .unwrap_or_else(|| swarmrt_record::default_run_dir(&format!("sweep-{}", sweep.spec.name)));
     if args.force {
-        std::fs::create_dir_all(&out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
-            path: out.clone(),
-            source,
+        std::fs::create_dir_all(&out).map_err(|source| {
+            swarmrt_scenario::InputError::OutputDir {
+                path: out.clone(),
+                source,
+            }
         })?;
     } else {
         swarmrt_record::create_run_dir(&out)?;
@@ -317,11 +319,17 @@ fn sweep_cmd(args: SweepArgs) -> Result<ExitCode> {
         sweep.spec.name,
         sweep.cells.len(),
         sweep.spec.seeds,
-        sweep.spec.reference.as_ref().map_or(String::new(), |r| format!(", each against {}", r.label)),
+        sweep
+            .spec
+            .reference
+            .as_ref()
+            .map_or(String::new(), |r| format!(", each against {}", r.label)),
     );
     let bar = swarmrt::progress::counter();
     let started = Instant::now();
-    let results = swarmrt::sweep::run(&sweep, threads, &mut |n| bar.set_length(n as u64), &|| bar.inc(1))?;
+    let results = swarmrt::sweep::run(&sweep, threads, &mut |n| bar.set_length(n as u64), &|| {
+        bar.inc(1)
+    })?;
     bar.finish_and_clear();
     let files = swarmrt::sweep::output::write(&sweep, &results, &out)?;
     let names: Vec<String> = files

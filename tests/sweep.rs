@@ -27,8 +27,17 @@ set = { "params.theta" = 0.0 }
 fn simulated_s(tmp: &tempfile::TempDir, scenario: &str, seed: u64) -> f64 {
     let dir = out(tmp, &format!("{scenario}-{seed}"));
     let o = run(&[
-        "simulate", scenario, "--agents", "5", "--duration", "2", "--seed", &seed.to_string(),
-        "--no-plots", "--out", dir.to_str().unwrap(),
+        "simulate",
+        scenario,
+        "--agents",
+        "5",
+        "--duration",
+        "2",
+        "--seed",
+        &seed.to_string(),
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     summary(&dir)["path_length"].as_f64().unwrap()
@@ -41,17 +50,30 @@ fn a_small_sweep_is_reproducible_and_runs_the_scenarios_its_axes_say() {
     std::fs::write(&spec, SPEC).unwrap();
     let (a, b) = (out(&tmp, "a"), out(&tmp, "b"));
     for dir in [&a, &b] {
-        let o = run(&["sweep", spec.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+        let o = run(&[
+            "sweep",
+            spec.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     for f in ["sweep.csv", "cells.csv", "sweep.md"] {
-        assert_eq!(sha256(&a.join(f)), sha256(&b.join(f)), "{f} differs between reruns");
+        assert_eq!(
+            sha256(&a.join(f)),
+            sha256(&b.join(f)),
+            "{f} differs between reruns"
+        );
     }
     for f in ["path_length.svg", "gamma_last5s_mean_diff.svg"] {
         assert!(std::fs::metadata(a.join(f)).unwrap().len() > 5_000, "{f}");
     }
     let sweep = std::fs::read_to_string(a.join("sweep.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = sweep.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let rows: Vec<Vec<&str>> = sweep
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
     // 2 × 2 cells, 3 seeds, the cell's run and the reference's.
     assert_eq!(rows.len(), 2 * 2 * 3 * 2);
     let cells = std::fs::read_to_string(a.join("cells.csv")).unwrap();
@@ -68,25 +90,58 @@ fn a_small_sweep_is_reproducible_and_runs_the_scenarios_its_axes_say() {
     };
     // tau 0.4 with the paper's noise is perturbed-fda; tau 0 without noise is
     // nominal-fda, and its reference (theta 0) nominal-reactive.
-    assert_eq!(s_of("0.4", "1", "1", "fda"), simulated_s(&tmp, "perturbed-fda", 1));
-    assert_eq!(s_of("0", "0", "2", "fda"), simulated_s(&tmp, "nominal-fda", 2));
-    assert_eq!(s_of("0", "0", "2", "reactive"), simulated_s(&tmp, "nominal-reactive", 2));
-    assert_eq!(s_of("0.4", "1", "0", "reactive"), simulated_s(&tmp, "perturbed-reactive", 0));
+    assert_eq!(
+        s_of("0.4", "1", "1", "fda"),
+        simulated_s(&tmp, "perturbed-fda", 1)
+    );
+    assert_eq!(
+        s_of("0", "0", "2", "fda"),
+        simulated_s(&tmp, "nominal-fda", 2)
+    );
+    assert_eq!(
+        s_of("0", "0", "2", "reactive"),
+        simulated_s(&tmp, "nominal-reactive", 2)
+    );
+    assert_eq!(
+        s_of("0.4", "1", "0", "reactive"),
+        simulated_s(&tmp, "perturbed-reactive", 0)
+    );
 }
 
 #[test]
 fn a_bad_axis_is_one_line_exit_2_and_runs_nothing() {
     let tmp = tempdir();
     for (from, to, needle) in [
-        ("params.tau\"\nvalues = [0.0, 0.4]", "params.tau\"\nvalues = [0.0, -3]", "axis 1 (params.tau)"),
-        ("params.tau\"\nvalues = [0.0, 0.4]", "params.tua\"\nvalues = [0.0]", "axis 1 (params.tua)"),
-        ("noise.scale\"\nvalues = [0, 1]", "noise.scale\"\nvalues = []", "axis 2 (noise.scale)"),
-        ("noise.scale\"\nvalues = [0, 1]", "noise.scale\"\nvalues = [\"lots\"]", "axis 2 (noise.scale)"),
+        (
+            "params.tau\"\nvalues = [0.0, 0.4]",
+            "params.tau\"\nvalues = [0.0, -3]",
+            "axis 1 (params.tau)",
+        ),
+        (
+            "params.tau\"\nvalues = [0.0, 0.4]",
+            "params.tua\"\nvalues = [0.0]",
+            "axis 1 (params.tua)",
+        ),
+        (
+            "noise.scale\"\nvalues = [0, 1]",
+            "noise.scale\"\nvalues = []",
+            "axis 2 (noise.scale)",
+        ),
+        (
+            "noise.scale\"\nvalues = [0, 1]",
+            "noise.scale\"\nvalues = [\"lots\"]",
+            "axis 2 (noise.scale)",
+        ),
     ] {
         let spec = tmp.path().join("bad.toml");
         std::fs::write(&spec, SPEC.replace(from, to)).unwrap();
         let dir = out(&tmp, "bad");
-        let o = run(&["sweep", spec.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+        let o = run(&[
+            "sweep",
+            spec.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         let err = stderr(&o);
         assert_eq!(err.lines().count(), 1, "{err}");

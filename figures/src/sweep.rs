@@ -47,7 +47,9 @@ fn z_range(grids: &[Grid], diverging: bool) -> (f64, f64) {
         .flat_map(|g| g.z.iter().flatten())
         .copied()
         .filter(|z| z.is_finite());
-    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
+    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| {
+        (a.min(z), b.max(z))
+    });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
@@ -70,7 +72,13 @@ fn cell_text(z: f64) -> String {
 }
 
 /// `path`: one heatmap per grid side by side, sharing a colour bar labelled `metric`.
-pub fn heatmaps(path: &Path, title: &str, metric: &str, grids: &[Grid], diverging: bool) -> Result<()> {
+pub fn heatmaps(
+    path: &Path,
+    title: &str,
+    metric: &str,
+    grids: &[Grid],
+    diverging: bool,
+) -> Result<()> {
     let panel_w = 560u32;
     let width = 40 + panel_w * grids.len() as u32 + 130;
     let root = SVGBackend::new(path, (width, 620)).into_drawing_area();
@@ -125,7 +133,10 @@ fn heatmap(area: &crate::Area<'_>, g: &Grid, (lo, hi): (f64, f64), diverging: bo
             if show_text {
                 let dark = 0.299 * c.0 as f64 + 0.587 * c.1 as f64 + 0.114 * c.2 as f64 > 140.0;
                 let ink = if dark { BLACK } else { WHITE };
-                let style = ("sans-serif", 11).into_font().color(&ink).pos(Pos::new(HPos::Center, VPos::Center));
+                let style = ("sans-serif", 11)
+                    .into_font()
+                    .color(&ink)
+                    .pos(Pos::new(HPos::Center, VPos::Center));
                 let at = (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y));
                 chart
                     .draw_series(std::iter::once(Text::new(cell_text(z), at, style)))
@@ -136,7 +147,12 @@ fn heatmap(area: &crate::Area<'_>, g: &Grid, (lo, hi): (f64, f64), diverging: bo
     Ok(())
 }
 
-fn colour_bar(area: &crate::Area<'_>, metric: &str, (lo, hi): (f64, f64), diverging: bool) -> Result<()> {
+fn colour_bar(
+    area: &crate::Area<'_>,
+    metric: &str,
+    (lo, hi): (f64, f64),
+    diverging: bool,
+) -> Result<()> {
     let mut chart = ChartBuilder::on(area)
         .margin_top(40)
         .margin_bottom(62)
@@ -161,20 +177,45 @@ fn colour_bar(area: &crate::Area<'_>, metric: &str, (lo, hi): (f64, f64), diverg
         .draw_series((0..steps).map(|k| {
             let z = lo + dz * k as f64;
             let top = (z + 1.6 * dz).min(hi);
-            Rectangle::new([(0.0, z), (1.0, top)], colour(z + dz / 2.0, lo, hi, diverging).filled())
+            Rectangle::new(
+                [(0.0, z), (1.0, top)],
+                colour(z + dz / 2.0, lo, hi, diverging).filled(),
+            )
         }))
         .map_err(plot_err)?;
     Ok(())
 }
 
 /// `path`: each series' median over the axis values `x`, with its IQR band.
-pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, x: &[String], series: &[Series]) -> Result<()> {
+pub fn lines(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    x: &[String],
+    series: &[Series],
+) -> Result<()> {
     let numeric: Option<Vec<f64>> = x.iter().map(|v| v.parse::<f64>().ok()).collect();
-    let xs: Vec<f64> = numeric.clone().unwrap_or_else(|| (0..x.len()).map(|i| i as f64).collect());
-    let (x0, x1) = (xs.iter().copied().fold(f64::INFINITY, f64::min), xs.iter().copied().fold(f64::NEG_INFINITY, f64::max));
-    let ys = series.iter().flat_map(|s| s.q1.iter().chain(&s.q3).chain(&s.median)).copied().filter(|v| v.is_finite());
-    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-    let (y0, y1) = if y0.is_finite() { (y0, y1.max(y0 + 1e-9)) } else { (0.0, 1.0) };
+    let xs: Vec<f64> = numeric
+        .clone()
+        .unwrap_or_else(|| (0..x.len()).map(|i| i as f64).collect());
+    let (x0, x1) = (
+        xs.iter().copied().fold(f64::INFINITY, f64::min),
+        xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let ys = series
+        .iter()
+        .flat_map(|s| s.q1.iter().chain(&s.q3).chain(&s.median))
+        .copied()
+        .filter(|v| v.is_finite());
+    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let (y0, y1) = if y0.is_finite() {
+        (y0, y1.max(y0 + 1e-9))
+    } else {
+        (0.0, 1.0)
+    };
     let pad = (y1 - y0) * 0.08;
     let root = SVGBackend::new(path, (900, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
@@ -197,7 +238,10 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, x: &[String
             if is_numeric {
                 format!("{v}")
             } else {
-                labels.get(v.round().max(0.0) as usize).cloned().unwrap_or_default()
+                labels
+                    .get(v.round().max(0.0) as usize)
+                    .cloned()
+                    .unwrap_or_default()
             }
         })
         .light_line_style(BLACK.mix(0.05))
@@ -206,16 +250,35 @@ pub fn lines(path: &Path, title: &str, x_label: &str, y_label: &str, x: &[String
     for (i, s) in series.iter().enumerate() {
         let color = palette(i);
         let ok = |k: usize| s.q1[k].is_finite() && s.q3[k].is_finite();
-        let mut band: Vec<(f64, f64)> = (0..xs.len()).filter(|&k| ok(k)).map(|k| (xs[k], s.q1[k])).collect();
-        band.extend((0..xs.len()).rev().filter(|&k| ok(k)).map(|k| (xs[k], s.q3[k])));
+        let mut band: Vec<(f64, f64)> = (0..xs.len())
+            .filter(|&k| ok(k))
+            .map(|k| (xs[k], s.q1[k]))
+            .collect();
+        band.extend(
+            (0..xs.len())
+                .rev()
+                .filter(|&k| ok(k))
+                .map(|k| (xs[k], s.q3[k])),
+        );
         chart
-            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.18).filled())))
+            .draw_series(std::iter::once(Polygon::new(
+                band,
+                color.mix(0.18).filled(),
+            )))
             .map_err(plot_err)?;
-        let pts: Vec<(f64, f64)> = (0..xs.len()).filter(|&k| s.median[k].is_finite()).map(|k| (xs[k], s.median[k])).collect();
+        let pts: Vec<(f64, f64)> = (0..xs.len())
+            .filter(|&k| s.median[k].is_finite())
+            .map(|k| (xs[k], s.median[k]))
+            .collect();
         chart
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
             .map_err(plot_err)?;
-        labelled_line(&mut chart, pts, color, &format!("{} (median, IQR band)", s.label))?;
+        labelled_line(
+            &mut chart,
+            pts,
+            color,
+            &format!("{} (median, IQR band)", s.label),
+        )?;
     }
     let points: Vec<(f64, f64)> = series
         .iter()

@@ -92,5 +92,8 @@ set = { "params.theta" = 0.0 }
 
 /// The spec text of a built-in sweep.
 pub fn builtin(name: &str) -> Option<&'static str> {
-    BUILTINS.iter().find(|(n, _, _)| *n == name).map(|(_, _, t)| *t)
+    BUILTINS
+        .iter()
+        .find(|(n, _, _)| *n == name)
+        .map(|(_, _, t)| *t)
 }

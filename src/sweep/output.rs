@@ -54,7 +54,10 @@ fn all_metrics(sweep: &Sweep) -> Vec<String> {
 
 /// The median and IQR of a metric in a cell, over its seeds.
 fn spread(results: &Results, cell: usize, metric: &str) -> Option<Spread> {
-    let v: Vec<f64> = results.runs[cell].iter().map(|r| value(r, metric)).collect();
+    let v: Vec<f64> = results.runs[cell]
+        .iter()
+        .map(|r| value(r, metric))
+        .collect();
     Spread::of(&v)
 }
 
@@ -90,7 +93,10 @@ pub fn sweep_csv(sweep: &Sweep, results: &Results) -> String {
     for (c, cell) in sweep.cells.iter().enumerate() {
         let axes: Vec<String> = sweep.values(cell).into_iter().map(csv_field).collect();
         for (seed, run) in results.runs[c].iter().enumerate() {
-            let roles = [(sweep.spec.label.as_str(), Some(&run.0)), (reference.unwrap_or(""), run.1.as_ref())];
+            let roles = [
+                (sweep.spec.label.as_str(), Some(&run.0)),
+                (reference.unwrap_or(""), run.1.as_ref()),
+            ];
             for (label, o) in roles.into_iter().filter(|(l, _)| !l.is_empty()) {
                 let Some(o) = o else { continue };
                 let m: Vec<String> = METRICS.iter().map(|m| num(base_value(o, m))).collect();
@@ -118,7 +124,13 @@ pub fn cells_csv(sweep: &Sweep, results: &Results) -> String {
                 None => [String::new(), String::new(), String::new()],
             })
             .collect();
-        let _ = writeln!(out, "{},{},{}", axes.join(","), results.runs[c].len(), stats.join(","));
+        let _ = writeln!(
+            out,
+            "{},{},{}",
+            axes.join(","),
+            results.runs[c].len(),
+            stats.join(",")
+        );
     }
     out
 }
@@ -143,7 +155,11 @@ fn median_text(s: Option<Spread>) -> String {
 /// What a metric means, for titles.
 fn describe(sweep: &Sweep, metric: &str) -> String {
     let (base, derived) = split_metric(metric);
-    let reference = sweep.spec.reference.as_ref().map_or("", |r| r.label.as_str());
+    let reference = sweep
+        .spec
+        .reference
+        .as_ref()
+        .map_or("", |r| r.label.as_str());
     let label = &sweep.spec.label;
     match derived {
         None => format!("{base} ({label})"),
@@ -157,7 +173,13 @@ fn describe(sweep: &Sweep, metric: &str) -> String {
 /// one table per value of axis 3).
 pub fn markdown(sweep: &Sweep, results: &Results) -> String {
     let s = &sweep.spec;
-    let mut md = format!("# Sweep `{}`\n\nBase scenario `{}`, {} seeds per cell, {} cells; ", s.name, s.base, s.seeds, sweep.cells.len());
+    let mut md = format!(
+        "# Sweep `{}`\n\nBase scenario `{}`, {} seeds per cell, {} cells; ",
+        s.name,
+        s.base,
+        s.seeds,
+        sweep.cells.len()
+    );
     let axes: Vec<String> = sweep
         .axes
         .iter()
@@ -166,7 +188,11 @@ pub fn markdown(sweep: &Sweep, results: &Results) -> String {
             format!("`{}` ∈ {{{}}}", a.param, v.join(", "))
         })
         .collect();
-    let _ = writeln!(md, "{}. Entries are medians over the seeds; cells.csv has the IQRs.\n", axes.join(" × "));
+    let _ = writeln!(
+        md,
+        "{}. Entries are medians over the seeds; cells.csv has the IQRs.\n",
+        axes.join(" × ")
+    );
     for metric in &s.metrics {
         let _ = writeln!(md, "## {}\n", describe(sweep, metric));
         let pages = sweep.axes.get(2).map_or(1, |a| a.values.len());
@@ -184,10 +210,19 @@ pub fn markdown(sweep: &Sweep, results: &Results) -> String {
 fn table(sweep: &Sweep, results: &Results, metric: &str, page: usize) -> String {
     let a = &sweep.axes[0];
     let columns: Vec<String> = match sweep.axes.get(1) {
-        Some(b) => b.values.iter().map(|v| format!("{} = {v}", b.param)).collect(),
+        Some(b) => b
+            .values
+            .iter()
+            .map(|v| format!("{} = {v}", b.param))
+            .collect(),
         None => vec![metric.to_string()],
     };
-    let mut md = format!("| {} | {} |\n|{}\n", a.param, columns.join(" | "), " --- |".repeat(columns.len() + 1));
+    let mut md = format!(
+        "| {} | {} |\n|{}\n",
+        a.param,
+        columns.join(" | "),
+        " --- |".repeat(columns.len() + 1)
+    );
     for (i, v) in a.values.iter().enumerate() {
         let cells: Vec<String> = (0..columns.len())
             .map(|j| {
@@ -211,21 +246,34 @@ fn table(sweep: &Sweep, results: &Results, metric: &str, page: usize) -> String 
 fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result<()> {
     let title = format!("{}: {}", sweep.spec.name, describe(sweep, metric));
     let a = &sweep.axes[0];
-    let draw_err = |e: swarmrt_figures::Error| Error::Fault(format!("figure {}: {e}", path.display()));
-    let lines_plot = sweep.axes.len() == 1 || (sweep.axes.len() == 2 && sweep.axes[1].values.len() <= 4);
+    let draw_err =
+        |e: swarmrt_figures::Error| Error::Fault(format!("figure {}: {e}", path.display()));
+    let lines_plot =
+        sweep.axes.len() == 1 || (sweep.axes.len() == 2 && sweep.axes[1].values.len() <= 4);
     if lines_plot {
         let groups = sweep.axes.get(1).map_or(1, |b| b.values.len());
         let series: Vec<Series> = (0..groups)
             .map(|j| {
                 let stats: Vec<Option<Spread>> = (0..a.values.len())
                     .map(|i| {
-                        let index = if sweep.axes.len() > 1 { vec![i, j] } else { vec![i] };
+                        let index = if sweep.axes.len() > 1 {
+                            vec![i, j]
+                        } else {
+                            vec![i]
+                        };
                         spread(results, cell_at(sweep, &index), metric)
                     })
                     .collect();
-                let pick = |f: fn(&Spread) -> f64| stats.iter().map(|s| s.as_ref().map_or(f64::NAN, f)).collect();
+                let pick = |f: fn(&Spread) -> f64| {
+                    stats
+                        .iter()
+                        .map(|s| s.as_ref().map_or(f64::NAN, f))
+                        .collect()
+                };
                 Series {
-                    label: sweep.axes.get(1).map_or(metric.to_string(), |b| format!("{} = {}", b.param, b.values[j])),
+                    label: sweep.axes.get(1).map_or(metric.to_string(), |b| {
+                        format!("{} = {}", b.param, b.values[j])
+                    }),
                     median: pick(|s| s.median),
                     q1: pick(|s| s.q1),
                     q3: pick(|s| s.q3),
@@ -239,10 +287,9 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
     let pages = sweep.axes.get(2).map_or(1, |c| c.values.len());
     let grids: Vec<Grid> = (0..pages)
         .map(|page| Grid {
-            title: sweep
-                .axes
-                .get(2)
-                .map_or(String::new(), |c| format!("{} = {}", c.param, c.values[page])),
+            title: sweep.axes.get(2).map_or(String::new(), |c| {
+                format!("{} = {}", c.param, c.values[page])
+            }),
             x_label: a.param.clone(),
             x: a.values.iter().map(|v| v.to_string()).collect(),
             y_label: b.param.clone(),
@@ -255,7 +302,8 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
                             if sweep.axes.len() > 2 {
                                 index.push(page);
                             }
-                            spread(results, cell_at(sweep, &index), metric).map_or(f64::NAN, |s| s.median)
+                            spread(results, cell_at(sweep, &index), metric)
+                                .map_or(f64::NAN, |s| s.median)
                         })
                         .collect()
                 })

@@ -187,7 +187,11 @@ impl Sweep {
     /// Checks the spec and builds every cell.
     pub fn expand(spec: SweepSpec) -> Result<Sweep, InputError> {
         if !(1..=3).contains(&spec.axes.len()) {
-            return Err(err("axis", spec.axes.len(), "a sweep has 1 to 3 [[axis]] tables"));
+            return Err(err(
+                "axis",
+                spec.axes.len(),
+                "a sweep has 1 to 3 [[axis]] tables",
+            ));
         }
         if !(1..=10_000).contains(&spec.seeds) {
             return Err(err("seeds", spec.seeds, "must be in 1..=10000"));
@@ -279,12 +283,19 @@ fn resolve_axis(i: usize, a: &AxisSpec, base: &Scenario) -> Result<Axis, InputEr
         return Err(err(
             field,
             format!("`{}`", a.param),
-            format!("is not a scenario parameter; known: {}", known_params(base).join(", ")),
+            format!(
+                "is not a scenario parameter; known: {}",
+                known_params(base).join(", ")
+            ),
         ));
     }
     let values: Vec<Value> = match (&a.range, a.values.is_empty()) {
         (Some(_), false) => {
-            return Err(err(field, "values and range", "give either values or range"))
+            return Err(err(
+                field,
+                "values and range",
+                "give either values or range",
+            ))
         }
         (Some(r), true) => {
             if r.count == 0 || !(r.from.is_finite() && r.to.is_finite()) {
@@ -292,7 +303,11 @@ fn resolve_axis(i: usize, a: &AxisSpec, base: &Scenario) -> Result<Axis, InputEr
             }
             (0..r.count)
                 .map(|k| {
-                    let f = if r.count == 1 { 0.0 } else { k as f64 / (r.count - 1) as f64 };
+                    let f = if r.count == 1 {
+                        0.0
+                    } else {
+                        k as f64 / (r.count - 1) as f64
+                    };
                     // Ten decimals: 0.1 · 3 is the 0.3 a person wrote, not 0.30000000000000004.
                     Value::Num(((r.from + f * (r.to - r.from)) * 1e10).round() / 1e10)
                 })
@@ -314,17 +329,28 @@ fn resolve_axis(i: usize, a: &AxisSpec, base: &Scenario) -> Result<Axis, InputEr
 }
 
 /// The scenario of one cell (and of its reference), validated.
-fn cell(spec: &SweepSpec, base: &Scenario, axes: &[Axis], index: Vec<usize>) -> Result<Cell, InputError> {
+fn cell(
+    spec: &SweepSpec,
+    base: &Scenario,
+    axes: &[Axis],
+    index: Vec<usize>,
+) -> Result<Cell, InputError> {
     // The base axis first: every other value applies to the chosen base.
     let mut order: Vec<usize> = (0..axes.len()).collect();
     order.sort_by_key(|&i| axes[i].param != "base");
     let mut s = base.clone();
     for &i in order.iter().take_while(|&&i| axes[i].param == "base") {
-        s = apply(&s, "base", &axes[i].values[index[i]])
-            .map_err(|m| err(format!("axis {} (base)", i + 1), &axes[i].values[index[i]], m))?;
+        s = apply(&s, "base", &axes[i].values[index[i]]).map_err(|m| {
+            err(
+                format!("axis {} (base)", i + 1),
+                &axes[i].values[index[i]],
+                m,
+            )
+        })?;
     }
     for (param, v) in &spec.set {
-        let v = Value::of(v).ok_or_else(|| err(format!("set.{param}"), v, "must be a number or a word"))?;
+        let v = Value::of(v)
+            .ok_or_else(|| err(format!("set.{param}"), v, "must be a number or a word"))?;
         s = apply(&s, param, &v).map_err(|m| err(format!("set.{param}"), &v, m))?;
     }
     for &i in order.iter().filter(|&&i| axes[i].param != "base") {
@@ -337,9 +363,15 @@ fn cell(spec: &SweepSpec, base: &Scenario, axes: &[Axis], index: Vec<usize>) -> 
         Some(r) => {
             let mut rs = s.clone();
             for (param, v) in &r.set {
-                let v = Value::of(v)
-                    .ok_or_else(|| err(format!("reference.set.{param}"), v, "must be a number or a word"))?;
-                rs = apply(&rs, param, &v).map_err(|m| err(format!("reference.set.{param}"), &v, m))?;
+                let v = Value::of(v).ok_or_else(|| {
+                    err(
+                        format!("reference.set.{param}"),
+                        v,
+                        "must be a number or a word",
+                    )
+                })?;
+                rs = apply(&rs, param, &v)
+                    .map_err(|m| err(format!("reference.set.{param}"), &v, m))?;
             }
             Some(rs)
         }
@@ -370,7 +402,11 @@ fn known_params(s: &Scenario) -> Vec<String> {
     fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
         if let toml::Value::Table(t) = v {
             for (k, v) in t {
-                let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
                 walk(&path, v, out);
             }
         } else if !v.is_array() && prefix != "name" && prefix != "seed" {
@@ -400,7 +436,10 @@ pub fn apply(s: &Scenario, param: &str, v: &Value) -> Result<Scenario, String> {
                     let names: Vec<&str> = READINGS.iter().map(|(n, _)| *n).collect();
                     format!("must be one of {}", names.join(", "))
                 })?;
-            Scenario { reading, ..s.clone() }
+            Scenario {
+                reading,
+                ..s.clone()
+            }
         }
         ("noise.scale", Value::Num(k)) => scale_noise(s, *k)?,
         ("base" | "reading", Value::Num(_)) => return Err("must be a word".into()),
@@ -482,14 +521,21 @@ mod tests {
         let s = Sweep::from_toml(&text, "t").unwrap();
         assert_eq!(s.cells.len(), 4 * 2 * 2);
         let taus: Vec<f64> = s.axes[0].values.iter().filter_map(Value::num).collect();
-        assert_eq!(taus, vec![0.0, 0.1, 0.2, 0.3], "ranges round to what a person writes");
+        assert_eq!(
+            taus,
+            vec![0.0, 0.1, 0.2, 0.3],
+            "ranges round to what a person writes"
+        );
         for c in &s.cells {
             let sc = &c.scenario;
             assert_eq!(sc.params.tau, taus[c.index[0]]);
             assert_eq!((sc.agents, sc.duration), (4, 1.0));
             match c.index[1] {
                 0 => assert!(sc.noise.is_none()),
-                _ => assert_eq!(sc.noise.unwrap().sigma_p.mean, 2.0 * NoiseSchedule::PAPER.sigma_p.mean),
+                _ => assert_eq!(
+                    sc.noise.unwrap().sigma_p.mean,
+                    2.0 * NoiseSchedule::PAPER.sigma_p.mean
+                ),
             }
             assert_eq!(sc.reading, READINGS[if c.index[2] == 0 { 0 } else { 3 }].1);
         }
@@ -516,13 +562,41 @@ mod tests {
     #[test]
     fn bad_axes_are_one_line_naming_the_axis() {
         let cases = [
-            ("param = \"params.thta\"\nvalues = [1]", "axis 1 (params.thta)", "not a scenario parameter"),
-            ("param = \"params.tau\"\nvalues = [-1.0]", "axis 1 (params.tau)", "params.tau"),
-            ("param = \"params.tau\"\nvalues = []", "axis 1 (params.tau)", "at least one value"),
-            ("param = \"params.tau\"\nvalues = [\"abc\"]", "axis 1 (params.tau)", "must be a number"),
-            ("param = \"agents\"\nvalues = [2.5]", "axis 1 (agents)", "whole number"),
-            ("param = \"reading\"\nvalues = [\"literal\"]", "axis 1 (reading)", "must be one of"),
-            ("param = \"params.tau\"\nrange = { from = 0.0, to = 1.0, count = 0 }", "axis 1 (params.tau)", "count >= 1"),
+            (
+                "param = \"params.thta\"\nvalues = [1]",
+                "axis 1 (params.thta)",
+                "not a scenario parameter",
+            ),
+            (
+                "param = \"params.tau\"\nvalues = [-1.0]",
+                "axis 1 (params.tau)",
+                "params.tau",
+            ),
+            (
+                "param = \"params.tau\"\nvalues = []",
+                "axis 1 (params.tau)",
+                "at least one value",
+            ),
+            (
+                "param = \"params.tau\"\nvalues = [\"abc\"]",
+                "axis 1 (params.tau)",
+                "must be a number",
+            ),
+            (
+                "param = \"agents\"\nvalues = [2.5]",
+                "axis 1 (agents)",
+                "whole number",
+            ),
+            (
+                "param = \"reading\"\nvalues = [\"literal\"]",
+                "axis 1 (reading)",
+                "must be one of",
+            ),
+            (
+                "param = \"params.tau\"\nrange = { from = 0.0, to = 1.0, count = 0 }",
+                "axis 1 (params.tau)",
+                "count >= 1",
+            ),
         ];
         for (axis, field, needle) in cases {
             let e = Sweep::from_toml(&spec(&format!("[[axis]]\n{axis}\n")), "t")
@@ -534,7 +608,8 @@ mod tests {
         let e = Sweep::from_toml(&spec(""), "t").unwrap_err().to_string();
         assert!(e.contains("1 to 3 [[axis]]"), "{e}");
         let e = Sweep::from_toml(
-            &spec("[[axis]]\nparam = \"params.tau\"\nvalues = [0]\n").replace("path_length", "path_length_diff"),
+            &spec("[[axis]]\nparam = \"params.tau\"\nvalues = [0]\n")
+                .replace("path_length", "path_length_diff"),
             "t",
         )
         .unwrap_err()
