@@ -11,8 +11,9 @@ use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use swarmrt_agents::Controller;
+use swarmrt_protocol::StallPolicy;
 use swarmrt_record::{create_run_dir, default_run_dir, Summary};
-use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions};
+use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions, Misbehave};
 use swarmrt_runtime::clock::{run_clock, ClockOptions};
 use swarmrt_runtime::{transport, Result};
 use swarmrt_scenario::{InputError, Kill, Mode, Scenario, ScenarioFlags};
@@ -118,6 +119,42 @@ pub fn seconds_arg(s: &str) -> Result<f64, String> {
     parse_seconds(s).ok_or_else(|| format!("`{s}`: expected a time >= 0, e.g. 0.5s, 500ms or 2"))
 }
 
+/// How the clock treats an agent that stops answering.
+#[derive(Args, Clone, Debug)]
+pub struct StallArgs {
+    /// An agent silent this long is stalled: a `stall` event (default: 1 s in lockstep
+    /// and fast, 5 steps in realtime).
+    #[arg(long, value_name = "T", value_parser = positive_seconds_arg)]
+    pub stall_timeout: Option<f64>,
+    /// wait: keep waiting for a stalled agent (lockstep stays deterministic); drop:
+    /// take it out of the roster and go on.
+    #[arg(long, value_enum, default_value = "wait")]
+    pub stall_policy: StallPolicyArg,
+}
+
+/// `--stall-policy`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum StallPolicyArg {
+    Wait,
+    Drop,
+}
+
+impl From<StallPolicyArg> for StallPolicy {
+    fn from(p: StallPolicyArg) -> StallPolicy {
+        match p {
+            StallPolicyArg::Wait => StallPolicy::Wait,
+            StallPolicyArg::Drop => StallPolicy::Drop,
+        }
+    }
+}
+
+/// clap value parser: a time > 0 (`2s`, `500ms`).
+pub fn positive_seconds_arg(s: &str) -> Result<f64, String> {
+    parse_seconds(s)
+        .filter(|t| *t > 0.0)
+        .ok_or_else(|| format!("`{s}`: expected a time > 0, e.g. 1s or 200ms"))
+}
+
 /// The clock process of a run.
 #[derive(Args, Clone, Debug)]
 pub struct ClockArgs {
@@ -134,6 +171,11 @@ pub struct ClockArgs {
     /// Started by `run`: the run directory exists already, and `run` cleans up.
     #[arg(long, hide = true)]
     pub spawned: bool,
+    #[command(flatten)]
+    pub stall: StallArgs,
+    /// Dead agents will be restarted (set by `run --respawn`).
+    #[arg(long, hide = true)]
+    pub respawning: bool,
 }
 
 impl ClockArgs {
@@ -156,6 +198,16 @@ impl ClockArgs {
             .into());
         }
         opts.startup_timeout = Duration::from_secs_f64(self.startup_timeout);
+        opts.stall_timeout = self.stall.stall_timeout.map(Duration::from_secs_f64);
+        opts.stall_policy = self.stall.stall_policy.into();
+        opts.respawn = self.respawning;
+        if !self.spawned && transport::node_alive(&transport::config(&self.run)?, "clock") {
+            return Err(InputError::Other(format!(
+                "run `{}` already has a clock running (choose another --run)",
+                self.run
+            ))
+            .into());
+        }
         // SAFETY: getppid cannot fail.
         let parent = unsafe { libc::getppid() };
         let summary = run_clock(&scenario, &opts);
@@ -183,6 +235,9 @@ pub struct AgentArgs {
     /// Restart a dead agent: resume from its last published sample and rejoin the roster.
     #[arg(long)]
     pub rejoin: bool,
+    /// Test-only misbehaviour: late:EVERY:MS, hang:STEP:MS, nan:STEP or exit:STEP.
+    #[arg(long, hide = true)]
+    pub misbehave: Option<Misbehave>,
 }
 
 impl AgentArgs {
@@ -191,6 +246,7 @@ impl AgentArgs {
         let (scenario, _) = self.scenario.resolve()?;
         let mut opts = AgentOptions::new(&self.run, self.id);
         opts.rejoin = self.rejoin;
+        opts.misbehave = self.misbehave;
         let result = run_agent(&scenario, &opts, controller);
         if result.is_err() {
             // The clock died: the last agent out cleans up.

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
-use swarmrt::args::{seconds_arg, AgentArgs, ClockArgs, ModeArg, ScenarioArgs};
+use swarmrt::args::{seconds_arg, AgentArgs, ClockArgs, ModeArg, ScenarioArgs, StallArgs};
 use swarmrt::output::{draw, pid_range, print_faults, print_latency, print_summary};
 use swarmrt::progress::Bar;
 use swarmrt_runtime::engine::{default_controller, simulate};
@@ -96,6 +96,8 @@ struct RunArgs {
     /// `run` reports the fault and exits with 1.
     #[arg(long, value_name = "T", value_parser = seconds_arg)]
     kill_clock_at: Option<f64>,
+    #[command(flatten)]
+    stall: StallArgs,
 }
 
 #[derive(Args)]
@@ -228,6 +230,8 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
     opts.respawn = args.respawn.map(Duration::from_secs_f64);
     opts.kill_clock_at = args.kill_clock_at;
     opts.controller = default_controller().name().to_string();
+    opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
+    opts.stall_policy = args.stall.stall_policy.into();
     println!(
         "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
         scenario.name, scenario.agents, mode, scenario.duration

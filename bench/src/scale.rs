@@ -160,6 +160,7 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
         .into_iter()
         .chain(realtime.then(|| "--realtime".to_string()))
         .collect::<Vec<_>>(),
+        None,
     )?];
     for id in 0..n {
         pids.push(process::spawn(
@@ -173,6 +174,7 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
                 "--id".into(),
                 id.to_string(),
             ],
+            None,
         )?);
     }
     let reaper_rx = process::spawn_reaper();

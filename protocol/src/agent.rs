@@ -36,6 +36,8 @@ pub struct AgentConfig {
     /// Before the first tick, repeat the step-0 sample this often (the clock may start
     /// after the agent).
     pub announce_every_ns: u64,
+    /// The run's secret, carried in every sample (0 for a run started by hand).
+    pub token: u64,
 }
 
 impl AgentConfig {
@@ -47,6 +49,7 @@ impl AgentConfig {
             startup_timeout_ns: 60_000 * MS,
             clock_timeout_ns: 500 * MS,
             announce_every_ns: 100 * MS,
+            token: 0,
         }
     }
 }
@@ -62,6 +65,8 @@ pub enum TickReply {
     Stop,
     /// The clock runs another scenario: this agent must not take part.
     WrongScenario,
+    /// Another process (`owner`) already is this agent: this one must not take part.
+    Duplicate { owner: u32 },
 }
 
 /// What to do while no tick arrives.
@@ -164,6 +169,7 @@ impl AgentCore {
     fn wire(&self, s: &Sample) -> StateSample {
         let mut w = StateSample::new(self.cfg.id, self.cfg.pid, s);
         w.flags |= self.rejoin_flag;
+        w.token = self.cfg.token;
         w
     }
 
@@ -213,6 +219,9 @@ impl AgentCore {
         }
         let k = header.step;
         let id = self.cfg.id;
+        if let Some(owner) = self.owner(entries) {
+            return TickReply::Duplicate { owner };
+        }
         if first && self.cfg.rejoin {
             self.resume(k, entries);
         }
@@ -242,6 +251,14 @@ impl AgentCore {
             self.rejoin_flag = 0;
         }
         TickReply::Answered
+    }
+
+    /// The other process the clock accepts as this agent, if there is one. A rejoining
+    /// agent takes over a dead slot, so only a fresh one checks.
+    fn owner(&self, entries: &[StateSample]) -> Option<u32> {
+        let mine = entries.get(self.cfg.id as usize)?;
+        let taken = !self.cfg.rejoin && mine.is(flags::VALID) && mine.is(flags::ALIVE);
+        (taken && mine.pid != self.cfg.pid).then_some(mine.pid)
     }
 
     /// A rejoining agent resumes, at tick `k`, from the last sample the clock has of it.

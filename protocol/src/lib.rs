@@ -20,7 +20,7 @@ pub mod roster;
 pub mod rows;
 
 pub use agent::{AgentConfig, AgentCore, Idle, TickReply};
-pub use clock::{Action, ClockConfig, ClockCore, Poll};
+pub use clock::{Action, ClockConfig, ClockCore, Poll, StallPolicy};
 pub use message::{flags, Control, ControlMessage, Progress, StateSample, TickHeader, TICK_STOP};
 pub use roster::Roster;
 

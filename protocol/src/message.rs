@@ -28,9 +28,12 @@ pub struct StateSample {
     pub p: [f64; 3],
     pub v: [f64; 3],
     pub u: [f64; 3],
-    /// The sending agent's process id (the clock's kills go to it).
+    /// The sending agent's process id (the clock's kills go to it). In a tick: the
+    /// process the clock accepts for that agent.
     pub pid: u32,
     pub _pad: u32,
+    /// The run's secret (0 in a tick, and in a run started by hand).
+    pub token: u64,
     /// The tick this sample answers.
     pub tick: u64,
     /// The agent woke and read the tick.
@@ -123,6 +126,8 @@ pub struct ControlMessage {
     pub pid: u32,
     pub _pad: u32,
     pub at_ns: u64,
+    /// The run's secret: the clock obeys only the supervisor that started it.
+    pub token: u64,
 }
 
 impl From<Control> for ControlMessage {
@@ -140,8 +145,8 @@ impl From<Control> for ControlMessage {
                 kind: 2,
                 agent,
                 pid,
-                _pad: 0,
                 at_ns: exited_ns,
+                ..Default::default()
             },
             Control::Respawned { agent, pid } => ControlMessage {
                 kind: 3,

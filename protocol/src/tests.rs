@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use swarmrt_agents::{Agent, DVec3, Flocking, Sample, StepContext, SwarmQueues};
-use swarmrt_record::{AgentFrame, Change, Detection, Event};
+use swarmrt_record::{AgentFrame, Change, Detection, Event, Refusal};
 use swarmrt_scenario::{init, Kill, Mode, Scenario};
 
 use crate::*;
@@ -571,4 +571,206 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
             silent_ns: 600 * MS
         }
     );
+}
+
+#[test]
+fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
+    let s = scenario(3, &[]);
+    let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
+    let initial = init::initial_state(&s).unwrap()[1];
+    let mut cfg = AgentConfig::new(1, 999);
+    cfg.token = 0;
+    let mut impostor = AgentCore::new(&s, initial, Arc::new(Flocking), cfg);
+    swarm.announce(0..3);
+    let w = impostor.announce(swarm.now).unwrap();
+    swarm.clock.on_state(w, swarm.now);
+    swarm.clock.on_state(w, swarm.now); // logged once
+    swarm.collect();
+    assert_eq!(
+        swarm.events,
+        vec![Event::Refused {
+            agent: 1,
+            pid: 999,
+            reason: Refusal::DuplicateAgent
+        }]
+    );
+    swarm.publish();
+    let (header, entries) = swarm.tick.clone().unwrap();
+    assert_eq!(entries[1].pid, 101, "the tick names the accepted process");
+    assert_eq!(
+        impostor.on_tick(&header, &entries, 0, &mut || 0),
+        TickReply::Duplicate { owner: 101 }
+    );
+    // The impostor changed nothing: the run equals a run without it.
+    swarm.deliver_all();
+    swarm.run_to_end();
+    assert_eq!(swarm.rows, reference(&s));
+    assert_eq!(swarm.clock.report("r").faults.refused, 1);
+}
+
+#[test]
+fn with_a_secret_samples_and_control_without_it_are_refused() {
+    let s = scenario(2, &[]);
+    let mut cfg = ClockConfig::new(&s, Mode::Lockstep);
+    cfg.token = Some(42);
+    let mut clock = ClockCore::new(cfg);
+    let initial = init::initial_state(&s).unwrap();
+    let mut agents: Vec<AgentCore> = (0..2)
+        .map(|j| {
+            let mut c = AgentConfig::new(j, 100 + j);
+            c.token = 42;
+            AgentCore::new(&s, initial[j as usize], Arc::new(Flocking), c)
+        })
+        .collect();
+    for a in &mut agents {
+        clock.on_state(a.announce(0).unwrap(), 0);
+    }
+    let mut stranger = agents[0].announce(0).unwrap();
+    stranger.token = 7;
+    stranger.pid = 555;
+    clock.on_state(stranger, 0);
+    let stop = ControlMessage::from(Control::Stop);
+    clock.on_control_message(&stop, 0);
+    let events: Vec<Event> = clock
+        .take_actions()
+        .into_iter()
+        .filter_map(|a| match a {
+            Action::Event(e) => Some(e.event),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        events,
+        vec![
+            Event::Refused {
+                agent: 0,
+                pid: 555,
+                reason: Refusal::WrongToken
+            },
+            Event::ControlRefused { pid: 0 },
+        ]
+    );
+    // The forged stop was not obeyed: the run starts.
+    assert!(matches!(clock.poll(0), Poll::Publish { .. }));
+    let signed = ControlMessage {
+        token: 42,
+        ..ControlMessage::from(Control::Stop)
+    };
+    clock.on_control_message(&signed, 0);
+    assert_eq!(clock.tick_header(0).flags, 0);
+    clock.published(0);
+    assert!(matches!(clock.poll(0), Poll::Publish { at: None }));
+    assert_eq!(clock.tick_header(0).flags, TICK_STOP);
+}
+
+#[test]
+fn a_non_finite_state_is_never_perceived_and_its_agent_leaves() {
+    let mut swarm = Swarm::new(scenario(3, &[]), Mode::Lockstep);
+    swarm.announce(0..3);
+    swarm.publish();
+    swarm.deliver(0, 0);
+    swarm.deliver(1, 0);
+    let mut bad = swarm.clock.tick_entry(2);
+    bad.step = 1;
+    bad.tick = 0;
+    bad.pid = 102;
+    bad.p[0] = f64::NAN;
+    swarm.clock.on_state(bad, swarm.now);
+    swarm.collect();
+    assert!(swarm.kills.contains(&(2, 102)));
+    assert!(swarm.events.contains(&Event::Faulty {
+        agent: 2,
+        pid: 102,
+        step: 1
+    }));
+    assert!(swarm.clock.gathered(1));
+    swarm.publish();
+    let (_, entries) = swarm.tick.clone().unwrap();
+    assert!(entries.iter().all(|e| e.is_finite()));
+    assert!(!entries[2].is(flags::ALIVE));
+    assert_eq!(swarm.clock.report("r").faults.faulty, 1);
+}
+
+#[test]
+fn a_stalled_agent_is_reported_then_waited_for_or_dropped() {
+    for policy in [StallPolicy::Wait, StallPolicy::Drop] {
+        let s = scenario(2, &[]);
+        let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
+        let mut cfg = ClockConfig::new(&s, Mode::Lockstep);
+        cfg.stall_policy = policy;
+        swarm.clock = ClockCore::new(cfg);
+        swarm.announce(0..2);
+        swarm.publish();
+        swarm.deliver(0, 0);
+        swarm.now += 1_200 * MS;
+        let _ = swarm.poll();
+        let stall = swarm
+            .events
+            .iter()
+            .find_map(|e| match e {
+                Event::Stall {
+                    agent: 1,
+                    step: 0,
+                    waited_ms,
+                } => Some(*waited_ms),
+                _ => None,
+            })
+            .expect("a stall event");
+        assert!(stall >= 1000.0, "{stall}");
+        match policy {
+            StallPolicy::Wait => {
+                assert!(!swarm.clock.gathered(1));
+                swarm.deliver(1, 0);
+                swarm.collect();
+                assert!(swarm
+                    .events
+                    .iter()
+                    .any(|e| matches!(e, Event::StallEnd { agent: 1, .. })));
+            }
+            StallPolicy::Drop => {
+                assert!(swarm.clock.gathered(1), "a dropped agent is not waited for");
+                assert!(!swarm.clock.roster().is_alive(1));
+            }
+        }
+        let report = swarm.clock.report("r");
+        assert_eq!(report.faults.stalls, 1);
+    }
+}
+
+#[test]
+fn a_run_whose_agents_are_all_dead_ends_at_once_unless_a_respawn_comes() {
+    for respawn in [false, true] {
+        let s = scenario(2, &[]);
+        let mut cfg = ClockConfig::new(&s, Mode::Lockstep);
+        cfg.respawn = respawn;
+        let mut swarm = Swarm::new(s, Mode::Lockstep);
+        swarm.clock = ClockCore::new(cfg);
+        swarm.announce(0..2);
+        swarm.publish();
+        for j in 0..2u32 {
+            let dead = Control::Dead {
+                agent: j,
+                pid: 100 + j,
+                exited_ns: swarm.now,
+            };
+            swarm.clock.on_control(dead, swarm.now);
+        }
+        let p = swarm.poll();
+        if respawn {
+            // The run goes on (paced: it waits for the next tick) until the respawn.
+            assert!(
+                matches!(p, Poll::Wait { .. } | Poll::Publish { at: Some(_) }),
+                "{p:?}"
+            );
+            assert_eq!(swarm.clock.failure(), None);
+        } else {
+            assert_eq!(p, Poll::Publish { at: None });
+            assert_eq!(swarm.clock.tick_header(0).flags, TICK_STOP);
+            assert!(swarm
+                .clock
+                .failure()
+                .unwrap()
+                .contains("every agent is dead"));
+        }
+    }
 }

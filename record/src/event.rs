@@ -19,6 +19,20 @@ pub enum Detection {
     DeadNode,
     /// Its pid no longer exists.
     PidGone,
+    /// It published a state that is not finite; the clock killed it.
+    Faulty,
+    /// It stalled past the stall timeout under `--stall-policy drop`.
+    Stalled,
+}
+
+/// Why the clock refused a sample or a control message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Refusal {
+    /// It did not carry the run's secret: not a process of this run's supervisor.
+    WrongToken,
+    /// Another process already is this agent.
+    DuplicateAgent,
 }
 
 /// How the roster changed.
@@ -65,6 +79,32 @@ pub enum Event {
     Respawn { agent: usize, pid: u32, step: u64 },
     /// A respawned agent's first sample arrived: it is back in the roster from `step`.
     Rejoin { agent: usize, pid: u32, step: u64 },
+    /// A sample claiming to be agent `agent`, from process `pid`, was refused (logged
+    /// once per process); the trajectory never sees it.
+    Refused {
+        agent: usize,
+        pid: u32,
+        reason: Refusal,
+    },
+    /// A control message without the run's secret was refused.
+    ControlRefused { pid: u32 },
+    /// Agent `agent` published a non-finite state at `step`: no neighbour perceives it,
+    /// and it leaves the roster.
+    Faulty { agent: usize, pid: u32, step: u64 },
+    /// Agent `agent` has not answered the tick of `step` for `waited_ms`.
+    Stall {
+        agent: usize,
+        step: u64,
+        waited_ms: f64,
+    },
+    /// A stalled agent answered again (`stalled_ms` after its stall began).
+    StallEnd {
+        agent: usize,
+        step: u64,
+        stalled_ms: f64,
+    },
+    /// The run ended early: `reason`.
+    RunFailed { reason: String },
     /// Realtime: the agent's state of step `step + 1` was not in by the deadline of the
     /// tick of `step`; its neighbours perceive its previous (stale) sample.
     DeadlineMiss { agent: usize, step: u64 },
@@ -74,7 +114,13 @@ impl Event {
     /// The step the event belongs to, if any.
     pub fn step(&self) -> Option<u64> {
         match self {
-            Event::StartupTimeout { .. } => None,
+            Event::StartupTimeout { .. }
+            | Event::ControlRefused { .. }
+            | Event::Refused { .. }
+            | Event::RunFailed { .. } => None,
+            Event::Faulty { step, .. }
+            | Event::Stall { step, .. }
+            | Event::StallEnd { step, .. } => Some(*step),
             Event::Kill { step, .. }
             | Event::DeathDetected { step, .. }
             | Event::ExitConfirmed { step, .. }

@@ -80,36 +80,29 @@ pub fn write_resolved_scenario(
     Ok(path)
 }
 
-/// A writer that hashes what passes through it.
-struct Hashing<W> {
-    inner: W,
-    hash: Sha256,
-}
-
-impl<W: Write> Write for Hashing<W> {
-    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        let n = self.inner.write(buf)?;
-        self.hash.update(&buf[..n]);
-        Ok(n)
-    }
-    fn flush(&mut self) -> io::Result<()> {
-        self.inner.flush()
-    }
-}
-
 /// Writes a run directory step by step.
 ///
 /// Each step's rows go out in one `write` of whole lines, so whatever kills the writer
-/// (even SIGKILL) leaves only complete steps behind.
+/// (even SIGKILL) leaves only complete steps behind. A write that fails (a full disk)
+/// is cut back to the last whole step, in both CSVs, and the error names the file.
 pub struct RunWriter {
     dir: PathBuf,
     scenario: Scenario,
     radius: Vec<f64>,
-    trajectories: Hashing<File>,
+    trajectories: File,
+    /// SHA-256 of trajectories.csv's whole steps.
+    hash: Sha256,
     metrics: File,
+    /// The files' lengths after the last whole step.
+    lengths: (u64, u64),
     line: String,
     outcome: OutcomeAcc,
     last_step: Option<u64>,
+}
+
+/// An I/O error that names its file.
+fn named(path: &Path, e: io::Error) -> io::Error {
+    io::Error::new(e.kind(), format!("{}: {e}", path.display()))
 }
 
 impl RunWriter {
@@ -117,14 +110,23 @@ impl RunWriter {
     /// run) and opens the CSVs. `dir` must exist (see [`create_run_dir`]).
     pub fn create(dir: &Path, scenario: &Scenario, initial: &[Kinematics]) -> io::Result<Self> {
         write_resolved_scenario(dir, scenario, initial)?;
-        let mut trajectories = Hashing {
-            inner: File::create(dir.join("trajectories.csv"))?,
-            hash: Sha256::new(),
+        let open = |name: &str, header: &str| -> io::Result<File> {
+            let path = dir.join(name);
+            let mut f = File::create(&path).map_err(|e| named(&path, e))?;
+            f.write_all(format!("{header}\n").as_bytes())
+                .map_err(|e| named(&path, e))?;
+            Ok(f)
         };
-        trajectories.write_all(format!("{TRAJECTORIES_HEADER}\n").as_bytes())?;
-        let mut metrics = File::create(dir.join("metrics.csv"))?;
-        metrics.write_all(format!("{METRICS_HEADER}\n").as_bytes())?;
+        let trajectories = open("trajectories.csv", TRAJECTORIES_HEADER)?;
+        let metrics = open("metrics.csv", METRICS_HEADER)?;
+        let mut hash = Sha256::new();
+        hash.update(format!("{TRAJECTORIES_HEADER}\n").as_bytes());
         Ok(RunWriter {
+            hash,
+            lengths: (
+                TRAJECTORIES_HEADER.len() as u64 + 1,
+                METRICS_HEADER.len() as u64 + 1,
+            ),
             dir: dir.to_path_buf(),
             radius: scenario.agent_params().iter().map(|p| p.r).collect(),
             outcome: OutcomeAcc::new(scenario.steps(), scenario.dt),
@@ -148,11 +150,27 @@ impl RunWriter {
         for a in agents {
             schema::trajectory_line(line, step, t, a);
         }
-        self.trajectories.write_all(line.as_bytes())?;
         let m = step_metrics(agents, &self.radius);
-        line.clear();
-        schema::metrics_line(line, step, t, &m);
-        self.metrics.write_all(line.as_bytes())?;
+        let mut metrics_line = String::new();
+        schema::metrics_line(&mut metrics_line, step, t, &m);
+        let wrote = self
+            .trajectories
+            .write_all(self.line.as_bytes())
+            .map_err(|e| (e, "trajectories.csv"))
+            .and_then(|_| {
+                self.metrics
+                    .write_all(metrics_line.as_bytes())
+                    .map_err(|e| (e, "metrics.csv"))
+            });
+        if let Err((e, name)) = wrote {
+            // Keep whole steps only: cut both files back to the last one.
+            let _ = self.trajectories.set_len(self.lengths.0);
+            let _ = self.metrics.set_len(self.lengths.1);
+            return Err(named(&self.dir.join(name), e));
+        }
+        self.hash.update(self.line.as_bytes());
+        self.lengths.0 += self.line.len() as u64;
+        self.lengths.1 += metrics_line.len() as u64;
         self.outcome.add(step, &m);
         self.last_step = Some(step);
         Ok(m)
@@ -174,11 +192,11 @@ impl RunWriter {
             dt: s.dt,
             seed: s.seed,
             outcome: self.outcome.outcome(),
-            trajectory_sha256: hex(&self.trajectories.hash.finalize_reset()),
+            trajectory_sha256: hex(&self.hash.finalize_reset()),
             process: end.process,
-            fault: None,
+            fault: end.fault,
         };
-        write_summary(&self.dir, &summary)?;
+        write_summary(&self.dir, &summary).map_err(|e| named(&self.dir.join("summary.json"), e))?;
         Ok(summary)
     }
 }
@@ -191,4 +209,6 @@ pub struct RunEnd {
     pub controller: String,
     pub completed: bool,
     pub process: Option<ProcessReport>,
+    /// Why the run ended early, if it did.
+    pub fault: Option<String>,
 }

@@ -17,7 +17,7 @@ pub mod recorder;
 pub mod schema;
 pub mod summary;
 
-pub use event::{Change, Detection, Event, EventRecord};
+pub use event::{Change, Detection, Event, EventRecord, Refusal};
 pub use files::{create_run_dir, default_run_dir, write_resolved_scenario, RunEnd, RunWriter};
 pub use latency::{Latency, LatencyReport, Stage};
 pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};

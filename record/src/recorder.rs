@@ -6,6 +6,8 @@
 
 use std::thread::JoinHandle;
 
+use std::sync::{Arc, OnceLock};
+
 use crossbeam::channel::{bounded, Receiver, Sender};
 
 use crate::event::EventRecord;
@@ -28,8 +30,10 @@ enum Msg {
 /// A [`RunWriter`] running on its own thread.
 pub struct Recorder {
     tx: Option<Sender<Msg>>,
-    handle: Option<JoinHandle<std::io::Result<RunWriter>>>,
+    handle: Option<JoinHandle<(RunWriter, std::io::Result<()>)>>,
     recorded: Receiver<Recorded>,
+    /// The first write error, naming its file, as soon as it happens.
+    failed: Arc<OnceLock<String>>,
 }
 
 impl Recorder {
@@ -38,38 +42,69 @@ impl Recorder {
     pub fn spawn(mut writer: RunWriter, depth: usize) -> Self {
         let (tx, rx) = bounded::<Msg>(depth);
         let (rec_tx, recorded) = bounded::<Recorded>(1024);
+        let failed = Arc::new(OnceLock::new());
+        let fail = failed.clone();
         let handle = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || {
-                let mut events: Option<std::io::BufWriter<std::fs::File>> = None;
-                for msg in rx {
-                    match msg {
-                        Msg::Step(step, frames) => {
-                            let metrics = writer.step(step, &frames)?;
-                            // A full progress queue only means nobody is looking.
-                            let _ = rec_tx.try_send(Recorded { step, metrics });
-                        }
-                        Msg::Event(event) => {
-                            if events.is_none() {
-                                let f = std::fs::File::create(writer.dir().join("events.jsonl"))?;
-                                events = Some(std::io::BufWriter::new(f));
-                            }
-                            if let Some(w) = events.as_mut() {
-                                use std::io::Write;
-                                writeln!(w, "{}", event.to_line())?;
-                                w.flush()?;
-                            }
-                        }
-                    }
+                let result = Self::work(&mut writer, rx, rec_tx);
+                if let Err(e) = &result {
+                    let _ = fail.set(e.to_string());
                 }
-                Ok(writer)
+                (writer, result)
             })
             .ok();
         Recorder {
             tx: Some(tx),
             handle,
             recorded,
+            failed,
         }
+    }
+
+    /// The writer thread's loop.
+    fn work(
+        writer: &mut RunWriter,
+        rx: Receiver<Msg>,
+        rec_tx: Sender<Recorded>,
+    ) -> std::io::Result<()> {
+        let mut events: Option<std::io::BufWriter<std::fs::File>> = None;
+        for msg in rx {
+            match msg {
+                Msg::Step(step, frames) => {
+                    let metrics = writer.step(step, &frames)?;
+                    // A full progress queue only means nobody is looking.
+                    let _ = rec_tx.try_send(Recorded { step, metrics });
+                }
+                Msg::Event(event) => {
+                    if events.is_none() {
+                        events = Some(Self::events_file(writer.dir())?);
+                    }
+                    if let Some(w) = events.as_mut() {
+                        use std::io::Write;
+                        let path = writer.dir().join("events.jsonl");
+                        let named = |e: std::io::Error| {
+                            std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+                        };
+                        writeln!(w, "{}", event.to_line()).map_err(named)?;
+                        w.flush().map_err(named)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The first write error (it names the file), once the writer has failed.
+    pub fn error(&self) -> Option<String> {
+        self.failed.get().cloned()
+    }
+
+    fn events_file(dir: &std::path::Path) -> std::io::Result<std::io::BufWriter<std::fs::File>> {
+        let path = dir.join("events.jsonl");
+        std::fs::File::create(&path)
+            .map(std::io::BufWriter::new)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
     }
 
     /// Queues step `step`. Fails only if the writer thread has stopped (an I/O error,
@@ -92,19 +127,25 @@ impl Recorder {
         self.recorded.try_iter()
     }
 
-    /// Drains the queue, then writes summary.json.
-    pub fn finish(mut self, end: RunEnd) -> std::io::Result<Summary> {
-        let writer = self.join()?;
-        writer.finish(end)
+    /// Drains the queue, then writes summary.json. After a write error the summary is
+    /// still written, with the error as its `fault`, and the error is returned.
+    pub fn finish(mut self, mut end: RunEnd) -> std::io::Result<Summary> {
+        let (writer, result) = self.join()?;
+        if let Err(e) = &result {
+            end.completed = false;
+            end.fault = Some(format!("cannot write the run files: {e}"));
+        }
+        let summary = writer.finish(end)?;
+        result.map(|_| summary)
     }
 
-    /// Drains the queue and returns the writer with the outcome so far.
-    fn join(&mut self) -> std::io::Result<RunWriter> {
+    /// Drains the queue and returns the writer with how its writing went.
+    fn join(&mut self) -> std::io::Result<(RunWriter, std::io::Result<()>)> {
         drop(self.tx.take());
         match self.handle.take() {
             Some(h) => h
                 .join()
-                .map_err(|_| std::io::Error::other("recorder thread panicked"))?,
+                .map_err(|_| std::io::Error::other("recorder thread panicked")),
             None => Err(std::io::Error::other("cannot start the recorder thread")),
         }
     }

@@ -72,6 +72,19 @@ pub struct FaultReport {
     pub detection_ms_p50: Option<f64>,
     /// Rows that could not be written (a sample never arrived).
     pub rows_lost: u64,
+    /// Agents that published a non-finite state.
+    #[serde(default)]
+    pub faulty: u64,
+    /// Samples or control messages refused (wrong secret, duplicate agent), counted once
+    /// per process.
+    #[serde(default)]
+    pub refused: u64,
+    /// Stalls: an agent silent past the stall timeout.
+    #[serde(default)]
+    pub stalls: u64,
+    /// Wall time the run spent waiting on stalled agents (s).
+    #[serde(default)]
+    pub stalled_s: f64,
 }
 
 /// Writes `summary.json` atomically (write, then rename), so a reader never sees half.

@@ -13,7 +13,7 @@ use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickReply};
 use swarmrt_scenario::{init, InputError, Scenario};
 
 use crate::error::{Error, Result};
-use crate::process::{stop_flag, trim_startup_memory};
+use crate::process::{private_files, stop_flag, token, trim_startup_memory};
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wire::{monotonic_ns, samples, WireSample};
 
@@ -35,6 +35,62 @@ pub struct AgentOptions {
     pub rejoin: bool,
     /// Give up if no clock ever appears within this time.
     pub startup_timeout: Duration,
+    /// A test-only misbehaviour.
+    pub misbehave: Option<Misbehave>,
+}
+
+/// How a test agent misbehaves (the end-to-end fault tests start such agents, in the
+/// manner of dora's misbehaving test nodes). The forms are `late:EVERY:MS`,
+/// `hang:STEP:MS`, `nan:STEP` and `exit:STEP`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Misbehave {
+    /// Sleep `ms` before answering every `every`-th tick.
+    Late { every: u64, ms: u64 },
+    /// At tick `at`, stop answering for `ms`, then go on.
+    Hang { at: u64, ms: u64 },
+    /// From tick `at` on, publish NaN positions.
+    Nan { at: u64 },
+    /// At tick `at`, exit with code 0.
+    Exit { at: u64 },
+}
+
+impl std::str::FromStr for Misbehave {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let f: Vec<&str> = s.split(':').collect();
+        let num = |i: usize| f.get(i).and_then(|x| x.parse::<u64>().ok());
+        let parsed = match (f[0], f.len()) {
+            ("late", 3) => num(1).zip(num(2)).map(|(every, ms)| Misbehave::Late {
+                every: every.max(1),
+                ms,
+            }),
+            ("hang", 3) => num(1)
+                .zip(num(2))
+                .map(|(at, ms)| Misbehave::Hang { at, ms }),
+            ("nan", 2) => num(1).map(|at| Misbehave::Nan { at }),
+            ("exit", 2) => num(1).map(|at| Misbehave::Exit { at }),
+            _ => None,
+        };
+        parsed.ok_or_else(|| {
+            format!("`{s}`: expected late:EVERY:MS, hang:STEP:MS, nan:STEP or exit:STEP")
+        })
+    }
+}
+
+impl Misbehave {
+    /// Acts before the answers to tick `k` are sent; false: exit now.
+    fn before_send(&self, k: u64, out: &mut [StateSample]) -> bool {
+        match *self {
+            Misbehave::Late { every, ms } if k % every == every - 1 => {
+                std::thread::sleep(Duration::from_millis(ms));
+            }
+            Misbehave::Hang { at, ms } if k == at => std::thread::sleep(Duration::from_millis(ms)),
+            Misbehave::Nan { at } if k >= at => out.iter_mut().for_each(|w| w.p[0] = f64::NAN),
+            Misbehave::Exit { at } if k >= at => return false,
+            _ => {}
+        }
+        true
+    }
 }
 
 impl AgentOptions {
@@ -44,6 +100,7 @@ impl AgentOptions {
             id,
             rejoin: false,
             startup_timeout: Duration::from_secs(60),
+            misbehave: None,
         }
     }
 }
@@ -75,6 +132,7 @@ pub fn run_agent(
         let expected = format!("must be an agent id in 0..={}", n - 1);
         return Err(InputError::range("--id", id, expected).into());
     }
+    private_files();
     let stop = stop_flag();
     let config = transport::config(&opts.run)?;
     let node = transport::node(&config, &format!("agent-{id}"))?;
@@ -89,6 +147,7 @@ pub fn run_agent(
     let initial = init::initial_state(scenario)?[id as usize];
     let mut cfg = AgentConfig::new(id, std::process::id());
     cfg.rejoin = opts.rejoin;
+    cfg.token = token().unwrap_or(0);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
     let mut core = AgentCore::new(scenario, initial, controller, cfg);
     trim_startup_memory();
@@ -137,9 +196,22 @@ pub fn run_agent(
                     "agent {id}: this agent's scenario differs from the clock's (give both the same scenario and flags)"
                 )))
             }
+            TickReply::Duplicate { owner } => {
+                return Err(Error::Fault(format!(
+                    "agent {id} of run {} is already running as pid {owner}; this process (pid {}) takes no part",
+                    opts.run,
+                    std::process::id()
+                )))
+            }
             TickReply::Answered | TickReply::Ignored => {}
         }
-        for w in core.take_outbox() {
+        let mut out: Vec<StateSample> = core.take_outbox().collect();
+        if let Some(m) = &opts.misbehave {
+            if !m.before_send(header.step, &mut out) {
+                return Ok(AgentExit::Stopped);
+            }
+        }
+        for w in out {
             send(&publisher, &state_ready, w)?;
         }
     }

@@ -10,12 +10,12 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
-use swarmrt_protocol::{Action, ClockConfig, ClockCore, Poll};
+use swarmrt_protocol::{Action, ClockConfig, ClockCore, Control, Poll, StallPolicy};
 use swarmrt_record::{Detection, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
 use crate::error::{Error, Result};
-use crate::process::stop_flag;
+use crate::process::{private_files, stop_flag, token};
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wire::{monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireTick};
 
@@ -30,6 +30,12 @@ pub struct ClockOptions {
     pub startup_timeout: Duration,
     /// The controller's name, for the summary.
     pub controller: String,
+    /// An agent silent this long is stalled (default: 1 s in lockstep and fast, 5 steps
+    /// in realtime).
+    pub stall_timeout: Option<Duration>,
+    pub stall_policy: StallPolicy,
+    /// Dead agents will be restarted: a run whose agents are all dead waits for them.
+    pub respawn: bool,
 }
 
 impl ClockOptions {
@@ -39,7 +45,10 @@ impl ClockOptions {
             mode,
             out: out.to_path_buf(),
             startup_timeout: Duration::from_secs(60),
-            controller: "fda-flocking".into(),
+            controller: "flocking".into(),
+            stall_timeout: None,
+            stall_policy: StallPolicy::Wait,
+            respawn: false,
         }
     }
 }
@@ -73,9 +82,7 @@ impl Ports {
     /// Feeds everything waiting in the subscribers to the core.
     fn drain(&self, core: &mut ClockCore) -> Result<()> {
         while let Some(c) = self.control.receive().map_err(ipc("receive control"))? {
-            if let Some(c) = c.0.control() {
-                core.on_control(c, monotonic_ns());
-            }
+            core.on_control_message(&c.0, monotonic_ns());
         }
         while let Some(sample) = self.states.receive().map_err(ipc("receive state"))? {
             let w = sample.0;
@@ -99,9 +106,24 @@ impl Ports {
     }
 }
 
+/// The clock core of `scenario` as `opts` configure it.
+fn core(scenario: &Scenario, opts: &ClockOptions) -> ClockCore {
+    let mut cfg = ClockConfig::new(scenario, opts.mode);
+    cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
+    if let Some(t) = opts.stall_timeout {
+        cfg.stall_timeout_ns = t.as_nanos() as u64;
+    }
+    cfg.stall_policy = opts.stall_policy;
+    cfg.respawn = opts.respawn;
+    cfg.token = token();
+    ClockCore::new(cfg)
+}
+
 /// Runs the clock of `scenario` to the end (or until stopped) and returns the summary
-/// it wrote to `opts.out`.
+/// it wrote to `opts.out`. A run that ended early (every agent dead, the run files not
+/// writable, agents that never started) still writes its summary, then returns the error.
 pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
+    private_files();
     let stop = stop_flag();
     transport::raise_fd_limit();
     let config = transport::config(&opts.run)?;
@@ -110,16 +132,18 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let ports = Ports::open(&services, scenario.agents)?;
     let initial = init::initial_state(scenario)?;
     let recorder = Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256);
-
-    let mut cfg = ClockConfig::new(scenario, opts.mode);
-    cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
-    let mut core = ClockCore::new(cfg);
+    let mut core = core(scenario, opts);
     let mut gamma = f64::NAN;
     let mut failure = None;
     loop {
         ports.drain(&mut core)?;
         if stop.load(Ordering::SeqCst) {
-            core.on_control(swarmrt_protocol::Control::Stop, monotonic_ns());
+            core.on_control(Control::Stop, monotonic_ns());
+        }
+        if let Some(e) = recorder.error().filter(|_| failure.is_none()) {
+            // A write error stops the run at once; the record keeps whole steps.
+            failure = Some(Error::Fault(format!("cannot write the run files: {e}")));
+            core.on_control(Control::Stop, monotonic_ns());
         }
         let poll = core.poll(monotonic_ns());
         let done = poll == Poll::Done;
@@ -153,16 +177,30 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
             break;
         }
     }
-    core.latency().write(&opts.out)?;
+    finish(core, recorder, opts, failure)
+}
+
+/// Writes the latency files and the summary; returns the run's failure, if any.
+fn finish(
+    core: ClockCore,
+    recorder: Recorder,
+    opts: &ClockOptions,
+    failure: Option<Error>,
+) -> Result<Summary> {
+    let failure = failure.or_else(|| core.failure().map(|f| Error::Fault(f.to_string())));
+    let latency = core.latency().write(&opts.out);
     let summary = recorder.finish(RunEnd {
         engine: format!("run {}", opts.mode.name()),
         controller: opts.controller.clone(),
         completed: core.completed(),
         process: Some(core.report(&opts.run)),
-    })?;
-    match failure {
-        Some(e) => Err(e),
-        None => Ok(summary),
+        fault: failure.as_ref().map(|e| e.to_string()),
+    });
+    match (failure, summary, latency) {
+        (Some(e), _, _) => Err(e),
+        (None, Err(e), _) => Err(Error::Fault(format!("cannot write the run files: {e}"))),
+        (None, Ok(_), Err(e)) => Err(Error::Fault(format!("cannot write the latency files: {e}"))),
+        (None, Ok(s), Ok(())) => Ok(s),
     }
 }
 

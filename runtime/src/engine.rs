@@ -195,6 +195,7 @@ pub fn simulate(
     threads: Option<usize>,
 ) -> Result<Summary> {
     let initial = init::initial_state(scenario)?;
+    crate::process::private_files();
     create_run_dir(dir)?;
     let name = controller.name().to_string();
     let recorder = Recorder::spawn(RunWriter::create(dir, scenario, &initial)?, 64);
@@ -215,6 +216,7 @@ pub fn simulate(
         controller: name,
         completed: true,
         process: None,
+        fault: None,
     })?)
 }
 

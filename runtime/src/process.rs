@@ -95,10 +95,15 @@ pub fn spawn_reaper() -> Receiver<Exit> {
 
 /// Starts one child in its own process group. If we die it gets SIGTERM, on which it
 /// stops cleanly (the clock then tells the agents and removes the run's files). Never
-/// `wait()` on it through std: reap it with `waitpid`.
-pub fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
+/// `wait()` on it through std: reap it with `waitpid`. `token` is handed down in the
+/// environment ([`TOKEN_VAR`]), where `ps` does not show it.
+pub fn spawn(exe: &Path, args: &[String], token: Option<u64>) -> Result<u32> {
     let parent = std::process::id() as libc::pid_t;
     let mut cmd = Command::new(exe);
+    match token {
+        Some(t) => cmd.env(TOKEN_VAR, t.to_string()),
+        None => cmd.env_remove(TOKEN_VAR),
+    };
     cmd.args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -122,4 +127,81 @@ pub fn spawn(exe: &Path, args: &[String]) -> Result<u32> {
         .map_err(|e| Error::Fault(format!("cannot start {}: {e}", exe.display())))?;
     // The reaper thread collects it; never wait() on the Child.
     Ok(child.id())
+}
+
+/// The environment variable that hands the run's secret to the processes it starts.
+pub const TOKEN_VAR: &str = "SWARMRT_TOKEN";
+
+/// A fresh random run secret (never 0, which means "none").
+pub fn new_token() -> u64 {
+    let mut buf = [0u8; 8];
+    // SAFETY: getrandom fills the buffer we own; a short read leaves zeros, handled below.
+    let n = unsafe { libc::getrandom(buf.as_mut_ptr().cast(), buf.len(), 0) };
+    let t = u64::from_le_bytes(buf);
+    if n == 8 && t != 0 {
+        t
+    } else {
+        // No entropy source: a weaker secret from the clock and pid, still unguessable
+        // to a process that was not started with it.
+        monotonic_ns() ^ ((std::process::id() as u64) << 32) | 1
+    }
+}
+
+/// This process's run secret, if the supervisor started it with one.
+pub fn token() -> Option<u64> {
+    std::env::var(TOKEN_VAR)
+        .ok()?
+        .parse()
+        .ok()
+        .filter(|t| *t != 0)
+}
+
+/// Files this process creates from now on are readable and writable by its user only.
+pub fn private_files() {
+    // SAFETY: umask only changes this process's file-creation mask.
+    unsafe { libc::umask(0o077) };
+}
+
+/// Checks that this machine's limits allow a run of `agents` agent processes: open
+/// files for the clock (raised to the hard limit first) and processes for the user.
+pub fn preflight(agents: usize) -> Result<()> {
+    let files = crate::transport::raise_fd_limit();
+    let need = crate::transport::files_needed(agents);
+    if files < need {
+        return Err(swarmrt_scenario::InputError::range(
+            "agents",
+            agents,
+            format!(
+                "needs about {need} open files in the clock; the hard limit is {files} (raise it with `ulimit -Hn`, or run fewer agents)"
+            ),
+        )
+        .into());
+    }
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit/setrlimit on a struct we own.
+    let procs = unsafe {
+        if libc::getrlimit(libc::RLIMIT_NPROC, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
+            let want = libc::rlimit {
+                rlim_cur: lim.rlim_max,
+                rlim_max: lim.rlim_max,
+            };
+            if libc::setrlimit(libc::RLIMIT_NPROC, &want) == 0 {
+                lim = want;
+            }
+        }
+        lim.rlim_cur
+    };
+    let need = agents as u64 + 8;
+    if procs != libc::RLIM_INFINITY && procs < need {
+        return Err(swarmrt_scenario::InputError::range(
+            "agents",
+            agents,
+            format!("needs {need} processes; the process limit is {procs} (`ulimit -u`)"),
+        )
+        .into());
+    }
+    Ok(())
 }

@@ -14,14 +14,14 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver};
-use swarmrt_protocol::{Control, Progress};
+use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy};
 use swarmrt_record::{
     create_run_dir, read_summary, recover_summary, write_resolved_scenario, Summary,
 };
 use swarmrt_scenario::{init, Mode, Scenario};
 
-use crate::error::{Error, Result};
-use crate::process::{spawn, spawn_reaper, Exit};
+use crate::error::{Error, InputError, Result};
+use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
 use crate::transport::{self, ipc, Services};
 use crate::wire::{monotonic_ns, WireControl};
 
@@ -42,6 +42,9 @@ pub struct RunOptions {
     pub agent_args: Vec<String>,
     /// The controller's name, for a summary recovered after the clock died.
     pub controller: String,
+    /// Passed to the clock: see [`crate::clock::ClockOptions`].
+    pub stall_timeout: Option<Duration>,
+    pub stall_policy: StallPolicy,
 }
 
 impl RunOptions {
@@ -55,6 +58,8 @@ impl RunOptions {
             kill_clock_at: None,
             agent_args: Vec::new(),
             controller: "flocking".into(),
+            stall_timeout: None,
+            stall_policy: StallPolicy::Wait,
         }
     }
 }
@@ -125,6 +130,8 @@ struct Supervision<'a> {
     scenario: &'a Scenario,
     opts: &'a RunOptions,
     scenario_arg: String,
+    /// The run's secret, handed to the clock and every agent.
+    token: u64,
     pids: Pids,
     /// pid → agent id (None: the clock).
     who: HashMap<u32, Option<usize>>,
@@ -132,6 +139,7 @@ struct Supervision<'a> {
     clock_exit: Option<(i32, u64)>,
     interrupted: bool,
     stop_sent_at: Option<Instant>,
+    last_stop: Option<Instant>,
     clock_killed: bool,
     last_step: u64,
     /// (when, agent) of pending restarts.
@@ -144,6 +152,7 @@ impl<'a> Supervision<'a> {
             scenario,
             opts,
             scenario_arg: scenario_file.display().to_string(),
+            token: new_token(),
             pids: Pids {
                 run: run.to_string(),
                 supervisor: std::process::id(),
@@ -154,6 +163,7 @@ impl<'a> Supervision<'a> {
             clock_exit: None,
             interrupted: false,
             stop_sent_at: None,
+            last_stop: None,
             clock_killed: false,
             last_step: 0,
             respawns: Vec::new(),
@@ -170,10 +180,8 @@ impl<'a> Supervision<'a> {
         args
     }
 
-    /// Starts the clock and every agent. If any fails to start, the ones started are
-    /// stopped before the error returns.
-    fn start(&mut self) -> Result<()> {
-        let clock = vec![
+    fn clock_args(&self) -> Vec<String> {
+        let mut args = vec![
             "clock".into(),
             self.scenario_arg.clone(),
             "--run".into(),
@@ -183,11 +191,29 @@ impl<'a> Supervision<'a> {
             "--out".into(),
             self.opts.out.display().to_string(),
             "--spawned".into(),
+            "--stall-policy".into(),
+            match self.opts.stall_policy {
+                StallPolicy::Wait => "wait".into(),
+                StallPolicy::Drop => "drop".into(),
+            },
         ];
-        self.pids.clock = spawn(&self.opts.exe, &clock)?;
+        if let Some(t) = self.opts.stall_timeout {
+            args.extend(["--stall-timeout".into(), format!("{}s", t.as_secs_f64())]);
+        }
+        if self.opts.respawn.is_some() {
+            args.push("--respawning".into());
+        }
+        args
+    }
+
+    /// Starts the clock and every agent. If any fails to start, the ones started are
+    /// stopped before the error returns.
+    fn start(&mut self) -> Result<()> {
+        let token = Some(self.token);
+        self.pids.clock = spawn(&self.opts.exe, &self.clock_args(), token)?;
         self.who.insert(self.pids.clock, None);
         for id in 0..self.scenario.agents {
-            match spawn(&self.opts.exe, &self.agent_args(id, false)) {
+            match spawn(&self.opts.exe, &self.agent_args(id, false), token) {
                 Ok(pid) => {
                     self.pids.agents.push(pid);
                     self.who.insert(pid, Some(id));
@@ -241,7 +267,7 @@ impl<'a> Supervision<'a> {
             .collect();
         self.respawns.retain(|(when, _)| *when > now);
         for id in due {
-            match spawn(&self.opts.exe, &self.agent_args(id, true)) {
+            match spawn(&self.opts.exe, &self.agent_args(id, true), Some(self.token)) {
                 Ok(pid) => {
                     self.who.insert(pid, Some(id));
                     self.pids.agents.push(pid);
@@ -268,17 +294,20 @@ impl<'a> Supervision<'a> {
         ui.progress(p);
     }
 
-    /// Ctrl-C: ask the clock to stop; kill it if it does not within 1.5 s.
+    /// Ctrl-C: ask the clock to stop (again every 100 ms: a clock still starting may
+    /// not listen yet); kill it if it has not stopped within 0.8 s.
     fn on_stop_signal(&mut self, tell: &impl Fn(Control)) {
-        if self.stop_sent_at.is_none() {
+        let first = *self.stop_sent_at.get_or_insert_with(Instant::now);
+        if !self.interrupted
+            || self
+                .last_stop
+                .is_none_or(|t| t.elapsed() > Duration::from_millis(100))
+        {
             self.interrupted = true;
             tell(Control::Stop);
-            self.stop_sent_at = Some(Instant::now());
+            self.last_stop = Some(Instant::now());
         }
-        if self
-            .stop_sent_at
-            .is_some_and(|t| t.elapsed() > Duration::from_millis(1500))
-        {
+        if first.elapsed() > Duration::from_millis(800) {
             kill(self.pids.clock, libc::SIGKILL);
         }
     }
@@ -286,6 +315,12 @@ impl<'a> Supervision<'a> {
     /// The clock is gone: agents were told to stop (or notice a dead clock on their
     /// own); give them 2 s, then force. Returns when the last agent exited.
     fn wind_down(&mut self, reaper: &Receiver<Exit>) -> u64 {
+        if self.interrupted {
+            // Agents still starting never saw a tick, so no stop tick either.
+            for pid in &self.pids.agents {
+                kill(*pid, libc::SIGTERM);
+            }
+        }
         let deadline = Instant::now() + Duration::from_secs(2);
         let mut gone_ns = monotonic_ns();
         while self.alive > 0 {
@@ -324,14 +359,21 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         .clone()
         .unwrap_or_else(|| default_run_name(&scenario.name));
     transport::check_run_name(&run)?;
-    transport::raise_fd_limit();
+    private_files();
+    let config = transport::config(&run)?;
+    if transport::any_node_alive(&config) {
+        return Err(InputError::Other(format!(
+            "run `{run}` is already running on this machine (choose another --run)"
+        ))
+        .into());
+    }
+    preflight(scenario.agents)?;
     let initial = init::initial_state(scenario)?;
     create_run_dir(&opts.out)?;
     let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;
     // A crashed earlier run of the same name may have left resources.
     transport::cleanup_run(&run)?;
     let stop = crate::process::stop_flag();
-    let config = transport::config(&run)?;
     let node = transport::node(&config, "supervisor")?;
     let services = Services::open(&node, &run, scenario.agents)?;
     let progress = services
@@ -341,13 +383,19 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         .map_err(ipc("progress subscriber"))?;
     let to_clock = services.control_publisher()?;
     let wake_clock = Services::notifier(&services.state_ready)?;
+    let mut sup = Supervision::new(scenario, opts, &run, &scenario_file);
+    let token = sup.token;
     let tell = |c: Control| {
         if let Ok(loan) = to_clock.loan_uninit() {
-            let _ = loan.write_payload(WireControl(c.into())).send();
+            let m = ControlMessage {
+                token,
+                pid: std::process::id(),
+                ..ControlMessage::from(c)
+            };
+            let _ = loan.write_payload(WireControl(m)).send();
             let _ = wake_clock.notify();
         }
     };
-    let mut sup = Supervision::new(scenario, opts, &run, &scenario_file);
     sup.start()?;
     let reaper = spawn_reaper();
     write_pids(&opts.out, &sup.pids)?;
@@ -391,6 +439,15 @@ fn conclude(
 ) -> Result<RunReport> {
     let opts = sup.opts;
     let clock_exit = sup.clock_exit.map(|(code, _)| code);
+    // The clock ended the run early and said why.
+    if let Ok(summary) = read_summary(&opts.out) {
+        if let Some(fault) = summary.fault.filter(|_| clock_exit != Some(0)) {
+            return Err(Error::Fault(format!(
+                "{fault}; the run files in {} keep every complete step",
+                opts.out.display()
+            )));
+        }
+    }
     if let Some((code, died_ns)) = sup.clock_exit.filter(|(c, _)| *c != 0 && *c != 130) {
         // The clock died: keep what it wrote, and say so.
         let after_ms = agents_gone_ns.saturating_sub(died_ns) as f64 / 1e6;

@@ -134,7 +134,8 @@ impl Services {
             .max_subscribers(SPARE)
             .max_nodes(nodes)
             .subscriber_max_buffer_size(STATE_BUFFER)
-            .history_size(0)
+            // A clock still starting gets what was said before it listened (a stop).
+            .history_size(4)
             .open_or_create()
             .map_err(ipc("control service"))?;
         let tick = node
@@ -316,6 +317,12 @@ pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
         }
     }
     found
+}
+
+/// Open files the clock of a run of `agents` agents needs: about five per agent (ports
+/// and event sockets), plus the run files and a margin.
+pub fn files_needed(agents: usize) -> u64 {
+    6 * agents as u64 + 64
 }
 
 /// Raises this process's open-file limit to its hard limit. The clock holds about five

@@ -19,7 +19,37 @@ pub struct ClockConfig {
     pub startup_timeout_ns: u64,
     /// Lockstep/fast: a gather this old makes the clock look for dead nodes. Realtime:
     /// the least time between two such looks.
+    pub reap_after_ns: u64,
+    /// An agent silent this long in a gather is stalled (lockstep/fast: time since the
+    /// tick; realtime: rounded up to whole steps of silence).
     pub stall_timeout_ns: u64,
+    /// What a stall does to the agent.
+    pub stall_policy: StallPolicy,
+    /// The run's secret, carried by every sample and control message of the processes
+    /// the supervisor started; `None` for a run started by hand.
+    pub token: Option<u64>,
+    /// Dead agents are restarted: a run whose agents are all dead waits for them.
+    pub respawn: bool,
+}
+
+/// What the clock does with a stalled agent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StallPolicy {
+    /// Keep waiting for it (lockstep stays deterministic).
+    Wait,
+    /// Take it out of the roster; the run goes on without it.
+    Drop,
+}
+
+impl std::str::FromStr for StallPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "wait" => Ok(StallPolicy::Wait),
+            "drop" => Ok(StallPolicy::Drop),
+            _ => Err(format!("`{s}`: expected wait or drop")),
+        }
+    }
 }
 
 impl ClockConfig {
@@ -33,7 +63,19 @@ impl ClockConfig {
             scenario_hash: scenario.hash(),
             kills: scenario.kill_schedule(),
             startup_timeout_ns: 60_000 * MS,
-            stall_timeout_ns: 100 * MS,
+            reap_after_ns: 100 * MS,
+            stall_timeout_ns: Self::default_stall_timeout_ns(mode, scenario.dt),
+            stall_policy: StallPolicy::Wait,
+            token: None,
+            respawn: false,
+        }
+    }
+
+    /// 1 s in lockstep and fast; 5 steps in realtime.
+    pub fn default_stall_timeout_ns(mode: Mode, dt: f64) -> u64 {
+        match mode {
+            Mode::Realtime => 5 * (dt * 1e9).round() as u64,
+            Mode::Lockstep | Mode::Fast => 1_000 * MS,
         }
     }
 

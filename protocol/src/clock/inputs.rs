@@ -1,10 +1,11 @@
 //! What arrives at the clock: state samples, control messages, deaths found; and what
 //! they do to the roster, the latency histograms and the rows.
 
-use swarmrt_record::{Change, Detection, Event, EventRecord, Stage};
+use swarmrt_record::{Change, Detection, Event, EventRecord, Refusal, Stage};
+use swarmrt_scenario::Mode;
 
-use super::{Action, ClockCore};
-use crate::message::{flags, Control, StateSample};
+use super::{Action, ClockCore, StallPolicy};
+use crate::message::{flags, Control, ControlMessage, StateSample};
 
 impl ClockCore {
     /// A state sample arrived at `now`.
@@ -13,15 +14,35 @@ impl ClockCore {
         if j >= self.cfg.agents || !w.is(flags::VALID) {
             return;
         }
+        if let Some(reason) = self.refusal(j, &w) {
+            self.refuse(j, w.pid, reason, now);
+            return;
+        }
         if w.is(flags::REJOIN) && !self.roster.is_alive(j) {
             self.rejoin(j, &w, now);
         }
         if !self.roster.is_alive(j) {
             return;
         }
+        if !w.is_finite() {
+            self.faulty(j, &w, now);
+            return;
+        }
         self.roster.set_pid(j, w.pid);
         if self.latest[j].is(flags::VALID) && w.step <= self.latest[j].step {
             return;
+        }
+        if let Some(since) = self.stalled[j].take() {
+            let stalled_ms = now.saturating_sub(since) as f64 / 1e6;
+            self.stalled_ns += now.saturating_sub(since);
+            self.event(
+                Event::StallEnd {
+                    agent: j,
+                    step: w.step.saturating_sub(1),
+                    stalled_ms,
+                },
+                now,
+            );
         }
         self.latest[j] = w;
         self.rows.push(j, w);
@@ -37,6 +58,111 @@ impl ClockCore {
             }
             // It settles the tick it answers and any earlier one it overslept.
             self.settle(j, w.tick, now);
+        }
+    }
+
+    /// Why a sample claiming to be agent j must be refused, if it must: it lacks the
+    /// run's secret, or another process already is agent j (a respawned agent's first
+    /// sample, flagged REJOIN for a dead slot, is the one exception).
+    fn refusal(&self, j: usize, w: &StateSample) -> Option<Refusal> {
+        if self.cfg.token.is_some_and(|t| t != w.token) {
+            return Some(Refusal::WrongToken);
+        }
+        let owner = self.roster.pid(j);
+        let rejoining = w.is(flags::REJOIN) && !self.roster.is_alive(j);
+        (owner != 0 && w.pid != owner && !rejoining).then_some(Refusal::DuplicateAgent)
+    }
+
+    /// Logs a refused sender once per process.
+    fn refuse(&mut self, j: usize, pid: u32, reason: Refusal, now: u64) {
+        if self.refused.contains(&(j, pid)) {
+            return;
+        }
+        self.refused.push((j, pid));
+        self.faults.refused += 1;
+        self.event(
+            Event::Refused {
+                agent: j,
+                pid,
+                reason,
+            },
+            now,
+        );
+    }
+
+    /// Agent j published a non-finite state: nobody perceives it, it leaves the roster
+    /// and is killed.
+    fn faulty(&mut self, j: usize, w: &StateSample, now: u64) {
+        self.faults.faulty += 1;
+        self.event(
+            Event::Faulty {
+                agent: j,
+                pid: w.pid,
+                step: w.step,
+            },
+            now,
+        );
+        self.actions.push(Action::Kill {
+            agent: j,
+            pid: w.pid,
+        });
+        self.roster.set_killed(j, now);
+        self.mark_dead(j, self.gathering(), Detection::Faulty, now, now);
+    }
+
+    /// A control message arrived at `now`: obeyed only with the run's secret.
+    pub fn on_control_message(&mut self, m: &ControlMessage, now: u64) {
+        if self.cfg.token.is_some_and(|t| t != m.token) {
+            if !self.refused.contains(&(usize::MAX, m.pid)) {
+                self.refused.push((usize::MAX, m.pid));
+                self.faults.refused += 1;
+                self.event(Event::ControlRefused { pid: m.pid }, now);
+            }
+            return;
+        }
+        if let Some(c) = m.control() {
+            self.on_control(c, now);
+        }
+    }
+
+    /// Agents silent past the stall timeout in the gather of `step`: a `stall` event
+    /// each, and under [`StallPolicy::Drop`] they leave the roster.
+    pub(super) fn find_stalls(&mut self, step: u64, now: u64) {
+        let realtime_steps = self.cfg.stall_timeout_ns.div_ceil(self.dt_ns.max(1)).max(1);
+        for j in 0..self.cfg.agents {
+            if !self.roster.is_alive(j) || self.has(j, step) || self.stalled[j].is_some() {
+                continue;
+            }
+            let waited_ns = match self.cfg.mode {
+                Mode::Realtime => {
+                    let behind = step.saturating_sub(self.latest[j].step + 1);
+                    if behind < realtime_steps {
+                        continue;
+                    }
+                    behind * self.dt_ns
+                }
+                Mode::Lockstep | Mode::Fast => now.saturating_sub(self.tick_published_ns),
+            };
+            if waited_ns < self.cfg.stall_timeout_ns {
+                continue;
+            }
+            self.faults.stalls += 1;
+            self.stalled[j] = Some(now.saturating_sub(waited_ns));
+            let waited_ms = waited_ns as f64 / 1e6;
+            self.event(
+                Event::Stall {
+                    agent: j,
+                    step: step - 1,
+                    waited_ms,
+                },
+                now,
+            );
+            if self.cfg.stall_policy == StallPolicy::Drop {
+                if let Some(since) = self.stalled[j].take() {
+                    self.stalled_ns += now.saturating_sub(since);
+                }
+                self.mark_dead(j, step, Detection::Stalled, 0, now);
+            }
         }
     }
 

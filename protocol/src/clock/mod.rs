@@ -20,7 +20,7 @@ mod config;
 mod inputs;
 mod report;
 
-pub use config::ClockConfig;
+pub use config::{ClockConfig, StallPolicy};
 
 use crate::ledger::TickLedger;
 use crate::message::{flags, StateSample, TickHeader, TICK_STOP};
@@ -123,6 +123,14 @@ pub struct ClockCore {
     tick_published_ns: u64,
     last_reap_ns: u64,
     actions: Vec<Action>,
+    /// (agent, pid) of refused senders (agent usize::MAX: a control sender), logged once.
+    refused: Vec<(usize, u32)>,
+    /// When each stalled agent's stall began.
+    stalled: Vec<Option<u64>>,
+    /// Wall time spent on stalls.
+    stalled_ns: u64,
+    /// Why the run ended early, if it did.
+    failure: Option<String>,
 }
 
 impl ClockCore {
@@ -145,6 +153,10 @@ impl ClockCore {
             completed: false,
             tick_published_ns: 0,
             last_reap_ns: 0,
+            refused: Vec::new(),
+            stalled: vec![None; n],
+            stalled_ns: 0,
+            failure: None,
             phase: Phase::Startup { since: None },
             actions: Vec::new(),
             cfg,
@@ -250,6 +262,10 @@ impl ClockCore {
             self.stop(step, false, now);
             return None;
         }
+        if self.roster.live() == 0 && !self.cfg.respawn {
+            self.fail("every agent is dead and none will be respawned", step, now);
+            return None;
+        }
         if self.gathered(step + 1) {
             self.end_step(step, now);
             return None;
@@ -258,12 +274,13 @@ impl ClockCore {
             Mode::Realtime if now >= deadline => {
                 if !missed {
                     self.deadline_missed(step + 1, now);
+                    self.find_stalls(step + 1, now);
                 }
                 // An agent silent for several steps may be dead without anyone to
                 // report it (started by hand): look, but rarely.
                 let look = !reaped
                     && self.silent_for(step + 1, SILENT_STEPS)
-                    && now.saturating_sub(self.last_reap_ns) > self.cfg.stall_timeout_ns;
+                    && now.saturating_sub(self.last_reap_ns) > self.cfg.reap_after_ns;
                 self.phase = Phase::Gather {
                     step,
                     deadline,
@@ -281,8 +298,8 @@ impl ClockCore {
                 until: deadline.min(now + MAX_WAIT_NS),
             }),
             Mode::Lockstep | Mode::Fast => {
-                let stalled =
-                    now.saturating_sub(self.tick_published_ns) > self.cfg.stall_timeout_ns;
+                self.find_stalls(step + 1, now);
+                let stalled = now.saturating_sub(self.tick_published_ns) > self.cfg.reap_after_ns;
                 if stalled && now.saturating_sub(self.last_reap_ns) >= REAP_EVERY_NS {
                     self.last_reap_ns = now;
                     return Some(Poll::FindDead { step: step + 1 });
@@ -310,6 +327,23 @@ impl ClockCore {
             self.kill(j, step, now);
         }
         self.phase = Phase::Tick { step };
+    }
+
+    /// Ends the run early, with a reason for the summary and the log.
+    fn fail(&mut self, reason: &str, step: u64, now: u64) {
+        self.failure = Some(reason.to_string());
+        self.event(
+            Event::RunFailed {
+                reason: reason.to_string(),
+            },
+            now,
+        );
+        self.stop(step, false, now);
+    }
+
+    /// Why the run ended early, if it did (every agent dead).
+    pub fn failure(&self) -> Option<&str> {
+        self.failure.as_deref()
     }
 
     fn stop(&mut self, step: u64, completed: bool, now: u64) {
@@ -351,6 +385,7 @@ impl ClockCore {
     pub fn tick_entry(&self, j: usize) -> StateSample {
         let mut w = self.latest[j];
         w.id = j as u32;
+        w.token = 0;
         w.flags = (w.flags & flags::VALID)
             | if self.roster.is_alive(j) {
                 flags::ALIVE
@@ -367,6 +402,14 @@ impl ClockCore {
                 self.ledger
                     .published(step, published_ns, self.roster.alive());
                 self.tick_published_ns = published_ns;
+                // Lockstep after a stall: pace at dt from now on instead of rushing
+                // through the missed ticks, so the pace counts the time lost.
+                let due = self.due(step);
+                if self.cfg.mode == Mode::Lockstep && published_ns > due + self.dt_ns {
+                    if let Some(t0) = self.t0.as_mut() {
+                        *t0 += published_ns - due;
+                    }
+                }
                 if self.cfg.mode == Mode::Realtime {
                     let late = published_ns.saturating_sub(self.due(step));
                     self.latency.record(Stage::TickJitter, late);

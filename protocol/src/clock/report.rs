@@ -23,6 +23,17 @@ impl ClockCore {
         self.completed
     }
 
+    /// Wall time lost to stalls, those still going at the end included.
+    fn stalled_s(&self) -> f64 {
+        let ongoing: u64 = self
+            .stalled
+            .iter()
+            .flatten()
+            .map(|since| self.ended_ns.saturating_sub(*since))
+            .sum();
+        (self.stalled_ns + ongoing) as f64 / 1e9
+    }
+
     /// What summary.json records of the processes of run `run`.
     pub fn report(&self, run: &str) -> ProcessReport {
         let wall_ns = self.t0.map_or(0, |t0| self.ended_ns.saturating_sub(t0));
@@ -47,6 +58,7 @@ impl ClockCore {
                 detection_ms_max: det.last().copied(),
                 detection_ms_p50: det.get(det.len() / 2).copied(),
                 rows_lost: self.rows.lost(),
+                stalled_s: self.stalled_s(),
                 ..self.faults.clone()
             },
         }
