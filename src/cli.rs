@@ -98,6 +98,22 @@ struct RunArgs {
     kill_clock_at: Option<f64>,
     #[command(flatten)]
     stall: StallArgs,
+    /// Test-only: make agent ID misbehave (ID:late:EVERY:MS, ID:hang:STEP:MS,
+    /// ID:nan:STEP, ID:exit:STEP). Repeatable.
+    #[arg(long, hide = true, value_name = "ID:FORM", value_parser = parse_misbehave)]
+    misbehave: Vec<(usize, String)>,
+}
+
+/// `ID:FORM`, the form checked as the agent will.
+fn parse_misbehave(s: &str) -> Result<(usize, String), String> {
+    let (id, form) = s
+        .split_once(':')
+        .ok_or_else(|| format!("`{s}`: expected ID:FORM"))?;
+    let id = id
+        .parse::<usize>()
+        .map_err(|_| format!("`{s}`: expected ID:FORM"))?;
+    form.parse::<swarmrt_runtime::agent::Misbehave>()?;
+    Ok((id, form.to_string()))
 }
 
 #[derive(Args)]
@@ -232,6 +248,7 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
     opts.controller = default_controller().name().to_string();
     opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
     opts.stall_policy = args.stall.stall_policy.into();
+    opts.misbehave = args.misbehave;
     println!(
         "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
         scenario.name, scenario.agents, mode, scenario.duration

@@ -11,6 +11,7 @@ use swarmrt_runtime::{Error, InputError};
 fn main() -> ExitCode {
     match cli::main() {
         Ok(code) => code,
+        Err(e) if matches!(e.downcast_ref::<Error>(), Some(Error::Reported)) => ExitCode::from(1),
         Err(e) => {
             eprintln!("swarmrt: error: {e:#}");
             if is_input_error(&e) {

@@ -3,6 +3,7 @@
 //! bare iceoryx2 baseline's.
 
 mod baseline;
+mod chaos;
 mod engine;
 mod scale;
 mod soak;
@@ -47,6 +48,18 @@ enum Command {
         #[arg(long, default_value_t = 2.0)]
         duration: f64,
         #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/soak.md"))]
+        out: PathBuf,
+    },
+    /// Chaos soak: SIGKILL or SIGSTOP/SIGCONT of a random process (agent, clock,
+    /// supervisor) of `swarmrt run` at a random time; counts hangs, stale files,
+    /// orphans, torn rows and wrong exit codes.
+    Chaos {
+        #[arg(long, default_value_t = 100)]
+        trials: usize,
+        /// Seconds of each run.
+        #[arg(long, default_value_t = 2.0)]
+        duration: f64,
+        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/chaos.md"))]
         out: PathBuf,
     },
     /// In-process engine timings: the paper study and n = 1000 runs.
@@ -107,6 +120,14 @@ fn main() -> ExitCode {
             duration,
             out,
         } => soak::soak(trials, duration, &out).map(|t| {
+            println!("{t}");
+            eprintln!("written to {}", out.display());
+        }),
+        Command::Chaos {
+            trials,
+            duration,
+            out,
+        } => chaos::chaos(trials, duration, &out).map(|t| {
             println!("{t}");
             eprintln!("written to {}", out.display());
         }),

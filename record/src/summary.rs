@@ -92,8 +92,12 @@ pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<()> {
     let tmp = dir.join(".summary.json.tmp");
     let mut text = serde_json::to_string_pretty(summary).map_err(io::Error::other)?;
     text.push('\n');
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(tmp, dir.join("summary.json"))
+    let written =
+        std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, dir.join("summary.json")));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// Reads a run directory's summary.json.

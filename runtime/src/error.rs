@@ -16,6 +16,10 @@ pub enum Error {
     Ipc(String),
     #[error("{0}")]
     Fault(String),
+    /// The run failed and one of its processes has already said why on stderr; the
+    /// CLI adds nothing but the exit code.
+    #[error("the run failed")]
+    Reported,
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -42,6 +42,8 @@ pub struct RunOptions {
     pub agent_args: Vec<String>,
     /// The controller's name, for a summary recovered after the clock died.
     pub controller: String,
+    /// Test-only: agent id → its `--misbehave` form (see [`crate::agent::Misbehave`]).
+    pub misbehave: Vec<(usize, String)>,
     /// Passed to the clock: see [`crate::clock::ClockOptions`].
     pub stall_timeout: Option<Duration>,
     pub stall_policy: StallPolicy,
@@ -60,6 +62,7 @@ impl RunOptions {
             controller: "flocking".into(),
             stall_timeout: None,
             stall_policy: StallPolicy::Wait,
+            misbehave: Vec::new(),
         }
     }
 }
@@ -177,6 +180,14 @@ impl<'a> Supervision<'a> {
             args.push("--rejoin".into());
         }
         args.extend(self.opts.agent_args.iter().cloned());
+        for (_, m) in self
+            .opts
+            .misbehave
+            .iter()
+            .filter(|(j, _)| *j == id && !rejoin)
+        {
+            args.extend(["--misbehave".into(), m.clone()]);
+        }
         args
     }
 
@@ -425,7 +436,8 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     }
     ui.finished();
     let agents_gone_ns = sup.wind_down(&reaper);
-    write_pids(&opts.out, &sup.pids)?;
+    // Respawned pids; a full disk must not hide what the clock reports.
+    let _ = write_pids(&opts.out, &sup.pids);
     drop((progress, to_clock, wake_clock, services, node));
     let leftovers = transport::finish_run(&run, Duration::from_secs(1))?;
     conclude(sup, agents_gone_ns, leftovers)
@@ -439,14 +451,10 @@ fn conclude(
 ) -> Result<RunReport> {
     let opts = sup.opts;
     let clock_exit = sup.clock_exit.map(|(code, _)| code);
-    // The clock ended the run early and said why.
-    if let Ok(summary) = read_summary(&opts.out) {
-        if let Some(fault) = summary.fault.filter(|_| clock_exit != Some(0)) {
-            return Err(Error::Fault(format!(
-                "{fault}; the run files in {} keep every complete step",
-                opts.out.display()
-            )));
-        }
+    // The clock ended the run early (every agent dead, the disk full, agents that
+    // never started) and has said why on stderr; its summary records it too.
+    if clock_exit == Some(1) {
+        return Err(Error::Reported);
     }
     if let Some((code, died_ns)) = sup.clock_exit.filter(|(c, _)| *c != 0 && *c != 130) {
         // The clock died: keep what it wrote, and say so.

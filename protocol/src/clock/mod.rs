@@ -116,6 +116,8 @@ pub struct ClockCore {
     stop_requested: bool,
     /// When step 0's tick was due, and when the run ended.
     t0: Option<u64>,
+    /// When the run's first tick was due (t0 before any re-anchoring): the pace's start.
+    started_ns: Option<u64>,
     ended_ns: u64,
     /// Ticks run before the stop tick, and whether that was all of them.
     ran: u64,
@@ -148,6 +150,7 @@ impl ClockCore {
             next_kill: 0,
             stop_requested: false,
             t0: None,
+            started_ns: None,
             ended_ns: 0,
             ran: 0,
             completed: false,
@@ -203,6 +206,7 @@ impl ClockCore {
                     let missing = self.missing();
                     if missing.is_empty() {
                         self.t0 = Some(now);
+                        self.started_ns = Some(now);
                         self.enter_tick(0, now);
                         continue;
                     }

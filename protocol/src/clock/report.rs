@@ -36,7 +36,9 @@ impl ClockCore {
 
     /// What summary.json records of the processes of run `run`.
     pub fn report(&self, run: &str) -> ProcessReport {
-        let wall_ns = self.t0.map_or(0, |t0| self.ended_ns.saturating_sub(t0));
+        let wall_ns = self
+            .started_ns
+            .map_or(0, |t0| self.ended_ns.saturating_sub(t0));
         let wall_s = wall_ns as f64 / 1e9;
         let steps_per_s = if wall_s > 0.0 {
             self.ran as f64 / wall_s

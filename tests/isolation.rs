@@ -1,0 +1,358 @@
+//! No run can harm another, an intruder changes nothing, and a run fails early and
+//! cleanly when the machine cannot hold it.
+
+mod common;
+use std::os::unix::process::CommandExt;
+use std::time::{Duration, Instant};
+
+use common::*;
+
+fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> serde_json::Value {
+    let dir = out(tmp, &unique("sim"));
+    let mut all = vec!["simulate"];
+    all.extend_from_slice(args);
+    all.extend(["--no-plots", "--out", dir.to_str().unwrap()]);
+    assert!(run(&all).status.success());
+    summary(&dir)["trajectory_sha256"].clone()
+}
+
+#[test]
+fn a_run_whose_name_extends_another_and_clean_leave_it_alone() {
+    let tmp = tempdir();
+    let (mut a, dir_a, name_a) = start_run(
+        &tmp,
+        "ext",
+        &["nominal-fda", "--duration", "4", "--respawn", "200ms"],
+    );
+    let pids = wait_for_pids(&dir_a);
+    // A run named `<a>_x`, start to end, then `swarmrt clean`, while `a` runs.
+    let name_b = format!("{name_a}_x");
+    let dir_b = out(&tmp, &name_b);
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--duration",
+        "0.5",
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name_b,
+        "--out",
+        dir_b.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["clean"]);
+    assert!(o.status.success());
+    assert!(
+        !stdout(&o).contains(&name_a),
+        "clean touched the live run: {}",
+        stdout(&o)
+    );
+    assert!(
+        !leftovers(&name_a).is_empty(),
+        "the live run lost its iceoryx2 files"
+    );
+    // `a` still works: a killed agent is respawned and rejoins through its services.
+    // SAFETY: SIGKILL to an agent of our own run.
+    unsafe { libc::kill(pids[3], libc::SIGKILL) };
+    let status = wait_timeout(&mut a, Duration::from_secs(20));
+    assert!(status.success());
+    let s = summary(&dir_a);
+    assert_eq!(
+        (
+            s["faults"]["respawns"].as_u64(),
+            s["faults"]["rejoins"].as_u64()
+        ),
+        (Some(1), Some(1))
+    );
+    assert_eq!(s["live_at_end"], 10);
+    assert_clean(&dir_a, &name_a);
+    assert_clean(&dir_b, &name_b);
+}
+
+#[test]
+fn the_same_run_name_twice_is_refused_at_once_and_the_first_is_untouched() {
+    let tmp = tempdir();
+    let args = ["nominal-fda", "--mode", "lockstep", "--duration", "3"];
+    let (mut a, dir_a, name) = start_run(&tmp, "twice", &args);
+    wait_for_pids(&dir_a);
+    let started = Instant::now();
+    let dir_b = out(&tmp, "second");
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--quiet",
+        "--run",
+        &name,
+        "--out",
+        dir_b.to_str().unwrap(),
+    ]);
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "{:?}",
+        started.elapsed()
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!("run `{name}` is already running")),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir_b.exists());
+    assert!(wait_timeout(&mut a, Duration::from_secs(20)).success());
+    let s = summary(&dir_a);
+    assert_eq!(s["completed"], true);
+    assert_eq!(
+        s["trajectory_sha256"],
+        simulate_hash(&tmp, &["nominal-fda", "--duration", "3"])
+    );
+    assert_clean(&dir_a, &name);
+}
+
+#[test]
+fn an_impostor_or_a_stranger_is_refused_and_changes_nothing() {
+    let tmp = tempdir();
+    let args = ["nominal-fda", "--mode", "lockstep", "--duration", "3"];
+    let (mut a, dir, name) = start_run(&tmp, "impostor", &args);
+    wait_for_pids(&dir);
+    // A second agent 3, and an agent 5 of another scenario, started by hand.
+    let impostor = run(&[
+        "agent",
+        "nominal-fda",
+        "--run",
+        &name,
+        "--id",
+        "3",
+        "--duration",
+        "3",
+    ]);
+    let stranger = run(&[
+        "agent",
+        "nominal-fda",
+        "--run",
+        &name,
+        "--id",
+        "5",
+        "--seed",
+        "9",
+    ]);
+    assert!(!impostor.status.success());
+    assert!(
+        stderr(&impostor).contains("is already running as pid"),
+        "{}",
+        stderr(&impostor)
+    );
+    assert!(!stranger.status.success());
+    assert!(
+        stderr(&stranger).contains("scenario differs"),
+        "{}",
+        stderr(&stranger)
+    );
+    assert!(wait_timeout(&mut a, Duration::from_secs(20)).success());
+    let s = summary(&dir);
+    assert_eq!(
+        s["trajectory_sha256"],
+        simulate_hash(&tmp, &["nominal-fda", "--duration", "3"])
+    );
+    assert_eq!(s["live_at_end"], 10);
+    let refused: Vec<serde_json::Value> = events(&dir)
+        .into_iter()
+        .filter(|e| e["event"] == "refused")
+        .collect();
+    assert!(
+        refused
+            .iter()
+            .any(|e| e["agent"] == 3 && e["reason"] == "wrong_token"),
+        "{refused:?}"
+    );
+    assert!(refused.iter().any(|e| e["agent"] == 5), "{refused:?}");
+    assert!(s["faults"]["refused"].as_u64().unwrap() >= 2);
+    assert_eq!(
+        s["faults"]["kills"], 0,
+        "nobody was killed on an intruder's word"
+    );
+    assert_clean(&dir, &name);
+}
+
+#[test]
+fn a_signal_during_start_up_ends_the_run_within_a_second() {
+    let tmp = tempdir();
+    let (mut child, dir, name) = start_run(
+        &tmp,
+        "early",
+        &["nominal-fda", "--agents", "40", "--duration", "20"],
+    );
+    std::thread::sleep(Duration::from_millis(100));
+    let signalled = Instant::now();
+    // SAFETY: SIGINT to our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let status = wait_timeout(&mut child, Duration::from_secs(10));
+    let took = signalled.elapsed();
+    assert!(took < Duration::from_millis(1500), "{took:?}");
+    assert!(!status.success());
+    if dir.join("pids.json").exists() {
+        assert_clean(&dir, &name);
+    }
+    assert!(leftovers(&name).is_empty());
+}
+
+/// `swarmrt ARGS` with one resource limit lowered (soft and hard) in the child.
+fn limited(resource: libc::__rlimit_resource_t, limit: u64, args: &[&str]) -> std::process::Output {
+    let mut cmd = swarmrt();
+    cmd.args(args);
+    // SAFETY: setrlimit between fork and exec, on the child only.
+    unsafe {
+        cmd.pre_exec(move || {
+            let l = libc::rlimit {
+                rlim_cur: limit,
+                rlim_max: limit,
+            };
+            libc::setrlimit(resource, &l);
+            Ok(())
+        });
+    }
+    cmd.output().unwrap()
+}
+
+#[test]
+fn limits_the_machine_cannot_meet_are_refused_before_anything_starts() {
+    let tmp = tempdir();
+    let dir = out(&tmp, "limits");
+    let o = limited(
+        libc::RLIMIT_NOFILE,
+        1024,
+        &[
+            "run",
+            "--agents",
+            "300",
+            "--quiet",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("agents = 300") && stderr(&o).contains("open files"),
+        "{}",
+        stderr(&o)
+    );
+    let o = limited(
+        libc::RLIMIT_NPROC,
+        20,
+        &[
+            "run",
+            "--agents",
+            "30",
+            "--quiet",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("processes"), "{}", stderr(&o));
+    assert!(!dir.exists(), "a refused run created its directory");
+}
+
+#[test]
+fn run_files_are_readable_only_by_their_user() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempdir();
+    let (mut child, dir, name) = start_run(
+        &tmp,
+        "private",
+        &["nominal-fda", "--mode", "fast", "--duration", "1"],
+    );
+    assert!(wait_timeout(&mut child, Duration::from_secs(20)).success());
+    let mut seen = 0;
+    for e in walk(&dir) {
+        let mode = std::fs::metadata(&e).unwrap().permissions().mode();
+        assert_eq!(mode & 0o077, 0, "{} is {:o}", e.display(), mode);
+        seen += 1;
+    }
+    assert!(seen >= 8, "{seen} files");
+    assert_clean(&dir, &name);
+}
+
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = vec![dir.to_path_buf()];
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        if e.path().is_dir() {
+            out.extend(walk(&e.path()));
+        } else {
+            out.push(e.path());
+        }
+    }
+    out
+}
+
+#[test]
+fn a_full_disk_stops_the_run_at_once_naming_the_file_and_keeps_whole_steps() {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: mounting a small tmpfs needs root");
+        return;
+    }
+    let tmp = tempdir();
+    let mnt = tmp.path().join("small");
+    std::fs::create_dir(&mnt).unwrap();
+    let ok = std::process::Command::new("mount")
+        .args([
+            "-t",
+            "tmpfs",
+            "-o",
+            "size=200k",
+            "tmpfs",
+            mnt.to_str().unwrap(),
+        ])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "cannot mount a tmpfs as root");
+    let dir = mnt.join("run");
+    let name = unique("full");
+    let started = Instant::now();
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--mode",
+        "fast",
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let took = started.elapsed();
+    let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap_or_default();
+    let _ = std::process::Command::new("umount").arg(&mnt).status();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("No space left on device"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        stderr(&o).contains(".csv") || stderr(&o).contains(".json"),
+        "the error names no file: {}",
+        stderr(&o)
+    );
+    assert!(
+        took < Duration::from_secs(10),
+        "{took:?}: the run went on after the disk was full"
+    );
+    // Whole steps only: every step present has all 10 agents.
+    assert!(traj.ends_with('\n'));
+    let mut per_step = std::collections::BTreeMap::new();
+    for line in traj.lines().skip(1) {
+        *per_step
+            .entry(line.split(',').next().unwrap().to_string())
+            .or_insert(0) += 1;
+    }
+    assert!(!per_step.is_empty());
+    assert!(
+        per_step.values().all(|&n| n == 10),
+        "a torn step: {per_step:?}"
+    );
+    assert!(leftovers(&name).is_empty());
+}

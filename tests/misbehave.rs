@@ -1,0 +1,274 @@
+//! Misbehaving agents, end to end, in the manner of dora's fault-tolerance nodes: each
+//! test starts a real run in which one agent process misbehaves, and asserts what the
+//! runtime did about it.
+
+mod common;
+use common::*;
+
+/// `swarmrt run ARGS` to the end under a unique run name; the run directory and output.
+fn run_to_end(
+    tmp: &tempfile::TempDir,
+    prefix: &str,
+    args: &[&str],
+) -> (std::path::PathBuf, std::process::Output) {
+    let name = unique(prefix);
+    let dir = out(tmp, &name);
+    let mut all = vec!["run"];
+    all.extend_from_slice(args);
+    all.extend([
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let o = run(&all);
+    assert_clean(&dir, &name);
+    (dir, o)
+}
+
+fn count(dir: &std::path::Path, kind: &str) -> usize {
+    events(dir).iter().filter(|e| e["event"] == kind).count()
+}
+
+#[test]
+fn a_late_agent_misses_deadlines_and_only_it_does() {
+    let tmp = tempdir();
+    let (dir, o) = run_to_end(
+        &tmp,
+        "late",
+        &[
+            "nominal-fda",
+            "--mode",
+            "realtime",
+            "--duration",
+            "2",
+            "--misbehave",
+            "4:late:10:40",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    // Every 10th tick agent 4 answers 40 ms late: twice its 20 ms budget.
+    let misses = s["latency"]["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 8, "{misses} misses");
+    let late: Vec<serde_json::Value> = events(&dir)
+        .into_iter()
+        .filter(|e| e["event"] == "deadline_miss")
+        .collect();
+    let of_4 = late.iter().filter(|e| e["agent"] == 4).count();
+    assert!(
+        of_4 >= 8 && of_4 * 10 >= late.len() * 8,
+        "{of_4} of {} misses are agent 4's",
+        late.len()
+    );
+    let agents = std::fs::read_to_string(dir.join("latency/agents.csv")).unwrap();
+    let row4 = agents.lines().find(|l| l.starts_with("4,")).unwrap();
+    assert!(
+        row4.split(',').nth(5).unwrap().parse::<u64>().unwrap() >= 8,
+        "{row4}"
+    );
+    // Its neighbours perceived its stale samples: the trajectory is not lockstep's.
+    let lockstep = out(&tmp, "lockstep");
+    let o = run(&[
+        "simulate",
+        "nominal-fda",
+        "--duration",
+        "2",
+        "--no-plots",
+        "--out",
+        lockstep.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert_ne!(
+        s["trajectory_sha256"],
+        summary(&lockstep)["trajectory_sha256"]
+    );
+}
+
+#[test]
+fn a_hung_agent_is_reported_as_a_stall_and_waited_for_or_dropped() {
+    let tmp = tempdir();
+    let scenario = [
+        "nominal-fda",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1",
+        "--misbehave",
+        "2:hang:10:1500",
+    ];
+    // wait: lockstep keeps waiting, so the trajectory is still simulate's.
+    let (dir, o) = run_to_end(
+        &tmp,
+        "hang-wait",
+        &[&scenario[..], &["--stall-timeout", "500ms"]].concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert_eq!(s["faults"]["stalls"], 1);
+    assert!(s["faults"]["stalled_s"].as_f64().unwrap() >= 0.9);
+    let stall = events(&dir)
+        .into_iter()
+        .find(|e| e["event"] == "stall")
+        .unwrap();
+    assert_eq!(
+        (stall["agent"].as_u64(), stall["step"].as_u64()),
+        (Some(2), Some(10))
+    );
+    assert_eq!(count(&dir, "stall_end"), 1);
+    // Honest pace: 1 s of sim time took at least 2 s, and the summary says so.
+    assert!(
+        s["realtime_factor"].as_f64().unwrap() < 0.75,
+        "{}",
+        s["realtime_factor"]
+    );
+    let sim = out(&tmp, "sim");
+    assert!(run(&[
+        "simulate",
+        "nominal-fda",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--out",
+        sim.to_str().unwrap()
+    ])
+    .status
+    .success());
+    assert_eq!(s["trajectory_sha256"], summary(&sim)["trajectory_sha256"]);
+    // drop: it leaves the roster and the run goes on without it.
+    let (dir, o) = run_to_end(
+        &tmp,
+        "hang-drop",
+        &[
+            &scenario[..],
+            &["--stall-timeout", "300ms", "--stall-policy", "drop"],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert_eq!(s["faults"]["stalls"], 1);
+    assert_eq!(s["live_at_end"], 9);
+    assert!(events(&dir)
+        .iter()
+        .any(|e| e["event"] == "death_detected" && e["detected_by"] == "stalled"));
+}
+
+#[test]
+fn an_agent_publishing_nan_is_refused_and_nobody_perceives_it() {
+    let tmp = tempdir();
+    let (dir, o) = run_to_end(
+        &tmp,
+        "nan",
+        &[
+            "nominal-fda",
+            "--mode",
+            "fast",
+            "--duration",
+            "2",
+            "--misbehave",
+            "6:nan:30",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert_eq!(s["faults"]["faulty"], 1);
+    assert_eq!(s["live_at_end"], 9);
+    let faulty = events(&dir)
+        .into_iter()
+        .find(|e| e["event"] == "faulty")
+        .unwrap();
+    assert_eq!(
+        (faulty["agent"].as_u64(), faulty["step"].as_u64()),
+        (Some(6), Some(31))
+    );
+    let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    assert!(!traj.contains("NaN"), "a NaN reached the record");
+    // The others go on exactly as if agent 6 had been killed at step 31.
+    let sim = out(&tmp, "sim");
+    let o = run(&[
+        "simulate",
+        "nominal-fda",
+        "--duration",
+        "2",
+        "--kill",
+        "6@0.62s",
+        "--no-plots",
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let rows = |d: &std::path::Path| -> Vec<String> {
+        std::fs::read_to_string(d.join("trajectories.csv"))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.contains(",6,"))
+            .map(String::from)
+            .collect()
+    };
+    let (a, b) = (rows(&dir), rows(&sim));
+    assert_eq!(a.len(), b.len());
+    assert_eq!(a, b);
+}
+
+#[test]
+fn an_agent_that_exits_early_is_found_and_the_run_completes() {
+    let tmp = tempdir();
+    let (dir, o) = run_to_end(
+        &tmp,
+        "exit",
+        &[
+            "nominal-fda",
+            "--mode",
+            "lockstep",
+            "--duration",
+            "1",
+            "--misbehave",
+            "1:exit:20",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert_eq!(
+        (s["completed"].as_bool(), s["live_at_end"].as_u64()),
+        (Some(true), Some(9))
+    );
+    let death = events(&dir)
+        .into_iter()
+        .find(|e| e["event"] == "death_detected")
+        .unwrap();
+    assert_eq!(
+        (death["agent"].as_u64(), death["detected_by"].as_str()),
+        (Some(1), Some("supervisor"))
+    );
+}
+
+#[test]
+fn a_run_whose_agents_all_die_ends_at_once_with_exit_1() {
+    let tmp = tempdir();
+    let mut args = vec![
+        "nominal-fda",
+        "--agents",
+        "3",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "20",
+    ];
+    args.extend(["--kill", "0@0.5s", "--kill", "1@0.5s", "--kill", "2@0.5s"]);
+    let started = std::time::Instant::now();
+    let (dir, o) = run_to_end(&tmp, "alldead", &args);
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(5),
+        "{:?}",
+        started.elapsed()
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("every agent is dead"), "{}", stderr(&o));
+    let s = summary(&dir);
+    assert_eq!(s["completed"], false);
+    assert!(s["fault"].as_str().unwrap().contains("every agent is dead"));
+    assert_eq!(count(&dir, "run_failed"), 1);
+}
