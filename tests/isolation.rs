@@ -113,65 +113,35 @@ fn the_same_run_name_twice_is_refused_at_once_and_the_first_is_untouched() {
 #[test]
 fn an_impostor_or_a_stranger_is_refused_and_changes_nothing() {
     let tmp = tempdir();
-    let args = ["nominal-fda", "--mode", "lockstep", "--duration", "3"];
+    let args = ["nominal-fda", "--mode", "lockstep", "--duration", "3", "--kill", "3@2s"];
     let (mut a, dir, name) = start_run(&tmp, "impostor", &args);
-    wait_for_pids(&dir);
+    let pids = wait_for_pids(&dir);
     // A second agent 3, and an agent 5 of another scenario, started by hand.
-    let impostor = run(&[
-        "agent",
-        "nominal-fda",
-        "--run",
-        &name,
-        "--id",
-        "3",
-        "--duration",
-        "3",
-    ]);
-    let stranger = run(&[
-        "agent",
-        "nominal-fda",
-        "--run",
-        &name,
-        "--id",
-        "5",
-        "--seed",
-        "9",
-    ]);
+    let impostor = run(&["agent", "nominal-fda", "--run", &name, "--id", "3", "--duration", "3", "--kill", "3@2s"]);
+    let stranger = run(&["agent", "nominal-fda", "--run", &name, "--id", "5", "--seed", "9"]);
     assert!(!impostor.status.success());
-    assert!(
-        stderr(&impostor).contains("is already running as pid"),
-        "{}",
-        stderr(&impostor)
-    );
+    assert!(stderr(&impostor).contains("is already running as pid"), "{}", stderr(&impostor));
     assert!(!stranger.status.success());
-    assert!(
-        stderr(&stranger).contains("scenario differs"),
-        "{}",
-        stderr(&stranger)
-    );
+    assert!(stderr(&stranger).contains("scenario differs"), "{}", stderr(&stranger));
+    // Nobody but the supervisor can tell the clock anything: its control service takes
+    // one publisher, and the supervisor holds it.
+    let config = swarmrt_runtime::transport::config(&name).unwrap();
+    let node = swarmrt_runtime::transport::node(&config, "intruder").unwrap();
+    let services = swarmrt_runtime::transport::Services::open(&node, &name, 10).unwrap();
+    assert!(services.control_publisher().is_err());
+    drop((services, node));
     assert!(wait_timeout(&mut a, Duration::from_secs(20)).success());
     let s = summary(&dir);
-    assert_eq!(
-        s["trajectory_sha256"],
-        simulate_hash(&tmp, &["nominal-fda", "--duration", "3"])
-    );
-    assert_eq!(s["live_at_end"], 10);
-    let refused: Vec<serde_json::Value> = events(&dir)
-        .into_iter()
-        .filter(|e| e["event"] == "refused")
-        .collect();
-    assert!(
-        refused
-            .iter()
-            .any(|e| e["agent"] == 3 && e["reason"] == "wrong_token"),
-        "{refused:?}"
-    );
+    let sim = ["nominal-fda", "--duration", "3", "--kill", "3@2s"];
+    assert_eq!(s["trajectory_sha256"], simulate_hash(&tmp, &sim));
+    assert_eq!(s["live_at_end"], 9);
+    // The scheduled kill went to the real agent 3, not to the impostor.
+    let kill = events(&dir).into_iter().find(|e| e["event"] == "kill").unwrap();
+    assert_eq!(kill["pid"].as_i64(), Some(pids[4] as i64), "pids: {pids:?}");
+    let refused: Vec<serde_json::Value> = events(&dir).into_iter().filter(|e| e["event"] == "refused").collect();
+    assert!(refused.iter().any(|e| e["agent"] == 3 && e["reason"] == "wrong_token"), "{refused:?}");
     assert!(refused.iter().any(|e| e["agent"] == 5), "{refused:?}");
     assert!(s["faults"]["refused"].as_u64().unwrap() >= 2);
-    assert_eq!(
-        s["faults"]["kills"], 0,
-        "nobody was killed on an intruder's word"
-    );
     assert_clean(&dir, &name);
 }
 
