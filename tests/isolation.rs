@@ -113,16 +113,52 @@ fn the_same_run_name_twice_is_refused_at_once_and_the_first_is_untouched() {
 #[test]
 fn an_impostor_or_a_stranger_is_refused_and_changes_nothing() {
     let tmp = tempdir();
-    let args = ["nominal-fda", "--mode", "lockstep", "--duration", "3", "--kill", "3@2s"];
+    let args = [
+        "nominal-fda",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "3",
+        "--kill",
+        "3@2s",
+    ];
     let (mut a, dir, name) = start_run(&tmp, "impostor", &args);
     let pids = wait_for_pids(&dir);
     // A second agent 3, and an agent 5 of another scenario, started by hand.
-    let impostor = run(&["agent", "nominal-fda", "--run", &name, "--id", "3", "--duration", "3", "--kill", "3@2s"]);
-    let stranger = run(&["agent", "nominal-fda", "--run", &name, "--id", "5", "--seed", "9"]);
+    let impostor = run(&[
+        "agent",
+        "nominal-fda",
+        "--run",
+        &name,
+        "--id",
+        "3",
+        "--duration",
+        "3",
+        "--kill",
+        "3@2s",
+    ]);
+    let stranger = run(&[
+        "agent",
+        "nominal-fda",
+        "--run",
+        &name,
+        "--id",
+        "5",
+        "--seed",
+        "9",
+    ]);
     assert!(!impostor.status.success());
-    assert!(stderr(&impostor).contains("is already running as pid"), "{}", stderr(&impostor));
+    assert!(
+        stderr(&impostor).contains("is already running as pid"),
+        "{}",
+        stderr(&impostor)
+    );
     assert!(!stranger.status.success());
-    assert!(stderr(&stranger).contains("scenario differs"), "{}", stderr(&stranger));
+    assert!(
+        stderr(&stranger).contains("scenario differs"),
+        "{}",
+        stderr(&stranger)
+    );
     // Nobody but the supervisor can tell the clock anything: its control service takes
     // one publisher, and the supervisor holds it.
     let config = swarmrt_runtime::transport::config(&name).unwrap();
@@ -136,10 +172,21 @@ fn an_impostor_or_a_stranger_is_refused_and_changes_nothing() {
     assert_eq!(s["trajectory_sha256"], simulate_hash(&tmp, &sim));
     assert_eq!(s["live_at_end"], 9);
     // The scheduled kill went to the real agent 3, not to the impostor.
-    let kill = events(&dir).into_iter().find(|e| e["event"] == "kill").unwrap();
+    let kill = events(&dir)
+        .into_iter()
+        .find(|e| e["event"] == "kill")
+        .unwrap();
     assert_eq!(kill["pid"].as_i64(), Some(pids[4] as i64), "pids: {pids:?}");
-    let refused: Vec<serde_json::Value> = events(&dir).into_iter().filter(|e| e["event"] == "refused").collect();
-    assert!(refused.iter().any(|e| e["agent"] == 3 && e["reason"] == "wrong_token"), "{refused:?}");
+    let refused: Vec<serde_json::Value> = events(&dir)
+        .into_iter()
+        .filter(|e| e["event"] == "refused")
+        .collect();
+    assert!(
+        refused
+            .iter()
+            .any(|e| e["agent"] == 3 && e["reason"] == "wrong_token"),
+        "{refused:?}"
+    );
     assert!(refused.iter().any(|e| e["agent"] == 5), "{refused:?}");
     assert!(s["faults"]["refused"].as_u64().unwrap() >= 2);
     assert_clean(&dir, &name);
@@ -325,4 +372,64 @@ fn a_full_disk_stops_the_run_at_once_naming_the_file_and_keeps_whole_steps() {
         "a torn step: {per_step:?}"
     );
     assert!(leftovers(&name).is_empty());
+}
+
+/// Processes whose command line names run `run`.
+fn processes_of(run: &str) -> Vec<i32> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let cmd = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+        let args: Vec<&[u8]> = cmd.split(|b| *b == 0).collect();
+        if args
+            .windows(2)
+            .any(|w| w[0] == b"--run" && w[1] == run.as_bytes())
+        {
+            found.push(pid);
+        }
+    }
+    found
+}
+
+#[test]
+fn a_failed_spawn_stops_every_process_already_started() {
+    let tmp = tempdir();
+    let name = unique("spawnfail");
+    let dir = out(&tmp, &name);
+    let o = swarmrt()
+        .args([
+            "run",
+            "nominal-fda",
+            "--quiet",
+            "--run",
+            &name,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .env(swarmrt_runtime::supervisor::FAIL_SPAWN_VAR, "6")
+        .output()
+        .unwrap();
+    let ended = Instant::now();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot start agent 6"),
+        "{}",
+        stderr(&o)
+    );
+    // The clock and agents 0..6 were started: within a second none is left.
+    while !processes_of(&name).is_empty() && ended.elapsed() < Duration::from_secs(1) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        processes_of(&name).is_empty(),
+        "orphans: {:?}",
+        processes_of(&name)
+    );
+    let until = Instant::now() + Duration::from_secs(2);
+    while !leftovers(&name).is_empty() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
 }

@@ -128,6 +128,9 @@ fn kill(pid: u32, signal: i32) {
     unsafe { libc::kill(pid as libc::pid_t, signal) };
 }
 
+/// Test hook: the agent id whose spawn fails.
+pub const FAIL_SPAWN_VAR: &str = "SWARMRT_TEST_FAIL_SPAWN";
+
 /// One running run, as the supervisor sees it.
 struct Supervision<'a> {
     scenario: &'a Scenario,
@@ -223,8 +226,19 @@ impl<'a> Supervision<'a> {
         let token = Some(self.token);
         self.pids.clock = spawn(&self.opts.exe, &self.clock_args(), token)?;
         self.who.insert(self.pids.clock, None);
+        // Test hook: the spawn of this agent fails, as a fork would at a process limit.
+        let fail_at = std::env::var(FAIL_SPAWN_VAR)
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok());
         for id in 0..self.scenario.agents {
-            match spawn(&self.opts.exe, &self.agent_args(id, false), token) {
+            let spawned = if fail_at == Some(id) {
+                Err(Error::Fault(format!(
+                    "cannot start agent {id} ({FAIL_SPAWN_VAR})"
+                )))
+            } else {
+                spawn(&self.opts.exe, &self.agent_args(id, false), token)
+            };
+            match spawned {
                 Ok(pid) => {
                     self.pids.agents.push(pid);
                     self.who.insert(pid, Some(id));
@@ -407,7 +421,16 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             let _ = wake_clock.notify();
         }
     };
-    sup.start()?;
+    if let Err(e) = sup.start() {
+        // The ones started were SIGKILLed: reap them, then remove what they left.
+        for _ in 0..sup.who.len() {
+            // SAFETY: waitpid on our own children; no status wanted.
+            unsafe { libc::waitpid(-1, std::ptr::null_mut(), libc::WNOHANG) };
+        }
+        drop((progress, to_clock, wake_clock, services, node));
+        let _ = transport::finish_run(&run, Duration::from_secs(1));
+        return Err(e);
+    }
     let reaper = spawn_reaper();
     write_pids(&opts.out, &sup.pids)?;
     ui.started(&sup.pids);
