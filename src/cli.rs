@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use swarmrt::args::{seconds_arg, AgentArgs, ClockArgs, ModeArg, ScenarioArgs, StallArgs};
-use swarmrt::output::{draw, pid_range, print_faults, print_latency, print_summary};
+use swarmrt::output::{draw, print_faults, print_latency, print_summary};
 use swarmrt::progress::Bar;
 use swarmrt_runtime::engine::{default_controller, simulate};
 use swarmrt_runtime::supervisor::{self, RunOptions};
@@ -17,7 +17,8 @@ use swarmrt_scenario::{Mode, Scenario, BUILTINS};
 #[command(
     name = "swarmrt",
     version,
-    about = "Zero-copy, shared-memory, soft-real-time swarm runtime"
+    about = "Zero-copy, shared-memory, soft-real-time swarm runtime",
+    arg_required_else_help = true
 )]
 struct Cli {
     #[command(subcommand)]
@@ -121,9 +122,13 @@ struct PaperArgs {
     /// Seeds per configuration.
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     seeds: u64,
-    /// Output directory (default: runs/paper-<timestamp>).
+    /// Output directory (default: runs/paper-<timestamp>); must be new or empty unless
+    /// --force.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Overwrite the study's files in an existing --out directory.
+    #[arg(long)]
+    force: bool,
     /// Threads (default: all cores).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
     threads: Option<u16>,
@@ -153,7 +158,10 @@ enum ScenarioAction {
     /// List the built-in scenarios.
     List,
     /// Print the full TOML of a scenario (built-in or file), to save and edit.
-    Show { name: String },
+    Show {
+        /// A built-in name (see `swarmrt scenario list`) or a scenario file.
+        name: String,
+    },
 }
 
 pub fn main() -> Result<ExitCode> {
@@ -165,11 +173,9 @@ pub fn main() -> Result<ExitCode> {
             return Ok(ExitCode::SUCCESS);
         }
         Err(e) => {
-            // One line, like every other bad input.
-            let rendered = e.to_string();
-            let first = rendered.lines().next().unwrap_or("invalid arguments");
-            let first = first.strip_prefix("error: ").unwrap_or(first);
-            eprintln!("swarmrt: error: {first} (see `swarmrt --help`)");
+            // clap's whole message: the error, the possible values or a suggestion,
+            // and the usage.
+            e.print()?;
             return Ok(ExitCode::from(2));
         }
     };
@@ -225,6 +231,20 @@ fn exit(completed: bool) -> ExitCode {
     }
 }
 
+/// Out of `--out` and `--force`: the directory to write into, created and empty unless
+/// `force` allows files of an earlier run there.
+fn out_dir(out: &std::path::Path, force: bool) -> Result<()> {
+    if force {
+        std::fs::create_dir_all(out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
+            path: out.to_path_buf(),
+            source,
+        })?;
+    } else {
+        swarmrt_record::create_run_dir(out)?;
+    }
+    Ok(())
+}
+
 fn simulate_cmd(args: SimulateArgs) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
     let started = Instant::now();
@@ -253,15 +273,8 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
         "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
         scenario.name, scenario.agents, mode, scenario.duration
     );
-    let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet);
+    let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet, &dir);
     let report = supervisor::run(&scenario, &opts, &mut bar)?;
-    println!(
-        "  run `{}`: clock pid {}, agent pids {} (all in {}/pids.json)",
-        report.pids.run,
-        report.pids.clock,
-        pid_range(&report.pids.agents),
-        dir.display()
-    );
     print_summary(&report.summary, &dir, started.elapsed().as_secs_f64());
     if let Some(p) = &report.summary.process {
         print_latency(p);
@@ -290,6 +303,7 @@ fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         usize::from,
     );
+    out_dir(&out, args.force)?;
     let started = Instant::now();
     let (report, files) = swarmrt::paper::paper(args.seeds, &out, threads)?;
     print!("{}", swarmrt::paper::markdown(&report));

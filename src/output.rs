@@ -92,11 +92,11 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
         if s.completed { "" } else { " — INTERRUPTED" }
     );
     println!(
-        "  alignment     final gamma {}, mean over the last 5 s {}, gamma >= 0.95 at {}",
+        "  alignment     final gamma {}, mean over the last 5 s {}, gamma >= 0.95 {}",
         fmt_opt(o.final_gamma, 4),
         fmt_opt(o.gamma_last5s_mean, 4),
         o.t_gamma95
-            .map_or("never".to_string(), |t| format!("t = {t:.2} s")),
+            .map_or("not reached".to_string(), |t| format!("at t = {t:.2} s")),
     );
     println!(
         "  path length   S = {:.3} m (flock centroid)",

@@ -6,7 +6,9 @@ use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use swarmrt_protocol::Progress;
-use swarmrt_runtime::supervisor::Observer;
+use swarmrt_runtime::supervisor::{Observer, Pids};
+
+use crate::output::pid_range;
 use swarmrt_runtime::Error;
 
 /// A [`ProgressBar`] fed by the supervisor.
@@ -14,11 +16,13 @@ pub struct Bar {
     bar: ProgressBar,
     dt: f64,
     last: Instant,
+    /// The run directory (where pids.json is).
+    dir: std::path::PathBuf,
 }
 
 impl Bar {
     /// A bar for `steps` steps of `dt`; hidden unless `show` and stdout is a terminal.
-    pub fn new(steps: u64, dt: f64, show: bool) -> Self {
+    pub fn new(steps: u64, dt: f64, show: bool, dir: &std::path::Path) -> Self {
         let bar = if show && std::io::stdout().is_terminal() {
             let bar = ProgressBar::new(steps);
             bar.set_style(
@@ -34,11 +38,28 @@ impl Bar {
             bar,
             dt,
             last: Instant::now(),
+            dir: dir.to_path_buf(),
         }
     }
 }
 
 impl Observer for Bar {
+    fn started(&mut self, pids: &Pids) {
+        // Before the first tick, for whoever injects faults by hand (`kill -9 PID`).
+        let agents: Vec<u32> = pids.agents.values().copied().collect();
+        self.bar.suspend(|| {
+            println!(
+                "  run `{}`: supervisor pid {}, clock pid {}, agents 0..{} pids {} (id -> pid in {}/pids.json)",
+                pids.run,
+                pids.supervisor,
+                pids.clock,
+                agents.len().saturating_sub(1),
+                pid_range(&agents),
+                self.dir.display()
+            )
+        });
+    }
+
     fn progress(&mut self, p: &Progress) {
         if self.last.elapsed() < Duration::from_millis(50) {
             return;

@@ -312,7 +312,7 @@ fn a_hand_started_agent_killed_in_realtime_leaves_the_roster() {
         .into_iter()
         .find(|e| e["event"] == "death_detected" && e["agent"] == 3)
         .expect("the dead agent was found");
-    assert_eq!(left["detected_by"], "dead_node");
+    assert_eq!(left["detected_by"], "pid_gone");
     assert_eq!(s["live_at_end"], 9);
     assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
 }

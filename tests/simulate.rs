@@ -260,7 +260,6 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         ),
         (vec!["--duration".into(), "NaN".into()], "duration = NaN"),
         (vec!["--kill".into(), "40@1s".into()], "kill[0].agent = 40"),
-        (vec!["--kill".into(), "x@1s".into()], "expected ID@T"),
     ];
     for (flags, needle) in cases {
         let mut args = vec!["simulate".to_string(), "nominal-fda".into()];
@@ -410,4 +409,91 @@ fn builtin_trajectories_are_pinned() {
         assert_eq!(summary(&dir)["trajectory_sha256"], sha, "{name}");
         assert_eq!(sha256(&dir.join("trajectories.csv")), sha, "{name}");
     }
+}
+
+/// Flag errors are clap's whole message: the error, then possible values, a suggestion
+/// or the missing argument, and the usage; exit 2.
+#[test]
+fn flag_errors_speak_clap_fully_and_a_bare_command_prints_help() {
+    for (args, needles) in [
+        (
+            vec!["run", "--mode", "bogus"],
+            vec![
+                "invalid value 'bogus'",
+                "possible values: lockstep, realtime, fast",
+            ],
+        ),
+        (
+            vec!["simulate", "--agnets", "3"],
+            vec![
+                "unexpected argument '--agnets'",
+                "a similar argument exists: '--agents'",
+                "Usage:",
+            ],
+        ),
+        (
+            vec!["scenario", "show"],
+            vec![
+                "required arguments were not provided",
+                "<NAME>",
+                "Usage: swarmrt scenario show <NAME>",
+            ],
+        ),
+        (
+            vec!["simulate", "--kill", "x@1s"],
+            vec!["expected ID@T, e.g. 3@10s", "--help"],
+        ),
+        (
+            vec![],
+            vec!["Usage: swarmrt <COMMAND>", "simulate", "sweep"],
+        ),
+    ] {
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let text = stderr(&o) + &stdout(&o);
+        for n in needles {
+            assert!(text.contains(n), "{args:?}: {text} lacks {n:?}");
+        }
+    }
+    // A cause is printed once.
+    let o = run(&["simulate", "missing.toml"]);
+    let err = stderr(&o);
+    assert_eq!(
+        err.matches("no such file").count() + err.matches("No such file").count(),
+        1,
+        "{err}"
+    );
+}
+
+#[test]
+fn an_existing_output_directory_is_refused_unless_forced() {
+    let tmp = tempdir();
+    let dir = out(&tmp, "paper");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    for cmd in [
+        vec!["paper", "--seeds", "1"],
+        vec!["simulate", "nominal-fda", "--duration", "1"],
+        vec!["sweep", "prediction"],
+    ] {
+        let mut args = cmd.clone();
+        args.extend(["--out", dir.to_str().unwrap()]);
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{cmd:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("exists and is not empty"),
+            "{cmd:?}: {}",
+            stderr(&o)
+        );
+    }
+    let o = run(&[
+        "paper",
+        "--seeds",
+        "1",
+        "--force",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.join("paper.md").is_file() && dir.join("notes.txt").is_file());
 }

@@ -58,8 +58,8 @@ fn wait_for_pids(dir: &Path, child: &mut Child) -> Option<(u32, Vec<u32>)> {
             if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
                 let clock = v["clock"].as_u64()? as u32;
                 let agents = v["agents"]
-                    .as_array()?
-                    .iter()
+                    .as_object()?
+                    .values()
                     .filter_map(|p| p.as_u64())
                     .map(|p| p as u32)
                     .collect();

@@ -74,8 +74,8 @@ fn wait_for_pids(dir: &Path) -> Vec<u64> {
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
         if let Some(v) = parsed {
             return v["agents"]
-                .as_array()
-                .map(|a| a.iter().filter_map(|p| p.as_u64()).collect())
+                .as_object()
+                .map(|a| a.values().filter_map(|p| p.as_u64()).collect())
                 .unwrap_or_default();
         }
         std::thread::sleep(Duration::from_millis(10));

@@ -78,8 +78,9 @@ pub enum Idle {
     Announce(StateSample),
     /// No tick from any clock within the start-up timeout.
     StartupTimeout,
-    /// No tick for a while: check that the clock is alive; if it is not, exit.
-    CheckClock { silent_ns: u64 },
+    /// No tick for a while: check that the clock's process `clock_pid` still exists;
+    /// if it does not, exit.
+    CheckClock { silent_ns: u64, clock_pid: u32 },
 }
 
 /// One agent of one run, without I/O.
@@ -99,6 +100,8 @@ pub struct AgentCore {
     rejoin_flag: u32,
     started_ns: Option<u64>,
     last_tick_ns: Option<u64>,
+    /// The clock's process, from its ticks.
+    clock_pid: u32,
     last_announce_ns: u64,
     outbox: Vec<StateSample>,
 }
@@ -136,6 +139,7 @@ impl AgentCore {
             rejoin_flag: 0,
             started_ns: None,
             last_tick_ns: None,
+            clock_pid: 0,
             last_announce_ns: 0,
             outbox: Vec::new(),
             cfg,
@@ -192,7 +196,10 @@ impl AgentCore {
             Some(last) => {
                 let silent_ns = now.saturating_sub(last);
                 if silent_ns > self.cfg.clock_timeout_ns {
-                    Idle::CheckClock { silent_ns }
+                    Idle::CheckClock {
+                        silent_ns,
+                        clock_pid: self.clock_pid,
+                    }
                 } else {
                     Idle::Wait
                 }
@@ -214,6 +221,7 @@ impl AgentCore {
         }
         let first = self.last_tick_ns.is_none();
         self.last_tick_ns = Some(woke_ns);
+        self.clock_pid = header.clock_pid;
         if header.flags & TICK_STOP != 0 {
             return TickReply::Stop;
         }

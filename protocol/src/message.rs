@@ -97,6 +97,9 @@ pub struct TickHeader {
     /// `TICK_*` flags.
     pub flags: u32,
     pub agents: u32,
+    /// The clock's process: an agent that hears no tick checks that it still exists.
+    pub clock_pid: u32,
+    pub _pad: u32,
 }
 
 /// Tick flag: the run is over; every agent exits.

@@ -568,7 +568,8 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
     assert_eq!(
         a.on_idle(woke + 600 * MS),
         Idle::CheckClock {
-            silent_ns: 600 * MS
+            silent_ns: 600 * MS,
+            clock_pid: 0,
         }
     );
 }

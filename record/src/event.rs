@@ -15,9 +15,7 @@ pub enum Detection {
     Scheduled,
     /// The supervisor reaped its process.
     Supervisor,
-    /// iceoryx2 reported its node dead (an agent started by hand).
-    DeadNode,
-    /// Its pid no longer exists.
+    /// Its process is gone (an agent started by hand, which no supervisor reaps).
     PidGone,
     /// It published a state that is not finite; the clock killed it.
     Faulty,
@@ -167,7 +165,7 @@ mod tests {
             Event::DeathDetected {
                 agent: 3,
                 pid: 77,
-                detected_by: Detection::DeadNode,
+                detected_by: Detection::PidGone,
                 step: 50,
                 detection_ms: Some(1.5),
             },
@@ -176,7 +174,7 @@ mod tests {
         );
         let v: serde_json::Value = serde_json::from_str(&e.to_line()).unwrap();
         assert_eq!(v["event"], "death_detected");
-        assert_eq!(v["detected_by"], "dead_node");
+        assert_eq!(v["detected_by"], "pid_gone");
         assert_eq!(v["t"], 1.0);
         assert_eq!(v["wall_ns"], 9);
         let back: EventRecord = serde_json::from_str(&e.to_line()).unwrap();

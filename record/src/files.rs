@@ -195,6 +195,7 @@ impl RunWriter {
             trajectory_sha256: hex(&self.hash.finalize_reset()),
             process: end.process,
             fault: end.fault,
+            host: crate::summary::Host::this(),
         };
         write_summary(&self.dir, &summary).map_err(|e| named(&self.dir.join("summary.json"), e))?;
         Ok(summary)

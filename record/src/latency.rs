@@ -232,6 +232,13 @@ pub fn write_percentile_distribution(
         h.buckets(),
         sub_buckets
     )?;
+    // The unit, stated where HdrHistogram's readers skip comments.
+    let unit = if scale == 1000.0 {
+        "microseconds"
+    } else {
+        "nanoseconds / scale"
+    };
+    writeln!(w, "#[Unit    = {unit}, recorded in nanoseconds]")?;
     Ok(())
 }
 

@@ -23,5 +23,5 @@ pub use latency::{Latency, LatencyReport, Stage};
 pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};
 pub use recorder::Recorder;
 pub use summary::{
-    read_summary, recover_summary, write_summary, FaultReport, ProcessReport, Summary,
+    read_summary, recover_summary, write_summary, FaultReport, Host, ProcessReport, Summary,
 };

@@ -68,7 +68,8 @@ impl Recorder {
         rx: Receiver<Msg>,
         rec_tx: Sender<Recorded>,
     ) -> std::io::Result<()> {
-        let mut events: Option<std::io::BufWriter<std::fs::File>> = None;
+        // events.jsonl is always there, empty when nothing happened.
+        let mut events = Some(Self::events_file(writer.dir())?);
         for msg in rx {
             match msg {
                 Msg::Step(step, frames) => {

@@ -41,6 +41,40 @@ pub struct Summary {
     /// Why the run ended early, when it did not end by itself.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fault: Option<String>,
+    /// The machine the run ran on.
+    #[serde(default)]
+    pub host: Host,
+}
+
+/// The machine a run ran on.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Host {
+    /// The kernel release (`uname -r`).
+    pub kernel: String,
+    /// The CPU model, as /proc/cpuinfo names it.
+    pub cpu: String,
+    /// CPUs this process may run on.
+    pub cores: usize,
+}
+
+impl Host {
+    /// This machine (fields it cannot read stay empty).
+    pub fn this() -> Host {
+        let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
+        let cpu = read("/proc/cpuinfo")
+            .lines()
+            .find_map(|l| {
+                l.strip_prefix("model name")?
+                    .split_once(':')
+                    .map(|(_, v)| v.trim().to_string())
+            })
+            .unwrap_or_default();
+        Host {
+            kernel: read("/proc/sys/kernel/osrelease").trim().to_string(),
+            cpu,
+            cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
+        }
+    }
 }
 
 /// The part of summary.json only a multi-process run has.
@@ -157,6 +191,7 @@ pub fn recover_summary(
         trajectory_sha256: hex(&Sha256::digest(&bytes)),
         process: None,
         fault: Some(fault.to_string()),
+        host: Host::this(),
     };
     write_summary(dir, &summary)?;
     Ok(summary)

@@ -13,7 +13,7 @@ use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickReply};
 use swarmrt_scenario::{init, InputError, Scenario};
 
 use crate::error::{Error, Result};
-use crate::process::{private_files, stop_flag, token, trim_startup_memory};
+use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wire::{monotonic_ns, samples, WireSample};
 
@@ -174,10 +174,13 @@ pub fn run_agent(
                         opts.startup_timeout, opts.run
                     )))
                 }
-                Idle::CheckClock { silent_ns } => {
-                    if !transport::node_alive(&config, "clock") {
+                Idle::CheckClock {
+                    silent_ns,
+                    clock_pid,
+                } => {
+                    if clock_pid != 0 && pid_gone(clock_pid) {
                         return Err(Error::Fault(format!(
-                            "agent {id}: the clock is gone (no tick for {} ms and its node is not alive)",
+                            "agent {id}: the clock is gone (no tick for {} ms and its process {clock_pid} has exited)",
                             silent_ns / 1_000_000
                         )));
                     }

@@ -15,7 +15,7 @@ use swarmrt_record::{Detection, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
 use crate::error::{Error, Result};
-use crate::process::{private_files, stop_flag, token};
+use crate::process::{pid_gone, private_files, stop_flag, token};
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wire::{monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireTick};
 
@@ -116,6 +116,7 @@ fn core(scenario: &Scenario, opts: &ClockOptions) -> ClockCore {
     cfg.stall_policy = opts.stall_policy;
     cfg.respawn = opts.respawn;
     cfg.token = token();
+    cfg.pid = std::process::id();
     ClockCore::new(cfg)
 }
 
@@ -158,7 +159,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
                 }
                 ports.publish(&mut core)?;
             }
-            Poll::FindDead { step } => find_dead(&mut core, &config, step),
+            Poll::FindDead { step } => find_dead(&mut core, step),
             Poll::StartupTimeout { missing } => {
                 let shown: Vec<String> = missing.iter().take(10).map(|j| j.to_string()).collect();
                 failure = Some(Error::Fault(format!(
@@ -234,22 +235,11 @@ fn carry_out(
     }
 }
 
-/// Agents that died without anyone to report it: their iceoryx2 node is dead (started
-/// by hand), or their pid is gone.
-fn find_dead(core: &mut ClockCore, config: &iceoryx2::prelude::Config, step: u64) {
-    for name in transport::reap_dead_nodes(config) {
-        let agent = name
-            .strip_prefix("agent-")
-            .and_then(|s| s.parse::<usize>().ok());
-        if let Some(j) = agent {
-            core.on_death(j, step, Detection::DeadNode, monotonic_ns());
-        }
-    }
+/// Agents that died without anyone to report it (started by hand): their pid is gone.
+/// Not iceoryx2's dead-node list: see [`pid_gone`].
+fn find_dead(core: &mut ClockCore, step: u64) {
     for (j, pid) in core.suspects(step) {
-        // SAFETY: signal 0 only checks that the process exists.
-        let gone = unsafe { libc::kill(pid as libc::pid_t, 0) } != 0
-            && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH);
-        if gone {
+        if pid_gone(pid) {
             core.on_death(j, step, Detection::PidGone, monotonic_ns());
         }
     }

@@ -129,6 +129,29 @@ pub fn spawn(exe: &Path, args: &[String], token: Option<u64>) -> Result<u32> {
     Ok(child.id())
 }
 
+/// Whether process `pid` is gone: it does not exist, or it is a zombie (dead, not yet
+/// reaped by its parent).
+///
+/// Why not ask iceoryx2 whether a node is dead: its node monitors are POSIX record locks,
+/// and a process that lists the nodes of its own run opens its own monitor file and, on
+/// closing it, releases its own lock, so that every other process then sees it dead.
+pub fn pid_gone(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks that the process exists.
+    let exists = unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+        || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH);
+    if !exists {
+        return true;
+    }
+    // /proc/PID/stat: "pid (comm) state ..."; the comm may hold spaces and parentheses.
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            s.rsplit_once(')')
+                .map(|(_, rest)| rest.trim_start().starts_with('Z'))
+        })
+        .unwrap_or(false)
+}
+
 /// The environment variable that hands the run's secret to the processes it starts.
 pub const TOKEN_VAR: &str = "SWARMRT_TOKEN";
 

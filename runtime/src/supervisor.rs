@@ -73,8 +73,8 @@ pub struct Pids {
     pub run: String,
     pub supervisor: u32,
     pub clock: u32,
-    /// Every agent process started, in start order (respawns appended).
-    pub agents: Vec<u32>,
+    /// Agent id → its current process (a respawn replaces the dead one's).
+    pub agents: std::collections::BTreeMap<usize, u32>,
 }
 
 /// What a person may want to see of a run while it goes. Every method has a default
@@ -240,7 +240,7 @@ impl<'a> Supervision<'a> {
             };
             match spawned {
                 Ok(pid) => {
-                    self.pids.agents.push(pid);
+                    self.pids.agents.insert(id, pid);
                     self.who.insert(pid, Some(id));
                 }
                 Err(e) => {
@@ -295,7 +295,9 @@ impl<'a> Supervision<'a> {
             match spawn(&self.opts.exe, &self.agent_args(id, true), Some(self.token)) {
                 Ok(pid) => {
                     self.who.insert(pid, Some(id));
-                    self.pids.agents.push(pid);
+                    self.pids.agents.insert(id, pid);
+                    // Kept current for whoever injects faults by hand.
+                    let _ = write_pids(&self.opts.out, &self.pids);
                     self.alive += 1;
                     tell(Control::Respawned {
                         agent: id as u32,
@@ -342,7 +344,7 @@ impl<'a> Supervision<'a> {
     fn wind_down(&mut self, reaper: &Receiver<Exit>) -> u64 {
         if self.interrupted {
             // Agents still starting never saw a tick, so no stop tick either.
-            for pid in &self.pids.agents {
+            for pid in self.pids.agents.values() {
                 kill(*pid, libc::SIGTERM);
             }
         }
@@ -357,7 +359,7 @@ impl<'a> Supervision<'a> {
                 }
                 Ok(_) => {}
                 Err(_) => {
-                    for pid in &self.pids.agents {
+                    for pid in self.pids.agents.values() {
                         kill(*pid, libc::SIGKILL);
                     }
                     while let Ok((pid, _, _)) = reaper.recv_timeout(Duration::from_secs(1)) {

@@ -69,8 +69,9 @@ pub fn markdown(r: &PaperReport) -> String {
 /// `swarmrt paper`: runs the study and writes paper.md, paper.json, paper-runs.csv,
 /// the figures of seed 0 and their run directories into `out`.
 ///
-/// Unlike a run directory, `out` may exist: the study overwrites its own files there
-/// (so `--out docs/results` regenerates the committed results).
+/// `out` may hold an earlier study (the CLI refuses a non-empty one unless `--force`):
+/// the study overwrites its own files there, so `--out docs/results --force`
+/// regenerates the committed results.
 pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec<PathBuf>)> {
     std::fs::create_dir_all(out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
         path: out.to_path_buf(),

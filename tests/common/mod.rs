@@ -84,13 +84,14 @@ pub fn alive(pid: i32) -> bool {
 pub fn all_pids(dir: &Path) -> Vec<i32> {
     let v = json(&dir.join("pids.json"));
     let mut p = vec![v["clock"].as_i64().unwrap() as i32];
-    p.extend(
-        v["agents"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_i64().unwrap() as i32),
-    );
+    // Agent id → pid, in id order.
+    let agents = v["agents"].as_object().unwrap();
+    let mut ids: Vec<(usize, i32)> = agents
+        .iter()
+        .map(|(k, x)| (k.parse().unwrap(), x.as_i64().unwrap() as i32))
+        .collect();
+    ids.sort();
+    p.extend(ids.into_iter().map(|(_, pid)| pid));
     p
 }
 

@@ -17,7 +17,7 @@ pub struct ClockConfig {
     pub kills: Vec<(u64, usize)>,
     /// How long to wait for every agent's first sample.
     pub startup_timeout_ns: u64,
-    /// Lockstep/fast: a gather this old makes the clock look for dead nodes. Realtime:
+    /// Lockstep/fast: a gather this old makes the clock look for dead agents. Realtime:
     /// the least time between two such looks.
     pub reap_after_ns: u64,
     /// An agent silent this long in a gather is stalled (lockstep/fast: time since the
@@ -30,6 +30,8 @@ pub struct ClockConfig {
     pub token: Option<u64>,
     /// Dead agents are restarted: a run whose agents are all dead waits for them.
     pub respawn: bool,
+    /// The clock's own process id, told to the agents in every tick.
+    pub pid: u32,
 }
 
 /// What the clock does with a stalled agent.
@@ -68,6 +70,7 @@ impl ClockConfig {
             stall_policy: StallPolicy::Wait,
             token: None,
             respawn: false,
+            pid: 0,
         }
     }
 

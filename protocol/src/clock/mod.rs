@@ -32,10 +32,10 @@ const MS: u64 = 1_000_000;
 /// How long before a tick's instant the clock stops listening and sleeps precisely.
 pub const LISTEN_MARGIN_NS: u64 = 300_000;
 
-/// Realtime: an agent this many steps behind makes the clock look for dead nodes.
+/// Realtime: an agent this many steps behind makes the clock look for dead agents.
 pub const SILENT_STEPS: u64 = 5;
 
-/// Lockstep/fast: how often a stalled gather looks for dead nodes.
+/// Lockstep/fast: how often a stalled gather looks for dead agents.
 const REAP_EVERY_NS: u64 = 20 * MS;
 
 /// The longest the core lets the shell wait without polling again.
@@ -50,7 +50,7 @@ pub enum Poll {
     /// [`ClockCore::tick_header`], entry j is [`ClockCore::tick_entry`]. Then call
     /// [`ClockCore::published`].
     Publish { at: Option<u64> },
-    /// Look for agents that died unseen (dead nodes, vanished pids), report them with
+    /// Look for agents that died unseen (their process is gone), report them with
     /// [`ClockCore::on_death`] as leaving from `step`, then poll again.
     FindDead { step: u64 },
     /// These agents never announced themselves within the start-up timeout. The run
@@ -381,6 +381,8 @@ impl ClockCore {
             scenario_hash: self.cfg.scenario_hash,
             flags: tick_flags,
             agents: self.cfg.agents as u32,
+            clock_pid: self.cfg.pid,
+            _pad: 0,
         }
     }
 
