@@ -775,3 +775,23 @@ fn a_run_whose_agents_are_all_dead_ends_at_once_unless_a_respawn_comes() {
         }
     }
 }
+
+#[test]
+fn exits_after_the_stop_tick_are_not_deaths() {
+    let mut swarm = Swarm::new(scenario(2, &[]), Mode::Fast);
+    swarm.announce(0..2);
+    swarm.run_to_end();
+    let dead = Control::Dead {
+        agent: 0,
+        pid: 100,
+        exited_ns: swarm.now,
+    };
+    swarm.clock.on_control(dead, swarm.now);
+    swarm.collect();
+    assert!(swarm
+        .events
+        .iter()
+        .all(|e| !matches!(e, Event::DeathDetected { .. })));
+    let report = swarm.clock.report("r");
+    assert_eq!((report.faults.deaths, report.live_at_end), (0, 2));
+}

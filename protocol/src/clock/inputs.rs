@@ -168,6 +168,10 @@ impl ClockCore {
 
     /// A control message from the supervisor arrived at `now`.
     pub fn on_control(&mut self, c: Control, now: u64) {
+        if self.is_over() {
+            // After the stop tick agents exit because they were told to: not news.
+            return;
+        }
         match c {
             Control::Stop => self.stop_requested = true,
             Control::Dead {

@@ -183,6 +183,11 @@ impl ClockCore {
         std::mem::take(&mut self.actions)
     }
 
+    /// Whether the stop tick has gone out.
+    fn is_over(&self) -> bool {
+        self.phase == Phase::Done
+    }
+
     /// The step whose states are being gathered (deaths count from it).
     fn gathering(&self) -> u64 {
         match self.phase {
