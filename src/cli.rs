@@ -122,11 +122,18 @@ struct PaperArgs {
     /// Seeds per configuration.
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     seeds: u64,
-    /// Output directory (default: runs/paper-<timestamp>); must be new or empty unless
+    #[command(flatten)]
+    output: OutputArgs,
+}
+
+/// Where a study writes, and on how many threads.
+#[derive(Args)]
+struct OutputArgs {
+    /// Output directory (default: runs/<name>-<timestamp>); must be new or empty unless
     /// --force.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Overwrite the study's files in an existing --out directory.
+    /// Overwrite this command's files in an existing --out directory.
     #[arg(long)]
     force: bool,
     /// Threads (default: all cores).
@@ -134,20 +141,28 @@ struct PaperArgs {
     threads: Option<u16>,
 }
 
+impl OutputArgs {
+    /// The output directory (made ready) and the thread count.
+    fn resolve(&self, default_name: &str) -> Result<(PathBuf, usize)> {
+        let out = self
+            .out
+            .clone()
+            .unwrap_or_else(|| swarmrt_record::default_run_dir(default_name));
+        out_dir(&out, self.force)?;
+        let threads = self.threads.map_or_else(
+            || std::thread::available_parallelism().map_or(1, |n| n.get()),
+            usize::from,
+        );
+        Ok((out, threads))
+    }
+}
+
 #[derive(Args)]
 struct SweepArgs {
     /// A sweep spec (TOML) or a built-in: delay-noise, prediction, scale.
     spec: String,
-    /// Output directory (default: runs/sweep-<name>-<timestamp>); must be new or empty
-    /// unless --force.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Overwrite the sweep's files in an existing --out directory.
-    #[arg(long)]
-    force: bool,
-    /// Threads (default: all cores).
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
-    threads: Option<u16>,
+    #[command(flatten)]
+    output: OutputArgs,
     /// Print the spec's TOML (to save and edit) instead of running it.
     #[arg(long)]
     show: bool,
@@ -296,14 +311,7 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
 }
 
 fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
-    let out = args
-        .out
-        .unwrap_or_else(|| swarmrt_record::default_run_dir("paper"));
-    let threads = args.threads.map_or_else(
-        || std::thread::available_parallelism().map_or(1, |n| n.get()),
-        usize::from,
-    );
-    out_dir(&out, args.force)?;
+    let (out, threads) = args.output.resolve("paper")?;
     let started = Instant::now();
     let (report, files) = swarmrt::paper::paper(args.seeds, &out, threads)?;
     print!("{}", swarmrt::paper::markdown(&report));
@@ -331,23 +339,7 @@ fn sweep_cmd(args: SweepArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let sweep = swarmrt::sweep::Sweep::load(&args.spec)?;
-    let out = args
-        .out
-        .unwrap_or_else(|| swarmrt_record::default_run_dir(&format!("sweep-{}", sweep.spec.name)));
-    if args.force {
-        std::fs::create_dir_all(&out).map_err(|source| {
-            swarmrt_scenario::InputError::OutputDir {
-                path: out.clone(),
-                source,
-            }
-        })?;
-    } else {
-        swarmrt_record::create_run_dir(&out)?;
-    }
-    let threads = args.threads.map_or_else(
-        || std::thread::available_parallelism().map_or(1, |n| n.get()),
-        usize::from,
-    );
+    let (out, threads) = args.output.resolve(&format!("sweep-{}", sweep.spec.name))?;
     let runs = sweep.cells.len() as u64 * sweep.spec.seeds;
     println!(
         "swarmrt sweep {}: {} cells × {} seeds{} on {threads} threads",

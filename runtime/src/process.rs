@@ -185,6 +185,28 @@ pub fn private_files() {
     unsafe { libc::umask(0o077) };
 }
 
+/// Raises the soft limit of `resource` to its hard limit; returns the soft limit now.
+/// Children inherit it.
+pub fn raise_to_hard(resource: libc::__rlimit_resource_t) -> u64 {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: get/setrlimit on a struct we own.
+    unsafe {
+        if libc::getrlimit(resource, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
+            let want = libc::rlimit {
+                rlim_cur: lim.rlim_max,
+                rlim_max: lim.rlim_max,
+            };
+            if libc::setrlimit(resource, &want) == 0 {
+                lim = want;
+            }
+        }
+    }
+    lim.rlim_cur
+}
+
 /// Checks that this machine's limits allow a run of `agents` agent processes: open
 /// files for the clock (raised to the hard limit first) and processes for the user.
 pub fn preflight(agents: usize) -> Result<()> {
@@ -200,23 +222,7 @@ pub fn preflight(agents: usize) -> Result<()> {
         )
         .into());
     }
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit/setrlimit on a struct we own.
-    let procs = unsafe {
-        if libc::getrlimit(libc::RLIMIT_NPROC, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            let want = libc::rlimit {
-                rlim_cur: lim.rlim_max,
-                rlim_max: lim.rlim_max,
-            };
-            if libc::setrlimit(libc::RLIMIT_NPROC, &want) == 0 {
-                lim = want;
-            }
-        }
-        lim.rlim_cur
-    };
+    let procs = raise_to_hard(libc::RLIMIT_NPROC);
     let need = agents as u64 + 8;
     if procs != libc::RLIM_INFINITY && procs < need {
         return Err(swarmrt_scenario::InputError::range(

@@ -329,23 +329,7 @@ pub fn files_needed(agents: usize) -> u64 {
 /// descriptors per agent, so N = 200 already exceeds the usual soft limit of 1024.
 /// Children inherit it. Returns the new soft limit.
 pub fn raise_fd_limit() -> u64 {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: get/setrlimit on a struct we own.
-    unsafe {
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            let want = libc::rlimit {
-                rlim_cur: lim.rlim_max,
-                rlim_max: lim.rlim_max,
-            };
-            if libc::setrlimit(libc::RLIMIT_NOFILE, &want) == 0 {
-                lim = want;
-            }
-        }
-    }
-    lim.rlim_cur
+    crate::process::raise_to_hard(libc::RLIMIT_NOFILE)
 }
 
 /// Whether a node named `name` of the run is alive.
