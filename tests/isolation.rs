@@ -206,7 +206,7 @@ fn a_signal_during_start_up_ends_the_run_within_a_second() {
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let status = wait_timeout(&mut child, Duration::from_secs(10));
     let took = signalled.elapsed();
-    assert!(took < Duration::from_millis(1500), "{took:?}");
+    assert!(took < Duration::from_secs(1), "{took:?}");
     assert!(!status.success());
     if dir.join("pids.json").exists() {
         assert_clean(&dir, &name);
