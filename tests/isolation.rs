@@ -7,15 +7,6 @@ use std::time::{Duration, Instant};
 
 use common::*;
 
-fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> serde_json::Value {
-    let dir = out(tmp, &unique("sim"));
-    let mut all = vec!["simulate"];
-    all.extend_from_slice(args);
-    all.extend(["--no-plots", "--out", dir.to_str().unwrap()]);
-    assert!(run(&all).status.success());
-    summary(&dir)["trajectory_sha256"].clone()
-}
-
 #[test]
 fn a_run_whose_name_extends_another_and_clean_leave_it_alone() {
     let tmp = tempdir();

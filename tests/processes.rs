@@ -6,19 +6,6 @@ use common::*;
 
 use std::time::{Duration, Instant};
 
-fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> String {
-    let dir = out(tmp, &unique("sim"));
-    let mut a = vec!["simulate"];
-    a.extend_from_slice(args);
-    a.extend(["--out", dir.to_str().unwrap()]);
-    let o = run(&a);
-    assert!(o.status.success(), "{}", stderr(&o));
-    summary(&dir)["trajectory_sha256"]
-        .as_str()
-        .unwrap()
-        .to_string()
-}
-
 fn run_processes(
     tmp: &tempfile::TempDir,
     run_name: &str,

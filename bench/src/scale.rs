@@ -66,9 +66,9 @@ fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64,
             return (0.0, 0.0);
         };
         let pids: Vec<u32> = v["agents"]
-            .as_array()
+            .as_object()
             .map(|a| {
-                a.iter()
+                a.values()
                     .filter_map(|p| p.as_u64())
                     .map(|p| p as u32)
                     .collect()

@@ -157,9 +157,10 @@ impl AgentCore {
         self.queues.at(j, step).copied()
     }
 
-    /// The samples queued by the last call, to send in order (stamp `t_sent_ns`).
-    pub fn take_outbox(&mut self) -> std::vec::Drain<'_, StateSample> {
-        self.outbox.drain(..)
+    /// The samples queued by the last call, to send in order (stamp `t_sent_ns`) and
+    /// drain. A buffer kept across ticks: the step loop allocates nothing for it.
+    pub fn outbox(&mut self) -> &mut Vec<StateSample> {
+        &mut self.outbox
     }
 
     /// The first sample to send: step 0, announcing the agent (none when rejoining: the

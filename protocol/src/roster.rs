@@ -26,14 +26,6 @@ impl Roster {
         }
     }
 
-    pub fn len(&self) -> usize {
-        self.alive.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.alive.is_empty()
-    }
-
     pub fn is_alive(&self, j: usize) -> bool {
         self.alive.get(j).copied().unwrap_or(false)
     }

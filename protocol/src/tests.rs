@@ -128,7 +128,7 @@ impl Swarm {
         let woke = self.now + delay;
         let agent = self.agents[j].as_mut()?;
         let reply = agent.on_tick(&header, &entries, woke, &mut || woke + 1000);
-        let out: Vec<StateSample> = agent.take_outbox().collect();
+        let out: Vec<StateSample> = agent.outbox().drain(..).collect();
         for mut w in out {
             w.t_sent_ns = woke + 2000;
             self.clock.on_state(w, woke + 3000);
@@ -351,11 +351,11 @@ fn an_overslept_tick_is_caught_up_on_the_true_path() {
     e2[0] = late.clock.tick_entry(0);
     let a1 = late.agents[1].as_mut().unwrap();
     assert_eq!(a1.on_tick(&h2, &e2, 5, &mut || 6), TickReply::Answered);
-    let steps: Vec<u64> = a1.take_outbox().map(|w| w.step).collect();
+    let steps: Vec<u64> = a1.outbox().drain(..).map(|w| w.step).collect();
     assert_eq!(steps, vec![2, 3]);
     // An older tick after that is ignored.
     assert_eq!(a1.on_tick(&h1, &e1, 7, &mut || 8), TickReply::Ignored);
-    assert_eq!(a1.take_outbox().count(), 0);
+    assert_eq!(a1.outbox().drain(..).count(), 0);
 }
 
 #[test]

@@ -208,13 +208,13 @@ pub fn run_agent(
             }
             TickReply::Answered | TickReply::Ignored => {}
         }
-        let mut out: Vec<StateSample> = core.take_outbox().collect();
+        let out = core.outbox();
         if let Some(m) = &opts.misbehave {
-            if !m.before_send(header.step, &mut out) {
+            if !m.before_send(header.step, out) {
                 return Ok(AgentExit::Stopped);
             }
         }
-        for w in out {
+        for w in out.drain(..) {
             send(&publisher, &state_ready, w)?;
         }
     }

@@ -135,13 +135,13 @@ pub fn cells_csv(sweep: &Sweep, results: &Results) -> String {
     out
 }
 
-/// The cell at the given axis indices.
+/// The cell at the given axis indices (cells are in combination order, the last axis
+/// fastest).
 fn cell_at(sweep: &Sweep, index: &[usize]) -> usize {
-    sweep
-        .cells
+    index
         .iter()
-        .position(|c| c.index == index)
-        .unwrap_or(0)
+        .zip(&sweep.axes)
+        .fold(0, |at, (&i, a)| at * a.values.len() + i)
 }
 
 fn median_text(s: Option<Spread>) -> String {

@@ -165,3 +165,17 @@ pub fn start_run(
         .expect("cannot start swarmrt run");
     (child, dir, name)
 }
+
+/// The `trajectory_sha256` of `swarmrt simulate ARGS` into a fresh directory.
+pub fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> String {
+    let dir = out(tmp, &unique("sim"));
+    let mut a = vec!["simulate"];
+    a.extend_from_slice(args);
+    a.extend(["--no-plots", "--out", dir.to_str().unwrap()]);
+    let o = run(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    summary(&dir)["trajectory_sha256"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}

@@ -271,10 +271,6 @@ impl ClockCore {
             self.stop(step, false, now);
             return None;
         }
-        if self.roster.live() == 0 && !self.cfg.respawn {
-            self.fail("every agent is dead and none will be respawned", step, now);
-            return None;
-        }
         if self.gathered(step + 1) {
             self.end_step(step, now);
             return None;
@@ -307,7 +303,11 @@ impl ClockCore {
                 until: deadline.min(now + MAX_WAIT_NS),
             }),
             Mode::Lockstep | Mode::Fast => {
-                self.find_stalls(step + 1, now);
+                // Only a gather older than the timeout can hold a stall: no O(N) look
+                // at every wake.
+                if now.saturating_sub(self.tick_published_ns) >= self.cfg.stall_timeout_ns {
+                    self.find_stalls(step + 1, now);
+                }
                 let stalled = now.saturating_sub(self.tick_published_ns) > self.cfg.reap_after_ns;
                 if stalled && now.saturating_sub(self.last_reap_ns) >= REAP_EVERY_NS {
                     self.last_reap_ns = now;
@@ -365,7 +365,14 @@ impl ClockCore {
     fn end_step(&mut self, step: u64, now: u64) {
         self.emit_rows(step, false);
         self.actions.push(Action::StepDone { step });
-        if step >= self.cfg.last {
+        // A step whose agents all died ends with nobody gathered: checked once a step.
+        if self.roster.live() == 0 && !self.cfg.respawn {
+            self.fail(
+                "every agent is dead and none will be respawned",
+                step + 1,
+                now,
+            );
+        } else if step >= self.cfg.last {
             self.stop(step + 1, true, now);
         } else {
             self.enter_tick(step + 1, now);
