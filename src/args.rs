@@ -15,8 +15,9 @@ use swarmrt_protocol::StallPolicy;
 use swarmrt_record::{create_run_dir, default_run_dir, Summary};
 use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions, Misbehave};
 use swarmrt_runtime::clock::{run_clock, ClockOptions};
+use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::{transport, Result};
-use swarmrt_scenario::{InputError, Kill, Mode, Scenario, ScenarioFlags};
+use swarmrt_scenario::{Fault, InputError, Kill, Mode, Scenario, ScenarioFlags};
 
 /// `--mode`: how the clock paces the steps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -39,9 +40,9 @@ impl From<ModeArg> for Mode {
     }
 }
 
-/// A scenario and the flags that override it.
+/// A scenario and the flags that change its model: what an agent process needs.
 #[derive(Args, Clone, Debug)]
-pub struct ScenarioArgs {
+pub struct ModelArgs {
     /// A scenario TOML file or a built-in name (see `swarmrt scenario list`).
     #[arg(default_value = "perturbed-fda")]
     pub scenario: String,
@@ -57,6 +58,32 @@ pub struct ScenarioArgs {
     /// Initial-state CSV (`id,px,py,pz,vx,vy,vz`, ids 0..n-1).
     #[arg(long)]
     pub init: Option<PathBuf>,
+}
+
+impl ModelArgs {
+    /// The validated scenario, faults as its file has them.
+    pub fn resolve(&self) -> Result<Scenario, InputError> {
+        let mut scenario = Scenario::load(&self.scenario)?;
+        scenario.apply(&self.flags())?;
+        Ok(scenario)
+    }
+
+    fn flags(&self) -> ScenarioFlags {
+        ScenarioFlags {
+            agents: self.agents,
+            seed: self.seed,
+            duration: self.duration,
+            init: self.init.clone(),
+            ..ScenarioFlags::default()
+        }
+    }
+}
+
+/// A scenario, the flags that override it, its faults and where the run writes.
+#[derive(Args, Clone, Debug)]
+pub struct ScenarioArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
     /// Run directory (default: runs/<scenario>-<timestamp>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -67,19 +94,35 @@ pub struct ScenarioArgs {
     /// from the seed (reproducible; written into the resolved scenario).
     #[arg(long, value_name = "RATE")]
     pub kill_random: Option<f64>,
+    /// Freeze agent ID (SIGSTOP) at sim time T for DUR of wall time, then SIGCONT:
+    /// `ID@T:DUR`, e.g. `3@5s:1s`. Repeatable.
+    #[arg(long = "stall", value_name = "ID@T:DUR", value_parser = parse_stall)]
+    pub stalls: Vec<Fault>,
+    /// Make agent ID burn MS of extra compute in every step from sim time T for DUR of
+    /// sim time: `ID@T:DUR:MS`, e.g. `3@5s:2s:30`. Repeatable.
+    #[arg(long = "slow", value_name = "ID@T:DUR:MS", value_parser = parse_slow)]
+    pub slows: Vec<Fault>,
+    /// Random stalls: RATE per second of sim time, each DUR long (`RATE:DUR`), drawn
+    /// from the seed and written into the resolved scenario.
+    #[arg(long, value_name = "RATE:DUR", value_parser = parse_stall_random)]
+    pub stall_random: Option<(f64, f64)>,
+    /// Random slow windows: RATE per second, DUR long, MS extra per step
+    /// (`RATE:DUR:MS`), drawn from the seed.
+    #[arg(long, value_name = "RATE:DUR:MS", value_parser = parse_slow_random)]
+    pub slow_random: Option<(f64, f64, f64)>,
 }
 
 impl ScenarioArgs {
     /// The validated scenario and the run directory.
     pub fn resolve(&self) -> Result<(Scenario, PathBuf), InputError> {
-        let mut scenario = Scenario::load(&self.scenario)?;
+        let mut scenario = Scenario::load(&self.model.scenario)?;
         scenario.apply(&ScenarioFlags {
-            agents: self.agents,
-            seed: self.seed,
-            duration: self.duration,
-            init: self.init.clone(),
             kills: self.kills.clone(),
             kill_random: self.kill_random,
+            faults: self.stalls.iter().chain(&self.slows).copied().collect(),
+            stall_random: self.stall_random,
+            slow_random: self.slow_random,
+            ..self.model.flags()
         })?;
         let dir = self
             .out
@@ -98,6 +141,63 @@ pub fn parse_kill(s: &str) -> Result<Kill, String> {
         agent,
         at: parse_seconds(at).ok_or_else(err)?,
     })
+}
+
+/// `ID@T:DUR` (`3@5s:1s`).
+pub fn parse_stall(s: &str) -> Result<Fault, String> {
+    let err = || format!("`{s}`: expected ID@T:DUR, e.g. 3@5s:1s");
+    let (kill, dur) = s.rsplit_once(':').ok_or_else(err)?;
+    let k = parse_kill(kill).map_err(|_| err())?;
+    Ok(Fault::Stall {
+        agent: k.agent,
+        at: k.at,
+        duration: parse_seconds(dur).ok_or_else(err)?,
+    })
+}
+
+/// `ID@T:DUR:MS` (`3@5s:2s:30`).
+pub fn parse_slow(s: &str) -> Result<Fault, String> {
+    let err = || format!("`{s}`: expected ID@T:DUR:MS, e.g. 3@5s:2s:30");
+    let (rest, ms) = s.rsplit_once(':').ok_or_else(err)?;
+    let Fault::Stall {
+        agent,
+        at,
+        duration,
+    } = parse_stall(rest).map_err(|_| err())?
+    else {
+        return Err(err());
+    };
+    Ok(Fault::Slow {
+        agent,
+        at,
+        duration,
+        extra_ms: ms
+            .trim()
+            .trim_end_matches("ms")
+            .parse()
+            .map_err(|_| err())?,
+    })
+}
+
+/// `RATE:DUR`.
+pub fn parse_stall_random(s: &str) -> Result<(f64, f64), String> {
+    let err = || format!("`{s}`: expected RATE:DUR, e.g. 0.2:1s");
+    let (rate, dur) = s.split_once(':').ok_or_else(err)?;
+    let rate = rate.trim().parse::<f64>().map_err(|_| err())?;
+    Ok((rate, parse_seconds(dur).ok_or_else(err)?))
+}
+
+/// `RATE:DUR:MS`.
+pub fn parse_slow_random(s: &str) -> Result<(f64, f64, f64), String> {
+    let err = || format!("`{s}`: expected RATE:DUR:MS, e.g. 0.2:2s:30");
+    let (rest, ms) = s.rsplit_once(':').ok_or_else(err)?;
+    let (rate, dur) = parse_stall_random(rest).map_err(|_| err())?;
+    let ms = ms
+        .trim()
+        .trim_end_matches("ms")
+        .parse()
+        .map_err(|_| err())?;
+    Ok((rate, dur, ms))
 }
 
 /// A non-negative duration in seconds: `10`, `10s`, `2.5s` or `500ms`.
@@ -155,6 +255,55 @@ pub fn positive_seconds_arg(s: &str) -> Result<f64, String> {
         .ok_or_else(|| format!("`{s}`: expected a time > 0, e.g. 1s or 200ms"))
 }
 
+/// One process's real-time settings, as cyclictest's `-p`, `-a` and `-m`.
+#[derive(Args, Clone, Debug, Default)]
+pub struct RtArgs {
+    /// SCHED_FIFO at priority P, 1..=99 (`run`: for the clock). Needs CAP_SYS_NICE or
+    /// an RLIMIT_RTPRIO of at least P.
+    #[arg(long, value_name = "P", value_parser = parse_priority)]
+    pub priority: Option<u8>,
+    /// Run only on these CPUs: `0`, `0,2`, `1-3` (`run`: the clock's).
+    #[arg(long, value_name = "CPUS")]
+    pub affinity: Option<CpuList>,
+    /// Lock all memory in RAM (mlockall), so no page fault lands in a step (`run`: every
+    /// process).
+    #[arg(long)]
+    pub mlockall: bool,
+}
+
+impl RtArgs {
+    pub fn settings(&self) -> RtSettings {
+        RtSettings {
+            priority: self.priority,
+            affinity: self.affinity.clone(),
+            mlockall: self.mlockall,
+        }
+    }
+}
+
+/// `--budget MS`: a deadline-miss budget in ms, > 0 (checked against dt later).
+pub fn budget_arg(s: &str) -> Result<f64, String> {
+    match s.trim().trim_end_matches("ms").parse::<f64>() {
+        Ok(ms) if ms.is_finite() && ms > 0.0 => Ok(ms),
+        _ => Err(format!("`{s}`: expected a budget in ms > 0, e.g. 5 or 2.5")),
+    }
+}
+
+/// The budget as a duration, checked to be at most dt (the next tick is the last
+/// moment a state can count).
+pub fn budget(ms: Option<f64>, scenario: &Scenario) -> Result<Option<Duration>, InputError> {
+    let Some(ms) = ms else { return Ok(None) };
+    let dt_ms = scenario.dt * 1e3;
+    if ms > dt_ms + 1e-9 {
+        return Err(InputError::range(
+            "--budget",
+            ms,
+            format!("must be in (0, {dt_ms}] ms (at most dt)"),
+        ));
+    }
+    Ok(Some(Duration::from_secs_f64(ms / 1e3)))
+}
+
 /// The clock process of a run.
 #[derive(Args, Clone, Debug)]
 pub struct ClockArgs {
@@ -176,6 +325,18 @@ pub struct ClockArgs {
     /// Dead agents will be restarted (set by `run --respawn`).
     #[arg(long, hide = true)]
     pub respawning: bool,
+    #[command(flatten)]
+    pub rt: RtArgs,
+    /// A realtime state later than MS after its tick was due is a deadline miss
+    /// (default: dt).
+    #[arg(long, value_name = "MS", value_parser = budget_arg)]
+    pub budget: Option<f64>,
+    /// The agents' priority, for the summary (set by `run --agent-priority`).
+    #[arg(long, hide = true, value_parser = parse_priority)]
+    pub agent_priority: Option<u8>,
+    /// The agents' CPUs, for the summary (set by `run --agent-affinity`).
+    #[arg(long, hide = true)]
+    pub agent_affinity: Option<CpuList>,
 }
 
 impl ClockArgs {
@@ -201,6 +362,13 @@ impl ClockArgs {
         opts.stall_timeout = self.stall.stall_timeout.map(Duration::from_secs_f64);
         opts.stall_policy = self.stall.stall_policy.into();
         opts.respawn = self.respawning;
+        opts.rt = self.rt.settings();
+        opts.agent_rt = RtSettings {
+            priority: self.agent_priority,
+            affinity: self.agent_affinity.clone(),
+            mlockall: self.rt.mlockall,
+        };
+        opts.budget = budget(self.budget, &scenario)?;
         if !self.spawned && transport::node_alive(&transport::config(&self.run)?, "clock") {
             return Err(InputError::Other(format!(
                 "run `{}` already has a clock running (choose another --run)",
@@ -225,7 +393,7 @@ impl ClockArgs {
 #[derive(Args, Clone, Debug)]
 pub struct AgentArgs {
     #[command(flatten)]
-    pub scenario: ScenarioArgs,
+    pub scenario: ModelArgs,
     /// The run name shared by the clock and its agents.
     #[arg(long)]
     pub run: String,
@@ -238,14 +406,17 @@ pub struct AgentArgs {
     /// Test-only misbehaviour: late:EVERY:MS, hang:STEP:MS, nan:STEP or exit:STEP.
     #[arg(long, hide = true)]
     pub misbehave: Option<Misbehave>,
+    #[command(flatten)]
+    pub rt: RtArgs,
 }
 
 impl AgentArgs {
     /// Runs the agent with `controller` until the clock stops it.
     pub fn execute(&self, controller: Arc<dyn Controller>) -> Result<AgentExit> {
-        let (scenario, _) = self.scenario.resolve()?;
+        let scenario = self.scenario.resolve()?;
         let mut opts = AgentOptions::new(&self.run, self.id);
         opts.rejoin = self.rejoin;
+        opts.rt = self.rt.settings();
         opts.misbehave = self.misbehave;
         let result = run_agent(&scenario, &opts, controller);
         if result.is_err() {

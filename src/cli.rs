@@ -6,10 +6,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
-use swarmrt::args::{seconds_arg, AgentArgs, ClockArgs, ModeArg, ScenarioArgs, StallArgs};
+use swarmrt::args::{
+    budget, budget_arg, seconds_arg, AgentArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
+};
 use swarmrt::output::{draw, print_faults, print_latency, print_summary};
 use swarmrt::progress::Bar;
 use swarmrt_runtime::engine::{default_controller, simulate};
+use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, RunOptions};
 use swarmrt_scenario::{Mode, Scenario, BUILTINS};
 
@@ -99,6 +102,18 @@ struct RunArgs {
     kill_clock_at: Option<f64>,
     #[command(flatten)]
     stall: StallArgs,
+    #[command(flatten)]
+    rt: RtArgs,
+    /// SCHED_FIFO priority P (1..=99) for every agent process.
+    #[arg(long, value_name = "P", value_parser = parse_priority)]
+    agent_priority: Option<u8>,
+    /// Run the agent processes only on these CPUs: `0`, `0,2`, `1-3`.
+    #[arg(long, value_name = "CPUS")]
+    agent_affinity: Option<CpuList>,
+    /// A realtime state later than MS after its tick was due is a deadline miss
+    /// (default: dt). Every mode reports the steps over it.
+    #[arg(long, value_name = "MS", value_parser = budget_arg)]
+    budget: Option<f64>,
     /// Test-only: make agent ID misbehave (ID:late:EVERY:MS, ID:hang:STEP:MS,
     /// ID:nan:STEP, ID:exit:STEP). Repeatable.
     #[arg(long, hide = true, value_name = "ID:FORM", value_parser = parse_misbehave)]
@@ -284,6 +299,17 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
     opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
     opts.stall_policy = args.stall.stall_policy.into();
     opts.misbehave = args.misbehave;
+    opts.clock_rt = args.rt.settings();
+    opts.agent_rt = RtSettings {
+        priority: args.agent_priority,
+        affinity: args.agent_affinity,
+        mlockall: args.rt.mlockall,
+    };
+    opts.budget = budget(args.budget, &scenario)?;
+    // Before the banner: a setting this machine refuses is the only line printed.
+    opts.clock_rt.check("--priority", "--affinity")?;
+    opts.agent_rt
+        .check("--agent-priority", "--agent-affinity")?;
     println!(
         "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
         scenario.name, scenario.agents, mode, scenario.duration

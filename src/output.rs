@@ -43,11 +43,26 @@ pub fn print_latency(p: &ProcessReport) {
         );
     }
     println!(
-        "  budget        step p99 uses {:.1}% of the {:.0} ms budget; deadline misses: {}",
+        "  budget        step p99 uses {:.1}% of the {} ms budget; steps over it: {}; deadline misses (late agent states): {}",
         100.0 * l.step_p99_budget_share,
         l.budget_us / 1000.0,
+        l.steps_over_budget,
         l.deadline_misses
     );
+    let rt = &p.realtime;
+    if rt.priority.is_some() || rt.agent_priority.is_some() || rt.affinity.is_some() || rt.mlockall
+    {
+        let prio = |p: Option<u8>| p.map_or("SCHED_OTHER".into(), |p| format!("SCHED_FIFO {p}"));
+        let cpus = |c: &Option<String>| c.clone().unwrap_or_else(|| "any".into());
+        println!(
+            "  real time     clock {} on CPUs {}, agents {} on CPUs {}{}",
+            prio(rt.priority),
+            cpus(&rt.affinity),
+            prio(rt.agent_priority),
+            cpus(&rt.agent_affinity),
+            if rt.mlockall { ", memory locked" } else { "" }
+        );
+    }
     println!(
         "  pace          {:.0} steps/s, {:.2}x real time",
         p.steps_per_s, p.realtime_factor
@@ -57,6 +72,12 @@ pub fn print_latency(p: &ProcessReport) {
 /// The faults line, when anything happened.
 pub fn print_faults(p: &ProcessReport) {
     let f = &p.faults;
+    if f.frozen + f.slow_steps + f.stalls > 0 {
+        println!(
+            "  timing faults {} injected stalls, {} slow agent-steps, {} stalls detected ({:.2} s waited)",
+            f.frozen, f.slow_steps, f.stalls, f.stalled_s
+        );
+    }
     if f.kills + f.deaths == 0 {
         return;
     }

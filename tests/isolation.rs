@@ -125,8 +125,6 @@ fn an_impostor_or_a_stranger_is_refused_and_changes_nothing() {
         "3",
         "--duration",
         "3",
-        "--kill",
-        "3@2s",
     ]);
     let stranger = run(&[
         "agent",

@@ -382,19 +382,19 @@ fn builtin_trajectories_are_pinned() {
     for (name, sha) in [
         (
             "nominal-reactive",
-            "7be6d06f7551400988ff109316cdb4e4a7501b2370507cec855564690c2edc50",
+            "63e261d988ad1420adfde2a3b5d00810b2455e6e108f169a41a82b7adea7b474",
         ),
         (
             "nominal-fda",
-            "e2e18dc38796bedde8f5d1dabf407c297e54babd56c2d6115709a080fe4391ee",
+            "fadb583457db2f24a0324b46009287ab54b41d4f86d3b52848919129c0d0f658",
         ),
         (
             "perturbed-reactive",
-            "41b83c966499f7533c544ba75426f8068529bee0a21a025234715ac7388901f4",
+            "eb38a373481e7220d9d178061f9e68ec374030105a297ca3be7ef2fe37e82efd",
         ),
         (
             "perturbed-fda",
-            "6b85e0cceca6b99886c2ae38f3f6351774763949acd5b8957335f121ebdbbfdd",
+            "876a609263c40ea22f2b33a17594c09c1251cd10f143c7b40248b65018bbe894",
         ),
     ] {
         let dir = out(&tmp, name);

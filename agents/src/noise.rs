@@ -98,8 +98,16 @@ impl SeedStream {
     /// The generator of random fault injection (`--kill-random`): one `long_jump()` from
     /// the seed, 2^192 draws away from every `jump()` stream.
     pub fn for_faults(seed: u64) -> Self {
+        Self::for_fault_kind(seed, 0)
+    }
+
+    /// The generator of random faults of kind `kind` (0: kills, 1: stalls, 2: slows):
+    /// `kind + 1` `long_jump()`s from the seed, so adding one kind never moves another.
+    pub fn for_fault_kind(seed: u64, kind: usize) -> Self {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        rng.long_jump();
+        for _ in 0..=kind {
+            rng.long_jump();
+        }
         SeedStream(rng)
     }
 

@@ -70,7 +70,7 @@ enum Command {
         agents: usize,
     },
     #[command(hide = true)]
-    Clock(ClockArgs),
+    Clock(Box<ClockArgs>),
     #[command(hide = true)]
     Agent(AgentArgs),
     #[command(hide = true)]

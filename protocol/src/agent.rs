@@ -104,6 +104,8 @@ pub struct AgentCore {
     clock_pid: u32,
     last_announce_ns: u64,
     outbox: Vec<StateSample>,
+    /// Extra compute the last tick asked for (µs): the slow fault.
+    extra_us: u32,
 }
 
 impl AgentCore {
@@ -142,6 +144,7 @@ impl AgentCore {
             clock_pid: 0,
             last_announce_ns: 0,
             outbox: Vec::new(),
+            extra_us: 0,
             cfg,
         }
     }
@@ -161,6 +164,12 @@ impl AgentCore {
     /// drain. A buffer kept across ticks: the step loop allocates nothing for it.
     pub fn outbox(&mut self) -> &mut Vec<StateSample> {
         &mut self.outbox
+    }
+
+    /// Extra compute (µs) the last tick asked this agent to burn before it sends (the
+    /// `slow` fault); the shell burns it and stamps `t_computed_ns` again.
+    pub fn extra_compute_us(&self) -> u32 {
+        self.extra_us
     }
 
     /// The first sample to send: step 0, announcing the agent (none when rejoining: the
@@ -231,6 +240,7 @@ impl AgentCore {
         if let Some(owner) = self.owner(entries) {
             return TickReply::Duplicate { owner };
         }
+        self.extra_us = entries.get(id as usize).map_or(0, |e| e.extra_us);
         if first && self.cfg.rejoin {
             self.resume(k, entries);
         }

@@ -31,7 +31,9 @@ pub struct StateSample {
     /// The sending agent's process id (the clock's kills go to it). In a tick: the
     /// process the clock accepts for that agent.
     pub pid: u32,
-    pub _pad: u32,
+    /// In a tick: extra compute (µs) the clock asks this agent to burn this step, the
+    /// `slow` fault. 0 in a state sample.
+    pub extra_us: u32,
     /// The run's secret (0 in a tick, and in a run started by hand).
     pub token: u64,
     /// The tick this sample answers.

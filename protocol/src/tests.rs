@@ -37,6 +37,8 @@ struct Swarm {
     rows: BTreeMap<u64, Vec<AgentFrame>>,
     events: Vec<Event>,
     kills: Vec<(usize, u32)>,
+    /// SIGSTOP / SIGCONT the clock asked for: (signal, agent, pid).
+    signals: Vec<(&'static str, usize, u32)>,
 }
 
 impl Swarm {
@@ -55,6 +57,7 @@ impl Swarm {
             rows: BTreeMap::new(),
             events: Vec::new(),
             kills: Vec::new(),
+            signals: Vec::new(),
         }
     }
 
@@ -76,6 +79,8 @@ impl Swarm {
                     self.kills.push((agent, pid));
                     self.agents[agent] = None;
                 }
+                Action::Freeze { agent, pid } => self.signals.push(("stop", agent, pid)),
+                Action::Thaw { agent, pid } => self.signals.push(("cont", agent, pid)),
                 Action::StepDone { .. } => {}
             }
         }
@@ -794,4 +799,121 @@ fn exits_after_the_stop_tick_are_not_deaths() {
         .all(|e| !matches!(e, Event::DeathDetected { .. })));
     let report = swarm.clock.report("r");
     assert_eq!((report.faults.deaths, report.live_at_end), (0, 2));
+}
+
+#[test]
+fn a_budget_shorter_than_dt_counts_a_state_sent_after_it_as_a_miss() {
+    let mut s = scenario(2, &[]);
+    s.duration = 0.06;
+    let mut cfg = ClockConfig::new(&s, Mode::Realtime);
+    cfg.budget_ns = 5 * MS;
+    let mut swarm = Swarm::new(s, Mode::Realtime);
+    swarm.clock = ClockCore::new(cfg);
+    swarm.announce(0..2);
+    let due = swarm.now;
+    swarm.publish(); // tick 0
+    swarm.deliver(0, MS); // in at 1 ms
+                          // The clock waits for the budget first, not for the next tick.
+    assert_eq!(
+        swarm.poll(),
+        Poll::Wait {
+            until: due + 5 * MS
+        }
+    );
+    swarm.now = due + 5 * MS;
+    assert!(matches!(swarm.poll(), Poll::Wait { until } if until > due + 5 * MS));
+    assert_eq!(
+        swarm.events,
+        vec![Event::DeadlineMiss { agent: 1, step: 0 }]
+    );
+    // Agent 1's state comes at 8 ms: counted once, and still in tick 1.
+    swarm.deliver(1, 8 * MS);
+    assert_eq!(swarm.clock.latency().total_misses(), 1);
+    swarm.publish();
+    assert_eq!(swarm.tick.as_ref().unwrap().1[1].step, 1, "not stale");
+    // A starved clock that takes in a late state before it looks still counts it, by
+    // the state's send stamp.
+    swarm.deliver(0, MS);
+    swarm.deliver(1, 6 * MS);
+    assert_eq!(swarm.clock.latency().total_misses(), 2);
+    assert_eq!(swarm.clock.report("r").latency.budget_us, 5000.0);
+}
+
+#[test]
+fn an_injected_stall_freezes_at_its_step_and_thaws_after_its_wall_time() {
+    let mut s = scenario(3, &[]);
+    s.faults = vec![swarmrt_scenario::Fault::Stall {
+        agent: 1,
+        at: 0.04,
+        duration: 0.05,
+    }];
+    let mut swarm = Swarm::new(s, Mode::Lockstep);
+    swarm.announce(0..3);
+    swarm.publish(); // tick 0
+    swarm.deliver_all();
+    swarm.publish(); // tick 1
+    swarm.deliver_all();
+    assert!(swarm.signals.is_empty());
+    // The freeze comes at the boundary of step 2, before its tick is published.
+    let frozen_at = loop {
+        let t = swarm.now;
+        match swarm.poll() {
+            Poll::Wait { until } => swarm.now = swarm.now.max(until),
+            other => panic!("the freeze comes before the tick: {other:?}"),
+        }
+        if !swarm.signals.is_empty() {
+            break t;
+        }
+    };
+    assert_eq!(swarm.signals, vec![("stop", 1, 101)]);
+    assert!(swarm.events.contains(&Event::Freeze {
+        agent: 1,
+        step: 2,
+        duration_ms: 50.0
+    }));
+    let header = swarm.publish();
+    assert_eq!(header.step, 2);
+    swarm.deliver(0, 10_000);
+    swarm.deliver(2, 10_000);
+    // Frozen agent 1 does not answer; the clock wakes in time to thaw it.
+    while swarm.signals.len() < 2 {
+        match swarm.poll() {
+            Poll::Wait { until } if swarm.signals.len() < 2 => {
+                assert!(until <= frozen_at + 50 * MS, "it would oversleep the thaw");
+                swarm.now = swarm.now.max(until);
+            }
+            Poll::Wait { .. } | Poll::FindDead { .. } => {}
+            other => panic!("{other:?}"),
+        }
+    }
+    assert_eq!(swarm.signals[1], ("cont", 1, 101));
+    assert_eq!(swarm.now, frozen_at + 50 * MS);
+    swarm.deliver(1, 10_000);
+    swarm.run_to_end();
+    assert_eq!(swarm.clock.report("r").faults.frozen, 1);
+}
+
+#[test]
+fn a_slow_window_rides_in_the_tick_entries_of_its_steps() {
+    let mut s = scenario(2, &[]);
+    s.faults = vec![swarmrt_scenario::Fault::Slow {
+        agent: 0,
+        at: 0.02,
+        duration: 0.04,
+        extra_ms: 1.5,
+    }];
+    let mut swarm = Swarm::new(s, Mode::Fast);
+    swarm.announce(0..2);
+    let mut extra = Vec::new();
+    for _ in 0..5 {
+        swarm.publish();
+        let (_, entries) = swarm.tick.clone().unwrap();
+        extra.push((entries[0].extra_us, entries[1].extra_us));
+        swarm.deliver_all();
+        let asked = swarm.agents[0].as_ref().unwrap().extra_compute_us();
+        assert_eq!(asked, entries[0].extra_us);
+    }
+    assert_eq!(extra, vec![(0, 0), (1500, 0), (1500, 0), (0, 0), (0, 0)]);
+    swarm.run_to_end();
+    assert_eq!(swarm.clock.report("r").faults.slow_steps, 2);
 }

@@ -101,6 +101,24 @@ pub enum Event {
         step: u64,
         stalled_ms: f64,
     },
+    /// Injected stall: the clock froze agent `agent` (SIGSTOP) at the boundary of
+    /// `step`, for `duration_ms` of wall time.
+    Freeze {
+        agent: usize,
+        step: u64,
+        duration_ms: f64,
+    },
+    /// The injected stall is over: the clock let agent `agent` go on (SIGCONT), during
+    /// the gather of `step`.
+    Thaw { agent: usize, step: u64 },
+    /// Injected slowness: agent `agent` burns `extra_ms` more compute in each of
+    /// `steps` steps from `step`.
+    Slow {
+        agent: usize,
+        step: u64,
+        steps: u64,
+        extra_ms: f64,
+    },
     /// The run ended early: `reason`.
     RunFailed { reason: String },
     /// Realtime: the agent's state of step `step + 1` was not in by the deadline of the
@@ -118,7 +136,10 @@ impl Event {
             | Event::RunFailed { .. } => None,
             Event::Faulty { step, .. }
             | Event::Stall { step, .. }
-            | Event::StallEnd { step, .. } => Some(*step),
+            | Event::StallEnd { step, .. }
+            | Event::Freeze { step, .. }
+            | Event::Thaw { step, .. }
+            | Event::Slow { step, .. } => Some(*step),
             Event::Kill { step, .. }
             | Event::DeathDetected { step, .. }
             | Event::ExitConfirmed { step, .. }
@@ -144,7 +165,7 @@ pub struct EventRecord {
 
 impl EventRecord {
     pub fn new(event: Event, dt: f64, wall_ns: u64) -> Self {
-        let t = event.step().map(|s| s as f64 * dt);
+        let t = event.step().map(|s| crate::metrics::step_time(s, dt));
         EventRecord { event, t, wall_ns }
     }
 

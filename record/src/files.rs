@@ -12,7 +12,7 @@ use sha2::{Digest, Sha256};
 use swarmrt_agents::Kinematics;
 use swarmrt_scenario::{init, InputError, Scenario};
 
-use crate::metrics::{step_metrics, AgentFrame, OutcomeAcc, StepMetrics};
+use crate::metrics::{step_metrics, step_time, AgentFrame, OutcomeAcc, StepMetrics};
 use crate::schema::{self, METRICS_HEADER, TRAJECTORIES_HEADER};
 use crate::summary::{hex, write_summary, ProcessReport, Summary};
 
@@ -144,7 +144,7 @@ impl RunWriter {
 
     /// Records step `step`: the live agents in ascending id order.
     pub fn step(&mut self, step: u64, agents: &[AgentFrame]) -> io::Result<StepMetrics> {
-        let t = step as f64 * self.scenario.dt;
+        let t = step_time(step, self.scenario.dt);
         let line = &mut self.line;
         line.clear();
         for a in agents {
@@ -171,7 +171,7 @@ impl RunWriter {
         self.hash.update(self.line.as_bytes());
         self.lengths.0 += self.line.len() as u64;
         self.lengths.1 += metrics_line.len() as u64;
-        self.outcome.add(step, &m);
+        self.outcome.add(step, &m, agents);
         self.last_step = Some(step);
         Ok(m)
     }

@@ -13,6 +13,8 @@ use std::io::Write;
 use std::path::Path;
 
 use hdrhistogram::Histogram;
+
+use crate::hlog::Intervals;
 use serde::{Deserialize, Serialize};
 
 /// The stages, in report order.
@@ -41,6 +43,17 @@ impl Stage {
             Stage::Publish => "publish",
             Stage::Step => "step",
             Stage::TickJitter => "tick_jitter",
+        }
+    }
+
+    /// From what to what the stage measures.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Stage::Wake => "tick published -> the agent has woken and read it",
+            Stage::Compute => "the agent's perceive -> control -> integrate",
+            Stage::Publish => "the agent hands its state to iceoryx2 -> the clock has it",
+            Stage::Step => "tick published -> the last live agent's state is in",
+            Stage::TickJitter => "the tick's publish time - its scheduled deadline",
         }
     }
 }
@@ -87,6 +100,7 @@ pub struct Latency {
     per_agent: Vec<Histogram<u64>>,
     misses: Vec<u64>,
     budget_ns: u64,
+    intervals: Intervals,
 }
 
 impl Latency {
@@ -97,12 +111,25 @@ impl Latency {
             per_agent: (0..agents).map(|_| histogram(2)).collect(),
             misses: vec![0; agents],
             budget_ns,
+            intervals: Intervals::new(|| histogram(3)),
         }
     }
 
     #[inline]
     pub fn record(&mut self, stage: Stage, ns: u64) {
         self.stages[stage as usize].saturating_record(ns.max(1));
+        self.intervals.record(stage, ns.max(1));
+    }
+
+    /// The interval logs begin: the run's first tick is out at `now_ns`.
+    pub fn begin_intervals(&mut self, now_ns: u64) {
+        self.intervals.begin(now_ns);
+    }
+
+    /// Closes an interval of the `.hlog` files if one is due at `now_ns` (once a step),
+    /// or the last one (`last`: the run is over).
+    pub fn roll_interval(&mut self, now_ns: u64, last: bool) {
+        self.intervals.roll(now_ns, last);
     }
 
     #[inline]
@@ -133,11 +160,18 @@ impl Latency {
 
     /// The summary.json `latency` object.
     pub fn report(&self) -> LatencyReport {
-        let step = StageStats::of(self.stage(Stage::Step));
+        let step_h = self.stage(Stage::Step);
+        let step = StageStats::of(step_h);
+        let over = if step_h.max() > self.budget_ns {
+            step_h.count_between(self.budget_ns + 1, step_h.max())
+        } else {
+            0
+        };
         LatencyReport {
             budget_us: self.budget_ns as f64 / 1000.0,
             step_p99_budget_share: step.p99_us * 1000.0 / self.budget_ns as f64,
             deadline_misses: self.total_misses(),
+            steps_over_budget: over,
             stages: Stage::ALL
                 .iter()
                 .map(|s| (s.name().to_string(), StageStats::of(self.stage(*s))))
@@ -146,10 +180,12 @@ impl Latency {
         }
     }
 
-    /// Writes `latency/<stage>.hgrm` and `latency/agents.csv` into the run directory.
+    /// Writes `latency/<stage>.hgrm`, `latency/<stage>.hlog` and `latency/agents.csv`
+    /// into the run directory.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
         let dir = dir.join("latency");
         std::fs::create_dir_all(&dir)?;
+        self.intervals.write(&dir, std::time::SystemTime::now())?;
         for s in Stage::ALL {
             let h = self.stage(s);
             if h.is_empty() {
@@ -182,6 +218,10 @@ pub struct LatencyReport {
     /// step p99 ÷ dt.
     pub step_p99_budget_share: f64,
     pub deadline_misses: u64,
+    /// Steps whose latency (tick → last state in) exceeded the budget, in any mode (to
+    /// the histogram's 3 significant digits).
+    #[serde(default)]
+    pub steps_over_budget: u64,
     pub stages: std::collections::BTreeMap<String, StageStats>,
 }
 

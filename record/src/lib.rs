@@ -11,6 +11,7 @@
 
 pub mod event;
 pub mod files;
+pub mod hlog;
 pub mod latency;
 pub mod metrics;
 pub mod recorder;
@@ -23,5 +24,6 @@ pub use latency::{Latency, LatencyReport, Stage};
 pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};
 pub use recorder::Recorder;
 pub use summary::{
-    read_summary, recover_summary, write_summary, FaultReport, Host, ProcessReport, Summary,
+    read_summary, recover_summary, write_summary, FaultReport, Host, ProcessReport,
+    RealtimeSettings, Summary,
 };

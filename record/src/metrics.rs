@@ -100,7 +100,7 @@ pub struct Outcome {
     pub gamma_mean: Option<f64>,
     /// First time gamma ≥ 0.95.
     pub t_gamma95: Option<f64>,
-    /// S = Σ ‖c[k+1] − c[k]‖.
+    /// S = Σ ‖c[k+1] − c[k]‖, each step's c over the agents alive at both its ends.
     pub path_length: f64,
     /// The smallest inter-agent distance over the run.
     pub dmin_run: Option<f64>,
@@ -115,6 +115,46 @@ pub struct OutcomeAcc {
     last5: (f64, usize),
     all: (f64, usize),
     prev_centroid: Option<DVec3>,
+    /// The previous step's (id, position) of every live agent, by id.
+    prev: Vec<(u32, DVec3)>,
+}
+
+/// The time of step k, k·dt rounded to dt's decimals (0.82, not 0.8200000000000001),
+/// so the CSVs and events read as the steps were meant.
+pub fn step_time(step: u64, dt: f64) -> f64 {
+    let t = step as f64 * dt;
+    let decimals = format!("{dt}")
+        .split_once('.')
+        .map_or(0, |(_, frac)| frac.len().min(12)) as i32;
+    let scale = 10f64.powi(decimals);
+    let rounded = (t * scale).round() / scale;
+    if rounded.is_finite() {
+        rounded
+    } else {
+        t
+    }
+}
+
+/// The centroid displacement from `prev` to `now` over the agents in both (each sorted
+/// by id): a roster change moves the centroid of the live set, and that jump is no
+/// motion of the flock.
+fn common_displacement(prev: &[(u32, DVec3)], now: &[AgentFrame]) -> Option<DVec3> {
+    let (mut a, mut b) = (DVec3::ZERO, DVec3::ZERO);
+    let (mut i, mut j, mut n) = (0, 0, 0usize);
+    while i < prev.len() && j < now.len() {
+        match prev[i].0.cmp(&now[j].id) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => {
+                a += prev[i].1;
+                b += now[j].p;
+                n += 1;
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    (n > 0).then(|| b / n as f64 - a / n as f64)
 }
 
 impl OutcomeAcc {
@@ -127,10 +167,12 @@ impl OutcomeAcc {
             last5: (0.0, 0),
             all: (0.0, 0),
             prev_centroid: None,
+            prev: Vec::new(),
         }
     }
 
-    pub fn add(&mut self, step: u64, m: &StepMetrics) {
+    /// Step `step`'s metrics `m`, of the live agents `frames` (sorted by id).
+    pub fn add(&mut self, step: u64, m: &StepMetrics, frames: &[AgentFrame]) {
         self.out.final_gamma = m.gamma.is_finite().then_some(m.gamma);
         if m.gamma.is_finite() {
             self.all.0 += m.gamma;
@@ -140,14 +182,24 @@ impl OutcomeAcc {
                 self.last5.1 += 1;
             }
             if self.out.t_gamma95.is_none() && m.gamma >= 0.95 {
-                self.out.t_gamma95 = Some(step as f64 * self.dt);
+                self.out.t_gamma95 = Some(step_time(step, self.dt));
             }
         }
         if m.centroid.is_finite() {
+            let same_roster = self.prev.len() == frames.len()
+                && self.prev.iter().zip(frames).all(|(p, f)| p.0 == f.id);
             if let Some(prev) = self.prev_centroid {
-                self.out.path_length += (m.centroid - prev).length();
+                let moved = if same_roster {
+                    // The recorded centroids themselves, as the paper's S.
+                    Some(m.centroid - prev)
+                } else {
+                    common_displacement(&self.prev, frames)
+                };
+                self.out.path_length += moved.map_or(0.0, |d| d.length());
             }
             self.prev_centroid = Some(m.centroid);
+            self.prev.clear();
+            self.prev.extend(frames.iter().map(|f| (f.id, f.p)));
         }
         if m.dmin.is_finite() {
             self.out.dmin_run = Some(self.out.dmin_run.map_or(m.dmin, |d: f64| d.min(m.dmin)));
@@ -246,6 +298,40 @@ mod tests {
     }
 
     #[test]
+    fn path_length_counts_only_agents_alive_at_both_ends_of_a_step() {
+        // Three agents moving +x by 0.1 a step; agent 2, far off, leaves at step 3.
+        let frames = |k: u64, n: u32| -> Vec<AgentFrame> {
+            (0..n)
+                .map(|id| {
+                    let x = k as f64 * 0.1 + if id == 2 { 30.0 } else { id as f64 };
+                    agent(id, DVec3::new(x, 0.0, 0.0), DVec3::X)
+                })
+                .collect()
+        };
+        let radius = [1.0; 3];
+        let mut acc = OutcomeAcc::new(5, 0.02);
+        for k in 0..=5 {
+            let f = frames(k, if k < 3 { 3 } else { 2 });
+            acc.add(k, &step_metrics(&f, &radius), &f);
+        }
+        // Five steps of 0.1: no jump from the centroid of {0,1,2} to that of {0,1}.
+        assert!((acc.outcome().path_length - 0.5).abs() < 1e-12);
+        // The naive centroid difference would have added about 10 m.
+        let (a, b) = (frames(2, 3), frames(3, 2));
+        let naive =
+            (step_metrics(&b, &radius).centroid - step_metrics(&a, &radius).centroid).length();
+        assert!(naive > 9.0, "{naive}");
+    }
+
+    #[test]
+    fn step_times_are_rounded_to_dt() {
+        assert_eq!(step_time(41, 0.02).to_string(), "0.82");
+        assert_eq!(step_time(3, 0.1).to_string(), "0.3");
+        assert_eq!(step_time(7, 0.005).to_string(), "0.035");
+        assert_eq!(step_time(1250, 0.02), 25.0);
+    }
+
+    #[test]
     fn outcome_accumulates_path_length_and_thresholds() {
         let mut acc = OutcomeAcc::new(500, 0.02);
         for k in 0..=500u64 {
@@ -256,7 +342,7 @@ mod tests {
                 dmax: 4.0,
                 centroid: DVec3::new(k as f64 * 0.1, 0.0, 0.0),
             };
-            acc.add(k, &m);
+            acc.add(k, &m, &[]);
         }
         let o = acc.outcome();
         assert!((o.path_length - 50.0).abs() < 1e-9);

@@ -58,6 +58,15 @@ impl TrajectoryRow {
     pub fn p(&self) -> DVec3 {
         DVec3::new(self.px, self.py, self.pz)
     }
+
+    pub fn frame(&self) -> AgentFrame {
+        AgentFrame {
+            id: self.id,
+            p: self.p(),
+            v: DVec3::new(self.vx, self.vy, self.vz),
+            u: DVec3::new(self.ux, self.uy, self.uz),
+        }
+    }
 }
 
 /// One row of metrics.csv. A metric without a value (no neighbours) reads as NaN.

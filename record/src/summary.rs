@@ -12,7 +12,7 @@ use sha2::{Digest, Sha256};
 use swarmrt_scenario::{InputError, Mode, Scenario};
 
 use crate::latency::LatencyReport;
-use crate::metrics::{Outcome, OutcomeAcc};
+use crate::metrics::{AgentFrame, Outcome, OutcomeAcc};
 use crate::schema;
 
 /// summary.json.
@@ -92,6 +92,27 @@ pub struct ProcessReport {
     pub roster_epoch: u64,
     pub latency: LatencyReport,
     pub faults: FaultReport,
+    /// The real-time settings the run was given.
+    #[serde(default)]
+    pub realtime: RealtimeSettings,
+}
+
+/// The real-time settings of a run (`--priority`, `--affinity`, `--mlockall`,
+/// `--budget`), as cyclictest's `-p`, `-a`, `-m`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RealtimeSettings {
+    /// The clock's SCHED_FIFO priority; null: the default policy (SCHED_OTHER).
+    pub priority: Option<u8>,
+    /// The agents' SCHED_FIFO priority; null: the default policy.
+    pub agent_priority: Option<u8>,
+    /// The CPUs the clock may run on (`0-1,3`); null: any.
+    pub affinity: Option<String>,
+    /// The CPUs the agents may run on; null: any.
+    pub agent_affinity: Option<String>,
+    /// Every process locked its memory (`mlockall`).
+    pub mlockall: bool,
+    /// A realtime state later than this after its tick was due is a deadline miss (ms).
+    pub budget_ms: f64,
 }
 
 /// What the clock counted of faults.
@@ -119,6 +140,12 @@ pub struct FaultReport {
     /// Wall time the run spent waiting on stalled agents (s).
     #[serde(default)]
     pub stalled_s: f64,
+    /// Injected stalls carried out (`--stall`, `[[fault]]` kind "stall").
+    #[serde(default)]
+    pub frozen: u64,
+    /// Steps in which an agent was told to burn extra compute (`--slow`).
+    #[serde(default)]
+    pub slow_steps: u64,
 }
 
 /// Writes `summary.json` atomically (write, then rename), so a reader never sees half.
@@ -171,9 +198,15 @@ pub fn recover_summary(
     cut_torn_line(&dir.join("metrics.csv"))?;
     let mut outcome = OutcomeAcc::new(scenario.steps(), scenario.dt);
     let mut last_step = None;
-    // A metrics file that cannot be read back recovers as an empty run.
+    // Files that cannot be read back recover as an empty run.
+    let rows = schema::read_trajectories(&dir.join("trajectories.csv")).unwrap_or_default();
+    let mut frames: std::collections::BTreeMap<u64, Vec<AgentFrame>> = Default::default();
+    for r in rows {
+        frames.entry(r.step).or_default().push(r.frame());
+    }
     for row in schema::read_metrics(&dir.join("metrics.csv")).unwrap_or_default() {
-        outcome.add(row.step, &row.metrics());
+        let step_frames = frames.get(&row.step).map_or(&[][..], |f| &f[..]);
+        outcome.add(row.step, &row.metrics(), step_frames);
         last_step = Some(row.step);
     }
     let bytes = std::fs::read(dir.join("trajectories.csv")).unwrap_or_default();

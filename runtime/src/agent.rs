@@ -14,6 +14,7 @@ use swarmrt_scenario::{init, InputError, Scenario};
 
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
+use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wire::{monotonic_ns, samples, WireSample};
 
@@ -37,6 +38,8 @@ pub struct AgentOptions {
     pub startup_timeout: Duration,
     /// A test-only misbehaviour.
     pub misbehave: Option<Misbehave>,
+    /// Real-time settings, applied first thing.
+    pub rt: RtSettings,
 }
 
 /// How a test agent misbehaves (the end-to-end fault tests start such agents, in the
@@ -101,7 +104,17 @@ impl AgentOptions {
             rejoin: false,
             startup_timeout: Duration::from_secs(60),
             misbehave: None,
+            rt: RtSettings::default(),
         }
+    }
+}
+
+/// The `slow` fault: spins (not sleeps) for `d`, as a heavier controller would, so the
+/// extra compute competes for the CPU like real work.
+fn burn_cpu(d: Duration) {
+    let until = monotonic_ns() + d.as_nanos() as u64;
+    while monotonic_ns() < until {
+        std::hint::spin_loop();
     }
 }
 
@@ -132,6 +145,7 @@ pub fn run_agent(
         let expected = format!("must be an agent id in 0..={}", n - 1);
         return Err(InputError::range("--id", id, expected).into());
     }
+    opts.rt.apply("--priority", "--affinity")?;
     private_files();
     let stop = stop_flag();
     let config = transport::config(&opts.run)?;
@@ -208,7 +222,13 @@ pub fn run_agent(
             }
             TickReply::Answered | TickReply::Ignored => {}
         }
+        let extra_us = core.extra_compute_us();
         let out = core.outbox();
+        if extra_us > 0 && !out.is_empty() {
+            burn_cpu(Duration::from_micros(u64::from(extra_us)));
+            let computed = monotonic_ns();
+            out.iter_mut().for_each(|w| w.t_computed_ns = computed);
+        }
         if let Some(m) = &opts.misbehave {
             if !m.before_send(header.step, out) {
                 return Ok(AgentExit::Stopped);

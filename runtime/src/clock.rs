@@ -11,11 +11,12 @@ use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
 use swarmrt_protocol::{Action, ClockConfig, ClockCore, Control, Poll, StallPolicy};
-use swarmrt_record::{Detection, Recorder, RunEnd, RunWriter, Summary};
+use swarmrt_record::{Detection, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token};
+use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wire::{monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireTick};
 
@@ -36,6 +37,13 @@ pub struct ClockOptions {
     pub stall_policy: StallPolicy,
     /// Dead agents will be restarted: a run whose agents are all dead waits for them.
     pub respawn: bool,
+    /// The clock's own real-time settings, applied first thing.
+    pub rt: RtSettings,
+    /// The agents' settings, for the summary (the supervisor hands them to the agents).
+    pub agent_rt: RtSettings,
+    /// A realtime state later than this after its tick was due is a deadline miss
+    /// (default and most: dt).
+    pub budget: Option<Duration>,
 }
 
 impl ClockOptions {
@@ -49,6 +57,9 @@ impl ClockOptions {
             stall_timeout: None,
             stall_policy: StallPolicy::Wait,
             respawn: false,
+            rt: RtSettings::default(),
+            agent_rt: RtSettings::default(),
+            budget: None,
         }
     }
 }
@@ -115,6 +126,9 @@ fn core(scenario: &Scenario, opts: &ClockOptions) -> ClockCore {
     }
     cfg.stall_policy = opts.stall_policy;
     cfg.respawn = opts.respawn;
+    if let Some(b) = opts.budget {
+        cfg.budget_ns = b.as_nanos() as u64;
+    }
     cfg.token = token();
     cfg.pid = std::process::id();
     ClockCore::new(cfg)
@@ -124,6 +138,7 @@ fn core(scenario: &Scenario, opts: &ClockOptions) -> ClockCore {
 /// it wrote to `opts.out`. A run that ended early (every agent dead, the run files not
 /// writable, agents that never started) still writes its summary, then returns the error.
 pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
+    opts.rt.apply("--priority", "--affinity")?;
     private_files();
     let stop = stop_flag();
     transport::raise_fd_limit();
@@ -148,6 +163,10 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         }
         let poll = core.poll(monotonic_ns());
         let done = poll == Poll::Done;
+        // Kills and freezes happen at the step boundary: before the tick goes out.
+        for action in core.take_actions() {
+            carry_out(action, &recorder, &mut gamma, &core, &ports);
+        }
         match poll {
             Poll::Wait { until } => {
                 let left = until.saturating_sub(monotonic_ns());
@@ -194,7 +213,7 @@ fn finish(
         engine: format!("run {}", opts.mode.name()),
         controller: opts.controller.clone(),
         completed: core.completed(),
-        process: Some(core.report(&opts.run)),
+        process: Some(report(&core, opts)),
         fault: failure.as_ref().map(|e| e.to_string()),
     });
     match (failure, summary, latency) {
@@ -203,6 +222,18 @@ fn finish(
         (None, Ok(_), Err(e)) => Err(Error::Fault(format!("cannot write the latency files: {e}"))),
         (None, Ok(s), Ok(())) => Ok(s),
     }
+}
+
+/// The core's report, with the real-time settings the run was given.
+fn report(core: &ClockCore, opts: &ClockOptions) -> ProcessReport {
+    let mut report = core.report(&opts.run);
+    let rt = &mut report.realtime;
+    rt.priority = opts.rt.priority;
+    rt.agent_priority = opts.agent_rt.priority;
+    rt.affinity = opts.rt.affinity.as_ref().map(|c| c.to_string());
+    rt.agent_affinity = opts.agent_rt.affinity.as_ref().map(|c| c.to_string());
+    rt.mlockall = opts.rt.mlockall;
+    report
 }
 
 /// Does what the core asked.
@@ -214,10 +245,9 @@ fn carry_out(
     ports: &Ports,
 ) {
     match action {
-        Action::Kill { pid, .. } => {
-            // SAFETY: plain syscall; the pid is the agent's own, from its samples.
-            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
-        }
+        Action::Kill { pid, .. } => signal(pid, libc::SIGKILL),
+        Action::Freeze { pid, .. } => signal(pid, libc::SIGSTOP),
+        Action::Thaw { pid, .. } => signal(pid, libc::SIGCONT),
         Action::Rows { step, frames } => {
             recorder.step(step, frames);
         }
@@ -233,6 +263,11 @@ fn carry_out(
                 .send_copy(WireProgress(core.progress(step, *gamma)));
         }
     }
+}
+
+fn signal(pid: u32, sig: libc::c_int) {
+    // SAFETY: plain syscall; the pid is the one the clock accepted for the agent.
+    unsafe { libc::kill(pid as libc::pid_t, sig) };
 }
 
 /// Agents that died without anyone to report it (started by hand): their pid is gone.

@@ -15,6 +15,7 @@ pub mod clock;
 pub mod engine;
 pub mod error;
 pub mod process;
+pub mod rt;
 pub mod supervisor;
 pub mod transport;
 pub mod wire;

@@ -22,6 +22,7 @@ use swarmrt_scenario::{init, Mode, Scenario};
 
 use crate::error::{Error, InputError, Result};
 use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
+use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services};
 use crate::wire::{monotonic_ns, WireControl};
 
@@ -47,6 +48,11 @@ pub struct RunOptions {
     /// Passed to the clock: see [`crate::clock::ClockOptions`].
     pub stall_timeout: Option<Duration>,
     pub stall_policy: StallPolicy,
+    /// The clock's and the agents' real-time settings ([`crate::rt`]).
+    pub clock_rt: RtSettings,
+    pub agent_rt: RtSettings,
+    /// Passed to the clock: the deadline-miss budget (default dt).
+    pub budget: Option<Duration>,
 }
 
 impl RunOptions {
@@ -63,6 +69,9 @@ impl RunOptions {
             stall_timeout: None,
             stall_policy: StallPolicy::Wait,
             misbehave: Vec::new(),
+            clock_rt: RtSettings::default(),
+            agent_rt: RtSettings::default(),
+            budget: None,
         }
     }
 }
@@ -182,6 +191,7 @@ impl<'a> Supervision<'a> {
         if rejoin {
             args.push("--rejoin".into());
         }
+        args.extend(self.opts.agent_rt.args());
         args.extend(self.opts.agent_args.iter().cloned());
         for (_, m) in self
             .opts
@@ -216,6 +226,17 @@ impl<'a> Supervision<'a> {
         }
         if self.opts.respawn.is_some() {
             args.push("--respawning".into());
+        }
+        if let Some(b) = self.opts.budget {
+            args.extend(["--budget".into(), format!("{}", b.as_secs_f64() * 1e3)]);
+        }
+        args.extend(self.opts.clock_rt.args());
+        let agent_rt = &self.opts.agent_rt;
+        if let Some(p) = agent_rt.priority {
+            args.extend(["--agent-priority".into(), p.to_string()]);
+        }
+        if let Some(c) = &agent_rt.affinity {
+            args.extend(["--agent-affinity".into(), c.to_string()]);
         }
         args
     }
@@ -395,6 +416,9 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         .into());
     }
     preflight(scenario.agents)?;
+    opts.clock_rt.check("--priority", "--affinity")?;
+    opts.agent_rt
+        .check("--agent-priority", "--agent-affinity")?;
     let initial = init::initial_state(scenario)?;
     create_run_dir(&opts.out)?;
     let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use swarmrt_agents::{AgentParams, NoiseSchedule, Reading};
 
 use crate::error::InputError;
+use crate::fault::{random_faults, slow_schedule, stall_schedule, Fault, SlowWindow, StallAt};
 
 /// A whole run description.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,6 +44,9 @@ pub struct Scenario {
     /// Agents killed during the run (fault injection).
     #[serde(default, rename = "kill", skip_serializing_if = "Vec::is_empty")]
     pub kills: Vec<Kill>,
+    /// Timing faults: stalled and slow agents.
+    #[serde(default, rename = "fault", skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<Fault>,
 }
 
 /// The initial state: a CSV file, or random from the run seed.
@@ -117,6 +121,24 @@ pub struct ScenarioFlags {
     pub kills: Vec<Kill>,
     /// Random kills per second of sim time (`--kill-random`), drawn from the seed.
     pub kill_random: Option<f64>,
+    /// Stalls and slow agents (`--stall`, `--slow`).
+    pub faults: Vec<Fault>,
+    /// `--stall-random RATE:DUR`: rate per second of sim time, stall length (s).
+    pub stall_random: Option<(f64, f64)>,
+    /// `--slow-random RATE:DUR:MS`: rate, window length (s), extra compute (ms).
+    pub slow_random: Option<(f64, f64, f64)>,
+}
+
+fn check_rate(flag: &str, rate: f64) -> Result<(), InputError> {
+    if rate.is_finite() && rate > 0.0 && rate <= 1000.0 {
+        Ok(())
+    } else {
+        Err(InputError::range(
+            flag,
+            rate,
+            "RATE must be in (0, 1000] faults per second",
+        ))
+    }
 }
 
 /// The step at which a kill scheduled at sim time `at` takes effect.
@@ -200,6 +222,7 @@ impl Scenario {
             init: Init::default(),
             overrides: Vec::new(),
             kills: Vec::new(),
+            faults: Vec::new(),
         })
     }
 
@@ -290,7 +313,47 @@ impl Scenario {
             let random = random_kills(self.agents, self.duration, self.dt, rate, self.seed);
             self.kills.extend(random);
         }
+        self.faults.extend(o.faults.iter().copied());
+        if let Some((rate, duration)) = o.stall_random {
+            check_rate("--stall-random", rate)?;
+            self.validate()?;
+            let mut stream = swarmrt_agents::SeedStream::for_fault_kind(self.seed, 1);
+            let (n, t, dt) = (self.agents, self.duration, self.dt);
+            self.faults
+                .extend(random_faults(n, t, dt, rate, &mut stream, |agent, at| {
+                    Fault::Stall {
+                        agent,
+                        at,
+                        duration,
+                    }
+                }));
+        }
+        if let Some((rate, duration, extra_ms)) = o.slow_random {
+            check_rate("--slow-random", rate)?;
+            self.validate()?;
+            let mut stream = swarmrt_agents::SeedStream::for_fault_kind(self.seed, 2);
+            let (n, t, dt) = (self.agents, self.duration, self.dt);
+            self.faults
+                .extend(random_faults(n, t, dt, rate, &mut stream, |agent, at| {
+                    Fault::Slow {
+                        agent,
+                        at,
+                        duration,
+                        extra_ms,
+                    }
+                }));
+        }
         self.validate()
+    }
+
+    /// The scheduled stalls, in the order they happen.
+    pub fn stall_schedule(&self) -> Vec<StallAt> {
+        stall_schedule(&self.faults, self.dt)
+    }
+
+    /// The slow windows, by first step.
+    pub fn slow_schedule(&self) -> Vec<SlowWindow> {
+        slow_schedule(&self.faults, self.dt)
     }
 
     /// K = round(T / dt).
@@ -334,9 +397,17 @@ impl Scenario {
 
     /// A stable hash of the resolved scenario: every process of a run must agree on it,
     /// so an agent started with another scenario is refused.
+    ///
+    /// Faults are left out: they are the clock's to carry out, so an agent started by
+    /// hand needs only the model.
     pub fn hash(&self) -> u64 {
         use sha2::{Digest, Sha256};
-        let digest = Sha256::digest(self.to_toml().as_bytes());
+        let model = Scenario {
+            kills: Vec::new(),
+            faults: Vec::new(),
+            ..self.clone()
+        };
+        let digest = Sha256::digest(model.to_toml().as_bytes());
         let mut first = [0u8; 8];
         first.copy_from_slice(&digest[..8]);
         u64::from_le_bytes(first)
@@ -356,6 +427,36 @@ impl Scenario {
 mod tests {
     use super::*;
     use swarmrt_agents::Sine;
+
+    #[test]
+    fn faults_round_trip_and_stay_out_of_the_hash() {
+        let mut s = Scenario::builtin("nominal-fda").unwrap();
+        let hash = s.hash();
+        let text = format!(
+            "{}\n[[fault]]\nkind = \"stall\"\nagent = 3\nat = 1.0\nduration = 0.5\n\n\
+             [[fault]]\nkind = \"slow\"\nagent = 2\nat = 2.0\nduration = 1.0\nextra_ms = 30.0\n",
+            s.to_toml()
+        );
+        let back = Scenario::from_toml(&text, "x").unwrap();
+        back.validate().unwrap();
+        assert_eq!(back.faults.len(), 2);
+        assert_eq!(Scenario::from_toml(&back.to_toml(), "x").unwrap(), back);
+        assert_eq!(back.hash(), hash, "faults are the clock's, not the model's");
+        s.apply(&ScenarioFlags {
+            stall_random: Some((0.5, 0.2)),
+            slow_random: Some((0.5, 1.0, 5.0)),
+            ..Default::default()
+        })
+        .unwrap();
+        let kinds: Vec<&str> = s.faults.iter().map(|f| f.kind()).collect();
+        assert!(
+            kinds.contains(&"stall") && kinds.contains(&"slow"),
+            "{kinds:?}"
+        );
+        let bad = text.replace("extra_ms = 30.0", "extra_ms = 30.0\nextra = 1");
+        let e = Scenario::from_toml(&bad, "x").unwrap_err().to_string();
+        assert!(e.contains("extra"), "{e}");
+    }
 
     #[test]
     fn builtins_validate_and_round_trip_through_toml() {

@@ -82,6 +82,9 @@ impl Scenario {
                 ));
             }
         }
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate(i, self.agents, self.duration)?;
+        }
         Ok(())
     }
 }

@@ -159,7 +159,7 @@ pub fn outcome_threads(s: &Scenario, threads: usize) -> Result<Outcome> {
     Engine::new(s, initial, default_controller())
         .threads(threads)
         .run(|k, frames| {
-            acc.add(k, &step_metrics(frames, &radius));
+            acc.add(k, &step_metrics(frames, &radius), frames);
             Ok::<(), ()>(())
         })
         .map_err(|_| Error::Fault("engine stopped".into()))?;

@@ -179,3 +179,15 @@ pub fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> String {
         .unwrap()
         .to_string()
 }
+
+/// Polls `f` every 20 ms for up to 10 s until it gives a value.
+pub fn wait_for<T>(mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let until = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < until {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    None
+}

@@ -1,6 +1,6 @@
 //! What the clock of one run is told: the scenario's shape, the mode, the timeouts.
 
-use swarmrt_scenario::{Mode, Scenario};
+use swarmrt_scenario::{Mode, Scenario, SlowWindow, StallAt};
 
 use super::MS;
 
@@ -15,6 +15,13 @@ pub struct ClockConfig {
     pub scenario_hash: u64,
     /// Scheduled kills as (step, agent), in order.
     pub kills: Vec<(u64, usize)>,
+    /// Injected stalls, in order.
+    pub stalls: Vec<StallAt>,
+    /// Slow windows, by first step.
+    pub slows: Vec<SlowWindow>,
+    /// A realtime state not in this long after its tick was due is a deadline miss
+    /// (default dt; at most dt, when the next tick is due).
+    pub budget_ns: u64,
     /// How long to wait for every agent's first sample.
     pub startup_timeout_ns: u64,
     /// Lockstep/fast: a gather this old makes the clock look for dead agents. Realtime:
@@ -64,6 +71,9 @@ impl ClockConfig {
             mode,
             scenario_hash: scenario.hash(),
             kills: scenario.kill_schedule(),
+            stalls: scenario.stall_schedule(),
+            slows: scenario.slow_schedule(),
+            budget_ns: (scenario.dt * 1e9).round() as u64,
             startup_timeout_ns: 60_000 * MS,
             reap_after_ns: 100 * MS,
             stall_timeout_ns: Self::default_stall_timeout_ns(mode, scenario.dt),

@@ -56,6 +56,7 @@ impl ClockCore {
                 l.record(Stage::Publish, now.saturating_sub(w.t_sent_ns));
                 l.record_agent(j, now.saturating_sub(published));
             }
+            self.late_by_its_stamp(j, &w, now);
             // It settles the tick it answers and any earlier one it overslept.
             self.settle(j, w.tick, now);
         }
@@ -248,6 +249,24 @@ impl ClockCore {
             },
             now,
         );
+    }
+
+    /// Realtime: a state that answers the gathered tick but left its agent after the
+    /// budget is a miss, though the clock took it in before it looked (a starved clock
+    /// looks late; the agent's send stamp does not).
+    fn late_by_its_stamp(&mut self, j: usize, w: &StateSample, now: u64) {
+        if let super::Phase::Gather {
+            step,
+            miss_at,
+            missed: false,
+            ..
+        } = self.phase
+        {
+            if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
+                self.latency.miss(j);
+                self.event(Event::DeadlineMiss { agent: j, step }, now);
+            }
+        }
     }
 
     /// Realtime: the states of `step` not in by the deadline.

@@ -17,6 +17,7 @@ use swarmrt_record::{AgentFrame, Event, EventRecord, FaultReport, Latency, Stage
 use swarmrt_scenario::Mode;
 
 mod config;
+mod faults;
 mod inputs;
 mod report;
 
@@ -65,6 +66,10 @@ pub enum Poll {
 pub enum Action {
     /// SIGKILL agent `agent`, process `pid` (a scheduled kill).
     Kill { agent: usize, pid: u32 },
+    /// SIGSTOP agent `agent`, process `pid` (an injected stall begins).
+    Freeze { agent: usize, pid: u32 },
+    /// SIGCONT agent `agent`, process `pid` (the injected stall is over).
+    Thaw { agent: usize, pid: u32 },
     /// Record the rows of `step`.
     Rows { step: u64, frames: Vec<AgentFrame> },
     /// Append a line to events.jsonl.
@@ -86,6 +91,9 @@ enum Phase {
     /// Gathering the states of `step + 1`.
     Gather {
         step: u64,
+        /// Realtime: a state not in by then is a deadline miss (tick due + budget).
+        miss_at: u64,
+        /// Realtime: the next tick is due.
         deadline: u64,
         missed: bool,
         reaped: bool,
@@ -113,6 +121,12 @@ pub struct ClockCore {
     detection_ms: Vec<f64>,
     /// Index into `cfg.kills` of the next kill.
     next_kill: usize,
+    /// Index into `cfg.stalls` of the next injected stall.
+    next_stall: usize,
+    /// Agents frozen by an injected stall.
+    frozen: Vec<faults::Frozen>,
+    /// Each agent's extra compute in this tick (µs): the slow fault.
+    extra_us: Vec<u32>,
     stop_requested: bool,
     /// When step 0's tick was due, and when the run ended.
     t0: Option<u64>,
@@ -140,7 +154,7 @@ impl ClockCore {
         let n = cfg.agents;
         ClockCore {
             dt_ns: cfg.dt_ns(),
-            latency: Latency::new(n, cfg.dt_ns()),
+            latency: Latency::new(n, cfg.budget_ns),
             rows: RowAssembler::new(n, cfg.last),
             ledger: TickLedger::new(GRACE as usize),
             latest: vec![StateSample::default(); n],
@@ -148,6 +162,9 @@ impl ClockCore {
             faults: FaultReport::default(),
             detection_ms: Vec::new(),
             next_kill: 0,
+            next_stall: 0,
+            frozen: Vec::new(),
+            extra_us: vec![0; n],
             stop_requested: false,
             t0: None,
             started_ns: None,
@@ -199,6 +216,18 @@ impl ClockCore {
 
     /// What to do next, at time `now`.
     pub fn poll(&mut self, now: u64) -> Poll {
+        if !self.frozen.is_empty() {
+            self.thaw_due(now, false);
+        }
+        match self.poll_phase(now) {
+            Poll::Wait { until } => Poll::Wait {
+                until: self.next_thaw_ns().map_or(until, |t| until.min(t)),
+            },
+            p => p,
+        }
+    }
+
+    fn poll_phase(&mut self, now: u64) -> Poll {
         loop {
             match self.phase {
                 Phase::Startup { since } => {
@@ -259,8 +288,9 @@ impl ClockCore {
     /// One look at a gather: `None` when the step ended (the phase moved on).
     fn poll_gather(&mut self, step: u64, now: u64) -> Option<Poll> {
         let Phase::Gather {
+            miss_at,
             deadline,
-            missed,
+            mut missed,
             reaped,
             ..
         } = self.phase
@@ -275,12 +305,20 @@ impl ClockCore {
             self.end_step(step, now);
             return None;
         }
+        if self.cfg.mode == Mode::Realtime && now >= miss_at && !missed {
+            self.deadline_missed(step + 1, now);
+            self.find_stalls(step + 1, now);
+            missed = true;
+            self.phase = Phase::Gather {
+                step,
+                miss_at,
+                deadline,
+                missed,
+                reaped,
+            };
+        }
         match self.cfg.mode {
             Mode::Realtime if now >= deadline => {
-                if !missed {
-                    self.deadline_missed(step + 1, now);
-                    self.find_stalls(step + 1, now);
-                }
                 // An agent silent for several steps may be dead without anyone to
                 // report it (started by hand): look, but rarely.
                 let look = !reaped
@@ -288,8 +326,9 @@ impl ClockCore {
                     && now.saturating_sub(self.last_reap_ns) > self.cfg.reap_after_ns;
                 self.phase = Phase::Gather {
                     step,
+                    miss_at,
                     deadline,
-                    missed: true,
+                    missed,
                     reaped: true,
                 };
                 if look {
@@ -300,7 +339,7 @@ impl ClockCore {
                 None
             }
             Mode::Realtime => Some(Poll::Wait {
-                until: deadline.min(now + MAX_WAIT_NS),
+                until: if missed { deadline } else { miss_at }.min(now + MAX_WAIT_NS),
             }),
             Mode::Lockstep | Mode::Fast => {
                 // Only a gather older than the timeout can hold a stall: no O(N) look
@@ -335,6 +374,7 @@ impl ClockCore {
             self.next_kill += 1;
             self.kill(j, step, now);
         }
+        self.timing_faults(step, now);
         self.phase = Phase::Tick { step };
     }
 
@@ -356,6 +396,8 @@ impl ClockCore {
     }
 
     fn stop(&mut self, step: u64, completed: bool, now: u64) {
+        self.thaw_due(now, true);
+        self.latency.roll_interval(now, true);
         self.ended_ns = now;
         self.ran = step;
         self.completed = completed;
@@ -364,6 +406,7 @@ impl ClockCore {
 
     fn end_step(&mut self, step: u64, now: u64) {
         self.emit_rows(step, false);
+        self.latency.roll_interval(now, false);
         self.actions.push(Action::StepDone { step });
         // A step whose agents all died ends with nobody gathered: checked once a step.
         if self.roster.live() == 0 && !self.cfg.respawn {
@@ -404,6 +447,7 @@ impl ClockCore {
         let mut w = self.latest[j];
         w.id = j as u32;
         w.token = 0;
+        w.extra_us = self.extra_us[j];
         w.flags = (w.flags & flags::VALID)
             | if self.roster.is_alive(j) {
                 flags::ALIVE
@@ -420,6 +464,7 @@ impl ClockCore {
                 self.ledger
                     .published(step, published_ns, self.roster.alive());
                 self.tick_published_ns = published_ns;
+                self.latency.begin_intervals(published_ns);
                 // Lockstep after a stall: pace at dt from now on instead of rushing
                 // through the missed ticks, so the pace counts the time lost.
                 let due = self.due(step);
@@ -434,6 +479,7 @@ impl ClockCore {
                 }
                 self.phase = Phase::Gather {
                     step,
+                    miss_at: self.due(step) + self.cfg.budget_ns.min(self.dt_ns),
                     deadline: self.due(step + 1),
                     missed: false,
                     reaped: false,

@@ -1,6 +1,6 @@
 //! What the clock reports: progress after each step, and the run's process report.
 
-use swarmrt_record::{FaultReport, ProcessReport};
+use swarmrt_record::{FaultReport, ProcessReport, RealtimeSettings};
 
 use super::ClockCore;
 use crate::message::Progress;
@@ -62,6 +62,10 @@ impl ClockCore {
                 rows_lost: self.rows.lost(),
                 stalled_s: self.stalled_s(),
                 ..self.faults.clone()
+            },
+            realtime: RealtimeSettings {
+                budget_ms: self.cfg.budget_ns.min(self.dt_ns) as f64 / 1e6,
+                ..RealtimeSettings::default()
             },
         }
     }
