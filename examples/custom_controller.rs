@@ -1,98 +1,56 @@
-//! Plugging your own controller into swarmrt.
+//! Plugging your own controller into swarmrt: the whole `swarmrt` command line, with
+//! every agent running a law of yours.
 //!
-//! A controller is anything that implements [`Controller`]: perception in, acceleration
-//! out, as a pure function. This binary runs one (pure cohesion towards the perceived
-//! neighbours) in one process (`simulate`) or as one process per agent (`run`): for
-//! `run`, it embeds the `clock` and `agent` subcommands that the supervisor spawns, so
-//! every agent process runs *your* controller.
+//! The law here steers towards the perceived centroid of the neighbours within r, and
+//! smooths its command with a first-order filter. The filter's memory is per-agent
+//! state: [`ControllerFactory::new`] makes one controller per agent, and `control`
+//! takes `&mut self`, so each agent's filter is its own, in one process (`simulate`)
+//! and in one process per agent (`run`, every mode). See examples/README.md.
 //!
 //! ```sh
-//! cargo run --release --example custom_controller -- simulate nominal-fda --out runs/cohesion
-//! cargo run --release --example custom_controller -- run nominal-fda --out runs/cohesion-mp
+//! cargo run --release --example custom_controller -- simulate nominal-fda --out runs/smooth
+//! cargo run --release --example custom_controller -- run nominal-fda --out runs/smooth-mp
 //! ```
 
-use std::sync::Arc;
+use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
-use swarmrt::args::{AgentArgs, ClockArgs, ScenarioArgs};
-use swarmrt_agents::{sat, AgentParams, Controller, DVec3, Perception};
-use swarmrt_runtime::engine::simulate;
-use swarmrt_runtime::supervisor::{self, Quiet, RunOptions};
-use swarmrt_scenario::Mode;
+use swarmrt_agents::{sat, AgentParams, Controller, ControllerFactory, DVec3, Perception};
 
-/// Steer towards the perceived centroid of the neighbours within r, bounded by u_max.
-struct Cohesion;
+/// Cohesion towards the perceived neighbours, low-pass filtered: u = a·u_cmd + (1 − a)·u_prev.
+#[derive(Debug)]
+struct SmoothCohesion {
+    /// Weight of the new command, in (0, 1].
+    alpha: f64,
+    /// This agent's previous command: the state the filter keeps.
+    previous: DVec3,
+}
 
-impl Controller for Cohesion {
+impl Controller for SmoothCohesion {
     fn name(&self) -> &str {
-        "cohesion"
+        "smooth-cohesion"
     }
 
-    fn control(&self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
-        let near: Vec<DVec3> = view
+    fn control(&mut self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
+        let (sum, count) = view
             .others
             .iter()
             .filter(|o| (o.p - view.p).length() <= params.r)
-            .map(|o| o.p)
-            .collect();
-        if near.is_empty() {
-            return DVec3::ZERO;
-        }
-        let centroid = near.iter().sum::<DVec3>() / near.len() as f64;
-        sat(centroid - view.p, params.u_max)
+            .fold((DVec3::ZERO, 0usize), |(s, c), o| (s + o.p, c + 1));
+        let command = if count == 0 {
+            DVec3::ZERO
+        } else {
+            sum / count as f64 - view.p
+        };
+        self.previous = self.alpha * command + (1.0 - self.alpha) * self.previous;
+        sat(self.previous, params.u_max)
     }
 }
 
-#[derive(Parser)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// The whole swarm in this process.
-    Simulate(ScenarioArgs),
-    /// One process per agent, in lockstep as fast as possible.
-    Run(ScenarioArgs),
-    #[command(hide = true)]
-    Clock(ClockArgs),
-    #[command(hide = true)]
-    Agent(AgentArgs),
-}
-
-fn main() -> anyhow::Result<()> {
-    match Cli::parse().command {
-        Command::Simulate(args) => {
-            let (scenario, dir) = args.resolve()?;
-            let s = simulate(&scenario, &dir, Arc::new(Cohesion), None)?;
-            println!(
-                "{} S = {:.3} m, sha256 {}",
-                dir.display(),
-                s.outcome.path_length,
-                s.trajectory_sha256
-            );
-        }
-        Command::Run(args) => {
-            let (scenario, dir) = args.resolve()?;
-            let exe = std::env::current_exe()?;
-            let mut opts = RunOptions::new(Mode::Fast, &dir, &exe);
-            opts.controller = Cohesion.name().into();
-            let report = supervisor::run(&scenario, &opts, &mut Quiet)?;
-            let s = &report.summary;
-            println!(
-                "{} S = {:.3} m, sha256 {}",
-                dir.display(),
-                s.outcome.path_length,
-                s.trajectory_sha256
-            );
-        }
-        Command::Clock(args) => {
-            args.execute(Cohesion.name())?;
-        }
-        Command::Agent(args) => {
-            args.execute(Arc::new(Cohesion))?;
-        }
-    }
-    Ok(())
+fn main() -> ExitCode {
+    swarmrt::cli::main(ControllerFactory::new(|_agent| {
+        Box::new(SmoothCohesion {
+            alpha: 0.2,
+            previous: DVec3::ZERO,
+        })
+    }))
 }

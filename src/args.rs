@@ -6,11 +6,10 @@
 //! own [`Controller`].
 
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use swarmrt_agents::Controller;
+use swarmrt_agents::ControllerFactory;
 use swarmrt_protocol::StallPolicy;
 use swarmrt_record::{create_run_dir, default_run_dir, Summary};
 use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions, Misbehave};
@@ -411,14 +410,14 @@ pub struct AgentArgs {
 }
 
 impl AgentArgs {
-    /// Runs the agent with `controller` until the clock stops it.
-    pub fn execute(&self, controller: Arc<dyn Controller>) -> Result<AgentExit> {
+    /// Runs the agent with its controller from `controller` until the clock stops it.
+    pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentExit> {
         let scenario = self.scenario.resolve()?;
         let mut opts = AgentOptions::new(&self.run, self.id);
         opts.rejoin = self.rejoin;
         opts.rt = self.rt.settings();
         opts.misbehave = self.misbehave;
-        let result = run_agent(&scenario, &opts, controller);
+        let result = run_agent(&scenario, &opts, controller.make(self.id));
         if result.is_err() {
             // The clock died: the last agent out cleans up.
             let _ = transport::finish_run(&self.run, Duration::ZERO);

@@ -4,16 +4,18 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::Result;
-use clap::{Args, Parser, Subcommand};
-use swarmrt::args::{
+use crate::args::{
     budget, budget_arg, seconds_arg, AgentArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
 };
-use swarmrt::output::{draw, print_faults, print_latency, print_summary};
-use swarmrt::progress::Bar;
-use swarmrt_runtime::engine::{default_controller, simulate};
+use crate::output::{draw, print_faults, print_latency, print_summary};
+use crate::progress::Bar;
+use anyhow::Result;
+use clap::{Args, Parser, Subcommand};
+use swarmrt_agents::ControllerFactory;
+use swarmrt_runtime::engine::simulate;
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, RunOptions};
+use swarmrt_runtime::{Error, InputError};
 use swarmrt_scenario::{Mode, Scenario, BUILTINS};
 
 #[derive(Parser)]
@@ -194,7 +196,55 @@ enum ScenarioAction {
     },
 }
 
-pub fn main() -> Result<ExitCode> {
+/// The whole `swarmrt` command line, every agent running `controller`: the `swarmrt`
+/// binary is `main(default_controller())`, and a binary of your own with your
+/// controller gets every command, mode, file and figure the same way.
+pub fn main(controller: ControllerFactory) -> ExitCode {
+    // Piped into `head`: end quietly, as Unix tools do, instead of panicking on EPIPE.
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    match dispatch(&controller) {
+        Ok(code) => code,
+        Err(e) if matches!(e.downcast_ref::<Error>(), Some(Error::Reported)) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("swarmrt: error: {}", message(&e));
+            if is_input_error(&e) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+fn is_input_error(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<InputError>().is_some()
+            || matches!(c.downcast_ref::<Error>(), Some(Error::Input(_)))
+            || matches!(
+                c.downcast_ref::<swarmrt_figures::Error>(),
+                Some(swarmrt_figures::Error::Input(_))
+            )
+    })
+}
+
+/// The error and its causes on one line, each cause once: an error that already shows
+/// its source in its own text is not followed by that source again.
+fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if !out.contains(&text) {
+            if !out.is_empty() {
+                out.push_str(": ");
+            }
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
+fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {
@@ -210,10 +260,10 @@ pub fn main() -> Result<ExitCode> {
         }
     };
     match cli.command {
-        Command::Simulate(args) => simulate_cmd(args),
-        Command::Run(args) => run_cmd(args),
+        Command::Simulate(args) => simulate_cmd(args, controller),
+        Command::Run(args) => run_cmd(args, controller),
         Command::Clock(args) => {
-            let summary = args.execute(default_controller().name())?;
+            let summary = args.execute(controller.name())?;
             if !args.spawned {
                 let dir = args.scenario.resolve()?.1;
                 print_summary(&summary, &dir, 0.0);
@@ -221,11 +271,21 @@ pub fn main() -> Result<ExitCode> {
             Ok(exit(summary.completed))
         }
         Command::Agent(args) => {
-            args.execute(default_controller())?;
+            args.execute(controller)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Paper(args) => paper_cmd(args),
-        Command::Sweep(args) => sweep_cmd(args),
+        Command::Paper(args) => {
+            let paper_law = swarmrt_runtime::engine::default_controller();
+            if controller.name() != paper_law.name() {
+                return Err(InputError::Other(format!(
+                    "`paper` reproduces the paper with its flocking law; this binary's controller is `{}` (run `swarmrt paper`, or `sweep` to study your own law)",
+                    controller.name()
+                ))
+                .into());
+            }
+            paper_cmd(args)
+        }
+        Command::Sweep(args) => sweep_cmd(args, controller),
         Command::Clean => {
             let cleaned = swarmrt_runtime::transport::clean_all()?;
             println!("removed the leftovers of {} runs", cleaned.len());
@@ -275,11 +335,11 @@ fn out_dir(out: &std::path::Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-fn simulate_cmd(args: SimulateArgs) -> Result<ExitCode> {
+fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
     let started = Instant::now();
     let threads = args.threads.map(usize::from);
-    let summary = simulate(&scenario, &dir, default_controller(), threads)?;
+    let summary = simulate(&scenario, &dir, controller, threads)?;
     print_summary(&summary, &dir, started.elapsed().as_secs_f64());
     if !args.no_plots {
         draw(&dir)?;
@@ -287,7 +347,7 @@ fn simulate_cmd(args: SimulateArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run_cmd(args: RunArgs) -> Result<ExitCode> {
+fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
     let mode = Mode::from(args.mode);
     let started = Instant::now();
@@ -295,7 +355,7 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
     opts.run = args.run;
     opts.respawn = args.respawn.map(Duration::from_secs_f64);
     opts.kill_clock_at = args.kill_clock_at;
-    opts.controller = default_controller().name().to_string();
+    opts.controller = controller.name().to_string();
     opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
     opts.stall_policy = args.stall.stall_policy.into();
     opts.misbehave = args.misbehave;
@@ -339,8 +399,8 @@ fn run_cmd(args: RunArgs) -> Result<ExitCode> {
 fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
     let (out, threads) = args.output.resolve("paper")?;
     let started = Instant::now();
-    let (report, files) = swarmrt::paper::paper(args.seeds, &out, threads)?;
-    print!("{}", swarmrt::paper::markdown(&report));
+    let (report, files) = crate::paper::paper(args.seeds, &out, threads)?;
+    print!("{}", crate::paper::markdown(&report));
     let names: Vec<String> = files
         .iter()
         .filter_map(|f| f.file_name())
@@ -356,15 +416,15 @@ fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn sweep_cmd(args: SweepArgs) -> Result<ExitCode> {
+fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode> {
     if args.show {
-        match swarmrt::sweep::builtin(&args.spec) {
+        match crate::sweep::builtin(&args.spec) {
             Some(text) => print!("{text}"),
             None => print!("{}", std::fs::read_to_string(&args.spec)?),
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let sweep = swarmrt::sweep::Sweep::load(&args.spec)?;
+    let sweep = crate::sweep::Sweep::load(&args.spec)?;
     let (out, threads) = args.output.resolve(&format!("sweep-{}", sweep.spec.name))?;
     let runs = sweep.cells.len() as u64 * sweep.spec.seeds;
     println!(
@@ -378,13 +438,17 @@ fn sweep_cmd(args: SweepArgs) -> Result<ExitCode> {
             .as_ref()
             .map_or(String::new(), |r| format!(", each against {}", r.label)),
     );
-    let bar = swarmrt::progress::counter();
+    let bar = crate::progress::counter();
     let started = Instant::now();
-    let results = swarmrt::sweep::run(&sweep, threads, &mut |n| bar.set_length(n as u64), &|| {
-        bar.inc(1)
-    })?;
+    let results = crate::sweep::run(
+        &sweep,
+        controller,
+        threads,
+        &mut |n| bar.set_length(n as u64),
+        &|| bar.inc(1),
+    )?;
     bar.finish_and_clear();
-    let files = swarmrt::sweep::output::write(&sweep, &results, &out)?;
+    let files = crate::sweep::output::write(&sweep, &results, &out)?;
     let names: Vec<String> = files
         .iter()
         .filter_map(|f| f.file_name())

@@ -1,6 +1,7 @@
 //! The swarmrt application: what the `swarmrt` command is made of, for it and for any
 //! binary that plugs its own controller in (see `examples/custom_controller.rs`).
 //!
+//! - [`cli`]: the whole command line, for any controller;
 //! - [`args`]: the clap arguments of a scenario, and the `clock` and `agent`
 //!   subcommands that `run` spawns;
 //! - [`progress`]: the progress bar of a multi-process run (a supervisor observer);
@@ -9,6 +10,7 @@
 //! - [`sweep`]: parameter sweeps as tables and maps.
 
 pub mod args;
+pub mod cli;
 pub mod output;
 pub mod paper;
 pub mod progress;

@@ -1,5 +1,6 @@
-//! A user's own controller, plugged in through the library, runs the same in one
-//! process and as one process per agent (examples/custom_controller.rs).
+//! A user's own controller with per-agent state, plugged in through the library
+//! (examples/custom_controller.rs), runs every command the way `swarmrt` does: the
+//! same trajectory in one process and in many, the same files and figures.
 
 mod common;
 use common::*;
@@ -16,57 +17,67 @@ fn example() -> PathBuf {
         .join("custom_controller")
 }
 
-#[test]
-fn custom_controller_runs_in_one_process_and_in_many_alike() {
+fn run_example(args: &[&str]) -> std::process::Output {
     let exe = example();
     assert!(exe.is_file(), "example not built at {}", exe.display());
+    Command::new(&exe).args(args).output().unwrap()
+}
+
+#[test]
+fn a_stateful_custom_controller_runs_alike_in_every_mode() {
     let tmp = tempdir();
-    let one = out(&tmp, "one");
-    let many = out(&tmp, "many");
-    let run = |args: &[&str]| {
-        let o = Command::new(&exe).args(args).output().unwrap();
+    let dir = |n: &str| out(&tmp, n).to_str().unwrap().to_string();
+    let base = ["perturbed-fda", "--duration", "2"];
+    let o = run_example(&[&["simulate"][..], &base, &["--out", &dir("one")]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let one = summary(&out(&tmp, "one"));
+    assert_eq!(one["controller"], "smooth-cohesion");
+    for mode in ["lockstep", "fast", "realtime"] {
+        let name = unique("custom");
+        let out_dir = dir(mode);
+        let args = [
+            &["run"][..],
+            &base,
+            &["--mode", mode, "--run", &name, "--out", &out_dir],
+        ]
+        .concat();
+        let o = run_example(&args);
+        assert!(o.status.success(), "{mode}: {}", stderr(&o));
+        let text = stdout(&o);
+        // The same summary, latency table and figures as `swarmrt run`.
+        assert!(text.contains("controller smooth-cohesion"), "{text}");
         assert!(
-            o.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&o.stderr)
+            text.contains("latency (µs)") && text.contains("figures"),
+            "{text}"
         );
-    };
-    run(&[
-        "simulate",
-        "perturbed-fda",
-        "--duration",
-        "2",
-        "--out",
-        one.to_str().unwrap(),
-    ]);
-    run(&[
-        "run",
-        "perturbed-fda",
-        "--duration",
-        "2",
-        "--out",
-        many.to_str().unwrap(),
-    ]);
-    let a = summary(&one);
-    let b = summary(&many);
-    assert_eq!(a["trajectory_sha256"], b["trajectory_sha256"]);
-    // And it is not the built-in law.
-    let builtin = out(&tmp, "builtin");
-    assert!(swarmrt()
-        .args([
-            "simulate",
-            "perturbed-fda",
-            "--duration",
-            "2",
-            "--no-plots",
-            "--out",
-            builtin.to_str().unwrap()
-        ])
-        .status()
-        .unwrap()
-        .success());
-    assert_ne!(
-        a["trajectory_sha256"],
-        summary(&builtin)["trajectory_sha256"]
+        let d = out(&tmp, mode);
+        for f in [
+            "trajectories.svg",
+            "metrics.svg",
+            "latency.svg",
+            "latency/step.hgrm",
+            "events.jsonl",
+        ] {
+            assert!(d.join(f).is_file(), "{mode}: no {f}");
+        }
+        let s = summary(&d);
+        assert_eq!(s["controller"], "smooth-cohesion");
+        if s["latency"]["deadline_misses"] == 0 {
+            // Lockstep and fast always; realtime when no state was late.
+            assert_eq!(s["trajectory_sha256"], one["trajectory_sha256"], "{mode}");
+        }
+        assert!(leftovers(&name).is_empty());
+    }
+    // The filter's state is per agent and matters: not the built-in law, and not what
+    // one shared filter would give (tested in swarmrt-runtime's engine tests).
+    let builtin = simulate_hash(&tmp, &base);
+    assert_ne!(one["trajectory_sha256"], builtin.as_str());
+    // `paper` is the paper's law only: a clear refusal.
+    let o = run_example(&["paper", "--seeds", "1", "--out", &dir("paper")]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("this binary's controller is `smooth-cohesion`"),
+        "{}",
+        stderr(&o)
     );
 }

@@ -64,7 +64,7 @@ impl Agent {
     /// received (its own included), keyed by the step they were taken at.
     pub fn step(
         &mut self,
-        controller: &dyn Controller,
+        controller: &mut dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
         queues: &impl DelayQueues,
@@ -76,7 +76,7 @@ impl Agent {
     /// Perceive and control, without integrating.
     pub fn control(
         &mut self,
-        controller: &dyn Controller,
+        controller: &mut dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
         queues: &impl DelayQueues,
@@ -177,7 +177,7 @@ mod tests {
         fn name(&self) -> &str {
             "spy"
         }
-        fn control(&self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
+        fn control(&mut self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
             view.others.first().map_or(DVec3::splat(-1.0), |o| o.p)
         }
     }
@@ -219,14 +219,17 @@ mod tests {
             v: DVec3::ZERO,
         };
         assert_eq!(
-            agent.control(&Spy, &ctx(12), own, &queues),
+            agent.control(&mut Spy, &ctx(12), own, &queues),
             DVec3::splat(7.0)
         );
         // Before d steps exist it sees step 0... of what is still kept: a fresh queues.
         let mut fresh = SwarmQueues::new(2, 5);
         fresh.push(1, sample(0, DVec3::splat(0.5)));
         fresh.push(1, sample(1, DVec3::splat(1.5)));
-        assert_eq!(agent.control(&Spy, &ctx(3), own, &fresh), DVec3::splat(0.5));
+        assert_eq!(
+            agent.control(&mut Spy, &ctx(3), own, &fresh),
+            DVec3::splat(0.5)
+        );
     }
 
     #[test]
@@ -255,14 +258,14 @@ mod tests {
             fn name(&self) -> &str {
                 "all"
             }
-            fn control(&self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
+            fn control(&mut self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
                 assert_eq!(view.others.len(), 2);
                 assert_eq!(view.others[0].id, 1);
                 view.others[1].u
             }
         }
         let mut agent = Agent::new(0, params, 42);
-        let got = agent.control(&All, &ctx, own, &queues);
+        let got = agent.control(&mut All, &ctx, own, &queues);
         let (sp, sv, su) = noise.sigmas(0.0);
         // The second other's u-noise is the 6th triple: p1 v1 u1 p2 v2 u2.
         let mut rng = SeedStream::for_agent(42, 0);
@@ -301,10 +304,10 @@ mod tests {
             tau: 0.4,
             ..AgentParams::PAPER_FDA
         };
-        let a = Agent::new(0, params, 9).step(&Flocking, &ctx, own, &queues);
-        let b = Agent::new(0, params, 9).step(&Flocking, &ctx, own, &queues);
+        let a = Agent::new(0, params, 9).step(&mut Flocking, &ctx, own, &queues);
+        let b = Agent::new(0, params, 9).step(&mut Flocking, &ctx, own, &queues);
         assert_eq!(a, b);
-        let c = Agent::new(0, params, 10).step(&Flocking, &ctx, own, &queues);
+        let c = Agent::new(0, params, 10).step(&mut Flocking, &ctx, own, &queues);
         assert_ne!(a, c);
     }
 }

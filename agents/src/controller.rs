@@ -1,7 +1,11 @@
 //! Controllers: what an agent does with what it perceives.
 //!
 //! [`Controller`] is the plug-in point for users' own control laws; [`Flocking`] is the
-//! paper's law (reactive when theta = 0, FDA otherwise).
+//! paper's law (reactive when theta = 0, FDA otherwise). A [`ControllerFactory`] makes
+//! one controller per agent, so a law may keep state (a filter, an integrator, a
+//! memory of neighbours) that belongs to its agent alone, in one process or in many.
+
+use std::sync::Arc;
 
 use glam::DVec3;
 
@@ -42,13 +46,57 @@ pub struct Perception<'a> {
 
 /// A control law: perception in, acceleration (applied, i.e. already bounded) out.
 ///
-/// It must be a pure function of its arguments: the engines rely on that to give
-/// bit-identical results in one process and in many.
-pub trait Controller: Send + Sync {
+/// Each agent has its own instance (see [`ControllerFactory`]), called once per step in
+/// step order, so state kept in `self` is that agent's. For bit-identical results in
+/// one process and in many, the output may depend only on the arguments and on that
+/// state: no clock, no shared globals, no unseeded randomness.
+pub trait Controller: Send {
     /// A short name for logs and run files.
     fn name(&self) -> &str;
     /// The control u_i[k] applied from step k to k + 1.
-    fn control(&self, params: &AgentParams, perception: &Perception<'_>) -> DVec3;
+    fn control(&mut self, params: &AgentParams, perception: &Perception<'_>) -> DVec3;
+}
+
+/// Makes the controller of each agent: `make(id)` is called once per agent, by the
+/// in-process engine for every agent and by each agent process for its own.
+#[derive(Clone)]
+pub struct ControllerFactory {
+    name: String,
+    make: Arc<dyn Fn(u32) -> Box<dyn Controller> + Send + Sync>,
+}
+
+impl ControllerFactory {
+    /// A factory from a constructor; the name is that of agent 0's controller.
+    pub fn new(make: impl Fn(u32) -> Box<dyn Controller> + Send + Sync + 'static) -> Self {
+        let name = make(0).name().to_string();
+        ControllerFactory {
+            name,
+            make: Arc::new(make),
+        }
+    }
+
+    /// Every agent gets a copy of `controller` (for a law without state, or whose
+    /// initial state is the same for every agent).
+    pub fn of<C: Controller + Clone + Sync + 'static>(controller: C) -> Self {
+        Self::new(move |_| Box::new(controller.clone()))
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Agent `id`'s controller.
+    pub fn make(&self, id: u32) -> Box<dyn Controller> {
+        (self.make)(id)
+    }
+}
+
+impl std::fmt::Debug for ControllerFactory {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ControllerFactory")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
 }
 
 /// The paper's flocking law (eq. 5 with eq. 7's perceived states), as fixed by docs/model.md:
@@ -73,7 +121,7 @@ impl Controller for Flocking {
         "flocking"
     }
 
-    fn control(&self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
+    fn control(&mut self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
         let neighbors = || {
             view.others
                 .iter()

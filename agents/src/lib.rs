@@ -21,7 +21,7 @@ pub mod sample;
 pub mod sat;
 
 pub use agent::{Agent, Kinematics, StepContext};
-pub use controller::{Controller, Flocking, Observed, Perception};
+pub use controller::{Controller, ControllerFactory, Flocking, Observed, Perception};
 pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SwarmQueues};
 pub use glam::DVec3;
 pub use noise::{NoiseSchedule, SeedStream, Sine};

@@ -10,7 +10,7 @@ fn engine(name: &str, n: usize, threads: usize) -> Engine {
     s.agents = n;
     s.duration = 1e6;
     let initial = init::random(n, s.seed, s.init.side, s.init.speed_sigma);
-    Engine::new(&s, initial, default_controller()).threads(threads)
+    Engine::new(&s, initial, &default_controller()).threads(threads)
 }
 
 fn swarm_step(c: &mut Criterion) {

@@ -46,7 +46,7 @@ pub fn engine(seeds: u64, large: usize) -> Result<String> {
         s.agents = large;
         let dir = std::env::temp_dir().join(format!("swarmrt-engine-{c}-{}", std::process::id()));
         let t = Instant::now();
-        simulate(&s, &dir, default_controller(), None)?;
+        simulate(&s, &dir, &default_controller(), None)?;
         let wall = t.elapsed().as_secs_f64();
         let _ = std::fs::remove_dir_all(&dir);
         rows.push(format!(

@@ -134,7 +134,7 @@ fn main() -> ExitCode {
         Command::Engine { seeds, agents } => engine::engine(seeds, agents).map(|t| println!("{t}")),
         Command::Clock(args) => args.execute("flocking").map(|_| ()).map_err(Into::into),
         Command::Agent(args) => args
-            .execute(default_controller())
+            .execute(&default_controller())
             .map(|_| ())
             .map_err(Into::into),
         Command::BaselineClock {

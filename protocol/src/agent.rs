@@ -9,8 +9,6 @@
 //! in the agent's delay queue ([`SnapshotQueue`]), runs the very same
 //! [`Agent::step`] as the in-process engine, and queues its next sample.
 
-use std::sync::Arc;
-
 use swarmrt_agents::{
     Agent, Controller, DVec3, DelayQueues, Kinematics, Sample, SnapshotQueue, StepContext,
 };
@@ -88,7 +86,7 @@ pub struct AgentCore {
     cfg: AgentConfig,
     scenario: Scenario,
     scenario_hash: u64,
-    controller: Arc<dyn Controller>,
+    controller: Box<dyn Controller>,
     agent: Agent,
     queues: SnapshotQueue,
     own: Kinematics,
@@ -113,7 +111,7 @@ impl AgentCore {
     pub fn new(
         scenario: &Scenario,
         initial: Kinematics,
-        controller: Arc<dyn Controller>,
+        controller: Box<dyn Controller>,
         cfg: AgentConfig,
     ) -> Self {
         let id = cfg.id;
@@ -311,7 +309,7 @@ impl AgentCore {
         };
         let (u, next) = self
             .agent
-            .step(self.controller.as_ref(), &ctx, self.own, &self.queues);
+            .step(self.controller.as_mut(), &ctx, self.own, &self.queues);
         self.own = next;
         self.own_sample = Sample {
             step: self.own_sample.step + 1,

@@ -2,7 +2,6 @@
 //! per agent wired together in memory, on a fake clock that a test moves by hand.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
 
 use swarmrt_agents::{Agent, DVec3, Flocking, Sample, StepContext, SwarmQueues};
 use swarmrt_record::{AgentFrame, Change, Detection, Event, Refusal};
@@ -64,7 +63,7 @@ impl Swarm {
     fn agent(s: &Scenario, at: swarmrt_agents::Kinematics, j: usize, rejoin: bool) -> AgentCore {
         let mut cfg = AgentConfig::new(j as u32, 100 + j as u32);
         cfg.rejoin = rejoin;
-        AgentCore::new(s, at, Arc::new(Flocking), cfg)
+        AgentCore::new(s, at, Box::new(Flocking), cfg)
     }
 
     /// Carries out the clock's actions.
@@ -199,7 +198,7 @@ fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
         let mut next = Vec::new();
         for &i in &roster {
             let a = &mut agents[i as usize];
-            let (u, kin) = a.step(&Flocking, &ctx, state[i as usize], &queues);
+            let (u, kin) = a.step(&mut Flocking, &ctx, state[i as usize], &queues);
             let now = state[i as usize];
             frames.push(AgentFrame {
                 id: i,
@@ -586,7 +585,7 @@ fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
     let initial = init::initial_state(&s).unwrap()[1];
     let mut cfg = AgentConfig::new(1, 999);
     cfg.token = 0;
-    let mut impostor = AgentCore::new(&s, initial, Arc::new(Flocking), cfg);
+    let mut impostor = AgentCore::new(&s, initial, Box::new(Flocking), cfg);
     swarm.announce(0..3);
     let w = impostor.announce(swarm.now).unwrap();
     swarm.clock.on_state(w, swarm.now);
@@ -625,7 +624,7 @@ fn with_a_secret_samples_and_control_without_it_are_refused() {
         .map(|j| {
             let mut c = AgentConfig::new(j, 100 + j);
             c.token = 42;
-            AgentCore::new(&s, initial[j as usize], Arc::new(Flocking), c)
+            AgentCore::new(&s, initial[j as usize], Box::new(Flocking), c)
         })
         .collect();
     for a in &mut agents {

@@ -4,7 +4,6 @@
 //! and sends what the core queues. Between ticks it does what [`Idle`] says.
 
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
 use std::time::Duration;
 
 use iceoryx2::port::publisher::Publisher;
@@ -137,7 +136,7 @@ fn send(
 pub fn run_agent(
     scenario: &Scenario,
     opts: &AgentOptions,
-    controller: Arc<dyn Controller>,
+    controller: Box<dyn Controller>,
 ) -> Result<AgentExit> {
     let id = opts.id;
     let n = scenario.agents;

@@ -2,16 +2,16 @@
 //!
 //! It is the reference the multi-process runtime is checked against: both call the same
 //! [`Agent::step`](swarmrt_agents::Agent) on the same delay queues, and both take the
-//! kill schedule from [`Scenario::kill_schedule`], so lockstep runs are bit-identical. For large swarms the agents of a step are split over threads; each
-//! agent owns its generator, so the split never changes a number.
+//! kill schedule from [`Scenario::kill_schedule`], so lockstep runs are bit-identical.
+//! For large swarms the agents of a step are split over threads; each agent owns its
+//! generator and its controller, so the split never changes a number.
 
 use std::path::Path;
-use std::sync::Arc;
 
 use swarmrt_agents::agent::integrate;
 use swarmrt_agents::{
-    Agent, AgentParams, Controller, DVec3, Flocking, Kinematics, Sample, SeedStream, StepContext,
-    SwarmQueues,
+    Agent, AgentParams, Controller, ControllerFactory, DVec3, Flocking, Kinematics, Sample,
+    SeedStream, StepContext, SwarmQueues,
 };
 
 use swarmrt_record::{create_run_dir, AgentFrame, Recorder, RunEnd, RunWriter, Summary};
@@ -25,7 +25,8 @@ const PARALLEL_FROM: usize = 128;
 /// The swarm of one run, in one process.
 pub struct Engine {
     scenario: Scenario,
-    controller: Arc<dyn Controller>,
+    /// Agent i's own controller, at index i.
+    controllers: Vec<Box<dyn Controller>>,
     agents: Vec<Agent>,
     state: Vec<Kinematics>,
     control: Vec<DVec3>,
@@ -42,9 +43,10 @@ impl Engine {
     pub fn new(
         scenario: &Scenario,
         initial: Vec<Kinematics>,
-        controller: Arc<dyn Controller>,
+        controller: &ControllerFactory,
     ) -> Self {
         let n = scenario.agents;
+        let controllers = (0..n as u32).map(|i| controller.make(i)).collect();
         let params: Vec<AgentParams> = scenario.agent_params();
         let agents = params
             .iter()
@@ -71,7 +73,7 @@ impl Engine {
             .collect();
         Engine {
             scenario: scenario.clone(),
-            controller,
+            controllers,
             agents,
             state: initial,
             control: vec![DVec3::ZERO; n],
@@ -123,30 +125,32 @@ impl Engine {
             noise: self.scenario.noise.as_ref(),
             roster: &self.roster,
         };
-        let controller = self.controller.as_ref();
         let queues = &self.queues;
         let state = &self.state;
         let alive = |a: &Agent| ctx.roster.binary_search(&a.id).is_ok();
-        let work = |agents: &mut [Agent], control: &mut [DVec3]| {
-            for (a, u) in agents.iter_mut().zip(control.iter_mut()) {
+        let work = |agents: &mut [Agent],
+                    control: &mut [DVec3],
+                    controllers: &mut [Box<dyn Controller>]| {
+            for ((a, u), c) in agents.iter_mut().zip(control).zip(controllers) {
                 if alive(a) {
-                    *u = a.control(controller, &ctx, state[a.id as usize], queues);
+                    *u = a.control(c.as_mut(), &ctx, state[a.id as usize], queues);
                 }
             }
         };
         if self.threads > 1 && self.roster.len() >= PARALLEL_FROM {
             let chunk = self.agents.len().div_ceil(self.threads);
             std::thread::scope(|s| {
-                for (agents, control) in self
+                for ((agents, control), controllers) in self
                     .agents
                     .chunks_mut(chunk)
                     .zip(self.control.chunks_mut(chunk))
+                    .zip(self.controllers.chunks_mut(chunk))
                 {
-                    s.spawn(|| work(agents, control));
+                    s.spawn(|| work(agents, control, controllers));
                 }
             });
         } else {
-            work(&mut self.agents, &mut self.control);
+            work(&mut self.agents, &mut self.control, &mut self.controllers);
         }
         self.frames.clear();
         for &i in &self.roster {
@@ -191,7 +195,7 @@ impl Engine {
 pub fn simulate(
     scenario: &Scenario,
     dir: &Path,
-    controller: Arc<dyn Controller>,
+    controller: &ControllerFactory,
     threads: Option<usize>,
 ) -> Result<Summary> {
     let initial = init::initial_state(scenario)?;
@@ -220,7 +224,62 @@ pub fn simulate(
     })?)
 }
 
-/// The paper's controller.
-pub fn default_controller() -> Arc<dyn Controller> {
-    Arc::new(Flocking)
+/// The paper's controller, for every agent.
+pub fn default_controller() -> ControllerFactory {
+    ControllerFactory::of(Flocking)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarmrt_agents::Perception;
+
+    /// Remembers how often it was called and answers with a state-dependent command,
+    /// so a controller shared between agents, or called out of step order, shows.
+    struct Counter {
+        id: u32,
+        calls: u64,
+    }
+
+    impl Controller for Counter {
+        fn name(&self) -> &str {
+            "counter"
+        }
+        fn control(&mut self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
+            assert_eq!(
+                self.calls, view.step,
+                "agent {}: called once a step, in order",
+                self.id
+            );
+            self.calls += 1;
+            DVec3::new(self.id as f64, self.calls as f64, 0.0) * 1e-3
+        }
+    }
+
+    fn run(agents: usize, threads: usize) -> Vec<AgentFrame> {
+        let mut s = Scenario::builtin("nominal-fda").unwrap();
+        s.agents = agents;
+        s.duration = 0.2;
+        let factory = ControllerFactory::new(|id| Box::new(Counter { id, calls: 0 }));
+        let initial = init::initial_state(&s).unwrap();
+        let mut engine = Engine::new(&s, initial, &factory).threads(threads);
+        let mut last = Vec::new();
+        engine
+            .run(|_, frames| {
+                last = frames.to_vec();
+                Ok::<(), ()>(())
+            })
+            .unwrap();
+        last
+    }
+
+    #[test]
+    fn every_agent_has_its_own_controller_on_any_thread_count() {
+        let one = run(200, 1);
+        assert_eq!(one, run(200, 4));
+        // Agent i's last command carries its own id and its own count of calls.
+        for f in &one {
+            assert_eq!(f.u, DVec3::new(f.id as f64, 11.0, 0.0) * 1e-3);
+        }
+    }
 }

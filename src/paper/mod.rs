@@ -13,7 +13,7 @@ pub use output::{markdown, paper};
 use verdict::verdicts;
 
 use serde::Serialize;
-use swarmrt_agents::{Neighbors, OwnState, Reading};
+use swarmrt_agents::{ControllerFactory, Neighbors, OwnState, Reading};
 
 use swarmrt_record::metrics::step_metrics;
 use swarmrt_record::{Outcome, OutcomeAcc};
@@ -148,15 +148,20 @@ pub struct PaperReport {
 
 /// The outcome of one scenario run in memory (no files), on one thread.
 pub fn outcome(s: &Scenario) -> Result<Outcome> {
-    outcome_threads(s, 1)
+    outcome_threads(s, 1, &default_controller())
 }
 
-/// The outcome of one scenario run in memory, its steps split over `threads`.
-pub fn outcome_threads(s: &Scenario, threads: usize) -> Result<Outcome> {
+/// The outcome of one scenario run in memory with `controller`, its steps split over
+/// `threads`.
+pub fn outcome_threads(
+    s: &Scenario,
+    threads: usize,
+    controller: &ControllerFactory,
+) -> Result<Outcome> {
     let initial = init::initial_state(s)?;
     let radius: Vec<f64> = s.agent_params().iter().map(|p| p.r).collect();
     let mut acc = OutcomeAcc::new(s.steps(), s.dt);
-    Engine::new(s, initial, default_controller())
+    Engine::new(s, initial, controller)
         .threads(threads)
         .run(|k, frames| {
             acc.add(k, &step_metrics(frames, &radius), frames);

@@ -124,7 +124,7 @@ fn figures(out: &Path) -> Result<Vec<PathBuf>> {
         simulate(
             &scenario(config, 0, Reading::default())?,
             &dir,
-            default_controller(),
+            &default_controller(),
             Some(1),
         )?;
         runs.push(plot::load(&dir)?);

@@ -10,7 +10,9 @@ use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
 
 use super::Sweep;
-use crate::paper::outcome;
+use swarmrt_agents::ControllerFactory;
+
+use crate::paper::outcome_threads;
 
 /// The outcomes of a sweep: per cell, per seed, the cell's run and its reference's.
 #[derive(Clone, Debug)]
@@ -21,11 +23,12 @@ pub struct Results {
     pub distinct: usize,
 }
 
-/// Runs every cell of `sweep` for every seed on `threads` threads. `total` hears how
+/// Runs every cell of `sweep` for every seed with `controller` on `threads` threads. `total` hears how
 /// many distinct runs there are before they start, `tick` each one that finishes (for a
 /// progress bar).
 pub fn run(
     sweep: &Sweep,
+    controller: &ControllerFactory,
     threads: usize,
     total: &mut dyn FnMut(usize),
     tick: &(dyn Fn() + Sync),
@@ -53,7 +56,7 @@ pub fn run(
         map.push(per_seed);
     }
     total(jobs.len());
-    let outcomes = run_jobs(&jobs, threads, tick)?;
+    let outcomes = run_jobs(&jobs, controller, threads, tick)?;
     let runs = map
         .into_iter()
         .map(|per_seed| {
@@ -70,7 +73,12 @@ pub fn run(
 }
 
 /// The outcome of every job, in job order; threads take the next job as they finish.
-fn run_jobs(jobs: &[Scenario], threads: usize, tick: &(dyn Fn() + Sync)) -> Result<Vec<Outcome>> {
+fn run_jobs(
+    jobs: &[Scenario],
+    controller: &ControllerFactory,
+    threads: usize,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<Outcome>> {
     let next = AtomicUsize::new(0);
     let done: Mutex<Vec<Option<Outcome>>> = Mutex::new(vec![None; jobs.len()]);
     let failure: Mutex<Option<Error>> = Mutex::new(None);
@@ -79,7 +87,7 @@ fn run_jobs(jobs: &[Scenario], threads: usize, tick: &(dyn Fn() + Sync)) -> Resu
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(s) = jobs.get(i) else { break };
-                match outcome(s) {
+                match outcome_threads(s, 1, controller) {
                     Ok(o) => {
                         if let Ok(mut d) = done.lock() {
                             d[i] = Some(o);
