@@ -47,6 +47,10 @@ enum Command {
     /// Sweep scenario parameters over a grid on the in-process engine: CSVs, tables and
     /// maps of the outcome metrics.
     Sweep(SweepArgs),
+    /// Compare runs: S, gamma, step latency and misses of each against the first, and
+    /// their metrics and latency curves overlaid (compare-metrics.svg,
+    /// compare-latency.svg, compare.csv).
+    Compare(CompareArgs),
     /// Draw a run directory's figures: trajectories.svg, metrics.svg, latency.svg.
     Report {
         /// The run directory.
@@ -175,6 +179,20 @@ impl OutputArgs {
 }
 
 #[derive(Args)]
+struct CompareArgs {
+    /// Run directories (at least two); the first is the reference.
+    #[arg(required = true, num_args = 2.., value_name = "RUN_DIR")]
+    dirs: Vec<PathBuf>,
+    /// Where the figures and compare.csv go (default: runs/compare-<timestamp>); must be
+    /// new or empty unless --force.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Overwrite this command's files in an existing --out directory.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Args)]
 struct SweepArgs {
     /// A sweep spec (TOML) or a built-in: delay-noise, prediction, scale.
     spec: String,
@@ -294,6 +312,7 @@ fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Compare(args) => compare_cmd(args),
         Command::Report { dir } => {
             draw(&dir)?;
             Ok(ExitCode::SUCCESS)
@@ -394,6 +413,28 @@ fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
         eprintln!("swarmrt: run interrupted; the run files hold every completed step");
     }
     Ok(exit(!report.interrupted && report.summary.completed))
+}
+
+fn compare_cmd(args: CompareArgs) -> Result<ExitCode> {
+    // Read every run before creating anything: a bad directory writes nothing.
+    let rows = crate::compare::rows(&args.dirs)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| swarmrt_record::default_run_dir("compare"));
+    out_dir(&out, args.force)?;
+    print!("{}", crate::compare::table(&rows));
+    crate::compare::write_csv(&out.join("compare.csv"), &rows, &args.dirs)?;
+    let labels = crate::compare::labels(&args.dirs);
+    let files = swarmrt_figures::compare_figures(&out, &args.dirs, &labels)?;
+    let names: Vec<String> = files
+        .iter()
+        .chain([&out.join("compare.csv")])
+        .filter_map(|f| f.file_name())
+        .map(|f| f.to_string_lossy().into_owned())
+        .collect();
+    println!("files in {}: {}", out.display(), names.join(", "));
+    Ok(ExitCode::SUCCESS)
 }
 
 fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {

@@ -4,6 +4,7 @@
 //! - [`cli`]: the whole command line, for any controller;
 //! - [`args`]: the clap arguments of a scenario, and the `clock` and `agent`
 //!   subcommands that `run` spawns;
+//! - [`compare`]: the table of `swarmrt compare`;
 //! - [`progress`]: the progress bar of a multi-process run (a supervisor observer);
 //! - [`output`]: the summary, latency table and figures printed at the end of a run;
 //! - [`paper`]: the paper study;
@@ -11,6 +12,7 @@
 
 pub mod args;
 pub mod cli;
+pub mod compare;
 pub mod output;
 pub mod paper;
 pub mod progress;

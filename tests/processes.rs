@@ -240,3 +240,33 @@ fn two_runs_at_once_are_isolated() {
     assert_clean(&da, &a);
     assert_clean(&db, &b);
 }
+
+#[test]
+fn piped_output_gets_a_plain_progress_line_every_few_seconds() {
+    let tmp = tempdir();
+    let name = unique("piped");
+    let dir = out(&tmp, &name);
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--duration",
+        "6",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let lines: Vec<&str> = text.lines().filter(|l| l.starts_with("  step ")).collect();
+    // 6 s of run, a line every 5 s: one, plain text, no escape codes.
+    assert_eq!(lines.len(), 1, "{text}");
+    assert!(
+        lines[0].contains("/300  t = ") && lines[0].contains("misses "),
+        "{}",
+        lines[0]
+    );
+    assert!(!text.contains('\u{1b}'), "no terminal codes in a pipe");
+    assert!(leftovers(&name).is_empty());
+}

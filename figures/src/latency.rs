@@ -1,4 +1,5 @@
-//! `latency.svg`: latency against percentile per stage, with the step budget.
+//! Latency against percentile: `latency.svg` (a run's stages, with its budget) and the
+//! per-stage panels of `swarmrt compare` (several runs on one stage).
 
 use std::path::{Path, PathBuf};
 
@@ -7,85 +8,102 @@ use swarmrt_record::latency::{parse_percentile_distribution, Stage};
 use swarmrt_record::read_summary;
 use swarmrt_scenario::InputError;
 
-use crate::{labelled_line, legend, palette, plot_err, Result};
+use crate::{labelled_line, legend, palette, plot_err, Area, Result};
 
-/// One stage's percentile distribution: (value µs, percentile, count).
-type Curve = (&'static str, Vec<(f64, f64, u64)>);
+/// One percentile distribution: its legend label and its (value µs, percentile, count)
+/// rows.
+#[derive(Clone, Debug)]
+pub struct Curve {
+    pub label: String,
+    pub rows: Vec<(f64, f64, u64)>,
+}
 
 /// x = log10(1 / (1 - percentile)): 0 → 0 %, 1 → 90 %, 2 → 99 %, 3 → 99.9 % ...
 fn x_of(q: f64) -> f64 {
     (1.0 / (1.0 - q.min(0.999_999))).log10()
 }
 
-/// The stages the run has `.hgrm` files of.
-fn read_curves(dir: &Path) -> Result<Vec<Curve>> {
-    let mut stages = Vec::new();
-    for s in Stage::ALL {
-        let path = dir.join("latency").join(format!("{}.hgrm", s.name()));
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            continue;
-        };
-        let rows = parse_percentile_distribution(&text).map_err(|message| InputError::Parse {
-            file: path.display().to_string(),
-            message,
-        })?;
-        stages.push((s.name(), rows));
-    }
-    Ok(stages)
+/// Stage `stage` of run `dir`, if it has an `.hgrm` file.
+pub fn read_curve(dir: &Path, stage: Stage) -> Result<Option<Vec<(f64, f64, u64)>>> {
+    let path = dir.join("latency").join(format!("{}.hgrm", stage.name()));
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(None);
+    };
+    let rows = parse_percentile_distribution(&text).map_err(|message| InputError::Parse {
+        file: path.display().to_string(),
+        message,
+    })?;
+    Ok(Some(rows))
 }
 
 /// `latency.svg` from `latency/<stage>.hgrm`, if the run has latency data.
 pub fn latency_figure(dir: &Path) -> Result<Option<PathBuf>> {
-    let stages = read_curves(dir)?;
-    if stages.is_empty() {
+    let mut curves = Vec::new();
+    for s in Stage::ALL {
+        if let Some(rows) = read_curve(dir, s)? {
+            curves.push(Curve {
+                label: s.name().to_string(),
+                rows,
+            });
+        }
+    }
+    if curves.is_empty() {
         return Ok(None);
     }
-    let budget_us = read_summary(dir)
-        .ok()
-        .and_then(|s| s.process.map(|p| p.latency.budget_us))
-        .unwrap_or(20_000.0);
-    let x1 = stages
-        .iter()
-        .flat_map(|(_, r)| {
-            r.iter()
-                .filter(|(_, q, _)| *q < 1.0)
-                .map(|(_, q, _)| x_of(*q))
-        })
-        .fold(2.0, f64::max)
-        .ceil();
-    let lo = stages
-        .iter()
-        .flat_map(|(_, r)| r.iter().map(|(v, _, _)| *v))
-        .filter(|v| *v > 0.0)
-        .fold(f64::INFINITY, f64::min);
-    let hi = stages
-        .iter()
-        .flat_map(|(_, r)| r.iter().map(|(v, _, _)| *v))
-        .fold(budget_us, f64::max);
+    let summary = read_summary(dir).ok();
+    let process = summary.as_ref().and_then(|s| s.process.as_ref());
+    let budget_us = process.map_or(20_000.0, |p| p.latency.budget_us);
+    let title = match (&summary, process) {
+        (Some(s), Some(p)) => format!(
+            "{}: run `{}`, {} mode, N = {} agents: latency by percentile",
+            s.scenario, p.run, p.mode, s.agents
+        ),
+        _ => "latency by percentile, per stage".to_string(),
+    };
     let path = dir.join("latency.svg");
-    draw(&path, &stages, budget_us, x1, (lo, hi))?;
+    {
+        let root = SVGBackend::new(&path, (960, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        draw_latency(&root, &title, &curves, Some(budget_us))?;
+        root.present().map_err(plot_err)?;
+    }
     Ok(Some(path))
 }
 
-/// Draws the curves up to percentile axis `x1`, latency range `(lo, hi)` µs.
-fn draw(
-    path: &Path,
-    stages: &[Curve],
-    budget_us: f64,
-    x1: f64,
-    (lo, hi): (f64, f64),
+/// One panel: `curves` against percentile on a log latency axis, with the budget as a
+/// line. The axis reaches 1.5 decades above the highest value so the legend (upper
+/// left) sits clear of every curve and of the budget line.
+pub fn draw_latency(
+    area: &Area<'_>,
+    title: &str,
+    curves: &[Curve],
+    budget_us: Option<f64>,
 ) -> Result<()> {
-    let root = SVGBackend::new(path, (900, 560)).into_drawing_area();
-    root.fill(&WHITE).map_err(plot_err)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "latency by percentile, per stage (budget = dt)",
-            ("sans-serif", 20),
-        )
+    let values = || curves.iter().flat_map(|c| c.rows.iter());
+    let x1 = values()
+        .filter(|(_, q, _)| *q < 1.0)
+        .map(|(_, q, _)| x_of(*q))
+        .fold(2.0, f64::max)
+        .ceil();
+    let lo = values()
+        .map(|(v, _, _)| *v)
+        .filter(|v| *v > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let hi = values()
+        .map(|(v, _, _)| *v)
+        .fold(budget_us.unwrap_or(0.0), f64::max);
+    let (lo, hi) = if lo.is_finite() {
+        (lo, hi)
+    } else {
+        (1.0, 10.0)
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
         .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..x1, ((lo / 2.0).max(0.01)..hi * 2.0).log_scale())
+        .margin_right(45)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
+        .build_cartesian_2d(0.0..x1, ((lo / 2.0).max(0.01)..hi * 30.0).log_scale())
         .map_err(plot_err)?;
     chart
         .configure_mesh()
@@ -97,27 +115,38 @@ fn draw(
             let digits = (x.round() as usize).saturating_sub(2);
             format!("{p:.digits$}%")
         })
+        .y_label_formatter(&|y| format_us(*y))
         .light_line_style(BLACK.mix(0.05))
         .draw()
         .map_err(plot_err)?;
-    for (i, (name, rows)) in stages.iter().enumerate() {
-        let color = palette(i);
-        let pts: Vec<(f64, f64)> = rows
+    for (i, c) in curves.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = c
+            .rows
             .iter()
             .filter(|(v, q, _)| *q < 1.0 && *v > 0.0)
             .map(|(v, q, _)| (x_of(*q), *v))
             .collect();
-        labelled_line(&mut chart, pts, color, name)?;
+        labelled_line(&mut chart, pts, palette(i), &c.label)?;
     }
-    chart
-        .draw_series(LineSeries::new(
-            vec![(0.0, budget_us), (x1, budget_us)],
-            BLACK.stroke_width(3),
-        ))
-        .map_err(plot_err)?
-        .label(format!("budget {} ms", budget_us / 1000.0))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(3)));
+    if let Some(b) = budget_us {
+        chart
+            .draw_series(LineSeries::new(
+                vec![(0.0, b), (x1, b)],
+                BLACK.stroke_width(3),
+            ))
+            .map_err(plot_err)?
+            .label(format!("budget {} ms", b / 1000.0))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(3)));
+    }
     legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-    root.present().map_err(plot_err)?;
     Ok(())
+}
+
+/// 1, 10, 100, 1000 µs as `1`, `10`, `100`, `1000`; tiny values without a float tail.
+fn format_us(v: f64) -> String {
+    if v >= 1.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.2}")
+    }
 }

@@ -5,11 +5,13 @@
 //!   agents that died marked with a cross where they died;
 //! - `metrics.svg`: the three panels of the paper's Fig. 3: alignment gamma(t),
 //!   min/mean/max inter-agent distance, the centroid path with S;
-//! - `latency.svg`: latency against percentile per stage, with the step budget.
+//! - `latency.svg`: latency against percentile per stage, with the step budget;
+//! - `compare-metrics.svg`, `compare-latency.svg`: several runs overlaid (`swarmrt compare`).
 //!
 //! The drawing functions take a drawing area and several runs, so the paper figures
 //! compose them into grids.
 
+mod compare;
 mod data;
 mod latency;
 mod panels;
@@ -22,8 +24,9 @@ use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use swarmrt_scenario::InputError;
 
+pub use compare::compare_figures;
 pub use data::{load, RunData};
-pub use latency::latency_figure;
+pub use latency::{draw_latency, latency_figure, Curve};
 pub use panels::{
     draw_centroids, draw_distances, draw_gamma, draw_metrics_row, draw_trajectories, palette,
 };

@@ -79,12 +79,34 @@ fn chart_3d<'a, 'b>(
         p.scale = scale;
         p.into_matrix()
     });
+    let one_decimal = |v: &f64| format!("{v:.1}");
     chart
         .configure_axes()
         .light_grid_style(BLACK.mix(0.08))
         .max_light_lines(3)
+        .x_labels(5)
+        .y_labels(5)
+        .z_labels(5)
+        .x_formatter(&one_decimal)
+        .y_formatter(&one_decimal)
+        .z_formatter(&one_decimal)
         .draw()
         .map_err(plot_err)?;
+    // plotters' 3D axes take no titles: name them at the edges that carry their ticks
+    // (fixed by the projection above: x along the front left, y along the front right,
+    // z up the left), just outside the tick labels.
+    let style = TextStyle::from(("sans-serif", 15).into_font()).color(&BLACK);
+    let (dx, dy, dz) = (x1 - x0, y1 - y0, z1 - z0);
+    let titles = [
+        ("x (m)", ((x0 + x1) / 2.0, z0, y1 + 0.22 * dy)),
+        ("y (m)", (x1 + 0.22 * dx, z0, (y0 + y1) / 2.0)),
+        ("z (m)", (x0, z1 + 0.08 * dz, y1)),
+    ];
+    for (text, at) in titles {
+        chart
+            .draw_series(std::iter::once(Text::new(text, at, style.clone())))
+            .map_err(plot_err)?;
+    }
     Ok(chart)
 }
 
@@ -118,14 +140,22 @@ pub fn draw_trajectories(area: &Area<'_>, title: &str, run: &RunData) -> Result<
                 .map_err(plot_err)?;
         }
     }
-    for (_, _, p) in &run.deaths {
+    // A death in its agent's colour, named, so several deaths read apart.
+    let colour_of: std::collections::BTreeMap<u32, RGBColor> = drawn
+        .iter()
+        .enumerate()
+        .map(|(i, (id, _))| (**id, palette(i)))
+        .collect();
+    for (id, t, p) in &run.deaths {
+        let color = colour_of.get(id).copied().unwrap_or(BLACK);
+        let at = (p.x, p.z, p.y);
         chart
-            .draw_series(std::iter::once(Cross::new(
-                (p.x, p.z, p.y),
-                6,
-                BLACK.stroke_width(2),
-            )))
+            .draw_series(std::iter::once(Cross::new(at, 7, color.stroke_width(3))))
             .map_err(plot_err)?;
+        let label = format!("agent {id} died, t = {t} s");
+        let style = TextStyle::from(("sans-serif", 13).into_font()).color(&color);
+        let tag = EmptyElement::at(at) + Text::new(label, (9, -14), style);
+        chart.draw_series(std::iter::once(tag)).map_err(plot_err)?;
     }
     Ok(())
 }

@@ -97,6 +97,8 @@ pub trait Observer {
     fn agent_lost(&mut self, _id: usize, _pid: u32, _code: i32) {}
     /// A respawn failed.
     fn respawn_failed(&mut self, _id: usize, _error: &Error) {}
+    /// Ctrl-C (or SIGTERM): the run is stopping early.
+    fn interrupted(&mut self) {}
     /// The clock is gone; the run is winding down.
     fn finished(&mut self) {}
 }
@@ -480,6 +482,9 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             }
         }
         if stop.load(Ordering::SeqCst) {
+            if !sup.interrupted {
+                ui.interrupted();
+            }
             sup.on_stop_signal(&tell);
         }
     }

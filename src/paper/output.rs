@@ -129,7 +129,21 @@ fn figures(out: &Path) -> Result<Vec<PathBuf>> {
         )?;
         runs.push(plot::load(&dir)?);
     }
-    plot::paper_figures(out, &runs).map_err(figure_error)
+    let reading = Reading::default();
+    let label = format!(
+        "default (neighbors = {}, own_state = {})",
+        serde_plain(&reading.neighbors),
+        serde_plain(&reading.own_state)
+    );
+    plot::paper_figures(out, &runs, &label).map_err(figure_error)
+}
+
+/// A unit enum as the scenario file spells it (`"perceived"` → `perceived`).
+fn serde_plain<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v)
+        .unwrap_or_default()
+        .trim_matches('"')
+        .to_string()
 }
 
 fn figure_error(e: plot::Error) -> Error {

@@ -1,0 +1,188 @@
+//! `swarmrt compare RUN_DIR...`: what differs between runs, as a table (printed, and
+//! `compare.csv`) and as overlaid figures.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use swarmrt_record::{read_summary, Summary};
+use swarmrt_scenario::InputError;
+
+/// One run's row of the comparison.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    pub label: String,
+    pub engine: String,
+    pub agents: usize,
+    pub path_length: f64,
+    pub final_gamma: Option<f64>,
+    pub gamma_last5s_mean: Option<f64>,
+    /// Step latency (µs), for multi-process runs.
+    pub step_p50_us: Option<f64>,
+    pub step_p99_us: Option<f64>,
+    pub step_p999_us: Option<f64>,
+    pub misses: Option<u64>,
+    pub trajectory_sha256: String,
+}
+
+impl Row {
+    fn of(label: String, s: &Summary) -> Row {
+        let step = s
+            .process
+            .as_ref()
+            .and_then(|p| p.latency.stages.get("step"));
+        Row {
+            label,
+            engine: s.engine.clone(),
+            agents: s.agents,
+            path_length: s.outcome.path_length,
+            final_gamma: s.outcome.final_gamma,
+            gamma_last5s_mean: s.outcome.gamma_last5s_mean,
+            step_p50_us: step.map(|st| st.p50_us),
+            step_p99_us: step.map(|st| st.p99_us),
+            step_p999_us: step.map(|st| st.p999_us),
+            misses: s.process.as_ref().map(|p| p.latency.deadline_misses),
+            trajectory_sha256: s.trajectory_sha256.clone(),
+        }
+    }
+}
+
+/// Short labels for the runs: their directory names, numbered if two are the same.
+pub fn labels(dirs: &[PathBuf]) -> Vec<String> {
+    let names: Vec<String> = dirs
+        .iter()
+        .map(|d| {
+            d.file_name().map_or_else(
+                || d.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            )
+        })
+        .collect();
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            if names.iter().filter(|m| *m == n).count() > 1 {
+                format!("{}:{n}", i + 1)
+            } else {
+                n.clone()
+            }
+        })
+        .collect()
+}
+
+/// The rows of `dirs`, each run's summary.json read and checked.
+pub fn rows(dirs: &[PathBuf]) -> Result<Vec<Row>> {
+    if dirs.len() < 2 {
+        return Err(
+            InputError::range("RUN_DIR", dirs.len(), "give at least 2 run directories").into(),
+        );
+    }
+    let labels = labels(dirs);
+    dirs.iter()
+        .zip(labels)
+        .map(|(d, label)| Ok(Row::of(label, &read_summary(d)?)))
+        .collect()
+}
+
+fn num(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |x| format!("{x:.digits$}"))
+}
+
+/// `v - reference`, signed, or blank for the reference row itself.
+fn delta(v: Option<f64>, reference: Option<f64>, digits: usize, first: bool) -> String {
+    if first {
+        return String::new();
+    }
+    match (v, reference) {
+        (Some(a), Some(b)) => format!("{:+.digits$}", a - b),
+        _ => "-".into(),
+    }
+}
+
+/// The table as printed: every figure, and its difference from the first run.
+pub fn table(rows: &[Row]) -> String {
+    let w = rows.iter().map(|r| r.label.len()).max().unwrap_or(3).max(3);
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:<w$}  {:<13} {:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>7}  trajectory",
+        "run",
+        "engine",
+        "N",
+        "S (m)",
+        "ΔS",
+        "gamma",
+        "Δgamma",
+        "last 5 s",
+        "p50 µs",
+        "p99 µs",
+        "p99.9 µs",
+        "misses"
+    );
+    let first = &rows[0];
+    for (i, r) in rows.iter().enumerate() {
+        let same = if i == 0 {
+            "reference"
+        } else if r.trajectory_sha256 == first.trajectory_sha256 {
+            "identical"
+        } else {
+            "differs"
+        };
+        let _ = writeln!(
+            out,
+            "{:<w$}  {:<13} {:>4} {:>8.3} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>7}  {same}",
+            r.label,
+            r.engine,
+            r.agents,
+            r.path_length,
+            delta(Some(r.path_length), Some(first.path_length), 3, i == 0),
+            num(r.final_gamma, 4),
+            delta(r.final_gamma, first.final_gamma, 4, i == 0),
+            num(r.gamma_last5s_mean, 4),
+            num(r.step_p50_us, 1),
+            num(r.step_p99_us, 1),
+            num(r.step_p999_us, 1),
+            r.misses.map_or("-".into(), |m| m.to_string()),
+        );
+    }
+    out
+}
+
+/// `compare.csv`: one row per run.
+pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
+    let mut w = csv::Writer::from_path(path)?;
+    w.write_record([
+        "run",
+        "dir",
+        "engine",
+        "agents",
+        "path_length",
+        "final_gamma",
+        "gamma_last5s_mean",
+        "step_p50_us",
+        "step_p99_us",
+        "step_p999_us",
+        "deadline_misses",
+        "trajectory_sha256",
+    ])?;
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
+    for (r, d) in rows.iter().zip(dirs) {
+        w.write_record([
+            r.label.clone(),
+            d.display().to_string(),
+            r.engine.clone(),
+            r.agents.to_string(),
+            r.path_length.to_string(),
+            opt(r.final_gamma),
+            opt(r.gamma_last5s_mean),
+            opt(r.step_p50_us),
+            opt(r.step_p99_us),
+            opt(r.step_p999_us),
+            r.misses.map_or(String::new(), |m| m.to_string()),
+            r.trajectory_sha256.clone(),
+        ])?;
+    }
+    w.flush()?;
+    Ok(())
+}
