@@ -80,6 +80,15 @@ fn chart_3d<'a, 'b>(
         p.into_matrix()
     });
     let one_decimal = |v: &f64| format!("{v:.1}");
+    // The y axis (plotters' third) ends at the corner where the x axis ends: its last
+    // tick would print over x's.
+    let y_ticks = |v: &f64| {
+        if (y1 - v).abs() < 0.05 * (y1 - y0) {
+            String::new()
+        } else {
+            format!("{v:.1}")
+        }
+    };
     chart
         .configure_axes()
         .light_grid_style(BLACK.mix(0.08))
@@ -89,7 +98,7 @@ fn chart_3d<'a, 'b>(
         .z_labels(5)
         .x_formatter(&one_decimal)
         .y_formatter(&one_decimal)
-        .z_formatter(&one_decimal)
+        .z_formatter(&y_ticks)
         .draw()
         .map_err(plot_err)?;
     // plotters' 3D axes take no titles: name them at the edges that carry their ticks
