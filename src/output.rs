@@ -64,8 +64,8 @@ pub fn print_latency(p: &ProcessReport) {
         );
     }
     println!(
-        "  pace          {:.0} steps/s, {:.2}x real time",
-        p.steps_per_s, p.realtime_factor
+        "  pace          {:.0} steps/s, {:.2}x real time; start-up {:.2} s (clock start to first tick)",
+        p.steps_per_s, p.realtime_factor, p.startup_s
     );
 }
 

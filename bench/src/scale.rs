@@ -13,7 +13,7 @@ use swarmrt_scenario::{Mode, Scenario};
 use crate::baseline::BaselineResult;
 
 /// One runtime run's figures.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone, serde::Serialize)]
 struct Measured {
     p50: f64,
     p99: f64,
@@ -24,6 +24,45 @@ struct Measured {
     cpu_cores: f64,
     rss_mib: f64,
     pss_mib: f64,
+    /// Clock start to first tick (s).
+    startup_s: f64,
+}
+
+/// One N of scale.json.
+#[derive(Debug, serde::Serialize)]
+struct Row {
+    agents: usize,
+    realtime: Measured,
+    fast: Measured,
+    baseline_realtime: BaselineResult,
+    baseline_fast: BaselineResult,
+    /// The in-process engine's step at this N, on one thread (ms).
+    engine_step_ms: f64,
+    /// Fast-mode steps/s the machine could reach at best: one baseline step plus the
+    /// engine's step spread over the cores.
+    limit_steps_per_s: f64,
+    /// runtime fast steps/s ÷ limit.
+    fast_vs_limit: f64,
+}
+
+/// The in-process engine's mean step time at `n` agents on one thread (ms), over
+/// at least 0.5 s of stepping.
+fn engine_step_ms(n: usize) -> Result<f64> {
+    let mut s = Scenario::builtin("perturbed-fda").context("built-in")?;
+    s.agents = n;
+    s.duration = 1000.0;
+    s.validate()?;
+    let initial = swarmrt_scenario::init::initial_state(&s)?;
+    let factory = swarmrt_runtime::engine::default_controller();
+    let mut engine = swarmrt_runtime::engine::Engine::new(&s, initial, &factory).threads(1);
+    let t0 = Instant::now();
+    let mut k = 0;
+    while k < 30 || t0.elapsed() < Duration::from_millis(500) {
+        engine.step(k);
+        engine.advance(k);
+        k += 1;
+    }
+    Ok(t0.elapsed().as_secs_f64() * 1e3 / k as f64)
 }
 
 /// User + system CPU seconds of this process and its reaped children.
@@ -131,6 +170,7 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
         cpu_cores: cpu / wall,
         rss_mib: rss,
         pss_mib: pss,
+        startup_s: process.startup_s,
     })
 }
 
@@ -192,13 +232,15 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
     Ok(serde_json::from_str(&text)?)
 }
 
-/// Runs the benchmark and writes `out` (markdown).
+/// Runs the benchmark and writes `out` (markdown) and, beside it, `scale.json`.
 pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) -> Result<String> {
     let work = std::env::temp_dir().join(format!("swarmrt-scale-{}", std::process::id()));
     std::fs::create_dir_all(&work)?;
     let steps_rt = (duration / 0.02).round() as u64 + 1;
     let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let mut rows = Vec::new();
+    let mut json_rows = Vec::new();
     for &n in agents {
         eprintln!("N = {n}: runtime fast ...");
         let fast = runtime(n, Mode::Fast, fast_duration, &work, "rt")?;
@@ -208,20 +250,36 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         let rt = runtime(n, Mode::Realtime, duration, &work, "rt")?;
         eprintln!("N = {n}: baseline realtime ({duration} s) ...");
         let base_rt = baseline(n, true, steps_rt, &work)?;
+        eprintln!("N = {n}: in-process engine step ...");
+        let engine_ms = engine_step_ms(n)?;
+        let limit = 1e3 / (base_fast.step_p50_us / 1000.0 + engine_ms / cores as f64);
         rows.push(format!(
-            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} |",
+            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} | {:.2} |",
             rt.p50, rt.p99, rt.p999, rt.max,
             base_rt.step_p50_us / 1000.0,
             rt.p50 / (base_rt.step_p50_us / 1000.0),
             fast.steps_per_s,
             base_fast.steps_per_s,
+            limit,
+            fast.steps_per_s / limit,
             fast.p50 / (base_fast.step_p50_us / 1000.0),
             rt.misses,
             base_rt.misses,
             rt.cpu_cores,
             rt.rss_mib,
             rt.pss_mib,
+            fast.startup_s,
         ));
+        json_rows.push(Row {
+            agents: n,
+            realtime: rt,
+            fast: fast.clone(),
+            baseline_realtime: base_rt,
+            baseline_fast: base_fast,
+            engine_step_ms: engine_ms,
+            limit_steps_per_s: limit,
+            fast_vs_limit: fast.steps_per_s / limit,
+        });
         eprintln!("{}", rows.last().map(String::as_str).unwrap_or(""));
     }
     let _ = std::fs::remove_dir_all(&work);
@@ -233,18 +291,29 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
                 .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
         })
         .unwrap_or_default();
-    let cores = std::thread::available_parallelism().map_or(0, |c| c.get());
     let date = crate::today();
     let table = format!(
         "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
          Realtime: {duration} s per run; fast: {fast_duration} s of sim time.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS per agent (MiB) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's step on one thread / {cores} cores), measured in the same run.\n\n\
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
+    let json = serde_json::json!({
+        "date": date,
+        "cores": cores,
+        "cpu": host,
+        "scenario": "perturbed-fda",
+        "realtime_s": duration,
+        "fast_sim_s": fast_duration,
+        "rows": json_rows,
+    });
     if let Some(parent) = out.parent() {
         std::fs::create_dir_all(parent)?;
     }
     std::fs::write(out, &table)?;
+    let json_path = out.with_file_name("scale.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     Ok(table)
 }

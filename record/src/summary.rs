@@ -87,6 +87,10 @@ pub struct ProcessReport {
     pub steps_per_s: f64,
     /// steps_per_s · dt: 1.0 is real time.
     pub realtime_factor: f64,
+    /// From the clock's start (it is spawned first) to the first tick: how long every
+    /// agent took to start and announce itself (s).
+    #[serde(default)]
+    pub startup_s: f64,
     pub live_at_end: usize,
     /// Roster changes over the run.
     pub roster_epoch: u64,

@@ -147,7 +147,11 @@ pub fn run_agent(
     opts.rt.apply("--priority", "--affinity")?;
     private_files();
     let stop = stop_flag();
-    let config = transport::config(&opts.run)?;
+    let config = if opts.rejoin {
+        transport::config_cleaning(&opts.run)?
+    } else {
+        transport::config(&opts.run)?
+    };
     let node = transport::node(&config, &format!("agent-{id}"))?;
     let services = Services::open(&node, &opts.run, n)?;
     // Attach to the ticks before announcing ourselves: an event sent before a listener

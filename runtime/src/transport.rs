@@ -64,8 +64,24 @@ pub fn file_prefix(run: &str) -> String {
 /// What every swarmrt file prefix starts with.
 const PREFIX: &str = "iox2_swarmrt_";
 
-/// The iceoryx2 config of a run: defaults, with the run's own file prefix.
+/// The iceoryx2 config of a run: defaults, with the run's own file prefix, and no
+/// search for dead nodes when a node is created or dropped or a service opened.
+///
+/// That search scans every node of the run, so N processes starting cost O(N²): 500
+/// agents took about 40 s to start with it and 2 s without. The run reaps its dead
+/// itself: a respawned agent cleans as it starts ([`config_cleaning`]), and the last
+/// process out removes everything ([`finish_run`]).
 pub fn config(run: &str) -> Result<Config> {
+    let mut config = config_cleaning(run)?;
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
+    Ok(config)
+}
+
+/// The run's config with iceoryx2's dead-node cleanup on: for a process that takes the
+/// place of a dead one (a respawned agent), whose ports would otherwise stay taken.
+pub fn config_cleaning(run: &str) -> Result<Config> {
     check_run_name(run)?;
     // iceoryx2 warns on stderr that no config file was found; we configure in code.
     static QUIET: std::sync::Once = std::sync::Once::new();

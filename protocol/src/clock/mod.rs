@@ -132,6 +132,8 @@ pub struct ClockCore {
     t0: Option<u64>,
     /// When the run's first tick was due (t0 before any re-anchoring): the pace's start.
     started_ns: Option<u64>,
+    /// From the clock's first poll to the first tick: the start-up of every agent.
+    startup_ns: u64,
     ended_ns: u64,
     /// Ticks run before the stop tick, and whether that was all of them.
     ran: u64,
@@ -168,6 +170,7 @@ impl ClockCore {
             stop_requested: false,
             t0: None,
             started_ns: None,
+            startup_ns: 0,
             ended_ns: 0,
             ran: 0,
             completed: false,
@@ -241,6 +244,7 @@ impl ClockCore {
                     if missing.is_empty() {
                         self.t0 = Some(now);
                         self.started_ns = Some(now);
+                        self.startup_ns = now.saturating_sub(since);
                         self.enter_tick(0, now);
                         continue;
                     }

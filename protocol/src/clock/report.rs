@@ -53,6 +53,7 @@ impl ClockCore {
             wall_s,
             steps_per_s,
             realtime_factor: steps_per_s * self.cfg.dt,
+            startup_s: self.startup_ns as f64 / 1e9,
             live_at_end: self.roster.live(),
             roster_epoch: self.roster.epoch(),
             latency: self.latency.report(),
