@@ -281,7 +281,8 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
             })
             .collect();
         let x: Vec<String> = a.values.iter().map(|v| v.to_string()).collect();
-        return lines(path, &title, &a.param, metric, &x, &series).map_err(draw_err);
+        let (x_label, y_label) = (with_unit(&a.param), with_unit(metric));
+        return lines(path, &title, &x_label, &y_label, &x, &series).map_err(draw_err);
     }
     let b = &sweep.axes[1];
     let pages = sweep.axes.get(2).map_or(1, |c| c.values.len());
@@ -290,9 +291,9 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
             title: sweep.axes.get(2).map_or(String::new(), |c| {
                 format!("{} = {}", c.param, c.values[page])
             }),
-            x_label: a.param.clone(),
+            x_label: with_unit(&a.param),
             x: a.values.iter().map(|v| v.to_string()).collect(),
-            y_label: b.param.clone(),
+            y_label: with_unit(&b.param),
             y: b.values.iter().map(|v| v.to_string()).collect(),
             z: (0..b.values.len())
                 .map(|j| {
@@ -311,7 +312,7 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
         })
         .collect();
     let diverging = split_metric(metric).1 == Some("diff");
-    heatmaps(path, &title, metric, &grids, diverging).map_err(draw_err)
+    heatmaps(path, &title, &with_unit(metric), &grids, diverging).map_err(draw_err)
 }
 
 /// Writes sweep.csv, cells.csv, sweep.md and `<metric>.svg` into `out`; returns the
@@ -333,4 +334,47 @@ pub fn write(sweep: &Sweep, results: &Results, out: &Path) -> Result<Vec<PathBuf
         files.push(path);
     }
     Ok(files)
+}
+
+/// An axis or metric name with its unit: `params.tau (s)`, `path_length (m)`.
+pub fn with_unit(name: &str) -> String {
+    let base = name.rsplit('.').next().unwrap_or(name);
+    let base = base
+        .trim_end_matches("_diff")
+        .trim_end_matches("_ratio")
+        .trim_end_matches("_ref");
+    let unit = match base {
+        "tau" | "t_ph" | "duration" | "dt" | "t_gamma95" => "s",
+        "r" | "delta" | "side" | "path_length" | "dmin_run" => "m",
+        "v_max" | "speed_sigma" => "m/s",
+        "u_max" => "m/s²",
+        "agents" => "agents",
+        "scale" => "× the paper's sigmas",
+        "theta" | "gamma_last5s_mean" | "gamma_mean" | "final_gamma" => "1",
+        _ => return name.to_string(),
+    };
+    if name.ends_with("_ratio") {
+        return format!("{name} (ratio)");
+    }
+    format!("{name} ({unit})")
+}
+
+#[cfg(test)]
+mod unit_tests {
+    use super::with_unit;
+
+    #[test]
+    fn axes_and_metrics_carry_their_units() {
+        assert_eq!(with_unit("params.tau"), "params.tau (s)");
+        assert_eq!(
+            with_unit("noise.scale"),
+            "noise.scale (× the paper's sigmas)"
+        );
+        assert_eq!(with_unit("path_length_ratio"), "path_length_ratio (ratio)");
+        assert_eq!(
+            with_unit("gamma_last5s_mean_diff"),
+            "gamma_last5s_mean_diff (1)"
+        );
+        assert_eq!(with_unit("reading"), "reading");
+    }
 }
