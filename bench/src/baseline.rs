@@ -78,7 +78,6 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     let states = services.state_subscriber()?;
     let ready = Services::listener(&services.state_ready)?;
     let ticks = services.tick_publisher(n)?;
-    let notify = Services::notifier(&services.tick_ready)?;
     let mut latest = wait_for_agents(&states, &ready, n)?;
     let mut seen = vec![0u64; n];
     let mut h = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3)?;
@@ -101,7 +100,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
             WireSample(w)
         });
         s.send().map_err(ipc)?;
-        notify.notify().map_err(ipc)?;
+        services.tick_wake.wake_all();
         Ok(t)
     };
     for k in 0..steps {
@@ -151,7 +150,8 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
     let node = transport::node(&config, &format!("agent-{id}"))?;
     let services = Services::open(&node, run, n)?;
     let ticks = services.tick_subscriber()?;
-    let ready = Services::listener(&services.tick_ready)?;
+    let wake = &services.tick_wake;
+    let mut seen_tick = wake.current();
     let states = services.state_publisher()?;
     let notify = Services::notifier(&services.state_ready)?;
     let send = |step: u64| -> Result<()> {
@@ -179,7 +179,8 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
             last_tick.elapsed() < Duration::from_secs(5),
             "baseline clock gone"
         );
-        transport::wait(&ready, Duration::from_millis(100))?;
+        wake.wait(seen_tick, Duration::from_millis(100));
+        seen_tick = wake.current();
         let mut newest = None;
         while let Some(t) = ticks.receive().map_err(ipc)? {
             newest = Some(t.user_header().0);

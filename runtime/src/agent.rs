@@ -157,7 +157,6 @@ pub fn run_agent(
     // Attach to the ticks before announcing ourselves: an event sent before a listener
     // exists is lost.
     let ticks = services.tick_subscriber()?;
-    let tick_ready = Services::listener(&services.tick_ready)?;
     let publisher = services.state_publisher()?;
     let state_ready = Services::notifier(&services.state_ready)?;
 
@@ -171,8 +170,13 @@ pub fn run_agent(
     if let Some(w) = core.announce(monotonic_ns()) {
         send(&publisher, &state_ready, w)?;
     }
+    let wake = &services.tick_wake;
+    let mut seen = wake.current();
     loop {
-        transport::wait(&tick_ready, Duration::from_millis(100))?;
+        wake.wait(seen, Duration::from_millis(100));
+        // Read the sequence before looking for the tick: a tick published after this
+        // read bumps it, so the next wait returns at once.
+        seen = wake.current();
         if stop.load(Ordering::SeqCst) {
             return Ok(AgentExit::Interrupted);
         }

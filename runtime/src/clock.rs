@@ -18,6 +18,7 @@ use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Svc};
+use crate::wake::TickWake;
 use crate::wire::{monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireTick};
 
 /// How the clock process behaves.
@@ -70,7 +71,6 @@ struct Ports {
     control: Subscriber<Svc, WireControl, ()>,
     ready: iceoryx2::port::listener::Listener<Svc>,
     ticks: Publisher<Svc, [WireSample], WireTick>,
-    wake: iceoryx2::port::notifier::Notifier<Svc>,
     progress: Publisher<Svc, WireProgress, ()>,
 }
 
@@ -81,7 +81,6 @@ impl Ports {
             control: services.control_subscriber()?,
             ready: Services::listener(&services.state_ready)?,
             ticks: services.tick_publisher(agents)?,
-            wake: Services::notifier(&services.tick_ready)?,
             progress: services
                 .progress
                 .publisher_builder()
@@ -103,15 +102,16 @@ impl Ports {
         Ok(())
     }
 
-    /// Publishes the tick the core asked for and wakes the agents.
-    fn publish(&self, core: &mut ClockCore) -> Result<()> {
+    /// Publishes the tick the core asked for and wakes the agents, all with one futex
+    /// wake-up.
+    fn publish(&self, core: &mut ClockCore, wake: &TickWake) -> Result<()> {
         let n = core.config().agents;
         let mut loan = self.ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
         let published = monotonic_ns();
         *loan.user_header_mut() = WireTick(core.tick_header(published));
         let sample = loan.write_from_fn(|j| WireSample(core.tick_entry(j)));
         sample.send().map_err(ipc("send tick"))?;
-        self.wake.notify().map_err(ipc("notify agents"))?;
+        wake.wake_all();
         core.published(published);
         Ok(())
     }
@@ -176,7 +176,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
                 if let Some(at) = at {
                     sleep_until_ns(at);
                 }
-                ports.publish(&mut core)?;
+                ports.publish(&mut core, &services.tick_wake)?;
             }
             Poll::FindDead { step } => find_dead(&mut core, step),
             Poll::StartupTimeout { missing } => {

@@ -18,6 +18,7 @@ pub mod process;
 pub mod rt;
 pub mod supervisor;
 pub mod transport;
+pub mod wake;
 pub mod wire;
 
 pub use error::{Error, InputError, Result};

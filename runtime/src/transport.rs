@@ -122,7 +122,8 @@ pub struct Services {
         [WireSample],
         WireTick,
     >,
-    pub tick_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
+    /// Wakes the agents for a tick (see [`crate::wake`]).
+    pub tick_wake: crate::wake::TickWake,
     pub state_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
     pub progress:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireProgress, ()>,
@@ -167,14 +168,6 @@ impl Services {
             .history_size(0)
             .open_or_create()
             .map_err(ipc("tick service"))?;
-        let tick_ready = node
-            .service_builder(&service_name(run, "tick-ready")?)
-            .event()
-            .max_notifiers(SPARE)
-            .max_listeners(ports)
-            .max_nodes(nodes)
-            .open_or_create()
-            .map_err(ipc("tick-ready event"))?;
         let state_ready = node
             .service_builder(&service_name(run, "state-ready")?)
             .event()
@@ -196,7 +189,7 @@ impl Services {
             state,
             control,
             tick,
-            tick_ready,
+            tick_wake: crate::wake::TickWake::open(run)?,
             state_ready,
             progress,
         })
