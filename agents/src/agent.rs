@@ -40,7 +40,13 @@ pub struct Agent {
     pub id: u32,
     pub params: AgentParams,
     rng: SeedStream,
-    others: Vec<Observed>,
+}
+
+thread_local! {
+    /// The perception of the agent being stepped on this thread. One buffer per thread,
+    /// not per agent: at n = 1000 a buffer per agent was 100 MB written per step, which
+    /// no cache holds; one per thread stays in L2.
+    static OTHERS: std::cell::RefCell<Vec<Observed>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 impl Agent {
@@ -50,12 +56,7 @@ impl Agent {
 
     /// An agent with its noise generator given (see [`SeedStream::for_agents`]).
     pub fn with_rng(id: u32, params: AgentParams, rng: SeedStream) -> Self {
-        Agent {
-            id,
-            params,
-            rng,
-            others: Vec::new(),
-        }
+        Agent { id, params, rng }
     }
 
     /// Runs step k: returns the control u_i[k] and the next state (p_i[k+1], v_i[k+1]).
@@ -85,8 +86,39 @@ impl Agent {
         let t = ctx.time();
         let seen = k.saturating_sub(self.params.delay_steps(ctx.dt));
         let sigmas = ctx.noise.map(|n| n.sigmas(t));
+        OTHERS.with_borrow_mut(|others| {
+            self.perceive(ctx, seen, sigmas, queues, others);
+            let (p, v) = match ctx.reading.own_state {
+                OwnState::Current => (own.p, own.v),
+                OwnState::Delayed => queues
+                    .at(self.id, seen)
+                    .map_or((own.p, own.v), |s| (s.p, s.v)),
+            };
+            let perception = Perception {
+                step: k,
+                t,
+                p,
+                v,
+                p_true: own.p,
+                neighbors: ctx.reading.neighbors,
+                others,
+            };
+            controller.control(&self.params, &perception)
+        })
+    }
 
-        self.others.clear();
+    /// Fills `others` with what this agent perceives of every other roster agent at
+    /// step `ctx.step`, from the samples of step `seen`, noise drawn in roster order.
+    fn perceive(
+        &mut self,
+        ctx: &StepContext<'_>,
+        seen: u64,
+        sigmas: Option<(f64, f64, f64)>,
+        queues: &impl DelayQueues,
+        others: &mut Vec<Observed>,
+    ) {
+        let k = ctx.step;
+        others.clear();
         debug_assert!(
             ctx.roster.windows(2).all(|w| w[0] < w[1]),
             "roster must be ascending"
@@ -118,7 +150,7 @@ impl Agent {
             } else {
                 (sample.p, sample.v, sample.u)
             };
-            self.others.push(Observed {
+            others.push(Observed {
                 id: j,
                 p,
                 v,
@@ -126,23 +158,6 @@ impl Agent {
                 p_true,
             });
         }
-
-        let (p, v) = match ctx.reading.own_state {
-            OwnState::Current => (own.p, own.v),
-            OwnState::Delayed => queues
-                .at(self.id, seen)
-                .map_or((own.p, own.v), |s| (s.p, s.v)),
-        };
-        let perception = Perception {
-            step: k,
-            t,
-            p,
-            v,
-            p_true: own.p,
-            neighbors: ctx.reading.neighbors,
-            others: &self.others,
-        };
-        controller.control(&self.params, &perception)
     }
 }
 
