@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use crate::args::{
     budget, budget_arg, seconds_arg, AgentArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
 };
-use crate::output::{draw, print_faults, print_latency, print_summary};
+use crate::output::{draw, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
@@ -426,14 +426,9 @@ fn compare_cmd(args: CompareArgs) -> Result<ExitCode> {
     print!("{}", crate::compare::table(&rows));
     crate::compare::write_csv(&out.join("compare.csv"), &rows, &args.dirs)?;
     let labels = crate::compare::labels(&args.dirs);
-    let files = swarmrt_figures::compare_figures(&out, &args.dirs, &labels)?;
-    let names: Vec<String> = files
-        .iter()
-        .chain([&out.join("compare.csv")])
-        .filter_map(|f| f.file_name())
-        .map(|f| f.to_string_lossy().into_owned())
-        .collect();
-    println!("files in {}: {}", out.display(), names.join(", "));
+    let mut files = swarmrt_figures::compare_figures(&out, &args.dirs, &labels)?;
+    files.push(out.join("compare.csv"));
+    println!("files in {}: {}", out.display(), file_names(&files));
     Ok(ExitCode::SUCCESS)
 }
 
@@ -442,17 +437,12 @@ fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let (report, files) = crate::paper::paper(args.seeds, &out, threads)?;
     print!("{}", crate::paper::markdown(&report));
-    let names: Vec<String> = files
-        .iter()
-        .filter_map(|f| f.file_name())
-        .map(|f| f.to_string_lossy().into_owned())
-        .collect();
     println!(
         "\n{} runs in {:.2} s; files in {}: {}",
         report.rows.len(),
         started.elapsed().as_secs_f64(),
         out.display(),
-        names.join(", ")
+        file_names(&files)
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -490,17 +480,12 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
     )?;
     bar.finish_and_clear();
     let files = crate::sweep::output::write(&sweep, &results, &out)?;
-    let names: Vec<String> = files
-        .iter()
-        .filter_map(|f| f.file_name())
-        .map(|f| f.to_string_lossy().into_owned())
-        .collect();
     println!(
         "  {runs} cell runs ({} distinct runs) in {:.2} s; files in {}: {}",
         results.distinct,
         started.elapsed().as_secs_f64(),
         out.display(),
-        names.join(", ")
+        file_names(&files)
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -9,12 +9,17 @@ use swarmrt_record::{LatencyReport, ProcessReport, Summary};
 /// Draws a run directory's figures and says where they are.
 pub fn draw(dir: &Path) -> Result<()> {
     let files = swarmrt_figures::report(dir)?;
-    let names: Vec<String> = files
+    println!("  figures       {}", file_names(&files));
+    Ok(())
+}
+
+/// The files' names, comma-separated, for the line that says what a command wrote.
+pub fn file_names(files: &[std::path::PathBuf]) -> String {
+    files
         .iter()
         .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
-        .collect();
-    println!("  figures       {}", names.join(", "));
-    Ok(())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// "1200-1209" for consecutive pids, else a list.

@@ -74,21 +74,8 @@ fn a_late_agent_misses_its_deadlines_and_most_often() {
         "{row4}"
     );
     // Its neighbours perceived its stale samples: the trajectory is not lockstep's.
-    let lockstep = out(&tmp, "lockstep");
-    let o = run(&[
-        "simulate",
-        "nominal-fda",
-        "--duration",
-        "2",
-        "--no-plots",
-        "--out",
-        lockstep.to_str().unwrap(),
-    ]);
-    assert!(o.status.success());
-    assert_ne!(
-        s["trajectory_sha256"],
-        summary(&lockstep)["trajectory_sha256"]
-    );
+    let lockstep = simulate_hash(&tmp, &["nominal-fda", "--duration", "2"]);
+    assert_ne!(s["trajectory_sha256"], lockstep.as_str());
 }
 
 #[test]

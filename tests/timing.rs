@@ -32,18 +32,16 @@ fn run_with(
 fn stalls_and_slow_agents_in_lockstep_equal_simulate() {
     let tmp = tempdir();
     let faults = ["--stall", "3@1s:0.3s", "--slow", "2@0.5s:1s:3"];
-    let sim = out(&tmp, "sim");
-    let mut a = vec!["simulate", "nominal-fda", "--duration", "2", "--no-plots"];
-    a.extend(["--out", sim.to_str().unwrap()]);
-    a.extend(faults);
-    let o = run(&a);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let sim = simulate_hash(
+        &tmp,
+        &[&["nominal-fda", "--duration", "2"][..], &faults].concat(),
+    );
     let mut a = vec!["--mode", "lockstep", "--duration", "2"];
     a.extend(faults);
     let (dir, o) = run_with(&tmp, "stall", &a);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&dir);
-    assert_eq!(s["trajectory_sha256"], summary(&sim)["trajectory_sha256"]);
+    assert_eq!(s["trajectory_sha256"], sim.as_str());
     assert_eq!(s["faults"]["frozen"], 1);
     assert_eq!(s["faults"]["slow_steps"], 50);
     let ev = events(&dir);
@@ -103,18 +101,8 @@ fn a_slow_agent_misses_a_budget_shorter_than_dt_in_realtime() {
         "{by_agent:?}"
     );
     // Every state still arrived before the next tick: no stale sample, same trajectory.
-    let sim = out(&tmp, "sim");
-    let o = run(&[
-        "simulate",
-        "nominal-fda",
-        "--duration",
-        "2",
-        "--no-plots",
-        "--out",
-        sim.to_str().unwrap(),
-    ]);
-    assert!(o.status.success());
-    assert_eq!(s["trajectory_sha256"], summary(&sim)["trajectory_sha256"]);
+    let sim = simulate_hash(&tmp, &["nominal-fda", "--duration", "2"]);
+    assert_eq!(s["trajectory_sha256"], sim.as_str());
 }
 
 #[test]

@@ -1,10 +1,11 @@
 //! The tick wake-up: one futex word in a shared page beside the run's iceoryx2 services.
 //!
 //! The clock publishes a tick on iceoryx2, then bumps the word and wakes every waiting
-//! agent with a single FUTEX_WAKE. An iceoryx2 event costs one `notify()` per listener:
-//! at N = 500 that loop took 12-24 ms inside the clock, because the agents it woke took
-//! the two cores before it finished. The tick itself still travels over iceoryx2; only
-//! the wake-up changed.
+//! agent with a single FUTEX_WAKE, where an iceoryx2 event costs one `notify()` per
+//! listener. The tick itself still travels over iceoryx2; only the wake-up changed.
+//! What it bought (the README's A/B): the bare pattern's fast pace +20 to +70 %, the
+//! runtime's median step -15 to -20 % at N = 200 and 500, but a longer tail at N = 500,
+//! where all agents now wake at once.
 //!
 //! The page is `/dev/shm/iox2_swarmrt_<run>.tick_wake`, under the run's file prefix, so
 //! the cleanup that removes the run's iceoryx2 files removes it too. The futex is a

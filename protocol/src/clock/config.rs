@@ -20,7 +20,7 @@ pub struct ClockConfig {
     /// Slow windows, by first step.
     pub slows: Vec<SlowWindow>,
     /// A realtime state not in this long after its tick was due is a deadline miss
-    /// (default dt; at most dt, when the next tick is due).
+    /// (default dt; [`super::ClockCore::new`] caps it at dt).
     pub budget_ns: u64,
     /// How long to wait for every agent's first sample.
     pub startup_timeout_ns: u64,

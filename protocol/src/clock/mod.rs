@@ -152,8 +152,10 @@ pub struct ClockCore {
 }
 
 impl ClockCore {
-    pub fn new(cfg: ClockConfig) -> Self {
+    pub fn new(mut cfg: ClockConfig) -> Self {
         let n = cfg.agents;
+        // A state is late anyway once the next tick is due.
+        cfg.budget_ns = cfg.budget_ns.min(cfg.dt_ns());
         ClockCore {
             dt_ns: cfg.dt_ns(),
             latency: Latency::new(n, cfg.budget_ns),
@@ -483,7 +485,7 @@ impl ClockCore {
                 }
                 self.phase = Phase::Gather {
                     step,
-                    miss_at: self.due(step) + self.cfg.budget_ns.min(self.dt_ns),
+                    miss_at: self.due(step) + self.cfg.budget_ns,
                     deadline: self.due(step + 1),
                     missed: false,
                     reaped: false,

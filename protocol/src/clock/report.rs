@@ -65,7 +65,7 @@ impl ClockCore {
                 ..self.faults.clone()
             },
             realtime: RealtimeSettings {
-                budget_ms: self.cfg.budget_ns.min(self.dt_ns) as f64 / 1e6,
+                budget_ms: self.cfg.budget_ns as f64 / 1e6,
                 ..RealtimeSettings::default()
             },
         }
