@@ -388,7 +388,21 @@ impl ClockArgs {
     }
 }
 
-/// One agent process of a run.
+/// `A..B`: agent ids A to B - 1.
+pub fn parse_ids(s: &str) -> std::result::Result<std::ops::Range<usize>, String> {
+    let bad = || format!("`{s}`: expected A..B, agent ids A to B-1 (e.g. 5..10)");
+    let (a, b) = s.split_once("..").ok_or_else(bad)?;
+    let (a, b) = (
+        a.trim().parse::<usize>().map_err(|_| bad())?,
+        b.trim().parse::<usize>().map_err(|_| bad())?,
+    );
+    if a >= b {
+        return Err(format!("`{s}`: A..B needs A < B"));
+    }
+    Ok(a..b)
+}
+
+/// One agent process of a run, or with `--ids` one per agent of a host.
 #[derive(Args, Clone, Debug)]
 pub struct AgentArgs {
     #[command(flatten)]
@@ -397,8 +411,15 @@ pub struct AgentArgs {
     #[arg(long)]
     pub run: String,
     /// This agent's id, 0..n-1.
-    #[arg(long)]
-    pub id: u32,
+    #[arg(long, required_unless_present = "ids", conflicts_with = "ids")]
+    pub id: Option<u32>,
+    /// Start one agent process per id A..B-1 here (on a host of a run over several
+    /// machines), and wait for them all.
+    #[arg(long, value_name = "A..B", value_parser = parse_ids)]
+    pub ids: Option<std::ops::Range<usize>>,
+    /// The host these agents run on (0: the clock's); the same as their bridge's.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=4096))]
+    pub host: u32,
     /// Restart a dead agent: resume from its last published sample and rejoin the roster.
     #[arg(long)]
     pub rejoin: bool,
@@ -413,15 +434,117 @@ impl AgentArgs {
     /// Runs the agent with its controller from `controller` until the clock stops it.
     pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentExit> {
         let scenario = self.scenario.resolve()?;
-        let mut opts = AgentOptions::new(&self.run, self.id);
+        let Some(id) = self.id else {
+            let ids = self.ids.clone().unwrap_or_default();
+            return swarmrt_runtime::host::run_agents(&scenario, &self.host_options(ids));
+        };
+        let mut opts = AgentOptions::new(&self.run, id);
         opts.rejoin = self.rejoin;
         opts.rt = self.rt.settings();
         opts.misbehave = self.misbehave;
-        let result = run_agent(&scenario, &opts, controller.make(self.id));
+        opts.domain = self.host;
+        let result = run_agent(&scenario, &opts, controller.make(id));
         if result.is_err() {
             // The clock died: the last agent out cleans up.
-            let _ = transport::finish_run(&self.run, Duration::ZERO);
+            let _ = transport::finish_domain(&self.run, self.host, Duration::ZERO);
         }
         result
+    }
+
+    /// `--ids`: the agent processes to start, with this process's own flags.
+    fn host_options(&self, ids: std::ops::Range<usize>) -> swarmrt_runtime::host::HostAgents {
+        let m = &self.scenario;
+        let mut args = vec![m.scenario.clone(), "--run".into(), self.run.clone()];
+        let flags = [
+            ("--agents", m.agents.map(|v| v.to_string())),
+            ("--seed", m.seed.map(|v| v.to_string())),
+            ("--duration", m.duration.map(|v| v.to_string())),
+            ("--init", m.init.as_ref().map(|p| p.display().to_string())),
+        ];
+        for (flag, value) in flags {
+            if let Some(v) = value {
+                args.extend([flag.to_string(), v]);
+            }
+        }
+        args.extend(["--host".into(), self.host.to_string()]);
+        if self.rejoin {
+            args.push("--rejoin".into());
+        }
+        args.extend(self.rt.settings().args());
+        swarmrt_runtime::host::HostAgents {
+            run: self.run.clone(),
+            host: self.host,
+            ids,
+            agent_args: args,
+        }
+    }
+}
+
+/// The bridge process of one host of a run over several hosts (what `run --hosts`
+/// spawns; by hand on each other machine).
+#[derive(Args, Clone, Debug)]
+pub struct BridgeArgs {
+    #[command(flatten)]
+    pub scenario: ModelArgs,
+    /// The run name shared by every process of the run, on every host.
+    #[arg(long)]
+    pub run: String,
+    /// This host's number: 0 is the clock's host; every other host its own 1, 2, ...
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=4096))]
+    pub host: u32,
+    /// The agents on this host.
+    #[arg(long, value_name = "A..B", value_parser = parse_ids)]
+    pub ids: std::ops::Range<usize>,
+    /// Wait here for the other hosts' bridges (the clock's host), e.g. tcp/0.0.0.0:7447.
+    #[arg(
+        long,
+        value_name = "ENDPOINT",
+        required_unless_present = "connect",
+        conflicts_with = "connect"
+    )]
+    pub listen: Option<String>,
+    /// Connect to the clock host's bridge, e.g. tcp/192.168.1.2:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    /// Give up if --connect reaches nobody within this (s).
+    #[arg(long, default_value = "5", value_parser = seconds_arg)]
+    pub connect_timeout: f64,
+    /// A Zenoh config file (JSON5) to start from, e.g. for TLS; --listen/--connect are
+    /// applied on top.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Replaces a dead bridge of the clock's host (set by `run`).
+    #[arg(long, hide = true)]
+    pub rejoin: bool,
+}
+
+impl BridgeArgs {
+    pub fn execute(&self) -> Result<()> {
+        let scenario = self.scenario.resolve()?;
+        let endpoint = match (&self.listen, &self.connect) {
+            (Some(l), _) => swarmrt_bridge::Endpoint::Listen(l.clone()),
+            (None, Some(c)) => swarmrt_bridge::Endpoint::Connect(c.clone()),
+            (None, None) => unreachable!("clap requires one"),
+        };
+        if self.host == 0 && self.connect.is_some() {
+            return Err(InputError::Other(
+                "--host 0 is the clock's host: its bridge listens (--listen)".into(),
+            )
+            .into());
+        }
+        if self.connect_timeout <= 0.0 {
+            return Err(InputError::range(
+                "--connect-timeout",
+                self.connect_timeout,
+                "must be > 0 s",
+            )
+            .into());
+        }
+        let mut opts =
+            swarmrt_bridge::BridgeOptions::new(&self.run, self.host, self.ids.clone(), endpoint);
+        opts.zenoh_config = self.zenoh_config.clone();
+        opts.connect_timeout = Duration::from_secs_f64(self.connect_timeout);
+        opts.rejoin = self.rejoin;
+        swarmrt_bridge::run_bridge(&scenario, &opts)
     }
 }

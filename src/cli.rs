@@ -5,7 +5,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use crate::args::{
-    budget, budget_arg, seconds_arg, AgentArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
+    budget, budget_arg, parse_ids, seconds_arg, AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs,
+    ScenarioArgs, StallArgs,
 };
 use crate::output::{draw, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
@@ -14,7 +15,7 @@ use clap::{Args, Parser, Subcommand};
 use swarmrt_agents::ControllerFactory;
 use swarmrt_runtime::engine::simulate;
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
-use swarmrt_runtime::supervisor::{self, RunOptions};
+use swarmrt_runtime::supervisor::{self, Hosts, RunOptions};
 use swarmrt_runtime::{Error, InputError};
 use swarmrt_scenario::{Mode, Scenario, BUILTINS};
 
@@ -59,9 +60,14 @@ enum Command {
     /// The clock process of a run (what `run` spawns); start agents with `swarmrt agent`.
     #[command(allow_negative_numbers = true)]
     Clock(ClockArgs),
-    /// One agent process of a run (what `run` spawns).
+    /// One agent process of a run (what `run` spawns), or with `--ids` every agent of
+    /// one host of a run over several machines.
     #[command(allow_negative_numbers = true)]
     Agent(AgentArgs),
+    /// The bridge of one host of a run over several hosts: carries ticks, states and
+    /// faults between this host's iceoryx2 domain and the others over Zenoh.
+    #[command(allow_negative_numbers = true)]
+    Bridge(BridgeArgs),
     /// List or print the built-in scenarios.
     Scenario {
         #[command(subcommand)]
@@ -120,6 +126,23 @@ struct RunArgs {
     /// (default: dt). Every mode reports the steps over it.
     #[arg(long, value_name = "MS", value_parser = budget_arg)]
     budget: Option<f64>,
+    /// How long the clock waits for every agent's first state (s); agents that never
+    /// appear are named.
+    #[arg(long, value_name = "S", value_parser = seconds_arg)]
+    startup_timeout: Option<f64>,
+    /// Split the swarm over K hosts on this machine: K iceoryx2 domains, each joined
+    /// to the others only by its bridge over Zenoh (loopback TCP).
+    #[arg(long, value_name = "K", default_value_t = 1, conflicts_with = "remote",
+          value_parser = clap::value_parser!(u16).range(1..=16))]
+    hosts: u16,
+    /// Agents A..N run on other machines (start them there with `swarmrt bridge` and
+    /// `swarmrt agent --ids`); needs --listen.
+    #[arg(long, value_name = "A..N", value_parser = parse_ids, requires = "listen")]
+    remote: Option<std::ops::Range<usize>>,
+    /// With --remote: where this host's bridge waits for the others, e.g.
+    /// tcp/0.0.0.0:7447.
+    #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+    listen: Option<String>,
     /// Test-only: make agent ID misbehave (ID:late:EVERY:MS, ID:hang:STEP:MS,
     /// ID:nan:STEP, ID:exit:STEP). Repeatable.
     #[arg(long, hide = true, value_name = "ID:FORM", value_parser = parse_misbehave)]
@@ -292,6 +315,10 @@ fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
             args.execute(controller)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bridge(args) => {
+            args.execute()?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Paper(args) => {
             let paper_law = swarmrt_runtime::engine::default_controller();
             if controller.name() != paper_law.name() {
@@ -385,12 +412,35 @@ fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
         mlockall: args.rt.mlockall,
     };
     opts.budget = budget(args.budget, &scenario)?;
+    opts.hosts = match (args.hosts, args.remote, args.listen) {
+        (_, Some(remote), Some(listen)) => {
+            swarmrt_bridge::link::check_endpoint("--listen", &listen)?;
+            Hosts::Remote { listen, remote }
+        }
+        (1, _, _) => Hosts::One,
+        (k, _, _) => Hosts::Local { k: k.into() },
+    };
+    opts.hosts.check(scenario.agents)?;
+    if let Some(t) = args.startup_timeout {
+        if t <= 0.0 {
+            return Err(InputError::range("--startup-timeout", t, "must be > 0 s").into());
+        }
+        opts.startup_timeout = Some(Duration::from_secs_f64(t));
+    }
     // Before the banner: a setting this machine refuses is the only line printed.
     opts.clock_rt.check("--priority", "--affinity")?;
     opts.agent_rt
         .check("--agent-priority", "--agent-affinity")?;
+    let hosts = match &opts.hosts {
+        Hosts::One => String::new(),
+        Hosts::Local { k } => format!(" over {k} hosts (iceoryx2 domains joined by Zenoh)"),
+        Hosts::Remote { listen, remote } => format!(
+            ", agents {}..{} on other hosts (bridge at {listen})",
+            remote.start, remote.end
+        ),
+    };
     println!(
-        "swarmrt run {}: {} agent processes + clock, {} mode, T = {} s",
+        "swarmrt run {}: {} agent processes + clock{hosts}, {} mode, T = {} s",
         scenario.name, scenario.agents, mode, scenario.duration
     );
     let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet, &dir);

@@ -146,13 +146,26 @@ impl Observer for Bar {
     fn started(&mut self, pids: &Pids) {
         // Before the first tick, for whoever injects faults by hand (`kill -9 PID`).
         let agents: Vec<u32> = pids.agents.values().copied().collect();
+        let ids = match (pids.agents.keys().next(), pids.agents.keys().last()) {
+            (Some(a), Some(b)) => format!("{a}..{b}"),
+            _ => "none".into(),
+        };
+        let bridges: Vec<String> = pids
+            .bridges
+            .iter()
+            .map(|(h, p)| format!("{h}:{p}"))
+            .collect();
+        let bridges = if bridges.is_empty() {
+            String::new()
+        } else {
+            format!(", bridges (host:pid) {}", bridges.join(","))
+        };
         self.say(|| {
             println!(
-                "  run `{}`: supervisor pid {}, clock pid {}, agents 0..{} pids {} (id -> pid in {}/pids.json)",
+                "  run `{}`: supervisor pid {}, clock pid {}, agents {ids} pids {}{bridges} (id -> pid in {}/pids.json)",
                 pids.run,
                 pids.supervisor,
                 pids.clock,
-                agents.len().saturating_sub(1),
                 pid_range(&agents),
                 self.dir.display()
             )
@@ -199,6 +212,19 @@ impl Observer for Bar {
         self.say(|| {
             eprintln!(
                 "swarmrt: agent {id} (pid {pid}) exited with {code}; the run goes on without it"
+            )
+        });
+    }
+
+    fn bridge_lost(&mut self, host: u32, pid: u32, code: i32) {
+        let cut = if host == 0 {
+            "every other host is cut off from the clock".to_string()
+        } else {
+            format!("host {host} is cut off")
+        };
+        self.say(|| {
+            eprintln!(
+                "swarmrt: the bridge of host {host} (pid {pid}) exited with {code}: {cut}; a new bridge starts and the agents rejoin"
             )
         });
     }

@@ -5,6 +5,7 @@
 mod baseline;
 mod chaos;
 mod engine;
+mod hosts;
 mod scale;
 mod soak;
 
@@ -12,7 +13,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use swarmrt::args::{AgentArgs, ClockArgs};
+use swarmrt::args::{AgentArgs, BridgeArgs, ClockArgs};
 use swarmrt_runtime::engine::default_controller;
 
 #[derive(Parser)]
@@ -37,6 +38,20 @@ enum Command {
         fast_duration: f64,
         /// Where the markdown table goes.
         #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/scale.md"))]
+        out: PathBuf,
+    },
+    /// One swarm over 2 hosts (iceoryx2 domains joined by Zenoh bridges) against 1,
+    /// per agent count, realtime and fast.
+    Hosts {
+        #[arg(long, value_delimiter = ',', default_value = "10,50,100")]
+        agents: Vec<usize>,
+        /// Seconds of each realtime run.
+        #[arg(long, default_value_t = 25.0)]
+        duration: f64,
+        /// Sim seconds of each fast run.
+        #[arg(long, default_value_t = 10.0)]
+        fast_duration: f64,
+        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/hosts.md"))]
         out: PathBuf,
     },
     /// Fault soak: many short realtime runs with random kills, external kill -9s and
@@ -73,6 +88,8 @@ enum Command {
     Clock(Box<ClockArgs>),
     #[command(hide = true)]
     Agent(AgentArgs),
+    #[command(hide = true)]
+    Bridge(BridgeArgs),
     #[command(hide = true)]
     BaselineClock {
         #[arg(long)]
@@ -115,6 +132,15 @@ fn main() -> ExitCode {
             println!("{t}");
             eprintln!("written to {}", out.display());
         }),
+        Command::Hosts {
+            agents,
+            duration,
+            fast_duration,
+            out,
+        } => hosts::hosts(&agents, duration, fast_duration, &out).map(|t| {
+            println!("{t}");
+            eprintln!("written to {}", out.display());
+        }),
         Command::Soak {
             trials,
             duration,
@@ -137,6 +163,7 @@ fn main() -> ExitCode {
             .execute(&default_controller())
             .map(|_| ())
             .map_err(Into::into),
+        Command::Bridge(args) => args.execute().map_err(Into::into),
         Command::BaselineClock {
             run,
             agents,

@@ -14,7 +14,7 @@ use swarmrt_agents::{
 };
 use swarmrt_scenario::Scenario;
 
-use crate::message::{flags, StateSample, TickHeader, TICK_STOP};
+use crate::message::{flags, StateSample, TickHeader, TICK_BRIDGED, TICK_STOP};
 
 const MS: u64 = 1_000_000;
 
@@ -77,8 +77,13 @@ pub enum Idle {
     /// No tick from any clock within the start-up timeout.
     StartupTimeout,
     /// No tick for a while: check that the clock's process `clock_pid` still exists;
-    /// if it does not, exit.
-    CheckClock { silent_ns: u64, clock_pid: u32 },
+    /// if it does not, exit. `bridged`: the ticks came through the bridge of this
+    /// agent's host, and `clock_pid` is that bridge: a new bridge may take its place.
+    CheckClock {
+        silent_ns: u64,
+        clock_pid: u32,
+        bridged: bool,
+    },
 }
 
 /// One agent of one run, without I/O.
@@ -98,8 +103,9 @@ pub struct AgentCore {
     rejoin_flag: u32,
     started_ns: Option<u64>,
     last_tick_ns: Option<u64>,
-    /// The clock's process, from its ticks.
+    /// The clock's process, from its ticks (or the bridge's, when `bridged`).
     clock_pid: u32,
+    bridged: bool,
     last_announce_ns: u64,
     outbox: Vec<StateSample>,
     /// Extra compute the last tick asked for (µs): the slow fault.
@@ -140,6 +146,7 @@ impl AgentCore {
             started_ns: None,
             last_tick_ns: None,
             clock_pid: 0,
+            bridged: false,
             last_announce_ns: 0,
             outbox: Vec::new(),
             extra_us: 0,
@@ -207,6 +214,7 @@ impl AgentCore {
                     Idle::CheckClock {
                         silent_ns,
                         clock_pid: self.clock_pid,
+                        bridged: self.bridged,
                     }
                 } else {
                     Idle::Wait
@@ -230,6 +238,7 @@ impl AgentCore {
         let first = self.last_tick_ns.is_none();
         self.last_tick_ns = Some(woke_ns);
         self.clock_pid = header.clock_pid;
+        self.bridged = header.flags & TICK_BRIDGED != 0;
         if header.flags & TICK_STOP != 0 {
             return TickReply::Stop;
         }
@@ -239,7 +248,7 @@ impl AgentCore {
             return TickReply::Duplicate { owner };
         }
         self.extra_us = entries.get(id as usize).map_or(0, |e| e.extra_us);
-        if first && self.cfg.rejoin {
+        if first && self.cfg.rejoin || self.lost(entries) {
             self.resume(k, entries);
         }
         self.queues.push_snapshot(k, |row| {
@@ -276,6 +285,16 @@ impl AgentCore {
         let mine = entries.get(self.cfg.id as usize)?;
         let taken = !self.cfg.rejoin && mine.is(flags::VALID) && mine.is(flags::ALIVE);
         (taken && mine.pid != self.cfg.pid).then_some(mine.pid)
+    }
+
+    /// Whether the clock dropped this agent because its host was cut off, and it has
+    /// not asked to rejoin yet: ticks reach it again, so it rejoins like a respawned
+    /// agent, from the clock's last sample of it.
+    fn lost(&self, entries: &[StateSample]) -> bool {
+        let lost = entries
+            .get(self.cfg.id as usize)
+            .is_some_and(|e| e.is(flags::LOST) && !e.is(flags::ALIVE));
+        lost && self.rejoin_flag == 0
     }
 
     /// A rejoining agent resumes, at tick `k`, from the last sample the clock has of it.

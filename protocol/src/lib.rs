@@ -21,7 +21,10 @@ pub mod rows;
 
 pub use agent::{AgentConfig, AgentCore, Idle, TickReply};
 pub use clock::{Action, ClockConfig, ClockCore, Poll, StallPolicy};
-pub use message::{flags, Control, ControlMessage, Progress, StateSample, TickHeader, TICK_STOP};
+pub use message::{
+    flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickHeader,
+    TICK_BRIDGED, TICK_STOP,
+};
 pub use roster::Roster;
 
 #[cfg(test)]

@@ -14,6 +14,12 @@ pub mod flags {
     pub const ALIVE: u32 = 1 << 1;
     /// From a respawned agent: its first sample, asking to rejoin the roster.
     pub const REJOIN: u32 = 1 << 2;
+    /// Came from another host through its bridge (set by the clock host's bridge): the
+    /// pid is not a process of this machine, so the clock signals it through the bridge.
+    pub const REMOTE: u32 = 1 << 3;
+    /// In a tick: the agent left the roster because its host was cut off (its bridge
+    /// was lost). It may rejoin by itself once ticks reach it again.
+    pub const LOST: u32 = 1 << 4;
 }
 
 /// One agent's state sample: what an agent publishes each step, and what a tick
@@ -44,6 +50,11 @@ pub struct StateSample {
     pub t_computed_ns: u64,
     /// The agent handed the sample to the transport.
     pub t_sent_ns: u64,
+    /// From another host (set by the clock host's bridge): the tick's way out, from the
+    /// clock host's bridge taking it in to the agent host's bridge handing it on (ns).
+    pub net_tick_ns: u32,
+    /// From another host: this state's way back, bridge in to bridge out (ns).
+    pub net_state_ns: u32,
 }
 
 impl StateSample {
@@ -107,6 +118,10 @@ pub struct TickHeader {
 /// Tick flag: the run is over; every agent exits.
 pub const TICK_STOP: u32 = 1;
 
+/// Tick flag: republished by the bridge of the agent's host; `clock_pid` is that
+/// bridge's process. An agent whose bridge is gone waits a while for another.
+pub const TICK_BRIDGED: u32 = 1 << 1;
+
 /// What the supervisor tells the clock. Its own service, one publisher: the supervisor.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Control {
@@ -120,6 +135,9 @@ pub enum Control {
     },
     /// Agent `agent` was restarted as process `pid`.
     Respawned { agent: u32, pid: u32 },
+    /// Agent `agent`'s host was cut off: its bridge is gone (from the clock host's
+    /// bridge).
+    Partitioned { agent: u32 },
 }
 
 /// [`Control`] as fixed-size plain data.
@@ -159,6 +177,11 @@ impl From<Control> for ControlMessage {
                 pid,
                 ..Default::default()
             },
+            Control::Partitioned { agent } => ControlMessage {
+                kind: 4,
+                agent,
+                ..Default::default()
+            },
         }
     }
 }
@@ -177,6 +200,45 @@ impl ControlMessage {
                 agent: self.agent,
                 pid: self.pid,
             }),
+            4 => Some(Control::Partitioned { agent: self.agent }),
+            _ => None,
+        }
+    }
+}
+
+/// What the clock asks the bridge of a remote agent's host to do to it: the kill,
+/// freeze and thaw it does itself to a local agent (one service, clock → bridge).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct SignalMessage {
+    pub agent: u32,
+    /// [`Signal`] as a number.
+    pub kind: u32,
+}
+
+/// What a [`SignalMessage`] asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Signal {
+    Kill,
+    Freeze,
+    Thaw,
+}
+
+impl SignalMessage {
+    pub fn new(agent: u32, signal: Signal) -> Self {
+        let kind = match signal {
+            Signal::Kill => 1,
+            Signal::Freeze => 2,
+            Signal::Thaw => 3,
+        };
+        SignalMessage { agent, kind }
+    }
+
+    pub fn signal(&self) -> Option<Signal> {
+        match self.kind {
+            1 => Some(Signal::Kill),
+            2 => Some(Signal::Freeze),
+            3 => Some(Signal::Thaw),
             _ => None,
         }
     }
@@ -208,6 +270,7 @@ mod tests {
                 exited_ns: 12,
             },
             Control::Respawned { agent: 1, pid: 7 },
+            Control::Partitioned { agent: 4 },
         ] {
             assert_eq!(ControlMessage::from(c).control(), Some(c));
         }

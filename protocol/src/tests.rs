@@ -574,6 +574,7 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
         Idle::CheckClock {
             silent_ns: 600 * MS,
             clock_pid: 0,
+            bridged: false,
         }
     );
 }
@@ -915,4 +916,105 @@ fn a_slow_window_rides_in_the_tick_entries_of_its_steps() {
     assert_eq!(extra, vec![(0, 0), (1500, 0), (1500, 0), (0, 0), (0, 0)]);
     swarm.run_to_end();
     assert_eq!(swarm.clock.report("r").faults.slow_steps, 2);
+}
+
+#[test]
+fn a_host_cut_off_leaves_the_roster_and_rejoins_by_itself_when_ticks_return() {
+    let s = scenario(4, &[]);
+    let mut swarm = Swarm::new(s, Mode::Lockstep);
+    swarm.announce(0..4);
+    swarm.publish();
+    swarm.deliver_all();
+    // The bridge of agents 2 and 3's host is lost in the gather of step 2.
+    swarm.publish();
+    swarm.deliver(0, 0);
+    swarm.deliver(1, 0);
+    for agent in [2, 3] {
+        swarm
+            .clock
+            .on_control(Control::Partitioned { agent }, swarm.now);
+    }
+    swarm.collect();
+    assert!(swarm.events.iter().any(|e| matches!(
+        e,
+        Event::DeathDetected {
+            agent: 2,
+            detected_by: Detection::Partition,
+            step: 2,
+            ..
+        }
+    )));
+    // Cut off for one tick: it goes out with them lost.
+    swarm.publish();
+    let (_, entries) = swarm.tick.clone().unwrap();
+    assert!(entries[2].is(flags::LOST) && !entries[2].is(flags::ALIVE));
+    assert!(!entries[0].is(flags::LOST));
+    swarm.deliver(0, 0);
+    swarm.deliver(1, 0);
+    // A new bridge: ticks reach them again, and they rejoin on their own.
+    let tick = swarm.publish();
+    assert_eq!(tick.step, 3);
+    swarm.deliver_all();
+    swarm.collect();
+    for j in [2, 3] {
+        assert!(swarm.clock.roster().is_alive(j), "agent {j} rejoined");
+        assert!(!swarm.clock.tick_entry(j).is(flags::LOST));
+    }
+    assert!(swarm.events.contains(&Event::Rejoin {
+        agent: 2,
+        pid: 102,
+        step: 4
+    }));
+    swarm.run_to_end();
+    assert!(swarm.clock.completed());
+    let report = swarm.clock.report("r");
+    assert_eq!((report.faults.deaths, report.faults.rejoins), (2, 2));
+    let has = |r: u64, j: u32| swarm.rows[&r].iter().any(|f| f.id == j);
+    assert!(has(0, 2) && !has(1, 2) && !has(3, 2) && has(4, 2) && has(5, 3));
+}
+
+#[test]
+fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() {
+    let s = scenario(2, &[]);
+    let mut swarm = Swarm::new(s, Mode::Realtime);
+    swarm.announce(0..2);
+    swarm.publish();
+    let (header, entries) = swarm.tick.clone().unwrap();
+    let woke = swarm.now + 400_000;
+    for j in 0..2 {
+        let agent = swarm.agents[j].as_mut().unwrap();
+        agent.on_tick(&header, &entries, woke, &mut || woke + 1000);
+        for mut w in agent.outbox().drain(..) {
+            w.t_sent_ns = woke + 2000;
+            if j == 1 {
+                w.flags |= flags::REMOTE;
+                w.net_tick_ns = 300_000;
+                w.net_state_ns = 250_000;
+            }
+            swarm.clock.on_state(w, woke + 2000 + 260_000);
+        }
+    }
+    let l = swarm.clock.latency();
+    let net_tick = l.stage(swarmrt_record::Stage::NetworkTick);
+    assert_eq!(net_tick.len(), 1);
+    assert!(net_tick.equivalent(net_tick.max(), 300_000));
+    let net_state = l.stage(swarmrt_record::Stage::NetworkState);
+    assert!(net_state.equivalent(net_state.max(), 250_000));
+    // Wake and publish keep what is left: 400 - 300 µs and 260 - 250 µs.
+    let wake = l.stage(swarmrt_record::Stage::Wake);
+    assert!(wake.equivalent(wake.max(), 400_000) && wake.equivalent(wake.min(), 100_000));
+    let publish = l.stage(swarmrt_record::Stage::Publish);
+    assert!(publish.equivalent(publish.min(), 10_000));
+    assert!(swarm.clock.is_remote(1) && !swarm.clock.is_remote(0));
+    // Nobody answers step 2: only the local agent is a pid to check here.
+    swarm.poll();
+    swarm.now += DT;
+    swarm.publish();
+    assert_eq!(swarm.clock.suspects(2), vec![(0, 100)]);
+    // The tick carries no network stamps and no remote flag.
+    let (_, entries) = swarm.tick.clone().unwrap();
+    assert_eq!(
+        (entries[1].flags & flags::REMOTE, entries[1].net_tick_ns),
+        (0, 0)
+    );
 }

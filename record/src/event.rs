@@ -21,6 +21,8 @@ pub enum Detection {
     Faulty,
     /// It stalled past the stall timeout under `--stall-policy drop`.
     Stalled,
+    /// Its host was cut off: the bridge of its host is gone.
+    Partition,
 }
 
 /// Why the clock refused a sample or a control message.

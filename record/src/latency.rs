@@ -25,15 +25,19 @@ pub enum Stage {
     Publish = 2,
     Step = 3,
     TickJitter = 4,
+    NetworkTick = 5,
+    NetworkState = 6,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 5] = [
+    pub const ALL: [Stage; 7] = [
         Stage::Wake,
         Stage::Compute,
         Stage::Publish,
         Stage::Step,
         Stage::TickJitter,
+        Stage::NetworkTick,
+        Stage::NetworkState,
     ];
 
     pub fn name(self) -> &'static str {
@@ -43,17 +47,27 @@ impl Stage {
             Stage::Publish => "publish",
             Stage::Step => "step",
             Stage::TickJitter => "tick_jitter",
+            Stage::NetworkTick => "network_tick",
+            Stage::NetworkState => "network_state",
         }
     }
 
     /// From what to what the stage measures.
     pub fn describe(self) -> &'static str {
         match self {
-            Stage::Wake => "tick published -> the agent has woken and read it",
+            Stage::Wake => "tick published -> the agent has woken and read it (less network_tick)",
             Stage::Compute => "the agent's perceive -> control -> integrate",
-            Stage::Publish => "the agent hands its state to iceoryx2 -> the clock has it",
+            Stage::Publish => {
+                "the agent hands its state to iceoryx2 -> the clock has it (less network_state)"
+            }
             Stage::Step => "tick published -> the last live agent's state is in",
             Stage::TickJitter => "the tick's publish time - its scheduled deadline",
+            Stage::NetworkTick => {
+                "another host's tick: clock host's bridge in -> agent host's bridge out"
+            }
+            Stage::NetworkState => {
+                "another host's state: agent host's bridge in -> clock host's bridge out"
+            }
         }
     }
 }

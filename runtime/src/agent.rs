@@ -17,6 +17,10 @@ use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wire::{monotonic_ns, samples, WireSample};
 
+/// How long an agent whose ticks came through its host's bridge waits for a new bridge
+/// once that one is gone, before it exits as if the clock were gone.
+pub const BRIDGE_PATIENCE: Duration = Duration::from_secs(10);
+
 /// How an agent process ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AgentExit {
@@ -39,6 +43,9 @@ pub struct AgentOptions {
     pub misbehave: Option<Misbehave>,
     /// Real-time settings, applied first thing.
     pub rt: RtSettings,
+    /// The iceoryx2 domain of this agent's host (0: the clock's; see
+    /// [`crate::transport::file_prefix_in`]).
+    pub domain: u32,
 }
 
 /// How a test agent misbehaves (the end-to-end fault tests start such agents, in the
@@ -104,6 +111,7 @@ impl AgentOptions {
             startup_timeout: Duration::from_secs(60),
             misbehave: None,
             rt: RtSettings::default(),
+            domain: 0,
         }
     }
 }
@@ -148,12 +156,12 @@ pub fn run_agent(
     private_files();
     let stop = stop_flag();
     let config = if opts.rejoin {
-        transport::config_cleaning(&opts.run)?
+        transport::config_cleaning_in(&opts.run, opts.domain)?
     } else {
-        transport::config(&opts.run)?
+        transport::config_in(&opts.run, opts.domain)?
     };
     let node = transport::node(&config, &format!("agent-{id}"))?;
-    let services = Services::open(&node, &opts.run, n)?;
+    let services = Services::open_in(&node, &opts.run, opts.domain, n)?;
     // Attach to the ticks before announcing ourselves: an event sent before a listener
     // exists is lost.
     let ticks = services.tick_subscriber()?;
@@ -198,8 +206,11 @@ pub fn run_agent(
                 Idle::CheckClock {
                     silent_ns,
                     clock_pid,
+                    bridged,
                 } => {
-                    if clock_pid != 0 && pid_gone(clock_pid) {
+                    // A lost bridge is a partition: a new one may come and bring ticks.
+                    let patient = bridged && silent_ns < BRIDGE_PATIENCE.as_nanos() as u64;
+                    if clock_pid != 0 && pid_gone(clock_pid) && !patient {
                         return Err(Error::Fault(format!(
                             "agent {id}: the clock is gone (no tick for {} ms and its process {clock_pid} has exited)",
                             silent_ns / 1_000_000

@@ -10,7 +10,9 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
-use swarmrt_protocol::{Action, ClockConfig, ClockCore, Control, Poll, StallPolicy};
+use swarmrt_protocol::{
+    Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage, StallPolicy,
+};
 use swarmrt_record::{Detection, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
@@ -19,7 +21,9 @@ use crate::process::{pid_gone, private_files, stop_flag, token};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Svc};
 use crate::wake::TickWake;
-use crate::wire::{monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireTick};
+use crate::wire::{
+    monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireSignal, WireTick,
+};
 
 /// How the clock process behaves.
 #[derive(Clone, Debug)]
@@ -69,9 +73,12 @@ impl ClockOptions {
 struct Ports {
     states: Subscriber<Svc, WireSample, ()>,
     control: Subscriber<Svc, WireControl, ()>,
+    bridge_control: Subscriber<Svc, WireControl, ()>,
     ready: iceoryx2::port::listener::Listener<Svc>,
     ticks: Publisher<Svc, [WireSample], WireTick>,
     progress: Publisher<Svc, WireProgress, ()>,
+    /// To the bridge: signals for agents on other hosts.
+    signals: Publisher<Svc, WireSignal, ()>,
 }
 
 impl Ports {
@@ -79,6 +86,11 @@ impl Ports {
         Ok(Ports {
             states: services.state_subscriber()?,
             control: services.control_subscriber()?,
+            bridge_control: services
+                .bridge_control
+                .subscriber_builder()
+                .create()
+                .map_err(ipc("bridge-control subscriber"))?,
             ready: Services::listener(&services.state_ready)?,
             ticks: services.tick_publisher(agents)?,
             progress: services
@@ -86,12 +98,24 @@ impl Ports {
                 .publisher_builder()
                 .create()
                 .map_err(ipc("progress publisher"))?,
+            signals: services
+                .signal
+                .publisher_builder()
+                .create()
+                .map_err(ipc("signal publisher"))?,
         })
     }
 
     /// Feeds everything waiting in the subscribers to the core.
     fn drain(&self, core: &mut ClockCore) -> Result<()> {
         while let Some(c) = self.control.receive().map_err(ipc("receive control"))? {
+            core.on_control_message(&c.0, monotonic_ns());
+        }
+        while let Some(c) = self
+            .bridge_control
+            .receive()
+            .map_err(ipc("receive control"))?
+        {
             core.on_control_message(&c.0, monotonic_ns());
         }
         while let Some(sample) = self.states.receive().map_err(ipc("receive state"))? {
@@ -244,7 +268,17 @@ fn carry_out(
     core: &ClockCore,
     ports: &Ports,
 ) {
+    // An agent on another host: its pid means nothing here; its host's bridge signals
+    // it. The message goes out before the tick, on the bridge's way in order.
+    let remote = |agent: usize, what: Signal| {
+        let _ = ports
+            .signals
+            .send_copy(WireSignal(SignalMessage::new(agent as u32, what)));
+    };
     match action {
+        Action::Kill { agent, .. } if core.is_remote(agent) => remote(agent, Signal::Kill),
+        Action::Freeze { agent, .. } if core.is_remote(agent) => remote(agent, Signal::Freeze),
+        Action::Thaw { agent, .. } if core.is_remote(agent) => remote(agent, Signal::Thaw),
         Action::Kill { pid, .. } => signal(pid, libc::SIGKILL),
         Action::Freeze { pid, .. } => signal(pid, libc::SIGSTOP),
         Action::Thaw { pid, .. } => signal(pid, libc::SIGCONT),

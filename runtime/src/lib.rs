@@ -5,6 +5,7 @@
 //!   services, limits and cleanup of one run;
 //! - [`clock`], [`agent`], [`supervisor`]: the three kinds of process, each a thin
 //!   shell around the pure rules of `swarmrt-protocol`;
+//! - [`host`]: `agent --ids`, the agents of one host of a run over several machines;
 //! - [`process`]: spawning, reaping, signals.
 //!
 //! The library prints nothing and parses no command line: the application does (a
@@ -14,6 +15,7 @@ pub mod agent;
 pub mod clock;
 pub mod engine;
 pub mod error;
+pub mod host;
 pub mod process;
 pub mod rt;
 pub mod supervisor;

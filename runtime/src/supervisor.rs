@@ -53,6 +53,81 @@ pub struct RunOptions {
     pub agent_rt: RtSettings,
     /// Passed to the clock: the deadline-miss budget (default dt).
     pub budget: Option<Duration>,
+    /// How the swarm is split over hosts (one by default): see [`Hosts`].
+    pub hosts: Hosts,
+    /// Passed to the clock: how long to wait for every agent's first state (default
+    /// 60 s).
+    pub startup_timeout: Option<Duration>,
+}
+
+/// How a run's agents are split over hosts, each host one iceoryx2 domain joined to the
+/// others only by its bridge (`swarmrt bridge`, over Zenoh).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Hosts {
+    /// Every process in one domain: no bridge.
+    #[default]
+    One,
+    /// `k` domains on this machine, the agents split in k contiguous blocks, host 0
+    /// (with the clock) first; the bridges meet over loopback. The test and demo form.
+    Local { k: usize },
+    /// Agents `remote` run on other machines, started there by hand with
+    /// `swarmrt bridge` and `swarmrt agent --ids`; this host's bridge listens at
+    /// `listen`.
+    Remote {
+        listen: String,
+        remote: std::ops::Range<usize>,
+    },
+}
+
+impl Hosts {
+    /// The agent ids of each host spawned here, host 0 first.
+    pub fn blocks(&self, agents: usize) -> Vec<std::ops::Range<usize>> {
+        match self {
+            Hosts::One => std::iter::once(0..agents).collect(),
+            Hosts::Local { k } => (0..*k)
+                .map(|h| h * agents / k..(h + 1) * agents / k)
+                .collect(),
+            Hosts::Remote { remote, .. } => std::iter::once(0..remote.start).collect(),
+        }
+    }
+
+    /// Whether the run needs bridges.
+    pub fn bridged(&self) -> bool {
+        *self != Hosts::One
+    }
+
+    /// Checks the split against the agent count.
+    pub fn check(&self, agents: usize) -> Result<(), InputError> {
+        match self {
+            Hosts::One => Ok(()),
+            Hosts::Local { k } if *k < 1 || *k > agents.min(16) => Err(InputError::range(
+                "--hosts",
+                k,
+                format!(
+                    "must be in 1..={} (at most the agents, and 16)",
+                    agents.min(16)
+                ),
+            )),
+            Hosts::Local { .. } => Ok(()),
+            Hosts::Remote { remote, .. } => {
+                if remote.start < 1 || remote.start >= remote.end || remote.end != agents {
+                    Err(InputError::range(
+                        "--remote",
+                        format!("{}..{}", remote.start, remote.end),
+                        format!("must be A..{agents} with 1 <= A < {agents}: the last agents, on other hosts"),
+                    ))
+                } else {
+                    Ok(())
+                }
+            }
+        }
+    }
+}
+
+/// A free TCP port on loopback for the bridges of a `Hosts::Local` run.
+fn free_port() -> Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0")?;
+    Ok(l.local_addr()?.port())
 }
 
 impl RunOptions {
@@ -72,6 +147,8 @@ impl RunOptions {
             clock_rt: RtSettings::default(),
             agent_rt: RtSettings::default(),
             budget: None,
+            hosts: Hosts::One,
+            startup_timeout: None,
         }
     }
 }
@@ -84,6 +161,17 @@ pub struct Pids {
     pub clock: u32,
     /// Agent id → its current process (a respawn replaces the dead one's).
     pub agents: std::collections::BTreeMap<usize, u32>,
+    /// Host → its bridge's current process (runs over several hosts).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub bridges: std::collections::BTreeMap<u32, u32>,
+}
+
+/// What a child process of the supervisor is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Child {
+    Clock,
+    Agent(usize),
+    Bridge(u32),
 }
 
 /// What a person may want to see of a run while it goes. Every method has a default
@@ -99,6 +187,9 @@ pub trait Observer {
     fn respawn_failed(&mut self, _id: usize, _error: &Error) {}
     /// Ctrl-C (or SIGTERM): the run is stopping early.
     fn interrupted(&mut self) {}
+    /// The bridge of `host` exited with `code` while the run went on: a partition.
+    /// It is restarted.
+    fn bridge_lost(&mut self, _host: u32, _pid: u32, _code: i32) {}
     /// The clock is gone; the run is winding down.
     fn finished(&mut self) {}
 }
@@ -150,9 +241,14 @@ struct Supervision<'a> {
     /// The run's secret, handed to the clock and every agent.
     token: u64,
     pids: Pids,
-    /// pid → agent id (None: the clock).
-    who: HashMap<u32, Option<usize>>,
+    who: HashMap<u32, Child>,
     alive: usize,
+    bridges_alive: usize,
+    /// Each host's agents (host 0 first) and the bridges' meeting point.
+    blocks: Vec<std::ops::Range<usize>>,
+    listen: String,
+    /// (when, host) of bridges to restart.
+    bridge_respawns: Vec<(Instant, u32)>,
     clock_exit: Option<(i32, u64)>,
     interrupted: bool,
     stop_sent_at: Option<Instant>,
@@ -177,6 +273,10 @@ impl<'a> Supervision<'a> {
             },
             who: HashMap::new(),
             alive: 0,
+            bridges_alive: 0,
+            blocks: opts.hosts.blocks(scenario.agents),
+            listen: String::new(),
+            bridge_respawns: Vec::new(),
             clock_exit: None,
             interrupted: false,
             stop_sent_at: None,
@@ -193,6 +293,10 @@ impl<'a> Supervision<'a> {
         if rejoin {
             args.push("--rejoin".into());
         }
+        let host = self.host_of(id);
+        if host > 0 {
+            args.extend(["--host".into(), host.to_string()]);
+        }
         args.extend(self.opts.agent_rt.args());
         args.extend(self.opts.agent_args.iter().cloned());
         for (_, m) in self
@@ -204,6 +308,44 @@ impl<'a> Supervision<'a> {
             args.extend(["--misbehave".into(), m.clone()]);
         }
         args
+    }
+
+    /// The host agent `id` runs on.
+    fn host_of(&self, id: usize) -> u32 {
+        self.blocks
+            .iter()
+            .position(|b| b.contains(&id))
+            .unwrap_or(0) as u32
+    }
+
+    /// `<exe> bridge …` of host `host`; `rejoin`: it replaces a dead one.
+    fn bridge_args(&self, host: u32, rejoin: bool) -> Vec<String> {
+        let ids = match &self.opts.hosts {
+            Hosts::Remote { remote, .. } if host == 0 => 0..remote.start,
+            _ => self.blocks[host as usize].clone(),
+        };
+        let mut args = vec!["bridge".into(), self.scenario_arg.clone(), "--run".into()];
+        args.extend([self.pids.run.clone(), "--host".into(), host.to_string()]);
+        args.extend(["--ids".into(), format!("{}..{}", ids.start, ids.end)]);
+        let side = if host == 0 { "--listen" } else { "--connect" };
+        args.extend([side.into(), self.listen.clone()]);
+        if rejoin {
+            args.push("--rejoin".into());
+        }
+        args
+    }
+
+    /// Starts the bridge of `host`.
+    fn start_bridge(&mut self, host: u32, rejoin: bool) -> Result<()> {
+        let pid = spawn(
+            &self.opts.exe,
+            &self.bridge_args(host, rejoin),
+            Some(self.token),
+        )?;
+        self.who.insert(pid, Child::Bridge(host));
+        self.pids.bridges.insert(host, pid);
+        self.bridges_alive += 1;
+        Ok(())
     }
 
     fn clock_args(&self) -> Vec<String> {
@@ -232,6 +374,9 @@ impl<'a> Supervision<'a> {
         if let Some(b) = self.opts.budget {
             args.extend(["--budget".into(), format!("{}", b.as_secs_f64() * 1e3)]);
         }
+        if let Some(t) = self.opts.startup_timeout {
+            args.extend(["--startup-timeout".into(), format!("{}", t.as_secs_f64())]);
+        }
         args.extend(self.opts.clock_rt.args());
         let agent_rt = &self.opts.agent_rt;
         if let Some(p) = agent_rt.priority {
@@ -248,12 +393,32 @@ impl<'a> Supervision<'a> {
     fn start(&mut self) -> Result<()> {
         let token = Some(self.token);
         self.pids.clock = spawn(&self.opts.exe, &self.clock_args(), token)?;
-        self.who.insert(self.pids.clock, None);
+        self.who.insert(self.pids.clock, Child::Clock);
+        match &self.opts.hosts {
+            Hosts::One => {}
+            Hosts::Local { k } => {
+                self.listen = format!("tcp/127.0.0.1:{}", free_port()?);
+                for host in 0..*k as u32 {
+                    if let Err(e) = self.start_bridge(host, false) {
+                        self.kill_all();
+                        return Err(e);
+                    }
+                }
+            }
+            Hosts::Remote { listen, .. } => {
+                self.listen = listen.clone();
+                if let Err(e) = self.start_bridge(0, false) {
+                    self.kill_all();
+                    return Err(e);
+                }
+            }
+        }
         // Test hook: the spawn of this agent fails, as a fork would at a process limit.
         let fail_at = std::env::var(FAIL_SPAWN_VAR)
             .ok()
             .and_then(|v| v.parse::<usize>().ok());
-        for id in 0..self.scenario.agents {
+        let local: Vec<usize> = self.blocks.iter().flat_map(|b| b.clone()).collect();
+        for &id in &local {
             let spawned = if fail_at == Some(id) {
                 Err(Error::Fault(format!(
                     "cannot start agent {id} ({FAIL_SPAWN_VAR})"
@@ -264,25 +429,40 @@ impl<'a> Supervision<'a> {
             match spawned {
                 Ok(pid) => {
                     self.pids.agents.insert(id, pid);
-                    self.who.insert(pid, Some(id));
+                    self.who.insert(pid, Child::Agent(id));
                 }
                 Err(e) => {
-                    for &pid in self.who.keys() {
-                        kill(pid, libc::SIGKILL);
-                    }
+                    self.kill_all();
                     return Err(e);
                 }
             }
         }
-        self.alive = self.scenario.agents;
+        self.alive = local.len();
         Ok(())
+    }
+
+    fn kill_all(&self) {
+        for &pid in self.who.keys() {
+            kill(pid, libc::SIGKILL);
+        }
     }
 
     /// A child exited.
     fn on_exit(&mut self, (pid, code, at): Exit, tell: &impl Fn(Control), ui: &mut dyn Observer) {
         match self.who.get(&pid).copied() {
-            Some(None) => self.clock_exit = Some((code, at)),
-            Some(Some(id)) => {
+            Some(Child::Clock) => self.clock_exit = Some((code, at)),
+            Some(Child::Bridge(host)) => {
+                self.bridges_alive -= 1;
+                if !self.interrupted {
+                    // A partition: the clock hears of it from the clock host's bridge
+                    // (or, if that one died, from its successor). A new bridge lets the
+                    // host's agents rejoin.
+                    ui.bridge_lost(host, pid, code);
+                    let after = Duration::from_millis(200);
+                    self.bridge_respawns.push((Instant::now() + after, host));
+                }
+            }
+            Some(Child::Agent(id)) => {
                 self.alive -= 1;
                 // Tell the clock at once: it leaves the roster from the next step.
                 tell(Control::Dead {
@@ -304,9 +484,24 @@ impl<'a> Supervision<'a> {
         }
     }
 
-    /// Restarts the agents whose respawn is due.
+    /// Restarts the agents and bridges whose respawn is due.
     fn respawn_due(&mut self, tell: &impl Fn(Control), ui: &mut dyn Observer) {
         let now = Instant::now();
+        let bridges: Vec<u32> = self
+            .bridge_respawns
+            .iter()
+            .filter(|(when, _)| *when <= now)
+            .map(|(_, h)| *h)
+            .collect();
+        self.bridge_respawns.retain(|(when, _)| *when > now);
+        for host in bridges {
+            match self.start_bridge(host, host == 0) {
+                Ok(()) => {
+                    let _ = write_pids(&self.opts.out, &self.pids);
+                }
+                Err(e) => ui.respawn_failed(self.blocks[host as usize].start, &e),
+            }
+        }
         let due: Vec<usize> = self
             .respawns
             .iter()
@@ -317,7 +512,7 @@ impl<'a> Supervision<'a> {
         for id in due {
             match spawn(&self.opts.exe, &self.agent_args(id, true), Some(self.token)) {
                 Ok(pid) => {
-                    self.who.insert(pid, Some(id));
+                    self.who.insert(pid, Child::Agent(id));
                     self.pids.agents.insert(id, pid);
                     // Kept current for whoever injects faults by hand.
                     let _ = write_pids(&self.opts.out, &self.pids);
@@ -367,33 +562,31 @@ impl<'a> Supervision<'a> {
     fn wind_down(&mut self, reaper: &Receiver<Exit>) -> u64 {
         if self.interrupted {
             // Agents still starting never saw a tick, so no stop tick either.
-            for pid in self.pids.agents.values() {
+            for pid in self.pids.agents.values().chain(self.pids.bridges.values()) {
                 kill(*pid, libc::SIGTERM);
             }
         }
         let deadline = Instant::now() + Duration::from_secs(2);
         let mut gone_ns = monotonic_ns();
-        while self.alive > 0 {
+        let mut forced = false;
+        while self.alive + self.bridges_alive > 0 {
             let left = deadline.saturating_duration_since(Instant::now());
-            match reaper.recv_timeout(left) {
-                Ok((pid, _, at)) if matches!(self.who.get(&pid), Some(Some(_))) => {
-                    self.alive -= 1;
-                    gone_ns = at;
-                }
-                Ok(_) => {}
+            let wait = if forced { Duration::from_secs(1) } else { left };
+            match reaper.recv_timeout(wait) {
+                Ok((pid, _, at)) => match self.who.get(&pid) {
+                    Some(Child::Agent(_)) => {
+                        self.alive -= 1;
+                        gone_ns = at;
+                    }
+                    Some(Child::Bridge(_)) => self.bridges_alive -= 1,
+                    _ => {}
+                },
+                Err(_) if forced => break,
                 Err(_) => {
-                    for pid in self.pids.agents.values() {
+                    for pid in self.pids.agents.values().chain(self.pids.bridges.values()) {
                         kill(*pid, libc::SIGKILL);
                     }
-                    while let Ok((pid, _, _)) = reaper.recv_timeout(Duration::from_secs(1)) {
-                        if matches!(self.who.get(&pid), Some(Some(_))) {
-                            self.alive -= 1;
-                        }
-                        if self.alive == 0 {
-                            break;
-                        }
-                    }
-                    break;
+                    forced = true;
                 }
             }
         }
@@ -417,6 +610,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         ))
         .into());
     }
+    opts.hosts.check(scenario.agents)?;
     preflight(scenario.agents)?;
     opts.clock_rt.check("--priority", "--affinity")?;
     opts.agent_rt

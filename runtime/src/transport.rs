@@ -23,12 +23,12 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::error::{Error, InputError, Result};
-use crate::wire::{WireControl, WireProgress, WireSample, WireTick};
+use crate::wire::{WireControl, WireProgress, WireSample, WireSignal, WireTick};
 
 pub type Svc = ipc::Service;
 
 /// Map any iceoryx2 error into ours, with context.
-pub(crate) fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Error + '_ {
+pub fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Error + '_ {
     move |e| Error::Ipc(format!("{what}: {e:?}"))
 }
 
@@ -54,15 +54,46 @@ pub fn check_run_name(run: &str) -> Result<(), InputError> {
     }
 }
 
-/// The iceoryx2 file prefix of a run: every file it makes in /dev/shm and
-/// /tmp/iceoryx2 starts with this. It ends in `.`, which no run name has, so no other
-/// run's prefix extends it (`a` and `a_x` are `iox2_swarmrt_a.` and `iox2_swarmrt_a_x.`).
+/// The iceoryx2 file prefix of a run's domain 0 (the clock's): every file it makes in
+/// /dev/shm and /tmp/iceoryx2 starts with this. It ends in `.`, which no run name has,
+/// so no other run's prefix extends it (`a` and `a_x` are `iox2_swarmrt_a.` and
+/// `iox2_swarmrt_a_x.`).
 pub fn file_prefix(run: &str) -> String {
-    format!("{PREFIX}{run}.")
+    file_prefix_in(run, 0)
+}
+
+/// The file prefix of a run's domain: domain 0 is `iox2_swarmrt_<run>.`, domain k > 0
+/// `iox2_swarmrt<k>_<run>.`. A domain is the processes of one host of the run (see
+/// `swarmrt-bridge`): its own prefix means its own services, nodes and files, which no
+/// other domain sees. No prefix extends another: each ends in `.`, and the characters
+/// after `iox2_swarmrt` (`_` against a digit) tell domain 0 from the others.
+pub fn file_prefix_in(run: &str, domain: u32) -> String {
+    if domain == 0 {
+        format!("{PREFIX}_{run}.")
+    } else {
+        format!("{PREFIX}{domain}_{run}.")
+    }
 }
 
 /// What every swarmrt file prefix starts with.
-const PREFIX: &str = "iox2_swarmrt_";
+const PREFIX: &str = "iox2_swarmrt";
+
+/// The run and domain of a swarmrt iceoryx2 file, from its name.
+fn parse_file_name(name: &str) -> Option<(&str, u32)> {
+    let rest = name.strip_prefix(PREFIX)?;
+    let (domain, rest) = match rest.strip_prefix('_') {
+        Some(r) => (0, r),
+        None => {
+            let (d, r) = rest.split_once('_')?;
+            let d: u32 = d.parse().ok().filter(|&d| d > 0)?;
+            (d, r)
+        }
+    };
+    // Run names have no '.': the first one after the prefix ends the name.
+    let (run, _) = rest.split_once('.')?;
+    check_run_name(run).ok()?;
+    Some((run, domain))
+}
 
 /// The iceoryx2 config of a run: defaults, with the run's own file prefix, and no
 /// search for dead nodes when a node is created or dropped or a service opened.
@@ -72,7 +103,12 @@ const PREFIX: &str = "iox2_swarmrt_";
 /// itself: a respawned agent cleans as it starts ([`config_cleaning`]), and the last
 /// process out removes everything ([`finish_run`]).
 pub fn config(run: &str) -> Result<Config> {
-    let mut config = config_cleaning(run)?;
+    config_in(run, 0)
+}
+
+/// [`config`] of one domain of the run.
+pub fn config_in(run: &str, domain: u32) -> Result<Config> {
+    let mut config = config_cleaning_in(run, domain)?;
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;
@@ -82,12 +118,18 @@ pub fn config(run: &str) -> Result<Config> {
 /// The run's config with iceoryx2's dead-node cleanup on: for a process that takes the
 /// place of a dead one (a respawned agent), whose ports would otherwise stay taken.
 pub fn config_cleaning(run: &str) -> Result<Config> {
+    config_cleaning_in(run, 0)
+}
+
+/// [`config_cleaning`] of one domain of the run.
+pub fn config_cleaning_in(run: &str, domain: u32) -> Result<Config> {
     check_run_name(run)?;
     // iceoryx2 warns on stderr that no config file was found; we configure in code.
     static QUIET: std::sync::Once = std::sync::Once::new();
     QUIET.call_once(|| set_log_level(LogLevel::Error));
     let mut config = Config::default();
-    config.global.prefix = FileName::new(file_prefix(run).as_bytes()).map_err(ipc("prefix"))?;
+    config.global.prefix =
+        FileName::new(file_prefix_in(run, domain).as_bytes()).map_err(ipc("prefix"))?;
     Ok(config)
 }
 
@@ -127,11 +169,22 @@ pub struct Services {
     pub state_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
     pub progress:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireProgress, ()>,
+    /// The clock host's bridge's control messages to the clock.
+    pub bridge_control:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireControl, ()>,
+    /// The clock's kills, freezes and thaws of agents on other hosts, to the bridge.
+    pub signal:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSignal, ()>,
 }
 
 impl Services {
     /// Opens (or creates) the run's services with limits for `agents` agents.
     pub fn open(node: &Node<Svc>, run: &str, agents: usize) -> Result<Self> {
+        Self::open_in(node, run, 0, agents)
+    }
+
+    /// [`Services::open`] in one domain of the run (the node must be of that domain).
+    pub fn open_in(node: &Node<Svc>, run: &str, domain: u32, agents: usize) -> Result<Self> {
         let ports = agents + SPARE;
         let nodes = agents + SPARE;
         let state = node
@@ -185,13 +238,37 @@ impl Services {
             .subscriber_max_buffer_size(4)
             .open_or_create()
             .map_err(ipc("progress service"))?;
+        // The same messages from the clock host's bridge (partitions, deaths on other
+        // hosts): its own service, so each way to the clock has exactly one publisher.
+        let bridge_control = node
+            .service_builder(&service_name(run, "bridge-control")?)
+            .publish_subscribe::<WireControl>()
+            .max_publishers(1)
+            .max_subscribers(SPARE)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(STATE_BUFFER.max(agents.min(1024)))
+            .history_size(0)
+            .open_or_create()
+            .map_err(ipc("bridge-control service"))?;
+        let signal = node
+            .service_builder(&service_name(run, "signal")?)
+            .publish_subscribe::<WireSignal>()
+            .max_publishers(SPARE)
+            .max_subscribers(SPARE)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(STATE_BUFFER.max(agents.min(1024)))
+            .history_size(0)
+            .open_or_create()
+            .map_err(ipc("signal service"))?;
         Ok(Services {
             state,
             control,
             tick,
-            tick_wake: crate::wake::TickWake::open(run)?,
+            tick_wake: crate::wake::TickWake::open_in(run, domain)?,
             state_ready,
             progress,
+            signal,
+            bridge_control,
         })
     }
 
@@ -304,9 +381,18 @@ pub fn reap_dead_nodes(config: &Config) -> Vec<String> {
     dead
 }
 
-/// Every file of the run still in /dev/shm or under /tmp/iceoryx2.
+/// Every file of the run (any domain) still in /dev/shm or under /tmp/iceoryx2.
 pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
-    let prefix = file_prefix(run);
+    leftovers(|r, _| r == run)
+}
+
+/// Every file of one domain of the run still in /dev/shm or under /tmp/iceoryx2.
+pub fn leftover_files_in(run: &str, domain: u32) -> Vec<std::path::PathBuf> {
+    leftovers(|r, d| r == run && d == domain)
+}
+
+/// The swarmrt files whose (run, domain) `which` picks.
+fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
     let mut stack = vec![
         std::path::PathBuf::from("/dev/shm"),
@@ -320,7 +406,9 @@ pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
             let path = e.path();
             if path.is_dir() && path.starts_with("/tmp/iceoryx2") {
                 stack.push(path);
-            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+            } else if parse_file_name(&e.file_name().to_string_lossy())
+                .is_some_and(|(r, d)| which(r, d))
+            {
                 found.push(path);
             }
         }
@@ -378,7 +466,31 @@ pub fn any_node_alive(config: &Config) -> bool {
 /// segment outlives its nodes by design). The prefix is the run's own, so no other run
 /// can be using them. Waits up to `patience` for live nodes to go. Returns what is left.
 pub fn finish_run(run: &str, patience: std::time::Duration) -> Result<Vec<std::path::PathBuf>> {
-    let config = config(run)?;
+    let until = std::time::Instant::now() + patience;
+    let mut domains: std::collections::BTreeSet<u32> = leftovers(|r, _| r == run)
+        .iter()
+        .filter_map(|p| domain_of(p))
+        .collect();
+    domains.insert(0);
+    for domain in domains {
+        let left = until.saturating_duration_since(std::time::Instant::now());
+        finish_domain(run, domain, left)?;
+    }
+    Ok(leftover_files(run))
+}
+
+fn domain_of(path: &std::path::Path) -> Option<u32> {
+    parse_file_name(&path.file_name()?.to_string_lossy()).map(|(_, d)| d)
+}
+
+/// [`finish_run`] for one domain of the run: what the last process out of a host
+/// does. Returns what is left of that domain.
+pub fn finish_domain(
+    run: &str,
+    domain: u32,
+    patience: std::time::Duration,
+) -> Result<Vec<std::path::PathBuf>> {
+    let config = config_in(run, domain)?;
     let until = std::time::Instant::now() + patience;
     loop {
         reap_dead_nodes(&config);
@@ -386,20 +498,21 @@ pub fn finish_run(run: &str, patience: std::time::Duration) -> Result<Vec<std::p
             break;
         }
         if std::time::Instant::now() >= until {
-            return Ok(leftover_files(run));
+            return Ok(leftover_files_in(run, domain));
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    for path in leftover_files(run) {
+    for path in leftover_files_in(run, domain) {
         let _ = std::fs::remove_file(path);
     }
-    Ok(leftover_files(run))
+    Ok(leftover_files_in(run, domain))
 }
 
 /// Every run that has files in /dev/shm or /tmp/iceoryx2 but no live node: cleans each
 /// (see [`finish_run`]) and returns their names.
 pub fn clean_all() -> Result<Vec<String>> {
     let mut runs = std::collections::BTreeSet::new();
+    let mut domains = std::collections::BTreeSet::new();
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
         let mut stack = vec![std::path::PathBuf::from(dir)];
         while let Some(d) = stack.pop() {
@@ -409,18 +522,17 @@ pub fn clean_all() -> Result<Vec<String>> {
                     continue;
                 }
                 let name = e.file_name().to_string_lossy().into_owned();
-                // Run names have no '.': the first one after the prefix ends the name.
-                if let Some((run, _)) = name.strip_prefix(PREFIX).and_then(|r| r.split_once('.')) {
-                    if check_run_name(run).is_ok() {
-                        runs.insert(run.to_string());
-                    }
+                if let Some((run, domain)) = parse_file_name(&name) {
+                    runs.insert(run.to_string());
+                    domains.insert((run.to_string(), domain));
                 }
             }
         }
     }
     let mut cleaned = Vec::new();
     for run in runs {
-        if any_node_alive(&config(&run)?) {
+        let mut of_run = domains.iter().filter(|(r, _)| *r == run);
+        if of_run.any(|(r, d)| config_in(r, *d).is_ok_and(|c| any_node_alive(&c))) {
             continue;
         }
         finish_run(&run, std::time::Duration::ZERO)?;
@@ -432,4 +544,42 @@ pub fn clean_all() -> Result<Vec<String>> {
 /// Removes what dead processes of the run left behind; returns the dead nodes' names.
 pub fn cleanup_run(run: &str) -> Result<Vec<String>> {
     Ok(reap_dead_nodes(&config(run)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_domain_has_a_prefix_no_other_run_or_domain_extends() {
+        assert_eq!(file_prefix("a"), "iox2_swarmrt_a.");
+        assert_eq!(file_prefix_in("a", 2), "iox2_swarmrt2_a.");
+        let names = [
+            ("a", 0),
+            ("a_x", 0),
+            ("a", 1),
+            ("a", 12),
+            ("1_a", 0),
+            ("x", 2),
+        ];
+        for (run, d) in names {
+            let p = file_prefix_in(run, d);
+            assert_eq!(
+                parse_file_name(&format!("{p}tick_wake")),
+                Some((run, d)),
+                "{p}"
+            );
+            for (other, e) in names {
+                if (other, e) != (run, d) {
+                    assert!(!file_prefix_in(other, e).starts_with(&p), "{p} extends");
+                }
+            }
+        }
+        assert_eq!(
+            parse_file_name("iox2_swarmrt0_a.x"),
+            None,
+            "domain 0 has no digit"
+        );
+        assert_eq!(parse_file_name("iox2_other_a.x"), None);
+    }
 }

@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 use crate::error::{Error, Result};
-use crate::transport::file_prefix;
+use crate::transport::file_prefix_in;
 
 /// The mapped word.
 pub struct TickWake {
@@ -33,7 +33,12 @@ const PAGE: usize = 4096;
 impl TickWake {
     /// Opens the run's word, creating it (zero) if no process of the run has yet.
     pub fn open(run: &str) -> Result<Self> {
-        let name = CString::new(format!("/{}tick_wake", file_prefix(run)))
+        Self::open_in(run, 0)
+    }
+
+    /// The word of one domain of the run.
+    pub fn open_in(run: &str, domain: u32) -> Result<Self> {
+        let name = CString::new(format!("/{}tick_wake", file_prefix_in(run, domain)))
             .map_err(|_| Error::Fault("run name with a NUL".into()))?;
         let os = |what: &str| {
             Error::Fault(format!(
@@ -126,6 +131,7 @@ impl Drop for TickWake {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::transport::file_prefix;
     use std::time::Instant;
 
     #[test]

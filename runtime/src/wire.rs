@@ -5,7 +5,7 @@
 //! the cores read: a tick's payload is borrowed as `&[StateSample]` without a copy.
 
 use iceoryx2::prelude::ZeroCopySend;
-use swarmrt_protocol::{ControlMessage, Progress, StateSample, TickHeader};
+use swarmrt_protocol::{ControlMessage, Progress, SignalMessage, StateSample, TickHeader};
 
 macro_rules! wire_type {
     ($(#[$doc:meta])* $wire:ident($inner:ty), $name:literal) => {
@@ -43,6 +43,12 @@ wire_type!(
     /// A progress report, clock → supervisor.
     WireProgress(Progress),
     "swarmrt::Progress"
+);
+
+wire_type!(
+    /// A kill, freeze or thaw of an agent on another host, clock → bridge.
+    WireSignal(SignalMessage),
+    "swarmrt::SignalMessage"
 );
 
 /// A tick's payload as the protocol's samples.

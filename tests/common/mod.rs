@@ -92,7 +92,16 @@ pub fn all_pids(dir: &Path) -> Vec<i32> {
         .collect();
     ids.sort();
     p.extend(ids.into_iter().map(|(_, pid)| pid));
+    if let Some(bridges) = v.get("bridges").and_then(|b| b.as_object()) {
+        p.extend(bridges.values().map(|x| x.as_i64().unwrap() as i32));
+    }
     p
+}
+
+/// A TCP port on loopback that nobody listens on now.
+pub fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
 }
 
 pub fn leftovers(run: &str) -> Vec<String> {

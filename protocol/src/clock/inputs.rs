@@ -51,9 +51,20 @@ impl ClockCore {
         if w.step == w.tick + 1 && w.t_woke_ns != 0 {
             if let Some(published) = self.ledger.published_ns(w.tick) {
                 let l = &mut self.latency;
-                l.record(Stage::Wake, w.t_woke_ns.saturating_sub(published));
+                // Another host's state: its bridges measured the network on each way;
+                // wake and publish keep only the iceoryx2 hops and the bridges' wake-ups.
+                let (net_tick, net_state) = if w.is(flags::REMOTE) {
+                    l.record(Stage::NetworkTick, u64::from(w.net_tick_ns));
+                    l.record(Stage::NetworkState, u64::from(w.net_state_ns));
+                    (u64::from(w.net_tick_ns), u64::from(w.net_state_ns))
+                } else {
+                    (0, 0)
+                };
+                let wake = w.t_woke_ns.saturating_sub(published);
+                l.record(Stage::Wake, wake.saturating_sub(net_tick));
                 l.record(Stage::Compute, w.t_computed_ns.saturating_sub(w.t_woke_ns));
-                l.record(Stage::Publish, now.saturating_sub(w.t_sent_ns));
+                let publish = now.saturating_sub(w.t_sent_ns);
+                l.record(Stage::Publish, publish.saturating_sub(net_state));
                 l.record_agent(j, now.saturating_sub(published));
             }
             self.late_by_its_stamp(j, &w, now);
@@ -185,6 +196,13 @@ impl ClockCore {
                     self.mark_dead(j, self.gathering(), Detection::Supervisor, died, now);
                 }
             }
+            Control::Partitioned { agent } => {
+                let j = agent as usize;
+                if j < self.cfg.agents {
+                    self.lost[j] = true;
+                    self.mark_dead(j, self.gathering(), Detection::Partition, now, now);
+                }
+            }
             Control::Respawned { agent, pid } => {
                 if (agent as usize) < self.cfg.agents {
                     self.faults.respawns += 1;
@@ -227,6 +245,8 @@ impl ClockCore {
             return;
         }
         self.faults.rejoins += 1;
+        self.lost[j] = false;
+        self.confirmed[j] = false;
         // Its old samples are history: rows restart from the rejoin step.
         self.rows.clear(j);
         self.latest[j] = StateSample::default();
@@ -318,8 +338,9 @@ impl ClockCore {
         now: u64,
     ) {
         if !self.roster.leave(j, step) {
-            // Out already (a scheduled kill): the supervisor confirms the exit.
-            if how == Detection::Supervisor {
+            // Out already (a scheduled kill): the supervisor confirms the exit, once
+            // (an agent on another host is reported by its bridge too).
+            if how == Detection::Supervisor && !std::mem::replace(&mut self.confirmed[j], true) {
                 let exit_ms = now.saturating_sub(died_ns) as f64 / 1e6;
                 self.event(
                     Event::ExitConfirmed {

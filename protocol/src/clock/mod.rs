@@ -125,6 +125,10 @@ pub struct ClockCore {
     next_stall: usize,
     /// Agents frozen by an injected stall.
     frozen: Vec<faults::Frozen>,
+    /// Agents out of the roster because their host was cut off (they may rejoin).
+    lost: Vec<bool>,
+    /// Agents whose exit after leaving the roster was confirmed (logged once).
+    confirmed: Vec<bool>,
     /// Each agent's extra compute in this tick (µs): the slow fault.
     extra_us: Vec<u32>,
     stop_requested: bool,
@@ -169,6 +173,8 @@ impl ClockCore {
             next_stall: 0,
             frozen: Vec::new(),
             extra_us: vec![0; n],
+            lost: vec![false; n],
+            confirmed: vec![false; n],
             stop_requested: false,
             t0: None,
             started_ns: None,
@@ -459,8 +465,17 @@ impl ClockCore {
                 flags::ALIVE
             } else {
                 0
-            };
+            }
+            | if self.lost[j] { flags::LOST } else { 0 };
+        w.net_tick_ns = 0;
+        w.net_state_ns = 0;
         w
+    }
+
+    /// Whether agent j's newest state came from another host (through a bridge): the
+    /// shell signals it through the bridge, and only the bridge can tell it is gone.
+    pub fn is_remote(&self, j: usize) -> bool {
+        self.latest.get(j).is_some_and(|w| w.is(flags::REMOTE))
     }
 
     /// The tick [`Poll::Publish`] asked for went out at `published_ns`.
@@ -530,6 +545,7 @@ impl ClockCore {
     pub fn suspects(&self, step: u64) -> Vec<(usize, u32)> {
         (0..self.cfg.agents)
             .filter(|&j| self.roster.is_alive(j) && self.roster.pid(j) != 0 && !self.has(j, step))
+            .filter(|&j| !self.is_remote(j))
             .map(|j| (j, self.roster.pid(j)))
             .collect()
     }

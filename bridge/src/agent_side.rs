@@ -1,0 +1,352 @@
+//! The bridge on an agent host (host k > 0).
+//!
+//! Down: Zenoh callbacks hand it the down frames and the clock host's liveliness
+//! through one channel. It republishes each tick on its domain's tick service as the
+//! clock would, with itself as the `clock_pid` and `TICK_BRIDGED` set, and wakes its
+//! agents; it carries out signals for its agents. If the clock host's bridge is gone
+//! for [`swarmrt_runtime::agent::BRIDGE_PATIENCE`], or says the clock is, it stops its
+//! agents with a stop tick.
+//!
+//! Up: a thread waits on the domain's state event, sends every state of its agents
+//! up, and reports an agent whose process is gone.
+
+use std::ops::Range;
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crossbeam::channel::{self, RecvTimeoutError};
+use swarmrt_protocol::{Signal, StateSample, TickHeader, TICK_BRIDGED, TICK_STOP};
+use swarmrt_runtime::agent::BRIDGE_PATIENCE;
+use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
+use swarmrt_runtime::transport::{self, ipc, Services};
+use swarmrt_runtime::wire::{monotonic_ns, WireSample, WireTick};
+use swarmrt_runtime::{Error, InputError, Result};
+use swarmrt_scenario::Scenario;
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+use crate::claims::{self, Claim};
+use crate::frame::{Down, StateStamps, Up};
+use crate::link::{self, zerr};
+use crate::BridgeOptions;
+
+enum Inbound {
+    Frame(Vec<u8>),
+    ClockHost(bool),
+}
+
+/// Each tick's way out as the two clocks read it (b - a), for the states that answer
+/// it; a ring of the last steps.
+struct TickRaw {
+    ring: Vec<(u64, i64)>,
+    same_clock: bool,
+}
+
+const RING: usize = 64;
+
+impl TickRaw {
+    fn get(&self, step: u64) -> i64 {
+        let (s, raw) = self.ring[step as usize % RING];
+        if s == step {
+            raw
+        } else {
+            0
+        }
+    }
+}
+
+/// What both threads share: the agents' pids (0: unknown or gone) and the tick stamps.
+struct Shared {
+    pids: Vec<AtomicU32>,
+    ticks: Mutex<TickRaw>,
+    done: AtomicBool,
+}
+
+pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
+    private_files();
+    let session = link::session(
+        &opts.endpoint,
+        opts.zenoh_config.as_deref(),
+        opts.connect_timeout,
+    )?;
+    let stop = stop_flag();
+    let run = opts.run.clone();
+    let own = Claim {
+        host: opts.host,
+        ids: opts.ids.clone(),
+    };
+    check_claim(&session, &run, &own, opts.connect_timeout)?;
+    let _token = session
+        .liveliness()
+        .declare_token(claims::token_key(&run, &own))
+        .wait()
+        .map_err(zerr("liveliness token"))?;
+    let (tx, rx) = channel::unbounded();
+    let frames = tx.clone();
+    let _down = session
+        .declare_subscriber(link::down_key(&run))
+        .callback(move |s| {
+            let _ = frames.send(Inbound::Frame(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("down subscriber"))?;
+    let _clock_host = session
+        .liveliness()
+        .declare_subscriber(format!("swarmrt/{run}/bridge/0/**"))
+        .history(true)
+        .callback(move |s| {
+            let _ = tx.send(Inbound::ClockHost(s.kind() == SampleKind::Put));
+        })
+        .wait()
+        .map_err(zerr("liveliness subscriber"))?;
+
+    let n = scenario.agents;
+    let shared = Arc::new(Shared {
+        pids: (0..n).map(|_| AtomicU32::new(0)).collect(),
+        ticks: Mutex::new(TickRaw {
+            ring: vec![(u64::MAX, 0); RING],
+            same_clock: false,
+        }),
+        done: AtomicBool::new(false),
+    });
+    let up = {
+        let (opts, shared) = (opts.clone(), shared.clone());
+        let up_pub = link::publisher(&session, link::up_key(&run, opts.host))?;
+        std::thread::Builder::new()
+            .name("bridge-up".into())
+            .spawn(move || up_loop(n, &opts, &up_pub, &shared))
+            .map_err(Error::Io)?
+    };
+    let result = down_loop(scenario, opts, &rx, &shared, &stop);
+    shared.done.store(true, Ordering::SeqCst);
+    let up_result = up
+        .join()
+        .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())));
+    drop((_down, _clock_host, _token, session));
+    // The last process of this host's domain out removes its files.
+    let _ = transport::finish_domain(&opts.run, opts.host, Duration::from_secs(2));
+    result.and(up_result)
+}
+
+/// Refuses to start if another bridge of the run already claims this host or any of
+/// these agents.
+fn check_claim(session: &zenoh::Session, run: &str, own: &Claim, wait: Duration) -> Result<()> {
+    let replies = session
+        .liveliness()
+        .get(claims::tokens(run))
+        .timeout(wait.min(Duration::from_secs(2)))
+        .wait()
+        .map_err(zerr("liveliness query"))?;
+    while let Ok(reply) = replies.recv() {
+        let Ok(sample) = reply.result() else { continue };
+        let Some(other) = claims::parse(run, sample.key_expr().as_str()) else {
+            continue;
+        };
+        let overlap = other.ids.start < own.ids.end && own.ids.start < other.ids.end;
+        if other.host == own.host || (overlap && other.host != 0) {
+            return Err(InputError::Other(format!(
+                "--ids {}..{}: host {} of run `{run}` already bridges agents {}..{} (give each host its own --host and --ids)",
+                own.ids.start, own.ids.end, other.host, other.ids.start, other.ids.end
+            ))
+            .into());
+        }
+        if overlap {
+            return Err(InputError::Other(format!(
+                "--ids {}..{}: the clock's host runs agents {}..{} itself",
+                own.ids.start, own.ids.end, other.ids.start, other.ids.end
+            ))
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// Zenoh → iceoryx2: ticks and signals.
+fn down_loop(
+    scenario: &Scenario,
+    opts: &BridgeOptions,
+    rx: &channel::Receiver<Inbound>,
+    shared: &Shared,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let n = scenario.agents;
+    let config = transport::config_in(&opts.run, opts.host)?;
+    let node = transport::node(&config, "bridge-down")?;
+    let services = Services::open_in(&node, &opts.run, opts.host, n)?;
+    let ticks = services.tick_publisher(n)?;
+    let wake = &services.tick_wake;
+    let me = std::process::id();
+    let boot = link::boot_id();
+    let hash = scenario.hash();
+    let publish = |mut header: TickHeader, entries: &[StateSample]| -> Result<u64> {
+        header.clock_pid = me;
+        header.flags |= TICK_BRIDGED;
+        let mut loan = ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
+        *loan.user_header_mut() = WireTick(header);
+        let sample =
+            loan.write_from_fn(|j| WireSample(entries.get(j).copied().unwrap_or_default()));
+        let out = monotonic_ns();
+        sample.send().map_err(ipc("send tick"))?;
+        wake.wake_all();
+        Ok(out)
+    };
+    let stop_agents = |last: Option<TickHeader>| -> Result<()> {
+        let header = TickHeader {
+            flags: TICK_STOP,
+            scenario_hash: hash,
+            agents: n as u32,
+            ..last.unwrap_or_default()
+        };
+        publish(header, &[])?;
+        wait_for_agents(&opts.ids, shared);
+        Ok(())
+    };
+    let mut last: Option<TickHeader> = None;
+    let mut lost_since: Option<Instant> = None;
+    loop {
+        if stop.load(Ordering::SeqCst) {
+            return Ok(());
+        }
+        let inbound = match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(i) => i,
+            Err(RecvTimeoutError::Timeout) => {
+                if lost_since.is_some_and(|t| t.elapsed() > BRIDGE_PATIENCE) {
+                    stop_agents(last)?;
+                    return Err(Error::Fault(format!(
+                        "host {}: the clock host's bridge has been gone for {BRIDGE_PATIENCE:?}; its agents were stopped",
+                        opts.host
+                    )));
+                }
+                continue;
+            }
+            Err(RecvTimeoutError::Disconnected) => return Ok(()),
+        };
+        match inbound {
+            Inbound::ClockHost(alive) => {
+                lost_since = if alive { None } else { Some(Instant::now()) };
+            }
+            Inbound::Frame(bytes) => {
+                match Down::decode(&bytes).map_err(|e| Error::Fault(e.to_string()))? {
+                    Down::Tick {
+                        header,
+                        stamps,
+                        entries,
+                    } => {
+                        let out = publish(header, &entries)?;
+                        if header.scenario_hash != hash {
+                            // Its agents refuse the tick themselves and exit.
+                            return Err(Error::Fault(format!(
+                            "host {}: this host's scenario differs from the clock's (give every host the same scenario and flags)",
+                            opts.host
+                        )));
+                        }
+                        if let Ok(mut t) = shared.ticks.lock() {
+                            t.ring[header.step as usize % RING] =
+                                (header.step, out as i64 - stamps.bridge_in_ns as i64);
+                            t.same_clock = stamps.boot == boot;
+                        }
+                        last = Some(header);
+                        if header.flags & TICK_STOP != 0 {
+                            wait_for_agents(&opts.ids, shared);
+                            return Ok(());
+                        }
+                    }
+                    Down::Signal(s) => {
+                        let j = s.agent as usize;
+                        let pid = shared.pids.get(j).map_or(0, |p| p.load(Ordering::SeqCst));
+                        if opts.ids.contains(&j) && pid != 0 {
+                            let sig = match s.signal() {
+                                Some(Signal::Kill) => libc::SIGKILL,
+                                Some(Signal::Freeze) => libc::SIGSTOP,
+                                Some(Signal::Thaw) => libc::SIGCONT,
+                                None => continue,
+                            };
+                            // SAFETY: plain syscall, to the process that sent agent j's states.
+                            unsafe { libc::kill(pid as libc::pid_t, sig) };
+                        }
+                    }
+                    Down::Stop => {
+                        stop_agents(last)?;
+                        return Err(Error::Fault(format!(
+                            "host {}: the clock is gone; this host's agents were stopped",
+                            opts.host
+                        )));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// After a stop tick: until every agent seen on this host has exited (up to 2 s).
+fn wait_for_agents(ids: &Range<usize>, shared: &Shared) {
+    let until = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < until {
+        let alive = ids.clone().any(|j| {
+            let pid = shared.pids[j].load(Ordering::SeqCst);
+            pid != 0 && !pid_gone(pid)
+        });
+        if !alive {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// iceoryx2 → Zenoh: this host's agents' states, and their deaths.
+fn up_loop(
+    n: usize,
+    opts: &BridgeOptions,
+    up: &zenoh::pubsub::Publisher<'static>,
+    shared: &Shared,
+) -> Result<()> {
+    let config = transport::config_in(&opts.run, opts.host)?;
+    let node = transport::node(&config, "bridge-up")?;
+    let services = Services::open_in(&node, &opts.run, opts.host, n)?;
+    let states = services.state_subscriber()?;
+    let ready = Services::listener(&services.state_ready)?;
+    let put = |u: Up| up.put(u.encode()).wait().map_err(zerr("put"));
+    let mut last_check = Instant::now();
+    while !shared.done.load(Ordering::SeqCst) {
+        transport::wait(&ready, Duration::from_millis(50))?;
+        while let Some(s) = states.receive().map_err(ipc("receive state"))? {
+            let bridge_in_ns = monotonic_ns();
+            let w = s.0;
+            drop(s);
+            let j = w.id as usize;
+            if !opts.ids.contains(&j) {
+                continue;
+            }
+            shared.pids[j].store(w.pid, Ordering::SeqCst);
+            let (tick_raw_ns, same_clock) = match shared.ticks.lock() {
+                Ok(t) if w.t_woke_ns != 0 => (t.get(w.tick), t.same_clock),
+                _ => (0, false),
+            };
+            put(Up::State {
+                sample: w,
+                stamps: StateStamps {
+                    tick_raw_ns,
+                    bridge_in_ns,
+                    same_clock: u32::from(same_clock),
+                    _pad: 0,
+                },
+            })?;
+        }
+        // Nobody reaps a hand-started agent: its bridge looks for it.
+        if last_check.elapsed() > Duration::from_millis(50) {
+            last_check = Instant::now();
+            for j in opts.ids.clone() {
+                let pid = shared.pids[j].load(Ordering::SeqCst);
+                if pid != 0 && pid_gone(pid) {
+                    shared.pids[j].store(0, Ordering::SeqCst);
+                    put(Up::Gone {
+                        agent: j as u32,
+                        pid,
+                    })?;
+                }
+            }
+        }
+    }
+    Ok(())
+}

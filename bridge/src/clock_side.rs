@@ -1,0 +1,310 @@
+//! The bridge on the clock's host (host 0).
+//!
+//! Down: it waits on the tick wake-up like an agent, and sends each newest tick (after
+//! the clock's signals for other hosts, so a kill lands before the tick it precedes)
+//! on the down key. If the clock's process is gone, it tells the other hosts to stop.
+//!
+//! Up: Zenoh callbacks hand it the other hosts' frames and the bridges' liveliness
+//! tokens through one channel; one thread republishes the states on the clock's state
+//! service and turns a lost token into `Control::Partitioned` for that host's agents.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use crossbeam::channel::{self, Receiver, RecvTimeoutError};
+use swarmrt_protocol::{flags, Control, ControlMessage, StateSample, TICK_STOP};
+use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
+use swarmrt_runtime::transport::{self, ipc, Services};
+use swarmrt_runtime::wire::{monotonic_ns, samples, WireControl, WireSample};
+use swarmrt_runtime::{Error, Result};
+use swarmrt_scenario::Scenario;
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+use crate::claims::{self, Claim, Claims};
+use crate::frame::{Down, TickStamps, Up};
+use crate::link::{self, zerr};
+use crate::offset::Offset;
+use crate::BridgeOptions;
+
+/// What the Zenoh callbacks hand the up thread.
+enum Inbound {
+    Frame { host: u32, bytes: Vec<u8> },
+    Claimed(Claim),
+    Unclaimed(Claim),
+}
+
+/// How long after the last tick the bridge checks that the clock still exists.
+const CLOCK_SILENCE: Duration = Duration::from_millis(200);
+
+/// After the stop tick, how long the bridge waits for the other hosts' bridges to end.
+const LINGER: Duration = Duration::from_secs(2);
+
+pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
+    private_files();
+    let session = link::session(
+        &opts.endpoint,
+        opts.zenoh_config.as_deref(),
+        opts.connect_timeout,
+    )?;
+    let stop = stop_flag();
+    let run = opts.run.clone();
+    let claims = Arc::new(Mutex::new(Claims::default()));
+    let (tx, rx) = channel::unbounded();
+    let own = Claim {
+        host: 0,
+        ids: opts.ids.clone(),
+    };
+    let _token = session
+        .liveliness()
+        .declare_token(claims::token_key(&run, &own))
+        .wait()
+        .map_err(zerr("liveliness token"))?;
+    let frames = tx.clone();
+    let _up = session
+        .declare_subscriber(link::up_all(&run))
+        .callback(move |s| {
+            if let Some(host) = link::host_of_up_key(s.key_expr().as_str()) {
+                let bytes = s.payload().to_bytes().into_owned();
+                let _ = frames.send(Inbound::Frame { host, bytes });
+            }
+        })
+        .wait()
+        .map_err(zerr("up subscriber"))?;
+    let r = run.clone();
+    let _bridges = session
+        .liveliness()
+        .declare_subscriber(claims::tokens(&run))
+        .history(true)
+        .callback(move |s| {
+            if let Some(c) = claims::parse(&r, s.key_expr().as_str()).filter(|c| c.host != 0) {
+                let _ = tx.send(match s.kind() {
+                    SampleKind::Put => Inbound::Claimed(c),
+                    SampleKind::Delete => Inbound::Unclaimed(c),
+                });
+            }
+        })
+        .wait()
+        .map_err(zerr("liveliness subscriber"))?;
+
+    let done = Arc::new(AtomicBool::new(false));
+    let up = {
+        let (scenario, opts, claims, done) =
+            (scenario.clone(), opts.clone(), claims.clone(), done.clone());
+        std::thread::Builder::new()
+            .name("bridge-up".into())
+            .spawn(move || up_loop(&scenario, &opts, &rx, &claims, &done))
+            .map_err(Error::Io)?
+    };
+    let result = down_loop(scenario, opts, &session, &claims, &stop);
+    done.store(true, Ordering::SeqCst);
+    let up_result = up
+        .join()
+        .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())));
+    result.and(up_result)
+}
+
+/// Ticks and signals, iceoryx2 → Zenoh.
+fn down_loop(
+    scenario: &Scenario,
+    opts: &BridgeOptions,
+    session: &zenoh::Session,
+    claims: &Mutex<Claims>,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let n = scenario.agents;
+    let config = transport::config_in(&opts.run, 0)?;
+    let node = transport::node(&config, "bridge-down")?;
+    let services = Services::open_in(&node, &opts.run, 0, n)?;
+    let ticks = services.tick_subscriber()?;
+    let signals = services
+        .signal
+        .subscriber_builder()
+        .create()
+        .map_err(ipc("signal subscriber"))?;
+    let down = link::publisher(session, link::down_key(&opts.run))?;
+    let put = |d: Down| down.put(d.encode()).wait().map_err(zerr("put"));
+    let boot = link::boot_id();
+    let wake = &services.tick_wake;
+    let mut seen = wake.current();
+    let mut last_tick = Instant::now();
+    let mut clock_pid = 0;
+    loop {
+        wake.wait(seen, Duration::from_millis(50));
+        seen = wake.current();
+        if stop.load(Ordering::SeqCst) {
+            return Ok(());
+        }
+        while let Some(s) = signals.receive().map_err(ipc("receive signal"))? {
+            put(Down::Signal(s.0))?;
+        }
+        let mut newest = None;
+        while let Some(t) = ticks.receive().map_err(ipc("receive tick"))? {
+            newest = Some(t);
+        }
+        let Some(tick) = newest else {
+            if clock_pid != 0 && last_tick.elapsed() > CLOCK_SILENCE && pid_gone(clock_pid) {
+                put(Down::Stop)?;
+                linger(claims);
+                return Err(Error::Fault(format!(
+                    "the clock (process {clock_pid}) is gone; the other hosts were told to stop"
+                )));
+            }
+            continue;
+        };
+        let bridge_in_ns = monotonic_ns();
+        let header = tick.user_header().0;
+        let entries: Vec<StateSample> = samples(tick.payload()).to_vec();
+        drop(tick);
+        clock_pid = header.clock_pid;
+        last_tick = Instant::now();
+        put(Down::Tick {
+            header,
+            stamps: TickStamps { bridge_in_ns, boot },
+            entries,
+        })?;
+        if header.flags & TICK_STOP != 0 {
+            linger(claims);
+            return Ok(());
+        }
+    }
+}
+
+/// After the stop: waits for the other hosts' bridges to end (they do once their
+/// agents have), so the stop has reached them before this session closes.
+fn linger(claims: &Mutex<Claims>) {
+    let until = Instant::now() + LINGER;
+    while Instant::now() < until {
+        if claims.lock().map(|c| c.is_empty()).unwrap_or(true) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// States and claims, Zenoh → iceoryx2.
+fn up_loop(
+    scenario: &Scenario,
+    opts: &BridgeOptions,
+    rx: &Receiver<Inbound>,
+    claims: &Mutex<Claims>,
+    done: &AtomicBool,
+) -> Result<()> {
+    let n = scenario.agents;
+    let config = transport::config_in(&opts.run, 0)?;
+    let node = transport::node(&config, "bridge-up")?;
+    let services = Services::open_in(&node, &opts.run, 0, n)?;
+    let states = services.state_publisher()?;
+    let ready = Services::notifier(&services.state_ready)?;
+    let control = services
+        .bridge_control
+        .publisher_builder()
+        .create()
+        .map_err(ipc("bridge-control publisher"))?;
+    let token = token().unwrap_or(0);
+    let tell = |c: Control| {
+        let m = ControlMessage {
+            token,
+            pid: std::process::id(),
+            ..ControlMessage::from(c)
+        };
+        let _ = control.send_copy(WireControl(m));
+        let _ = ready.notify();
+    };
+    if opts.rejoin {
+        // This bridge replaces a crashed one: what the other hosts answered meanwhile
+        // is lost. Their agents leave, and rejoin from the next tick they hear.
+        for j in (0..n).filter(|j| !opts.ids.contains(j)) {
+            tell(Control::Partitioned { agent: j as u32 });
+        }
+    }
+    let mut offsets = std::collections::HashMap::<u32, Offset>::new();
+    let mut refused = std::collections::HashSet::<(u32, u32)>::new();
+    while !done.load(Ordering::SeqCst) {
+        let inbound = match rx.recv_timeout(Duration::from_millis(50)) {
+            Ok(i) => i,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        match inbound {
+            Inbound::Frame { host, bytes } => match Up::decode(&bytes) {
+                Ok(Up::State { mut sample, stamps }) => {
+                    let owned = claims
+                        .lock()
+                        .is_ok_and(|c| c.owns(host, sample.id as usize));
+                    if !owned {
+                        if refused.insert((host, sample.id)) {
+                            eprintln!(
+                                "bridge: host {host} sent a state of agent {}, which it does not claim; refused",
+                                sample.id
+                            );
+                        }
+                        continue;
+                    }
+                    let bridge_out_ns = monotonic_ns();
+                    sample.flags |= flags::REMOTE;
+                    sample.token = token;
+                    if stamps.tick_raw_ns != 0 {
+                        let state_raw = bridge_out_ns as i64 - stamps.bridge_in_ns as i64;
+                        let ways = offsets.entry(host).or_default().exchange(
+                            stamps.tick_raw_ns,
+                            state_raw,
+                            stamps.same_clock == 1,
+                        );
+                        sample.net_tick_ns = ways.tick_ns.min(u32::MAX as u64) as u32;
+                        sample.net_state_ns = ways.state_ns.min(u32::MAX as u64) as u32;
+                        for t in [
+                            &mut sample.t_woke_ns,
+                            &mut sample.t_computed_ns,
+                            &mut sample.t_sent_ns,
+                        ] {
+                            *t = t.saturating_add_signed(ways.shift_ns);
+                        }
+                    }
+                    let loan = states.loan_uninit().map_err(ipc("loan state"))?;
+                    loan.write_payload(WireSample(sample))
+                        .send()
+                        .map_err(ipc("send state"))?;
+                    ready.notify().map_err(ipc("notify clock"))?;
+                }
+                Ok(Up::Gone { agent, pid }) => {
+                    if claims.lock().is_ok_and(|c| c.owns(host, agent as usize)) {
+                        tell(Control::Dead {
+                            agent,
+                            pid,
+                            exited_ns: monotonic_ns(),
+                        });
+                    }
+                }
+                Err(e) => {
+                    if refused.insert((host, u32::MAX)) {
+                        eprintln!("bridge: host {host}: {e}");
+                    }
+                }
+            },
+            Inbound::Claimed(c) => {
+                let taken = claims.lock().map(|mut all| all.add(c.clone()));
+                if let Ok(Err(other)) = taken {
+                    eprintln!(
+                        "bridge: host {} claims agents {}..{}, which host {} has; its states are refused",
+                        c.host, c.ids.start, c.ids.end, other.host
+                    );
+                }
+                if let Some(j) = c.ids.clone().find(|&j| j >= n) {
+                    eprintln!(
+                        "bridge: host {} claims agent {j}, but the run has {n}",
+                        c.host
+                    );
+                }
+            }
+            Inbound::Unclaimed(c) => {
+                let lost = claims.lock().ok().and_then(|mut all| all.remove(&c));
+                for j in lost.into_iter().flatten().filter(|&j| j < n) {
+                    tell(Control::Partitioned { agent: j as u32 });
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,85 @@
+//! One swarm across machines: iceoryx2 inside a host, Zenoh between hosts.
+//!
+//! Every host of a run is one iceoryx2 domain (its own file prefix, see
+//! `swarmrt_runtime::transport::file_prefix_in`): its agents talk zero-copy shared
+//! memory exactly as on one machine. One bridge process per host carries the run's
+//! traffic between domains over Zenoh:
+//! - on the clock's host (host 0), [`clock_side`] takes every tick in from iceoryx2 and
+//!   sends it down to the other hosts; it republishes their agents' states on the
+//!   clock's state service, stamped with the network time of each way; it tells the
+//!   clock when a host is cut off (its bridge's liveliness token ends);
+//! - on every other host, [`agent_side`] republishes the ticks on its domain's tick
+//!   service and wakes its agents; it sends their states up; it carries out the
+//!   clock's kills, freezes and thaws of its agents, and reports the ones that die.
+//!
+//! The bytes on the wire are the protocol's fixed-size `#[repr(C)]` messages
+//! ([`frame`]); the rules of each piece are pure and tested ([`frame`], [`offset`],
+//! [`claims`]); the two sides are thin shells around them.
+
+pub mod agent_side;
+pub mod claims;
+pub mod clock_side;
+pub mod frame;
+pub mod link;
+pub mod offset;
+
+use std::ops::Range;
+use std::path::PathBuf;
+use std::time::Duration;
+
+pub use link::Endpoint;
+use swarmrt_runtime::Result;
+use swarmrt_scenario::Scenario;
+
+/// How a bridge runs.
+#[derive(Clone, Debug)]
+pub struct BridgeOptions {
+    pub run: String,
+    /// This host's number: 0 is the clock's; it is also the iceoryx2 domain.
+    pub host: u32,
+    /// The agents of this host.
+    pub ids: Range<usize>,
+    pub endpoint: Endpoint,
+    /// A Zenoh config file to start from (TLS, other transports); the endpoint and
+    /// scouting settings are applied on top.
+    pub zenoh_config: Option<PathBuf>,
+    /// A `Connect` that reaches nobody within this is an error.
+    pub connect_timeout: Duration,
+    /// The clock host's bridge restarted after a crash: the other hosts' states of the
+    /// ticks it missed are lost, so their agents leave the roster and rejoin.
+    pub rejoin: bool,
+}
+
+impl BridgeOptions {
+    pub fn new(run: &str, host: u32, ids: Range<usize>, endpoint: Endpoint) -> Self {
+        BridgeOptions {
+            run: run.to_string(),
+            host,
+            ids,
+            endpoint,
+            zenoh_config: None,
+            connect_timeout: Duration::from_secs(5),
+            rejoin: false,
+        }
+    }
+}
+
+/// Runs the bridge of `opts.host` until the run ends (Ok), it is stopped (Ok), or the
+/// other side is lost for good (Err).
+pub fn run_bridge(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
+    swarmrt_runtime::transport::check_run_name(&opts.run)?;
+    let n = scenario.agents;
+    if opts.ids.start >= opts.ids.end || opts.ids.end > n {
+        return Err(swarmrt_runtime::InputError::range(
+            "--ids",
+            format!("{}..{}", opts.ids.start, opts.ids.end),
+            format!("must be a non-empty range A..B within 0..{n}"),
+        )
+        .into());
+    }
+    if opts.host == 0 {
+        clock_side::run(scenario, opts)
+    } else {
+        agent_side::run(scenario, opts)
+    }
+}

@@ -1,0 +1,96 @@
+//! `swarmrt agent --ids A..B`: the agents of one host of a run over several machines,
+//! started together by hand beside that host's bridge. Still one OS process per agent:
+//! this process only starts them, forwards Ctrl-C, waits for them all, and, as the
+//! last of the host's processes, removes the domain's files.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use swarmrt_scenario::Scenario;
+
+use crate::agent::AgentExit;
+use crate::error::{Error, InputError, Result};
+use crate::process::{spawn, spawn_reaper, stop_flag};
+use crate::transport;
+
+/// The agents of one host.
+#[derive(Clone, Debug)]
+pub struct HostAgents {
+    pub run: String,
+    pub host: u32,
+    pub ids: Range<usize>,
+    /// `agent` flags every process gets (scenario, run, host, ...); each adds `--id`.
+    pub agent_args: Vec<String>,
+}
+
+/// Starts every agent of `h` and waits for them. Ok when each ended cleanly.
+pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
+    if h.ids.end > scenario.agents {
+        return Err(InputError::range(
+            "--ids",
+            format!("{}..{}", h.ids.start, h.ids.end),
+            format!("must be within 0..{}", scenario.agents),
+        )
+        .into());
+    }
+    let exe = std::env::current_exe()?;
+    let stop = stop_flag();
+    let mut children = BTreeMap::new();
+    for id in h.ids.clone() {
+        let mut args = vec!["agent".to_string()];
+        args.extend(h.agent_args.iter().cloned());
+        args.extend(["--id".into(), id.to_string()]);
+        match spawn(&exe, &args, None) {
+            Ok(pid) => {
+                children.insert(pid, id);
+            }
+            Err(e) => {
+                for pid in children.keys() {
+                    // SAFETY: plain syscall on our own child.
+                    unsafe { libc::kill(*pid as libc::pid_t, libc::SIGTERM) };
+                }
+                return Err(e);
+            }
+        }
+    }
+    let reaper = spawn_reaper();
+    let mut failed = Vec::new();
+    let mut forwarded = false;
+    let mut left = children.len();
+    while left > 0 {
+        if stop.load(Ordering::SeqCst) && !forwarded {
+            forwarded = true;
+            for pid in children.keys() {
+                // SAFETY: as above.
+                unsafe { libc::kill(*pid as libc::pid_t, libc::SIGTERM) };
+            }
+        }
+        if let Ok((pid, code, _)) = reaper.recv_timeout(Duration::from_millis(50)) {
+            if let Some(id) = children.get(&pid) {
+                left -= 1;
+                if code != 0 && code != 130 {
+                    failed.push((*id, code));
+                }
+            }
+        }
+    }
+    let _ = transport::finish_domain(&h.run, h.host, Duration::from_secs(2));
+    if forwarded {
+        return Ok(AgentExit::Interrupted);
+    }
+    if failed.is_empty() {
+        Ok(AgentExit::Stopped)
+    } else {
+        let list: Vec<String> = failed
+            .iter()
+            .map(|(id, c)| format!("{id} (exit {c})"))
+            .collect();
+        Err(Error::Fault(format!(
+            "agents {} of host {} failed; each said why above",
+            list.join(", "),
+            h.host
+        )))
+    }
+}

@@ -1,0 +1,462 @@
+//! One swarm over several hosts: iceoryx2 domains on this machine joined only by their
+//! bridges over Zenoh (loopback TCP), as `run --hosts K` and as started by hand.
+
+mod common;
+
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use common::*;
+
+/// `swarmrt run ARGS` under a unique run name into a fresh directory; returns the
+/// output, the directory and the run name.
+fn run_hosts(
+    tmp: &tempfile::TempDir,
+    args: &[&str],
+) -> (std::process::Output, std::path::PathBuf, String) {
+    let name = unique("hosts");
+    let dir = out(tmp, &name);
+    let mut a = vec!["run"];
+    a.extend_from_slice(args);
+    a.extend([
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    (run(&a), dir, name)
+}
+
+fn hash(dir: &std::path::Path) -> String {
+    summary(dir)["trajectory_sha256"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+#[test]
+fn a_swarm_over_two_hosts_steps_exactly_like_simulate() {
+    let tmp = tempdir();
+    for scenario in ["nominal-fda", "perturbed-fda"] {
+        // Lockstep, paced at dt: the first 2 s.
+        let (o, dir, name) = run_hosts(
+            &tmp,
+            &[
+                scenario,
+                "--hosts",
+                "2",
+                "--mode",
+                "lockstep",
+                "--duration",
+                "2",
+            ],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(
+            hash(&dir),
+            simulate_hash(&tmp, &[scenario, "--duration", "2"])
+        );
+        let s = summary(&dir);
+        let stages = &s["latency"]["stages"];
+        assert!(
+            stages["network_tick"]["count"].as_u64().unwrap() > 0,
+            "{stages}"
+        );
+        assert!(stages["network_state"]["count"].as_u64().unwrap() > 0);
+        assert_clean(&dir, &name);
+        // Fast: the whole scenario.
+        let (o, dir, name) = run_hosts(&tmp, &[scenario, "--hosts", "2", "--mode", "fast"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(hash(&dir), simulate_hash(&tmp, &[scenario]), "{scenario}");
+        assert_clean(&dir, &name);
+    }
+}
+
+#[test]
+fn kills_on_other_hosts_go_through_their_bridges_and_stay_bit_identical() {
+    let tmp = tempdir();
+    // 10 agents over 3 hosts: 0..3 with the clock, 3..6, 6..10. Agent 7 and agent 4 are
+    // on other hosts, agent 1 on the clock's.
+    let kills = ["--kill", "7@0.5", "--kill", "4@1", "--kill", "1@1.5"];
+    let mut args = vec![
+        "perturbed-fda",
+        "--hosts",
+        "3",
+        "--mode",
+        "fast",
+        "--duration",
+        "3",
+    ];
+    args.extend(kills);
+    let (o, dir, name) = run_hosts(&tmp, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut sim = vec!["perturbed-fda", "--duration", "3"];
+    sim.extend(kills);
+    assert_eq!(hash(&dir), simulate_hash(&tmp, &sim));
+    let ev = events(&dir);
+    for agent in [7, 4, 1] {
+        assert!(
+            ev.iter()
+                .any(|e| e["event"] == "exit_confirmed" && e["agent"] == agent),
+            "agent {agent}'s process was killed: {ev:?}"
+        );
+    }
+    assert_clean(&dir, &name);
+}
+
+#[test]
+fn a_killed_bridge_is_a_partition_and_its_agents_rejoin_through_the_next() {
+    let tmp = tempdir();
+    let (mut child, dir, name) = start_run(
+        &tmp,
+        "partition",
+        &[
+            "perturbed-fda",
+            "--hosts",
+            "2",
+            "--mode",
+            "realtime",
+            "--duration",
+            "5",
+        ],
+    );
+    wait_for_pids(&dir);
+    let bridge = wait_for(|| {
+        let v = json(&dir.join("pids.json"));
+        v["bridges"]["1"].as_i64()
+    })
+    .expect("the bridge of host 1");
+    // Well into the run: every agent has been stepping for a while.
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: SIGKILL to the bridge this test's run started.
+    unsafe { libc::kill(bridge as i32, libc::SIGKILL) };
+    let status = wait_timeout(&mut child, Duration::from_secs(30));
+    assert!(status.success(), "the run goes on through a partition");
+    let ev = events(&dir);
+    let left: Vec<u64> = ev
+        .iter()
+        .filter(|e| e["event"] == "death_detected" && e["detected_by"] == "partition")
+        .map(|e| e["agent"].as_u64().unwrap())
+        .collect();
+    assert_eq!(left, vec![5, 6, 7, 8, 9], "host 1's agents left: {ev:?}");
+    // All in one step: the loss is known at once (the bridge's TCP link closes).
+    let steps: Vec<u64> = ev
+        .iter()
+        .filter(|e| e["detected_by"] == "partition")
+        .map(|e| e["step"].as_u64().unwrap())
+        .collect();
+    assert!(steps.windows(2).all(|w| w[0] == w[1]), "{steps:?}");
+    let rejoined: Vec<u64> = ev
+        .iter()
+        .filter(|e| e["event"] == "rejoin")
+        .map(|e| e["agent"].as_u64().unwrap())
+        .collect();
+    assert_eq!(rejoined.len(), 5, "every agent of host 1 rejoined: {ev:?}");
+    let s = summary(&dir);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["faults"]["rejoins"], 5);
+    // The same agent processes went on: none was restarted.
+    assert_eq!(s["faults"]["respawns"], 0);
+    assert_clean(&dir, &name);
+}
+
+#[test]
+fn a_killed_clock_stops_the_agents_of_every_host_within_a_second() {
+    let tmp = tempdir();
+    let (o, dir, name) = run_hosts(
+        &tmp,
+        &[
+            "perturbed-fda",
+            "--hosts",
+            "2",
+            "--duration",
+            "5",
+            "--kill-clock-at",
+            "1",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    let after_ms: f64 = err
+        .split("every agent had exited ")
+        .nth(1)
+        .and_then(|r| r.split(" ms").next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(after_ms < 1000.0, "{err}");
+    assert_clean(&dir, &name);
+}
+
+/// The multi-machine form on one machine: `run --remote` on the clock's host; a bridge
+/// and `agent --ids` started by hand as host 1.
+#[test]
+fn hand_started_hosts_join_a_run_over_a_listening_bridge() {
+    let tmp = tempdir();
+    let name = unique("remote");
+    let dir = out(&tmp, &name);
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let run_child = swarmrt()
+        .args([
+            "run",
+            "perturbed-fda",
+            "--mode",
+            "lockstep",
+            "--duration",
+            "1",
+        ])
+        .args([
+            "--remote", "6..10", "--listen", &listen, "--run", &name, "--quiet",
+        ])
+        .args(["--no-plots", "--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The same scenario and flags as the clock's host.
+    let host1 = [
+        "perturbed-fda",
+        "--duration",
+        "1",
+        "--run",
+        &name,
+        "--host",
+        "1",
+    ];
+    let mut bridge = swarmrt()
+        .arg("bridge")
+        .args(host1)
+        .args(["--ids", "6..10", "--connect", &listen])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut agents = swarmrt()
+        .arg("agent")
+        .args(host1)
+        .args(["--ids", "6..10"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let o = run_child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(wait_timeout(&mut bridge, Duration::from_secs(10)).success());
+    assert!(wait_timeout(&mut agents, Duration::from_secs(10)).success());
+    assert_eq!(
+        hash(&dir),
+        simulate_hash(&tmp, &["perturbed-fda", "--duration", "1"])
+    );
+    assert_clean(&dir, &name);
+}
+
+#[test]
+fn bad_hosts_each_get_one_clear_line() {
+    let tmp = tempdir();
+    let name = unique("bad");
+    // Nobody listens there: the bridge gives up after --connect-timeout.
+    let unreachable = format!("tcp/127.0.0.1:{}", free_port());
+    let t0 = Instant::now();
+    let o = run(&[
+        "bridge",
+        "perturbed-fda",
+        "--run",
+        &name,
+        "--host",
+        "1",
+        "--ids",
+        "5..10",
+        "--connect",
+        &unreachable,
+        "--connect-timeout",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("cannot reach a bridge at tcp/127.0.0.1:"),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(t0.elapsed() < Duration::from_secs(10));
+    // Not an endpoint.
+    let o = run(&[
+        "bridge",
+        "perturbed-fda",
+        "--run",
+        &name,
+        "--ids",
+        "5..10",
+        "--connect",
+        "nowhere",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("--connect = nowhere: must be a Zenoh endpoint"),
+        "{}",
+        stderr(&o)
+    );
+    // Ids out of the run.
+    let o = run(&[
+        "bridge",
+        "perturbed-fda",
+        "--run",
+        &name,
+        "--ids",
+        "5..11",
+        "--connect",
+        &unreachable,
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--ids = 5..11: must be a non-empty range A..B within 0..10"));
+    // A split the run cannot have.
+    for (flags, says) in [
+        (vec!["--hosts", "11"], "--hosts = 11: must be in 1..=10"),
+        (
+            vec!["--remote", "3..7", "--listen", "tcp/127.0.0.1:1"],
+            "--remote = 3..7: must be A..10",
+        ),
+        (
+            vec!["--remote", "3..10", "--listen", "nowhere"],
+            "--listen = nowhere",
+        ),
+    ] {
+        let mut args = vec!["run", "perturbed-fda", "--out"];
+        let d = out(&tmp, &unique("bad"));
+        args.push(d.to_str().unwrap());
+        args.extend(flags);
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+        assert!(!d.exists(), "nothing is created for a bad split");
+    }
+}
+
+#[test]
+fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refused() {
+    let tmp = tempdir();
+    let name = unique("claims");
+    let dir = out(&tmp, &name);
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let mut run_child = swarmrt()
+        .args([
+            "run",
+            "perturbed-fda",
+            "--mode",
+            "lockstep",
+            "--startup-timeout",
+            "4",
+        ])
+        .args([
+            "--remote", "6..10", "--listen", &listen, "--run", &name, "--quiet",
+        ])
+        .args(["--no-plots", "--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let bridge = |host: &str, ids: &str, seed: &str| {
+        swarmrt()
+            .args([
+                "bridge",
+                "perturbed-fda",
+                "--run",
+                &name,
+                "--host",
+                host,
+                "--ids",
+                ids,
+            ])
+            .args(["--seed", seed, "--connect", &listen])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut first = bridge("1", "6..10", "0");
+    std::thread::sleep(Duration::from_millis(1500));
+    let second = bridge("2", "8..10", "0").wait_with_output().unwrap();
+    assert_eq!(second.status.code(), Some(2));
+    let err = stderr(&second);
+    assert!(err.contains("host 1 of run"), "{err}");
+    assert!(err.contains("already bridges agents 6..10"), "{err}");
+    // The host's agents never appear: the clock names them at its start-up timeout.
+    let o = wait_timeout(&mut run_child, Duration::from_secs(30));
+    assert_eq!(o.code(), Some(1));
+    let _ = wait_timeout(&mut first, Duration::from_secs(10));
+    let ev = events(&dir);
+    assert!(
+        ev.iter()
+            .any(|e| e["event"] == "startup_timeout"
+                && e["missing"] == serde_json::json!([6, 7, 8, 9])),
+        "{ev:?}"
+    );
+    assert_clean(&dir, &name);
+
+    // A bridge whose scenario differs from the clock's stops at the first tick.
+    let name = unique("mismatch");
+    let dir = out(&tmp, &name);
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let mut run_child = swarmrt()
+        .args([
+            "run",
+            "perturbed-fda",
+            "--mode",
+            "lockstep",
+            "--startup-timeout",
+            "4",
+        ])
+        .args([
+            "--duration",
+            "1",
+            "--remote",
+            "9..10",
+            "--listen",
+            &listen,
+            "--run",
+            &name,
+        ])
+        .args(["--quiet", "--no-plots", "--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let host1 = [
+        "perturbed-fda",
+        "--run",
+        &name,
+        "--host",
+        "1",
+        "--seed",
+        "7",
+    ];
+    let mismatched = swarmrt()
+        .arg("bridge")
+        .args(host1)
+        .args(["--ids", "9..10", "--connect", &listen])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let agents = swarmrt()
+        .arg("agent")
+        .args(host1)
+        .args(["--ids", "9..10"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let b = mismatched.wait_with_output().unwrap();
+    assert_eq!(b.status.code(), Some(1));
+    assert!(
+        stderr(&b).contains("this host's scenario differs from the clock's"),
+        "{}",
+        stderr(&b)
+    );
+    let a = agents.wait_with_output().unwrap();
+    assert!(!a.status.success());
+    assert!(
+        stderr(&a).contains("scenario differs from the clock's"),
+        "{}",
+        stderr(&a)
+    );
+    // The clock's host goes on without that host.
+    wait_timeout(&mut run_child, Duration::from_secs(30));
+    assert_clean(&dir, &name);
+}
