@@ -516,6 +516,9 @@ pub struct BridgeArgs {
     /// Replaces a dead bridge of the clock's host (set by `run`).
     #[arg(long, hide = true)]
     pub rejoin: bool,
+    /// With --listen: write the endpoint listened on here (for port 0; set by `run`).
+    #[arg(long, hide = true)]
+    pub endpoint_file: Option<PathBuf>,
 }
 
 impl BridgeArgs {
@@ -545,6 +548,7 @@ impl BridgeArgs {
         opts.zenoh_config = self.zenoh_config.clone();
         opts.connect_timeout = Duration::from_secs_f64(self.connect_timeout);
         opts.rejoin = self.rejoin;
+        opts.endpoint_file = self.endpoint_file.clone();
         swarmrt_bridge::run_bridge(&scenario, &opts)
     }
 }

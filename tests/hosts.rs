@@ -69,9 +69,25 @@ fn a_swarm_over_two_hosts_steps_exactly_like_simulate() {
         // Fast: the whole scenario.
         let (o, dir, name) = run_hosts(&tmp, &[scenario, "--hosts", "2", "--mode", "fast"]);
         assert!(o.status.success(), "{}", stderr(&o));
-        assert_eq!(hash(&dir), simulate_hash(&tmp, &[scenario]), "{scenario}");
+        let ev = std::fs::read_to_string(dir.join("events.jsonl")).unwrap_or_default();
+        let says = format!("{scenario}: {}\nevents: {ev}", stderr(&o));
+        assert_eq!(hash(&dir), simulate_hash(&tmp, &[scenario]), "{says}");
         assert_clean(&dir, &name);
     }
+}
+
+#[test]
+fn a_host_of_many_agents_loses_no_state_in_the_bridges_burst() {
+    // Each step the clock host's bridge republishes 30 states at once: more than a
+    // single agent's queue at the clock holds.
+    let tmp = tempdir();
+    let args = ["nominal-fda", "--agents", "60", "--duration", "2"];
+    let mut run_args = args.to_vec();
+    run_args.extend(["--hosts", "2", "--mode", "fast"]);
+    let (o, dir, name) = run_hosts(&tmp, &run_args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(hash(&dir), simulate_hash(&tmp, &args));
+    assert_clean(&dir, &name);
 }
 
 #[test]

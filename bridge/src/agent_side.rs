@@ -179,7 +179,13 @@ fn down_loop(
     let me = std::process::id();
     let boot = link::boot_id();
     let hash = scenario.hash();
-    let publish = |mut header: TickHeader, entries: &[StateSample]| -> Result<u64> {
+    // `bridge_in_ns`: the clock host's bridge's in-stamp of this tick (0: none). The
+    // tick's way out is stored before the tick goes out: an agent may answer at once.
+    let publish = |mut header: TickHeader,
+                   entries: &[StateSample],
+                   bridge_in_ns: u64,
+                   same_clock: bool|
+     -> Result<()> {
         header.clock_pid = me;
         header.flags |= TICK_BRIDGED;
         let mut loan = ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
@@ -187,9 +193,16 @@ fn down_loop(
         let sample =
             loan.write_from_fn(|j| WireSample(entries.get(j).copied().unwrap_or_default()));
         let out = monotonic_ns();
+        if bridge_in_ns != 0 {
+            if let Ok(mut t) = shared.ticks.lock() {
+                t.ring[header.step as usize % RING] =
+                    (header.step, out as i64 - bridge_in_ns as i64);
+                t.same_clock = same_clock;
+            }
+        }
         sample.send().map_err(ipc("send tick"))?;
         wake.wake_all();
-        Ok(out)
+        Ok(())
     };
     let stop_agents = |last: Option<TickHeader>| -> Result<()> {
         let header = TickHeader {
@@ -198,7 +211,7 @@ fn down_loop(
             agents: n as u32,
             ..last.unwrap_or_default()
         };
-        publish(header, &[])?;
+        publish(header, &[], 0, false)?;
         wait_for_agents(&opts.ids, shared);
         Ok(())
     };
@@ -233,18 +246,13 @@ fn down_loop(
                         stamps,
                         entries,
                     } => {
-                        let out = publish(header, &entries)?;
+                        publish(header, &entries, stamps.bridge_in_ns, stamps.boot == boot)?;
                         if header.scenario_hash != hash {
                             // Its agents refuse the tick themselves and exit.
                             return Err(Error::Fault(format!(
                             "host {}: this host's scenario differs from the clock's (give every host the same scenario and flags)",
                             opts.host
                         )));
-                        }
-                        if let Ok(mut t) = shared.ticks.lock() {
-                            t.ring[header.step as usize % RING] =
-                                (header.step, out as i64 - stamps.bridge_in_ns as i64);
-                            t.same_clock = stamps.boot == boot;
                         }
                         last = Some(header);
                         if header.flags & TICK_STOP != 0 {

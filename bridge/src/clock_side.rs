@@ -48,6 +48,10 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         opts.zenoh_config.as_deref(),
         opts.connect_timeout,
     )?;
+    if let Some(path) = &opts.endpoint_file {
+        let endpoint = link::listening_endpoint(&opts.endpoint)?;
+        std::fs::write(path, format!("{endpoint}\n"))?;
+    }
     let stop = stop_flag();
     let run = opts.run.clone();
     let claims = Arc::new(Mutex::new(Claims::default()));
@@ -99,10 +103,11 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     };
     let result = down_loop(scenario, opts, &session, &claims, &stop);
     done.store(true, Ordering::SeqCst);
-    let up_result = up
-        .join()
-        .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())));
-    result.and(up_result)
+    // With the clock gone, the up thread may wait on the clock's full queue for good:
+    // the process ends without it.
+    result?;
+    up.join()
+        .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())))
 }
 
 /// Ticks and signals, iceoryx2 → Zenoh.
@@ -195,7 +200,7 @@ fn up_loop(
     let config = transport::config_in(&opts.run, 0)?;
     let node = transport::node(&config, "bridge-up")?;
     let services = Services::open_in(&node, &opts.run, 0, n)?;
-    let states = services.state_publisher()?;
+    let states = services.bridge_state_publisher()?;
     let ready = Services::notifier(&services.state_ready)?;
     let control = services
         .bridge_control

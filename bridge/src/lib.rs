@@ -48,6 +48,9 @@ pub struct BridgeOptions {
     /// The clock host's bridge restarted after a crash: the other hosts' states of the
     /// ticks it missed are lost, so their agents leave the roster and rejoin.
     pub rejoin: bool,
+    /// A listening bridge writes the endpoint it listens on here (with the port the
+    /// kernel picked for port 0), then a newline.
+    pub endpoint_file: Option<PathBuf>,
 }
 
 impl BridgeOptions {
@@ -60,6 +63,7 @@ impl BridgeOptions {
             zenoh_config: None,
             connect_timeout: Duration::from_secs(5),
             rejoin: false,
+            endpoint_file: None,
         }
     }
 }

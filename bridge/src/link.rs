@@ -141,3 +141,45 @@ pub fn boot_id() -> u64 {
         (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
     })
 }
+
+/// The endpoint this process listens on: `Listen`'s own, with the port the kernel chose
+/// when it asked for port 0, found in /proc as the one TCP socket of this process in
+/// LISTEN state on that address.
+pub fn listening_endpoint(endpoint: &Endpoint) -> Result<String> {
+    let Endpoint::Listen(e) = endpoint else {
+        return Err(Error::Fault("only a listening bridge has a port".into()));
+    };
+    let Some(base) = e.strip_suffix(":0") else {
+        return Ok(e.clone());
+    };
+    let ours: std::collections::HashSet<String> = std::fs::read_dir("/proc/self/fd")?
+        .flatten()
+        .filter_map(|f| std::fs::read_link(f.path()).ok())
+        .filter_map(|l| {
+            let l = l.to_string_lossy().into_owned();
+            l.strip_prefix("socket:[")?
+                .strip_suffix(']')
+                .map(str::to_string)
+        })
+        .collect();
+    for table in ["/proc/self/net/tcp", "/proc/self/net/tcp6"] {
+        let text = std::fs::read_to_string(table).unwrap_or_default();
+        for line in text.lines().skip(1) {
+            // sl local_address rem_address st tx:rx tr:tm retrnsmt uid timeout inode
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() < 10 || f[3] != "0A" || !ours.contains(f[9]) {
+                continue;
+            }
+            if let Some(port) = f[1]
+                .rsplit(':')
+                .next()
+                .and_then(|p| u16::from_str_radix(p, 16).ok())
+            {
+                return Ok(format!("{base}:{port}"));
+            }
+        }
+    }
+    Err(Error::Fault(format!(
+        "listening on {e}, but no listening socket found"
+    )))
+}

@@ -72,6 +72,8 @@ impl ClockOptions {
 /// The clock's ports.
 struct Ports {
     states: Subscriber<Svc, WireSample, ()>,
+    /// The other hosts' states, through the bridge.
+    bridged: Subscriber<Svc, WireSample, ()>,
     control: Subscriber<Svc, WireControl, ()>,
     bridge_control: Subscriber<Svc, WireControl, ()>,
     ready: iceoryx2::port::listener::Listener<Svc>,
@@ -85,6 +87,7 @@ impl Ports {
     fn open(services: &Services, agents: usize) -> Result<Self> {
         Ok(Ports {
             states: services.state_subscriber()?,
+            bridged: services.bridge_state_subscriber(agents)?,
             control: services.control_subscriber()?,
             bridge_control: services
                 .bridge_control
@@ -118,10 +121,12 @@ impl Ports {
         {
             core.on_control_message(&c.0, monotonic_ns());
         }
-        while let Some(sample) = self.states.receive().map_err(ipc("receive state"))? {
-            let w = sample.0;
-            drop(sample);
-            core.on_state(w, monotonic_ns());
+        for states in [&self.states, &self.bridged] {
+            while let Some(sample) = states.receive().map_err(ipc("receive state"))? {
+                let w = sample.0;
+                drop(sample);
+                core.on_state(w, monotonic_ns());
+            }
         }
         Ok(())
     }

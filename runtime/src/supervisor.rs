@@ -124,10 +124,34 @@ impl Hosts {
     }
 }
 
-/// A free TCP port on loopback for the bridges of a `Hosts::Local` run.
-fn free_port() -> Result<u16> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0")?;
-    Ok(l.local_addr()?.port())
+/// Where the clock host's bridge of a `Hosts::Local` run writes the endpoint it
+/// listens on: it binds port 0 and the kernel picks, so two runs never race for a port.
+fn endpoint_file(out: &Path) -> PathBuf {
+    out.join(".bridge-endpoint")
+}
+
+/// Waits for the endpoint the clock host's bridge listens on.
+fn read_endpoint(out: &Path, bridge: u32) -> Result<String> {
+    let until = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Ok(text) = std::fs::read_to_string(endpoint_file(out)) {
+            if text.ends_with('\n') {
+                let _ = std::fs::remove_file(endpoint_file(out));
+                return Ok(text.trim().to_string());
+            }
+        }
+        if crate::process::pid_gone(bridge) {
+            return Err(Error::Fault(
+                "the clock host's bridge exited before it listened".into(),
+            ));
+        }
+        if Instant::now() > until {
+            return Err(Error::Fault(
+                "the clock host's bridge did not listen within 10 s".into(),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 impl RunOptions {
@@ -328,7 +352,16 @@ impl<'a> Supervision<'a> {
         args.extend([self.pids.run.clone(), "--host".into(), host.to_string()]);
         args.extend(["--ids".into(), format!("{}..{}", ids.start, ids.end)]);
         let side = if host == 0 { "--listen" } else { "--connect" };
-        args.extend([side.into(), self.listen.clone()]);
+        if self.listen.is_empty() {
+            // The first clock-host bridge of a local run: any free port, told back.
+            args.extend([side.into(), "tcp/127.0.0.1:0".into()]);
+            args.extend([
+                "--endpoint-file".into(),
+                endpoint_file(&self.opts.out).display().to_string(),
+            ]);
+        } else {
+            args.extend([side.into(), self.listen.clone()]);
+        }
         if rejoin {
             args.push("--rejoin".into());
         }
@@ -397,8 +430,17 @@ impl<'a> Supervision<'a> {
         match &self.opts.hosts {
             Hosts::One => {}
             Hosts::Local { k } => {
-                self.listen = format!("tcp/127.0.0.1:{}", free_port()?);
-                for host in 0..*k as u32 {
+                let listening = self
+                    .start_bridge(0, false)
+                    .and_then(|()| read_endpoint(&self.opts.out, self.pids.bridges[&0]));
+                match listening {
+                    Ok(endpoint) => self.listen = endpoint,
+                    Err(e) => {
+                        self.kill_all();
+                        return Err(e);
+                    }
+                }
+                for host in 1..*k as u32 {
                     if let Err(e) = self.start_bridge(host, false) {
                         self.kill_all();
                         return Err(e);

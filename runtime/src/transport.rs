@@ -151,6 +151,11 @@ pub fn node(config: &Config, name: &str) -> Result<Node<Svc>> {
 /// publish several catch-up steps at once).
 const STATE_BUFFER: usize = 16;
 
+/// The clock's queue of the other hosts' states: four steps of every agent.
+fn bridge_state_buffer(agents: usize) -> usize {
+    (4 * agents).max(STATE_BUFFER)
+}
+
 /// Head-room for the supervisor and a hand-started extra process on every service.
 const SPARE: usize = 4;
 
@@ -169,6 +174,9 @@ pub struct Services {
     pub state_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
     pub progress:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireProgress, ()>,
+    /// The other hosts' states, from the clock host's bridge to the clock.
+    pub bridge_state:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSample, ()>,
     /// The clock host's bridge's control messages to the clock.
     pub bridge_control:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireControl, ()>,
@@ -250,6 +258,21 @@ impl Services {
             .history_size(0)
             .open_or_create()
             .map_err(ipc("bridge-control service"))?;
+        // The other hosts' states, from the clock host's bridge: one publisher that
+        // sends a whole host's states in a burst, so its queue holds several steps of
+        // every agent, and a full queue makes the bridge wait instead of dropping a
+        // state (a lost state would stall a lockstep run).
+        let bridge_state = node
+            .service_builder(&service_name(run, "bridge-state")?)
+            .publish_subscribe::<WireSample>()
+            .max_publishers(1)
+            .max_subscribers(SPARE)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(bridge_state_buffer(agents))
+            .enable_safe_overflow(false)
+            .history_size(0)
+            .open_or_create()
+            .map_err(ipc("bridge-state service"))?;
         let signal = node
             .service_builder(&service_name(run, "signal")?)
             .publish_subscribe::<WireSignal>()
@@ -269,7 +292,30 @@ impl Services {
             progress,
             signal,
             bridge_control,
+            bridge_state,
         })
+    }
+
+    /// The clock's subscriber of the other hosts' states.
+    pub fn bridge_state_subscriber(
+        &self,
+        agents: usize,
+    ) -> Result<Subscriber<Svc, WireSample, ()>> {
+        self.bridge_state
+            .subscriber_builder()
+            .buffer_size(bridge_state_buffer(agents))
+            .create()
+            .map_err(ipc("bridge-state subscriber"))
+    }
+
+    /// The clock host's bridge's publisher of the other hosts' states: it waits when
+    /// the clock's queue is full.
+    pub fn bridge_state_publisher(&self) -> Result<Publisher<Svc, WireSample, ()>> {
+        self.bridge_state
+            .publisher_builder()
+            .backpressure_strategy(iceoryx2::prelude::BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(ipc("bridge-state publisher"))
     }
 
     pub fn state_publisher(&self) -> Result<Publisher<Svc, WireSample, ()>> {

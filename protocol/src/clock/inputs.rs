@@ -53,7 +53,8 @@ impl ClockCore {
                 let l = &mut self.latency;
                 // Another host's state: its bridges measured the network on each way;
                 // wake and publish keep only the iceoryx2 hops and the bridges' wake-ups.
-                let (net_tick, net_state) = if w.is(flags::REMOTE) {
+                let measured = w.net_tick_ns != 0 || w.net_state_ns != 0;
+                let (net_tick, net_state) = if w.is(flags::REMOTE) && measured {
                     l.record(Stage::NetworkTick, u64::from(w.net_tick_ns));
                     l.record(Stage::NetworkState, u64::from(w.net_state_ns));
                     (u64::from(w.net_tick_ns), u64::from(w.net_state_ns))
