@@ -311,6 +311,28 @@ fn bad_hosts_each_get_one_clear_line() {
         "{}",
         stderr(&o)
     );
+    // A Zenoh config file that is not one.
+    let bad = out(&tmp, "bad.json5");
+    std::fs::write(&bad, "not json {").unwrap();
+    let o = run(&[
+        "bridge",
+        "perturbed-fda",
+        "--run",
+        &name,
+        "--ids",
+        "5..10",
+        "--connect",
+        &unreachable,
+        "--zenoh-config",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("bad.json5: not a Zenoh config"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
     // Ids out of the run.
     let o = run(&[
         "bridge",

@@ -61,7 +61,7 @@ pub fn session(
     let mut c = match config_file {
         Some(path) => Config::from_file(path).map_err(|e| InputError::Parse {
             file: path.display().to_string(),
-            message: format!("not a Zenoh config: {e}"),
+            message: format!("not a Zenoh config: {}", one_line(&e)),
         })?,
         None => Config::default(),
     };
@@ -93,9 +93,10 @@ pub fn session(
         }
     }
     zenoh::open(c).wait().map_err(|e| match endpoint {
-        Endpoint::Listen(a) => Error::Fault(format!("cannot listen on {a}: {e}")),
+        Endpoint::Listen(a) => Error::Fault(format!("cannot listen on {a}: {}", one_line(&e))),
         Endpoint::Connect(a) => Error::Fault(format!(
-            "cannot reach a bridge at {a} within {timeout:?} (is the clock host's bridge listening there?): {e}"
+            "cannot reach a bridge at {a} within {timeout:?} (is the clock host's bridge listening there?): {}",
+            one_line(&e)
         )),
     })
 }
@@ -130,7 +131,15 @@ pub fn publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
 }
 
 pub fn zerr<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> Error + '_ {
-    move |e| Error::Fault(format!("zenoh: {what}: {e}"))
+    move |e| Error::Fault(format!("zenoh: {what}: {}", one_line(&e)))
+}
+
+/// A Zenoh error as one line: its text without the source location Zenoh appends
+/// (` at /path/to/zenoh/src/…:LINE.`) and with its line breaks folded.
+fn one_line(e: &impl std::fmt::Display) -> String {
+    let text = e.to_string();
+    let text = text.split(" at /").next().unwrap_or_default();
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 /// This machine's boot id folded to 64 bits (FNV-1a): equal on two bridges exactly
