@@ -8,25 +8,39 @@ use std::time::{Duration, Instant};
 
 use common::*;
 
-/// `swarmrt run ARGS` under a unique run name into a fresh directory; returns the
-/// output, the directory and the run name.
-fn run_hosts(
+/// `run perturbed-fda --mode lockstep --remote REMOTE` under a unique name, its bridge
+/// listening on a free loopback port, with `flags`; stderr piped. Returns the child,
+/// the directory, the run name and the endpoint.
+fn start_clock_host(
     tmp: &tempfile::TempDir,
-    args: &[&str],
-) -> (std::process::Output, std::path::PathBuf, String) {
-    let name = unique("hosts");
+    prefix: &str,
+    remote: &str,
+    flags: &[&str],
+) -> (std::process::Child, std::path::PathBuf, String, String) {
+    let name = unique(prefix);
     let dir = out(tmp, &name);
-    let mut a = vec!["run"];
-    a.extend_from_slice(args);
-    a.extend([
-        "--quiet",
-        "--no-plots",
-        "--run",
-        &name,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    (run(&a), dir, name)
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let child = swarmrt()
+        .args(["run", "perturbed-fda", "--mode", "lockstep"])
+        .args(flags)
+        .args(["--remote", remote, "--listen", &listen, "--run", &name])
+        .args(["--quiet", "--no-plots", "--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    (child, dir, name, listen)
+}
+
+/// `swarmrt WHAT HOST_ARGS EXTRA` (a hand-started bridge or agents), stderr piped.
+fn start_host(what: &str, host_args: &[&str], extra: &[&str]) -> std::process::Child {
+    swarmrt()
+        .arg(what)
+        .args(host_args)
+        .args(extra)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 fn hash(dir: &std::path::Path) -> String {
@@ -41,8 +55,9 @@ fn a_swarm_over_two_hosts_steps_exactly_like_simulate() {
     let tmp = tempdir();
     for scenario in ["nominal-fda", "perturbed-fda"] {
         // Lockstep, paced at dt: the first 2 s.
-        let (o, dir, name) = run_hosts(
+        let (o, dir, name) = run_to_end(
             &tmp,
+            "hosts",
             &[
                 scenario,
                 "--hosts",
@@ -67,7 +82,8 @@ fn a_swarm_over_two_hosts_steps_exactly_like_simulate() {
         assert!(stages["network_state"]["count"].as_u64().unwrap() > 0);
         assert_clean(&dir, &name);
         // Fast: the whole scenario.
-        let (o, dir, name) = run_hosts(&tmp, &[scenario, "--hosts", "2", "--mode", "fast"]);
+        let (o, dir, name) =
+            run_to_end(&tmp, "hosts", &[scenario, "--hosts", "2", "--mode", "fast"]);
         assert!(o.status.success(), "{}", stderr(&o));
         let ev = std::fs::read_to_string(dir.join("events.jsonl")).unwrap_or_default();
         let says = format!("{scenario}: {}\nevents: {ev}", stderr(&o));
@@ -84,7 +100,7 @@ fn a_host_of_many_agents_loses_no_state_in_the_bridges_burst() {
     let args = ["nominal-fda", "--agents", "60", "--duration", "2"];
     let mut run_args = args.to_vec();
     run_args.extend(["--hosts", "2", "--mode", "fast"]);
-    let (o, dir, name) = run_hosts(&tmp, &run_args);
+    let (o, dir, name) = run_to_end(&tmp, "hosts", &run_args);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(hash(&dir), simulate_hash(&tmp, &args));
     assert_clean(&dir, &name);
@@ -106,7 +122,7 @@ fn kills_on_other_hosts_go_through_their_bridges_and_stay_bit_identical() {
         "3",
     ];
     args.extend(kills);
-    let (o, dir, name) = run_hosts(&tmp, &args);
+    let (o, dir, name) = run_to_end(&tmp, "hosts", &args);
     assert!(o.status.success(), "{}", stderr(&o));
     let mut sim = vec!["perturbed-fda", "--duration", "3"];
     sim.extend(kills);
@@ -181,8 +197,9 @@ fn a_killed_bridge_is_a_partition_and_its_agents_rejoin_through_the_next() {
 #[test]
 fn a_killed_clock_stops_the_agents_of_every_host_within_a_second() {
     let tmp = tempdir();
-    let (o, dir, name) = run_hosts(
+    let (o, dir, name) = run_to_end(
         &tmp,
+        "hosts",
         &[
             "perturbed-fda",
             "--hosts",
@@ -210,26 +227,8 @@ fn a_killed_clock_stops_the_agents_of_every_host_within_a_second() {
 #[test]
 fn hand_started_hosts_join_a_run_over_a_listening_bridge() {
     let tmp = tempdir();
-    let name = unique("remote");
-    let dir = out(&tmp, &name);
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let run_child = swarmrt()
-        .args([
-            "run",
-            "perturbed-fda",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "1",
-        ])
-        .args([
-            "--remote", "6..10", "--listen", &listen, "--run", &name, "--quiet",
-        ])
-        .args(["--no-plots", "--out", dir.to_str().unwrap()])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let (run_child, dir, name, listen) =
+        start_clock_host(&tmp, "remote", "6..10", &["--duration", "1"]);
     // The same scenario and flags as the clock's host.
     let host1 = [
         "perturbed-fda",
@@ -240,20 +239,8 @@ fn hand_started_hosts_join_a_run_over_a_listening_bridge() {
         "--host",
         "1",
     ];
-    let mut bridge = swarmrt()
-        .arg("bridge")
-        .args(host1)
-        .args(["--ids", "6..10", "--connect", &listen])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut agents = swarmrt()
-        .arg("agent")
-        .args(host1)
-        .args(["--ids", "6..10"])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut bridge = start_host("bridge", &host1, &["--ids", "6..10", "--connect", &listen]);
+    let mut agents = start_host("agent", &host1, &["--ids", "6..10"]);
     let o = run_child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(wait_timeout(&mut bridge, Duration::from_secs(10)).success());
@@ -372,42 +359,19 @@ fn bad_hosts_each_get_one_clear_line() {
 #[test]
 fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refused() {
     let tmp = tempdir();
-    let name = unique("claims");
-    let dir = out(&tmp, &name);
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let mut run_child = swarmrt()
-        .args([
-            "run",
-            "perturbed-fda",
-            "--mode",
-            "lockstep",
-            "--startup-timeout",
-            "4",
-        ])
-        .args([
-            "--remote", "6..10", "--listen", &listen, "--run", &name, "--quiet",
-        ])
-        .args(["--no-plots", "--out", dir.to_str().unwrap()])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let (mut run_child, dir, name, listen) =
+        start_clock_host(&tmp, "claims", "6..10", &["--startup-timeout", "4"]);
     let bridge = |host: &str, ids: &str, seed: &str| {
-        swarmrt()
-            .args([
-                "bridge",
-                "perturbed-fda",
-                "--run",
-                &name,
-                "--host",
-                host,
-                "--ids",
-                ids,
-            ])
-            .args(["--seed", seed, "--connect", &listen])
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
+        let host_args = [
+            "perturbed-fda",
+            "--run",
+            &name,
+            "--host",
+            host,
+            "--seed",
+            seed,
+        ];
+        start_host("bridge", &host_args, &["--ids", ids, "--connect", &listen])
     };
     let mut first = bridge("1", "6..10", "0");
     std::thread::sleep(Duration::from_millis(1500));
@@ -430,33 +394,12 @@ fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refuse
     assert_clean(&dir, &name);
 
     // A bridge whose scenario differs from the clock's stops at the first tick.
-    let name = unique("mismatch");
-    let dir = out(&tmp, &name);
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let mut run_child = swarmrt()
-        .args([
-            "run",
-            "perturbed-fda",
-            "--mode",
-            "lockstep",
-            "--startup-timeout",
-            "4",
-        ])
-        .args([
-            "--duration",
-            "1",
-            "--remote",
-            "9..10",
-            "--listen",
-            &listen,
-            "--run",
-            &name,
-        ])
-        .args(["--quiet", "--no-plots", "--out", dir.to_str().unwrap()])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let (mut run_child, dir, name, listen) = start_clock_host(
+        &tmp,
+        "mismatch",
+        "9..10",
+        &["--startup-timeout", "4", "--duration", "1"],
+    );
     let host1 = [
         "perturbed-fda",
         "--run",
@@ -466,20 +409,8 @@ fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refuse
         "--seed",
         "7",
     ];
-    let mismatched = swarmrt()
-        .arg("bridge")
-        .args(host1)
-        .args(["--ids", "9..10", "--connect", &listen])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let agents = swarmrt()
-        .arg("agent")
-        .args(host1)
-        .args(["--ids", "9..10"])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mismatched = start_host("bridge", &host1, &["--ids", "9..10", "--connect", &listen]);
+    let agents = start_host("agent", &host1, &["--ids", "9..10"]);
     let b = mismatched.wait_with_output().unwrap();
     assert_eq!(b.status.code(), Some(1));
     assert!(

@@ -5,25 +5,14 @@
 mod common;
 use common::*;
 
-/// `swarmrt run ARGS` to the end under a unique run name; the run directory and output.
-fn run_to_end(
+/// `swarmrt run ARGS` to the end; the run directory and output, once the run is
+/// checked clean.
+fn run_clean(
     tmp: &tempfile::TempDir,
     prefix: &str,
     args: &[&str],
 ) -> (std::path::PathBuf, std::process::Output) {
-    let name = unique(prefix);
-    let dir = out(tmp, &name);
-    let mut all = vec!["run"];
-    all.extend_from_slice(args);
-    all.extend([
-        "--quiet",
-        "--no-plots",
-        "--run",
-        &name,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    let o = run(&all);
+    let (o, dir, name) = run_to_end(tmp, prefix, args);
     assert_clean(&dir, &name);
     (dir, o)
 }
@@ -35,7 +24,7 @@ fn count(dir: &std::path::Path, kind: &str) -> usize {
 #[test]
 fn a_late_agent_misses_its_deadlines_and_most_often() {
     let tmp = tempdir();
-    let (dir, o) = run_to_end(
+    let (dir, o) = run_clean(
         &tmp,
         "late",
         &[
@@ -91,7 +80,7 @@ fn a_hung_agent_is_reported_as_a_stall_and_waited_for_or_dropped() {
         "2:hang:10:1500",
     ];
     // wait: lockstep keeps waiting, so the trajectory is still simulate's.
-    let (dir, o) = run_to_end(
+    let (dir, o) = run_clean(
         &tmp,
         "hang-wait",
         &[&scenario[..], &["--stall-timeout", "500ms"]].concat(),
@@ -129,7 +118,7 @@ fn a_hung_agent_is_reported_as_a_stall_and_waited_for_or_dropped() {
     .success());
     assert_eq!(s["trajectory_sha256"], summary(&sim)["trajectory_sha256"]);
     // drop: it leaves the roster and the run goes on without it.
-    let (dir, o) = run_to_end(
+    let (dir, o) = run_clean(
         &tmp,
         "hang-drop",
         &[
@@ -150,7 +139,7 @@ fn a_hung_agent_is_reported_as_a_stall_and_waited_for_or_dropped() {
 #[test]
 fn an_agent_publishing_nan_is_refused_and_nobody_perceives_it() {
     let tmp = tempdir();
-    let (dir, o) = run_to_end(
+    let (dir, o) = run_clean(
         &tmp,
         "nan",
         &[
@@ -207,7 +196,7 @@ fn an_agent_publishing_nan_is_refused_and_nobody_perceives_it() {
 #[test]
 fn an_agent_that_exits_early_is_found_and_the_run_completes() {
     let tmp = tempdir();
-    let (dir, o) = run_to_end(
+    let (dir, o) = run_clean(
         &tmp,
         "exit",
         &[
@@ -252,7 +241,7 @@ fn a_run_whose_agents_all_die_ends_at_once_with_exit_1() {
     ];
     args.extend(["--kill", "0@0.5s", "--kill", "1@0.5s", "--kill", "2@0.5s"]);
     let started = std::time::Instant::now();
-    let (dir, o) = run_to_end(&tmp, "alldead", &args);
+    let (dir, o) = run_clean(&tmp, "alldead", &args);
     assert!(
         started.elapsed() < std::time::Duration::from_secs(5),
         "{:?}",

@@ -77,11 +77,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         ids: opts.ids.clone(),
     };
     check_claim(&session, &run, &own, opts.connect_timeout)?;
-    let _token = session
-        .liveliness()
-        .declare_token(claims::token_key(&run, &own))
-        .wait()
-        .map_err(zerr("liveliness token"))?;
+    let _token = claims::declare(&session, &run, &own)?;
     let (tx, rx) = channel::unbounded();
     let frames = tx.clone();
     let _down = session
@@ -143,7 +139,7 @@ fn check_claim(session: &zenoh::Session, run: &str, own: &Claim, wait: Duration)
         let Some(other) = claims::parse(run, sample.key_expr().as_str()) else {
             continue;
         };
-        let overlap = other.ids.start < own.ids.end && own.ids.start < other.ids.end;
+        let overlap = claims::overlap(&other, own);
         if other.host == own.host || (overlap && other.host != 0) {
             return Err(InputError::Other(format!(
                 "--ids {}..{}: host {} of run `{run}` already bridges agents {}..{} (give each host its own --host and --ids)",

@@ -19,6 +19,20 @@ pub fn token_key(run: &str, claim: &Claim) -> String {
     )
 }
 
+/// Declares this bridge's claim; it lasts as long as the token is kept.
+pub fn declare(
+    session: &zenoh::Session,
+    run: &str,
+    claim: &Claim,
+) -> swarmrt_runtime::Result<zenoh::liveliness::LivelinessToken> {
+    use zenoh::Wait;
+    session
+        .liveliness()
+        .declare_token(token_key(run, claim))
+        .wait()
+        .map_err(crate::link::zerr("liveliness token"))
+}
+
 /// Every bridge token of the run.
 pub fn tokens(run: &str) -> String {
     format!("swarmrt/{run}/bridge/**")
@@ -72,16 +86,13 @@ impl Claims {
             .any(|c| c.host == host && c.ids.contains(&id))
     }
 
-    pub fn of_host(&self, host: u32) -> Option<&Claim> {
-        self.live.iter().find(|c| c.host == host)
-    }
-
     pub fn is_empty(&self) -> bool {
         self.live.is_empty()
     }
 }
 
-fn overlap(a: &Claim, b: &Claim) -> bool {
+/// Whether two claims share an agent.
+pub fn overlap(a: &Claim, b: &Claim) -> bool {
     a.ids.start < b.ids.end && b.ids.start < a.ids.end
 }
 

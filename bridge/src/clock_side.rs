@@ -60,11 +60,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         host: 0,
         ids: opts.ids.clone(),
     };
-    let _token = session
-        .liveliness()
-        .declare_token(claims::token_key(&run, &own))
-        .wait()
-        .map_err(zerr("liveliness token"))?;
+    let _token = claims::declare(&session, &run, &own)?;
     let frames = tx.clone();
     let _up = session
         .declare_subscriber(link::up_all(&run))

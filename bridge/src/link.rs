@@ -31,8 +31,9 @@ pub enum Endpoint {
 }
 
 /// All of Zenoh's runtimes on one thread handed over to the caller: measured on this
-/// machine, this mattered more than any QoS flag (loopback p50 140-183 µs with the
-/// default runtime, 101-107 µs with this).
+/// machine before this bridge was written (not remeasured with it), this mattered more
+/// than any QoS flag: loopback p50 140-183 µs with the default runtime, 101-107 µs
+/// with this.
 const RUNTIME: &str =
     "(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app))";
 

@@ -91,11 +91,6 @@ impl Hosts {
         }
     }
 
-    /// Whether the run needs bridges.
-    pub fn bridged(&self) -> bool {
-        *self != Hosts::One
-    }
-
     /// Checks the split against the agent count.
     pub fn check(&self, agents: usize) -> Result<(), InputError> {
         match self {

@@ -175,6 +175,29 @@ pub fn start_run(
     (child, dir, name)
 }
 
+/// `swarmrt run ARGS --quiet --no-plots` to the end under a unique run name into a
+/// fresh directory; returns the output, the directory and the run name.
+pub fn run_to_end(
+    tmp: &tempfile::TempDir,
+    prefix: &str,
+    args: &[&str],
+) -> (std::process::Output, PathBuf, String) {
+    let name = unique(prefix);
+    let dir = out(tmp, &name);
+    let mut all = vec!["run"];
+    all.extend_from_slice(args);
+    let tail = [
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    all.extend(tail);
+    (run(&all), dir, name)
+}
+
 /// The `trajectory_sha256` of `swarmrt simulate ARGS` into a fresh directory.
 pub fn simulate_hash(tmp: &tempfile::TempDir, args: &[&str]) -> String {
     let dir = out(tmp, &unique("sim"));
