@@ -152,7 +152,12 @@ fn an_impostor_or_a_stranger_is_refused_and_changes_nothing() {
     // one publisher, and the supervisor holds it.
     let config = swarmrt_runtime::transport::config(&name).unwrap();
     let node = swarmrt_runtime::transport::node(&config, "intruder").unwrap();
-    let services = swarmrt_runtime::transport::Services::open(&node, &name, 10).unwrap();
+    let services = swarmrt_runtime::transport::Services::open(
+        &node,
+        &name,
+        swarmrt_runtime::transport::Sizes::agents(10),
+    )
+    .unwrap();
     assert!(services.control_publisher().is_err());
     drop((services, node));
     assert!(wait_timeout(&mut a, Duration::from_secs(20)).success());

@@ -4,7 +4,7 @@
 use glam::DVec3;
 
 use crate::controller::{Controller, Observed, Perception};
-use crate::delay::DelayQueues;
+use crate::delay::{DelayQueues, StepView};
 use crate::noise::{NoiseSchedule, SeedStream};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
@@ -119,6 +119,8 @@ impl Agent {
     ) {
         let k = ctx.step;
         others.clear();
+        let at_seen = queues.at_step(seen);
+        let at_now = queues.at_step(k);
         debug_assert!(
             ctx.roster.windows(2).all(|w| w[0] < w[1]),
             "roster must be ascending"
@@ -136,11 +138,11 @@ impl Agent {
                     self.rng.gaussian3(su),
                 )
             });
-            let Some(sample) = queues.at(j, seen) else {
+            let Some(sample) = at_seen.get(j) else {
                 continue;
             };
             let p_true = match ctx.reading.neighbors {
-                Neighbors::True => queues.at(j, k).map_or(sample.p, |s| s.p),
+                Neighbors::True => at_now.get(j).map_or(sample.p, |s| s.p),
                 // Not read by the law: skip the lookup.
                 Neighbors::Perceived => sample.p,
             };

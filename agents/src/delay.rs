@@ -87,15 +87,47 @@ impl<T> DelayQueue<T> {
 
 /// What a perceiver can look up of the samples it received.
 pub trait DelayQueues {
+    /// The queue as seen from one step.
+    type At<'a>: StepView
+    where
+        Self: 'a;
+
+    /// A view that answers for `step`: a perceiver looks up every other agent at the
+    /// same step, so what depends on the step alone is worked out once, here.
+    fn at_step(&self, step: u64) -> Self::At<'_>;
+
     /// The newest sample of agent `id` whose step is ≤ `step`.
-    fn at(&self, id: u32, step: u64) -> Option<&Sample>;
+    fn at(&self, id: u32, step: u64) -> Option<Sample> {
+        self.at_step(step).get(id)
+    }
+}
+
+/// A [`DelayQueues`] at one step.
+pub trait StepView {
+    /// The newest sample of agent `id` whose step is ≤ the view's step. By value: a
+    /// queue may hold its samples in another layout (the wire's, in shared memory).
+    fn get(&self, id: u32) -> Option<Sample>;
+}
+
+/// Any queue at one step, looked up entry by entry.
+#[derive(Clone, Copy, Debug)]
+pub struct SwarmAt<'a> {
+    queues: &'a SwarmQueues,
+    step: u64,
+}
+
+impl StepView for SwarmAt<'_> {
+    #[inline]
+    fn get(&self, id: u32) -> Option<Sample> {
+        self.queues.at(id, self.step).copied()
+    }
 }
 
 /// One delay queue of samples per agent id: everything one perceiver knows of the swarm.
 ///
-/// The in-process engine keeps one of these for the whole swarm (every perceiver has
-/// received the same samples at the same steps); an agent process keeps its own,
-/// filled from the clock's snapshots. Both look up the same way.
+/// The in-process engine keeps one of these for the whole swarm: every perceiver has
+/// received the same samples at the same steps. (An agent process keeps a
+/// [`SnapshotQueue`] instead.) Both look up the same way.
 #[derive(Clone, Debug)]
 pub struct SwarmQueues {
     queues: Vec<DelayQueue<Sample>>,
@@ -137,65 +169,81 @@ impl SwarmQueues {
 }
 
 impl DelayQueues for SwarmQueues {
-    #[inline]
-    fn at(&self, id: u32, step: u64) -> Option<&Sample> {
-        SwarmQueues::at(self, id, step)
+    type At<'a> = SwarmAt<'a>;
+
+    fn at_step(&self, step: u64) -> SwarmAt<'_> {
+        SwarmAt { queues: self, step }
     }
 }
 
-/// A step stamp no sample has: marks an empty entry.
-const NONE: u64 = u64::MAX;
+/// One snapshot as a [`SnapshotQueue`] reads it: the entry of each agent id, if the
+/// snapshot has one.
+pub trait SnapshotRow {
+    /// The sample of agent `j` in this snapshot (`None`: the snapshot has none).
+    fn entry(&self, j: usize) -> Option<Sample>;
+}
+
+/// A snapshot of the swarm kept in memory of its own (tests, and callers without
+/// shared memory).
+impl SnapshotRow for Vec<Option<Sample>> {
+    #[inline]
+    fn entry(&self, j: usize) -> Option<Sample> {
+        self.get(j).copied().flatten()
+    }
+}
 
 /// The delay queue of the snapshots one agent received (one per tick), plus its own
 /// samples.
 ///
-/// Why not one queue per other agent: an agent receives the whole swarm every tick, and
-/// scattering N samples into N queues costs about N cache misses per tick (measured: 21 %
-/// of all CPU at N = 200). A snapshot is stored as one contiguous row instead, and
-/// the lookup — the newest sample of j whose step is ≤ s — reads the row of tick s and,
-/// only if a later snapshot brought a late sample of j still stamped ≤ s, the rows after.
+/// The snapshots are kept as they came, not copied: an agent process keeps the tick
+/// samples themselves, which live once in shared memory for the whole swarm. Copying
+/// each snapshot into a private history cost N² samples per step in all, and N private
+/// histories that no cache holds (measured at N = 500: 36 % of all CPU in the copy and
+/// the lookups of private rows).
+///
+/// Not one queue per other agent either: scattering N samples into N queues costs about
+/// N cache misses per tick (measured: 21 % of all CPU at N = 200). The lookup, the newest
+/// sample of j whose step is ≤ s, reads the snapshot of tick s and, only if a later
+/// snapshot brought a late sample of j still stamped ≤ s, the ones after.
 #[derive(Clone, Debug)]
-pub struct SnapshotQueue {
+pub struct SnapshotQueue<R> {
     agents: usize,
-    /// (tick, row) oldest first; row indexes `rows`.
-    ticks: VecDeque<(u64, usize)>,
-    rows: Vec<Sample>,
+    /// (tick, snapshot), oldest first.
+    ticks: VecDeque<(u64, R)>,
     capacity: usize,
     own_id: u32,
     own: DelayQueue<Sample>,
 }
 
-impl SnapshotQueue {
+impl<R: SnapshotRow> SnapshotQueue<R> {
     /// For agent `own_id` of `agents`, looking up to `horizon` steps back.
     pub fn new(agents: usize, horizon: u64, own_id: u32) -> Self {
-        let capacity = horizon as usize + 2;
+        let capacity = Self::capacity(horizon);
         SnapshotQueue {
             agents,
             ticks: VecDeque::with_capacity(capacity),
-            rows: Vec::with_capacity(capacity * agents),
             capacity,
             own_id,
             own: DelayQueue::new(horizon),
         }
     }
 
-    /// Stores the snapshot of `tick`: `fill` writes the entries it has into the row (one
-    /// per agent id, every entry starts empty). Ticks must come in increasing order; an
-    /// older or repeated tick is ignored.
-    pub fn push_snapshot(&mut self, tick: u64, fill: impl FnOnce(&mut [Sample])) -> bool {
+    /// How many snapshots a queue looking `horizon` steps back holds: the ticks of the
+    /// steps it can be asked for, and one more (a sample of step s may come late, in the
+    /// snapshot of s + 1).
+    pub fn capacity(horizon: u64) -> usize {
+        horizon as usize + 2
+    }
+
+    /// Stores the snapshot of `tick` (the oldest one goes when the queue is full). Ticks
+    /// must come in increasing order; an older or repeated tick is dropped.
+    pub fn push_snapshot(&mut self, tick: u64, row: R) -> bool {
         if self.ticks.back().is_some_and(|&(t, _)| tick <= t) {
             return false;
         }
-        let row = if self.ticks.len() == self.capacity {
-            self.ticks.pop_front().map_or(0, |(_, r)| r)
-        } else {
-            let r = self.ticks.len();
-            self.rows.resize((r + 1) * self.agents, Self::empty());
-            r
-        };
-        let slice = &mut self.rows[row * self.agents..(row + 1) * self.agents];
-        slice.fill(Self::empty());
-        fill(slice);
+        if self.ticks.len() == self.capacity {
+            self.ticks.pop_front();
+        }
         self.ticks.push_back((tick, row));
         true
     }
@@ -203,15 +251,6 @@ impl SnapshotQueue {
     /// Stores one of the agent's own samples (its own state is always exact).
     pub fn push_own(&mut self, sample: Sample) -> bool {
         self.own.push(sample.step, sample)
-    }
-
-    fn empty() -> Sample {
-        Sample {
-            step: NONE,
-            p: glam::DVec3::ZERO,
-            v: glam::DVec3::ZERO,
-            u: glam::DVec3::ZERO,
-        }
     }
 
     /// Index in `ticks` of the newest snapshot with tick ≤ `step`.
@@ -229,24 +268,51 @@ impl SnapshotQueue {
     }
 }
 
-impl DelayQueues for SnapshotQueue {
-    fn at(&self, id: u32, step: u64) -> Option<&Sample> {
-        if id == self.own_id {
-            return self.own.at(step).map(|(_, s)| s);
+/// A [`SnapshotQueue`] at one step: the snapshot to start from is found once.
+#[derive(Debug)]
+pub struct SnapshotAt<'a, R> {
+    queue: &'a SnapshotQueue<R>,
+    step: u64,
+    /// Index in `queue.ticks` of the newest snapshot with tick ≤ `step` (0 if none).
+    start: usize,
+}
+
+impl<R: SnapshotRow> DelayQueues for SnapshotQueue<R> {
+    type At<'a>
+        = SnapshotAt<'a, R>
+    where
+        R: 'a;
+
+    fn at_step(&self, step: u64) -> SnapshotAt<'_, R> {
+        SnapshotAt {
+            queue: self,
+            step,
+            start: self.slot_at(step).unwrap_or(0),
+        }
+    }
+}
+
+impl<R: SnapshotRow> StepView for SnapshotAt<'_, R> {
+    #[inline]
+    fn get(&self, id: u32) -> Option<Sample> {
+        let (q, step) = (self.queue, self.step);
+        if id == q.own_id {
+            return q.own.at(step).map(|(_, s)| *s);
         }
         let j = id as usize;
-        if j >= self.agents {
+        if j >= q.agents {
             return None;
         }
-        let start = self.slot_at(step).unwrap_or(0);
         let mut best = None;
-        for i in start..self.ticks.len() {
-            let e = &self.rows[self.ticks[i].1 * self.agents + j];
-            if e.step == NONE {
+        for (_, row) in q.ticks.range(self.start..) {
+            let Some(e) = row.entry(j) else {
                 continue;
-            }
+            };
             if e.step > step {
                 break; // a snapshot's entries only get newer
+            }
+            if e.step == step {
+                return Some(e); // nothing later can be newer and still ≤ step
             }
             best = Some(e);
         }
@@ -320,7 +386,7 @@ mod tests {
     fn snapshot_history_answers_like_per_agent_queues() {
         // Agent 1 is late at ticks 5..7 (stale samples), agent 2 misses ticks entirely.
         let d = 4u64;
-        let mut snaps = SnapshotQueue::new(3, d, 0);
+        let mut snaps = SnapshotQueue::<Vec<Option<Sample>>>::new(3, d, 0);
         let mut queues = SwarmQueues::new(3, d);
         for tick in 0..30u64 {
             if tick == 12 || tick == 13 {
@@ -331,11 +397,11 @@ mod tests {
                 (1u32, sample(s1, s1 as f64)),
                 (2u32, sample(tick / 3, (tick / 3) as f64)),
             ];
-            snaps.push_snapshot(tick, |row| {
-                for (id, s) in entries {
-                    row[id as usize] = s;
-                }
-            });
+            let mut row = vec![None; 3];
+            for (id, s) in entries {
+                row[id as usize] = Some(s);
+            }
+            snaps.push_snapshot(tick, row);
             for (id, s) in entries {
                 queues.push(id, s);
             }
@@ -357,9 +423,9 @@ mod tests {
     #[test]
     fn snapshot_history_ignores_old_ticks_and_knows_nothing_before_its_first() {
         let mut h = SnapshotQueue::new(2, 3, 0);
-        assert!(h.push_snapshot(10, |row| row[1] = sample(10, 1.0)));
-        assert!(!h.push_snapshot(10, |row| row[1] = sample(10, 2.0)));
-        assert!(!h.push_snapshot(9, |_| {}));
+        assert!(h.push_snapshot(10, vec![None, Some(sample(10, 1.0))]));
+        assert!(!h.push_snapshot(10, vec![None, Some(sample(10, 2.0))]));
+        assert!(!h.push_snapshot(9, vec![None, None]));
         assert_eq!(DelayQueues::at(&h, 1, 10).unwrap().p.x, 1.0);
         assert!(DelayQueues::at(&h, 1, 9).is_none());
         assert!(DelayQueues::at(&h, 0, 10).is_none());

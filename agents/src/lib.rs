@@ -22,7 +22,7 @@ pub mod sat;
 
 pub use agent::{Agent, Kinematics, StepContext};
 pub use controller::{Controller, ControllerFactory, Flocking, Observed, Perception};
-pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SwarmQueues};
+pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SnapshotRow, StepView, SwarmQueues};
 pub use glam::DVec3;
 pub use noise::{NoiseSchedule, SeedStream, Sine};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};

@@ -8,7 +8,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use swarmrt_protocol::{flags, StateSample, TickHeader, TICK_STOP};
-use swarmrt_runtime::transport::{self, Services};
+use swarmrt_runtime::transport::{self, Services, Sizes};
+use swarmrt_runtime::wake::Wakeups;
 use swarmrt_runtime::wire::{monotonic_ns, sleep_until_ns, WireSample, WireTick};
 
 /// What a baseline clock measured.
@@ -45,15 +46,12 @@ fn ipc<E: std::fmt::Debug>(e: E) -> anyhow::Error {
 type States = iceoryx2::port::subscriber::Subscriber<transport::Svc, WireSample, ()>;
 
 /// Every agent's first sample (the start-up barrier).
-fn wait_for_agents(
-    states: &States,
-    ready: &iceoryx2::port::listener::Listener<transport::Svc>,
-    n: usize,
-) -> Result<Vec<StateSample>> {
+fn wait_for_agents(states: &States, wake: &Wakeups, n: usize) -> Result<Vec<StateSample>> {
     let mut latest = vec![StateSample::default(); n];
     let mut have = vec![false; n];
     let started = std::time::Instant::now();
     while have.iter().any(|h| !h) {
+        let seen = wake.gather_seen();
         while let Some(s) = states.receive().map_err(ipc)? {
             let id = s.0.id as usize;
             if id < n {
@@ -65,7 +63,7 @@ fn wait_for_agents(
             started.elapsed() < Duration::from_secs(60),
             "baseline agents did not start"
         );
-        transport::wait(ready, Duration::from_millis(20))?;
+        wake.wait_gather(seen, Duration::from_millis(20));
     }
     Ok(latest)
 }
@@ -74,11 +72,11 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     transport::raise_fd_limit();
     let config = transport::config(run)?;
     let node = transport::node(&config, "clock")?;
-    let services = Services::open(&node, run, n)?;
+    let services = Services::open(&node, run, Sizes::agents(n))?;
     let states = services.state_subscriber()?;
-    let ready = Services::listener(&services.state_ready)?;
+    let wake = &services.wake;
     let ticks = services.tick_publisher(n)?;
-    let mut latest = wait_for_agents(&states, &ready, n)?;
+    let mut latest = wait_for_agents(&states, wake, n)?;
     let mut seen = vec![0u64; n];
     let mut h = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3)?;
     let dt = 20_000_000u64;
@@ -87,6 +85,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     let publish = |step: u64, tick_flags: u32, latest: &[StateSample]| -> Result<u64> {
         let mut loan = ticks.loan_slice_uninit(n).map_err(ipc)?;
         let t = monotonic_ns();
+        wake.expect(step, n as u32);
         *loan.user_header_mut() = WireTick(TickHeader {
             step,
             t_published_ns: t,
@@ -100,7 +99,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
             WireSample(w)
         });
         s.send().map_err(ipc)?;
-        services.tick_wake.wake_all();
+        wake.wake_all();
         Ok(t)
     };
     for k in 0..steps {
@@ -111,6 +110,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
         let deadline = t0 + (k + 1) * dt;
         let mut last = published;
         loop {
+            let woken = wake.gather_seen();
             while let Some(s) = states.receive().map_err(ipc)? {
                 let s = s.0;
                 let id = s.id as usize;
@@ -134,7 +134,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
             } else {
                 Duration::from_millis(20)
             };
-            transport::wait(&ready, wait)?;
+            wake.wait_gather(woken, wait);
         }
     }
     let wall = (monotonic_ns() - t0) as f64 / 1e9;
@@ -148,12 +148,11 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
 pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
     let config = transport::config(run)?;
     let node = transport::node(&config, &format!("agent-{id}"))?;
-    let services = Services::open(&node, run, n)?;
+    let services = Services::open(&node, run, Sizes::agents(n))?;
     let ticks = services.tick_subscriber()?;
-    let wake = &services.tick_wake;
+    let wake = &services.wake;
     let mut seen_tick = wake.current();
     let states = services.state_publisher()?;
-    let notify = Services::notifier(&services.state_ready)?;
     let send = |step: u64| -> Result<()> {
         let w = WireSample(StateSample {
             id,
@@ -167,10 +166,10 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
             .write_payload(w)
             .send()
             .map_err(ipc)?;
-        notify.notify().map_err(ipc)?;
         Ok(())
     };
     send(0)?;
+    wake.wake_gatherer();
     let mut got = false;
     let started = std::time::Instant::now();
     let mut last_tick = std::time::Instant::now();
@@ -191,10 +190,12 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
                 got = true;
                 last_tick = std::time::Instant::now();
                 send(h.step + 1)?;
+                wake.arrived(h.step);
             }
             None if !got => {
                 last_tick = std::time::Instant::now();
                 send(0)?;
+                wake.wake_gatherer();
                 anyhow::ensure!(
                     started.elapsed() < Duration::from_secs(60),
                     "no baseline clock"

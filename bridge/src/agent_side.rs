@@ -19,7 +19,7 @@ use crossbeam::channel::{self, RecvTimeoutError};
 use swarmrt_protocol::{Signal, StateSample, TickHeader, TICK_BRIDGED, TICK_STOP};
 use swarmrt_runtime::agent::BRIDGE_PATIENCE;
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
-use swarmrt_runtime::transport::{self, ipc, Services};
+use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
 use swarmrt_runtime::wire::{monotonic_ns, WireSample, WireTick};
 use swarmrt_runtime::{Error, InputError, Result};
 use swarmrt_scenario::Scenario;
@@ -108,10 +108,11 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     });
     let up = {
         let (opts, shared) = (opts.clone(), shared.clone());
+        let sizes = Sizes::of(scenario);
         let up_pub = link::publisher(&session, link::up_key(&run, opts.host))?;
         std::thread::Builder::new()
             .name("bridge-up".into())
-            .spawn(move || up_loop(n, &opts, &up_pub, &shared))
+            .spawn(move || up_loop(sizes, &opts, &up_pub, &shared))
             .map_err(Error::Io)?
     };
     let result = down_loop(scenario, opts, &rx, &shared, &stop);
@@ -169,9 +170,9 @@ fn down_loop(
     let n = scenario.agents;
     let config = transport::config_in(&opts.run, opts.host)?;
     let node = transport::node(&config, "bridge-down")?;
-    let services = Services::open_in(&node, &opts.run, opts.host, n)?;
+    let services = Services::open_in(&node, &opts.run, opts.host, Sizes::of(scenario))?;
     let ticks = services.tick_publisher(n)?;
-    let wake = &services.tick_wake;
+    let wake = &services.wake;
     let me = std::process::id();
     let boot = link::boot_id();
     let hash = scenario.hash();
@@ -188,6 +189,13 @@ fn down_loop(
         *loan.user_header_mut() = WireTick(header);
         let sample =
             loan.write_from_fn(|j| WireSample(entries.get(j).copied().unwrap_or_default()));
+        // This host's agents in the roster answer it; the last of them wakes `up_loop`.
+        let answers = opts.ids.clone().filter(|&j| {
+            entries
+                .get(j)
+                .is_some_and(|e| e.is(swarmrt_protocol::flags::ALIVE))
+        });
+        wake.expect(header.step, answers.count() as u32);
         let out = monotonic_ns();
         if bridge_in_ns != 0 {
             if let Ok(mut t) = shared.ticks.lock() {
@@ -300,20 +308,19 @@ fn wait_for_agents(ids: &Range<usize>, shared: &Shared) {
 
 /// iceoryx2 → Zenoh: this host's agents' states, and their deaths.
 fn up_loop(
-    n: usize,
+    sizes: Sizes,
     opts: &BridgeOptions,
     up: &zenoh::pubsub::Publisher<'static>,
     shared: &Shared,
 ) -> Result<()> {
     let config = transport::config_in(&opts.run, opts.host)?;
     let node = transport::node(&config, "bridge-up")?;
-    let services = Services::open_in(&node, &opts.run, opts.host, n)?;
+    let services = Services::open_in(&node, &opts.run, opts.host, sizes)?;
     let states = services.state_subscriber()?;
-    let ready = Services::listener(&services.state_ready)?;
     let put = |u: Up| up.put(u.encode()).wait().map_err(zerr("put"));
     let mut last_check = Instant::now();
     while !shared.done.load(Ordering::SeqCst) {
-        transport::wait(&ready, Duration::from_millis(50))?;
+        let seen = services.wake.gather_seen();
         while let Some(s) = states.receive().map_err(ipc("receive state"))? {
             let bridge_in_ns = monotonic_ns();
             let w = s.0;
@@ -351,6 +358,7 @@ fn up_loop(
                 }
             }
         }
+        services.wake.wait_gather(seen, Duration::from_millis(50));
     }
     Ok(())
 }

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
 use swarmrt_protocol::{flags, Control, ControlMessage, StateSample, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
-use swarmrt_runtime::transport::{self, ipc, Services};
+use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
 use swarmrt_runtime::wire::{monotonic_ns, samples, WireControl, WireSample};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
@@ -114,10 +114,9 @@ fn down_loop(
     claims: &Mutex<Claims>,
     stop: &AtomicBool,
 ) -> Result<()> {
-    let n = scenario.agents;
     let config = transport::config_in(&opts.run, 0)?;
     let node = transport::node(&config, "bridge-down")?;
-    let services = Services::open_in(&node, &opts.run, 0, n)?;
+    let services = Services::open_in(&node, &opts.run, 0, Sizes::of(scenario))?;
     let ticks = services.tick_subscriber()?;
     let signals = services
         .signal
@@ -127,7 +126,7 @@ fn down_loop(
     let down = link::publisher(session, link::down_key(&opts.run))?;
     let put = |d: Down| down.put(d.encode()).wait().map_err(zerr("put"));
     let boot = link::boot_id();
-    let wake = &services.tick_wake;
+    let wake = &services.wake;
     let mut seen = wake.current();
     let mut last_tick = Instant::now();
     let mut clock_pid = 0;
@@ -195,9 +194,9 @@ fn up_loop(
     let n = scenario.agents;
     let config = transport::config_in(&opts.run, 0)?;
     let node = transport::node(&config, "bridge-up")?;
-    let services = Services::open_in(&node, &opts.run, 0, n)?;
+    let services = Services::open_in(&node, &opts.run, 0, Sizes::of(scenario))?;
     let states = services.bridge_state_publisher()?;
-    let ready = Services::notifier(&services.state_ready)?;
+    let wake = &services.wake;
     let control = services
         .bridge_control
         .publisher_builder()
@@ -211,7 +210,7 @@ fn up_loop(
             ..ControlMessage::from(c)
         };
         let _ = control.send_copy(WireControl(m));
-        let _ = ready.notify();
+        wake.wake_gatherer();
     };
     if opts.rejoin {
         // This bridge replaces a crashed one: what the other hosts answered meanwhile
@@ -267,7 +266,7 @@ fn up_loop(
                     loan.write_payload(WireSample(sample))
                         .send()
                         .map_err(ipc("send state"))?;
-                    ready.notify().map_err(ipc("notify clock"))?;
+                    wake.wake_gatherer();
                 }
                 Ok(Up::Gone { agent, pid }) => {
                     if claims.lock().is_ok_and(|c| c.owns(host, agent as usize)) {

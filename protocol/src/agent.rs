@@ -5,12 +5,15 @@
 //! between ticks asks [`AgentCore::on_idle`] whether to announce itself again, give up
 //! waiting for a clock, or check that the clock is still there.
 //!
-//! Each tick carries the swarm snapshot. The core stores it under its own step stamps
-//! in the agent's delay queue ([`SnapshotQueue`]), runs the very same
-//! [`Agent::step`] as the in-process engine, and queues its next sample.
+//! Each tick carries the swarm snapshot. The core keeps the tick itself, as it came, in
+//! the agent's delay queue ([`SnapshotQueue`]), runs the very same [`Agent::step`] as
+//! the in-process engine, and queues its next sample. What a tick is stays the shell's
+//! choice (`T`): the agent process hands over the iceoryx2 sample, so the delay queue
+//! is the shared memory every agent reads, and the tests hand over a `Vec`.
 
 use swarmrt_agents::{
-    Agent, Controller, DVec3, DelayQueues, Kinematics, Sample, SnapshotQueue, StepContext,
+    Agent, Controller, DVec3, DelayQueues, Kinematics, Sample, SnapshotQueue, SnapshotRow,
+    StepContext,
 };
 use swarmrt_scenario::Scenario;
 
@@ -86,14 +89,32 @@ pub enum Idle {
     },
 }
 
-/// One agent of one run, without I/O.
-pub struct AgentCore {
+/// A tick as the delay queue keeps it: its entries, one per agent id, as they came.
+pub struct Tick<T>(T);
+
+impl<T: AsRef<[StateSample]>> SnapshotRow for Tick<T> {
+    #[inline]
+    fn entry(&self, j: usize) -> Option<Sample> {
+        let e = self.0.as_ref().get(j)?;
+        e.is(flags::VALID).then(|| e.sample())
+    }
+}
+
+/// How many ticks an agent holds at most: its delay queue's (the ticks of the steps it
+/// can look up, see [`SnapshotQueue::capacity`]), and two more while it drains to the
+/// newest one. The tick service lets each subscriber borrow this many.
+pub fn held_ticks(max_delay_steps: u64) -> usize {
+    SnapshotQueue::<Tick<Vec<StateSample>>>::capacity(max_delay_steps) + 2
+}
+
+/// One agent of one run, without I/O. `T` is a tick's entries (see the module docs).
+pub struct AgentCore<T = Vec<StateSample>> {
     cfg: AgentConfig,
     scenario: Scenario,
     scenario_hash: u64,
     controller: Box<dyn Controller>,
     agent: Agent,
-    queues: SnapshotQueue,
+    queues: SnapshotQueue<Tick<T>>,
     own: Kinematics,
     own_sample: Sample,
     roster: Vec<u32>,
@@ -110,9 +131,11 @@ pub struct AgentCore {
     outbox: Vec<StateSample>,
     /// Extra compute the last tick asked for (µs): the slow fault.
     extra_us: u32,
+    /// The last tick had this agent in the roster: the clock counts on its answer.
+    counted: bool,
 }
 
-impl AgentCore {
+impl<T: AsRef<[StateSample]>> AgentCore<T> {
     /// Agent `cfg.id` of a validated `scenario`, at its initial state `initial`.
     pub fn new(
         scenario: &Scenario,
@@ -150,6 +173,7 @@ impl AgentCore {
             last_announce_ns: 0,
             outbox: Vec::new(),
             extra_us: 0,
+            counted: false,
             cfg,
         }
     }
@@ -162,7 +186,7 @@ impl AgentCore {
     /// The sample of agent `j` this agent's delay queue returns for `step` (before
     /// noise): the newest one stamped at or before `step`.
     pub fn perceived(&self, j: u32, step: u64) -> Option<Sample> {
-        self.queues.at(j, step).copied()
+        self.queues.at(j, step)
     }
 
     /// The samples queued by the last call, to send in order (stamp `t_sent_ns`) and
@@ -175,6 +199,13 @@ impl AgentCore {
     /// `slow` fault); the shell burns it and stamps `t_computed_ns` again.
     pub fn extra_compute_us(&self) -> u32 {
         self.extra_us
+    }
+
+    /// Whether the clock counts on this agent's answer to the last tick (it was in that
+    /// tick's roster): such an answer counts itself in, and the last one in wakes the
+    /// clock; any other answer (a rejoin) wakes it at once.
+    pub fn counted(&self) -> bool {
+        self.counted
     }
 
     /// The first sample to send: step 0, announcing the agent (none when rejoining: the
@@ -224,14 +255,16 @@ impl AgentCore {
     }
 
     /// The newest tick arrived; the agent woke at `woke_ns`. `now` reads the clock
-    /// (each answer is stamped when its compute finished).
+    /// (each answer is stamped when its compute finished). The core keeps `tick` as long
+    /// as its delay queue needs it.
     pub fn on_tick(
         &mut self,
         header: &TickHeader,
-        entries: &[StateSample],
+        tick: T,
         woke_ns: u64,
         now: &mut dyn FnMut() -> u64,
     ) -> TickReply {
+        let entries = tick.as_ref();
         if header.scenario_hash != self.scenario_hash {
             return TickReply::WrongScenario;
         }
@@ -247,17 +280,12 @@ impl AgentCore {
         if let Some(owner) = self.owner(entries) {
             return TickReply::Duplicate { owner };
         }
-        self.extra_us = entries.get(id as usize).map_or(0, |e| e.extra_us);
+        let mine = entries.get(id as usize);
+        self.extra_us = mine.map_or(0, |e| e.extra_us);
+        self.counted = mine.is_some_and(|e| e.is(flags::ALIVE));
         if first && self.cfg.rejoin || self.lost(entries) {
             self.resume(k, entries);
         }
-        self.queues.push_snapshot(k, |row| {
-            for (slot, entry) in row.iter_mut().zip(entries) {
-                if entry.is(flags::VALID) && entry.id != id {
-                    *slot = entry.sample();
-                }
-            }
-        });
         // The roster only changes with the epoch: rebuild it then, not every tick.
         if self.roster_epoch != Some(header.epoch) {
             self.roster_epoch = Some(header.epoch);
@@ -265,6 +293,7 @@ impl AgentCore {
             let alive = entries.iter().filter(|e| e.is(flags::ALIVE));
             self.roster.extend(alive.map(|e| e.id));
         }
+        self.queues.push_snapshot(k, Tick(tick));
         if self.own_sample.step > k {
             return TickReply::Ignored;
         }

@@ -19,7 +19,7 @@ pub mod message;
 pub mod roster;
 pub mod rows;
 
-pub use agent::{AgentConfig, AgentCore, Idle, TickReply};
+pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply};
 pub use clock::{Action, ClockConfig, ClockCore, Poll, StallPolicy};
 pub use message::{
     flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickHeader,

@@ -131,7 +131,7 @@ impl Swarm {
         let (header, entries) = self.tick.clone()?;
         let woke = self.now + delay;
         let agent = self.agents[j].as_mut()?;
-        let reply = agent.on_tick(&header, &entries, woke, &mut || woke + 1000);
+        let reply = agent.on_tick(&header, entries.clone(), woke, &mut || woke + 1000);
         let out: Vec<StateSample> = agent.outbox().drain(..).collect();
         for mut w in out {
             w.t_sent_ns = woke + 2000;
@@ -354,11 +354,17 @@ fn an_overslept_tick_is_caught_up_on_the_true_path() {
     let mut e2 = e1.clone();
     e2[0] = late.clock.tick_entry(0);
     let a1 = late.agents[1].as_mut().unwrap();
-    assert_eq!(a1.on_tick(&h2, &e2, 5, &mut || 6), TickReply::Answered);
+    assert_eq!(
+        a1.on_tick(&h2, e2.clone(), 5, &mut || 6),
+        TickReply::Answered
+    );
     let steps: Vec<u64> = a1.outbox().drain(..).map(|w| w.step).collect();
     assert_eq!(steps, vec![2, 3]);
     // An older tick after that is ignored.
-    assert_eq!(a1.on_tick(&h1, &e1, 7, &mut || 8), TickReply::Ignored);
+    assert_eq!(
+        a1.on_tick(&h1, e1.clone(), 7, &mut || 8),
+        TickReply::Ignored
+    );
     assert_eq!(a1.outbox().drain(..).count(), 0);
 }
 
@@ -547,7 +553,7 @@ fn an_agent_refuses_a_clock_of_another_scenario() {
     let (_, entries) = swarm.tick.clone().unwrap();
     let a = swarm.agents[0].as_mut().unwrap();
     assert_eq!(
-        a.on_tick(&header, &entries, 0, &mut || 0),
+        a.on_tick(&header, entries.clone(), 0, &mut || 0),
         TickReply::WrongScenario
     );
 }
@@ -604,7 +610,7 @@ fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
     let (header, entries) = swarm.tick.clone().unwrap();
     assert_eq!(entries[1].pid, 101, "the tick names the accepted process");
     assert_eq!(
-        impostor.on_tick(&header, &entries, 0, &mut || 0),
+        impostor.on_tick(&header, entries.clone(), 0, &mut || 0),
         TickReply::Duplicate { owner: 101 }
     );
     // The impostor changed nothing: the run equals a run without it.
@@ -983,7 +989,7 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
     let woke = swarm.now + 400_000;
     for j in 0..2 {
         let agent = swarm.agents[j].as_mut().unwrap();
-        agent.on_tick(&header, &entries, woke, &mut || woke + 1000);
+        agent.on_tick(&header, entries.clone(), woke, &mut || woke + 1000);
         for mut w in agent.outbox().drain(..) {
             w.t_sent_ns = woke + 2000;
             if j == 1 {

@@ -7,6 +7,7 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::sample::Sample;
 use swarmrt_agents::Controller;
 use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickReply};
 use swarmrt_scenario::{init, InputError, Scenario};
@@ -14,8 +15,8 @@ use swarmrt_scenario::{init, InputError, Scenario};
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
 use crate::rt::RtSettings;
-use crate::transport::{self, ipc, Services, Svc};
-use crate::wire::{monotonic_ns, samples, WireSample};
+use crate::transport::{self, ipc, Services, Sizes, Svc};
+use crate::wire::{monotonic_ns, samples, WireSample, WireTick};
 
 /// How long an agent whose ticks came through its host's bridge waits for a new bridge
 /// once that one is gone, before it exits as if the clock were gone.
@@ -125,18 +126,25 @@ fn burn_cpu(d: Duration) {
     }
 }
 
-/// Sends one sample to the clock, stamped as it leaves.
-fn send(
-    publisher: &Publisher<Svc, WireSample, ()>,
-    notifier: &iceoryx2::port::notifier::Notifier<Svc>,
-    mut w: StateSample,
-) -> Result<()> {
+/// A tick as iceoryx2 delivered it, kept borrowed in the agent's delay queue: every
+/// agent reads the one copy in shared memory, and the sample goes back to the clock's
+/// pool when the queue drops it.
+struct BorrowedTick(Sample<Svc, [WireSample], WireTick>);
+
+impl AsRef<[StateSample]> for BorrowedTick {
+    fn as_ref(&self) -> &[StateSample] {
+        samples(self.0.payload())
+    }
+}
+
+/// Sends one sample to the clock, stamped as it leaves. Waking the clock is the
+/// caller's: once per tick, not per sample (see [`crate::wake`]).
+fn send(publisher: &Publisher<Svc, WireSample, ()>, mut w: StateSample) -> Result<()> {
     let loan = publisher.loan_uninit().map_err(ipc("loan state sample"))?;
     w.t_sent_ns = monotonic_ns();
     loan.write_payload(WireSample(w))
         .send()
         .map_err(ipc("send state sample"))?;
-    notifier.notify().map_err(ipc("notify clock"))?;
     Ok(())
 }
 
@@ -161,24 +169,24 @@ pub fn run_agent(
         transport::config_in(&opts.run, opts.domain)?
     };
     let node = transport::node(&config, &format!("agent-{id}"))?;
-    let services = Services::open_in(&node, &opts.run, opts.domain, n)?;
+    let services = Services::open_in(&node, &opts.run, opts.domain, Sizes::of(scenario))?;
     // Attach to the ticks before announcing ourselves: an event sent before a listener
     // exists is lost.
     let ticks = services.tick_subscriber()?;
     let publisher = services.state_publisher()?;
-    let state_ready = Services::notifier(&services.state_ready)?;
 
     let initial = init::initial_state(scenario)?[id as usize];
     let mut cfg = AgentConfig::new(id, std::process::id());
     cfg.rejoin = opts.rejoin;
     cfg.token = token().unwrap_or(0);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
-    let mut core = AgentCore::new(scenario, initial, controller, cfg);
+    let mut core = AgentCore::<BorrowedTick>::new(scenario, initial, controller, cfg);
     trim_startup_memory();
+    let wake = &services.wake;
     if let Some(w) = core.announce(monotonic_ns()) {
-        send(&publisher, &state_ready, w)?;
+        send(&publisher, w)?;
+        wake.wake_gatherer();
     }
-    let wake = &services.tick_wake;
     let mut seen = wake.current();
     loop {
         wake.wait(seen, Duration::from_millis(100));
@@ -196,7 +204,10 @@ pub fn run_agent(
         let Some(tick) = newest else {
             match core.on_idle(monotonic_ns()) {
                 Idle::Wait => {}
-                Idle::Announce(w) => send(&publisher, &state_ready, w)?,
+                Idle::Announce(w) => {
+                    send(&publisher, w)?;
+                    wake.wake_gatherer();
+                }
                 Idle::StartupTimeout => {
                     return Err(Error::Fault(format!(
                         "agent {id}: no tick from a clock within {:?} (is `swarmrt clock --run {}` running?)",
@@ -222,8 +233,7 @@ pub fn run_agent(
         };
         let woke = monotonic_ns();
         let header = tick.user_header().0;
-        let reply = core.on_tick(&header, samples(tick.payload()), woke, &mut monotonic_ns);
-        drop(tick);
+        let reply = core.on_tick(&header, BorrowedTick(tick), woke, &mut monotonic_ns);
         match reply {
             TickReply::Stop => return Ok(AgentExit::Stopped),
             TickReply::WrongScenario => {
@@ -252,8 +262,18 @@ pub fn run_agent(
                 return Ok(AgentExit::Stopped);
             }
         }
+        if out.is_empty() {
+            continue;
+        }
         for w in out.drain(..) {
-            send(&publisher, &state_ready, w)?;
+            send(&publisher, w)?;
+        }
+        // An answer the clock counts on: the last one in wakes it. Any other (a rejoin)
+        // wakes it now.
+        if core.counted() {
+            wake.arrived(header.step);
+        } else {
+            wake.wake_gatherer();
         }
     }
 }

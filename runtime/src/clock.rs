@@ -19,8 +19,8 @@ use swarmrt_scenario::{init, Mode, Scenario};
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token};
 use crate::rt::RtSettings;
-use crate::transport::{self, ipc, Services, Svc};
-use crate::wake::TickWake;
+use crate::transport::{self, ipc, Services, Sizes, Svc};
+use crate::wake::Wakeups;
 use crate::wire::{
     monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireSignal, WireTick,
 };
@@ -76,7 +76,6 @@ struct Ports {
     bridged: Subscriber<Svc, WireSample, ()>,
     control: Subscriber<Svc, WireControl, ()>,
     bridge_control: Subscriber<Svc, WireControl, ()>,
-    ready: iceoryx2::port::listener::Listener<Svc>,
     ticks: Publisher<Svc, [WireSample], WireTick>,
     progress: Publisher<Svc, WireProgress, ()>,
     /// To the bridge: signals for agents on other hosts.
@@ -94,7 +93,6 @@ impl Ports {
                 .subscriber_builder()
                 .create()
                 .map_err(ipc("bridge-control subscriber"))?,
-            ready: Services::listener(&services.state_ready)?,
             ticks: services.tick_publisher(agents)?,
             progress: services
                 .progress
@@ -109,8 +107,11 @@ impl Ports {
         })
     }
 
-    /// Feeds everything waiting in the subscribers to the core.
+    /// Feeds everything waiting in the subscribers to the core. The states are stamped
+    /// with the time the clock looked, once: they were all in by then (the last one in
+    /// woke it), and the drain's own length is not theirs.
     fn drain(&self, core: &mut ClockCore) -> Result<()> {
+        let looked = monotonic_ns();
         while let Some(c) = self.control.receive().map_err(ipc("receive control"))? {
             core.on_control_message(&c.0, monotonic_ns());
         }
@@ -125,19 +126,22 @@ impl Ports {
             while let Some(sample) = states.receive().map_err(ipc("receive state"))? {
                 let w = sample.0;
                 drop(sample);
-                core.on_state(w, monotonic_ns());
+                core.on_state(w, looked);
             }
         }
         Ok(())
     }
 
     /// Publishes the tick the core asked for and wakes the agents, all with one futex
-    /// wake-up.
-    fn publish(&self, core: &mut ClockCore, wake: &TickWake) -> Result<()> {
+    /// wake-up. The agents of this host in the roster answer it; the last one in wakes
+    /// the clock.
+    fn publish(&self, core: &mut ClockCore, wake: &Wakeups) -> Result<()> {
         let n = core.config().agents;
         let mut loan = self.ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
         let published = monotonic_ns();
-        *loan.user_header_mut() = WireTick(core.tick_header(published));
+        let header = core.tick_header(published);
+        wake.expect(header.step, core.local_answers());
+        *loan.user_header_mut() = WireTick(header);
         let sample = loan.write_from_fn(|j| WireSample(core.tick_entry(j)));
         sample.send().map_err(ipc("send tick"))?;
         wake.wake_all();
@@ -173,14 +177,18 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     transport::raise_fd_limit();
     let config = transport::config(&opts.run)?;
     let node = transport::node(&config, "clock")?;
-    let services = Services::open(&node, &opts.run, scenario.agents)?;
+    let services = Services::open(&node, &opts.run, Sizes::of(scenario))?;
     let ports = Ports::open(&services, scenario.agents)?;
     let initial = init::initial_state(scenario)?;
     let recorder = Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256);
     let mut core = core(scenario, opts);
     let mut gamma = f64::NAN;
     let mut failure = None;
+    let wake = &services.wake;
     loop {
+        // Read before draining: whoever wakes the clock after this read makes the wait
+        // below return at once.
+        let seen = wake.gather_seen();
         ports.drain(&mut core)?;
         if stop.load(Ordering::SeqCst) {
             core.on_control(Control::Stop, monotonic_ns());
@@ -199,13 +207,13 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         match poll {
             Poll::Wait { until } => {
                 let left = until.saturating_sub(monotonic_ns());
-                transport::wait(&ports.ready, Duration::from_nanos(left))?;
+                wake.wait_gather(seen, Duration::from_nanos(left));
             }
             Poll::Publish { at } => {
                 if let Some(at) = at {
                     sleep_until_ns(at);
                 }
-                ports.publish(&mut core, &services.tick_wake)?;
+                ports.publish(&mut core, wake)?;
             }
             Poll::FindDead { step } => find_dead(&mut core, step),
             Poll::StartupTimeout { missing } => {

@@ -23,7 +23,7 @@ use swarmrt_scenario::{init, Mode, Scenario};
 use crate::error::{Error, InputError, Result};
 use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
 use crate::rt::RtSettings;
-use crate::transport::{self, ipc, Services};
+use crate::transport::{self, ipc, Services, Sizes};
 use crate::wire::{monotonic_ns, WireControl};
 
 /// How `swarmrt run` runs.
@@ -659,14 +659,13 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     transport::cleanup_run(&run)?;
     let stop = crate::process::stop_flag();
     let node = transport::node(&config, "supervisor")?;
-    let services = Services::open(&node, &run, scenario.agents)?;
+    let services = Services::open(&node, &run, Sizes::of(scenario))?;
     let progress = services
         .progress
         .subscriber_builder()
         .create()
         .map_err(ipc("progress subscriber"))?;
     let to_clock = services.control_publisher()?;
-    let wake_clock = Services::notifier(&services.state_ready)?;
     let mut sup = Supervision::new(scenario, opts, &run, &scenario_file);
     let token = sup.token;
     let tell = |c: Control| {
@@ -677,7 +676,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
                 ..ControlMessage::from(c)
             };
             let _ = loan.write_payload(WireControl(m)).send();
-            let _ = wake_clock.notify();
+            services.wake.wake_gatherer();
         }
     };
     if let Err(e) = sup.start() {
@@ -686,7 +685,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             // SAFETY: waitpid on our own children; no status wanted.
             unsafe { libc::waitpid(-1, std::ptr::null_mut(), libc::WNOHANG) };
         }
-        drop((progress, to_clock, wake_clock, services, node));
+        drop((progress, to_clock, services, node));
         let _ = transport::finish_run(&run, Duration::from_secs(1));
         return Err(e);
     }
@@ -723,7 +722,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     let agents_gone_ns = sup.wind_down(&reaper);
     // Respawned pids; a full disk must not hide what the clock reports.
     let _ = write_pids(&opts.out, &sup.pids);
-    drop((progress, to_clock, wake_clock, services, node));
+    drop((progress, to_clock, services, node));
     let leftovers = transport::finish_run(&run, Duration::from_secs(1))?;
     conclude(sup, agents_gone_ns, leftovers)
 }

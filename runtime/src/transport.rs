@@ -7,17 +7,14 @@
 //!   publisher.
 //! - `tick`: the clock publishes one slice per step, the swarm snapshot (every agent's
 //!   newest sample and roster flag), to N subscribers.
-//! - `tick-ready` / `state-ready` events wake the agents and the clock: nobody polls.
+//! - the wake-up page beside the services ([`crate::wake`]): one futex broadcast wakes
+//!   the agents for a tick, and the last agent in wakes the clock. Nobody polls.
 //! - `progress`: the clock reports to the supervisor.
 //!
 //! Every name and the iceoryx2 file prefix derive from the run name, so two runs never
 //! see each other's services or files.
 
-use std::time::Duration;
-
 use iceoryx2::node::{NodeState, NodeView};
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -159,6 +156,34 @@ fn bridge_state_buffer(agents: usize) -> usize {
 /// Head-room for the supervisor and a hand-started extra process on every service.
 const SPARE: usize = 4;
 
+/// What a run's services are sized for. Every process of a run must open them with the
+/// same sizes (iceoryx2 refuses an open that asks for more than the creator allowed).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sizes {
+    pub agents: usize,
+    /// How many ticks each subscriber may hold at once: an agent keeps its delay queue's
+    /// ticks borrowed (see [`swarmrt_protocol::held_ticks`]).
+    pub held_ticks: usize,
+}
+
+impl Sizes {
+    /// The sizes of a run of `scenario`.
+    pub fn of(scenario: &swarmrt_scenario::Scenario) -> Self {
+        Sizes {
+            agents: scenario.agents,
+            held_ticks: swarmrt_protocol::held_ticks(scenario.max_delay_steps()),
+        }
+    }
+
+    /// `agents` subscribers that each hold two ticks at most (the bare baseline, tests).
+    pub fn agents(agents: usize) -> Self {
+        Sizes {
+            agents,
+            held_ticks: 2,
+        }
+    }
+}
+
 /// The ports every process of a run opens, sized from the agent count.
 pub struct Services {
     pub state: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSample, ()>,
@@ -169,9 +194,8 @@ pub struct Services {
         [WireSample],
         WireTick,
     >,
-    /// Wakes the agents for a tick (see [`crate::wake`]).
-    pub tick_wake: crate::wake::TickWake,
-    pub state_ready: iceoryx2::service::port_factory::event::PortFactory<Svc>,
+    /// Wakes the agents for a tick, and the clock for their states (see [`crate::wake`]).
+    pub wake: crate::wake::Wakeups,
     pub progress:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireProgress, ()>,
     /// The other hosts' states, from the clock host's bridge to the clock.
@@ -186,13 +210,14 @@ pub struct Services {
 }
 
 impl Services {
-    /// Opens (or creates) the run's services with limits for `agents` agents.
-    pub fn open(node: &Node<Svc>, run: &str, agents: usize) -> Result<Self> {
-        Self::open_in(node, run, 0, agents)
+    /// Opens (or creates) the run's services with limits for `sizes`.
+    pub fn open(node: &Node<Svc>, run: &str, sizes: Sizes) -> Result<Self> {
+        Self::open_in(node, run, 0, sizes)
     }
 
     /// [`Services::open`] in one domain of the run (the node must be of that domain).
-    pub fn open_in(node: &Node<Svc>, run: &str, domain: u32, agents: usize) -> Result<Self> {
+    pub fn open_in(node: &Node<Svc>, run: &str, domain: u32, sizes: Sizes) -> Result<Self> {
+        let agents = sizes.agents;
         let ports = agents + SPARE;
         let nodes = agents + SPARE;
         let state = node
@@ -224,19 +249,11 @@ impl Services {
             .max_subscribers(ports)
             .max_nodes(nodes)
             .subscriber_max_buffer_size(2)
-            // An agent draining to the newest tick holds one while receiving the next.
-            .subscriber_max_borrowed_samples(2)
+            // An agent keeps the ticks of its delay queue: the zero-copy delay queue.
+            .subscriber_max_borrowed_samples(sizes.held_ticks.max(2))
             .history_size(0)
             .open_or_create()
             .map_err(ipc("tick service"))?;
-        let state_ready = node
-            .service_builder(&service_name(run, "state-ready")?)
-            .event()
-            .max_notifiers(ports)
-            .max_listeners(SPARE)
-            .max_nodes(nodes)
-            .open_or_create()
-            .map_err(ipc("state-ready event"))?;
         let progress = node
             .service_builder(&service_name(run, "progress")?)
             .publish_subscribe::<WireProgress>()
@@ -287,8 +304,7 @@ impl Services {
             state,
             control,
             tick,
-            tick_wake: crate::wake::TickWake::open_in(run, domain)?,
-            state_ready,
+            wake: crate::wake::Wakeups::open_in(run, domain)?,
             progress,
             signal,
             bridge_control,
@@ -348,6 +364,11 @@ impl Services {
             .map_err(ipc("control subscriber"))
     }
 
+    /// The tick publisher. Its pool is iceoryx2's default: room for every subscriber to
+    /// keep `held_ticks` ticks of its own, because a frozen or lagging agent keeps the
+    /// ticks it had (a pool sized for agents in step ran out under three stalls). It is
+    /// address space more than memory: 945 MB at N = 500, of which only the ticks in use
+    /// are ever touched (the pool hands the most recently returned chunk out first).
     pub fn tick_publisher(&self, agents: usize) -> Result<Publisher<Svc, [WireSample], WireTick>> {
         self.tick
             .publisher_builder()
@@ -363,50 +384,6 @@ impl Services {
             .create()
             .map_err(ipc("tick subscriber"))
     }
-
-    pub fn notifier(
-        factory: &iceoryx2::service::port_factory::event::PortFactory<Svc>,
-    ) -> Result<Notifier<Svc>> {
-        factory.notifier_builder().create().map_err(ipc("notifier"))
-    }
-
-    pub fn listener(
-        factory: &iceoryx2::service::port_factory::event::PortFactory<Svc>,
-    ) -> Result<Listener<Svc>> {
-        factory.listener_builder().create().map_err(ipc("listener"))
-    }
-}
-
-/// Waits on `listener` up to `timeout`, discarding the event ids (the data is in the
-/// pub/sub services; the event only wakes us).
-///
-/// Blocks in `ppoll` on the listener's socket rather than in `timed_wait`: a socket
-/// receive timeout is rounded to the kernel's tick (4 ms here), which made the realtime
-/// clock overshoot its deadlines; `ppoll` takes a high-resolution timeout.
-pub fn wait(listener: &Listener<Svc>, timeout: Duration) -> Result<()> {
-    // SAFETY: the descriptor belongs to the listener, which outlives this call.
-    let fd = unsafe { listener.file_descriptor().native_handle() };
-    let mut pfd = libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs() as libc::time_t,
-        tv_nsec: timeout.subsec_nanos() as libc::c_long,
-    };
-    // SAFETY: one pollfd we own, a timespec we own, no signal mask change.
-    let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-    if rc < 0 && std::io::Error::last_os_error().raw_os_error() != Some(libc::EINTR) {
-        return Err(Error::Ipc(format!(
-            "ppoll: {}",
-            std::io::Error::last_os_error()
-        )));
-    }
-    if rc > 0 {
-        listener.try_wait(|_| {}).map_err(ipc("wait"))?;
-    }
-    Ok(())
 }
 
 /// Names of the dead nodes of a run, after removing their stale resources.
@@ -610,11 +587,7 @@ mod tests {
         ];
         for (run, d) in names {
             let p = file_prefix_in(run, d);
-            assert_eq!(
-                parse_file_name(&format!("{p}tick_wake")),
-                Some((run, d)),
-                "{p}"
-            );
+            assert_eq!(parse_file_name(&format!("{p}wake")), Some((run, d)), "{p}");
             for (other, e) in names {
                 if (other, e) != (run, d) {
                     assert!(!file_prefix_in(other, e).starts_with(&p), "{p} extends");

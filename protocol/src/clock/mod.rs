@@ -478,6 +478,13 @@ impl ClockCore {
         self.latest.get(j).is_some_and(|w| w.is(flags::REMOTE))
     }
 
+    /// How many agents of the clock's own host answer the tick about to go out: the
+    /// roster's, less those on other hosts (their states come through the bridge).
+    pub fn local_answers(&self) -> u32 {
+        let local = |&j: &usize| self.roster.is_alive(j) && !self.is_remote(j);
+        (0..self.cfg.agents).filter(local).count() as u32
+    }
+
     /// The tick [`Poll::Publish`] asked for went out at `published_ns`.
     pub fn published(&mut self, published_ns: u64) {
         match self.phase {
