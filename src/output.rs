@@ -22,15 +22,20 @@ pub fn file_names(files: &[std::path::PathBuf]) -> String {
         .join(", ")
 }
 
-/// "1200-1209" for consecutive pids, else a list.
+/// "1200-1209" for consecutive pids, else a list, shortened to its ends when long.
 pub fn pid_range(pids: &[u32]) -> String {
+    /// Past this many, a list of pids is shortened to its ends: 500 of them fill a screen.
+    const SHOWN: usize = 12;
+    let list = |p: &[u32]| p.iter().map(u32::to_string).collect::<Vec<_>>().join(",");
     match (pids.first(), pids.last()) {
         (Some(a), Some(b)) if pids.windows(2).all(|w| w[1] == w[0] + 1) => format!("{a}-{b}"),
-        _ => pids
-            .iter()
-            .map(u32::to_string)
-            .collect::<Vec<_>>()
-            .join(","),
+        _ if pids.len() > SHOWN => format!(
+            "{},…,{} ({} pids)",
+            list(&pids[..SHOWN / 2]),
+            list(&pids[pids.len() - 2..]),
+            pids.len()
+        ),
+        _ => list(pids),
     }
 }
 
@@ -134,4 +139,20 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
     );
     println!("  trajectory    sha256 {}", s.trajectory_sha256);
     println!("  run files     {}  ({wall:.3} s wall)", dir.display());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::pid_range;
+
+    #[test]
+    fn pid_lists_are_ranges_short_lists_or_their_ends() {
+        assert_eq!(pid_range(&[7, 8, 9]), "7-9");
+        assert_eq!(pid_range(&[7, 9, 12]), "7,9,12");
+        let many: Vec<u32> = (0..500).map(|i| 1000 + 2 * i).collect();
+        assert_eq!(
+            pid_range(&many),
+            "1000,1002,1004,1006,1008,1010,…,1996,1998 (500 pids)"
+        );
+    }
 }

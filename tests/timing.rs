@@ -71,6 +71,33 @@ fn stalls_and_slow_agents_in_lockstep_equal_simulate() {
     assert!(s["realtime_factor"].as_f64().unwrap() < 0.95);
 }
 
+/// A frozen agent keeps the ticks of its delay queue borrowed (20 steps of delay here):
+/// four frozen at overlapping times must not exhaust the clock's tick pool.
+#[test]
+fn agents_frozen_at_overlapping_times_keep_their_ticks_and_the_run_goes_on() {
+    let tmp = tempdir();
+    let name = unique("frozen4");
+    let dir = out(&tmp, &name);
+    let mut a = vec![
+        "run",
+        "perturbed-fda",
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+    ];
+    a.extend(["--out", dir.to_str().unwrap(), "--duration", "3"]);
+    for stall in ["1@0.5s:1s", "3@0.8s:1s", "5@1.1s:1s", "7@1.4s:1s"] {
+        a.extend(["--stall", stall]);
+    }
+    let o = run(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(leftovers(&name).is_empty(), "files left by {name}");
+    let s = summary(&dir);
+    assert_eq!(s["faults"]["frozen"], 4);
+    assert_eq!(s["completed"], true);
+}
+
 #[test]
 fn a_slow_agent_misses_a_budget_shorter_than_dt_in_realtime() {
     let tmp = tempdir();

@@ -43,7 +43,7 @@ fn ipc<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("{e:?}")
 }
 
-type States = iceoryx2::port::subscriber::Subscriber<transport::Svc, WireSample, ()>;
+type States = transport::StateSubscribers;
 
 /// Every agent's first sample (the start-up barrier).
 fn wait_for_agents(states: &States, wake: &Wakeups, n: usize) -> Result<Vec<StateSample>> {
@@ -52,11 +52,11 @@ fn wait_for_agents(states: &States, wake: &Wakeups, n: usize) -> Result<Vec<Stat
     let started = std::time::Instant::now();
     while have.iter().any(|h| !h) {
         let seen = wake.gather_seen();
-        while let Some(s) = states.receive().map_err(ipc)? {
-            let id = s.0.id as usize;
+        while let Some(s) = states.receive()? {
+            let id = s.id as usize;
             if id < n {
                 have[id] = true;
-                latest[id] = s.0;
+                latest[id] = s;
             }
         }
         anyhow::ensure!(
@@ -73,7 +73,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
     let config = transport::config(run)?;
     let node = transport::node(&config, "clock")?;
     let services = Services::open(&node, run, Sizes::agents(n))?;
-    let states = services.state_subscriber()?;
+    let states = services.state_subscribers(&node)?;
     let wake = &services.wake;
     let ticks = services.tick_publisher(n)?;
     let mut latest = wait_for_agents(&states, wake, n)?;
@@ -111,8 +111,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
         let mut last = published;
         loop {
             let woken = wake.gather_seen();
-            while let Some(s) = states.receive().map_err(ipc)? {
-                let s = s.0;
+            while let Some(s) = states.receive()? {
                 let id = s.id as usize;
                 if id < n && s.step > seen[id] {
                     seen[id] = s.step;
@@ -152,7 +151,7 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
     let ticks = services.tick_subscriber()?;
     let wake = &services.wake;
     let mut seen_tick = wake.current();
-    let states = services.state_publisher()?;
+    let states = services.state_publisher(&node, id)?;
     let send = |step: u64| -> Result<()> {
         let w = WireSample(StateSample {
             id,

@@ -316,15 +316,13 @@ fn up_loop(
     let config = transport::config_in(&opts.run, opts.host)?;
     let node = transport::node(&config, "bridge-up")?;
     let services = Services::open_in(&node, &opts.run, opts.host, sizes)?;
-    let states = services.state_subscriber()?;
+    let states = services.state_subscribers(&node)?;
     let put = |u: Up| up.put(u.encode()).wait().map_err(zerr("put"));
     let mut last_check = Instant::now();
     while !shared.done.load(Ordering::SeqCst) {
         let seen = services.wake.gather_seen();
-        while let Some(s) = states.receive().map_err(ipc("receive state"))? {
+        while let Some(w) = states.receive()? {
             let bridge_in_ns = monotonic_ns();
-            let w = s.0;
-            drop(s);
             let j = w.id as usize;
             if !opts.ids.contains(&j) {
                 continue;

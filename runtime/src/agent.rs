@@ -173,7 +173,7 @@ pub fn run_agent(
     // Attach to the ticks before announcing ourselves: an event sent before a listener
     // exists is lost.
     let ticks = services.tick_subscriber()?;
-    let publisher = services.state_publisher()?;
+    let publisher = services.state_publisher(&node, id)?;
 
     let initial = init::initial_state(scenario)?[id as usize];
     let mut cfg = AgentConfig::new(id, std::process::id());

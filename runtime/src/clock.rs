@@ -19,11 +19,12 @@ use swarmrt_scenario::{init, Mode, Scenario};
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token};
 use crate::rt::RtSettings;
-use crate::transport::{self, ipc, Services, Sizes, Svc};
+use crate::transport::{self, ipc, Services, Sizes, StateSubscribers, Svc};
 use crate::wake::Wakeups;
 use crate::wire::{
     monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireSignal, WireTick,
 };
+use iceoryx2::node::Node;
 
 /// How the clock process behaves.
 #[derive(Clone, Debug)]
@@ -71,7 +72,7 @@ impl ClockOptions {
 
 /// The clock's ports.
 struct Ports {
-    states: Subscriber<Svc, WireSample, ()>,
+    states: StateSubscribers,
     /// The other hosts' states, through the bridge.
     bridged: Subscriber<Svc, WireSample, ()>,
     control: Subscriber<Svc, WireControl, ()>,
@@ -83,9 +84,9 @@ struct Ports {
 }
 
 impl Ports {
-    fn open(services: &Services, agents: usize) -> Result<Self> {
+    fn open(node: &Node<Svc>, services: &Services, agents: usize) -> Result<Self> {
         Ok(Ports {
-            states: services.state_subscriber()?,
+            states: services.state_subscribers(node)?,
             bridged: services.bridge_state_subscriber(agents)?,
             control: services.control_subscriber()?,
             bridge_control: services
@@ -122,12 +123,13 @@ impl Ports {
         {
             core.on_control_message(&c.0, monotonic_ns());
         }
-        for states in [&self.states, &self.bridged] {
-            while let Some(sample) = states.receive().map_err(ipc("receive state"))? {
-                let w = sample.0;
-                drop(sample);
-                core.on_state(w, looked);
-            }
+        while let Some(w) = self.states.receive()? {
+            core.on_state(w, looked);
+        }
+        while let Some(sample) = self.bridged.receive().map_err(ipc("receive state"))? {
+            let w = sample.0;
+            drop(sample);
+            core.on_state(w, looked);
         }
         Ok(())
     }
@@ -178,7 +180,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let config = transport::config(&opts.run)?;
     let node = transport::node(&config, "clock")?;
     let services = Services::open(&node, &opts.run, Sizes::of(scenario))?;
-    let ports = Ports::open(&services, scenario.agents)?;
+    let ports = Ports::open(&node, &services, scenario.agents)?;
     let initial = init::initial_state(scenario)?;
     let recorder = Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256);
     let mut core = core(scenario, opts);

@@ -2,7 +2,8 @@
 //!
 //! Topology (measured: a full mesh of N² connections does not scale past about 100
 //! agents, while a star through the clock does):
-//! - `state`: every agent publishes its sample; only the clock subscribes (N connections).
+//! - `state/<shard>`: every agent publishes its sample to its shard's service; only the
+//!   clock subscribes (N connections in all, [`SHARD`] per service).
 //! - `control`: the supervisor tells the clock of deaths, respawns and stops; one
 //!   publisher.
 //! - `tick`: the clock publishes one slice per step, the swarm snapshot (every agent's
@@ -23,6 +24,28 @@ use crate::error::{Error, InputError, Result};
 use crate::wire::{WireControl, WireProgress, WireSample, WireSignal, WireTick};
 
 pub type Svc = ipc::Service;
+
+/// The subscribers of every state shard, read as one.
+pub struct StateSubscribers {
+    shards: Vec<Subscriber<Svc, WireSample, ()>>,
+    /// The shard to look in first: the one the last state came from.
+    next: std::cell::Cell<usize>,
+}
+
+impl StateSubscribers {
+    /// The next state waiting in any shard (a copy: the sample goes back at once).
+    pub fn receive(&self) -> Result<Option<swarmrt_protocol::StateSample>> {
+        let n = self.shards.len();
+        for _ in 0..n {
+            let shard = &self.shards[self.next.get()];
+            if let Some(sample) = shard.receive().map_err(ipc("receive state"))? {
+                return Ok(Some(sample.0));
+            }
+            self.next.set((self.next.get() + 1) % n);
+        }
+        Ok(None)
+    }
+}
 
 /// Map any iceoryx2 error into ours, with context.
 pub fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Error + '_ {
@@ -156,6 +179,16 @@ fn bridge_state_buffer(agents: usize) -> usize {
 /// Head-room for the supervisor and a hand-started extra process on every service.
 const SPARE: usize = 4;
 
+/// Agents per state service. An iceoryx2 `receive()` scans every publisher's connection
+/// from the first, so draining one service of N publishers costs O(N²): 1.1 ms of the
+/// clock's step at N = 500 (perf, realtime). Shards of 32 keep the drain O(N).
+pub const SHARD: usize = 32;
+
+/// How many state services a run of `agents` has.
+pub fn state_shards(agents: usize) -> usize {
+    agents.div_ceil(SHARD).max(1)
+}
+
 /// What a run's services are sized for. Every process of a run must open them with the
 /// same sizes (iceoryx2 refuses an open that asks for more than the creator allowed).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -186,7 +219,8 @@ impl Sizes {
 
 /// The ports every process of a run opens, sized from the agent count.
 pub struct Services {
-    pub state: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSample, ()>,
+    run: String,
+    sizes: Sizes,
     pub control:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireControl, ()>,
     pub tick: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
@@ -220,16 +254,6 @@ impl Services {
         let agents = sizes.agents;
         let ports = agents + SPARE;
         let nodes = agents + SPARE;
-        let state = node
-            .service_builder(&service_name(run, "state")?)
-            .publish_subscribe::<WireSample>()
-            .max_publishers(ports)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(STATE_BUFFER)
-            .history_size(0)
-            .open_or_create()
-            .map_err(ipc("state service"))?;
         let control = node
             .service_builder(&service_name(run, "control")?)
             .publish_subscribe::<WireControl>()
@@ -301,7 +325,8 @@ impl Services {
             .open_or_create()
             .map_err(ipc("signal service"))?;
         Ok(Services {
-            state,
+            run: run.to_string(),
+            sizes,
             control,
             tick,
             wake: crate::wake::Wakeups::open_in(run, domain)?,
@@ -334,19 +359,49 @@ impl Services {
             .map_err(ipc("bridge-state publisher"))
     }
 
-    pub fn state_publisher(&self) -> Result<Publisher<Svc, WireSample, ()>> {
-        self.state
+    /// State shard `shard`'s service; opened on demand, as an agent needs only its own.
+    fn state_shard(
+        &self,
+        node: &Node<Svc>,
+        shard: usize,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSample, ()>>
+    {
+        node.service_builder(&service_name(&self.run, &format!("state/{shard}"))?)
+            .publish_subscribe::<WireSample>()
+            .max_publishers(SHARD + SPARE)
+            .max_subscribers(SPARE)
+            .max_nodes(self.sizes.agents + SPARE)
+            .subscriber_max_buffer_size(STATE_BUFFER)
+            .history_size(0)
+            .open_or_create()
+            .map_err(ipc("state service"))
+    }
+
+    /// Agent `id`'s state publisher, on its shard.
+    pub fn state_publisher(
+        &self,
+        node: &Node<Svc>,
+        id: u32,
+    ) -> Result<Publisher<Svc, WireSample, ()>> {
+        self.state_shard(node, id as usize / SHARD)?
             .publisher_builder()
             .create()
             .map_err(ipc("state publisher"))
     }
 
-    pub fn state_subscriber(&self) -> Result<Subscriber<Svc, WireSample, ()>> {
-        self.state
-            .subscriber_builder()
-            .buffer_size(STATE_BUFFER)
-            .create()
-            .map_err(ipc("state subscriber"))
+    /// The clock's subscribers of every shard.
+    pub fn state_subscribers(&self, node: &Node<Svc>) -> Result<StateSubscribers> {
+        let shards = (0..state_shards(self.sizes.agents)).map(|s| {
+            self.state_shard(node, s)?
+                .subscriber_builder()
+                .buffer_size(STATE_BUFFER)
+                .create()
+                .map_err(ipc("state subscriber"))
+        });
+        Ok(StateSubscribers {
+            shards: shards.collect::<Result<_>>()?,
+            next: std::cell::Cell::new(0),
+        })
     }
 
     pub fn control_publisher(&self) -> Result<Publisher<Svc, WireControl, ()>> {
