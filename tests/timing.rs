@@ -86,7 +86,15 @@ fn agents_frozen_at_overlapping_times_keep_their_ticks_and_the_run_goes_on() {
         "--run",
         &name,
     ];
-    a.extend(["--out", dir.to_str().unwrap(), "--duration", "3"]);
+    // Few agents: the other timing tests run beside it and judge realtime deadlines.
+    a.extend([
+        "--out",
+        dir.to_str().unwrap(),
+        "--duration",
+        "3",
+        "--agents",
+        "8",
+    ]);
     for stall in ["1@0.5s:1s", "3@0.8s:1s", "5@1.1s:1s", "7@1.4s:1s"] {
         a.extend(["--stall", stall]);
     }
