@@ -33,24 +33,9 @@ fn scheduled_kills_in_lockstep_equal_simulate() {
     ];
     a.extend(kills);
     assert!(run(&a).status.success());
-    let name = unique("kill");
-    let dir = out(&tmp, &name);
-    let mut a = vec![
-        "run",
-        "perturbed-fda",
-        "--mode",
-        "fast",
-        "--duration",
-        "4",
-        "--quiet",
-        "--no-plots",
-        "--run",
-        &name,
-        "--out",
-        dir.to_str().unwrap(),
-    ];
+    let mut a = vec!["perturbed-fda", "--mode", "fast", "--duration", "4"];
     a.extend(kills);
-    let o = run(&a);
+    let (o, dir, name) = run_to_end(&tmp, "kill", &a);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(
         summary(&dir)["trajectory_sha256"],

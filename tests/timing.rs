@@ -76,29 +76,12 @@ fn stalls_and_slow_agents_in_lockstep_equal_simulate() {
 #[test]
 fn agents_frozen_at_overlapping_times_keep_their_ticks_and_the_run_goes_on() {
     let tmp = tempdir();
-    let name = unique("frozen4");
-    let dir = out(&tmp, &name);
-    let mut a = vec![
-        "run",
-        "perturbed-fda",
-        "--quiet",
-        "--no-plots",
-        "--run",
-        &name,
-    ];
     // Few agents: the other timing tests run beside it and judge realtime deadlines.
-    a.extend([
-        "--out",
-        dir.to_str().unwrap(),
-        "--duration",
-        "3",
-        "--agents",
-        "8",
-    ]);
+    let mut a = vec!["perturbed-fda", "--duration", "3", "--agents", "8"];
     for stall in ["1@0.5s:1s", "3@0.8s:1s", "5@1.1s:1s", "7@1.4s:1s"] {
         a.extend(["--stall", stall]);
     }
-    let o = run(&a);
+    let (o, dir, name) = run_to_end(&tmp, "frozen4", &a);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(leftovers(&name).is_empty(), "files left by {name}");
     let s = summary(&dir);

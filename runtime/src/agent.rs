@@ -170,7 +170,7 @@ pub fn run_agent(
     };
     let node = transport::node(&config, &format!("agent-{id}"))?;
     let services = Services::open_in(&node, &opts.run, opts.domain, Sizes::of(scenario))?;
-    // Attach to the ticks before announcing ourselves: an event sent before a listener
+    // Attach to the ticks before announcing ourselves: a tick sent before a subscriber
     // exists is lost.
     let ticks = services.tick_subscriber()?;
     let publisher = services.state_publisher(&node, id)?;
@@ -183,9 +183,14 @@ pub fn run_agent(
     let mut core = AgentCore::<BorrowedTick>::new(scenario, initial, controller, cfg);
     trim_startup_memory();
     let wake = &services.wake;
-    if let Some(w) = core.announce(monotonic_ns()) {
+    // An announcement is no answer to a tick: it wakes the clock at once.
+    let announce = |w| -> Result<()> {
         send(&publisher, w)?;
         wake.wake_gatherer();
+        Ok(())
+    };
+    if let Some(w) = core.announce(monotonic_ns()) {
+        announce(w)?;
     }
     let mut seen = wake.current();
     loop {
@@ -204,10 +209,7 @@ pub fn run_agent(
         let Some(tick) = newest else {
             match core.on_idle(monotonic_ns()) {
                 Idle::Wait => {}
-                Idle::Announce(w) => {
-                    send(&publisher, w)?;
-                    wake.wake_gatherer();
-                }
+                Idle::Announce(w) => announce(w)?,
                 Idle::StartupTimeout => {
                     return Err(Error::Fault(format!(
                         "agent {id}: no tick from a clock within {:?} (is `swarmrt clock --run {}` running?)",

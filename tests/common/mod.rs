@@ -160,14 +160,7 @@ pub fn start_run(
     let child = swarmrt()
         .arg("run")
         .args(args)
-        .args([
-            "--quiet",
-            "--no-plots",
-            "--run",
-            &name,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
+        .args(run_tail(&name, &dir))
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -186,16 +179,14 @@ pub fn run_to_end(
     let dir = out(tmp, &name);
     let mut all = vec!["run"];
     all.extend_from_slice(args);
-    let tail = [
-        "--quiet",
-        "--no-plots",
-        "--run",
-        &name,
-        "--out",
-        dir.to_str().unwrap(),
-    ];
-    all.extend(tail);
+    all.extend(run_tail(&name, &dir));
     (run(&all), dir, name)
+}
+
+/// The flags every test run ends with: quiet, no figures, its own run name and directory.
+fn run_tail<'a>(name: &'a str, dir: &'a Path) -> [&'a str; 6] {
+    let dir = dir.to_str().expect("a UTF-8 run directory");
+    ["--quiet", "--no-plots", "--run", name, "--out", dir]
 }
 
 /// The `trajectory_sha256` of `swarmrt simulate ARGS` into a fresh directory.
