@@ -53,11 +53,12 @@ pub fn print_latency(p: &ProcessReport) {
         );
     }
     println!(
-        "  budget        step p99 uses {:.1}% of the {} ms budget; steps over it: {}; deadline misses (late agent states): {}",
+        "  budget        step p99 uses {:.1}% of the {} ms budget; steps over it: {}; deadline misses (late agent states): {}, stale at the next tick: {}",
         100.0 * l.step_p99_budget_share,
         l.budget_us / 1000.0,
         l.steps_over_budget,
-        l.deadline_misses
+        l.deadline_misses,
+        l.stale_samples
     );
     let rt = &p.realtime;
     if rt.priority.is_some() || rt.agent_priority.is_some() || rt.affinity.is_some() || rt.mlockall

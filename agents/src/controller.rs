@@ -107,13 +107,11 @@ impl std::fmt::Debug for ControllerFactory {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Flocking;
 
-impl Flocking {
-    fn is_neighbor(params: &AgentParams, view: &Perception<'_>, o: &Observed) -> bool {
-        match view.neighbors {
-            Neighbors::Perceived => (o.p - view.p).length() <= params.r,
-            Neighbors::True => (o.p_true - view.p_true).length() <= params.r,
-        }
-    }
+thread_local! {
+    /// The neighbours of the agent being controlled on this thread, as (index in
+    /// `others`, perceived distance): found in one pass, so the sum's pass neither
+    /// scans the non-neighbours again nor takes a second square root per neighbour.
+    static NEIGHBORS: std::cell::RefCell<Vec<(u32, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 impl Controller for Flocking {
@@ -122,38 +120,44 @@ impl Controller for Flocking {
     }
 
     fn control(&mut self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
-        let neighbors = || {
-            view.others
-                .iter()
-                .filter(|o| Self::is_neighbor(params, view, o))
-        };
-        let count = neighbors().count();
-        if count == 0 {
-            return DVec3::ZERO;
-        }
-        let size = count as f64;
-        let phi = 1.0 / size;
-        let mut cohesion = DVec3::ZERO;
-        let mut alignment = DVec3::ZERO;
-        let mut predicted = DVec3::ZERO;
-        for o in neighbors() {
-            let offset = o.p - view.p;
-            let dist = offset.length();
-            if dist > 0.0 {
-                let psi = 1.0 - params.delta * size / dist;
-                cohesion += psi * offset;
+        NEIGHBORS.with_borrow_mut(|neighbors| {
+            neighbors.clear();
+            for (i, o) in view.others.iter().enumerate() {
+                let dist = (o.p - view.p).length();
+                let near = match view.neighbors {
+                    Neighbors::Perceived => dist <= params.r,
+                    Neighbors::True => (o.p_true - view.p_true).length() <= params.r,
+                };
+                if near {
+                    neighbors.push((i as u32, dist));
+                }
             }
-            alignment += o.v - view.v;
-            // With theta = 0 the term is multiplied by zero: skip its tanh. The sum is
-            // unchanged but for the sign of an exact zero, which sat() maps to +0.
-            if params.theta != 0.0 {
-                let v_pred = sat(o.v + params.t_ph * o.u, params.v_max);
-                predicted += v_pred - view.v;
+            if neighbors.is_empty() {
+                return DVec3::ZERO;
             }
-        }
-        let theta = params.theta;
-        let cmd = cohesion + (1.0 - theta) * phi * alignment + theta * phi * predicted;
-        sat(cmd, params.u_max)
+            let size = neighbors.len() as f64;
+            let phi = 1.0 / size;
+            let mut cohesion = DVec3::ZERO;
+            let mut alignment = DVec3::ZERO;
+            let mut predicted = DVec3::ZERO;
+            for &(i, dist) in neighbors.iter() {
+                let o = &view.others[i as usize];
+                if dist > 0.0 {
+                    let psi = 1.0 - params.delta * size / dist;
+                    cohesion += psi * (o.p - view.p);
+                }
+                alignment += o.v - view.v;
+                // With theta = 0 the term is multiplied by zero: skip its tanh. The sum
+                // is unchanged but for the sign of an exact zero, which sat() maps to +0.
+                if params.theta != 0.0 {
+                    let v_pred = sat(o.v + params.t_ph * o.u, params.v_max);
+                    predicted += v_pred - view.v;
+                }
+            }
+            let theta = params.theta;
+            let cmd = cohesion + (1.0 - theta) * phi * alignment + theta * phi * predicted;
+            sat(cmd, params.u_max)
+        })
     }
 }
 

@@ -275,6 +275,8 @@ pub struct SnapshotAt<'a, R> {
     step: u64,
     /// Index in `queue.ticks` of the newest snapshot with tick ≤ `step` (0 if none).
     start: usize,
+    /// That snapshot, when its tick is `step` itself: nearly every lookup ends in it.
+    exact: Option<&'a R>,
 }
 
 impl<R: SnapshotRow> DelayQueues for SnapshotQueue<R> {
@@ -284,22 +286,46 @@ impl<R: SnapshotRow> DelayQueues for SnapshotQueue<R> {
         R: 'a;
 
     fn at_step(&self, step: u64) -> SnapshotAt<'_, R> {
+        let start = self.slot_at(step).unwrap_or(0);
+        let exact = self
+            .ticks
+            .get(start)
+            .and_then(|(t, row)| (*t == step).then_some(row));
         SnapshotAt {
             queue: self,
             step,
-            start: self.slot_at(step).unwrap_or(0),
+            start,
+            exact,
         }
     }
 }
 
 impl<R: SnapshotRow> StepView for SnapshotAt<'_, R> {
-    #[inline]
+    // Always: the pair loop calls it once per pair, and out of line its sample went
+    // through memory on the way to the perception (24 % of the n = 1000 engine's CPU).
+    #[inline(always)]
     fn get(&self, id: u32) -> Option<Sample> {
         let (q, step) = (self.queue, self.step);
         if id == q.own_id {
             return q.own.at(step).map(|(_, s)| *s);
         }
         let j = id as usize;
+        // The usual case: j's sample of `step`, in the snapshot of `step`.
+        if let Some(e) = self.exact.and_then(|row| row.entry(j)) {
+            if e.step == step {
+                return Some(e);
+            }
+        }
+        self.search(j)
+    }
+}
+
+impl<R: SnapshotRow> SnapshotAt<'_, R> {
+    /// The newest sample of agent `j` at or before the view's step, snapshot by snapshot
+    /// (a late sample of j comes in a later snapshot, still stamped ≤ the step).
+    #[inline(never)]
+    fn search(&self, j: usize) -> Option<Sample> {
+        let (q, step) = (self.queue, self.step);
         if j >= q.agents {
             return None;
         }

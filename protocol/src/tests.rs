@@ -303,6 +303,11 @@ fn a_late_agent_misses_its_deadline_and_its_neighbours_perceive_the_stale_sample
     assert_eq!(tick1.step, 1);
     assert_eq!(swarm.clock.latency().total_misses(), 1);
     assert_eq!(
+        swarm.clock.latency().report().stale_samples,
+        1,
+        "missed the next tick, not only the budget"
+    );
+    assert_eq!(
         swarm.events,
         vec![Event::DeadlineMiss { agent: 2, step: 0 }]
     );
@@ -842,7 +847,9 @@ fn a_budget_shorter_than_dt_counts_a_state_sent_after_it_as_a_miss() {
     swarm.deliver(0, MS);
     swarm.deliver(1, 6 * MS);
     assert_eq!(swarm.clock.latency().total_misses(), 2);
-    assert_eq!(swarm.clock.report("r").latency.budget_us, 5000.0);
+    let report = swarm.clock.report("r").latency;
+    assert_eq!(report.budget_us, 5000.0);
+    assert_eq!(report.stale_samples, 0, "every state made its next tick");
 }
 
 #[test]
@@ -1023,4 +1030,27 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
         (entries[1].flags & flags::REMOTE, entries[1].net_tick_ns),
         (0, 0)
     );
+}
+
+#[test]
+fn a_rehearsal_before_the_run_changes_nothing_of_it() {
+    // perturbed-fda: a rehearsal that drew from the agent's generator, or left a sample
+    // in its delay queue, would move every later step.
+    let s = scenario(4, &[]);
+    let mut plain = Swarm::new(s.clone(), Mode::Lockstep);
+    let mut rehearsed = Swarm::new(s, Mode::Lockstep);
+    for a in rehearsed.agents.iter_mut().flatten() {
+        let entries = a.rehearsal_entries();
+        assert_eq!(entries.len(), 4);
+        assert!(entries
+            .iter()
+            .all(|e| e.is(flags::VALID) && e.is(flags::ALIVE)));
+        a.rehearse(entries);
+    }
+    for swarm in [&mut plain, &mut rehearsed] {
+        swarm.announce(0..4);
+        swarm.run_to_end();
+    }
+    assert_eq!(plain.rows.len(), 6);
+    assert_eq!(plain.rows, rehearsed.rows);
 }

@@ -113,6 +113,7 @@ pub struct Latency {
     /// Per agent: tick published → that agent's state received.
     per_agent: Vec<Histogram<u64>>,
     misses: Vec<u64>,
+    stale: u64,
     budget_ns: u64,
     intervals: Intervals,
 }
@@ -124,6 +125,7 @@ impl Latency {
             // Two digits per agent keeps 500 agents' histograms small.
             per_agent: (0..agents).map(|_| histogram(2)).collect(),
             misses: vec![0; agents],
+            stale: 0,
             budget_ns,
             intervals: Intervals::new(|| histogram(3)),
         }
@@ -160,6 +162,12 @@ impl Latency {
         }
     }
 
+    /// `count` live agents' states missed the next tick (realtime): it carries their
+    /// previous sample.
+    pub fn stale(&mut self, count: u64) {
+        self.stale += count;
+    }
+
     pub fn total_misses(&self) -> u64 {
         self.misses.iter().sum()
     }
@@ -186,6 +194,7 @@ impl Latency {
             step_p99_budget_share: step.p99_us * 1000.0 / self.budget_ns as f64,
             deadline_misses: self.total_misses(),
             steps_over_budget: over,
+            stale_samples: self.stale,
             stages: Stage::ALL
                 .iter()
                 .map(|s| (s.name().to_string(), StageStats::of(self.stage(*s))))
@@ -236,6 +245,11 @@ pub struct LatencyReport {
     /// the histogram's 3 significant digits).
     #[serde(default)]
     pub steps_over_budget: u64,
+    /// Realtime: states of live agents not in even by the next tick, which carried
+    /// their previous sample instead (the neighbours perceive it one step older than in
+    /// lockstep). A miss of the budget alone changes no trajectory; this does.
+    #[serde(default)]
+    pub stale_samples: u64,
     pub stages: std::collections::BTreeMap<String, StageStats>,
 }
 

@@ -126,14 +126,23 @@ fn burn_cpu(d: Duration) {
     }
 }
 
-/// A tick as iceoryx2 delivered it, kept borrowed in the agent's delay queue: every
-/// agent reads the one copy in shared memory, and the sample goes back to the clock's
-/// pool when the queue drops it.
-struct BorrowedTick(Sample<Svc, [WireSample], WireTick>);
+/// A tick as the agent process keeps it in its delay queue.
+enum ShellTick {
+    /// As iceoryx2 delivered it, borrowed: every agent reads the one copy in shared
+    /// memory, and the sample goes back to the clock's pool when the queue drops it.
+    Borrowed(Sample<Svc, [WireSample], WireTick>),
+    /// The made-up tick of the rehearsal before the run ([`AgentCore::rehearse`]). One
+    /// type for both, so the rehearsal runs the very code of the step loop.
+    Rehearsal(Vec<StateSample>),
+}
 
-impl AsRef<[StateSample]> for BorrowedTick {
+impl AsRef<[StateSample]> for ShellTick {
+    #[inline]
     fn as_ref(&self) -> &[StateSample] {
-        samples(self.0.payload())
+        match self {
+            ShellTick::Borrowed(tick) => samples(tick.payload()),
+            ShellTick::Rehearsal(entries) => entries,
+        }
     }
 }
 
@@ -180,8 +189,10 @@ pub fn run_agent(
     cfg.rejoin = opts.rejoin;
     cfg.token = token().unwrap_or(0);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
-    let mut core = AgentCore::<BorrowedTick>::new(scenario, initial, controller, cfg);
+    let mut core = AgentCore::<ShellTick>::new(scenario, initial, controller, cfg);
     trim_startup_memory();
+    // After the trim: it pages the step loop's code back in, and only that.
+    core.rehearse(ShellTick::Rehearsal(core.rehearsal_entries()));
     let wake = &services.wake;
     // An announcement is no answer to a tick: it wakes the clock at once.
     let announce = |w| -> Result<()> {
@@ -235,7 +246,7 @@ pub fn run_agent(
         };
         let woke = monotonic_ns();
         let header = tick.user_header().0;
-        let reply = core.on_tick(&header, BorrowedTick(tick), woke, &mut monotonic_ns);
+        let reply = core.on_tick(&header, ShellTick::Borrowed(tick), woke, &mut monotonic_ns);
         match reply {
             TickReply::Stop => return Ok(AgentExit::Stopped),
             TickReply::WrongScenario => {

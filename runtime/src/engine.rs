@@ -11,7 +11,7 @@ use std::path::Path;
 use swarmrt_agents::agent::integrate;
 use swarmrt_agents::{
     Agent, AgentParams, Controller, ControllerFactory, DVec3, Flocking, Kinematics, Sample,
-    SeedStream, StepContext, SwarmQueues,
+    SeedStream, SnapshotQueue, StepContext,
 };
 
 use swarmrt_record::{create_run_dir, AgentFrame, Recorder, RunEnd, RunWriter, Summary};
@@ -22,6 +22,9 @@ use crate::error::Result;
 /// Below this many agents a step runs on one thread (spawning costs more than it saves).
 const PARALLEL_FROM: usize = 128;
 
+/// Agents per piece of a parallel step.
+const CHUNK: usize = 32;
+
 /// The swarm of one run, in one process.
 pub struct Engine {
     scenario: Scenario,
@@ -30,7 +33,12 @@ pub struct Engine {
     agents: Vec<Agent>,
     state: Vec<Kinematics>,
     control: Vec<DVec3>,
-    queues: SwarmQueues,
+    /// The swarm's samples, one snapshot row per step: every perceiver has received
+    /// the same samples at the same steps, so one queue serves them all. Rows, not one
+    /// queue per agent: a perceiver reads a row front to back, where per-agent queues
+    /// cost a cache miss per pair (measured at n = 1000: perception 40 % of all CPU,
+    /// most of it in those loads).
+    queues: SnapshotQueue<Vec<Option<Sample>>>,
     roster: Vec<u32>,
     /// (step, agent) of scheduled kills, by step.
     kills: Vec<(u64, u32)>,
@@ -54,18 +62,20 @@ impl Engine {
             .enumerate()
             .map(|(i, (p, rng))| Agent::with_rng(i as u32, *p, rng))
             .collect();
-        let mut queues = SwarmQueues::new(n, scenario.max_delay_steps());
-        for (i, k) in initial.iter().enumerate() {
-            queues.push(
-                i as u32,
-                Sample {
+        // No perceiver is "own": an agent's own delayed state is in the rows too.
+        let mut queues = SnapshotQueue::new(n, scenario.max_delay_steps(), u32::MAX);
+        let row = initial
+            .iter()
+            .map(|k| {
+                Some(Sample {
                     step: 0,
                     p: k.p,
                     v: k.v,
                     u: DVec3::ZERO,
-                },
-            );
-        }
+                })
+            })
+            .collect();
+        queues.push_snapshot(0, row);
         let kills = scenario
             .kill_schedule()
             .into_iter()
@@ -138,15 +148,24 @@ impl Engine {
             }
         };
         if self.threads > 1 && self.roster.len() >= PARALLEL_FROM {
-            let chunk = self.agents.len().div_ceil(self.threads);
+            // Many small chunks, taken in turn by whichever thread is free: the
+            // recorder's thread takes a core now and then, and one fixed half per
+            // thread left the step waiting for the delayed half (1.47 of 2 cores busy
+            // at n = 1000).
+            let chunks = self
+                .agents
+                .chunks_mut(CHUNK)
+                .zip(self.control.chunks_mut(CHUNK))
+                .zip(self.controllers.chunks_mut(CHUNK));
+            let queue = std::sync::Mutex::new(chunks);
+            let next = || queue.lock().ok()?.next();
             std::thread::scope(|s| {
-                for ((agents, control), controllers) in self
-                    .agents
-                    .chunks_mut(chunk)
-                    .zip(self.control.chunks_mut(chunk))
-                    .zip(self.controllers.chunks_mut(chunk))
-                {
-                    s.spawn(|| work(agents, control, controllers));
+                for _ in 0..self.threads {
+                    s.spawn(|| {
+                        while let Some(((agents, control), controllers)) = next() {
+                            work(agents, control, controllers);
+                        }
+                    });
                 }
             });
         } else {
@@ -167,6 +186,7 @@ impl Engine {
 
     /// Integrate every live agent from step k to k + 1 and publish its sample.
     pub fn advance(&mut self, k: u64) {
+        let mut row = vec![None; self.state.len()];
         for &i in &self.roster {
             let i = i as usize;
             let u = self.control[i];
@@ -177,16 +197,14 @@ impl Engine {
                 self.agents[i].params.v_max,
             );
             self.state[i] = next;
-            self.queues.push(
-                i as u32,
-                Sample {
-                    step: k + 1,
-                    p: next.p,
-                    v: next.v,
-                    u,
-                },
-            );
+            row[i] = Some(Sample {
+                step: k + 1,
+                p: next.p,
+                v: next.v,
+                u,
+            });
         }
+        self.queues.push_snapshot(k + 1, row);
     }
 }
 

@@ -417,6 +417,14 @@ impl ClockCore {
     }
 
     fn end_step(&mut self, step: u64, now: u64) {
+        if self.cfg.mode == Mode::Realtime {
+            // Live agents whose state of step + 1 missed the next tick: that tick
+            // carries their previous sample.
+            let stale = (0..self.cfg.agents)
+                .filter(|&j| self.roster.is_alive(j) && !self.has(j, step + 1))
+                .count();
+            self.latency.stale(stale as u64);
+        }
         self.emit_rows(step, false);
         self.latency.roll_interval(now, false);
         self.actions.push(Action::StepDone { step });
