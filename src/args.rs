@@ -443,7 +443,7 @@ impl AgentArgs {
         opts.rt = self.rt.settings();
         opts.misbehave = self.misbehave;
         opts.domain = self.host;
-        let result = run_agent(&scenario, &opts, controller.make(id));
+        let result = run_agent(&scenario, &opts, controller);
         if result.is_err() {
             // The clock died: the last agent out cleans up.
             let _ = transport::finish_domain(&self.run, self.host, Duration::ZERO);

@@ -107,17 +107,20 @@ impl Agent {
         })
     }
 
-    /// Runs the perception of step `ctx.step` from `queues` and throws it away: the
-    /// generator is a copy, and the controller is not asked (a user's controller may
-    /// keep state). What it leaves behind is a warm process: the perception buffer
-    /// grown to the roster, and the code of this very `queues` type paged in. An agent
-    /// process rehearses once before the run, so its first real step costs what any
-    /// other step costs.
-    pub fn rehearse(&self, ctx: &StepContext<'_>, queues: &impl DelayQueues) {
-        let mut copy = self.clone();
-        let seen = ctx.step.saturating_sub(self.params.delay_steps(ctx.dt));
-        let sigmas = ctx.noise.map(|n| n.sigmas(ctx.time()));
-        OTHERS.with_borrow_mut(|others| copy.perceive(ctx, seen, sigmas, queues, others));
+    /// Runs perceive → control of step `ctx.step` from `queues` and throws the result
+    /// away: the generator is a copy, and the controller is `stand_in`, one made for the
+    /// rehearsal (the agent's own may keep state). What it leaves behind is a warm
+    /// process: the perception buffers grown to the roster, and the code of this very
+    /// `queues` type and of the law paged in. An agent process rehearses once before the
+    /// run, so its first real step costs what any other step costs.
+    pub fn rehearse(
+        &self,
+        stand_in: &mut dyn Controller,
+        ctx: &StepContext<'_>,
+        own: Kinematics,
+        queues: &impl DelayQueues,
+    ) {
+        self.clone().control(stand_in, ctx, own, queues);
     }
 
     /// Fills `others` with what this agent perceives of every other roster agent at

@@ -57,8 +57,9 @@ pub trait Controller: Send {
     fn control(&mut self, params: &AgentParams, perception: &Perception<'_>) -> DVec3;
 }
 
-/// Makes the controller of each agent: `make(id)` is called once per agent, by the
-/// in-process engine for every agent and by each agent process for its own.
+/// Makes the controller of each agent: `make(id)` is called once per agent by the
+/// in-process engine, and twice by each agent process: its own controller, and a
+/// stand-in for the one rehearsal step before the run, dropped after it.
 #[derive(Clone)]
 pub struct ControllerFactory {
     name: String,

@@ -1,6 +1,7 @@
-//! The process-scaling benchmark: the real runtime in `fast` and `realtime` mode, and
-//! the bare iceoryx2 baseline with the same processes and wake-ups, for each N, in one
-//! run (ratios from one run, on one noisy machine, are what can be compared).
+//! The process-scaling benchmark: the real runtime in `fast` and `realtime` mode (the
+//! latter also under SCHED_FIFO, as a soft-real-time tester would run it), and the bare
+//! iceoryx2 baseline with the same processes and wake-ups, for each N, in one run
+//! (ratios from one run, on one noisy machine, are what can be compared).
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -28,11 +29,18 @@ struct Measured {
     startup_s: f64,
 }
 
+/// The real-time priorities of the `realtime_fifo` runs: those of `swarmrt run
+/// --priority 80 --agent-priority 70`, the clock above its agents, as cyclictest's `-p`.
+const CLOCK_PRIORITY: u8 = 80;
+const AGENT_PRIORITY: u8 = 70;
+
 /// One N of scale.json.
 #[derive(Debug, serde::Serialize)]
 struct Row {
     agents: usize,
     realtime: Measured,
+    /// Realtime with the clock at SCHED_FIFO 80 and the agents at SCHED_FIFO 70.
+    realtime_fifo: Measured,
     fast: Measured,
     baseline_realtime: BaselineResult,
     baseline_fast: BaselineResult,
@@ -125,12 +133,32 @@ fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64,
     })
 }
 
-fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Result<Measured> {
+/// The scheduling of a runtime run.
+#[derive(Clone, Copy, PartialEq)]
+enum Policy {
+    /// SCHED_OTHER, as `swarmrt run` without real-time flags.
+    Default,
+    /// SCHED_FIFO: [`CLOCK_PRIORITY`] for the clock, [`AGENT_PRIORITY`] for the agents.
+    Fifo,
+}
+
+fn runtime(
+    n: usize,
+    mode: Mode,
+    policy: Policy,
+    duration: f64,
+    work: &Path,
+    tag: &str,
+) -> Result<Measured> {
     let mut s = Scenario::builtin("perturbed-fda").context("built-in")?;
     s.agents = n;
     s.duration = duration;
     s.name = format!("scale-{tag}");
     s.validate()?;
+    let tag = match policy {
+        Policy::Default => tag.to_string(),
+        Policy::Fifo => format!("{tag}fifo"),
+    };
     let out = work.join(format!("{tag}-{n}-{}", mode.name()));
     let sampler = sample_memory(
         out.clone(),
@@ -139,6 +167,10 @@ fn runtime(n: usize, mode: Mode, duration: f64, work: &Path, tag: &str) -> Resul
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
     let mut opts = RunOptions::new(mode, &out, &std::env::current_exe()?);
+    if policy == Policy::Fifo {
+        opts.clock_rt.priority = Some(CLOCK_PRIORITY);
+        opts.agent_rt.priority = Some(AGENT_PRIORITY);
+    }
     opts.run = Some(format!(
         "scale-{tag}-{n}-{}-{}",
         mode.name(),
@@ -243,19 +275,23 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     let mut json_rows = Vec::new();
     for &n in agents {
         eprintln!("N = {n}: runtime fast ...");
-        let fast = runtime(n, Mode::Fast, fast_duration, &work, "rt")?;
+        let fast = runtime(n, Mode::Fast, Policy::Default, fast_duration, &work, "rt")?;
         eprintln!("N = {n}: baseline fast ...");
         let base_fast = baseline(n, false, steps_fast, &work)?;
         eprintln!("N = {n}: runtime realtime ({duration} s) ...");
-        let rt = runtime(n, Mode::Realtime, duration, &work, "rt")?;
+        let rt = runtime(n, Mode::Realtime, Policy::Default, duration, &work, "rt")?;
+        eprintln!("N = {n}: runtime realtime, SCHED_FIFO ({duration} s) ...");
+        let fifo = runtime(n, Mode::Realtime, Policy::Fifo, duration, &work, "rt")?;
         eprintln!("N = {n}: baseline realtime ({duration} s) ...");
         let base_rt = baseline(n, true, steps_rt, &work)?;
         eprintln!("N = {n}: in-process engine step ...");
         let engine_ms = engine_step_ms(n)?;
         let limit = 1e3 / (base_fast.step_p50_us / 1000.0 + engine_ms / cores as f64);
         rows.push(format!(
-            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} | {:.2} |",
+            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} | {:.2} |",
             rt.p50, rt.p99, rt.p999, rt.max,
+            fifo.p50, fifo.p99, fifo.p999, fifo.max,
+            fifo.misses,
             base_rt.step_p50_us / 1000.0,
             rt.p50 / (base_rt.step_p50_us / 1000.0),
             fast.steps_per_s,
@@ -273,6 +309,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         json_rows.push(Row {
             agents: n,
             realtime: rt,
+            realtime_fifo: fifo,
             fast: fast.clone(),
             baseline_realtime: base_rt,
             baseline_fast: base_fast,
@@ -296,8 +333,9 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
          Realtime: {duration} s per run; fast: {fast_duration} s of sim time.\n\n\
          Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's step on one thread / {cores} cores), measured in the same run.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({

@@ -228,6 +228,9 @@ fn down_loop(
         let inbound = match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(i) => i,
             Err(RecvTimeoutError::Timeout) => {
+                // This host's agents subscribe before they announce themselves: connect
+                // them while idle, not on the first tick's critical path.
+                transport::connect_ticks(&ticks);
                 if lost_since.is_some_and(|t| t.elapsed() > BRIDGE_PATIENCE) {
                     stop_agents(last)?;
                     return Err(Error::Fault(format!(

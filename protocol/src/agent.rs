@@ -179,11 +179,12 @@ impl<T: AsRef<[StateSample]>> AgentCore<T> {
     }
 
     /// Rehearses a step on `tick` (a snapshot of the whole swarm, as the shell's ticks
-    /// come) and forgets it: nothing of the run moves, neither the generator nor the
-    /// delay queue nor the controller. See [`Agent::rehearse`]: the first step of a
-    /// run of 500 agent processes, each growing its buffers and paging in its step
-    /// code at once, was twice as slow as the others and missed its deadline.
-    pub fn rehearse(&self, tick: T) {
+    /// come) with the controller `stand_in`, and forgets it: nothing of the run moves,
+    /// neither the generator nor the delay queue nor the agent's own controller. See
+    /// [`Agent::rehearse`]: the first step of a run of 500 agent processes, each growing
+    /// its buffers and paging in its step code at once, was twice as slow as the
+    /// others and missed its deadline.
+    pub fn rehearse(&self, tick: T, stand_in: &mut dyn Controller) {
         let s = &self.scenario;
         let params = s.agent_params()[self.cfg.id as usize];
         let mut queues = SnapshotQueue::new(s.agents, params.delay_steps(s.dt), self.cfg.id);
@@ -197,7 +198,7 @@ impl<T: AsRef<[StateSample]>> AgentCore<T> {
             noise: s.noise.as_ref(),
             roster: &roster,
         };
-        self.agent.rehearse(&ctx, &queues);
+        self.agent.rehearse(stand_in, &ctx, self.own, &queues);
     }
 
     /// A tick of the whole swarm at this agent's own initial sample, one entry per

@@ -1045,7 +1045,7 @@ fn a_rehearsal_before_the_run_changes_nothing_of_it() {
         assert!(entries
             .iter()
             .all(|e| e.is(flags::VALID) && e.is(flags::ALIVE)));
-        a.rehearse(entries);
+        a.rehearse(entries, &mut Flocking);
     }
     for swarm in [&mut plain, &mut rehearsed] {
         swarm.announce(0..4);

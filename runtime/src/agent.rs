@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::sample::Sample;
-use swarmrt_agents::Controller;
+use swarmrt_agents::ControllerFactory;
 use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickReply};
 use swarmrt_scenario::{init, InputError, Scenario};
 
@@ -157,11 +157,12 @@ fn send(publisher: &Publisher<Svc, WireSample, ()>, mut w: StateSample) -> Resul
     Ok(())
 }
 
-/// Runs agent `opts.id` of `scenario` until the clock stops it.
+/// Runs agent `opts.id` of `scenario` until the clock stops it, with the controller
+/// `controllers` makes for it (and a stand-in for the rehearsal before the run).
 pub fn run_agent(
     scenario: &Scenario,
     opts: &AgentOptions,
-    controller: Box<dyn Controller>,
+    controllers: &ControllerFactory,
 ) -> Result<AgentExit> {
     let id = opts.id;
     let n = scenario.agents;
@@ -189,10 +190,11 @@ pub fn run_agent(
     cfg.rejoin = opts.rejoin;
     cfg.token = token().unwrap_or(0);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
-    let mut core = AgentCore::<ShellTick>::new(scenario, initial, controller, cfg);
+    let mut core = AgentCore::<ShellTick>::new(scenario, initial, controllers.make(id), cfg);
     trim_startup_memory();
     // After the trim: it pages the step loop's code back in, and only that.
-    core.rehearse(ShellTick::Rehearsal(core.rehearsal_entries()));
+    let entries = ShellTick::Rehearsal(core.rehearsal_entries());
+    core.rehearse(entries, controllers.make(id).as_mut());
     let wake = &services.wake;
     // An announcement is no answer to a tick: it wakes the clock at once.
     let announce = |w| -> Result<()> {

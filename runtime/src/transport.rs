@@ -18,6 +18,7 @@
 use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use crate::error::{Error, InputError, Result};
@@ -439,6 +440,17 @@ impl Services {
             .create()
             .map_err(ipc("tick subscriber"))
     }
+}
+
+/// Connects `ticks` to every tick subscriber there is now. iceoryx2 connects a
+/// publisher to new subscribers at its next send otherwise: for tick 0 at N = 500
+/// that was 500 shared-memory opens and maps on the clock's critical path (`perf` in
+/// that step's window; step 0 under SCHED_FIFO took 36 ms with them, 20 ms without,
+/// against 13 to 15 ms for a later step). Cheap when
+/// nothing changed: a counter compare. Best effort: a connection that cannot be made
+/// fails the next send, which reports it, as it did before.
+pub fn connect_ticks(ticks: &Publisher<Svc, [WireSample], WireTick>) {
+    let _ = ticks.update_connections();
 }
 
 /// Names of the dead nodes of a run, after removing their stale resources.
