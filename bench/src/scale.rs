@@ -264,7 +264,8 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
     Ok(serde_json::from_str(&text)?)
 }
 
-/// Runs the benchmark and writes `out` (markdown) and, beside it, `scale.json`.
+/// Runs the benchmark and writes `out` (markdown) and, beside it, the same name in
+/// `.json`.
 pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) -> Result<String> {
     let work = std::env::temp_dir().join(format!("swarmrt-scale-{}", std::process::id()));
     std::fs::create_dir_all(&work)?;
@@ -351,7 +352,8 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         std::fs::create_dir_all(parent)?;
     }
     std::fs::write(out, &table)?;
-    let json_path = out.with_file_name("scale.json");
+    // scale.md → scale.json; another table's name → its own json.
+    let json_path = out.with_extension("json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     Ok(table)
 }
