@@ -39,7 +39,9 @@ fn scheduled_kills_in_lockstep_equal_simulate() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(
         summary(&dir)["trajectory_sha256"],
-        summary(&sim)["trajectory_sha256"]
+        summary(&sim)["trajectory_sha256"],
+        "{}",
+        divergence(&dir)
     );
     // Agent 3's last row is the step before its kill (step 50).
     assert_eq!(rows_of(&dir, 3).last(), Some(&49));

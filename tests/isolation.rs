@@ -163,7 +163,12 @@ fn an_impostor_or_a_stranger_is_refused_and_changes_nothing() {
     assert!(wait_timeout(&mut a, Duration::from_secs(20)).success());
     let s = summary(&dir);
     let sim = ["nominal-fda", "--duration", "3", "--kill", "3@2s"];
-    assert_eq!(s["trajectory_sha256"], simulate_hash(&tmp, &sim));
+    assert_eq!(
+        s["trajectory_sha256"],
+        simulate_hash(&tmp, &sim),
+        "{}",
+        divergence(&dir)
+    );
     assert_eq!(s["live_at_end"], 9);
     // The scheduled kill went to the real agent 3, not to the impostor.
     let kill = events(&dir)

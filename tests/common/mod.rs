@@ -71,6 +71,24 @@ pub fn events(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// What to print when a run's trajectory is not the one expected: its faults, who was
+/// live at the end, and every event but the deadline misses (a rare divergence under
+/// load must say what happened, since the run directory goes with the test).
+pub fn divergence(dir: &Path) -> String {
+    let s = json(&dir.join("summary.json"));
+    let events: Vec<String> = events(dir)
+        .into_iter()
+        .filter(|e| e["event"] != "deadline_miss")
+        .map(|e| e.to_string())
+        .collect();
+    format!(
+        "live_at_end {}, faults {}, events:\n{}",
+        s["live_at_end"],
+        s["faults"],
+        events.join("\n")
+    )
+}
+
 /// CLOCK_MONOTONIC ns, the clock every swarmrt process stamps with.
 pub fn monotonic_ns() -> u64 {
     swarmrt_runtime::wire::monotonic_ns()
