@@ -125,9 +125,10 @@ impl StepView for SwarmAt<'_> {
 
 /// One delay queue of samples per agent id: everything one perceiver knows of the swarm.
 ///
-/// The in-process engine keeps one of these for the whole swarm: every perceiver has
-/// received the same samples at the same steps. (An agent process keeps a
-/// [`SnapshotQueue`] instead.) Both look up the same way.
+/// The plain form of what a perceiver knows, kept sample by sample: the tests' direct
+/// loop over the model uses it as a reference that shares no code with the snapshot
+/// rows. The in-process engine and the agent processes keep a [`SnapshotQueue`] (one
+/// queue per agent cost a cache miss per looked-up pair). Both look up the same way.
 #[derive(Clone, Debug)]
 pub struct SwarmQueues {
     queues: Vec<DelayQueue<Sample>>,

@@ -192,9 +192,12 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         // below return at once.
         let seen = wake.gather_seen();
         ports.drain(&mut core)?;
-        // An agent subscribes to the ticks before it announces itself: every subscriber
-        // of tick 0 is connected before that tick goes out.
-        transport::connect_ticks(&ports.ticks);
+        if core.before_first_tick() {
+            // An agent subscribes to the ticks before it announces itself: every
+            // subscriber of tick 0 is connected before that tick goes out. (Later, the
+            // send connects a respawned agent's subscriber: one, not N.)
+            transport::connect_ticks(&ports.ticks);
+        }
         if stop.load(Ordering::SeqCst) {
             core.on_control(Control::Stop, monotonic_ns());
         }

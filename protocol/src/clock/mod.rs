@@ -347,6 +347,12 @@ impl ClockCore {
                     self.last_reap_ns = now;
                     return Some(Poll::FindDead { step: step + 1 });
                 }
+                // Live agents whose state of step + 1 missed the next tick: it carries
+                // their previous sample. (A gathered step has none: no count there.)
+                let stale = (0..self.cfg.agents)
+                    .filter(|&j| self.roster.is_alive(j) && !self.has(j, step + 1))
+                    .count();
+                self.latency.stale(stale as u64);
                 self.end_step(step, now);
                 None
             }
@@ -417,14 +423,6 @@ impl ClockCore {
     }
 
     fn end_step(&mut self, step: u64, now: u64) {
-        if self.cfg.mode == Mode::Realtime {
-            // Live agents whose state of step + 1 missed the next tick: that tick
-            // carries their previous sample.
-            let stale = (0..self.cfg.agents)
-                .filter(|&j| self.roster.is_alive(j) && !self.has(j, step + 1))
-                .count();
-            self.latency.stale(stale as u64);
-        }
         self.emit_rows(step, false);
         self.latency.roll_interval(now, false);
         self.actions.push(Action::StepDone { step });
@@ -491,6 +489,11 @@ impl ClockCore {
     pub fn local_answers(&self) -> u32 {
         let local = |&j: &usize| self.roster.is_alive(j) && !self.is_remote(j);
         (0..self.cfg.agents).filter(local).count() as u32
+    }
+
+    /// Whether the run's first tick is still to come (the start-up barrier).
+    pub fn before_first_tick(&self) -> bool {
+        self.started_ns.is_none()
     }
 
     /// The tick [`Poll::Publish`] asked for went out at `published_ns`.
