@@ -65,6 +65,10 @@ pub fn default_run_dir(scenario: &str) -> PathBuf {
 /// Writes `scenario.toml`, and `init.csv` beside it when the initial state came from a
 /// file, so that `swarmrt simulate DIR/scenario.toml` reruns the same run. Returns the
 /// path of scenario.toml.
+///
+/// Each file appears whole or not at all (see [`write_whole`]): in a multi-process run the
+/// supervisor writes them, the agents read them as they start, and the clock writes
+/// them again (the same bytes) while they do.
 pub fn write_resolved_scenario(
     dir: &Path,
     scenario: &Scenario,
@@ -72,12 +76,24 @@ pub fn write_resolved_scenario(
 ) -> io::Result<PathBuf> {
     let mut resolved = scenario.clone();
     if resolved.init.file.is_some() {
-        std::fs::write(dir.join("init.csv"), init::to_csv(initial))?;
+        write_whole(&dir.join("init.csv"), init::to_csv(initial).as_bytes())?;
         resolved.init.file = Some(PathBuf::from("init.csv"));
     }
     let path = dir.join("scenario.toml");
-    std::fs::write(&path, resolved.to_toml())?;
+    write_whole(&path, resolved.to_toml().as_bytes())?;
     Ok(path)
+}
+
+/// Replaces `path` by a file holding `bytes`, in one rename: a reader opens either the old
+/// file or the new one, never a truncated one. (A plain `fs::write` truncates first: an
+/// agent that read scenario.toml in that moment found it empty and exited, and its run
+/// went on without it.)
+fn write_whole(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut file = tempfile::NamedTempFile::new_in(dir).map_err(|e| named(path, e))?;
+    file.write_all(bytes).map_err(|e| named(path, e))?;
+    file.persist(path).map_err(|e| named(path, e.error))?;
+    Ok(())
 }
 
 /// Writes a run directory step by step.
@@ -212,4 +228,41 @@ pub struct RunEnd {
     pub process: Option<ProcessReport>,
     /// Why the run ended early, if it did.
     pub fault: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The race that once lost an agent: readers of scenario.toml while it is rewritten.
+    #[test]
+    fn a_reader_never_sees_a_torn_scenario_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let scenario = Scenario::load("perturbed-fda").unwrap();
+        let initial = init::initial_state(&scenario).unwrap();
+        let path = write_resolved_scenario(dir.path(), &scenario, &initial).unwrap();
+        let done = std::sync::atomic::AtomicBool::new(false);
+        std::thread::scope(|s| {
+            let reader = s.spawn(|| {
+                let mut reads = 0u32;
+                while !done.load(std::sync::atomic::Ordering::Relaxed) || reads < 100 {
+                    let text = std::fs::read_to_string(&path).unwrap();
+                    Scenario::from_toml(&text, "scenario.toml")
+                        .unwrap_or_else(|e| panic!("read {reads}: {e} in {text:?}"));
+                    reads += 1;
+                }
+            });
+            for _ in 0..2000 {
+                write_resolved_scenario(dir.path(), &scenario, &initial).unwrap();
+            }
+            done.store(true, std::sync::atomic::Ordering::Relaxed);
+            reader.join().unwrap();
+        });
+        // No temporary file is left beside it.
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["scenario.toml"]);
+    }
 }
