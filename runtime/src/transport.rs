@@ -149,9 +149,22 @@ pub fn config_cleaning_in(run: &str, domain: u32) -> Result<Config> {
     static QUIET: std::sync::Once = std::sync::Once::new();
     QUIET.call_once(|| set_log_level(LogLevel::Error));
     let mut config = Config::default();
-    config.global.prefix =
-        FileName::new(file_prefix_in(run, domain).as_bytes()).map_err(ipc("prefix"))?;
+    let prefix = file_prefix_in(run, domain);
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(ipc("prefix"))?;
+    config.global.node.directory =
+        Path::new(node_directory(&prefix).as_bytes()).map_err(ipc("node directory"))?;
     Ok(config)
+}
+
+/// The run's (domain's) own directory for its nodes under /tmp/iceoryx2, beside iceoryx2's
+/// shared `nodes`: `nodes/iox2_swarmrt_<run>.nodes`.
+///
+/// iceoryx2 makes a directory per node before the node's files, and a process killed in
+/// between (a failed start-up SIGKILLs those already started) leaves it empty: no file
+/// names it, and in the shared directory no run could tell it for its own. In the run's
+/// own directory, the last process out removes it with the rest ([`finish_domain`]).
+fn node_directory(prefix: &str) -> String {
+    format!("nodes/{prefix}nodes")
 }
 
 fn service_name(run: &str, what: &str) -> Result<ServiceName> {
@@ -471,12 +484,14 @@ pub fn reap_dead_nodes(config: &Config) -> Vec<String> {
     dead
 }
 
-/// Every file of the run (any domain) still in /dev/shm or under /tmp/iceoryx2.
+/// Every file of the run (any domain) still in /dev/shm or under /tmp/iceoryx2, and its
+/// node directories.
 pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
     leftovers(|r, _| r == run)
 }
 
-/// Every file of one domain of the run still in /dev/shm or under /tmp/iceoryx2.
+/// Every file of one domain of the run still in /dev/shm or under /tmp/iceoryx2, and its
+/// node directory.
 pub fn leftover_files_in(run: &str, domain: u32) -> Vec<std::path::PathBuf> {
     leftovers(|r, d| r == run && d == domain)
 }
@@ -494,12 +509,13 @@ fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
         };
         for e in entries.flatten() {
             let path = e.path();
-            if path.is_dir() && path.starts_with("/tmp/iceoryx2") {
-                stack.push(path);
-            } else if parse_file_name(&e.file_name().to_string_lossy())
-                .is_some_and(|(r, d)| which(r, d))
-            {
+            let picked =
+                parse_file_name(&e.file_name().to_string_lossy()).is_some_and(|(r, d)| which(r, d));
+            if picked {
+                // A file of the run, or its node directory (with whatever is in it).
                 found.push(path);
+            } else if path.is_dir() && path.starts_with("/tmp/iceoryx2") {
+                stack.push(path);
             }
         }
     }
@@ -593,7 +609,11 @@ pub fn finish_domain(
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     for path in leftover_files_in(run, domain) {
-        let _ = std::fs::remove_file(path);
+        let _ = if path.is_dir() {
+            std::fs::remove_dir_all(path)
+        } else {
+            std::fs::remove_file(path)
+        };
     }
     Ok(leftover_files_in(run, domain))
 }
@@ -607,14 +627,13 @@ pub fn clean_all() -> Result<Vec<String>> {
         let mut stack = vec![std::path::PathBuf::from(dir)];
         while let Some(d) = stack.pop() {
             for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-                if e.path().is_dir() {
-                    stack.push(e.path());
-                    continue;
-                }
                 let name = e.file_name().to_string_lossy().into_owned();
                 if let Some((run, domain)) = parse_file_name(&name) {
+                    // A file of the run, or its node directory.
                     runs.insert(run.to_string());
                     domains.insert((run.to_string(), domain));
+                } else if e.path().is_dir() {
+                    stack.push(e.path());
                 }
             }
         }
@@ -655,6 +674,10 @@ mod tests {
         for (run, d) in names {
             let p = file_prefix_in(run, d);
             assert_eq!(parse_file_name(&format!("{p}wake")), Some((run, d)), "{p}");
+            // The node directory's last component names its run and domain too.
+            let dir = node_directory(&p);
+            let last = dir.rsplit('/').next().unwrap_or_default();
+            assert_eq!(parse_file_name(last), Some((run, d)), "{dir}");
             for (other, e) in names {
                 if (other, e) != (run, d) {
                     assert!(!file_prefix_in(other, e).starts_with(&p), "{p} extends");
