@@ -12,6 +12,7 @@ use swarmrt_runtime::supervisor::{self, Quiet, RunOptions};
 use swarmrt_scenario::{Mode, Scenario};
 
 use crate::baseline::BaselineResult;
+use crate::probe::{Probe, ProbeResult};
 
 /// One runtime run's figures.
 #[derive(Debug, Default, Clone, serde::Serialize)]
@@ -25,8 +26,13 @@ struct Measured {
     cpu_cores: f64,
     rss_mib: f64,
     pss_mib: f64,
+    /// Pages of this agent alone (smaps' Private_Clean + Private_Dirty): what one more
+    /// agent costs. RSS also counts the shared pages it maps (the ticks, the libraries).
+    private_mib: f64,
     /// Clock start to first tick (s).
     startup_s: f64,
+    /// Realtime runs: the machine's own wake-up latency meanwhile (see [`Probe`]).
+    probe: Option<ProbeResult>,
 }
 
 /// The real-time priorities of the `realtime_fifo` runs: those of `swarmrt run
@@ -42,6 +48,8 @@ struct Row {
     /// Realtime with the clock at SCHED_FIFO 80 and the agents at SCHED_FIFO 70.
     realtime_fifo: Measured,
     fast: Measured,
+    /// Sim seconds of the fast runs (see [`MIN_FAST_AGENT_STEPS`]).
+    fast_sim_s: f64,
     baseline_realtime: BaselineResult,
     baseline_fast: BaselineResult,
     /// The in-process engine's step at this N, on one thread (ms).
@@ -85,8 +93,8 @@ fn cpu_seconds() -> f64 {
     secs(libc::RUSAGE_SELF) + secs(libc::RUSAGE_CHILDREN)
 }
 
-/// (RSS, PSS) in KiB of a process.
-fn memory_kib(pid: u32) -> Option<(u64, u64)> {
+/// (RSS, PSS, private) in KiB of a process.
+fn memory_kib(pid: u32) -> Option<(u64, u64, u64)> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
     let field = |name: &str| {
         text.lines()
@@ -94,11 +102,16 @@ fn memory_kib(pid: u32) -> Option<(u64, u64)> {
             .and_then(|l| l.split_whitespace().nth(1))
             .and_then(|v| v.parse::<u64>().ok())
     };
-    Some((field("Rss:")?, field("Pss:")?))
+    Some((
+        field("Rss:")?,
+        field("Pss:")?,
+        field("Private_Clean:")? + field("Private_Dirty:")?,
+    ))
 }
 
-/// Mean (RSS, PSS) per agent in MiB, read from the run's pids.json `after` into the run.
-fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64, f64)> {
+/// Mean (RSS, PSS, private) per agent in MiB, read from the run's pids.json `after` into
+/// the run.
+fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64, f64, f64)> {
     std::thread::spawn(move || {
         // Start-up of hundreds of processes takes a while: wait for the run to begin.
         let until = Instant::now() + Duration::from_secs(120);
@@ -107,10 +120,10 @@ fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64,
         }
         std::thread::sleep(after);
         let Ok(text) = std::fs::read_to_string(dir.join("pids.json")) else {
-            return (0.0, 0.0);
+            return (0.0, 0.0, 0.0);
         };
         let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
-            return (0.0, 0.0);
+            return (0.0, 0.0, 0.0);
         };
         let pids: Vec<u32> = v["agents"]
             .as_object()
@@ -121,14 +134,15 @@ fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64,
                     .collect()
             })
             .unwrap_or_default();
-        let m: Vec<(u64, u64)> = pids.iter().filter_map(|p| memory_kib(*p)).collect();
+        let m: Vec<(u64, u64, u64)> = pids.iter().filter_map(|p| memory_kib(*p)).collect();
         if m.is_empty() {
-            return (0.0, 0.0);
+            return (0.0, 0.0, 0.0);
         }
-        let n = m.len() as f64;
+        let mean = |kib: u64| kib as f64 / m.len() as f64 / 1024.0;
         (
-            m.iter().map(|x| x.0).sum::<u64>() as f64 / n / 1024.0,
-            m.iter().map(|x| x.1).sum::<u64>() as f64 / n / 1024.0,
+            mean(m.iter().map(|x| x.0).sum()),
+            mean(m.iter().map(|x| x.1).sum()),
+            mean(m.iter().map(|x| x.2).sum()),
         )
     })
 }
@@ -165,6 +179,7 @@ fn runtime(
         Duration::from_secs_f64((duration / 2.0).clamp(0.5, 10.0)),
     );
     let cpu0 = cpu_seconds();
+    let probe = (mode == Mode::Realtime).then(Probe::start);
     let t0 = Instant::now();
     let mut opts = RunOptions::new(mode, &out, &std::env::current_exe()?);
     if policy == Policy::Fifo {
@@ -176,10 +191,12 @@ fn runtime(
         mode.name(),
         std::process::id()
     ));
-    let report = supervisor::run(&s, &opts, &mut Quiet)?;
+    let report = supervisor::run(&s, &opts, &mut Quiet);
+    let probe = probe.map(Probe::stop);
+    let report = report?;
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
-    let (rss, pss) = sampler.join().unwrap_or((0.0, 0.0));
+    let (rss, pss, private) = sampler.join().unwrap_or((0.0, 0.0, 0.0));
     anyhow::ensure!(
         report.leftovers.is_empty(),
         "run left iceoryx2 files: {:?}",
@@ -202,6 +219,8 @@ fn runtime(
         cpu_cores: cpu / wall,
         rss_mib: rss,
         pss_mib: pss,
+        private_mib: private,
+        probe,
         startup_s: process.startup_s,
     })
 }
@@ -264,18 +283,30 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
     Ok(serde_json::from_str(&text)?)
 }
 
+/// A fast run lasts at least this many agent steps (N × steps): at N = 10, 25 s of sim
+/// time is 1,250 steps, about 0.15 s of wall time, and one 100 ms stall of this machine
+/// halved a run's steps/s (4,866 against 8,100 to 8,500 in runs of 200 s).
+const MIN_FAST_AGENT_STEPS: usize = 200_000;
+
+/// The sim seconds of the fast runs at N agents.
+fn fast_sim_s(n: usize, fast_duration: f64) -> f64 {
+    let steps = MIN_FAST_AGENT_STEPS.div_ceil(n.max(1));
+    fast_duration.max(steps as f64 * 0.02)
+}
+
 /// Runs the benchmark and writes `out` (markdown) and, beside it, the same name in
 /// `.json`.
 pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) -> Result<String> {
     let work = std::env::temp_dir().join(format!("swarmrt-scale-{}", std::process::id()));
     std::fs::create_dir_all(&work)?;
     let steps_rt = (duration / 0.02).round() as u64 + 1;
-    let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let mut rows = Vec::new();
     let mut json_rows = Vec::new();
     for &n in agents {
-        eprintln!("N = {n}: runtime fast ...");
+        let fast_duration = fast_sim_s(n, fast_duration);
+        let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
+        eprintln!("N = {n}: runtime fast ({fast_duration} s of sim time) ...");
         let fast = runtime(n, Mode::Fast, Policy::Default, fast_duration, &work, "rt")?;
         eprintln!("N = {n}: baseline fast ...");
         let base_fast = baseline(n, false, steps_fast, &work)?;
@@ -288,11 +319,19 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         eprintln!("N = {n}: in-process engine step ...");
         let engine_ms = engine_step_ms(n)?;
         let limit = 1e3 / (base_fast.step_p50_us / 1000.0 + engine_ms / cores as f64);
+        let stall = |m: &Measured| {
+            m.probe
+                .as_ref()
+                .filter(|p| p.fifo)
+                .map_or("-".to_string(), |p| format!("{:.1}", p.max_ms))
+        };
         rows.push(format!(
-            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} | {:.2} |",
+            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
             rt.p50, rt.p99, rt.p999, rt.max,
             fifo.p50, fifo.p99, fifo.p999, fifo.max,
             fifo.misses,
+            stall(&rt),
+            stall(&fifo),
             base_rt.step_p50_us / 1000.0,
             rt.p50 / (base_rt.step_p50_us / 1000.0),
             fast.steps_per_s,
@@ -305,6 +344,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             rt.cpu_cores,
             rt.rss_mib,
             rt.pss_mib,
+            rt.private_mib,
             fast.startup_s,
         ));
         json_rows.push(Row {
@@ -312,6 +352,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             realtime: rt,
             realtime_fifo: fifo,
             fast: fast.clone(),
+            fast_sim_s: fast_duration,
             baseline_realtime: base_rt,
             baseline_fast: base_fast,
             engine_step_ms: engine_ms,
@@ -332,11 +373,12 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     let date = crate::today();
     let table = format!(
         "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
-         Realtime: {duration} s per run; fast: {fast_duration} s of sim time.\n\n\
+         Realtime: {duration} s per run; fast: {fast_duration} s of sim time, or more for at least {MIN_FAST_AGENT_STEPS} agent steps (N = 10: 20,000 steps), so that one stall of the machine does not decide a short run.\n\n\
          Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's step on one thread / {cores} cores), measured in the same run.\n\n\
          SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         Machine stall: the latest wake-up of a probe thread at SCHED_FIFO 99 that asks to wake every 1 ms during the realtime run (as cyclictest), default / SCHED_FIFO run: how long the machine itself stopped everything.\n\n\
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({
@@ -345,7 +387,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         "cpu": host,
         "scenario": "perturbed-fda",
         "realtime_s": duration,
-        "fast_sim_s": fast_duration,
+        "fast_sim_s_min": fast_duration,
         "rows": json_rows,
     });
     if let Some(parent) = out.parent() {
