@@ -285,7 +285,8 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
 
 /// A fast run lasts at least this many agent steps (N × steps): at N = 10, 25 s of sim
 /// time is 1,250 steps, about 0.15 s of wall time, and one 100 ms stall of this machine
-/// halved a run's steps/s (4,866 against 8,100 to 8,500 in runs of 200 s).
+/// halved a run's steps/s (4,866, against 8,100 to 8,500 in three single runs of the
+/// same length that met no stall).
 const MIN_FAST_AGENT_STEPS: usize = 200_000;
 
 /// The sim seconds of the fast runs at N agents.

@@ -496,7 +496,7 @@ pub fn leftover_files_in(run: &str, domain: u32) -> Vec<std::path::PathBuf> {
     leftovers(|r, d| r == run && d == domain)
 }
 
-/// The swarmrt files whose (run, domain) `which` picks.
+/// The swarmrt files, and node directories, whose (run, domain) `which` picks.
 fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
     let mut stack = vec![
