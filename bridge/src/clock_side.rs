@@ -203,21 +203,27 @@ fn up_loop(
         .create()
         .map_err(ipc("bridge-control publisher"))?;
     let token = token().unwrap_or(0);
-    let tell = |c: Control| {
-        let m = ControlMessage {
-            token,
-            pid: std::process::id(),
-            ..ControlMessage::from(c)
-        };
-        let _ = control.send_copy(WireControl(m));
+    // Every message of one event goes out before the clock is woken once: woken at
+    // each, it could take a host's first losses in one step and the rest in the next.
+    let tell = |lost: &mut dyn Iterator<Item = Control>| {
+        for c in lost {
+            let m = ControlMessage {
+                token,
+                pid: std::process::id(),
+                ..ControlMessage::from(c)
+            };
+            let _ = control.send_copy(WireControl(m));
+        }
         wake.wake_gatherer();
     };
     if opts.rejoin {
         // This bridge replaces a crashed one: what the other hosts answered meanwhile
         // is lost. Their agents leave, and rejoin from the next tick they hear.
-        for j in (0..n).filter(|j| !opts.ids.contains(j)) {
-            tell(Control::Partitioned { agent: j as u32 });
-        }
+        tell(
+            &mut (0..n)
+                .filter(|j| !opts.ids.contains(j))
+                .map(|j| Control::Partitioned { agent: j as u32 }),
+        );
     }
     let mut offsets = std::collections::HashMap::<u32, Offset>::new();
     let mut refused = std::collections::HashSet::<(u32, u32)>::new();
@@ -270,11 +276,11 @@ fn up_loop(
                 }
                 Ok(Up::Gone { agent, pid }) => {
                     if claims.lock().is_ok_and(|c| c.owns(host, agent as usize)) {
-                        tell(Control::Dead {
+                        tell(&mut std::iter::once(Control::Dead {
                             agent,
                             pid,
                             exited_ns: monotonic_ns(),
-                        });
+                        }));
                     }
                 }
                 Err(e) => {
@@ -300,9 +306,13 @@ fn up_loop(
             }
             Inbound::Unclaimed(c) => {
                 let lost = claims.lock().ok().and_then(|mut all| all.remove(&c));
-                for j in lost.into_iter().flatten().filter(|&j| j < n) {
-                    tell(Control::Partitioned { agent: j as u32 });
-                }
+                tell(
+                    &mut lost
+                        .into_iter()
+                        .flatten()
+                        .filter(|&j| j < n)
+                        .map(|j| Control::Partitioned { agent: j as u32 }),
+                );
             }
         }
     }
