@@ -8,12 +8,12 @@ use crate::args::{
     budget, budget_arg, parse_ids, seconds_arg, AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs,
     ScenarioArgs, StallArgs,
 };
-use crate::output::{draw, file_names, print_faults, print_latency, print_summary};
+use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use swarmrt_agents::ControllerFactory;
-use swarmrt_runtime::engine::simulate;
+use swarmrt_runtime::engine::{simulate, simulate_traced};
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, Hosts, RunOptions};
 use swarmrt_runtime::{Error, InputError};
@@ -385,10 +385,13 @@ fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<Ex
     let (scenario, dir) = args.scenario.resolve()?;
     let started = Instant::now();
     let threads = args.threads.map(usize::from);
-    let summary = simulate(&scenario, &dir, controller, threads)?;
-    print_summary(&summary, &dir, started.elapsed().as_secs_f64());
-    if !args.no_plots {
-        draw(&dir)?;
+    if args.no_plots {
+        let summary = simulate(&scenario, &dir, controller, threads)?;
+        print_summary(&summary, &dir, started.elapsed().as_secs_f64());
+    } else {
+        let (summary, trace) = simulate_traced(&scenario, &dir, controller, threads)?;
+        print_summary(&summary, &dir, started.elapsed().as_secs_f64());
+        draw_of(&dir, &swarmrt_figures::RunData::new(&summary, trace))?;
     }
     Ok(ExitCode::SUCCESS)
 }

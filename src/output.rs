@@ -13,6 +13,13 @@ pub fn draw(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// [`draw`] for a run kept in memory as it was written: the same figures.
+pub fn draw_of(dir: &Path, run: &swarmrt_figures::RunData) -> Result<()> {
+    let files = swarmrt_figures::report_of(dir, run)?;
+    println!("  figures       {}", file_names(&files));
+    Ok(())
+}
+
 /// The files' names, comma-separated, for the line that says what a command wrote.
 pub fn file_names(files: &[std::path::PathBuf]) -> String {
     files

@@ -497,3 +497,44 @@ fn an_existing_output_directory_is_refused_unless_forced() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.join("paper.md").is_file() && dir.join("notes.txt").is_file());
 }
+
+/// `simulate` draws its figures from what it kept in memory while writing the CSVs;
+/// `report` draws them from the CSVs. Both must give the same files, to the byte: a
+/// death marked, a roster that shrinks, per-agent radii.
+#[test]
+fn a_runs_own_figures_equal_those_report_draws_from_its_files() {
+    let tmp = tempdir();
+    let scenario = tmp.path().join("dying.toml");
+    let shown = run(&["scenario", "show", "perturbed-fda"]);
+    assert!(shown.status.success(), "{}", stderr(&shown));
+    let text = stdout(&shown)
+        .replace("agents = 10", "agents = 30")
+        .replace("duration = 25.0", "duration = 4.0");
+    std::fs::write(
+        &scenario,
+        format!("{text}\n[[agent]]\nid = 4\nr = 3.0\n\n[[kill]]\nagent = 7\nat = 1.5\n"),
+    )
+    .unwrap();
+    let dir = out(&tmp, "dying");
+    let o = run(&[
+        "simulate",
+        scenario.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let own: Vec<Vec<u8>> = ["trajectories.svg", "metrics.svg"]
+        .iter()
+        .map(|f| std::fs::read(dir.join(f)).unwrap())
+        .collect();
+    assert!(String::from_utf8_lossy(&own[0]).contains("died"));
+    for f in ["trajectories.svg", "metrics.svg"] {
+        std::fs::remove_file(dir.join(f)).unwrap();
+    }
+    let o = run(&["report", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (f, own) in ["trajectories.svg", "metrics.svg"].iter().zip(&own) {
+        let drawn = std::fs::read(dir.join(f)).unwrap();
+        assert!(drawn == *own, "{f} differs from the one simulate drew");
+    }
+}

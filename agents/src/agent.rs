@@ -3,9 +3,10 @@
 
 use glam::DVec3;
 
-use crate::controller::{Controller, Observed, Perception};
+use crate::controller::{Controller, Perception};
 use crate::delay::{DelayQueues, StepView};
 use crate::noise::{NoiseSchedule, SeedStream};
+use crate::observations::{observe, Observations, Others, SharedPerception};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
 
@@ -46,7 +47,7 @@ thread_local! {
     /// The perception of the agent being stepped on this thread. One buffer per thread,
     /// not per agent: at n = 1000 a buffer per agent was 100 MB written per step, which
     /// no cache holds; one per thread stays in L2.
-    static OTHERS: std::cell::RefCell<Vec<Observed>> = const { std::cell::RefCell::new(Vec::new()) };
+    static OTHERS: std::cell::RefCell<Observations> = std::cell::RefCell::new(Observations::default());
 }
 
 impl Agent {
@@ -82,28 +83,50 @@ impl Agent {
         own: Kinematics,
         queues: &impl DelayQueues,
     ) -> DVec3 {
-        let k = ctx.step;
-        let t = ctx.time();
-        let seen = k.saturating_sub(self.params.delay_steps(ctx.dt));
-        let sigmas = ctx.noise.map(|n| n.sigmas(t));
-        OTHERS.with_borrow_mut(|others| {
-            self.perceive(ctx, seen, sigmas, queues, others);
+        self.control_sharing(controller, ctx, own, queues, None)
+    }
+
+    /// The step `ctx.step` this agent's delay makes it perceive: k − d, or 0 early on.
+    pub fn seen_step(&self, ctx: &StepContext<'_>) -> u64 {
+        ctx.step.saturating_sub(self.params.delay_steps(ctx.dt))
+    }
+
+    /// [`Agent::control`], taking the others from `shared` when it answers for this
+    /// agent (no noise, the same step seen, built from these `queues`), else perceiving
+    /// them itself. The result is the same either way, to the bit.
+    pub fn control_sharing(
+        &mut self,
+        controller: &mut dyn Controller,
+        ctx: &StepContext<'_>,
+        own: Kinematics,
+        queues: &impl DelayQueues,
+        shared: Option<&SharedPerception>,
+    ) -> DVec3 {
+        let seen = self.seen_step(ctx);
+        let (id, params) = (self.id, self.params);
+        let mut decide = |others: Others<'_>| {
             let (p, v) = match ctx.reading.own_state {
                 OwnState::Current => (own.p, own.v),
-                OwnState::Delayed => queues
-                    .at(self.id, seen)
-                    .map_or((own.p, own.v), |s| (s.p, s.v)),
+                OwnState::Delayed => queues.at(id, seen).map_or((own.p, own.v), |s| (s.p, s.v)),
             };
             let perception = Perception {
-                step: k,
-                t,
+                step: ctx.step,
+                t: ctx.time(),
                 p,
                 v,
                 p_true: own.p,
                 neighbors: ctx.reading.neighbors,
                 others,
             };
-            controller.control(&self.params, &perception)
+            controller.control(&params, &perception)
+        };
+        if let Some(shared) = shared.filter(|s| s.answers(ctx, seen)) {
+            return decide(shared.others_of(id));
+        }
+        let sigmas = ctx.noise.map(|n| n.sigmas(ctx.time()));
+        OTHERS.with_borrow_mut(|others| {
+            self.perceive(ctx, seen, sigmas, queues, others);
+            decide(others.view())
         })
     }
 
@@ -131,51 +154,31 @@ impl Agent {
         seen: u64,
         sigmas: Option<(f64, f64, f64)>,
         queues: &impl DelayQueues,
-        others: &mut Vec<Observed>,
+        others: &mut Observations,
     ) {
-        let k = ctx.step;
-        others.clear();
+        let with_true = ctx.reading.neighbors == Neighbors::True;
         let at_seen = queues.at_step(seen);
-        let at_now = queues.at_step(k);
+        let at_now = queues.at_step(ctx.step);
         debug_assert!(
             ctx.roster.windows(2).all(|w| w[0] < w[1]),
             "roster must be ascending"
         );
-        for &j in ctx.roster {
-            if j == self.id {
-                continue;
+        let rng = &mut self.rng;
+        let id = self.id;
+        others.fill(ctx.roster.len(), with_true, |w| {
+            for &j in ctx.roster {
+                if j == id {
+                    continue;
+                }
+                // Draw first, whatever the sample: the generator stays in step with
+                // every other engine even when a sample is missing.
+                let noise = sigmas
+                    .map(|(sp, sv, su)| (rng.gaussian3(sp), rng.gaussian3(sv), rng.gaussian3(su)));
+                if let Some(o) = observe(j, at_seen.get(j), &at_now, with_true, noise) {
+                    w.put(o);
+                }
             }
-            // Draw first, whatever the sample: the generator stays in step with every
-            // other engine even when a sample is missing.
-            let noise = sigmas.map(|(sp, sv, su)| {
-                (
-                    self.rng.gaussian3(sp),
-                    self.rng.gaussian3(sv),
-                    self.rng.gaussian3(su),
-                )
-            });
-            let Some(sample) = at_seen.get(j) else {
-                continue;
-            };
-            let p_true = match ctx.reading.neighbors {
-                Neighbors::True => at_now.get(j).map_or(sample.p, |s| s.p),
-                // Not read by the law: skip the lookup.
-                Neighbors::Perceived => sample.p,
-            };
-            let (np, nv, nu) = noise.unwrap_or((DVec3::ZERO, DVec3::ZERO, DVec3::ZERO));
-            let (p, v, u) = if sigmas.is_some() {
-                (sample.p + np, sample.v + nv, sample.u + nu)
-            } else {
-                (sample.p, sample.v, sample.u)
-            };
-            others.push(Observed {
-                id: j,
-                p,
-                v,
-                u,
-                p_true,
-            });
-        }
+        });
     }
 }
 
@@ -211,7 +214,10 @@ mod tests {
             "spy"
         }
         fn control(&mut self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
-            view.others.first().map_or(DVec3::splat(-1.0), |o| o.p)
+            view.others
+                .iter()
+                .next()
+                .map_or(DVec3::splat(-1.0), |o| o.p)
         }
     }
 
@@ -293,8 +299,9 @@ mod tests {
             }
             fn control(&mut self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
                 assert_eq!(view.others.len(), 2);
-                assert_eq!(view.others[0].id, 1);
-                view.others[1].u
+                let others: Vec<_> = view.others.iter().collect();
+                assert_eq!(others[0].id, 1);
+                others[1].u
             }
         }
         let mut agent = Agent::new(0, params, 42);
@@ -307,6 +314,104 @@ mod tests {
             .map(|&s| rng.gaussian3(s))
             .collect();
         assert_eq!(got, triples[5]);
+    }
+
+    /// Keeps what it perceived.
+    struct Seen(Vec<crate::controller::Observed>);
+    impl Controller for Seen {
+        fn name(&self) -> &str {
+            "seen"
+        }
+        fn control(&mut self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
+            self.0 = view.others.iter().collect();
+            DVec3::ZERO
+        }
+    }
+
+    #[test]
+    fn a_shared_perception_equals_each_agents_own() {
+        use crate::delay::SnapshotQueue;
+        use crate::params::Neighbors;
+        let n = 40;
+        // One queue for every perceiver, as the in-process engine keeps it; agent 5 has
+        // no sample at step 3 and agent 9 is not in the roster.
+        let mut queues = SnapshotQueue::new(n, 10, u32::MAX);
+        for step in 0..=12u64 {
+            let row = (0..n)
+                .map(|j| {
+                    let f = (j as f64 * 0.37 + step as f64 * 0.11).sin();
+                    (!(j == 5 && step == 3)).then(|| Sample {
+                        step,
+                        p: DVec3::new(f * 6.0, j as f64 * 0.3, -f),
+                        v: DVec3::new(f, 0.2, 0.1 * j as f64),
+                        u: DVec3::splat(f * 0.5),
+                    })
+                })
+                .collect::<Vec<_>>();
+            queues.push_snapshot(step, row);
+        }
+        let roster: Vec<u32> = (0..n as u32).filter(|&j| j != 9).collect();
+        for neighbors in [Neighbors::Perceived, Neighbors::True] {
+            for own_state in [OwnState::Current, OwnState::Delayed] {
+                let ctx = StepContext {
+                    step: 12,
+                    dt: 0.02,
+                    reading: Reading {
+                        neighbors,
+                        own_state,
+                    },
+                    noise: None,
+                    roster: &roster,
+                };
+                for tau in [0.0, 0.18] {
+                    let params = AgentParams {
+                        tau,
+                        ..AgentParams::PAPER_FDA
+                    };
+                    let probe = Agent::new(0, params, 1);
+                    let mut shared = SharedPerception::default();
+                    shared.build(&ctx, probe.seen_step(&ctx), &queues);
+                    for &i in &roster {
+                        let own = Kinematics {
+                            p: DVec3::new(i as f64 * 0.2, 1.0, 0.0),
+                            v: DVec3::X,
+                        };
+                        let mut a = Agent::new(i, params, 1);
+                        let (mut alone, mut sharing) = (Seen(Vec::new()), Seen(Vec::new()));
+                        a.control(&mut alone, &ctx, own, &queues);
+                        a.control_sharing(&mut sharing, &ctx, own, &queues, Some(&shared));
+                        assert_eq!(alone.0, sharing.0, "agent {i}, {neighbors:?}, tau {tau}");
+                        assert!(alone.0.iter().all(|o| o.id != i && o.id != 9));
+                        let u = a.control(&mut Flocking, &ctx, own, &queues);
+                        let v = a.control_sharing(&mut Flocking, &ctx, own, &queues, Some(&shared));
+                        assert_eq!(
+                            u.to_array().map(f64::to_bits),
+                            v.to_array().map(f64::to_bits)
+                        );
+                    }
+                }
+            }
+        }
+        // Not for a noisy step, nor for another step seen: the agent perceives itself.
+        let noise = NoiseSchedule::PAPER;
+        let mut shared = SharedPerception::default();
+        let quiet = StepContext {
+            step: 12,
+            dt: 0.02,
+            reading: Reading::default(),
+            noise: None,
+            roster: &roster,
+        };
+        shared.build(&quiet, 12, &queues);
+        assert!(shared.answers(&quiet, 12));
+        assert!(!shared.answers(&quiet, 11));
+        assert!(!shared.answers(
+            &StepContext {
+                noise: Some(&noise),
+                ..quiet
+            },
+            12
+        ));
     }
 
     #[test]

@@ -9,6 +9,7 @@ use std::sync::Arc;
 
 use glam::DVec3;
 
+use crate::observations::{within, Others};
 use crate::params::{AgentParams, Neighbors};
 use crate::sat::sat;
 
@@ -22,7 +23,8 @@ pub struct Observed {
     pub v: DVec3,
     /// Perceived acceleration u~_j (the one j applied on the step before its sample).
     pub u: DVec3,
-    /// True current position p_j[k], for the `neighbors = "true"` reading only.
+    /// True current position p_j[k], for the `neighbors = "true"` reading only (under
+    /// the perceived reading it is `p`).
     pub p_true: DVec3,
 }
 
@@ -41,7 +43,7 @@ pub struct Perception<'a> {
     /// Which positions decide the neighbourhood.
     pub neighbors: Neighbors,
     /// The other roster agents in ascending id order.
-    pub others: &'a [Observed],
+    pub others: Others<'a>,
 }
 
 /// A control law: perception in, acceleration (applied, i.e. already bounded) out.
@@ -109,10 +111,40 @@ impl std::fmt::Debug for ControllerFactory {
 pub struct Flocking;
 
 thread_local! {
-    /// The neighbours of the agent being controlled on this thread, as (index in
-    /// `others`, perceived distance): found in one pass, so the sum's pass neither
-    /// scans the non-neighbours again nor takes a second square root per neighbour.
-    static NEIGHBORS: std::cell::RefCell<Vec<(u32, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// Scratch of the agent being controlled on this thread: the squared distance to
+    /// every entry of the columns, then its neighbours' indices. Per thread, so it stays
+    /// in cache from one agent to the next.
+    static SCRATCH: std::cell::RefCell<Scratch> = const { std::cell::RefCell::new(Scratch::new()) };
+}
+
+struct Scratch {
+    squared: Vec<f64>,
+    neighbors: Vec<u32>,
+}
+
+impl Scratch {
+    const fn new() -> Self {
+        Scratch {
+            squared: Vec::new(),
+            neighbors: Vec::new(),
+        }
+    }
+}
+
+/// Puts in `out` the indices i, but `skip`, with `squared[i] <= bound`, ascending.
+///
+/// Without a branch: every index is written and the count moves on only for a pick.
+/// The neighbours are a few percent of the entries, in no order a predictor learns.
+fn select(squared: &[f64], bound: f64, skip: usize, out: &mut Vec<u32>) {
+    out.clear();
+    out.resize(squared.len() + 1, 0);
+    let slots = &mut out[..];
+    let mut found = 0;
+    for (i, &sq) in squared.iter().enumerate() {
+        slots[found] = i as u32;
+        found += usize::from((sq <= bound) & (i != skip));
+    }
+    out.truncate(found);
 }
 
 impl Controller for Flocking {
@@ -121,37 +153,40 @@ impl Controller for Flocking {
     }
 
     fn control(&mut self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
-        NEIGHBORS.with_borrow_mut(|neighbors| {
-            neighbors.clear();
-            for (i, o) in view.others.iter().enumerate() {
-                let dist = (o.p - view.p).length();
-                let near = match view.neighbors {
-                    Neighbors::Perceived => dist <= params.r,
-                    Neighbors::True => (o.p_true - view.p_true).length() <= params.r,
-                };
-                if near {
-                    neighbors.push((i as u32, dist));
-                }
-            }
-            if neighbors.is_empty() {
+        let all = view.others.columns();
+        let own = view.others.own_index().unwrap_or(usize::MAX);
+        SCRATCH.with_borrow_mut(|s| {
+            // Squared distances to every entry first, in a loop that vectorises; then
+            // the neighbours, a few percent of them, picked without a branch and
+            // without a square root (`within` makes `s ≤ b` the exact `‖·‖ ≤ r`).
+            let (from, column) = match view.neighbors {
+                Neighbors::Perceived => (view.p, &all.p),
+                Neighbors::True => (view.p_true, &all.p_true),
+            };
+            column.squared_distances_from(from, &mut s.squared);
+            select(&s.squared, within(params.r), own, &mut s.neighbors);
+            if s.neighbors.is_empty() {
                 return DVec3::ZERO;
             }
-            let size = neighbors.len() as f64;
+            let size = s.neighbors.len() as f64;
             let phi = 1.0 / size;
             let mut cohesion = DVec3::ZERO;
             let mut alignment = DVec3::ZERO;
             let mut predicted = DVec3::ZERO;
-            for &(i, dist) in neighbors.iter() {
-                let o = &view.others[i as usize];
+            for &i in &s.neighbors {
+                let i = i as usize;
+                let offset = all.p.get(i) - view.p;
+                let dist = offset.length();
                 if dist > 0.0 {
                     let psi = 1.0 - params.delta * size / dist;
-                    cohesion += psi * (o.p - view.p);
+                    cohesion += psi * offset;
                 }
-                alignment += o.v - view.v;
+                let v = all.v.get(i);
+                alignment += v - view.v;
                 // With theta = 0 the term is multiplied by zero: skip its tanh. The sum
                 // is unchanged but for the sign of an exact zero, which sat() maps to +0.
                 if params.theta != 0.0 {
-                    let v_pred = sat(o.v + params.t_ph * o.u, params.v_max);
+                    let v_pred = sat(v + params.t_ph * all.u.get(i), params.v_max);
                     predicted += v_pred - view.v;
                 }
             }
@@ -165,6 +200,7 @@ impl Controller for Flocking {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::observations::Observations;
 
     fn params(theta: f64) -> AgentParams {
         AgentParams {
@@ -185,7 +221,11 @@ mod tests {
         }
     }
 
-    fn view(others: &[Observed]) -> Perception<'_> {
+    fn obs(others: &[Observed]) -> Observations {
+        others.iter().copied().collect()
+    }
+
+    fn view(others: &Observations) -> Perception<'_> {
         Perception {
             step: 0,
             t: 0.0,
@@ -193,7 +233,7 @@ mod tests {
             v: DVec3::ZERO,
             p_true: DVec3::ZERO,
             neighbors: Neighbors::Perceived,
-            others,
+            others: others.view(),
         }
     }
 
@@ -201,7 +241,7 @@ mod tests {
     fn psi_changes_sign_at_the_equilibrium_distance() {
         // One neighbour, delta = 1: equilibrium at distance delta·|N| = 1.
         let p = params(0.0);
-        let u_at = |x: f64| Flocking.control(&p, &view(&[still(1, DVec3::new(x, 0.0, 0.0))]));
+        let u_at = |x: f64| Flocking.control(&p, &view(&obs(&[still(1, DVec3::new(x, 0.0, 0.0))])));
         assert!(u_at(0.5).x < 0.0, "repulsive inside equilibrium");
         assert!(u_at(2.0).x > 0.0, "attractive outside equilibrium");
         assert_eq!(u_at(1.0), DVec3::ZERO, "zero at equilibrium");
@@ -212,30 +252,30 @@ mod tests {
             still(1, DVec3::new(2.0, 0.0, 0.0)),
             still(2, DVec3::new(-2.0, 0.0, 0.0)),
         ];
-        assert_eq!(Flocking.control(&p, &view(&two)), DVec3::ZERO);
+        assert_eq!(Flocking.control(&p, &view(&obs(&two))), DVec3::ZERO);
         let two = [
             still(1, DVec3::new(1.5, 0.0, 0.0)),
             still(2, DVec3::new(0.0, 3.0, 0.0)),
         ];
-        let u = Flocking.control(&p, &view(&two));
+        let u = Flocking.control(&p, &view(&obs(&two)));
         assert!(u.x < 0.0 && u.y > 0.0);
     }
 
     #[test]
     fn no_neighbours_and_out_of_range_give_zero() {
         let p = params(0.8);
-        assert_eq!(Flocking.control(&p, &view(&[])), DVec3::ZERO);
+        assert_eq!(Flocking.control(&p, &view(&obs(&[]))), DVec3::ZERO);
         let far = [still(1, DVec3::new(7.5001, 0.0, 0.0))];
-        assert_eq!(Flocking.control(&p, &view(&far)), DVec3::ZERO);
+        assert_eq!(Flocking.control(&p, &view(&obs(&far))), DVec3::ZERO);
         let edge = [still(1, DVec3::new(7.5, 0.0, 0.0))];
-        assert_ne!(Flocking.control(&p, &view(&edge)), DVec3::ZERO);
+        assert_ne!(Flocking.control(&p, &view(&obs(&edge))), DVec3::ZERO);
     }
 
     #[test]
     fn zero_distance_term_contributes_nothing() {
         let p = params(0.0);
         let on_top = [still(1, DVec3::ZERO)];
-        assert_eq!(Flocking.control(&p, &view(&on_top)), DVec3::ZERO);
+        assert_eq!(Flocking.control(&p, &view(&obs(&on_top))), DVec3::ZERO);
     }
 
     #[test]
@@ -246,15 +286,18 @@ mod tests {
         let mut p = params(1.0);
         p.t_ph = 2.0;
         p.v_max = 4.0;
-        let u = Flocking.control(&p, &view(&[n]));
+        let u = Flocking.control(&p, &view(&obs(&[n])));
         // theta = 1, phi = 1: u = sat(v + t_ph·u, v_max) = sat((2,0,0), 4)
         let expected = sat(DVec3::new(2.0, 0.0, 0.0), 4.0);
         assert!((u - expected).length() < 1e-12, "{u:?}");
         // Reactive ignores the neighbour's acceleration.
-        assert_eq!(Flocking.control(&params(0.0), &view(&[n])), DVec3::ZERO);
+        assert_eq!(
+            Flocking.control(&params(0.0), &view(&obs(&[n]))),
+            DVec3::ZERO
+        );
         // theta blends linearly.
-        let half = Flocking.control(&params(0.5), &view(&[n]));
-        let full = Flocking.control(&params(1.0), &view(&[n]));
+        let half = Flocking.control(&params(0.5), &view(&obs(&[n])));
+        let full = Flocking.control(&params(1.0), &view(&obs(&[n])));
         assert!((half - 0.5 * full).length() < 1e-12);
     }
 
@@ -264,7 +307,7 @@ mod tests {
         n.u = DVec3::new(100.0, 0.0, 0.0);
         let mut p = params(1.0);
         p.v_max = 4.0;
-        let u = Flocking.control(&p, &view(&[n]));
+        let u = Flocking.control(&p, &view(&obs(&[n])));
         assert!(u.x <= 4.0 && u.x > 3.99 && u.y == 0.0, "{u:?}");
     }
 
@@ -274,7 +317,7 @@ mod tests {
         let crowd: Vec<Observed> = (1..6)
             .map(|i| still(i, DVec3::new(0.01 * i as f64, 0.0, 0.0)))
             .collect();
-        let u = Flocking.control(&p, &view(&crowd));
+        let u = Flocking.control(&p, &view(&obs(&crowd)));
         assert!(u.length() <= p.u_max);
         assert!(u.length() > 0.9 * p.u_max);
     }
@@ -284,7 +327,8 @@ mod tests {
         let p = params(0.0);
         let mut o = still(1, DVec3::new(20.0, 0.0, 0.0)); // perceived far away
         o.p_true = DVec3::new(2.0, 0.0, 0.0); // but truly close
-        let mut v = view(std::slice::from_ref(&o));
+        let one = obs(&[o]);
+        let mut v = view(&one);
         assert_eq!(Flocking.control(&p, &v), DVec3::ZERO);
         v.neighbors = Neighbors::True;
         // Selected by truth, weighted by perception: psi = 1 - 1/20.

@@ -16,6 +16,7 @@ pub mod agent;
 pub mod controller;
 pub mod delay;
 pub mod noise;
+pub mod observations;
 pub mod params;
 pub mod sample;
 pub mod sat;
@@ -25,6 +26,7 @@ pub use controller::{Controller, ControllerFactory, Flocking, Observed, Percepti
 pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SnapshotRow, StepView, SwarmQueues};
 pub use glam::DVec3;
 pub use noise::{NoiseSchedule, SeedStream, Sine};
+pub use observations::{distances, Observations, Others, SharedPerception, Vec3Column};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};
 pub use sample::Sample;
 pub use sat::sat;

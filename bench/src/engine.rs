@@ -1,12 +1,13 @@
 //! In-process engine timings: the paper study (100 seeds × 4 configurations, n = 10)
-//! and single runs at n = 1000.
+//! and single runs at n = 1000, as `swarmrt simulate` makes them: run files and figures.
 
 use std::time::Instant;
 
 use anyhow::Result;
 use swarmrt::paper::{self, CONFIGS};
 use swarmrt_agents::Reading;
-use swarmrt_runtime::engine::{default_controller, simulate};
+use swarmrt_figures::RunData;
+use swarmrt_runtime::engine::{default_controller, simulate_traced};
 
 /// Prints the timings as a markdown table.
 pub fn engine(seeds: u64, large: usize) -> Result<String> {
@@ -45,12 +46,16 @@ pub fn engine(seeds: u64, large: usize) -> Result<String> {
         let mut s = paper::scenario(c, 0, Reading::default())?;
         s.agents = large;
         let dir = std::env::temp_dir().join(format!("swarmrt-engine-{c}-{}", std::process::id()));
+        // What `swarmrt simulate` does: the run, then its figures from the run's trace.
         let t = Instant::now();
-        simulate(&s, &dir, &default_controller(), None)?;
+        let (summary, trace) = simulate_traced(&s, &dir, &default_controller(), None)?;
+        let run = t.elapsed().as_secs_f64();
+        swarmrt_figures::report_of(&dir, &RunData::new(&summary, trace))?;
         let wall = t.elapsed().as_secs_f64();
         let _ = std::fs::remove_dir_all(&dir);
         rows.push(format!(
-            "| `swarmrt simulate {c} --agents {large}` (1251 steps, all run files) | 1 run | {wall:.2} s |"
+            "| `swarmrt simulate {c} --agents {large}` (1251 steps, all run files and figures) | 1 run | {wall:.2} s (figures {:.2} s) |",
+            wall - run
         ));
     }
     Ok(format!(

@@ -4,8 +4,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use swarmrt_agents::DVec3;
-use swarmrt_record::read_summary;
 use swarmrt_record::schema::{self, MetricsRow};
+use swarmrt_record::{read_summary, Summary, Trace};
 use swarmrt_scenario::InputError;
 
 /// What the figures need of a run.
@@ -24,27 +24,42 @@ pub struct RunData {
 /// Loads trajectories.csv, metrics.csv and summary.json of a run directory.
 pub fn load(dir: &Path) -> Result<RunData, InputError> {
     let summary = read_summary(dir)?;
-    let mut paths: BTreeMap<u32, Vec<(f64, DVec3)>> = BTreeMap::new();
-    let mut last_t = f64::NEG_INFINITY;
+    let mut trace = Trace::default();
     for row in schema::read_trajectories(&dir.join("trajectories.csv"))? {
-        paths.entry(row.id).or_default().push((row.t, row.p()));
-        last_t = last_t.max(row.t);
+        trace
+            .paths
+            .entry(row.id)
+            .or_default()
+            .push((row.t, row.p()));
     }
-    let metrics = schema::read_metrics(&dir.join("metrics.csv"))?;
-    let deaths = paths
-        .iter()
-        .filter_map(|(id, path)| {
-            path.last()
-                .filter(|(t, _)| *t < last_t)
-                .map(|(t, p)| (*id, *t, *p))
-        })
-        .collect();
-    Ok(RunData {
-        name: summary.scenario.clone(),
-        paths,
-        metrics,
-        deaths,
-        path_length: summary.outcome.path_length,
-        agents: summary.agents,
-    })
+    trace.metrics = schema::read_metrics(&dir.join("metrics.csv"))?;
+    Ok(RunData::new(&summary, trace))
+}
+
+impl RunData {
+    /// A run from its summary and what it recorded (read back from its files, or kept
+    /// in memory while they were written).
+    pub fn new(summary: &Summary, trace: Trace) -> RunData {
+        let Trace { paths, metrics } = trace;
+        let last_t = paths
+            .values()
+            .filter_map(|p| p.last().map(|(t, _)| *t))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let deaths = paths
+            .iter()
+            .filter_map(|(id, path)| {
+                path.last()
+                    .filter(|(t, _)| *t < last_t)
+                    .map(|(t, p)| (*id, *t, *p))
+            })
+            .collect();
+        RunData {
+            name: summary.scenario.clone(),
+            paths,
+            metrics,
+            deaths,
+            path_length: summary.outcome.path_length,
+            agents: summary.agents,
+        }
+    }
 }

@@ -87,7 +87,11 @@ pub type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 
 /// `trajectories.svg` and `metrics.svg` of one run directory.
 pub fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
-    let run = load(dir)?;
+    run_figures_of(dir, &load(dir)?)
+}
+
+/// `trajectories.svg` and `metrics.svg` of `run`, into its directory `dir`.
+pub fn run_figures_of(dir: &Path, run: &RunData) -> Result<Vec<PathBuf>> {
     let traj = dir.join("trajectories.svg");
     {
         let root = SVGBackend::new(&traj, (800, 700)).into_drawing_area();
@@ -102,14 +106,14 @@ pub fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
                 ", died ✕"
             }
         );
-        draw_trajectories(&root, &title, &run)?;
+        draw_trajectories(&root, &title, run)?;
         root.present().map_err(plot_err)?;
     }
     let metrics = dir.join("metrics.svg");
     {
         let root = SVGBackend::new(&metrics, (1500, 450)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
-        draw_metrics_row(&root, "", &[(run.name.as_str(), &run)])?;
+        draw_metrics_row(&root, "", &[(run.name.as_str(), run)])?;
         root.present().map_err(plot_err)?;
     }
     Ok(vec![traj, metrics])
@@ -117,7 +121,13 @@ pub fn run_figures(dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// Every figure of a run directory: what `swarmrt report` draws.
 pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut files = run_figures(dir)?;
+    report_of(dir, &load(dir)?)
+}
+
+/// [`report`] for a run already in memory: the same figures, to the byte, without
+/// reading the CSVs back.
+pub fn report_of(dir: &Path, run: &RunData) -> Result<Vec<PathBuf>> {
+    let mut files = run_figures_of(dir, run)?;
     files.extend(latency_figure(dir)?);
     Ok(files)
 }

@@ -15,6 +15,7 @@ use swarmrt_scenario::{init, InputError, Scenario};
 use crate::metrics::{step_metrics, step_time, AgentFrame, OutcomeAcc, StepMetrics};
 use crate::schema::{self, METRICS_HEADER, TRAJECTORIES_HEADER};
 use crate::summary::{hex, write_summary, ProcessReport, Summary};
+use crate::trace::Trace;
 
 /// Creates `dir` (and parents). An existing non-empty directory is refused so that a
 /// run never mixes its files with another's.
@@ -114,6 +115,8 @@ pub struct RunWriter {
     line: String,
     outcome: OutcomeAcc,
     last_step: Option<u64>,
+    /// What the figures will draw, when they are drawn right after the run.
+    trace: Option<Trace>,
 }
 
 /// An I/O error that names its file.
@@ -151,7 +154,20 @@ impl RunWriter {
             metrics,
             line: String::new(),
             last_step: None,
+            trace: None,
         })
+    }
+
+    /// Also keeps in memory what the figures draw ([`Trace`]), for a caller that draws
+    /// them right after the run: [`RunWriter::take_trace`].
+    pub fn keep_trace(mut self) -> Self {
+        self.trace = Some(Trace::default());
+        self
+    }
+
+    /// The trace of the steps recorded so far, if [`RunWriter::keep_trace`] asked for it.
+    pub fn take_trace(&mut self) -> Option<Trace> {
+        self.trace.take()
     }
 
     pub fn dir(&self) -> &Path {
@@ -188,6 +204,9 @@ impl RunWriter {
         self.lengths.0 += self.line.len() as u64;
         self.lengths.1 += metrics_line.len() as u64;
         self.outcome.add(step, &m, agents);
+        if let Some(trace) = &mut self.trace {
+            trace.add(step, t, agents, &m);
+        }
         self.last_step = Some(step);
         Ok(m)
     }

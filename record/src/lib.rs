@@ -7,7 +7,8 @@
 //! - [`summary`]: summary.json, typed;
 //! - [`event`]: events.jsonl, one typed line per event;
 //! - [`latency`]: the HdrHistograms of the step stages and their files;
-//! - [`recorder`]: the writer thread that keeps file I/O off the step loop.
+//! - [`recorder`]: the writer thread that keeps file I/O off the step loop;
+//! - [`trace`]: what the run's own figures draw, kept in memory as it is written.
 
 pub mod event;
 pub mod files;
@@ -17,6 +18,7 @@ pub mod metrics;
 pub mod recorder;
 pub mod schema;
 pub mod summary;
+pub mod trace;
 
 pub use event::{Change, Detection, Event, EventRecord, Refusal};
 pub use files::{create_run_dir, default_run_dir, write_resolved_scenario, RunEnd, RunWriter};
@@ -27,3 +29,4 @@ pub use summary::{
     read_summary, recover_summary, write_summary, FaultReport, Host, ProcessReport,
     RealtimeSettings, Summary,
 };
+pub use trace::Trace;

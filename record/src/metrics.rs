@@ -1,7 +1,7 @@
 //! Per-step swarm metrics on true current states, and the run summary built from them.
 
 use serde::{Deserialize, Serialize};
-use swarmrt_agents::DVec3;
+use swarmrt_agents::{distances, DVec3, Vec3Column};
 
 /// One agent's row of a step: its true state and the control it applied from k to k+1.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -25,30 +25,48 @@ pub struct StepMetrics {
 
 /// The metrics of the live agents of one step. `radius[id]` is agent id's r.
 ///
-/// One pass over unordered pairs. Agent i's cosine sum still adds its neighbours in
-/// ascending order (the contributions of j < i arrive, in order, before i's own row),
-/// so the result equals the naive per-agent double loop bit for bit.
+/// One pass over unordered pairs, row by row: the distances of row i (to every j > i)
+/// are computed first in a loop that vectorises, then summed and checked in pair
+/// order. Agent i's cosine sum still adds its neighbours in ascending order (the
+/// contributions of j < i arrive, in order, before i's own row), and the distance sum
+/// adds the pairs in the same order as the naive double loop, so the result equals it
+/// bit for bit.
 pub fn step_metrics(agents: &[AgentFrame], radius: &[f64]) -> StepMetrics {
     let n = agents.len();
     let speed: Vec<f64> = agents.iter().map(|a| a.v.length()).collect();
+    let r: Vec<f64> = agents.iter().map(|a| radius[a.id as usize]).collect();
+    let mut pos = Vec3Column::default();
+    for a in agents {
+        pos.push(a.p);
+    }
+    let mut row = Vec::with_capacity(n);
     let mut cos_sum = vec![0.0f64; n];
     let mut neighbors = vec![0usize; n];
     let (mut dmin, mut dmax, mut dsum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
     for i in 0..n {
         let a = &agents[i];
-        let r_i = radius[a.id as usize];
-        for j in i + 1..n {
-            let b = &agents[j];
-            let d = (b.p - a.p).length();
-            dmin = dmin.min(d);
-            dmax = dmax.max(d);
-            dsum += d;
-            let (in_i, in_j) = (d <= r_i, d <= radius[b.id as usize]);
+        let r_i = r[i];
+        let rest = i + 1;
+        distances(
+            &pos.x[rest..],
+            &pos.y[rest..],
+            &pos.z[rest..],
+            a.p,
+            &mut row,
+        );
+        let (lo, hi) = min_max(&row);
+        dmin = dmin.min(lo);
+        dmax = dmax.max(hi);
+        // A loop of its own: beside the neighbour test the sum was kept in memory,
+        // a store and a load on its dependency chain at every pair.
+        dsum = row.iter().fold(dsum, |s, d| s + d);
+        for ((&d, &r_j), j) in row.iter().zip(&r[rest..]).zip(rest..) {
+            let (in_i, in_j) = (d <= r_i, d <= r_j);
             if in_i || in_j {
                 let c = if speed[i] == 0.0 || speed[j] == 0.0 {
                     0.0
                 } else {
-                    a.v.dot(b.v) / (speed[i] * speed[j])
+                    a.v.dot(agents[j].v) / (speed[i] * speed[j])
                 };
                 if in_i {
                     cos_sum[i] += c;
@@ -87,6 +105,32 @@ pub fn step_metrics(agents: &[AgentFrame], radius: &[f64]) -> StepMetrics {
         dmax: nan_if_none(dmax),
         centroid,
     }
+}
+
+/// The smallest and largest of `xs`, NaNs ignored as `f64::min` and `f64::max` ignore
+/// them (∞ and −∞ when empty). Four lanes of compare-and-select, so it vectorises
+/// (`f64::min`'s own NaN handling did not, on SSE2): the order changes no min or max.
+fn min_max(xs: &[f64]) -> (f64, f64) {
+    let mut lo = [f64::INFINITY; 4];
+    let mut hi = [f64::NEG_INFINITY; 4];
+    let chunks = xs.chunks_exact(4);
+    let tail = chunks.remainder();
+    // `x < lo` is false for a NaN x: it is skipped, as f64::min skips it.
+    let low = |lo: f64, x: f64| if x < lo { x } else { lo };
+    let high = |hi: f64, x: f64| if x > hi { x } else { hi };
+    for c in chunks {
+        for k in 0..4 {
+            lo[k] = low(lo[k], c[k]);
+            hi[k] = high(hi[k], c[k]);
+        }
+    }
+    let mut l = lo[0].min(lo[1]).min(lo[2].min(lo[3]));
+    let mut h = hi[0].max(hi[1]).max(hi[2].max(hi[3]));
+    for &x in tail {
+        l = low(l, x);
+        h = high(h, x);
+    }
+    (l, h)
 }
 
 /// The swarm-level figures of a run (the model part of summary.json).
@@ -281,6 +325,34 @@ mod tests {
         let radius: Vec<f64> = (0..60).map(|i| 3.0 + (i % 5) as f64).collect();
         let m = step_metrics(&agents, &radius);
         assert_eq!(m.gamma.to_bits(), naive_gamma(&agents, &radius).to_bits());
+        // The distances, as a double loop over unordered pairs has them.
+        let (mut lo, mut hi, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for (i, a) in agents.iter().enumerate() {
+            for b in &agents[i + 1..] {
+                let d = (b.p - a.p).length();
+                lo = lo.min(d);
+                hi = hi.max(d);
+                sum += d;
+            }
+        }
+        assert_eq!(m.dmin.to_bits(), lo.to_bits());
+        assert_eq!(m.dmax.to_bits(), hi.to_bits());
+        assert_eq!(m.dmean.to_bits(), (sum / (60.0 * 59.0 / 2.0)).to_bits());
+    }
+
+    #[test]
+    fn min_max_skips_nans_as_f64_min_does() {
+        for xs in [
+            vec![],
+            vec![3.0],
+            vec![f64::NAN, 2.0, 5.0, -1.0, f64::NAN, 0.5, 7.0],
+            vec![f64::NAN; 6],
+            (0..23).map(|i| ((i * 7919) % 23) as f64 - 11.0).collect(),
+        ] {
+            let lo = xs.iter().fold(f64::INFINITY, |a, &x| a.min(x));
+            let hi = xs.iter().fold(f64::NEG_INFINITY, |a, &x| a.max(x));
+            assert_eq!(min_max(&xs), (lo, hi), "{xs:?}");
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@ use crate::event::EventRecord;
 use crate::files::{RunEnd, RunWriter};
 use crate::metrics::{AgentFrame, StepMetrics};
 use crate::summary::Summary;
+use crate::trace::Trace;
 
 /// What the writer thread reports back for each recorded step (for progress displays).
 #[derive(Clone, Copy, Debug)]
@@ -130,14 +131,20 @@ impl Recorder {
 
     /// Drains the queue, then writes summary.json. After a write error the summary is
     /// still written, with the error as its `fault`, and the error is returned.
-    pub fn finish(mut self, mut end: RunEnd) -> std::io::Result<Summary> {
-        let (writer, result) = self.join()?;
+    pub fn finish(self, end: RunEnd) -> std::io::Result<Summary> {
+        self.finish_traced(end).map(|(summary, _)| summary)
+    }
+
+    /// [`Recorder::finish`], also handing back the writer's [`Trace`] if it kept one.
+    pub fn finish_traced(mut self, mut end: RunEnd) -> std::io::Result<(Summary, Option<Trace>)> {
+        let (mut writer, result) = self.join()?;
         if let Err(e) = &result {
             end.completed = false;
             end.fault = Some(format!("cannot write the run files: {e}"));
         }
+        let trace = writer.take_trace();
         let summary = writer.finish(end)?;
-        result.map(|_| summary)
+        result.map(|_| (summary, trace))
     }
 
     /// Drains the queue and returns the writer with how its writing went.

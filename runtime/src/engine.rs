@@ -10,11 +10,11 @@ use std::path::Path;
 
 use swarmrt_agents::agent::integrate;
 use swarmrt_agents::{
-    Agent, AgentParams, Controller, ControllerFactory, DVec3, Flocking, Kinematics, Sample,
-    SeedStream, SnapshotQueue, StepContext,
+    Agent, AgentParams, Controller, ControllerFactory, DVec3, DelayQueues, Flocking, Kinematics,
+    Sample, SeedStream, SharedPerception, SnapshotQueue, StepContext,
 };
 
-use swarmrt_record::{create_run_dir, AgentFrame, Recorder, RunEnd, RunWriter, Summary};
+use swarmrt_record::{create_run_dir, AgentFrame, Recorder, RunEnd, RunWriter, Summary, Trace};
 use swarmrt_scenario::{init, Scenario};
 
 use crate::error::Result;
@@ -40,6 +40,12 @@ pub struct Engine {
     /// most of it in those loads).
     queues: SnapshotQueue<Vec<Option<Sample>>>,
     roster: Vec<u32>,
+    /// Without noise, what the perceivers of one delay see, built once per step for
+    /// all of them (one entry per delay in use): the per-agent copy of every perceived
+    /// sample was 42 % of the CPU at n = 1000.
+    shared: Vec<SharedPerception>,
+    /// How many entries of `shared` the current step built.
+    shared_len: usize,
     /// (step, agent) of scheduled kills, by step.
     kills: Vec<(u64, u32)>,
     threads: usize,
@@ -89,6 +95,8 @@ impl Engine {
             control: vec![DVec3::ZERO; n],
             queues,
             roster: (0..n as u32).collect(),
+            shared: Vec::new(),
+            shared_len: 0,
             kills,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             frames: Vec::with_capacity(n),
@@ -135,15 +143,19 @@ impl Engine {
             noise: self.scenario.noise.as_ref(),
             roster: &self.roster,
         };
+        self.shared_len = share_perceptions(&mut self.shared, &ctx, &self.agents, &self.queues);
         let queues = &self.queues;
         let state = &self.state;
+        let shared = &self.shared[..self.shared_len];
         let alive = |a: &Agent| ctx.roster.binary_search(&a.id).is_ok();
         let work = |agents: &mut [Agent],
                     control: &mut [DVec3],
                     controllers: &mut [Box<dyn Controller>]| {
             for ((a, u), c) in agents.iter_mut().zip(control).zip(controllers) {
                 if alive(a) {
-                    *u = a.control(c.as_mut(), &ctx, state[a.id as usize], queues);
+                    let seen = a.seen_step(&ctx);
+                    let mine = shared.iter().find(|s| s.answers(&ctx, seen));
+                    *u = a.control_sharing(c.as_mut(), &ctx, state[a.id as usize], queues, mine);
                 }
             }
         };
@@ -208,6 +220,33 @@ impl Engine {
     }
 }
 
+/// Without noise, builds in `shared` what the live agents perceive at `ctx.step`,
+/// once per delay in use (an agent's others are then those of its delay, minus
+/// itself), and returns how many entries it built; with noise, none.
+fn share_perceptions(
+    shared: &mut Vec<SharedPerception>,
+    ctx: &StepContext<'_>,
+    agents: &[Agent],
+    queues: &impl DelayQueues,
+) -> usize {
+    let mut built = 0;
+    if ctx.noise.is_some() {
+        return built;
+    }
+    for &i in ctx.roster {
+        let seen = agents[i as usize].seen_step(ctx);
+        if shared[..built].iter().any(|s| s.answers(ctx, seen)) {
+            continue;
+        }
+        if built == shared.len() {
+            shared.push(SharedPerception::default());
+        }
+        shared[built].build(ctx, seen, queues);
+        built += 1;
+    }
+    built
+}
+
 /// `swarmrt simulate`: runs a validated scenario in one process into `dir`, on
 /// `threads` threads (default: all cores).
 pub fn simulate(
@@ -216,11 +255,37 @@ pub fn simulate(
     controller: &ControllerFactory,
     threads: Option<usize>,
 ) -> Result<Summary> {
+    simulate_into(scenario, dir, controller, threads, false).map(|(summary, _)| summary)
+}
+
+/// [`simulate`], also keeping in memory what the run's figures draw, for a caller that
+/// draws them next (they need not read the CSVs back).
+pub fn simulate_traced(
+    scenario: &Scenario,
+    dir: &Path,
+    controller: &ControllerFactory,
+    threads: Option<usize>,
+) -> Result<(Summary, Trace)> {
+    let (summary, trace) = simulate_into(scenario, dir, controller, threads, true)?;
+    Ok((summary, trace.unwrap_or_default()))
+}
+
+fn simulate_into(
+    scenario: &Scenario,
+    dir: &Path,
+    controller: &ControllerFactory,
+    threads: Option<usize>,
+    keep_trace: bool,
+) -> Result<(Summary, Option<Trace>)> {
     let initial = init::initial_state(scenario)?;
     crate::process::private_files();
     create_run_dir(dir)?;
     let name = controller.name().to_string();
-    let recorder = Recorder::spawn(RunWriter::create(dir, scenario, &initial)?, 64);
+    let mut writer = RunWriter::create(dir, scenario, &initial)?;
+    if keep_trace {
+        writer = writer.keep_trace();
+    }
+    let recorder = Recorder::spawn(writer, 64);
     let mut engine = Engine::new(scenario, initial, controller);
     if let Some(t) = threads {
         engine = engine.threads(t);
@@ -233,7 +298,7 @@ pub fn simulate(
             Err(())
         }
     });
-    Ok(recorder.finish(RunEnd {
+    Ok(recorder.finish_traced(RunEnd {
         engine: "simulate".into(),
         controller: name,
         completed: true,

@@ -1,0 +1,526 @@
+//! What a perceiver sees of the other agents at one step, as columns.
+//!
+//! A law's first pass reads the position of every other agent to find its neighbours;
+//! the rest of what it perceives matters for the few it finds. Kept as one column per
+//! coordinate, that pass reads 24 bytes a pair from memory laid out for it and
+//! vectorises, where a struct per agent made it read a 112-byte record a pair
+//! (measured at n = 1000: copying into those records and scanning them was 62 % of the
+//! engine's CPU).
+
+use glam::DVec3;
+
+use crate::agent::StepContext;
+use crate::controller::Observed;
+use crate::delay::{DelayQueues, StepView};
+use crate::params::Neighbors;
+
+/// One 3-vector per agent, one column per coordinate.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Vec3Column {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+}
+
+impl Vec3Column {
+    #[inline]
+    pub fn get(&self, i: usize) -> DVec3 {
+        DVec3::new(self.x[i], self.y[i], self.z[i])
+    }
+
+    #[inline(always)]
+    pub fn push(&mut self, v: DVec3) {
+        self.x.push(v.x);
+        self.y.push(v.y);
+        self.z.push(v.z);
+    }
+
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    pub fn clear(&mut self) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+    }
+
+    fn resize(&mut self, len: usize) {
+        for c in [&mut self.x, &mut self.y, &mut self.z] {
+            c.resize(len, 0.0);
+        }
+    }
+
+    fn truncate(&mut self, len: usize) {
+        for c in [&mut self.x, &mut self.y, &mut self.z] {
+            c.truncate(len);
+        }
+    }
+
+    fn slices_mut(&mut self) -> [&mut [f64]; 3] {
+        [&mut self.x, &mut self.y, &mut self.z]
+    }
+
+    /// `out[i] = ‖self[i] − from‖` (see [`distances`]).
+    pub fn distances_from(&self, from: DVec3, out: &mut Vec<f64>) {
+        distances(&self.x, &self.y, &self.z, from, out);
+    }
+
+    /// `out[i] = ‖self[i] − from‖²`, the sum of squares whose square root is
+    /// `(self[i] - from).length()`, to the bit. With [`within`] it decides `‖·‖ ≤ r`
+    /// exactly without a square root per entry.
+    pub fn squared_distances_from(&self, from: DVec3, out: &mut Vec<f64>) {
+        let n = self.len();
+        out.clear();
+        out.resize(n, 0.0);
+        let (x, y, z, out) = (&self.x[..n], &self.y[..n], &self.z[..n], &mut out[..n]);
+        for i in 0..n {
+            let (dx, dy, dz) = (x[i] - from.x, y[i] - from.y, z[i] - from.z);
+            out[i] = dx * dx + dy * dy + dz * dz;
+        }
+    }
+}
+
+/// The bound `b` for which `s <= b` decides `s.sqrt() <= r` exactly, for every `s`
+/// (NaN included): the largest f64 whose correctly rounded square root is at most `r`.
+///
+/// A neighbour test `‖p_j − p_i‖ ≤ r` then costs a comparison of the sum of squares,
+/// not a square root: `sqrt` is monotonic, so the `s` that pass are all those up to one
+/// bound, and this finds it from `r²` in a step or two. The square roots this saves
+/// were a quarter of the law's time at n = 1000, where a few percent of the pairs are
+/// neighbours.
+pub fn within(r: f64) -> f64 {
+    if r.is_nan() {
+        return f64::NAN;
+    }
+    if r < 0.0 {
+        return f64::NEG_INFINITY; // no square root is negative
+    }
+    if r == f64::INFINITY {
+        return f64::INFINITY;
+    }
+    let mut b = r * r;
+    while b > 0.0 && b.sqrt() > r {
+        b = b.next_down();
+    }
+    while b.next_up().sqrt() <= r {
+        b = b.next_up();
+    }
+    b
+}
+
+/// `out[i] = ‖(x[i], y[i], z[i]) − from‖` for every i, computed as
+/// `(p - from).length()` is, to the bit, so a caller may use either. A loop of its
+/// own over columns, which the compiler vectorises (square roots included).
+pub fn distances(x: &[f64], y: &[f64], z: &[f64], from: DVec3, out: &mut Vec<f64>) {
+    let n = x.len().min(y.len()).min(z.len());
+    out.clear();
+    out.resize(n, 0.0);
+    let (x, y, z, out) = (&x[..n], &y[..n], &z[..n], &mut out[..n]);
+    for i in 0..n {
+        let (dx, dy, dz) = (x[i] - from.x, y[i] - from.y, z[i] - from.z);
+        out[i] = (dx * dx + dy * dy + dz * dz).sqrt();
+    }
+}
+
+/// Observed agents, column by column, in ascending id order.
+///
+/// `p_true` is filled only under the `neighbors = "true"` reading, the one law input
+/// that needs it; otherwise it stays empty and [`Observations::get`] reports `p` there,
+/// as the model's perceived reading does.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Observations {
+    pub id: Vec<u32>,
+    /// Perceived (delayed, noisy) positions p~_j.
+    pub p: Vec3Column,
+    /// Perceived velocities v~_j.
+    pub v: Vec3Column,
+    /// Perceived accelerations u~_j.
+    pub u: Vec3Column,
+    /// True current positions p_j[k]: empty unless the reading is `neighbors = "true"`.
+    pub p_true: Vec3Column,
+}
+
+impl Observations {
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+
+    pub fn clear(&mut self) {
+        self.id.clear();
+        self.p.clear();
+        self.v.clear();
+        self.u.clear();
+        self.p_true.clear();
+    }
+
+    /// Adds one observed agent; its `p_true` is kept only if `with_true`.
+    #[inline(always)]
+    pub fn push(&mut self, o: Observed, with_true: bool) {
+        self.id.push(o.id);
+        self.p.push(o.p);
+        self.v.push(o.v);
+        self.u.push(o.u);
+        if with_true {
+            self.p_true.push(o.p_true);
+        }
+    }
+
+    /// Fills the columns with up to `max` entries, `fill` writing them in order through
+    /// a [`ColumnWriter`]: by index into columns sized once. A `push` per column kept 13
+    /// lengths in memory and made the noisy n = 1000 step 12 % slower than one push of
+    /// a whole record. The columns keep their memory from one perceiver to the next, so
+    /// sizing them rewrites only the few entries the last one left out.
+    pub(crate) fn fill(
+        &mut self,
+        max: usize,
+        with_true: bool,
+        fill: impl FnOnce(&mut ColumnWriter<'_>),
+    ) {
+        self.id.resize(max, 0);
+        self.p.resize(max);
+        self.v.resize(max);
+        self.u.resize(max);
+        self.p_true.resize(if with_true { max } else { 0 });
+        let Observations {
+            id,
+            p,
+            v,
+            u,
+            p_true,
+        } = self;
+        let mut w = ColumnWriter {
+            id,
+            p: p.slices_mut(),
+            v: v.slices_mut(),
+            u: u.slices_mut(),
+            p_true: p_true.slices_mut(),
+            with_true,
+            len: 0,
+        };
+        fill(&mut w);
+        let len = w.len;
+        self.truncate(len);
+    }
+
+    fn truncate(&mut self, len: usize) {
+        self.id.truncate(len);
+        for c in [&mut self.p, &mut self.v, &mut self.u, &mut self.p_true] {
+            c.truncate(len);
+        }
+    }
+
+    /// Entry `i`, whole.
+    #[inline]
+    pub fn get(&self, i: usize) -> Observed {
+        let p = self.p.get(i);
+        Observed {
+            id: self.id[i],
+            p,
+            v: self.v.get(i),
+            u: self.u.get(i),
+            p_true: if self.p_true.is_empty() {
+                p
+            } else {
+                self.p_true.get(i)
+            },
+        }
+    }
+
+    /// All of them, as the others of a perceiver that is not among them.
+    pub fn view(&self) -> Others<'_> {
+        Others {
+            all: self,
+            skip: usize::MAX,
+        }
+    }
+
+    /// All but entry `skip`, the perceiver's own (a perception shared by the whole
+    /// swarm holds every agent).
+    pub fn view_without(&self, skip: Option<usize>) -> Others<'_> {
+        Others {
+            all: self,
+            skip: skip.unwrap_or(usize::MAX),
+        }
+    }
+}
+
+/// Writes [`Observations`] entry by entry (see [`Observations::fill`]).
+pub(crate) struct ColumnWriter<'a> {
+    id: &'a mut [u32],
+    p: [&'a mut [f64]; 3],
+    v: [&'a mut [f64]; 3],
+    u: [&'a mut [f64]; 3],
+    p_true: [&'a mut [f64]; 3],
+    with_true: bool,
+    len: usize,
+}
+
+impl ColumnWriter<'_> {
+    /// Writes the next entry (at most the `max` the columns were sized for).
+    #[inline(always)]
+    pub(crate) fn put(&mut self, o: Observed) {
+        let k = self.len;
+        self.id[k] = o.id;
+        let set = |c: &mut [&mut [f64]; 3], v: DVec3| {
+            c[0][k] = v.x;
+            c[1][k] = v.y;
+            c[2][k] = v.z;
+        };
+        set(&mut self.p, o.p);
+        set(&mut self.v, o.v);
+        set(&mut self.u, o.u);
+        if self.with_true {
+            set(&mut self.p_true, o.p_true);
+        }
+        self.len = k + 1;
+    }
+}
+
+/// Keeps every `p_true`: for building observations by hand (tests, tools).
+impl FromIterator<Observed> for Observations {
+    fn from_iter<I: IntoIterator<Item = Observed>>(iter: I) -> Self {
+        let mut o = Observations::default();
+        for x in iter {
+            o.push(x, true);
+        }
+        o
+    }
+}
+
+/// The other roster agents as one perceiver sees them: in ascending id order, its own
+/// entry left out.
+///
+/// [`Others::iter`] gives them one [`Observed`] at a time. A law that wants speed reads
+/// the columns instead ([`Others::columns`]) and leaves out [`Others::own_index`]: the
+/// in-process engine hands every noise-free perceiver one set of columns with the
+/// whole swarm in it, built once a step.
+#[derive(Clone, Copy, Debug)]
+pub struct Others<'a> {
+    all: &'a Observations,
+    /// Index in `all` of the perceiver's own entry, or `usize::MAX`.
+    skip: usize,
+}
+
+impl<'a> Others<'a> {
+    /// How many other agents are perceived.
+    pub fn len(&self) -> usize {
+        self.all.len() - usize::from(self.skip < self.all.len())
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The others in ascending id order.
+    pub fn iter(&self) -> impl Iterator<Item = Observed> + 'a {
+        let (all, skip) = (self.all, self.skip);
+        (0..all.len())
+            .filter(move |&i| i != skip)
+            .map(|i| all.get(i))
+    }
+
+    /// The columns the others are read from; entry [`Self::own_index`], if any, is the
+    /// perceiver itself and is not one of them.
+    pub fn columns(&self) -> &'a Observations {
+        self.all
+    }
+
+    /// Index in [`Self::columns`] of the perceiver's own entry (`None`: not there).
+    pub fn own_index(&self) -> Option<usize> {
+        (self.skip < self.all.len()).then_some(self.skip)
+    }
+}
+
+/// What every noise-free perceiver with the same delay sees at one step, built once
+/// for all of them: without noise, agent i's perception of j depends on i only through
+/// the step its delay makes it look at.
+///
+/// For a queue every perceiver shares (the in-process engine's snapshot rows). It holds
+/// every roster agent with a sample, the perceiver's own entry included.
+#[derive(Clone, Debug, Default)]
+pub struct SharedPerception {
+    step: u64,
+    seen: u64,
+    neighbors: Option<Neighbors>,
+    all: Observations,
+}
+
+impl SharedPerception {
+    /// Fills it for perceivers at `ctx.step` that look at the samples of step `seen`.
+    pub fn build(&mut self, ctx: &StepContext<'_>, seen: u64, queues: &impl DelayQueues) {
+        let with_true = ctx.reading.neighbors == Neighbors::True;
+        self.step = ctx.step;
+        self.seen = seen;
+        self.neighbors = Some(ctx.reading.neighbors);
+        self.all.clear();
+        let at_seen = queues.at_step(seen);
+        let at_now = queues.at_step(ctx.step);
+        for &j in ctx.roster {
+            if let Some(o) = observe(j, at_seen.get(j), &at_now, with_true, None) {
+                self.all.push(o, with_true);
+            }
+        }
+    }
+
+    /// Whether it answers for a noise-free perceiver at `ctx` looking at step `seen`.
+    pub fn answers(&self, ctx: &StepContext<'_>, seen: u64) -> bool {
+        ctx.noise.is_none()
+            && self.step == ctx.step
+            && self.seen == seen
+            && self.neighbors == Some(ctx.reading.neighbors)
+    }
+
+    /// The others of agent `id`.
+    pub fn others_of(&self, id: u32) -> Others<'_> {
+        self.all.view_without(self.all.id.binary_search(&id).ok())
+    }
+}
+
+/// What is observed of agent `j` from its sample `seen` (none: nothing), with `noise`
+/// added to (p, v, u); `p_true` from `at_now` when the reading needs it.
+#[inline(always)]
+pub(crate) fn observe(
+    j: u32,
+    seen: Option<crate::sample::Sample>,
+    at_now: &impl StepView,
+    with_true: bool,
+    noise: Option<(DVec3, DVec3, DVec3)>,
+) -> Option<Observed> {
+    let sample = seen?;
+    let p_true = if with_true {
+        at_now.get(j).map_or(sample.p, |s| s.p)
+    } else {
+        sample.p
+    };
+    let (p, v, u) = match noise {
+        Some((np, nv, nu)) => (sample.p + np, sample.v + nv, sample.u + nu),
+        None => (sample.p, sample.v, sample.u),
+    };
+    Some(Observed {
+        id: j,
+        p,
+        v,
+        u,
+        p_true,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(id: u32, x: f64) -> Observed {
+        Observed {
+            id,
+            p: DVec3::new(x, 0.5 * x, -x),
+            v: DVec3::splat(x),
+            u: DVec3::splat(-x),
+            p_true: DVec3::splat(2.0 * x),
+        }
+    }
+
+    #[test]
+    fn columns_give_back_what_was_pushed() {
+        let all: Observations = (0..5).map(|i| obs(i, i as f64 + 0.25)).collect();
+        assert_eq!(all.len(), 5);
+        for i in 0..5 {
+            assert_eq!(all.get(i), obs(i as u32, i as f64 + 0.25));
+        }
+        // Without the true column, p_true reads as p.
+        let mut no_true = Observations::default();
+        no_true.push(obs(7, 1.5), false);
+        assert_eq!(no_true.get(0).p_true, obs(7, 1.5).p);
+        assert!(no_true.p_true.is_empty());
+    }
+
+    #[test]
+    fn a_view_leaves_out_the_perceivers_own_entry() {
+        let all: Observations = (0..4).map(|i| obs(i, i as f64)).collect();
+        let ids = |o: Others<'_>| o.iter().map(|o| o.id).collect::<Vec<_>>();
+        assert_eq!(ids(all.view()), [0, 1, 2, 3]);
+        assert_eq!(all.view().len(), 4);
+        assert_eq!(all.view().own_index(), None);
+        let without = all.view_without(Some(2));
+        assert_eq!(ids(without), [0, 1, 3]);
+        assert_eq!(without.len(), 3);
+        assert_eq!(without.own_index(), Some(2));
+        assert!(Observations::default().view().is_empty());
+    }
+
+    #[test]
+    fn within_decides_the_square_root_test_exactly() {
+        let mut x = 0.377_f64;
+        let mut radii = vec![0.0, -0.0, 1.0, 7.5, 2.0f64.sqrt(), 1e-300, 1e200, 3e-5];
+        for _ in 0..200 {
+            x = (x * 7.13 + 0.291).fract();
+            radii.push(x * 20.0);
+        }
+        for r in radii {
+            let b = within(r);
+            // Every s within a few hundred ulps of the bound, on both sides, and r².
+            let mut s = (r * r).max(0.0);
+            for _ in 0..300 {
+                s = s.next_down().max(0.0);
+            }
+            for _ in 0..600 {
+                assert_eq!(s.sqrt() <= r, s <= b, "r = {r:e}, s = {s:e}, bound = {b:e}");
+                s = s.next_up();
+            }
+        }
+        // What passes `s <= bound`: no NaN, and nothing when the radius is NaN or < 0.
+        let passes = |s: f64, r: f64| s <= within(r);
+        assert!(!passes(f64::NAN, 7.5));
+        assert!(!passes(1.0, f64::NAN));
+        assert!(!passes(0.0, -1.0));
+        assert_eq!(within(f64::INFINITY), f64::INFINITY);
+    }
+
+    #[test]
+    fn squared_distances_are_those_under_glam_lengths() {
+        let mut c = Vec3Column::default();
+        for i in 0..9 {
+            let f = i as f64;
+            c.push(DVec3::new(
+                f.sin() * 9.0,
+                f * 1.1 - 3.0,
+                (f * 0.7).cos() / 3.0,
+            ));
+        }
+        let from = DVec3::new(-0.4, 2.25, 0.125);
+        let mut sq = Vec::new();
+        c.squared_distances_from(from, &mut sq);
+        for (i, sq) in sq.iter().enumerate() {
+            assert_eq!(sq.sqrt().to_bits(), (c.get(i) - from).length().to_bits());
+        }
+    }
+
+    #[test]
+    fn distances_equal_glam_lengths_bit_for_bit() {
+        let mut c = Vec3Column::default();
+        let mut x = 0.123_456_789f64;
+        for _ in 0..37 {
+            // A deterministic spread of magnitudes and signs.
+            x = (x * 9.87 + 0.321).fract();
+            c.push(DVec3::new(
+                x * 40.0 - 20.0,
+                (x * 7.0).sin() * 13.0,
+                1.0 / (x + 0.01),
+            ));
+        }
+        let from = DVec3::new(0.3, -7.25, 1e-3);
+        let mut d = Vec::new();
+        c.distances_from(from, &mut d);
+        for (i, d) in d.iter().enumerate() {
+            assert_eq!(d.to_bits(), (c.get(i) - from).length().to_bits());
+        }
+    }
+}
