@@ -3,10 +3,10 @@
 
 use glam::DVec3;
 
-use crate::controller::{Controller, Perception};
+use crate::controller::{Controller, Observed, Perception};
 use crate::delay::{DelayQueues, StepView};
 use crate::noise::{NoiseSchedule, SeedStream};
-use crate::observations::{observe, Observations, Others, SharedPerception};
+use crate::observations::{observe, Others, SharedPerception};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
 
@@ -47,7 +47,7 @@ thread_local! {
     /// The perception of the agent being stepped on this thread. One buffer per thread,
     /// not per agent: at n = 1000 a buffer per agent was 100 MB written per step, which
     /// no cache holds; one per thread stays in L2.
-    static OTHERS: std::cell::RefCell<Observations> = std::cell::RefCell::new(Observations::default());
+    static OTHERS: std::cell::RefCell<Vec<Observed>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 impl Agent {
@@ -126,7 +126,7 @@ impl Agent {
         let sigmas = ctx.noise.map(|n| n.sigmas(ctx.time()));
         OTHERS.with_borrow_mut(|others| {
             self.perceive(ctx, seen, sigmas, queues, others);
-            decide(others.view())
+            decide(Others::from(&others[..]))
         })
     }
 
@@ -154,8 +154,9 @@ impl Agent {
         seen: u64,
         sigmas: Option<(f64, f64, f64)>,
         queues: &impl DelayQueues,
-        others: &mut Observations,
+        others: &mut Vec<Observed>,
     ) {
+        others.clear();
         let with_true = ctx.reading.neighbors == Neighbors::True;
         let at_seen = queues.at_step(seen);
         let at_now = queues.at_step(ctx.step);
@@ -163,22 +164,23 @@ impl Agent {
             ctx.roster.windows(2).all(|w| w[0] < w[1]),
             "roster must be ascending"
         );
-        let rng = &mut self.rng;
-        let id = self.id;
-        others.fill(ctx.roster.len(), with_true, |w| {
-            for &j in ctx.roster {
-                if j == id {
-                    continue;
-                }
-                // Draw first, whatever the sample: the generator stays in step with
-                // every other engine even when a sample is missing.
-                let noise = sigmas
-                    .map(|(sp, sv, su)| (rng.gaussian3(sp), rng.gaussian3(sv), rng.gaussian3(su)));
-                if let Some(o) = observe(j, at_seen.get(j), &at_now, with_true, noise) {
-                    w.put(o);
-                }
+        for &j in ctx.roster {
+            if j == self.id {
+                continue;
             }
-        });
+            // Draw first, whatever the sample: the generator stays in step with every
+            // other engine even when a sample is missing.
+            let noise = sigmas.map(|(sp, sv, su)| {
+                (
+                    self.rng.gaussian3(sp),
+                    self.rng.gaussian3(sv),
+                    self.rng.gaussian3(su),
+                )
+            });
+            if let Some(sample) = at_seen.get(j) {
+                others.push(observe(j, &sample, &at_now, with_true, noise));
+            }
+        }
     }
 }
 

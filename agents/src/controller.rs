@@ -153,17 +153,18 @@ impl Controller for Flocking {
     }
 
     fn control(&mut self, params: &AgentParams, view: &Perception<'_>) -> DVec3 {
-        let all = view.others.columns();
-        let own = view.others.own_index().unwrap_or(usize::MAX);
+        let others = view.others;
+        let own = others.own_index().unwrap_or(usize::MAX);
         SCRATCH.with_borrow_mut(|s| {
-            // Squared distances to every entry first, in a loop that vectorises; then
-            // the neighbours, a few percent of them, picked without a branch and
-            // without a square root (`within` makes `s ≤ b` the exact `‖·‖ ≤ r`).
-            let (from, column) = match view.neighbors {
-                Neighbors::Perceived => (view.p, &all.p),
-                Neighbors::True => (view.p_true, &all.p_true),
+            // Squared distances to every stored entry first, in a loop of their own
+            // (over columns it vectorises); then the neighbours, a few percent of them,
+            // picked without a branch and without a square root (`within` makes
+            // `s ≤ b` the exact `‖·‖ ≤ r`).
+            let from = match view.neighbors {
+                Neighbors::Perceived => view.p,
+                Neighbors::True => view.p_true,
             };
-            column.squared_distances_from(from, &mut s.squared);
+            others.squared_distances(from, view.neighbors, &mut s.squared);
             select(&s.squared, within(params.r), own, &mut s.neighbors);
             if s.neighbors.is_empty() {
                 return DVec3::ZERO;
@@ -174,19 +175,18 @@ impl Controller for Flocking {
             let mut alignment = DVec3::ZERO;
             let mut predicted = DVec3::ZERO;
             for &i in &s.neighbors {
-                let i = i as usize;
-                let offset = all.p.get(i) - view.p;
+                let o = others.entry(i as usize);
+                let offset = o.p - view.p;
                 let dist = offset.length();
                 if dist > 0.0 {
                     let psi = 1.0 - params.delta * size / dist;
                     cohesion += psi * offset;
                 }
-                let v = all.v.get(i);
-                alignment += v - view.v;
+                alignment += o.v - view.v;
                 // With theta = 0 the term is multiplied by zero: skip its tanh. The sum
                 // is unchanged but for the sign of an exact zero, which sat() maps to +0.
                 if params.theta != 0.0 {
-                    let v_pred = sat(v + params.t_ph * all.u.get(i), params.v_max);
+                    let v_pred = sat(o.v + params.t_ph * o.u, params.v_max);
                     predicted += v_pred - view.v;
                 }
             }

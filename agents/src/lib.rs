@@ -4,6 +4,8 @@
 //! - [`delay`] keeps the timestamped samples an agent received and answers
 //!   "what was the newest sample of agent j at or before step s";
 //! - [`noise`] corrupts what is perceived, from a per-agent generator, in a fixed draw order;
+//! - [`observations`] holds what is perceived of the others ([`Others`], over records
+//!   or columns), and the perception the engine shares among noise-free perceivers;
 //! - [`controller`] turns a [`controller::Perception`] into an acceleration
 //!   ([`controller::Flocking`] is the paper's reactive / FDA law);
 //! - [`agent`] glues them and integrates with semi-implicit Euler.
@@ -26,7 +28,7 @@ pub use controller::{Controller, ControllerFactory, Flocking, Observed, Percepti
 pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SnapshotRow, StepView, SwarmQueues};
 pub use glam::DVec3;
 pub use noise::{NoiseSchedule, SeedStream, Sine};
-pub use observations::{distances, Observations, Others, SharedPerception, Vec3Column};
+pub use observations::{distances, within, Observations, Others, SharedPerception, Vec3Column};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};
 pub use sample::Sample;
 pub use sat::sat;

@@ -1,11 +1,15 @@
-//! What a perceiver sees of the other agents at one step, as columns.
+//! What a perceiver sees of the other agents at one step: [`Others`], the view a
+//! controller gets, over records or columns.
 //!
 //! A law's first pass reads the position of every other agent to find its neighbours;
-//! the rest of what it perceives matters for the few it finds. Kept as one column per
-//! coordinate, that pass reads 24 bytes a pair from memory laid out for it and
-//! vectorises, where a struct per agent made it read a 112-byte record a pair
-//! (measured at n = 1000: copying into those records and scanning them was 62 % of the
-//! engine's CPU).
+//! the rest of what it perceives matters for the few it finds. Without noise, every
+//! perceiver with the same delay sees the same others, so the in-process engine builds
+//! them once a step for all ([`SharedPerception`]), as one column per coordinate: that
+//! pass then reads 24 bytes a pair laid out for it, and vectorises. Before, every agent
+//! copied each perceived sample into a 112-byte record of its own and scanned those
+//! (measured at n = 1000: 62 % of the engine's CPU). With noise, each agent's others are
+//! its own, and a record per pair, written as the normals are drawn, stays the
+//! cheapest: columns written entry by entry made the noisy n = 1000 run 7-12 % slower.
 
 use glam::DVec3;
 
@@ -13,6 +17,7 @@ use crate::agent::StepContext;
 use crate::controller::Observed;
 use crate::delay::{DelayQueues, StepView};
 use crate::params::Neighbors;
+use crate::sample::Sample;
 
 /// One 3-vector per agent, one column per coordinate.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -47,22 +52,6 @@ impl Vec3Column {
         self.x.clear();
         self.y.clear();
         self.z.clear();
-    }
-
-    fn resize(&mut self, len: usize) {
-        for c in [&mut self.x, &mut self.y, &mut self.z] {
-            c.resize(len, 0.0);
-        }
-    }
-
-    fn truncate(&mut self, len: usize) {
-        for c in [&mut self.x, &mut self.y, &mut self.z] {
-            c.truncate(len);
-        }
-    }
-
-    fn slices_mut(&mut self) -> [&mut [f64]; 3] {
-        [&mut self.x, &mut self.y, &mut self.z]
     }
 
     /// `out[i] = ‖self[i] − from‖` (see [`distances`]).
@@ -174,50 +163,6 @@ impl Observations {
         }
     }
 
-    /// Fills the columns with up to `max` entries, `fill` writing them in order through
-    /// a [`ColumnWriter`]: by index into columns sized once. A `push` per column kept 13
-    /// lengths in memory and made the noisy n = 1000 step 12 % slower than one push of
-    /// a whole record. The columns keep their memory from one perceiver to the next, so
-    /// sizing them rewrites only the few entries the last one left out.
-    pub(crate) fn fill(
-        &mut self,
-        max: usize,
-        with_true: bool,
-        fill: impl FnOnce(&mut ColumnWriter<'_>),
-    ) {
-        self.id.resize(max, 0);
-        self.p.resize(max);
-        self.v.resize(max);
-        self.u.resize(max);
-        self.p_true.resize(if with_true { max } else { 0 });
-        let Observations {
-            id,
-            p,
-            v,
-            u,
-            p_true,
-        } = self;
-        let mut w = ColumnWriter {
-            id,
-            p: p.slices_mut(),
-            v: v.slices_mut(),
-            u: u.slices_mut(),
-            p_true: p_true.slices_mut(),
-            with_true,
-            len: 0,
-        };
-        fill(&mut w);
-        let len = w.len;
-        self.truncate(len);
-    }
-
-    fn truncate(&mut self, len: usize) {
-        self.id.truncate(len);
-        for c in [&mut self.p, &mut self.v, &mut self.u, &mut self.p_true] {
-            c.truncate(len);
-        }
-    }
-
     /// Entry `i`, whole.
     #[inline]
     pub fn get(&self, i: usize) -> Observed {
@@ -237,51 +182,16 @@ impl Observations {
 
     /// All of them, as the others of a perceiver that is not among them.
     pub fn view(&self) -> Others<'_> {
-        Others {
-            all: self,
-            skip: usize::MAX,
-        }
+        self.view_without(None)
     }
 
     /// All but entry `skip`, the perceiver's own (a perception shared by the whole
     /// swarm holds every agent).
     pub fn view_without(&self, skip: Option<usize>) -> Others<'_> {
-        Others {
+        Others(Layout::Columns {
             all: self,
             skip: skip.unwrap_or(usize::MAX),
-        }
-    }
-}
-
-/// Writes [`Observations`] entry by entry (see [`Observations::fill`]).
-pub(crate) struct ColumnWriter<'a> {
-    id: &'a mut [u32],
-    p: [&'a mut [f64]; 3],
-    v: [&'a mut [f64]; 3],
-    u: [&'a mut [f64]; 3],
-    p_true: [&'a mut [f64]; 3],
-    with_true: bool,
-    len: usize,
-}
-
-impl ColumnWriter<'_> {
-    /// Writes the next entry (at most the `max` the columns were sized for).
-    #[inline(always)]
-    pub(crate) fn put(&mut self, o: Observed) {
-        let k = self.len;
-        self.id[k] = o.id;
-        let set = |c: &mut [&mut [f64]; 3], v: DVec3| {
-            c[0][k] = v.x;
-            c[1][k] = v.y;
-            c[2][k] = v.z;
-        };
-        set(&mut self.p, o.p);
-        set(&mut self.v, o.v);
-        set(&mut self.u, o.u);
-        if self.with_true {
-            set(&mut self.p_true, o.p_true);
-        }
-        self.len = k + 1;
+        })
     }
 }
 
@@ -299,21 +209,41 @@ impl FromIterator<Observed> for Observations {
 /// The other roster agents as one perceiver sees them: in ascending id order, its own
 /// entry left out.
 ///
-/// [`Others::iter`] gives them one [`Observed`] at a time. A law that wants speed reads
-/// the columns instead ([`Others::columns`]) and leaves out [`Others::own_index`]: the
-/// in-process engine hands every noise-free perceiver one set of columns with the
-/// whole swarm in it, built once a step.
+/// [`Others::iter`] gives them one [`Observed`] at a time. A law that wants speed asks
+/// for the squared distance to every stored entry at once
+/// ([`Others::squared_distances`]), picks its neighbours from those, and reads only
+/// their entries ([`Others::entry`]), leaving out [`Others::own_index`].
+///
+/// Two storages behind one view, each the fast one where it is used: one agent's own
+/// perception is a slice of records, written once per pair as it is perceived (with
+/// noise, the normals are drawn there); the perception the in-process engine shares
+/// among noise-free perceivers is [`Observations`] columns, built once a step for all.
 #[derive(Clone, Copy, Debug)]
-pub struct Others<'a> {
-    all: &'a Observations,
-    /// Index in `all` of the perceiver's own entry, or `usize::MAX`.
-    skip: usize,
+pub struct Others<'a>(Layout<'a>);
+
+#[derive(Clone, Copy, Debug)]
+enum Layout<'a> {
+    Records(&'a [Observed]),
+    Columns {
+        all: &'a Observations,
+        /// Index in `all` of the perceiver's own entry, or `usize::MAX`.
+        skip: usize,
+    },
+}
+
+impl<'a> From<&'a [Observed]> for Others<'a> {
+    fn from(records: &'a [Observed]) -> Self {
+        Others(Layout::Records(records))
+    }
 }
 
 impl<'a> Others<'a> {
     /// How many other agents are perceived.
     pub fn len(&self) -> usize {
-        self.all.len() - usize::from(self.skip < self.all.len())
+        match self.0 {
+            Layout::Records(r) => r.len(),
+            Layout::Columns { all, skip } => all.len() - usize::from(skip < all.len()),
+        }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -322,21 +252,59 @@ impl<'a> Others<'a> {
 
     /// The others in ascending id order.
     pub fn iter(&self) -> impl Iterator<Item = Observed> + 'a {
-        let (all, skip) = (self.all, self.skip);
-        (0..all.len())
-            .filter(move |&i| i != skip)
-            .map(|i| all.get(i))
+        let this = *self;
+        (0..this.stored())
+            .filter(move |&k| Some(k) != this.own_index())
+            .map(move |k| this.entry(k))
     }
 
-    /// The columns the others are read from; entry [`Self::own_index`], if any, is the
-    /// perceiver itself and is not one of them.
-    pub fn columns(&self) -> &'a Observations {
-        self.all
+    /// How many entries are stored: the others, and the perceiver's own if
+    /// [`Self::own_index`] says so.
+    pub fn stored(&self) -> usize {
+        match self.0 {
+            Layout::Records(r) => r.len(),
+            Layout::Columns { all, .. } => all.len(),
+        }
     }
 
-    /// Index in [`Self::columns`] of the perceiver's own entry (`None`: not there).
+    /// Stored entry `k` (`k < self.stored()`).
+    #[inline]
+    pub fn entry(&self, k: usize) -> Observed {
+        match self.0 {
+            Layout::Records(r) => r[k],
+            Layout::Columns { all, .. } => all.get(k),
+        }
+    }
+
+    /// Index of the perceiver's own stored entry, which is not one of the others
+    /// (`None`: not stored).
     pub fn own_index(&self) -> Option<usize> {
-        (self.skip < self.all.len()).then_some(self.skip)
+        match self.0 {
+            Layout::Records(_) => None,
+            Layout::Columns { all, skip } => (skip < all.len()).then_some(skip),
+        }
+    }
+
+    /// `out[k]`: the squared distance from `from` of stored entry k's perceived
+    /// position (`Neighbors::Perceived`) or true one (`Neighbors::True`), the sum of
+    /// squares whose square root is `(p - from).length()`, to the bit.
+    pub fn squared_distances(&self, from: DVec3, of: Neighbors, out: &mut Vec<f64>) {
+        match self.0 {
+            Layout::Records(r) => {
+                out.clear();
+                out.extend(r.iter().map(|o| {
+                    let d = match of {
+                        Neighbors::Perceived => o.p,
+                        Neighbors::True => o.p_true,
+                    } - from;
+                    d.x * d.x + d.y * d.y + d.z * d.z
+                }));
+            }
+            Layout::Columns { all, .. } => match of {
+                Neighbors::Perceived => all.p.squared_distances_from(from, out),
+                Neighbors::True => all.p_true.squared_distances_from(from, out),
+            },
+        }
     }
 }
 
@@ -365,8 +333,8 @@ impl SharedPerception {
         let at_seen = queues.at_step(seen);
         let at_now = queues.at_step(ctx.step);
         for &j in ctx.roster {
-            if let Some(o) = observe(j, at_seen.get(j), &at_now, with_true, None) {
-                self.all.push(o, with_true);
+            if let Some(sample) = at_seen.get(j) {
+                self.all.push(observe(j, &sample, &at_now, with_true, None), with_true);
             }
         }
     }
@@ -385,17 +353,16 @@ impl SharedPerception {
     }
 }
 
-/// What is observed of agent `j` from its sample `seen` (none: nothing), with `noise`
-/// added to (p, v, u); `p_true` from `at_now` when the reading needs it.
+/// What is observed of agent `j` from its sample, with `noise` added to (p, v, u);
+/// `p_true` from `at_now` when the reading needs it.
 #[inline(always)]
 pub(crate) fn observe(
     j: u32,
-    seen: Option<crate::sample::Sample>,
+    sample: &Sample,
     at_now: &impl StepView,
     with_true: bool,
     noise: Option<(DVec3, DVec3, DVec3)>,
-) -> Option<Observed> {
-    let sample = seen?;
+) -> Observed {
     let p_true = if with_true {
         at_now.get(j).map_or(sample.p, |s| s.p)
     } else {
@@ -405,13 +372,13 @@ pub(crate) fn observe(
         Some((np, nv, nu)) => (sample.p + np, sample.v + nv, sample.u + nu),
         None => (sample.p, sample.v, sample.u),
     };
-    Some(Observed {
+    Observed {
         id: j,
         p,
         v,
         u,
         p_true,
-    })
+    }
 }
 
 #[cfg(test)]
