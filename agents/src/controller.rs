@@ -24,7 +24,7 @@ pub struct Observed {
     /// Perceived acceleration u~_j (the one j applied on the step before its sample).
     pub u: DVec3,
     /// True current position p_j[k], for the `neighbors = "true"` reading only (under
-    /// the perceived reading it is `p`).
+    /// the perceived reading, the sample's position, before any noise).
     pub p_true: DVec3,
 }
 
@@ -112,8 +112,8 @@ pub struct Flocking;
 
 thread_local! {
     /// Scratch of the agent being controlled on this thread: the squared distance to
-    /// every entry of the columns, then its neighbours' indices. Per thread, so it stays
-    /// in cache from one agent to the next.
+    /// every stored entry of its others, then its neighbours' indices. Per thread, so it
+    /// stays in cache from one agent to the next.
     static SCRATCH: std::cell::RefCell<Scratch> = const { std::cell::RefCell::new(Scratch::new()) };
 }
 

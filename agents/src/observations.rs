@@ -334,7 +334,8 @@ impl SharedPerception {
         let at_now = queues.at_step(ctx.step);
         for &j in ctx.roster {
             if let Some(sample) = at_seen.get(j) {
-                self.all.push(observe(j, &sample, &at_now, with_true, None), with_true);
+                self.all
+                    .push(observe(j, &sample, &at_now, with_true, None), with_true);
             }
         }
     }
