@@ -134,7 +134,7 @@ impl Scratch {
 /// Puts in `out` the indices i, but `skip`, with `squared[i] <= bound`, ascending.
 ///
 /// Without a branch: every index is written and the count moves on only for a pick.
-/// The neighbours are a few percent of the entries, in no order a predictor learns.
+/// The neighbours are few among the entries, in no order a predictor learns.
 fn select(squared: &[f64], bound: f64, skip: usize, out: &mut Vec<u32>) {
     out.clear();
     out.resize(squared.len() + 1, 0);
@@ -157,7 +157,7 @@ impl Controller for Flocking {
         let own = others.own_index().unwrap_or(usize::MAX);
         SCRATCH.with_borrow_mut(|s| {
             // Squared distances to every stored entry first, in a loop of their own
-            // (over columns it vectorises); then the neighbours, a few percent of them,
+            // (over columns it vectorises); then the neighbours, few among them,
             // picked without a branch and without a square root (`within` makes
             // `s ≤ b` the exact `‖·‖ ≤ r`).
             let from = match view.neighbors {

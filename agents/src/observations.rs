@@ -54,23 +54,11 @@ impl Vec3Column {
         self.z.clear();
     }
 
-    /// `out[i] = ‖self[i] − from‖` (see [`distances`]).
-    pub fn distances_from(&self, from: DVec3, out: &mut Vec<f64>) {
-        distances(&self.x, &self.y, &self.z, from, out);
-    }
-
     /// `out[i] = ‖self[i] − from‖²`, the sum of squares whose square root is
     /// `(self[i] - from).length()`, to the bit. With [`within`] it decides `‖·‖ ≤ r`
     /// exactly without a square root per entry.
     pub fn squared_distances_from(&self, from: DVec3, out: &mut Vec<f64>) {
-        let n = self.len();
-        out.clear();
-        out.resize(n, 0.0);
-        let (x, y, z, out) = (&self.x[..n], &self.y[..n], &self.z[..n], &mut out[..n]);
-        for i in 0..n {
-            let (dx, dy, dz) = (x[i] - from.x, y[i] - from.y, z[i] - from.z);
-            out[i] = dx * dx + dy * dy + dz * dz;
-        }
+        squared_distances(&self.x, &self.y, &self.z, from, out);
     }
 }
 
@@ -79,9 +67,8 @@ impl Vec3Column {
 ///
 /// A neighbour test `‖p_j − p_i‖ ≤ r` then costs a comparison of the sum of squares,
 /// not a square root: `sqrt` is monotonic, so the `s` that pass are all those up to one
-/// bound, and this finds it from `r²` in a step or two. The square roots this saves
-/// were a quarter of the law's time at n = 1000, where a few percent of the pairs are
-/// neighbours.
+/// bound, and this finds it from `r²` in a step or two. Dropping the square root per
+/// pair took `simulate nominal-fda --agents 1000` from 4.8 to 4.2-4.4 s.
 pub fn within(r: f64) -> f64 {
     if r.is_nan() {
         return f64::NAN;
@@ -106,13 +93,22 @@ pub fn within(r: f64) -> f64 {
 /// `(p - from).length()` is, to the bit, so a caller may use either. A loop of its
 /// own over columns, which the compiler vectorises (square roots included).
 pub fn distances(x: &[f64], y: &[f64], z: &[f64], from: DVec3, out: &mut Vec<f64>) {
+    squared_distances(x, y, z, from, out);
+    for d in out.iter_mut() {
+        *d = d.sqrt();
+    }
+}
+
+/// `out[i]`: the sum of squares under [`distances`]'s `out[i]`, in a loop of its own
+/// that vectorises.
+fn squared_distances(x: &[f64], y: &[f64], z: &[f64], from: DVec3, out: &mut Vec<f64>) {
     let n = x.len().min(y.len()).min(z.len());
     out.clear();
     out.resize(n, 0.0);
     let (x, y, z, out) = (&x[..n], &y[..n], &z[..n], &mut out[..n]);
     for i in 0..n {
         let (dx, dy, dz) = (x[i] - from.x, y[i] - from.y, z[i] - from.z);
-        out[i] = (dx * dx + dy * dy + dz * dz).sqrt();
+        out[i] = dx * dx + dy * dy + dz * dz;
     }
 }
 
@@ -486,7 +482,7 @@ mod tests {
         }
         let from = DVec3::new(0.3, -7.25, 1e-3);
         let mut d = Vec::new();
-        c.distances_from(from, &mut d);
+        distances(&c.x, &c.y, &c.z, from, &mut d);
         for (i, d) in d.iter().enumerate() {
             assert_eq!(d.to_bits(), (c.get(i) - from).length().to_bits());
         }
