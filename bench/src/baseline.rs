@@ -7,10 +7,10 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
-use swarmrt_protocol::{flags, StateSample, TickHeader, TICK_STOP};
+use swarmrt_protocol::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
 use swarmrt_runtime::transport::{self, Services, Sizes};
 use swarmrt_runtime::wake::Wakeups;
-use swarmrt_runtime::wire::{monotonic_ns, sleep_until_ns, WireSample, WireTick};
+use swarmrt_runtime::wire::{monotonic_ns, sleep_until_ns, WireEntry, WireSample, WireTick};
 
 /// What a baseline clock measured.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
@@ -94,9 +94,17 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
             ..Default::default()
         });
         let s = loan.write_from_fn(|j| {
-            let mut w = latest[j];
-            w.flags |= flags::ALIVE;
-            WireSample(w)
+            let w = &latest[j];
+            WireEntry(TickEntry {
+                id: w.id,
+                flags: w.flags | flags::ALIVE,
+                step: w.step,
+                p: w.p,
+                v: w.v,
+                u: w.u,
+                pid: w.pid,
+                extra_us: 0,
+            })
         });
         s.send().map_err(ipc)?;
         wake.wake_all();

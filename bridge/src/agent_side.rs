@@ -16,11 +16,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, RecvTimeoutError};
-use swarmrt_protocol::{Signal, StateSample, TickHeader, TICK_BRIDGED, TICK_STOP};
+use swarmrt_protocol::{Signal, TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP};
 use swarmrt_runtime::agent::BRIDGE_PATIENCE;
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
-use swarmrt_runtime::wire::{monotonic_ns, WireSample, WireTick};
+use swarmrt_runtime::wire::{monotonic_ns, WireEntry, WireTick};
 use swarmrt_runtime::{Error, InputError, Result};
 use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
@@ -179,7 +179,7 @@ fn down_loop(
     // `bridge_in_ns`: the clock host's bridge's in-stamp of this tick (0: none). The
     // tick's way out is stored before the tick goes out: an agent may answer at once.
     let publish = |mut header: TickHeader,
-                   entries: &[StateSample],
+                   entries: &[TickEntry],
                    bridge_in_ns: u64,
                    same_clock: bool|
      -> Result<()> {
@@ -187,8 +187,7 @@ fn down_loop(
         header.flags |= TICK_BRIDGED;
         let mut loan = ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
         *loan.user_header_mut() = WireTick(header);
-        let sample =
-            loan.write_from_fn(|j| WireSample(entries.get(j).copied().unwrap_or_default()));
+        let sample = loan.write_from_fn(|j| WireEntry(entries.get(j).copied().unwrap_or_default()));
         // This host's agents in the roster answer it; the last of them wakes `up_loop`.
         let answers = opts.ids.clone().filter(|&j| {
             entries

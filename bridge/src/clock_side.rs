@@ -13,10 +13,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
-use swarmrt_protocol::{flags, Control, ControlMessage, StateSample, TICK_STOP};
+use swarmrt_protocol::{flags, Control, ControlMessage, TickEntry, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
-use swarmrt_runtime::wire::{monotonic_ns, samples, WireControl, WireSample};
+use swarmrt_runtime::wire::{self, monotonic_ns, WireControl, WireSample};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
@@ -155,7 +155,7 @@ fn down_loop(
         };
         let bridge_in_ns = monotonic_ns();
         let header = tick.user_header().0;
-        let entries: Vec<StateSample> = samples(tick.payload()).to_vec();
+        let entries: Vec<TickEntry> = wire::entries(tick.payload()).to_vec();
         drop(tick);
         clock_pid = header.clock_pid;
         last_tick = Instant::now();

@@ -6,10 +6,10 @@
 //! - down (clock host → every agent host): [`Down`], ticks, signals and stop;
 //! - up (one agent host → clock host): [`Up`], states and deaths.
 
-use swarmrt_protocol::{SignalMessage, StateSample, TickHeader};
+use swarmrt_protocol::{SignalMessage, StateSample, TickEntry, TickHeader};
 
 /// Bumped at any change of a frame's layout: a bridge of another build refuses it.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 
 /// Plain data that is sent as its bytes.
 ///
@@ -20,6 +20,7 @@ unsafe trait Plain: Copy + Default {}
 // SAFETY: `#[repr(C)]` of u32/u64/f64 fields laid out without padding (checked by the
 // size tests below).
 unsafe impl Plain for StateSample {}
+unsafe impl Plain for TickEntry {}
 unsafe impl Plain for TickHeader {}
 unsafe impl Plain for SignalMessage {}
 unsafe impl Plain for TickStamps {}
@@ -84,7 +85,7 @@ pub enum Down {
     Tick {
         header: TickHeader,
         stamps: TickStamps,
-        entries: Vec<StateSample>,
+        entries: Vec<TickEntry>,
     },
     /// Kill, freeze or thaw an agent of the host that has it.
     Signal(SignalMessage),
@@ -129,7 +130,7 @@ impl Down {
                 out.reserve(
                     size_of::<TickHeader>()
                         + size_of::<TickStamps>()
-                        + entries.len() * size_of::<StateSample>(),
+                        + entries.len() * size_of::<TickEntry>(),
                 );
                 put(&mut out, header);
                 put(&mut out, stamps);
@@ -152,7 +153,7 @@ impl Down {
                 let header: TickHeader = take(&mut rest)?;
                 let stamps = take(&mut rest)?;
                 let n = header.agents as usize;
-                if rest.len() != n * size_of::<StateSample>() {
+                if rest.len() != n * size_of::<TickEntry>() {
                     return Err(FrameError::Short);
                 }
                 let entries = (0..n).map(|_| take(&mut rest)).collect::<Result<_, _>>()?;
@@ -216,6 +217,7 @@ mod tests {
             size_of::<StateSample>(),
             4 + 4 + 8 + 72 + 4 + 4 + 8 + 8 * 4 + 4 + 4
         );
+        assert_eq!(size_of::<TickEntry>(), 4 + 4 + 8 + 72 + 4 + 4);
         assert_eq!(size_of::<TickHeader>(), 4 * 8 + 4 * 4);
         assert_eq!(size_of::<SignalMessage>(), 8);
         assert_eq!(size_of::<TickStamps>(), 16);
@@ -243,7 +245,16 @@ mod tests {
                 bridge_in_ns: 11,
                 boot: 12,
             },
-            entries: vec![e, StateSample::default()],
+            entries: vec![
+                TickEntry {
+                    id: 3,
+                    step: 7,
+                    p: [1.5, -2.0, f64::MIN_POSITIVE],
+                    extra_us: 9,
+                    ..Default::default()
+                },
+                TickEntry::default(),
+            ],
         };
         let bytes = tick.encode();
         assert_eq!(Down::decode(&bytes), Ok(tick));

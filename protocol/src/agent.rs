@@ -17,7 +17,7 @@ use swarmrt_agents::{
 };
 use swarmrt_scenario::Scenario;
 
-use crate::message::{flags, StateSample, TickHeader, TICK_BRIDGED, TICK_STOP};
+use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP};
 
 const MS: u64 = 1_000_000;
 
@@ -92,7 +92,7 @@ pub enum Idle {
 /// A tick as the delay queue keeps it: its entries, one per agent id, as they came.
 pub struct Tick<T>(T);
 
-impl<T: AsRef<[StateSample]>> SnapshotRow for Tick<T> {
+impl<T: AsRef<[TickEntry]>> SnapshotRow for Tick<T> {
     #[inline]
     fn entry(&self, j: usize) -> Option<Sample> {
         let e = self.0.as_ref().get(j)?;
@@ -104,11 +104,11 @@ impl<T: AsRef<[StateSample]>> SnapshotRow for Tick<T> {
 /// can look up, see [`SnapshotQueue::capacity`]), and two more while it drains to the
 /// newest one. The tick service lets each subscriber borrow this many.
 pub fn held_ticks(max_delay_steps: u64) -> usize {
-    SnapshotQueue::<Tick<Vec<StateSample>>>::capacity(max_delay_steps) + 2
+    SnapshotQueue::<Tick<Vec<TickEntry>>>::capacity(max_delay_steps) + 2
 }
 
 /// One agent of one run, without I/O. `T` is a tick's entries (see the module docs).
-pub struct AgentCore<T = Vec<StateSample>> {
+pub struct AgentCore<T = Vec<TickEntry>> {
     cfg: AgentConfig,
     scenario: Scenario,
     scenario_hash: u64,
@@ -135,7 +135,7 @@ pub struct AgentCore<T = Vec<StateSample>> {
     counted: bool,
 }
 
-impl<T: AsRef<[StateSample]>> AgentCore<T> {
+impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     /// Agent `cfg.id` of a validated `scenario`, at its initial state `initial`.
     pub fn new(
         scenario: &Scenario,
@@ -204,10 +204,10 @@ impl<T: AsRef<[StateSample]>> AgentCore<T> {
     /// A tick of the whole swarm at this agent's own initial sample, one entry per
     /// agent id, all live: what [`AgentCore::rehearse`] is given when no real tick is
     /// at hand (the agent process, before its first one).
-    pub fn rehearsal_entries(&self) -> Vec<StateSample> {
+    pub fn rehearsal_entries(&self) -> Vec<TickEntry> {
         (0..self.scenario.agents as u32)
             .map(|j| {
-                let mut w = StateSample::new(j, 0, &self.own_sample);
+                let mut w = TickEntry::new(j, 0, &self.own_sample);
                 w.flags |= flags::ALIVE;
                 w
             })
@@ -346,7 +346,7 @@ impl<T: AsRef<[StateSample]>> AgentCore<T> {
 
     /// The other process the clock accepts as this agent, if there is one. A rejoining
     /// agent takes over a dead slot, so only a fresh one checks.
-    fn owner(&self, entries: &[StateSample]) -> Option<u32> {
+    fn owner(&self, entries: &[TickEntry]) -> Option<u32> {
         let mine = entries.get(self.cfg.id as usize)?;
         let taken = !self.cfg.rejoin && mine.is(flags::VALID) && mine.is(flags::ALIVE);
         (taken && mine.pid != self.cfg.pid).then_some(mine.pid)
@@ -355,7 +355,7 @@ impl<T: AsRef<[StateSample]>> AgentCore<T> {
     /// Whether the clock dropped this agent because its host was cut off, and it has
     /// not asked to rejoin yet: ticks reach it again, so it rejoins like a respawned
     /// agent, from the clock's last sample of it.
-    fn lost(&self, entries: &[StateSample]) -> bool {
+    fn lost(&self, entries: &[TickEntry]) -> bool {
         let lost = entries
             .get(self.cfg.id as usize)
             .is_some_and(|e| e.is(flags::LOST) && !e.is(flags::ALIVE));
@@ -363,7 +363,7 @@ impl<T: AsRef<[StateSample]>> AgentCore<T> {
     }
 
     /// A rejoining agent resumes, at tick `k`, from the last sample the clock has of it.
-    fn resume(&mut self, k: u64, entries: &[StateSample]) {
+    fn resume(&mut self, k: u64, entries: &[TickEntry]) {
         let mine = entries
             .get(self.cfg.id as usize)
             .filter(|e| e.is(flags::VALID));

@@ -22,8 +22,8 @@ pub mod rows;
 pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply};
 pub use clock::{Action, ClockConfig, ClockCore, Poll, StallPolicy};
 pub use message::{
-    flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickHeader,
-    TICK_BRIDGED, TICK_STOP,
+    flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickEntry,
+    TickHeader, TICK_BRIDGED, TICK_STOP,
 };
 pub use roster::Roster;
 

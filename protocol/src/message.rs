@@ -6,7 +6,7 @@
 
 use swarmrt_agents::{DVec3, Sample};
 
-/// Flags of a [`StateSample`].
+/// Flags of a [`StateSample`] and of a [`TickEntry`].
 pub mod flags {
     /// The entry holds a sample (in a tick: the agent has published at least once).
     pub const VALID: u32 = 1;
@@ -22,8 +22,8 @@ pub mod flags {
     pub const LOST: u32 = 1 << 4;
 }
 
-/// One agent's state sample: what an agent publishes each step, and what a tick
-/// carries of every agent.
+/// One agent's state sample: what an agent publishes each step. A tick carries a
+/// shorter [`TickEntry`] of every agent.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C)]
 pub struct StateSample {
@@ -34,13 +34,10 @@ pub struct StateSample {
     pub p: [f64; 3],
     pub v: [f64; 3],
     pub u: [f64; 3],
-    /// The sending agent's process id (the clock's kills go to it). In a tick: the
-    /// process the clock accepts for that agent.
+    /// The sending agent's process id (the clock's kills go to it).
     pub pid: u32,
-    /// In a tick: extra compute (µs) the clock asks this agent to burn this step, the
-    /// `slow` fault. 0 in a state sample.
-    pub extra_us: u32,
-    /// The run's secret (0 in a tick, and in a run started by hand).
+    pub _pad: u32,
+    /// The run's secret (0 in a run started by hand).
     pub token: u64,
     /// The tick this sample answers.
     pub tick: u64,
@@ -95,7 +92,59 @@ impl StateSample {
     }
 }
 
-/// The header of a tick; its payload is one [`StateSample`] per agent id.
+/// One agent's entry in a tick: its newest state and what the clock tells it.
+///
+/// It is a [`StateSample`] without what only the clock needs of a state (the token,
+/// the tick it answered, the agent's and the bridges' stamps): 88 bytes instead of 144.
+/// Every agent reads the whole tick at every step, and maps the ticks its delay queue
+/// holds, so this is the size of what the swarm reads and maps.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+pub struct TickEntry {
+    pub id: u32,
+    pub flags: u32,
+    /// The step the state was taken at: p[step], v[step], u[step - 1].
+    pub step: u64,
+    pub p: [f64; 3],
+    pub v: [f64; 3],
+    pub u: [f64; 3],
+    /// The process the clock accepts for this agent.
+    pub pid: u32,
+    /// Extra compute (µs) the clock asks this agent to burn this step: the `slow`
+    /// fault.
+    pub extra_us: u32,
+}
+
+impl TickEntry {
+    pub fn is(&self, flag: u32) -> bool {
+        self.flags & flag != 0
+    }
+
+    pub fn sample(&self) -> Sample {
+        Sample {
+            step: self.step,
+            p: DVec3::from_array(self.p),
+            v: DVec3::from_array(self.v),
+            u: DVec3::from_array(self.u),
+        }
+    }
+
+    /// A valid entry of agent `id`, process `pid`, holding `s`.
+    pub fn new(id: u32, pid: u32, s: &Sample) -> Self {
+        TickEntry {
+            id,
+            flags: flags::VALID,
+            step: s.step,
+            p: s.p.to_array(),
+            v: s.v.to_array(),
+            u: s.u.to_array(),
+            pid,
+            extra_us: 0,
+        }
+    }
+}
+
+/// The header of a tick; its payload is one [`TickEntry`] per agent id.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C)]
 pub struct TickHeader {

@@ -32,7 +32,7 @@ struct Swarm {
     clock: ClockCore,
     agents: Vec<Option<AgentCore>>,
     now: u64,
-    tick: Option<(TickHeader, Vec<StateSample>)>,
+    tick: Option<(TickHeader, Vec<TickEntry>)>,
     rows: BTreeMap<u64, Vec<AgentFrame>>,
     events: Vec<Event>,
     kills: Vec<(usize, u32)>,
@@ -687,10 +687,18 @@ fn a_non_finite_state_is_never_perceived_and_its_agent_leaves() {
     swarm.publish();
     swarm.deliver(0, 0);
     swarm.deliver(1, 0);
-    let mut bad = swarm.clock.tick_entry(2);
-    bad.step = 1;
-    bad.tick = 0;
-    bad.pid = 102;
+    let last = swarm.clock.tick_entry(2);
+    let mut bad = StateSample {
+        id: 2,
+        flags: flags::VALID,
+        step: 1,
+        tick: 0,
+        pid: 102,
+        p: last.p,
+        v: last.v,
+        u: last.u,
+        ..Default::default()
+    };
     bad.p[0] = f64::NAN;
     swarm.clock.on_state(bad, swarm.now);
     swarm.collect();
@@ -703,7 +711,9 @@ fn a_non_finite_state_is_never_perceived_and_its_agent_leaves() {
     assert!(swarm.clock.gathered(1));
     swarm.publish();
     let (_, entries) = swarm.tick.clone().unwrap();
-    assert!(entries.iter().all(|e| e.is_finite()));
+    assert!(entries
+        .iter()
+        .all(|e| e.p.iter().chain(&e.v).chain(&e.u).all(|x| x.is_finite())));
     assert!(!entries[2].is(flags::ALIVE));
     assert_eq!(swarm.clock.report("r").faults.faulty, 1);
 }
@@ -1024,12 +1034,9 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
     swarm.now += DT;
     swarm.publish();
     assert_eq!(swarm.clock.suspects(2), vec![(0, 100)]);
-    // The tick carries no network stamps and no remote flag.
+    // The tick carries no remote flag (and a tick entry has no network stamps).
     let (_, entries) = swarm.tick.clone().unwrap();
-    assert_eq!(
-        (entries[1].flags & flags::REMOTE, entries[1].net_tick_ns),
-        (0, 0)
-    );
+    assert_eq!(entries[1].flags & flags::REMOTE, 0);
 }
 
 #[test]

@@ -9,14 +9,14 @@ use std::time::Duration;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::sample::Sample;
 use swarmrt_agents::ControllerFactory;
-use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickReply};
+use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickEntry, TickReply};
 use swarmrt_scenario::{init, InputError, Scenario};
 
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes, Svc};
-use crate::wire::{monotonic_ns, samples, WireSample, WireTick};
+use crate::wire::{entries, monotonic_ns, WireEntry, WireSample, WireTick};
 
 /// How long an agent whose ticks came through its host's bridge waits for a new bridge
 /// once that one is gone, before it exits as if the clock were gone.
@@ -130,17 +130,17 @@ fn burn_cpu(d: Duration) {
 enum ShellTick {
     /// As iceoryx2 delivered it, borrowed: every agent reads the one copy in shared
     /// memory, and the sample goes back to the clock's pool when the queue drops it.
-    Borrowed(Sample<Svc, [WireSample], WireTick>),
+    Borrowed(Sample<Svc, [WireEntry], WireTick>),
     /// The made-up tick of the rehearsal before the run ([`AgentCore::rehearse`]). One
     /// type for both, so the rehearsal runs the very code of the step loop.
-    Rehearsal(Vec<StateSample>),
+    Rehearsal(Vec<TickEntry>),
 }
 
-impl AsRef<[StateSample]> for ShellTick {
+impl AsRef<[TickEntry]> for ShellTick {
     #[inline]
-    fn as_ref(&self) -> &[StateSample] {
+    fn as_ref(&self) -> &[TickEntry] {
         match self {
-            ShellTick::Borrowed(tick) => samples(tick.payload()),
+            ShellTick::Borrowed(tick) => entries(tick.payload()),
             ShellTick::Rehearsal(entries) => entries,
         }
     }

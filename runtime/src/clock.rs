@@ -22,7 +22,8 @@ use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes, StateSubscribers, Svc};
 use crate::wake::Wakeups;
 use crate::wire::{
-    monotonic_ns, sleep_until_ns, WireControl, WireProgress, WireSample, WireSignal, WireTick,
+    monotonic_ns, sleep_until_ns, WireControl, WireEntry, WireProgress, WireSample, WireSignal,
+    WireTick,
 };
 use iceoryx2::node::Node;
 
@@ -77,7 +78,7 @@ struct Ports {
     bridged: Subscriber<Svc, WireSample, ()>,
     control: Subscriber<Svc, WireControl, ()>,
     bridge_control: Subscriber<Svc, WireControl, ()>,
-    ticks: Publisher<Svc, [WireSample], WireTick>,
+    ticks: Publisher<Svc, [WireEntry], WireTick>,
     progress: Publisher<Svc, WireProgress, ()>,
     /// To the bridge: signals for agents on other hosts.
     signals: Publisher<Svc, WireSignal, ()>,
@@ -144,7 +145,7 @@ impl Ports {
         let header = core.tick_header(published);
         wake.expect(header.step, core.local_answers());
         *loan.user_header_mut() = WireTick(header);
-        let sample = loan.write_from_fn(|j| WireSample(core.tick_entry(j)));
+        let sample = loan.write_from_fn(|j| WireEntry(core.tick_entry(j)));
         sample.send().map_err(ipc("send tick"))?;
         wake.wake_all();
         core.published(published);

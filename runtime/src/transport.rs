@@ -22,7 +22,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use crate::error::{Error, InputError, Result};
-use crate::wire::{WireControl, WireProgress, WireSample, WireSignal, WireTick};
+use crate::wire::{WireControl, WireEntry, WireProgress, WireSample, WireSignal, WireTick};
 
 pub type Svc = ipc::Service;
 
@@ -237,11 +237,8 @@ pub struct Services {
     sizes: Sizes,
     pub control:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireControl, ()>,
-    pub tick: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        Svc,
-        [WireSample],
-        WireTick,
-    >,
+    pub tick:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [WireEntry], WireTick>,
     /// Wakes the agents for a tick, and the clock for their states (see [`crate::wake`]).
     pub wake: crate::wake::Wakeups,
     pub progress:
@@ -281,7 +278,7 @@ impl Services {
             .map_err(ipc("control service"))?;
         let tick = node
             .service_builder(&service_name(run, "tick")?)
-            .publish_subscribe::<[WireSample]>()
+            .publish_subscribe::<[WireEntry]>()
             .user_header::<WireTick>()
             .max_publishers(SPARE)
             .max_subscribers(ports)
@@ -438,7 +435,7 @@ impl Services {
     /// ticks it had (a pool sized for agents in step ran out under three stalls). It is
     /// address space more than memory: 945 MB at N = 500, of which only the ticks in use
     /// are ever touched (the pool hands the most recently returned chunk out first).
-    pub fn tick_publisher(&self, agents: usize) -> Result<Publisher<Svc, [WireSample], WireTick>> {
+    pub fn tick_publisher(&self, agents: usize) -> Result<Publisher<Svc, [WireEntry], WireTick>> {
         self.tick
             .publisher_builder()
             .initial_max_slice_len(agents)
@@ -446,7 +443,7 @@ impl Services {
             .map_err(ipc("tick publisher"))
     }
 
-    pub fn tick_subscriber(&self) -> Result<Subscriber<Svc, [WireSample], WireTick>> {
+    pub fn tick_subscriber(&self) -> Result<Subscriber<Svc, [WireEntry], WireTick>> {
         self.tick
             .subscriber_builder()
             .buffer_size(2)
@@ -462,7 +459,7 @@ impl Services {
 /// against 13 to 15 ms for a later step). Cheap when
 /// nothing changed: a counter compare. Best effort: a connection that cannot be made
 /// fails the next send, which reports it, as it did before.
-pub fn connect_ticks(ticks: &Publisher<Svc, [WireSample], WireTick>) {
+pub fn connect_ticks(ticks: &Publisher<Svc, [WireEntry], WireTick>) {
     let _ = ticks.update_connections();
 }
 

@@ -2,10 +2,12 @@
 //!
 //! Each wire type is the protocol's `#[repr(C)]` message itself behind
 //! `#[repr(transparent)]`, so what iceoryx2 maps into shared memory is byte for byte what
-//! the cores read: a tick's payload is borrowed as `&[StateSample]` without a copy.
+//! the cores read: a tick's payload is borrowed as `&[TickEntry]` without a copy.
 
 use iceoryx2::prelude::ZeroCopySend;
-use swarmrt_protocol::{ControlMessage, Progress, SignalMessage, StateSample, TickHeader};
+use swarmrt_protocol::{
+    ControlMessage, Progress, SignalMessage, StateSample, TickEntry, TickHeader,
+};
 
 macro_rules! wire_type {
     ($(#[$doc:meta])* $wire:ident($inner:ty), $name:literal) => {
@@ -25,9 +27,14 @@ macro_rules! wire_type {
 }
 
 wire_type!(
-    /// A state sample on the state service and in a tick's payload.
+    /// A state sample on the state service.
     WireSample(StateSample),
     "swarmrt::StateSample"
+);
+wire_type!(
+    /// One agent's entry in a tick's payload.
+    WireEntry(TickEntry),
+    "swarmrt::TickEntry"
 );
 wire_type!(
     /// A tick's user header.
@@ -51,11 +58,11 @@ wire_type!(
     "swarmrt::SignalMessage"
 );
 
-/// A tick's payload as the protocol's samples.
-pub fn samples(entries: &[WireSample]) -> &[StateSample] {
-    // SAFETY: WireSample is #[repr(transparent)] over StateSample: same size, alignment
+/// A tick's payload as the protocol's entries.
+pub fn entries(wire: &[WireEntry]) -> &[TickEntry] {
+    // SAFETY: WireEntry is #[repr(transparent)] over TickEntry: same size, alignment
     // and layout, so the slice reinterprets element for element.
-    unsafe { std::slice::from_raw_parts(entries.as_ptr().cast::<StateSample>(), entries.len()) }
+    unsafe { std::slice::from_raw_parts(wire.as_ptr().cast::<TickEntry>(), wire.len()) }
 }
 
 /// CLOCK_MONOTONIC in nanoseconds.

@@ -24,7 +24,7 @@ mod report;
 pub use config::{ClockConfig, StallPolicy};
 
 use crate::ledger::TickLedger;
-use crate::message::{flags, StateSample, TickHeader, TICK_STOP};
+use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
 use crate::roster::Roster;
 use crate::rows::{RowAssembler, GRACE};
 
@@ -461,21 +461,24 @@ impl ClockCore {
 
     /// Entry j of the tick: agent j's newest sample (stale if it missed a deadline)
     /// and whether it is in the roster.
-    pub fn tick_entry(&self, j: usize) -> StateSample {
-        let mut w = self.latest[j];
-        w.id = j as u32;
-        w.token = 0;
-        w.extra_us = self.extra_us[j];
-        w.flags = (w.flags & flags::VALID)
-            | if self.roster.is_alive(j) {
-                flags::ALIVE
-            } else {
-                0
-            }
-            | if self.lost[j] { flags::LOST } else { 0 };
-        w.net_tick_ns = 0;
-        w.net_state_ns = 0;
-        w
+    pub fn tick_entry(&self, j: usize) -> TickEntry {
+        let w = &self.latest[j];
+        TickEntry {
+            id: j as u32,
+            flags: (w.flags & flags::VALID)
+                | if self.roster.is_alive(j) {
+                    flags::ALIVE
+                } else {
+                    0
+                }
+                | if self.lost[j] { flags::LOST } else { 0 },
+            step: w.step,
+            p: w.p,
+            v: w.v,
+            u: w.u,
+            pid: w.pid,
+            extra_us: self.extra_us[j],
+        }
     }
 
     /// Whether agent j's newest state came from another host (through a bridge): the
