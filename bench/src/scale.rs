@@ -31,6 +31,8 @@ struct Measured {
     private_mib: f64,
     /// Clock start to first tick (s).
     startup_s: f64,
+    /// An agent's perceive → control → integrate, p50 (µs): the `compute` stage.
+    compute_p50_us: f64,
     /// Realtime runs: the machine's own wake-up latency meanwhile (see [`Probe`]).
     probe: Option<ProbeResult>,
 }
@@ -50,35 +52,65 @@ struct Row {
     fast: Measured,
     /// Sim seconds of the fast runs (see [`MIN_FAST_AGENT_STEPS`]).
     fast_sim_s: f64,
+    /// Steps/s of each fast run, runtime and baseline alternating; `fast` and
+    /// `baseline_fast` are the median runs.
+    fast_runs_steps_per_s: Vec<f64>,
+    baseline_fast_runs_steps_per_s: Vec<f64>,
     baseline_realtime: BaselineResult,
     baseline_fast: BaselineResult,
     /// The in-process engine's step at this N, on one thread (ms).
     engine_step_ms: f64,
+    /// Recording one step at this N in-process, on one thread (ms): what the runtime's
+    /// recorder does for each step (the CSV rows, the metrics, the hash).
+    record_step_ms: f64,
     /// Fast-mode steps/s the machine could reach at best: one baseline step plus the
     /// engine's step spread over the cores.
     limit_steps_per_s: f64,
     /// runtime fast steps/s ÷ limit.
     fast_vs_limit: f64,
+    /// The limit with the recording: one baseline step plus the engine's step and the
+    /// recording of it spread over the cores. The runtime records every step; the
+    /// limit above leaves that out.
+    limit_recording_steps_per_s: f64,
+    /// runtime fast steps/s ÷ the limit with the recording.
+    fast_vs_limit_recording: f64,
+    /// An agent's compute p50 in its own process (fast run) ÷ the engine's step per
+    /// agent: what a process of its own costs the same computation (cold caches after
+    /// a context switch, its own copy of nothing but the tick pages).
+    compute_process_vs_engine: f64,
 }
 
-/// The in-process engine's mean step time at `n` agents on one thread (ms), over
-/// at least 0.5 s of stepping.
-fn engine_step_ms(n: usize) -> Result<f64> {
+/// The in-process engine at `n` agents on one thread, over at least 0.5 s of
+/// stepping: its mean step (ms), and the mean time to record a step (ms) with the
+/// writer the runtime's recorder uses, into a run directory under `work`.
+fn engine_step_ms(n: usize, work: &Path) -> Result<(f64, f64)> {
     let mut s = Scenario::builtin("perturbed-fda").context("built-in")?;
     s.agents = n;
     s.duration = 1000.0;
     s.validate()?;
     let initial = swarmrt_scenario::init::initial_state(&s)?;
+    let dir = work.join(format!("engine-{n}"));
+    std::fs::create_dir_all(&dir)?;
+    let mut writer = swarmrt_record::RunWriter::create(&dir, &s, &initial)?;
     let factory = swarmrt_runtime::engine::default_controller();
     let mut engine = swarmrt_runtime::engine::Engine::new(&s, initial, &factory).threads(1);
-    let t0 = Instant::now();
+    let (mut stepping, mut recording) = (Duration::ZERO, Duration::ZERO);
     let mut k = 0;
-    while k < 30 || t0.elapsed() < Duration::from_millis(500) {
-        engine.step(k);
+    while k < 30 || stepping < Duration::from_millis(500) {
+        let t0 = Instant::now();
+        let frames = engine.step(k);
+        let t1 = Instant::now();
+        writer.step(k, frames)?;
+        let t2 = Instant::now();
         engine.advance(k);
+        stepping += (t1 - t0) + t2.elapsed();
+        recording += t2 - t1;
         k += 1;
     }
-    Ok(t0.elapsed().as_secs_f64() * 1e3 / k as f64)
+    drop(writer);
+    let _ = std::fs::remove_dir_all(&dir);
+    let ms = |d: Duration| d.as_secs_f64() * 1e3 / k as f64;
+    Ok((ms(stepping), ms(recording)))
 }
 
 /// User + system CPU seconds of this process and its reaped children.
@@ -222,6 +254,7 @@ fn runtime(
         private_mib: private,
         probe,
         startup_s: process.startup_s,
+        compute_p50_us: latency.stages.get("compute").map_or(0.0, |c| c.p50_us),
     })
 }
 
@@ -289,6 +322,18 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
 /// same length that met no stall).
 const MIN_FAST_AGENT_STEPS: usize = 200_000;
 
+/// Fast runs per N, runtime and baseline alternating: the table takes the median run
+/// of each. One fast run of each, one after the other, met different phases of this
+/// machine: at N = 10 the baseline did 12,747 steps/s in one benchmark and 8,494 to
+/// 9,504 in three of the next day's, the runtime 7,650 to 8,154.
+const FAST_REPEATS: usize = 3;
+
+/// The run of the median `key` (the upper one of an even count).
+fn median_by<T>(mut runs: Vec<T>, key: impl Fn(&T) -> f64) -> T {
+    runs.sort_by(|a, b| key(a).total_cmp(&key(b)));
+    runs.swap_remove(runs.len() / 2)
+}
+
 /// The sim seconds of the fast runs at N agents.
 fn fast_sim_s(n: usize, fast_duration: f64) -> f64 {
     let steps = MIN_FAST_AGENT_STEPS.div_ceil(n.max(1));
@@ -307,10 +352,26 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     for &n in agents {
         let fast_duration = fast_sim_s(n, fast_duration);
         let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
-        eprintln!("N = {n}: runtime fast ({fast_duration} s of sim time) ...");
-        let fast = runtime(n, Mode::Fast, Policy::Default, fast_duration, &work, "rt")?;
-        eprintln!("N = {n}: baseline fast ...");
-        let base_fast = baseline(n, false, steps_fast, &work)?;
+        let (mut fasts, mut base_fasts) = (Vec::new(), Vec::new());
+        for r in 1..=FAST_REPEATS {
+            eprintln!(
+                "N = {n}: runtime fast ({fast_duration} s of sim time), {r} of {FAST_REPEATS} ..."
+            );
+            fasts.push(runtime(
+                n,
+                Mode::Fast,
+                Policy::Default,
+                fast_duration,
+                &work,
+                "rt",
+            )?);
+            eprintln!("N = {n}: baseline fast, {r} of {FAST_REPEATS} ...");
+            base_fasts.push(baseline(n, false, steps_fast, &work)?);
+        }
+        let fast_runs: Vec<f64> = fasts.iter().map(|m| m.steps_per_s).collect();
+        let baseline_fast_runs: Vec<f64> = base_fasts.iter().map(|b| b.steps_per_s).collect();
+        let fast = median_by(fasts, |m| m.steps_per_s);
+        let base_fast = median_by(base_fasts, |b| b.steps_per_s);
         eprintln!("N = {n}: runtime realtime ({duration} s) ...");
         let rt = runtime(n, Mode::Realtime, Policy::Default, duration, &work, "rt")?;
         eprintln!("N = {n}: runtime realtime, SCHED_FIFO ({duration} s) ...");
@@ -318,8 +379,11 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         eprintln!("N = {n}: baseline realtime ({duration} s) ...");
         let base_rt = baseline(n, true, steps_rt, &work)?;
         eprintln!("N = {n}: in-process engine step ...");
-        let engine_ms = engine_step_ms(n)?;
-        let limit = 1e3 / (base_fast.step_p50_us / 1000.0 + engine_ms / cores as f64);
+        let (engine_ms, record_ms) = engine_step_ms(n, &work)?;
+        let base_ms = base_fast.step_p50_us / 1000.0;
+        let limit = 1e3 / (base_ms + engine_ms / cores as f64);
+        let limit_recording = 1e3 / (base_ms + (engine_ms + record_ms) / cores as f64);
+        let compute_ratio = fast.compute_p50_us / (engine_ms * 1e3 / n as f64);
         let stall = |m: &Measured| {
             m.probe
                 .as_ref()
@@ -327,7 +391,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
                 .map_or("-".to_string(), |p| format!("{:.1}", p.max_ms))
         };
         rows.push(format!(
-            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
+            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
             rt.p50, rt.p99, rt.p999, rt.max,
             fifo.p50, fifo.p99, fifo.p999, fifo.max,
             fifo.misses,
@@ -339,6 +403,9 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             base_fast.steps_per_s,
             limit,
             fast.steps_per_s / limit,
+            limit_recording,
+            fast.steps_per_s / limit_recording,
+            compute_ratio,
             fast.p50 / (base_fast.step_p50_us / 1000.0),
             rt.misses,
             base_rt.misses,
@@ -354,11 +421,17 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             realtime_fifo: fifo,
             fast: fast.clone(),
             fast_sim_s: fast_duration,
+            fast_runs_steps_per_s: fast_runs,
+            baseline_fast_runs_steps_per_s: baseline_fast_runs,
             baseline_realtime: base_rt,
             baseline_fast: base_fast,
             engine_step_ms: engine_ms,
+            record_step_ms: record_ms,
             limit_steps_per_s: limit,
             fast_vs_limit: fast.steps_per_s / limit,
+            limit_recording_steps_per_s: limit_recording,
+            fast_vs_limit_recording: fast.steps_per_s / limit_recording,
+            compute_process_vs_engine: compute_ratio,
         });
         eprintln!("{}", rows.last().map(String::as_str).unwrap_or(""));
     }
@@ -374,12 +447,14 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     let date = crate::today();
     let table = format!(
         "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
-         Realtime: {duration} s per run; fast: {fast_duration} s of sim time, or more for at least {MIN_FAST_AGENT_STEPS} agent steps (N = 10: 20,000 steps), so that one stall of the machine does not decide a short run.\n\n\
-         Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's step on one thread / {cores} cores), measured in the same run.\n\n\
+         Realtime: {duration} s per run; fast: {fast_duration} s of sim time, or more for at least {MIN_FAST_AGENT_STEPS} agent steps (N = 10: 20,000 steps), so that one stall of the machine does not decide a short run; {FAST_REPEATS} fast runs of the runtime and of the baseline per N, alternating, and the median run of each in the table.\n\n\
+         Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's step on one thread / {cores} cores), measured in the same run. \
+         Limit with recording: the same with the in-process recording of each step (CSV rows, metrics, hash; the runtime's recorder does it for every step) added to the engine's step. \
+         Compute, process ÷ engine: an agent's compute p50 in its own process in the fast run, against the engine's step per agent.\n\n\
          SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
          Machine stall: the latest wake-up of a probe thread at SCHED_FIFO 99 that asks to wake every 1 ms during the realtime run (as cyclictest), default / SCHED_FIFO run: how long the machine itself stopped everything.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({
