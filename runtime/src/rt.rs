@@ -174,7 +174,7 @@ fn set_affinity(pid: libc::pid_t, cpus: &CpuList) -> std::io::Result<()> {
 }
 
 /// The CPUs this process may run on.
-fn allowed_cpus() -> Vec<usize> {
+pub fn allowed_cpus() -> Vec<usize> {
     // SAFETY: as above; the set is only read through CPU_ISSET in bounds.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
