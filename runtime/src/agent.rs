@@ -173,13 +173,15 @@ pub fn run_agent(
     opts.rt.apply("--priority", "--affinity")?;
     private_files();
     let stop = stop_flag();
-    let config = if opts.rejoin {
+    let mut config = if opts.rejoin {
         transport::config_cleaning_in(&opts.run, opts.domain)?
     } else {
         transport::config_in(&opts.run, opts.domain)?
     };
+    let sizes = Sizes::of(scenario);
+    transport::size_agent_connections(&mut config, sizes);
     let node = transport::node(&config, &format!("agent-{id}"))?;
-    let services = Services::open_in(&node, &opts.run, opts.domain, Sizes::of(scenario))?;
+    let services = Services::open_in(&node, &opts.run, opts.domain, sizes)?;
     // Attach to the ticks before announcing ourselves: a tick sent before a subscriber
     // exists is lost.
     let ticks = services.tick_subscriber()?;

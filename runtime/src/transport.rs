@@ -156,6 +156,23 @@ pub fn config_cleaning_in(run: &str, domain: u32) -> Result<Config> {
     Ok(config)
 }
 
+/// Sizes an agent process's room for connections to tick publishers that are gone.
+///
+/// iceoryx2 keeps such a connection while its subscriber still borrows a sample of it,
+/// and its default room is for 128 of them, about 3.6 KiB each, allocated and touched
+/// when the subscriber is made: 472 KiB of every agent's private memory (`strace -k` of
+/// an agent's mmaps). An agent's one subscriber is the ticks', and a gone publisher it
+/// still borrows from (the clock, or a bridge that was replaced) is behind one of the at
+/// most `held_ticks` ticks it holds, so that many is room enough; iceoryx2 takes no less
+/// than a subscriber's borrow limit anyway. The clock keeps the default: its state
+/// subscribers may see many agents die at once.
+pub fn size_agent_connections(config: &mut Config, sizes: Sizes) {
+    config
+        .defaults
+        .publish_subscribe
+        .subscriber_expired_connection_buffer = sizes.held_ticks.max(2);
+}
+
 /// The run's (domain's) own directory for its nodes under /tmp/iceoryx2, beside iceoryx2's
 /// shared `nodes`: `nodes/iox2_swarmrt_<run>.nodes`.
 ///
