@@ -127,3 +127,32 @@ fn probe(cpu: Option<usize>, flag: &AtomicBool) -> ProbeResult {
     r.mean_us = sum as f64 / r.wakeups.max(1) as f64 / 1e3;
     r
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cpus_probes_merge_into_the_latest_wake_up_and_summed_counts() {
+        let cpu = |max_ms, mean_us, wakeups, over_10ms| ProbeResult {
+            fifo: true,
+            wakeups,
+            max_ms,
+            mean_us,
+            over_1ms: over_10ms,
+            over_10ms,
+            max_ms_per_cpu: vec![],
+        };
+        let m = ProbeResult::merge(vec![cpu(2.0, 10.0, 100, 0), cpu(30.0, 40.0, 300, 2)]);
+        assert!(m.fifo);
+        assert_eq!((m.wakeups, m.over_10ms), (400, 2));
+        assert_eq!(m.max_ms, 30.0);
+        assert_eq!(m.max_ms_per_cpu, vec![2.0, 30.0]);
+        assert!((m.mean_us - 32.5).abs() < 1e-12);
+        // A CPU whose probe could not get SCHED_FIFO makes the whole one not FIFO.
+        let mut other = cpu(1.0, 1.0, 1, 0);
+        other.fifo = false;
+        assert!(!ProbeResult::merge(vec![cpu(1.0, 1.0, 1, 0), other]).fifo);
+        assert!(!ProbeResult::merge(vec![]).fifo);
+    }
+}

@@ -475,3 +475,15 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     Ok(table)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_median_run_is_the_middle_one_by_its_key() {
+        let runs = vec![(1, 7062.0), (2, 12125.0), (3, 7297.0)];
+        assert_eq!(median_by(runs, |r| r.1), (3, 7297.0));
+        assert_eq!(median_by(vec![(1, 5.0)], |r| r.1), (1, 5.0));
+    }
+}
