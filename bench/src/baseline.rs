@@ -94,17 +94,9 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
             ..Default::default()
         });
         let s = loan.write_from_fn(|j| {
-            let w = &latest[j];
-            WireEntry(TickEntry {
-                id: w.id,
-                flags: w.flags | flags::ALIVE,
-                step: w.step,
-                p: w.p,
-                v: w.v,
-                u: w.u,
-                pid: w.pid,
-                extra_us: 0,
-            })
+            let mut e = TickEntry::from(&latest[j]);
+            e.flags |= flags::ALIVE;
+            WireEntry(e)
         });
         s.send().map_err(ipc)?;
         wake.wake_all();

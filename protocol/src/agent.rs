@@ -207,7 +207,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     pub fn rehearsal_entries(&self) -> Vec<TickEntry> {
         (0..self.scenario.agents as u32)
             .map(|j| {
-                let mut w = TickEntry::new(j, 0, &self.own_sample);
+                let mut w = TickEntry::from(&StateSample::new(j, 0, &self.own_sample));
                 w.flags |= flags::ALIVE;
                 w
             })

@@ -60,12 +60,7 @@ impl StateSample {
     }
 
     pub fn sample(&self) -> Sample {
-        Sample {
-            step: self.step,
-            p: DVec3::from_array(self.p),
-            v: DVec3::from_array(self.v),
-            u: DVec3::from_array(self.u),
-        }
+        TickEntry::from(self).sample()
     }
 
     /// A valid sample of agent `id`, sent by process `pid`.
@@ -128,17 +123,20 @@ impl TickEntry {
             u: DVec3::from_array(self.u),
         }
     }
+}
 
-    /// A valid entry of agent `id`, process `pid`, holding `s`.
-    pub fn new(id: u32, pid: u32, s: &Sample) -> Self {
+/// The state a sample carries, as a tick entry: its id, flags, step, state and pid; no
+/// extra compute asked.
+impl From<&StateSample> for TickEntry {
+    fn from(w: &StateSample) -> Self {
         TickEntry {
-            id,
-            flags: flags::VALID,
-            step: s.step,
-            p: s.p.to_array(),
-            v: s.v.to_array(),
-            u: s.u.to_array(),
-            pid,
+            id: w.id,
+            flags: w.flags,
+            step: w.step,
+            p: w.p,
+            v: w.v,
+            u: w.u,
+            pid: w.pid,
             extra_us: 0,
         }
     }

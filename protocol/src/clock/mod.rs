@@ -472,12 +472,8 @@ impl ClockCore {
                     0
                 }
                 | if self.lost[j] { flags::LOST } else { 0 },
-            step: w.step,
-            p: w.p,
-            v: w.v,
-            u: w.u,
-            pid: w.pid,
             extra_us: self.extra_us[j],
+            ..TickEntry::from(w)
         }
     }
 
