@@ -6,7 +6,7 @@
 //! perceiver with the same delay sees the same others, so the in-process engine builds
 //! them once a step for all ([`SharedPerception`]), as one column per coordinate: that
 //! pass then reads 24 bytes a pair laid out for it, and vectorises. Before, every agent
-//! copied each perceived sample into a 112-byte record of its own and scanned those
+//! copied each perceived sample into a 104-byte record of its own and scanned those
 //! (measured at n = 1000: 62 % of the engine's CPU). With noise, each agent's others are
 //! its own, and a record per pair, written as the normals are drawn, stays the
 //! cheapest: columns written entry by entry made the noisy n = 1000 run 7-12 % slower.

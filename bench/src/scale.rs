@@ -75,15 +75,14 @@ struct Row {
     /// runtime fast steps/s ÷ the limit with the recording.
     fast_vs_limit_recording: f64,
     /// An agent's compute p50 in its own process (fast run) ÷ the engine's step per
-    /// agent: what a process of its own costs the same computation (cold caches after
-    /// a context switch, its own copy of nothing but the tick pages).
+    /// agent: what the same computation costs in a process of its own.
     compute_process_vs_engine: f64,
 }
 
 /// The in-process engine at `n` agents on one thread, over at least 0.5 s of
 /// stepping: its mean step (ms), and the mean time to record a step (ms) with the
 /// writer the runtime's recorder uses, into a run directory under `work`.
-fn engine_step_ms(n: usize, work: &Path) -> Result<(f64, f64)> {
+fn engine_and_record_ms(n: usize, work: &Path) -> Result<(f64, f64)> {
     let mut s = Scenario::builtin("perturbed-fda").context("built-in")?;
     s.agents = n;
     s.duration = 1000.0;
@@ -325,7 +324,7 @@ const MIN_FAST_AGENT_STEPS: usize = 200_000;
 /// Fast runs per N, runtime and baseline alternating: the table takes the median run
 /// of each. One fast run of each, one after the other, met different phases of this
 /// machine: at N = 10 the baseline did 12,747 steps/s in one benchmark and 8,494 to
-/// 9,504 in three of the next day's, the runtime 7,650 to 8,154.
+/// 9,504 in three later ones of the same day, the runtime 7,650 to 8,154.
 const FAST_REPEATS: usize = 3;
 
 /// The run of the median `key` (the upper one of an even count).
@@ -379,7 +378,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         eprintln!("N = {n}: baseline realtime ({duration} s) ...");
         let base_rt = baseline(n, true, steps_rt, &work)?;
         eprintln!("N = {n}: in-process engine step ...");
-        let (engine_ms, record_ms) = engine_step_ms(n, &work)?;
+        let (engine_ms, record_ms) = engine_and_record_ms(n, &work)?;
         let base_ms = base_fast.step_p50_us / 1000.0;
         let limit = 1e3 / (base_ms + engine_ms / cores as f64);
         let limit_recording = 1e3 / (base_ms + (engine_ms + record_ms) / cores as f64);
