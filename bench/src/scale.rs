@@ -77,6 +77,46 @@ struct Row {
     /// An agent's compute p50 in its own process (fast run) ÷ the engine's step per
     /// agent: what the same computation costs in a process of its own.
     compute_process_vs_engine: f64,
+    /// The floor: the limit with the recording, with the agents' compute as measured
+    /// in their own processes in place of the engine's (see [`Limits`]).
+    floor_steps_per_s: f64,
+    /// runtime fast steps/s ÷ the floor: what the runtime's own protocol leaves of it.
+    fast_vs_floor: f64,
+}
+
+/// What the fast mode could reach at best at one N, in steps/s, from costs measured in
+/// the same run. Every one is a baseline step plus work spread over the cores.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Limits {
+    /// The work: the in-process engine's step.
+    limit: f64,
+    /// The work: the engine's step and the recording of it.
+    recording: f64,
+    /// The work: N agents' compute p50 as measured in their own processes, and the
+    /// recording. The agents' compute runs 1.2 to 2 times the engine's per agent below
+    /// N = 500 (cold caches and TLB after the other processes ran on the core): a cost
+    /// of one process per agent, which the protocol cannot take away.
+    floor: f64,
+}
+
+impl Limits {
+    fn of(
+        base_ms: f64,
+        engine_ms: f64,
+        record_ms: f64,
+        n: usize,
+        compute_us: f64,
+        cores: usize,
+    ) -> Self {
+        let cores = cores.max(1) as f64;
+        let per_s = |work_ms: f64| 1e3 / (base_ms + work_ms / cores);
+        let compute_ms = n as f64 * compute_us / 1e3;
+        Limits {
+            limit: per_s(engine_ms),
+            recording: per_s(engine_ms + record_ms),
+            floor: per_s(compute_ms + record_ms),
+        }
+    }
 }
 
 /// The in-process engine at `n` agents on one thread, over at least 0.5 s of
@@ -380,8 +420,8 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         eprintln!("N = {n}: in-process engine step ...");
         let (engine_ms, record_ms) = engine_and_record_ms(n, &work)?;
         let base_ms = base_fast.step_p50_us / 1000.0;
-        let limit = 1e3 / (base_ms + engine_ms / cores as f64);
-        let limit_recording = 1e3 / (base_ms + (engine_ms + record_ms) / cores as f64);
+        let limits = Limits::of(base_ms, engine_ms, record_ms, n, fast.compute_p50_us, cores);
+        let (limit, limit_recording, floor) = (limits.limit, limits.recording, limits.floor);
         let compute_ratio = fast.compute_p50_us / (engine_ms * 1e3 / n as f64);
         let stall = |m: &Measured| {
             m.probe
@@ -390,7 +430,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
                 .map_or("-".to_string(), |p| format!("{:.1}", p.max_ms))
         };
         rows.push(format!(
-            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
+            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
             rt.p50, rt.p99, rt.p999, rt.max,
             fifo.p50, fifo.p99, fifo.p999, fifo.max,
             fifo.misses,
@@ -405,6 +445,8 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             limit_recording,
             fast.steps_per_s / limit_recording,
             compute_ratio,
+            floor,
+            fast.steps_per_s / floor,
             fast.p50 / (base_fast.step_p50_us / 1000.0),
             rt.misses,
             base_rt.misses,
@@ -431,6 +473,8 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             limit_recording_steps_per_s: limit_recording,
             fast_vs_limit_recording: fast.steps_per_s / limit_recording,
             compute_process_vs_engine: compute_ratio,
+            floor_steps_per_s: floor,
+            fast_vs_floor: fast.steps_per_s / floor,
         });
         eprintln!("{}", rows.last().map(String::as_str).unwrap_or(""));
     }
@@ -449,11 +493,12 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
          Realtime: {duration} s per run; fast: {fast_duration} s of sim time, or more for at least {MIN_FAST_AGENT_STEPS} agent steps (N = 10: 20,000 steps), so that one stall of the machine does not decide a short run; {FAST_REPEATS} fast runs of the runtime and of the baseline per N, alternating, and the median run of each in the table.\n\n\
          Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's step on one thread / {cores} cores), measured in the same run. \
          Limit with recording: the same with the in-process recording of each step (CSV rows, metrics, hash; the runtime's recorder does it for every step) added to the engine's step. \
-         Compute, process ÷ engine: an agent's compute p50 in its own process in the fast run, against the engine's step per agent.\n\n\
+         Compute, process ÷ engine: an agent's compute p50 in its own process in the fast run, against the engine's step per agent. \
+         Floor: the limit with recording, with N times that compute p50 in place of the engine's step: what is left after the agents' own compute and the recording is the runtime's protocol.\n\n\
          SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
          Machine stall: the latest wake-up of probe threads at SCHED_FIFO 99, one pinned to each CPU, that ask to wake every 1 ms during the realtime run (as `cyclictest -t -a -p 99`), default / SCHED_FIFO run: how long the machine itself stopped a CPU.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({
@@ -478,6 +523,17 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_limits_spread_the_work_over_the_cores_after_one_baseline_step() {
+        // Baseline 0.4 ms; engine 0.3 ms, recording 0.1 ms; 100 agents computing 4.6 µs.
+        let l = Limits::of(0.4, 0.3, 0.1, 100, 4.6, 2);
+        assert!((l.limit - 1e3 / 0.55).abs() < 1e-9, "{l:?}");
+        assert!((l.recording - 1e3 / 0.6).abs() < 1e-9, "{l:?}");
+        assert!((l.floor - 1e3 / (0.4 + 0.56 / 2.0)).abs() < 1e-9, "{l:?}");
+        // Zero cores reported: one.
+        assert_eq!(Limits::of(0.4, 0.3, 0.1, 100, 4.6, 0).limit, 1e3 / 0.7);
+    }
 
     #[test]
     fn the_median_run_is_the_middle_one_by_its_key() {
