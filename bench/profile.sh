@@ -17,6 +17,13 @@ n=${1:-100}
 secs=${2:-3}
 mode=${3:-runtime}
 release=${RELEASE:-target/release}
+command -v perf >/dev/null || { echo "bench/profile.sh: perf is not installed" >&2; exit 2; }
+[ -x "$release/swarmrt" ] && [ -x "$release/swarmrt-bench" ] || {
+    echo "bench/profile.sh: no $release/swarmrt or swarmrt-bench (cargo build --release --workspace)" >&2
+    exit 2
+}
+[[ "$n" =~ ^[0-9]+$ ]] && [ "$n" -ge 2 ] || { echo "bench/profile.sh: N must be an integer >= 2, not \`$n\`" >&2; exit 2; }
+[[ "$secs" =~ ^[0-9]+$ ]] && [ "$secs" -ge 1 ] || { echo "bench/profile.sh: SECONDS must be an integer >= 1, not \`$secs\`" >&2; exit 2; }
 run="profile-$mode-$$"
 work=$(mktemp -d)
 pids=()
@@ -55,7 +62,12 @@ baseline)
 esac
 # Past the start-up: the clock is stepping.
 sleep 4
-clock=$(pgrep -f "(swarmrt clock|baseline-clock) .*--run $run( |$)" | head -1)
+clock=$(pgrep -f "(swarmrt clock|baseline-clock) .*--run $run( |$)" | head -1 || true)
+if [ -z "$clock" ]; then
+    echo "bench/profile.sh: the run's clock is not running 4 s after the start" >&2
+    tail -5 "$work/log" >&2 2>/dev/null || true
+    exit 1
+fi
 perf record -a -g -o "$work/perf.data" -- sleep "$secs" 2>/dev/null
 # The pace over the profile: the run's own summary line (runtime), or the clock's
 # steps counted by its progress file (baseline: it writes its result only at the end).

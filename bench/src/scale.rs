@@ -88,14 +88,15 @@ struct Row {
 /// the same run. Every one is a baseline step plus work spread over the cores.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Limits {
-    /// The work: the in-process engine's step.
+    /// Work: the in-process engine's step.
     limit: f64,
-    /// The work: the engine's step and the recording of it.
+    /// Work: the engine's step and the recording of it.
     recording: f64,
-    /// The work: N agents' compute p50 as measured in their own processes, and the
-    /// recording. The agents' compute runs 1.2 to 2 times the engine's per agent below
-    /// N = 500 (cold caches and TLB after the other processes ran on the core): a cost
-    /// of one process per agent, which the protocol cannot take away.
+    /// Work: N agents' compute p50 as measured in their own processes, and the
+    /// recording. An agent computes more slowly in a process of its own than in the
+    /// engine, the more so the longer since its process last ran (the README's
+    /// scaling section): that is the price of one process per agent, so the floor
+    /// counts it, and what it leaves out is the protocol's.
     floor: f64,
 }
 
@@ -532,7 +533,8 @@ mod tests {
         assert!((l.recording - 1e3 / 0.6).abs() < 1e-9, "{l:?}");
         assert!((l.floor - 1e3 / (0.4 + 0.56 / 2.0)).abs() < 1e-9, "{l:?}");
         // Zero cores reported: one.
-        assert_eq!(Limits::of(0.4, 0.3, 0.1, 100, 4.6, 0).limit, 1e3 / 0.7);
+        let one = Limits::of(0.4, 0.3, 0.1, 100, 4.6, 0);
+        assert!((one.limit - 1e3 / 0.7).abs() < 1e-9, "{one:?}");
     }
 
     #[test]
