@@ -98,7 +98,7 @@ impl Probe {
 fn probe(cpu: Option<usize>, flag: &AtomicBool) -> ProbeResult {
     let rt = RtSettings {
         priority: Some(PRIORITY),
-        affinity: cpu.and_then(|c| c.to_string().parse::<CpuList>().ok()),
+        affinity: cpu.map(CpuList::from),
         ..RtSettings::default()
     };
     let mut r = ProbeResult {

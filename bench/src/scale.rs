@@ -423,6 +423,11 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
         let base_ms = base_fast.step_p50_us / 1000.0;
         let limits = Limits::of(base_ms, engine_ms, record_ms, n, fast.compute_p50_us, cores);
         let (limit, limit_recording, floor) = (limits.limit, limits.recording, limits.floor);
+        let (vs_limit, vs_recording, vs_floor) = (
+            fast.steps_per_s / limit,
+            fast.steps_per_s / limit_recording,
+            fast.steps_per_s / floor,
+        );
         let compute_ratio = fast.compute_p50_us / (engine_ms * 1e3 / n as f64);
         let stall = |m: &Measured| {
             m.probe
@@ -442,12 +447,12 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             fast.steps_per_s,
             base_fast.steps_per_s,
             limit,
-            fast.steps_per_s / limit,
+            vs_limit,
             limit_recording,
-            fast.steps_per_s / limit_recording,
+            vs_recording,
             compute_ratio,
             floor,
-            fast.steps_per_s / floor,
+            vs_floor,
             fast.p50 / (base_fast.step_p50_us / 1000.0),
             rt.misses,
             base_rt.misses,
@@ -470,12 +475,12 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
             engine_step_ms: engine_ms,
             record_step_ms: record_ms,
             limit_steps_per_s: limit,
-            fast_vs_limit: fast.steps_per_s / limit,
+            fast_vs_limit: vs_limit,
             limit_recording_steps_per_s: limit_recording,
-            fast_vs_limit_recording: fast.steps_per_s / limit_recording,
+            fast_vs_limit_recording: vs_recording,
             compute_process_vs_engine: compute_ratio,
             floor_steps_per_s: floor,
-            fast_vs_floor: fast.steps_per_s / floor,
+            fast_vs_floor: vs_floor,
         });
         eprintln!("{}", rows.last().map(String::as_str).unwrap_or(""));
     }

@@ -6,6 +6,7 @@
 
 use std::collections::VecDeque;
 
+use swarmrt_agents::DVec3;
 use swarmrt_record::AgentFrame;
 
 use crate::message::StateSample;
@@ -86,9 +87,9 @@ impl RowAssembler {
                 ) {
                     (Some(a), Some(b)) => frames.push(AgentFrame {
                         id: j as u32,
-                        p: a.sample().p,
-                        v: a.sample().v,
-                        u: b.sample().u,
+                        p: DVec3::from_array(a.p),
+                        v: DVec3::from_array(a.v),
+                        u: DVec3::from_array(b.u),
                     }),
                     _ => self.lost += 1,
                 }

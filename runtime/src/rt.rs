@@ -21,6 +21,13 @@ impl CpuList {
     }
 }
 
+/// The list of one CPU.
+impl From<usize> for CpuList {
+    fn from(cpu: usize) -> Self {
+        CpuList(vec![cpu])
+    }
+}
+
 impl FromStr for CpuList {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
