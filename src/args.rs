@@ -12,11 +12,14 @@ use clap::{Args, ValueEnum};
 use swarmrt_agents::ControllerFactory;
 use swarmrt_protocol::StallPolicy;
 use swarmrt_record::{create_run_dir, default_run_dir, Summary};
-use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions, Misbehave};
+use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions};
 use swarmrt_runtime::clock::{run_clock, ClockOptions};
+use swarmrt_runtime::launch::{
+    AgentLaunch, BridgeLaunch, BridgeOptions, ClockLaunch, Endpoint, Launch,
+};
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::{transport, Result};
-use swarmrt_scenario::{Fault, InputError, Kill, Mode, Scenario, ScenarioFlags};
+use swarmrt_scenario::{Fault, InputError, Kill, Mode, Scenario, ScenarioFlags, ScenarioSource};
 
 /// `--mode`: how the clock paces the steps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -60,21 +63,23 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    /// The validated scenario, faults as its file has them.
-    pub fn resolve(&self) -> Result<Scenario, InputError> {
-        let mut scenario = Scenario::load(&self.scenario)?;
-        scenario.apply(&self.flags())?;
-        Ok(scenario)
+    /// The scenario and its model flags, faults as its file has them.
+    pub fn source(&self) -> ScenarioSource {
+        ScenarioSource {
+            spec: self.scenario.clone(),
+            flags: ScenarioFlags {
+                agents: self.agents,
+                seed: self.seed,
+                duration: self.duration,
+                init: self.init.clone(),
+                ..ScenarioFlags::default()
+            },
+        }
     }
 
-    fn flags(&self) -> ScenarioFlags {
-        ScenarioFlags {
-            agents: self.agents,
-            seed: self.seed,
-            duration: self.duration,
-            init: self.init.clone(),
-            ..ScenarioFlags::default()
-        }
+    /// The validated scenario, faults as its file has them.
+    pub fn resolve(&self) -> Result<Scenario, InputError> {
+        self.source().resolve()
     }
 }
 
@@ -112,17 +117,25 @@ pub struct ScenarioArgs {
 }
 
 impl ScenarioArgs {
+    /// The scenario with every flag, faults included.
+    pub fn source(&self) -> ScenarioSource {
+        let model = self.model.source();
+        ScenarioSource {
+            flags: ScenarioFlags {
+                kills: self.kills.clone(),
+                kill_random: self.kill_random,
+                faults: self.stalls.iter().chain(&self.slows).copied().collect(),
+                stall_random: self.stall_random,
+                slow_random: self.slow_random,
+                ..model.flags
+            },
+            ..model
+        }
+    }
+
     /// The validated scenario and the run directory.
     pub fn resolve(&self) -> Result<(Scenario, PathBuf), InputError> {
-        let mut scenario = Scenario::load(&self.model.scenario)?;
-        scenario.apply(&ScenarioFlags {
-            kills: self.kills.clone(),
-            kill_random: self.kill_random,
-            faults: self.stalls.iter().chain(&self.slows).copied().collect(),
-            stall_random: self.stall_random,
-            slow_random: self.slow_random,
-            ..self.model.flags()
-        })?;
+        let scenario = self.source().resolve()?;
         let dir = self
             .out
             .clone()
@@ -316,39 +329,23 @@ pub struct ClockArgs {
     /// How long to wait for every agent to start (s).
     #[arg(long, default_value = "60", value_parser = seconds_arg)]
     pub startup_timeout: f64,
-    /// Started by `run`: the run directory exists already, and `run` cleans up.
-    #[arg(long, hide = true)]
-    pub spawned: bool,
     #[command(flatten)]
     pub stall: StallArgs,
-    /// Dead agents will be restarted (set by `run --respawn`).
-    #[arg(long, hide = true)]
-    pub respawning: bool,
     #[command(flatten)]
     pub rt: RtArgs,
     /// A realtime state later than MS after its tick was due is a deadline miss
     /// (default: dt).
     #[arg(long, value_name = "MS", value_parser = budget_arg)]
     pub budget: Option<f64>,
-    /// The agents' priority, for the summary (set by `run --agent-priority`).
-    #[arg(long, hide = true, value_parser = parse_priority)]
-    pub agent_priority: Option<u8>,
-    /// The agents' CPUs, for the summary (set by `run --agent-affinity`).
-    #[arg(long, hide = true)]
-    pub agent_affinity: Option<CpuList>,
 }
 
 impl ClockArgs {
-    /// Runs the clock; `controller` names the agents' controller in the summary. By
-    /// hand (not spawned) it creates the run directory and, being normally the last to
-    /// leave, removes the run's iceoryx2 files at the end.
-    pub fn execute(&self, controller: &str) -> Result<Summary> {
+    /// The clock these flags describe; `controller` names the agents' controller in the
+    /// summary.
+    pub fn launch(&self, controller: &str) -> Result<ClockLaunch> {
         let (scenario, dir) = self.scenario.resolve()?;
-        if !self.spawned {
-            create_run_dir(&dir)?;
-        }
-        let mut opts = ClockOptions::new(&self.run, self.mode.into(), &dir);
-        opts.controller = controller.to_string();
+        let mut options = ClockOptions::new(&self.run, self.mode.into(), &dir);
+        options.controller = controller.to_string();
         if self.startup_timeout <= 0.0 {
             return Err(InputError::range(
                 "--startup-timeout",
@@ -357,34 +354,71 @@ impl ClockArgs {
             )
             .into());
         }
-        opts.startup_timeout = Duration::from_secs_f64(self.startup_timeout);
-        opts.stall_timeout = self.stall.stall_timeout.map(Duration::from_secs_f64);
-        opts.stall_policy = self.stall.stall_policy.into();
-        opts.respawn = self.respawning;
-        opts.rt = self.rt.settings();
-        opts.agent_rt = RtSettings {
-            priority: self.agent_priority,
-            affinity: self.agent_affinity.clone(),
-            mlockall: self.rt.mlockall,
-        };
-        opts.budget = budget(self.budget, &scenario)?;
-        if !self.spawned && transport::node_alive(&transport::config(&self.run)?, "clock") {
+        options.startup_timeout = Duration::from_secs_f64(self.startup_timeout);
+        options.stall_timeout = self.stall.stall_timeout.map(Duration::from_secs_f64);
+        options.stall_policy = self.stall.stall_policy.into();
+        options.rt = self.rt.settings();
+        options.agent_rt.mlockall = self.rt.mlockall;
+        options.budget = budget(self.budget, &scenario)?;
+        Ok(ClockLaunch {
+            scenario: self.scenario.source(),
+            options,
+            supervised: false,
+        })
+    }
+}
+
+/// Runs a clock process. By hand (not supervised) it creates the run directory and,
+/// being normally the last to leave, removes the run's iceoryx2 files at the end.
+pub fn execute_clock(launch: &ClockLaunch) -> Result<Summary> {
+    let scenario = launch.scenario.resolve()?;
+    let opts = &launch.options;
+    if !launch.supervised {
+        create_run_dir(&opts.out)?;
+        if transport::node_alive(&transport::config(&opts.run)?, "clock") {
             return Err(InputError::Other(format!(
                 "run `{}` already has a clock running (choose another --run)",
-                self.run
+                opts.run
             ))
             .into());
         }
-        // SAFETY: getppid cannot fail.
-        let parent = unsafe { libc::getppid() };
-        let summary = run_clock(&scenario, &opts);
-        // By hand, or when our supervisor died (we got SIGTERM from PR_SET_PDEATHSIG),
-        // nobody else will remove the run's files: we are the last to leave.
-        // SAFETY: as above.
-        if !self.spawned || unsafe { libc::getppid() } != parent {
-            transport::finish_run(&self.run, Duration::from_secs(2))?;
-        }
-        summary
+    }
+    // SAFETY: getppid cannot fail.
+    let parent = unsafe { libc::getppid() };
+    let summary = run_clock(&scenario, opts);
+    // By hand, or when our supervisor died (we got SIGTERM from PR_SET_PDEATHSIG),
+    // nobody else will remove the run's files: we are the last to leave.
+    // SAFETY: as above.
+    if !launch.supervised || unsafe { libc::getppid() } != parent {
+        transport::finish_run(&opts.run, Duration::from_secs(2))?;
+    }
+    summary
+}
+
+/// Runs an agent process with its controller from `controller` until the clock stops it.
+pub fn execute_agent(launch: &AgentLaunch, controller: &ControllerFactory) -> Result<AgentExit> {
+    let scenario = launch.scenario.resolve()?;
+    let opts = &launch.options;
+    let result = run_agent(&scenario, opts, controller);
+    if result.is_err() {
+        // The clock died: the last agent out cleans up.
+        let _ = transport::finish_domain(&opts.run, opts.domain, Duration::ZERO);
+    }
+    result
+}
+
+/// Runs a bridge process.
+pub fn execute_bridge(launch: &BridgeLaunch) -> Result<()> {
+    swarmrt_bridge::run_bridge(&launch.scenario.resolve()?, &launch.options)
+}
+
+/// The process this one was started as by `swarmrt run` (`<exe> launched`): its
+/// [`Launch`] is in the environment. Returns whether it ran to its end.
+pub fn execute_launched(controller: &ControllerFactory) -> Result<bool> {
+    match Launch::from_env()? {
+        Launch::Clock(l) => Ok(execute_clock(&l)?.completed),
+        Launch::Agent(l) => execute_agent(&l, controller).map(|_| true),
+        Launch::Bridge(l) => execute_bridge(&l).map(|()| true),
     }
 }
 
@@ -423,59 +457,37 @@ pub struct AgentArgs {
     /// Restart a dead agent: resume from its last published sample and rejoin the roster.
     #[arg(long)]
     pub rejoin: bool,
-    /// Test-only misbehaviour: late:EVERY:MS, hang:STEP:MS, nan:STEP or exit:STEP.
-    #[arg(long, hide = true)]
-    pub misbehave: Option<Misbehave>,
     #[command(flatten)]
     pub rt: RtArgs,
 }
 
 impl AgentArgs {
-    /// Runs the agent with its controller from `controller` until the clock stops it.
-    pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentExit> {
-        let scenario = self.scenario.resolve()?;
-        let Some(id) = self.id else {
-            let ids = self.ids.clone().unwrap_or_default();
-            return swarmrt_runtime::host::run_agents(&scenario, &self.host_options(ids));
-        };
-        let mut opts = AgentOptions::new(&self.run, id);
-        opts.rejoin = self.rejoin;
-        opts.rt = self.rt.settings();
-        opts.misbehave = self.misbehave;
-        opts.domain = self.host;
-        let result = run_agent(&scenario, &opts, controller);
-        if result.is_err() {
-            // The clock died: the last agent out cleans up.
-            let _ = transport::finish_domain(&self.run, self.host, Duration::ZERO);
+    /// The agent process these flags describe; with `--ids`, the one each process of
+    /// the host gets, with its own id.
+    pub fn launch(&self) -> AgentLaunch {
+        let mut options = AgentOptions::new(&self.run, self.id.unwrap_or(0));
+        options.rejoin = self.rejoin;
+        options.rt = self.rt.settings();
+        options.domain = self.host;
+        AgentLaunch {
+            scenario: self.scenario.source(),
+            options,
         }
-        result
     }
 
-    /// `--ids`: the agent processes to start, with this process's own flags.
-    fn host_options(&self, ids: std::ops::Range<usize>) -> swarmrt_runtime::host::HostAgents {
-        let m = &self.scenario;
-        let mut args = vec![m.scenario.clone(), "--run".into(), self.run.clone()];
-        let flags = [
-            ("--agents", m.agents.map(|v| v.to_string())),
-            ("--seed", m.seed.map(|v| v.to_string())),
-            ("--duration", m.duration.map(|v| v.to_string())),
-            ("--init", m.init.as_ref().map(|p| p.display().to_string())),
-        ];
-        for (flag, value) in flags {
-            if let Some(v) = value {
-                args.extend([flag.to_string(), v]);
+    /// Runs the agent with its controller from `controller` until the clock stops it;
+    /// with `--ids`, starts one process per agent and waits for them all.
+    pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentExit> {
+        match &self.ids {
+            None => execute_agent(&self.launch(), controller),
+            Some(ids) => {
+                let scenario = self.scenario.resolve()?;
+                let host = swarmrt_runtime::host::HostAgents {
+                    ids: ids.clone(),
+                    agent: self.launch(),
+                };
+                swarmrt_runtime::host::run_agents(&scenario, &host)
             }
-        }
-        args.extend(["--host".into(), self.host.to_string()]);
-        if self.rejoin {
-            args.push("--rejoin".into());
-        }
-        args.extend(self.rt.settings().args());
-        swarmrt_runtime::host::HostAgents {
-            run: self.run.clone(),
-            host: self.host,
-            ids,
-            agent_args: args,
         }
     }
 }
@@ -513,20 +525,14 @@ pub struct BridgeArgs {
     /// applied on top.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
-    /// Replaces a dead bridge of the clock's host (set by `run`).
-    #[arg(long, hide = true)]
-    pub rejoin: bool,
-    /// With --listen: write the endpoint listened on here (for port 0; set by `run`).
-    #[arg(long, hide = true)]
-    pub endpoint_file: Option<PathBuf>,
 }
 
 impl BridgeArgs {
-    pub fn execute(&self) -> Result<()> {
-        let scenario = self.scenario.resolve()?;
+    /// The bridge these flags describe.
+    pub fn launch(&self) -> Result<BridgeLaunch> {
         let endpoint = match (&self.listen, &self.connect) {
-            (Some(l), _) => swarmrt_bridge::Endpoint::Listen(l.clone()),
-            (None, Some(c)) => swarmrt_bridge::Endpoint::Connect(c.clone()),
+            (Some(l), _) => Endpoint::Listen(l.clone()),
+            (None, Some(c)) => Endpoint::Connect(c.clone()),
             (None, None) => unreachable!("clap requires one"),
         };
         if self.host == 0 && self.connect.is_some() {
@@ -543,12 +549,16 @@ impl BridgeArgs {
             )
             .into());
         }
-        let mut opts =
-            swarmrt_bridge::BridgeOptions::new(&self.run, self.host, self.ids.clone(), endpoint);
-        opts.zenoh_config = self.zenoh_config.clone();
-        opts.connect_timeout = Duration::from_secs_f64(self.connect_timeout);
-        opts.rejoin = self.rejoin;
-        opts.endpoint_file = self.endpoint_file.clone();
-        swarmrt_bridge::run_bridge(&scenario, &opts)
+        let mut options = BridgeOptions::new(&self.run, self.host, self.ids.clone(), endpoint);
+        options.zenoh_config = self.zenoh_config.clone();
+        options.connect_timeout = Duration::from_secs_f64(self.connect_timeout);
+        Ok(BridgeLaunch {
+            scenario: self.scenario.source(),
+            options,
+        })
+    }
+
+    pub fn execute(&self) -> Result<()> {
+        execute_bridge(&self.launch()?)
     }
 }

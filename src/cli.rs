@@ -5,14 +5,15 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use crate::args::{
-    budget, budget_arg, parse_ids, seconds_arg, AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs,
-    ScenarioArgs, StallArgs,
+    budget, budget_arg, execute_clock, execute_launched, parse_ids, seconds_arg, AgentArgs,
+    BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
 };
 use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use swarmrt_agents::ControllerFactory;
+use swarmrt_runtime::agent::Misbehave;
 use swarmrt_runtime::engine::{simulate, simulate_traced};
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, Hosts, RunOptions};
@@ -68,6 +69,13 @@ enum Command {
     /// faults between this host's iceoryx2 domain and the others over Zenoh.
     #[command(allow_negative_numbers = true)]
     Bridge(BridgeArgs),
+    /// A process of a run as `swarmrt run` starts it: what it is to do is in the
+    /// environment (`SWARMRT_LAUNCH`), not in flags.
+    #[command(hide = true)]
+    Launched {
+        /// What `ps` shows: `clock`, `agent-3`, `bridge-1`, and the run's name.
+        label: Vec<String>,
+    },
     /// List or print the built-in scenarios.
     Scenario {
         #[command(subcommand)]
@@ -146,19 +154,18 @@ struct RunArgs {
     /// Test-only: make agent ID misbehave (ID:late:EVERY:MS, ID:hang:STEP:MS,
     /// ID:nan:STEP, ID:exit:STEP). Repeatable.
     #[arg(long, hide = true, value_name = "ID:FORM", value_parser = parse_misbehave)]
-    misbehave: Vec<(usize, String)>,
+    misbehave: Vec<(usize, Misbehave)>,
 }
 
-/// `ID:FORM`, the form checked as the agent will.
-fn parse_misbehave(s: &str) -> Result<(usize, String), String> {
+/// `ID:FORM`.
+fn parse_misbehave(s: &str) -> Result<(usize, Misbehave), String> {
     let (id, form) = s
         .split_once(':')
         .ok_or_else(|| format!("`{s}`: expected ID:FORM"))?;
     let id = id
         .parse::<usize>()
         .map_err(|_| format!("`{s}`: expected ID:FORM"))?;
-    form.parse::<swarmrt_runtime::agent::Misbehave>()?;
-    Ok((id, form.to_string()))
+    Ok((id, form.parse::<Misbehave>()?))
 }
 
 #[derive(Args)]
@@ -304,13 +311,12 @@ fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
         Command::Simulate(args) => simulate_cmd(args, controller),
         Command::Run(args) => run_cmd(args, controller),
         Command::Clock(args) => {
-            let summary = args.execute(controller.name())?;
-            if !args.spawned {
-                let dir = args.scenario.resolve()?.1;
-                print_summary(&summary, &dir, 0.0);
-            }
+            let launch = args.launch(controller.name())?;
+            let summary = execute_clock(&launch)?;
+            print_summary(&summary, &launch.options.out, 0.0);
             Ok(exit(summary.completed))
         }
+        Command::Launched { .. } => Ok(exit(execute_launched(controller)?)),
         Command::Agent(args) => {
             args.execute(controller)?;
             Ok(ExitCode::SUCCESS)

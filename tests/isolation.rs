@@ -375,7 +375,8 @@ fn a_full_disk_stops_the_run_at_once_naming_the_file_and_keeps_whole_steps() {
     assert!(leftovers(&name).is_empty());
 }
 
-/// Processes whose command line names run `run`.
+/// Processes whose command line names run `run`: `… --run RUN …` by hand, `… launched
+/// LABEL RUN` as `swarmrt run` starts them.
 fn processes_of(run: &str) -> Vec<i32> {
     let mut found = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
@@ -387,6 +388,7 @@ fn processes_of(run: &str) -> Vec<i32> {
         if args
             .windows(2)
             .any(|w| w[0] == b"--run" && w[1] == run.as_bytes())
+            || (args.contains(&&b"launched"[..]) && args.contains(&run.as_bytes()))
         {
             found.push(pid);
         }

@@ -14,7 +14,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use swarmrt::args::{AgentArgs, BridgeArgs, ClockArgs};
+use swarmrt::args::execute_launched;
 use swarmrt_runtime::engine::default_controller;
 
 #[derive(Parser)]
@@ -85,12 +85,12 @@ enum Command {
         #[arg(long, default_value_t = 1000)]
         agents: usize,
     },
+    /// A process of a run, as `swarmrt run` starts it (its launch is in the environment).
     #[command(hide = true)]
-    Clock(Box<ClockArgs>),
-    #[command(hide = true)]
-    Agent(AgentArgs),
-    #[command(hide = true)]
-    Bridge(BridgeArgs),
+    Launched {
+        /// What `ps` shows: `clock`, `agent-3`, `bridge-1`, and the run's name.
+        label: Vec<String>,
+    },
     #[command(hide = true)]
     BaselineClock {
         #[arg(long)]
@@ -159,12 +159,9 @@ fn main() -> ExitCode {
             eprintln!("written to {}", out.display());
         }),
         Command::Engine { seeds, agents } => engine::engine(seeds, agents).map(|t| println!("{t}")),
-        Command::Clock(args) => args.execute("flocking").map(|_| ()).map_err(Into::into),
-        Command::Agent(args) => args
-            .execute(&default_controller())
+        Command::Launched { .. } => execute_launched(&default_controller())
             .map(|_| ())
             .map_err(Into::into),
-        Command::Bridge(args) => args.execute().map_err(Into::into),
         Command::BaselineClock {
             run,
             agents,

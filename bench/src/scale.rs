@@ -308,7 +308,7 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
     swarmrt_runtime::transport::raise_fd_limit();
     swarmrt_runtime::transport::cleanup_run(&run)?;
     let out = work.join(format!("{run}.json"));
-    let mut pids = vec![process::spawn(
+    let mut pids = vec![process::spawn_args(
         &exe,
         &[
             "baseline-clock".into(),
@@ -324,10 +324,9 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
         .into_iter()
         .chain(realtime.then(|| "--realtime".to_string()))
         .collect::<Vec<_>>(),
-        None,
     )?];
     for id in 0..n {
-        pids.push(process::spawn(
+        pids.push(process::spawn_args(
             &exe,
             &[
                 "baseline-agent".into(),
@@ -338,7 +337,6 @@ fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<Baselin
                 "--id".into(),
                 id.to_string(),
             ],
-            None,
         )?);
     }
     let reaper_rx = process::spawn_reaper();

@@ -23,50 +23,10 @@ pub mod frame;
 pub mod link;
 pub mod offset;
 
-use std::ops::Range;
-use std::path::PathBuf;
-use std::time::Duration;
-
 pub use link::Endpoint;
+pub use swarmrt_runtime::launch::BridgeOptions;
 use swarmrt_runtime::Result;
 use swarmrt_scenario::Scenario;
-
-/// How a bridge runs.
-#[derive(Clone, Debug)]
-pub struct BridgeOptions {
-    pub run: String,
-    /// This host's number: 0 is the clock's; it is also the iceoryx2 domain.
-    pub host: u32,
-    /// The agents of this host.
-    pub ids: Range<usize>,
-    pub endpoint: Endpoint,
-    /// A Zenoh config file to start from (TLS, other transports); the endpoint and
-    /// scouting settings are applied on top.
-    pub zenoh_config: Option<PathBuf>,
-    /// A `Connect` that reaches nobody within this is an error.
-    pub connect_timeout: Duration,
-    /// The clock host's bridge restarted after a crash: the other hosts' states of the
-    /// ticks it missed are lost, so their agents leave the roster and rejoin.
-    pub rejoin: bool,
-    /// A listening bridge writes the endpoint it listens on here (with the port the
-    /// kernel picked for port 0), then a newline.
-    pub endpoint_file: Option<PathBuf>,
-}
-
-impl BridgeOptions {
-    pub fn new(run: &str, host: u32, ids: Range<usize>, endpoint: Endpoint) -> Self {
-        BridgeOptions {
-            run: run.to_string(),
-            host,
-            ids,
-            endpoint,
-            zenoh_config: None,
-            connect_timeout: Duration::from_secs(5),
-            rejoin: false,
-            endpoint_file: None,
-        }
-    }
-}
 
 /// Runs the bridge of `opts.host` until the run ends (Ok), it is stopped (Ok), or the
 /// other side is lost for good (Err).

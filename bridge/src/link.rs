@@ -21,14 +21,7 @@ use zenoh::pubsub::Publisher;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::{Config, Session, Wait};
 
-/// How this bridge meets the others.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Endpoint {
-    /// Wait for bridges to connect here (the clock host's, normally).
-    Listen(String),
-    /// Connect to a listening bridge.
-    Connect(String),
-}
+pub use swarmrt_runtime::launch::Endpoint;
 
 /// All of Zenoh's runtimes on one thread handed over to the caller: measured on this
 /// machine before this bridge was written (not remeasured with it), this mattered more

@@ -137,8 +137,11 @@ pub struct AgentCore<T = Vec<TickEntry>> {
 
 impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     /// Agent `cfg.id` of a validated `scenario`, at its initial state `initial`.
+    /// `scenario_hash` is the scenario's digest (`Scenario::hash`): a tick of another
+    /// scenario is refused.
     pub fn new(
         scenario: &Scenario,
+        scenario_hash: u64,
         initial: Kinematics,
         controller: Box<dyn Controller>,
         cfg: AgentConfig,
@@ -157,7 +160,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         queues.push_own(own_sample);
         AgentCore {
             agent: Agent::new(id, params, scenario.seed),
-            scenario_hash: scenario.hash(),
+            scenario_hash,
             scenario: scenario.clone(),
             controller,
             queues,

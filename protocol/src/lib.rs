@@ -6,7 +6,9 @@
 //!   deadlines and misses, kills, deaths, respawn, rejoin, stop, and the rows;
 //! - [`agent`]: [`AgentCore`], an agent's rules: announce, perceive a tick, catch up on
 //!   overslept ticks, rejoin, stop;
-//! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping.
+//! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping;
+//! - [`event`], [`report`]: what a run records of itself, as plain data (the shells
+//!   write it: `swarmrt-record`).
 //!
 //! The cores take inputs stamped with the time they arrived and return what to do, so
 //! the processes are thin shells around them (`swarmrt-runtime`) and the unit tests
@@ -14,18 +16,19 @@
 
 pub mod agent;
 pub mod clock;
+pub mod event;
 pub mod ledger;
 pub mod message;
+pub mod report;
 pub mod roster;
 pub mod rows;
 
 pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply};
-pub use clock::{Action, ClockConfig, ClockCore, Poll, StallPolicy};
+pub use clock::{Action, ClockConfig, ClockCore, Measure, Poll, StallPolicy};
 pub use message::{
     flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickEntry,
     TickHeader, TICK_BRIDGED, TICK_STOP,
 };
+pub use report::Stage;
 pub use roster::Roster;
-
-#[cfg(test)]
-mod tests;
+pub use rows::AgentFrame;

@@ -7,10 +7,18 @@
 use std::collections::VecDeque;
 
 use swarmrt_agents::DVec3;
-use swarmrt_record::AgentFrame;
 
 use crate::message::StateSample;
 use crate::roster::Roster;
+
+/// One agent's row of a step: its true state and the control it applied from k to k+1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AgentFrame {
+    pub id: u32,
+    pub p: DVec3,
+    pub v: DVec3,
+    pub u: DVec3,
+}
 
 /// Steps a row may wait for a late sample.
 pub const GRACE: u64 = 50;

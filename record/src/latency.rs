@@ -14,63 +14,10 @@ use std::path::Path;
 
 use hdrhistogram::Histogram;
 
+pub use swarmrt_protocol::report::{LatencyReport, Stage, StageStats};
+pub use swarmrt_protocol::Measure;
+
 use crate::hlog::Intervals;
-use serde::{Deserialize, Serialize};
-
-/// The stages, in report order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Stage {
-    Wake = 0,
-    Compute = 1,
-    Publish = 2,
-    Step = 3,
-    TickJitter = 4,
-    NetworkTick = 5,
-    NetworkState = 6,
-}
-
-impl Stage {
-    pub const ALL: [Stage; 7] = [
-        Stage::Wake,
-        Stage::Compute,
-        Stage::Publish,
-        Stage::Step,
-        Stage::TickJitter,
-        Stage::NetworkTick,
-        Stage::NetworkState,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Stage::Wake => "wake",
-            Stage::Compute => "compute",
-            Stage::Publish => "publish",
-            Stage::Step => "step",
-            Stage::TickJitter => "tick_jitter",
-            Stage::NetworkTick => "network_tick",
-            Stage::NetworkState => "network_state",
-        }
-    }
-
-    /// From what to what the stage measures.
-    pub fn describe(self) -> &'static str {
-        match self {
-            Stage::Wake => "tick published -> the agent has woken and read it (less network_tick)",
-            Stage::Compute => "the agent's perceive -> control -> integrate",
-            Stage::Publish => {
-                "the agent hands its state to iceoryx2 -> the clock has it (less network_state)"
-            }
-            Stage::Step => "tick published -> the last live agent's state is in",
-            Stage::TickJitter => "the tick's publish time - its scheduled deadline",
-            Stage::NetworkTick => {
-                "another host's tick: clock host's bridge in -> agent host's bridge out"
-            }
-            Stage::NetworkState => {
-                "another host's state: agent host's bridge in -> clock host's bridge out"
-            }
-        }
-    }
-}
 
 /// 1 ns to 100 s at 3 significant digits.
 fn histogram(sigfig: u8) -> Histogram<u64> {
@@ -79,31 +26,19 @@ fn histogram(sigfig: u8) -> Histogram<u64> {
         .unwrap_or_else(|_| Histogram::new(sigfig).unwrap())
 }
 
-/// The figures of one histogram, in µs.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct StageStats {
-    pub count: u64,
-    pub p50_us: f64,
-    pub p90_us: f64,
-    pub p99_us: f64,
-    pub p999_us: f64,
-    pub max_us: f64,
-}
-
-impl StageStats {
-    pub fn of(h: &Histogram<u64>) -> Self {
-        let us = |ns: u64| ns as f64 / 1000.0;
-        if h.is_empty() {
-            return StageStats::default();
-        }
-        StageStats {
-            count: h.len(),
-            p50_us: us(h.value_at_quantile(0.50)),
-            p90_us: us(h.value_at_quantile(0.90)),
-            p99_us: us(h.value_at_quantile(0.99)),
-            p999_us: us(h.value_at_quantile(0.999)),
-            max_us: us(h.max()),
-        }
+/// The figures of histogram `h`, in µs.
+pub fn stage_stats(h: &Histogram<u64>) -> StageStats {
+    let us = |ns: u64| ns as f64 / 1000.0;
+    if h.is_empty() {
+        return StageStats::default();
+    }
+    StageStats {
+        count: h.len(),
+        p50_us: us(h.value_at_quantile(0.50)),
+        p90_us: us(h.value_at_quantile(0.90)),
+        p99_us: us(h.value_at_quantile(0.99)),
+        p999_us: us(h.value_at_quantile(0.999)),
+        max_us: us(h.max()),
     }
 }
 
@@ -118,8 +53,8 @@ pub struct Latency {
     intervals: Intervals,
 }
 
-impl Latency {
-    pub fn new(agents: usize, budget_ns: u64) -> Self {
+impl Measure for Latency {
+    fn new(agents: usize, budget_ns: u64) -> Self {
         Latency {
             stages: Stage::ALL.iter().map(|_| histogram(3)).collect(),
             // Two digits per agent keeps 500 agents' histograms small.
@@ -131,32 +66,29 @@ impl Latency {
         }
     }
 
-    #[inline]
-    pub fn record(&mut self, stage: Stage, ns: u64) {
+    fn record(&mut self, stage: Stage, ns: u64) {
         self.stages[stage as usize].saturating_record(ns.max(1));
         self.intervals.record(stage, ns.max(1));
     }
 
     /// The interval logs begin: the run's first tick is out at `now_ns`.
-    pub fn begin_intervals(&mut self, now_ns: u64) {
+    fn begin_intervals(&mut self, now_ns: u64) {
         self.intervals.begin(now_ns);
     }
 
     /// Closes an interval of the `.hlog` files if one is due at `now_ns` (once a step),
     /// or the last one (`last`: the run is over).
-    pub fn roll_interval(&mut self, now_ns: u64, last: bool) {
+    fn roll_interval(&mut self, now_ns: u64, last: bool) {
         self.intervals.roll(now_ns, last);
     }
 
-    #[inline]
-    pub fn record_agent(&mut self, id: usize, ns: u64) {
+    fn record_agent(&mut self, id: usize, ns: u64) {
         if let Some(h) = self.per_agent.get_mut(id) {
             h.saturating_record(ns.max(1));
         }
     }
 
-    #[inline]
-    pub fn miss(&mut self, id: usize) {
+    fn miss(&mut self, id: usize) {
         if let Some(m) = self.misses.get_mut(id) {
             *m += 1;
         }
@@ -164,26 +96,22 @@ impl Latency {
 
     /// `count` live agents' states missed the next tick (realtime): it carries their
     /// previous sample.
-    pub fn stale(&mut self, count: u64) {
+    fn stale(&mut self, count: u64) {
         self.stale += count;
     }
 
-    pub fn total_misses(&self) -> u64 {
+    fn total_misses(&self) -> u64 {
         self.misses.iter().sum()
     }
 
-    pub fn stage(&self, stage: Stage) -> &Histogram<u64> {
-        &self.stages[stage as usize]
-    }
-
-    pub fn worst_step_ns(&self) -> u64 {
+    fn worst_step_ns(&self) -> u64 {
         self.stage(Stage::Step).max()
     }
 
     /// The summary.json `latency` object.
-    pub fn report(&self) -> LatencyReport {
+    fn report(&self) -> LatencyReport {
         let step_h = self.stage(Stage::Step);
-        let step = StageStats::of(step_h);
+        let step = stage_stats(step_h);
         let over = if step_h.max() > self.budget_ns {
             step_h.count_between(self.budget_ns + 1, step_h.max())
         } else {
@@ -197,10 +125,16 @@ impl Latency {
             stale_samples: self.stale,
             stages: Stage::ALL
                 .iter()
-                .map(|s| (s.name().to_string(), StageStats::of(self.stage(*s))))
+                .map(|s| (s.name().to_string(), stage_stats(self.stage(*s))))
                 .filter(|(_, st)| st.count > 0)
                 .collect(),
         }
+    }
+}
+
+impl Latency {
+    pub fn stage(&self, stage: Stage) -> &Histogram<u64> {
+        &self.stages[stage as usize]
     }
 
     /// Writes `latency/<stage>.hgrm`, `latency/<stage>.hlog` and `latency/agents.csv`
@@ -223,7 +157,7 @@ impl Latency {
         let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("agents.csv"))?);
         writeln!(f, "id,count,p50_us,p99_us,max_us,misses")?;
         for (id, h) in self.per_agent.iter().enumerate() {
-            let st = StageStats::of(h);
+            let st = stage_stats(h);
             writeln!(
                 f,
                 "{id},{},{},{},{},{}",
@@ -232,25 +166,6 @@ impl Latency {
         }
         f.flush()
     }
-}
-
-/// What summary.json holds of the latency.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct LatencyReport {
-    pub budget_us: f64,
-    /// step p99 ÷ dt.
-    pub step_p99_budget_share: f64,
-    pub deadline_misses: u64,
-    /// Steps whose latency (tick → last state in) exceeded the budget, in any mode (to
-    /// the histogram's 3 significant digits).
-    #[serde(default)]
-    pub steps_over_budget: u64,
-    /// Realtime: states of live agents not in even by the next tick, which carried
-    /// their previous sample instead (the neighbours perceive it one step older than in
-    /// lockstep). A miss of the budget alone changes no trajectory; this does.
-    #[serde(default)]
-    pub stale_samples: u64,
-    pub stages: std::collections::BTreeMap<String, StageStats>,
 }
 
 /// HdrHistogram's percentile-distribution text format (what `outputPercentileDistribution`

@@ -2,15 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 use swarmrt_agents::{distances, DVec3, Vec3Column};
-
-/// One agent's row of a step: its true state and the control it applied from k to k+1.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AgentFrame {
-    pub id: u32,
-    pub p: DVec3,
-    pub v: DVec3,
-    pub u: DVec3,
-}
+pub use swarmrt_protocol::rows::AgentFrame;
+pub use swarmrt_scenario::step_time;
 
 /// docs/model.md's metrics of one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -161,22 +154,6 @@ pub struct OutcomeAcc {
     prev_centroid: Option<DVec3>,
     /// The previous step's (id, position) of every live agent, by id.
     prev: Vec<(u32, DVec3)>,
-}
-
-/// The time of step k, k·dt rounded to dt's decimals (0.82, not 0.8200000000000001),
-/// so the CSVs and events read as the steps were meant.
-pub fn step_time(step: u64, dt: f64) -> f64 {
-    let t = step as f64 * dt;
-    let decimals = format!("{dt}")
-        .split_once('.')
-        .map_or(0, |(_, frac)| frac.len().min(12)) as i32;
-    let scale = 10f64.powi(decimals);
-    let rounded = (t * scale).round() / scale;
-    if rounded.is_finite() {
-        rounded
-    } else {
-        t
-    }
 }
 
 /// The centroid displacement from `prev` to `now` over the agents in both (each sorted

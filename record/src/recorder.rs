@@ -88,7 +88,7 @@ impl Recorder {
                         let named = |e: std::io::Error| {
                             std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
                         };
-                        writeln!(w, "{}", event.to_line()).map_err(named)?;
+                        writeln!(w, "{}", crate::event::to_line(&event)).map_err(named)?;
                         w.flush().map_err(named)?;
                     }
                 }

@@ -9,9 +9,10 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use swarmrt_scenario::{InputError, Mode, Scenario};
+use swarmrt_scenario::{InputError, Scenario};
 
-use crate::latency::LatencyReport;
+pub use swarmrt_protocol::report::{FaultReport, ProcessReport, RealtimeSettings};
+
 use crate::metrics::{AgentFrame, Outcome, OutcomeAcc};
 use crate::schema;
 
@@ -75,81 +76,6 @@ impl Host {
             cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
         }
     }
-}
-
-/// The part of summary.json only a multi-process run has.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ProcessReport {
-    pub mode: Mode,
-    pub run: String,
-    /// Wall time from the first tick to the last (s).
-    pub wall_s: f64,
-    pub steps_per_s: f64,
-    /// steps_per_s · dt: 1.0 is real time.
-    pub realtime_factor: f64,
-    /// From the clock's start (it is spawned first) to the first tick: how long every
-    /// agent took to start and announce itself (s).
-    #[serde(default)]
-    pub startup_s: f64,
-    pub live_at_end: usize,
-    /// Roster changes over the run.
-    pub roster_epoch: u64,
-    pub latency: LatencyReport,
-    pub faults: FaultReport,
-    /// The real-time settings the run was given.
-    #[serde(default)]
-    pub realtime: RealtimeSettings,
-}
-
-/// The real-time settings of a run (`--priority`, `--affinity`, `--mlockall`,
-/// `--budget`), as cyclictest's `-p`, `-a`, `-m`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct RealtimeSettings {
-    /// The clock's SCHED_FIFO priority; null: the default policy (SCHED_OTHER).
-    pub priority: Option<u8>,
-    /// The agents' SCHED_FIFO priority; null: the default policy.
-    pub agent_priority: Option<u8>,
-    /// The CPUs the clock may run on (`0-1,3`); null: any.
-    pub affinity: Option<String>,
-    /// The CPUs the agents may run on; null: any.
-    pub agent_affinity: Option<String>,
-    /// Every process locked its memory (`mlockall`).
-    pub mlockall: bool,
-    /// A realtime state later than this after its tick was due is a deadline miss (ms).
-    pub budget_ms: f64,
-}
-
-/// What the clock counted of faults.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct FaultReport {
-    pub kills: u64,
-    pub deaths: u64,
-    pub respawns: u64,
-    pub rejoins: u64,
-    /// Death → roster update (ms), over the deaths whose time is known.
-    pub detection_ms_max: Option<f64>,
-    pub detection_ms_p50: Option<f64>,
-    /// Rows that could not be written (a sample never arrived).
-    pub rows_lost: u64,
-    /// Agents that published a non-finite state.
-    #[serde(default)]
-    pub faulty: u64,
-    /// Samples or control messages refused (wrong secret, duplicate agent), counted once
-    /// per process.
-    #[serde(default)]
-    pub refused: u64,
-    /// Stalls: an agent silent past the stall timeout.
-    #[serde(default)]
-    pub stalls: u64,
-    /// Wall time the run spent waiting on stalled agents (s).
-    #[serde(default)]
-    pub stalled_s: f64,
-    /// Injected stalls carried out (`--stall`, `[[fault]]` kind "stall").
-    #[serde(default)]
-    pub frozen: u64,
-    /// Steps in which an agent was told to burn extra compute (`--slow`).
-    #[serde(default)]
-    pub slow_steps: u64,
 }
 
 /// Writes `summary.json` atomically (write, then rename), so a reader never sees half.

@@ -32,7 +32,7 @@ pub enum AgentExit {
 }
 
 /// How an agent process behaves.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AgentOptions {
     pub run: String,
     pub id: u32,
@@ -52,7 +52,7 @@ pub struct AgentOptions {
 /// How a test agent misbehaves (the end-to-end fault tests start such agents, in the
 /// manner of dora's misbehaving test nodes). The forms are `late:EVERY:MS`,
 /// `hang:STEP:MS`, `nan:STEP` and `exit:STEP`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Misbehave {
     /// Sleep `ms` before answering every `every`-th tick.
     Late { every: u64, ms: u64 },
@@ -192,7 +192,13 @@ pub fn run_agent(
     cfg.rejoin = opts.rejoin;
     cfg.token = token().unwrap_or(0);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
-    let mut core = AgentCore::<ShellTick>::new(scenario, initial, controllers.make(id), cfg);
+    let mut core = AgentCore::<ShellTick>::new(
+        scenario,
+        scenario.hash(),
+        initial,
+        controllers.make(id),
+        cfg,
+    );
     trim_startup_memory();
     // After the trim: it pages the step loop's code back in, and only that.
     let entries = ShellTick::Rehearsal(core.rehearsal_entries());

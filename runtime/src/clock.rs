@@ -13,7 +13,7 @@ use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
 use swarmrt_protocol::{
     Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage, StallPolicy,
 };
-use swarmrt_record::{Detection, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
+use swarmrt_record::{Detection, Latency, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
 use crate::error::{Error, Result};
@@ -27,8 +27,11 @@ use crate::wire::{
 };
 use iceoryx2::node::Node;
 
+/// The clock's core, measuring into the run's HdrHistograms.
+type Core = ClockCore<Latency>;
+
 /// How the clock process behaves.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ClockOptions {
     pub run: String,
     pub mode: Mode,
@@ -112,7 +115,7 @@ impl Ports {
     /// Feeds everything waiting in the subscribers to the core. The states are stamped
     /// with the time the clock looked, once: they were all in by then (the last one in
     /// woke it), and the drain's own length is not theirs.
-    fn drain(&self, core: &mut ClockCore) -> Result<()> {
+    fn drain(&self, core: &mut Core) -> Result<()> {
         let looked = monotonic_ns();
         while let Some(c) = self.control.receive().map_err(ipc("receive control"))? {
             core.on_control_message(&c.0, monotonic_ns());
@@ -138,7 +141,7 @@ impl Ports {
     /// Publishes the tick the core asked for and wakes the agents, all with one futex
     /// wake-up. The agents of this host in the roster answer it; the last one in wakes
     /// the clock.
-    fn publish(&self, core: &mut ClockCore, wake: &Wakeups) -> Result<()> {
+    fn publish(&self, core: &mut Core, wake: &Wakeups) -> Result<()> {
         let n = core.config().agents;
         let mut loan = self.ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
         let published = monotonic_ns();
@@ -154,8 +157,8 @@ impl Ports {
 }
 
 /// The clock core of `scenario` as `opts` configure it.
-fn core(scenario: &Scenario, opts: &ClockOptions) -> ClockCore {
-    let mut cfg = ClockConfig::new(scenario, opts.mode);
+fn core(scenario: &Scenario, opts: &ClockOptions) -> Core {
+    let mut cfg = ClockConfig::new(scenario, scenario.hash(), opts.mode);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
     if let Some(t) = opts.stall_timeout {
         cfg.stall_timeout_ns = t.as_nanos() as u64;
@@ -167,7 +170,7 @@ fn core(scenario: &Scenario, opts: &ClockOptions) -> ClockCore {
     }
     cfg.token = token();
     cfg.pid = std::process::id();
-    ClockCore::new(cfg)
+    Core::new(cfg)
 }
 
 /// Runs the clock of `scenario` to the end (or until stopped) and returns the summary
@@ -248,7 +251,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
 
 /// Writes the latency files and the summary; returns the run's failure, if any.
 fn finish(
-    core: ClockCore,
+    core: Core,
     recorder: Recorder,
     opts: &ClockOptions,
     failure: Option<Error>,
@@ -271,7 +274,7 @@ fn finish(
 }
 
 /// The core's report, with the real-time settings the run was given.
-fn report(core: &ClockCore, opts: &ClockOptions) -> ProcessReport {
+fn report(core: &Core, opts: &ClockOptions) -> ProcessReport {
     let mut report = core.report(&opts.run);
     let rt = &mut report.realtime;
     rt.priority = opts.rt.priority;
@@ -283,13 +286,7 @@ fn report(core: &ClockCore, opts: &ClockOptions) -> ProcessReport {
 }
 
 /// Does what the core asked.
-fn carry_out(
-    action: Action,
-    recorder: &Recorder,
-    gamma: &mut f64,
-    core: &ClockCore,
-    ports: &Ports,
-) {
+fn carry_out(action: Action, recorder: &Recorder, gamma: &mut f64, core: &Core, ports: &Ports) {
     // An agent on another host: its pid means nothing here; its host's bridge signals
     // it. The message goes out before the tick, on the bridge's way in order.
     let remote = |agent: usize, what: Signal| {
@@ -328,7 +325,7 @@ fn signal(pid: u32, sig: libc::c_int) {
 
 /// Agents that died without anyone to report it (started by hand): their pid is gone.
 /// Not iceoryx2's dead-node list: see [`pid_gone`].
-fn find_dead(core: &mut ClockCore, step: u64) {
+fn find_dead(core: &mut Core, step: u64) {
     for (j, pid) in core.suspects(step) {
         if pid_gone(pid) {
             core.on_death(j, step, Detection::PidGone, monotonic_ns());

@@ -12,17 +12,16 @@ use swarmrt_scenario::Scenario;
 
 use crate::agent::AgentExit;
 use crate::error::{Error, InputError, Result};
+use crate::launch::{AgentLaunch, Launch};
 use crate::process::{spawn, spawn_reaper, stop_flag};
 use crate::transport;
 
 /// The agents of one host.
 #[derive(Clone, Debug)]
 pub struct HostAgents {
-    pub run: String,
-    pub host: u32,
     pub ids: Range<usize>,
-    /// `agent` flags every process gets (scenario, run, host, ...); each adds `--id`.
-    pub agent_args: Vec<String>,
+    /// What every agent process is to do (run, host, ...); each gets its own id.
+    pub agent: AgentLaunch,
 }
 
 /// Starts every agent of `h` and waits for them. Ok when each ended cleanly.
@@ -39,10 +38,9 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
     let stop = stop_flag();
     let mut children = BTreeMap::new();
     for id in h.ids.clone() {
-        let mut args = vec!["agent".to_string()];
-        args.extend(h.agent_args.iter().cloned());
-        args.extend(["--id".into(), id.to_string()]);
-        match spawn(&exe, &args, None) {
+        let mut agent = h.agent.clone();
+        agent.options.id = id as u32;
+        match spawn(&exe, &Launch::Agent(agent), None) {
             Ok(pid) => {
                 children.insert(pid, id);
             }
@@ -76,7 +74,8 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
             }
         }
     }
-    let _ = transport::finish_domain(&h.run, h.host, Duration::from_secs(2));
+    let (run, host) = (&h.agent.options.run, h.agent.options.domain);
+    let _ = transport::finish_domain(run, host, Duration::from_secs(2));
     if forwarded {
         return Ok(AgentExit::Interrupted);
     }
@@ -90,7 +89,7 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
         Err(Error::Fault(format!(
             "agents {} of host {} failed; each said why above",
             list.join(", "),
-            h.host
+            host
         )))
     }
 }

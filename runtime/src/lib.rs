@@ -16,6 +16,7 @@ pub mod clock;
 pub mod engine;
 pub mod error;
 pub mod host;
+pub mod launch;
 pub mod process;
 pub mod rt;
 pub mod supervisor;

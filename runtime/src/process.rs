@@ -9,6 +9,7 @@ use std::sync::Arc;
 use crossbeam::channel::{self, Receiver};
 
 use crate::error::{Error, Result};
+use crate::launch::{Launch, LAUNCH_VAR};
 use crate::wire::monotonic_ns;
 
 /// Installs SIGINT/SIGTERM handling once per process; returns the flag it sets.
@@ -95,17 +96,32 @@ pub fn spawn_reaper() -> Receiver<Exit> {
 
 /// Starts one child in its own process group. If we die it gets SIGTERM, on which it
 /// stops cleanly (the clock then tells the agents and removes the run's files). Never
-/// `wait()` on it through std: reap it with `waitpid`. `token` is handed down in the
-/// environment ([`TOKEN_VAR`]), where `ps` does not show it.
-pub fn spawn(exe: &Path, args: &[String], token: Option<u64>) -> Result<u32> {
-    let parent = std::process::id() as libc::pid_t;
+/// `wait()` on it through std: reap it with `waitpid`. It runs `<exe> launched <label>`
+/// and finds what to do in `launch`, and the run's secret in `token`, both handed down
+/// in the environment ([`LAUNCH_VAR`], [`TOKEN_VAR`]), where `ps` does not show them.
+pub fn spawn(exe: &Path, launch: &Launch, token: Option<u64>) -> Result<u32> {
     let mut cmd = Command::new(exe);
     match token {
         Some(t) => cmd.env(TOKEN_VAR, t.to_string()),
         None => cmd.env_remove(TOKEN_VAR),
     };
-    cmd.args(args)
-        .stdin(Stdio::null())
+    cmd.env(LAUNCH_VAR, launch.to_json())
+        .args(["launched", &launch.label(), launch.run()]);
+    start(cmd)
+}
+
+/// Starts `<exe> args…` as [`spawn`] starts a process of a run: for the scaling
+/// benchmark's bare baseline processes, which are no process of a run.
+pub fn spawn_args(exe: &Path, args: &[String]) -> Result<u32> {
+    let mut cmd = Command::new(exe);
+    cmd.env_remove(TOKEN_VAR).env_remove(LAUNCH_VAR).args(args);
+    start(cmd)
+}
+
+fn start(mut cmd: Command) -> Result<u32> {
+    let parent = std::process::id() as libc::pid_t;
+    let exe = cmd.get_program().to_owned();
+    cmd.stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::inherit());
     cmd.process_group(0);
@@ -124,7 +140,7 @@ pub fn spawn(exe: &Path, args: &[String], token: Option<u64>) -> Result<u32> {
     }
     let child = cmd
         .spawn()
-        .map_err(|e| Error::Fault(format!("cannot start {}: {e}", exe.display())))?;
+        .map_err(|e| Error::Fault(format!("cannot start {}: {e}", exe.to_string_lossy())))?;
     // The reaper thread collects it; never wait() on the Child.
     Ok(child.id())
 }

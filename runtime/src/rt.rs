@@ -12,7 +12,7 @@ use std::str::FromStr;
 use swarmrt_scenario::InputError;
 
 /// A set of CPUs: `0`, `0,2`, `1-3`, `0,2-3`.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CpuList(Vec<usize>);
 
 impl CpuList {
@@ -70,7 +70,7 @@ impl fmt::Display for CpuList {
 }
 
 /// What one process is to set for itself.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RtSettings {
     /// SCHED_FIFO at this priority (1..=99); `None` keeps the default policy.
     pub priority: Option<u8>,
@@ -127,21 +127,6 @@ impl RtSettings {
             try_mlockall().map_err(mlock_error)?;
         }
         Ok(())
-    }
-
-    /// The arguments that give a spawned process these settings.
-    pub fn args(&self) -> Vec<String> {
-        let mut args = Vec::new();
-        if let Some(p) = self.priority {
-            args.extend(["--priority".into(), p.to_string()]);
-        }
-        if let Some(c) = &self.affinity {
-            args.extend(["--affinity".into(), c.to_string()]);
-        }
-        if self.mlockall {
-            args.push("--mlockall".into());
-        }
-        args
     }
 }
 

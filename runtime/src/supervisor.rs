@@ -18,9 +18,12 @@ use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy};
 use swarmrt_record::{
     create_run_dir, read_summary, recover_summary, write_resolved_scenario, Summary,
 };
-use swarmrt_scenario::{init, Mode, Scenario};
+use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
+use crate::agent::{AgentOptions, Misbehave};
+use crate::clock::ClockOptions;
 use crate::error::{Error, InputError, Result};
+use crate::launch::{AgentLaunch, BridgeLaunch, BridgeOptions, ClockLaunch, Endpoint, Launch};
 use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes};
@@ -39,12 +42,10 @@ pub struct RunOptions {
     pub respawn: Option<Duration>,
     /// SIGKILL the clock once the run reaches this sim time (fault injection).
     pub kill_clock_at: Option<f64>,
-    /// Extra arguments for every `agent` process (a custom binary's own flags).
-    pub agent_args: Vec<String>,
     /// The controller's name, for a summary recovered after the clock died.
     pub controller: String,
-    /// Test-only: agent id → its `--misbehave` form (see [`crate::agent::Misbehave`]).
-    pub misbehave: Vec<(usize, String)>,
+    /// Test-only: agent id → how it misbehaves (see [`Misbehave`]).
+    pub misbehave: Vec<(usize, Misbehave)>,
     /// Passed to the clock: see [`crate::clock::ClockOptions`].
     pub stall_timeout: Option<Duration>,
     pub stall_policy: StallPolicy,
@@ -158,7 +159,6 @@ impl RunOptions {
             exe: exe.to_path_buf(),
             respawn: None,
             kill_clock_at: None,
-            agent_args: Vec::new(),
             controller: "flocking".into(),
             stall_timeout: None,
             stall_policy: StallPolicy::Wait,
@@ -256,7 +256,8 @@ pub const FAIL_SPAWN_VAR: &str = "SWARMRT_TEST_FAIL_SPAWN";
 struct Supervision<'a> {
     scenario: &'a Scenario,
     opts: &'a RunOptions,
-    scenario_arg: String,
+    /// The resolved scenario file every process reads.
+    scenario_file: ScenarioSource,
     /// The run's secret, handed to the clock and every agent.
     token: u64,
     pids: Pids,
@@ -283,7 +284,7 @@ impl<'a> Supervision<'a> {
         Supervision {
             scenario,
             opts,
-            scenario_arg: scenario_file.display().to_string(),
+            scenario_file: ScenarioSource::file(scenario_file.display().to_string()),
             token: new_token(),
             pids: Pids {
                 run: run.to_string(),
@@ -306,27 +307,23 @@ impl<'a> Supervision<'a> {
         }
     }
 
-    fn agent_args(&self, id: usize, rejoin: bool) -> Vec<String> {
-        let mut args = vec!["agent".into(), self.scenario_arg.clone(), "--run".into()];
-        args.extend([self.pids.run.clone(), "--id".into(), id.to_string()]);
-        if rejoin {
-            args.push("--rejoin".into());
-        }
-        let host = self.host_of(id);
-        if host > 0 {
-            args.extend(["--host".into(), host.to_string()]);
-        }
-        args.extend(self.opts.agent_rt.args());
-        args.extend(self.opts.agent_args.iter().cloned());
-        for (_, m) in self
+    /// What agent `id`'s process is to do; `rejoin`: it replaces a dead one.
+    fn agent_launch(&self, id: usize, rejoin: bool) -> Launch {
+        let mut options = AgentOptions::new(&self.pids.run, id as u32);
+        options.rejoin = rejoin;
+        options.domain = self.host_of(id);
+        options.rt = self.opts.agent_rt.clone();
+        // A respawned agent behaves: the misbehaviour was its first life's.
+        options.misbehave = self
             .opts
             .misbehave
             .iter()
-            .filter(|(j, _)| *j == id && !rejoin)
-        {
-            args.extend(["--misbehave".into(), m.clone()]);
-        }
-        args
+            .find(|(j, _)| *j == id && !rejoin)
+            .map(|(_, m)| *m);
+        Launch::Agent(AgentLaunch {
+            scenario: self.scenario_file.clone(),
+            options,
+        })
     }
 
     /// The host agent `id` runs on.
@@ -337,37 +334,41 @@ impl<'a> Supervision<'a> {
             .unwrap_or(0) as u32
     }
 
-    /// `<exe> bridge …` of host `host`; `rejoin`: it replaces a dead one.
-    fn bridge_args(&self, host: u32, rejoin: bool) -> Vec<String> {
+    /// What the bridge of host `host` is to do; `rejoin`: it replaces a dead one.
+    fn bridge_launch(&self, host: u32, rejoin: bool) -> Launch {
         let ids = match &self.opts.hosts {
             Hosts::Remote { remote, .. } if host == 0 => 0..remote.start,
             _ => self.blocks[host as usize].clone(),
         };
-        let mut args = vec!["bridge".into(), self.scenario_arg.clone(), "--run".into()];
-        args.extend([self.pids.run.clone(), "--host".into(), host.to_string()]);
-        args.extend(["--ids".into(), format!("{}..{}", ids.start, ids.end)]);
-        let side = if host == 0 { "--listen" } else { "--connect" };
-        if self.listen.is_empty() {
-            // The first clock-host bridge of a local run: any free port, told back.
-            args.extend([side.into(), "tcp/127.0.0.1:0".into()]);
-            args.extend([
-                "--endpoint-file".into(),
-                endpoint_file(&self.opts.out).display().to_string(),
-            ]);
+        // The first clock-host bridge of a local run listens on any free port, and
+        // tells which.
+        let (at, endpoint_file) = if self.listen.is_empty() {
+            (
+                "tcp/127.0.0.1:0".to_string(),
+                Some(endpoint_file(&self.opts.out)),
+            )
         } else {
-            args.extend([side.into(), self.listen.clone()]);
-        }
-        if rejoin {
-            args.push("--rejoin".into());
-        }
-        args
+            (self.listen.clone(), None)
+        };
+        let endpoint = if host == 0 {
+            Endpoint::Listen(at)
+        } else {
+            Endpoint::Connect(at)
+        };
+        let mut options = BridgeOptions::new(&self.pids.run, host, ids, endpoint);
+        options.rejoin = rejoin;
+        options.endpoint_file = endpoint_file;
+        Launch::Bridge(BridgeLaunch {
+            scenario: self.scenario_file.clone(),
+            options,
+        })
     }
 
     /// Starts the bridge of `host`.
     fn start_bridge(&mut self, host: u32, rejoin: bool) -> Result<()> {
         let pid = spawn(
             &self.opts.exe,
-            &self.bridge_args(host, rejoin),
+            &self.bridge_launch(host, rejoin),
             Some(self.token),
         )?;
         self.who.insert(pid, Child::Bridge(host));
@@ -376,51 +377,31 @@ impl<'a> Supervision<'a> {
         Ok(())
     }
 
-    fn clock_args(&self) -> Vec<String> {
-        let mut args = vec![
-            "clock".into(),
-            self.scenario_arg.clone(),
-            "--run".into(),
-            self.pids.run.clone(),
-            "--mode".into(),
-            self.opts.mode.name().into(),
-            "--out".into(),
-            self.opts.out.display().to_string(),
-            "--spawned".into(),
-            "--stall-policy".into(),
-            match self.opts.stall_policy {
-                StallPolicy::Wait => "wait".into(),
-                StallPolicy::Drop => "drop".into(),
-            },
-        ];
-        if let Some(t) = self.opts.stall_timeout {
-            args.extend(["--stall-timeout".into(), format!("{}s", t.as_secs_f64())]);
-        }
-        if self.opts.respawn.is_some() {
-            args.push("--respawning".into());
-        }
-        if let Some(b) = self.opts.budget {
-            args.extend(["--budget".into(), format!("{}", b.as_secs_f64() * 1e3)]);
-        }
+    /// What the clock's process is to do.
+    fn clock_launch(&self) -> Launch {
+        let mut options = ClockOptions::new(&self.pids.run, self.opts.mode, &self.opts.out);
+        options.controller = self.opts.controller.clone();
+        options.stall_timeout = self.opts.stall_timeout;
+        options.stall_policy = self.opts.stall_policy;
+        options.respawn = self.opts.respawn.is_some();
+        options.budget = self.opts.budget;
         if let Some(t) = self.opts.startup_timeout {
-            args.extend(["--startup-timeout".into(), format!("{}", t.as_secs_f64())]);
+            options.startup_timeout = t;
         }
-        args.extend(self.opts.clock_rt.args());
-        let agent_rt = &self.opts.agent_rt;
-        if let Some(p) = agent_rt.priority {
-            args.extend(["--agent-priority".into(), p.to_string()]);
-        }
-        if let Some(c) = &agent_rt.affinity {
-            args.extend(["--agent-affinity".into(), c.to_string()]);
-        }
-        args
+        options.rt = self.opts.clock_rt.clone();
+        options.agent_rt = self.opts.agent_rt.clone();
+        Launch::Clock(ClockLaunch {
+            scenario: self.scenario_file.clone(),
+            options,
+            supervised: true,
+        })
     }
 
     /// Starts the clock and every agent. If any fails to start, the ones started are
     /// stopped before the error returns.
     fn start(&mut self) -> Result<()> {
         let token = Some(self.token);
-        self.pids.clock = spawn(&self.opts.exe, &self.clock_args(), token)?;
+        self.pids.clock = spawn(&self.opts.exe, &self.clock_launch(), token)?;
         self.who.insert(self.pids.clock, Child::Clock);
         match &self.opts.hosts {
             Hosts::One => {}
@@ -461,7 +442,7 @@ impl<'a> Supervision<'a> {
                     "cannot start agent {id} ({FAIL_SPAWN_VAR})"
                 )))
             } else {
-                spawn(&self.opts.exe, &self.agent_args(id, false), token)
+                spawn(&self.opts.exe, &self.agent_launch(id, false), token)
             };
             match spawned {
                 Ok(pid) => {
@@ -547,7 +528,11 @@ impl<'a> Supervision<'a> {
             .collect();
         self.respawns.retain(|(when, _)| *when > now);
         for id in due {
-            match spawn(&self.opts.exe, &self.agent_args(id, true), Some(self.token)) {
+            match spawn(
+                &self.opts.exe,
+                &self.agent_launch(id, true),
+                Some(self.token),
+            ) {
                 Ok(pid) => {
                     self.who.insert(pid, Child::Agent(id));
                     self.pids.agents.insert(id, pid);

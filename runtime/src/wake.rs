@@ -4,9 +4,8 @@
 //! here, because iceoryx2 events cost one `notify()` per listener and one wake-up of the
 //! listener per notify:
 //! - **Tick.** The clock publishes a tick, bumps the tick word and wakes every waiting
-//!   agent with a single FUTEX_WAKE. What it bought (the README's A/B): the bare
-//!   pattern's fast pace +20 to +70 %, the runtime's median step -15 to -20 % at N = 200
-//!   and 500.
+//!   agent with a single FUTEX_WAKE: one syscall for the whole swarm (what it bought
+//!   is measured in bench/results/history.md).
 //! - **Gather.** Before a tick goes out, the clock says how many answers it expects
 //!   ([`Wakeups::expect`]). Each agent counts itself in after sending
 //!   ([`Wakeups::arrived`]); only the last one in wakes the clock. The clock then drains

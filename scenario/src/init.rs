@@ -1,17 +1,21 @@
 //! The initial state: random from the run seed, or read from a CSV file.
 
+#[cfg(feature = "io")]
 use std::path::Path;
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use swarmrt_agents::{DVec3, Kinematics, SeedStream};
 
+#[cfg(feature = "io")]
 use crate::error::InputError;
+#[cfg(feature = "io")]
 use crate::scenario::Scenario;
 
 /// The header an initial-state CSV must have.
 pub const INIT_HEADER: &str = "id,px,py,pz,vx,vy,vz";
 
+#[cfg(feature = "io")]
 /// The initial state of every agent, by id.
 pub fn initial_state(s: &Scenario) -> Result<Vec<Kinematics>, InputError> {
     match &s.init.file {
@@ -43,6 +47,7 @@ pub fn random(n: usize, seed: u64, side: f64, sigma: f64) -> Vec<Kinematics> {
         .collect()
 }
 
+#[cfg(feature = "io")]
 /// Reads `id,px,py,pz,vx,vy,vz` with exactly one row for each id in 0..n.
 pub fn read_csv(path: &Path, n: usize) -> Result<Vec<Kinematics>, InputError> {
     let file = path.display().to_string();
@@ -53,6 +58,7 @@ pub fn read_csv(path: &Path, n: usize) -> Result<Vec<Kinematics>, InputError> {
     parse_csv(&text, &file, n)
 }
 
+#[cfg(feature = "io")]
 /// The parser behind [`read_csv`]; `file` names the source in errors.
 pub fn parse_csv(text: &str, file: &str, n: usize) -> Result<Vec<Kinematics>, InputError> {
     let line_err = |line: usize, message: String| InputError::Line {
@@ -119,6 +125,7 @@ pub fn parse_csv(text: &str, file: &str, n: usize) -> Result<Vec<Kinematics>, In
 }
 
 /// One data row: the agent id and its state, or what is wrong with the row.
+#[cfg(feature = "io")]
 fn parse_row(record: &csv::StringRecord, n: usize) -> Result<(usize, Kinematics), String> {
     if record.len() != 7 {
         return Err(format!(
@@ -165,7 +172,7 @@ pub fn to_csv(state: &[Kinematics]) -> String {
     out
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "io"))]
 mod tests {
     use super::*;
 

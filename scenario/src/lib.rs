@@ -18,4 +18,6 @@ mod validate;
 pub use error::InputError;
 pub use fault::{Fault, SlowWindow, StallAt};
 pub use mode::Mode;
-pub use scenario::{AgentOverride, Init, Kill, Scenario, ScenarioFlags, BUILTINS};
+pub use scenario::{
+    step_time, AgentOverride, Init, Kill, Scenario, ScenarioFlags, ScenarioSource, BUILTINS,
+};

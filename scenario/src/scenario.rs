@@ -112,7 +112,8 @@ pub struct Kill {
 }
 
 /// What the scenario flags of the command line (`--agents`, `--seed`, `--kill`, ...) change.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ScenarioFlags {
     pub agents: Option<usize>,
     pub seed: Option<u64>,
@@ -129,6 +130,34 @@ pub struct ScenarioFlags {
     pub slow_random: Option<(f64, f64, f64)>,
 }
 
+/// Where a process gets its scenario: a TOML file or a built-in name, and the flags
+/// that change it. What `run` hands its processes is the resolved file, no flags.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSource {
+    /// A scenario TOML file or a built-in name.
+    pub spec: String,
+    #[serde(default)]
+    pub flags: ScenarioFlags,
+}
+
+impl ScenarioSource {
+    /// The scenario of a file or a built-in name, with no flags.
+    pub fn file(spec: impl Into<String>) -> Self {
+        ScenarioSource {
+            spec: spec.into(),
+            flags: ScenarioFlags::default(),
+        }
+    }
+
+    /// The validated scenario.
+    pub fn resolve(&self) -> Result<Scenario, InputError> {
+        let mut scenario = Scenario::load(&self.spec)?;
+        scenario.apply(&self.flags)?;
+        Ok(scenario)
+    }
+}
+
 fn check_rate(flag: &str, rate: f64) -> Result<(), InputError> {
     if rate.is_finite() && rate > 0.0 && rate <= 1000.0 {
         Ok(())
@@ -138,6 +167,22 @@ fn check_rate(flag: &str, rate: f64) -> Result<(), InputError> {
             rate,
             "RATE must be in (0, 1000] faults per second",
         ))
+    }
+}
+
+/// The time of step k, k·dt rounded to dt's decimals (0.82, not 0.8200000000000001),
+/// so the CSVs and events read as the steps were meant.
+pub fn step_time(step: u64, dt: f64) -> f64 {
+    let t = step as f64 * dt;
+    let decimals = format!("{dt}")
+        .split_once('.')
+        .map_or(0, |(_, frac)| frac.len().min(12)) as i32;
+    let scale = 10f64.powi(decimals);
+    let rounded = (t * scale).round() / scale;
+    if rounded.is_finite() {
+        rounded
+    } else {
+        t
     }
 }
 
@@ -395,11 +440,13 @@ impl Scenario {
         kills
     }
 
-    /// A stable hash of the resolved scenario: every process of a run must agree on it,
-    /// so an agent started with another scenario is refused.
+    /// A stable hash of the resolved scenario (a SHA-256 digest: the `io` feature). Every
+    /// process of a run must agree on it, so an agent started with another scenario is
+    /// refused.
     ///
     /// Faults are left out: they are the clock's to carry out, so an agent started by
     /// hand needs only the model.
+    #[cfg(feature = "io")]
     pub fn hash(&self) -> u64 {
         use sha2::{Digest, Sha256};
         let model = Scenario {

@@ -42,7 +42,8 @@ pub struct ClockConfig {
 }
 
 /// What the clock does with a stalled agent.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum StallPolicy {
     /// Keep waiting for it (lockstep stays deterministic).
     Wait,
@@ -62,14 +63,15 @@ impl std::str::FromStr for StallPolicy {
 }
 
 impl ClockConfig {
-    /// The clock of `scenario` in `mode`, with the default timeouts.
-    pub fn new(scenario: &Scenario, mode: Mode) -> Self {
+    /// The clock of `scenario` in `mode`, with the default timeouts. `scenario_hash`
+    /// is the scenario's digest (`Scenario::hash`), which every tick carries.
+    pub fn new(scenario: &Scenario, scenario_hash: u64, mode: Mode) -> Self {
         ClockConfig {
             agents: scenario.agents,
             last: scenario.steps(),
             dt: scenario.dt,
             mode,
-            scenario_hash: scenario.hash(),
+            scenario_hash,
             kills: scenario.kill_schedule(),
             stalls: scenario.stall_schedule(),
             slows: scenario.slow_schedule(),

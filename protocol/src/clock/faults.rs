@@ -3,9 +3,9 @@
 //! in its tick entry, to burn extra compute. Neither changes what an agent computes,
 //! so lockstep stays bit-identical to a run without them.
 
-use swarmrt_record::Event;
+use crate::event::Event;
 
-use super::{Action, ClockCore};
+use super::{Action, ClockCore, Measure};
 
 /// An agent the clock froze, and when to let it go.
 #[derive(Clone, Copy, Debug)]
@@ -15,7 +15,7 @@ pub(super) struct Frozen {
     pid: u32,
 }
 
-impl ClockCore {
+impl<M: Measure> ClockCore<M> {
     /// At the boundary of `step` (before its tick): freezes the agents whose stall
     /// starts here, and sets every agent's extra compute for this tick.
     pub(super) fn timing_faults(&mut self, step: u64, now: u64) {

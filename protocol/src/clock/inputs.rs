@@ -1,13 +1,14 @@
 //! What arrives at the clock: state samples, control messages, deaths found; and what
 //! they do to the roster, the latency histograms and the rows.
 
-use swarmrt_record::{Change, Detection, Event, EventRecord, Refusal, Stage};
+use crate::event::{Change, Detection, Event, EventRecord, Refusal};
+use crate::report::Stage;
 use swarmrt_scenario::Mode;
 
-use super::{Action, ClockCore, StallPolicy};
+use super::{Action, ClockCore, Measure, StallPolicy};
 use crate::message::{flags, Control, ControlMessage, StateSample};
 
-impl ClockCore {
+impl<M: Measure> ClockCore<M> {
     /// A state sample arrived at `now`.
     pub fn on_state(&mut self, w: StateSample, now: u64) {
         let j = w.id as usize;

@@ -13,20 +13,23 @@
 //! deadline, when a missing state is a deadline miss and the neighbours perceive the
 //! agent's previous (stale) sample in the next tick.
 
-use swarmrt_record::{AgentFrame, Event, EventRecord, FaultReport, Latency, Stage};
 use swarmrt_scenario::Mode;
 
 mod config;
 mod faults;
 mod inputs;
+mod measure;
 mod report;
 
 pub use config::{ClockConfig, StallPolicy};
+pub use measure::Measure;
 
+use crate::event::{Event, EventRecord};
 use crate::ledger::TickLedger;
 use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
+use crate::report::{FaultReport, Stage};
 use crate::roster::Roster;
-use crate::rows::{RowAssembler, GRACE};
+use crate::rows::{AgentFrame, RowAssembler, GRACE};
 
 const MS: u64 = 1_000_000;
 
@@ -106,8 +109,8 @@ enum Phase {
     Done,
 }
 
-/// The clock of one run, without I/O.
-pub struct ClockCore {
+/// The clock of one run, without I/O. What it measures goes into `M` (see [`Measure`]).
+pub struct ClockCore<M> {
     cfg: ClockConfig,
     dt_ns: u64,
     phase: Phase,
@@ -116,7 +119,7 @@ pub struct ClockCore {
     roster: Roster,
     rows: RowAssembler,
     ledger: TickLedger,
-    latency: Latency,
+    latency: M,
     faults: FaultReport,
     detection_ms: Vec<f64>,
     /// Index into `cfg.kills` of the next kill.
@@ -155,14 +158,14 @@ pub struct ClockCore {
     failure: Option<String>,
 }
 
-impl ClockCore {
+impl<M: Measure> ClockCore<M> {
     pub fn new(mut cfg: ClockConfig) -> Self {
         let n = cfg.agents;
         // A state is late anyway once the next tick is due.
         cfg.budget_ns = cfg.budget_ns.min(cfg.dt_ns());
         ClockCore {
             dt_ns: cfg.dt_ns(),
-            latency: Latency::new(n, cfg.budget_ns),
+            latency: M::new(n, cfg.budget_ns),
             rows: RowAssembler::new(n, cfg.last),
             ledger: TickLedger::new(GRACE as usize),
             latest: vec![StateSample::default(); n],
@@ -202,7 +205,7 @@ impl ClockCore {
         &self.roster
     }
 
-    pub fn latency(&self) -> &Latency {
+    pub fn latency(&self) -> &M {
         &self.latency
     }
 

@@ -1,11 +1,11 @@
 //! What the clock reports: progress after each step, and the run's process report.
 
-use swarmrt_record::{FaultReport, ProcessReport, RealtimeSettings};
+use crate::report::{FaultReport, ProcessReport, RealtimeSettings};
 
-use super::ClockCore;
+use super::{ClockCore, Measure};
 use crate::message::Progress;
 
-impl ClockCore {
+impl<M: Measure> ClockCore<M> {
     /// The progress report after a step, with the newest recorded `gamma`.
     pub fn progress(&self, step: u64, gamma: f64) -> Progress {
         Progress {

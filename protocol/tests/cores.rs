@@ -4,10 +4,11 @@
 use std::collections::BTreeMap;
 
 use swarmrt_agents::{Agent, DVec3, Flocking, Sample, StepContext, SwarmQueues};
-use swarmrt_record::{AgentFrame, Change, Detection, Event, Refusal};
+use swarmrt_protocol::event::{Change, Detection, Event, Refusal};
+use swarmrt_record::Latency;
 use swarmrt_scenario::{init, Kill, Mode, Scenario};
 
-use crate::*;
+use swarmrt_protocol::*;
 
 const MS: u64 = 1_000_000;
 /// 20 ms, the scenarios' dt.
@@ -29,7 +30,7 @@ fn scenario(agents: usize, kills: &[(usize, f64)]) -> Scenario {
 /// The clock, the agents (None: dead), the fake time, and what came out.
 struct Swarm {
     scenario: Scenario,
-    clock: ClockCore,
+    clock: ClockCore<Latency>,
     agents: Vec<Option<AgentCore>>,
     now: u64,
     tick: Option<(TickHeader, Vec<TickEntry>)>,
@@ -42,7 +43,7 @@ struct Swarm {
 
 impl Swarm {
     fn new(scenario: Scenario, mode: Mode) -> Self {
-        let clock = ClockCore::new(ClockConfig::new(&scenario, mode));
+        let clock = ClockCore::new(ClockConfig::new(&scenario, scenario.hash(), mode));
         let initial = init::initial_state(&scenario).unwrap();
         let agents = (0..scenario.agents)
             .map(|j| Some(Self::agent(&scenario, initial[j], j, false)))
@@ -63,7 +64,7 @@ impl Swarm {
     fn agent(s: &Scenario, at: swarmrt_agents::Kinematics, j: usize, rejoin: bool) -> AgentCore {
         let mut cfg = AgentConfig::new(j as u32, 100 + j as u32);
         cfg.rejoin = rejoin;
-        AgentCore::new(s, at, Box::new(Flocking), cfg)
+        AgentCore::new(s, s.hash(), at, Box::new(Flocking), cfg)
     }
 
     /// Carries out the clock's actions.
@@ -327,14 +328,7 @@ fn a_late_agent_misses_its_deadline_and_its_neighbours_perceive_the_stale_sample
     swarm.deliver(1, 10_000);
     // Its answer settles both ticks: every tick has its step latency.
     assert!(swarm.clock.gathered(2));
-    assert_eq!(
-        swarm
-            .clock
-            .latency()
-            .stage(swarmrt_record::Stage::Step)
-            .len(),
-        2
-    );
+    assert_eq!(swarm.clock.latency().stage(Stage::Step).len(), 2);
 }
 
 #[test]
@@ -597,7 +591,7 @@ fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
     let initial = init::initial_state(&s).unwrap()[1];
     let mut cfg = AgentConfig::new(1, 999);
     cfg.token = 0;
-    let mut impostor = AgentCore::new(&s, initial, Box::new(Flocking), cfg);
+    let mut impostor = AgentCore::new(&s, s.hash(), initial, Box::new(Flocking), cfg);
     swarm.announce(0..3);
     let w = impostor.announce(swarm.now).unwrap();
     swarm.clock.on_state(w, swarm.now);
@@ -628,15 +622,15 @@ fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
 #[test]
 fn with_a_secret_samples_and_control_without_it_are_refused() {
     let s = scenario(2, &[]);
-    let mut cfg = ClockConfig::new(&s, Mode::Lockstep);
+    let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep);
     cfg.token = Some(42);
-    let mut clock = ClockCore::new(cfg);
+    let mut clock = ClockCore::<Latency>::new(cfg);
     let initial = init::initial_state(&s).unwrap();
     let mut agents: Vec<AgentCore> = (0..2)
         .map(|j| {
             let mut c = AgentConfig::new(j, 100 + j);
             c.token = 42;
-            AgentCore::new(&s, initial[j as usize], Box::new(Flocking), c)
+            AgentCore::new(&s, s.hash(), initial[j as usize], Box::new(Flocking), c)
         })
         .collect();
     for a in &mut agents {
@@ -723,7 +717,7 @@ fn a_stalled_agent_is_reported_then_waited_for_or_dropped() {
     for policy in [StallPolicy::Wait, StallPolicy::Drop] {
         let s = scenario(2, &[]);
         let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
-        let mut cfg = ClockConfig::new(&s, Mode::Lockstep);
+        let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep);
         cfg.stall_policy = policy;
         swarm.clock = ClockCore::new(cfg);
         swarm.announce(0..2);
@@ -768,7 +762,7 @@ fn a_stalled_agent_is_reported_then_waited_for_or_dropped() {
 fn a_run_whose_agents_are_all_dead_ends_at_once_unless_a_respawn_comes() {
     for respawn in [false, true] {
         let s = scenario(2, &[]);
-        let mut cfg = ClockConfig::new(&s, Mode::Lockstep);
+        let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep);
         cfg.respawn = respawn;
         let mut swarm = Swarm::new(s, Mode::Lockstep);
         swarm.clock = ClockCore::new(cfg);
@@ -826,7 +820,7 @@ fn exits_after_the_stop_tick_are_not_deaths() {
 fn a_budget_shorter_than_dt_counts_a_state_sent_after_it_as_a_miss() {
     let mut s = scenario(2, &[]);
     s.duration = 0.06;
-    let mut cfg = ClockConfig::new(&s, Mode::Realtime);
+    let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Realtime);
     cfg.budget_ns = 5 * MS;
     let mut swarm = Swarm::new(s, Mode::Realtime);
     swarm.clock = ClockCore::new(cfg);
@@ -1018,15 +1012,15 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
         }
     }
     let l = swarm.clock.latency();
-    let net_tick = l.stage(swarmrt_record::Stage::NetworkTick);
+    let net_tick = l.stage(Stage::NetworkTick);
     assert_eq!(net_tick.len(), 1);
     assert!(net_tick.equivalent(net_tick.max(), 300_000));
-    let net_state = l.stage(swarmrt_record::Stage::NetworkState);
+    let net_state = l.stage(Stage::NetworkState);
     assert!(net_state.equivalent(net_state.max(), 250_000));
     // Wake and publish keep what is left: 400 - 300 µs and 260 - 250 µs.
-    let wake = l.stage(swarmrt_record::Stage::Wake);
+    let wake = l.stage(Stage::Wake);
     assert!(wake.equivalent(wake.max(), 400_000) && wake.equivalent(wake.min(), 100_000));
-    let publish = l.stage(swarmrt_record::Stage::Publish);
+    let publish = l.stage(Stage::Publish);
     assert!(publish.equivalent(publish.min(), 10_000));
     assert!(swarm.clock.is_remote(1) && !swarm.clock.is_remote(0));
     // Nobody answers step 2: only the local agent is a pid to check here.

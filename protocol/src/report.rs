@@ -1,0 +1,166 @@
+//! What a run reports of itself, as plain data: the latency stages and their figures,
+//! the faults counted, and the part of summary.json that only a multi-process run has.
+//! The cores fill these in; `swarmrt-record` writes them.
+
+use serde::{Deserialize, Serialize};
+use swarmrt_scenario::Mode;
+
+/// The stages, in report order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    Wake = 0,
+    Compute = 1,
+    Publish = 2,
+    Step = 3,
+    TickJitter = 4,
+    NetworkTick = 5,
+    NetworkState = 6,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 7] = [
+        Stage::Wake,
+        Stage::Compute,
+        Stage::Publish,
+        Stage::Step,
+        Stage::TickJitter,
+        Stage::NetworkTick,
+        Stage::NetworkState,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Wake => "wake",
+            Stage::Compute => "compute",
+            Stage::Publish => "publish",
+            Stage::Step => "step",
+            Stage::TickJitter => "tick_jitter",
+            Stage::NetworkTick => "network_tick",
+            Stage::NetworkState => "network_state",
+        }
+    }
+
+    /// From what to what the stage measures.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Stage::Wake => "tick published -> the agent has woken and read it (less network_tick)",
+            Stage::Compute => "the agent's perceive -> control -> integrate",
+            Stage::Publish => {
+                "the agent hands its state to iceoryx2 -> the clock has it (less network_state)"
+            }
+            Stage::Step => "tick published -> the last live agent's state is in",
+            Stage::TickJitter => "the tick's publish time - its scheduled deadline",
+            Stage::NetworkTick => {
+                "another host's tick: clock host's bridge in -> agent host's bridge out"
+            }
+            Stage::NetworkState => {
+                "another host's state: agent host's bridge in -> clock host's bridge out"
+            }
+        }
+    }
+}
+
+/// The figures of one histogram, in µs.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageStats {
+    pub count: u64,
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+}
+
+/// What summary.json holds of the latency.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LatencyReport {
+    pub budget_us: f64,
+    /// step p99 ÷ dt.
+    pub step_p99_budget_share: f64,
+    pub deadline_misses: u64,
+    /// Steps whose latency (tick → last state in) exceeded the budget, in any mode (to
+    /// the histogram's 3 significant digits).
+    #[serde(default)]
+    pub steps_over_budget: u64,
+    /// Realtime: states of live agents not in even by the next tick, which carried
+    /// their previous sample instead (the neighbours perceive it one step older than in
+    /// lockstep). A miss of the budget alone changes no trajectory; this does.
+    #[serde(default)]
+    pub stale_samples: u64,
+    pub stages: std::collections::BTreeMap<String, StageStats>,
+}
+
+/// The part of summary.json only a multi-process run has.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport {
+    pub mode: Mode,
+    pub run: String,
+    /// Wall time from the first tick to the last (s).
+    pub wall_s: f64,
+    pub steps_per_s: f64,
+    /// steps_per_s · dt: 1.0 is real time.
+    pub realtime_factor: f64,
+    /// From the clock's start (it is spawned first) to the first tick: how long every
+    /// agent took to start and announce itself (s).
+    #[serde(default)]
+    pub startup_s: f64,
+    pub live_at_end: usize,
+    /// Roster changes over the run.
+    pub roster_epoch: u64,
+    pub latency: LatencyReport,
+    pub faults: FaultReport,
+    /// The real-time settings the run was given.
+    #[serde(default)]
+    pub realtime: RealtimeSettings,
+}
+
+/// The real-time settings of a run (`--priority`, `--affinity`, `--mlockall`,
+/// `--budget`), as cyclictest's `-p`, `-a`, `-m`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RealtimeSettings {
+    /// The clock's SCHED_FIFO priority; null: the default policy (SCHED_OTHER).
+    pub priority: Option<u8>,
+    /// The agents' SCHED_FIFO priority; null: the default policy.
+    pub agent_priority: Option<u8>,
+    /// The CPUs the clock may run on (`0-1,3`); null: any.
+    pub affinity: Option<String>,
+    /// The CPUs the agents may run on; null: any.
+    pub agent_affinity: Option<String>,
+    /// Every process locked its memory (`mlockall`).
+    pub mlockall: bool,
+    /// A realtime state later than this after its tick was due is a deadline miss (ms).
+    pub budget_ms: f64,
+}
+
+/// What the clock counted of faults.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultReport {
+    pub kills: u64,
+    pub deaths: u64,
+    pub respawns: u64,
+    pub rejoins: u64,
+    /// Death → roster update (ms), over the deaths whose time is known.
+    pub detection_ms_max: Option<f64>,
+    pub detection_ms_p50: Option<f64>,
+    /// Rows that could not be written (a sample never arrived).
+    pub rows_lost: u64,
+    /// Agents that published a non-finite state.
+    #[serde(default)]
+    pub faulty: u64,
+    /// Samples or control messages refused (wrong secret, duplicate agent), counted once
+    /// per process.
+    #[serde(default)]
+    pub refused: u64,
+    /// Stalls: an agent silent past the stall timeout.
+    #[serde(default)]
+    pub stalls: u64,
+    /// Wall time the run spent waiting on stalled agents (s).
+    #[serde(default)]
+    pub stalled_s: f64,
+    /// Injected stalls carried out (`--stall`, `[[fault]]` kind "stall").
+    #[serde(default)]
+    pub frozen: u64,
+    /// Steps in which an agent was told to burn extra compute (`--slow`).
+    #[serde(default)]
+    pub slow_steps: u64,
+}

@@ -1,0 +1,236 @@
+//! What a spawned process is to do, as one typed value.
+//!
+//! `swarmrt run` starts each clock, agent and bridge process as
+//! `<exe> launched <label> <run>` with a [`Launch`] serialised in its environment
+//! ([`LAUNCH_VAR`]); the label and the run's name are only for `ps`. A process started by hand parses its flags into the same value. One definition
+//! serves both ways in, with one unit per quantity (durations are [`Duration`]s), so a
+//! renamed or retyped option breaks the build, not a run.
+
+use std::ops::Range;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use swarmrt_scenario::ScenarioSource;
+
+use crate::agent::AgentOptions;
+use crate::clock::ClockOptions;
+use crate::error::{Error, Result};
+
+/// The environment variable that carries a spawned process's [`Launch`], as JSON.
+pub const LAUNCH_VAR: &str = "SWARMRT_LAUNCH";
+
+/// One process of a run: which one, its scenario, and its options.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "process", rename_all = "snake_case")]
+pub enum Launch {
+    Clock(ClockLaunch),
+    Agent(AgentLaunch),
+    Bridge(BridgeLaunch),
+}
+
+/// The clock process.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClockLaunch {
+    pub scenario: ScenarioSource,
+    pub options: ClockOptions,
+    /// Started by `run`: the run directory exists already, and `run` cleans up.
+    pub supervised: bool,
+}
+
+/// One agent process.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentLaunch {
+    pub scenario: ScenarioSource,
+    pub options: AgentOptions,
+}
+
+/// The bridge process of one host.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BridgeLaunch {
+    pub scenario: ScenarioSource,
+    pub options: BridgeOptions,
+}
+
+/// Where a bridge meets the others over Zenoh.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Endpoint {
+    /// The clock's host: wait here for the other hosts (a Zenoh router).
+    Listen(String),
+    /// Every other host: connect to the clock host's bridge (a Zenoh client).
+    Connect(String),
+}
+
+/// How a bridge runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BridgeOptions {
+    pub run: String,
+    /// This host's number: 0 is the clock's; it is also the iceoryx2 domain.
+    pub host: u32,
+    /// The agents of this host.
+    pub ids: Range<usize>,
+    pub endpoint: Endpoint,
+    /// A Zenoh config file to start from (TLS, other transports); the endpoint and
+    /// scouting settings are applied on top.
+    pub zenoh_config: Option<PathBuf>,
+    /// A `Connect` that reaches nobody within this is an error.
+    pub connect_timeout: Duration,
+    /// The clock host's bridge restarted after a crash: the other hosts' states of the
+    /// ticks it missed are lost, so their agents leave the roster and rejoin.
+    pub rejoin: bool,
+    /// A listening bridge writes the endpoint it listens on here (with the port the
+    /// kernel picked for port 0), then a newline.
+    pub endpoint_file: Option<PathBuf>,
+}
+
+impl BridgeOptions {
+    pub fn new(run: &str, host: u32, ids: Range<usize>, endpoint: Endpoint) -> Self {
+        BridgeOptions {
+            run: run.to_string(),
+            host,
+            ids,
+            endpoint,
+            zenoh_config: None,
+            connect_timeout: Duration::from_secs(5),
+            rejoin: false,
+            endpoint_file: None,
+        }
+    }
+}
+
+impl Launch {
+    /// The run this process belongs to.
+    pub fn run(&self) -> &str {
+        match self {
+            Launch::Clock(c) => &c.options.run,
+            Launch::Agent(a) => &a.options.run,
+            Launch::Bridge(b) => &b.options.run,
+        }
+    }
+
+    /// What `ps` shows after `launched`, before the run's name: `clock`, `agent-3`,
+    /// `bridge-1`.
+    pub fn label(&self) -> String {
+        match self {
+            Launch::Clock(_) => "clock".into(),
+            Launch::Agent(a) => format!("agent-{}", a.options.id),
+            Launch::Bridge(b) => format!("bridge-{}", b.options.host),
+        }
+    }
+
+    /// The value as it travels in [`LAUNCH_VAR`].
+    pub fn to_json(&self) -> String {
+        // Plain data with string keys: serialising cannot fail.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    pub fn from_json(text: &str) -> Result<Launch> {
+        serde_json::from_str(text).map_err(|e| {
+            Error::Fault(format!(
+                "{LAUNCH_VAR} does not hold a launch of this build: {e}"
+            ))
+        })
+    }
+
+    /// The launch this process was started with, from [`LAUNCH_VAR`].
+    pub fn from_env() -> Result<Launch> {
+        match std::env::var(LAUNCH_VAR) {
+            Ok(text) => Launch::from_json(&text),
+            Err(_) => Err(Error::Fault(format!(
+                "{LAUNCH_VAR} is not set: `launched` is how `swarmrt run` starts its processes; start one by hand with `clock`, `agent` or `bridge`"
+            ))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::Misbehave;
+    use crate::rt::{CpuList, RtSettings};
+    use swarmrt_protocol::StallPolicy;
+    use swarmrt_scenario::{Fault, Kill, Mode, ScenarioFlags};
+
+    fn every_kind() -> Vec<Launch> {
+        let scenario = ScenarioSource {
+            spec: "runs/x/scenario.toml".into(),
+            flags: ScenarioFlags {
+                agents: Some(12),
+                seed: Some(7),
+                duration: Some(2.5),
+                init: Some("init.csv".into()),
+                kills: vec![Kill { agent: 3, at: 1.5 }],
+                kill_random: Some(0.5),
+                faults: vec![Fault::Slow {
+                    agent: 2,
+                    at: 1.0,
+                    duration: 0.5,
+                    extra_ms: 30.0,
+                }],
+                stall_random: Some((0.2, 1.0)),
+                slow_random: None,
+            },
+        };
+        let rt = RtSettings {
+            priority: Some(80),
+            affinity: Some("0-1".parse::<CpuList>().unwrap()),
+            mlockall: true,
+        };
+        let mut clock = ClockOptions::new("r-1", Mode::Fast, &PathBuf::from("runs/x"));
+        clock.stall_timeout = Some(Duration::from_millis(250));
+        clock.stall_policy = StallPolicy::Drop;
+        clock.respawn = true;
+        clock.budget = Some(Duration::from_micros(5_500));
+        clock.rt = rt.clone();
+        let mut agent = AgentOptions::new("r-1", 4);
+        agent.rejoin = true;
+        agent.misbehave = Some(Misbehave::Hang { at: 30, ms: 1500 });
+        agent.rt = rt;
+        agent.domain = 2;
+        let mut bridge = BridgeOptions::new(
+            "r-1",
+            1,
+            5..10,
+            Endpoint::Connect("tcp/127.0.0.1:7447".into()),
+        );
+        bridge.endpoint_file = Some("runs/x/.bridge-endpoint".into());
+        vec![
+            Launch::Clock(ClockLaunch {
+                scenario: scenario.clone(),
+                options: clock,
+                supervised: true,
+            }),
+            Launch::Agent(AgentLaunch {
+                scenario: scenario.clone(),
+                options: agent,
+            }),
+            Launch::Bridge(BridgeLaunch {
+                scenario,
+                options: bridge,
+            }),
+        ]
+    }
+
+    #[test]
+    fn every_launch_round_trips_through_its_text() {
+        for launch in every_kind() {
+            let back = Launch::from_json(&launch.to_json()).unwrap();
+            assert_eq!(back, launch, "{}", launch.to_json());
+        }
+    }
+
+    #[test]
+    fn a_launch_of_another_shape_is_refused_in_one_line() {
+        let e = Launch::from_json(r#"{"process":"clock","scenario":{}}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(LAUNCH_VAR) && !e.contains('\n'), "{e}");
+    }
+
+    #[test]
+    fn labels_name_the_process() {
+        let labels: Vec<String> = every_kind().iter().map(Launch::label).collect();
+        assert_eq!(labels, ["clock", "agent-4", "bridge-1"]);
+    }
+}
