@@ -390,7 +390,7 @@ pub fn execute_clock(launch: &ClockLaunch) -> Result<Summary> {
     // nobody else will remove the run's files: we are the last to leave.
     // SAFETY: as above.
     if !launch.supervised || unsafe { libc::getppid() } != parent {
-        transport::finish_run(&opts.run, Duration::from_secs(2))?;
+        transport::finish_run(&opts.run, swarmrt_protocol::Timeouts::DEFAULT.cleanup)?;
     }
     summary
 }

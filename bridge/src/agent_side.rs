@@ -16,8 +16,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, RecvTimeoutError};
+use swarmrt_protocol::Timeouts;
 use swarmrt_protocol::{Signal, TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP};
-use swarmrt_runtime::agent::BRIDGE_PATIENCE;
+
+/// How long this host waits for a lost clock-host bridge to come back.
+const BRIDGE_PATIENCE: std::time::Duration = Timeouts::DEFAULT.agent_bridge_patience;
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
 use swarmrt_runtime::wire::{monotonic_ns, WireEntry, WireTick};
@@ -122,7 +125,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())));
     drop((_down, _clock_host, _token, session));
     // The last process of this host's domain out removes its files.
-    let _ = transport::finish_domain(&opts.run, opts.host, Duration::from_secs(2));
+    let _ = transport::finish_domain(&opts.run, opts.host, Timeouts::DEFAULT.cleanup);
     result.and(up_result)
 }
 
@@ -295,7 +298,7 @@ fn down_loop(
 
 /// After a stop tick: until every agent seen on this host has exited (up to 2 s).
 fn wait_for_agents(ids: &Range<usize>, shared: &Shared) {
-    let until = Instant::now() + Duration::from_secs(2);
+    let until = Instant::now() + Timeouts::DEFAULT.bridge_linger;
     while Instant::now() < until {
         let alive = ids.clone().any(|j| {
             let pid = shared.pids[j].load(Ordering::SeqCst);

@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
-use swarmrt_protocol::{flags, Control, ControlMessage, TickEntry, TICK_STOP};
+use swarmrt_protocol::{flags, Control, ControlMessage, TickEntry, Timeouts, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
 use swarmrt_runtime::wire::{self, monotonic_ns, WireControl, WireSample};
@@ -36,10 +36,10 @@ enum Inbound {
 }
 
 /// How long after the last tick the bridge checks that the clock still exists.
-const CLOCK_SILENCE: Duration = Duration::from_millis(200);
+const CLOCK_SILENCE: Duration = Timeouts::DEFAULT.bridge_clock_silence;
 
 /// After the stop tick, how long the bridge waits for the other hosts' bridges to end.
-const LINGER: Duration = Duration::from_secs(2);
+const LINGER: Duration = Timeouts::DEFAULT.bridge_linger;
 
 pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     private_files();

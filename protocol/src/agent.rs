@@ -18,6 +18,7 @@ use swarmrt_agents::{
 use swarmrt_scenario::Scenario;
 
 use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP};
+use crate::timeouts::{ns, Timeouts};
 
 const MS: u64 = 1_000_000;
 
@@ -48,8 +49,8 @@ impl AgentConfig {
             pid,
             rejoin: false,
             startup_timeout_ns: 60_000 * MS,
-            clock_timeout_ns: 500 * MS,
-            announce_every_ns: 100 * MS,
+            clock_timeout_ns: ns(Timeouts::DEFAULT.agent_clock_silence),
+            announce_every_ns: ns(Timeouts::DEFAULT.agent_announce_every),
             token: 0,
         }
     }

@@ -6,6 +6,9 @@
 //!   deadlines and misses, kills, deaths, respawn, rejoin, stop, and the rows;
 //! - [`agent`]: [`AgentCore`], an agent's rules: announce, perceive a tick, catch up on
 //!   overslept ticks, rejoin, stop;
+//! - [`supervise`]: [`supervise::SupervisorCore`], the supervisor's rules: restarts,
+//!   partitions, stop escalation, wind-down;
+//! - [`timeouts`]: every timeout of a run's processes, in one [`Timeouts`];
 //! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping;
 //! - [`event`], [`report`]: what a run records of itself, as plain data (the shells
 //!   write it: `swarmrt-record`).
@@ -22,6 +25,8 @@ pub mod message;
 pub mod report;
 pub mod roster;
 pub mod rows;
+pub mod supervise;
+pub mod timeouts;
 
 pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply};
 pub use clock::{Action, ClockConfig, ClockCore, Measure, Poll, StallPolicy};
@@ -32,3 +37,4 @@ pub use message::{
 pub use report::Stage;
 pub use roster::Roster;
 pub use rows::AgentFrame;
+pub use timeouts::Timeouts;

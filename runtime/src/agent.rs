@@ -9,7 +9,8 @@ use std::time::Duration;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::sample::Sample;
 use swarmrt_agents::ControllerFactory;
-use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickEntry, TickReply};
+use swarmrt_protocol::timeouts::ns;
+use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickEntry, TickReply, Timeouts};
 use swarmrt_scenario::{init, InputError, Scenario};
 
 use crate::error::{Error, Result};
@@ -17,10 +18,6 @@ use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_mem
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes, Svc};
 use crate::wire::{entries, monotonic_ns, WireEntry, WireSample, WireTick};
-
-/// How long an agent whose ticks came through its host's bridge waits for a new bridge
-/// once that one is gone, before it exits as if the clock were gone.
-pub const BRIDGE_PATIENCE: Duration = Duration::from_secs(10);
 
 /// How an agent process ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -243,7 +240,7 @@ pub fn run_agent(
                     bridged,
                 } => {
                     // A lost bridge is a partition: a new one may come and bring ticks.
-                    let patient = bridged && silent_ns < BRIDGE_PATIENCE.as_nanos() as u64;
+                    let patient = bridged && silent_ns < ns(Timeouts::DEFAULT.agent_bridge_patience);
                     if clock_pid != 0 && pid_gone(clock_pid) && !patient {
                         return Err(Error::Fault(format!(
                             "agent {id}: the clock is gone (no tick for {} ms and its process {clock_pid} has exited)",

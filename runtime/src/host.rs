@@ -75,7 +75,7 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
         }
     }
     let (run, host) = (&h.agent.options.run, h.agent.options.domain);
-    let _ = transport::finish_domain(run, host, Duration::from_secs(2));
+    let _ = transport::finish_domain(run, host, swarmrt_protocol::Timeouts::DEFAULT.cleanup);
     if forwarded {
         return Ok(AgentExit::Interrupted);
     }

@@ -8,13 +8,14 @@
 //! `waitpid`, so deaths are seen at once. What a person sees of the run is an
 //! [`Observer`]'s business: the library prints nothing.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver};
-use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy};
+use swarmrt_protocol::supervise::{Child, Order, Sig, SupervisorConfig, SupervisorCore, WindDown};
+use swarmrt_protocol::timeouts::ns;
+use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy, Timeouts};
 use swarmrt_record::{
     create_run_dir, read_summary, recover_summary, write_resolved_scenario, Summary,
 };
@@ -185,14 +186,6 @@ pub struct Pids {
     pub bridges: std::collections::BTreeMap<u32, u32>,
 }
 
-/// What a child process of the supervisor is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Child {
-    Clock,
-    Agent(usize),
-    Bridge(u32),
-}
-
 /// What a person may want to see of a run while it goes. Every method has a default
 /// that does nothing.
 pub trait Observer {
@@ -252,7 +245,8 @@ fn kill(pid: u32, signal: i32) {
 /// Test hook: the agent id whose spawn fails.
 pub const FAIL_SPAWN_VAR: &str = "SWARMRT_TEST_FAIL_SPAWN";
 
-/// One running run, as the supervisor sees it.
+/// One running run, as the supervisor sees it: the rules are its [`SupervisorCore`];
+/// this shell spawns, signals, talks to the clock and shows.
 struct Supervision<'a> {
     scenario: &'a Scenario,
     opts: &'a RunOptions,
@@ -261,26 +255,20 @@ struct Supervision<'a> {
     /// The run's secret, handed to the clock and every agent.
     token: u64,
     pids: Pids,
-    who: HashMap<u32, Child>,
-    alive: usize,
-    bridges_alive: usize,
     /// Each host's agents (host 0 first) and the bridges' meeting point.
     blocks: Vec<std::ops::Range<usize>>,
     listen: String,
-    /// (when, host) of bridges to restart.
-    bridge_respawns: Vec<(Instant, u32)>,
-    clock_exit: Option<(i32, u64)>,
-    interrupted: bool,
-    stop_sent_at: Option<Instant>,
-    last_stop: Option<Instant>,
-    clock_killed: bool,
-    last_step: u64,
-    /// (when, agent) of pending restarts.
-    respawns: Vec<(Instant, usize)>,
+    core: SupervisorCore,
 }
 
 impl<'a> Supervision<'a> {
     fn new(scenario: &'a Scenario, opts: &'a RunOptions, run: &str, scenario_file: &Path) -> Self {
+        let core = SupervisorCore::new(SupervisorConfig {
+            respawn_ns: opts.respawn.map(ns),
+            kill_clock_at_step: opts.kill_clock_at.map(|t| first_step_at(t, scenario.dt)),
+            scheduled_kills: scenario.kills.iter().map(|k| k.agent).collect(),
+            timeouts: Timeouts::DEFAULT,
+        });
         Supervision {
             scenario,
             opts,
@@ -291,19 +279,9 @@ impl<'a> Supervision<'a> {
                 supervisor: std::process::id(),
                 ..Pids::default()
             },
-            who: HashMap::new(),
-            alive: 0,
-            bridges_alive: 0,
             blocks: opts.hosts.blocks(scenario.agents),
             listen: String::new(),
-            bridge_respawns: Vec::new(),
-            clock_exit: None,
-            interrupted: false,
-            stop_sent_at: None,
-            last_stop: None,
-            clock_killed: false,
-            last_step: 0,
-            respawns: Vec::new(),
+            core,
         }
     }
 
@@ -364,17 +342,19 @@ impl<'a> Supervision<'a> {
         })
     }
 
-    /// Starts the bridge of `host`.
-    fn start_bridge(&mut self, host: u32, rejoin: bool) -> Result<()> {
-        let pid = spawn(
-            &self.opts.exe,
-            &self.bridge_launch(host, rejoin),
-            Some(self.token),
-        )?;
-        self.who.insert(pid, Child::Bridge(host));
-        self.pids.bridges.insert(host, pid);
-        self.bridges_alive += 1;
-        Ok(())
+    /// Starts (or restarts) `child`, and tells the core.
+    fn start_child(&mut self, child: Child, rejoin: bool) -> Result<u32> {
+        let launch = match child {
+            Child::Clock => self.clock_launch(),
+            Child::Agent(id) => self.agent_launch(id, rejoin),
+            Child::Bridge(host) => self.bridge_launch(host, rejoin),
+        };
+        let pid = spawn(&self.opts.exe, &launch, Some(self.token))?;
+        self.core.started(child, pid);
+        self.pids.clock = self.core.clock_pid().unwrap_or(0);
+        self.pids.agents = self.core.agent_pids().clone();
+        self.pids.bridges = self.core.bridge_pids().clone();
+        Ok(pid)
     }
 
     /// What the clock's process is to do.
@@ -397,38 +377,32 @@ impl<'a> Supervision<'a> {
         })
     }
 
-    /// Starts the clock and every agent. If any fails to start, the ones started are
-    /// stopped before the error returns.
+    /// Starts the clock, the bridges and every agent. If any fails to start, the ones
+    /// started are killed before the error returns.
     fn start(&mut self) -> Result<()> {
-        let token = Some(self.token);
-        self.pids.clock = spawn(&self.opts.exe, &self.clock_launch(), token)?;
-        self.who.insert(self.pids.clock, Child::Clock);
+        let started = self.start_all();
+        if started.is_err() {
+            for (pid, _) in self.core.processes() {
+                kill(pid, libc::SIGKILL);
+            }
+        }
+        started
+    }
+
+    fn start_all(&mut self) -> Result<()> {
+        self.start_child(Child::Clock, false)?;
         match &self.opts.hosts {
             Hosts::One => {}
             Hosts::Local { k } => {
-                let listening = self
-                    .start_bridge(0, false)
-                    .and_then(|()| read_endpoint(&self.opts.out, self.pids.bridges[&0]));
-                match listening {
-                    Ok(endpoint) => self.listen = endpoint,
-                    Err(e) => {
-                        self.kill_all();
-                        return Err(e);
-                    }
-                }
+                let bridge = self.start_child(Child::Bridge(0), false)?;
+                self.listen = read_endpoint(&self.opts.out, bridge)?;
                 for host in 1..*k as u32 {
-                    if let Err(e) = self.start_bridge(host, false) {
-                        self.kill_all();
-                        return Err(e);
-                    }
+                    self.start_child(Child::Bridge(host), false)?;
                 }
             }
             Hosts::Remote { listen, .. } => {
                 self.listen = listen.clone();
-                if let Err(e) = self.start_bridge(0, false) {
-                    self.kill_all();
-                    return Err(e);
-                }
+                self.start_child(Child::Bridge(0), false)?;
             }
         }
         // Test hook: the spawn of this agent fails, as a fork would at a process limit.
@@ -436,183 +410,80 @@ impl<'a> Supervision<'a> {
             .ok()
             .and_then(|v| v.parse::<usize>().ok());
         let local: Vec<usize> = self.blocks.iter().flat_map(|b| b.clone()).collect();
-        for &id in &local {
-            let spawned = if fail_at == Some(id) {
-                Err(Error::Fault(format!(
+        for id in local {
+            if fail_at == Some(id) {
+                return Err(Error::Fault(format!(
                     "cannot start agent {id} ({FAIL_SPAWN_VAR})"
-                )))
-            } else {
-                spawn(&self.opts.exe, &self.agent_launch(id, false), token)
-            };
-            match spawned {
-                Ok(pid) => {
-                    self.pids.agents.insert(id, pid);
-                    self.who.insert(pid, Child::Agent(id));
-                }
-                Err(e) => {
-                    self.kill_all();
-                    return Err(e);
-                }
+                )));
             }
+            self.start_child(Child::Agent(id), false)?;
         }
-        self.alive = local.len();
         Ok(())
     }
 
-    fn kill_all(&self) {
-        for &pid in self.who.keys() {
-            kill(pid, libc::SIGKILL);
-        }
-    }
-
-    /// A child exited.
-    fn on_exit(&mut self, (pid, code, at): Exit, tell: &impl Fn(Control), ui: &mut dyn Observer) {
-        match self.who.get(&pid).copied() {
-            Some(Child::Clock) => self.clock_exit = Some((code, at)),
-            Some(Child::Bridge(host)) => {
-                self.bridges_alive -= 1;
-                if !self.interrupted {
-                    // A partition: the clock hears of it from the clock host's bridge
-                    // (or, if that one died, from its successor). A new bridge lets the
-                    // host's agents rejoin.
-                    ui.bridge_lost(host, pid, code);
-                    let after = Duration::from_millis(200);
-                    self.bridge_respawns.push((Instant::now() + after, host));
-                }
+    /// Carries out what the core ordered, and what that makes it order in turn.
+    fn carry_out(&mut self, tell: &impl Fn(Control), ui: &mut dyn Observer) {
+        loop {
+            let orders = self.core.take_orders();
+            if orders.is_empty() {
+                return;
             }
-            Some(Child::Agent(id)) => {
-                self.alive -= 1;
-                // Tell the clock at once: it leaves the roster from the next step.
-                tell(Control::Dead {
-                    agent: id as u32,
-                    pid,
-                    exited_ns: at,
-                });
-                if let Some(after) = self.opts.respawn.filter(|_| !self.interrupted) {
-                    self.respawns.push((Instant::now() + after, id));
+            for order in orders {
+                match order {
+                    Order::Tell(c) => tell(c),
+                    Order::Signal { pid, sig } => kill(pid, signal_number(sig)),
+                    Order::AgentLost { id, pid, code } => ui.agent_lost(id, pid, code),
+                    Order::BridgeLost { host, pid, code } => ui.bridge_lost(host, pid, code),
+                    Order::Restart { child, rejoin } => match self.start_child(child, rejoin) {
+                        // Kept current for whoever injects faults by hand.
+                        Ok(_) => {
+                            let _ = write_pids(&self.opts.out, &self.pids);
+                        }
+                        Err(e) => {
+                            let id = match child {
+                                Child::Agent(id) => id,
+                                Child::Bridge(host) => self.blocks[host as usize].start,
+                                Child::Clock => 0,
+                            };
+                            ui.respawn_failed(id, &e);
+                        }
+                    },
                 }
-                // A scheduled kill is the clock's doing, not news.
-                let scheduled = code == 128 + libc::SIGKILL
-                    && self.scenario.kills.iter().any(|k| k.agent == id);
-                if code != 0 && !self.interrupted && !scheduled {
-                    ui.agent_lost(id, pid, code);
-                }
-            }
-            None => {}
-        }
-    }
-
-    /// Restarts the agents and bridges whose respawn is due.
-    fn respawn_due(&mut self, tell: &impl Fn(Control), ui: &mut dyn Observer) {
-        let now = Instant::now();
-        let bridges: Vec<u32> = self
-            .bridge_respawns
-            .iter()
-            .filter(|(when, _)| *when <= now)
-            .map(|(_, h)| *h)
-            .collect();
-        self.bridge_respawns.retain(|(when, _)| *when > now);
-        for host in bridges {
-            match self.start_bridge(host, host == 0) {
-                Ok(()) => {
-                    let _ = write_pids(&self.opts.out, &self.pids);
-                }
-                Err(e) => ui.respawn_failed(self.blocks[host as usize].start, &e),
-            }
-        }
-        let due: Vec<usize> = self
-            .respawns
-            .iter()
-            .filter(|(when, _)| *when <= now)
-            .map(|(_, id)| *id)
-            .collect();
-        self.respawns.retain(|(when, _)| *when > now);
-        for id in due {
-            match spawn(
-                &self.opts.exe,
-                &self.agent_launch(id, true),
-                Some(self.token),
-            ) {
-                Ok(pid) => {
-                    self.who.insert(pid, Child::Agent(id));
-                    self.pids.agents.insert(id, pid);
-                    // Kept current for whoever injects faults by hand.
-                    let _ = write_pids(&self.opts.out, &self.pids);
-                    self.alive += 1;
-                    tell(Control::Respawned {
-                        agent: id as u32,
-                        pid,
-                    });
-                }
-                Err(e) => ui.respawn_failed(id, &e),
             }
         }
     }
 
-    /// The clock reported a step.
-    fn on_progress(&mut self, p: &Progress, ui: &mut dyn Observer) {
-        self.last_step = p.step;
-        if let Some(t) = self.opts.kill_clock_at {
-            if !self.clock_killed && p.step as f64 * self.scenario.dt >= t {
-                kill(self.pids.clock, libc::SIGKILL);
-                self.clock_killed = true;
+    /// The clock is gone: waits, as the core says, for every other process to exit.
+    fn wind_down(&mut self, reaper: &Receiver<Exit>, tell: &impl Fn(Control)) {
+        loop {
+            let now = monotonic_ns();
+            let until = match self.core.wind_down(now) {
+                WindDown::Done => return,
+                WindDown::Wait { until } => until,
+            };
+            self.carry_out(tell, &mut Quiet);
+            let wait = Duration::from_nanos(until.saturating_sub(now));
+            if let Ok((pid, code, at)) = reaper.recv_timeout(wait) {
+                self.core.on_exit(pid, code, at, monotonic_ns());
             }
-        }
-        ui.progress(p);
-    }
-
-    /// Ctrl-C: ask the clock to stop (again every 100 ms: a clock still starting may
-    /// not listen yet); kill it if it has not stopped within 0.8 s.
-    fn on_stop_signal(&mut self, tell: &impl Fn(Control)) {
-        let first = *self.stop_sent_at.get_or_insert_with(Instant::now);
-        if !self.interrupted
-            || self
-                .last_stop
-                .is_none_or(|t| t.elapsed() > Duration::from_millis(100))
-        {
-            self.interrupted = true;
-            tell(Control::Stop);
-            self.last_stop = Some(Instant::now());
-        }
-        if first.elapsed() > Duration::from_millis(800) {
-            kill(self.pids.clock, libc::SIGKILL);
         }
     }
+}
 
-    /// The clock is gone: agents were told to stop (or notice a dead clock on their
-    /// own); give them 2 s, then force. Returns when the last agent exited.
-    fn wind_down(&mut self, reaper: &Receiver<Exit>) -> u64 {
-        if self.interrupted {
-            // Agents still starting never saw a tick, so no stop tick either.
-            for pid in self.pids.agents.values().chain(self.pids.bridges.values()) {
-                kill(*pid, libc::SIGTERM);
-            }
-        }
-        let deadline = Instant::now() + Duration::from_secs(2);
-        let mut gone_ns = monotonic_ns();
-        let mut forced = false;
-        while self.alive + self.bridges_alive > 0 {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let wait = if forced { Duration::from_secs(1) } else { left };
-            match reaper.recv_timeout(wait) {
-                Ok((pid, _, at)) => match self.who.get(&pid) {
-                    Some(Child::Agent(_)) => {
-                        self.alive -= 1;
-                        gone_ns = at;
-                    }
-                    Some(Child::Bridge(_)) => self.bridges_alive -= 1,
-                    _ => {}
-                },
-                Err(_) if forced => break,
-                Err(_) => {
-                    for pid in self.pids.agents.values().chain(self.pids.bridges.values()) {
-                        kill(*pid, libc::SIGKILL);
-                    }
-                    forced = true;
-                }
-            }
-        }
-        gone_ns
+/// The first step whose sim time reaches `t`.
+fn first_step_at(t: f64, dt: f64) -> u64 {
+    let mut k = (t / dt).floor().max(0.0) as u64;
+    k = k.saturating_sub(1);
+    while (k as f64) * dt < t {
+        k += 1;
+    }
+    k
+}
+
+fn signal_number(sig: Sig) -> i32 {
+    match sig {
+        Sig::Term => libc::SIGTERM,
+        Sig::Kill => libc::SIGKILL,
     }
 }
 
@@ -666,12 +537,12 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     };
     if let Err(e) = sup.start() {
         // The ones started were SIGKILLed: reap them, then remove what they left.
-        for _ in 0..sup.who.len() {
+        for _ in 0..sup.core.processes().count() {
             // SAFETY: waitpid on our own children; no status wanted.
             unsafe { libc::waitpid(-1, std::ptr::null_mut(), libc::WNOHANG) };
         }
         drop((progress, to_clock, services, node));
-        let _ = transport::finish_run(&run, Duration::from_secs(1));
+        let _ = transport::finish_run(&run, Timeouts::DEFAULT.cleanup);
         return Err(e);
     }
     let reaper = spawn_reaper();
@@ -679,36 +550,39 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     ui.started(&sup.pids);
 
     let ticker = channel::tick(Duration::from_millis(10));
-    while sup.clock_exit.is_none() {
+    while sup.core.clock_exit().is_none() {
         channel::select! {
             recv(reaper) -> msg => match msg {
-                Ok(exit) => sup.on_exit(exit, &tell, ui),
+                Ok((pid, code, at)) => sup.core.on_exit(pid, code, at, monotonic_ns()),
                 Err(_) => break,
             },
             recv(ticker) -> _ => {
-                sup.respawn_due(&tell, ui);
+                sup.core.on_tick(monotonic_ns());
                 let mut newest = None;
                 while let Ok(Some(p)) = progress.receive() {
                     newest = Some(p.0);
                 }
                 if let Some(p) = newest {
-                    sup.on_progress(&p, ui);
+                    sup.core.on_progress(p.step);
+                    ui.progress(&p);
                 }
             }
         }
         if stop.load(Ordering::SeqCst) {
-            if !sup.interrupted {
+            if !sup.core.interrupted() {
                 ui.interrupted();
             }
-            sup.on_stop_signal(&tell);
+            sup.core.on_stop_signal(monotonic_ns());
         }
+        sup.carry_out(&tell, ui);
     }
     ui.finished();
-    let agents_gone_ns = sup.wind_down(&reaper);
+    sup.wind_down(&reaper, &tell);
+    let agents_gone_ns = sup.core.agents_gone_ns();
     // Respawned pids; a full disk must not hide what the clock reports.
     let _ = write_pids(&opts.out, &sup.pids);
     drop((progress, to_clock, services, node));
-    let leftovers = transport::finish_run(&run, Duration::from_secs(1))?;
+    let leftovers = transport::finish_run(&run, Timeouts::DEFAULT.cleanup)?;
     conclude(sup, agents_gone_ns, leftovers)
 }
 
@@ -719,18 +593,18 @@ fn conclude(
     leftovers: Vec<PathBuf>,
 ) -> Result<RunReport> {
     let opts = sup.opts;
-    let clock_exit = sup.clock_exit.map(|(code, _)| code);
+    let clock_exit = sup.core.clock_exit().map(|(code, _)| code);
     // The clock ended the run early (every agent dead, the disk full, agents that
     // never started) and has said why on stderr; its summary records it too.
     if clock_exit == Some(1) {
         return Err(Error::Reported);
     }
-    if let Some((code, died_ns)) = sup.clock_exit.filter(|(c, _)| *c != 0 && *c != 130) {
+    if let Some((code, died_ns)) = sup.core.clock_exit().filter(|(c, _)| *c != 0 && *c != 130) {
         // The clock died: keep what it wrote, and say so.
         let after_ms = agents_gone_ns.saturating_sub(died_ns) as f64 / 1e6;
         let fault = format!(
             "the clock died (exit {code}) near step {}; every agent had exited {after_ms:.0} ms after it",
-            sup.last_step
+            sup.core.last_step()
         );
         if !opts.out.join("summary.json").exists() {
             let engine = format!("run {}", opts.mode.name());
@@ -749,7 +623,7 @@ fn conclude(
     Ok(RunReport {
         summary: read_summary(&opts.out)?,
         pids: sup.pids,
-        interrupted: sup.interrupted,
+        interrupted: sup.core.interrupted(),
         leftovers,
         clock_exit,
     })

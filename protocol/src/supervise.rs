@@ -1,0 +1,601 @@
+//! The supervisor's rules (`swarmrt run` itself), as a pure state machine.
+//!
+//! The shell spawns processes, reaps them with `waitpid`, sends signals and control
+//! messages and shows progress. It tells the core what happened, stamped with the time
+//! ([`SupervisorCore::started`], [`SupervisorCore::on_exit`], [`SupervisorCore::on_tick`],
+//! [`SupervisorCore::on_stop_signal`], ...), and carries out the [`Order`]s it queues.
+//! The rules live here:
+//! - a dead agent is reported to the clock at once, and restarted after the respawn
+//!   delay if there is one;
+//! - an agent's exit is a scheduled kill (the clock's doing), a stop, or a loss to show;
+//! - a dead bridge is a partition: a new one starts [`Timeouts::bridge_respawn`] later;
+//! - Ctrl-C: the stop is repeated every [`Timeouts::stop_resend`] and the clock killed
+//!   after [`Timeouts::stop_kill`];
+//! - once the clock is gone the others get [`Timeouts::wind_down`] to exit, then are
+//!   SIGKILLed and reaped for [`Timeouts::wind_down_forced`] more.
+
+use std::collections::BTreeMap;
+
+use crate::message::Control;
+use crate::timeouts::{ns, Timeouts};
+
+/// The exit code of a process that SIGKILL ended.
+pub const KILLED: i32 = 128 + 9;
+
+/// A process of a run, as the supervisor knows it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Child {
+    Clock,
+    Agent(usize),
+    Bridge(u32),
+}
+
+/// A signal the core asks the shell to send.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sig {
+    Term,
+    Kill,
+}
+
+/// What the core asks the shell to do.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Order {
+    /// Send this control message to the clock.
+    Tell(Control),
+    /// Start this child again; report with [`SupervisorCore::started`] (or leave it).
+    Restart { child: Child, rejoin: bool },
+    /// Signal process `pid`.
+    Signal { pid: u32, sig: Sig },
+    /// Show that agent `id` (process `pid`) exited with `code` on its own.
+    AgentLost { id: usize, pid: u32, code: i32 },
+    /// Show that the bridge of `host` exited with `code`: a partition, healed by a new one.
+    BridgeLost { host: u32, pid: u32, code: i32 },
+}
+
+/// How an agent's exit reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AgentExit {
+    /// SIGKILLed by a kill the scenario schedules: the clock did it, and knows.
+    Scheduled,
+    /// Exited with 0, or during a stop: nothing to report.
+    Quiet,
+    /// Died on its own, or killed by someone else: show it.
+    Lost,
+}
+
+/// The rule behind [`AgentExit`]: a SIGKILL of an agent with a scheduled kill is the
+/// clock's; any other non-zero exit outside a stop is news.
+pub fn classify(code: i32, scheduled: bool, stopping: bool) -> AgentExit {
+    if code == KILLED && scheduled {
+        AgentExit::Scheduled
+    } else if code == 0 || stopping {
+        AgentExit::Quiet
+    } else {
+        AgentExit::Lost
+    }
+}
+
+/// What the supervisor of one run is told at its start.
+#[derive(Clone, Debug, Default)]
+pub struct SupervisorConfig {
+    /// Restart a dead agent this long after its death (ns).
+    pub respawn_ns: Option<u64>,
+    /// SIGKILL the clock once the clock reports this step (fault injection).
+    pub kill_clock_at_step: Option<u64>,
+    /// Agents the scenario kills on schedule.
+    pub scheduled_kills: Vec<usize>,
+    pub timeouts: Timeouts,
+}
+
+/// Where the wind-down stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WindDown {
+    /// Wait for exits until `until` (ns), then call [`SupervisorCore::wind_down`] again.
+    Wait { until: u64 },
+    /// Every process is gone, or the forced wait is over.
+    Done,
+}
+
+/// The supervisor of one run, without I/O.
+#[derive(Clone, Debug)]
+pub struct SupervisorCore {
+    cfg: SupervisorConfig,
+    /// The live processes.
+    who: BTreeMap<u32, Child>,
+    agents: BTreeMap<usize, u32>,
+    bridges: BTreeMap<u32, u32>,
+    alive: usize,
+    bridges_alive: usize,
+    clock: Option<u32>,
+    clock_exit: Option<(i32, u64)>,
+    /// (when, child) of restarts to come.
+    restarts: Vec<(u64, Child)>,
+    interrupted: bool,
+    stop_first: Option<u64>,
+    stop_last: Option<u64>,
+    clock_killed: bool,
+    last_step: u64,
+    /// The wind-down's deadline and whether it forced the stragglers already.
+    winding: Option<(u64, bool)>,
+    /// When the last agent exited.
+    agents_gone_ns: u64,
+    orders: Vec<Order>,
+}
+
+impl SupervisorCore {
+    pub fn new(cfg: SupervisorConfig) -> Self {
+        SupervisorCore {
+            cfg,
+            who: BTreeMap::new(),
+            agents: BTreeMap::new(),
+            bridges: BTreeMap::new(),
+            alive: 0,
+            bridges_alive: 0,
+            clock: None,
+            clock_exit: None,
+            restarts: Vec::new(),
+            interrupted: false,
+            stop_first: None,
+            stop_last: None,
+            clock_killed: false,
+            last_step: 0,
+            winding: None,
+            agents_gone_ns: 0,
+            orders: Vec::new(),
+        }
+    }
+
+    /// `child` runs as process `pid` (a first start or a restart). A restarted agent is
+    /// announced to the clock, so that it accepts the new process.
+    pub fn started(&mut self, child: Child, pid: u32) {
+        self.who.insert(pid, child);
+        match child {
+            Child::Clock => self.clock = Some(pid),
+            Child::Agent(id) => {
+                if self.agents.insert(id, pid).is_some() {
+                    self.orders.push(Order::Tell(Control::Respawned {
+                        agent: id as u32,
+                        pid,
+                    }));
+                }
+                self.alive += 1;
+            }
+            Child::Bridge(host) => {
+                self.bridges.insert(host, pid);
+                self.bridges_alive += 1;
+            }
+        }
+    }
+
+    /// Process `pid` exited with `code` at `at` (ns); `now` is the supervisor's time.
+    pub fn on_exit(&mut self, pid: u32, code: i32, at: u64, now: u64) {
+        let Some(child) = self.who.remove(&pid) else {
+            return;
+        };
+        match child {
+            Child::Clock => self.clock_exit = Some((code, at)),
+            Child::Bridge(host) => {
+                self.bridges_alive -= 1;
+                if !self.interrupted && self.winding.is_none() {
+                    self.orders.push(Order::BridgeLost { host, pid, code });
+                    let when = now + ns(self.cfg.timeouts.bridge_respawn);
+                    self.restarts.push((when, child));
+                }
+            }
+            Child::Agent(id) => {
+                self.alive -= 1;
+                self.agents_gone_ns = at;
+                if self.winding.is_some() {
+                    return;
+                }
+                // The clock drops it from the roster from the next step.
+                self.orders.push(Order::Tell(Control::Dead {
+                    agent: id as u32,
+                    pid,
+                    exited_ns: at,
+                }));
+                if let Some(after) = self.cfg.respawn_ns.filter(|_| !self.interrupted) {
+                    self.restarts.push((now + after, child));
+                }
+                let scheduled = self.cfg.scheduled_kills.contains(&id);
+                if classify(code, scheduled, self.interrupted) == AgentExit::Lost {
+                    self.orders.push(Order::AgentLost { id, pid, code });
+                }
+            }
+        }
+    }
+
+    /// Time passes: restarts that are due. A new bridge of the clock's host rejoins (the
+    /// other hosts' states of the ticks it missed are lost).
+    pub fn on_tick(&mut self, now: u64) {
+        let (due, later): (Vec<_>, Vec<_>) =
+            self.restarts.drain(..).partition(|(when, _)| *when <= now);
+        self.restarts = later;
+        for (_, child) in due {
+            let rejoin = match child {
+                Child::Agent(_) => true,
+                Child::Bridge(host) => host == 0,
+                Child::Clock => continue,
+            };
+            self.orders.push(Order::Restart { child, rejoin });
+        }
+    }
+
+    /// The clock reported step `step`.
+    pub fn on_progress(&mut self, step: u64) {
+        self.last_step = step;
+        if let (Some(at), Some(pid)) = (self.cfg.kill_clock_at_step, self.clock) {
+            if !self.clock_killed && step >= at {
+                self.orders.push(Order::Signal {
+                    pid,
+                    sig: Sig::Kill,
+                });
+                self.clock_killed = true;
+            }
+        }
+    }
+
+    /// Ctrl-C (or SIGTERM) is in force at `now`: call on every turn of the loop while it
+    /// is, until the clock has exited.
+    pub fn on_stop_signal(&mut self, now: u64) {
+        let t = self.cfg.timeouts;
+        let first = *self.stop_first.get_or_insert(now);
+        let resend = self
+            .stop_last
+            .is_none_or(|last| now.saturating_sub(last) > ns(t.stop_resend));
+        if !self.interrupted || resend {
+            self.interrupted = true;
+            self.orders.push(Order::Tell(Control::Stop));
+            self.stop_last = Some(now);
+        }
+        if now.saturating_sub(first) > ns(t.stop_kill) {
+            if let Some(pid) = self.clock {
+                self.orders.push(Order::Signal {
+                    pid,
+                    sig: Sig::Kill,
+                });
+            }
+        }
+    }
+
+    /// The clock is gone: how the others' exit is waited for. The first call starts
+    /// the wind-down (after a stop, agents still starting never saw a tick, so they are
+    /// sent SIGTERM); call again at each `until` or exit.
+    pub fn wind_down(&mut self, now: u64) -> WindDown {
+        let t = self.cfg.timeouts;
+        let (deadline, forced) = match self.winding {
+            Some(w) => w,
+            None => {
+                if self.interrupted {
+                    self.signal_others(Sig::Term);
+                }
+                let w = (now + ns(t.wind_down), false);
+                self.winding = Some(w);
+                w
+            }
+        };
+        if self.alive + self.bridges_alive == 0 {
+            return WindDown::Done;
+        }
+        if now < deadline {
+            return WindDown::Wait { until: deadline };
+        }
+        if forced {
+            return WindDown::Done;
+        }
+        self.signal_others(Sig::Kill);
+        let until = now + ns(t.wind_down_forced);
+        self.winding = Some((until, true));
+        WindDown::Wait { until }
+    }
+
+    /// Signals every live agent and bridge.
+    fn signal_others(&mut self, sig: Sig) {
+        for (&pid, child) in &self.who {
+            if *child != Child::Clock {
+                self.orders.push(Order::Signal { pid, sig });
+            }
+        }
+    }
+
+    /// The orders queued since the last call, in order.
+    pub fn take_orders(&mut self) -> Vec<Order> {
+        std::mem::take(&mut self.orders)
+    }
+
+    /// Every live process, with its child.
+    pub fn processes(&self) -> impl Iterator<Item = (u32, Child)> + '_ {
+        self.who.iter().map(|(pid, child)| (*pid, *child))
+    }
+
+    /// Agent id → its current process.
+    pub fn agent_pids(&self) -> &BTreeMap<usize, u32> {
+        &self.agents
+    }
+
+    /// Host → its bridge's current process.
+    pub fn bridge_pids(&self) -> &BTreeMap<u32, u32> {
+        &self.bridges
+    }
+
+    /// The clock's process, once started.
+    pub fn clock_pid(&self) -> Option<u32> {
+        self.clock
+    }
+
+    /// The clock's exit code and time, once it exited.
+    pub fn clock_exit(&self) -> Option<(i32, u64)> {
+        self.clock_exit
+    }
+
+    pub fn interrupted(&self) -> bool {
+        self.interrupted
+    }
+
+    /// The last step the clock reported.
+    pub fn last_step(&self) -> u64 {
+        self.last_step
+    }
+
+    /// When the last agent exited (ns).
+    pub fn agents_gone_ns(&self) -> u64 {
+        self.agents_gone_ns
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    /// A clock (pid 10), agents 0..3 (pids 100..103) and, with `bridges`, bridges of
+    /// hosts 0 and 1 (pids 200, 201).
+    fn core(cfg: SupervisorConfig, bridges: bool) -> SupervisorCore {
+        let mut c = SupervisorCore::new(cfg);
+        c.started(Child::Clock, 10);
+        for id in 0..3 {
+            c.started(Child::Agent(id), 100 + id as u32);
+        }
+        if bridges {
+            c.started(Child::Bridge(0), 200);
+            c.started(Child::Bridge(1), 201);
+        }
+        assert!(c.take_orders().is_empty(), "a first start is no news");
+        c
+    }
+
+    fn respawning(after_ms: u64) -> SupervisorConfig {
+        SupervisorConfig {
+            respawn_ns: Some(after_ms * MS),
+            ..SupervisorConfig::default()
+        }
+    }
+
+    #[test]
+    fn a_dead_agent_is_told_at_once_and_restarted_after_the_delay() {
+        let mut c = core(respawning(500), false);
+        c.on_exit(101, KILLED, 7 * MS, 8 * MS);
+        assert_eq!(
+            c.take_orders(),
+            vec![
+                Order::Tell(Control::Dead {
+                    agent: 1,
+                    pid: 101,
+                    exited_ns: 7 * MS
+                }),
+                Order::AgentLost {
+                    id: 1,
+                    pid: 101,
+                    code: KILLED
+                },
+            ]
+        );
+        c.on_tick(507 * MS);
+        assert!(c.take_orders().is_empty(), "not before the delay");
+        c.on_tick(508 * MS);
+        assert_eq!(
+            c.take_orders(),
+            vec![Order::Restart {
+                child: Child::Agent(1),
+                rejoin: true
+            }]
+        );
+        c.started(Child::Agent(1), 111);
+        assert_eq!(
+            c.take_orders(),
+            vec![Order::Tell(Control::Respawned { agent: 1, pid: 111 })]
+        );
+        assert_eq!(c.agent_pids()[&1], 111);
+    }
+
+    #[test]
+    fn without_respawn_a_dead_agent_stays_dead() {
+        let mut c = core(SupervisorConfig::default(), false);
+        c.on_exit(100, 1, MS, MS);
+        c.on_tick(3_600_000 * MS);
+        assert!(!c
+            .take_orders()
+            .iter()
+            .any(|o| matches!(o, Order::Restart { .. })));
+    }
+
+    #[test]
+    fn exits_are_classified_by_code_schedule_and_stop() {
+        assert_eq!(classify(KILLED, true, false), AgentExit::Scheduled);
+        assert_eq!(classify(KILLED, false, false), AgentExit::Lost);
+        assert_eq!(classify(1, true, false), AgentExit::Lost);
+        assert_eq!(classify(0, false, false), AgentExit::Quiet);
+        assert_eq!(classify(143, false, true), AgentExit::Quiet);
+    }
+
+    #[test]
+    fn a_scheduled_kill_is_not_shown_as_a_loss() {
+        let cfg = SupervisorConfig {
+            scheduled_kills: vec![2],
+            ..SupervisorConfig::default()
+        };
+        let mut c = core(cfg, false);
+        c.on_exit(102, KILLED, MS, MS);
+        let orders = c.take_orders();
+        assert!(matches!(
+            orders[..],
+            [Order::Tell(Control::Dead { agent: 2, .. })]
+        ));
+    }
+
+    #[test]
+    fn a_dead_bridge_is_a_partition_healed_after_the_bridge_respawn() {
+        let mut c = core(SupervisorConfig::default(), true);
+        c.on_exit(200, KILLED, 5 * MS, 5 * MS);
+        c.on_exit(201, KILLED, 5 * MS, 5 * MS);
+        assert_eq!(
+            c.take_orders(),
+            vec![
+                Order::BridgeLost {
+                    host: 0,
+                    pid: 200,
+                    code: KILLED
+                },
+                Order::BridgeLost {
+                    host: 1,
+                    pid: 201,
+                    code: KILLED
+                },
+            ]
+        );
+        c.on_tick(204 * MS);
+        assert!(c.take_orders().is_empty());
+        c.on_tick(205 * MS);
+        assert_eq!(
+            c.take_orders(),
+            vec![
+                Order::Restart {
+                    child: Child::Bridge(0),
+                    rejoin: true
+                },
+                Order::Restart {
+                    child: Child::Bridge(1),
+                    rejoin: false
+                },
+            ],
+            "only the clock host's successor rejoins"
+        );
+    }
+
+    #[test]
+    fn a_stop_is_resent_every_100_ms_and_the_clock_killed_after_800_ms() {
+        let mut c = core(respawning(100), false);
+        let mut stops = 0;
+        let mut kills = 0;
+        for t in (0..=900).step_by(10) {
+            c.on_stop_signal(1_000 * MS + t * MS);
+            for o in c.take_orders() {
+                match o {
+                    Order::Tell(Control::Stop) => stops += 1,
+                    Order::Signal {
+                        pid: 10,
+                        sig: Sig::Kill,
+                    } => kills += 1,
+                    other => panic!("{other:?}"),
+                }
+            }
+        }
+        assert_eq!(stops, 9, "at 0, 110, 220, ... 880 ms");
+        assert!(kills >= 1 && c.interrupted());
+        // During a stop a dead agent is not restarted, and its exit is no news.
+        c.on_exit(100, 143, 2_000 * MS, 2_000 * MS);
+        c.on_tick(9_000 * MS);
+        assert_eq!(
+            c.take_orders(),
+            vec![Order::Tell(Control::Dead {
+                agent: 0,
+                pid: 100,
+                exited_ns: 2_000 * MS
+            })]
+        );
+    }
+
+    #[test]
+    fn the_clock_is_killed_once_at_its_step() {
+        let cfg = SupervisorConfig {
+            kill_clock_at_step: Some(50),
+            ..SupervisorConfig::default()
+        };
+        let mut c = core(cfg, false);
+        c.on_progress(49);
+        assert!(c.take_orders().is_empty());
+        c.on_progress(50);
+        c.on_progress(51);
+        assert_eq!(
+            c.take_orders(),
+            vec![Order::Signal {
+                pid: 10,
+                sig: Sig::Kill
+            }]
+        );
+        assert_eq!(c.last_step(), 51);
+    }
+
+    #[test]
+    fn wind_down_waits_two_seconds_then_forces_and_gives_up_a_second_later() {
+        let mut c = core(respawning(100), true);
+        c.on_exit(10, 0, MS, MS);
+        assert_eq!(c.clock_exit(), Some((0, MS)));
+        let t0 = 10 * MS;
+        assert_eq!(
+            c.wind_down(t0),
+            WindDown::Wait {
+                until: t0 + 2_000 * MS
+            }
+        );
+        assert!(
+            c.take_orders().is_empty(),
+            "no stop: they were told by the clock"
+        );
+        c.on_exit(100, 0, t0 + 5 * MS, t0 + 5 * MS);
+        assert!(
+            c.take_orders().is_empty(),
+            "an exit in the wind-down is no news"
+        );
+        assert_eq!(
+            c.wind_down(t0 + 5 * MS),
+            WindDown::Wait {
+                until: t0 + 2_000 * MS
+            }
+        );
+        let forced = t0 + 2_000 * MS;
+        assert_eq!(
+            c.wind_down(forced),
+            WindDown::Wait {
+                until: forced + 1_000 * MS
+            }
+        );
+        let kills = c.take_orders();
+        assert_eq!(kills.len(), 4, "the live agents and bridges: {kills:?}");
+        assert!(kills
+            .iter()
+            .all(|o| matches!(o, Order::Signal { sig: Sig::Kill, .. })));
+        assert_eq!(c.wind_down(forced + 1_000 * MS), WindDown::Done);
+        assert_eq!(c.agents_gone_ns(), t0 + 5 * MS);
+    }
+
+    #[test]
+    fn an_interrupted_wind_down_terms_everyone_and_ends_when_all_are_gone() {
+        let mut c = core(SupervisorConfig::default(), false);
+        c.on_stop_signal(0);
+        c.on_exit(10, 130, MS, MS);
+        c.take_orders();
+        assert!(matches!(c.wind_down(2 * MS), WindDown::Wait { .. }));
+        let terms = c.take_orders();
+        assert_eq!(terms.len(), 3);
+        assert!(terms
+            .iter()
+            .all(|o| matches!(o, Order::Signal { sig: Sig::Term, .. })));
+        for pid in 100..103 {
+            c.on_exit(pid, 143, 3 * MS, 3 * MS);
+        }
+        assert_eq!(c.wind_down(3 * MS), WindDown::Done);
+        assert!(c.take_orders().is_empty());
+    }
+}
