@@ -3,11 +3,13 @@
 //! agent answers with one sample), and nothing else: no model, no delay queues, no
 //! recording, no latency bookkeeping but the clock's step histogram.
 
+use std::path::Path;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use swarmrt_protocol::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
+use swarmrt_runtime::process;
 use swarmrt_runtime::transport::{self, Services, Sizes};
 use swarmrt_runtime::wake::Wakeups;
 use swarmrt_runtime::wire::{monotonic_ns, sleep_until_ns, WireEntry, WireSample, WireTick};
@@ -203,4 +205,62 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
             None => {}
         }
     }
+}
+
+/// Runs the bare pattern with `n` agent processes for `steps` steps, realtime or fast,
+/// and reads back what its clock measured.
+pub fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<BaselineResult> {
+    let exe = std::env::current_exe()?;
+    let run = format!(
+        "base-{n}-{}-{}",
+        if realtime { "rt" } else { "fast" },
+        std::process::id()
+    );
+    swarmrt_runtime::transport::raise_fd_limit();
+    swarmrt_runtime::transport::cleanup_run(&run)?;
+    let out = work.join(format!("{run}.json"));
+    let mut pids = vec![process::spawn_args(
+        &exe,
+        &[
+            "baseline-clock".into(),
+            "--run".into(),
+            run.clone(),
+            "--agents".into(),
+            n.to_string(),
+            "--steps".into(),
+            steps.to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+        .into_iter()
+        .chain(realtime.then(|| "--realtime".to_string()))
+        .collect::<Vec<_>>(),
+    )?];
+    for id in 0..n {
+        pids.push(process::spawn_args(
+            &exe,
+            &[
+                "baseline-agent".into(),
+                "--run".into(),
+                run.clone(),
+                "--agents".into(),
+                n.to_string(),
+                "--id".into(),
+                id.to_string(),
+            ],
+        )?);
+    }
+    let reaper_rx = process::spawn_reaper();
+    let mut left = pids.len();
+    while left > 0 {
+        let (pid, code, _) = reaper_rx
+            .recv_timeout(Duration::from_secs(120))
+            .context("baseline hung")?;
+        anyhow::ensure!(code == 0, "baseline process {pid} exited with {code}");
+        left -= 1;
+    }
+    swarmrt_runtime::transport::finish_run(&run, Duration::from_secs(1))?;
+    let text = std::fs::read_to_string(&out)?;
+    let _ = std::fs::remove_file(&out);
+    Ok(serde_json::from_str(&text)?)
 }

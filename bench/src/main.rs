@@ -6,6 +6,7 @@ mod baseline;
 mod chaos;
 mod engine;
 mod hosts;
+mod memory;
 mod probe;
 mod scale;
 mod soak;

@@ -3,15 +3,15 @@
 //! iceoryx2 baseline with the same processes and wake-ups, for each N, in one run
 //! (ratios from one run, on one noisy machine, are what can be compared).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use swarmrt_runtime::process;
 use swarmrt_runtime::supervisor::{self, Quiet, RunOptions};
 use swarmrt_scenario::{Mode, Scenario};
 
-use crate::baseline::BaselineResult;
+use crate::baseline::{baseline, BaselineResult};
+use crate::memory::{cpu_seconds, sample_memory};
 use crate::probe::{Probe, ProbeResult};
 
 /// One runtime run's figures.
@@ -153,72 +153,6 @@ fn engine_and_record_ms(n: usize, work: &Path) -> Result<(f64, f64)> {
     Ok((ms(stepping), ms(recording)))
 }
 
-/// User + system CPU seconds of this process and its reaped children.
-fn cpu_seconds() -> f64 {
-    let secs = |who| {
-        // SAFETY: getrusage into a struct we own.
-        let mut r: libc::rusage = unsafe { std::mem::zeroed() };
-        unsafe { libc::getrusage(who, &mut r) };
-        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
-        tv(r.ru_utime) + tv(r.ru_stime)
-    };
-    secs(libc::RUSAGE_SELF) + secs(libc::RUSAGE_CHILDREN)
-}
-
-/// (RSS, PSS, private) in KiB of a process.
-fn memory_kib(pid: u32) -> Option<(u64, u64, u64)> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
-    let field = |name: &str| {
-        text.lines()
-            .find(|l| l.starts_with(name))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u64>().ok())
-    };
-    Some((
-        field("Rss:")?,
-        field("Pss:")?,
-        field("Private_Clean:")? + field("Private_Dirty:")?,
-    ))
-}
-
-/// Mean (RSS, PSS, private) per agent in MiB, read from the run's pids.json `after` into
-/// the run.
-fn sample_memory(dir: PathBuf, after: Duration) -> std::thread::JoinHandle<(f64, f64, f64)> {
-    std::thread::spawn(move || {
-        // Start-up of hundreds of processes takes a while: wait for the run to begin.
-        let until = Instant::now() + Duration::from_secs(120);
-        while !dir.join("pids.json").is_file() && Instant::now() < until {
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        std::thread::sleep(after);
-        let Ok(text) = std::fs::read_to_string(dir.join("pids.json")) else {
-            return (0.0, 0.0, 0.0);
-        };
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
-            return (0.0, 0.0, 0.0);
-        };
-        let pids: Vec<u32> = v["agents"]
-            .as_object()
-            .map(|a| {
-                a.values()
-                    .filter_map(|p| p.as_u64())
-                    .map(|p| p as u32)
-                    .collect()
-            })
-            .unwrap_or_default();
-        let m: Vec<(u64, u64, u64)> = pids.iter().filter_map(|p| memory_kib(*p)).collect();
-        if m.is_empty() {
-            return (0.0, 0.0, 0.0);
-        }
-        let mean = |kib: u64| kib as f64 / m.len() as f64 / 1024.0;
-        (
-            mean(m.iter().map(|x| x.0).sum()),
-            mean(m.iter().map(|x| x.1).sum()),
-            mean(m.iter().map(|x| x.2).sum()),
-        )
-    })
-}
-
 /// The scheduling of a runtime run.
 #[derive(Clone, Copy, PartialEq)]
 enum Policy {
@@ -296,62 +230,6 @@ fn runtime(
         startup_s: process.startup_s,
         compute_p50_us: latency.stages.get("compute").map_or(0.0, |c| c.p50_us),
     })
-}
-
-fn baseline(n: usize, realtime: bool, steps: u64, work: &Path) -> Result<BaselineResult> {
-    let exe = std::env::current_exe()?;
-    let run = format!(
-        "base-{n}-{}-{}",
-        if realtime { "rt" } else { "fast" },
-        std::process::id()
-    );
-    swarmrt_runtime::transport::raise_fd_limit();
-    swarmrt_runtime::transport::cleanup_run(&run)?;
-    let out = work.join(format!("{run}.json"));
-    let mut pids = vec![process::spawn_args(
-        &exe,
-        &[
-            "baseline-clock".into(),
-            "--run".into(),
-            run.clone(),
-            "--agents".into(),
-            n.to_string(),
-            "--steps".into(),
-            steps.to_string(),
-            "--out".into(),
-            out.display().to_string(),
-        ]
-        .into_iter()
-        .chain(realtime.then(|| "--realtime".to_string()))
-        .collect::<Vec<_>>(),
-    )?];
-    for id in 0..n {
-        pids.push(process::spawn_args(
-            &exe,
-            &[
-                "baseline-agent".into(),
-                "--run".into(),
-                run.clone(),
-                "--agents".into(),
-                n.to_string(),
-                "--id".into(),
-                id.to_string(),
-            ],
-        )?);
-    }
-    let reaper_rx = process::spawn_reaper();
-    let mut left = pids.len();
-    while left > 0 {
-        let (pid, code, _) = reaper_rx
-            .recv_timeout(Duration::from_secs(120))
-            .context("baseline hung")?;
-        anyhow::ensure!(code == 0, "baseline process {pid} exited with {code}");
-        left -= 1;
-    }
-    swarmrt_runtime::transport::finish_run(&run, Duration::from_secs(1))?;
-    let text = std::fs::read_to_string(&out)?;
-    let _ = std::fs::remove_file(&out);
-    Ok(serde_json::from_str(&text)?)
 }
 
 /// A fast run lasts at least this many agent steps (N × steps): at N = 10, 25 s of sim

@@ -10,6 +10,7 @@
 
 pub mod error;
 pub mod fault;
+pub mod flags;
 pub mod init;
 pub mod mode;
 pub mod scenario;
@@ -17,7 +18,6 @@ mod validate;
 
 pub use error::InputError;
 pub use fault::{Fault, SlowWindow, StallAt};
+pub use flags::{ScenarioFlags, ScenarioSource};
 pub use mode::Mode;
-pub use scenario::{
-    step_time, AgentOverride, Init, Kill, Scenario, ScenarioFlags, ScenarioSource, BUILTINS,
-};
+pub use scenario::{step_time, AgentOverride, Init, Kill, Scenario, BUILTINS};

@@ -19,7 +19,9 @@ mod config;
 mod faults;
 mod inputs;
 mod measure;
+mod queries;
 mod report;
+mod tick;
 
 pub use config::{ClockConfig, StallPolicy};
 pub use measure::Measure;
@@ -441,132 +443,5 @@ impl<M: Measure> ClockCore<M> {
         } else {
             self.enter_tick(step + 1, now);
         }
-    }
-
-    /// The header of the tick [`Poll::Publish`] asked for.
-    pub fn tick_header(&self, published_ns: u64) -> TickHeader {
-        let (step, tick_flags) = match self.phase {
-            Phase::Stopping { step, .. } => (step, TICK_STOP),
-            Phase::Tick { step } => (step, 0),
-            _ => (self.gathering(), TICK_STOP),
-        };
-        TickHeader {
-            step,
-            epoch: self.roster.epoch(),
-            t_published_ns: published_ns,
-            scenario_hash: self.cfg.scenario_hash,
-            flags: tick_flags,
-            agents: self.cfg.agents as u32,
-            clock_pid: self.cfg.pid,
-            _pad: 0,
-        }
-    }
-
-    /// Entry j of the tick: agent j's newest sample (stale if it missed a deadline)
-    /// and whether it is in the roster.
-    pub fn tick_entry(&self, j: usize) -> TickEntry {
-        let w = &self.latest[j];
-        TickEntry {
-            id: j as u32,
-            flags: (w.flags & flags::VALID)
-                | if self.roster.is_alive(j) {
-                    flags::ALIVE
-                } else {
-                    0
-                }
-                | if self.lost[j] { flags::LOST } else { 0 },
-            extra_us: self.extra_us[j],
-            ..TickEntry::from(w)
-        }
-    }
-
-    /// Whether agent j's newest state came from another host (through a bridge): the
-    /// shell signals it through the bridge, and only the bridge can tell it is gone.
-    pub fn is_remote(&self, j: usize) -> bool {
-        self.latest.get(j).is_some_and(|w| w.is(flags::REMOTE))
-    }
-
-    /// How many agents of the clock's own host answer the tick about to go out: the
-    /// roster's, less those on other hosts (their states come through the bridge).
-    pub fn local_answers(&self) -> u32 {
-        let local = |&j: &usize| self.roster.is_alive(j) && !self.is_remote(j);
-        (0..self.cfg.agents).filter(local).count() as u32
-    }
-
-    /// Whether the run's first tick is still to come (the start-up barrier).
-    pub fn before_first_tick(&self) -> bool {
-        self.started_ns.is_none()
-    }
-
-    /// The tick [`Poll::Publish`] asked for went out at `published_ns`.
-    pub fn published(&mut self, published_ns: u64) {
-        match self.phase {
-            Phase::Tick { step } => {
-                self.ledger
-                    .published(step, published_ns, self.roster.alive());
-                self.tick_published_ns = published_ns;
-                self.latency.begin_intervals(published_ns);
-                // Lockstep after a stall: pace at dt from now on instead of rushing
-                // through the missed ticks, so the pace counts the time lost.
-                let due = self.due(step);
-                if self.cfg.mode == Mode::Lockstep && published_ns > due + self.dt_ns {
-                    if let Some(t0) = self.t0.as_mut() {
-                        *t0 += published_ns - due;
-                    }
-                }
-                if self.cfg.mode == Mode::Realtime {
-                    let late = published_ns.saturating_sub(self.due(step));
-                    self.latency.record(Stage::TickJitter, late);
-                }
-                self.phase = Phase::Gather {
-                    step,
-                    miss_at: self.due(step) + self.cfg.budget_ns,
-                    deadline: self.due(step + 1),
-                    missed: false,
-                    reaped: false,
-                };
-            }
-            Phase::Stopping { step, completed } => {
-                if completed {
-                    self.emit_rows(self.cfg.last, true);
-                } else {
-                    // Interrupted: only complete steps, never a torn one.
-                    self.emit_rows(step, false);
-                }
-                self.phase = Phase::Done;
-            }
-            _ => {}
-        }
-    }
-
-    /// Agents that have not announced their step-0 sample yet.
-    pub fn missing(&self) -> Vec<usize> {
-        (0..self.cfg.agents)
-            .filter(|&j| self.roster.is_alive(j) && !self.latest[j].is(flags::VALID))
-            .collect()
-    }
-
-    /// Whether every live agent's state of `step` is in.
-    pub fn gathered(&self, step: u64) -> bool {
-        (0..self.cfg.agents).all(|j| !self.roster.is_alive(j) || self.has(j, step))
-    }
-
-    fn has(&self, j: usize, step: u64) -> bool {
-        self.latest[j].is(flags::VALID) && self.latest[j].step >= step
-    }
-
-    /// Whether a live agent's newest state is more than `steps` behind `step`.
-    fn silent_for(&self, step: u64, steps: u64) -> bool {
-        (0..self.cfg.agents).any(|j| self.roster.is_alive(j) && self.latest[j].step + steps < step)
-    }
-
-    /// Live agents whose process may have died unseen: known pid, state of `step`
-    /// not in. The shell checks their pids.
-    pub fn suspects(&self, step: u64) -> Vec<(usize, u32)> {
-        (0..self.cfg.agents)
-            .filter(|&j| self.roster.is_alive(j) && self.roster.pid(j) != 0 && !self.has(j, step))
-            .filter(|&j| !self.is_remote(j))
-            .map(|j| (j, self.roster.pid(j)))
-            .collect()
     }
 }

@@ -1,25 +1,24 @@
 //! Command-line pieces shared by every binary that runs swarmrt processes.
 //!
-//! `swarmrt run` spawns `<exe> clock …` and `<exe> agent …`. Any binary that embeds
-//! [`ClockArgs`] and [`AgentArgs`] as its `clock` and `agent` subcommands can be that
-//! `<exe>`: the `swarmrt` CLI, the scaling benchmark, or a user's binary that plugs in its
-//! own [`Controller`].
+//! The scenario flags, the fault flags and their parsers, the real-time flags, and (in
+//! [`processes`]) the `clock`, `agent` and `bridge` subcommands. `swarmrt run` starts
+//! `<exe> launched …`; any binary that answers that subcommand with
+//! [`execute_launched`] can be that `<exe>`: the `swarmrt` CLI, the scaling benchmark, or
+//! a user's binary with its own controller.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
-use swarmrt_agents::ControllerFactory;
 use swarmrt_protocol::StallPolicy;
-use swarmrt_record::{create_run_dir, default_run_dir, Summary};
-use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions};
-use swarmrt_runtime::clock::{run_clock, ClockOptions};
-use swarmrt_runtime::launch::{
-    AgentLaunch, BridgeLaunch, BridgeOptions, ClockLaunch, Endpoint, Launch,
-};
+use swarmrt_record::default_run_dir;
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
-use swarmrt_runtime::{transport, Result};
+use swarmrt_runtime::Result;
 use swarmrt_scenario::{Fault, InputError, Kill, Mode, Scenario, ScenarioFlags, ScenarioSource};
+
+pub mod processes;
+
+pub use processes::*;
 
 /// `--mode`: how the clock paces the steps.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -314,251 +313,4 @@ pub fn budget(ms: Option<f64>, scenario: &Scenario) -> Result<Option<Duration>, 
         ));
     }
     Ok(Some(Duration::from_secs_f64(ms / 1e3)))
-}
-
-/// The clock process of a run.
-#[derive(Args, Clone, Debug)]
-pub struct ClockArgs {
-    #[command(flatten)]
-    pub scenario: ScenarioArgs,
-    #[arg(long, value_enum, default_value = "realtime")]
-    pub mode: ModeArg,
-    /// The run name shared by the clock and its agents.
-    #[arg(long)]
-    pub run: String,
-    /// How long to wait for every agent to start (s).
-    #[arg(long, default_value = "60", value_parser = seconds_arg)]
-    pub startup_timeout: f64,
-    #[command(flatten)]
-    pub stall: StallArgs,
-    #[command(flatten)]
-    pub rt: RtArgs,
-    /// A realtime state later than MS after its tick was due is a deadline miss
-    /// (default: dt).
-    #[arg(long, value_name = "MS", value_parser = budget_arg)]
-    pub budget: Option<f64>,
-}
-
-impl ClockArgs {
-    /// The clock these flags describe; `controller` names the agents' controller in the
-    /// summary.
-    pub fn launch(&self, controller: &str) -> Result<ClockLaunch> {
-        let (scenario, dir) = self.scenario.resolve()?;
-        let mut options = ClockOptions::new(&self.run, self.mode.into(), &dir);
-        options.controller = controller.to_string();
-        if self.startup_timeout <= 0.0 {
-            return Err(InputError::range(
-                "--startup-timeout",
-                self.startup_timeout,
-                "must be > 0 s",
-            )
-            .into());
-        }
-        options.startup_timeout = Duration::from_secs_f64(self.startup_timeout);
-        options.stall_timeout = self.stall.stall_timeout.map(Duration::from_secs_f64);
-        options.stall_policy = self.stall.stall_policy.into();
-        options.rt = self.rt.settings();
-        options.agent_rt.mlockall = self.rt.mlockall;
-        options.budget = budget(self.budget, &scenario)?;
-        Ok(ClockLaunch {
-            scenario: self.scenario.source(),
-            options,
-            supervised: false,
-        })
-    }
-}
-
-/// Runs a clock process. By hand (not supervised) it creates the run directory and,
-/// being normally the last to leave, removes the run's iceoryx2 files at the end.
-pub fn execute_clock(launch: &ClockLaunch) -> Result<Summary> {
-    let scenario = launch.scenario.resolve()?;
-    let opts = &launch.options;
-    if !launch.supervised {
-        create_run_dir(&opts.out)?;
-        if transport::node_alive(&transport::config(&opts.run)?, "clock") {
-            return Err(InputError::Other(format!(
-                "run `{}` already has a clock running (choose another --run)",
-                opts.run
-            ))
-            .into());
-        }
-    }
-    // SAFETY: getppid cannot fail.
-    let parent = unsafe { libc::getppid() };
-    let summary = run_clock(&scenario, opts);
-    // By hand, or when our supervisor died (we got SIGTERM from PR_SET_PDEATHSIG),
-    // nobody else will remove the run's files: we are the last to leave.
-    // SAFETY: as above.
-    if !launch.supervised || unsafe { libc::getppid() } != parent {
-        transport::finish_run(&opts.run, swarmrt_protocol::Timeouts::DEFAULT.cleanup)?;
-    }
-    summary
-}
-
-/// Runs an agent process with its controller from `controller` until the clock stops it.
-pub fn execute_agent(launch: &AgentLaunch, controller: &ControllerFactory) -> Result<AgentExit> {
-    let scenario = launch.scenario.resolve()?;
-    let opts = &launch.options;
-    let result = run_agent(&scenario, opts, controller);
-    if result.is_err() {
-        // The clock died: the last agent out cleans up.
-        let _ = transport::finish_domain(&opts.run, opts.domain, Duration::ZERO);
-    }
-    result
-}
-
-/// Runs a bridge process.
-pub fn execute_bridge(launch: &BridgeLaunch) -> Result<()> {
-    swarmrt_bridge::run_bridge(&launch.scenario.resolve()?, &launch.options)
-}
-
-/// The process this one was started as by `swarmrt run` (`<exe> launched`): its
-/// [`Launch`] is in the environment. Returns whether it ran to its end.
-pub fn execute_launched(controller: &ControllerFactory) -> Result<bool> {
-    match Launch::from_env()? {
-        Launch::Clock(l) => Ok(execute_clock(&l)?.completed),
-        Launch::Agent(l) => execute_agent(&l, controller).map(|_| true),
-        Launch::Bridge(l) => execute_bridge(&l).map(|()| true),
-    }
-}
-
-/// `A..B`: agent ids A to B - 1.
-pub fn parse_ids(s: &str) -> std::result::Result<std::ops::Range<usize>, String> {
-    let bad = || format!("`{s}`: expected A..B, agent ids A to B-1 (e.g. 5..10)");
-    let (a, b) = s.split_once("..").ok_or_else(bad)?;
-    let (a, b) = (
-        a.trim().parse::<usize>().map_err(|_| bad())?,
-        b.trim().parse::<usize>().map_err(|_| bad())?,
-    );
-    if a >= b {
-        return Err(format!("`{s}`: A..B needs A < B"));
-    }
-    Ok(a..b)
-}
-
-/// One agent process of a run, or with `--ids` one per agent of a host.
-#[derive(Args, Clone, Debug)]
-pub struct AgentArgs {
-    #[command(flatten)]
-    pub scenario: ModelArgs,
-    /// The run name shared by the clock and its agents.
-    #[arg(long)]
-    pub run: String,
-    /// This agent's id, 0..n-1.
-    #[arg(long, required_unless_present = "ids", conflicts_with = "ids")]
-    pub id: Option<u32>,
-    /// Start one agent process per id A..B-1 here (on a host of a run over several
-    /// machines), and wait for them all.
-    #[arg(long, value_name = "A..B", value_parser = parse_ids)]
-    pub ids: Option<std::ops::Range<usize>>,
-    /// The host these agents run on (0: the clock's); the same as their bridge's.
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=4096))]
-    pub host: u32,
-    /// Restart a dead agent: resume from its last published sample and rejoin the roster.
-    #[arg(long)]
-    pub rejoin: bool,
-    #[command(flatten)]
-    pub rt: RtArgs,
-}
-
-impl AgentArgs {
-    /// The agent process these flags describe; with `--ids`, the one each process of
-    /// the host gets, with its own id.
-    pub fn launch(&self) -> AgentLaunch {
-        let mut options = AgentOptions::new(&self.run, self.id.unwrap_or(0));
-        options.rejoin = self.rejoin;
-        options.rt = self.rt.settings();
-        options.domain = self.host;
-        AgentLaunch {
-            scenario: self.scenario.source(),
-            options,
-        }
-    }
-
-    /// Runs the agent with its controller from `controller` until the clock stops it;
-    /// with `--ids`, starts one process per agent and waits for them all.
-    pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentExit> {
-        match &self.ids {
-            None => execute_agent(&self.launch(), controller),
-            Some(ids) => {
-                let scenario = self.scenario.resolve()?;
-                let host = swarmrt_runtime::host::HostAgents {
-                    ids: ids.clone(),
-                    agent: self.launch(),
-                };
-                swarmrt_runtime::host::run_agents(&scenario, &host)
-            }
-        }
-    }
-}
-
-/// The bridge process of one host of a run over several hosts (what `run --hosts`
-/// spawns; by hand on each other machine).
-#[derive(Args, Clone, Debug)]
-pub struct BridgeArgs {
-    #[command(flatten)]
-    pub scenario: ModelArgs,
-    /// The run name shared by every process of the run, on every host.
-    #[arg(long)]
-    pub run: String,
-    /// This host's number: 0 is the clock's host; every other host its own 1, 2, ...
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=4096))]
-    pub host: u32,
-    /// The agents on this host.
-    #[arg(long, value_name = "A..B", value_parser = parse_ids)]
-    pub ids: std::ops::Range<usize>,
-    /// Wait here for the other hosts' bridges (the clock's host), e.g. tcp/0.0.0.0:7447.
-    #[arg(
-        long,
-        value_name = "ENDPOINT",
-        required_unless_present = "connect",
-        conflicts_with = "connect"
-    )]
-    pub listen: Option<String>,
-    /// Connect to the clock host's bridge, e.g. tcp/192.168.1.2:7447.
-    #[arg(long, value_name = "ENDPOINT")]
-    pub connect: Option<String>,
-    /// Give up if --connect reaches nobody within this (s).
-    #[arg(long, default_value = "5", value_parser = seconds_arg)]
-    pub connect_timeout: f64,
-    /// A Zenoh config file (JSON5) to start from, e.g. for TLS; --listen/--connect are
-    /// applied on top.
-    #[arg(long, value_name = "FILE")]
-    pub zenoh_config: Option<PathBuf>,
-}
-
-impl BridgeArgs {
-    /// The bridge these flags describe.
-    pub fn launch(&self) -> Result<BridgeLaunch> {
-        let endpoint = match (&self.listen, &self.connect) {
-            (Some(l), _) => Endpoint::Listen(l.clone()),
-            (None, Some(c)) => Endpoint::Connect(c.clone()),
-            (None, None) => unreachable!("clap requires one"),
-        };
-        if self.host == 0 && self.connect.is_some() {
-            return Err(InputError::Other(
-                "--host 0 is the clock's host: its bridge listens (--listen)".into(),
-            )
-            .into());
-        }
-        if self.connect_timeout <= 0.0 {
-            return Err(InputError::range(
-                "--connect-timeout",
-                self.connect_timeout,
-                "must be > 0 s",
-            )
-            .into());
-        }
-        let mut options = BridgeOptions::new(&self.run, self.host, self.ids.clone(), endpoint);
-        options.zenoh_config = self.zenoh_config.clone();
-        options.connect_timeout = Duration::from_secs_f64(self.connect_timeout);
-        Ok(BridgeLaunch {
-            scenario: self.scenario.source(),
-            options,
-        })
-    }
-
-    pub fn execute(&self) -> Result<()> {
-        execute_bridge(&self.launch()?)
-    }
 }

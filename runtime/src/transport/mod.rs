@@ -15,14 +15,22 @@
 //! Every name and the iceoryx2 file prefix derive from the run name, so two runs never
 //! see each other's services or files.
 
-use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
-use crate::error::{Error, InputError, Result};
+use crate::error::{Error, Result};
 use crate::wire::{WireControl, WireEntry, WireProgress, WireSample, WireSignal, WireTick};
+
+mod cleanup;
+mod names;
+
+pub use cleanup::{
+    any_node_alive, clean_all, cleanup_run, finish_domain, finish_run, leftover_files,
+    leftover_files_in, node_alive, reap_dead_nodes,
+};
+pub use names::*;
 
 pub type Svc = ipc::Service;
 
@@ -51,151 +59,6 @@ impl StateSubscribers {
 /// Map any iceoryx2 error into ours, with context.
 pub fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Error + '_ {
     move |e| Error::Ipc(format!("{what}: {e:?}"))
-}
-
-/// The longest run name (it goes into file names).
-pub const MAX_RUN_NAME: usize = 40;
-
-/// Checks a run name: 1..=40 characters of [A-Za-z0-9_-]. Never a `.`: that ends the
-/// run's name in its file prefix.
-pub fn check_run_name(run: &str) -> Result<(), InputError> {
-    let ok = !run.is_empty()
-        && run.len() <= MAX_RUN_NAME
-        && run
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-    if ok {
-        Ok(())
-    } else {
-        Err(InputError::range(
-            "--run",
-            format!("{run:?}"),
-            format!("must be 1 to {MAX_RUN_NAME} characters of A-Z a-z 0-9 _ -"),
-        ))
-    }
-}
-
-/// The iceoryx2 file prefix of a run's domain 0 (the clock's): every file it makes in
-/// /dev/shm and /tmp/iceoryx2 starts with this. It ends in `.`, which no run name has,
-/// so no other run's prefix extends it (`a` and `a_x` are `iox2_swarmrt_a.` and
-/// `iox2_swarmrt_a_x.`).
-pub fn file_prefix(run: &str) -> String {
-    file_prefix_in(run, 0)
-}
-
-/// The file prefix of a run's domain: domain 0 is `iox2_swarmrt_<run>.`, domain k > 0
-/// `iox2_swarmrt<k>_<run>.`. A domain is the processes of one host of the run (see
-/// `swarmrt-bridge`): its own prefix means its own services, nodes and files, which no
-/// other domain sees. No prefix extends another: each ends in `.`, and the characters
-/// after `iox2_swarmrt` (`_` against a digit) tell domain 0 from the others.
-pub fn file_prefix_in(run: &str, domain: u32) -> String {
-    if domain == 0 {
-        format!("{PREFIX}_{run}.")
-    } else {
-        format!("{PREFIX}{domain}_{run}.")
-    }
-}
-
-/// What every swarmrt file prefix starts with.
-const PREFIX: &str = "iox2_swarmrt";
-
-/// The run and domain of a swarmrt iceoryx2 file, from its name.
-fn parse_file_name(name: &str) -> Option<(&str, u32)> {
-    let rest = name.strip_prefix(PREFIX)?;
-    let (domain, rest) = match rest.strip_prefix('_') {
-        Some(r) => (0, r),
-        None => {
-            let (d, r) = rest.split_once('_')?;
-            let d: u32 = d.parse().ok().filter(|&d| d > 0)?;
-            (d, r)
-        }
-    };
-    // Run names have no '.': the first one after the prefix ends the name.
-    let (run, _) = rest.split_once('.')?;
-    check_run_name(run).ok()?;
-    Some((run, domain))
-}
-
-/// The iceoryx2 config of a run: defaults, with the run's own file prefix, and no
-/// search for dead nodes when a node is created or dropped or a service opened.
-///
-/// That search scans every node of the run, so N processes starting cost O(N²): 500
-/// agents took about 40 s to start with it and 2 s without. The run reaps its dead
-/// itself: a respawned agent cleans as it starts ([`config_cleaning`]), and the last
-/// process out removes everything ([`finish_run`]).
-pub fn config(run: &str) -> Result<Config> {
-    config_in(run, 0)
-}
-
-/// [`config`] of one domain of the run.
-pub fn config_in(run: &str, domain: u32) -> Result<Config> {
-    let mut config = config_cleaning_in(run, domain)?;
-    config.global.node.cleanup_dead_nodes_on_creation = false;
-    config.global.node.cleanup_dead_nodes_on_destruction = false;
-    config.global.service.cleanup_dead_nodes_on_open = false;
-    Ok(config)
-}
-
-/// The run's config with iceoryx2's dead-node cleanup on: for a process that takes the
-/// place of a dead one (a respawned agent), whose ports would otherwise stay taken.
-pub fn config_cleaning(run: &str) -> Result<Config> {
-    config_cleaning_in(run, 0)
-}
-
-/// [`config_cleaning`] of one domain of the run.
-pub fn config_cleaning_in(run: &str, domain: u32) -> Result<Config> {
-    check_run_name(run)?;
-    // iceoryx2 warns on stderr that no config file was found; we configure in code.
-    static QUIET: std::sync::Once = std::sync::Once::new();
-    QUIET.call_once(|| set_log_level(LogLevel::Error));
-    let mut config = Config::default();
-    let prefix = file_prefix_in(run, domain);
-    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(ipc("prefix"))?;
-    config.global.node.directory =
-        Path::new(node_directory(&prefix).as_bytes()).map_err(ipc("node directory"))?;
-    Ok(config)
-}
-
-/// Sizes an agent process's room for connections to tick publishers that are gone.
-///
-/// iceoryx2 keeps such a connection while its subscriber still borrows a sample of it,
-/// and its default room is for 128 of them, about 3.6 KiB each, allocated and touched
-/// when the subscriber is made: 472 KiB of every agent's private memory (`strace -k` of
-/// an agent's mmaps). An agent's one subscriber is the ticks', and a gone publisher it
-/// still borrows from (the clock, or a bridge that was replaced) is behind one of the at
-/// most `held_ticks` ticks it holds, so that many is room enough; iceoryx2 takes no less
-/// than a subscriber's borrow limit anyway. The clock keeps the default: its state
-/// subscribers may see many agents die at once.
-pub fn size_agent_connections(config: &mut Config, sizes: Sizes) {
-    config
-        .defaults
-        .publish_subscribe
-        .subscriber_expired_connection_buffer = sizes.held_ticks.max(2);
-}
-
-/// The run's (domain's) own directory for its nodes under /tmp/iceoryx2, beside iceoryx2's
-/// shared `nodes`: `nodes/iox2_swarmrt_<run>.nodes`.
-///
-/// iceoryx2 makes a directory per node before the node's files, and a process killed in
-/// between (a failed start-up SIGKILLs those already started) leaves it empty: no file
-/// names it, and in the shared directory no run could tell it for its own. In the run's
-/// own directory, the last process out removes it with the rest ([`finish_domain`]).
-fn node_directory(prefix: &str) -> String {
-    format!("nodes/{prefix}nodes")
-}
-
-fn service_name(run: &str, what: &str) -> Result<ServiceName> {
-    ServiceName::new(&format!("swarmrt/{run}/{what}")).map_err(ipc("service name"))
-}
-
-/// A node of the run, with iceoryx2's own signal handling off (we install ours).
-pub fn node(config: &Config, name: &str) -> Result<Node<Svc>> {
-    NodeBuilder::new()
-        .name(&NodeName::new(name).map_err(ipc("node name"))?)
-        .config(config)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Svc>()
-        .map_err(ipc("create node"))
 }
 
 /// How many samples per agent the clock's state subscriber buffers (a late agent may
@@ -480,62 +343,6 @@ pub fn connect_ticks(ticks: &Publisher<Svc, [WireEntry], WireTick>) {
     let _ = ticks.update_connections();
 }
 
-/// Names of the dead nodes of a run, after removing their stale resources.
-pub fn reap_dead_nodes(config: &Config) -> Vec<String> {
-    let mut dead = Vec::new();
-    let _ = Node::<Svc>::list(config, |state| {
-        if let NodeState::Dead(view) = state {
-            let name = view
-                .details()
-                .as_ref()
-                .map(|d| d.name().to_string())
-                .unwrap_or_default();
-            let _ = view.try_remove_stale_resources();
-            dead.push(name);
-        }
-        CallbackProgression::Continue
-    });
-    dead
-}
-
-/// Every file of the run (any domain) still in /dev/shm or under /tmp/iceoryx2, and its
-/// node directories.
-pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
-    leftovers(|r, _| r == run)
-}
-
-/// Every file of one domain of the run still in /dev/shm or under /tmp/iceoryx2, and its
-/// node directory.
-pub fn leftover_files_in(run: &str, domain: u32) -> Vec<std::path::PathBuf> {
-    leftovers(|r, d| r == run && d == domain)
-}
-
-/// The swarmrt files, and node directories, whose (run, domain) `which` picks.
-fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
-    let mut found = Vec::new();
-    let mut stack = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
-    while let Some(dir) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            continue;
-        };
-        for e in entries.flatten() {
-            let path = e.path();
-            let picked =
-                parse_file_name(&e.file_name().to_string_lossy()).is_some_and(|(r, d)| which(r, d));
-            if picked {
-                // A file of the run, or its node directory (with whatever is in it).
-                found.push(path);
-            } else if path.is_dir() && path.starts_with("/tmp/iceoryx2") {
-                stack.push(path);
-            }
-        }
-    }
-    found
-}
-
 /// Open files the clock of a run of `agents` agents needs: about five per agent (ports
 /// and event sockets), plus the run files and a margin.
 pub fn files_needed(agents: usize) -> u64 {
@@ -547,126 +354,6 @@ pub fn files_needed(agents: usize) -> u64 {
 /// Children inherit it. Returns the new soft limit.
 pub fn raise_fd_limit() -> u64 {
     crate::process::raise_to_hard(libc::RLIMIT_NOFILE)
-}
-
-/// Whether a node named `name` of the run is alive.
-pub fn node_alive(config: &Config, name: &str) -> bool {
-    let mut alive = false;
-    let _ = Node::<Svc>::list(config, |state| {
-        if let NodeState::Alive(view) = &state {
-            if view
-                .details()
-                .as_ref()
-                .is_some_and(|d| d.name().as_str() == name)
-            {
-                alive = true;
-                return CallbackProgression::Stop;
-            }
-        }
-        CallbackProgression::Continue
-    });
-    alive
-}
-
-/// Whether any node of the run is alive.
-pub fn any_node_alive(config: &Config) -> bool {
-    let mut alive = false;
-    let _ = Node::<Svc>::list(config, |state| {
-        if matches!(state, NodeState::Alive(_)) {
-            alive = true;
-            return CallbackProgression::Stop;
-        }
-        CallbackProgression::Continue
-    });
-    alive
-}
-
-/// Ends a run's life on the machine: cleans dead nodes, then, once no node of the run is
-/// alive, removes the files iceoryx2 keeps for the prefix (the global management
-/// segment outlives its nodes by design). The prefix is the run's own, so no other run
-/// can be using them. Waits up to `patience` for live nodes to go. Returns what is left.
-pub fn finish_run(run: &str, patience: std::time::Duration) -> Result<Vec<std::path::PathBuf>> {
-    let until = std::time::Instant::now() + patience;
-    let mut domains: std::collections::BTreeSet<u32> = leftovers(|r, _| r == run)
-        .iter()
-        .filter_map(|p| domain_of(p))
-        .collect();
-    domains.insert(0);
-    for domain in domains {
-        let left = until.saturating_duration_since(std::time::Instant::now());
-        finish_domain(run, domain, left)?;
-    }
-    Ok(leftover_files(run))
-}
-
-fn domain_of(path: &std::path::Path) -> Option<u32> {
-    parse_file_name(&path.file_name()?.to_string_lossy()).map(|(_, d)| d)
-}
-
-/// [`finish_run`] for one domain of the run: what the last process out of a host
-/// does. Returns what is left of that domain.
-pub fn finish_domain(
-    run: &str,
-    domain: u32,
-    patience: std::time::Duration,
-) -> Result<Vec<std::path::PathBuf>> {
-    let config = config_in(run, domain)?;
-    let until = std::time::Instant::now() + patience;
-    loop {
-        reap_dead_nodes(&config);
-        if !any_node_alive(&config) {
-            break;
-        }
-        if std::time::Instant::now() >= until {
-            return Ok(leftover_files_in(run, domain));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    for path in leftover_files_in(run, domain) {
-        let _ = if path.is_dir() {
-            std::fs::remove_dir_all(path)
-        } else {
-            std::fs::remove_file(path)
-        };
-    }
-    Ok(leftover_files_in(run, domain))
-}
-
-/// Every run that has files in /dev/shm or /tmp/iceoryx2 but no live node: cleans each
-/// (see [`finish_run`]) and returns their names.
-pub fn clean_all() -> Result<Vec<String>> {
-    let mut runs = std::collections::BTreeSet::new();
-    let mut domains = std::collections::BTreeSet::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        let mut stack = vec![std::path::PathBuf::from(dir)];
-        while let Some(d) = stack.pop() {
-            for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                if let Some((run, domain)) = parse_file_name(&name) {
-                    // A file of the run, or its node directory.
-                    runs.insert(run.to_string());
-                    domains.insert((run.to_string(), domain));
-                } else if e.path().is_dir() {
-                    stack.push(e.path());
-                }
-            }
-        }
-    }
-    let mut cleaned = Vec::new();
-    for run in runs {
-        let mut of_run = domains.iter().filter(|(r, _)| *r == run);
-        if of_run.any(|(r, d)| config_in(r, *d).is_ok_and(|c| any_node_alive(&c))) {
-            continue;
-        }
-        finish_run(&run, std::time::Duration::ZERO)?;
-        cleaned.push(run);
-    }
-    Ok(cleaned)
-}
-
-/// Removes what dead processes of the run left behind; returns the dead nodes' names.
-pub fn cleanup_run(run: &str) -> Result<Vec<String>> {
-    Ok(reap_dead_nodes(&config(run)?))
 }
 
 #[cfg(test)]

@@ -10,25 +10,29 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use crossbeam::channel::{self, Receiver};
 use swarmrt_protocol::supervise::{Child, Order, Sig, SupervisorConfig, SupervisorCore, WindDown};
 use swarmrt_protocol::timeouts::ns;
 use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy, Timeouts};
-use swarmrt_record::{
-    create_run_dir, read_summary, recover_summary, write_resolved_scenario, Summary,
-};
+use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
-use crate::agent::{AgentOptions, Misbehave};
-use crate::clock::ClockOptions;
+use crate::agent::Misbehave;
 use crate::error::{Error, InputError, Result};
-use crate::launch::{AgentLaunch, BridgeLaunch, BridgeOptions, ClockLaunch, Endpoint, Launch};
 use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes};
 use crate::wire::{monotonic_ns, WireControl};
+
+mod hosts;
+mod launches;
+mod report;
+
+use hosts::read_endpoint;
+pub use hosts::Hosts;
+use report::{conclude, write_pids};
 
 /// How `swarmrt run` runs.
 #[derive(Clone, Debug)]
@@ -60,95 +64,6 @@ pub struct RunOptions {
     /// Passed to the clock: how long to wait for every agent's first state (default
     /// 60 s).
     pub startup_timeout: Option<Duration>,
-}
-
-/// How a run's agents are split over hosts, each host one iceoryx2 domain joined to the
-/// others only by its bridge (`swarmrt bridge`, over Zenoh).
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub enum Hosts {
-    /// Every process in one domain: no bridge.
-    #[default]
-    One,
-    /// `k` domains on this machine, the agents split in k contiguous blocks, host 0
-    /// (with the clock) first; the bridges meet over loopback. The test and demo form.
-    Local { k: usize },
-    /// Agents `remote` run on other machines, started there by hand with
-    /// `swarmrt bridge` and `swarmrt agent --ids`; this host's bridge listens at
-    /// `listen`.
-    Remote {
-        listen: String,
-        remote: std::ops::Range<usize>,
-    },
-}
-
-impl Hosts {
-    /// The agent ids of each host spawned here, host 0 first.
-    pub fn blocks(&self, agents: usize) -> Vec<std::ops::Range<usize>> {
-        match self {
-            Hosts::One => std::iter::once(0..agents).collect(),
-            Hosts::Local { k } => (0..*k)
-                .map(|h| h * agents / k..(h + 1) * agents / k)
-                .collect(),
-            Hosts::Remote { remote, .. } => std::iter::once(0..remote.start).collect(),
-        }
-    }
-
-    /// Checks the split against the agent count.
-    pub fn check(&self, agents: usize) -> Result<(), InputError> {
-        match self {
-            Hosts::One => Ok(()),
-            Hosts::Local { k } if *k < 1 || *k > agents.min(16) => Err(InputError::range(
-                "--hosts",
-                k,
-                format!(
-                    "must be in 1..={} (at most the agents, and 16)",
-                    agents.min(16)
-                ),
-            )),
-            Hosts::Local { .. } => Ok(()),
-            Hosts::Remote { remote, .. } => {
-                if remote.start < 1 || remote.start >= remote.end || remote.end != agents {
-                    Err(InputError::range(
-                        "--remote",
-                        format!("{}..{}", remote.start, remote.end),
-                        format!("must be A..{agents} with 1 <= A < {agents}: the last agents, on other hosts"),
-                    ))
-                } else {
-                    Ok(())
-                }
-            }
-        }
-    }
-}
-
-/// Where the clock host's bridge of a `Hosts::Local` run writes the endpoint it
-/// listens on: it binds port 0 and the kernel picks, so two runs never race for a port.
-fn endpoint_file(out: &Path) -> PathBuf {
-    out.join(".bridge-endpoint")
-}
-
-/// Waits for the endpoint the clock host's bridge listens on.
-fn read_endpoint(out: &Path, bridge: u32) -> Result<String> {
-    let until = Instant::now() + Duration::from_secs(10);
-    loop {
-        if let Ok(text) = std::fs::read_to_string(endpoint_file(out)) {
-            if text.ends_with('\n') {
-                let _ = std::fs::remove_file(endpoint_file(out));
-                return Ok(text.trim().to_string());
-            }
-        }
-        if crate::process::pid_gone(bridge) {
-            return Err(Error::Fault(
-                "the clock host's bridge exited before it listened".into(),
-            ));
-        }
-        if Instant::now() > until {
-            return Err(Error::Fault(
-                "the clock host's bridge did not listen within 10 s".into(),
-            ));
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
 }
 
 impl RunOptions {
@@ -285,63 +200,6 @@ impl<'a> Supervision<'a> {
         }
     }
 
-    /// What agent `id`'s process is to do; `rejoin`: it replaces a dead one.
-    fn agent_launch(&self, id: usize, rejoin: bool) -> Launch {
-        let mut options = AgentOptions::new(&self.pids.run, id as u32);
-        options.rejoin = rejoin;
-        options.domain = self.host_of(id);
-        options.rt = self.opts.agent_rt.clone();
-        // A respawned agent behaves: the misbehaviour was its first life's.
-        options.misbehave = self
-            .opts
-            .misbehave
-            .iter()
-            .find(|(j, _)| *j == id && !rejoin)
-            .map(|(_, m)| *m);
-        Launch::Agent(AgentLaunch {
-            scenario: self.scenario_file.clone(),
-            options,
-        })
-    }
-
-    /// The host agent `id` runs on.
-    fn host_of(&self, id: usize) -> u32 {
-        self.blocks
-            .iter()
-            .position(|b| b.contains(&id))
-            .unwrap_or(0) as u32
-    }
-
-    /// What the bridge of host `host` is to do; `rejoin`: it replaces a dead one.
-    fn bridge_launch(&self, host: u32, rejoin: bool) -> Launch {
-        let ids = match &self.opts.hosts {
-            Hosts::Remote { remote, .. } if host == 0 => 0..remote.start,
-            _ => self.blocks[host as usize].clone(),
-        };
-        // The first clock-host bridge of a local run listens on any free port, and
-        // tells which.
-        let (at, endpoint_file) = if self.listen.is_empty() {
-            (
-                "tcp/127.0.0.1:0".to_string(),
-                Some(endpoint_file(&self.opts.out)),
-            )
-        } else {
-            (self.listen.clone(), None)
-        };
-        let endpoint = if host == 0 {
-            Endpoint::Listen(at)
-        } else {
-            Endpoint::Connect(at)
-        };
-        let mut options = BridgeOptions::new(&self.pids.run, host, ids, endpoint);
-        options.rejoin = rejoin;
-        options.endpoint_file = endpoint_file;
-        Launch::Bridge(BridgeLaunch {
-            scenario: self.scenario_file.clone(),
-            options,
-        })
-    }
-
     /// Starts (or restarts) `child`, and tells the core.
     fn start_child(&mut self, child: Child, rejoin: bool) -> Result<u32> {
         let launch = match child {
@@ -355,26 +213,6 @@ impl<'a> Supervision<'a> {
         self.pids.agents = self.core.agent_pids().clone();
         self.pids.bridges = self.core.bridge_pids().clone();
         Ok(pid)
-    }
-
-    /// What the clock's process is to do.
-    fn clock_launch(&self) -> Launch {
-        let mut options = ClockOptions::new(&self.pids.run, self.opts.mode, &self.opts.out);
-        options.controller = self.opts.controller.clone();
-        options.stall_timeout = self.opts.stall_timeout;
-        options.stall_policy = self.opts.stall_policy;
-        options.respawn = self.opts.respawn.is_some();
-        options.budget = self.opts.budget;
-        if let Some(t) = self.opts.startup_timeout {
-            options.startup_timeout = t;
-        }
-        options.rt = self.opts.clock_rt.clone();
-        options.agent_rt = self.opts.agent_rt.clone();
-        Launch::Clock(ClockLaunch {
-            scenario: self.scenario_file.clone(),
-            options,
-            supervised: true,
-        })
     }
 
     /// Starts the clock, the bridges and every agent. If any fails to start, the ones
@@ -584,54 +422,4 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     drop((progress, to_clock, services, node));
     let leftovers = transport::finish_run(&run, Timeouts::DEFAULT.cleanup)?;
     conclude(sup, agents_gone_ns, leftovers)
-}
-
-/// The report of a run whose clock has exited.
-fn conclude(
-    sup: Supervision<'_>,
-    agents_gone_ns: u64,
-    leftovers: Vec<PathBuf>,
-) -> Result<RunReport> {
-    let opts = sup.opts;
-    let clock_exit = sup.core.clock_exit().map(|(code, _)| code);
-    // The clock ended the run early (every agent dead, the disk full, agents that
-    // never started) and has said why on stderr; its summary records it too.
-    if clock_exit == Some(1) {
-        return Err(Error::Reported);
-    }
-    if let Some((code, died_ns)) = sup.core.clock_exit().filter(|(c, _)| *c != 0 && *c != 130) {
-        // The clock died: keep what it wrote, and say so.
-        let after_ms = agents_gone_ns.saturating_sub(died_ns) as f64 / 1e6;
-        let fault = format!(
-            "the clock died (exit {code}) near step {}; every agent had exited {after_ms:.0} ms after it",
-            sup.core.last_step()
-        );
-        if !opts.out.join("summary.json").exists() {
-            let engine = format!("run {}", opts.mode.name());
-            recover_summary(&opts.out, sup.scenario, &engine, &opts.controller, &fault)?;
-        }
-        let left = if leftovers.is_empty() {
-            ""
-        } else {
-            " (some iceoryx2 files remain)"
-        };
-        return Err(Error::Fault(format!(
-            "{fault}; the run files in {} keep every complete step{left}",
-            opts.out.display()
-        )));
-    }
-    Ok(RunReport {
-        summary: read_summary(&opts.out)?,
-        pids: sup.pids,
-        interrupted: sup.core.interrupted(),
-        leftovers,
-        clock_exit,
-    })
-}
-
-/// Writes `pids.json`: every process of the run.
-fn write_pids(dir: &Path, pids: &Pids) -> Result<()> {
-    let text = serde_json::to_string_pretty(pids).map_err(|e| Error::Fault(e.to_string()))?;
-    std::fs::write(dir.join("pids.json"), text)?;
-    Ok(())
 }

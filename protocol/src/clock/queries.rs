@@ -1,0 +1,37 @@
+//! What the clock's rules and its shell ask of a gather: who has answered, who is
+//! missing, who has been silent long enough to look for.
+
+use super::*;
+
+impl<M: Measure> ClockCore<M> {
+    /// Agents that have not announced their step-0 sample yet.
+    pub fn missing(&self) -> Vec<usize> {
+        (0..self.cfg.agents)
+            .filter(|&j| self.roster.is_alive(j) && !self.latest[j].is(flags::VALID))
+            .collect()
+    }
+
+    /// Whether every live agent's state of `step` is in.
+    pub fn gathered(&self, step: u64) -> bool {
+        (0..self.cfg.agents).all(|j| !self.roster.is_alive(j) || self.has(j, step))
+    }
+
+    pub(super) fn has(&self, j: usize, step: u64) -> bool {
+        self.latest[j].is(flags::VALID) && self.latest[j].step >= step
+    }
+
+    /// Whether a live agent's newest state is more than `steps` behind `step`.
+    pub(super) fn silent_for(&self, step: u64, steps: u64) -> bool {
+        (0..self.cfg.agents).any(|j| self.roster.is_alive(j) && self.latest[j].step + steps < step)
+    }
+
+    /// Live agents whose process may have died unseen: known pid, state of `step`
+    /// not in. The shell checks their pids.
+    pub fn suspects(&self, step: u64) -> Vec<(usize, u32)> {
+        (0..self.cfg.agents)
+            .filter(|&j| self.roster.is_alive(j) && self.roster.pid(j) != 0 && !self.has(j, step))
+            .filter(|&j| !self.is_remote(j))
+            .map(|j| (j, self.roster.pid(j)))
+            .collect()
+    }
+}

@@ -1,0 +1,95 @@
+//! How a run's agents are split over hosts, and where the clock host's bridge listens.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use crate::error::{Error, InputError, Result};
+
+/// How a run's agents are split over hosts, each host one iceoryx2 domain joined to the
+/// others only by its bridge (`swarmrt bridge`, over Zenoh).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Hosts {
+    /// Every process in one domain: no bridge.
+    #[default]
+    One,
+    /// `k` domains on this machine, the agents split in k contiguous blocks, host 0
+    /// (with the clock) first; the bridges meet over loopback. The test and demo form.
+    Local { k: usize },
+    /// Agents `remote` run on other machines, started there by hand with
+    /// `swarmrt bridge` and `swarmrt agent --ids`; this host's bridge listens at
+    /// `listen`.
+    Remote {
+        listen: String,
+        remote: std::ops::Range<usize>,
+    },
+}
+
+impl Hosts {
+    /// The agent ids of each host spawned here, host 0 first.
+    pub fn blocks(&self, agents: usize) -> Vec<std::ops::Range<usize>> {
+        match self {
+            Hosts::One => std::iter::once(0..agents).collect(),
+            Hosts::Local { k } => (0..*k)
+                .map(|h| h * agents / k..(h + 1) * agents / k)
+                .collect(),
+            Hosts::Remote { remote, .. } => std::iter::once(0..remote.start).collect(),
+        }
+    }
+
+    /// Checks the split against the agent count.
+    pub fn check(&self, agents: usize) -> Result<(), InputError> {
+        match self {
+            Hosts::One => Ok(()),
+            Hosts::Local { k } if *k < 1 || *k > agents.min(16) => Err(InputError::range(
+                "--hosts",
+                k,
+                format!(
+                    "must be in 1..={} (at most the agents, and 16)",
+                    agents.min(16)
+                ),
+            )),
+            Hosts::Local { .. } => Ok(()),
+            Hosts::Remote { remote, .. } => {
+                if remote.start < 1 || remote.start >= remote.end || remote.end != agents {
+                    Err(InputError::range(
+                        "--remote",
+                        format!("{}..{}", remote.start, remote.end),
+                        format!("must be A..{agents} with 1 <= A < {agents}: the last agents, on other hosts"),
+                    ))
+                } else {
+                    Ok(())
+                }
+            }
+        }
+    }
+}
+
+/// Where the clock host's bridge of a `Hosts::Local` run writes the endpoint it
+/// listens on: it binds port 0 and the kernel picks, so two runs never race for a port.
+pub(super) fn endpoint_file(out: &Path) -> PathBuf {
+    out.join(".bridge-endpoint")
+}
+
+/// Waits for the endpoint the clock host's bridge listens on.
+pub(super) fn read_endpoint(out: &Path, bridge: u32) -> Result<String> {
+    let until = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Ok(text) = std::fs::read_to_string(endpoint_file(out)) {
+            if text.ends_with('\n') {
+                let _ = std::fs::remove_file(endpoint_file(out));
+                return Ok(text.trim().to_string());
+            }
+        }
+        if crate::process::pid_gone(bridge) {
+            return Err(Error::Fault(
+                "the clock host's bridge exited before it listened".into(),
+            ));
+        }
+        if Instant::now() > until {
+            return Err(Error::Fault(
+                "the clock host's bridge did not listen within 10 s".into(),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}

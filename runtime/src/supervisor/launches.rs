@@ -1,0 +1,88 @@
+//! What each process of a run is started with: one [`Launch`] per clock, agent and
+//! bridge, built from the run's options.
+
+use crate::agent::AgentOptions;
+use crate::clock::ClockOptions;
+use crate::launch::{AgentLaunch, BridgeLaunch, BridgeOptions, ClockLaunch, Endpoint, Launch};
+
+use super::hosts::endpoint_file;
+use super::{Hosts, Supervision};
+
+impl Supervision<'_> {
+    /// What agent `id`'s process is to do; `rejoin`: it replaces a dead one.
+    pub(super) fn agent_launch(&self, id: usize, rejoin: bool) -> Launch {
+        let mut options = AgentOptions::new(&self.pids.run, id as u32);
+        options.rejoin = rejoin;
+        options.domain = self.host_of(id);
+        options.rt = self.opts.agent_rt.clone();
+        // A respawned agent behaves: the misbehaviour was its first life's.
+        options.misbehave = self
+            .opts
+            .misbehave
+            .iter()
+            .find(|(j, _)| *j == id && !rejoin)
+            .map(|(_, m)| *m);
+        Launch::Agent(AgentLaunch {
+            scenario: self.scenario_file.clone(),
+            options,
+        })
+    }
+
+    /// The host agent `id` runs on.
+    pub(super) fn host_of(&self, id: usize) -> u32 {
+        self.blocks
+            .iter()
+            .position(|b| b.contains(&id))
+            .unwrap_or(0) as u32
+    }
+
+    /// What the bridge of host `host` is to do; `rejoin`: it replaces a dead one.
+    pub(super) fn bridge_launch(&self, host: u32, rejoin: bool) -> Launch {
+        let ids = match &self.opts.hosts {
+            Hosts::Remote { remote, .. } if host == 0 => 0..remote.start,
+            _ => self.blocks[host as usize].clone(),
+        };
+        // The first clock-host bridge of a local run listens on any free port, and
+        // tells which.
+        let (at, endpoint_file) = if self.listen.is_empty() {
+            (
+                "tcp/127.0.0.1:0".to_string(),
+                Some(endpoint_file(&self.opts.out)),
+            )
+        } else {
+            (self.listen.clone(), None)
+        };
+        let endpoint = if host == 0 {
+            Endpoint::Listen(at)
+        } else {
+            Endpoint::Connect(at)
+        };
+        let mut options = BridgeOptions::new(&self.pids.run, host, ids, endpoint);
+        options.rejoin = rejoin;
+        options.endpoint_file = endpoint_file;
+        Launch::Bridge(BridgeLaunch {
+            scenario: self.scenario_file.clone(),
+            options,
+        })
+    }
+
+    /// What the clock's process is to do.
+    pub(super) fn clock_launch(&self) -> Launch {
+        let mut options = ClockOptions::new(&self.pids.run, self.opts.mode, &self.opts.out);
+        options.controller = self.opts.controller.clone();
+        options.stall_timeout = self.opts.stall_timeout;
+        options.stall_policy = self.opts.stall_policy;
+        options.respawn = self.opts.respawn.is_some();
+        options.budget = self.opts.budget;
+        if let Some(t) = self.opts.startup_timeout {
+            options.startup_timeout = t;
+        }
+        options.rt = self.opts.clock_rt.clone();
+        options.agent_rt = self.opts.agent_rt.clone();
+        Launch::Clock(ClockLaunch {
+            scenario: self.scenario_file.clone(),
+            options,
+            supervised: true,
+        })
+    }
+}

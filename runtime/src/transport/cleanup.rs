@@ -1,0 +1,185 @@
+//! Who removes a run's iceoryx2 files, and when: the last process out of a run (or of
+//! a host's domain) removes them once no node of it is alive; `swarmrt clean` removes
+//! what runs killed outright left; a run that starts removes what a crashed run of the
+//! same name left.
+
+use iceoryx2::node::{NodeState, NodeView};
+use iceoryx2::prelude::*;
+
+use super::*;
+
+/// Names of the dead nodes of a run, after removing their stale resources.
+pub fn reap_dead_nodes(config: &Config) -> Vec<String> {
+    let mut dead = Vec::new();
+    let _ = Node::<Svc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let name = view
+                .details()
+                .as_ref()
+                .map(|d| d.name().to_string())
+                .unwrap_or_default();
+            let _ = view.try_remove_stale_resources();
+            dead.push(name);
+        }
+        CallbackProgression::Continue
+    });
+    dead
+}
+
+/// Every file of the run (any domain) still in /dev/shm or under /tmp/iceoryx2, and its
+/// node directories.
+pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
+    leftovers(|r, _| r == run)
+}
+
+/// Every file of one domain of the run still in /dev/shm or under /tmp/iceoryx2, and its
+/// node directory.
+pub fn leftover_files_in(run: &str, domain: u32) -> Vec<std::path::PathBuf> {
+    leftovers(|r, d| r == run && d == domain)
+}
+
+/// The swarmrt files, and node directories, whose (run, domain) `which` picks.
+fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
+    let mut stack = vec![
+        std::path::PathBuf::from("/dev/shm"),
+        std::path::PathBuf::from("/tmp/iceoryx2"),
+    ];
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            let picked =
+                parse_file_name(&e.file_name().to_string_lossy()).is_some_and(|(r, d)| which(r, d));
+            if picked {
+                // A file of the run, or its node directory (with whatever is in it).
+                found.push(path);
+            } else if path.is_dir() && path.starts_with("/tmp/iceoryx2") {
+                stack.push(path);
+            }
+        }
+    }
+    found
+}
+
+/// Whether a node named `name` of the run is alive.
+pub fn node_alive(config: &Config, name: &str) -> bool {
+    let mut alive = false;
+    let _ = Node::<Svc>::list(config, |state| {
+        if let NodeState::Alive(view) = &state {
+            if view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+            {
+                alive = true;
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+/// Whether any node of the run is alive.
+pub fn any_node_alive(config: &Config) -> bool {
+    let mut alive = false;
+    let _ = Node::<Svc>::list(config, |state| {
+        if matches!(state, NodeState::Alive(_)) {
+            alive = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    alive
+}
+
+/// Ends a run's life on the machine: cleans dead nodes, then, once no node of the run is
+/// alive, removes the files iceoryx2 keeps for the prefix (the global management
+/// segment outlives its nodes by design). The prefix is the run's own, so no other run
+/// can be using them. Waits up to `patience` for live nodes to go. Returns what is left.
+pub fn finish_run(run: &str, patience: std::time::Duration) -> Result<Vec<std::path::PathBuf>> {
+    let until = std::time::Instant::now() + patience;
+    let mut domains: std::collections::BTreeSet<u32> = leftovers(|r, _| r == run)
+        .iter()
+        .filter_map(|p| domain_of(p))
+        .collect();
+    domains.insert(0);
+    for domain in domains {
+        let left = until.saturating_duration_since(std::time::Instant::now());
+        finish_domain(run, domain, left)?;
+    }
+    Ok(leftover_files(run))
+}
+
+fn domain_of(path: &std::path::Path) -> Option<u32> {
+    parse_file_name(&path.file_name()?.to_string_lossy()).map(|(_, d)| d)
+}
+
+/// [`finish_run`] for one domain of the run: what the last process out of a host
+/// does. Returns what is left of that domain.
+pub fn finish_domain(
+    run: &str,
+    domain: u32,
+    patience: std::time::Duration,
+) -> Result<Vec<std::path::PathBuf>> {
+    let config = config_in(run, domain)?;
+    let until = std::time::Instant::now() + patience;
+    loop {
+        reap_dead_nodes(&config);
+        if !any_node_alive(&config) {
+            break;
+        }
+        if std::time::Instant::now() >= until {
+            return Ok(leftover_files_in(run, domain));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    for path in leftover_files_in(run, domain) {
+        let _ = if path.is_dir() {
+            std::fs::remove_dir_all(path)
+        } else {
+            std::fs::remove_file(path)
+        };
+    }
+    Ok(leftover_files_in(run, domain))
+}
+
+/// Every run that has files in /dev/shm or /tmp/iceoryx2 but no live node: cleans each
+/// (see [`finish_run`]) and returns their names.
+pub fn clean_all() -> Result<Vec<String>> {
+    let mut runs = std::collections::BTreeSet::new();
+    let mut domains = std::collections::BTreeSet::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![std::path::PathBuf::from(dir)];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if let Some((run, domain)) = parse_file_name(&name) {
+                    // A file of the run, or its node directory.
+                    runs.insert(run.to_string());
+                    domains.insert((run.to_string(), domain));
+                } else if e.path().is_dir() {
+                    stack.push(e.path());
+                }
+            }
+        }
+    }
+    let mut cleaned = Vec::new();
+    for run in runs {
+        let mut of_run = domains.iter().filter(|(r, _)| *r == run);
+        if of_run.any(|(r, d)| config_in(r, *d).is_ok_and(|c| any_node_alive(&c))) {
+            continue;
+        }
+        finish_run(&run, std::time::Duration::ZERO)?;
+        cleaned.push(run);
+    }
+    Ok(cleaned)
+}
+
+/// Removes what dead processes of the run left behind; returns the dead nodes' names.
+pub fn cleanup_run(run: &str) -> Result<Vec<String>> {
+    Ok(reap_dead_nodes(&config(run)?))
+}

@@ -1,0 +1,148 @@
+//! `swarmrt run`: its flags, and the run as separate processes under the supervisor.
+
+use super::*;
+
+#[derive(Args)]
+pub(super) struct RunArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// lockstep: wait for every agent (equals `simulate`); realtime: paced at dt,
+    /// late states are deadline misses; fast: lockstep, unpaced.
+    #[arg(long, value_enum, default_value = "realtime")]
+    mode: ModeArg,
+    /// Run name: names the iceoryx2 services and files (default: <scenario>-<pid>).
+    #[arg(long)]
+    run: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Do not draw the figures at the end.
+    #[arg(long)]
+    no_plots: bool,
+    /// Restart a dead agent after this delay (`0.5s`, `500ms`); it resumes from its
+    /// last published sample and rejoins the roster.
+    #[arg(long, value_name = "AFTER", value_parser = seconds_arg)]
+    respawn: Option<f64>,
+    /// SIGKILL the clock at this sim time (fault injection): every agent exits, and
+    /// `run` reports the fault and exits with 1.
+    #[arg(long, value_name = "T", value_parser = seconds_arg)]
+    kill_clock_at: Option<f64>,
+    #[command(flatten)]
+    stall: StallArgs,
+    #[command(flatten)]
+    rt: RtArgs,
+    /// SCHED_FIFO priority P (1..=99) for every agent process.
+    #[arg(long, value_name = "P", value_parser = parse_priority)]
+    agent_priority: Option<u8>,
+    /// Run the agent processes only on these CPUs: `0`, `0,2`, `1-3`.
+    #[arg(long, value_name = "CPUS")]
+    agent_affinity: Option<CpuList>,
+    /// A realtime state later than MS after its tick was due is a deadline miss
+    /// (default: dt). Every mode reports the steps over it.
+    #[arg(long, value_name = "MS", value_parser = budget_arg)]
+    budget: Option<f64>,
+    /// How long the clock waits for every agent's first state (s); agents that never
+    /// appear are named.
+    #[arg(long, value_name = "S", value_parser = seconds_arg)]
+    startup_timeout: Option<f64>,
+    /// Split the swarm over K hosts on this machine: K iceoryx2 domains, each joined
+    /// to the others only by its bridge over Zenoh (loopback TCP).
+    #[arg(long, value_name = "K", default_value_t = 1, conflicts_with = "remote",
+          value_parser = clap::value_parser!(u16).range(1..=16))]
+    hosts: u16,
+    /// Agents A..N run on other machines (start them there with `swarmrt bridge` and
+    /// `swarmrt agent --ids`); needs --listen.
+    #[arg(long, value_name = "A..N", value_parser = parse_ids, requires = "listen")]
+    remote: Option<std::ops::Range<usize>>,
+    /// With --remote: where this host's bridge waits for the others, e.g.
+    /// tcp/0.0.0.0:7447.
+    #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+    listen: Option<String>,
+    /// Test-only: make agent ID misbehave (ID:late:EVERY:MS, ID:hang:STEP:MS,
+    /// ID:nan:STEP, ID:exit:STEP). Repeatable.
+    #[arg(long, hide = true, value_name = "ID:FORM", value_parser = parse_misbehave)]
+    misbehave: Vec<(usize, Misbehave)>,
+}
+
+/// `ID:FORM`.
+fn parse_misbehave(s: &str) -> Result<(usize, Misbehave), String> {
+    let (id, form) = s
+        .split_once(':')
+        .ok_or_else(|| format!("`{s}`: expected ID:FORM"))?;
+    let id = id
+        .parse::<usize>()
+        .map_err(|_| format!("`{s}`: expected ID:FORM"))?;
+    Ok((id, form.parse::<Misbehave>()?))
+}
+
+pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
+    let (scenario, dir) = args.scenario.resolve()?;
+    let mode = Mode::from(args.mode);
+    let started = Instant::now();
+    let mut opts = RunOptions::new(mode, &dir, &std::env::current_exe()?);
+    opts.run = args.run;
+    opts.respawn = args.respawn.map(Duration::from_secs_f64);
+    opts.kill_clock_at = args.kill_clock_at;
+    opts.controller = controller.name().to_string();
+    opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
+    opts.stall_policy = args.stall.stall_policy.into();
+    opts.misbehave = args.misbehave;
+    opts.clock_rt = args.rt.settings();
+    opts.agent_rt = RtSettings {
+        priority: args.agent_priority,
+        affinity: args.agent_affinity,
+        mlockall: args.rt.mlockall,
+    };
+    opts.budget = budget(args.budget, &scenario)?;
+    opts.hosts = match (args.hosts, args.remote, args.listen) {
+        (_, Some(remote), Some(listen)) => {
+            swarmrt_bridge::link::check_endpoint("--listen", &listen)?;
+            Hosts::Remote { listen, remote }
+        }
+        (1, _, _) => Hosts::One,
+        (k, _, _) => Hosts::Local { k: k.into() },
+    };
+    opts.hosts.check(scenario.agents)?;
+    if let Some(t) = args.startup_timeout {
+        if t <= 0.0 {
+            return Err(InputError::range("--startup-timeout", t, "must be > 0 s").into());
+        }
+        opts.startup_timeout = Some(Duration::from_secs_f64(t));
+    }
+    // Before the banner: a setting this machine refuses is the only line printed.
+    opts.clock_rt.check("--priority", "--affinity")?;
+    opts.agent_rt
+        .check("--agent-priority", "--agent-affinity")?;
+    let hosts = match &opts.hosts {
+        Hosts::One => String::new(),
+        Hosts::Local { k } => format!(" over {k} hosts (iceoryx2 domains joined by Zenoh)"),
+        Hosts::Remote { listen, remote } => format!(
+            ", agents {}..{} on other hosts (bridge at {listen})",
+            remote.start, remote.end
+        ),
+    };
+    println!(
+        "swarmrt run {}: {} agent processes + clock{hosts}, {} mode, T = {} s",
+        scenario.name, scenario.agents, mode, scenario.duration
+    );
+    let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet, &dir);
+    let report = supervisor::run(&scenario, &opts, &mut bar)?;
+    print_summary(&report.summary, &dir, started.elapsed().as_secs_f64());
+    if let Some(p) = &report.summary.process {
+        print_latency(p);
+        print_faults(p);
+    }
+    if !args.no_plots {
+        draw(&dir)?;
+    }
+    if !report.leftovers.is_empty() {
+        eprintln!(
+            "swarmrt: warning: {} iceoryx2 files of the run were left behind",
+            report.leftovers.len()
+        );
+    }
+    if report.interrupted || !report.summary.completed {
+        eprintln!("swarmrt: run interrupted; the run files hold every completed step");
+    }
+    Ok(exit(!report.interrupted && report.summary.completed))
+}
