@@ -13,9 +13,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
-use swarmrt_protocol::{flags, Control, ControlMessage, TickEntry, Timeouts, TICK_STOP};
+use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, Timeouts, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
-use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
+use swarmrt_runtime::transport::{self, ipc, ControlPublisher, Services, Sizes, StatePublisher};
+use swarmrt_runtime::wake::Wakeups;
 use swarmrt_runtime::wire::{self, monotonic_ns, WireControl, WireSample};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
@@ -23,9 +24,9 @@ use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
 use crate::claims::{self, Claim, Claims};
-use crate::frame::{Down, TickStamps, Up};
+use crate::frame::{Down, StateStamps, TickStamps, Up};
 use crate::link::{self, zerr};
-use crate::offset::Offset;
+use crate::upstream::{gone, partitioned, rejoined, Upstream, Verdict};
 use crate::BridgeOptions;
 
 /// What the Zenoh callbacks hand the up thread.
@@ -191,42 +192,26 @@ fn up_loop(
     claims: &Mutex<Claims>,
     done: &AtomicBool,
 ) -> Result<()> {
-    let n = scenario.agents;
     let config = transport::config_in(&opts.run, 0)?;
     let node = transport::node(&config, "bridge-up")?;
     let services = Services::open_in(&node, &opts.run, 0, Sizes::of(scenario))?;
-    let states = services.bridge_state_publisher()?;
-    let wake = &services.wake;
     let control = services
         .bridge_control
         .publisher_builder()
         .create()
         .map_err(ipc("bridge-control publisher"))?;
-    let token = token().unwrap_or(0);
-    // Every message of one event goes out before the clock is woken once: woken at
-    // each, it could take a host's first losses in one step and the rest in the next.
-    let tell = |lost: &mut dyn Iterator<Item = Control>| {
-        for c in lost {
-            let m = ControlMessage {
-                token,
-                pid: std::process::id(),
-                ..ControlMessage::from(c)
-            };
-            let _ = control.send_copy(WireControl(m));
-        }
-        wake.wake_gatherer();
+    let mut up = UpShell {
+        agents: scenario.agents,
+        states: services.bridge_state_publisher()?,
+        control,
+        wake: &services.wake,
+        claims,
+        token: token().unwrap_or(0),
+        rules: Upstream::default(),
     };
     if opts.rejoin {
-        // This bridge replaces a crashed one: what the other hosts answered meanwhile
-        // is lost. Their agents leave, and rejoin from the next tick they hear.
-        tell(
-            &mut (0..n)
-                .filter(|j| !opts.ids.contains(j))
-                .map(|j| Control::Partitioned { agent: j as u32 }),
-        );
+        up.tell(rejoined(&opts.ids, up.agents));
     }
-    let mut offsets = std::collections::HashMap::<u32, Offset>::new();
-    let mut refused = std::collections::HashSet::<(u32, u32)>::new();
     while !done.load(Ordering::SeqCst) {
         let inbound = match rx.recv_timeout(Duration::from_millis(50)) {
             Ok(i) => i,
@@ -235,86 +220,104 @@ fn up_loop(
         };
         match inbound {
             Inbound::Frame { host, bytes } => match Up::decode(&bytes) {
-                Ok(Up::State { mut sample, stamps }) => {
-                    let owned = claims
-                        .lock()
-                        .is_ok_and(|c| c.owns(host, sample.id as usize));
-                    if !owned {
-                        if refused.insert((host, sample.id)) {
-                            eprintln!(
-                                "bridge: host {host} sent a state of agent {}, which it does not claim; refused",
-                                sample.id
-                            );
-                        }
-                        continue;
-                    }
-                    let bridge_out_ns = monotonic_ns();
-                    sample.flags |= flags::REMOTE;
-                    sample.token = token;
-                    if stamps.tick_raw_ns != 0 {
-                        let state_raw = bridge_out_ns as i64 - stamps.bridge_in_ns as i64;
-                        let ways = offsets.entry(host).or_default().exchange(
-                            stamps.tick_raw_ns,
-                            state_raw,
-                            stamps.same_clock == 1,
-                        );
-                        sample.net_tick_ns = ways.tick_ns.min(u32::MAX as u64) as u32;
-                        sample.net_state_ns = ways.state_ns.min(u32::MAX as u64) as u32;
-                        for t in [
-                            &mut sample.t_woke_ns,
-                            &mut sample.t_computed_ns,
-                            &mut sample.t_sent_ns,
-                        ] {
-                            *t = t.saturating_add_signed(ways.shift_ns);
-                        }
-                    }
-                    let loan = states.loan_uninit().map_err(ipc("loan state"))?;
-                    loan.write_payload(WireSample(sample))
-                        .send()
-                        .map_err(ipc("send state"))?;
-                    wake.wake_gatherer();
-                }
-                Ok(Up::Gone { agent, pid }) => {
-                    if claims.lock().is_ok_and(|c| c.owns(host, agent as usize)) {
-                        tell(&mut std::iter::once(Control::Dead {
-                            agent,
-                            pid,
-                            exited_ns: monotonic_ns(),
-                        }));
-                    }
-                }
+                Ok(Up::State { sample, stamps }) => up.on_state(host, sample, stamps)?,
+                Ok(Up::Gone { agent, pid }) => up.on_gone(host, agent, pid),
                 Err(e) => {
-                    if refused.insert((host, u32::MAX)) {
+                    if up.rules.on_bad_frame(host) {
                         eprintln!("bridge: host {host}: {e}");
                     }
                 }
             },
-            Inbound::Claimed(c) => {
-                let taken = claims.lock().map(|mut all| all.add(c.clone()));
-                if let Ok(Err(other)) = taken {
-                    eprintln!(
-                        "bridge: host {} claims agents {}..{}, which host {} has; its states are refused",
-                        c.host, c.ids.start, c.ids.end, other.host
-                    );
-                }
-                if let Some(j) = c.ids.clone().find(|&j| j >= n) {
-                    eprintln!(
-                        "bridge: host {} claims agent {j}, but the run has {n}",
-                        c.host
-                    );
-                }
-            }
-            Inbound::Unclaimed(c) => {
-                let lost = claims.lock().ok().and_then(|mut all| all.remove(&c));
-                tell(
-                    &mut lost
-                        .into_iter()
-                        .flatten()
-                        .filter(|&j| j < n)
-                        .map(|j| Control::Partitioned { agent: j as u32 }),
-                );
-            }
+            Inbound::Claimed(c) => up.on_claimed(c),
+            Inbound::Unclaimed(c) => up.on_unclaimed(&c),
         }
     }
     Ok(())
+}
+
+/// The up thread's shell around the [`Upstream`] rules: one method per message kind.
+struct UpShell<'a> {
+    agents: usize,
+    states: StatePublisher,
+    control: ControlPublisher,
+    wake: &'a Wakeups,
+    claims: &'a Mutex<Claims>,
+    token: u64,
+    rules: Upstream,
+}
+
+impl UpShell<'_> {
+    /// Tells the clock: every message of one event goes out before the clock is woken
+    /// once (woken at each, it could take a host's first losses in one step and the
+    /// rest in the next).
+    fn tell(&self, news: Vec<Control>) {
+        for c in news {
+            let m = ControlMessage {
+                token: self.token,
+                pid: std::process::id(),
+                ..ControlMessage::from(c)
+            };
+            let _ = self.control.send_copy(WireControl(m));
+        }
+        self.wake.wake_gatherer();
+    }
+
+    fn on_state(&mut self, host: u32, sample: StateSample, stamps: StateStamps) -> Result<()> {
+        let id = sample.id;
+        let verdict = match self.claims.lock() {
+            Ok(claims) => {
+                let (token, now) = (self.token, monotonic_ns());
+                self.rules
+                    .on_state(&claims, host, sample, stamps, token, now)
+            }
+            Err(_) => Verdict::Refuse { report: false },
+        };
+        match verdict {
+            Verdict::Pass(sample) => {
+                let loan = self.states.loan_uninit().map_err(ipc("loan state"))?;
+                loan.write_payload(WireSample(sample))
+                    .send()
+                    .map_err(ipc("send state"))?;
+                self.wake.wake_gatherer();
+            }
+            Verdict::Refuse { report: true } => eprintln!(
+                "bridge: host {host} sent a state of agent {id}, which it does not claim; refused"
+            ),
+            Verdict::Refuse { report: false } => {}
+        }
+        Ok(())
+    }
+
+    fn on_gone(&self, host: u32, agent: u32, pid: u32) {
+        let dead = self
+            .claims
+            .lock()
+            .ok()
+            .and_then(|c| gone(&c, host, agent, pid, monotonic_ns()));
+        if let Some(dead) = dead {
+            self.tell(vec![dead]);
+        }
+    }
+
+    fn on_claimed(&self, c: Claim) {
+        let n = self.agents;
+        let taken = self.claims.lock().map(|mut all| all.add(c.clone()));
+        if let Ok(Err(other)) = taken {
+            eprintln!(
+                "bridge: host {} claims agents {}..{}, which host {} has; its states are refused",
+                c.host, c.ids.start, c.ids.end, other.host
+            );
+        }
+        if let Some(j) = c.ids.clone().find(|&j| j >= n) {
+            eprintln!(
+                "bridge: host {} claims agent {j}, but the run has {n}",
+                c.host
+            );
+        }
+    }
+
+    fn on_unclaimed(&self, c: &Claim) {
+        let lost = self.claims.lock().ok().and_then(|mut all| all.remove(c));
+        self.tell(partitioned(lost, self.agents));
+    }
 }

@@ -14,7 +14,7 @@
 //!
 //! The bytes on the wire are the protocol's fixed-size `#[repr(C)]` messages
 //! ([`frame`]); the rules of each piece are pure and tested ([`frame`], [`offset`],
-//! [`claims`]); the two sides are thin shells around them.
+//! [`claims`], [`upstream`]); the two sides are thin shells around them.
 
 pub mod agent_side;
 pub mod claims;
@@ -22,6 +22,7 @@ pub mod clock_side;
 pub mod frame;
 pub mod link;
 pub mod offset;
+pub mod upstream;
 
 pub use link::Endpoint;
 pub use swarmrt_runtime::launch::BridgeOptions;

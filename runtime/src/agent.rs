@@ -17,6 +17,7 @@ use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes, Svc};
+use crate::wake::Wakeups;
 use crate::wire::{entries, monotonic_ns, WireEntry, WireSample, WireTick};
 
 /// How an agent process ended.
@@ -183,39 +184,21 @@ pub fn run_agent(
     // exists is lost.
     let ticks = services.tick_subscriber()?;
     let publisher = services.state_publisher(&node, id)?;
-
-    let initial = init::initial_state(scenario)?[id as usize];
-    let mut cfg = AgentConfig::new(id, std::process::id());
-    cfg.rejoin = opts.rejoin;
-    cfg.token = token().unwrap_or(0);
-    cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
-    let mut core = AgentCore::<ShellTick>::new(
-        scenario,
-        scenario.hash(),
-        initial,
-        controllers.make(id),
-        cfg,
-    );
-    trim_startup_memory();
-    // After the trim: it pages the step loop's code back in, and only that.
-    let entries = ShellTick::Rehearsal(core.rehearsal_entries());
-    core.rehearse(entries, controllers.make(id).as_mut());
-    let wake = &services.wake;
-    // An announcement is no answer to a tick: it wakes the clock at once.
-    let announce = |w| -> Result<()> {
-        send(&publisher, w)?;
-        wake.wake_gatherer();
-        Ok(())
+    let mut shell = Shell {
+        opts,
+        core: rehearsed_core(scenario, opts, controllers)?,
+        publisher: &publisher,
+        wake: &services.wake,
     };
-    if let Some(w) = core.announce(monotonic_ns()) {
-        announce(w)?;
+    if let Some(w) = shell.core.announce(monotonic_ns()) {
+        shell.announce(w)?;
     }
-    let mut seen = wake.current();
+    let mut seen = shell.wake.current();
     loop {
-        wake.wait(seen, Duration::from_millis(100));
+        shell.wake.wait(seen, Duration::from_millis(100));
         // Read the sequence before looking for the tick: a tick published after this
         // read bumps it, so the next wait returns at once.
-        seen = wake.current();
+        seen = shell.wake.current();
         if stop.load(Ordering::SeqCst) {
             return Ok(AgentExit::Interrupted);
         }
@@ -224,38 +207,93 @@ pub fn run_agent(
         while let Some(tick) = ticks.receive().map_err(ipc("receive tick"))? {
             newest = Some(tick);
         }
-        let Some(tick) = newest else {
-            match core.on_idle(monotonic_ns()) {
-                Idle::Wait => {}
-                Idle::Announce(w) => announce(w)?,
-                Idle::StartupTimeout => {
+        let exit = match newest {
+            Some(tick) => shell.on_tick(tick)?,
+            None => shell.on_idle()?,
+        };
+        if let Some(exit) = exit {
+            return Ok(exit);
+        }
+    }
+}
+
+/// The agent's core at its initial state (or rejoining), rehearsed once.
+fn rehearsed_core(
+    scenario: &Scenario,
+    opts: &AgentOptions,
+    controllers: &ControllerFactory,
+) -> Result<AgentCore<ShellTick>> {
+    let id = opts.id;
+    let initial = init::initial_state(scenario)?[id as usize];
+    let mut cfg = AgentConfig::new(id, std::process::id());
+    cfg.rejoin = opts.rejoin;
+    cfg.token = token().unwrap_or(0);
+    cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
+    let hash = scenario.hash();
+    let core = AgentCore::<ShellTick>::new(scenario, hash, initial, controllers.make(id), cfg);
+    trim_startup_memory();
+    // After the trim: it pages the step loop's code back in, and only that.
+    let entries = ShellTick::Rehearsal(core.rehearsal_entries());
+    core.rehearse(entries, controllers.make(id).as_mut());
+    Ok(core)
+}
+
+/// The agent's shell around its core: one method per thing that wakes it.
+struct Shell<'a> {
+    opts: &'a AgentOptions,
+    core: AgentCore<ShellTick>,
+    publisher: &'a Publisher<Svc, WireSample, ()>,
+    wake: &'a Wakeups,
+}
+
+impl Shell<'_> {
+    /// An announcement is no answer to a tick: it wakes the clock at once.
+    fn announce(&self, w: StateSample) -> Result<()> {
+        send(self.publisher, w)?;
+        self.wake.wake_gatherer();
+        Ok(())
+    }
+
+    /// No new tick: announce again, give up waiting for a clock, or notice it is gone.
+    fn on_idle(&mut self) -> Result<Option<AgentExit>> {
+        let (id, opts) = (self.opts.id, self.opts);
+        match self.core.on_idle(monotonic_ns()) {
+            Idle::Wait => {}
+            Idle::Announce(w) => self.announce(w)?,
+            Idle::StartupTimeout => {
+                return Err(Error::Fault(format!(
+                    "agent {id}: no tick from a clock within {:?} (is `swarmrt clock --run {}` running?)",
+                    opts.startup_timeout, opts.run
+                )))
+            }
+            Idle::CheckClock {
+                silent_ns,
+                clock_pid,
+                bridged,
+            } => {
+                // A lost bridge is a partition: a new one may come and bring ticks.
+                let patient = bridged && silent_ns < ns(Timeouts::DEFAULT.agent_bridge_patience);
+                if clock_pid != 0 && pid_gone(clock_pid) && !patient {
                     return Err(Error::Fault(format!(
-                        "agent {id}: no tick from a clock within {:?} (is `swarmrt clock --run {}` running?)",
-                        opts.startup_timeout, opts.run
-                    )))
-                }
-                Idle::CheckClock {
-                    silent_ns,
-                    clock_pid,
-                    bridged,
-                } => {
-                    // A lost bridge is a partition: a new one may come and bring ticks.
-                    let patient = bridged && silent_ns < ns(Timeouts::DEFAULT.agent_bridge_patience);
-                    if clock_pid != 0 && pid_gone(clock_pid) && !patient {
-                        return Err(Error::Fault(format!(
-                            "agent {id}: the clock is gone (no tick for {} ms and its process {clock_pid} has exited)",
-                            silent_ns / 1_000_000
-                        )));
-                    }
+                        "agent {id}: the clock is gone (no tick for {} ms and its process {clock_pid} has exited)",
+                        silent_ns / 1_000_000
+                    )));
                 }
             }
-            continue;
-        };
+        }
+        Ok(None)
+    }
+
+    /// A tick: perceive, compute and answer it, or stop.
+    fn on_tick(&mut self, tick: Sample<Svc, [WireEntry], WireTick>) -> Result<Option<AgentExit>> {
+        let (id, opts) = (self.opts.id, self.opts);
         let woke = monotonic_ns();
         let header = tick.user_header().0;
-        let reply = core.on_tick(&header, ShellTick::Borrowed(tick), woke, &mut monotonic_ns);
+        let reply = self
+            .core
+            .on_tick(&header, ShellTick::Borrowed(tick), woke, &mut monotonic_ns);
         match reply {
-            TickReply::Stop => return Ok(AgentExit::Stopped),
+            TickReply::Stop => return Ok(Some(AgentExit::Stopped)),
             TickReply::WrongScenario => {
                 return Err(Error::Fault(format!(
                     "agent {id}: this agent's scenario differs from the clock's (give both the same scenario and flags)"
@@ -270,30 +308,36 @@ pub fn run_agent(
             }
             TickReply::Answered | TickReply::Ignored => {}
         }
-        let extra_us = core.extra_compute_us();
-        let out = core.outbox();
+        self.answer(header.step)
+    }
+
+    /// Sends what the tick of `step` made, after the slow fault's extra compute.
+    fn answer(&mut self, step: u64) -> Result<Option<AgentExit>> {
+        let extra_us = self.core.extra_compute_us();
+        let out = self.core.outbox();
         if extra_us > 0 && !out.is_empty() {
             burn_cpu(Duration::from_micros(u64::from(extra_us)));
             let computed = monotonic_ns();
             out.iter_mut().for_each(|w| w.t_computed_ns = computed);
         }
-        if let Some(m) = &opts.misbehave {
-            if !m.before_send(header.step, out) {
-                return Ok(AgentExit::Stopped);
+        if let Some(m) = &self.opts.misbehave {
+            if !m.before_send(step, out) {
+                return Ok(Some(AgentExit::Stopped));
             }
         }
         if out.is_empty() {
-            continue;
+            return Ok(None);
         }
         for w in out.drain(..) {
-            send(&publisher, w)?;
+            send(self.publisher, w)?;
         }
         // An answer the clock counts on: the last one in wakes it. Any other (a rejoin)
         // wakes it now.
-        if core.counted() {
-            wake.arrived(header.step);
+        if self.core.counted() {
+            self.wake.arrived(step);
         } else {
-            wake.wake_gatherer();
+            self.wake.wake_gatherer();
         }
+        Ok(None)
     }
 }

@@ -9,7 +9,7 @@
 //! [`Observer`]'s business: the library prints nothing.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use crossbeam::channel::{self, Receiver};
@@ -24,7 +24,10 @@ use crate::error::{Error, InputError, Result};
 use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes};
-use crate::wire::{monotonic_ns, WireControl};
+use crate::wire::{monotonic_ns, WireControl, WireProgress};
+
+/// Where the supervisor hears of the clock's steps.
+type ProgressSubscriber = iceoryx2::port::subscriber::Subscriber<transport::Svc, WireProgress, ()>;
 
 mod hosts;
 mod launches;
@@ -291,6 +294,45 @@ impl<'a> Supervision<'a> {
         }
     }
 
+    /// Until the clock exits: reaps, ticks the core, forwards progress and Ctrl-C, and
+    /// carries out the core's orders.
+    fn watch(
+        &mut self,
+        reaper: &Receiver<Exit>,
+        progress: &ProgressSubscriber,
+        stop: &AtomicBool,
+        tell: &impl Fn(Control),
+        ui: &mut dyn Observer,
+    ) {
+        let ticker = channel::tick(Duration::from_millis(10));
+        while self.core.clock_exit().is_none() {
+            channel::select! {
+                recv(*reaper) -> msg => match msg {
+                    Ok((pid, code, at)) => self.core.on_exit(pid, code, at, monotonic_ns()),
+                    Err(_) => break,
+                },
+                recv(ticker) -> _ => {
+                    self.core.on_tick(monotonic_ns());
+                    let mut newest = None;
+                    while let Ok(Some(p)) = progress.receive() {
+                        newest = Some(p.0);
+                    }
+                    if let Some(p) = newest {
+                        self.core.on_progress(p.step);
+                        ui.progress(&p);
+                    }
+                }
+            }
+            if stop.load(Ordering::SeqCst) {
+                if !self.core.interrupted() {
+                    ui.interrupted();
+                }
+                self.core.on_stop_signal(monotonic_ns());
+            }
+            self.carry_out(&tell, ui);
+        }
+    }
+
     /// The clock is gone: waits, as the core says, for every other process to exit.
     fn wind_down(&mut self, reaper: &Receiver<Exit>, tell: &impl Fn(Control)) {
         loop {
@@ -387,33 +429,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     write_pids(&opts.out, &sup.pids)?;
     ui.started(&sup.pids);
 
-    let ticker = channel::tick(Duration::from_millis(10));
-    while sup.core.clock_exit().is_none() {
-        channel::select! {
-            recv(reaper) -> msg => match msg {
-                Ok((pid, code, at)) => sup.core.on_exit(pid, code, at, monotonic_ns()),
-                Err(_) => break,
-            },
-            recv(ticker) -> _ => {
-                sup.core.on_tick(monotonic_ns());
-                let mut newest = None;
-                while let Ok(Some(p)) = progress.receive() {
-                    newest = Some(p.0);
-                }
-                if let Some(p) = newest {
-                    sup.core.on_progress(p.step);
-                    ui.progress(&p);
-                }
-            }
-        }
-        if stop.load(Ordering::SeqCst) {
-            if !sup.core.interrupted() {
-                ui.interrupted();
-            }
-            sup.core.on_stop_signal(monotonic_ns());
-        }
-        sup.carry_out(&tell, ui);
-    }
+    sup.watch(&reaper, &progress, &stop, &tell, ui);
     ui.finished();
     sup.wind_down(&reaper, &tell);
     let agents_gone_ns = sup.core.agents_gone_ns();

@@ -34,6 +34,12 @@ pub use names::*;
 
 pub type Svc = ipc::Service;
 
+/// A publisher of state samples (an agent's, or a bridge's on the clock's host).
+pub type StatePublisher = Publisher<Svc, WireSample, ()>;
+
+/// A publisher of control messages (the supervisor's, or a bridge's).
+pub type ControlPublisher = Publisher<Svc, WireControl, ()>;
+
 /// The subscribers of every state shard, read as one.
 pub struct StateSubscribers {
     shards: Vec<Subscriber<Svc, WireSample, ()>>,
