@@ -92,7 +92,7 @@ pub fn print_faults(p: &ProcessReport) {
     let f = &p.faults;
     if f.frozen + f.slow_steps + f.stalls > 0 {
         println!(
-            "  timing faults {} injected stalls, {} slow agent-steps, {} stalls detected ({:.2} s waited)",
+            "  timing faults {} freezes, {} slow agent-steps, {} stalls detected ({:.2} s waited)",
             f.frozen, f.slow_steps, f.stalls, f.stalled_s
         );
     }

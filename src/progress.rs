@@ -207,7 +207,7 @@ impl Observer for Bar {
         }
     }
 
-    fn agent_lost(&mut self, id: usize, pid: u32, code: i32) {
+    fn agent_died(&mut self, id: usize, pid: u32, code: i32) {
         // Printed even without a bar: a lost agent is news.
         self.say(|| {
             eprintln!(
@@ -216,7 +216,7 @@ impl Observer for Bar {
         });
     }
 
-    fn bridge_lost(&mut self, host: u32, pid: u32, code: i32) {
+    fn bridge_died(&mut self, host: u32, pid: u32, code: i32) {
         let cut = if host == 0 {
             "every other host is cut off from the clock".to_string()
         } else {

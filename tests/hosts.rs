@@ -1,4 +1,4 @@
-//! One swarm over several hosts: iceoryx2 domains on this machine joined only by their
+//! One swarm over several hosts: hosts on this machine (each with its own iceoryx2 files) joined only by their
 //! bridges over Zenoh (loopback TCP), as `run --hosts K` and as started by hand.
 
 mod common;

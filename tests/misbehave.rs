@@ -1,18 +1,43 @@
 //! Misbehaving agents, end to end, in the manner of dora's fault-tolerance nodes: each
-//! test starts a real run in which one agent process misbehaves, and asserts what the
+//! test starts a real run in which one agent's law misbehaves (examples/misbehaving.rs,
+//! the paper's law gone wrong as `SWARMRT_MISBEHAVE` says), and asserts what the
 //! runtime did about it.
 
 mod common;
 use common::*;
 
-/// `swarmrt run ARGS` to the end; the run directory and output, once the run is
-/// checked clean.
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// The misbehaving-law binary: cargo builds examples next to the binaries for tests.
+fn misbehaving() -> PathBuf {
+    let exe = PathBuf::from(env!("CARGO_BIN_EXE_swarmrt"))
+        .parent()
+        .unwrap()
+        .join("examples")
+        .join("misbehaving");
+    assert!(exe.is_file(), "example not built at {}", exe.display());
+    exe
+}
+
+/// `misbehaving run ARGS` to the end with agent `how` (`ID:FORM`) misbehaving; the run
+/// directory and output, once the run is checked clean.
 fn run_clean(
     tmp: &tempfile::TempDir,
     prefix: &str,
+    how: &str,
     args: &[&str],
-) -> (std::path::PathBuf, std::process::Output) {
-    let (o, dir, name) = run_to_end(tmp, prefix, args);
+) -> (PathBuf, std::process::Output) {
+    let name = unique(prefix);
+    let dir = out(tmp, &name);
+    let o = std::process::Command::new(misbehaving())
+        .env("SWARMRT_MISBEHAVE", how)
+        .arg("run")
+        .args(args)
+        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert_clean(&dir, &name);
     (dir, o)
 }
@@ -27,15 +52,8 @@ fn a_late_agent_misses_its_deadlines_and_most_often() {
     let (dir, o) = run_clean(
         &tmp,
         "late",
-        &[
-            "nominal-fda",
-            "--mode",
-            "realtime",
-            "--duration",
-            "2",
-            "--misbehave",
-            "4:late:10:40",
-        ],
+        "4:late:10:40",
+        &["nominal-fda", "--mode", "realtime", "--duration", "2"],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&dir);
@@ -70,19 +88,12 @@ fn a_late_agent_misses_its_deadlines_and_most_often() {
 #[test]
 fn a_hung_agent_is_reported_as_a_stall_and_waited_for_or_dropped() {
     let tmp = tempdir();
-    let scenario = [
-        "nominal-fda",
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1",
-        "--misbehave",
-        "2:hang:10:1500",
-    ];
+    let scenario = ["nominal-fda", "--mode", "lockstep", "--duration", "1"];
     // wait: lockstep keeps waiting, so the trajectory is still simulate's.
     let (dir, o) = run_clean(
         &tmp,
         "hang-wait",
+        "2:hang:10:1500",
         &[&scenario[..], &["--stall-timeout", "500ms"]].concat(),
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -121,6 +132,7 @@ fn a_hung_agent_is_reported_as_a_stall_and_waited_for_or_dropped() {
     let (dir, o) = run_clean(
         &tmp,
         "hang-drop",
+        "2:hang:10:1500",
         &[
             &scenario[..],
             &["--stall-timeout", "300ms", "--stall-policy", "drop"],
@@ -142,15 +154,8 @@ fn an_agent_publishing_nan_is_refused_and_nobody_perceives_it() {
     let (dir, o) = run_clean(
         &tmp,
         "nan",
-        &[
-            "nominal-fda",
-            "--mode",
-            "fast",
-            "--duration",
-            "2",
-            "--misbehave",
-            "6:nan:30",
-        ],
+        "6:nan:30",
+        &["nominal-fda", "--mode", "fast", "--duration", "2"],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&dir);
@@ -199,15 +204,8 @@ fn an_agent_that_exits_early_is_found_and_the_run_completes() {
     let (dir, o) = run_clean(
         &tmp,
         "exit",
-        &[
-            "nominal-fda",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "1",
-            "--misbehave",
-            "1:exit:20",
-        ],
+        "1:exit:20",
+        &["nominal-fda", "--mode", "lockstep", "--duration", "1"],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let s = summary(&dir);
@@ -241,7 +239,8 @@ fn a_run_whose_agents_all_die_ends_at_once_with_exit_1() {
     ];
     args.extend(["--kill", "0@0.5s", "--kill", "1@0.5s", "--kill", "2@0.5s"]);
     let started = std::time::Instant::now();
-    let (dir, o) = run_clean(&tmp, "alldead", &args);
+    let (o, dir, name) = run_to_end(&tmp, "alldead", &args);
+    assert_clean(&dir, &name);
     assert!(
         started.elapsed() < std::time::Duration::from_secs(5),
         "{:?}",
@@ -253,4 +252,42 @@ fn a_run_whose_agents_all_die_ends_at_once_with_exit_1() {
     assert_eq!(s["completed"], false);
     assert!(s["fault"].as_str().unwrap().contains("every agent is dead"));
     assert_eq!(count(&dir, "run_failed"), 1);
+}
+
+#[test]
+fn an_agent_that_cannot_start_stops_every_process_already_started() {
+    let tmp = tempdir();
+    let name = unique("nostart");
+    let dir = out(&tmp, &name);
+    let o = std::process::Command::new(misbehaving())
+        .env("SWARMRT_MISBEHAVE", "6:nostart")
+        .args(["run", "nominal-fda", "--quiet", "--run", &name, "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let ended = Instant::now();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("agent 6 (pid") && stderr(&o).contains("before the run's first step"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !dir.exists(),
+        "a run that never started leaves no run directory"
+    );
+    // The clock and the other agents were started: within a second none is left.
+    while !processes_of(&name).is_empty() && ended.elapsed() < Duration::from_secs(1) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        processes_of(&name).is_empty(),
+        "orphans: {:?}",
+        processes_of(&name)
+    );
+    let until = Instant::now() + Duration::from_secs(2);
+    while !leftovers(&name).is_empty() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
 }

@@ -1,4 +1,4 @@
-//! Timing faults (`--stall`, `--slow`), the deadline budget, the real-time knobs and the
+//! Timing faults (`--freeze`, `--slow`), the deadline budget, the real-time knobs and the
 //! interval logs, with real processes.
 
 mod common;
@@ -31,7 +31,7 @@ fn run_with(
 #[test]
 fn stalls_and_slow_agents_in_lockstep_equal_simulate() {
     let tmp = tempdir();
-    let faults = ["--stall", "3@1s:0.3s", "--slow", "2@0.5s:1s:3"];
+    let faults = ["--freeze", "3@1s:0.3s", "--slow", "2@0.5s:1s:3"];
     let sim = simulate_hash(
         &tmp,
         &[&["nominal-fda", "--duration", "2"][..], &faults].concat(),
@@ -79,7 +79,7 @@ fn agents_frozen_at_overlapping_times_keep_their_ticks_and_the_run_goes_on() {
     // Few agents: the other timing tests run beside it and judge realtime deadlines.
     let mut a = vec!["perturbed-fda", "--duration", "3", "--agents", "8"];
     for stall in ["1@0.5s:1s", "3@0.8s:1s", "5@1.1s:1s", "7@1.4s:1s"] {
-        a.extend(["--stall", stall]);
+        a.extend(["--freeze", stall]);
     }
     let (o, dir, name) = run_to_end(&tmp, "frozen4", &a);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -137,9 +137,9 @@ fn a_budget_over_dt_and_bad_fault_forms_are_refused_in_one_line() {
             &["--budget", "30"],
             "--budget = 30: must be in (0, 20] ms (at most dt)",
         ),
-        (&["--stall", "3@1s"], "expected ID@T:DUR"),
+        (&["--freeze", "3@1s"], "expected ID@T:DUR"),
         (
-            &["--stall", "12@1s:1s"],
+            &["--freeze", "12@1s:1s"],
             "fault[0].agent = 12: must be an agent id in 0..=9",
         ),
         (

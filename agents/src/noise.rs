@@ -101,7 +101,7 @@ impl SeedStream {
         Self::for_fault_kind(seed, 0)
     }
 
-    /// The generator of random faults of kind `kind` (0: kills, 1: stalls, 2: slows):
+    /// The generator of random faults of kind `kind` (0: kills, 1: freezes, 2: slows):
     /// `kind + 1` `long_jump()`s from the seed, so adding one kind never moves another.
     pub fn for_fault_kind(seed: u64, kind: usize) -> Self {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);

@@ -96,22 +96,64 @@ fn torn(dir: &Path) -> bool {
     text.lines().skip(1).any(|l| l.split(',').count() != 12)
 }
 
-/// Runs one trial; returns (case, what went wrong).
+/// What one trial does: a blow to one process of the run, at a time into it.
+struct Plan {
+    target: Target,
+    blow: Blow,
+    at: Duration,
+    agent: usize,
+}
+
+impl Plan {
+    /// Trial `trial`'s plan, from its own seed stream.
+    fn draw(trial: usize, duration: f64) -> Self {
+        let mut g = SeedStream::for_agent(trial as u64, 4242);
+        let rng = g.rng();
+        let target = match rng.random_range(0..10) {
+            0..=5 => Target::Agent,
+            6..=7 => Target::Clock,
+            _ => Target::Supervisor,
+        };
+        let blow = if rng.random_bool(0.5) {
+            Blow::Kill
+        } else {
+            Blow::Pause(Duration::from_millis(rng.random_range(200..1500)))
+        };
+        let at = Duration::from_secs_f64(rng.random_range(0.2..duration * 0.85));
+        let agent = rng.random_range(0..10usize);
+        Plan {
+            target,
+            blow,
+            at,
+            agent,
+        }
+    }
+
+    fn case(&self) -> String {
+        let blow = if self.blow == Blow::Kill {
+            "kill"
+        } else {
+            "pause"
+        };
+        format!("{:?} {blow}", self.target)
+    }
+
+    /// Deals the blow to process `pid`.
+    fn strike(&self, pid: u32) {
+        match self.blow {
+            Blow::Kill => signal(pid, libc::SIGKILL),
+            Blow::Pause(d) => {
+                signal(pid, libc::SIGSTOP);
+                std::thread::sleep(d);
+                signal(pid, libc::SIGCONT);
+            }
+        }
+    }
+}
+
+/// Runs one trial, and counts in `t` what went wrong.
 fn trial(exe: &Path, work: &Path, trial: usize, duration: f64, t: &mut Tally) -> Result<()> {
-    let mut g = SeedStream::for_agent(trial as u64, 4242);
-    let rng = g.rng();
-    let target = match rng.random_range(0..10) {
-        0..=5 => Target::Agent,
-        6..=7 => Target::Clock,
-        _ => Target::Supervisor,
-    };
-    let blow = if rng.random_bool(0.5) {
-        Blow::Kill
-    } else {
-        Blow::Pause(Duration::from_millis(rng.random_range(200..1500)))
-    };
-    let at = Duration::from_secs_f64(rng.random_range(0.2..duration * 0.85));
-    let agent = rng.random_range(0..10usize);
+    let plan = Plan::draw(trial, duration);
     let run = format!("chaos-{trial}-{}", std::process::id());
     let dir = work.join(&run);
     let mut child = Command::new(exe)
@@ -128,10 +170,7 @@ fn trial(exe: &Path, work: &Path, trial: usize, duration: f64, t: &mut Tally) ->
         .stderr(Stdio::null())
         .spawn()
         .with_context(|| format!("cannot start {}", exe.display()))?;
-    let case = format!(
-        "{target:?} {}",
-        if blow == Blow::Kill { "kill" } else { "pause" }
-    );
+    let case = plan.case();
     *t.by_case.entry(case.clone()).or_default() += 1;
     t.trials += 1;
     let Some((clock, agents)) = wait_for_pids(&dir, &mut child) else {
@@ -141,75 +180,82 @@ fn trial(exe: &Path, work: &Path, trial: usize, duration: f64, t: &mut Tally) ->
         let _ = child.wait();
         return Ok(());
     };
-    let started = Instant::now();
-    std::thread::sleep(at.saturating_sub(started.elapsed()));
-    let pid = match target {
-        Target::Agent => agents[agent.min(agents.len() - 1)],
+    std::thread::sleep(plan.at);
+    plan.strike(match plan.target {
+        Target::Agent => agents[plan.agent.min(agents.len() - 1)],
         Target::Clock => clock,
         Target::Supervisor => child.id(),
-    };
-    match blow {
-        Blow::Kill => signal(pid, libc::SIGKILL),
-        Blow::Pause(d) => {
-            signal(pid, libc::SIGSTOP);
-            std::thread::sleep(d);
-            signal(pid, libc::SIGCONT);
-        }
-    }
-    let limit = Instant::now() + Duration::from_secs_f64(duration + 20.0);
-    let status = loop {
-        if let Some(s) = child.try_wait()? {
-            break Some(s);
-        }
-        if Instant::now() > limit {
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    let Some(status) = status else {
+    });
+    let Some(code) = exit_within(&mut child, Duration::from_secs_f64(duration + 20.0))? else {
         eprintln!("trial {trial} ({case}): HANG");
         t.hangs += 1;
         let _ = child.kill();
         let _ = child.wait();
         return Ok(());
     };
-    let code = status.code().unwrap_or_else(|| {
-        128 + std::os::unix::process::ExitStatusExt::signal(&status).unwrap_or(0)
-    });
-    if code != expected_exit(target, blow) {
+    let expected = expected_exit(plan.target, plan.blow);
+    if code != expected {
         eprintln!(
-            "trial {trial} ({case} at {at:?}): exit {code}, expected {}",
-            expected_exit(target, blow)
+            "trial {trial} ({case} at {:?}): exit {code}, expected {expected}",
+            plan.at
         );
         t.wrong_exit += 1;
     }
+    let processes: Vec<u32> = agents.iter().copied().chain([clock]).collect();
+    check_left(
+        &format!("trial {trial} ({case})"),
+        &run,
+        &dir,
+        &processes,
+        t,
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// The exit code of `child` (128 + signal if a signal ended it), if it exits within
+/// `limit`.
+fn exit_within(child: &mut std::process::Child, limit: Duration) -> Result<Option<i32>> {
+    let until = Instant::now() + limit;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(Some(status.code().unwrap_or_else(|| {
+                128 + std::os::unix::process::ExitStatusExt::signal(&status).unwrap_or(0)
+            })));
+        }
+        if Instant::now() > until {
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// After a trial's run: counts orphans among `processes`, leftover iceoryx2 files and
+/// torn rows, and clears what is left.
+fn check_left(what: &str, run: &str, dir: &Path, processes: &[u32], t: &mut Tally) {
     // Children of a killed supervisor stop on their own; give them 2 s.
     let settle = Instant::now() + Duration::from_secs(2);
     while Instant::now() < settle
-        && (agents.iter().any(|p| alive(*p))
-            || alive(clock)
-            || !transport::leftover_files(&run).is_empty())
+        && (processes.iter().any(|p| alive(*p)) || !transport::leftover_files(run).is_empty())
     {
         std::thread::sleep(Duration::from_millis(20));
     }
-    if agents.iter().chain([&clock]).any(|p| alive(*p)) {
-        eprintln!("trial {trial} ({case}): orphans");
+    if processes.iter().any(|p| alive(*p)) {
+        eprintln!("{what}: orphans");
         t.orphans += 1;
-        for p in agents.iter().chain([&clock]) {
+        for p in processes {
             signal(*p, libc::SIGKILL);
         }
     }
-    if !transport::leftover_files(&run).is_empty() {
-        eprintln!("trial {trial} ({case}): stale iceoryx2 files");
+    if !transport::leftover_files(run).is_empty() {
+        eprintln!("{what}: stale iceoryx2 files");
         t.stale += 1;
-        let _ = transport::finish_run(&run, Duration::ZERO);
+        let _ = transport::finish_run(run, Duration::ZERO);
     }
-    if torn(&dir) {
-        eprintln!("trial {trial} ({case}): torn rows");
+    if torn(dir) {
+        eprintln!("{what}: torn rows");
         t.torn += 1;
     }
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(())
 }
 
 /// Runs the chaos soak with the `swarmrt` binary beside this one; writes the report.

@@ -1,5 +1,5 @@
 //! One swarm over 2 hosts against 1, in one run: the same N agents, the same scenario,
-//! once in one iceoryx2 domain and once split over 2 domains of this machine joined by
+//! once on one host and once split over 2 hosts of this machine joined by
 //! their bridges over Zenoh (loopback TCP). What the split costs is the ratio.
 
 use std::path::Path;
@@ -99,7 +99,7 @@ pub fn hosts(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     let mut md = format!(
         "Measured {} on this machine (2 vCPU), perturbed-fda, one run of \
          `cargo run --release -p swarmrt-bench -- hosts` (realtime {duration} s, fast \
-         {fast_duration} s of sim time per cell). 2 hosts: two iceoryx2 domains of this \
+         {fast_duration} s of sim time per cell). 2 hosts: two sets of iceoryx2 files on this \
          machine joined only by their bridges over Zenoh (loopback TCP).\n\n\
          | N | hosts | realtime step p50 / p99 / p99.9 / max (ms) | misses | network tick p50 / p99 (µs) | network state p50 / p99 (µs) | fast steps/s | fast vs 1 host |\n\
          | --- | --- | --- | --- | --- | --- | --- | --- |\n",

@@ -42,7 +42,7 @@ enum Command {
         #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/scale.md"))]
         out: PathBuf,
     },
-    /// One swarm over 2 hosts (iceoryx2 domains joined by Zenoh bridges) against 1,
+    /// One swarm over 2 hosts (each with its own iceoryx2 files, joined by Zenoh bridges) against 1,
     /// per agent count, realtime and fast.
     Hosts {
         #[arg(long, value_delimiter = ',', default_value = "10,50,100")]

@@ -138,13 +138,12 @@ fn engine_and_record_ms(n: usize, work: &Path) -> Result<(f64, f64)> {
     let mut k = 0;
     while k < 30 || stepping < Duration::from_millis(500) {
         let t0 = Instant::now();
-        let frames = engine.step(k);
+        engine.step(k);
+        let frames = engine.advance(k);
         let t1 = Instant::now();
         writer.step(k, frames)?;
-        let t2 = Instant::now();
-        engine.advance(k);
-        stepping += (t1 - t0) + t2.elapsed();
-        recording += t2 - t1;
+        stepping += t1 - t0;
+        recording += t1.elapsed();
         k += 1;
     }
     drop(writer);
@@ -261,114 +260,17 @@ fn fast_sim_s(n: usize, fast_duration: f64) -> f64 {
 pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) -> Result<String> {
     let work = std::env::temp_dir().join(format!("swarmrt-scale-{}", std::process::id()));
     std::fs::create_dir_all(&work)?;
-    let steps_rt = (duration / 0.02).round() as u64 + 1;
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let mut rows = Vec::new();
     let mut json_rows = Vec::new();
     for &n in agents {
-        let fast_duration = fast_sim_s(n, fast_duration);
-        let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
-        let (mut fasts, mut base_fasts) = (Vec::new(), Vec::new());
-        for r in 1..=FAST_REPEATS {
-            eprintln!(
-                "N = {n}: runtime fast ({fast_duration} s of sim time), {r} of {FAST_REPEATS} ..."
-            );
-            fasts.push(runtime(
-                n,
-                Mode::Fast,
-                Policy::Default,
-                fast_duration,
-                &work,
-                "rt",
-            )?);
-            eprintln!("N = {n}: baseline fast, {r} of {FAST_REPEATS} ...");
-            base_fasts.push(baseline(n, false, steps_fast, &work)?);
-        }
-        let fast_runs: Vec<f64> = fasts.iter().map(|m| m.steps_per_s).collect();
-        let baseline_fast_runs: Vec<f64> = base_fasts.iter().map(|b| b.steps_per_s).collect();
-        let fast = median_by(fasts, |m| m.steps_per_s);
-        let base_fast = median_by(base_fasts, |b| b.steps_per_s);
-        eprintln!("N = {n}: runtime realtime ({duration} s) ...");
-        let rt = runtime(n, Mode::Realtime, Policy::Default, duration, &work, "rt")?;
-        eprintln!("N = {n}: runtime realtime, SCHED_FIFO ({duration} s) ...");
-        let fifo = runtime(n, Mode::Realtime, Policy::Fifo, duration, &work, "rt")?;
-        eprintln!("N = {n}: baseline realtime ({duration} s) ...");
-        let base_rt = baseline(n, true, steps_rt, &work)?;
-        eprintln!("N = {n}: in-process engine step ...");
-        let (engine_ms, record_ms) = engine_and_record_ms(n, &work)?;
-        let base_ms = base_fast.step_p50_us / 1000.0;
-        let limits = Limits::of(base_ms, engine_ms, record_ms, n, fast.compute_p50_us, cores);
-        let (limit, limit_recording, floor) = (limits.limit, limits.recording, limits.floor);
-        let (vs_limit, vs_recording, vs_floor) = (
-            fast.steps_per_s / limit,
-            fast.steps_per_s / limit_recording,
-            fast.steps_per_s / floor,
-        );
-        let compute_ratio = fast.compute_p50_us / (engine_ms * 1e3 / n as f64);
-        let stall = |m: &Measured| {
-            m.probe
-                .as_ref()
-                .filter(|p| p.fifo)
-                .map_or("-".to_string(), |p| format!("{:.1}", p.max_ms))
-        };
-        rows.push(format!(
-            "| {n} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
-            rt.p50, rt.p99, rt.p999, rt.max,
-            fifo.p50, fifo.p99, fifo.p999, fifo.max,
-            fifo.misses,
-            stall(&rt),
-            stall(&fifo),
-            base_rt.step_p50_us / 1000.0,
-            rt.p50 / (base_rt.step_p50_us / 1000.0),
-            fast.steps_per_s,
-            base_fast.steps_per_s,
-            limit,
-            vs_limit,
-            limit_recording,
-            vs_recording,
-            compute_ratio,
-            floor,
-            vs_floor,
-            fast.p50 / (base_fast.step_p50_us / 1000.0),
-            rt.misses,
-            base_rt.misses,
-            rt.cpu_cores,
-            rt.rss_mib,
-            rt.pss_mib,
-            rt.private_mib,
-            fast.startup_s,
-        ));
-        json_rows.push(Row {
-            agents: n,
-            realtime: rt,
-            realtime_fifo: fifo,
-            fast: fast.clone(),
-            fast_sim_s: fast_duration,
-            fast_runs_steps_per_s: fast_runs,
-            baseline_fast_runs_steps_per_s: baseline_fast_runs,
-            baseline_realtime: base_rt,
-            baseline_fast: base_fast,
-            engine_step_ms: engine_ms,
-            record_step_ms: record_ms,
-            limit_steps_per_s: limit,
-            fast_vs_limit: vs_limit,
-            limit_recording_steps_per_s: limit_recording,
-            fast_vs_limit_recording: vs_recording,
-            compute_process_vs_engine: compute_ratio,
-            floor_steps_per_s: floor,
-            fast_vs_floor: vs_floor,
-        });
+        let row = measure(n, duration, fast_duration, cores, &work)?;
+        rows.push(markdown_row(&row));
         eprintln!("{}", rows.last().map(String::as_str).unwrap_or(""));
+        json_rows.push(row);
     }
     let _ = std::fs::remove_dir_all(&work);
-    let host = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_default();
+    let host = cpu_model();
     let date = crate::today();
     let table = format!(
         "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
@@ -400,6 +302,116 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     let json_path = out.with_extension("json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&json)? + "\n")?;
     Ok(table)
+}
+
+/// Every run of the table at N agents: fast runs of the runtime and the baseline in
+/// turn, the realtime runs, and the in-process engine's step.
+fn measure(n: usize, duration: f64, fast_duration: f64, cores: usize, work: &Path) -> Result<Row> {
+    let steps_rt = (duration / 0.02).round() as u64 + 1;
+    let fast_duration = fast_sim_s(n, fast_duration);
+    let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
+    let (mut fasts, mut base_fasts) = (Vec::new(), Vec::new());
+    for r in 1..=FAST_REPEATS {
+        eprintln!(
+            "N = {n}: runtime fast ({fast_duration} s of sim time), {r} of {FAST_REPEATS} ..."
+        );
+        fasts.push(runtime(
+            n,
+            Mode::Fast,
+            Policy::Default,
+            fast_duration,
+            work,
+            "rt",
+        )?);
+        eprintln!("N = {n}: baseline fast, {r} of {FAST_REPEATS} ...");
+        base_fasts.push(baseline(n, false, steps_fast, work)?);
+    }
+    let fast_runs: Vec<f64> = fasts.iter().map(|m| m.steps_per_s).collect();
+    let baseline_fast_runs: Vec<f64> = base_fasts.iter().map(|b| b.steps_per_s).collect();
+    let fast = median_by(fasts, |m| m.steps_per_s);
+    let base_fast = median_by(base_fasts, |b| b.steps_per_s);
+    eprintln!("N = {n}: runtime realtime ({duration} s) ...");
+    let rt = runtime(n, Mode::Realtime, Policy::Default, duration, work, "rt")?;
+    eprintln!("N = {n}: runtime realtime, SCHED_FIFO ({duration} s) ...");
+    let fifo = runtime(n, Mode::Realtime, Policy::Fifo, duration, work, "rt")?;
+    eprintln!("N = {n}: baseline realtime ({duration} s) ...");
+    let base_rt = baseline(n, true, steps_rt, work)?;
+    eprintln!("N = {n}: in-process engine step ...");
+    let (engine_ms, record_ms) = engine_and_record_ms(n, work)?;
+    let base_ms = base_fast.step_p50_us / 1000.0;
+    let limits = Limits::of(base_ms, engine_ms, record_ms, n, fast.compute_p50_us, cores);
+    Ok(Row {
+        agents: n,
+        fast_sim_s: fast_duration,
+        fast_runs_steps_per_s: fast_runs,
+        baseline_fast_runs_steps_per_s: baseline_fast_runs,
+        engine_step_ms: engine_ms,
+        record_step_ms: record_ms,
+        limit_steps_per_s: limits.limit,
+        fast_vs_limit: fast.steps_per_s / limits.limit,
+        limit_recording_steps_per_s: limits.recording,
+        fast_vs_limit_recording: fast.steps_per_s / limits.recording,
+        compute_process_vs_engine: fast.compute_p50_us / (engine_ms * 1e3 / n as f64),
+        floor_steps_per_s: limits.floor,
+        fast_vs_floor: fast.steps_per_s / limits.floor,
+        realtime: rt,
+        realtime_fifo: fifo,
+        fast,
+        baseline_realtime: base_rt,
+        baseline_fast: base_fast,
+    })
+}
+
+/// One line of the markdown table.
+fn markdown_row(row: &Row) -> String {
+    let (rt, fifo, fast) = (&row.realtime, &row.realtime_fifo, &row.fast);
+    let (base_rt, base_fast) = (&row.baseline_realtime, &row.baseline_fast);
+    let stall = |m: &Measured| {
+        m.probe
+            .as_ref()
+            .filter(|p| p.fifo)
+            .map_or("-".to_string(), |p| format!("{:.1}", p.max_ms))
+    };
+    format!(
+        "| {} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
+        row.agents,
+        rt.p50, rt.p99, rt.p999, rt.max,
+        fifo.p50, fifo.p99, fifo.p999, fifo.max,
+        fifo.misses,
+        stall(rt),
+        stall(fifo),
+        base_rt.step_p50_us / 1000.0,
+        rt.p50 / (base_rt.step_p50_us / 1000.0),
+        fast.steps_per_s,
+        base_fast.steps_per_s,
+        row.limit_steps_per_s,
+        row.fast_vs_limit,
+        row.limit_recording_steps_per_s,
+        row.fast_vs_limit_recording,
+        row.compute_process_vs_engine,
+        row.floor_steps_per_s,
+        row.fast_vs_floor,
+        fast.p50 / (base_fast.step_p50_us / 1000.0),
+        rt.misses,
+        base_rt.misses,
+        rt.cpu_cores,
+        rt.rss_mib,
+        rt.pss_mib,
+        rt.private_mib,
+        fast.startup_s,
+    )
+}
+
+/// This machine's CPU model, from /proc/cpuinfo.
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default()
 }
 
 #[cfg(test)]

@@ -1,13 +1,13 @@
 //! The bridge on an agent host (host k > 0).
 //!
 //! Down: Zenoh callbacks hand it the down frames and the clock host's liveliness
-//! through one channel. It republishes each tick on its domain's tick service as the
+//! through one channel. It republishes each tick on its host's tick service as the
 //! clock would, with itself as the `clock_pid` and `TICK_BRIDGED` set, and wakes its
 //! agents; it carries out signals for its agents. If the clock host's bridge is gone
-//! for [`swarmrt_runtime::agent::BRIDGE_PATIENCE`], or says the clock is, it stops its
-//! agents with a stop tick.
+//! for too long, or says the clock is, it stops its agents with a stop tick. The rules
+//! are [`crate::downstream`]'s.
 //!
-//! Up: a thread waits on the domain's state event, sends every state of its agents
+//! Up: a thread waits on the host's state event, sends every state of its agents
 //! up, and reports an agent whose process is gone.
 
 use std::ops::Range;
@@ -16,11 +16,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, RecvTimeoutError};
-use swarmrt_protocol::Timeouts;
-use swarmrt_protocol::{Signal, TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP};
-
-/// How long this host waits for a lost clock-host bridge to come back.
-const BRIDGE_PATIENCE: std::time::Duration = Timeouts::DEFAULT.agent_bridge_patience;
+use swarmrt_protocol::timeouts::ns;
+use swarmrt_protocol::{Signal, TickEntry, TickHeader, Timeouts, TICK_BRIDGED};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
 use swarmrt_runtime::wire::{monotonic_ns, WireEntry, WireTick};
@@ -30,7 +27,8 @@ use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
 use crate::claims::{self, Claim};
-use crate::frame::{Down, StateStamps, Up};
+use crate::downstream::{Downstream, End};
+use crate::frame::{Down as DownFrame, StateStamps, Up};
 use crate::link::{self, zerr};
 use crate::BridgeOptions;
 
@@ -124,8 +122,8 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         .join()
         .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())));
     drop((_down, _clock_host, _token, session));
-    // The last process of this host's domain out removes its files.
-    let _ = transport::finish_domain(&opts.run, opts.host, Timeouts::DEFAULT.cleanup);
+    // The last process of this host out removes its files.
+    let _ = transport::finish_host(&opts.run, opts.host, Timeouts::DEFAULT.cleanup);
     result.and(up_result)
 }
 
@@ -162,7 +160,7 @@ fn check_claim(session: &zenoh::Session, run: &str, own: &Claim, wait: Duration)
     Ok(())
 }
 
-/// Zenoh → iceoryx2: ticks and signals.
+/// Zenoh → iceoryx2: ticks and signals, by the rules of [`Downstream`].
 fn down_loop(
     scenario: &Scenario,
     opts: &BridgeOptions,
@@ -174,33 +172,126 @@ fn down_loop(
     let config = transport::config_in(&opts.run, opts.host)?;
     let node = transport::node(&config, "bridge-down")?;
     let services = Services::open_in(&node, &opts.run, opts.host, Sizes::of(scenario))?;
-    let ticks = services.tick_publisher(n)?;
-    let wake = &services.wake;
-    let me = std::process::id();
-    let boot = link::boot_id();
-    let hash = scenario.hash();
-    // `bridge_in_ns`: the clock host's bridge's in-stamp of this tick (0: none). The
-    // tick's way out is stored before the tick goes out: an agent may answer at once.
-    let publish = |mut header: TickHeader,
-                   entries: &[TickEntry],
-                   bridge_in_ns: u64,
-                   same_clock: bool|
-     -> Result<()> {
-        header.clock_pid = me;
+    let mut shell = DownShell {
+        core: Downstream::new(
+            opts.ids.clone(),
+            n,
+            scenario.hash(),
+            ns(Timeouts::DEFAULT.agent_bridge_patience),
+        ),
+        ticks: services.tick_publisher(n)?,
+        services: &services,
+        opts,
+        shared,
+        agents: n,
+        me: std::process::id(),
+        boot: link::boot_id(),
+    };
+    let end = loop {
+        if stop.load(Ordering::SeqCst) {
+            return Ok(());
+        }
+        let end = match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(Inbound::ClockHost(alive)) => {
+                shell.core.on_clock_host(alive, monotonic_ns());
+                None
+            }
+            Ok(Inbound::Frame(bytes)) => shell.on_frame(&bytes)?,
+            Err(RecvTimeoutError::Timeout) => shell.on_idle(),
+            Err(RecvTimeoutError::Disconnected) => return Ok(()),
+        };
+        if let Some(end) = end {
+            break end;
+        }
+    };
+    shell.finish(&end)?;
+    match end.message(opts.host) {
+        None => Ok(()),
+        Some(m) => Err(Error::Fault(m)),
+    }
+}
+
+/// The down side's shell: republishes ticks, sends signals, waits for the agents.
+struct DownShell<'a> {
+    core: Downstream,
+    ticks: transport::TickPublisher,
+    services: &'a Services,
+    opts: &'a BridgeOptions,
+    shared: &'a Shared,
+    agents: usize,
+    me: u32,
+    boot: u64,
+}
+
+impl DownShell<'_> {
+    fn on_frame(&mut self, bytes: &[u8]) -> Result<Option<End>> {
+        match DownFrame::decode(bytes).map_err(|e| Error::Fault(e.to_string()))? {
+            DownFrame::Tick {
+                header,
+                stamps,
+                entries,
+            } => {
+                self.publish(
+                    header,
+                    &entries,
+                    stamps.bridge_in_ns,
+                    stamps.boot == self.boot,
+                )?;
+                Ok(self.core.after_tick(header))
+            }
+            DownFrame::Signal(s) => {
+                let j = s.agent as usize;
+                let pid = self
+                    .shared
+                    .pids
+                    .get(j)
+                    .map_or(0, |p| p.load(Ordering::SeqCst));
+                if let Some((pid, signal)) = self.core.signal(j, pid, s.signal()) {
+                    let sig = match signal {
+                        Signal::Kill => libc::SIGKILL,
+                        Signal::Freeze => libc::SIGSTOP,
+                        Signal::Thaw => libc::SIGCONT,
+                    };
+                    // SAFETY: plain syscall, to the process that sent agent j's states.
+                    unsafe { libc::kill(pid as libc::pid_t, sig) };
+                }
+                Ok(None)
+            }
+            DownFrame::Stop => Ok(Some(self.core.on_clock_gone())),
+        }
+    }
+
+    fn on_idle(&mut self) -> Option<End> {
+        // This host's agents subscribe before they announce themselves: connect them
+        // while idle, not on the first tick's critical path.
+        transport::connect_ticks(&self.ticks);
+        self.core.on_idle(monotonic_ns())
+    }
+
+    /// Republishes a tick as this host's clock would. `bridge_in_ns`: the clock host's
+    /// bridge's in-stamp of it (0: none). The tick's way out is stored before the tick
+    /// goes out: an agent may answer at once.
+    fn publish(
+        &self,
+        mut header: TickHeader,
+        entries: &[TickEntry],
+        bridge_in_ns: u64,
+        same_clock: bool,
+    ) -> Result<()> {
+        header.clock_pid = self.me;
         header.flags |= TICK_BRIDGED;
-        let mut loan = ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
+        let mut loan = self
+            .ticks
+            .loan_slice_uninit(self.agents)
+            .map_err(ipc("loan tick"))?;
         *loan.user_header_mut() = WireTick(header);
         let sample = loan.write_from_fn(|j| WireEntry(entries.get(j).copied().unwrap_or_default()));
         // This host's agents in the roster answer it; the last of them wakes `up_loop`.
-        let answers = opts.ids.clone().filter(|&j| {
-            entries
-                .get(j)
-                .is_some_and(|e| e.is(swarmrt_protocol::flags::ALIVE))
-        });
-        wake.expect(header.step, answers.count() as u32);
+        let wake = &self.services.wake;
+        wake.expect(header.step, self.core.answers(entries));
         let out = monotonic_ns();
         if bridge_in_ns != 0 {
-            if let Ok(mut t) = shared.ticks.lock() {
+            if let Ok(mut t) = self.shared.ticks.lock() {
                 t.ring[header.step as usize % RING] =
                     (header.step, out as i64 - bridge_in_ns as i64);
                 t.same_clock = same_clock;
@@ -209,90 +300,18 @@ fn down_loop(
         sample.send().map_err(ipc("send tick"))?;
         wake.wake_all();
         Ok(())
-    };
-    let stop_agents = |last: Option<TickHeader>| -> Result<()> {
-        let header = TickHeader {
-            flags: TICK_STOP,
-            scenario_hash: hash,
-            agents: n as u32,
-            ..last.unwrap_or_default()
-        };
-        publish(header, &[], 0, false)?;
-        wait_for_agents(&opts.ids, shared);
+    }
+
+    /// How the bridge ends: a stop tick for the agents if the rules say so, then
+    /// (after any stop tick) a wait for them to exit.
+    fn finish(&self, end: &End) -> Result<()> {
+        if end.stops_agents() {
+            self.publish(self.core.stop_tick(), &[], 0, false)?;
+        }
+        if end.stops_agents() || *end == End::Finished {
+            wait_for_agents(&self.opts.ids, self.shared);
+        }
         Ok(())
-    };
-    let mut last: Option<TickHeader> = None;
-    let mut lost_since: Option<Instant> = None;
-    loop {
-        if stop.load(Ordering::SeqCst) {
-            return Ok(());
-        }
-        let inbound = match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(i) => i,
-            Err(RecvTimeoutError::Timeout) => {
-                // This host's agents subscribe before they announce themselves: connect
-                // them while idle, not on the first tick's critical path.
-                transport::connect_ticks(&ticks);
-                if lost_since.is_some_and(|t| t.elapsed() > BRIDGE_PATIENCE) {
-                    stop_agents(last)?;
-                    return Err(Error::Fault(format!(
-                        "host {}: the clock host's bridge has been gone for {BRIDGE_PATIENCE:?}; its agents were stopped",
-                        opts.host
-                    )));
-                }
-                continue;
-            }
-            Err(RecvTimeoutError::Disconnected) => return Ok(()),
-        };
-        match inbound {
-            Inbound::ClockHost(alive) => {
-                lost_since = if alive { None } else { Some(Instant::now()) };
-            }
-            Inbound::Frame(bytes) => {
-                match Down::decode(&bytes).map_err(|e| Error::Fault(e.to_string()))? {
-                    Down::Tick {
-                        header,
-                        stamps,
-                        entries,
-                    } => {
-                        publish(header, &entries, stamps.bridge_in_ns, stamps.boot == boot)?;
-                        if header.scenario_hash != hash {
-                            // Its agents refuse the tick themselves and exit.
-                            return Err(Error::Fault(format!(
-                            "host {}: this host's scenario differs from the clock's (give every host the same scenario and flags)",
-                            opts.host
-                        )));
-                        }
-                        last = Some(header);
-                        if header.flags & TICK_STOP != 0 {
-                            wait_for_agents(&opts.ids, shared);
-                            return Ok(());
-                        }
-                    }
-                    Down::Signal(s) => {
-                        let j = s.agent as usize;
-                        let pid = shared.pids.get(j).map_or(0, |p| p.load(Ordering::SeqCst));
-                        if opts.ids.contains(&j) && pid != 0 {
-                            let sig = match s.signal() {
-                                Some(Signal::Kill) => libc::SIGKILL,
-                                Some(Signal::Freeze) => libc::SIGSTOP,
-                                Some(Signal::Thaw) => libc::SIGCONT,
-                                None => continue,
-                            };
-                            // SAFETY: plain syscall, to the process that sent agent j's states.
-                            unsafe { libc::kill(pid as libc::pid_t, sig) };
-                        }
-                    }
-                    Down::Stop => {
-                        stop_agents(last)?;
-                        return Err(Error::Fault(format!(
-                            "host {}: the clock is gone; this host's agents were stopped",
-                            opts.host
-                        )));
-                    }
-                }
-            }
-        }
     }
 }
 

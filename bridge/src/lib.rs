@@ -1,24 +1,25 @@
 //! One swarm across machines: iceoryx2 inside a host, Zenoh between hosts.
 //!
-//! Every host of a run is one iceoryx2 domain (its own file prefix, see
+//! Every host of a run has its own iceoryx2 files (its own file prefix, see
 //! `swarmrt_runtime::transport::file_prefix_in`): its agents talk zero-copy shared
 //! memory exactly as on one machine. One bridge process per host carries the run's
-//! traffic between domains over Zenoh:
+//! traffic between hosts over Zenoh:
 //! - on the clock's host (host 0), [`clock_side`] takes every tick in from iceoryx2 and
 //!   sends it down to the other hosts; it republishes their agents' states on the
 //!   clock's state service, stamped with the network time of each way; it tells the
 //!   clock when a host is cut off (its bridge's liveliness token ends);
-//! - on every other host, [`agent_side`] republishes the ticks on its domain's tick
+//! - on every other host, [`agent_side`] republishes the ticks on its host's tick
 //!   service and wakes its agents; it sends their states up; it carries out the
 //!   clock's kills, freezes and thaws of its agents, and reports the ones that die.
 //!
 //! The bytes on the wire are the protocol's fixed-size `#[repr(C)]` messages
 //! ([`frame`]); the rules of each piece are pure and tested ([`frame`], [`offset`],
-//! [`claims`], [`upstream`]); the two sides are thin shells around them.
+//! [`claims`], [`upstream`], [`downstream`]); the two sides are thin shells around them.
 
 pub mod agent_side;
 pub mod claims;
 pub mod clock_side;
+pub mod downstream;
 pub mod frame;
 pub mod link;
 pub mod offset;

@@ -203,19 +203,7 @@ pub fn lines(
         xs.iter().copied().fold(f64::INFINITY, f64::min),
         xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
     );
-    let ys = series
-        .iter()
-        .flat_map(|s| s.q1.iter().chain(&s.q3).chain(&s.median))
-        .copied()
-        .filter(|v| v.is_finite());
-    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    let (y0, y1) = if y0.is_finite() {
-        (y0, y1.max(y0 + 1e-9))
-    } else {
-        (0.0, 1.0)
-    };
+    let (y0, y1) = y_range(series);
     let pad = (y1 - y0) * 0.08;
     let root = SVGBackend::new(path, (900, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
@@ -248,37 +236,7 @@ pub fn lines(
         .draw()
         .map_err(plot_err)?;
     for (i, s) in series.iter().enumerate() {
-        let color = palette(i);
-        let ok = |k: usize| s.q1[k].is_finite() && s.q3[k].is_finite();
-        let mut band: Vec<(f64, f64)> = (0..xs.len())
-            .filter(|&k| ok(k))
-            .map(|k| (xs[k], s.q1[k]))
-            .collect();
-        band.extend(
-            (0..xs.len())
-                .rev()
-                .filter(|&k| ok(k))
-                .map(|k| (xs[k], s.q3[k])),
-        );
-        chart
-            .draw_series(std::iter::once(Polygon::new(
-                band,
-                color.mix(0.18).filled(),
-            )))
-            .map_err(plot_err)?;
-        let pts: Vec<(f64, f64)> = (0..xs.len())
-            .filter(|&k| s.median[k].is_finite())
-            .map(|k| (xs[k], s.median[k]))
-            .collect();
-        chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
-            .map_err(plot_err)?;
-        labelled_line(
-            &mut chart,
-            pts,
-            color,
-            &format!("{} (median, IQR band)", s.label),
-        )?;
+        median_and_band(&mut chart, &xs, s, palette(i))?;
     }
     let points: Vec<(f64, f64)> = series
         .iter()
@@ -288,6 +246,65 @@ pub fn lines(
         .collect();
     legend(&mut chart, emptiest_corner(&points))?;
     root.present().map_err(plot_err)
+}
+
+/// The y range of every finite median and quartile of `series` (0..1 if none).
+fn y_range(series: &[Series]) -> (f64, f64) {
+    let ys = series
+        .iter()
+        .flat_map(|s| s.q1.iter().chain(&s.q3).chain(&s.median))
+        .copied()
+        .filter(|v| v.is_finite());
+    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    if y0.is_finite() {
+        (y0, y1.max(y0 + 1e-9))
+    } else {
+        (0.0, 1.0)
+    }
+}
+
+/// One series of [`lines`]: its IQR band, and its medians as points on a line.
+fn median_and_band<CT>(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, CT>,
+    xs: &[f64],
+    s: &Series,
+    color: RGBColor,
+) -> Result<()>
+where
+    CT: CoordTranslate<From = (f64, f64)>,
+{
+    let ok = |k: usize| s.q1[k].is_finite() && s.q3[k].is_finite();
+    let mut band: Vec<(f64, f64)> = (0..xs.len())
+        .filter(|&k| ok(k))
+        .map(|k| (xs[k], s.q1[k]))
+        .collect();
+    band.extend(
+        (0..xs.len())
+            .rev()
+            .filter(|&k| ok(k))
+            .map(|k| (xs[k], s.q3[k])),
+    );
+    chart
+        .draw_series(std::iter::once(Polygon::new(
+            band,
+            color.mix(0.18).filled(),
+        )))
+        .map_err(plot_err)?;
+    let pts: Vec<(f64, f64)> = (0..xs.len())
+        .filter(|&k| s.median[k].is_finite())
+        .map(|k| (xs[k], s.median[k]))
+        .collect();
+    chart
+        .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+        .map_err(plot_err)?;
+    labelled_line(
+        chart,
+        pts,
+        color,
+        &format!("{} (median, IQR band)", s.label),
+    )
 }
 
 /// The corner of the plot with the fewest points (in unit coordinates), for the legend.

@@ -323,7 +323,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         let mine = entries.get(id as usize);
         self.extra_us = mine.map_or(0, |e| e.extra_us);
         self.counted = mine.is_some_and(|e| e.is(flags::ALIVE));
-        if first && self.cfg.rejoin || self.lost(entries) {
+        if first && self.cfg.rejoin || self.partitioned(entries) {
             self.resume(k, entries);
         }
         // The roster only changes with the epoch: rebuild it then, not every tick.
@@ -359,10 +359,10 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     /// Whether the clock dropped this agent because its host was cut off, and it has
     /// not asked to rejoin yet: ticks reach it again, so it rejoins like a respawned
     /// agent, from the clock's last sample of it.
-    fn lost(&self, entries: &[TickEntry]) -> bool {
+    fn partitioned(&self, entries: &[TickEntry]) -> bool {
         let lost = entries
             .get(self.cfg.id as usize)
-            .is_some_and(|e| e.is(flags::LOST) && !e.is(flags::ALIVE));
+            .is_some_and(|e| e.is(flags::PARTITIONED) && !e.is(flags::ALIVE));
         lost && self.rejoin_flag == 0
     }
 

@@ -103,14 +103,14 @@ pub enum Event {
         step: u64,
         stalled_ms: f64,
     },
-    /// Injected stall: the clock froze agent `agent` (SIGSTOP) at the boundary of
+    /// Freeze (injected): the clock froze agent `agent` (SIGSTOP) at the boundary of
     /// `step`, for `duration_ms` of wall time.
     Freeze {
         agent: usize,
         step: u64,
         duration_ms: f64,
     },
-    /// The injected stall is over: the clock let agent `agent` go on (SIGCONT), during
+    /// The freeze is over: the clock let agent `agent` go on (SIGCONT), during
     /// the gather of `step`.
     Thaw { agent: usize, step: u64 },
     /// Injected slowness: agent `agent` burns `extra_ms` more compute in each of

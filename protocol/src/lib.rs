@@ -8,6 +8,7 @@
 //!   overslept ticks, rejoin, stop;
 //! - [`supervise`]: [`supervise::SupervisorCore`], the supervisor's rules: restarts,
 //!   partitions, stop escalation, wind-down;
+//! - [`kills`]: scheduled kills at step boundaries, shared with the in-process engine;
 //! - [`timeouts`]: every timeout of a run's processes, in one [`Timeouts`];
 //! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping;
 //! - [`event`], [`report`]: what a run records of itself, as plain data (the shells
@@ -20,6 +21,7 @@
 pub mod agent;
 pub mod clock;
 pub mod event;
+pub mod kills;
 pub mod ledger;
 pub mod message;
 pub mod report;

@@ -19,7 +19,7 @@ pub mod flags {
     pub const REMOTE: u32 = 1 << 3;
     /// In a tick: the agent left the roster because its host was cut off (its bridge
     /// was lost). It may rejoin by itself once ticks reach it again.
-    pub const LOST: u32 = 1 << 4;
+    pub const PARTITIONED: u32 = 1 << 4;
 }
 
 /// One agent's state sample: what an agent publishes each step. A tick carries a

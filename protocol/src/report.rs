@@ -157,7 +157,7 @@ pub struct FaultReport {
     /// Wall time the run spent waiting on stalled agents (s).
     #[serde(default)]
     pub stalled_s: f64,
-    /// Injected stalls carried out (`--stall`, `[[fault]]` kind "stall").
+    /// Freezes carried out (`--freeze`, `[[fault]]` kind "freeze").
     #[serde(default)]
     pub frozen: u64,
     /// Steps in which an agent was told to burn extra compute (`--slow`).

@@ -6,7 +6,7 @@
 
 use std::collections::VecDeque;
 
-use swarmrt_agents::DVec3;
+use swarmrt_agents::{DVec3, Sample};
 
 use crate::message::StateSample;
 use crate::roster::Roster;
@@ -18,6 +18,21 @@ pub struct AgentFrame {
     pub p: DVec3,
     pub v: DVec3,
     pub u: DVec3,
+}
+
+impl AgentFrame {
+    /// Agent `id`'s row of step r, from its samples of steps r (`at`) and r + 1
+    /// (`next`): the state of r, and the control applied from r to r + 1, which the
+    /// sample of r + 1 carries. The in-process engine builds its rows with it too.
+    pub fn row(id: u32, at: &Sample, next: &Sample) -> Self {
+        debug_assert_eq!(next.step, at.step + 1);
+        AgentFrame {
+            id,
+            p: at.p,
+            v: at.v,
+            u: next.u,
+        }
+    }
 }
 
 /// Steps a row may wait for a late sample.
@@ -93,12 +108,9 @@ impl RowAssembler {
                     Self::find(&self.pending[j], r),
                     Self::find(&self.pending[j], r + 1),
                 ) {
-                    (Some(a), Some(b)) => frames.push(AgentFrame {
-                        id: j as u32,
-                        p: DVec3::from_array(a.p),
-                        v: DVec3::from_array(a.v),
-                        u: DVec3::from_array(b.u),
-                    }),
+                    (Some(a), Some(b)) => {
+                        frames.push(AgentFrame::row(j as u32, &a.sample(), &b.sample()))
+                    }
                     _ => self.lost += 1,
                 }
             }

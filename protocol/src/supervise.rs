@@ -47,9 +47,9 @@ pub enum Order {
     /// Signal process `pid`.
     Signal { pid: u32, sig: Sig },
     /// Show that agent `id` (process `pid`) exited with `code` on its own.
-    AgentLost { id: usize, pid: u32, code: i32 },
+    AgentDied { id: usize, pid: u32, code: i32 },
     /// Show that the bridge of `host` exited with `code`: a partition, healed by a new one.
-    BridgeLost { host: u32, pid: u32, code: i32 },
+    BridgeDied { host: u32, pid: u32, code: i32 },
 }
 
 /// How an agent's exit reads.
@@ -60,7 +60,7 @@ pub enum AgentExit {
     /// Exited with 0, or during a stop: nothing to report.
     Quiet,
     /// Died on its own, or killed by someone else: show it.
-    Lost,
+    Died,
 }
 
 /// The rule behind [`AgentExit`]: a SIGKILL of an agent with a scheduled kill is the
@@ -71,7 +71,7 @@ pub fn classify(code: i32, scheduled: bool, stopping: bool) -> AgentExit {
     } else if code == 0 || stopping {
         AgentExit::Quiet
     } else {
-        AgentExit::Lost
+        AgentExit::Died
     }
 }
 
@@ -115,6 +115,10 @@ pub struct SupervisorCore {
     stop_last: Option<u64>,
     clock_killed: bool,
     last_step: u64,
+    /// The clock has reported a step: the run got past its start-up.
+    running: bool,
+    /// An agent that died before the run got past its start-up: (id, pid, exit code).
+    start_failure: Option<(usize, u32, i32)>,
     /// The wind-down's deadline and whether it forced the stragglers already.
     winding: Option<(u64, bool)>,
     /// When the last agent exited.
@@ -139,6 +143,8 @@ impl SupervisorCore {
             stop_last: None,
             clock_killed: false,
             last_step: 0,
+            running: false,
+            start_failure: None,
             winding: None,
             agents_gone_ns: 0,
             orders: Vec::new(),
@@ -167,6 +173,18 @@ impl SupervisorCore {
         }
     }
 
+    /// A process of the run could not be started: every one already started is
+    /// SIGKILLed, so that a run that cannot start leaves no process behind.
+    pub fn start_failed(&mut self) {
+        let pids: Vec<u32> = self.who.keys().copied().collect();
+        for pid in pids {
+            self.orders.push(Order::Signal {
+                pid,
+                sig: Sig::Kill,
+            });
+        }
+    }
+
     /// Process `pid` exited with `code` at `at` (ns); `now` is the supervisor's time.
     pub fn on_exit(&mut self, pid: u32, code: i32, at: u64, now: u64) {
         let Some(child) = self.who.remove(&pid) else {
@@ -177,7 +195,7 @@ impl SupervisorCore {
             Child::Bridge(host) => {
                 self.bridges_alive -= 1;
                 if !self.interrupted && self.winding.is_none() {
-                    self.orders.push(Order::BridgeLost { host, pid, code });
+                    self.orders.push(Order::BridgeDied { host, pid, code });
                     let when = now + ns(self.cfg.timeouts.bridge_respawn);
                     self.restarts.push((when, child));
                 }
@@ -186,6 +204,14 @@ impl SupervisorCore {
                 self.alive -= 1;
                 self.agents_gone_ns = at;
                 if self.winding.is_some() {
+                    return;
+                }
+                let scheduled = self.cfg.scheduled_kills.contains(&id);
+                let died = classify(code, scheduled, self.interrupted) == AgentExit::Died;
+                if died && !self.running && self.start_failure.is_none() {
+                    // The swarm never ran as asked: the run fails, as a failed spawn does.
+                    self.start_failure = Some((id, pid, code));
+                    self.start_failed();
                     return;
                 }
                 // The clock drops it from the roster from the next step.
@@ -197,9 +223,8 @@ impl SupervisorCore {
                 if let Some(after) = self.cfg.respawn_ns.filter(|_| !self.interrupted) {
                     self.restarts.push((now + after, child));
                 }
-                let scheduled = self.cfg.scheduled_kills.contains(&id);
-                if classify(code, scheduled, self.interrupted) == AgentExit::Lost {
-                    self.orders.push(Order::AgentLost { id, pid, code });
+                if died {
+                    self.orders.push(Order::AgentDied { id, pid, code });
                 }
             }
         }
@@ -224,6 +249,7 @@ impl SupervisorCore {
     /// The clock reported step `step`.
     pub fn on_progress(&mut self, step: u64) {
         self.last_step = step;
+        self.running = true;
         if let (Some(at), Some(pid)) = (self.cfg.kill_clock_at_step, self.clock) {
             if !self.clock_killed && step >= at {
                 self.orders.push(Order::Signal {
@@ -298,6 +324,12 @@ impl SupervisorCore {
         }
     }
 
+    /// The agent (id, pid, exit code) whose death before the run's first step failed
+    /// the run, if one did.
+    pub fn start_failure(&self) -> Option<(usize, u32, i32)> {
+        self.start_failure
+    }
+
     /// The orders queued since the last call, in order.
     pub fn take_orders(&mut self) -> Vec<Order> {
         std::mem::take(&mut self.orders)
@@ -362,6 +394,17 @@ mod tests {
             c.started(Child::Bridge(1), 201);
         }
         assert!(c.take_orders().is_empty(), "a first start is no news");
+        c.on_progress(0);
+        c
+    }
+
+    /// [`core`] before the clock's first step.
+    fn starting(cfg: SupervisorConfig) -> SupervisorCore {
+        let mut c = SupervisorCore::new(cfg);
+        c.started(Child::Clock, 10);
+        for id in 0..3 {
+            c.started(Child::Agent(id), 100 + id as u32);
+        }
         c
     }
 
@@ -384,7 +427,7 @@ mod tests {
                     pid: 101,
                     exited_ns: 7 * MS
                 }),
-                Order::AgentLost {
+                Order::AgentDied {
                     id: 1,
                     pid: 101,
                     code: KILLED
@@ -410,6 +453,64 @@ mod tests {
     }
 
     #[test]
+    fn a_start_that_fails_midway_kills_every_process_already_started() {
+        let mut c = SupervisorCore::new(SupervisorConfig::default());
+        c.started(Child::Clock, 10);
+        c.started(Child::Bridge(0), 11);
+        c.started(Child::Agent(0), 20);
+        c.started(Child::Agent(1), 21);
+        assert!(c.take_orders().is_empty());
+        // The spawn of agent 2 failed.
+        c.start_failed();
+        let mut killed: Vec<u32> = c
+            .take_orders()
+            .into_iter()
+            .map(|o| match o {
+                Order::Signal {
+                    pid,
+                    sig: Sig::Kill,
+                } => pid,
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        killed.sort();
+        assert_eq!(killed, [10, 11, 20, 21]);
+    }
+
+    #[test]
+    fn an_agent_dead_before_the_first_step_fails_the_run() {
+        let mut c = starting(respawning(500));
+        c.on_exit(101, 101, 5, 5);
+        assert_eq!(c.start_failure(), Some((1, 101, 101)));
+        let mut killed: Vec<u32> = c
+            .take_orders()
+            .into_iter()
+            .map(|o| match o {
+                Order::Signal {
+                    pid,
+                    sig: Sig::Kill,
+                } => pid,
+                other => panic!("no respawn, no tell: {other:?}"),
+            })
+            .collect();
+        killed.sort();
+        assert_eq!(killed, [10, 100, 102]);
+        c.on_tick(10_000_000_000);
+        assert!(c.take_orders().is_empty(), "nothing restarts");
+        // A scheduled kill at step 0 is no start failure, and once the run has a step a
+        // death is one the run survives.
+        let mut c = starting(SupervisorConfig {
+            scheduled_kills: vec![1],
+            ..SupervisorConfig::default()
+        });
+        c.on_exit(101, KILLED, 5, 5);
+        assert_eq!(c.start_failure(), None);
+        let mut c = core(SupervisorConfig::default(), false);
+        c.on_exit(101, 101, 5, 5);
+        assert_eq!(c.start_failure(), None);
+    }
+
+    #[test]
     fn without_respawn_a_dead_agent_stays_dead() {
         let mut c = core(SupervisorConfig::default(), false);
         c.on_exit(100, 1, MS, MS);
@@ -423,8 +524,8 @@ mod tests {
     #[test]
     fn exits_are_classified_by_code_schedule_and_stop() {
         assert_eq!(classify(KILLED, true, false), AgentExit::Scheduled);
-        assert_eq!(classify(KILLED, false, false), AgentExit::Lost);
-        assert_eq!(classify(1, true, false), AgentExit::Lost);
+        assert_eq!(classify(KILLED, false, false), AgentExit::Died);
+        assert_eq!(classify(1, true, false), AgentExit::Died);
         assert_eq!(classify(0, false, false), AgentExit::Quiet);
         assert_eq!(classify(143, false, true), AgentExit::Quiet);
     }
@@ -452,12 +553,12 @@ mod tests {
         assert_eq!(
             c.take_orders(),
             vec![
-                Order::BridgeLost {
+                Order::BridgeDied {
                     host: 0,
                     pid: 200,
                     code: KILLED
                 },
-                Order::BridgeLost {
+                Order::BridgeDied {
                     host: 1,
                     pid: 201,
                     code: KILLED

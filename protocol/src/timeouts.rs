@@ -34,7 +34,7 @@ pub struct Timeouts {
     pub wind_down: Duration,
     /// ... then they are SIGKILLed, and reaped for at most this long more.
     pub wind_down_forced: Duration,
-    /// The last process of a run (or of a host's domain) waits up to this long for the
+    /// The last process of a run (or of one host of it) waits up to this long for the
     /// others' iceoryx2 nodes to be gone before it removes the run's files.
     pub cleanup: Duration,
 }

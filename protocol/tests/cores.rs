@@ -859,7 +859,7 @@ fn a_budget_shorter_than_dt_counts_a_state_sent_after_it_as_a_miss() {
 #[test]
 fn an_injected_stall_freezes_at_its_step_and_thaws_after_its_wall_time() {
     let mut s = scenario(3, &[]);
-    s.faults = vec![swarmrt_scenario::Fault::Stall {
+    s.faults = vec![swarmrt_scenario::Fault::Freeze {
         agent: 1,
         at: 0.04,
         duration: 0.05,
@@ -964,8 +964,8 @@ fn a_host_cut_off_leaves_the_roster_and_rejoins_by_itself_when_ticks_return() {
     // Cut off for one tick: it goes out with them lost.
     swarm.publish();
     let (_, entries) = swarm.tick.clone().unwrap();
-    assert!(entries[2].is(flags::LOST) && !entries[2].is(flags::ALIVE));
-    assert!(!entries[0].is(flags::LOST));
+    assert!(entries[2].is(flags::PARTITIONED) && !entries[2].is(flags::ALIVE));
+    assert!(!entries[0].is(flags::PARTITIONED));
     swarm.deliver(0, 0);
     swarm.deliver(1, 0);
     // A new bridge: ticks reach them again, and they rejoin on their own.
@@ -975,7 +975,7 @@ fn a_host_cut_off_leaves_the_roster_and_rejoins_by_itself_when_ticks_return() {
     swarm.collect();
     for j in [2, 3] {
         assert!(swarm.clock.roster().is_alive(j), "agent {j} rejoined");
-        assert!(!swarm.clock.tick_entry(j).is(flags::LOST));
+        assert!(!swarm.clock.tick_entry(j).is(flags::PARTITIONED));
     }
     assert!(swarm.events.contains(&Event::Rejoin {
         agent: 2,

@@ -38,67 +38,11 @@ pub struct AgentOptions {
     pub rejoin: bool,
     /// Give up if no clock ever appears within this time.
     pub startup_timeout: Duration,
-    /// A test-only misbehaviour.
-    pub misbehave: Option<Misbehave>,
     /// Real-time settings, applied first thing.
     pub rt: RtSettings,
-    /// The iceoryx2 domain of this agent's host (0: the clock's; see
+    /// This agent's host, which picks its iceoryx2 files (0: the clock's; see
     /// [`crate::transport::file_prefix_in`]).
-    pub domain: u32,
-}
-
-/// How a test agent misbehaves (the end-to-end fault tests start such agents, in the
-/// manner of dora's misbehaving test nodes). The forms are `late:EVERY:MS`,
-/// `hang:STEP:MS`, `nan:STEP` and `exit:STEP`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum Misbehave {
-    /// Sleep `ms` before answering every `every`-th tick.
-    Late { every: u64, ms: u64 },
-    /// At tick `at`, stop answering for `ms`, then go on.
-    Hang { at: u64, ms: u64 },
-    /// From tick `at` on, publish NaN positions.
-    Nan { at: u64 },
-    /// At tick `at`, exit with code 0.
-    Exit { at: u64 },
-}
-
-impl std::str::FromStr for Misbehave {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        let f: Vec<&str> = s.split(':').collect();
-        let num = |i: usize| f.get(i).and_then(|x| x.parse::<u64>().ok());
-        let parsed = match (f[0], f.len()) {
-            ("late", 3) => num(1).zip(num(2)).map(|(every, ms)| Misbehave::Late {
-                every: every.max(1),
-                ms,
-            }),
-            ("hang", 3) => num(1)
-                .zip(num(2))
-                .map(|(at, ms)| Misbehave::Hang { at, ms }),
-            ("nan", 2) => num(1).map(|at| Misbehave::Nan { at }),
-            ("exit", 2) => num(1).map(|at| Misbehave::Exit { at }),
-            _ => None,
-        };
-        parsed.ok_or_else(|| {
-            format!("`{s}`: expected late:EVERY:MS, hang:STEP:MS, nan:STEP or exit:STEP")
-        })
-    }
-}
-
-impl Misbehave {
-    /// Acts before the answers to tick `k` are sent; false: exit now.
-    fn before_send(&self, k: u64, out: &mut [StateSample]) -> bool {
-        match *self {
-            Misbehave::Late { every, ms } if k % every == every - 1 => {
-                std::thread::sleep(Duration::from_millis(ms));
-            }
-            Misbehave::Hang { at, ms } if k == at => std::thread::sleep(Duration::from_millis(ms)),
-            Misbehave::Nan { at } if k >= at => out.iter_mut().for_each(|w| w.p[0] = f64::NAN),
-            Misbehave::Exit { at } if k >= at => return false,
-            _ => {}
-        }
-        true
-    }
+    pub host: u32,
 }
 
 impl AgentOptions {
@@ -108,9 +52,8 @@ impl AgentOptions {
             id,
             rejoin: false,
             startup_timeout: Duration::from_secs(60),
-            misbehave: None,
             rt: RtSettings::default(),
-            domain: 0,
+            host: 0,
         }
     }
 }
@@ -172,14 +115,14 @@ pub fn run_agent(
     private_files();
     let stop = stop_flag();
     let mut config = if opts.rejoin {
-        transport::config_cleaning_in(&opts.run, opts.domain)?
+        transport::config_cleaning_in(&opts.run, opts.host)?
     } else {
-        transport::config_in(&opts.run, opts.domain)?
+        transport::config_in(&opts.run, opts.host)?
     };
     let sizes = Sizes::of(scenario);
     transport::size_agent_connections(&mut config, sizes);
     let node = transport::node(&config, &format!("agent-{id}"))?;
-    let services = Services::open_in(&node, &opts.run, opts.domain, sizes)?;
+    let services = Services::open_in(&node, &opts.run, opts.host, sizes)?;
     // Attach to the ticks before announcing ourselves: a tick sent before a subscriber
     // exists is lost.
     let ticks = services.tick_subscriber()?;
@@ -319,11 +262,6 @@ impl Shell<'_> {
             burn_cpu(Duration::from_micros(u64::from(extra_us)));
             let computed = monotonic_ns();
             out.iter_mut().for_each(|w| w.t_computed_ns = computed);
-        }
-        if let Some(m) = &self.opts.misbehave {
-            if !m.before_send(step, out) {
-                return Ok(Some(AgentExit::Stopped));
-            }
         }
         if out.is_empty() {
             return Ok(None);

@@ -1,8 +1,9 @@
 //! The in-process engine: the whole swarm in one process, step by step.
 //!
 //! It is the reference the multi-process runtime is checked against: both call the same
-//! [`Agent::step`](swarmrt_agents::Agent) on the same delay queues, and both take the
-//! kill schedule from [`Scenario::kill_schedule`], so lockstep runs are bit-identical.
+//! [`Agent::step`](swarmrt_agents::Agent) on the same delay queues, both take out
+//! killed agents by the same [`KillSchedule`], and both build rows with
+//! [`AgentFrame::row`], so lockstep runs are bit-identical.
 //! For large swarms the agents of a step are split over threads; each agent owns its
 //! generator and its controller, so the split never changes a number.
 
@@ -14,6 +15,7 @@ use swarmrt_agents::{
     Sample, SeedStream, SharedPerception, SnapshotQueue, StepContext,
 };
 
+use swarmrt_protocol::kills::KillSchedule;
 use swarmrt_record::{create_run_dir, AgentFrame, Recorder, RunEnd, RunWriter, Summary, Trace};
 use swarmrt_scenario::{init, Scenario};
 
@@ -46,8 +48,8 @@ pub struct Engine {
     shared: Vec<SharedPerception>,
     /// How many entries of `shared` the current step built.
     shared_len: usize,
-    /// (step, agent) of scheduled kills, by step.
-    kills: Vec<(u64, u32)>,
+    /// The scheduled kills, taken at the step boundaries.
+    kills: KillSchedule,
     threads: usize,
     frames: Vec<AgentFrame>,
 }
@@ -82,11 +84,7 @@ impl Engine {
             })
             .collect();
         queues.push_snapshot(0, row);
-        let kills = scenario
-            .kill_schedule()
-            .into_iter()
-            .map(|(step, j)| (step, j as u32))
-            .collect();
+        let kills = KillSchedule::new(scenario.kill_schedule());
         Engine {
             scenario: scenario.clone(),
             controllers,
@@ -109,32 +107,24 @@ impl Engine {
         self
     }
 
-    /// Runs steps 0..=K, handing each step's live agents to `sink`, and stops at the
-    /// sink's first error.
+    /// Runs steps 0..=K, handing each step's rows to `sink`, and stops at the sink's
+    /// first error.
     pub fn run<E>(
         &mut self,
         mut sink: impl FnMut(u64, &[AgentFrame]) -> Result<(), E>,
     ) -> Result<(), E> {
-        let last = self.scenario.steps();
-        for k in 0..=last {
+        for k in 0..=self.scenario.steps() {
             self.step(k);
-            sink(k, &self.frames)?;
-            if k < last {
-                self.advance(k);
-            }
+            sink(k, self.advance(k))?;
         }
         Ok(())
     }
 
-    /// Perceive and control every live agent at step k (applying kills due at k), and
-    /// return the live agents' frames of step k.
-    pub fn step(&mut self, k: u64) -> &[AgentFrame] {
-        while let Some(&(step, id)) = self.kills.first() {
-            if step > k {
-                break;
-            }
-            self.roster.retain(|&j| j != id);
-            self.kills.remove(0);
+    /// Perceive and control every live agent at step k, after taking out the agents
+    /// whose kills are due at k.
+    pub fn step(&mut self, k: u64) {
+        while let Some(id) = self.kills.pop_due(k) {
+            self.roster.retain(|&j| j as usize != id);
         }
         let ctx = StepContext {
             step: k,
@@ -183,40 +173,35 @@ impl Engine {
         } else {
             work(&mut self.agents, &mut self.control, &mut self.controllers);
         }
-        self.frames.clear();
-        for &i in &self.roster {
-            let s = self.state[i as usize];
-            self.frames.push(AgentFrame {
-                id: i,
-                p: s.p,
-                v: s.v,
-                u: self.control[i as usize],
-            });
-        }
-        &self.frames
     }
 
-    /// Integrate every live agent from step k to k + 1 and publish its sample.
-    pub fn advance(&mut self, k: u64) {
-        let mut row = vec![None; self.state.len()];
+    /// Integrate every live agent from step k to k + 1 and publish its sample; returns
+    /// the rows of step k (the live agents', in id order).
+    pub fn advance(&mut self, k: u64) -> &[AgentFrame] {
+        let mut snapshot = vec![None; self.state.len()];
+        self.frames.clear();
         for &i in &self.roster {
             let i = i as usize;
-            let u = self.control[i];
-            let next = integrate(
-                self.state[i],
-                u,
-                self.scenario.dt,
-                self.agents[i].params.v_max,
-            );
+            let (now, u) = (self.state[i], self.control[i]);
+            let next = integrate(now, u, self.scenario.dt, self.agents[i].params.v_max);
             self.state[i] = next;
-            row[i] = Some(Sample {
+            let at = Sample {
+                step: k,
+                p: now.p,
+                v: now.v,
+                u: DVec3::ZERO,
+            };
+            let sample = Sample {
                 step: k + 1,
                 p: next.p,
                 v: next.v,
                 u,
-            });
+            };
+            self.frames.push(AgentFrame::row(i as u32, &at, &sample));
+            snapshot[i] = Some(sample);
         }
-        self.queues.push_snapshot(k + 1, row);
+        self.queues.push_snapshot(k + 1, snapshot);
+        &self.frames
     }
 }
 

@@ -1,7 +1,7 @@
 //! `swarmrt agent --ids A..B`: the agents of one host of a run over several machines,
 //! started together by hand beside that host's bridge. Still one OS process per agent:
 //! this process only starts them, forwards Ctrl-C, waits for them all, and, as the
-//! last of the host's processes, removes the domain's files.
+//! last of the host's processes, removes the host's files.
 
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -74,8 +74,8 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
             }
         }
     }
-    let (run, host) = (&h.agent.options.run, h.agent.options.domain);
-    let _ = transport::finish_domain(run, host, swarmrt_protocol::Timeouts::DEFAULT.cleanup);
+    let (run, host) = (&h.agent.options.run, h.agent.options.host);
+    let _ = transport::finish_host(run, host, swarmrt_protocol::Timeouts::DEFAULT.cleanup);
     if forwarded {
         return Ok(AgentExit::Interrupted);
     }

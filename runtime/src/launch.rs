@@ -66,7 +66,7 @@ pub enum Endpoint {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BridgeOptions {
     pub run: String,
-    /// This host's number: 0 is the clock's; it is also the iceoryx2 domain.
+    /// This host's number: 0 is the clock's; it picks the iceoryx2 file prefix.
     pub host: u32,
     /// The agents of this host.
     pub ids: Range<usize>,
@@ -147,7 +147,6 @@ impl Launch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::Misbehave;
     use crate::rt::{CpuList, RtSettings};
     use swarmrt_protocol::StallPolicy;
     use swarmrt_scenario::{Fault, Kill, Mode, ScenarioFlags};
@@ -168,7 +167,7 @@ mod tests {
                     duration: 0.5,
                     extra_ms: 30.0,
                 }],
-                stall_random: Some((0.2, 1.0)),
+                freeze_random: Some((0.2, 1.0)),
                 slow_random: None,
             },
         };
@@ -185,9 +184,8 @@ mod tests {
         clock.rt = rt.clone();
         let mut agent = AgentOptions::new("r-1", 4);
         agent.rejoin = true;
-        agent.misbehave = Some(Misbehave::Hang { at: 30, ms: 1500 });
         agent.rt = rt;
-        agent.domain = 2;
+        agent.host = 2;
         let mut bridge = BridgeOptions::new(
             "r-1",
             1,

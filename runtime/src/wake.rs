@@ -18,7 +18,7 @@
 //!
 //! The page is `/dev/shm/<run's file prefix>wake`, so the cleanup that removes the
 //! run's iceoryx2 files removes it too. The futexes are shared ones (no
-//! FUTEX_PRIVATE_FLAG): they wake other processes. Each domain of a run (one per host)
+//! FUTEX_PRIVATE_FLAG): they wake other processes. Each host of a run
 //! has its own page; there an agent host's bridge publishes the ticks and gathers.
 
 use std::ffi::CString;
@@ -56,9 +56,9 @@ unsafe impl Sync for Wakeups {}
 const PAGE: usize = 4096;
 const _: () = assert!(std::mem::size_of::<Page>() <= PAGE);
 
-/// The file name of a domain's page, under its file prefix.
-pub fn page_name(run: &str, domain: u32) -> String {
-    format!("{}wake", file_prefix_in(run, domain))
+/// The file name of a host's page, under its file prefix.
+pub fn page_name(run: &str, host: u32) -> String {
+    format!("{}wake", file_prefix_in(run, host))
 }
 
 fn key(tick: u64) -> u64 {
@@ -95,15 +95,15 @@ fn futex_wait(word: &AtomicU32, seen: u32, timeout: Duration) {
 }
 
 impl Wakeups {
-    /// Opens domain 0's page of the run, creating it (zero) if no process of the run
+    /// Opens host 0's page of the run, creating it (zero) if no process of the run
     /// has yet.
     pub fn open(run: &str) -> Result<Self> {
         Self::open_in(run, 0)
     }
 
-    /// The page of one domain of the run.
-    pub fn open_in(run: &str, domain: u32) -> Result<Self> {
-        let name = CString::new(format!("/{}", page_name(run, domain)))
+    /// The page of one host of the run.
+    pub fn open_in(run: &str, host: u32) -> Result<Self> {
+        let name = CString::new(format!("/{}", page_name(run, host)))
             .map_err(|_| Error::Fault("run name with a NUL".into()))?;
         let os = |what: &str| {
             Error::Fault(format!(

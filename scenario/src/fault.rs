@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::InputError;
 use crate::scenario::kill_step;
 
-/// The longest stall a scenario may ask for (s of wall time).
-pub const MAX_STALL_S: f64 = 600.0;
+/// The longest freeze a scenario may ask for (s of wall time).
+pub const MAX_FREEZE_S: f64 = 600.0;
 /// The most extra compute a slow agent may burn per step (ms).
 pub const MAX_EXTRA_MS: f64 = 10_000.0;
 
@@ -20,7 +20,9 @@ pub const MAX_EXTRA_MS: f64 = 10_000.0;
 pub enum Fault {
     /// The clock freezes the agent's process (SIGSTOP) at the step boundary nearest to
     /// sim time `at` and lets it go on (SIGCONT) `duration` seconds of wall time later.
-    Stall {
+    /// Files written before the fault was called a freeze say `kind = "stall"`.
+    #[serde(alias = "stall")]
+    Freeze {
         agent: usize,
         at: f64,
         duration: f64,
@@ -35,9 +37,9 @@ pub enum Fault {
     },
 }
 
-/// A stall in steps and nanoseconds, as the clock carries it out.
+/// A freeze in steps and nanoseconds, as the clock carries it out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub struct StallAt {
+pub struct FreezeAt {
     pub step: u64,
     pub agent: usize,
     pub duration_ns: u64,
@@ -55,13 +57,13 @@ pub struct SlowWindow {
 impl Fault {
     pub fn agent(&self) -> usize {
         match *self {
-            Fault::Stall { agent, .. } | Fault::Slow { agent, .. } => agent,
+            Fault::Freeze { agent, .. } | Fault::Slow { agent, .. } => agent,
         }
     }
 
     pub fn kind(&self) -> &'static str {
         match self {
-            Fault::Stall { .. } => "stall",
+            Fault::Freeze { .. } => "freeze",
             Fault::Slow { .. } => "slow",
         }
     }
@@ -77,7 +79,7 @@ impl Fault {
             ));
         }
         let (at, dur) = match *self {
-            Fault::Stall {
+            Fault::Freeze {
                 at, duration: d, ..
             }
             | Fault::Slow {
@@ -92,9 +94,9 @@ impl Fault {
             ));
         }
         let (dur_ok, range) = match self {
-            Fault::Stall { .. } => (
-                dur > 0.0 && dur <= MAX_STALL_S,
-                format!("must be a wall time in (0, {MAX_STALL_S}] s"),
+            Fault::Freeze { .. } => (
+                dur > 0.0 && dur <= MAX_FREEZE_S,
+                format!("must be a wall time in (0, {MAX_FREEZE_S}] s"),
             ),
             Fault::Slow { .. } => (dur > 0.0, "must be a sim time > 0 s".to_string()),
         };
@@ -114,16 +116,16 @@ impl Fault {
     }
 }
 
-/// The stalls of `faults` in the order they happen.
-pub fn stall_schedule(faults: &[Fault], dt: f64) -> Vec<StallAt> {
-    let mut out: Vec<StallAt> = faults
+/// The freezes of `faults` in the order they happen.
+pub fn freeze_schedule(faults: &[Fault], dt: f64) -> Vec<FreezeAt> {
+    let mut out: Vec<FreezeAt> = faults
         .iter()
         .filter_map(|f| match *f {
-            Fault::Stall {
+            Fault::Freeze {
                 agent,
                 at,
                 duration,
-            } => Some(StallAt {
+            } => Some(FreezeAt {
                 step: kill_step(at, dt),
                 agent,
                 duration_ns: (duration * 1e9).round() as u64,
@@ -155,7 +157,7 @@ pub fn slow_schedule(faults: &[Fault], dt: f64) -> Vec<SlowWindow> {
                     extra_us: (extra_ms * 1e3).round().min(u32::MAX as f64) as u32,
                 })
             }
-            Fault::Stall { .. } => None,
+            Fault::Freeze { .. } => None,
         })
         .collect();
     out.sort_unstable();
@@ -205,15 +207,15 @@ mod tests {
                 duration: 0.1,
                 extra_ms: 2.5,
             },
-            Fault::Stall {
+            Fault::Freeze {
                 agent: 0,
                 at: 0.41,
                 duration: 1.5,
             },
         ];
         assert_eq!(
-            stall_schedule(&faults, 0.02),
-            vec![StallAt {
+            freeze_schedule(&faults, 0.02),
+            vec![FreezeAt {
                 step: 21,
                 agent: 0,
                 duration_ns: 1_500_000_000
@@ -240,19 +242,40 @@ mod tests {
         };
         let e = f.validate(2, 4, 10.0).unwrap_err().to_string();
         assert_eq!(e, "fault[2].extra_ms = 0: must be in (0, 10000] ms");
-        let f = Fault::Stall {
+        let f = Fault::Freeze {
             agent: 4,
             at: 1.0,
             duration: 1.0,
         };
         let e = f.validate(0, 4, 10.0).unwrap_err().to_string();
         assert_eq!(e, "fault[0].agent = 4: must be an agent id in 0..=3");
-        let f = Fault::Stall {
+        let f = Fault::Freeze {
             agent: 0,
             at: 1.0,
             duration: 900.0,
         };
         let e = f.validate(0, 4, 10.0).unwrap_err().to_string();
         assert!(e.starts_with("fault[0].duration = 900: must be a wall time in (0, 600] s"));
+    }
+
+    #[test]
+    fn a_freeze_is_written_freeze_and_read_under_its_old_name_too() {
+        #[derive(Deserialize, Serialize)]
+        struct File {
+            fault: Vec<Fault>,
+        }
+        let f = Fault::Freeze {
+            agent: 3,
+            at: 1.0,
+            duration: 0.5,
+        };
+        let text = toml::to_string(&File { fault: vec![f] }).unwrap();
+        assert!(text.contains("kind = \"freeze\""), "{text}");
+        for kind in ["freeze", "stall"] {
+            let old =
+                format!("[[fault]]\nkind = \"{kind}\"\nagent = 3\nat = 1.0\nduration = 0.5\n");
+            let read: File = toml::from_str(&old).unwrap();
+            assert_eq!(read.fault, [f]);
+        }
     }
 }

@@ -20,10 +20,10 @@ pub struct ScenarioFlags {
     pub kills: Vec<Kill>,
     /// Random kills per second of sim time (`--kill-random`), drawn from the seed.
     pub kill_random: Option<f64>,
-    /// Stalls and slow agents (`--stall`, `--slow`).
+    /// Freezes and slow agents (`--freeze`, `--slow`).
     pub faults: Vec<Fault>,
-    /// `--stall-random RATE:DUR`: rate per second of sim time, stall length (s).
-    pub stall_random: Option<(f64, f64)>,
+    /// `--freeze-random RATE:DUR`: rate per second of sim time, freeze length (s).
+    pub freeze_random: Option<(f64, f64)>,
     /// `--slow-random RATE:DUR:MS`: rate, window length (s), extra compute (ms).
     pub slow_random: Option<(f64, f64, f64)>,
 }
@@ -97,14 +97,14 @@ impl Scenario {
             self.kills.extend(random);
         }
         self.faults.extend(o.faults.iter().copied());
-        if let Some((rate, duration)) = o.stall_random {
-            check_rate("--stall-random", rate)?;
+        if let Some((rate, duration)) = o.freeze_random {
+            check_rate("--freeze-random", rate)?;
             self.validate()?;
             let mut stream = swarmrt_agents::SeedStream::for_fault_kind(self.seed, 1);
             let (n, t, dt) = (self.agents, self.duration, self.dt);
             self.faults
                 .extend(random_faults(n, t, dt, rate, &mut stream, |agent, at| {
-                    Fault::Stall {
+                    Fault::Freeze {
                         agent,
                         at,
                         duration,

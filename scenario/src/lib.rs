@@ -3,7 +3,7 @@
 //!
 //! - [`scenario`]: the run description, the built-ins, the command-line flags that
 //!   change it, the kill schedule;
-//! - [`fault`]: timing faults (stalled and slow agents) and their schedules;
+//! - [`fault`]: timing faults (frozen and slow agents) and their schedules;
 //! - [`mode`]: how the clock of a multi-process run paces the steps;
 //! - [`init`]: the initial state, random from the seed or read from a CSV file;
 //! - [`error`]: the one-line input errors every layer reports (exit code 2 at the CLI).
@@ -17,7 +17,7 @@ pub mod scenario;
 mod validate;
 
 pub use error::InputError;
-pub use fault::{Fault, SlowWindow, StallAt};
+pub use fault::{Fault, FreezeAt, SlowWindow};
 pub use flags::{ScenarioFlags, ScenarioSource};
 pub use mode::Mode;
 pub use scenario::{step_time, AgentOverride, Init, Kill, Scenario, BUILTINS};

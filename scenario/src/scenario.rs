@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use swarmrt_agents::{AgentParams, NoiseSchedule, Reading};
 
 use crate::error::InputError;
-use crate::fault::{slow_schedule, stall_schedule, Fault, SlowWindow, StallAt};
+use crate::fault::{freeze_schedule, slow_schedule, Fault, FreezeAt, SlowWindow};
 
 /// A whole run description.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -44,7 +44,7 @@ pub struct Scenario {
     /// Agents killed during the run (fault injection).
     #[serde(default, rename = "kill", skip_serializing_if = "Vec::is_empty")]
     pub kills: Vec<Kill>,
-    /// Timing faults: stalled and slow agents.
+    /// Timing faults: frozen and slow agents.
     #[serde(default, rename = "fault", skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<Fault>,
 }
@@ -272,9 +272,9 @@ impl Scenario {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
     }
 
-    /// The scheduled stalls, in the order they happen.
-    pub fn stall_schedule(&self) -> Vec<StallAt> {
-        stall_schedule(&self.faults, self.dt)
+    /// The scheduled freezes, in the order they happen.
+    pub fn freeze_schedule(&self) -> Vec<FreezeAt> {
+        freeze_schedule(&self.faults, self.dt)
     }
 
     /// The slow windows, by first step.
@@ -362,7 +362,7 @@ mod tests {
         let mut s = Scenario::builtin("nominal-fda").unwrap();
         let hash = s.hash();
         let text = format!(
-            "{}\n[[fault]]\nkind = \"stall\"\nagent = 3\nat = 1.0\nduration = 0.5\n\n\
+            "{}\n[[fault]]\nkind = \"freeze\"\nagent = 3\nat = 1.0\nduration = 0.5\n\n\
              [[fault]]\nkind = \"slow\"\nagent = 2\nat = 2.0\nduration = 1.0\nextra_ms = 30.0\n",
             s.to_toml()
         );
@@ -372,14 +372,14 @@ mod tests {
         assert_eq!(Scenario::from_toml(&back.to_toml(), "x").unwrap(), back);
         assert_eq!(back.hash(), hash, "faults are the clock's, not the model's");
         s.apply(&ScenarioFlags {
-            stall_random: Some((0.5, 0.2)),
+            freeze_random: Some((0.5, 0.2)),
             slow_random: Some((0.5, 1.0, 5.0)),
             ..Default::default()
         })
         .unwrap();
         let kinds: Vec<&str> = s.faults.iter().map(|f| f.kind()).collect();
         assert!(
-            kinds.contains(&"stall") && kinds.contains(&"slow"),
+            kinds.contains(&"freeze") && kinds.contains(&"slow"),
             "{kinds:?}"
         );
         let bad = text.replace("extra_ms = 30.0", "extra_ms = 30.0\nextra = 1");

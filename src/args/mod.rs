@@ -99,16 +99,16 @@ pub struct ScenarioArgs {
     pub kill_random: Option<f64>,
     /// Freeze agent ID (SIGSTOP) at sim time T for DUR of wall time, then SIGCONT:
     /// `ID@T:DUR`, e.g. `3@5s:1s`. Repeatable.
-    #[arg(long = "stall", value_name = "ID@T:DUR", value_parser = parse_stall)]
-    pub stalls: Vec<Fault>,
+    #[arg(long = "freeze", value_name = "ID@T:DUR", value_parser = parse_freeze)]
+    pub freezes: Vec<Fault>,
     /// Make agent ID burn MS of extra compute in every step from sim time T for DUR of
     /// sim time: `ID@T:DUR:MS`, e.g. `3@5s:2s:30`. Repeatable.
     #[arg(long = "slow", value_name = "ID@T:DUR:MS", value_parser = parse_slow)]
     pub slows: Vec<Fault>,
-    /// Random stalls: RATE per second of sim time, each DUR long (`RATE:DUR`), drawn
+    /// Random freezes: RATE per second of sim time, each DUR long (`RATE:DUR`), drawn
     /// from the seed and written into the resolved scenario.
-    #[arg(long, value_name = "RATE:DUR", value_parser = parse_stall_random)]
-    pub stall_random: Option<(f64, f64)>,
+    #[arg(long, value_name = "RATE:DUR", value_parser = parse_freeze_random)]
+    pub freeze_random: Option<(f64, f64)>,
     /// Random slow windows: RATE per second, DUR long, MS extra per step
     /// (`RATE:DUR:MS`), drawn from the seed.
     #[arg(long, value_name = "RATE:DUR:MS", value_parser = parse_slow_random)]
@@ -123,8 +123,8 @@ impl ScenarioArgs {
             flags: ScenarioFlags {
                 kills: self.kills.clone(),
                 kill_random: self.kill_random,
-                faults: self.stalls.iter().chain(&self.slows).copied().collect(),
-                stall_random: self.stall_random,
+                faults: self.freezes.iter().chain(&self.slows).copied().collect(),
+                freeze_random: self.freeze_random,
                 slow_random: self.slow_random,
                 ..model.flags
             },
@@ -155,11 +155,11 @@ pub fn parse_kill(s: &str) -> Result<Kill, String> {
 }
 
 /// `ID@T:DUR` (`3@5s:1s`).
-pub fn parse_stall(s: &str) -> Result<Fault, String> {
+pub fn parse_freeze(s: &str) -> Result<Fault, String> {
     let err = || format!("`{s}`: expected ID@T:DUR, e.g. 3@5s:1s");
     let (kill, dur) = s.rsplit_once(':').ok_or_else(err)?;
     let k = parse_kill(kill).map_err(|_| err())?;
-    Ok(Fault::Stall {
+    Ok(Fault::Freeze {
         agent: k.agent,
         at: k.at,
         duration: parse_seconds(dur).ok_or_else(err)?,
@@ -170,11 +170,11 @@ pub fn parse_stall(s: &str) -> Result<Fault, String> {
 pub fn parse_slow(s: &str) -> Result<Fault, String> {
     let err = || format!("`{s}`: expected ID@T:DUR:MS, e.g. 3@5s:2s:30");
     let (rest, ms) = s.rsplit_once(':').ok_or_else(err)?;
-    let Fault::Stall {
+    let Fault::Freeze {
         agent,
         at,
         duration,
-    } = parse_stall(rest).map_err(|_| err())?
+    } = parse_freeze(rest).map_err(|_| err())?
     else {
         return Err(err());
     };
@@ -191,7 +191,7 @@ pub fn parse_slow(s: &str) -> Result<Fault, String> {
 }
 
 /// `RATE:DUR`.
-pub fn parse_stall_random(s: &str) -> Result<(f64, f64), String> {
+pub fn parse_freeze_random(s: &str) -> Result<(f64, f64), String> {
     let err = || format!("`{s}`: expected RATE:DUR, e.g. 0.2:1s");
     let (rate, dur) = s.split_once(':').ok_or_else(err)?;
     let rate = rate.trim().parse::<f64>().map_err(|_| err())?;
@@ -202,7 +202,7 @@ pub fn parse_stall_random(s: &str) -> Result<(f64, f64), String> {
 pub fn parse_slow_random(s: &str) -> Result<(f64, f64, f64), String> {
     let err = || format!("`{s}`: expected RATE:DUR:MS, e.g. 0.2:2s:30");
     let (rest, ms) = s.rsplit_once(':').ok_or_else(err)?;
-    let (rate, dur) = parse_stall_random(rest).map_err(|_| err())?;
+    let (rate, dur) = parse_freeze_random(rest).map_err(|_| err())?;
     let ms = ms
         .trim()
         .trim_end_matches("ms")

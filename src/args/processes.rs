@@ -105,7 +105,7 @@ pub fn execute_agent(launch: &AgentLaunch, controller: &ControllerFactory) -> Re
     let result = run_agent(&scenario, opts, controller);
     if result.is_err() {
         // The clock died: the last agent out cleans up.
-        let _ = transport::finish_domain(&opts.run, opts.domain, Duration::ZERO);
+        let _ = transport::finish_host(&opts.run, opts.host, Duration::ZERO);
     }
     result
 }
@@ -171,7 +171,7 @@ impl AgentArgs {
         let mut options = AgentOptions::new(&self.run, self.id.unwrap_or(0));
         options.rejoin = self.rejoin;
         options.rt = self.rt.settings();
-        options.domain = self.host;
+        options.host = self.host;
         AgentLaunch {
             scenario: self.scenario.source(),
             options,

@@ -17,7 +17,6 @@ use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use run::{run_cmd, RunArgs};
 use swarmrt_agents::ControllerFactory;
-use swarmrt_runtime::agent::Misbehave;
 use swarmrt_runtime::engine::{simulate, simulate_traced};
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, Hosts, RunOptions};
@@ -70,7 +69,7 @@ enum Command {
     #[command(allow_negative_numbers = true)]
     Agent(AgentArgs),
     /// The bridge of one host of a run over several hosts: carries ticks, states and
-    /// faults between this host's iceoryx2 domain and the others over Zenoh.
+    /// faults between this host's iceoryx2 files and the other hosts over Zenoh.
     #[command(allow_negative_numbers = true)]
     Bridge(BridgeArgs),
     /// A process of a run as `swarmrt run` starts it: what it is to do is in the

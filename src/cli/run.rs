@@ -45,7 +45,7 @@ pub(super) struct RunArgs {
     /// appear are named.
     #[arg(long, value_name = "S", value_parser = seconds_arg)]
     startup_timeout: Option<f64>,
-    /// Split the swarm over K hosts on this machine: K iceoryx2 domains, each joined
+    /// Split the swarm over K hosts on this machine: K sets of iceoryx2 files, each joined
     /// to the others only by its bridge over Zenoh (loopback TCP).
     #[arg(long, value_name = "K", default_value_t = 1, conflicts_with = "remote",
           value_parser = clap::value_parser!(u16).range(1..=16))]
@@ -58,21 +58,6 @@ pub(super) struct RunArgs {
     /// tcp/0.0.0.0:7447.
     #[arg(long, value_name = "ENDPOINT", requires = "remote")]
     listen: Option<String>,
-    /// Test-only: make agent ID misbehave (ID:late:EVERY:MS, ID:hang:STEP:MS,
-    /// ID:nan:STEP, ID:exit:STEP). Repeatable.
-    #[arg(long, hide = true, value_name = "ID:FORM", value_parser = parse_misbehave)]
-    misbehave: Vec<(usize, Misbehave)>,
-}
-
-/// `ID:FORM`.
-fn parse_misbehave(s: &str) -> Result<(usize, Misbehave), String> {
-    let (id, form) = s
-        .split_once(':')
-        .ok_or_else(|| format!("`{s}`: expected ID:FORM"))?;
-    let id = id
-        .parse::<usize>()
-        .map_err(|_| format!("`{s}`: expected ID:FORM"))?;
-    Ok((id, form.parse::<Misbehave>()?))
 }
 
 pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
@@ -86,7 +71,6 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
     opts.controller = controller.name().to_string();
     opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
     opts.stall_policy = args.stall.stall_policy.into();
-    opts.misbehave = args.misbehave;
     opts.clock_rt = args.rt.settings();
     opts.agent_rt = RtSettings {
         priority: args.agent_priority,
@@ -115,7 +99,7 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
         .check("--agent-priority", "--agent-affinity")?;
     let hosts = match &opts.hosts {
         Hosts::One => String::new(),
-        Hosts::Local { k } => format!(" over {k} hosts (iceoryx2 domains joined by Zenoh)"),
+        Hosts::Local { k } => format!(" over {k} hosts (joined by Zenoh)"),
         Hosts::Remote { listen, remote } => format!(
             ", agents {}..{} on other hosts (bridge at {listen})",
             remote.start, remote.end

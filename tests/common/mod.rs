@@ -232,3 +232,24 @@ pub fn wait_for<T>(mut f: impl FnMut() -> Option<T>) -> Option<T> {
     }
     None
 }
+
+/// Processes whose command line names run `run`: `… --run RUN …` by hand, `… launched
+/// LABEL RUN` as `swarmrt run` starts them.
+pub fn processes_of(run: &str) -> Vec<i32> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let cmd = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+        let args: Vec<&[u8]> = cmd.split(|b| *b == 0).collect();
+        if args
+            .windows(2)
+            .any(|w| w[0] == b"--run" && w[1] == run.as_bytes())
+            || (args.contains(&&b"launched"[..]) && args.contains(&run.as_bytes()))
+        {
+            found.push(pid);
+        }
+    }
+    found
+}

@@ -1,6 +1,6 @@
 //! What the clock of one run is told: the scenario's shape, the mode, the timeouts.
 
-use swarmrt_scenario::{Mode, Scenario, SlowWindow, StallAt};
+use swarmrt_scenario::{FreezeAt, Mode, Scenario, SlowWindow};
 
 use super::MS;
 
@@ -15,8 +15,8 @@ pub struct ClockConfig {
     pub scenario_hash: u64,
     /// Scheduled kills as (step, agent), in order.
     pub kills: Vec<(u64, usize)>,
-    /// Injected stalls, in order.
-    pub stalls: Vec<StallAt>,
+    /// Injected freezes, in order.
+    pub freezes: Vec<FreezeAt>,
     /// Slow windows, by first step.
     pub slows: Vec<SlowWindow>,
     /// A realtime state not in this long after its tick was due is a deadline miss
@@ -73,7 +73,7 @@ impl ClockConfig {
             mode,
             scenario_hash,
             kills: scenario.kill_schedule(),
-            stalls: scenario.stall_schedule(),
+            freezes: scenario.freeze_schedule(),
             slows: scenario.slow_schedule(),
             budget_ns: (scenario.dt * 1e9).round() as u64,
             startup_timeout_ns: 60_000 * MS,

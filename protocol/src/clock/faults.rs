@@ -1,4 +1,4 @@
-//! Timing faults the clock injects. A stall freezes an agent's process (SIGSTOP) at a
+//! Timing faults the clock injects. A freeze stops an agent's process (SIGSTOP) at a
 //! step boundary and lets it go on (SIGCONT) a wall time later; a slow agent is asked,
 //! in its tick entry, to burn extra compute. Neither changes what an agent computes,
 //! so lockstep stays bit-identical to a run without them.
@@ -16,14 +16,14 @@ pub(super) struct Frozen {
 }
 
 impl<M: Measure> ClockCore<M> {
-    /// At the boundary of `step` (before its tick): freezes the agents whose stall
+    /// At the boundary of `step` (before its tick): freezes the agents whose freeze
     /// starts here, and sets every agent's extra compute for this tick.
     pub(super) fn timing_faults(&mut self, step: u64, now: u64) {
-        while let Some(&s) = self.cfg.stalls.get(self.next_stall) {
+        while let Some(&s) = self.cfg.freezes.get(self.next_freeze) {
             if s.step > step {
                 break;
             }
-            self.next_stall += 1;
+            self.next_freeze += 1;
             let pid = self.roster.pid(s.agent);
             if !self.roster.is_alive(s.agent) || pid == 0 {
                 continue;
@@ -74,7 +74,7 @@ impl<M: Measure> ClockCore<M> {
         }
     }
 
-    /// Lets go of the frozen agents whose stall is over, or of all of them (`all`: the
+    /// Lets go of the frozen agents whose freeze is over, or of all of them (`all`: the
     /// run is stopping, and a frozen agent could not hear the stop).
     pub(super) fn thaw_due(&mut self, now: u64, all: bool) {
         let step = self.gathering();

@@ -201,7 +201,7 @@ impl<M: Measure> ClockCore<M> {
             Control::Partitioned { agent } => {
                 let j = agent as usize;
                 if j < self.cfg.agents {
-                    self.lost[j] = true;
+                    self.partitioned[j] = true;
                     self.mark_dead(j, self.gathering(), Detection::Partition, now, now);
                 }
             }
@@ -247,7 +247,7 @@ impl<M: Measure> ClockCore<M> {
             return;
         }
         self.faults.rejoins += 1;
-        self.lost[j] = false;
+        self.partitioned[j] = false;
         self.confirmed[j] = false;
         // Its old samples are history: rows restart from the rejoin step.
         self.rows.clear(j);

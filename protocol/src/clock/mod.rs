@@ -27,6 +27,7 @@ pub use config::{ClockConfig, StallPolicy};
 pub use measure::Measure;
 
 use crate::event::{Event, EventRecord};
+use crate::kills::KillSchedule;
 use crate::ledger::TickLedger;
 use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
 use crate::report::{FaultReport, Stage};
@@ -71,9 +72,9 @@ pub enum Poll {
 pub enum Action {
     /// SIGKILL agent `agent`, process `pid` (a scheduled kill).
     Kill { agent: usize, pid: u32 },
-    /// SIGSTOP agent `agent`, process `pid` (an injected stall begins).
+    /// SIGSTOP agent `agent`, process `pid` (a freeze begins).
     Freeze { agent: usize, pid: u32 },
-    /// SIGCONT agent `agent`, process `pid` (the injected stall is over).
+    /// SIGCONT agent `agent`, process `pid` (the freeze is over).
     Thaw { agent: usize, pid: u32 },
     /// Record the rows of `step`.
     Rows { step: u64, frames: Vec<AgentFrame> },
@@ -99,7 +100,7 @@ enum Phase {
         /// Realtime: a state not in by then is a deadline miss (tick due + budget).
         miss_at: u64,
         /// Realtime: the next tick is due.
-        deadline: u64,
+        next_due: u64,
         missed: bool,
         reaped: bool,
     },
@@ -124,14 +125,14 @@ pub struct ClockCore<M> {
     latency: M,
     faults: FaultReport,
     detection_ms: Vec<f64>,
-    /// Index into `cfg.kills` of the next kill.
-    next_kill: usize,
-    /// Index into `cfg.stalls` of the next injected stall.
-    next_stall: usize,
-    /// Agents frozen by an injected stall.
+    /// `cfg.kills`, taken as the run reaches them.
+    kills: KillSchedule,
+    /// Index into `cfg.freezes` of the next freeze.
+    next_freeze: usize,
+    /// Agents frozen by an injected freeze.
     frozen: Vec<faults::Frozen>,
     /// Agents out of the roster because their host was cut off (they may rejoin).
-    lost: Vec<bool>,
+    partitioned: Vec<bool>,
     /// Agents whose exit after leaving the roster was confirmed (logged once).
     confirmed: Vec<bool>,
     /// Each agent's extra compute in this tick (µs): the slow fault.
@@ -174,11 +175,11 @@ impl<M: Measure> ClockCore<M> {
             roster: Roster::new(n),
             faults: FaultReport::default(),
             detection_ms: Vec::new(),
-            next_kill: 0,
-            next_stall: 0,
+            kills: KillSchedule::new(cfg.kills.clone()),
+            next_freeze: 0,
             frozen: Vec::new(),
             extra_us: vec![0; n],
-            lost: vec![false; n],
+            partitioned: vec![false; n],
             confirmed: vec![false; n],
             stop_requested: false,
             t0: None,
@@ -306,7 +307,7 @@ impl<M: Measure> ClockCore<M> {
     fn poll_gather(&mut self, step: u64, now: u64) -> Option<Poll> {
         let Phase::Gather {
             miss_at,
-            deadline,
+            next_due,
             mut missed,
             reaped,
             ..
@@ -329,13 +330,13 @@ impl<M: Measure> ClockCore<M> {
             self.phase = Phase::Gather {
                 step,
                 miss_at,
-                deadline,
+                next_due,
                 missed,
                 reaped,
             };
         }
         match self.cfg.mode {
-            Mode::Realtime if now >= deadline => {
+            Mode::Realtime if now >= next_due => {
                 // An agent silent for several steps may be dead without anyone to
                 // report it (started by hand): look, but rarely.
                 let look = !reaped
@@ -344,7 +345,7 @@ impl<M: Measure> ClockCore<M> {
                 self.phase = Phase::Gather {
                     step,
                     miss_at,
-                    deadline,
+                    next_due,
                     missed,
                     reaped: true,
                 };
@@ -362,7 +363,7 @@ impl<M: Measure> ClockCore<M> {
                 None
             }
             Mode::Realtime => Some(Poll::Wait {
-                until: if missed { deadline } else { miss_at }.min(now + MAX_WAIT_NS),
+                until: if missed { next_due } else { miss_at }.min(now + MAX_WAIT_NS),
             }),
             Mode::Lockstep | Mode::Fast => {
                 // Only a gather older than the timeout can hold a stall: no O(N) look
@@ -390,11 +391,7 @@ impl<M: Measure> ClockCore<M> {
     /// Moves to tick `step`, doing the kills scheduled for it first (at the step
     /// boundary: deterministic).
     fn enter_tick(&mut self, step: u64, now: u64) {
-        while let Some(&(at, j)) = self.cfg.kills.get(self.next_kill) {
-            if at > step {
-                break;
-            }
-            self.next_kill += 1;
+        while let Some(j) = self.kills.pop_due(step) {
             self.kill(j, step, now);
         }
         self.timing_faults(step, now);

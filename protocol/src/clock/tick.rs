@@ -35,7 +35,11 @@ impl<M: Measure> ClockCore<M> {
                 } else {
                     0
                 }
-                | if self.lost[j] { flags::LOST } else { 0 },
+                | if self.partitioned[j] {
+                    flags::PARTITIONED
+                } else {
+                    0
+                },
             extra_us: self.extra_us[j],
             ..TickEntry::from(w)
         }
@@ -82,7 +86,7 @@ impl<M: Measure> ClockCore<M> {
                 self.phase = Phase::Gather {
                     step,
                     miss_at: self.due(step) + self.cfg.budget_ns,
-                    deadline: self.due(step + 1),
+                    next_due: self.due(step + 1),
                     missed: false,
                     reaped: false,
                 };

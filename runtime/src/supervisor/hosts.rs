@@ -5,14 +5,14 @@ use std::time::{Duration, Instant};
 
 use crate::error::{Error, InputError, Result};
 
-/// How a run's agents are split over hosts, each host one iceoryx2 domain joined to the
+/// How a run's agents are split over hosts, each host with its own iceoryx2 files, joined to the
 /// others only by its bridge (`swarmrt bridge`, over Zenoh).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub enum Hosts {
-    /// Every process in one domain: no bridge.
+    /// Every process in one host: no bridge.
     #[default]
     One,
-    /// `k` domains on this machine, the agents split in k contiguous blocks, host 0
+    /// `k` hosts on this machine, the agents split in k contiguous blocks, host 0
     /// (with the clock) first; the bridges meet over loopback. The test and demo form.
     Local { k: usize },
     /// Agents `remote` run on other machines, started there by hand with

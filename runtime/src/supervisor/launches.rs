@@ -13,15 +13,8 @@ impl Supervision<'_> {
     pub(super) fn agent_launch(&self, id: usize, rejoin: bool) -> Launch {
         let mut options = AgentOptions::new(&self.pids.run, id as u32);
         options.rejoin = rejoin;
-        options.domain = self.host_of(id);
+        options.host = self.host_of(id);
         options.rt = self.opts.agent_rt.clone();
-        // A respawned agent behaves: the misbehaviour was its first life's.
-        options.misbehave = self
-            .opts
-            .misbehave
-            .iter()
-            .find(|(j, _)| *j == id && !rejoin)
-            .map(|(_, m)| *m);
         Launch::Agent(AgentLaunch {
             scenario: self.scenario_file.clone(),
             options,

@@ -19,7 +19,6 @@ use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy, Timeouts}
 use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
-use crate::agent::Misbehave;
 use crate::error::{Error, InputError, Result};
 use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
 use crate::rt::RtSettings;
@@ -52,8 +51,6 @@ pub struct RunOptions {
     pub kill_clock_at: Option<f64>,
     /// The controller's name, for a summary recovered after the clock died.
     pub controller: String,
-    /// Test-only: agent id → how it misbehaves (see [`Misbehave`]).
-    pub misbehave: Vec<(usize, Misbehave)>,
     /// Passed to the clock: see [`crate::clock::ClockOptions`].
     pub stall_timeout: Option<Duration>,
     pub stall_policy: StallPolicy,
@@ -81,7 +78,6 @@ impl RunOptions {
             controller: "flocking".into(),
             stall_timeout: None,
             stall_policy: StallPolicy::Wait,
-            misbehave: Vec::new(),
             clock_rt: RtSettings::default(),
             agent_rt: RtSettings::default(),
             budget: None,
@@ -112,14 +108,14 @@ pub trait Observer {
     /// The clock finished a step.
     fn progress(&mut self, _p: &Progress) {}
     /// Agent `id` (process `pid`) exited with `code` on its own (not a scheduled kill).
-    fn agent_lost(&mut self, _id: usize, _pid: u32, _code: i32) {}
+    fn agent_died(&mut self, _id: usize, _pid: u32, _code: i32) {}
     /// A respawn failed.
     fn respawn_failed(&mut self, _id: usize, _error: &Error) {}
     /// Ctrl-C (or SIGTERM): the run is stopping early.
     fn interrupted(&mut self) {}
     /// The bridge of `host` exited with `code` while the run went on: a partition.
     /// It is restarted.
-    fn bridge_lost(&mut self, _host: u32, _pid: u32, _code: i32) {}
+    fn bridge_died(&mut self, _host: u32, _pid: u32, _code: i32) {}
     /// The clock is gone; the run is winding down.
     fn finished(&mut self) {}
 }
@@ -159,9 +155,6 @@ fn kill(pid: u32, signal: i32) {
     // SAFETY: plain syscall on our own child.
     unsafe { libc::kill(pid as libc::pid_t, signal) };
 }
-
-/// Test hook: the agent id whose spawn fails.
-pub const FAIL_SPAWN_VAR: &str = "SWARMRT_TEST_FAIL_SPAWN";
 
 /// One running run, as the supervisor sees it: the rules are its [`SupervisorCore`];
 /// this shell spawns, signals, talks to the clock and shows.
@@ -223,8 +216,11 @@ impl<'a> Supervision<'a> {
     fn start(&mut self) -> Result<()> {
         let started = self.start_all();
         if started.is_err() {
-            for (pid, _) in self.core.processes() {
-                kill(pid, libc::SIGKILL);
+            self.core.start_failed();
+            for order in self.core.take_orders() {
+                if let Order::Signal { pid, sig } = order {
+                    kill(pid, signal_number(sig));
+                }
             }
         }
         started
@@ -246,17 +242,8 @@ impl<'a> Supervision<'a> {
                 self.start_child(Child::Bridge(0), false)?;
             }
         }
-        // Test hook: the spawn of this agent fails, as a fork would at a process limit.
-        let fail_at = std::env::var(FAIL_SPAWN_VAR)
-            .ok()
-            .and_then(|v| v.parse::<usize>().ok());
         let local: Vec<usize> = self.blocks.iter().flat_map(|b| b.clone()).collect();
         for id in local {
-            if fail_at == Some(id) {
-                return Err(Error::Fault(format!(
-                    "cannot start agent {id} ({FAIL_SPAWN_VAR})"
-                )));
-            }
             self.start_child(Child::Agent(id), false)?;
         }
         Ok(())
@@ -273,8 +260,8 @@ impl<'a> Supervision<'a> {
                 match order {
                     Order::Tell(c) => tell(c),
                     Order::Signal { pid, sig } => kill(pid, signal_number(sig)),
-                    Order::AgentLost { id, pid, code } => ui.agent_lost(id, pid, code),
-                    Order::BridgeLost { host, pid, code } => ui.bridge_lost(host, pid, code),
+                    Order::AgentDied { id, pid, code } => ui.agent_died(id, pid, code),
+                    Order::BridgeDied { host, pid, code } => ui.bridge_died(host, pid, code),
                     Order::Restart { child, rejoin } => match self.start_child(child, rejoin) {
                         // Kept current for whoever injects faults by hand.
                         Ok(_) => {
@@ -423,6 +410,9 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         }
         drop((progress, to_clock, services, node));
         let _ = transport::finish_run(&run, Timeouts::DEFAULT.cleanup);
+        // A run that never started leaves no half-made run directory (it was new or
+        // empty: `create_run_dir`).
+        let _ = std::fs::remove_dir_all(&opts.out);
         return Err(e);
     }
     let reaper = spawn_reaper();
@@ -437,5 +427,11 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     let _ = write_pids(&opts.out, &sup.pids);
     drop((progress, to_clock, services, node));
     let leftovers = transport::finish_run(&run, Timeouts::DEFAULT.cleanup)?;
+    if let Some((id, pid, code)) = sup.core.start_failure() {
+        let _ = std::fs::remove_dir_all(&opts.out);
+        return Err(Error::Fault(format!(
+            "agent {id} (pid {pid}) exited with {code} before the run's first step; every process of the run was stopped and its run directory removed"
+        )));
+    }
     conclude(sup, agents_gone_ns, leftovers)
 }

@@ -1,5 +1,5 @@
 //! Who removes a run's iceoryx2 files, and when: the last process out of a run (or of
-//! a host's domain) removes them once no node of it is alive; `swarmrt clean` removes
+//! one host of it) removes them once no node of it is alive; `swarmrt clean` removes
 //! what runs killed outright left; a run that starts removes what a crashed run of the
 //! same name left.
 
@@ -26,19 +26,19 @@ pub fn reap_dead_nodes(config: &Config) -> Vec<String> {
     dead
 }
 
-/// Every file of the run (any domain) still in /dev/shm or under /tmp/iceoryx2, and its
+/// Every file of the run (any host) still in /dev/shm or under /tmp/iceoryx2, and its
 /// node directories.
 pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
     leftovers(|r, _| r == run)
 }
 
-/// Every file of one domain of the run still in /dev/shm or under /tmp/iceoryx2, and its
+/// Every file of one host of the run still in /dev/shm or under /tmp/iceoryx2, and its
 /// node directory.
-pub fn leftover_files_in(run: &str, domain: u32) -> Vec<std::path::PathBuf> {
-    leftovers(|r, d| r == run && d == domain)
+pub fn leftover_files_in(run: &str, host: u32) -> Vec<std::path::PathBuf> {
+    leftovers(|r, d| r == run && d == host)
 }
 
-/// The swarmrt files, and node directories, whose (run, domain) `which` picks.
+/// The swarmrt files, and node directories, whose (run, host) `which` picks.
 fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
     let mut stack = vec![
@@ -102,30 +102,30 @@ pub fn any_node_alive(config: &Config) -> bool {
 /// can be using them. Waits up to `patience` for live nodes to go. Returns what is left.
 pub fn finish_run(run: &str, patience: std::time::Duration) -> Result<Vec<std::path::PathBuf>> {
     let until = std::time::Instant::now() + patience;
-    let mut domains: std::collections::BTreeSet<u32> = leftovers(|r, _| r == run)
+    let mut hosts: std::collections::BTreeSet<u32> = leftovers(|r, _| r == run)
         .iter()
-        .filter_map(|p| domain_of(p))
+        .filter_map(|p| host_of(p))
         .collect();
-    domains.insert(0);
-    for domain in domains {
+    hosts.insert(0);
+    for host in hosts {
         let left = until.saturating_duration_since(std::time::Instant::now());
-        finish_domain(run, domain, left)?;
+        finish_host(run, host, left)?;
     }
     Ok(leftover_files(run))
 }
 
-fn domain_of(path: &std::path::Path) -> Option<u32> {
+fn host_of(path: &std::path::Path) -> Option<u32> {
     parse_file_name(&path.file_name()?.to_string_lossy()).map(|(_, d)| d)
 }
 
-/// [`finish_run`] for one domain of the run: what the last process out of a host
-/// does. Returns what is left of that domain.
-pub fn finish_domain(
+/// [`finish_run`] for one host of the run: what the last process out of a host
+/// does. Returns what is left of that host.
+pub fn finish_host(
     run: &str,
-    domain: u32,
+    host: u32,
     patience: std::time::Duration,
 ) -> Result<Vec<std::path::PathBuf>> {
-    let config = config_in(run, domain)?;
+    let config = config_in(run, host)?;
     let until = std::time::Instant::now() + patience;
     loop {
         reap_dead_nodes(&config);
@@ -133,34 +133,34 @@ pub fn finish_domain(
             break;
         }
         if std::time::Instant::now() >= until {
-            return Ok(leftover_files_in(run, domain));
+            return Ok(leftover_files_in(run, host));
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    for path in leftover_files_in(run, domain) {
+    for path in leftover_files_in(run, host) {
         let _ = if path.is_dir() {
             std::fs::remove_dir_all(path)
         } else {
             std::fs::remove_file(path)
         };
     }
-    Ok(leftover_files_in(run, domain))
+    Ok(leftover_files_in(run, host))
 }
 
 /// Every run that has files in /dev/shm or /tmp/iceoryx2 but no live node: cleans each
 /// (see [`finish_run`]) and returns their names.
 pub fn clean_all() -> Result<Vec<String>> {
     let mut runs = std::collections::BTreeSet::new();
-    let mut domains = std::collections::BTreeSet::new();
+    let mut hosts = std::collections::BTreeSet::new();
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
         let mut stack = vec![std::path::PathBuf::from(dir)];
         while let Some(d) = stack.pop() {
             for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
-                if let Some((run, domain)) = parse_file_name(&name) {
+                if let Some((run, host)) = parse_file_name(&name) {
                     // A file of the run, or its node directory.
                     runs.insert(run.to_string());
-                    domains.insert((run.to_string(), domain));
+                    hosts.insert((run.to_string(), host));
                 } else if e.path().is_dir() {
                     stack.push(e.path());
                 }
@@ -169,7 +169,7 @@ pub fn clean_all() -> Result<Vec<String>> {
     }
     let mut cleaned = Vec::new();
     for run in runs {
-        let mut of_run = domains.iter().filter(|(r, _)| *r == run);
+        let mut of_run = hosts.iter().filter(|(r, _)| *r == run);
         if of_run.any(|(r, d)| config_in(r, *d).is_ok_and(|c| any_node_alive(&c))) {
             continue;
         }

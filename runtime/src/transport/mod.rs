@@ -27,7 +27,7 @@ mod cleanup;
 mod names;
 
 pub use cleanup::{
-    any_node_alive, clean_all, cleanup_run, finish_domain, finish_run, leftover_files,
+    any_node_alive, clean_all, cleanup_run, finish_host, finish_run, leftover_files,
     leftover_files_in, node_alive, reap_dead_nodes,
 };
 pub use names::*;
@@ -36,6 +36,98 @@ pub type Svc = ipc::Service;
 
 /// A publisher of state samples (an agent's, or a bridge's on the clock's host).
 pub type StatePublisher = Publisher<Svc, WireSample, ()>;
+
+type Factory<T, H = ()> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, H>;
+
+/// The supervisor's (and the clock host's bridge's) control messages to the clock.
+fn open_control(node: &Node<Svc>, run: &str, nodes: usize) -> Result<Factory<WireControl>> {
+    node.service_builder(&service_name(run, "control")?)
+        .publish_subscribe::<WireControl>()
+        .max_publishers(1)
+        .max_subscribers(SPARE)
+        .max_nodes(nodes)
+        .subscriber_max_buffer_size(STATE_BUFFER)
+        // A clock still starting gets what was said before it listened (a stop).
+        .history_size(4)
+        .open_or_create()
+        .map_err(ipc("control service"))
+}
+
+/// The clock's ticks to every agent.
+fn open_tick(node: &Node<Svc>, run: &str, sizes: Sizes) -> Result<Factory<[WireEntry], WireTick>> {
+    node.service_builder(&service_name(run, "tick")?)
+        .publish_subscribe::<[WireEntry]>()
+        .user_header::<WireTick>()
+        .max_publishers(SPARE)
+        .max_subscribers(sizes.agents + SPARE)
+        .max_nodes(sizes.agents + SPARE)
+        .subscriber_max_buffer_size(2)
+        // An agent keeps the ticks of its delay queue: the zero-copy delay queue.
+        .subscriber_max_borrowed_samples(sizes.held_ticks.max(2))
+        .history_size(0)
+        .open_or_create()
+        .map_err(ipc("tick service"))
+}
+
+/// The clock's progress, to the supervisor.
+fn open_progress(node: &Node<Svc>, run: &str, nodes: usize) -> Result<Factory<WireProgress>> {
+    node.service_builder(&service_name(run, "progress")?)
+        .publish_subscribe::<WireProgress>()
+        .max_publishers(SPARE)
+        .max_subscribers(SPARE)
+        .max_nodes(nodes)
+        .subscriber_max_buffer_size(4)
+        .open_or_create()
+        .map_err(ipc("progress service"))
+}
+
+/// The control messages of the clock host's bridge (partitions, deaths on other
+/// hosts): its own service, so each way to the clock has exactly one publisher.
+fn open_bridge_control(node: &Node<Svc>, run: &str, agents: usize) -> Result<Factory<WireControl>> {
+    node.service_builder(&service_name(run, "bridge-control")?)
+        .publish_subscribe::<WireControl>()
+        .max_publishers(1)
+        .max_subscribers(SPARE)
+        .max_nodes(agents + SPARE)
+        .subscriber_max_buffer_size(STATE_BUFFER.max(agents.min(1024)))
+        .history_size(0)
+        .open_or_create()
+        .map_err(ipc("bridge-control service"))
+}
+
+/// The other hosts' states, from the clock host's bridge: one publisher that sends a
+/// whole host's states in a burst, so its queue holds several steps of every agent, and
+/// a full queue makes the bridge wait instead of dropping a state (a lost state would
+/// stall a lockstep run).
+fn open_bridge_state(node: &Node<Svc>, run: &str, agents: usize) -> Result<Factory<WireSample>> {
+    node.service_builder(&service_name(run, "bridge-state")?)
+        .publish_subscribe::<WireSample>()
+        .max_publishers(1)
+        .max_subscribers(SPARE)
+        .max_nodes(agents + SPARE)
+        .subscriber_max_buffer_size(bridge_state_buffer(agents))
+        .enable_safe_overflow(false)
+        .history_size(0)
+        .open_or_create()
+        .map_err(ipc("bridge-state service"))
+}
+
+/// The clock's kills, freezes and thaws of agents on other hosts, to the bridge.
+fn open_signal(node: &Node<Svc>, run: &str, agents: usize) -> Result<Factory<WireSignal>> {
+    node.service_builder(&service_name(run, "signal")?)
+        .publish_subscribe::<WireSignal>()
+        .max_publishers(SPARE)
+        .max_subscribers(SPARE)
+        .max_nodes(agents + SPARE)
+        .subscriber_max_buffer_size(STATE_BUFFER.max(agents.min(1024)))
+        .history_size(0)
+        .open_or_create()
+        .map_err(ipc("signal service"))
+}
+
+/// A publisher of ticks (the clock's, or an agent host's bridge's).
+pub type TickPublisher = Publisher<Svc, [WireEntry], WireTick>;
 
 /// A publisher of control messages (the supervisor's, or a bridge's).
 pub type ControlPublisher = Publisher<Svc, WireControl, ()>;
@@ -121,23 +213,17 @@ impl Sizes {
 pub struct Services {
     run: String,
     sizes: Sizes,
-    pub control:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireControl, ()>,
-    pub tick:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [WireEntry], WireTick>,
+    pub control: Factory<WireControl>,
+    pub tick: Factory<[WireEntry], WireTick>,
     /// Wakes the agents for a tick, and the clock for their states (see [`crate::wake`]).
     pub wake: crate::wake::Wakeups,
-    pub progress:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireProgress, ()>,
+    pub progress: Factory<WireProgress>,
     /// The other hosts' states, from the clock host's bridge to the clock.
-    pub bridge_state:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSample, ()>,
+    pub bridge_state: Factory<WireSample>,
     /// The clock host's bridge's control messages to the clock.
-    pub bridge_control:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireControl, ()>,
+    pub bridge_control: Factory<WireControl>,
     /// The clock's kills, freezes and thaws of agents on other hosts, to the bridge.
-    pub signal:
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, WireSignal, ()>,
+    pub signal: Factory<WireSignal>,
 }
 
 impl Services {
@@ -146,91 +232,19 @@ impl Services {
         Self::open_in(node, run, 0, sizes)
     }
 
-    /// [`Services::open`] in one domain of the run (the node must be of that domain).
-    pub fn open_in(node: &Node<Svc>, run: &str, domain: u32, sizes: Sizes) -> Result<Self> {
-        let agents = sizes.agents;
-        let ports = agents + SPARE;
-        let nodes = agents + SPARE;
-        let control = node
-            .service_builder(&service_name(run, "control")?)
-            .publish_subscribe::<WireControl>()
-            .max_publishers(1)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(STATE_BUFFER)
-            // A clock still starting gets what was said before it listened (a stop).
-            .history_size(4)
-            .open_or_create()
-            .map_err(ipc("control service"))?;
-        let tick = node
-            .service_builder(&service_name(run, "tick")?)
-            .publish_subscribe::<[WireEntry]>()
-            .user_header::<WireTick>()
-            .max_publishers(SPARE)
-            .max_subscribers(ports)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(2)
-            // An agent keeps the ticks of its delay queue: the zero-copy delay queue.
-            .subscriber_max_borrowed_samples(sizes.held_ticks.max(2))
-            .history_size(0)
-            .open_or_create()
-            .map_err(ipc("tick service"))?;
-        let progress = node
-            .service_builder(&service_name(run, "progress")?)
-            .publish_subscribe::<WireProgress>()
-            .max_publishers(SPARE)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(4)
-            .open_or_create()
-            .map_err(ipc("progress service"))?;
-        // The same messages from the clock host's bridge (partitions, deaths on other
-        // hosts): its own service, so each way to the clock has exactly one publisher.
-        let bridge_control = node
-            .service_builder(&service_name(run, "bridge-control")?)
-            .publish_subscribe::<WireControl>()
-            .max_publishers(1)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(STATE_BUFFER.max(agents.min(1024)))
-            .history_size(0)
-            .open_or_create()
-            .map_err(ipc("bridge-control service"))?;
-        // The other hosts' states, from the clock host's bridge: one publisher that
-        // sends a whole host's states in a burst, so its queue holds several steps of
-        // every agent, and a full queue makes the bridge wait instead of dropping a
-        // state (a lost state would stall a lockstep run).
-        let bridge_state = node
-            .service_builder(&service_name(run, "bridge-state")?)
-            .publish_subscribe::<WireSample>()
-            .max_publishers(1)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(bridge_state_buffer(agents))
-            .enable_safe_overflow(false)
-            .history_size(0)
-            .open_or_create()
-            .map_err(ipc("bridge-state service"))?;
-        let signal = node
-            .service_builder(&service_name(run, "signal")?)
-            .publish_subscribe::<WireSignal>()
-            .max_publishers(SPARE)
-            .max_subscribers(SPARE)
-            .max_nodes(nodes)
-            .subscriber_max_buffer_size(STATE_BUFFER.max(agents.min(1024)))
-            .history_size(0)
-            .open_or_create()
-            .map_err(ipc("signal service"))?;
+    /// [`Services::open`] in one host of the run (the node must be of that host).
+    pub fn open_in(node: &Node<Svc>, run: &str, host: u32, sizes: Sizes) -> Result<Self> {
+        let nodes = sizes.agents + SPARE;
         Ok(Services {
             run: run.to_string(),
+            control: open_control(node, run, nodes)?,
+            tick: open_tick(node, run, sizes)?,
+            wake: crate::wake::Wakeups::open_in(run, host)?,
+            progress: open_progress(node, run, nodes)?,
+            signal: open_signal(node, run, sizes.agents)?,
+            bridge_control: open_bridge_control(node, run, sizes.agents)?,
+            bridge_state: open_bridge_state(node, run, sizes.agents)?,
             sizes,
-            control,
-            tick,
-            wake: crate::wake::Wakeups::open_in(run, domain)?,
-            progress,
-            signal,
-            bridge_control,
-            bridge_state,
         })
     }
 
@@ -321,7 +335,7 @@ impl Services {
     /// ticks it had (a pool sized for agents in step ran out under three stalls). It is
     /// address space more than memory: 945 MB at N = 500, of which only the ticks in use
     /// are ever touched (the pool hands the most recently returned chunk out first).
-    pub fn tick_publisher(&self, agents: usize) -> Result<Publisher<Svc, [WireEntry], WireTick>> {
+    pub fn tick_publisher(&self, agents: usize) -> Result<TickPublisher> {
         self.tick
             .publisher_builder()
             .initial_max_slice_len(agents)
@@ -345,7 +359,7 @@ impl Services {
 /// against 13 to 15 ms for a later step). Cheap when
 /// nothing changed: a counter compare. Best effort: a connection that cannot be made
 /// fails the next send, which reports it, as it did before.
-pub fn connect_ticks(ticks: &Publisher<Svc, [WireEntry], WireTick>) {
+pub fn connect_ticks(ticks: &TickPublisher) {
     let _ = ticks.update_connections();
 }
 
@@ -367,7 +381,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_domain_has_a_prefix_no_other_run_or_domain_extends() {
+    fn every_host_has_a_prefix_no_other_run_or_host_extends() {
         assert_eq!(file_prefix("a"), "iox2_swarmrt_a.");
         assert_eq!(file_prefix_in("a", 2), "iox2_swarmrt2_a.");
         let names = [
@@ -381,7 +395,7 @@ mod tests {
         for (run, d) in names {
             let p = file_prefix_in(run, d);
             assert_eq!(parse_file_name(&format!("{p}wake")), Some((run, d)), "{p}");
-            // The node directory's last component names its run and domain too.
+            // The node directory's last component names its run and host too.
             let dir = node_directory(&p);
             let last = dir.rsplit('/').next().unwrap_or_default();
             assert_eq!(parse_file_name(last), Some((run, d)), "{dir}");
@@ -394,7 +408,7 @@ mod tests {
         assert_eq!(
             parse_file_name("iox2_swarmrt0_a.x"),
             None,
-            "domain 0 has no digit"
+            "host 0 has no digit"
         );
         assert_eq!(parse_file_name("iox2_other_a.x"), None);
     }

@@ -1,5 +1,5 @@
 //! What a run's iceoryx2 files and services are called, and the config that puts them
-//! there: every name derives from the run name (and the host's domain), so two runs
+//! there: every name derives from the run name (and the host's number), so two runs
 //! never see each other.
 
 use iceoryx2::prelude::*;
@@ -29,7 +29,7 @@ pub fn check_run_name(run: &str) -> Result<(), InputError> {
     }
 }
 
-/// The iceoryx2 file prefix of a run's domain 0 (the clock's): every file it makes in
+/// The iceoryx2 file prefix of a run's host 0 (the clock's): every file it makes in
 /// /dev/shm and /tmp/iceoryx2 starts with this. It ends in `.`, which no run name has,
 /// so no other run's prefix extends it (`a` and `a_x` are `iox2_swarmrt_a.` and
 /// `iox2_swarmrt_a_x.`).
@@ -37,26 +37,26 @@ pub fn file_prefix(run: &str) -> String {
     file_prefix_in(run, 0)
 }
 
-/// The file prefix of a run's domain: domain 0 is `iox2_swarmrt_<run>.`, domain k > 0
-/// `iox2_swarmrt<k>_<run>.`. A domain is the processes of one host of the run (see
+/// The file prefix of a run's host: host 0 is `iox2_swarmrt_<run>.`, host k > 0
+/// `iox2_swarmrt<k>_<run>.`. The processes of one host of the run use only its prefix (see
 /// `swarmrt-bridge`): its own prefix means its own services, nodes and files, which no
-/// other domain sees. No prefix extends another: each ends in `.`, and the characters
-/// after `iox2_swarmrt` (`_` against a digit) tell domain 0 from the others.
-pub fn file_prefix_in(run: &str, domain: u32) -> String {
-    if domain == 0 {
+/// other host sees. No prefix extends another: each ends in `.`, and the characters
+/// after `iox2_swarmrt` (`_` against a digit) tell host 0 from the others.
+pub fn file_prefix_in(run: &str, host: u32) -> String {
+    if host == 0 {
         format!("{PREFIX}_{run}.")
     } else {
-        format!("{PREFIX}{domain}_{run}.")
+        format!("{PREFIX}{host}_{run}.")
     }
 }
 
 /// What every swarmrt file prefix starts with.
 pub(crate) const PREFIX: &str = "iox2_swarmrt";
 
-/// The run and domain of a swarmrt iceoryx2 file, from its name.
+/// The run and host of a swarmrt iceoryx2 file, from its name.
 pub(crate) fn parse_file_name(name: &str) -> Option<(&str, u32)> {
     let rest = name.strip_prefix(PREFIX)?;
-    let (domain, rest) = match rest.strip_prefix('_') {
+    let (host, rest) = match rest.strip_prefix('_') {
         Some(r) => (0, r),
         None => {
             let (d, r) = rest.split_once('_')?;
@@ -67,7 +67,7 @@ pub(crate) fn parse_file_name(name: &str) -> Option<(&str, u32)> {
     // Run names have no '.': the first one after the prefix ends the name.
     let (run, _) = rest.split_once('.')?;
     check_run_name(run).ok()?;
-    Some((run, domain))
+    Some((run, host))
 }
 
 /// The iceoryx2 config of a run: defaults, with the run's own file prefix, and no
@@ -81,9 +81,9 @@ pub fn config(run: &str) -> Result<Config> {
     config_in(run, 0)
 }
 
-/// [`config`] of one domain of the run.
-pub fn config_in(run: &str, domain: u32) -> Result<Config> {
-    let mut config = config_cleaning_in(run, domain)?;
+/// [`config`] of one host of the run.
+pub fn config_in(run: &str, host: u32) -> Result<Config> {
+    let mut config = config_cleaning_in(run, host)?;
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;
@@ -96,14 +96,14 @@ pub fn config_cleaning(run: &str) -> Result<Config> {
     config_cleaning_in(run, 0)
 }
 
-/// [`config_cleaning`] of one domain of the run.
-pub fn config_cleaning_in(run: &str, domain: u32) -> Result<Config> {
+/// [`config_cleaning`] of one host of the run.
+pub fn config_cleaning_in(run: &str, host: u32) -> Result<Config> {
     check_run_name(run)?;
     // iceoryx2 warns on stderr that no config file was found; we configure in code.
     static QUIET: std::sync::Once = std::sync::Once::new();
     QUIET.call_once(|| set_log_level(LogLevel::Error));
     let mut config = Config::default();
-    let prefix = file_prefix_in(run, domain);
+    let prefix = file_prefix_in(run, host);
     config.global.prefix = FileName::new(prefix.as_bytes()).map_err(ipc("prefix"))?;
     config.global.node.directory =
         Path::new(node_directory(&prefix).as_bytes()).map_err(ipc("node directory"))?;
@@ -127,13 +127,13 @@ pub fn size_agent_connections(config: &mut Config, sizes: Sizes) {
         .subscriber_expired_connection_buffer = sizes.held_ticks.max(2);
 }
 
-/// The run's (domain's) own directory for its nodes under /tmp/iceoryx2, beside iceoryx2's
+/// The run's (host's) own directory for its nodes under /tmp/iceoryx2, beside iceoryx2's
 /// shared `nodes`: `nodes/iox2_swarmrt_<run>.nodes`.
 ///
 /// iceoryx2 makes a directory per node before the node's files, and a process killed in
 /// between (a failed start-up SIGKILLs those already started) leaves it empty: no file
 /// names it, and in the shared directory no run could tell it for its own. In the run's
-/// own directory, the last process out removes it with the rest ([`finish_domain`]).
+/// own directory, the last process out removes it with the rest ([`finish_host`]).
 pub(crate) fn node_directory(prefix: &str) -> String {
     format!("nodes/{prefix}nodes")
 }

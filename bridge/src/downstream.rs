@@ -1,0 +1,233 @@
+//! An agent host's bridge's rules for what comes down from the clock's host, without
+//! I/O: which ticks it republishes and when it ends, which signals it carries out, and
+//! how long it waits for a lost clock-host bridge.
+//!
+//! - Every tick is republished as it came, and only then checked: a tick of another
+//!   scenario ends the bridge, and this host's agents refuse the tick themselves.
+//! - A stop tick ends the bridge once its agents are out.
+//! - "The clock is gone" from the clock host's bridge: a stop tick for this host's
+//!   agents, and the bridge ends with an error.
+//! - The clock host's bridge gone for [`Timeouts::agent_bridge_patience`]: the same. A
+//!   new one that comes back in time resets the wait.
+//! - A kill, freeze or thaw is carried out only on this host's own agents, and only once
+//!   their process is known.
+//!
+//! [`Timeouts::agent_bridge_patience`]: swarmrt_protocol::Timeouts
+
+use std::ops::Range;
+
+use swarmrt_protocol::{flags, Signal, TickEntry, TickHeader, TICK_STOP};
+
+/// How an agent host's bridge ends.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum End {
+    /// The run's stop tick came: wait for the agents, then exit quietly.
+    Finished,
+    /// The clock host's bridge said the clock is gone.
+    ClockGone,
+    /// The clock host's bridge has been gone for longer than the patience (ns).
+    ClockHostGone { patience_ns: u64 },
+    /// A tick of another scenario came.
+    ScenarioDiffers,
+}
+
+impl End {
+    /// Whether the bridge stops its agents with a stop tick before it ends.
+    pub fn stops_agents(&self) -> bool {
+        matches!(self, End::ClockGone | End::ClockHostGone { .. })
+    }
+
+    /// The line the bridge ends with, or `None` for a quiet end.
+    pub fn message(&self, host: u32) -> Option<String> {
+        match self {
+            End::Finished => None,
+            End::ClockGone => Some(format!(
+                "host {host}: the clock is gone; this host's agents were stopped"
+            )),
+            End::ClockHostGone { patience_ns } => Some(format!(
+                "host {host}: the clock host's bridge has been gone for {:?}; its agents were stopped",
+                std::time::Duration::from_nanos(*patience_ns)
+            )),
+            End::ScenarioDiffers => Some(format!(
+                "host {host}: this host's scenario differs from the clock's (give every host the same scenario and flags)"
+            )),
+        }
+    }
+}
+
+/// The rules' state: the last tick republished, and since when the clock host's bridge
+/// has been gone.
+#[derive(Debug)]
+pub struct Downstream {
+    ids: Range<usize>,
+    hash: u64,
+    agents: u32,
+    patience_ns: u64,
+    last: Option<TickHeader>,
+    gone_since: Option<u64>,
+}
+
+impl Downstream {
+    /// For the bridge of agents `ids` of a run of `agents` agents with scenario `hash`.
+    pub fn new(ids: Range<usize>, agents: usize, hash: u64, patience_ns: u64) -> Self {
+        Downstream {
+            ids,
+            hash,
+            agents: agents as u32,
+            patience_ns,
+            last: None,
+            gone_since: None,
+        }
+    }
+
+    /// The clock host's bridge's liveliness changed at `now`.
+    pub fn on_clock_host(&mut self, alive: bool, now: u64) {
+        self.gone_since = if alive { None } else { Some(now) };
+    }
+
+    /// Nothing came for a while: whether to give up on the clock host's bridge.
+    pub fn on_idle(&self, now: u64) -> Option<End> {
+        let since = self.gone_since?;
+        (now.saturating_sub(since) > self.patience_ns).then_some(End::ClockHostGone {
+            patience_ns: self.patience_ns,
+        })
+    }
+
+    /// A tick was republished (the shell sends it first): whether the bridge ends now.
+    pub fn after_tick(&mut self, header: TickHeader) -> Option<End> {
+        if header.scenario_hash != self.hash {
+            return Some(End::ScenarioDiffers);
+        }
+        self.last = Some(header);
+        (header.flags & TICK_STOP != 0).then_some(End::Finished)
+    }
+
+    /// The clock host's bridge said the clock is gone.
+    pub fn on_clock_gone(&self) -> End {
+        End::ClockGone
+    }
+
+    /// How many of this host's agents answer the tick with these entries: those in the
+    /// roster.
+    pub fn answers(&self, entries: &[TickEntry]) -> u32 {
+        self.ids
+            .clone()
+            .filter(|&j| entries.get(j).is_some_and(|e| e.is(flags::ALIVE)))
+            .count() as u32
+    }
+
+    /// The signal to send for `signal` to agent `agent`, whose process is `pid` (0: not
+    /// known yet): the process and the signal, if it is one of this host's agents.
+    pub fn signal(&self, agent: usize, pid: u32, signal: Option<Signal>) -> Option<(u32, Signal)> {
+        (self.ids.contains(&agent) && pid != 0)
+            .then_some(())
+            .and(signal)
+            .map(|s| (pid, s))
+    }
+
+    /// The stop tick for this host's agents: the last tick's step and roster epoch,
+    /// flagged stop.
+    pub fn stop_tick(&self) -> TickHeader {
+        TickHeader {
+            flags: TICK_STOP,
+            scenario_hash: self.hash,
+            agents: self.agents,
+            ..self.last.unwrap_or_default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HASH: u64 = 0xabc;
+    const SECOND: u64 = 1_000_000_000;
+
+    fn core() -> Downstream {
+        Downstream::new(5..10, 10, HASH, 10 * SECOND)
+    }
+
+    fn tick(step: u64) -> TickHeader {
+        TickHeader {
+            step,
+            scenario_hash: HASH,
+            agents: 10,
+            ..TickHeader::default()
+        }
+    }
+
+    #[test]
+    fn a_lost_clock_host_bridge_is_waited_for_then_given_up() {
+        let mut d = core();
+        assert_eq!(d.on_idle(100 * SECOND), None, "never lost");
+        d.on_clock_host(false, SECOND);
+        assert_eq!(d.on_idle(11 * SECOND), None, "exactly the patience");
+        let end = d.on_idle(11 * SECOND + 1).unwrap();
+        assert_eq!(
+            end,
+            End::ClockHostGone {
+                patience_ns: 10 * SECOND
+            }
+        );
+        assert!(end.stops_agents());
+        // A new bridge in time resets the wait.
+        d.on_clock_host(true, 5 * SECOND);
+        assert_eq!(d.on_idle(100 * SECOND), None);
+    }
+
+    #[test]
+    fn a_stop_tick_finishes_and_a_foreign_scenario_ends() {
+        let mut d = core();
+        assert_eq!(d.after_tick(tick(0)), None);
+        let mut stop = tick(7);
+        stop.flags |= TICK_STOP;
+        assert_eq!(d.after_tick(stop), Some(End::Finished));
+        assert!(!End::Finished.stops_agents() && End::Finished.message(1).is_none());
+        let mut foreign = tick(8);
+        foreign.scenario_hash = HASH + 1;
+        let end = core().after_tick(foreign).unwrap();
+        assert_eq!(end, End::ScenarioDiffers);
+        assert!(end.message(2).unwrap().contains("scenario differs"));
+    }
+
+    #[test]
+    fn the_stop_tick_for_the_agents_carries_the_last_step() {
+        let mut d = core();
+        assert_eq!(d.stop_tick().step, 0, "before any tick");
+        let mut t = tick(41);
+        t.epoch = 3;
+        d.after_tick(t);
+        let stop = d.stop_tick();
+        assert_eq!((stop.step, stop.epoch, stop.flags), (41, 3, TICK_STOP));
+        assert_eq!((stop.scenario_hash, stop.agents), (HASH, 10));
+        assert!(d.on_clock_gone().stops_agents());
+    }
+
+    #[test]
+    fn signals_reach_only_this_hosts_known_agents() {
+        let d = core();
+        assert_eq!(
+            d.signal(6, 1234, Some(Signal::Freeze)),
+            Some((1234, Signal::Freeze))
+        );
+        assert_eq!(
+            d.signal(4, 1234, Some(Signal::Kill)),
+            None,
+            "another host's"
+        );
+        assert_eq!(d.signal(6, 0, Some(Signal::Kill)), None, "no process yet");
+        assert_eq!(d.signal(6, 1234, None), None, "not a signal");
+    }
+
+    #[test]
+    fn only_this_hosts_agents_in_the_roster_answer() {
+        let d = core();
+        let mut entries = vec![TickEntry::default(); 10];
+        for j in [1, 5, 6, 9] {
+            entries[j].flags = flags::VALID | flags::ALIVE;
+        }
+        assert_eq!(d.answers(&entries), 3);
+        assert_eq!(d.answers(&entries[..6]), 1, "a short tick");
+    }
+}
