@@ -1,11 +1,10 @@
 //! No run can harm another, an intruder changes nothing, and a run fails early and
 //! cleanly when the machine cannot hold it.
 
-mod common;
 use std::os::unix::process::CommandExt;
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn a_run_whose_name_extends_another_and_clean_leave_it_alone() {

@@ -1,8 +1,7 @@
 //! `swarmrt paper` and `swarmrt report`: the table agrees with per-run summaries, the
 //! figures are produced and carry real content.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::Path;
 

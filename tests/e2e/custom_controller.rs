@@ -2,8 +2,7 @@
 //! (examples/custom_controller.rs), runs every command the way `swarmrt` does: the
 //! same trajectory in one process and in many, the same files and figures.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::PathBuf;
 use std::process::Command;

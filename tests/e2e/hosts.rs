@@ -1,12 +1,11 @@
-//! One swarm over several hosts: hosts on this machine (each with its own iceoryx2 files) joined only by their
-//! bridges over Zenoh (loopback TCP), as `run --hosts K` and as started by hand.
-
-mod common;
+//! One swarm over several hosts: hosts on this machine, each with its own iceoryx2
+//! files, joined only by their bridges over Zenoh (loopback TCP), as `run --hosts K`
+//! and as started by hand.
 
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 
 /// `run perturbed-fda --mode lockstep --remote REMOTE` under a unique name, its bridge
 /// listening on a free loopback port, with `flags`; stderr piped. Returns the child,

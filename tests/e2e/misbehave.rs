@@ -3,8 +3,7 @@
 //! the paper's law gone wrong as `SWARMRT_MISBEHAVE` says), and asserts what the
 //! runtime did about it.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

@@ -1,8 +1,7 @@
 //! Fault injection end to end, with real processes: scheduled kills equal simulate,
 //! external kill -9, respawn and rejoin, clock death, supervisor death, random kills.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::Path;
 use std::time::{Duration, Instant};

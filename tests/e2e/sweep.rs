@@ -1,7 +1,6 @@
 //! `swarmrt sweep` end to end: a small sweep, rerun, against `simulate`.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 const SPEC: &str = r#"name = "small"
 base = "perturbed-fda"

@@ -1,9 +1,7 @@
 //! Timing faults (`--freeze`, `--slow`), the deadline budget, the real-time knobs and the
 //! interval logs, with real processes.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 /// `run` with `args` into a fresh run directory; returns (dir, output).
 fn run_with(

@@ -1,7 +1,6 @@
 //! `swarmrt compare`: the table of differences and the overlaid figures.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn compare_tables_the_differences_and_draws_the_overlays() {

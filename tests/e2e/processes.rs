@@ -1,8 +1,7 @@
 //! The multi-process runtime end to end, with real processes: lockstep equals simulate,
 //! realtime pacing, Ctrl-C, isolation of parallel runs, nothing left behind.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::time::{Duration, Instant};
 

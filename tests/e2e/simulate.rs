@@ -1,7 +1,6 @@
 //! `swarmrt simulate` end to end: run files, reproducibility, and bad input.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 const RUN_FILES: &[&str] = &[
     "scenario.toml",
