@@ -16,6 +16,7 @@ use swarmrt_scenario::ScenarioSource;
 use crate::agent::AgentOptions;
 use crate::clock::ClockOptions;
 use crate::error::{Error, Result};
+use crate::InputError;
 
 /// The environment variable that carries a spawned process's [`Launch`], as JSON.
 pub const LAUNCH_VAR: &str = "SWARMRT_LAUNCH";
@@ -99,6 +100,47 @@ impl BridgeOptions {
     }
 }
 
+/// The name of the bridge's own binary, built beside `swarmrt` (`cargo build --release
+/// -p swarmrt-bridge`, or `--workspace`): only runs over several hosts need it, so only
+/// it links Zenoh.
+pub const BRIDGE_BIN: &str = "swarmrt-bridge";
+
+/// The bridge binary for a run started by `exe`: beside it, or one directory up (an
+/// example's binary is in `target/release/examples`).
+pub fn bridge_exe(exe: &std::path::Path) -> std::result::Result<PathBuf, InputError> {
+    let dir = exe.parent().unwrap_or(std::path::Path::new("."));
+    [Some(dir), dir.parent()]
+        .into_iter()
+        .flatten()
+        .map(|d| d.join(BRIDGE_BIN))
+        .find(|p| p.is_file())
+        .ok_or_else(|| {
+            InputError::Other(format!(
+                "a run over several hosts needs the {BRIDGE_BIN} binary beside {} (build it with `cargo build --release -p swarmrt-bridge`)",
+                exe.display()
+            ))
+        })
+}
+
+/// Checks a bridge endpoint flag before any process starts: `tcp/HOST:PORT`, the one
+/// transport the bridge is built with.
+pub fn check_endpoint(flag: &str, e: &str) -> std::result::Result<(), InputError> {
+    let ok = e.strip_prefix("tcp/").is_some_and(|addr| {
+        addr.rsplit_once(':').is_some_and(|(host, port)| {
+            !host.is_empty() && !host.contains('/') && port.parse::<u16>().is_ok()
+        })
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(InputError::range(
+            flag,
+            e,
+            "must be a TCP endpoint tcp/HOST:PORT such as tcp/192.168.1.2:7447 or tcp/[::]:7447",
+        ))
+    }
+}
+
 impl Launch {
     /// The run this process belongs to.
     pub fn run(&self) -> &str {
@@ -147,6 +189,23 @@ impl Launch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn endpoints_are_tcp_host_and_port() {
+        for good in ["tcp/127.0.0.1:7447", "tcp/[::]:7447", "tcp/host.example:1"] {
+            assert!(check_endpoint("--listen", good).is_ok(), "{good}");
+        }
+        for bad in [
+            "127.0.0.1:7447",
+            "udp/1.2.3.4:5",
+            "tcp/:7447",
+            "tcp/x:99999",
+            "tcp/x",
+        ] {
+            let e = check_endpoint("--listen", bad).unwrap_err().to_string();
+            assert!(e.starts_with(&format!("--listen = {bad}")), "{e}");
+        }
+    }
     use crate::rt::{CpuList, RtSettings};
     use swarmrt_protocol::StallPolicy;
     use swarmrt_scenario::{Fault, Kill, Mode, ScenarioFlags};

@@ -110,6 +110,18 @@ pub fn spawn(exe: &Path, launch: &Launch, token: Option<u64>) -> Result<u32> {
     start(cmd)
 }
 
+/// Becomes `<exe> launched <label> <run>` with `launch` in its environment, as [`spawn`]
+/// starts it, in this process (exec): how `swarmrt bridge` hands over to the bridge's
+/// own binary. Returns only if the exec failed.
+pub fn exec(exe: &Path, launch: &Launch) -> Error {
+    use std::os::unix::process::CommandExt;
+    let e = Command::new(exe)
+        .env(LAUNCH_VAR, launch.to_json())
+        .args(["launched", &launch.label(), launch.run()])
+        .exec();
+    Error::Fault(format!("cannot start {}: {e}", exe.display()))
+}
+
 /// Starts `<exe> args…` as [`spawn`] starts a process of a run: for the scaling
 /// benchmark's bare baseline processes, which are no process of a run.
 pub fn spawn_args(exe: &Path, args: &[String]) -> Result<u32> {

@@ -110,9 +110,14 @@ pub fn execute_agent(launch: &AgentLaunch, controller: &ControllerFactory) -> Re
     result
 }
 
-/// Runs a bridge process.
+/// Runs a bridge process: hands over to the bridge's own binary (the only one that
+/// links Zenoh), found beside this one.
 pub fn execute_bridge(launch: &BridgeLaunch) -> Result<()> {
-    swarmrt_bridge::run_bridge(&launch.scenario.resolve()?, &launch.options)
+    let exe = swarmrt_runtime::launch::bridge_exe(&std::env::current_exe()?)?;
+    Err(swarmrt_runtime::process::exec(
+        &exe,
+        &Launch::Bridge(launch.clone()),
+    ))
 }
 
 /// The process this one was started as by `swarmrt run` (`<exe> launched`): its

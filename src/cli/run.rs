@@ -80,7 +80,7 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
     opts.budget = budget(args.budget, &scenario)?;
     opts.hosts = match (args.hosts, args.remote, args.listen) {
         (_, Some(remote), Some(listen)) => {
-            swarmrt_bridge::link::check_endpoint("--listen", &listen)?;
+            swarmrt_runtime::launch::check_endpoint("--listen", &listen)?;
             Hosts::Remote { listen, remote }
         }
         (1, _, _) => Hosts::One,

@@ -428,3 +428,47 @@ fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refuse
     wait_timeout(&mut run_child, Duration::from_secs(30));
     assert_clean(&dir, &name);
 }
+
+#[test]
+fn without_the_bridge_binary_a_run_over_hosts_is_refused_before_it_starts() {
+    // `swarmrt` alone (as `cargo run` builds it): no swarmrt-bridge beside it.
+    let tmp = tempdir();
+    let lone = tmp.path().join("bin").join("swarmrt");
+    std::fs::create_dir_all(lone.parent().unwrap()).unwrap();
+    std::fs::copy(env!("CARGO_BIN_EXE_swarmrt"), &lone).unwrap();
+    let dir = out(&tmp, "hosts");
+    let o = std::process::Command::new(&lone)
+        .args(["run", "nominal-fda", "--hosts", "2", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("needs the swarmrt-bridge binary")
+            && err.contains("cargo build --release -p swarmrt-bridge"),
+        "{err}"
+    );
+    assert!(!dir.exists(), "nothing is created");
+    // By hand too.
+    let o = std::process::Command::new(&lone)
+        .args([
+            "bridge",
+            "nominal-fda",
+            "--run",
+            "nobody",
+            "--ids",
+            "5..10",
+            "--connect",
+            "tcp/127.0.0.1:9",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("needs the swarmrt-bridge binary"),
+        "{}",
+        stderr(&o)
+    );
+}

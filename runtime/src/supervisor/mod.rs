@@ -169,6 +169,8 @@ struct Supervision<'a> {
     /// Each host's agents (host 0 first) and the bridges' meeting point.
     blocks: Vec<std::ops::Range<usize>>,
     listen: String,
+    /// The bridge binary, for a run over several hosts.
+    bridge_exe: Option<PathBuf>,
     core: SupervisorCore,
 }
 
@@ -192,6 +194,7 @@ impl<'a> Supervision<'a> {
             },
             blocks: opts.hosts.blocks(scenario.agents),
             listen: String::new(),
+            bridge_exe: None,
             core,
         }
     }
@@ -203,7 +206,11 @@ impl<'a> Supervision<'a> {
             Child::Agent(id) => self.agent_launch(id, rejoin),
             Child::Bridge(host) => self.bridge_launch(host, rejoin),
         };
-        let pid = spawn(&self.opts.exe, &launch, Some(self.token))?;
+        let exe = match (child, &self.bridge_exe) {
+            (Child::Bridge(_), Some(bridge)) => bridge,
+            _ => &self.opts.exe,
+        };
+        let pid = spawn(exe, &launch, Some(self.token))?;
         self.core.started(child, pid);
         self.pids.clock = self.core.clock_pid().unwrap_or(0);
         self.pids.agents = self.core.agent_pids().clone();
@@ -371,6 +378,10 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         .into());
     }
     opts.hosts.check(scenario.agents)?;
+    let bridge_exe = match opts.hosts {
+        Hosts::One => None,
+        _ => Some(crate::launch::bridge_exe(&opts.exe)?),
+    };
     preflight(scenario.agents)?;
     opts.clock_rt.check("--priority", "--affinity")?;
     opts.agent_rt
@@ -390,6 +401,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         .map_err(ipc("progress subscriber"))?;
     let to_clock = services.control_publisher()?;
     let mut sup = Supervision::new(scenario, opts, &run, &scenario_file);
+    sup.bridge_exe = bridge_exe;
     let token = sup.token;
     let tell = |c: Control| {
         if let Ok(loan) = to_clock.loan_uninit() {
