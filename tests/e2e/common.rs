@@ -8,7 +8,24 @@ use std::time::{Duration, Instant};
 
 /// The `swarmrt` binary cargo built for these tests.
 pub fn swarmrt() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_swarmrt"))
+    Command::new(swarmrt_exe())
+}
+
+/// Where the `swarmrt` binary is: cargo names it for the tests of its own package; the
+/// bridge's tests (bridge/tests, which share this file) find it beside `swarmrt-bridge`,
+/// where `cargo test --workspace` builds it.
+pub fn swarmrt_exe() -> PathBuf {
+    if let Some(exe) = option_env!("CARGO_BIN_EXE_swarmrt") {
+        return PathBuf::from(exe);
+    }
+    let bridge = PathBuf::from(option_env!("CARGO_BIN_EXE_swarmrt-bridge").unwrap_or_default());
+    let exe = bridge.with_file_name("swarmrt");
+    assert!(
+        exe.is_file(),
+        "no swarmrt binary beside {}: run these tests with `cargo test --release --workspace`",
+        bridge.display()
+    );
+    exe
 }
 
 /// A name no other test (in this or a parallel test process) uses.

@@ -7,7 +7,6 @@ mod common;
 mod compare;
 mod custom_controller;
 mod faults;
-mod hosts;
 mod isolation;
 mod misbehave;
 mod paper;

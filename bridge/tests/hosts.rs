@@ -5,7 +5,9 @@
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use crate::common::*;
+#[path = "../../tests/e2e/common.rs"]
+mod common;
+use common::*;
 
 /// `run perturbed-fda --mode lockstep --remote REMOTE` under a unique name, its bridge
 /// listening on a free loopback port, with `flags`; stderr piped. Returns the child,
@@ -435,7 +437,7 @@ fn without_the_bridge_binary_a_run_over_hosts_is_refused_before_it_starts() {
     let tmp = tempdir();
     let lone = tmp.path().join("bin").join("swarmrt");
     std::fs::create_dir_all(lone.parent().unwrap()).unwrap();
-    std::fs::copy(env!("CARGO_BIN_EXE_swarmrt"), &lone).unwrap();
+    std::fs::copy(swarmrt_exe(), &lone).unwrap();
     let dir = out(&tmp, "hosts");
     let o = std::process::Command::new(&lone)
         .args(["run", "nominal-fda", "--hosts", "2", "--quiet", "--out"])
