@@ -16,6 +16,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, RecvTimeoutError};
+use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::timeouts::ns;
 use swarmrt_protocol::{Signal, TickEntry, TickHeader, Timeouts, TICK_BRIDGED};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
@@ -123,7 +124,8 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())));
     drop((_down, _clock_host, _token, session));
     // The last process of this host out removes its files.
-    let _ = transport::finish_host(&opts.run, opts.host, Timeouts::DEFAULT.cleanup);
+    let rule = cleanup(Leaving::HostProcess { host: opts.host });
+    let _ = transport::leave(rule, &opts.run, Timeouts::DEFAULT.cleanup);
     result.and(up_result)
 }
 

@@ -8,6 +8,7 @@
 //!   overslept ticks, rejoin, stop;
 //! - [`supervise`]: [`supervise::SupervisorCore`], the supervisor's rules: restarts,
 //!   partitions, stop escalation, wind-down;
+//! - [`cleanup`]: who removes a run's iceoryx2 files as it leaves;
 //! - [`kills`]: scheduled kills at step boundaries, shared with the in-process engine;
 //! - [`timeouts`]: every timeout of a run's processes, in one [`Timeouts`];
 //! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping;
@@ -19,6 +20,7 @@
 //! below drive whole runs with a fake clock.
 
 pub mod agent;
+pub mod cleanup;
 pub mod clock;
 pub mod event;
 pub mod kills;

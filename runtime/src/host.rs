@@ -15,6 +15,7 @@ use crate::error::{Error, InputError, Result};
 use crate::launch::{AgentLaunch, Launch};
 use crate::process::{spawn, spawn_reaper, stop_flag};
 use crate::transport;
+use swarmrt_protocol::cleanup::{cleanup, Leaving};
 
 /// The agents of one host.
 #[derive(Clone, Debug)]
@@ -75,7 +76,8 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
         }
     }
     let (run, host) = (&h.agent.options.run, h.agent.options.host);
-    let _ = transport::finish_host(run, host, swarmrt_protocol::Timeouts::DEFAULT.cleanup);
+    let rule = cleanup(Leaving::HostProcess { host });
+    let _ = transport::leave(rule, run, swarmrt_protocol::Timeouts::DEFAULT.cleanup);
     if forwarded {
         return Ok(AgentExit::Interrupted);
     }

@@ -8,6 +8,8 @@ use std::time::Duration;
 use clap::Args;
 
 use swarmrt_agents::ControllerFactory;
+use swarmrt_protocol::cleanup::{cleanup, Leaving};
+use swarmrt_protocol::Timeouts;
 use swarmrt_record::{create_run_dir, Summary};
 use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions};
 use swarmrt_runtime::clock::{run_clock, ClockOptions};
@@ -89,12 +91,14 @@ pub fn execute_clock(launch: &ClockLaunch) -> Result<Summary> {
     // SAFETY: getppid cannot fail.
     let parent = unsafe { libc::getppid() };
     let summary = run_clock(&scenario, opts);
-    // By hand, or when our supervisor died (we got SIGTERM from PR_SET_PDEATHSIG),
-    // nobody else will remove the run's files: we are the last to leave.
+    // Our supervisor died if we were reparented (we got SIGTERM from PR_SET_PDEATHSIG).
     // SAFETY: as above.
-    if !launch.supervised || unsafe { libc::getppid() } != parent {
-        transport::finish_run(&opts.run, swarmrt_protocol::Timeouts::DEFAULT.cleanup)?;
-    }
+    let supervisor_alive = unsafe { libc::getppid() } == parent;
+    let rule = cleanup(Leaving::Clock {
+        supervised: launch.supervised,
+        supervisor_alive,
+    });
+    transport::leave(rule, &opts.run, Timeouts::DEFAULT.cleanup)?;
     summary
 }
 
@@ -103,10 +107,11 @@ pub fn execute_agent(launch: &AgentLaunch, controller: &ControllerFactory) -> Re
     let scenario = launch.scenario.resolve()?;
     let opts = &launch.options;
     let result = run_agent(&scenario, opts, controller);
-    if result.is_err() {
-        // The clock died: the last agent out cleans up.
-        let _ = transport::finish_host(&opts.run, opts.host, Duration::ZERO);
-    }
+    let rule = cleanup(Leaving::Agent {
+        host: opts.host,
+        clock_gone: result.is_err(),
+    });
+    let _ = transport::leave(rule, &opts.run, Duration::ZERO);
     result
 }
 

@@ -13,14 +13,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use crossbeam::channel::{self, Receiver};
+use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::supervise::{Child, Order, Sig, SupervisorConfig, SupervisorCore, WindDown};
 use swarmrt_protocol::timeouts::ns;
 use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy, Timeouts};
 use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
-use crate::error::{Error, InputError, Result};
-use crate::process::{new_token, preflight, private_files, spawn, spawn_reaper, Exit};
+use crate::error::{Error, Result};
+use crate::process::{new_token, private_files, spawn, spawn_reaper, Exit};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes};
 use crate::wire::{monotonic_ns, WireControl, WireProgress};
@@ -28,6 +29,7 @@ use crate::wire::{monotonic_ns, WireControl, WireProgress};
 /// Where the supervisor hears of the clock's steps.
 type ProgressSubscriber = iceoryx2::port::subscriber::Subscriber<transport::Svc, WireProgress, ()>;
 
+mod checks;
 mod hosts;
 mod launches;
 mod report;
@@ -371,21 +373,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     transport::check_run_name(&run)?;
     private_files();
     let config = transport::config(&run)?;
-    if transport::any_node_alive(&config) {
-        return Err(InputError::Other(format!(
-            "run `{run}` is already running on this machine (choose another --run)"
-        ))
-        .into());
-    }
-    opts.hosts.check(scenario.agents)?;
-    let bridge_exe = match opts.hosts {
-        Hosts::One => None,
-        _ => Some(crate::launch::bridge_exe(&opts.exe)?),
-    };
-    preflight(scenario.agents)?;
-    opts.clock_rt.check("--priority", "--affinity")?;
-    opts.agent_rt
-        .check("--agent-priority", "--agent-affinity")?;
+    let bridge_exe = checks::check(scenario, opts, &run, &config)?;
     let initial = init::initial_state(scenario)?;
     create_run_dir(&opts.out)?;
     let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;
@@ -421,7 +409,11 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             unsafe { libc::waitpid(-1, std::ptr::null_mut(), libc::WNOHANG) };
         }
         drop((progress, to_clock, services, node));
-        let _ = transport::finish_run(&run, Timeouts::DEFAULT.cleanup);
+        let _ = transport::leave(
+            cleanup(Leaving::Supervisor),
+            &run,
+            Timeouts::DEFAULT.cleanup,
+        );
         // A run that never started leaves no half-made run directory (it was new or
         // empty: `create_run_dir`).
         let _ = std::fs::remove_dir_all(&opts.out);
@@ -438,7 +430,11 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     // Respawned pids; a full disk must not hide what the clock reports.
     let _ = write_pids(&opts.out, &sup.pids);
     drop((progress, to_clock, services, node));
-    let leftovers = transport::finish_run(&run, Timeouts::DEFAULT.cleanup)?;
+    let leftovers = transport::leave(
+        cleanup(Leaving::Supervisor),
+        &run,
+        Timeouts::DEFAULT.cleanup,
+    )?;
     if let Some((id, pid, code)) = sup.core.start_failure() {
         let _ = std::fs::remove_dir_all(&opts.out);
         return Err(Error::Fault(format!(

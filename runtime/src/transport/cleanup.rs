@@ -183,3 +183,19 @@ pub fn clean_all() -> Result<Vec<String>> {
 pub fn cleanup_run(run: &str) -> Result<Vec<String>> {
     Ok(reap_dead_nodes(&config(run)?))
 }
+
+/// Carries out what [`swarmrt_protocol::cleanup::cleanup`] decided for a process of run
+/// `run` as it leaves, waiting up to `wait` for the run's (or host's) nodes to go;
+/// returns what is left.
+pub fn leave(
+    rule: swarmrt_protocol::cleanup::Cleanup,
+    run: &str,
+    wait: std::time::Duration,
+) -> Result<Vec<std::path::PathBuf>> {
+    use swarmrt_protocol::cleanup::Cleanup;
+    match rule {
+        Cleanup::Leave => Ok(Vec::new()),
+        Cleanup::Run => finish_run(run, wait),
+        Cleanup::Host(host) => finish_host(run, host, wait),
+    }
+}

@@ -27,7 +27,7 @@ mod cleanup;
 mod names;
 
 pub use cleanup::{
-    any_node_alive, clean_all, cleanup_run, finish_host, finish_run, leftover_files,
+    any_node_alive, clean_all, cleanup_run, finish_host, finish_run, leave, leftover_files,
     leftover_files_in, node_alive, reap_dead_nodes,
 };
 pub use names::*;

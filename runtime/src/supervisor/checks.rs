@@ -1,0 +1,37 @@
+//! What a run checks before it creates anything: every bad input is one line.
+
+use std::path::PathBuf;
+
+use iceoryx2::config::Config;
+use swarmrt_scenario::Scenario;
+
+use super::{Hosts, RunOptions};
+use crate::error::{InputError, Result};
+use crate::process::preflight;
+use crate::transport;
+
+/// Whether the run's name is taken, its hosts, this machine's limits and the real-time settings, before
+/// the run directory exists. Returns the bridge binary of a run over hosts.
+pub(super) fn check(
+    scenario: &Scenario,
+    opts: &RunOptions,
+    run: &str,
+    config: &Config,
+) -> Result<Option<PathBuf>> {
+    if transport::any_node_alive(config) {
+        return Err(InputError::Other(format!(
+            "run `{run}` is already running on this machine (choose another --run)"
+        ))
+        .into());
+    }
+    opts.hosts.check(scenario.agents)?;
+    let bridge_exe = match opts.hosts {
+        Hosts::One => None,
+        _ => Some(crate::launch::bridge_exe(&opts.exe)?),
+    };
+    preflight(scenario.agents)?;
+    opts.clock_rt.check("--priority", "--affinity")?;
+    opts.agent_rt
+        .check("--agent-priority", "--agent-affinity")?;
+    Ok(bridge_exe)
+}
