@@ -452,6 +452,23 @@ mod tests {
         assert_eq!(c.agent_pids()[&1], 111);
     }
 
+    /// The pids the queued orders SIGKILL, sorted; any other order fails the test.
+    fn only_kills(c: &mut SupervisorCore) -> Vec<u32> {
+        let mut killed: Vec<u32> = c
+            .take_orders()
+            .into_iter()
+            .map(|o| match o {
+                Order::Signal {
+                    pid,
+                    sig: Sig::Kill,
+                } => pid,
+                other => panic!("not a SIGKILL: {other:?}"),
+            })
+            .collect();
+        killed.sort();
+        killed
+    }
+
     #[test]
     fn a_start_that_fails_midway_kills_every_process_already_started() {
         let mut c = SupervisorCore::new(SupervisorConfig::default());
@@ -462,19 +479,7 @@ mod tests {
         assert!(c.take_orders().is_empty());
         // The spawn of agent 2 failed.
         c.start_failed();
-        let mut killed: Vec<u32> = c
-            .take_orders()
-            .into_iter()
-            .map(|o| match o {
-                Order::Signal {
-                    pid,
-                    sig: Sig::Kill,
-                } => pid,
-                other => panic!("{other:?}"),
-            })
-            .collect();
-        killed.sort();
-        assert_eq!(killed, [10, 11, 20, 21]);
+        assert_eq!(only_kills(&mut c), [10, 11, 20, 21]);
     }
 
     #[test]
@@ -482,19 +487,7 @@ mod tests {
         let mut c = starting(respawning(500));
         c.on_exit(101, 101, 5, 5);
         assert_eq!(c.start_failure(), Some((1, 101, 101)));
-        let mut killed: Vec<u32> = c
-            .take_orders()
-            .into_iter()
-            .map(|o| match o {
-                Order::Signal {
-                    pid,
-                    sig: Sig::Kill,
-                } => pid,
-                other => panic!("no respawn, no tell: {other:?}"),
-            })
-            .collect();
-        killed.sort();
-        assert_eq!(killed, [10, 100, 102]);
+        assert_eq!(only_kills(&mut c), [10, 100, 102], "no respawn, no tell");
         c.on_tick(10_000_000_000);
         assert!(c.take_orders().is_empty(), "nothing restarts");
         // A scheduled kill at step 0 is no start failure, and once the run has a step a
