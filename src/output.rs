@@ -119,13 +119,17 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 /// The human summary printed at the end of a run.
 pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
     let o = &s.outcome;
+    // K steps of dt planned (states 0..=K); an interrupted run says how far it got.
+    let steps = match (s.completed, s.last_step) {
+        (true, _) => format!("{} steps", s.steps),
+        (false, last) => format!("{} of {} steps", last.unwrap_or(0), s.steps),
+    };
     println!(
-        "{} ({}, controller {}): {} agents, {} steps of {} s, seed {}{}",
+        "{} ({}, controller {}): {} agents, {steps} of {} s, seed {}{}",
         s.scenario,
         s.engine,
         s.controller,
         s.agents,
-        s.steps,
         s.dt,
         s.seed,
         if s.completed { "" } else { " — INTERRUPTED" }

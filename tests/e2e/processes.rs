@@ -164,7 +164,7 @@ fn ctrl_c_stops_everything_within_a_second_and_keeps_complete_steps() {
             "--out",
             dir.to_str().unwrap(),
         ])
-        .stdout(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
@@ -189,6 +189,16 @@ fn ctrl_c_stops_everything_within_a_second_and_keeps_complete_steps() {
     let rows = traj.lines().count() - 1;
     assert!(rows >= 10 * 20, "only {rows} rows after 1.5 s");
     assert_eq!(rows % 10, 0, "a step was written partly");
+    // The steps done beside the steps planned (3000 of dt), in the file and printed.
+    assert_eq!(s["steps"], 3000);
+    let last = rows / 10 - 1;
+    assert_eq!(s["last_step"].as_u64(), Some(last as u64));
+    let printed = format!("{last} of 3000 steps of 0.02 s");
+    assert!(
+        stdout(&o).contains(&printed) && stdout(&o).contains("INTERRUPTED"),
+        "{printed}: {}",
+        stdout(&o)
+    );
     assert_eq!(
         s["trajectory_sha256"],
         sha256(&dir.join("trajectories.csv"))
