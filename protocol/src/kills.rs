@@ -29,11 +29,6 @@ impl KillSchedule {
             agent
         })
     }
-
-    /// Whether agent `agent` has a kill in the schedule (taken or not).
-    pub fn has(&self, agent: usize) -> bool {
-        self.kills.iter().any(|&(_, j)| j == agent)
-    }
 }
 
 #[cfg(test)]
@@ -51,7 +46,6 @@ mod tests {
         assert_eq!(drain(&mut s, 3), [7]);
         assert_eq!(drain(&mut s, 3), Vec::<usize>::new());
         assert_eq!(drain(&mut s, 5), [1, 2]);
-        assert!(s.has(7) && !s.has(0));
     }
 
     #[test]
