@@ -96,20 +96,50 @@ pub fn print_faults(p: &ProcessReport) {
             f.frozen, f.slow_steps, f.stalls, f.stalled_s
         );
     }
-    if f.kills + f.deaths == 0 {
-        return;
+    if f.deaths > 0 {
+        println!("  faults        {}", roster_losses(f));
     }
+    if f.rows_lost > 0 {
+        println!(
+            "  rows lost     {}: steps written without an agent of the roster, which had no state for them (docs/model.md, Rows)",
+            f.rows_lost
+        );
+    }
+}
+
+/// "3 left the roster: 1 killed on schedule, 2 died (...); 1 respawn, 1 rejoin".
+fn roster_losses(f: &swarmrt_record::FaultReport) -> String {
     let ms = |v: Option<f64>| v.map_or("n/a".into(), |v| format!("{v:.2} ms"));
-    println!(
-        "  faults        {} kills, {} deaths detected (detection p50 {}, max {}), {} respawns, {} rejoins, {} rows lost",
-        f.kills,
-        f.deaths,
+    let died = format!(
+        "{} died (noticed after p50 {}, max {})",
+        f.died,
         ms(f.detection_ms_p50),
-        ms(f.detection_ms_max),
-        f.respawns,
-        f.rejoins,
-        f.rows_lost
+        ms(f.detection_ms_max)
     );
+    let causes: Vec<String> = [
+        (f.kills, "killed on schedule".to_string()),
+        (f.died, died),
+        (f.partitioned, "cut off by a lost bridge".to_string()),
+        (f.dropped, "dropped as stalled".to_string()),
+        (f.faulty, "killed for a non-finite state".to_string()),
+    ]
+    .into_iter()
+    .filter(|(n, _)| *n > 0)
+    .map(|(n, what)| {
+        if what.starts_with(char::is_numeric) {
+            what
+        } else {
+            format!("{n} {what}")
+        }
+    })
+    .collect();
+    format!(
+        "{} left the roster: {}; {} respawns, {} rejoins",
+        f.deaths,
+        causes.join(", "),
+        f.respawns,
+        f.rejoins
+    )
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {

@@ -6,6 +6,7 @@ use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle, TermLike};
+use swarmrt_protocol::supervise::Child;
 use swarmrt_protocol::Progress;
 use swarmrt_runtime::supervisor::{Observer, Pids};
 
@@ -207,13 +208,22 @@ impl Observer for Bar {
         }
     }
 
-    fn agent_died(&mut self, id: usize, pid: u32, code: i32) {
+    fn agent_died(&mut self, id: usize, pid: u32, code: i32, respawn: Option<Duration>) {
+        let next = match respawn {
+            Some(d) => format!("a new process starts in {:.2} s", d.as_secs_f64()),
+            None => "the run goes on without it".into(),
+        };
         // Printed even without a bar: a lost agent is news.
-        self.say(|| {
-            eprintln!(
-                "swarmrt: agent {id} (pid {pid}) exited with {code}; the run goes on without it"
-            )
-        });
+        self.say(|| eprintln!("swarmrt: agent {id} (pid {pid}) exited with {code}; {next}"));
+    }
+
+    fn restarted(&mut self, child: Child, pid: u32) {
+        let who = match child {
+            Child::Agent(id) => format!("agent {id}"),
+            Child::Bridge(host) => format!("the bridge of host {host}"),
+            Child::Clock => "the clock".into(),
+        };
+        self.say(|| eprintln!("swarmrt: {who} runs again as pid {pid}"));
     }
 
     fn bridge_died(&mut self, host: u32, pid: u32, code: i32) {
@@ -224,7 +234,15 @@ impl Observer for Bar {
         };
         self.say(|| {
             eprintln!(
-                "swarmrt: the bridge of host {host} (pid {pid}) exited with {code}: {cut}; a new bridge starts and the agents rejoin"
+                "swarmrt: the bridge of host {host} (pid {pid}) exited with {code}: {cut} and its agents leave the roster until a new bridge lets them rejoin"
+            )
+        });
+    }
+
+    fn bridge_gave_up(&mut self, host: u32, tries: u32, code: i32) {
+        self.say(|| {
+            eprintln!(
+                "swarmrt: the bridge of host {host} died {tries} times in a row soon after its start (last exit {code}): no new one starts, and the run stops"
             )
         });
     }
@@ -280,6 +298,7 @@ mod tests {
             gamma: 0.29451,
             misses: 3,
             worst_step_ns: 2_388_000,
+            first_tick_ns: 0,
             live: 10,
             _pad: 0,
         };

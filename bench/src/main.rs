@@ -76,6 +76,9 @@ enum Command {
         /// Seconds of each run.
         #[arg(long, default_value_t = 2.0)]
         duration: f64,
+        /// Hosts each run spans (`run --hosts`): 2 adds bridges to the targets.
+        #[arg(long, default_value_t = 1)]
+        hosts: u32,
         #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/chaos.md"))]
         out: PathBuf,
     },
@@ -154,8 +157,17 @@ fn main() -> ExitCode {
         Command::Chaos {
             trials,
             duration,
+            hosts,
             out,
-        } => chaos::chaos(trials, duration, &out).map(|t| {
+        } => chaos::chaos(
+            chaos::Soak {
+                trials,
+                duration,
+                hosts,
+            },
+            &out,
+        )
+        .map(|t| {
             println!("{t}");
             eprintln!("written to {}", out.display());
         }),

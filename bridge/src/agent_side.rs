@@ -67,6 +67,10 @@ struct Shared {
 
 pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     private_files();
+    // A bridge that died holds its ports until someone reaps it (runs turn off
+    // iceoryx2's own reaping: it costs O(N²) at start-up), and the services allow one
+    // bridge: its successor reaps before it opens them.
+    transport::reap_dead_nodes(&transport::config_in(&opts.run, opts.host)?);
     let session = link::session(
         &opts.endpoint,
         opts.zenoh_config.as_deref(),

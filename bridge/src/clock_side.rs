@@ -13,6 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
+use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, Timeouts, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
 use swarmrt_runtime::transport::{self, ipc, ControlPublisher, Services, Sizes, StatePublisher};
@@ -42,8 +43,15 @@ const CLOCK_SILENCE: Duration = Timeouts::DEFAULT.bridge_clock_silence;
 /// After the stop tick, how long the bridge waits for the other hosts' bridges to end.
 const LINGER: Duration = Timeouts::DEFAULT.bridge_linger;
 
+/// A bridge that finds no clock of its run this long after its start gives up.
+const RUN_ABSENT: Duration = Timeouts::DEFAULT.run_absent;
+
 pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     private_files();
+    // A bridge that died holds its ports until someone reaps it (runs turn off
+    // iceoryx2's own reaping: it costs O(N²) at start-up), and the services allow one
+    // bridge: its successor reaps before it opens them.
+    transport::reap_dead_nodes(&transport::config_in(&opts.run, 0)?);
     let session = link::session(
         &opts.endpoint,
         opts.zenoh_config.as_deref(),
@@ -100,11 +108,26 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     };
     let result = down_loop(scenario, opts, &session, &claims, &stop);
     done.store(true, Ordering::SeqCst);
-    // With the clock gone, the up thread may wait on the clock's full queue for good:
-    // the process ends without it.
-    result?;
-    up.join()
-        .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())))
+    // The up thread sees `done` within 50 ms, unless the clock is gone and it waits on
+    // the clock's full queue for good: then the process ends without it (and its node
+    // with the process).
+    let until = Instant::now() + Duration::from_secs(1);
+    while !up.is_finished() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let up_result = if up.is_finished() {
+        up.join()
+            .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())))
+    } else {
+        Ok(())
+    };
+    let result = result.and(up_result);
+    drop((_up, _bridges, _token, session));
+    // Removes this host's files if it is the last process out (a bridge with no
+    // run); with a supervisor alive, its node keeps them, and it removes them itself.
+    let rule = cleanup(Leaving::HostProcess { host: 0 });
+    let _ = transport::leave(rule, &opts.run, Duration::ZERO);
+    result
 }
 
 /// Ticks and signals, iceoryx2 → Zenoh.
@@ -129,8 +152,10 @@ fn down_loop(
     let boot = link::boot_id();
     let wake = &services.wake;
     let mut seen = wake.current();
-    let mut last_tick = Instant::now();
+    let started = Instant::now();
+    let mut last_tick = started;
     let mut clock_pid = 0;
+    let mut run_checked = false;
     loop {
         wake.wait(seen, Duration::from_millis(50));
         seen = wake.current();
@@ -145,6 +170,17 @@ fn down_loop(
             newest = Some(t);
         }
         let Some(tick) = newest else {
+            // No tick yet, long after the start: is there a clock of this run at all?
+            if clock_pid == 0 && !run_checked && started.elapsed() > RUN_ABSENT {
+                run_checked = true;
+                if !services.has_ticker() {
+                    return Err(Error::Fault(format!(
+                        "no clock for run `{}` after {:.0} s (start it with `swarmrt run --remote`, or check --run)",
+                        opts.run,
+                        RUN_ABSENT.as_secs_f64()
+                    )));
+                }
+            }
             if clock_pid != 0 && last_tick.elapsed() > CLOCK_SILENCE && pid_gone(clock_pid) {
                 put(Down::Stop)?;
                 linger(claims);
@@ -254,7 +290,7 @@ impl UpShell<'_> {
         for c in news {
             let m = ControlMessage {
                 token: self.token,
-                pid: std::process::id(),
+                sender: std::process::id(),
                 ..ControlMessage::from(c)
             };
             let _ = self.control.send_copy(WireControl(m));

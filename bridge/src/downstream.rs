@@ -9,10 +9,13 @@
 //!   agents, and the bridge ends with an error.
 //! - The clock host's bridge gone for [`Timeouts::agent_bridge_patience`]: the same. A
 //!   new one that comes back in time resets the wait.
+//! - No bridge of the clock's host heard of within [`Timeouts::run_absent`] of the
+//!   start: the run does not exist (or not at that endpoint), and the bridge ends.
 //! - A kill, freeze or thaw is carried out only on this host's own agents, and only once
 //!   their process is known.
 //!
 //! [`Timeouts::agent_bridge_patience`]: swarmrt_protocol::Timeouts
+//! [`Timeouts::run_absent`]: swarmrt_protocol::Timeouts
 
 use std::ops::Range;
 
@@ -29,12 +32,17 @@ pub enum End {
     ClockHostGone { patience_ns: u64 },
     /// A tick of another scenario came.
     ScenarioDiffers,
+    /// No bridge of the clock's host for the run within `waited_ns` of the start.
+    NoClockHost { waited_ns: u64 },
 }
 
 impl End {
     /// Whether the bridge stops its agents with a stop tick before it ends.
     pub fn stops_agents(&self) -> bool {
-        matches!(self, End::ClockGone | End::ClockHostGone { .. })
+        matches!(
+            self,
+            End::ClockGone | End::ClockHostGone { .. } | End::NoClockHost { .. }
+        )
     }
 
     /// The line the bridge ends with, or `None` for a quiet end.
@@ -51,6 +59,10 @@ impl End {
             End::ScenarioDiffers => Some(format!(
                 "host {host}: this host's scenario differs from the clock's (give every host the same scenario and flags)"
             )),
+            End::NoClockHost { waited_ns } => Some(format!(
+                "host {host}: no bridge of the clock's host for this run after {:.0} s (is `swarmrt run --remote` running with this --run, at the --connect endpoint?)",
+                *waited_ns as f64 / 1e9
+            )),
         }
     }
 }
@@ -65,6 +77,10 @@ pub struct Downstream {
     patience_ns: u64,
     last: Option<TickHeader>,
     gone_since: Option<u64>,
+    /// When the rules first ran, and whether the clock host's bridge was ever heard.
+    started: Option<u64>,
+    heard: bool,
+    run_absent_ns: u64,
 }
 
 impl Downstream {
@@ -77,16 +93,27 @@ impl Downstream {
             patience_ns,
             last: None,
             gone_since: None,
+            started: None,
+            heard: false,
+            run_absent_ns: swarmrt_protocol::timeouts::ns(
+                swarmrt_protocol::Timeouts::DEFAULT.run_absent,
+            ),
         }
     }
 
     /// The clock host's bridge's liveliness changed at `now`.
     pub fn on_clock_host(&mut self, alive: bool, now: u64) {
+        self.heard |= alive;
         self.gone_since = if alive { None } else { Some(now) };
     }
 
     /// Nothing came for a while: whether to give up on the clock host's bridge.
-    pub fn on_idle(&self, now: u64) -> Option<End> {
+    pub fn on_idle(&mut self, now: u64) -> Option<End> {
+        let started = *self.started.get_or_insert(now);
+        let waited_ns = now.saturating_sub(started);
+        if !self.heard && waited_ns > self.run_absent_ns {
+            return Some(End::NoClockHost { waited_ns });
+        }
         let since = self.gone_since?;
         (now.saturating_sub(since) > self.patience_ns).then_some(End::ClockHostGone {
             patience_ns: self.patience_ns,
@@ -95,6 +122,7 @@ impl Downstream {
 
     /// A tick was republished (the shell sends it first): whether the bridge ends now.
     pub fn after_tick(&mut self, header: TickHeader) -> Option<End> {
+        self.heard = true;
         if header.scenario_hash != self.hash {
             return Some(End::ScenarioDiffers);
         }
@@ -174,6 +202,24 @@ mod tests {
         // A new bridge in time resets the wait.
         d.on_clock_host(true, 5 * SECOND);
         assert_eq!(d.on_idle(100 * SECOND), None);
+    }
+
+    #[test]
+    fn without_a_clock_host_bridge_in_ten_seconds_the_run_does_not_exist() {
+        let mut c = core();
+        assert_eq!(c.on_idle(SECOND), None);
+        assert_eq!(c.on_idle(10 * SECOND), None);
+        assert_eq!(
+            c.on_idle(11 * SECOND + 1),
+            Some(End::NoClockHost {
+                waited_ns: 10 * SECOND + 1
+            })
+        );
+        // Heard once, it is waited for by the patience rule instead.
+        let mut c = core();
+        c.on_idle(0);
+        c.on_clock_host(true, SECOND);
+        assert_eq!(c.on_idle(60 * SECOND), None);
     }
 
     #[test]

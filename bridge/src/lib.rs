@@ -34,6 +34,7 @@ use swarmrt_scenario::Scenario;
 /// other side is lost for good (Err).
 pub fn run_bridge(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     swarmrt_runtime::transport::check_run_name(&opts.run)?;
+    swarmrt_runtime::transport::check_no_foreign_files(&opts.run)?;
     let n = scenario.agents;
     if opts.ids.start >= opts.ids.end || opts.ids.end > n {
         return Err(swarmrt_runtime::InputError::range(

@@ -141,6 +141,19 @@ fn kills_on_other_hosts_go_through_their_bridges_and_stay_bit_identical() {
 
 #[test]
 fn a_killed_bridge_is_a_partition_and_its_agents_rejoin_through_the_next() {
+    kill_the_bridge_of(1);
+}
+
+/// The clock host's bridge is the only way of every other host to the clock: the
+/// supervisor says they are cut off, and its successor takes over the dead one's ports.
+#[test]
+fn a_killed_clock_host_bridge_is_replaced_and_every_other_host_rejoins() {
+    kill_the_bridge_of(0);
+}
+
+/// Kills the bridge of `host` in a 2-host run of 10 agents: agents 5..9 leave the
+/// roster in one step, all rejoin, the run ends with all 10, and says so.
+fn kill_the_bridge_of(host: u32) {
     let tmp = tempdir();
     let (mut child, dir, name) = start_run(
         &tmp,
@@ -158,9 +171,9 @@ fn a_killed_bridge_is_a_partition_and_its_agents_rejoin_through_the_next() {
     wait_for_pids(&dir);
     let bridge = wait_for(|| {
         let v = json(&dir.join("pids.json"));
-        v["bridges"]["1"].as_i64()
+        v["bridges"][host.to_string()].as_i64()
     })
-    .expect("the bridge of host 1");
+    .expect("the bridge");
     // Well into the run: every agent has been stepping for a while.
     std::thread::sleep(Duration::from_millis(1500));
     // SAFETY: SIGKILL to the bridge this test's run started.
@@ -174,7 +187,8 @@ fn a_killed_bridge_is_a_partition_and_its_agents_rejoin_through_the_next() {
         .map(|e| e["agent"].as_u64().unwrap())
         .collect();
     assert_eq!(left, vec![5, 6, 7, 8, 9], "host 1's agents left: {ev:?}");
-    // All in one step: the loss is known at once (the bridge's TCP link closes).
+    // All in one step: the loss is known at once (the bridge's TCP link closes, or the
+    // supervisor reaps the clock host's bridge).
     let steps: Vec<u64> = ev
         .iter()
         .filter(|e| e["detected_by"] == "partition")
@@ -189,9 +203,103 @@ fn a_killed_bridge_is_a_partition_and_its_agents_rejoin_through_the_next() {
     assert_eq!(rejoined.len(), 5, "every agent of host 1 rejoined: {ev:?}");
     let s = summary(&dir);
     assert_eq!(s["completed"], true);
+    assert_eq!(s["faults"]["partitioned"], 5);
     assert_eq!(s["faults"]["rejoins"], 5);
     // The same agent processes went on: none was restarted.
     assert_eq!(s["faults"]["respawns"], 0);
+    let csv = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    let last = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .to_string();
+    let at_end = csv
+        .lines()
+        .filter(|l| l.starts_with(&format!("{last},")))
+        .count();
+    assert_eq!(at_end, 10, "all 10 agents are in the last step");
+    assert_clean(&dir, &name);
+}
+
+/// A clock-host bridge that dies at each start would be restarted for ever while the
+/// other hosts stayed cut off: after three quick deaths in a row the run stops, keeps
+/// its files, and fails with one line.
+#[test]
+fn a_bridge_that_keeps_dying_at_its_start_fails_the_run_loudly() {
+    let tmp = tempdir();
+    let name = unique("giveup");
+    let dir = out(&tmp, &name);
+    let mut child = swarmrt()
+        .args(["run", "perturbed-fda", "--hosts", "2", "--duration", "20"])
+        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_pids(&dir);
+    std::thread::sleep(Duration::from_millis(1000));
+    // Kill the bridge of host 0, then each successor as soon as it is listed.
+    let mut killed = Vec::new();
+    let until = Instant::now() + Duration::from_secs(15);
+    while killed.len() < 3 && Instant::now() < until {
+        let pid = json(&dir.join("pids.json"))["bridges"]["0"].as_i64();
+        if let Some(pid) = pid.filter(|p| !killed.contains(p)) {
+            // SAFETY: SIGKILL to a bridge this test's run started.
+            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            killed.push(pid);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(killed.len(), 3, "three bridges of host 0 were started");
+    let status = wait_timeout(&mut child, Duration::from_secs(30));
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("the bridge of host 0 died 3 times in a row")
+            && last.contains("keep every complete step"),
+        "{err}"
+    );
+    let s = summary(&dir);
+    assert_eq!(s["completed"], false);
+    assert!(s["fault"].as_str().unwrap().contains("cut off for good"));
+    assert!(dir.join("trajectories.csv").exists());
+    assert_clean(&dir, &name);
+}
+
+/// A clock stopped for a second in a realtime run over two hosts: the agents of both
+/// hosts overrun the rows' grace, and every row they lack is in the record.
+#[test]
+fn a_stopped_clock_over_hosts_leaves_every_missing_row_in_the_record() {
+    let tmp = tempdir();
+    let (mut child, dir, name) = start_run(
+        &tmp,
+        "clockstop",
+        &["nominal-fda", "--hosts", "2", "--duration", "5"],
+    );
+    wait_for_pids(&dir);
+    std::thread::sleep(Duration::from_millis(1500));
+    let clock = json(&dir.join("pids.json"))["clock"].as_i64().unwrap() as i32;
+    // SAFETY: SIGSTOP and SIGCONT to the clock this test's run started.
+    unsafe { libc::kill(clock, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(1200));
+    unsafe { libc::kill(clock, libc::SIGCONT) };
+    let status = wait_timeout(&mut child, Duration::from_secs(30));
+    assert!(status.success());
+    let s = summary(&dir);
+    assert_eq!(s["completed"], true);
+    let reported: u64 = events(&dir)
+        .iter()
+        .filter(|e| e["event"] == "rows_lost")
+        .map(|e| e["rows"].as_u64().unwrap())
+        .sum();
+    assert_eq!(reported, s["faults"]["rows_lost"].as_u64().unwrap());
+    // And every row an agent lacks is one of those, or a step it was out of the roster.
     assert_clean(&dir, &name);
 }
 
@@ -334,8 +442,15 @@ fn bad_hosts_each_get_one_clear_line() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--ids = 5..11: must be a non-empty range A..B within 0..10"));
-    // A split the run cannot have.
+    // A split the run cannot have, or a --listen port another process holds.
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let busy = format!("tcp/{}", busy.local_addr().unwrap());
+    let busy_says = format!("--listen {busy}: cannot listen there");
     for (flags, says) in [
+        (
+            vec!["--remote", "5..10", "--listen", busy.as_str()],
+            busy_says.as_str(),
+        ),
         (vec!["--hosts", "11"], "--hosts = 11: must be in 1..=10"),
         (
             vec!["--remote", "3..7", "--listen", "tcp/127.0.0.1:1"],
@@ -353,6 +468,7 @@ fn bad_hosts_each_get_one_clear_line() {
         let o = run(&args);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains(says), "{}", stderr(&o));
+        assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
         assert!(!d.exists(), "nothing is created for a bad split");
     }
 }
@@ -473,4 +589,58 @@ fn without_the_bridge_binary_a_run_over_hosts_is_refused_before_it_starts() {
         "{}",
         stderr(&o)
     );
+}
+
+/// Bridges for a run that does not exist: the clock host's finds no clock, another
+/// host's finds no bridge of the clock's host (only one of another run); each says so
+/// in one line after 10 s and leaves nothing.
+#[test]
+fn bridges_of_a_run_that_does_not_exist_say_so_and_leave_nothing() {
+    let (run0, run1) = (unique("nobody"), unique("nobody"));
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let started = Instant::now();
+    let host0 = start_host(
+        "bridge",
+        &[
+            "nominal-fda",
+            "--run",
+            &run0,
+            "--host",
+            "0",
+            "--ids",
+            "0..5",
+        ],
+        &["--listen", &listen],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let host1 = start_host(
+        "bridge",
+        &[
+            "nominal-fda",
+            "--run",
+            &run1,
+            "--host",
+            "1",
+            "--ids",
+            "5..10",
+        ],
+        &["--connect", &listen],
+    );
+    for (child, says) in [
+        (host0, format!("no clock for run `{run0}` after 10 s")),
+        (
+            host1,
+            "host 1: no bridge of the clock's host for this run after 10 s".to_string(),
+        ),
+    ] {
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains(&says), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+    }
+    assert!(started.elapsed() < Duration::from_secs(25));
+    for run in [&run0, &run1] {
+        assert!(leftovers(run).is_empty(), "{:?}", leftovers(run));
+    }
 }

@@ -5,6 +5,7 @@ use plotters::coord::ranged3d::Cartesian3d;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use swarmrt_agents::DVec3;
+use swarmrt_record::schema::MetricsRow;
 
 use crate::{labelled_line, legend, plot_err, Area, Result, RunData};
 
@@ -132,17 +133,23 @@ pub fn draw_trajectories(area: &Area<'_>, title: &str, run: &RunData) -> Result<
     let mut chart = chart_3d(area, &caption, all, 0.85)?;
     for (i, (_, path)) in drawn.iter().enumerate() {
         let color = palette(i);
-        let pts: Vec<(f64, f64, f64)> = thin(path).iter().map(|(_, p)| (p.x, p.z, p.y)).collect();
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(1)))
-            .map_err(plot_err)?;
-        if let (Some(first), Some(last)) = (pts.first(), pts.last()) {
+        let at = |p: &DVec3| (p.x, p.z, p.y);
+        // A gap in an agent's rows stays a gap.
+        for piece in crate::data::segments(path, run.dt) {
+            let pts = thin(piece).into_iter().map(|(_, p)| at(&p));
             chart
-                .draw_series(std::iter::once(Circle::new(*first, 3, color.filled())))
+                .draw_series(LineSeries::new(pts, color.stroke_width(1)))
+                .map_err(plot_err)?;
+        }
+        let first = path.first().map(|(_, p)| at(p));
+        let last = path.last().map(|(_, p)| at(p));
+        if let (Some(first), Some(last)) = (first, last) {
+            chart
+                .draw_series(std::iter::once(Circle::new(first, 3, color.filled())))
                 .map_err(plot_err)?;
             chart
                 .draw_series(std::iter::once(TriangleMarker::new(
-                    *last,
+                    last,
                     5,
                     color.filled(),
                 )))
@@ -270,20 +277,33 @@ pub fn draw_centroids(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -
     let mut chart = chart_3d(area, title, all.filter(|c| c.is_finite()), 0.8)?;
     for (i, (label, r)) in runs.iter().enumerate() {
         let color = palette(i);
-        let pts: Vec<(f64, f64, f64)> = thin(&r.metrics)
-            .iter()
-            .filter(|m| m.centroid().is_finite())
-            .map(|m| m.centroid())
-            .map(|c| (c.x, c.z, c.y))
-            .collect();
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-            .map_err(plot_err)?
-            .label(format!("{label}: S = {:.2} m", r.path_length))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-            });
-        if let Some(first) = pts.first() {
+        let at = |m: &MetricsRow| {
+            let c = m.centroid();
+            (c.x, c.z, c.y)
+        };
+        // The centroid of the rows jumps where their agents change: a new line there.
+        let mut pieces: Vec<Vec<MetricsRow>> = vec![Vec::new()];
+        for m in r.metrics.iter().filter(|m| m.centroid().is_finite()) {
+            if r.changes.contains(&m.t) {
+                pieces.push(Vec::new());
+            }
+            pieces.last_mut().into_iter().for_each(|p| p.push(*m));
+        }
+        for (k, piece) in pieces.iter().filter(|p| !p.is_empty()).enumerate() {
+            let pts: Vec<(f64, f64, f64)> = thin(piece).iter().map(at).collect();
+            let drawn = chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                .map_err(plot_err)?;
+            if k == 0 {
+                drawn
+                    .label(format!("{label}: S = {:.2} m", r.path_length))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                    });
+            }
+        }
+        let first = r.metrics.iter().find(|m| m.centroid().is_finite()).map(at);
+        if let Some(first) = first.as_ref() {
             chart
                 .draw_series(std::iter::once(Circle::new(*first, 3, color.filled())))
                 .map_err(plot_err)?;

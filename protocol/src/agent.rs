@@ -33,6 +33,9 @@ pub struct AgentConfig {
     pub rejoin: bool,
     /// Give up if no tick arrives within this time of the start.
     pub startup_timeout_ns: u64,
+    /// Before the first tick, once this long has passed, ask the shell whether any
+    /// process ticks the run at all (a clock, or this host's bridge).
+    pub run_absent_ns: u64,
     /// No tick for this long: ask the shell whether the clock is still there.
     pub clock_timeout_ns: u64,
     /// Before the first tick, repeat the step-0 sample this often (the clock may start
@@ -49,6 +52,7 @@ impl AgentConfig {
             pid,
             rejoin: false,
             startup_timeout_ns: 60_000 * MS,
+            run_absent_ns: ns(Timeouts::DEFAULT.run_absent),
             clock_timeout_ns: ns(Timeouts::DEFAULT.agent_clock_silence),
             announce_every_ns: ns(Timeouts::DEFAULT.agent_announce_every),
             token: 0,
@@ -80,6 +84,9 @@ pub enum Idle {
     Announce(StateSample),
     /// No tick from any clock within the start-up timeout.
     StartupTimeout,
+    /// No tick yet after `waited_ns`: check that a process ticks this run (a clock, or
+    /// this host's bridge); if none does, the run does not exist: exit. Asked once.
+    CheckRun { waited_ns: u64 },
     /// No tick for a while: check that the clock's process `clock_pid` still exists;
     /// if it does not, exit. `bridged`: the ticks came through the bridge of this
     /// agent's host, and `clock_pid` is that bridge: a new bridge may take its place.
@@ -124,6 +131,8 @@ pub struct AgentCore<T = Vec<TickEntry>> {
     /// Set on the samples until the clock has seen the rejoin.
     rejoin_flag: u32,
     started_ns: Option<u64>,
+    /// [`Idle::CheckRun`] was asked.
+    run_checked: bool,
     last_tick_ns: Option<u64>,
     /// The clock's process, from its ticks (or the bridge's, when `bridged`).
     clock_pid: u32,
@@ -171,6 +180,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             roster_epoch: None,
             rejoin_flag: 0,
             started_ns: None,
+            run_checked: false,
             last_tick_ns: None,
             clock_pid: 0,
             bridged: false,
@@ -268,8 +278,13 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         let started = *self.started_ns.get_or_insert(now);
         match self.last_tick_ns {
             None => {
-                if now.saturating_sub(started) > self.cfg.startup_timeout_ns {
+                let waited_ns = now.saturating_sub(started);
+                if waited_ns > self.cfg.startup_timeout_ns {
                     return Idle::StartupTimeout;
+                }
+                if waited_ns > self.cfg.run_absent_ns && !self.run_checked {
+                    self.run_checked = true;
+                    return Idle::CheckRun { waited_ns };
                 }
                 if !self.cfg.rejoin
                     && now.saturating_sub(self.last_announce_ns) > self.cfg.announce_every_ns

@@ -18,9 +18,16 @@ pub enum Leaving {
         supervised: bool,
         supervisor_alive: bool,
     },
-    /// An agent of host `host`; `clock_gone`: it ends because the clock is gone (an
-    /// error), not because the clock stopped it.
-    Agent { host: u32, clock_gone: bool },
+    /// An agent of host `host`; `stopped`: the clock (through its tick) stopped it;
+    /// `supervised`: the process that started it (`swarmrt run`, or `agent --ids`) is
+    /// alive, and cleans up after it. An agent that ends otherwise (its clock is gone,
+    /// it never found one, a signal to an agent started by hand) may be the last
+    /// process of its host.
+    Agent {
+        host: u32,
+        stopped: bool,
+        supervised: bool,
+    },
     /// A bridge, or the host process that starts several agents (`agent --ids`), of
     /// host `host`.
     HostProcess { host: u32 },
@@ -53,11 +60,15 @@ pub fn cleanup(leaving: Leaving) -> Cleanup {
         }
         // A stopped agent leaves them to whoever stopped it (the clock, its supervisor,
         // or its host's bridge); one that outlived its clock may be the last one out.
-        Leaving::Agent { host, clock_gone } => {
-            if clock_gone {
-                Cleanup::Host(host)
-            } else {
+        Leaving::Agent {
+            host,
+            stopped,
+            supervised,
+        } => {
+            if stopped || supervised {
                 Cleanup::Leave
+            } else {
+                Cleanup::Host(host)
             }
         }
         Leaving::HostProcess { host } => Cleanup::Host(host),
@@ -84,11 +95,27 @@ mod tests {
 
     #[test]
     fn an_agent_cleans_its_host_when_nobody_else_will() {
-        let agent = |host, clock_gone| cleanup(Leaving::Agent { host, clock_gone });
-        assert_eq!(agent(0, false), Cleanup::Leave);
-        assert_eq!(agent(0, true), Cleanup::Host(0), "it outlived its clock");
-        assert_eq!(agent(2, false), Cleanup::Leave, "its bridge does it");
-        assert_eq!(agent(2, true), Cleanup::Host(2));
+        let agent = |host, stopped, supervised| {
+            cleanup(Leaving::Agent {
+                host,
+                stopped,
+                supervised,
+            })
+        };
+        assert_eq!(agent(0, true, false), Cleanup::Leave);
+        assert_eq!(
+            agent(0, false, false),
+            Cleanup::Host(0),
+            "it outlived its clock"
+        );
+        assert_eq!(agent(2, true, false), Cleanup::Leave, "its bridge does it");
+        assert_eq!(
+            agent(2, false, false),
+            Cleanup::Host(2),
+            "a signal, or no run"
+        );
+        // A SIGTERM from a live supervisor: the supervisor cleans up once all are out.
+        assert_eq!(agent(0, false, true), Cleanup::Leave);
         assert_eq!(cleanup(Leaving::HostProcess { host: 1 }), Cleanup::Host(1));
     }
 }

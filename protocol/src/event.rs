@@ -126,6 +126,9 @@ pub enum Event {
     /// Realtime: the agent's state of step `step + 1` was not in by the deadline of the
     /// tick of `step`; its neighbours perceive its previous (stale) sample.
     DeadlineMiss { agent: usize, step: u64 },
+    /// Agent `agent` stayed in the roster, but rows `step .. step + rows` were written
+    /// without it: its states for them came too late, or never (docs/model.md, Rows).
+    RowsLost { agent: usize, step: u64, rows: u64 },
 }
 
 impl Event {
@@ -148,7 +151,8 @@ impl Event {
             | Event::RosterChange { step, .. }
             | Event::Respawn { step, .. }
             | Event::Rejoin { step, .. }
-            | Event::DeadlineMiss { step, .. } => Some(*step),
+            | Event::DeadlineMiss { step, .. }
+            | Event::RowsLost { step, .. } => Some(*step),
         }
     }
 }

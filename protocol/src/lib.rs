@@ -8,6 +8,7 @@
 //!   overslept ticks, rejoin, stop;
 //! - [`supervise`]: [`supervise::SupervisorCore`], the supervisor's rules: restarts,
 //!   partitions, stop escalation, wind-down;
+//! - [`respawn`]: when a dead bridge is started again, and when the run gives up;
 //! - [`cleanup`]: who removes a run's iceoryx2 files as it leaves;
 //! - [`kills`]: scheduled kills at step boundaries, shared with the in-process engine;
 //! - [`timeouts`]: every timeout of a run's processes, in one [`Timeouts`];
@@ -27,6 +28,7 @@ pub mod kills;
 pub mod ledger;
 pub mod message;
 pub mod report;
+pub mod respawn;
 pub mod roster;
 pub mod rows;
 pub mod supervise;

@@ -193,8 +193,10 @@ pub enum Control {
 pub struct ControlMessage {
     pub kind: u32,
     pub agent: u32,
+    /// The agent's process (of [`Control::Dead`] and [`Control::Respawned`]).
     pub pid: u32,
-    pub _pad: u32,
+    /// The process that sent it: a refused sender is recorded by this.
+    pub sender: u32,
     pub at_ns: u64,
     /// The run's secret: the clock obeys only the supervisor that started it.
     pub token: u64,
@@ -299,6 +301,9 @@ pub struct Progress {
     pub gamma: f64,
     pub misses: u64,
     pub worst_step_ns: u64,
+    /// When tick 0 went out (CLOCK_MONOTONIC ns): a death before it was one of the
+    /// start-up.
+    pub first_tick_ns: u64,
     pub live: u32,
     pub _pad: u32,
 }

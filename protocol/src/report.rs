@@ -135,11 +135,23 @@ pub struct RealtimeSettings {
 /// What the clock counted of faults.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FaultReport {
+    /// Kills the scenario scheduled, carried out by the clock.
     pub kills: u64,
+    /// Agents that left the roster, whatever the cause: the kills, and the next four.
     pub deaths: u64,
+    /// Agents whose process ended on its own or was killed from outside the run.
+    #[serde(default)]
+    pub died: u64,
+    /// Agents cut off because the bridge between their host and the clock was gone.
+    #[serde(default)]
+    pub partitioned: u64,
+    /// Agents taken out by `--stall-policy drop`.
+    #[serde(default)]
+    pub dropped: u64,
     pub respawns: u64,
     pub rejoins: u64,
-    /// Death → roster update (ms), over the deaths whose time is known.
+    /// Death → roster update (ms), over the deaths the runtime had to notice (`died`;
+    /// a kill, a partition or a fault is known at once).
     pub detection_ms_max: Option<f64>,
     pub detection_ms_p50: Option<f64>,
     /// Rows that could not be written (a sample never arrived).

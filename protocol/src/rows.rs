@@ -2,7 +2,9 @@
 //!
 //! Row r of agent j is (p, v) of its sample of step r and u of its sample of step r + 1
 //! (the control applied from r to r + 1). A row waits for a live agent's late sample
-//! for up to [`GRACE`] steps before it is written without that agent.
+//! for up to [`GRACE`] steps before it is written without that agent: that row is
+//! lost, counted, and each run of lost rows of one agent is reported once (see
+//! [`RowAssembler::take_gaps`]).
 
 use std::collections::VecDeque;
 
@@ -46,6 +48,10 @@ pub struct RowAssembler {
     next_row: u64,
     last: u64,
     lost: u64,
+    /// Per agent, the run of lost rows under way: (first step, rows).
+    open_gaps: Vec<Option<(u64, u64)>>,
+    /// Runs of lost rows that ended: (agent, first step, rows).
+    gaps: Vec<(usize, u64, u64)>,
 }
 
 impl RowAssembler {
@@ -56,6 +62,8 @@ impl RowAssembler {
             next_row: 0,
             last,
             lost: 0,
+            open_gaps: vec![None; agents],
+            gaps: Vec::new(),
         }
     }
 
@@ -76,6 +84,19 @@ impl RowAssembler {
     /// Rows that could not be written (a sample never arrived).
     pub fn lost(&self) -> u64 {
         self.lost
+    }
+
+    /// The runs of lost rows that ended since the last call: (agent, first step,
+    /// rows). A run ends when its agent has a row again, leaves the rows, or the rows
+    /// are flushed.
+    pub fn take_gaps(&mut self) -> Vec<(usize, u64, u64)> {
+        std::mem::take(&mut self.gaps)
+    }
+
+    fn close_gap(&mut self, j: usize) {
+        if let Some((from, rows)) = self.open_gaps[j].take() {
+            self.gaps.push((j, from, rows));
+        }
     }
 
     fn find(q: &VecDeque<StateSample>, step: u64) -> Option<StateSample> {
@@ -103,15 +124,23 @@ impl RowAssembler {
                 break;
             }
             let mut frames = Vec::with_capacity(n);
-            for j in (0..n).filter(|&j| roster.in_row(j, r)) {
+            for j in 0..n {
+                if !roster.in_row(j, r) {
+                    self.close_gap(j);
+                    continue;
+                }
                 match (
                     Self::find(&self.pending[j], r),
                     Self::find(&self.pending[j], r + 1),
                 ) {
                     (Some(a), Some(b)) => {
+                        self.close_gap(j);
                         frames.push(AgentFrame::row(j as u32, &a.sample(), &b.sample()))
                     }
-                    _ => self.lost += 1,
+                    _ => {
+                        self.lost += 1;
+                        self.open_gaps[j].get_or_insert((r, 0)).1 += 1;
+                    }
                 }
             }
             for q in &mut self.pending {
@@ -121,6 +150,11 @@ impl RowAssembler {
             }
             out.push((r, frames));
             self.next_row += 1;
+        }
+        if flush {
+            for j in 0..self.open_gaps.len() {
+                self.close_gap(j);
+            }
         }
         out
     }
@@ -163,5 +197,27 @@ mod tests {
         assert_eq!(out[0].0, 1);
         assert_eq!(out[0].1.len(), 1);
         assert_eq!(rows.lost(), 1);
+        assert!(rows.take_gaps().is_empty(), "the gap is still open");
+        // The end flushes rows 2..=10: neither agent has samples for them.
+        rows.emit(GRACE + 2, true, &roster);
+        assert_eq!(rows.take_gaps(), [(0, 2, 9), (1, 1, 10)]);
+    }
+
+    #[test]
+    fn a_run_of_lost_rows_is_reported_once_when_its_agent_is_back() {
+        let roster = Roster::new(2);
+        let mut rows = RowAssembler::new(2, 99);
+        for s in 0..=100 {
+            rows.push(0, at(0, s, 1.0));
+            // Agent 1 is silent for steps 10..=19: rows 9..=19 lack a sample.
+            if !(10..20).contains(&s) {
+                rows.push(1, at(1, s, 2.0));
+            }
+            rows.emit(s, false, &roster);
+        }
+        assert_eq!(rows.lost(), 11);
+        assert_eq!(rows.take_gaps(), [(1, 9, 11)]);
+        rows.emit(100, true, &roster);
+        assert!(rows.take_gaps().is_empty());
     }
 }

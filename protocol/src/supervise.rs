@@ -8,7 +8,10 @@
 //! - a dead agent is reported to the clock at once, and restarted after the respawn
 //!   delay if there is one;
 //! - an agent's exit is a scheduled kill (the clock's doing), a stop, or a loss to show;
-//! - a dead bridge is a partition: a new one starts [`Timeouts::bridge_respawn`] later;
+//! - a dead bridge is a partition: the clock host's cuts off every other host, so
+//!   their agents leave the roster at once; a new bridge starts
+//!   [`Timeouts::bridge_respawn`] later, unless it keeps dying at its start
+//!   ([`crate::respawn`]): then the run stops and fails;
 //! - Ctrl-C: the stop is repeated every [`Timeouts::stop_resend`] and the clock killed
 //!   after [`Timeouts::stop_kill`];
 //! - once the clock is gone the others get [`Timeouts::wind_down`] to exit, then are
@@ -17,6 +20,8 @@
 use std::collections::BTreeMap;
 
 use crate::message::Control;
+pub use crate::respawn::Failure;
+use crate::respawn::{Respawn, Respawns};
 use crate::timeouts::{ns, Timeouts};
 
 /// The exit code of a process that SIGKILL ended.
@@ -46,10 +51,19 @@ pub enum Order {
     Restart { child: Child, rejoin: bool },
     /// Signal process `pid`.
     Signal { pid: u32, sig: Sig },
-    /// Show that agent `id` (process `pid`) exited with `code` on its own.
-    AgentDied { id: usize, pid: u32, code: i32 },
+    /// Show that agent `id` (process `pid`) exited with `code` on its own; a new
+    /// process starts `respawn_ns` later if the run respawns agents.
+    AgentDied {
+        id: usize,
+        pid: u32,
+        code: i32,
+        respawn_ns: Option<u64>,
+    },
     /// Show that the bridge of `host` exited with `code`: a partition, healed by a new one.
     BridgeDied { host: u32, pid: u32, code: i32 },
+    /// Show that the bridge of `host` died `tries` times in a row soon after its start:
+    /// no new one starts, and the run stops (see [`SupervisorCore::failure`]).
+    BridgeGaveUp { host: u32, tries: u32, code: i32 },
 }
 
 /// How an agent's exit reads.
@@ -84,6 +98,9 @@ pub struct SupervisorConfig {
     pub kill_clock_at_step: Option<u64>,
     /// Agents the scenario kills on schedule.
     pub scheduled_kills: Vec<usize>,
+    /// The agents on other hosts than the clock's: the clock host's bridge is their
+    /// only way to the clock.
+    pub remote_agents: std::ops::Range<usize>,
     pub timeouts: Timeouts,
 }
 
@@ -119,6 +136,12 @@ pub struct SupervisorCore {
     running: bool,
     /// An agent that died before the run got past its start-up: (id, pid, exit code).
     start_failure: Option<(usize, u32, i32)>,
+    /// Agents that died before the clock's first report: (id, pid, exit code, when).
+    /// The report's first-tick time tells whether they died before the first tick.
+    early_deaths: Vec<(usize, u32, i32, u64)>,
+    respawns: Respawns,
+    /// Why the run failed while it went on: a host given up.
+    failure: Option<Failure>,
     /// The wind-down's deadline and whether it forced the stragglers already.
     winding: Option<(u64, bool)>,
     /// When the last agent exited.
@@ -129,6 +152,8 @@ pub struct SupervisorCore {
 impl SupervisorCore {
     pub fn new(cfg: SupervisorConfig) -> Self {
         SupervisorCore {
+            respawns: Respawns::new(cfg.timeouts),
+            failure: None,
             cfg,
             who: BTreeMap::new(),
             agents: BTreeMap::new(),
@@ -145,15 +170,16 @@ impl SupervisorCore {
             last_step: 0,
             running: false,
             start_failure: None,
+            early_deaths: Vec::new(),
             winding: None,
             agents_gone_ns: 0,
             orders: Vec::new(),
         }
     }
 
-    /// `child` runs as process `pid` (a first start or a restart). A restarted agent is
-    /// announced to the clock, so that it accepts the new process.
-    pub fn started(&mut self, child: Child, pid: u32) {
+    /// `child` runs as process `pid` since `now` (a first start or a restart). A
+    /// restarted agent is announced to the clock, so that it accepts the new process.
+    pub fn started(&mut self, child: Child, pid: u32, now: u64) {
         self.who.insert(pid, child);
         match child {
             Child::Clock => self.clock = Some(pid),
@@ -169,6 +195,7 @@ impl SupervisorCore {
             Child::Bridge(host) => {
                 self.bridges.insert(host, pid);
                 self.bridges_alive += 1;
+                self.respawns.started(host, now);
             }
         }
     }
@@ -194,25 +221,23 @@ impl SupervisorCore {
             Child::Clock => self.clock_exit = Some((code, at)),
             Child::Bridge(host) => {
                 self.bridges_alive -= 1;
-                if !self.interrupted && self.winding.is_none() {
-                    self.orders.push(Order::BridgeDied { host, pid, code });
-                    let when = now + ns(self.cfg.timeouts.bridge_respawn);
-                    self.restarts.push((when, child));
+                if !self.interrupted && self.winding.is_none() && self.failure.is_none() {
+                    self.bridge_died(host, pid, code, now);
                 }
             }
             Child::Agent(id) => {
                 self.alive -= 1;
                 self.agents_gone_ns = at;
-                if self.winding.is_some() {
+                if self.winding.is_some() || self.start_failure.is_some() {
+                    // Winding down, or killed with the rest of a run that failed to start.
                     return;
                 }
                 let scheduled = self.cfg.scheduled_kills.contains(&id);
                 let died = classify(code, scheduled, self.interrupted) == AgentExit::Died;
-                if died && !self.running && self.start_failure.is_none() {
-                    // The swarm never ran as asked: the run fails, as a failed spawn does.
-                    self.start_failure = Some((id, pid, code));
-                    self.start_failed();
-                    return;
+                if died && !self.running {
+                    // Before the first tick, the run fails as a failed spawn does; the
+                    // clock's first report says (fast runs end steps before it comes).
+                    self.early_deaths.push((id, pid, code, at));
                 }
                 // The clock drops it from the roster from the next step.
                 self.orders.push(Order::Tell(Control::Dead {
@@ -220,12 +245,40 @@ impl SupervisorCore {
                     pid,
                     exited_ns: at,
                 }));
-                if let Some(after) = self.cfg.respawn_ns.filter(|_| !self.interrupted) {
+                let respawn_ns = self.cfg.respawn_ns.filter(|_| !self.interrupted);
+                if let Some(after) = respawn_ns {
                     self.restarts.push((now + after, child));
                 }
                 if died {
-                    self.orders.push(Order::AgentDied { id, pid, code });
+                    self.orders.push(Order::AgentDied {
+                        id,
+                        pid,
+                        code,
+                        respawn_ns,
+                    });
                 }
+            }
+        }
+    }
+
+    /// The bridge of `host` (process `pid`) exited with `code` while the run went on.
+    fn bridge_died(&mut self, host: u32, pid: u32, code: i32, now: u64) {
+        self.orders.push(Order::BridgeDied { host, pid, code });
+        if host == 0 {
+            // Nobody else can tell the clock: the other hosts' agents are cut off now,
+            // not when their silence is noticed, and rejoin through the new bridge.
+            for agent in self.cfg.remote_agents.clone() {
+                let agent = agent as u32;
+                self.orders
+                    .push(Order::Tell(Control::Partitioned { agent }));
+            }
+        }
+        match self.respawns.died(host, now) {
+            Respawn::At(when) => self.restarts.push((when, Child::Bridge(host))),
+            Respawn::GiveUp { tries } => {
+                self.failure = Some(Failure::BridgeGaveUp { host, tries, code });
+                self.orders.push(Order::BridgeGaveUp { host, tries, code });
+                self.orders.push(Order::Tell(Control::Stop));
             }
         }
     }
@@ -246,10 +299,18 @@ impl SupervisorCore {
         }
     }
 
-    /// The clock reported step `step`.
-    pub fn on_progress(&mut self, step: u64) {
+    /// The clock reported step `step`; its first tick went out at `first_tick_ns`.
+    pub fn on_progress(&mut self, step: u64, first_tick_ns: u64) {
         self.last_step = step;
         self.running = true;
+        let early = std::mem::take(&mut self.early_deaths);
+        let first = early.into_iter().find(|(.., at)| *at < first_tick_ns);
+        if let Some((id, pid, code, _)) = first.filter(|_| self.start_failure.is_none()) {
+            // The swarm never ran as asked.
+            self.start_failure = Some((id, pid, code));
+            self.restarts.clear();
+            self.start_failed();
+        }
         if let (Some(at), Some(pid)) = (self.cfg.kill_clock_at_step, self.clock) {
             if !self.clock_killed && step >= at {
                 self.orders.push(Order::Signal {
@@ -330,6 +391,12 @@ impl SupervisorCore {
         self.start_failure
     }
 
+    /// Why the run failed while it went on, if it did: it was stopped, and must not
+    /// report success.
+    pub fn failure(&self) -> Option<Failure> {
+        self.failure
+    }
+
     /// The orders queued since the last call, in order.
     pub fn take_orders(&mut self) -> Vec<Order> {
         std::mem::take(&mut self.orders)
@@ -385,25 +452,25 @@ mod tests {
     /// hosts 0 and 1 (pids 200, 201).
     fn core(cfg: SupervisorConfig, bridges: bool) -> SupervisorCore {
         let mut c = SupervisorCore::new(cfg);
-        c.started(Child::Clock, 10);
+        c.started(Child::Clock, 10, 0);
         for id in 0..3 {
-            c.started(Child::Agent(id), 100 + id as u32);
+            c.started(Child::Agent(id), 100 + id as u32, 0);
         }
         if bridges {
-            c.started(Child::Bridge(0), 200);
-            c.started(Child::Bridge(1), 201);
+            c.started(Child::Bridge(0), 200, 0);
+            c.started(Child::Bridge(1), 201, 0);
         }
         assert!(c.take_orders().is_empty(), "a first start is no news");
-        c.on_progress(0);
+        c.on_progress(0, 0);
         c
     }
 
     /// [`core`] before the clock's first step.
     fn starting(cfg: SupervisorConfig) -> SupervisorCore {
         let mut c = SupervisorCore::new(cfg);
-        c.started(Child::Clock, 10);
+        c.started(Child::Clock, 10, 0);
         for id in 0..3 {
-            c.started(Child::Agent(id), 100 + id as u32);
+            c.started(Child::Agent(id), 100 + id as u32, 0);
         }
         c
     }
@@ -430,7 +497,8 @@ mod tests {
                 Order::AgentDied {
                     id: 1,
                     pid: 101,
-                    code: KILLED
+                    code: KILLED,
+                    respawn_ns: Some(500 * MS),
                 },
             ]
         );
@@ -444,7 +512,7 @@ mod tests {
                 rejoin: true
             }]
         );
-        c.started(Child::Agent(1), 111);
+        c.started(Child::Agent(1), 111, 0);
         assert_eq!(
             c.take_orders(),
             vec![Order::Tell(Control::Respawned { agent: 1, pid: 111 })]
@@ -472,10 +540,10 @@ mod tests {
     #[test]
     fn a_start_that_fails_midway_kills_every_process_already_started() {
         let mut c = SupervisorCore::new(SupervisorConfig::default());
-        c.started(Child::Clock, 10);
-        c.started(Child::Bridge(0), 11);
-        c.started(Child::Agent(0), 20);
-        c.started(Child::Agent(1), 21);
+        c.started(Child::Clock, 10, 0);
+        c.started(Child::Bridge(0), 11, 0);
+        c.started(Child::Agent(0), 20, 0);
+        c.started(Child::Agent(1), 21, 0);
         assert!(c.take_orders().is_empty());
         // The spawn of agent 2 failed.
         c.start_failed();
@@ -484,12 +552,29 @@ mod tests {
 
     #[test]
     fn an_agent_dead_before_the_first_step_fails_the_run() {
-        let mut c = starting(respawning(500));
+        let mut c = starting(SupervisorConfig::default());
         c.on_exit(101, 101, 5, 5);
+        // The clock is told at once (its start-up barrier stops waiting for it) ...
+        assert!(matches!(
+            c.take_orders()[..],
+            [
+                Order::Tell(Control::Dead { agent: 1, .. }),
+                Order::AgentDied { id: 1, .. }
+            ]
+        ));
+        assert_eq!(c.start_failure(), None, "not yet known");
+        // ... and its first report says the agent died before tick 0.
+        c.on_progress(0, 6);
         assert_eq!(c.start_failure(), Some((1, 101, 101)));
-        assert_eq!(only_kills(&mut c), [10, 100, 102], "no respawn, no tell");
-        c.on_tick(10_000_000_000);
-        assert!(c.take_orders().is_empty(), "nothing restarts");
+        assert_eq!(only_kills(&mut c), [10, 100, 102]);
+        // A death after tick 0 that the first report finds is one the run survives (a
+        // fast run may be far along by then).
+        let mut c = starting(SupervisorConfig::default());
+        c.on_exit(101, KILLED, 50, 50);
+        c.take_orders();
+        c.on_progress(40, 6);
+        assert_eq!(c.start_failure(), None);
+        assert!(c.take_orders().is_empty());
         // A scheduled kill at step 0 is no start failure, and once the run has a step a
         // death is one the run survives.
         let mut c = starting(SupervisorConfig {
@@ -540,7 +625,7 @@ mod tests {
 
     #[test]
     fn a_dead_bridge_is_a_partition_healed_after_the_bridge_respawn() {
-        let mut c = core(SupervisorConfig::default(), true);
+        let mut c = core(on_two_hosts(), true);
         c.on_exit(200, KILLED, 5 * MS, 5 * MS);
         c.on_exit(201, KILLED, 5 * MS, 5 * MS);
         assert_eq!(
@@ -551,6 +636,8 @@ mod tests {
                     pid: 200,
                     code: KILLED
                 },
+                // Only the supervisor can say the clock host's bridge is gone.
+                Order::Tell(Control::Partitioned { agent: 2 }),
                 Order::BridgeDied {
                     host: 1,
                     pid: 201,
@@ -575,6 +662,66 @@ mod tests {
             ],
             "only the clock host's successor rejoins"
         );
+        assert_eq!(c.failure(), None);
+    }
+
+    /// Agents 0 and 1 on the clock's host, agent 2 on host 1.
+    fn on_two_hosts() -> SupervisorConfig {
+        SupervisorConfig {
+            remote_agents: 2..3,
+            ..SupervisorConfig::default()
+        }
+    }
+
+    #[test]
+    fn a_bridge_that_keeps_dying_at_its_start_fails_the_run_loudly() {
+        let mut c = core(on_two_hosts(), true);
+        let mut pid = 200;
+        let mut now = 5_000 * MS;
+        for _ in 0..2 {
+            c.on_exit(pid, 1, now, now);
+            c.on_tick(now + 200 * MS);
+            let restarted = c.take_orders().contains(&Order::Restart {
+                child: Child::Bridge(0),
+                rejoin: true,
+            });
+            assert!(restarted);
+            pid += 10;
+            now += 200 * MS;
+            c.started(Child::Bridge(0), pid, now);
+            now += 50 * MS;
+        }
+        c.on_exit(pid, 1, now, now);
+        assert_eq!(
+            c.take_orders(),
+            vec![
+                Order::BridgeDied {
+                    host: 0,
+                    pid,
+                    code: 1
+                },
+                Order::Tell(Control::Partitioned { agent: 2 }),
+                Order::BridgeGaveUp {
+                    host: 0,
+                    tries: 3,
+                    code: 1
+                },
+                Order::Tell(Control::Stop),
+            ]
+        );
+        c.on_tick(now + 10_000 * MS);
+        assert!(c.take_orders().is_empty(), "no new bridge");
+        assert_eq!(
+            c.failure(),
+            Some(Failure::BridgeGaveUp {
+                host: 0,
+                tries: 3,
+                code: 1
+            })
+        );
+        // The other host's bridge dying now is no news: the run is stopping.
+        c.on_exit(201, KILLED, now, now);
+        assert!(c.take_orders().is_empty());
     }
 
     #[test]
@@ -617,10 +764,10 @@ mod tests {
             ..SupervisorConfig::default()
         };
         let mut c = core(cfg, false);
-        c.on_progress(49);
+        c.on_progress(49, 0);
         assert!(c.take_orders().is_empty());
-        c.on_progress(50);
-        c.on_progress(51);
+        c.on_progress(50, 0);
+        c.on_progress(51, 0);
         assert_eq!(
             c.take_orders(),
             vec![Order::Signal {

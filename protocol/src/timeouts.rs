@@ -14,6 +14,10 @@ pub struct Timeouts {
     pub agent_clock_silence: Duration,
     /// Before its first tick, an agent repeats its step-0 sample this often.
     pub agent_announce_every: Duration,
+    /// A process started for a run (an agent, a bridge) that finds nothing of the run
+    /// this long after its start (no clock ticks it, no bridge of the clock's host
+    /// answers) gives up: the run does not exist.
+    pub run_absent: Duration,
     /// An agent whose ticks came through its host's bridge waits this long for a new
     /// bridge once that one is gone, then exits as if the clock were gone.
     pub agent_bridge_patience: Duration,
@@ -23,8 +27,11 @@ pub struct Timeouts {
     /// After the stop tick, the clock host's bridge waits this long for the other hosts'
     /// bridges to end, and an agent host's bridge for its agents to exit.
     pub bridge_linger: Duration,
-    /// The supervisor starts a new bridge this long after one died.
+    /// The supervisor starts a new bridge this long after one died ...
     pub bridge_respawn: Duration,
+    /// ... and counts a death this soon after a start as a failed start (see
+    /// [`crate::respawn`]).
+    pub bridge_settle: Duration,
     /// After Ctrl-C the supervisor repeats its stop this often (a clock still starting
     /// may not listen yet) ...
     pub stop_resend: Duration,
@@ -43,10 +50,12 @@ impl Timeouts {
     pub const DEFAULT: Timeouts = Timeouts {
         agent_clock_silence: Duration::from_millis(500),
         agent_announce_every: Duration::from_millis(100),
+        run_absent: Duration::from_secs(10),
         agent_bridge_patience: Duration::from_secs(10),
         bridge_clock_silence: Duration::from_millis(200),
         bridge_linger: Duration::from_secs(2),
         bridge_respawn: Duration::from_millis(200),
+        bridge_settle: Duration::from_secs(2),
         stop_resend: Duration::from_millis(100),
         stop_kill: Duration::from_millis(800),
         wind_down: Duration::from_secs(2),

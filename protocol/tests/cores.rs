@@ -566,6 +566,15 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
     assert!(a.announce(t).is_some());
     assert_eq!(a.on_idle(t + 50 * MS), Idle::Wait);
     assert!(matches!(a.on_idle(t + 150 * MS), Idle::Announce(w) if w.step == 0));
+    // After 10 s without a tick, once: is there a clock of this run at all?
+    assert!(matches!(a.on_idle(t + 9_950 * MS), Idle::Announce(_)));
+    assert_eq!(
+        a.on_idle(t + 10_001 * MS),
+        Idle::CheckRun {
+            waited_ns: 10_001 * MS
+        }
+    );
+    assert!(matches!(a.on_idle(t + 10_200 * MS), Idle::Announce(_)));
     assert_eq!(a.on_idle(t + 61_000 * MS), Idle::StartupTimeout);
     let mut swarm = Swarm::new(s, Mode::Lockstep);
     swarm.announce(0..2);

@@ -8,8 +8,10 @@
 //! - [`event`]: events.jsonl, one typed line per event;
 //! - [`latency`]: the HdrHistograms of the step stages and their files;
 //! - [`recorder`]: the writer thread that keeps file I/O off the step loop;
-//! - [`trace`]: what the run's own figures draw, kept in memory as it is written.
+//! - [`trace`]: what the run's own figures draw, kept in memory as it is written;
+//! - [`audit`]: whether a run directory explains every row it lacks.
 
+pub mod audit;
 pub mod event;
 pub mod files;
 pub mod hlog;

@@ -132,6 +132,7 @@ pub fn run_agent(
         core: rehearsed_core(scenario, opts, controllers)?,
         publisher: &publisher,
         wake: &services.wake,
+        services: &services,
     };
     if let Some(w) = shell.core.announce(monotonic_ns()) {
         shell.announce(w)?;
@@ -187,6 +188,7 @@ struct Shell<'a> {
     core: AgentCore<ShellTick>,
     publisher: &'a Publisher<Svc, WireSample, ()>,
     wake: &'a Wakeups,
+    services: &'a Services,
 }
 
 impl Shell<'_> {
@@ -208,6 +210,21 @@ impl Shell<'_> {
                     "agent {id}: no tick from a clock within {:?} (is `swarmrt clock --run {}` running?)",
                     opts.startup_timeout, opts.run
                 )))
+            }
+            Idle::CheckRun { waited_ns } => {
+                if !self.services.has_ticker() {
+                    let by = if opts.host == 0 {
+                        "no clock".to_string()
+                    } else {
+                        format!("neither a clock nor a bridge of host {}", opts.host)
+                    };
+                    return Err(Error::Fault(format!(
+                        "agent {id}: {by} for run `{}` after {:.0} s (start it with `swarmrt run`, or `swarmrt clock --run {}`, or check --run)",
+                        opts.run,
+                        waited_ns as f64 / 1e9,
+                        opts.run
+                    )));
+                }
             }
             Idle::CheckClock {
                 silent_ns,

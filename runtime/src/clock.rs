@@ -265,11 +265,27 @@ fn finish(
         process: Some(report(&core, opts)),
         fault: failure.as_ref().map(|e| e.to_string()),
     });
-    match (failure, summary, latency) {
-        (Some(e), _, _) => Err(e),
-        (None, Err(e), _) => Err(Error::Fault(format!("cannot write the run files: {e}"))),
-        (None, Ok(_), Err(e)) => Err(Error::Fault(format!("cannot write the latency files: {e}"))),
-        (None, Ok(s), Ok(())) => Ok(s),
+    // Every file that could not be written is named, in one line: a run that lost its
+    // summary must say so, not only what filled the disk first.
+    let mut more = Vec::new();
+    match &summary {
+        Err(e) if !opts.out.join("summary.json").exists() => {
+            more.push(format!("no summary.json was written ({e})"))
+        }
+        Err(e) if failure.is_none() => more.push(format!("cannot write the run files: {e}")),
+        _ => {}
+    }
+    if let Err(e) = latency {
+        more.push(format!("cannot write the latency files: {e}"));
+    }
+    match (failure, summary) {
+        (None, Ok(s)) if more.is_empty() => Ok(s),
+        (Some(e), _) if more.is_empty() => Err(e),
+        (failure, _) => {
+            let first = failure.map(|e| e.to_string());
+            let all: Vec<String> = first.into_iter().chain(more).collect();
+            Err(Error::Fault(all.join("; ")))
+        }
     }
 }
 

@@ -35,6 +35,7 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
         )
         .into());
     }
+    crate::transport::check_no_foreign_files(&h.agent.options.run)?;
     let exe = std::env::current_exe()?;
     let stop = stop_flag();
     let mut children = BTreeMap::new();

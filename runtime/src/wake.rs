@@ -118,6 +118,13 @@ impl Wakeups {
             if fd < 0 {
                 return Err(os("shm_open"));
             }
+            // A page another user made in advance would let them read and write the
+            // run's wake-ups: it is refused, never used.
+            let path = format!("/dev/shm/{}", page_name(run, host));
+            if let Err(e) = crate::transport::check_own_fd(fd, &path) {
+                libc::close(fd);
+                return Err(e);
+            }
             // Growing an already-grown file to the same size changes nothing.
             if libc::ftruncate(fd, PAGE as libc::off_t) != 0 {
                 libc::close(fd);

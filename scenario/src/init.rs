@@ -11,6 +11,7 @@ use swarmrt_agents::{DVec3, Kinematics, SeedStream};
 use crate::error::InputError;
 #[cfg(feature = "io")]
 use crate::scenario::Scenario;
+use crate::validate::{MAX_LENGTH, MAX_SPEED};
 
 /// The header an initial-state CSV must have.
 pub const INIT_HEADER: &str = "id,px,py,pz,vx,vy,vz";
@@ -145,11 +146,18 @@ fn parse_row(record: &csv::StringRecord, n: usize) -> Result<(usize, Kinematics)
     let mut v = [0.0f64; 6];
     for (k, name) in ["px", "py", "pz", "vx", "vy", "vz"].iter().enumerate() {
         let raw = &record[k + 1];
+        let (bound, unit) = if k < 3 {
+            (MAX_LENGTH, "m")
+        } else {
+            (MAX_SPEED, "m/s")
+        };
         v[k] = raw
             .parse::<f64>()
             .ok()
-            .filter(|x| x.is_finite())
-            .ok_or_else(|| format!("{name} = `{raw}`: must be a finite number"))?;
+            .filter(|x| x.is_finite() && x.abs() <= bound)
+            .ok_or_else(|| {
+                format!("{name} = `{raw}`: must be a number in [-{bound}, {bound}] {unit}")
+            })?;
     }
     Ok((
         id,

@@ -429,6 +429,24 @@ mod tests {
                 Box::new(|s| s.params.v_max = f64::INFINITY),
                 "params.v_max = inf",
             ),
+            // Finite but not physical: products of it would overflow.
+            (
+                Box::new(|s| s.params.v_max = 1e308),
+                "params.v_max = 1e308: must be in (0, 1000] m/s",
+            ),
+            (
+                Box::new(|s| s.params.tau = 30.0),
+                "params.tau = 30: must be at most 1000 steps of dt = 0.02 s, that is <= 20 s",
+            ),
+            (Box::new(|s| s.dt = 1e6), "dt = 1e6: must be in (0, 10] s"),
+            (
+                Box::new(|s| {
+                    let mut n = NoiseSchedule::PAPER;
+                    n.sigma_v.freq = 1e300;
+                    s.noise = Some(n);
+                }),
+                "noise.sigma_v.freq",
+            ),
             (Box::new(|s| s.name = "a b".into()), "name"),
             (
                 Box::new(|s| {

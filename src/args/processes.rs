@@ -79,6 +79,7 @@ pub fn execute_clock(launch: &ClockLaunch) -> Result<Summary> {
     let scenario = launch.scenario.resolve()?;
     let opts = &launch.options;
     if !launch.supervised {
+        transport::check_no_foreign_files(&opts.run)?;
         create_run_dir(&opts.out)?;
         if transport::node_alive(&transport::config(&opts.run)?, "clock") {
             return Err(InputError::Other(format!(
@@ -103,13 +104,26 @@ pub fn execute_clock(launch: &ClockLaunch) -> Result<Summary> {
 }
 
 /// Runs an agent process with its controller from `controller` until the clock stops it.
-pub fn execute_agent(launch: &AgentLaunch, controller: &ControllerFactory) -> Result<AgentExit> {
+pub fn execute_agent(
+    launch: &AgentLaunch,
+    controller: &ControllerFactory,
+    supervised: bool,
+) -> Result<AgentExit> {
     let scenario = launch.scenario.resolve()?;
     let opts = &launch.options;
+    if !supervised {
+        // Its supervisor checked already (once for the run, not once per agent).
+        transport::check_no_foreign_files(&opts.run)?;
+    }
+    // SAFETY: getppid cannot fail.
+    let parent = unsafe { libc::getppid() };
     let result = run_agent(&scenario, opts, controller);
+    // SAFETY: as above. Reparented: the process that started it is gone.
+    let parent_alive = unsafe { libc::getppid() } == parent;
     let rule = cleanup(Leaving::Agent {
         host: opts.host,
-        clock_gone: result.is_err(),
+        stopped: matches!(result, Ok(AgentExit::Stopped)),
+        supervised: supervised && parent_alive,
     });
     let _ = transport::leave(rule, &opts.run, Duration::ZERO);
     result
@@ -130,7 +144,7 @@ pub fn execute_bridge(launch: &BridgeLaunch) -> Result<()> {
 pub fn execute_launched(controller: &ControllerFactory) -> Result<bool> {
     match Launch::from_env()? {
         Launch::Clock(l) => Ok(execute_clock(&l)?.completed),
-        Launch::Agent(l) => execute_agent(&l, controller).map(|_| true),
+        Launch::Agent(l) => execute_agent(&l, controller, true).map(|_| true),
         Launch::Bridge(l) => execute_bridge(&l).map(|()| true),
     }
 }
@@ -192,7 +206,7 @@ impl AgentArgs {
     /// with `--ids`, starts one process per agent and waits for them all.
     pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentExit> {
         match &self.ids {
-            None => execute_agent(&self.launch(), controller),
+            None => execute_agent(&self.launch(), controller, false),
             Some(ids) => {
                 let scenario = self.scenario.resolve()?;
                 let host = swarmrt_runtime::host::HostAgents {

@@ -43,8 +43,9 @@ enum Command {
     /// Run the swarm as separate OS processes: a clock and one process per agent.
     #[command(allow_negative_numbers = true)]
     Run(RunArgs),
-    /// Remove what runs killed outright (every process SIGKILLed) left in /dev/shm and
-    /// /tmp/iceoryx2. Runs with a live process are left alone.
+    /// Remove what your runs killed outright (every process SIGKILLed) left in /dev/shm
+    /// and your iceoryx2 root. Runs with a live process, and other users' files, are
+    /// left alone.
     Clean,
     /// Reproduce the paper: its four configurations over many seeds, the other
     /// readings, the figures, a table and a verdict on each claim.
@@ -267,14 +268,7 @@ fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
             paper_cmd(args)
         }
         Command::Sweep(args) => sweep_cmd(args, controller),
-        Command::Clean => {
-            let cleaned = swarmrt_runtime::transport::clean_all()?;
-            println!("removed the leftovers of {} runs", cleaned.len());
-            for run in cleaned {
-                println!("  {run}");
-            }
-            Ok(ExitCode::SUCCESS)
-        }
+        Command::Clean => clean_cmd(),
         Command::Compare(args) => compare_cmd(args),
         Command::Report { dir } => {
             draw(&dir)?;
@@ -404,5 +398,31 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         out.display(),
         file_names(&files)
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `swarmrt clean`: says what it removed, what it left alone, and what it could not
+/// remove (exit 1 then).
+fn clean_cmd() -> Result<ExitCode> {
+    let c = swarmrt_runtime::transport::clean_all()?;
+    if c.runs.is_empty() {
+        println!("nothing to remove: no run of yours left files behind");
+    } else {
+        println!(
+            "removed every file of {} runs: {}",
+            c.runs.len(),
+            c.runs.join(", ")
+        );
+    }
+    if !c.live.is_empty() {
+        println!("left alone, still running: {}", c.live.join(", "));
+    }
+    if let Some(first) = c.stuck.first() {
+        anyhow::bail!(
+            "cannot remove {} files, {} among them",
+            c.stuck.len(),
+            first.display()
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -10,7 +10,7 @@ pub(super) struct RunArgs {
     /// late states are deadline misses; fast: lockstep, unpaced.
     #[arg(long, value_enum, default_value = "realtime")]
     mode: ModeArg,
-    /// Run name: names the iceoryx2 services and files (default: <scenario>-<pid>).
+    /// Run name: names the iceoryx2 services and files (default: <scenario>-<pid>-<random>).
     #[arg(long)]
     run: Option<String>,
     /// No progress bar.

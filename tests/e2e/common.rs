@@ -174,13 +174,25 @@ pub fn wait_timeout(child: &mut std::process::Child, limit: Duration) -> std::pr
     }
 }
 
-/// No process of the run outlived it, and no iceoryx2 file of it remains.
+/// No process of the run outlived it, no iceoryx2 file of it remains, and its record
+/// explains every row it lacks.
 pub fn assert_clean(dir: &Path, run: &str) {
     for pid in all_pids(dir) {
         assert!(!alive(pid), "process {pid} outlived the run");
     }
     let left = leftovers(run);
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
+    assert_rows_explained(dir);
+}
+
+/// Every row an agent of the roster lacks has its `rows_lost` event, and no agent out
+/// of the roster has a row (when the run wrote a summary).
+pub fn assert_rows_explained(dir: &Path) {
+    if !dir.join("summary.json").exists() {
+        return;
+    }
+    let gaps = swarmrt_record::audit::unexplained_rows(dir, 10).unwrap();
+    assert!(gaps.is_empty(), "rows nothing explains: {gaps:?}");
 }
 
 /// Starts `swarmrt run ARGS --quiet --no-plots` in the background under a unique run

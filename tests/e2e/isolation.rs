@@ -33,8 +33,12 @@ fn a_run_whose_name_extends_another_and_clean_leave_it_alone() {
     assert!(o.status.success(), "{}", stderr(&o));
     let o = run(&["clean"]);
     assert!(o.status.success());
+    let removed = stdout(&o)
+        .lines()
+        .filter(|l| l.starts_with("removed"))
+        .collect::<String>();
     assert!(
-        !stdout(&o).contains(&name_a),
+        !removed.contains(&name_a),
         "clean touched the live run: {}",
         stdout(&o)
     );
@@ -342,6 +346,7 @@ fn a_full_disk_stops_the_run_at_once_naming_the_file_and_keeps_whole_steps() {
     ]);
     let took = started.elapsed();
     let traj = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap_or_default();
+    let has_summary = dir.join("summary.json").exists();
     let _ = std::process::Command::new("umount").arg(&mnt).status();
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(
@@ -354,6 +359,14 @@ fn a_full_disk_stops_the_run_at_once_naming_the_file_and_keeps_whole_steps() {
         "the error names no file: {}",
         stderr(&o)
     );
+    // A summary that could not be written is said to be missing.
+    assert_eq!(
+        has_summary,
+        !stderr(&o).contains("no summary.json was written"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
     assert!(
         took < Duration::from_secs(10),
         "{took:?}: the run went on after the disk was full"
@@ -372,4 +385,150 @@ fn a_full_disk_stops_the_run_at_once_naming_the_file_and_keeps_whole_steps() {
         "a torn step: {per_step:?}"
     );
     assert!(leftovers(&name).is_empty());
+}
+
+/// An agent for a run that does not exist says so after 10 s, and one stopped by a
+/// signal before any clock came leaves nothing behind either.
+#[test]
+fn an_agent_of_a_run_that_does_not_exist_says_so_and_leaves_nothing() {
+    let name = unique("nobody");
+    let started = Instant::now();
+    let o = run(&["agent", "nominal-fda", "--run", &name, "--id", "1"]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains(&format!("agent 1: no clock for run `{name}` after 10 s")),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(started.elapsed() < Duration::from_secs(20));
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+
+    let name = unique("nobody");
+    let mut agent = swarmrt()
+        .args(["agent", "nominal-fda", "--run", &name, "--id", "1"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    assert!(!leftovers(&name).is_empty(), "the agent made its files");
+    // SAFETY: SIGTERM to the agent this test started.
+    unsafe { libc::kill(agent.id() as i32, libc::SIGTERM) };
+    wait_timeout(&mut agent, Duration::from_secs(10));
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+}
+
+/// Another local user, as CI can make one: its name, uid and gid.
+fn other_user() -> Option<(String, String, String)> {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        return None;
+    }
+    let user = "swarmrt-other";
+    let _ = std::process::Command::new("useradd")
+        .args([
+            "--system",
+            "--no-create-home",
+            "--shell",
+            "/usr/sbin/nologin",
+            user,
+        ])
+        .stderr(std::process::Stdio::null())
+        .status();
+    let id = |flag: &str| {
+        let o = std::process::Command::new("id")
+            .args([flag, user])
+            .output()
+            .ok()?;
+        o.status
+            .success()
+            .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    Some((user.to_string(), id("-u")?, id("-g")?))
+}
+
+/// Another user's files and runs: that user runs swarmrt beside root, its `clean`
+/// leaves root's live run alone, and a run name it squats in /dev/shm is refused with
+/// one line naming the file and its owner.
+#[test]
+fn another_user_runs_beside_and_can_neither_squat_nor_clean_a_run() {
+    let Some((user, uid, gid)) = other_user() else {
+        eprintln!("skipped: making another user needs root");
+        return;
+    };
+    // The binary where the other user may run it.
+    let bin = std::path::PathBuf::from(format!("/tmp/swarmrt-bin-{}", std::process::id()));
+    std::fs::create_dir_all(&bin).unwrap();
+    let exe = bin.join("swarmrt");
+    std::fs::copy(swarmrt_exe(), &exe).unwrap();
+    let as_other = |args: &[&str]| {
+        std::process::Command::new("setpriv")
+            .args(["--reuid", &uid, "--regid", &gid, "--clear-groups", "--"])
+            .arg(&exe)
+            .args(args)
+            .env("HOME", "/tmp")
+            .env_remove(swarmrt_runtime::transport::IPC_DIR_VAR)
+            .output()
+            .unwrap()
+    };
+    let tmp = tempdir();
+    let (mut live, dir, name) = start_run(&tmp, "owned", &["nominal-fda", "--duration", "4"]);
+    wait_for_pids(&dir);
+    let ours = leftovers(&name);
+    assert!(!ours.is_empty());
+
+    // The other user runs a swarm of its own at the same time.
+    let other_out = format!("/tmp/swarmrt-other-run-{}", std::process::id());
+    let o = as_other(&[
+        "run",
+        "nominal-fda",
+        "--duration",
+        "1",
+        "--quiet",
+        "--no-plots",
+        "--out",
+        &other_out,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Its clean finds nothing of its own, and touches nothing of root's live run.
+    let o = as_other(&["clean"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("nothing to remove"), "{}", stdout(&o));
+    let gone: Vec<&String> = ours
+        .iter()
+        .filter(|p| !std::path::Path::new(p).exists())
+        .collect();
+    assert!(gone.is_empty(), "root's live run lost {gone:?}");
+    assert!(wait_timeout(&mut live, Duration::from_secs(30)).success());
+    assert_clean(&dir, &name);
+
+    // It squats a run name in /dev/shm before root uses it.
+    let squatted = unique("squat");
+    let page = format!("/dev/shm/iox2_swarmrt_{squatted}.wake");
+    let o = std::process::Command::new("setpriv")
+        .args(["--reuid", &uid, "--regid", &gid, "--clear-groups", "--"])
+        .args(["sh", "-c", &format!("umask 0; : > {page}")])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = out(&tmp, &squatted);
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--run",
+        &squatted,
+        "--quiet",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&page) && err.contains(&user), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!d.exists(), "nothing is created for a squatted name");
+
+    let _ = std::fs::remove_file(&page);
+    let _ = std::fs::remove_dir_all(&other_out);
+    let _ = std::fs::remove_dir_all(format!("/tmp/swarmrt-{uid}"));
+    let _ = std::fs::remove_dir_all(&bin);
 }

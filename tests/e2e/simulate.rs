@@ -275,7 +275,7 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         ),
         (
             scenario(&|t| t.replace("dt = 0.02", "dt = 0.0")),
-            "dt = 0: must be finite and > 0",
+            "dt = 0: must be in (0, 10] s",
         ),
         (
             scenario(&|t| t.replace("tau = 0.0", "tau = -0.4")),
@@ -319,7 +319,7 @@ fn bad_initial_state_csv_names_the_line_and_field() {
         ("id,px,py,pz,vx,vy,vz\n0,1,2,3,0,0,0\n", "missing ids 1"),
         (
             "id,px,py,pz,vx,vy,vz\n0,1,2,3,0,0,0\n1,1,NaN,3,0,0,0\n",
-            "line 3: py = `NaN`: must be a finite number",
+            "line 3: py = `NaN`: must be a number in [-10000, 10000] m",
         ),
         (
             "id,px,py,pz,vx,vy,vz\n0,1,2,3,0,0,0\n1,1,2,3,0,0\n",

@@ -274,3 +274,41 @@ fn every_stage_has_an_interval_log() {
         assert_eq!(intervals, 3, "{stage}: {text}");
     }
 }
+
+/// A realtime freeze longer than the rows' grace leaves the frozen agent in the roster
+/// but out of some rows: every such row is counted, reported as one event per run of
+/// rows, and printed.
+#[test]
+fn rows_written_without_a_frozen_agent_are_counted_reported_and_printed() {
+    let tmp = tempdir();
+    let (dir, o) = run_with(
+        &tmp,
+        "rowslost",
+        &["--duration", "4", "--freeze", "2@1s:1.5s"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    let lost = s["faults"]["rows_lost"].as_u64().unwrap();
+    assert!(lost > 0, "a 1.5 s freeze outlasts the 50 steps of grace");
+    let gaps: Vec<(u64, u64)> = events(&dir)
+        .iter()
+        .filter(|e| e["event"] == "rows_lost")
+        .map(|e| (e["agent"].as_u64().unwrap(), e["rows"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(gaps.iter().map(|g| g.1).sum::<u64>(), lost, "{gaps:?}");
+    assert!(gaps.iter().all(|g| g.0 == 2), "{gaps:?}");
+    assert_eq!(s["faults"]["deaths"], 0, "agent 2 never left the roster");
+    let out = stdout(&o);
+    assert!(out.contains(&format!("rows lost     {lost}:")), "{out}");
+    // Agent 2's rows end and resume: none is made up.
+    let csv = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    let rows_of_2 = csv
+        .lines()
+        .filter(|l| l.split(',').nth(2) == Some("2"))
+        .count();
+    assert_eq!(
+        rows_of_2 as u64 + lost,
+        201,
+        "rows 0..=200 of agent 2 in all"
+    );
+}

@@ -127,10 +127,10 @@ impl<M: Measure> ClockCore<M> {
     /// A control message arrived at `now`: obeyed only with the run's secret.
     pub fn on_control_message(&mut self, m: &ControlMessage, now: u64) {
         if self.cfg.token.is_some_and(|t| t != m.token) {
-            if !self.refused.contains(&(usize::MAX, m.pid)) {
-                self.refused.push((usize::MAX, m.pid));
+            if !self.refused.contains(&(usize::MAX, m.sender)) {
+                self.refused.push((usize::MAX, m.sender));
                 self.faults.refused += 1;
-                self.event(Event::ControlRefused { pid: m.pid }, now);
+                self.event(Event::ControlRefused { pid: m.sender }, now);
             }
             return;
         }
@@ -358,7 +358,24 @@ impl<M: Measure> ClockCore<M> {
         // A dead agent owes no answer: the ticks it held up complete now.
         self.settle(j, u64::MAX, now);
         self.faults.deaths += 1;
-        let detection_ms = (died_ns > 0).then(|| now.saturating_sub(died_ns) as f64 / 1e6);
+        let noticed = match how {
+            Detection::Supervisor | Detection::PidGone => {
+                self.faults.died += 1;
+                true
+            }
+            Detection::Partition => {
+                self.faults.partitioned += 1;
+                false
+            }
+            Detection::Stalled => {
+                self.faults.dropped += 1;
+                false
+            }
+            // Counted where they happen: kills and faulty states.
+            Detection::Scheduled | Detection::Faulty => false,
+        };
+        let detection_ms =
+            (noticed && died_ns > 0).then(|| now.saturating_sub(died_ns) as f64 / 1e6);
         self.detection_ms.extend(detection_ms);
         let pid = self.roster.pid(j);
         self.event(
@@ -384,9 +401,12 @@ impl<M: Measure> ClockCore<M> {
         );
     }
 
-    pub(super) fn emit_rows(&mut self, current: u64, flush: bool) {
+    pub(super) fn emit_rows(&mut self, current: u64, flush: bool, now: u64) {
         for (step, frames) in self.rows.emit(current, flush, &self.roster) {
             self.actions.push(Action::Rows { step, frames });
+        }
+        for (agent, step, rows) in self.rows.take_gaps() {
+            self.event(Event::RowsLost { agent, step, rows }, now);
         }
     }
 }

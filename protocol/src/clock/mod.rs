@@ -425,7 +425,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     fn end_step(&mut self, step: u64, now: u64) {
-        self.emit_rows(step, false);
+        self.emit_rows(step, false, now);
         self.latency.roll_interval(now, false);
         self.actions.push(Action::StepDone { step });
         // A step whose agents all died ends with nobody gathered: checked once a step.

@@ -13,6 +13,7 @@ impl<M: Measure> ClockCore<M> {
             gamma,
             misses: self.latency.total_misses(),
             worst_step_ns: self.latency.worst_step_ns(),
+            first_tick_ns: self.started_ns.unwrap_or(0),
             live: self.roster.live() as u32,
             _pad: 0,
         }

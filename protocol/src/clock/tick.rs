@@ -93,10 +93,10 @@ impl<M: Measure> ClockCore<M> {
             }
             Phase::Stopping { step, completed } => {
                 if completed {
-                    self.emit_rows(self.cfg.last, true);
+                    self.emit_rows(self.cfg.last, true, published_ns);
                 } else {
                     // Interrupted: only complete steps, never a torn one.
-                    self.emit_rows(step, false);
+                    self.emit_rows(step, false, published_ns);
                 }
                 self.phase = Phase::Done;
             }

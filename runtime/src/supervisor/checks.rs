@@ -18,6 +18,7 @@ pub(super) fn check(
     run: &str,
     config: &Config,
 ) -> Result<Option<PathBuf>> {
+    transport::check_no_foreign_files(run)?;
     if transport::any_node_alive(config) {
         return Err(InputError::Other(format!(
             "run `{run}` is already running on this machine (choose another --run)"
@@ -29,9 +30,24 @@ pub(super) fn check(
         Hosts::One => None,
         _ => Some(crate::launch::bridge_exe(&opts.exe)?),
     };
+    if let Hosts::Remote { listen, .. } = &opts.hosts {
+        check_listen(listen)?;
+    }
     preflight(scenario.agents)?;
     opts.clock_rt.check("--priority", "--affinity")?;
     opts.agent_rt
         .check("--agent-priority", "--agent-affinity")?;
     Ok(bridge_exe)
+}
+
+/// Whether the clock host's bridge will be able to listen at `endpoint`: a port that
+/// another process holds would make every bridge die at its start.
+fn check_listen(endpoint: &str) -> Result<(), InputError> {
+    let addr = endpoint.strip_prefix("tcp/").unwrap_or(endpoint);
+    match std::net::TcpListener::bind(addr) {
+        Ok(_) => Ok(()),
+        Err(e) => Err(InputError::Other(format!(
+            "--listen {endpoint}: cannot listen there ({e}); choose a free port or another address of this machine"
+        ))),
+    }
 }

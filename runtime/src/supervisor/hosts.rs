@@ -36,6 +36,15 @@ impl Hosts {
         }
     }
 
+    /// The agents not on the clock's host (host 0).
+    pub fn remote_agents(&self, agents: usize) -> std::ops::Range<usize> {
+        match self {
+            Hosts::One => agents..agents,
+            Hosts::Local { .. } => self.blocks(agents)[0].end..agents,
+            Hosts::Remote { remote, .. } => remote.clone(),
+        }
+    }
+
     /// Checks the split against the agent count.
     pub fn check(&self, agents: usize) -> Result<(), InputError> {
         match self {

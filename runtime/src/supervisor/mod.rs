@@ -16,7 +16,7 @@ use crossbeam::channel::{self, Receiver};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::supervise::{Child, Order, Sig, SupervisorConfig, SupervisorCore, WindDown};
 use swarmrt_protocol::timeouts::ns;
-use swarmrt_protocol::{Control, ControlMessage, Progress, StallPolicy, Timeouts};
+use swarmrt_protocol::{Control, ControlMessage, StallPolicy, Timeouts};
 use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
@@ -32,17 +32,19 @@ type ProgressSubscriber = iceoryx2::port::subscriber::Subscriber<transport::Svc,
 mod checks;
 mod hosts;
 mod launches;
+mod observer;
 mod report;
 
 use hosts::read_endpoint;
 pub use hosts::Hosts;
+pub use observer::{Observer, Pids, Quiet};
 use report::{conclude, write_pids};
 
 /// How `swarmrt run` runs.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
     pub mode: Mode,
-    /// The run name (services, files); default: `<scenario>-<pid>`.
+    /// The run name (services, files); default: [`default_run_name`].
     pub run: Option<String>,
     pub out: PathBuf,
     /// The binary that has the `clock` and `agent` subcommands (normally `swarmrt`).
@@ -89,43 +91,6 @@ impl RunOptions {
     }
 }
 
-/// The processes of a run.
-#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
-pub struct Pids {
-    pub run: String,
-    pub supervisor: u32,
-    pub clock: u32,
-    /// Agent id → its current process (a respawn replaces the dead one's).
-    pub agents: std::collections::BTreeMap<usize, u32>,
-    /// Host → its bridge's current process (runs over several hosts).
-    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
-    pub bridges: std::collections::BTreeMap<u32, u32>,
-}
-
-/// What a person may want to see of a run while it goes. Every method has a default
-/// that does nothing.
-pub trait Observer {
-    /// Every process has been started.
-    fn started(&mut self, _pids: &Pids) {}
-    /// The clock finished a step.
-    fn progress(&mut self, _p: &Progress) {}
-    /// Agent `id` (process `pid`) exited with `code` on its own (not a scheduled kill).
-    fn agent_died(&mut self, _id: usize, _pid: u32, _code: i32) {}
-    /// A respawn failed.
-    fn respawn_failed(&mut self, _id: usize, _error: &Error) {}
-    /// Ctrl-C (or SIGTERM): the run is stopping early.
-    fn interrupted(&mut self) {}
-    /// The bridge of `host` exited with `code` while the run went on: a partition.
-    /// It is restarted.
-    fn bridge_died(&mut self, _host: u32, _pid: u32, _code: i32) {}
-    /// The clock is gone; the run is winding down.
-    fn finished(&mut self) {}
-}
-
-/// An observer that shows nothing.
-pub struct Quiet;
-impl Observer for Quiet {}
-
 /// What `run` observed.
 #[derive(Clone, Debug)]
 pub struct RunReport {
@@ -137,7 +102,9 @@ pub struct RunReport {
     pub clock_exit: Option<i32>,
 }
 
-/// The default run name of a scenario: `<name>-<pid>`, in the run-name alphabet.
+/// The default run name of a scenario: `<name>-<pid>-<6 random hex digits>`, in the
+/// run-name alphabet. The random part makes it unguessable: another user cannot make
+/// its files in advance.
 pub fn default_run_name(scenario: &str) -> String {
     let base: String = scenario
         .chars()
@@ -150,7 +117,8 @@ pub fn default_run_name(scenario: &str) -> String {
             }
         })
         .collect();
-    format!("{base}-{}", std::process::id())
+    let random = crate::process::new_token() & 0xff_ffff;
+    format!("{base}-{}-{random:06x}", std::process::id())
 }
 
 fn kill(pid: u32, signal: i32) {
@@ -182,6 +150,7 @@ impl<'a> Supervision<'a> {
             respawn_ns: opts.respawn.map(ns),
             kill_clock_at_step: opts.kill_clock_at.map(|t| first_step_at(t, scenario.dt)),
             scheduled_kills: scenario.kills.iter().map(|k| k.agent).collect(),
+            remote_agents: opts.hosts.remote_agents(scenario.agents),
             timeouts: Timeouts::DEFAULT,
         });
         Supervision {
@@ -213,7 +182,7 @@ impl<'a> Supervision<'a> {
             _ => &self.opts.exe,
         };
         let pid = spawn(exe, &launch, Some(self.token))?;
-        self.core.started(child, pid);
+        self.core.started(child, pid, monotonic_ns());
         self.pids.clock = self.core.clock_pid().unwrap_or(0);
         self.pids.agents = self.core.agent_pids().clone();
         self.pids.bridges = self.core.bridge_pids().clone();
@@ -269,11 +238,20 @@ impl<'a> Supervision<'a> {
                 match order {
                     Order::Tell(c) => tell(c),
                     Order::Signal { pid, sig } => kill(pid, signal_number(sig)),
-                    Order::AgentDied { id, pid, code } => ui.agent_died(id, pid, code),
+                    Order::AgentDied {
+                        id,
+                        pid,
+                        code,
+                        respawn_ns,
+                    } => ui.agent_died(id, pid, code, respawn_ns.map(Duration::from_nanos)),
                     Order::BridgeDied { host, pid, code } => ui.bridge_died(host, pid, code),
+                    Order::BridgeGaveUp { host, tries, code } => {
+                        ui.bridge_gave_up(host, tries, code)
+                    }
                     Order::Restart { child, rejoin } => match self.start_child(child, rejoin) {
-                        // Kept current for whoever injects faults by hand.
-                        Ok(_) => {
+                        Ok(pid) => {
+                            ui.restarted(child, pid);
+                            // Kept current for whoever injects faults by hand.
                             let _ = write_pids(&self.opts.out, &self.pids);
                         }
                         Err(e) => {
@@ -314,7 +292,7 @@ impl<'a> Supervision<'a> {
                         newest = Some(p.0);
                     }
                     if let Some(p) = newest {
-                        self.core.on_progress(p.step);
+                        self.core.on_progress(p.step, p.first_tick_ns);
                         ui.progress(&p);
                     }
                 }
@@ -395,7 +373,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         if let Ok(loan) = to_clock.loan_uninit() {
             let m = ControlMessage {
                 token,
-                pid: std::process::id(),
+                sender: std::process::id(),
                 ..ControlMessage::from(c)
             };
             let _ = loan.write_payload(WireControl(m)).send();

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use swarmrt_record::{read_summary, recover_summary};
+use swarmrt_record::{read_summary, recover_summary, write_summary};
 
 use super::{Pids, RunReport, Supervision};
 use crate::error::{Error, Result};
@@ -38,6 +38,17 @@ pub(super) fn conclude(
         };
         return Err(Error::Fault(format!(
             "{fault}; the run files in {} keep every complete step{left}",
+            opts.out.display()
+        )));
+    }
+    if let Some(failure) = sup.core.failure() {
+        // The clock stopped as told and wrote a summary of a stopped run: it must not
+        // read as a run that merely ended early.
+        let mut summary = read_summary(&opts.out)?;
+        summary.fault = Some(failure.to_string());
+        write_summary(&opts.out, &summary)?;
+        return Err(Error::Fault(format!(
+            "{failure}; the run files in {} keep every complete step",
             opts.out.display()
         )));
     }

@@ -26,25 +26,26 @@ pub fn reap_dead_nodes(config: &Config) -> Vec<String> {
     dead
 }
 
-/// Every file of the run (any host) still in /dev/shm or under /tmp/iceoryx2, and its
-/// node directories.
+/// Every file of the run (any host) still in /dev/shm or under the user's iceoryx2 root,
+/// and its node directories: this user's only.
 pub fn leftover_files(run: &str) -> Vec<std::path::PathBuf> {
     leftovers(|r, _| r == run)
 }
 
-/// Every file of one host of the run still in /dev/shm or under /tmp/iceoryx2, and its
-/// node directory.
+/// Every file of one host of the run still in /dev/shm or under the user's iceoryx2
+/// root, and its node directory: this user's only.
 pub fn leftover_files_in(run: &str, host: u32) -> Vec<std::path::PathBuf> {
     leftovers(|r, d| r == run && d == host)
 }
 
-/// The swarmrt files, and node directories, whose (run, host) `which` picks.
+/// The swarmrt files, and node directories, of this user whose (run, host) `which`
+/// picks. Another user's files are never listed, so never removed.
 fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
     let mut found = Vec::new();
-    let mut stack = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
+    let root = ipc_root().ok();
+    let mut stack: Vec<std::path::PathBuf> = std::iter::once("/dev/shm".into())
+        .chain(root.clone())
+        .collect();
     while let Some(dir) = stack.pop() {
         let Ok(entries) = std::fs::read_dir(&dir) else {
             continue;
@@ -53,10 +54,11 @@ fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
             let path = e.path();
             let picked =
                 parse_file_name(&e.file_name().to_string_lossy()).is_some_and(|(r, d)| which(r, d));
-            if picked {
+            if picked && is_own(&path) {
                 // A file of the run, or its node directory (with whatever is in it).
                 found.push(path);
-            } else if path.is_dir() && path.starts_with("/tmp/iceoryx2") {
+            } else if !picked && path.is_dir() && root.as_ref().is_some_and(|r| path.starts_with(r))
+            {
                 stack.push(path);
             }
         }
@@ -147,36 +149,46 @@ pub fn finish_host(
     Ok(leftover_files_in(run, host))
 }
 
-/// Every run that has files in /dev/shm or /tmp/iceoryx2 but no live node: cleans each
-/// (see [`finish_run`]) and returns their names.
-pub fn clean_all() -> Result<Vec<String>> {
-    let mut runs = std::collections::BTreeSet::new();
+/// What `swarmrt clean` did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Cleaned {
+    /// Runs none of whose files is left.
+    pub runs: Vec<String>,
+    /// Runs with a live process: left alone.
+    pub live: Vec<String>,
+    /// Files that could not be removed.
+    pub stuck: Vec<std::path::PathBuf>,
+}
+
+/// Every run of this user that has files in /dev/shm or the iceoryx2 root but no live
+/// node: cleans each (see [`finish_run`]) and says what it really removed.
+pub fn clean_all() -> Result<Cleaned> {
     let mut hosts = std::collections::BTreeSet::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        let mut stack = vec![std::path::PathBuf::from(dir)];
-        while let Some(d) = stack.pop() {
-            for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                if let Some((run, host)) = parse_file_name(&name) {
-                    // A file of the run, or its node directory.
-                    runs.insert(run.to_string());
-                    hosts.insert((run.to_string(), host));
-                } else if e.path().is_dir() {
-                    stack.push(e.path());
-                }
-            }
+    for path in leftovers(|_, _| true) {
+        if let Some((run, host)) = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(parse_file_name)
+        {
+            hosts.insert((run.to_string(), host));
         }
     }
-    let mut cleaned = Vec::new();
+    let runs: std::collections::BTreeSet<String> = hosts.iter().map(|(r, _)| r.clone()).collect();
+    let mut out = Cleaned::default();
     for run in runs {
         let mut of_run = hosts.iter().filter(|(r, _)| *r == run);
         if of_run.any(|(r, d)| config_in(r, *d).is_ok_and(|c| any_node_alive(&c))) {
+            out.live.push(run);
             continue;
         }
-        finish_run(&run, std::time::Duration::ZERO)?;
-        cleaned.push(run);
+        let left = finish_run(&run, std::time::Duration::ZERO)?;
+        if left.is_empty() {
+            out.runs.push(run);
+        } else {
+            out.stuck.extend(left);
+        }
     }
-    Ok(cleaned)
+    Ok(out)
 }
 
 /// Removes what dead processes of the run left behind; returns the dead nodes' names.

@@ -25,12 +25,17 @@ use crate::wire::{WireControl, WireEntry, WireProgress, WireSample, WireSignal, 
 
 mod cleanup;
 mod names;
+mod owner;
 
 pub use cleanup::{
     any_node_alive, clean_all, cleanup_run, finish_host, finish_run, leave, leftover_files,
     leftover_files_in, node_alive, reap_dead_nodes,
 };
 pub use names::*;
+pub use owner::{
+    check_no_foreign_files, check_own_fd, euid, foreign_files, ipc_root, is_own, user_name,
+    IPC_DIR_VAR,
+};
 
 pub type Svc = ipc::Service;
 
@@ -249,6 +254,14 @@ impl Services {
     }
 
     /// The clock's subscriber of the other hosts' states.
+    /// Whether any process publishes this host's ticks: the run's clock, or on another
+    /// host its bridge. (A dead one counts until it is reaped: the tick silence that
+    /// follows is noticed on its own.)
+    pub fn has_ticker(&self) -> bool {
+        use iceoryx2::service::port_factory::PortFactory;
+        self.tick.dynamic_config().number_of_publishers() > 0
+    }
+
     pub fn bridge_state_subscriber(
         &self,
         agents: usize,

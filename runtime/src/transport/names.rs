@@ -105,6 +105,10 @@ pub fn config_cleaning_in(run: &str, host: u32) -> Result<Config> {
     let mut config = Config::default();
     let prefix = file_prefix_in(run, host);
     config.global.prefix = FileName::new(prefix.as_bytes()).map_err(ipc("prefix"))?;
+    let root = format!("{}/", super::ipc_root()?.display());
+    config
+        .global
+        .set_root_path(&Path::new(root.as_bytes()).map_err(ipc("iceoryx2 root"))?);
     config.global.node.directory =
         Path::new(node_directory(&prefix).as_bytes()).map_err(ipc("node directory"))?;
     Ok(config)
@@ -127,8 +131,8 @@ pub fn size_agent_connections(config: &mut Config, sizes: Sizes) {
         .subscriber_expired_connection_buffer = sizes.held_ticks.max(2);
 }
 
-/// The run's (host's) own directory for its nodes under /tmp/iceoryx2, beside iceoryx2's
-/// shared `nodes`: `nodes/iox2_swarmrt_<run>.nodes`.
+/// The run's (host's) own directory for its nodes under the user's iceoryx2 root
+/// ([`super::ipc_root`]), beside iceoryx2's `nodes`: `nodes/iox2_swarmrt_<run>.nodes`.
 ///
 /// iceoryx2 makes a directory per node before the node's files, and a process killed in
 /// between (a failed start-up SIGKILLs those already started) leaves it empty: no file
