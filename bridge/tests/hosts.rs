@@ -643,4 +643,24 @@ fn bridges_of_a_run_that_does_not_exist_say_so_and_leave_nothing() {
     for run in [&run0, &run1] {
         assert!(leftovers(run).is_empty(), "{:?}", leftovers(run));
     }
+    // Stopped by a signal while it waits, the clock host's bridge leaves nothing either.
+    let run2 = unique("nobody");
+    let mut host0 = start_host(
+        "bridge",
+        &[
+            "nominal-fda",
+            "--run",
+            &run2,
+            "--host",
+            "0",
+            "--ids",
+            "0..5",
+        ],
+        &["--listen", &format!("tcp/127.0.0.1:{}", free_port())],
+    );
+    wait_for(|| (!leftovers(&run2).is_empty()).then_some(())).expect("its files");
+    // SAFETY: SIGTERM to the bridge this test started.
+    unsafe { libc::kill(host0.id() as i32, libc::SIGTERM) };
+    wait_timeout(&mut host0, Duration::from_secs(10));
+    assert!(leftovers(&run2).is_empty(), "{:?}", leftovers(&run2));
 }

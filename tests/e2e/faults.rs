@@ -46,6 +46,14 @@ fn scheduled_kills_in_lockstep_equal_simulate() {
     assert_eq!(rows_of(&dir, 3).last(), Some(&49));
     let s = summary(&dir);
     assert_eq!(s["faults"]["kills"], 2);
+    assert_eq!(s["faults"]["died"], 0);
+    // A kill is known at once: no detection time of 0.00 ms pretends to be measured.
+    assert!(s["faults"]["detection_ms_p50"].is_null(), "{}", s["faults"]);
+    assert!(
+        stdout(&o).contains("2 left the roster: 2 killed on schedule"),
+        "{}",
+        stdout(&o)
+    );
     assert_eq!(s["live_at_end"], 8);
     assert!(events(&dir)
         .iter()
@@ -144,21 +152,63 @@ fn external_kill_is_detected_within_a_step_and_the_run_completes() {
 #[test]
 fn a_respawned_agent_rejoins_the_roster() {
     let tmp = tempdir();
-    let (mut child, dir, name) = start_run(
-        &tmp,
-        "resp",
-        &["nominal-fda", "--duration", "3", "--respawn", "200ms"],
-    );
+    let name = unique("resp");
+    let dir = out(&tmp, &name);
+    let mut child = swarmrt()
+        .args([
+            "run",
+            "nominal-fda",
+            "--duration",
+            "3",
+            "--respawn",
+            "200ms",
+        ])
+        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let pids = wait_for_pids(&dir);
     std::thread::sleep(Duration::from_millis(800));
-    // SAFETY: SIGKILL to agent 2.
+    // SAFETY: SIGKILL to agent 2, by hand: no scheduled kill.
     unsafe { libc::kill(pids[1 + 2], libc::SIGKILL) };
     assert!(wait_timeout(&mut child, Duration::from_secs(30)).success());
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut child.stdout.take().unwrap(), &mut text).unwrap();
     let s = summary(&dir);
     assert_eq!(s["faults"]["respawns"], 1);
     assert_eq!(s["faults"]["rejoins"], 1);
     assert_eq!(s["live_at_end"], 10);
+    // Counted as what it was: a death noticed (with its detection time), no kill.
+    assert_eq!(
+        (s["faults"]["kills"].as_u64(), s["faults"]["died"].as_u64()),
+        (Some(0), Some(1))
+    );
+    assert!(s["faults"]["detection_ms_p50"].as_f64().unwrap() > 0.0);
+    assert!(
+        text.contains("1 left the roster: 1 died (noticed after p50"),
+        "{text}"
+    );
+    // The console and the events name the new process.
+    let new_pid = json(&dir.join("pids.json"))["agents"]["2"]
+        .as_i64()
+        .unwrap();
+    assert_ne!(new_pid, i64::from(pids[1 + 2]));
+    assert!(err.contains("a new process starts in 0.20 s"), "{err}");
+    assert!(
+        err.contains(&format!("agent 2 runs again as pid {new_pid}")),
+        "{err}"
+    );
     let ev = events(&dir);
+    let respawn = ev.iter().find(|e| e["event"] == "respawn").unwrap();
+    assert_eq!(
+        respawn["pid"].as_i64(),
+        Some(new_pid),
+        "the new agent's pid"
+    );
     let left = ev
         .iter()
         .find(|e| e["event"] == "roster_change" && e["agent"] == 2)

@@ -285,6 +285,15 @@ fn bad_input_gets_one_line_and_exit_code_2() {
             scenario(&|t| t.replace("r = 7.5", "r = 0.0")),
             "params.r = 0",
         ),
+        // Finite, but no physical speed: its products would overflow.
+        (
+            scenario(&|t| t.replace("v_max = 4.0", "v_max = 1e308")),
+            "params.v_max = 1e308: must be in (0, 1000] m/s",
+        ),
+        (
+            scenario(&|t| t.replace("tau = 0.0", "tau = 50.0")),
+            "params.tau = 50: must be at most 1000 steps of dt = 0.02 s",
+        ),
         (
             scenario(&|t| t.replace("dt = 0.02", "dt = nan")),
             "dt = NaN",
