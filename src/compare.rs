@@ -23,6 +23,9 @@ pub struct Row {
     pub step_p999_us: Option<f64>,
     pub misses: Option<u64>,
     pub trajectory_sha256: String,
+    /// The controller and its own parameters.
+    pub controller: String,
+    pub controller_params: std::collections::BTreeMap<String, f64>,
 }
 
 impl Row {
@@ -43,6 +46,8 @@ impl Row {
             step_p999_us: step.map(|st| st.p999_us),
             misses: s.process.as_ref().map(|p| p.latency.deadline_misses),
             trajectory_sha256: s.trajectory_sha256.clone(),
+            controller: s.controller.clone(),
+            controller_params: s.controller_params.clone(),
         }
     }
 }
@@ -146,7 +151,51 @@ pub fn table(rows: &[Row]) -> String {
             r.misses.map_or("-".into(), |m| m.to_string()),
         );
     }
+    let differ: Vec<String> = rows[1..]
+        .iter()
+        .filter_map(|r| law_difference(r, first).map(|d| format!("  {:<w$}  {d}", r.label)))
+        .collect();
+    if !differ.is_empty() {
+        let _ = writeln!(out, "controller differences from {}:", first.label);
+        for line in differ {
+            let _ = writeln!(out, "{line}");
+        }
+    }
     out
+}
+
+/// How run `r`'s controller or its parameters differ from `first`'s, if they do.
+fn law_difference(r: &Row, first: &Row) -> Option<String> {
+    if r.controller != first.controller {
+        return Some(format!(
+            "controller {} (reference {})",
+            r.controller, first.controller
+        ));
+    }
+    let names: std::collections::BTreeSet<&String> = r
+        .controller_params
+        .keys()
+        .chain(first.controller_params.keys())
+        .collect();
+    let show = |v: Option<&f64>| v.map_or("unset".to_string(), |v| v.to_string());
+    let diffs: Vec<String> = names
+        .into_iter()
+        .filter(|n| r.controller_params.get(*n) != first.controller_params.get(*n))
+        .map(|n| {
+            format!(
+                "controller.{n} = {} (reference {})",
+                show(r.controller_params.get(n)),
+                show(first.controller_params.get(n))
+            )
+        })
+        .collect();
+    (!diffs.is_empty()).then(|| diffs.join(", "))
+}
+
+/// `gain=2;k=1`: a controller's parameters in one CSV field.
+fn params_field(p: &std::collections::BTreeMap<String, f64>) -> String {
+    let parts: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    parts.join(";")
 }
 
 /// `compare.csv`: one row per run.
@@ -165,6 +214,8 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
         "step_p999_us",
         "deadline_misses",
         "trajectory_sha256",
+        "controller",
+        "controller_params",
     ])?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
     for (r, d) in rows.iter().zip(dirs) {
@@ -181,6 +232,8 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
             opt(r.step_p999_us),
             r.misses.map_or(String::new(), |m| m.to_string()),
             r.trajectory_sha256.clone(),
+            r.controller.clone(),
+            params_field(&r.controller_params),
         ])?;
     }
     w.flush()?;

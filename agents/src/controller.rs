@@ -59,23 +59,87 @@ pub trait Controller: Send {
     fn control(&mut self, params: &AgentParams, perception: &Perception<'_>) -> DVec3;
 }
 
+/// A number a controller takes from the scenario's `[controller]` table (and each
+/// `[[agent]]`'s `controller` table), with its default and accepted range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParamSpec {
+    pub name: &'static str,
+    pub default: f64,
+    /// The accepted range, both ends included.
+    pub min: f64,
+    pub max: f64,
+    /// What it does, for `scenario show` and errors.
+    pub about: &'static str,
+}
+
+/// One agent's controller parameters, by name: every declared one, the defaults
+/// overlaid with the scenario's values.
+pub type ControllerParams = std::collections::BTreeMap<String, f64>;
+
+/// A controller parameter the scenario got wrong.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("controller `{controller}` has no parameter `{name}` ({declared})")]
+    Unknown {
+        controller: String,
+        name: String,
+        declared: String,
+    },
+    #[error("{name} = {value}: must be in [{min}, {max}]")]
+    OutOfRange {
+        name: String,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+}
+
+type Make = dyn Fn(u32, &ControllerParams) -> Box<dyn Controller> + Send + Sync;
+
 /// Makes the controller of each agent: `make(id)` is called once per agent by the
 /// in-process engine, and twice by each agent process: its own controller, and a
 /// stand-in for the one rehearsal step before the run, dropped after it.
+///
+/// A law may declare parameters of its own ([`ControllerFactory::with_params`]): the
+/// scenario sets them, the command line checks them, sweeps vary them, and every run
+/// records them. It may also declare which of `[params]` it reads
+/// ([`ControllerFactory::reads`]), so that a sweep of one it ignores is refused.
 #[derive(Clone)]
 pub struct ControllerFactory {
     name: String,
-    make: Arc<dyn Fn(u32) -> Box<dyn Controller> + Send + Sync>,
+    specs: Vec<ParamSpec>,
+    reads: Option<Vec<&'static str>>,
+    make: Arc<Make>,
 }
 
 impl ControllerFactory {
     /// A factory from a constructor; the name is that of agent 0's controller.
     pub fn new(make: impl Fn(u32) -> Box<dyn Controller> + Send + Sync + 'static) -> Self {
-        let name = make(0).name().to_string();
+        Self::with_params(&[], move |id, _| make(id))
+    }
+
+    /// A factory of a law with parameters of its own: `make(id, params)` gets agent
+    /// `id`'s values of every parameter in `specs`.
+    pub fn with_params(
+        specs: &[ParamSpec],
+        make: impl Fn(u32, &ControllerParams) -> Box<dyn Controller> + Send + Sync + 'static,
+    ) -> Self {
+        let specs = specs.to_vec();
+        let defaults = defaults(&specs);
+        let name = make(0, &defaults).name().to_string();
         ControllerFactory {
             name,
+            specs,
+            reads: None,
             make: Arc::new(make),
         }
+    }
+
+    /// Declares which fields of `[params]` the law reads (by default: every one). The
+    /// fields of the model itself (`tau`, `v_max`, `r` for the metrics) are always read.
+    pub fn reads(mut self, fields: &[&'static str]) -> Self {
+        self.reads = Some(fields.to_vec());
+        self
     }
 
     /// Every agent gets a copy of `controller` (for a law without state, or whose
@@ -88,10 +152,81 @@ impl ControllerFactory {
         &self.name
     }
 
-    /// Agent `id`'s controller.
-    pub fn make(&self, id: u32) -> Box<dyn Controller> {
-        (self.make)(id)
+    /// The parameters the law declares.
+    pub fn specs(&self) -> &[ParamSpec] {
+        &self.specs
     }
+
+    /// Whether the law reads field `field` of `[params]` (true when it did not say).
+    pub fn reads_param(&self, field: &str) -> bool {
+        MODEL_PARAMS.contains(&field) || self.reads.as_ref().is_none_or(|r| r.contains(&field))
+    }
+
+    /// The `[params]` fields the law declared it reads, if it did.
+    pub fn declared_reads(&self) -> Option<&[&'static str]> {
+        self.reads.as_deref()
+    }
+
+    /// Checks a `[controller]` table (its fields named `prefix.NAME` in errors): every
+    /// name declared, every value in its range.
+    pub fn check(&self, values: &ControllerParams, prefix: &str) -> Result<(), ParamError> {
+        for (name, &value) in values {
+            let Some(spec) = self.specs.iter().find(|s| s.name == name) else {
+                let declared = if self.specs.is_empty() {
+                    "it declares none".to_string()
+                } else {
+                    let names: Vec<&str> = self.specs.iter().map(|s| s.name).collect();
+                    format!("it declares {}", names.join(", "))
+                };
+                return Err(ParamError::Unknown {
+                    controller: self.name.clone(),
+                    name: format!("{prefix}.{name}"),
+                    declared,
+                });
+            };
+            if !(value.is_finite() && spec.min <= value && value <= spec.max) {
+                return Err(ParamError::OutOfRange {
+                    name: format!("{prefix}.{name}"),
+                    value,
+                    min: spec.min,
+                    max: spec.max,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// `values` with every declared parameter it lacks at its default.
+    pub fn resolve(&self, values: &ControllerParams) -> ControllerParams {
+        let mut all = defaults(&self.specs);
+        all.extend(values.iter().map(|(k, v)| (k.clone(), *v)));
+        all
+    }
+
+    /// Agent `id`'s controller, every parameter at its default.
+    pub fn make(&self, id: u32) -> Box<dyn Controller> {
+        (self.make)(id, &defaults(&self.specs))
+    }
+
+    /// Agent `id`'s controller with its parameters `values` (those it lacks at their
+    /// defaults).
+    pub fn make_with(&self, id: u32, values: &ControllerParams) -> Box<dyn Controller> {
+        (self.make)(id, &self.resolve(values))
+    }
+}
+
+/// The `[params]` fields the model itself reads, whatever the law: the delay, the
+/// velocity bound of the integration, and the radius of the metrics' neighbourhoods.
+pub const MODEL_PARAMS: [&str; 3] = ["tau", "v_max", "r"];
+
+/// The built-in law's `[params]` fields.
+pub const FLOCKING_READS: [&str; 6] = ["r", "delta", "theta", "t_ph", "v_max", "u_max"];
+
+fn defaults(specs: &[ParamSpec]) -> ControllerParams {
+    specs
+        .iter()
+        .map(|s| (s.name.to_string(), s.default))
+        .collect()
 }
 
 impl std::fmt::Debug for ControllerFactory {

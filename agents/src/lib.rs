@@ -24,7 +24,10 @@ pub mod sample;
 pub mod sat;
 
 pub use agent::{Agent, Kinematics, StepContext};
-pub use controller::{Controller, ControllerFactory, Flocking, Observed, Perception};
+pub use controller::{
+    Controller, ControllerFactory, ControllerParams, Flocking, Observed, ParamError, ParamSpec,
+    Perception, FLOCKING_READS, MODEL_PARAMS,
+};
 pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SnapshotRow, StepView, SwarmQueues};
 pub use glam::DVec3;
 pub use noise::{NoiseSchedule, SeedStream, Sine};

@@ -220,6 +220,7 @@ impl RunWriter {
             scenario: s.name.clone(),
             engine: end.engine,
             controller: end.controller,
+            controller_params: s.controller.clone(),
             completed: end.completed,
             agents: s.agents,
             steps: s.steps(),

@@ -24,6 +24,9 @@ pub struct Summary {
     pub engine: String,
     /// The controller's name ([`swarmrt_agents::Controller::name`]).
     pub controller: String,
+    /// The controller's own parameters, resolved (the scenario's `[controller]`).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub controller_params: std::collections::BTreeMap<String, f64>,
     /// False when the run was interrupted (Ctrl-C) or lost its clock.
     pub completed: bool,
     pub agents: usize,
@@ -144,6 +147,7 @@ pub fn recover_summary(
         scenario: scenario.name.clone(),
         engine: engine.to_string(),
         controller: controller.to_string(),
+        controller_params: scenario.controller.clone(),
         completed: false,
         agents: scenario.agents,
         steps: scenario.steps(),

@@ -174,11 +174,13 @@ fn rehearsed_core(
     cfg.token = token().unwrap_or(0);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
     let hash = scenario.hash();
-    let core = AgentCore::<ShellTick>::new(scenario, hash, initial, controllers.make(id), cfg);
+    let params = scenario.controller_values(id as usize);
+    let law = controllers.make_with(id, &params);
+    let core = AgentCore::<ShellTick>::new(scenario, hash, initial, law, cfg);
     trim_startup_memory();
     // After the trim: it pages the step loop's code back in, and only that.
     let entries = ShellTick::Rehearsal(core.rehearsal_entries());
-    core.rehearse(entries, controllers.make(id).as_mut());
+    core.rehearse(entries, controllers.make_with(id, &params).as_mut());
     Ok(core)
 }
 

@@ -62,7 +62,9 @@ impl Engine {
         controller: &ControllerFactory,
     ) -> Self {
         let n = scenario.agents;
-        let controllers = (0..n as u32).map(|i| controller.make(i)).collect();
+        let controllers = (0..n as u32)
+            .map(|i| controller.make_with(i, &scenario.controller_values(i as usize)))
+            .collect();
         let params: Vec<AgentParams> = scenario.agent_params();
         let agents = params
             .iter()
@@ -294,7 +296,7 @@ fn simulate_into(
 
 /// The paper's controller, for every agent.
 pub fn default_controller() -> ControllerFactory {
-    ControllerFactory::of(Flocking)
+    ControllerFactory::of(Flocking).reads(&swarmrt_agents::FLOCKING_READS)
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 //! with the accepted range in every message, and written back fully resolved into the
 //! run directory so that `swarmrt simulate RUN/scenario.toml` reruns the same run.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -32,6 +33,11 @@ pub struct Scenario {
     pub reading: Reading,
     /// Parameters of every agent unless an `[[agent]]` entry overrides them.
     pub params: AgentParams,
+    /// The controller's own parameters (what it declares; see
+    /// `swarmrt_agents::ParamSpec`), for every agent unless an `[[agent]]` entry
+    /// overrides them. Checked against the controller by the command line.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub controller: BTreeMap<String, f64>,
     /// Perception noise; absent means none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise: Option<NoiseSchedule>,
@@ -100,6 +106,9 @@ pub struct AgentOverride {
     pub v_max: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub u_max: Option<f64>,
+    /// Controller parameters of this agent, over the scenario's `[controller]`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub controller: BTreeMap<String, f64>,
 }
 
 /// SIGKILL agent `agent` at sim time `at` (s): it leaves the roster from the step
@@ -204,6 +213,7 @@ impl Scenario {
                 tau: if perturbed { 0.4 } else { 0.0 },
                 ..AgentParams::PAPER_FDA
             },
+            controller: BTreeMap::new(),
             noise: perturbed.then_some(NoiseSchedule::PAPER),
             init: Init::default(),
             overrides: Vec::new(),
@@ -285,6 +295,17 @@ impl Scenario {
     /// K = round(T / dt).
     pub fn steps(&self) -> u64 {
         (self.duration / self.dt).round() as u64
+    }
+
+    /// Agent `id`'s controller parameters as the scenario sets them: `[controller]`,
+    /// then its `[[agent]]` entry's `controller` over it (the controller fills in the
+    /// defaults of the rest).
+    pub fn controller_values(&self, id: usize) -> BTreeMap<String, f64> {
+        let mut values = self.controller.clone();
+        for o in self.overrides.iter().filter(|o| o.id == id) {
+            values.extend(o.controller.iter().map(|(k, v)| (k.clone(), *v)));
+        }
+        values
     }
 
     /// The parameters of every agent, overrides applied.

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
+use swarmrt_agents::{ControllerFactory, ParamError};
 use swarmrt_protocol::StallPolicy;
 use swarmrt_record::default_run_dir;
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
@@ -313,4 +314,31 @@ pub fn budget(ms: Option<f64>, scenario: &Scenario) -> Result<Option<Duration>, 
         ));
     }
     Ok(Some(Duration::from_secs_f64(ms / 1e3)))
+}
+
+/// `scenario` checked against the parameters `controller` declares (`[controller]` and
+/// each `[[agent]]`'s `controller` table), with every one it does not set at its
+/// default: what every process of a run reads, and what the run records.
+pub fn with_controller(
+    mut scenario: Scenario,
+    controller: &ControllerFactory,
+) -> Result<Scenario, InputError> {
+    let input = |e: ParamError| match e {
+        ParamError::OutOfRange {
+            name,
+            value,
+            min,
+            max,
+        } => InputError::range(name, value, format!("must be in [{min}, {max}]")),
+        other => InputError::Other(other.to_string()),
+    };
+    controller
+        .check(&scenario.controller, "controller")
+        .map_err(input)?;
+    for o in &scenario.overrides {
+        let prefix = format!("agent[id = {}].controller", o.id);
+        controller.check(&o.controller, &prefix).map_err(input)?;
+    }
+    scenario.controller = controller.resolve(&scenario.controller);
+    Ok(scenario)
 }

@@ -109,7 +109,7 @@ pub fn execute_agent(
     controller: &ControllerFactory,
     supervised: bool,
 ) -> Result<AgentExit> {
-    let scenario = launch.scenario.resolve()?;
+    let scenario = super::with_controller(launch.scenario.resolve()?, controller)?;
     let opts = &launch.options;
     if !supervised {
         // Its supervisor checked already (once for the run, not once per agent).

@@ -5,8 +5,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use crate::args::{
-    budget, budget_arg, execute_clock, execute_launched, parse_ids, seconds_arg, AgentArgs,
-    BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
+    budget, budget_arg, execute_clock, execute_launched, parse_ids, seconds_arg, with_controller,
+    AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
 };
 use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
@@ -281,7 +281,10 @@ fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
                         println!("{name:<20} {about}");
                     }
                 }
-                ScenarioAction::Show { name } => print!("{}", Scenario::load(&name)?.to_toml()),
+                ScenarioAction::Show { name } => {
+                    let scenario = with_controller(Scenario::load(&name)?, controller)?;
+                    print!("{}", scenario.to_toml())
+                }
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -313,6 +316,7 @@ fn out_dir(out: &std::path::Path, force: bool) -> Result<()> {
 
 fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
+    let scenario = with_controller(scenario, controller)?;
     let started = Instant::now();
     let threads = args.threads.map(usize::from);
     if args.no_plots {
@@ -366,7 +370,7 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let sweep = crate::sweep::Sweep::load(&args.spec)?;
+    let sweep = crate::sweep::Sweep::load(&args.spec, controller)?;
     let (out, threads) = args.output.resolve(&format!("sweep-{}", sweep.spec.name))?;
     let runs = sweep.cells.len() as u64 * sweep.spec.seeds;
     println!(

@@ -62,6 +62,7 @@ pub(super) struct RunArgs {
 
 pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
+    let scenario = crate::args::with_controller(scenario, controller)?;
     let mode = Mode::from(args.mode);
     let started = Instant::now();
     let mut opts = RunOptions::new(mode, &dir, &std::env::current_exe()?);

@@ -50,6 +50,10 @@ pub fn apply(s: &Scenario, param: &str, v: &Value) -> Result<Scenario, String> {
         ("base", Value::Text(name)) => {
             let mut b = Scenario::load(name).map_err(|e| e.to_string())?;
             b.seed = s.seed;
+            // The controller's parameters are the sweep's, not the base's.
+            if b.controller.is_empty() {
+                b.controller = s.controller.clone();
+            }
             b
         }
         ("reading", Value::Text(name)) => {

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::Deserialize;
+use swarmrt_agents::ControllerFactory;
 use swarmrt_scenario::{InputError, Scenario};
 
 use super::params::{apply, known_params, leaf};
@@ -153,8 +154,8 @@ fn err(field: impl Into<String>, value: impl ToString, expected: impl Into<Strin
 }
 
 impl Sweep {
-    /// Reads a spec file, or a built-in spec by name.
-    pub fn load(spec: &str) -> Result<Sweep, InputError> {
+    /// Reads a spec file, or a built-in spec by name, for a sweep of `controller`.
+    pub fn load(spec: &str, controller: &ControllerFactory) -> Result<Sweep, InputError> {
         let text = match super::builtin(spec) {
             Some(text) => text.to_string(),
             None if Path::new(spec).is_file() => {
@@ -171,20 +172,25 @@ impl Sweep {
                 )));
             }
         };
-        Self::from_toml(&text, spec)
+        Self::from_toml(&text, spec, controller)
     }
 
     /// Parses and expands a spec; `label` names it in errors.
-    pub fn from_toml(text: &str, label: &str) -> Result<Sweep, InputError> {
+    pub fn from_toml(
+        text: &str,
+        label: &str,
+        controller: &ControllerFactory,
+    ) -> Result<Sweep, InputError> {
         let spec: SweepSpec = toml::from_str(text).map_err(|e| InputError::Parse {
             file: label.to_string(),
             message: e.message().to_string(),
         })?;
-        Self::expand(spec)
+        Self::expand(spec, controller)
     }
 
-    /// Checks the spec and builds every cell.
-    pub fn expand(spec: SweepSpec) -> Result<Sweep, InputError> {
+    /// Checks the spec against `controller` (an axis of a parameter it neither
+    /// declares nor reads is refused) and builds every cell.
+    pub fn expand(spec: SweepSpec, controller: &ControllerFactory) -> Result<Sweep, InputError> {
         if !(1..=3).contains(&spec.axes.len()) {
             return Err(err(
                 "axis",
@@ -196,16 +202,25 @@ impl Sweep {
             return Err(err("seeds", spec.seeds, "must be in 1..=10000"));
         }
         check_metrics(&spec)?;
-        let base = Scenario::load(&spec.base)?;
+        let base = crate::args::with_controller(Scenario::load(&spec.base)?, controller)?;
         let axes = spec
             .axes
             .iter()
             .enumerate()
-            .map(|(i, a)| resolve_axis(i, a, &base))
+            .map(|(i, a)| {
+                let axis = resolve_axis(i, a, &base)?;
+                check_read(i, &a.param, controller)?;
+                Ok(axis)
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let mut cells = Vec::new();
         for index in combinations(&axes) {
-            cells.push(cell(&spec, &base, &axes, index)?);
+            let c = cell(&spec, &base, &axes, index)?;
+            let values = c.scenario.controller.clone();
+            controller
+                .check(&values, "controller")
+                .map_err(|e| InputError::Other(format!("{}: {e}", axis_names(&axes))))?;
+            cells.push(c);
         }
         Ok(Sweep { spec, axes, cells })
     }
@@ -274,6 +289,45 @@ fn combinations(axes: &[Axis]) -> Vec<Vec<usize>> {
             .collect();
     }
     out
+}
+
+/// "axis 1 (controller.gain)", for the axes of a cell.
+fn axis_names(axes: &[Axis]) -> String {
+    let names: Vec<String> = axes
+        .iter()
+        .enumerate()
+        .map(|(i, a)| format!("axis {} ({})", i + 1, a.param))
+        .collect();
+    names.join(", ")
+}
+
+/// An axis of `[params]` that the law does not read, or of a controller parameter it
+/// does not declare, would vary nothing: refused.
+fn check_read(i: usize, param: &str, controller: &ControllerFactory) -> Result<(), InputError> {
+    let field = format!("axis {} ({param})", i + 1);
+    let name = controller.name();
+    if let Some(p) = param.strip_prefix("controller.") {
+        if !controller.specs().iter().any(|s| s.name == p) {
+            let declared: Vec<&str> = controller.specs().iter().map(|s| s.name).collect();
+            let declared = if declared.is_empty() {
+                "it declares none".to_string()
+            } else {
+                format!("it declares {}", declared.join(", "))
+            };
+            return Err(InputError::Other(format!(
+                "{field}: controller `{name}` has no parameter `{p}` ({declared})"
+            )));
+        }
+    }
+    if let Some(p) = param.strip_prefix("params.") {
+        if !controller.reads_param(p) {
+            let reads = controller.declared_reads().unwrap_or_default().join(", ");
+            return Err(InputError::Other(format!(
+                "{field}: controller `{name}` does not read params.{p} (it reads {reads}, and the model reads tau, v_max and r), so the sweep would vary nothing"
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn resolve_axis(i: usize, a: &AxisSpec, base: &Scenario) -> Result<Axis, InputError> {
@@ -394,6 +448,10 @@ mod tests {
         )
     }
 
+    fn law() -> ControllerFactory {
+        swarmrt_runtime::engine::default_controller()
+    }
+
     #[test]
     fn axis_values_reach_the_resolved_scenarios() {
         let text = spec(
@@ -402,7 +460,7 @@ mod tests {
              [[axis]]\nparam = \"reading\"\nvalues = [\"default\", \"both\"]\n\
              [set]\nduration = 1.0\nagents = 4\n",
         );
-        let s = Sweep::from_toml(&text, "t").unwrap();
+        let s = Sweep::from_toml(&text, "t", &law()).unwrap();
         assert_eq!(s.cells.len(), 4 * 2 * 2);
         let taus: Vec<f64> = s.axes[0].values.iter().filter_map(Value::num).collect();
         assert_eq!(
@@ -434,7 +492,7 @@ mod tests {
              [[axis]]\nparam = \"base\"\nvalues = [\"nominal-fda\", \"perturbed-fda\"]\n\
              [reference]\nlabel = \"reactive\"\nset = { \"params.theta\" = 0.0 }\n",
         );
-        let s = Sweep::from_toml(&text, "t").unwrap();
+        let s = Sweep::from_toml(&text, "t", &law()).unwrap();
         // The base is chosen first, then theta is applied to it.
         assert_eq!(s.cells[0].scenario.params.theta, 0.5);
         assert!(s.cells[0].scenario.noise.is_none());
@@ -483,18 +541,21 @@ mod tests {
             ),
         ];
         for (axis, field, needle) in cases {
-            let e = Sweep::from_toml(&spec(&format!("[[axis]]\n{axis}\n")), "t")
+            let e = Sweep::from_toml(&spec(&format!("[[axis]]\n{axis}\n")), "t", &law())
                 .unwrap_err()
                 .to_string();
             assert!(e.contains(field) && e.contains(needle), "{axis}: {e}");
             assert_eq!(e.lines().count(), 1, "{e}");
         }
-        let e = Sweep::from_toml(&spec(""), "t").unwrap_err().to_string();
+        let e = Sweep::from_toml(&spec(""), "t", &law())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("1 to 3 [[axis]]"), "{e}");
         let e = Sweep::from_toml(
             &spec("[[axis]]\nparam = \"params.tau\"\nvalues = [0]\n")
                 .replace("path_length", "path_length_diff"),
             "t",
+            &law(),
         )
         .unwrap_err()
         .to_string();

@@ -7,19 +7,20 @@ use crate::common::*;
 use std::path::PathBuf;
 use std::process::Command;
 
-fn example() -> PathBuf {
+fn example(name: &str) -> PathBuf {
     // cargo builds examples next to the binaries for `cargo test`.
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_swarmrt"));
-    bin.parent()
-        .unwrap()
-        .join("examples")
-        .join("custom_controller")
+    bin.parent().unwrap().join("examples").join(name)
+}
+
+fn run_named(name: &str, args: &[&str]) -> std::process::Output {
+    let exe = example(name);
+    assert!(exe.is_file(), "example not built at {}", exe.display());
+    Command::new(&exe).args(args).output().unwrap()
 }
 
 fn run_example(args: &[&str]) -> std::process::Output {
-    let exe = example();
-    assert!(exe.is_file(), "example not built at {}", exe.display());
-    Command::new(&exe).args(args).output().unwrap()
+    run_named("custom_controller", args)
 }
 
 #[test]
@@ -79,4 +80,160 @@ fn a_stateful_custom_controller_runs_alike_in_every_mode() {
         "{}",
         stderr(&o)
     );
+}
+
+/// `consensus ARGS`: the example law with a parameter of its own (examples/consensus.rs).
+fn consensus(args: &[&str]) -> std::process::Output {
+    run_named("consensus", args)
+}
+
+/// nominal-fda for 2 s as the consensus law sees it, with `[controller]` gain = `gain`
+/// and agent 3's own gain 0, written to `dir/NAME.toml`.
+fn consensus_scenario(tmp: &tempfile::TempDir, name: &str, gain: f64) -> String {
+    let o = consensus(&["scenario", "show", "nominal-fda"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o)
+        .replace("duration = 25.0", "duration = 2.0")
+        .replace("gain = 1.0", &format!("gain = {gain:?}"))
+        + "\n[[agent]]\nid = 3\ncontroller = { gain = 0.0 }\n";
+    let path = out(tmp, &format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+#[test]
+fn a_law_with_its_own_parameter_gets_it_in_every_mode_and_records_it() {
+    let tmp = tempdir();
+    let file = consensus_scenario(&tmp, "gain2", 2.0);
+    let dir = |n: &str| out(&tmp, n).to_str().unwrap().to_string();
+    let o = consensus(&["simulate", &file, "--no-plots", "--out", &dir("sim")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sim = summary(&out(&tmp, "sim"));
+    assert_eq!(sim["controller"], "consensus");
+    assert_eq!(sim["controller_params"]["gain"], 2.0);
+    for mode in ["lockstep", "fast"] {
+        let name = unique("gain");
+        let o = consensus(&[
+            "run",
+            &file,
+            "--mode",
+            mode,
+            "--quiet",
+            "--no-plots",
+            "--run",
+            &name,
+            "--out",
+            &dir(mode),
+        ]);
+        assert!(o.status.success(), "{mode}: {}", stderr(&o));
+        let s = summary(&out(&tmp, mode));
+        assert_eq!(
+            s["trajectory_sha256"], sim["trajectory_sha256"],
+            "{mode}: every agent process got its gain (agent 3 its own)"
+        );
+        assert_clean(&out(&tmp, mode), &name);
+    }
+    // The gain matters, and compare says which runs differ in it.
+    let other = consensus_scenario(&tmp, "gain1", 1.0);
+    let o = consensus(&["simulate", &other, "--no-plots", "--out", &dir("sim1")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_ne!(
+        summary(&out(&tmp, "sim1"))["trajectory_sha256"],
+        sim["trajectory_sha256"]
+    );
+    let o = consensus(&["compare", &dir("sim"), &dir("sim1"), "--out", &dir("cmp")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("controller.gain = 1 (reference 2)"),
+        "{}",
+        stdout(&o)
+    );
+}
+
+#[test]
+fn a_sweep_varies_the_laws_parameter_and_refuses_one_it_ignores() {
+    let tmp = tempdir();
+    let spec = |axis: &str| {
+        let path = out(&tmp, &format!("{}.toml", unique("sweep")));
+        std::fs::write(
+            &path,
+            format!(
+                "name = \"g\"\nbase = \"nominal-fda\"\nseeds = 1\nmetrics = [\"path_length\"]\n\n[[axis]]\n{axis}\n"
+            ),
+        )
+        .unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let d = out(&tmp, "gains");
+    let o = consensus(&[
+        "sweep",
+        &spec("param = \"controller.gain\"\nvalues = [0.5, 4.0]"),
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
+    let lengths: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(lengths.len(), 2, "{csv}");
+    assert_ne!(
+        lengths[0].split(',').next_back(),
+        lengths[1].split(',').next_back(),
+        "{csv}"
+    );
+    for (axis, says) in [
+        (
+            "param = \"params.theta\"\nvalues = [0.0, 0.8]",
+            "axis 1 (params.theta): controller `consensus` does not read params.theta",
+        ),
+        (
+            "param = \"controller.gian\"\nvalues = [1.0]",
+            "axis 1 (controller.gian): controller `consensus` has no parameter `gian` (it declares gain)",
+        ),
+        (
+            "param = \"controller.gain\"\nvalues = [50.0]",
+            "controller.gain = 50: must be in [0, 20]",
+        ),
+    ] {
+        let o = consensus(&["sweep", &spec(axis), "--out", out(&tmp, &unique("x")).to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+        assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+    }
+}
+
+#[test]
+fn a_bad_controller_parameter_gets_one_line_naming_it_and_its_range() {
+    let tmp = tempdir();
+    for (edit, says) in [
+        (
+            ("gain = 1.0", "gain = 25.0"),
+            "controller.gain = 25: must be in [0, 20]",
+        ),
+        (
+            ("gain = 1.0", "gian = 1.0"),
+            "controller `consensus` has no parameter `controller.gian` (it declares gain)",
+        ),
+        (
+            ("gain = 0.0 }", "gain = -1.0 }"),
+            "agent[id = 3].controller.gain = -1: must be in [0, 20]",
+        ),
+    ] {
+        let path = consensus_scenario(&tmp, &unique("bad"), 1.0);
+        let text = std::fs::read_to_string(&path)
+            .unwrap()
+            .replace(edit.0, edit.1);
+        std::fs::write(&path, text).unwrap();
+        let d = out(&tmp, &unique("x"));
+        let o = consensus(&["simulate", &path, "--out", d.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+        assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+        assert!(!d.exists(), "nothing is created");
+    }
+    // The paper's law declares no parameter of its own.
+    let path = consensus_scenario(&tmp, "for-flocking", 1.0);
+    let o = run(&["simulate", &path, "--out", out(&tmp, "f").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o)
+        .contains("controller `flocking` has no parameter `controller.gain` (it declares none)"));
 }
