@@ -91,3 +91,69 @@ fn compare_refuses_one_run_and_a_missing_one_in_one_line() {
     assert!(stderr(&o).contains("nope/summary.json"), "{}", stderr(&o));
     assert!(!cmp.exists(), "nothing written for a bad input");
 }
+
+/// `compare` as a gate: two clean realtime runs pass, a run with a slow agent fails
+/// `misses > 20` (exit 1, one line per broken threshold), `--json` has the rows and
+/// what broke, and runs of another length are refused unless `--force`.
+#[test]
+fn compare_gates_a_slow_run_and_refuses_unlike_runs() {
+    let tmp = tempdir();
+    let dir = |n: &str| out(&tmp, n).to_str().unwrap().to_string();
+    for (name, extra) in [
+        ("clean1", vec!["--duration", "2"]),
+        ("clean2", vec!["--duration", "2"]),
+        ("slow", vec!["--duration", "2", "--slow", "4@0.5s:1s:30"]),
+        ("short", vec!["--duration", "1"]),
+    ] {
+        let mut a = vec!["nominal-fda"];
+        a.extend(extra);
+        let (o, _, name) = run_to_end(&tmp, name, &a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        // run_to_end names the directory after the run: give it the short name.
+        std::fs::rename(out(&tmp, &name), out(&tmp, name.split('-').next().unwrap())).unwrap();
+    }
+    let gate = ["--fail-if", "misses > 20"];
+    let cmp = |runs: &[&str], extra: &[&str]| {
+        let mut a = vec!["compare".to_string()];
+        a.extend(runs.iter().map(|r| dir(r)));
+        a.extend(["--out".to_string(), dir(&unique("cmp"))]);
+        a.extend(extra.iter().map(|s| s.to_string()));
+        run(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let o = cmp(&["clean1", "clean2"], &gate);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    let o = cmp(&["clean1", "slow"], &gate);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("slow: fails `misses > 20`: misses = "),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(stdout(&o).contains("p99 ×"), "{}", stdout(&o));
+    let o = cmp(&["clean1", "slow"], &[&gate[..], &["--json"]].concat());
+    assert_eq!(o.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["rows"].as_array().unwrap().len(), 2);
+    assert_eq!(v["broken"][0]["run"], "slow");
+    assert!(v["rows"][1]["misses"].as_u64().unwrap() > 20);
+    // Another length: refused, or compared with a warning under --force.
+    let o = cmp(&["clean1", "short"], &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("short differs in duration (s) from clean1: 1 against 2"),
+        "{}",
+        stderr(&o)
+    );
+    let o = cmp(&["clean1", "short"], &["--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("warning: short differs in duration"));
+    // A threshold that is not one.
+    let o = cmp(&["clean1", "clean2"], &["--fail-if", "p99 > 2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("expected METRIC OP VALUE"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -1,5 +1,7 @@
 //! `swarmrt compare RUN_DIR...`: what differs between runs, as a table (printed, and
-//! `compare.csv`) and as overlaid figures.
+//! `compare.csv`, or JSON) and as overlaid figures; with `--fail-if`, a gate ([`gate`]).
+
+pub mod gate;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -9,11 +11,18 @@ use swarmrt_record::{read_summary, Summary};
 use swarmrt_scenario::InputError;
 
 /// One run's row of the comparison.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Row {
     pub label: String,
+    pub scenario: String,
     pub engine: String,
     pub agents: usize,
+    /// K · dt: the run's planned length (s).
+    pub duration_s: f64,
+    pub dt: f64,
+    /// The deadline budget of a realtime run (µs).
+    pub budget_us: Option<f64>,
+    pub wall_s: Option<f64>,
     pub path_length: f64,
     pub final_gamma: Option<f64>,
     pub gamma_last5s_mean: Option<f64>,
@@ -22,6 +31,10 @@ pub struct Row {
     pub step_p99_us: Option<f64>,
     pub step_p999_us: Option<f64>,
     pub misses: Option<u64>,
+    pub stale: Option<u64>,
+    pub tick_jitter_p99_us: Option<f64>,
+    pub deaths: Option<u64>,
+    pub rows_lost: Option<u64>,
     pub trajectory_sha256: String,
     /// The controller and its own parameters.
     pub controller: String,
@@ -30,21 +43,31 @@ pub struct Row {
 
 impl Row {
     fn of(label: String, s: &Summary) -> Row {
-        let step = s
-            .process
-            .as_ref()
-            .and_then(|p| p.latency.stages.get("step"));
+        let p = s.process.as_ref();
+        let stage = |name: &str| p.and_then(|p| p.latency.stages.get(name));
+        let step = stage("step");
         Row {
             label,
+            scenario: s.scenario.clone(),
             engine: s.engine.clone(),
             agents: s.agents,
+            duration_s: s.steps as f64 * s.dt,
+            dt: s.dt,
+            budget_us: p
+                .filter(|p| p.mode == swarmrt_scenario::Mode::Realtime)
+                .map(|p| p.latency.budget_us),
+            wall_s: p.map(|p| p.wall_s),
             path_length: s.outcome.path_length,
             final_gamma: s.outcome.final_gamma,
             gamma_last5s_mean: s.outcome.gamma_last5s_mean,
             step_p50_us: step.map(|st| st.p50_us),
             step_p99_us: step.map(|st| st.p99_us),
             step_p999_us: step.map(|st| st.p999_us),
-            misses: s.process.as_ref().map(|p| p.latency.deadline_misses),
+            misses: p.map(|p| p.latency.deadline_misses),
+            stale: p.map(|p| p.latency.stale_samples),
+            tick_jitter_p99_us: stage("tick_jitter").map(|st| st.p99_us),
+            deaths: p.map(|p| p.faults.deaths),
+            rows_lost: p.map(|p| p.faults.rows_lost),
             trajectory_sha256: s.trajectory_sha256.clone(),
             controller: s.controller.clone(),
             controller_params: s.controller_params.clone(),
@@ -90,6 +113,18 @@ pub fn rows(dirs: &[PathBuf]) -> Result<Vec<Row>> {
         .collect()
 }
 
+fn count(v: Option<u64>) -> String {
+    v.map_or("-".into(), |m| m.to_string())
+}
+
+/// `v / reference` as `1.23x`, or `-`.
+fn ratio(v: Option<f64>, reference: Option<f64>) -> String {
+    match (v, reference) {
+        (Some(v), Some(r)) if r > 0.0 => format!("{:.2}x", v / r),
+        _ => "-".into(),
+    }
+}
+
 fn num(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |x| format!("{x:.digits$}"))
 }
@@ -111,10 +146,11 @@ pub fn table(rows: &[Row]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<w$}  {:<13} {:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>7}  trajectory",
+        "{:<w$}  {:<13} {:>4} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>7} {:>9} {:>9} {:>7} {:>6} {:>6}  trajectory",
         "run",
         "engine",
         "N",
+        "T (s)",
         "S (m)",
         "ΔS",
         "gamma",
@@ -122,8 +158,12 @@ pub fn table(rows: &[Row]) -> String {
         "last 5 s",
         "p50 µs",
         "p99 µs",
+        "p99 ×",
         "p99.9 µs",
-        "misses"
+        "jit99 µs",
+        "misses",
+        "stale",
+        "deaths"
     );
     let first = &rows[0];
     for (i, r) in rows.iter().enumerate() {
@@ -136,10 +176,11 @@ pub fn table(rows: &[Row]) -> String {
         };
         let _ = writeln!(
             out,
-            "{:<w$}  {:<13} {:>4} {:>8.3} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>7}  {same}",
+            "{:<w$}  {:<13} {:>4} {:>6} {:>8.3} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>7} {:>9} {:>9} {:>7} {:>6} {:>6}  {same}",
             r.label,
             r.engine,
             r.agents,
+            r.duration_s,
             r.path_length,
             delta(Some(r.path_length), Some(first.path_length), 3, i == 0),
             num(r.final_gamma, 4),
@@ -147,8 +188,12 @@ pub fn table(rows: &[Row]) -> String {
             num(r.gamma_last5s_mean, 4),
             num(r.step_p50_us, 1),
             num(r.step_p99_us, 1),
+            ratio(r.step_p99_us, first.step_p99_us),
             num(r.step_p999_us, 1),
-            r.misses.map_or("-".into(), |m| m.to_string()),
+            num(r.tick_jitter_p99_us, 1),
+            count(r.misses),
+            count(r.stale),
+            count(r.deaths),
         );
     }
     let differ: Vec<String> = rows[1..]
@@ -216,6 +261,12 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
         "trajectory_sha256",
         "controller",
         "controller_params",
+        "duration_s",
+        "step_p99_ratio",
+        "tick_jitter_p99_us",
+        "stale_samples",
+        "deaths",
+        "rows_lost",
     ])?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
     for (r, d) in rows.iter().zip(dirs) {
@@ -234,6 +285,15 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
             r.trajectory_sha256.clone(),
             r.controller.clone(),
             params_field(&r.controller_params),
+            r.duration_s.to_string(),
+            match (r.step_p99_us, rows[0].step_p99_us) {
+                (Some(v), Some(f)) if f > 0.0 => (v / f).to_string(),
+                _ => String::new(),
+            },
+            opt(r.tick_jitter_p99_us),
+            r.stale.map_or(String::new(), |m| m.to_string()),
+            r.deaths.map_or(String::new(), |m| m.to_string()),
+            r.rows_lost.map_or(String::new(), |m| m.to_string()),
         ])?;
     }
     w.flush()?;

@@ -1,0 +1,296 @@
+//! What lets `compare` gate a change: whether two runs are alike enough to compare, and
+//! `--fail-if` thresholds on a run against the first (the reference).
+//!
+//! A threshold is `METRIC OP VALUE`: `step.p99 > 1.10x` (more than 1.10 times the
+//! reference's), `misses > 0` (an absolute bound). Pure code: the CLI reads the runs and
+//! exits 1 if any threshold is broken.
+
+use super::Row;
+
+/// The figures a threshold can name, with their unit.
+pub const METRICS: [(&str, &str); 11] = [
+    ("step.p50", "µs"),
+    ("step.p99", "µs"),
+    ("step.p999", "µs"),
+    ("tick_jitter.p99", "µs"),
+    ("misses", ""),
+    ("stale", ""),
+    ("deaths", ""),
+    ("rows_lost", ""),
+    ("path_length", "m"),
+    ("final_gamma", ""),
+    ("wall", "s"),
+];
+
+/// A comparison of a threshold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Op {
+    Gt,
+    Ge,
+    Lt,
+    Le,
+}
+
+impl Op {
+    fn holds(self, a: f64, b: f64) -> bool {
+        match self {
+            Op::Gt => a > b,
+            Op::Ge => a >= b,
+            Op::Lt => a < b,
+            Op::Le => a <= b,
+        }
+    }
+
+    fn symbol(self) -> &'static str {
+        match self {
+            Op::Gt => ">",
+            Op::Ge => ">=",
+            Op::Lt => "<",
+            Op::Le => "<=",
+        }
+    }
+}
+
+/// `--fail-if METRIC OP VALUE`: the run fails the gate when the comparison holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Threshold {
+    pub metric: String,
+    pub op: Op,
+    pub value: f64,
+    /// `VALUEx`: a multiple of the reference's figure.
+    pub ratio: bool,
+}
+
+impl std::fmt::Display for Threshold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let x = if self.ratio { "x" } else { "" };
+        write!(f, "{} {} {}{x}", self.metric, self.op.symbol(), self.value)
+    }
+}
+
+/// Parses `METRIC OP VALUE[x]`, e.g. `step.p99 > 1.10x`; the message names what is wrong.
+pub fn parse_threshold(s: &str) -> Result<Threshold, String> {
+    let names: Vec<&str> = METRICS.iter().map(|(m, _)| *m).collect();
+    let form = || {
+        format!(
+            "`{s}`: expected METRIC OP VALUE, e.g. 'step.p99 > 1.10x' or 'misses > 0', with METRIC one of {} and OP one of > >= < <=",
+            names.join(", ")
+        )
+    };
+    let parts: Vec<&str> = s.split_whitespace().collect();
+    let [metric, op, value] = parts[..] else {
+        return Err(form());
+    };
+    if !names.contains(&metric) {
+        return Err(form());
+    }
+    let op = match op {
+        ">" => Op::Gt,
+        ">=" => Op::Ge,
+        "<" => Op::Lt,
+        "<=" => Op::Le,
+        _ => return Err(form()),
+    };
+    let (number, ratio) = match value.strip_suffix('x') {
+        Some(n) => (n, true),
+        None => (value, false),
+    };
+    let value: f64 = number
+        .parse()
+        .ok()
+        .filter(|v: &f64| v.is_finite())
+        .ok_or_else(form)?;
+    Ok(Threshold {
+        metric: metric.to_string(),
+        op,
+        value,
+        ratio,
+    })
+}
+
+/// Row `r`'s figure `metric`, if it has one (a `simulate` run has no latency).
+pub fn figure(r: &Row, metric: &str) -> Option<f64> {
+    match metric {
+        "step.p50" => r.step_p50_us,
+        "step.p99" => r.step_p99_us,
+        "step.p999" => r.step_p999_us,
+        "tick_jitter.p99" => r.tick_jitter_p99_us,
+        "misses" => r.misses.map(|m| m as f64),
+        "stale" => r.stale.map(|m| m as f64),
+        "deaths" => r.deaths.map(|m| m as f64),
+        "rows_lost" => r.rows_lost.map(|m| m as f64),
+        "path_length" => Some(r.path_length),
+        "final_gamma" => r.final_gamma,
+        "wall" => r.wall_s,
+        _ => None,
+    }
+}
+
+/// One broken threshold: which run, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Broken {
+    pub run: String,
+    pub threshold: String,
+    pub why: String,
+}
+
+/// Every run after the first against every threshold.
+pub fn check(rows: &[Row], thresholds: &[Threshold]) -> Vec<Broken> {
+    let Some((first, rest)) = rows.split_first() else {
+        return Vec::new();
+    };
+    let mut broken = Vec::new();
+    for r in rest {
+        for t in thresholds {
+            let reference = figure(first, &t.metric);
+            let Some(v) = figure(r, &t.metric) else {
+                broken.push(Broken {
+                    run: r.label.clone(),
+                    threshold: t.to_string(),
+                    why: format!("it has no {} (a run of `simulate`?)", t.metric),
+                });
+                continue;
+            };
+            let (bound, against) = if t.ratio {
+                match reference {
+                    Some(reference) => (
+                        t.value * reference,
+                        format!(" ({:.2}x the reference's {reference})", v / reference),
+                    ),
+                    None => {
+                        broken.push(Broken {
+                            run: r.label.clone(),
+                            threshold: t.to_string(),
+                            why: format!("the reference has no {}", t.metric),
+                        });
+                        continue;
+                    }
+                }
+            } else {
+                (t.value, String::new())
+            };
+            if t.op.holds(v, bound) {
+                broken.push(Broken {
+                    run: r.label.clone(),
+                    threshold: t.to_string(),
+                    why: format!("{} = {v}{against}", t.metric),
+                });
+            }
+        }
+    }
+    broken
+}
+
+/// The first way run `r` is not like `first`: another scenario, swarm size, length,
+/// step, engine or budget. Such runs compare only under `--force`.
+pub fn unlike(first: &Row, r: &Row) -> Option<String> {
+    let pairs = [
+        ("scenario", first.scenario.clone(), r.scenario.clone()),
+        ("agents", first.agents.to_string(), r.agents.to_string()),
+        (
+            "duration (s)",
+            first.duration_s.to_string(),
+            r.duration_s.to_string(),
+        ),
+        ("dt (s)", first.dt.to_string(), r.dt.to_string()),
+        ("engine", first.engine.clone(), r.engine.clone()),
+        (
+            "budget (µs)",
+            first.budget_us.map_or("-".into(), |b| b.to_string()),
+            r.budget_us.map_or("-".into(), |b| b.to_string()),
+        ),
+    ];
+    pairs
+        .into_iter()
+        .find(|(_, a, b)| a != b)
+        .map(|(what, a, b)| {
+            format!(
+                "{} differs in {what} from {}: {b} against {a}",
+                r.label, first.label
+            )
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(label: &str, p99: f64, misses: u64) -> Row {
+        Row {
+            label: label.into(),
+            scenario: "nominal-fda".into(),
+            engine: "run realtime".into(),
+            agents: 10,
+            duration_s: 2.0,
+            dt: 0.02,
+            budget_us: Some(20_000.0),
+            step_p99_us: Some(p99),
+            misses: Some(misses),
+            ..Row::default()
+        }
+    }
+
+    #[test]
+    fn thresholds_parse_or_say_the_form() {
+        let t = parse_threshold("step.p99 > 1.10x").unwrap();
+        assert_eq!(
+            (t.metric.as_str(), t.op, t.value, t.ratio),
+            ("step.p99", Op::Gt, 1.1, true)
+        );
+        assert_eq!(t.to_string(), "step.p99 > 1.1x");
+        let t = parse_threshold("misses >= 3").unwrap();
+        assert_eq!((t.op, t.value, t.ratio), (Op::Ge, 3.0, false));
+        for bad in [
+            "step.p99 >",
+            "p99 > 1",
+            "misses => 1",
+            "misses > abc",
+            "misses > infx",
+        ] {
+            let e = parse_threshold(bad).unwrap_err();
+            assert!(e.contains("expected METRIC OP VALUE"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_run_breaks_a_ratio_or_a_bound_and_the_reference_is_never_judged() {
+        let rows = [
+            row("clean", 1000.0, 0),
+            row("same", 1050.0, 0),
+            row("slow", 31_000.0, 49),
+        ];
+        let gate = [
+            parse_threshold("step.p99 > 1.10x").unwrap(),
+            parse_threshold("misses > 0").unwrap(),
+        ];
+        let broken = check(&rows, &gate);
+        assert_eq!(broken.len(), 2, "{broken:?}");
+        assert!(broken.iter().all(|b| b.run == "slow"));
+        assert!(
+            broken[0].why.contains("31.00x the reference's 1000"),
+            "{}",
+            broken[0].why
+        );
+        assert!(check(&rows[..2], &gate).is_empty());
+    }
+
+    #[test]
+    fn runs_of_another_length_or_engine_are_unlike() {
+        let a = row("a", 1.0, 0);
+        assert_eq!(unlike(&a, &row("b", 2.0, 3)), None);
+        let b = Row {
+            duration_s: 12.0,
+            ..row("b", 1.0, 0)
+        };
+        let why = unlike(&a, &b).unwrap();
+        assert!(
+            why.contains("b differs in duration (s) from a: 12 against 2"),
+            "{why}"
+        );
+        let c = Row {
+            engine: "simulate".into(),
+            ..row("c", 1.0, 0)
+        };
+        assert!(unlike(&a, &c).unwrap().contains("engine"));
+    }
+}
