@@ -208,6 +208,11 @@ impl Sweep {
             .iter()
             .enumerate()
             .map(|(i, a)| {
+                // A parameter the law does not declare says so before "not in the
+                // scenario"; any other axis must exist before it is asked about.
+                if a.param.starts_with("controller.") {
+                    check_read(i, &a.param, controller)?;
+                }
                 let axis = resolve_axis(i, a, &base)?;
                 check_read(i, &a.param, controller)?;
                 Ok(axis)

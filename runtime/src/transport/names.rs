@@ -30,7 +30,7 @@ pub fn check_run_name(run: &str) -> Result<(), InputError> {
 }
 
 /// The iceoryx2 file prefix of a run's host 0 (the clock's): every file it makes in
-/// /dev/shm and /tmp/iceoryx2 starts with this. It ends in `.`, which no run name has,
+/// /dev/shm and in the iceoryx2 root starts with this. It ends in `.`, which no run name has,
 /// so no other run's prefix extends it (`a` and `a_x` are `iox2_swarmrt_a.` and
 /// `iox2_swarmrt_a_x.`).
 pub fn file_prefix(run: &str) -> String {
