@@ -61,9 +61,13 @@ pub(super) fn conclude(
     })
 }
 
-/// Writes `pids.json`: every process of the run.
+/// Writes `pids.json`: every process of the run. Through a new file renamed over the
+/// old, so a reader (a test, or whoever injects faults by hand while the run respawns)
+/// never sees it half written.
 pub(super) fn write_pids(dir: &Path, pids: &Pids) -> Result<()> {
     let text = serde_json::to_string_pretty(pids).map_err(|e| Error::Fault(e.to_string()))?;
-    std::fs::write(dir.join("pids.json"), text)?;
+    let new = dir.join(".pids.json.new");
+    std::fs::write(&new, text)?;
+    std::fs::rename(&new, dir.join("pids.json"))?;
     Ok(())
 }
