@@ -12,6 +12,7 @@ use crate::output::{draw, draw_of, file_names, print_faults, print_latency, prin
 use crate::progress::Bar;
 
 mod run;
+mod tools;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
@@ -22,6 +23,7 @@ use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, Hosts, RunOptions};
 use swarmrt_runtime::{Error, InputError};
 use swarmrt_scenario::{Mode, Scenario, BUILTINS};
+use tools::{clean_cmd, compare_cmd, CompareArgs};
 
 #[derive(Parser)]
 #[command(
@@ -137,30 +139,6 @@ impl OutputArgs {
         );
         Ok((out, threads))
     }
-}
-
-#[derive(Args)]
-struct CompareArgs {
-    /// Run directories (at least two); the first is the reference.
-    #[arg(required = true, num_args = 2.., value_name = "RUN_DIR")]
-    dirs: Vec<PathBuf>,
-    /// Where the figures and compare.csv go (default: runs/compare-<timestamp>); must be
-    /// new or empty unless --force.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Overwrite this command's files in an existing --out directory, and compare runs
-    /// that are not alike (another scenario, size, length, dt, engine or budget) with a
-    /// warning instead of refusing them.
-    #[arg(long)]
-    force: bool,
-    /// Exit 1 if a run after the first breaks this: `METRIC OP VALUE`, VALUE a number or
-    /// a multiple of the first run's (`1.10x`), e.g. 'step.p99 > 1.10x', 'misses > 0'.
-    /// Repeatable.
-    #[arg(long = "fail-if", value_name = "EXPR", value_parser = crate::compare::gate::parse_threshold)]
-    fail_if: Vec<crate::compare::gate::Threshold>,
-    /// Print the rows (and any broken threshold) as JSON instead of the table.
-    #[arg(long)]
-    json: bool,
 }
 
 #[derive(Args)]
@@ -340,53 +318,6 @@ fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<Ex
     Ok(ExitCode::SUCCESS)
 }
 
-fn compare_cmd(args: CompareArgs) -> Result<ExitCode> {
-    // Read every run before creating anything: a bad directory writes nothing.
-    let rows = crate::compare::rows(&args.dirs)?;
-    for r in &rows[1..] {
-        if let Some(why) = crate::compare::gate::unlike(&rows[0], r) {
-            if !args.force {
-                return Err(InputError::Other(format!(
-                    "{why}: compare like runs, or pass --force"
-                ))
-                .into());
-            }
-            eprintln!("swarmrt: warning: {why}");
-        }
-    }
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| swarmrt_record::default_run_dir("compare"));
-    out_dir(&out, args.force)?;
-    let broken = crate::compare::gate::check(&rows, &args.fail_if);
-    if args.json {
-        let value = serde_json::json!({
-            "rows": rows,
-            "fail_if": args.fail_if.iter().map(ToString::to_string).collect::<Vec<_>>(),
-            "broken": broken.iter().map(|b| serde_json::json!({"run": b.run, "threshold": b.threshold, "why": b.why})).collect::<Vec<_>>(),
-        });
-        println!("{}", serde_json::to_string_pretty(&value)?);
-    } else {
-        print!("{}", crate::compare::table(&rows));
-    }
-    crate::compare::write_csv(&out.join("compare.csv"), &rows, &args.dirs)?;
-    let labels = crate::compare::labels(&args.dirs);
-    let mut files = swarmrt_figures::compare_figures(&out, &args.dirs, &labels)?;
-    files.push(out.join("compare.csv"));
-    if !args.json {
-        println!("files in {}: {}", out.display(), file_names(&files));
-    }
-    for b in &broken {
-        eprintln!("swarmrt: {}: fails `{}`: {}", b.run, b.threshold, b.why);
-    }
-    Ok(if broken.is_empty() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
-}
-
 fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
     let (out, threads) = args.output.resolve("paper")?;
     let started = Instant::now();
@@ -442,31 +373,5 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         out.display(),
         file_names(&files)
     );
-    Ok(ExitCode::SUCCESS)
-}
-
-/// `swarmrt clean`: says what it removed, what it left alone, and what it could not
-/// remove (exit 1 then).
-fn clean_cmd() -> Result<ExitCode> {
-    let c = swarmrt_runtime::transport::clean_all()?;
-    if c.runs.is_empty() {
-        println!("nothing to remove: no run of yours left files behind");
-    } else {
-        println!(
-            "removed every file of {} runs: {}",
-            c.runs.len(),
-            c.runs.join(", ")
-        );
-    }
-    if !c.live.is_empty() {
-        println!("left alone, still running: {}", c.live.join(", "));
-    }
-    if let Some(first) = c.stuck.first() {
-        anyhow::bail!(
-            "cannot remove {} files, {} among them",
-            c.stuck.len(),
-            first.display()
-        );
-    }
     Ok(ExitCode::SUCCESS)
 }
