@@ -172,16 +172,10 @@ impl ControllerFactory {
     pub fn check(&self, values: &ControllerParams, prefix: &str) -> Result<(), ParamError> {
         for (name, &value) in values {
             let Some(spec) = self.specs.iter().find(|s| s.name == name) else {
-                let declared = if self.specs.is_empty() {
-                    "it declares none".to_string()
-                } else {
-                    let names: Vec<&str> = self.specs.iter().map(|s| s.name).collect();
-                    format!("it declares {}", names.join(", "))
-                };
                 return Err(ParamError::Unknown {
                     controller: self.name.clone(),
                     name: format!("{prefix}.{name}"),
-                    declared,
+                    declared: self.declared(),
                 });
             };
             if !(value.is_finite() && spec.min <= value && value <= spec.max) {
@@ -194,6 +188,15 @@ impl ControllerFactory {
             }
         }
         Ok(())
+    }
+
+    /// "it declares gain, k" (or "it declares none"), for messages.
+    pub fn declared(&self) -> String {
+        if self.specs.is_empty() {
+            return "it declares none".into();
+        }
+        let names: Vec<&str> = self.specs.iter().map(|s| s.name).collect();
+        format!("it declares {}", names.join(", "))
     }
 
     /// `values` with every declared parameter it lacks at its default.

@@ -210,11 +210,14 @@ impl Sweep {
             .map(|(i, a)| {
                 // A parameter the law does not declare says so before "not in the
                 // scenario"; any other axis must exist before it is asked about.
-                if a.param.starts_with("controller.") {
+                let declared_first = a.param.starts_with("controller.");
+                if declared_first {
                     check_read(i, &a.param, controller)?;
                 }
                 let axis = resolve_axis(i, a, &base)?;
-                check_read(i, &a.param, controller)?;
+                if !declared_first {
+                    check_read(i, &a.param, controller)?;
+                }
                 Ok(axis)
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -313,14 +316,9 @@ fn check_read(i: usize, param: &str, controller: &ControllerFactory) -> Result<(
     let name = controller.name();
     if let Some(p) = param.strip_prefix("controller.") {
         if !controller.specs().iter().any(|s| s.name == p) {
-            let declared: Vec<&str> = controller.specs().iter().map(|s| s.name).collect();
-            let declared = if declared.is_empty() {
-                "it declares none".to_string()
-            } else {
-                format!("it declares {}", declared.join(", "))
-            };
             return Err(InputError::Other(format!(
-                "{field}: controller `{name}` has no parameter `{p}` ({declared})"
+                "{field}: controller `{name}` has no parameter `{p}` ({})",
+                controller.declared()
             )));
         }
     }
