@@ -53,10 +53,20 @@ pub fn print_latency(p: &ProcessReport) {
         "  latency (µs)  {:<12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "stage", "count", "p50", "p90", "p99", "p99.9", "max"
     );
-    for (name, s) in &l.stages {
+    // In the order of a state's way, not the names' order.
+    for stage in swarmrt_record::Stage::ALL {
+        let Some(s) = l.stages.get(stage.name()) else {
+            continue;
+        };
         println!(
             "                {:<12} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
-            name, s.count, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us
+            stage.name(),
+            s.count,
+            s.p50_us,
+            s.p90_us,
+            s.p99_us,
+            s.p999_us,
+            s.max_us
         );
     }
     println!(
@@ -67,6 +77,9 @@ pub fn print_latency(p: &ProcessReport) {
         l.deadline_misses,
         l.stale_samples
     );
+    if p.mode == swarmrt_scenario::Mode::Realtime {
+        print_misses(p);
+    }
     let rt = &p.realtime;
     if rt.priority.is_some() || rt.agent_priority.is_some() || rt.affinity.is_some() || rt.mlockall
     {
@@ -85,6 +98,96 @@ pub fn print_latency(p: &ProcessReport) {
         "  pace          {:.0} steps/s, {:.2}x real time; start-up {:.2} s (clock start to first tick)",
         p.steps_per_s, p.realtime_factor, p.startup_s
     );
+}
+
+/// The auto-analysis of a realtime run's misses: causes, the worst step, the agents
+/// that stand out, the machine.
+fn print_misses(p: &ProcessReport) {
+    let a = &p.misses;
+    let ms = |ns: u64| ns as f64 / 1e6;
+    if a.states() > 0 {
+        let shares: Vec<String> = a
+            .shares()
+            .iter()
+            .map(|(c, n, share)| format!("{} {:.0}% ({n})", c.name(), 100.0 * share))
+            .collect();
+        println!(
+            "  misses        {} late states: {}",
+            a.states(),
+            shares.join(", ")
+        );
+    }
+    let steps: Vec<String> = a
+        .steps_by_cause
+        .iter()
+        .filter(|(_, &n)| n > 0)
+        .map(|(c, n)| format!("{} {n}", c.name()))
+        .collect();
+    if !steps.is_empty() {
+        println!(
+            "                steps over budget by the cause of their last state: {}",
+            steps.join(", ")
+        );
+    }
+    if let Some(w) = &a.worst {
+        let kind = match w.kind {
+            swarmrt_record::misses::MissKind::Step => "step",
+            swarmrt_record::misses::MissKind::State => "late state",
+        };
+        let parts = w.parts.map_or(String::new(), |b| {
+            format!(
+                " (wake {:.2}, compute {:.2}, send {:.2}, collect {:.2} ms)",
+                ms(b.wake_ns),
+                ms(b.compute_ns),
+                ms(b.send_ns),
+                ms(b.collect_ns)
+            )
+        });
+        println!(
+            "  worst {kind:<7} step {} {:.2} ms over: agent {}, {}{parts}",
+            w.step,
+            ms(w.late_ns),
+            w.agent,
+            w.cause.name()
+        );
+    }
+    let worst = &p.latency.worst_agents;
+    if !worst.by_p99.is_empty() {
+        let by_misses: Vec<String> = worst
+            .by_misses
+            .iter()
+            .map(|t| format!("{} ({})", t.agent, t.misses))
+            .collect();
+        let by_p99: Vec<String> = worst
+            .by_p99
+            .iter()
+            .take(3)
+            .map(|t| format!("{} {:.2} ms", t.agent, t.response_p99_us / 1e3))
+            .collect();
+        println!(
+            "  worst agents  by misses: {}; by own response p99: {} (median agent {:.2} ms)",
+            if by_misses.is_empty() {
+                "none".to_string()
+            } else {
+                by_misses.join(", ")
+            },
+            by_p99.join(", "),
+            worst.median_response_p99_us / 1e3
+        );
+    }
+    if let Some(probe) = &p.probe {
+        println!(
+            "  machine       probe: {} CPUs{}, latest wake-up {:.2} ms, {} wake-ups over 1 ms",
+            probe.cpus,
+            if probe.fifo {
+                " at SCHED_FIFO 99"
+            } else {
+                " (SCHED_FIFO refused)"
+            },
+            probe.max_ms,
+            probe.over_1ms
+        );
+    }
 }
 
 /// The faults line, when anything happened.

@@ -7,7 +7,7 @@ use anyhow::Result;
 use swarmrt::paper::{self, CONFIGS};
 use swarmrt_agents::Reading;
 use swarmrt_figures::RunData;
-use swarmrt_runtime::engine::{default_controller, simulate_traced};
+use swarmrt_runtime::engine::{default_controller, simulate_plotted};
 
 /// Prints the timings as a markdown table.
 pub fn engine(seeds: u64, large: usize) -> Result<String> {
@@ -48,7 +48,7 @@ pub fn engine(seeds: u64, large: usize) -> Result<String> {
         let dir = std::env::temp_dir().join(format!("swarmrt-engine-{c}-{}", std::process::id()));
         // What `swarmrt simulate` does: the run, then its figures from the run's trace.
         let t = Instant::now();
-        let (summary, trace) = simulate_traced(&s, &dir, &default_controller(), None)?;
+        let (summary, trace) = simulate_plotted(&s, &dir, &default_controller(), None)?;
         let run = t.elapsed().as_secs_f64();
         swarmrt_figures::report_of(&dir, &RunData::new(&summary, trace))?;
         let wall = t.elapsed().as_secs_f64();

@@ -7,7 +7,6 @@ mod chaos;
 mod engine;
 mod hosts;
 mod memory;
-mod probe;
 mod scale;
 mod soak;
 

@@ -12,7 +12,7 @@ use swarmrt_scenario::{Mode, Scenario};
 
 use crate::baseline::{baseline, BaselineResult};
 use crate::memory::{cpu_seconds, sample_memory};
-use crate::probe::{Probe, ProbeResult};
+use swarmrt_runtime::probe::ProbeReport;
 
 /// One runtime run's figures.
 #[derive(Debug, Default, Clone, serde::Serialize)]
@@ -33,8 +33,11 @@ struct Measured {
     startup_s: f64,
     /// An agent's perceive → control → integrate, p50 (µs): the `compute` stage.
     compute_p50_us: f64,
-    /// Realtime runs: the machine's own wake-up latency meanwhile (see [`Probe`]).
-    probe: Option<ProbeResult>,
+    /// Realtime runs: the machine's own wake-up latency meanwhile (the run's probe,
+    /// `swarmrt run --probe on`).
+    probe: Option<ProbeReport>,
+    /// Realtime runs: the late states by cause (summary.json's `misses`).
+    misses_by_cause: std::collections::BTreeMap<String, u64>,
 }
 
 /// The real-time priorities of the `realtime_fifo` runs: those of `swarmrt run
@@ -184,9 +187,9 @@ fn runtime(
         Duration::from_secs_f64((duration / 2.0).clamp(0.5, 10.0)),
     );
     let cpu0 = cpu_seconds();
-    let probe = (mode == Mode::Realtime).then(Probe::start);
     let t0 = Instant::now();
     let mut opts = RunOptions::new(mode, &out, &std::env::current_exe()?);
+    opts.probe = mode == Mode::Realtime;
     if policy == Policy::Fifo {
         opts.clock_rt.priority = Some(CLOCK_PRIORITY);
         opts.agent_rt.priority = Some(AGENT_PRIORITY);
@@ -196,9 +199,7 @@ fn runtime(
         mode.name(),
         std::process::id()
     ));
-    let report = supervisor::run(&s, &opts, &mut Quiet);
-    let probe = probe.map(Probe::stop);
-    let report = report?;
+    let report = supervisor::run(&s, &opts, &mut Quiet)?;
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
     let (rss, pss, private) = sampler.join().unwrap_or((0.0, 0.0, 0.0));
@@ -225,7 +226,14 @@ fn runtime(
         rss_mib: rss,
         pss_mib: pss,
         private_mib: private,
-        probe,
+        probe: process.probe.clone(),
+        misses_by_cause: process
+            .misses
+            .states_by_cause
+            .iter()
+            .filter(|(_, &n)| n > 0)
+            .map(|(c, &n)| (c.name().to_string(), n))
+            .collect(),
         startup_s: process.startup_s,
         compute_p50_us: latency.stages.get("compute").map_or(0.0, |c| c.p50_us),
     })
@@ -281,8 +289,9 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
          Floor: the limit with recording, with N times that compute p50 in place of the engine's step: what is left after the agents' own compute and the recording is the runtime's protocol.\n\n\
          SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
          Machine stall: the latest wake-up of probe threads at SCHED_FIFO 99, one pinned to each CPU, that ask to wake every 1 ms during the realtime run (as `cyclictest -t -a -p 99`), default / SCHED_FIFO run: how long the machine itself stopped a CPU.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         Misses by cause: the late states of the realtime run, default / SCHED_FIFO, by the cause summary.json gives each (docs/latency.md); `machine_stall` are those the machine's own stall explains.\n\n\
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | misses by cause, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({
@@ -372,12 +381,25 @@ fn markdown_row(row: &Row) -> String {
             .filter(|p| p.fifo)
             .map_or("-".to_string(), |p| format!("{:.1}", p.max_ms))
     };
+    let causes = |m: &Measured| {
+        if m.misses_by_cause.is_empty() {
+            return "none".to_string();
+        }
+        let parts: Vec<String> = m
+            .misses_by_cause
+            .iter()
+            .map(|(c, n)| format!("{c} {n}"))
+            .collect();
+        parts.join(", ")
+    };
     format!(
-        "| {} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
+        "| {} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
         row.agents,
         rt.p50, rt.p99, rt.p999, rt.max,
         fifo.p50, fifo.p99, fifo.p999, fifo.max,
         fifo.misses,
+        causes(rt),
+        causes(fifo),
         stall(rt),
         stall(fifo),
         base_rt.step_p50_us / 1000.0,

@@ -166,6 +166,8 @@ fn kill_the_bridge_of(host: u32) {
             "realtime",
             "--duration",
             "5",
+            "--trace",
+            "all",
         ],
     );
     wait_for_pids(&dir);
@@ -221,6 +223,30 @@ fn kill_the_bridge_of(host: u32) {
         .filter(|l| l.starts_with(&format!("{last},")))
         .count();
     assert_eq!(at_end, 10, "all 10 agents are in the last step");
+    // The trace has the network legs of the other host's agents, on the bridges' track,
+    // and the partition on each cut-off agent's track.
+    let trace = json(&dir.join("trace.json"));
+    let events = trace["traceEvents"].as_array().unwrap();
+    let bridges = events
+        .iter()
+        .find(|e| {
+            e["name"] == "process_name"
+                && e["args"]["name"].as_str().unwrap().starts_with("bridges")
+        })
+        .expect("a bridges track")["pid"]
+        .clone();
+    let legs = |name: &str| {
+        events
+            .iter()
+            .filter(|e| e["name"] == name && e["pid"] == bridges)
+            .count()
+    };
+    assert!(legs("tick out") > 100 && legs("state back") > 100);
+    let partitions = events
+        .iter()
+        .filter(|e| e["name"] == "death_detected" && e["args"]["detected_by"] == "partition")
+        .count();
+    assert_eq!(partitions, 5);
     assert_clean(&dir, &name);
 }
 

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use swarmrt_agents::DVec3;
 use swarmrt_record::schema::{self, MetricsRow};
-use swarmrt_record::{read_summary, Summary, Trace};
+use swarmrt_record::{read_summary, Plotted, Summary};
 use swarmrt_scenario::InputError;
 
 /// What the figures need of a run.
@@ -29,23 +29,23 @@ pub struct RunData {
 /// Loads trajectories.csv, metrics.csv and summary.json of a run directory.
 pub fn load(dir: &Path) -> Result<RunData, InputError> {
     let summary = read_summary(dir)?;
-    let mut trace = Trace::default();
+    let mut plotted = Plotted::default();
     for row in schema::read_trajectories(&dir.join("trajectories.csv"))? {
-        trace
+        plotted
             .paths
             .entry(row.id)
             .or_default()
             .push((row.t, row.p()));
     }
-    trace.metrics = schema::read_metrics(&dir.join("metrics.csv"))?;
-    Ok(RunData::new(&summary, trace))
+    plotted.metrics = schema::read_metrics(&dir.join("metrics.csv"))?;
+    Ok(RunData::new(&summary, plotted))
 }
 
 impl RunData {
     /// A run from its summary and what it recorded (read back from its files, or kept
     /// in memory while they were written).
-    pub fn new(summary: &Summary, trace: Trace) -> RunData {
-        let Trace { paths, metrics } = trace;
+    pub fn new(summary: &Summary, plotted: Plotted) -> RunData {
+        let Plotted { paths, metrics } = plotted;
         let last_t = paths
             .values()
             .filter_map(|p| p.last().map(|(t, _)| *t))

@@ -92,8 +92,10 @@ pub fn draw_latency(
     let hi = values()
         .map(|(v, _, _)| *v)
         .fold(budget_us.unwrap_or(0.0), f64::max);
+    // Values below 1 µs (a stage that took no time) sit on the axis' floor instead of
+    // stretching it down by decades nobody reads.
     let (lo, hi) = if lo.is_finite() {
-        (lo, hi)
+        (lo.max(FLOOR_US), hi.max(FLOOR_US))
     } else {
         (1.0, 10.0)
     };
@@ -103,19 +105,19 @@ pub fn draw_latency(
         .margin_right(45)
         .x_label_area_size(45)
         .y_label_area_size(75)
-        .build_cartesian_2d(0.0..x1, ((lo / 2.0).max(0.01)..hi * 30.0).log_scale())
+        .build_cartesian_2d(0.0..x1, ((lo / 2.0).max(FLOOR_US)..hi * 30.0).log_scale())
         .map_err(plot_err)?;
     chart
         .configure_mesh()
         .x_desc("percentile")
-        .y_desc("latency (µs)")
+        .y_desc("latency (ms)")
         .x_labels(x1 as usize + 1)
         .x_label_formatter(&|x| {
             let p = 100.0 * (1.0 - 10f64.powf(-x));
             let digits = (x.round() as usize).saturating_sub(2);
             format!("{p:.digits$}%")
         })
-        .y_label_formatter(&|y| format_us(*y))
+        .y_label_formatter(&|y| format_ms(*y / 1000.0))
         .light_line_style(BLACK.mix(0.05))
         .draw()
         .map_err(plot_err)?;
@@ -123,8 +125,8 @@ pub fn draw_latency(
         let pts: Vec<(f64, f64)> = c
             .rows
             .iter()
-            .filter(|(v, q, _)| *q < 1.0 && *v > 0.0)
-            .map(|(v, q, _)| (x_of(*q), *v))
+            .filter(|(_, q, _)| *q < 1.0)
+            .map(|(v, q, _)| (x_of(*q), v.max(FLOOR_US)))
             .collect();
         labelled_line(&mut chart, pts, palette(i), &c.label)?;
     }
@@ -142,11 +144,34 @@ pub fn draw_latency(
     Ok(())
 }
 
-/// 1, 10, 100, 1000 µs as `1`, `10`, `100`, `1000`; tiny values without a float tail.
-fn format_us(v: f64) -> String {
+/// The lowest latency a figure shows (µs): 1 µs.
+pub(crate) const FLOOR_US: f64 = 1.0;
+
+/// A log axis' tick in ms as people write it: `0.001`, `0.5`, `20`, `1000`.
+pub(crate) fn format_ms(v: f64) -> String {
     if v >= 1.0 {
         format!("{v:.0}")
     } else {
-        format!("{v:.2}")
+        // Enough digits for the first significant one, no float tail.
+        let digits = (-v.log10()).ceil().max(1.0) as usize;
+        let s = format!("{v:.digits$}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_ticks_in_ms_read_as_written() {
+        let shown: Vec<String> = [0.001, 0.01, 0.1, 0.5, 1.0, 20.0, 1000.0, 10_000.0]
+            .iter()
+            .map(|&v| format_ms(v))
+            .collect();
+        assert_eq!(
+            shown,
+            ["0.001", "0.01", "0.1", "0.5", "1", "20", "1000", "10000"]
+        );
     }
 }

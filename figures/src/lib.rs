@@ -4,8 +4,11 @@
 //! - `trajectories.svg`: the 3D agent paths (the paper's Fig. 2), start and end marked,
 //!   agents that died marked with a cross where they died;
 //! - `metrics.svg`: the three panels of the paper's Fig. 3: alignment gamma(t),
-//!   min/mean/max inter-agent distance, the centroid path with S;
+//!   min/mean/max inter-agent distance, the centroid path with S; a death is a dashed
+//!   line at its time;
 //! - `latency.svg`: latency against percentile per stage, with the step budget;
+//! - `latency-time.svg` (realtime): latency over time per interval, max and p99 against
+//!   the budget, and the late states of each second by cause;
 //! - `compare-metrics.svg`, `compare-latency.svg`: several runs overlaid (`swarmrt compare`).
 //!
 //! The drawing functions take a drawing area and several runs, so the paper figures
@@ -14,6 +17,7 @@
 mod compare;
 mod data;
 mod latency;
+mod over_time;
 mod panels;
 mod paper;
 pub mod sweep;
@@ -27,6 +31,7 @@ use swarmrt_scenario::InputError;
 pub use compare::compare_figures;
 pub use data::{load, RunData};
 pub use latency::{draw_latency, latency_figure, Curve};
+pub use over_time::latency_time_figure;
 pub use panels::{
     draw_centroids, draw_distances, draw_gamma, draw_metrics_row, draw_trajectories, palette,
 };
@@ -129,5 +134,6 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
 pub fn report_of(dir: &Path, run: &RunData) -> Result<Vec<PathBuf>> {
     let mut files = run_figures_of(dir, run)?;
     files.extend(latency_figure(dir)?);
+    files.extend(latency_time_figure(dir)?);
     Ok(files)
 }

@@ -215,7 +215,46 @@ pub fn draw_gamma(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -> Re
             .collect();
         labelled_line(&mut chart, pts, color, label)?;
     }
+    mark_deaths(&mut chart, runs, (lo - 0.05).max(-1.05), 1.05)?;
     legend(&mut chart, SeriesLabelPosition::LowerRight)?;
+    Ok(())
+}
+
+/// A dashed line at each death's time, in its run's colour, labelled with the agent.
+fn mark_deaths(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    runs: &[(&str, &RunData)],
+    y0: f64,
+    y1: f64,
+) -> Result<()> {
+    let mut labelled = false;
+    for (i, (_, r)) in runs.iter().enumerate() {
+        let color = palette(i);
+        for (id, t, _) in &r.deaths {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(*t, y0), (*t, y1)],
+                    6,
+                    4,
+                    color.mix(0.7).stroke_width(1),
+                ))
+                .map_err(plot_err)?;
+            let label = Text::new(
+                format!("✕ {id}"),
+                (*t, y1 - (y1 - y0) * 0.02),
+                ("sans-serif", 12).into_font().color(&color),
+            );
+            let drawn = chart
+                .draw_series(std::iter::once(label))
+                .map_err(plot_err)?;
+            if !labelled {
+                labelled = true;
+                drawn.label("died").legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.mix(0.7).stroke_width(1))
+                });
+            }
+        }
+    }
     Ok(())
 }
 
@@ -265,6 +304,7 @@ pub fn draw_distances(area: &Area<'_>, title: &str, runs: &[(&str, &RunData)]) -
             }
         }
     }
+    mark_deaths(&mut chart, runs, 0.0, hi.max(1.0))?;
     legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }

@@ -54,15 +54,15 @@ impl TickLedger {
             .map(|t| t.published_ns)
     }
 
-    /// Agent j has answered every tick up to `through`: calls `complete(published_ns)`
-    /// for each tick that this answer completes.
-    pub fn settle(&mut self, j: usize, through: u64, mut complete: impl FnMut(u64)) {
+    /// Agent j has answered every tick up to `through`: calls `complete(step,
+    /// published_ns)` for each tick that this answer completes.
+    pub fn settle(&mut self, j: usize, through: u64, mut complete: impl FnMut(u64, u64)) {
         for t in self.ticks.iter_mut().filter(|t| t.step <= through) {
             if t.owed.get(j).copied().unwrap_or(false) {
                 t.owed[j] = false;
                 t.left -= 1;
                 if t.left == 0 {
-                    complete(t.published_ns);
+                    complete(t.step, t.published_ns);
                 }
             }
         }
@@ -79,13 +79,13 @@ mod tests {
         l.published(0, 100, &[true, true, false]);
         l.published(1, 200, &[true, true, false]);
         let mut done = Vec::new();
-        l.settle(0, 0, |p| done.push(p));
+        l.settle(0, 0, |_, p| done.push(p));
         assert!(done.is_empty());
         // Agent 1 overslept tick 0: its answer to tick 1 settles both.
-        l.settle(1, 1, |p| done.push(p));
+        l.settle(1, 1, |_, p| done.push(p));
         assert_eq!(done, vec![100]);
-        l.settle(2, 1, |p| done.push(p)); // owes nothing
-        l.settle(0, 1, |p| done.push(p));
+        l.settle(2, 1, |_, p| done.push(p)); // owes nothing
+        l.settle(0, 1, |_, p| done.push(p));
         assert_eq!(done, vec![100, 200]);
         assert_eq!(l.published_ns(1), Some(200));
     }

@@ -10,6 +10,7 @@
 //!   partitions, stop escalation, wind-down;
 //! - [`respawn`]: when a dead bridge is started again, and when the run gives up;
 //! - [`cleanup`]: who removes a run's iceoryx2 files as it leaves;
+//! - [`miss`]: why a deadline was missed: the record of each miss, its cause, the tally;
 //! - [`kills`]: scheduled kills at step boundaries, shared with the in-process engine;
 //! - [`timeouts`]: every timeout of a run's processes, in one [`Timeouts`];
 //! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping;
@@ -27,6 +28,7 @@ pub mod event;
 pub mod kills;
 pub mod ledger;
 pub mod message;
+pub mod miss;
 pub mod report;
 pub mod respawn;
 pub mod roster;
@@ -35,7 +37,7 @@ pub mod supervise;
 pub mod timeouts;
 
 pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply};
-pub use clock::{Action, ClockConfig, ClockCore, Measure, Poll, StallPolicy};
+pub use clock::{Action, Answer, ClockConfig, ClockCore, Measure, Poll, StallPolicy};
 pub use message::{
     flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickEntry,
     TickHeader, TICK_BRIDGED, TICK_STOP,

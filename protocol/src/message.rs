@@ -36,7 +36,8 @@ pub struct StateSample {
     pub u: [f64; 3],
     /// The sending agent's process id (the clock's kills go to it).
     pub pid: u32,
-    pub _pad: u32,
+    /// The CPU the agent sent it from, plus one (0: not known).
+    pub cpu: u32,
     /// The run's secret (0 in a run started by hand).
     pub token: u64,
     /// The tick this sample answers.

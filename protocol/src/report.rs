@@ -5,23 +5,28 @@
 use serde::{Deserialize, Serialize};
 use swarmrt_scenario::Mode;
 
-/// The stages, in report order.
+/// The stages, in report order. The first four are the parts of one state's way
+/// (they add up to it); `response` is the agent's own share, `step` the whole loop.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
     Wake = 0,
     Compute = 1,
-    Publish = 2,
-    Step = 3,
-    TickJitter = 4,
-    NetworkTick = 5,
-    NetworkState = 6,
+    Send = 2,
+    Collect = 3,
+    Response = 4,
+    Step = 5,
+    TickJitter = 6,
+    NetworkTick = 7,
+    NetworkState = 8,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 7] = [
+    pub const ALL: [Stage; 9] = [
         Stage::Wake,
         Stage::Compute,
-        Stage::Publish,
+        Stage::Send,
+        Stage::Collect,
+        Stage::Response,
         Stage::Step,
         Stage::TickJitter,
         Stage::NetworkTick,
@@ -32,7 +37,9 @@ impl Stage {
         match self {
             Stage::Wake => "wake",
             Stage::Compute => "compute",
-            Stage::Publish => "publish",
+            Stage::Send => "send",
+            Stage::Collect => "collect",
+            Stage::Response => "response",
             Stage::Step => "step",
             Stage::TickJitter => "tick_jitter",
             Stage::NetworkTick => "network_tick",
@@ -44,9 +51,15 @@ impl Stage {
     pub fn describe(self) -> &'static str {
         match self {
             Stage::Wake => "tick published -> the agent has woken and read it (less network_tick)",
-            Stage::Compute => "the agent's perceive -> control -> integrate",
-            Stage::Publish => {
-                "the agent hands its state to iceoryx2 -> the clock has it (less network_state)"
+            Stage::Compute => {
+                "the agent's perceive -> control -> integrate (with a slow window's extra work)"
+            }
+            Stage::Send => "the agent's compute done -> its state handed to iceoryx2",
+            Stage::Collect => {
+                "state handed over -> the clock has it (the clock collects once the last state is in: waiting for the slowest agent shows here; less network_state)"
+            }
+            Stage::Response => {
+                "the agent's own time: tick published -> its state handed over (wake + compute + send)"
             }
             Stage::Step => "tick published -> the last live agent's state is in",
             Stage::TickJitter => "the tick's publish time - its scheduled deadline",
@@ -88,6 +101,48 @@ pub struct LatencyReport {
     #[serde(default)]
     pub stale_samples: u64,
     pub stages: std::collections::BTreeMap<String, StageStats>,
+    /// The agents that stand out, by their own timing (see [`WorstAgents`]).
+    #[serde(default)]
+    pub worst_agents: WorstAgents,
+}
+
+/// One agent's own timing: its response (tick published → its state handed over) and
+/// two of its parts, from its own stamps.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AgentTiming {
+    pub agent: usize,
+    pub misses: u64,
+    pub response_p99_us: f64,
+    pub wake_p99_us: f64,
+    pub compute_p99_us: f64,
+}
+
+/// The agents that stand out: up to 5 by deadline misses and up to 5 by their own
+/// response p99, beside the median agent's response p99 to set them against.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WorstAgents {
+    pub by_misses: Vec<AgentTiming>,
+    pub by_p99: Vec<AgentTiming>,
+    pub median_response_p99_us: f64,
+}
+
+/// What the machine-stall probe saw: one thread per CPU at SCHED_FIFO 99 that asks to
+/// wake every millisecond (as `cyclictest -t -a -p 99 -i 1000`). A late wake-up of a
+/// thread nothing outranks is the machine stopping that CPU.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProbeReport {
+    /// It ran at SCHED_FIFO 99 (false: refused, so it measured at the default policy,
+    /// which says far less).
+    pub fifo: bool,
+    pub cpus: usize,
+    pub wakeups: u64,
+    /// The latest wake-up (ms), and each CPU's, CPU order.
+    pub max_ms: f64,
+    pub max_ms_per_cpu: Vec<f64>,
+    pub mean_us: f64,
+    /// Wake-ups later than 1 ms and than 10 ms.
+    pub over_1ms: u64,
+    pub over_10ms: u64,
 }
 
 /// The part of summary.json only a multi-process run has.
@@ -112,6 +167,12 @@ pub struct ProcessReport {
     /// The real-time settings the run was given.
     #[serde(default)]
     pub realtime: RealtimeSettings,
+    /// Realtime: the deadline misses' causes (misses.csv has one row each).
+    #[serde(default)]
+    pub misses: crate::miss::MissAnalysis,
+    /// The machine-stall probe, when it ran.
+    #[serde(default)]
+    pub probe: Option<ProbeReport>,
 }
 
 /// The real-time settings of a run (`--priority`, `--affinity`, `--mlockall`,

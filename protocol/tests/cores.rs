@@ -39,6 +39,7 @@ struct Swarm {
     kills: Vec<(usize, u32)>,
     /// SIGSTOP / SIGCONT the clock asked for: (signal, agent, pid).
     signals: Vec<(&'static str, usize, u32)>,
+    misses: Vec<swarmrt_protocol::miss::Miss>,
 }
 
 impl Swarm {
@@ -58,6 +59,7 @@ impl Swarm {
             events: Vec::new(),
             kills: Vec::new(),
             signals: Vec::new(),
+            misses: Vec::new(),
         }
     }
 
@@ -81,7 +83,8 @@ impl Swarm {
                 }
                 Action::Freeze { agent, pid } => self.signals.push(("stop", agent, pid)),
                 Action::Thaw { agent, pid } => self.signals.push(("cont", agent, pid)),
-                Action::StepDone { .. } => {}
+                Action::StepDone { .. } | Action::Timeline { .. } => {}
+                Action::Miss(m) => self.misses.push(m),
             }
         }
     }
@@ -139,6 +142,22 @@ impl Swarm {
             self.clock.on_state(w, woke + 3000);
         }
         Some(reply)
+    }
+
+    /// Agent j gets the last tick `wake` after it and computes for `compute`; its state
+    /// leaves 1 µs after and reaches the clock 2 µs after, from CPU 1.
+    fn deliver_timed(&mut self, j: usize, wake: u64, compute: u64) {
+        let (header, entries) = self.tick.clone().unwrap();
+        let woke = self.now + wake;
+        let agent = self.agents[j].as_mut().unwrap();
+        agent.on_tick(&header, entries.clone(), woke, &mut || woke + compute);
+        let out: Vec<StateSample> = agent.outbox().drain(..).collect();
+        for mut w in out {
+            w.t_sent_ns = woke + compute + 1_000;
+            w.cpu = 2;
+            self.clock.on_state(w, woke + compute + 3_000);
+        }
+        self.collect();
     }
 
     fn deliver_all(&mut self) {
@@ -1026,11 +1045,11 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
     assert!(net_tick.equivalent(net_tick.max(), 300_000));
     let net_state = l.stage(Stage::NetworkState);
     assert!(net_state.equivalent(net_state.max(), 250_000));
-    // Wake and publish keep what is left: 400 - 300 µs and 260 - 250 µs.
+    // Wake and collect keep what is left: 400 - 300 µs and 260 - 250 µs.
     let wake = l.stage(Stage::Wake);
     assert!(wake.equivalent(wake.max(), 400_000) && wake.equivalent(wake.min(), 100_000));
-    let publish = l.stage(Stage::Publish);
-    assert!(publish.equivalent(publish.min(), 10_000));
+    let collect = l.stage(Stage::Collect);
+    assert!(collect.equivalent(collect.min(), 10_000));
     assert!(swarm.clock.is_remote(1) && !swarm.clock.is_remote(0));
     // Nobody answers step 2: only the local agent is a pid to check here.
     swarm.poll();
@@ -1063,4 +1082,111 @@ fn a_rehearsal_before_the_run_changes_nothing_of_it() {
     }
     assert_eq!(plain.rows.len(), 6);
     assert_eq!(plain.rows, rehearsed.rows);
+}
+
+#[test]
+fn each_miss_is_explained_by_its_parts_a_death_a_freeze_or_the_machine() {
+    use swarmrt_protocol::miss::{Cause, MissKind};
+    let mut s = scenario(3, &[]);
+    s.faults = vec![swarmrt_scenario::Fault::Freeze {
+        agent: 0,
+        at: 0.04,
+        duration: 0.03,
+    }];
+    let mut swarm = Swarm::new(s, Mode::Realtime);
+    swarm.announce(0..3);
+    let published = swarm.now;
+    swarm.publish(); // tick 0
+    swarm.deliver_timed(0, 100_000, MS);
+    // Agent 1 computes for 30 ms: its state leaves after the deadline.
+    swarm.deliver_timed(1, 100_000, 30 * MS);
+    assert_eq!(swarm.misses.len(), 1);
+    let m = swarm.misses[0];
+    assert_eq!(
+        (m.kind, m.step, m.agent, m.cause),
+        (MissKind::State, 0, 1, Cause::ComputeOverrun)
+    );
+    let parts = m.parts.unwrap();
+    assert_eq!(
+        (parts.wake_ns, parts.compute_ns, parts.send_ns),
+        (100_000, 30 * MS, 1_000)
+    );
+    assert_eq!(
+        m.late_ns,
+        published + 100_000 + 30 * MS + 3_000 - (published + DT)
+    );
+    assert_eq!(m.cpu, Some(1));
+    // Agent 2 says nothing by the deadline, then dies.
+    swarm.now = published + DT;
+    swarm.poll();
+    assert_eq!(swarm.misses.len(), 1, "pending until its wait ends");
+    swarm.now += MS;
+    swarm.clock.on_control(
+        Control::Dead {
+            agent: 2,
+            pid: 102,
+            exited_ns: swarm.now,
+        },
+        swarm.now,
+    );
+    swarm.collect();
+    let causes: Vec<_> = swarm
+        .misses
+        .iter()
+        .map(|m| (m.kind, m.agent, m.cause))
+        .collect();
+    assert_eq!(
+        causes[1..],
+        [
+            (MissKind::State, 2, Cause::Dead),
+            (MissKind::Step, 2, Cause::Dead)
+        ],
+        "its state, and the step it held up"
+    );
+    // Tick 1: agent 1 wakes 25 ms late, inside a 24 ms stall of the machine.
+    swarm.publish();
+    let t1 = swarm.now;
+    swarm.clock.on_machine_stall(t1 + MS, t1 + 25 * MS);
+    swarm.deliver_timed(0, 100_000, MS);
+    swarm.deliver_timed(1, 25 * MS, MS);
+    let last = *swarm.misses.last().unwrap();
+    assert_eq!(
+        (last.step, last.agent, last.cause),
+        (1, 1, Cause::MachineStall)
+    );
+    assert_eq!(last.stall_ns, 24 * MS);
+    // Tick 2: agent 0 is frozen, and answers after its thaw.
+    let before = swarm.misses.len();
+    loop {
+        match swarm.poll() {
+            Poll::Publish { .. } => break,
+            Poll::Wait { until } => swarm.now = swarm.now.max(until),
+            other => panic!("{other:?}"),
+        }
+    }
+    swarm.publish();
+    swarm.deliver_timed(1, 100_000, MS);
+    let t2 = swarm.now;
+    swarm.now = t2 + DT;
+    swarm.poll();
+    swarm.now = t2 + 35 * MS;
+    swarm.deliver_timed(0, 0, MS);
+    let frozen: Vec<_> = swarm.misses[before..]
+        .iter()
+        .map(|m| (m.kind, m.agent, m.cause))
+        .collect();
+    assert_eq!(
+        frozen,
+        [
+            (MissKind::State, 0, Cause::Frozen),
+            (MissKind::Step, 0, Cause::Frozen)
+        ]
+    );
+    // The analysis counts them by cause.
+    let a = swarm.clock.report("r").misses;
+    assert_eq!(a.states(), 4);
+    assert_eq!(a.states_by_cause[&Cause::ComputeOverrun], 1);
+    assert_eq!(a.states_by_cause[&Cause::Frozen], 1);
+    assert_eq!(a.most_late.len(), 3);
+    assert_eq!(a.worst.unwrap().kind, MissKind::Step);
 }

@@ -13,9 +13,9 @@ use swarmrt_agents::Kinematics;
 use swarmrt_scenario::{init, InputError, Scenario};
 
 use crate::metrics::{step_metrics, step_time, AgentFrame, OutcomeAcc, StepMetrics};
+use crate::plotted::Plotted;
 use crate::schema::{self, METRICS_HEADER, TRAJECTORIES_HEADER};
 use crate::summary::{hex, write_summary, ProcessReport, Summary};
-use crate::trace::Trace;
 
 /// Creates `dir` (and parents). An existing non-empty directory is refused so that a
 /// run never mixes its files with another's.
@@ -116,7 +116,7 @@ pub struct RunWriter {
     outcome: OutcomeAcc,
     last_step: Option<u64>,
     /// What the figures will draw, when they are drawn right after the run.
-    trace: Option<Trace>,
+    plotted: Option<Plotted>,
 }
 
 /// An I/O error that names its file.
@@ -154,24 +154,29 @@ impl RunWriter {
             metrics,
             line: String::new(),
             last_step: None,
-            trace: None,
+            plotted: None,
         })
     }
 
-    /// Also keeps in memory what the figures draw ([`Trace`]), for a caller that draws
-    /// them right after the run: [`RunWriter::take_trace`].
-    pub fn keep_trace(mut self) -> Self {
-        self.trace = Some(Trace::default());
+    /// Also keeps in memory what the figures draw ([`Plotted`]), for a caller that draws
+    /// them right after the run: [`RunWriter::take_plotted`].
+    pub fn keep_plotted(mut self) -> Self {
+        self.plotted = Some(Plotted::default());
         self
     }
 
-    /// The trace of the steps recorded so far, if [`RunWriter::keep_trace`] asked for it.
-    pub fn take_trace(&mut self) -> Option<Trace> {
-        self.trace.take()
+    /// The plotted of the steps recorded so far, if [`RunWriter::keep_plotted`] asked for it.
+    pub fn take_plotted(&mut self) -> Option<Plotted> {
+        self.plotted.take()
     }
 
     pub fn dir(&self) -> &Path {
         &self.dir
+    }
+
+    /// The scenario's step length (s).
+    pub fn dt(&self) -> f64 {
+        self.scenario.dt
     }
 
     /// Records step `step`: the live agents in ascending id order.
@@ -204,8 +209,8 @@ impl RunWriter {
         self.lengths.0 += self.line.len() as u64;
         self.lengths.1 += metrics_line.len() as u64;
         self.outcome.add(step, &m, agents);
-        if let Some(trace) = &mut self.trace {
-            trace.add(step, t, agents, &m);
+        if let Some(plotted) = &mut self.plotted {
+            plotted.add(step, t, agents, &m);
         }
         self.last_step = Some(step);
         Ok(m)

@@ -134,6 +134,46 @@ impl Intervals {
     }
 }
 
+/// One interval of a `.hlog` file, read back.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IntervalStats {
+    /// From the log's start (s).
+    pub start_s: f64,
+    pub length_s: f64,
+    pub count: u64,
+    pub p99_ns: u64,
+    pub max_ns: u64,
+}
+
+/// Reads the intervals of a `.hlog` file (what latency-time.svg draws).
+pub fn read_intervals(path: &Path) -> Result<Vec<IntervalStats>, String> {
+    use base64::Engine as _;
+    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut deserializer = Deserializer::new();
+    let mut out = Vec::new();
+    for (i, entry) in IntervalLogIterator::new(&bytes).enumerate() {
+        let bad = |what: String| format!("{}: interval {}: {what}", path.display(), i + 1);
+        let LogEntry::Interval(iv) = entry.map_err(|e| bad(format!("{e:?}")))? else {
+            continue;
+        };
+        let raw = base64::engine::general_purpose::STANDARD
+            .decode(iv.encoded_histogram())
+            .map_err(|e| bad(e.to_string()))?;
+        let h: Histogram<u64> = deserializer
+            .deserialize(&mut raw.as_slice())
+            .map_err(|e| bad(format!("{e:?}")))?;
+        out.push(IntervalStats {
+            start_s: iv.start_timestamp().as_secs_f64(),
+            length_s: iv.duration().as_secs_f64(),
+            count: h.len(),
+            p99_ns: h.value_at_quantile(0.99),
+            max_ns: h.max(),
+        });
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,5 +215,10 @@ mod tests {
             .map(|i| (i.1 * 10.0).round() / 10.0)
             .collect();
         assert_eq!(maxes, vec![0.3, 0.3, 9.0, 0.3, 0.3]);
+        let back = read_intervals(&dir.path().join("step.hlog")).unwrap();
+        assert_eq!(back.len(), 5);
+        assert_eq!(back[2].count, 50);
+        assert!((back[2].max_ns as f64 - 9e6).abs() < 1e4, "{:?}", back[2]);
+        assert_eq!(back[1].start_s, 1.0);
     }
 }

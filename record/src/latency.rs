@@ -1,20 +1,22 @@
 //! Control-loop latency: HdrHistograms per stage and per agent, recorded in O(1) on the
 //! clock's hot path, reported only at the end.
 //!
-//! Stages of one step k (all CLOCK_MONOTONIC, shared by every process):
-//! - `wake`: tick k published → the agent has woken and read it;
-//! - `compute`: the agent's perceive → control → integrate;
-//! - `publish`: the agent hands its state to iceoryx2 → the clock has it;
-//! - `step`: tick k published → the last live agent's state is in (the control-loop
-//!   latency, set against the budget dt);
-//! - `tick_jitter` (realtime): the tick's actual publish time − its scheduled deadline.
+//! Stages of one step k (all CLOCK_MONOTONIC, shared by every process): the parts of
+//! each state's way (`wake`, `compute`, `send`, `collect`), the agent's own `response`
+//! (wake + compute + send), the whole loop (`step`: tick k published → the last live
+//! agent's state is in, set against the budget) and, in realtime, `tick_jitter`. Each is
+//! described by [`Stage::describe`].
+//!
+//! Per agent: its own response, wake and compute, from its own stamps, so a slow or
+//! frozen agent stands out from the agents that only waited for it.
 
 use std::io::Write;
 use std::path::Path;
 
 use hdrhistogram::Histogram;
 
-pub use swarmrt_protocol::report::{LatencyReport, Stage, StageStats};
+pub use swarmrt_protocol::miss::Breakdown;
+pub use swarmrt_protocol::report::{AgentTiming, LatencyReport, Stage, StageStats, WorstAgents};
 pub use swarmrt_protocol::Measure;
 
 use crate::hlog::Intervals;
@@ -42,11 +44,40 @@ pub fn stage_stats(h: &Histogram<u64>) -> StageStats {
     }
 }
 
+/// One agent's own timing.
+struct AgentHistograms {
+    response: Histogram<u32>,
+    wake: Histogram<u32>,
+    compute: Histogram<u32>,
+}
+
+impl AgentHistograms {
+    fn new() -> Self {
+        // Two digits, 100 ns to 100 s, 32-bit counts: 500 agents' histograms stay small.
+        let h = || {
+            Histogram::new_with_bounds(100, 100_000_000_000, 2)
+                .unwrap_or_else(|_| Histogram::new(2).unwrap())
+        };
+        AgentHistograms {
+            response: h(),
+            wake: h(),
+            compute: h(),
+        }
+    }
+}
+
+fn p99_us(h: &Histogram<u32>) -> f64 {
+    if h.is_empty() {
+        0.0
+    } else {
+        h.value_at_quantile(0.99) as f64 / 1000.0
+    }
+}
+
 /// All latency data of one run.
 pub struct Latency {
     stages: Vec<Histogram<u64>>,
-    /// Per agent: tick published → that agent's state received.
-    per_agent: Vec<Histogram<u64>>,
+    per_agent: Vec<AgentHistograms>,
     misses: Vec<u64>,
     stale: u64,
     budget_ns: u64,
@@ -57,8 +88,7 @@ impl Measure for Latency {
     fn new(agents: usize, budget_ns: u64) -> Self {
         Latency {
             stages: Stage::ALL.iter().map(|_| histogram(3)).collect(),
-            // Two digits per agent keeps 500 agents' histograms small.
-            per_agent: (0..agents).map(|_| histogram(2)).collect(),
+            per_agent: (0..agents).map(|_| AgentHistograms::new()).collect(),
             misses: vec![0; agents],
             stale: 0,
             budget_ns,
@@ -82,9 +112,17 @@ impl Measure for Latency {
         self.intervals.roll(now_ns, last);
     }
 
-    fn record_agent(&mut self, id: usize, ns: u64) {
+    fn record_agent(&mut self, id: usize, parts: &Breakdown) {
         if let Some(h) = self.per_agent.get_mut(id) {
-            h.saturating_record(ns.max(1));
+            h.response.saturating_record(parts.response_ns().max(100));
+            h.wake.saturating_record(parts.wake_ns.max(100));
+            h.compute.saturating_record(parts.compute_ns.max(100));
+        }
+    }
+
+    fn record_skipped(&mut self, id: usize, ns: u64) {
+        if let Some(h) = self.per_agent.get_mut(id) {
+            h.response.saturating_record(ns.max(100));
         }
     }
 
@@ -128,6 +166,7 @@ impl Measure for Latency {
                 .map(|s| (s.name().to_string(), stage_stats(self.stage(*s))))
                 .filter(|(_, st)| st.count > 0)
                 .collect(),
+            worst_agents: self.worst_agents(),
         }
     }
 }
@@ -135,6 +174,40 @@ impl Measure for Latency {
 impl Latency {
     pub fn stage(&self, stage: Stage) -> &Histogram<u64> {
         &self.stages[stage as usize]
+    }
+
+    /// Agent `id`'s own timing.
+    pub fn agent(&self, id: usize) -> AgentTiming {
+        let h = &self.per_agent[id];
+        AgentTiming {
+            agent: id,
+            misses: self.misses[id],
+            response_p99_us: p99_us(&h.response),
+            wake_p99_us: p99_us(&h.wake),
+            compute_p99_us: p99_us(&h.compute),
+        }
+    }
+
+    /// The agents that stand out, by misses and by their own response p99.
+    fn worst_agents(&self) -> WorstAgents {
+        let all: Vec<AgentTiming> = (0..self.per_agent.len())
+            .filter(|&j| !self.per_agent[j].response.is_empty() || self.misses[j] > 0)
+            .map(|j| self.agent(j))
+            .collect();
+        let mut by_misses: Vec<AgentTiming> =
+            all.iter().filter(|a| a.misses > 0).cloned().collect();
+        by_misses.sort_by(|a, b| b.misses.cmp(&a.misses).then(a.agent.cmp(&b.agent)));
+        by_misses.truncate(5);
+        let mut by_p99 = all.clone();
+        by_p99.sort_by(|a, b| b.response_p99_us.total_cmp(&a.response_p99_us));
+        let mut p99s: Vec<f64> = all.iter().map(|a| a.response_p99_us).collect();
+        p99s.sort_by(f64::total_cmp);
+        by_p99.truncate(5);
+        WorstAgents {
+            by_misses,
+            by_p99,
+            median_response_p99_us: p99s.get(p99s.len() / 2).copied().unwrap_or(0.0),
+        }
     }
 
     /// Writes `latency/<stage>.hgrm`, `latency/<stage>.hlog` and `latency/agents.csv`
@@ -155,13 +228,27 @@ impl Latency {
             f.flush()?;
         }
         let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("agents.csv"))?);
-        writeln!(f, "id,count,p50_us,p99_us,max_us,misses")?;
+        writeln!(
+            f,
+            "id,count,response_p50_us,response_p99_us,response_max_us,wake_p99_us,compute_p99_us,misses"
+        )?;
         for (id, h) in self.per_agent.iter().enumerate() {
-            let st = stage_stats(h);
+            let r = &h.response;
+            let us = |ns: u64| ns as f64 / 1000.0;
+            let (p50, max) = if r.is_empty() {
+                (0.0, 0.0)
+            } else {
+                (us(r.value_at_quantile(0.5)), us(r.max()))
+            };
+            let a = self.agent(id);
             writeln!(
                 f,
-                "{id},{},{},{},{},{}",
-                st.count, st.p50_us, st.p99_us, st.max_us, self.misses[id]
+                "{id},{},{p50},{},{max},{},{},{}",
+                r.len(),
+                a.response_p99_us,
+                a.wake_p99_us,
+                a.compute_p99_us,
+                a.misses
             )?;
         }
         f.flush()
@@ -260,7 +347,11 @@ mod tests {
         let mut l = Latency::new(3, 20_000_000);
         for i in 1..=1000u64 {
             l.record(Stage::Step, i * 1000); // 1 µs .. 1 ms
-            l.record_agent((i % 3) as usize, i * 1000);
+            let parts = Breakdown {
+                wake_ns: i * 1000,
+                ..Breakdown::default()
+            };
+            l.record_agent((i % 3) as usize, &parts);
         }
         l.miss(1);
         let dir = tempfile::tempdir().unwrap();
@@ -285,6 +376,14 @@ mod tests {
         let agents = std::fs::read_to_string(dir.path().join("latency/agents.csv")).unwrap();
         assert_eq!(agents.lines().count(), 4);
         assert!(agents.lines().nth(2).unwrap().ends_with(",1"), "{agents}");
+        let worst = &report.worst_agents;
+        assert_eq!(worst.by_misses.len(), 1);
+        assert_eq!(worst.by_misses[0].agent, 1);
+        assert_eq!(worst.by_p99.len(), 3);
+        assert!(
+            (worst.median_response_p99_us - 990.0).abs() < 15.0,
+            "{worst:?}"
+        );
         assert!(
             !dir.path().join("latency/wake.hgrm").exists(),
             "empty stages are not written"

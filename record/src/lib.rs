@@ -6,9 +6,11 @@
 //! - [`files`]: the run directory and its step-by-step writer;
 //! - [`summary`]: summary.json, typed;
 //! - [`event`]: events.jsonl, one typed line per event;
+//! - [`misses`]: misses.csv, one row per deadline miss with its parts and cause;
 //! - [`latency`]: the HdrHistograms of the step stages and their files;
 //! - [`recorder`]: the writer thread that keeps file I/O off the step loop;
-//! - [`trace`]: what the run's own figures draw, kept in memory as it is written;
+//! - [`plotted`]: what the run's own figures draw, kept in memory as it is written;
+//! - [`timeline`]: trace.json, a window of a run for the Perfetto UI;
 //! - [`audit`]: whether a run directory explains every row it lacks.
 
 pub mod audit;
@@ -17,18 +19,20 @@ pub mod files;
 pub mod hlog;
 pub mod latency;
 pub mod metrics;
+pub mod misses;
+pub mod plotted;
 pub mod recorder;
 pub mod schema;
 pub mod summary;
-pub mod trace;
+pub mod timeline;
 
 pub use event::{Change, Detection, Event, EventRecord, Refusal};
 pub use files::{create_run_dir, default_run_dir, write_resolved_scenario, RunEnd, RunWriter};
 pub use latency::{Latency, LatencyReport, Stage};
 pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};
+pub use plotted::Plotted;
 pub use recorder::Recorder;
 pub use summary::{
     read_summary, recover_summary, write_summary, FaultReport, Host, ProcessReport,
     RealtimeSettings, Summary,
 };
-pub use trace::Trace;

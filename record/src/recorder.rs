@@ -13,8 +13,11 @@ use crossbeam::channel::{bounded, Receiver, Sender};
 use crate::event::EventRecord;
 use crate::files::{RunEnd, RunWriter};
 use crate::metrics::{AgentFrame, StepMetrics};
+use crate::misses::{Miss, MissWriter};
+use crate::plotted::Plotted;
 use crate::summary::Summary;
-use crate::trace::Trace;
+use crate::timeline::{Timeline, TraceWindow};
+use swarmrt_protocol::Answer;
 
 /// What the writer thread reports back for each recorded step (for progress displays).
 #[derive(Clone, Copy, Debug)]
@@ -26,6 +29,14 @@ pub struct Recorded {
 enum Msg {
     Step(u64, Vec<AgentFrame>),
     Event(EventRecord),
+    /// Open misses.csv (a realtime run has one, even with no row).
+    MissesFile,
+    Miss(Miss),
+    /// Keep a trace of this window of the run (trace.json).
+    Timeline(TraceWindow),
+    TimelineStep(u64, u64, u32, Vec<Answer>),
+    /// The machine stood still (the probe): (start, end) ns.
+    Stall(u64, u64),
 }
 
 /// A [`RunWriter`] running on its own thread.
@@ -71,14 +82,31 @@ impl Recorder {
     ) -> std::io::Result<()> {
         // events.jsonl is always there, empty when nothing happened.
         let mut events = Some(Self::events_file(writer.dir())?);
+        let mut misses: Option<MissWriter> = None;
+        let mut timeline: Option<Timeline> = None;
+        let dt = writer.dt();
         for msg in rx {
             match msg {
+                Msg::Timeline(window) => timeline = Some(Timeline::new(window, dt)),
+                Msg::TimelineStep(step, published, expected, answers) => {
+                    if let Some(t) = timeline.as_mut() {
+                        t.step(step, published, expected, answers);
+                    }
+                }
+                Msg::Stall(start, end) => {
+                    if let Some(t) = timeline.as_mut() {
+                        t.stall(start, end);
+                    }
+                }
                 Msg::Step(step, frames) => {
                     let metrics = writer.step(step, &frames)?;
                     // A full progress queue only means nobody is looking.
                     let _ = rec_tx.try_send(Recorded { step, metrics });
                 }
                 Msg::Event(event) => {
+                    if let Some(t) = timeline.as_mut() {
+                        t.event(&event);
+                    }
                     if events.is_none() {
                         events = Some(Self::events_file(writer.dir())?);
                     }
@@ -92,7 +120,29 @@ impl Recorder {
                         w.flush().map_err(named)?;
                     }
                 }
+                Msg::MissesFile => {
+                    if misses.is_none() {
+                        misses = Some(MissWriter::create(writer.dir(), dt)?);
+                    }
+                }
+                Msg::Miss(m) => {
+                    if misses.is_none() {
+                        misses = Some(MissWriter::create(writer.dir(), dt)?);
+                    }
+                    if let Some(w) = misses.as_mut() {
+                        w.write(&m)?;
+                    }
+                    if let Some(t) = timeline.as_mut() {
+                        t.miss(&m);
+                    }
+                }
             }
+        }
+        if let Some(w) = misses.as_mut() {
+            w.flush()?;
+        }
+        if let Some(t) = timeline {
+            t.write(writer.dir(), std::process::id())?;
         }
         Ok(())
     }
@@ -124,6 +174,46 @@ impl Recorder {
             .is_some_and(|tx| tx.send(Msg::Event(event)).is_ok())
     }
 
+    /// Opens misses.csv, so that a realtime run has one even when nothing was late.
+    pub fn misses_file(&self) -> bool {
+        self.tx
+            .as_ref()
+            .is_some_and(|tx| tx.send(Msg::MissesFile).is_ok())
+    }
+
+    /// Queues one row of misses.csv.
+    pub fn miss(&self, miss: Miss) -> bool {
+        self.tx
+            .as_ref()
+            .is_some_and(|tx| tx.send(Msg::Miss(miss)).is_ok())
+    }
+
+    /// Keeps a trace of `window` of the run, written as trace.json at the end.
+    pub fn timeline(&self, window: TraceWindow) -> bool {
+        self.send(Msg::Timeline(window))
+    }
+
+    /// Tick `step` went out at `published_ns` to `expected` agents; `answers` came in
+    /// its gather.
+    pub fn timeline_step(
+        &self,
+        step: u64,
+        published_ns: u64,
+        expected: u32,
+        answers: Vec<Answer>,
+    ) -> bool {
+        self.send(Msg::TimelineStep(step, published_ns, expected, answers))
+    }
+
+    /// The machine stood still from `start` to `end` (ns), for the trace.
+    pub fn stall(&self, start: u64, end: u64) -> bool {
+        self.send(Msg::Stall(start, end))
+    }
+
+    fn send(&self, msg: Msg) -> bool {
+        self.tx.as_ref().is_some_and(|tx| tx.send(msg).is_ok())
+    }
+
     /// Steps recorded since the last call (newest last).
     pub fn recorded(&self) -> impl Iterator<Item = Recorded> + '_ {
         self.recorded.try_iter()
@@ -132,19 +222,22 @@ impl Recorder {
     /// Drains the queue, then writes summary.json. After a write error the summary is
     /// still written, with the error as its `fault`, and the error is returned.
     pub fn finish(self, end: RunEnd) -> std::io::Result<Summary> {
-        self.finish_traced(end).map(|(summary, _)| summary)
+        self.finish_plotted(end).map(|(summary, _)| summary)
     }
 
-    /// [`Recorder::finish`], also handing back the writer's [`Trace`] if it kept one.
-    pub fn finish_traced(mut self, mut end: RunEnd) -> std::io::Result<(Summary, Option<Trace>)> {
+    /// [`Recorder::finish`], also handing back the writer's [`Plotted`] if it kept one.
+    pub fn finish_plotted(
+        mut self,
+        mut end: RunEnd,
+    ) -> std::io::Result<(Summary, Option<Plotted>)> {
         let (mut writer, result) = self.join()?;
         if let Err(e) = &result {
             end.completed = false;
             end.fault = Some(format!("cannot write the run files: {e}"));
         }
-        let trace = writer.take_trace();
+        let plotted = writer.take_plotted();
         let summary = writer.finish(end)?;
-        result.map(|_| (summary, trace))
+        result.map(|_| (summary, plotted))
     }
 
     /// Drains the queue and returns the writer with how its writing went.

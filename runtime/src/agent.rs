@@ -91,6 +91,9 @@ impl AsRef<[TickEntry]> for ShellTick {
 /// caller's: once per tick, not per sample (see [`crate::wake`]).
 fn send(publisher: &Publisher<Svc, WireSample, ()>, mut w: StateSample) -> Result<()> {
     let loan = publisher.loan_uninit().map_err(ipc("loan state sample"))?;
+    // SAFETY: plain call (the vDSO's getcpu), no arguments.
+    let cpu = unsafe { libc::sched_getcpu() };
+    w.cpu = u32::try_from(cpu).map_or(0, |c| c + 1);
     w.t_sent_ns = monotonic_ns();
     loan.write_payload(WireSample(w))
         .send()

@@ -13,10 +13,12 @@ use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
 use swarmrt_protocol::{
     Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage, StallPolicy,
 };
+use swarmrt_record::timeline::TraceWindow;
 use swarmrt_record::{Detection, Latency, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
 use crate::error::{Error, Result};
+use crate::probe::{Probe, ProbeReport};
 use crate::process::{pid_gone, private_files, stop_flag, token};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes, StateSubscribers, Svc};
@@ -54,6 +56,12 @@ pub struct ClockOptions {
     /// A realtime state later than this after its tick was due is a deadline miss
     /// (default and most: dt).
     pub budget: Option<Duration>,
+    /// Realtime: run the machine-stall probe ([`crate::probe`]) beside the clock.
+    #[serde(default)]
+    pub probe: bool,
+    /// Write trace.json of this window of the run.
+    #[serde(default)]
+    pub trace: Option<TraceWindow>,
 }
 
 impl ClockOptions {
@@ -70,6 +78,8 @@ impl ClockOptions {
             rt: RtSettings::default(),
             agent_rt: RtSettings::default(),
             budget: None,
+            probe: false,
+            trace: None,
         }
     }
 }
@@ -170,6 +180,7 @@ fn core(scenario: &Scenario, opts: &ClockOptions) -> Core {
     }
     cfg.token = token();
     cfg.pid = std::process::id();
+    cfg.timeline = opts.trace.is_some();
     Core::new(cfg)
 }
 
@@ -188,6 +199,15 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let initial = init::initial_state(scenario)?;
     let recorder = Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256);
     let mut core = core(scenario, opts);
+    let realtime = opts.mode == Mode::Realtime;
+    if realtime {
+        recorder.misses_file();
+    }
+    if let Some(window) = opts.trace {
+        recorder.timeline(window);
+    }
+    // After the clock's own settings: the probe's threads set their own.
+    let probe = (realtime && opts.probe).then(Probe::start);
     let mut gamma = f64::NAN;
     let mut failure = None;
     let wake = &services.wake;
@@ -195,6 +215,11 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         // Read before draining: whoever wakes the clock after this read makes the wait
         // below return at once.
         let seen = wake.gather_seen();
+        // The machine's stalls first: a state late because of one finds it known.
+        for (start, end) in probe.iter().flat_map(Probe::stalls) {
+            core.on_machine_stall(start, end);
+            recorder.stall(start, end);
+        }
         ports.drain(&mut core)?;
         if core.before_first_tick() {
             // An agent subscribes to the ticks before it announces itself: every
@@ -246,7 +271,8 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
             break;
         }
     }
-    finish(core, recorder, opts, failure)
+    let probe = probe.map(Probe::stop);
+    finish(core, recorder, opts, failure, probe)
 }
 
 /// Writes the latency files and the summary; returns the run's failure, if any.
@@ -255,14 +281,17 @@ fn finish(
     recorder: Recorder,
     opts: &ClockOptions,
     failure: Option<Error>,
+    probe: Option<ProbeReport>,
 ) -> Result<Summary> {
     let failure = failure.or_else(|| core.failure().map(|f| Error::Fault(f.to_string())));
     let latency = core.latency().write(&opts.out);
+    let mut process = report(&core, opts);
+    process.probe = probe;
     let summary = recorder.finish(RunEnd {
         engine: format!("run {}", opts.mode.name()),
         controller: opts.controller.clone(),
         completed: core.completed(),
-        process: Some(report(&core, opts)),
+        process: Some(process),
         fault: failure.as_ref().map(|e| e.to_string()),
     });
     // Every file that could not be written is named, in one line: a run that lost its
@@ -322,6 +351,17 @@ fn carry_out(action: Action, recorder: &Recorder, gamma: &mut f64, core: &Core, 
         }
         Action::Event(e) => {
             recorder.event(e);
+        }
+        Action::Miss(m) => {
+            recorder.miss(m);
+        }
+        Action::Timeline {
+            step,
+            published_ns,
+            expected,
+            answers,
+        } => {
+            recorder.timeline_step(step, published_ns, expected, answers);
         }
         Action::StepDone { step } => {
             if let Some(r) = recorder.recorded().last() {

@@ -16,7 +16,7 @@ use swarmrt_agents::{
 };
 
 use swarmrt_protocol::kills::KillSchedule;
-use swarmrt_record::{create_run_dir, AgentFrame, Recorder, RunEnd, RunWriter, Summary, Trace};
+use swarmrt_record::{create_run_dir, AgentFrame, Plotted, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Scenario};
 
 use crate::error::Result;
@@ -247,14 +247,14 @@ pub fn simulate(
 
 /// [`simulate`], also keeping in memory what the run's figures draw, for a caller that
 /// draws them next (they need not read the CSVs back).
-pub fn simulate_traced(
+pub fn simulate_plotted(
     scenario: &Scenario,
     dir: &Path,
     controller: &ControllerFactory,
     threads: Option<usize>,
-) -> Result<(Summary, Trace)> {
-    let (summary, trace) = simulate_into(scenario, dir, controller, threads, true)?;
-    Ok((summary, trace.unwrap_or_default()))
+) -> Result<(Summary, Plotted)> {
+    let (summary, plotted) = simulate_into(scenario, dir, controller, threads, true)?;
+    Ok((summary, plotted.unwrap_or_default()))
 }
 
 fn simulate_into(
@@ -262,15 +262,15 @@ fn simulate_into(
     dir: &Path,
     controller: &ControllerFactory,
     threads: Option<usize>,
-    keep_trace: bool,
-) -> Result<(Summary, Option<Trace>)> {
+    keep_plotted: bool,
+) -> Result<(Summary, Option<Plotted>)> {
     let initial = init::initial_state(scenario)?;
     crate::process::private_files();
     create_run_dir(dir)?;
     let name = controller.name().to_string();
     let mut writer = RunWriter::create(dir, scenario, &initial)?;
-    if keep_trace {
-        writer = writer.keep_trace();
+    if keep_plotted {
+        writer = writer.keep_plotted();
     }
     let recorder = Recorder::spawn(writer, 64);
     let mut engine = Engine::new(scenario, initial, controller);
@@ -285,7 +285,7 @@ fn simulate_into(
             Err(())
         }
     });
-    Ok(recorder.finish_traced(RunEnd {
+    Ok(recorder.finish_plotted(RunEnd {
         engine: "simulate".into(),
         controller: name,
         completed: true,

@@ -6,6 +6,7 @@
 //! - [`clock`], [`agent`], [`supervisor`]: the three kinds of process, each a thin
 //!   shell around the pure rules of `swarmrt-protocol`;
 //! - [`host`]: `agent --ids`, the agents of one host of a run over several machines;
+//! - [`probe`]: the machine-stall probe (as cyclictest), beside a realtime run's clock;
 //! - [`process`]: spawning, reaping, signals.
 //!
 //! The library prints nothing and parses no command line: the application does (a
@@ -17,6 +18,7 @@ pub mod engine;
 pub mod error;
 pub mod host;
 pub mod launch;
+pub mod probe;
 pub mod process;
 pub mod rt;
 pub mod supervisor;

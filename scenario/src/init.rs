@@ -11,6 +11,7 @@ use swarmrt_agents::{DVec3, Kinematics, SeedStream};
 use crate::error::InputError;
 #[cfg(feature = "io")]
 use crate::scenario::Scenario;
+#[cfg(feature = "io")]
 use crate::validate::{MAX_LENGTH, MAX_SPEED};
 
 /// The header an initial-state CSV must have.

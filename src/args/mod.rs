@@ -13,6 +13,7 @@ use clap::{Args, ValueEnum};
 use swarmrt_agents::{ControllerFactory, ParamError};
 use swarmrt_protocol::StallPolicy;
 use swarmrt_record::default_run_dir;
+use swarmrt_record::timeline::TraceWindow;
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::Result;
 use swarmrt_scenario::{Fault, InputError, Kill, Mode, Scenario, ScenarioFlags, ScenarioSource};
@@ -289,6 +290,56 @@ impl RtArgs {
             priority: self.priority,
             affinity: self.affinity.clone(),
             mlockall: self.mlockall,
+        }
+    }
+}
+
+/// Whether a realtime run runs the machine-stall probe.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum ProbeArg {
+    /// On when the run may use SCHED_FIFO 99, and in realtime mode.
+    #[default]
+    Auto,
+    On,
+    Off,
+}
+
+/// What a run records to explain its misses: the probe and a timeline trace.
+#[derive(Args, Clone, Debug, Default)]
+pub struct TimingArgs {
+    /// Realtime: one thread per CPU at SCHED_FIFO 99 that wakes every 1 ms (as
+    /// `cyclictest -t -a`): a miss inside a longer stall of the machine is the
+    /// machine's. auto: on when SCHED_FIFO 99 is allowed.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub probe: ProbeArg,
+    /// Write trace.json, a timeline for the Perfetto UI, of a window of the run: `worst`
+    /// (the 5 worst steps with 2 either side; the default), `worst:K`, `8s..12s`, `all`.
+    #[arg(long, value_name = "WINDOW", num_args = 0..=1, default_missing_value = "worst")]
+    pub trace: Option<TraceWindow>,
+}
+
+impl TimingArgs {
+    /// Whether the probe runs, in `mode`; `on` where the machine refuses SCHED_FIFO 99,
+    /// or outside realtime, is an error that says so.
+    pub fn probe(&self, mode: Mode) -> Result<bool> {
+        let fifo = || swarmrt_runtime::probe::Probe::allowed();
+        match self.probe {
+            ProbeArg::Off => Ok(false),
+            ProbeArg::Auto => Ok(mode == Mode::Realtime && fifo()),
+            ProbeArg::On if mode != Mode::Realtime => Err(InputError::range(
+                "--probe",
+                "on",
+                "only a realtime run has deadlines (add --mode realtime, or drop --probe)",
+            )
+            .into()),
+            ProbeArg::On => {
+                RtSettings {
+                    priority: Some(swarmrt_runtime::probe::PRIORITY),
+                    ..RtSettings::default()
+                }
+                .check("--probe on: its threads at --priority", "--probe")?;
+                Ok(true)
+            }
         }
     }
 }

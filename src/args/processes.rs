@@ -19,7 +19,10 @@ use swarmrt_runtime::launch::{
 use swarmrt_runtime::{transport, Result};
 use swarmrt_scenario::InputError;
 
-use super::{budget, budget_arg, seconds_arg, ModeArg, ModelArgs, RtArgs, ScenarioArgs, StallArgs};
+use super::{
+    budget, budget_arg, seconds_arg, ModeArg, ModelArgs, RtArgs, ScenarioArgs, StallArgs,
+    TimingArgs,
+};
 
 /// The clock process of a run.
 #[derive(Args, Clone, Debug)]
@@ -42,6 +45,8 @@ pub struct ClockArgs {
     /// (default: dt).
     #[arg(long, value_name = "MS", value_parser = budget_arg)]
     pub budget: Option<f64>,
+    #[command(flatten)]
+    pub timing: TimingArgs,
 }
 
 impl ClockArgs {
@@ -65,6 +70,8 @@ impl ClockArgs {
         options.rt = self.rt.settings();
         options.agent_rt.mlockall = self.rt.mlockall;
         options.budget = budget(self.budget, &scenario)?;
+        options.probe = self.timing.probe(options.mode)?;
+        options.trace = self.timing.trace;
         Ok(ClockLaunch {
             scenario: self.scenario.source(),
             options,

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use crate::args::{
     budget, budget_arg, execute_clock, execute_launched, parse_ids, seconds_arg, with_controller,
-    AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
+    AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs, TimingArgs,
 };
 use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
@@ -18,7 +18,7 @@ use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use run::{run_cmd, RunArgs};
 use swarmrt_agents::ControllerFactory;
-use swarmrt_runtime::engine::{simulate, simulate_traced};
+use swarmrt_runtime::engine::{simulate, simulate_plotted};
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, Hosts, RunOptions};
 use swarmrt_runtime::{Error, InputError};
@@ -311,9 +311,9 @@ fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<Ex
         let summary = simulate(&scenario, &dir, controller, threads)?;
         print_summary(&summary, &dir, started.elapsed().as_secs_f64());
     } else {
-        let (summary, trace) = simulate_traced(&scenario, &dir, controller, threads)?;
+        let (summary, plotted) = simulate_plotted(&scenario, &dir, controller, threads)?;
         print_summary(&summary, &dir, started.elapsed().as_secs_f64());
-        draw_of(&dir, &swarmrt_figures::RunData::new(&summary, trace))?;
+        draw_of(&dir, &swarmrt_figures::RunData::new(&summary, plotted))?;
     }
     Ok(ExitCode::SUCCESS)
 }

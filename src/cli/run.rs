@@ -58,6 +58,8 @@ pub(super) struct RunArgs {
     /// tcp/0.0.0.0:7447.
     #[arg(long, value_name = "ENDPOINT", requires = "remote")]
     listen: Option<String>,
+    #[command(flatten)]
+    timing: TimingArgs,
 }
 
 pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
@@ -79,6 +81,8 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
         mlockall: args.rt.mlockall,
     };
     opts.budget = budget(args.budget, &scenario)?;
+    opts.probe = args.timing.probe(mode)?;
+    opts.trace = args.timing.trace;
     opts.hosts = match (args.hosts, args.remote, args.listen) {
         (_, Some(remote), Some(listen)) => {
             swarmrt_runtime::launch::check_endpoint("--listen", &listen)?;

@@ -6,6 +6,7 @@
 //! exits 1 if any threshold is broken.
 
 use super::Row;
+use swarmrt_record::misses::Cause;
 
 /// The figures a threshold can name, with their unit.
 pub const METRICS: [(&str, &str); 11] = [
@@ -68,12 +69,25 @@ impl std::fmt::Display for Threshold {
     }
 }
 
+/// The late states of one cause, `misses.<cause>`, and those the machine does not
+/// explain, `misses.not_machine`: every cause but `machine_stall`.
+pub const NOT_MACHINE: &str = "misses.not_machine";
+
+/// Whether `metric` is one a threshold can name.
+fn is_metric(metric: &str) -> bool {
+    METRICS.iter().any(|(m, _)| *m == metric)
+        || metric == NOT_MACHINE
+        || metric
+            .strip_prefix("misses.")
+            .is_some_and(|c| Cause::ALL.iter().any(|k| k.name() == c))
+}
+
 /// Parses `METRIC OP VALUE[x]`, e.g. `step.p99 > 1.10x`; the message names what is wrong.
 pub fn parse_threshold(s: &str) -> Result<Threshold, String> {
     let names: Vec<&str> = METRICS.iter().map(|(m, _)| *m).collect();
     let form = || {
         format!(
-            "`{s}`: expected METRIC OP VALUE, e.g. 'step.p99 > 1.10x' or 'misses > 0', with METRIC one of {} and OP one of > >= < <=",
+            "`{s}`: expected METRIC OP VALUE, e.g. 'step.p99 > 1.10x' or 'misses > 0', with METRIC one of {}, misses.CAUSE, {NOT_MACHINE}, and OP one of > >= < <=",
             names.join(", ")
         )
     };
@@ -81,7 +95,7 @@ pub fn parse_threshold(s: &str) -> Result<Threshold, String> {
     let [metric, op, value] = parts[..] else {
         return Err(form());
     };
-    if !names.contains(&metric) {
+    if !is_metric(metric) {
         return Err(form());
     }
     let op = match op {
@@ -122,7 +136,15 @@ pub fn figure(r: &Row, metric: &str) -> Option<f64> {
         "path_length" => Some(r.path_length),
         "final_gamma" => r.final_gamma,
         "wall" => r.wall_s,
-        _ => None,
+        NOT_MACHINE => r.misses.map(|m| {
+            let machine = r.misses_by_cause.get("machine_stall").copied().unwrap_or(0);
+            m.saturating_sub(machine) as f64
+        }),
+        m => {
+            let cause = m.strip_prefix("misses.")?;
+            r.misses
+                .map(|_| r.misses_by_cause.get(cause).copied().unwrap_or(0) as f64)
+        }
     }
 }
 
@@ -238,6 +260,14 @@ mod tests {
             ("step.p99", Op::Gt, 1.1, true)
         );
         assert_eq!(t.to_string(), "step.p99 > 1.1x");
+        let t = parse_threshold("misses.compute_overrun > 0").unwrap();
+        let mut r = row("b", 1.0, 5);
+        r.misses_by_cause.insert("compute_overrun".into(), 4);
+        r.misses_by_cause.insert("machine_stall".into(), 1);
+        assert_eq!(figure(&r, &t.metric), Some(4.0));
+        assert_eq!(figure(&r, NOT_MACHINE), Some(4.0));
+        assert_eq!(figure(&r, "misses.frozen"), Some(0.0));
+        assert!(parse_threshold("misses.lazy > 0").is_err());
         let t = parse_threshold("misses >= 3").unwrap();
         assert_eq!((t.op, t.value, t.ratio), (Op::Ge, 3.0, false));
         for bad in [

@@ -31,6 +31,8 @@ pub struct Row {
     pub step_p99_us: Option<f64>,
     pub step_p999_us: Option<f64>,
     pub misses: Option<u64>,
+    /// Realtime: the late states by cause (those with any).
+    pub misses_by_cause: std::collections::BTreeMap<String, u64>,
     pub stale: Option<u64>,
     pub tick_jitter_p99_us: Option<f64>,
     pub deaths: Option<u64>,
@@ -64,6 +66,16 @@ impl Row {
             step_p99_us: step.map(|st| st.p99_us),
             step_p999_us: step.map(|st| st.p999_us),
             misses: p.map(|p| p.latency.deadline_misses),
+            misses_by_cause: p
+                .map(|p| {
+                    p.misses
+                        .states_by_cause
+                        .iter()
+                        .filter(|(_, &n)| n > 0)
+                        .map(|(c, &n)| (c.name().to_string(), n))
+                        .collect()
+                })
+                .unwrap_or_default(),
             stale: p.map(|p| p.latency.stale_samples),
             tick_jitter_p99_us: stage("tick_jitter").map(|st| st.p99_us),
             deaths: p.map(|p| p.faults.deaths),
@@ -196,6 +208,23 @@ pub fn table(rows: &[Row]) -> String {
             count(r.deaths),
         );
     }
+    let causes: Vec<String> = rows
+        .iter()
+        .filter(|r| !r.misses_by_cause.is_empty())
+        .map(|r| {
+            format!(
+                "  {:<w$}  {}",
+                r.label,
+                causes_field(&r.misses_by_cause, ", ")
+            )
+        })
+        .collect();
+    if !causes.is_empty() {
+        let _ = writeln!(out, "late states by cause:");
+        for line in causes {
+            let _ = writeln!(out, "{line}");
+        }
+    }
     let differ: Vec<String> = rows[1..]
         .iter()
         .filter_map(|r| law_difference(r, first).map(|d| format!("  {:<w$}  {d}", r.label)))
@@ -237,6 +266,12 @@ fn law_difference(r: &Row, first: &Row) -> Option<String> {
     (!diffs.is_empty()).then(|| diffs.join(", "))
 }
 
+/// `compute_overrun 25, frozen 3`: the late states by cause.
+fn causes_field(c: &std::collections::BTreeMap<String, u64>, sep: &str) -> String {
+    let parts: Vec<String> = c.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    parts.join(sep)
+}
+
 /// `gain=2;k=1`: a controller's parameters in one CSV field.
 fn params_field(p: &std::collections::BTreeMap<String, f64>) -> String {
     let parts: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
@@ -267,6 +302,7 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
         "stale_samples",
         "deaths",
         "rows_lost",
+        "misses_by_cause",
     ])?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
     for (r, d) in rows.iter().zip(dirs) {
@@ -294,6 +330,7 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
             r.stale.map_or(String::new(), |m| m.to_string()),
             r.deaths.map_or(String::new(), |m| m.to_string()),
             r.rows_lost.map_or(String::new(), |m| m.to_string()),
+            causes_field(&r.misses_by_cause, ";"),
         ])?;
     }
     w.flush()?;

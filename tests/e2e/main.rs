@@ -9,6 +9,7 @@ mod custom_controller;
 mod faults;
 mod isolation;
 mod misbehave;
+mod misses;
 mod paper;
 mod processes;
 mod simulate;

@@ -76,9 +76,12 @@ fn a_late_agent_misses_its_deadlines_and_most_often() {
     let agents = std::fs::read_to_string(dir.join("latency/agents.csv")).unwrap();
     let row4 = agents.lines().find(|l| l.starts_with("4,")).unwrap();
     assert!(
-        row4.split(',').nth(5).unwrap().parse::<u64>().unwrap() >= 8,
+        row4.split(',').next_back().unwrap().parse::<u64>().unwrap() >= 8,
         "{row4}"
     );
+    // Its misses are its own compute: its controller sleeps in its step.
+    let own = &s["misses"]["states_by_cause"]["compute_overrun"];
+    assert!(own.as_u64().unwrap() >= 8, "{}", s["misses"]);
     // Its neighbours perceived its stale samples: the trajectory is not lockstep's.
     let lockstep = simulate_hash(&tmp, &["nominal-fda", "--duration", "2"]);
     assert_ne!(s["trajectory_sha256"], lockstep.as_str());

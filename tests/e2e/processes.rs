@@ -102,7 +102,15 @@ fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
     assert!((0.8..1.05).contains(&rt), "real-time factor {rt}");
     let lat = &s["latency"];
     assert_eq!(lat["stages"]["tick_jitter"]["count"], 151);
-    for stage in ["wake", "compute", "publish", "step", "tick_jitter"] {
+    for stage in [
+        "wake",
+        "compute",
+        "send",
+        "collect",
+        "response",
+        "step",
+        "tick_jitter",
+    ] {
         let text =
             std::fs::read_to_string(dir.join("latency").join(format!("{stage}.hgrm"))).unwrap();
         let rows = swarmrt_record::latency::parse_percentile_distribution(&text).unwrap();
@@ -129,7 +137,11 @@ fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
         .skip(1)
         .map(|l| l.split(',').nth(1).unwrap().parse::<u64>().unwrap())
         .sum();
-    assert_eq!(per_agent, compute);
+    // An agent's own count also has the ticks it slept through (each a miss).
+    assert!(
+        per_agent >= compute && per_agent <= compute + misses,
+        "{per_agent} against {compute} + {misses}"
+    );
     // Every miss is logged, against its agent and step.
     let logged = events(&dir)
         .iter()

@@ -39,6 +39,9 @@ pub struct ClockConfig {
     pub respawn: bool,
     /// The clock's own process id, told to the agents in every tick.
     pub pid: u32,
+    /// Hand every answer's stamps to the shell, once a step ([`super::Action::Timeline`]):
+    /// for a timeline trace.
+    pub timeline: bool,
 }
 
 /// What the clock does with a stalled agent.
@@ -83,6 +86,7 @@ impl ClockConfig {
             token: None,
             respawn: false,
             pid: 0,
+            timeline: false,
         }
     }
 

@@ -11,7 +11,7 @@ use super::{Action, ClockCore, Measure};
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Frozen {
     until_ns: u64,
-    agent: usize,
+    pub(super) agent: usize,
     pid: u32,
 }
 

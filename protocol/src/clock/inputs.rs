@@ -2,9 +2,11 @@
 //! they do to the roster, the latency histograms and the rows.
 
 use crate::event::{Change, Detection, Event, EventRecord, Refusal};
+use crate::miss::Breakdown;
 use crate::report::Stage;
 use swarmrt_scenario::Mode;
 
+use super::misses::Settled;
 use super::{Action, ClockCore, Measure, StallPolicy};
 use crate::message::{flags, Control, ControlMessage, StateSample};
 
@@ -53,25 +55,37 @@ impl<M: Measure> ClockCore<M> {
             if let Some(published) = self.ledger.published_ns(w.tick) {
                 let l = &mut self.latency;
                 // Another host's state: its bridges measured the network on each way;
-                // wake and publish keep only the iceoryx2 hops and the bridges' wake-ups.
-                let measured = w.net_tick_ns != 0 || w.net_state_ns != 0;
-                let (net_tick, net_state) = if w.is(flags::REMOTE) && measured {
+                // wake and collect keep only the iceoryx2 hops and the bridges' wake-ups.
+                if w.is(flags::REMOTE) && (w.net_tick_ns != 0 || w.net_state_ns != 0) {
                     l.record(Stage::NetworkTick, u64::from(w.net_tick_ns));
                     l.record(Stage::NetworkState, u64::from(w.net_state_ns));
-                    (u64::from(w.net_tick_ns), u64::from(w.net_state_ns))
-                } else {
-                    (0, 0)
-                };
-                let wake = w.t_woke_ns.saturating_sub(published);
-                l.record(Stage::Wake, wake.saturating_sub(net_tick));
-                l.record(Stage::Compute, w.t_computed_ns.saturating_sub(w.t_woke_ns));
-                let publish = now.saturating_sub(w.t_sent_ns);
-                l.record(Stage::Publish, publish.saturating_sub(net_state));
-                l.record_agent(j, now.saturating_sub(published));
+                }
+                let parts = Breakdown::of(&w, published, now);
+                l.record(Stage::Wake, parts.wake_ns);
+                l.record(Stage::Compute, parts.compute_ns);
+                l.record(Stage::Send, parts.send_ns);
+                l.record(Stage::Collect, parts.collect_ns);
+                l.record(Stage::Response, parts.response_ns());
+                l.record_agent(j, &parts);
+                self.answered(j, &w, published, parts, now);
+                if self.cfg.timeline {
+                    self.answers.push(super::Answer {
+                        agent: w.id,
+                        pid: w.pid,
+                        tick: w.tick,
+                        woke_ns: w.t_woke_ns,
+                        computed_ns: w.t_computed_ns,
+                        sent_ns: w.t_sent_ns,
+                        collected_ns: now,
+                        cpu: w.cpu,
+                        net_tick_ns: w.net_tick_ns,
+                        net_state_ns: w.net_state_ns,
+                    });
+                }
             }
             self.late_by_its_stamp(j, &w, now);
             // It settles the tick it answers and any earlier one it overslept.
-            self.settle(j, w.tick, now);
+            self.settle(j, w.tick, Settled::Answer(&w), now);
         }
     }
 
@@ -229,11 +243,22 @@ impl<M: Measure> ClockCore<M> {
         }
     }
 
-    pub(super) fn settle(&mut self, j: usize, through: u64, now: u64) {
+    /// Agent j owes no more answers up to tick `through`: the ticks it completes get
+    /// their step latency, and a step over the budget its record.
+    pub(super) fn settle(&mut self, j: usize, through: u64, why: Settled, now: u64) {
         let latency = &mut self.latency;
-        self.ledger.settle(j, through, |published| {
-            latency.record(Stage::Step, now.saturating_sub(published));
+        let budget = self.cfg.budget_ns;
+        let mut over = Vec::new();
+        self.ledger.settle(j, through, |step, published| {
+            let ns = now.saturating_sub(published);
+            latency.record(Stage::Step, ns);
+            if ns > budget {
+                over.push((step, published));
+            }
         });
+        for (step, published) in over {
+            self.step_over_budget(j, step, published, why, now);
+        }
     }
 
     pub(super) fn event(&mut self, e: Event, now: u64) {
@@ -287,15 +312,18 @@ impl<M: Measure> ClockCore<M> {
             if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
                 self.latency.miss(j);
                 self.event(Event::DeadlineMiss { agent: j, step }, now);
+                self.late_state(j, w, miss_at, now);
             }
         }
     }
 
     /// Realtime: the states of `step` not in by the deadline.
-    pub(super) fn deadline_missed(&mut self, step: u64, now: u64) {
+    pub(super) fn deadline_missed(&mut self, step: u64, miss_at: u64, now: u64) {
+        self.give_up_old_misses(step - 1, now);
         for j in 0..self.cfg.agents {
             if self.roster.is_alive(j) && !self.has(j, step) {
                 self.latency.miss(j);
+                self.miss_pending(j, step - 1, miss_at);
                 self.event(
                     Event::DeadlineMiss {
                         agent: j,
@@ -355,8 +383,10 @@ impl<M: Measure> ClockCore<M> {
             }
             return;
         }
-        // A dead agent owes no answer: the ticks it held up complete now.
-        self.settle(j, u64::MAX, now);
+        // A dead agent owes no answer: its late states are explained, and the ticks it
+        // held up complete now.
+        self.miss_left(j, how, now);
+        self.settle(j, u64::MAX, Settled::Left(how), now);
         self.faults.deaths += 1;
         let noticed = match how {
             Detection::Supervisor | Detection::PidGone => {

@@ -6,6 +6,7 @@
 //! HdrHistograms and interval logs the shell writes at the end. Keeping the histograms
 //! behind this trait keeps hdrhistogram and file writing out of the protocol crate.
 
+use crate::miss::Breakdown;
 use crate::report::{LatencyReport, Stage};
 
 /// The clock core's latency sink.
@@ -16,8 +17,10 @@ pub trait Measure {
         Self: Sized;
     /// One value of `stage` (ns).
     fn record(&mut self, stage: Stage, ns: u64);
-    /// Tick published → agent `id`'s state received (ns).
-    fn record_agent(&mut self, id: usize, ns: u64);
+    /// Agent `id`'s own timing of one answer, from its stamps.
+    fn record_agent(&mut self, id: usize, parts: &Breakdown);
+    /// Agent `id` slept through a tick: its response to it was at most `ns`.
+    fn record_skipped(&mut self, id: usize, ns: u64);
     /// Agent `id` missed a deadline.
     fn miss(&mut self, id: usize);
     /// `count` live agents' states were not in even by the next tick.

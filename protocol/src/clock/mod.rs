@@ -19,20 +19,24 @@ mod config;
 mod faults;
 mod inputs;
 mod measure;
+mod misses;
+mod output;
 mod queries;
 mod report;
 mod tick;
 
 pub use config::{ClockConfig, StallPolicy};
 pub use measure::Measure;
+pub use output::{Action, Answer, Poll};
 
-use crate::event::{Event, EventRecord};
+use crate::event::Event;
 use crate::kills::KillSchedule;
 use crate::ledger::TickLedger;
 use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
+use crate::miss::{MissAnalysis, Stalls};
 use crate::report::{FaultReport, Stage};
 use crate::roster::Roster;
-use crate::rows::{AgentFrame, RowAssembler, GRACE};
+use crate::rows::{RowAssembler, GRACE};
 
 const MS: u64 = 1_000_000;
 
@@ -47,42 +51,6 @@ const REAP_EVERY_NS: u64 = 20 * MS;
 
 /// The longest the core lets the shell wait without polling again.
 const MAX_WAIT_NS: u64 = 50 * MS;
-
-/// What the shell should do next.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Poll {
-    /// Take what arrives (states, control) until `until` (ns), then poll again.
-    Wait { until: u64 },
-    /// Publish a tick, after sleeping precisely until `at` if given: the header is
-    /// [`ClockCore::tick_header`], entry j is [`ClockCore::tick_entry`]. Then call
-    /// [`ClockCore::published`].
-    Publish { at: Option<u64> },
-    /// Look for agents that died unseen (their process is gone), report them with
-    /// [`ClockCore::on_death`] as leaving from `step`, then poll again.
-    FindDead { step: u64 },
-    /// These agents never announced themselves within the start-up timeout. The run
-    /// stops: poll on to publish the stop tick.
-    StartupTimeout { missing: Vec<usize> },
-    /// The run is over: the stop tick is out and every row is queued.
-    Done,
-}
-
-/// What the core asks the shell to carry out.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Action {
-    /// SIGKILL agent `agent`, process `pid` (a scheduled kill).
-    Kill { agent: usize, pid: u32 },
-    /// SIGSTOP agent `agent`, process `pid` (a freeze begins).
-    Freeze { agent: usize, pid: u32 },
-    /// SIGCONT agent `agent`, process `pid` (the freeze is over).
-    Thaw { agent: usize, pid: u32 },
-    /// Record the rows of `step`.
-    Rows { step: u64, frames: Vec<AgentFrame> },
-    /// Append a line to events.jsonl.
-    Event(EventRecord),
-    /// Step `step` is done: report progress.
-    StepDone { step: u64 },
-}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Phase {
@@ -159,6 +127,18 @@ pub struct ClockCore<M> {
     stalled_ns: u64,
     /// Why the run ended early, if it did.
     failure: Option<String>,
+    /// Realtime: states missing at their deadline whose cause is not known yet.
+    pending: Vec<misses::Pending>,
+    /// The machine's stalls, as the probe reported them.
+    stalls: Stalls,
+    /// The misses explained so far.
+    misses: MissAnalysis,
+    /// Each agent's newest answer: when it was sent, and its miss's cause if late.
+    last_answer: Vec<(u64, Option<crate::miss::Cause>)>,
+    /// With [`ClockConfig::timeline`]: the answers of the current gather, and how many
+    /// agents its tick went to.
+    answers: Vec<Answer>,
+    tick_expected: u32,
 }
 
 impl<M: Measure> ClockCore<M> {
@@ -194,6 +174,12 @@ impl<M: Measure> ClockCore<M> {
             stalled: vec![None; n],
             stalled_ns: 0,
             failure: None,
+            pending: Vec::new(),
+            stalls: Stalls::default(),
+            misses: MissAnalysis::default(),
+            last_answer: vec![(0, None); n],
+            answers: Vec::new(),
+            tick_expected: 0,
             phase: Phase::Startup { since: None },
             actions: Vec::new(),
             cfg,
@@ -324,7 +310,7 @@ impl<M: Measure> ClockCore<M> {
             return None;
         }
         if self.cfg.mode == Mode::Realtime && now >= miss_at && !missed {
-            self.deadline_missed(step + 1, now);
+            self.deadline_missed(step + 1, miss_at, now);
             self.find_stalls(step + 1, now);
             missed = true;
             self.phase = Phase::Gather {
@@ -416,6 +402,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     fn stop(&mut self, step: u64, completed: bool, now: u64) {
+        self.give_up_old_misses(u64::MAX, now);
         self.thaw_due(now, true);
         self.latency.roll_interval(now, true);
         self.ended_ns = now;
@@ -426,6 +413,14 @@ impl<M: Measure> ClockCore<M> {
 
     fn end_step(&mut self, step: u64, now: u64) {
         self.emit_rows(step, false, now);
+        if self.cfg.timeline {
+            self.actions.push(Action::Timeline {
+                step,
+                published_ns: self.tick_published_ns,
+                expected: self.tick_expected,
+                answers: std::mem::take(&mut self.answers),
+            });
+        }
         self.latency.roll_interval(now, false);
         self.actions.push(Action::StepDone { step });
         // A step whose agents all died ends with nobody gathered: checked once a step.

@@ -69,6 +69,8 @@ impl<M: Measure> ClockCore<M> {
                 budget_ms: self.cfg.budget_ns as f64 / 1e6,
                 ..RealtimeSettings::default()
             },
+            misses: self.misses.clone().finished(),
+            probe: None,
         }
     }
 }

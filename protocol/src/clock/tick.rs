@@ -70,6 +70,7 @@ impl<M: Measure> ClockCore<M> {
                 self.ledger
                     .published(step, published_ns, self.roster.alive());
                 self.tick_published_ns = published_ns;
+                self.tick_expected = self.roster.live() as u32;
                 self.latency.begin_intervals(published_ns);
                 // Lockstep after a stall: pace at dt from now on instead of rushing
                 // through the missed ticks, so the pace counts the time lost.

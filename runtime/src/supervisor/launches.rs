@@ -67,6 +67,8 @@ impl Supervision<'_> {
         options.stall_policy = self.opts.stall_policy;
         options.respawn = self.opts.respawn.is_some();
         options.budget = self.opts.budget;
+        options.probe = self.opts.probe;
+        options.trace = self.opts.trace;
         if let Some(t) = self.opts.startup_timeout {
             options.startup_timeout = t;
         }

@@ -68,6 +68,10 @@ pub struct RunOptions {
     /// Passed to the clock: how long to wait for every agent's first state (default
     /// 60 s).
     pub startup_timeout: Option<Duration>,
+    /// Passed to the clock: run the machine-stall probe (realtime).
+    pub probe: bool,
+    /// Passed to the clock: write trace.json of this window (realtime).
+    pub trace: Option<swarmrt_record::timeline::TraceWindow>,
 }
 
 impl RunOptions {
@@ -87,6 +91,8 @@ impl RunOptions {
             budget: None,
             hosts: Hosts::One,
             startup_timeout: None,
+            probe: false,
+            trace: None,
         }
     }
 }

@@ -1,0 +1,245 @@
+//! The record of each deadline miss, kept by the clock's core as the miss unfolds.
+//!
+//! A state missing at its deadline is pending: its cause is known only once its wait
+//! ends. It ends when the state comes (with its parts), when a later state overtakes it
+//! (the agent slept through the tick), when the agent leaves the roster, or when the run
+//! gives up on it (the ledger's grace, or the run's end). A step over budget is recorded
+//! when its last state is in. Each record goes out as [`Action::Miss`]; the shell writes
+//! it, off the step path.
+
+use crate::event::Detection;
+use crate::message::StateSample;
+use crate::miss::{cause, Breakdown, Cause, Miss, MissKind, Outcome};
+use crate::rows::GRACE;
+use swarmrt_scenario::Mode;
+
+use super::{Action, ClockCore, Measure};
+
+/// A state missing at its deadline, not yet explained.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Pending {
+    agent: usize,
+    /// The tick it should have answered.
+    step: u64,
+    published: u64,
+    miss_at: u64,
+    /// The run had frozen the agent at the deadline.
+    frozen: bool,
+}
+
+/// Why an agent owes no more answers (for the record of a step it completes).
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Settled<'a> {
+    Answer(&'a StateSample),
+    Left(Detection),
+}
+
+impl<M: Measure> ClockCore<M> {
+    /// The probe saw the machine stand still from `start` to `end` (ns).
+    pub fn on_machine_stall(&mut self, start: u64, end: u64) {
+        self.stalls.add(start, end);
+    }
+
+    /// Agent j's state for tick `step` was not in by `miss_at`.
+    pub(super) fn miss_pending(&mut self, j: usize, step: u64, miss_at: u64) {
+        let frozen = self.is_frozen(j, step);
+        let published = self.ledger.published_ns(step).unwrap_or(miss_at);
+        self.pending.push(Pending {
+            agent: j,
+            step,
+            published,
+            miss_at,
+            frozen,
+        });
+    }
+
+    /// A state that left its agent after the deadline, though the clock took it in
+    /// before it looked: a miss explained at once.
+    pub(super) fn late_state(&mut self, j: usize, w: &StateSample, miss_at: u64, now: u64) {
+        let Some(published) = self.ledger.published_ns(w.tick) else {
+            return;
+        };
+        let p = Pending {
+            agent: j,
+            step: w.tick,
+            published,
+            miss_at,
+            frozen: self.is_frozen(j, w.tick),
+        };
+        let parts = Breakdown::of(w, published, now);
+        let c = self.explain(
+            p,
+            Outcome::Answered {
+                parts,
+                sent_late: true,
+            },
+            Some(w),
+            now,
+        );
+        self.last_answer[j] = (w.t_sent_ns, Some(c));
+    }
+
+    /// Agent j answered tick `w.tick`: its pending misses of that tick and of the ticks
+    /// it slept through are explained.
+    pub(super) fn answered(
+        &mut self,
+        j: usize,
+        w: &StateSample,
+        published: u64,
+        parts: Breakdown,
+        now: u64,
+    ) {
+        let mut this = None;
+        let mut i = 0;
+        while i < self.pending.len() {
+            let p = self.pending[i];
+            if p.agent != j || p.step > w.tick {
+                i += 1;
+                continue;
+            }
+            self.pending.swap_remove(i);
+            let outcome = if p.step == w.tick {
+                let sent_late = w.t_sent_ns > p.miss_at;
+                Outcome::Answered { parts, sent_late }
+            } else {
+                // Its answer to the tick it slept through is this send, at the latest.
+                self.latency
+                    .record_skipped(j, w.t_sent_ns.saturating_sub(p.published));
+                Outcome::Overtaken
+            };
+            let answer = (p.step == w.tick && p.published == published).then_some(w);
+            let c = self.explain(p, outcome, answer, now);
+            if p.step == w.tick {
+                this = Some(c);
+            }
+        }
+        self.last_answer[j] = (w.t_sent_ns, this);
+    }
+
+    /// Agent j left the roster: its pending misses are explained by how.
+    pub(super) fn miss_left(&mut self, j: usize, how: Detection, now: u64) {
+        self.resolve_where(|p| p.agent == j, Outcome::Left(how), now);
+    }
+
+    /// Misses older than the ledger keeps, before the deadline of tick `step`, and
+    /// every one left at the end (`step` u64::MAX): nothing came.
+    pub(super) fn give_up_old_misses(&mut self, step: u64, now: u64) {
+        self.resolve_where(
+            |p| p.step.saturating_add(GRACE) < step,
+            Outcome::Unanswered,
+            now,
+        );
+    }
+
+    fn resolve_where(&mut self, pick: impl Fn(&Pending) -> bool, outcome: Outcome, now: u64) {
+        let mut i = 0;
+        while i < self.pending.len() {
+            if pick(&self.pending[i]) {
+                let p = self.pending.swap_remove(i);
+                self.explain(p, outcome, None, now);
+            } else {
+                i += 1;
+            }
+        }
+    }
+
+    /// The cause of a late answer agent j was still busy with when tick `published`
+    /// went out, if it was.
+    fn busy(&self, j: usize, published: u64) -> Option<Cause> {
+        let (sent, cause) = self.last_answer[j];
+        cause.filter(|_| sent > published)
+    }
+
+    /// The record of a miss whose wait ended at `now`; returns its cause.
+    fn explain(
+        &mut self,
+        p: Pending,
+        outcome: Outcome,
+        w: Option<&StateSample>,
+        now: u64,
+    ) -> Cause {
+        let end = w.map_or(now, |w| w.t_sent_ns.max(p.miss_at));
+        let stall_ns = self.stalls.worst_in(p.published, end);
+        let late_ns = now.saturating_sub(p.miss_at);
+        let miss = Miss {
+            kind: MissKind::State,
+            step: p.step,
+            agent: p.agent,
+            late_ns,
+            parts: match outcome {
+                Outcome::Answered { parts, .. } => Some(parts),
+                _ => None,
+            },
+            cpu: w.and_then(|w| w.cpu.checked_sub(1)),
+            stall_ns,
+            cause: cause(
+                outcome,
+                p.frozen,
+                stall_ns,
+                late_ns,
+                self.busy(p.agent, p.published),
+            ),
+        };
+        self.record_miss(miss);
+        miss.cause
+    }
+
+    /// Tick `step`, published at `published`, completed over budget when agent j owed no
+    /// more answers.
+    pub(super) fn step_over_budget(
+        &mut self,
+        j: usize,
+        step: u64,
+        published: u64,
+        why: Settled,
+        now: u64,
+    ) {
+        if self.cfg.mode != Mode::Realtime {
+            return;
+        }
+        let late_ns = now
+            .saturating_sub(published)
+            .saturating_sub(self.cfg.budget_ns);
+        let miss_at = published + self.cfg.budget_ns;
+        let (outcome, w) = match why {
+            Settled::Answer(w) if w.tick == step => {
+                let parts = Breakdown::of(w, published, now);
+                let sent_late = w.t_sent_ns > miss_at;
+                (Outcome::Answered { parts, sent_late }, Some(w))
+            }
+            Settled::Answer(_) => (Outcome::Overtaken, None),
+            Settled::Left(how) => (Outcome::Left(how), None),
+        };
+        let end = w.map_or(now, |w| w.t_sent_ns.max(miss_at));
+        let stall_ns = self.stalls.worst_in(published, end);
+        let frozen = self.is_frozen(j, step);
+        let miss = Miss {
+            kind: MissKind::Step,
+            step,
+            agent: j,
+            late_ns,
+            parts: match outcome {
+                Outcome::Answered { parts, .. } => Some(parts),
+                _ => None,
+            },
+            cpu: w.and_then(|w| w.cpu.checked_sub(1)),
+            stall_ns,
+            cause: cause(outcome, frozen, stall_ns, late_ns, self.busy(j, published)),
+        };
+        self.record_miss(miss);
+    }
+
+    /// Whether agent j is frozen now, or an injected freeze of it covered tick `step`.
+    fn is_frozen(&self, j: usize, step: u64) -> bool {
+        let dt = self.dt_ns.max(1);
+        self.frozen.iter().any(|f| f.agent == j)
+            || self.cfg.freezes.iter().any(|f| {
+                f.agent == j && f.step <= step && step <= f.step + f.duration_ns.div_ceil(dt)
+            })
+    }
+
+    fn record_miss(&mut self, miss: Miss) {
+        self.misses.add(&miss);
+        self.actions.push(Action::Miss(miss));
+    }
+}
