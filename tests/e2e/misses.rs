@@ -122,6 +122,11 @@ fn a_slow_and_a_frozen_agent_stand_out_and_their_misses_carry_their_causes() {
         .find(|e| e["name"] == "slow")
         .expect("the slow window");
     assert_eq!(fault["pid"], track);
+    assert_eq!(
+        fault["dur"].as_f64(),
+        Some(1e6),
+        "the slow window: 1 s, in µs"
+    );
     assert!(events.iter().any(|e| e["name"] == "late state"
         && e["pid"] == track
         && e["args"]["cause"] == "compute_overrun"));

@@ -15,7 +15,7 @@ use swarmrt_scenario::Mode;
 
 use super::{Action, ClockCore, Measure};
 
-/// A state missing at its deadline, not yet explained.
+/// A state missing at its deadline, not yet explained (kept per agent, in step order).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Pending {
     agent: usize,
@@ -44,7 +44,7 @@ impl<M: Measure> ClockCore<M> {
     pub(super) fn miss_pending(&mut self, j: usize, step: u64, miss_at: u64) {
         let frozen = self.is_frozen(j, step);
         let published = self.ledger.published_ns(step).unwrap_or(miss_at);
-        self.pending.push(Pending {
+        self.pending[j].push(Pending {
             agent: j,
             step,
             published,
@@ -90,14 +90,10 @@ impl<M: Measure> ClockCore<M> {
         now: u64,
     ) {
         let mut this = None;
-        let mut i = 0;
-        while i < self.pending.len() {
-            let p = self.pending[i];
-            if p.agent != j || p.step > w.tick {
-                i += 1;
-                continue;
-            }
-            self.pending.swap_remove(i);
+        // Each agent's pending misses are in step order: those up to this tick lead.
+        let up_to = self.pending[j].partition_point(|p| p.step <= w.tick);
+        let done: Vec<Pending> = self.pending[j].drain(..up_to).collect();
+        for p in done {
             let outcome = if p.step == w.tick {
                 let sent_late = w.t_sent_ns > p.miss_at;
                 Outcome::Answered { parts, sent_late }
@@ -118,27 +114,23 @@ impl<M: Measure> ClockCore<M> {
 
     /// Agent j left the roster: its pending misses are explained by how.
     pub(super) fn miss_left(&mut self, j: usize, how: Detection, now: u64) {
-        self.resolve_where(|p| p.agent == j, Outcome::Left(how), now);
+        let done = std::mem::take(&mut self.pending[j]);
+        for p in done {
+            self.explain(p, Outcome::Left(how), None, now);
+        }
     }
 
     /// Misses older than the ledger keeps, before the deadline of tick `step`, and
     /// every one left at the end (`step` u64::MAX): nothing came.
     pub(super) fn give_up_old_misses(&mut self, step: u64, now: u64) {
-        self.resolve_where(
-            |p| p.step.saturating_add(GRACE) < step,
-            Outcome::Unanswered,
-            now,
-        );
-    }
-
-    fn resolve_where(&mut self, pick: impl Fn(&Pending) -> bool, outcome: Outcome, now: u64) {
-        let mut i = 0;
-        while i < self.pending.len() {
-            if pick(&self.pending[i]) {
-                let p = self.pending.swap_remove(i);
-                self.explain(p, outcome, None, now);
-            } else {
-                i += 1;
+        for j in 0..self.pending.len() {
+            let old = self.pending[j].partition_point(|p| p.step.saturating_add(GRACE) < step);
+            if old == 0 {
+                continue;
+            }
+            let done: Vec<Pending> = self.pending[j].drain(..old).collect();
+            for p in done {
+                self.explain(p, Outcome::Unanswered, None, now);
             }
         }
     }

@@ -127,8 +127,9 @@ pub struct ClockCore<M> {
     stalled_ns: u64,
     /// Why the run ended early, if it did.
     failure: Option<String>,
-    /// Realtime: states missing at their deadline whose cause is not known yet.
-    pending: Vec<misses::Pending>,
+    /// Realtime: by agent, its states missing at their deadline whose cause is not known
+    /// yet, in step order.
+    pending: Vec<Vec<misses::Pending>>,
     /// The machine's stalls, as the probe reported them.
     stalls: Stalls,
     /// The misses explained so far.
@@ -174,7 +175,7 @@ impl<M: Measure> ClockCore<M> {
             stalled: vec![None; n],
             stalled_ns: 0,
             failure: None,
-            pending: Vec::new(),
+            pending: vec![Vec::new(); n],
             stalls: Stalls::default(),
             misses: MissAnalysis::default(),
             last_answer: vec![(0, None); n],
