@@ -67,7 +67,11 @@ pub(super) fn conclude(
 pub(super) fn write_pids(dir: &Path, pids: &Pids) -> Result<()> {
     let text = serde_json::to_string_pretty(pids).map_err(|e| Error::Fault(e.to_string()))?;
     let new = dir.join(".pids.json.new");
-    std::fs::write(&new, text)?;
-    std::fs::rename(&new, dir.join("pids.json"))?;
-    Ok(())
+    let written =
+        std::fs::write(&new, text).and_then(|_| std::fs::rename(&new, dir.join("pids.json")));
+    if written.is_err() {
+        // A full disk: no half-written file of ours is left beside the run's.
+        let _ = std::fs::remove_file(&new);
+    }
+    Ok(written?)
 }
