@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use swarmrt_record::latency::{parse_percentile_distribution, Stage};
 use swarmrt_record::read_summary;
@@ -131,16 +132,26 @@ pub fn draw_latency(
         labelled_line(&mut chart, pts, palette(i), &c.label)?;
     }
     if let Some(b) = budget_us {
-        chart
-            .draw_series(LineSeries::new(
-                vec![(0.0, b), (x1, b)],
-                BLACK.stroke_width(3),
-            ))
-            .map_err(plot_err)?
-            .label(format!("budget {} ms", b / 1000.0))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(3)));
+        budget_line(&mut chart, x1, b)?;
     }
     legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    Ok(())
+}
+
+/// The budget `b` (µs) as a thick line across a latency chart, with its legend entry.
+pub(crate) fn budget_line(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, LogCoord<f64>>>,
+    x1: f64,
+    b: f64,
+) -> Result<()> {
+    chart
+        .draw_series(LineSeries::new(
+            vec![(0.0, b), (x1, b)],
+            BLACK.stroke_width(3),
+        ))
+        .map_err(plot_err)?
+        .label(format!("budget {} ms", b / 1000.0))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(3)));
     Ok(())
 }
 

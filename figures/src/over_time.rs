@@ -12,7 +12,7 @@ use swarmrt_record::misses::{read_misses, Cause, MissKind};
 use swarmrt_record::read_summary;
 use swarmrt_scenario::InputError;
 
-use crate::latency::{format_ms, FLOOR_US};
+use crate::latency::{budget_line, format_ms, FLOOR_US};
 use crate::{labelled_line, legend, palette, plot_err, Result};
 
 fn intervals(dir: &Path, stage: &str) -> Result<Vec<IntervalStats>> {
@@ -125,14 +125,7 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
                     });
             }
         }
-        chart
-            .draw_series(LineSeries::new(
-                vec![(0.0, budget_us), (t1, budget_us)],
-                BLACK.stroke_width(3),
-            ))
-            .map_err(plot_err)?
-            .label(format!("budget {} ms", budget_us / 1000.0))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(3)));
+        budget_line(&mut chart, t1, budget_us)?;
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         draw_causes(&bottom, &misses, t1, process.latency.deadline_misses)?;
         root.present().map_err(plot_err)?;

@@ -142,7 +142,7 @@ impl<M: Measure> ClockCore<M> {
         cause.filter(|_| sent > published)
     }
 
-    /// The record of a miss whose wait ended at `now`; returns its cause.
+    /// The record of a late state whose wait ended at `now`; returns its cause.
     fn explain(
         &mut self,
         p: Pending,
@@ -150,30 +150,7 @@ impl<M: Measure> ClockCore<M> {
         w: Option<&StateSample>,
         now: u64,
     ) -> Cause {
-        let end = w.map_or(now, |w| w.t_sent_ns.max(p.miss_at));
-        let stall_ns = self.stalls.worst_in(p.published, end);
-        let late_ns = now.saturating_sub(p.miss_at);
-        let miss = Miss {
-            kind: MissKind::State,
-            step: p.step,
-            agent: p.agent,
-            late_ns,
-            parts: match outcome {
-                Outcome::Answered { parts, .. } => Some(parts),
-                _ => None,
-            },
-            cpu: w.and_then(|w| w.cpu.checked_sub(1)),
-            stall_ns,
-            cause: cause(
-                outcome,
-                p.frozen,
-                stall_ns,
-                late_ns,
-                self.busy(p.agent, p.published),
-            ),
-        };
-        self.record_miss(miss);
-        miss.cause
+        self.record(MissKind::State, p, outcome, w, now)
     }
 
     /// Tick `step`, published at `published`, completed over budget when agent j owed no
@@ -189,26 +166,43 @@ impl<M: Measure> ClockCore<M> {
         if self.cfg.mode != Mode::Realtime {
             return;
         }
-        let late_ns = now
-            .saturating_sub(published)
-            .saturating_sub(self.cfg.budget_ns);
-        let miss_at = published + self.cfg.budget_ns;
+        // A step's "deadline" is its budget from the tick's publication.
+        let p = Pending {
+            agent: j,
+            step,
+            published,
+            miss_at: published + self.cfg.budget_ns,
+            frozen: self.is_frozen(j, step),
+        };
         let (outcome, w) = match why {
             Settled::Answer(w) if w.tick == step => {
                 let parts = Breakdown::of(w, published, now);
-                let sent_late = w.t_sent_ns > miss_at;
+                let sent_late = w.t_sent_ns > p.miss_at;
                 (Outcome::Answered { parts, sent_late }, Some(w))
             }
             Settled::Answer(_) => (Outcome::Overtaken, None),
             Settled::Left(how) => (Outcome::Left(how), None),
         };
-        let end = w.map_or(now, |w| w.t_sent_ns.max(miss_at));
-        let stall_ns = self.stalls.worst_in(published, end);
-        let frozen = self.is_frozen(j, step);
+        self.record(MissKind::Step, p, outcome, w, now);
+    }
+
+    /// The record of `p`, late until `now`, with its cause, handed to the shell.
+    fn record(
+        &mut self,
+        kind: MissKind,
+        p: Pending,
+        outcome: Outcome,
+        w: Option<&StateSample>,
+        now: u64,
+    ) -> Cause {
+        let end = w.map_or(now, |w| w.t_sent_ns.max(p.miss_at));
+        let stall_ns = self.stalls.worst_in(p.published, end);
+        let late_ns = now.saturating_sub(p.miss_at);
+        let busy = self.busy(p.agent, p.published);
         let miss = Miss {
-            kind: MissKind::Step,
-            step,
-            agent: j,
+            kind,
+            step: p.step,
+            agent: p.agent,
             late_ns,
             parts: match outcome {
                 Outcome::Answered { parts, .. } => Some(parts),
@@ -216,9 +210,11 @@ impl<M: Measure> ClockCore<M> {
             },
             cpu: w.and_then(|w| w.cpu.checked_sub(1)),
             stall_ns,
-            cause: cause(outcome, frozen, stall_ns, late_ns, self.busy(j, published)),
+            cause: cause(outcome, p.frozen, stall_ns, late_ns, busy),
         };
-        self.record_miss(miss);
+        self.misses.add(&miss);
+        self.actions.push(Action::Miss(miss));
+        miss.cause
     }
 
     /// Whether agent j is frozen now, or an injected freeze of it covered tick `step`.
@@ -228,10 +224,5 @@ impl<M: Measure> ClockCore<M> {
             || self.cfg.freezes.iter().any(|f| {
                 f.agent == j && f.step <= step && step <= f.step + f.duration_ns.div_ceil(dt)
             })
-    }
-
-    fn record_miss(&mut self, miss: Miss) {
-        self.misses.add(&miss);
-        self.actions.push(Action::Miss(miss));
     }
 }
