@@ -1190,3 +1190,33 @@ fn each_miss_is_explained_by_its_parts_a_death_a_freeze_or_the_machine() {
     assert_eq!(a.most_late.len(), 3);
     assert_eq!(a.worst.unwrap().kind, MissKind::Step);
 }
+
+#[test]
+fn a_late_wake_behind_the_agents_own_overrun_is_that_overrun() {
+    use swarmrt_protocol::miss::Cause;
+    let mut swarm = Swarm::new(scenario(2, &[]), Mode::Realtime);
+    swarm.announce(0..2);
+    swarm.publish(); // tick 0
+    swarm.deliver_timed(0, 100_000, MS);
+    // 30 ms of compute: sent 10 ms into the next step.
+    swarm.deliver_timed(1, 100_000, 30 * MS);
+    let t0 = swarm.now;
+    swarm.now = t0 + DT;
+    swarm.publish(); // tick 1
+    swarm.deliver_timed(0, 100_000, MS);
+    // It reads tick 1 only 12 ms late, after its own late send, and is late again: the
+    // wake is the largest part, but the agent was busy with its own overrun.
+    swarm.deliver_timed(1, 12 * MS, 10 * MS);
+    let causes: Vec<(u64, Cause)> = swarm
+        .misses
+        .iter()
+        .filter(|m| m.agent == 1 && m.kind == swarmrt_protocol::miss::MissKind::State)
+        .map(|m| (m.step, m.cause))
+        .collect();
+    assert_eq!(
+        causes,
+        [(0, Cause::ComputeOverrun), (1, Cause::ComputeOverrun)]
+    );
+    let wake = swarm.misses.last().unwrap().parts.unwrap().wake_ns;
+    assert_eq!(wake, 12 * MS, "its parts stay what they were");
+}

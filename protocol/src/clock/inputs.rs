@@ -52,6 +52,7 @@ impl<M: Measure> ClockCore<M> {
         // The answer to a tick (not a catch-up step): record it against that tick, late
         // or not, so a miss shows in the histograms instead of vanishing.
         if w.step == w.tick + 1 && w.t_woke_ns != 0 {
+            let mut late = None;
             if let Some(published) = self.ledger.published_ns(w.tick) {
                 let l = &mut self.latency;
                 // Another host's state: its bridges measured the network on each way;
@@ -67,7 +68,7 @@ impl<M: Measure> ClockCore<M> {
                 l.record(Stage::Collect, parts.collect_ns);
                 l.record(Stage::Response, parts.response_ns());
                 l.record_agent(j, &parts);
-                self.answered(j, &w, published, parts, now);
+                late = self.answered(j, &w, published, parts, now);
                 if self.cfg.timeline {
                     self.answers.push(super::Answer {
                         agent: w.id,
@@ -83,9 +84,10 @@ impl<M: Measure> ClockCore<M> {
                     });
                 }
             }
-            self.late_by_its_stamp(j, &w, now);
+            late = late.or(self.late_by_its_stamp(j, &w, now));
             // It settles the tick it answers and any earlier one it overslept.
             self.settle(j, w.tick, Settled::Answer(&w), now);
+            self.note_answer(j, w.t_sent_ns, late);
         }
     }
 
@@ -301,20 +303,27 @@ impl<M: Measure> ClockCore<M> {
     /// Realtime: a state that answers the gathered tick but left its agent after the
     /// budget is a miss, though the clock took it in before it looked (a starved clock
     /// looks late; the agent's send stamp does not).
-    fn late_by_its_stamp(&mut self, j: usize, w: &StateSample, now: u64) {
-        if let super::Phase::Gather {
+    fn late_by_its_stamp(
+        &mut self,
+        j: usize,
+        w: &StateSample,
+        now: u64,
+    ) -> Option<crate::miss::Cause> {
+        let super::Phase::Gather {
             step,
             miss_at,
             missed: false,
             ..
         } = self.phase
-        {
-            if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
-                self.latency.miss(j);
-                self.event(Event::DeadlineMiss { agent: j, step }, now);
-                self.late_state(j, w, miss_at, now);
-            }
+        else {
+            return None;
+        };
+        if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
+            self.latency.miss(j);
+            self.event(Event::DeadlineMiss { agent: j, step }, now);
+            return self.late_state(j, w, miss_at, now);
         }
+        None
     }
 
     /// Realtime: the states of `step` not in by the deadline.

@@ -54,11 +54,15 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// A state that left its agent after the deadline, though the clock took it in
-    /// before it looked: a miss explained at once.
-    pub(super) fn late_state(&mut self, j: usize, w: &StateSample, miss_at: u64, now: u64) {
-        let Some(published) = self.ledger.published_ns(w.tick) else {
-            return;
-        };
+    /// before it looked: a miss explained at once; returns its cause.
+    pub(super) fn late_state(
+        &mut self,
+        j: usize,
+        w: &StateSample,
+        miss_at: u64,
+        now: u64,
+    ) -> Option<Cause> {
+        let published = self.ledger.published_ns(w.tick)?;
         let p = Pending {
             agent: j,
             step: w.tick,
@@ -67,20 +71,15 @@ impl<M: Measure> ClockCore<M> {
             frozen: self.is_frozen(j, w.tick),
         };
         let parts = Breakdown::of(w, published, now);
-        let c = self.explain(
-            p,
-            Outcome::Answered {
-                parts,
-                sent_late: true,
-            },
-            Some(w),
-            now,
-        );
-        self.last_answer[j] = (w.t_sent_ns, Some(c));
+        let outcome = Outcome::Answered {
+            parts,
+            sent_late: true,
+        };
+        Some(self.explain(p, outcome, Some(w), now))
     }
 
     /// Agent j answered tick `w.tick`: its pending misses of that tick and of the ticks
-    /// it slept through are explained.
+    /// it slept through are explained; returns the cause of this tick's, if it missed.
     pub(super) fn answered(
         &mut self,
         j: usize,
@@ -88,7 +87,7 @@ impl<M: Measure> ClockCore<M> {
         published: u64,
         parts: Breakdown,
         now: u64,
-    ) {
+    ) -> Option<Cause> {
         let mut this = None;
         // Each agent's pending misses are in step order: those up to this tick lead.
         let up_to = self.pending[j].partition_point(|p| p.step <= w.tick);
@@ -109,7 +108,14 @@ impl<M: Measure> ClockCore<M> {
                 this = Some(c);
             }
         }
-        self.last_answer[j] = (w.t_sent_ns, this);
+        this
+    }
+
+    /// Agent j's answer sent at `sent_ns` is its newest, late for `cause` if it was: what
+    /// its next late wake is checked against. (Set once every miss of this answer is
+    /// explained: each is judged against the answer before.)
+    pub(super) fn note_answer(&mut self, j: usize, sent_ns: u64, cause: Option<Cause>) {
+        self.last_answer[j] = (sent_ns, cause);
     }
 
     /// Agent j left the roster: its pending misses are explained by how.
