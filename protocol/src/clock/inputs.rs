@@ -300,32 +300,6 @@ impl<M: Measure> ClockCore<M> {
         );
     }
 
-    /// Realtime: a state that answers the gathered tick but left its agent after the
-    /// budget is a miss, though the clock took it in before it looked (a starved clock
-    /// looks late; the agent's send stamp does not).
-    fn late_by_its_stamp(
-        &mut self,
-        j: usize,
-        w: &StateSample,
-        now: u64,
-    ) -> Option<crate::miss::Cause> {
-        let super::Phase::Gather {
-            step,
-            miss_at,
-            missed: false,
-            ..
-        } = self.phase
-        else {
-            return None;
-        };
-        if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
-            self.latency.miss(j);
-            self.event(Event::DeadlineMiss { agent: j, step }, now);
-            return self.late_state(j, w, miss_at, now);
-        }
-        None
-    }
-
     /// Realtime: the states of `step` not in by the deadline.
     pub(super) fn deadline_missed(&mut self, step: u64, miss_at: u64, now: u64) {
         self.give_up_old_misses(step - 1, now);

@@ -7,7 +7,7 @@
 //! when its last state is in. Each record goes out as [`Action::Miss`]; the shell writes
 //! it, off the step path.
 
-use crate::event::Detection;
+use crate::event::{Detection, Event};
 use crate::message::StateSample;
 use crate::miss::{cause, Breakdown, Cause, Miss, MissKind, Outcome};
 use crate::rows::GRACE;
@@ -51,6 +51,32 @@ impl<M: Measure> ClockCore<M> {
             miss_at,
             frozen,
         });
+    }
+
+    /// Realtime: a state that answers the gathered tick but left its agent after the
+    /// budget is a miss, though the clock took it in before it looked (a starved clock
+    /// looks late; the agent's send stamp does not).
+    pub(super) fn late_by_its_stamp(
+        &mut self,
+        j: usize,
+        w: &StateSample,
+        now: u64,
+    ) -> Option<Cause> {
+        let super::Phase::Gather {
+            step,
+            miss_at,
+            missed: false,
+            ..
+        } = self.phase
+        else {
+            return None;
+        };
+        if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
+            self.latency.miss(j);
+            self.event(Event::DeadlineMiss { agent: j, step }, now);
+            return self.late_state(j, w, miss_at, now);
+        }
+        None
     }
 
     /// A state that left its agent after the deadline, though the clock took it in
