@@ -227,14 +227,7 @@ fn kill_the_bridge_of(host: u32) {
     // and the partition on each cut-off agent's track.
     let trace = json(&dir.join("trace.json"));
     let events = trace["traceEvents"].as_array().unwrap();
-    let bridges = events
-        .iter()
-        .find(|e| {
-            e["name"] == "process_name"
-                && e["args"]["name"].as_str().unwrap().starts_with("bridges")
-        })
-        .expect("a bridges track")["pid"]
-        .clone();
+    let bridges = trace_track(events, "bridges");
     let legs = |name: &str| {
         events
             .iter()

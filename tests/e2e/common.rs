@@ -282,3 +282,29 @@ pub fn processes_of(run: &str) -> Vec<i32> {
     }
     found
 }
+
+/// The latency stages every run on one host records (the network stages need two).
+pub const LOCAL_STAGES: [&str; 7] = [
+    "wake",
+    "compute",
+    "send",
+    "collect",
+    "response",
+    "step",
+    "tick_jitter",
+];
+
+/// The pid of the trace.json track whose name starts with `prefix` (`agent 4 `,
+/// `bridges`), among `events`.
+pub fn trace_track(events: &[serde_json::Value], prefix: &str) -> serde_json::Value {
+    events
+        .iter()
+        .find(|e| {
+            e["name"] == "process_name"
+                && e["args"]["name"]
+                    .as_str()
+                    .is_some_and(|n| n.starts_with(prefix))
+        })
+        .unwrap_or_else(|| panic!("no track named `{prefix}…`"))["pid"]
+        .clone()
+}

@@ -100,14 +100,7 @@ fn a_slow_and_a_frozen_agent_stand_out_and_their_misses_carry_their_causes() {
     // The trace: the slow compute on agent 4's track, 30 ms or more.
     let trace = json(&dir.join("trace.json"));
     let events = trace["traceEvents"].as_array().unwrap();
-    let track = events
-        .iter()
-        .find(|e| {
-            e["name"] == "process_name"
-                && e["args"]["name"].as_str().unwrap().starts_with("agent 4 ")
-        })
-        .expect("agent 4's track")["pid"]
-        .clone();
+    let track = trace_track(events, "agent 4 ");
     let slow: Vec<f64> = events
         .iter()
         .filter(|e| e["name"] == "compute" && e["pid"] == track)

@@ -102,15 +102,7 @@ fn realtime_paces_at_dt_and_without_misses_equals_lockstep() {
     assert!((0.8..1.05).contains(&rt), "real-time factor {rt}");
     let lat = &s["latency"];
     assert_eq!(lat["stages"]["tick_jitter"]["count"], 151);
-    for stage in [
-        "wake",
-        "compute",
-        "send",
-        "collect",
-        "response",
-        "step",
-        "tick_jitter",
-    ] {
+    for stage in LOCAL_STAGES {
         let text =
             std::fs::read_to_string(dir.join("latency").join(format!("{stage}.hgrm"))).unwrap();
         let rows = swarmrt_record::latency::parse_percentile_distribution(&text).unwrap();

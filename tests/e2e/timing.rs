@@ -263,15 +263,7 @@ fn every_stage_has_an_interval_log() {
     let tmp = tempdir();
     let (dir, o) = run_with(&tmp, "hlog", &["--duration", "2.5"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for stage in [
-        "wake",
-        "compute",
-        "send",
-        "collect",
-        "response",
-        "step",
-        "tick_jitter",
-    ] {
+    for stage in LOCAL_STAGES {
         let text = std::fs::read_to_string(dir.join(format!("latency/{stage}.hlog"))).unwrap();
         assert!(text.contains("[Unit = nanoseconds"), "{stage}");
         let intervals = text
