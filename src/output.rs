@@ -283,6 +283,31 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
         fmt_opt(o.dmin_run, 3)
     );
     println!("  trajectory    sha256 {}", s.trajectory_sha256);
+    if let Some(j) = &s.journal {
+        let check = match j.replays {
+            Some(true) => "; it replays to this trajectory, bit for bit",
+            Some(false) => "; it does NOT replay to this trajectory (please report it)",
+            None => "; replay not checked (`swarmrt replay DIR` checks it)",
+        };
+        println!(
+            "  journal       {} records, {} bytes ({:.1} B/step){check}",
+            j.records, j.bytes, j.bytes_per_step
+        );
+    }
+    if let Some(r) = &s.replay {
+        let what = if r.what_if.is_empty() {
+            "replay".to_string()
+        } else {
+            format!("what-if {}", r.what_if.join(", "))
+        };
+        let verdict = match (r.matches, r.what_if.is_empty()) {
+            (true, true) => "the run's trajectory, bit for bit",
+            (false, true) => "NOT the run's trajectory",
+            (true, false) => "the same trajectory as the run",
+            (false, false) => "a trajectory other than the run's, under its timing",
+        };
+        println!("  {what:<13} of {}: {verdict}", r.of);
+    }
     println!("  run files     {}  ({wall:.3} s wall)", dir.display());
 }
 

@@ -209,6 +209,8 @@ fn kill_the_bridge_of(host: u32) {
     assert_eq!(s["faults"]["rejoins"], 5);
     // The same agent processes went on: none was restarted.
     assert_eq!(s["faults"]["respawns"], 0);
+    // The run's journal replays to its own trajectory, the partition included.
+    assert_eq!(s["journal"]["replays"], true, "{s}");
     let csv = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
     let last = csv
         .lines()

@@ -121,6 +121,8 @@ pub struct AgentCore<T = Vec<TickEntry>> {
     scenario: Scenario,
     scenario_hash: u64,
     controller: Box<dyn Controller>,
+    /// The initial state, for a [`AgentCore::restart`].
+    initial: Kinematics,
     agent: Agent,
     queues: SnapshotQueue<Tick<T>>,
     own: Kinematics,
@@ -173,6 +175,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             scenario_hash,
             scenario: scenario.clone(),
             controller,
+            initial,
             queues,
             own: initial,
             own_sample,
@@ -228,9 +231,40 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             .collect()
     }
 
+    /// Whether the tick about to be handed over (its entries) says this agent's host
+    /// was cut off from the clock and it has not asked to rejoin: it must start over as
+    /// a respawned agent does, [`AgentCore::restart`], before taking the tick. Its
+    /// delay queue, generator and controller are history, like a dead process's: what
+    /// it computed while cut off never reached the clock, and a replay (which knows
+    /// only what reached it) must be able to recompute everything after.
+    pub fn must_restart(&self, entries: &[TickEntry]) -> bool {
+        self.last_tick_ns.is_some() && self.partitioned(entries)
+    }
+
+    /// Starts over as a respawned agent with a new `controller`: initial generator,
+    /// empty delay queue; the next tick resumes it from the clock's last sample of it.
+    pub fn restart(&mut self, controller: Box<dyn Controller>) {
+        let cfg = AgentConfig {
+            rejoin: true,
+            ..self.cfg.clone()
+        };
+        *self = AgentCore::new(
+            &self.scenario,
+            self.scenario_hash,
+            self.initial,
+            controller,
+            cfg,
+        );
+    }
+
     /// The newest own sample (step, state).
     pub fn own(&self) -> Sample {
         self.own_sample
+    }
+
+    /// The agents it perceives (the roster of the last tick it took).
+    pub fn roster(&self) -> &[u32] {
+        &self.roster
     }
 
     /// The sample of agent `j` this agent's delay queue returns for `step` (before

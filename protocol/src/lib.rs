@@ -11,6 +11,8 @@
 //! - [`respawn`]: when a dead bridge is started again, and when the run gives up;
 //! - [`cleanup`]: who removes a run's iceoryx2 files as it leaves;
 //! - [`miss`]: why a deadline was missed: the record of each miss, its cause, the tally;
+//! - [`journal`]: what a run's trajectory depends on beyond lockstep, as the clock
+//!   records it; [`replay`]: the run recomputed from it, or a what-if under its timing;
 //! - [`kills`]: scheduled kills at step boundaries, shared with the in-process engine;
 //! - [`timeouts`]: every timeout of a run's processes, in one [`Timeouts`];
 //! - [`roster`], [`ledger`], [`rows`]: the clock's bookkeeping;
@@ -25,10 +27,12 @@ pub mod agent;
 pub mod cleanup;
 pub mod clock;
 pub mod event;
+pub mod journal;
 pub mod kills;
 pub mod ledger;
 pub mod message;
 pub mod miss;
+pub mod replay;
 pub mod report;
 pub mod respawn;
 pub mod roster;

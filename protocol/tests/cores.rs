@@ -1,247 +1,16 @@
 //! The rules of a step, driven without processes: a [`ClockCore`] and one [`AgentCore`]
-//! per agent wired together in memory, on a fake clock that a test moves by hand.
+//! per agent wired together in memory, on a fake clock that a test moves by hand
+//! (`common`).
 
-use std::collections::BTreeMap;
+mod common;
 
-use swarmrt_agents::{Agent, DVec3, Flocking, Sample, StepContext, SwarmQueues};
+use common::*;
+use swarmrt_agents::Flocking;
 use swarmrt_protocol::event::{Change, Detection, Event, Refusal};
 use swarmrt_record::Latency;
-use swarmrt_scenario::{init, Kill, Mode, Scenario};
+use swarmrt_scenario::{init, Mode};
 
 use swarmrt_protocol::*;
-
-const MS: u64 = 1_000_000;
-/// 20 ms, the scenarios' dt.
-const DT: u64 = 20 * MS;
-
-/// A small scenario: `agents` agents, 5 steps after step 0.
-fn scenario(agents: usize, kills: &[(usize, f64)]) -> Scenario {
-    let mut s = Scenario::builtin("perturbed-fda").unwrap();
-    s.agents = agents;
-    s.duration = 0.1;
-    s.kills = kills
-        .iter()
-        .map(|&(agent, at)| Kill { agent, at })
-        .collect();
-    s.validate().unwrap();
-    s
-}
-
-/// The clock, the agents (None: dead), the fake time, and what came out.
-struct Swarm {
-    scenario: Scenario,
-    clock: ClockCore<Latency>,
-    agents: Vec<Option<AgentCore>>,
-    now: u64,
-    tick: Option<(TickHeader, Vec<TickEntry>)>,
-    rows: BTreeMap<u64, Vec<AgentFrame>>,
-    events: Vec<Event>,
-    kills: Vec<(usize, u32)>,
-    /// SIGSTOP / SIGCONT the clock asked for: (signal, agent, pid).
-    signals: Vec<(&'static str, usize, u32)>,
-    misses: Vec<swarmrt_protocol::miss::Miss>,
-}
-
-impl Swarm {
-    fn new(scenario: Scenario, mode: Mode) -> Self {
-        let clock = ClockCore::new(ClockConfig::new(&scenario, scenario.hash(), mode));
-        let initial = init::initial_state(&scenario).unwrap();
-        let agents = (0..scenario.agents)
-            .map(|j| Some(Self::agent(&scenario, initial[j], j, false)))
-            .collect();
-        Swarm {
-            scenario,
-            clock,
-            agents,
-            now: 1_000 * MS,
-            tick: None,
-            rows: BTreeMap::new(),
-            events: Vec::new(),
-            kills: Vec::new(),
-            signals: Vec::new(),
-            misses: Vec::new(),
-        }
-    }
-
-    fn agent(s: &Scenario, at: swarmrt_agents::Kinematics, j: usize, rejoin: bool) -> AgentCore {
-        let mut cfg = AgentConfig::new(j as u32, 100 + j as u32);
-        cfg.rejoin = rejoin;
-        AgentCore::new(s, s.hash(), at, Box::new(Flocking), cfg)
-    }
-
-    /// Carries out the clock's actions.
-    fn collect(&mut self) {
-        for a in self.clock.take_actions() {
-            match a {
-                Action::Rows { step, frames } => {
-                    assert!(self.rows.insert(step, frames).is_none(), "row {step} twice");
-                }
-                Action::Event(e) => self.events.push(e.event),
-                Action::Kill { agent, pid } => {
-                    self.kills.push((agent, pid));
-                    self.agents[agent] = None;
-                }
-                Action::Freeze { agent, pid } => self.signals.push(("stop", agent, pid)),
-                Action::Thaw { agent, pid } => self.signals.push(("cont", agent, pid)),
-                Action::StepDone { .. } | Action::Timeline { .. } => {}
-                Action::Miss(m) => self.misses.push(m),
-            }
-        }
-    }
-
-    fn poll(&mut self) -> Poll {
-        let p = self.clock.poll(self.now);
-        self.collect();
-        p
-    }
-
-    /// Every live agent announces its step-0 sample.
-    fn announce(&mut self, which: impl Iterator<Item = usize>) {
-        for j in which {
-            if let Some(a) = self.agents[j].as_mut() {
-                if let Some(w) = a.announce(self.now) {
-                    self.clock.on_state(w, self.now);
-                }
-            }
-        }
-    }
-
-    /// Polls until the clock asks to publish, moving the time to where it waits, then
-    /// publishes.
-    fn publish(&mut self) -> TickHeader {
-        loop {
-            match self.poll() {
-                Poll::Publish { at } => {
-                    self.now = self.now.max(at.unwrap_or(0));
-                    break;
-                }
-                Poll::Wait { until } => self.now = self.now.max(until),
-                other => panic!("expected a tick, got {other:?}"),
-            }
-        }
-        let header = self.clock.tick_header(self.now);
-        let entries = (0..self.scenario.agents)
-            .map(|j| self.clock.tick_entry(j))
-            .collect();
-        self.clock.published(self.now);
-        self.collect();
-        self.tick = Some((header, entries));
-        header
-    }
-
-    /// Agent j gets the last tick (woken `delay` after it) and its answers reach the
-    /// clock at once.
-    fn deliver(&mut self, j: usize, delay: u64) -> Option<TickReply> {
-        let (header, entries) = self.tick.clone()?;
-        let woke = self.now + delay;
-        let agent = self.agents[j].as_mut()?;
-        let reply = agent.on_tick(&header, entries.clone(), woke, &mut || woke + 1000);
-        let out: Vec<StateSample> = agent.outbox().drain(..).collect();
-        for mut w in out {
-            w.t_sent_ns = woke + 2000;
-            self.clock.on_state(w, woke + 3000);
-        }
-        Some(reply)
-    }
-
-    /// Agent j gets the last tick `wake` after it and computes for `compute`; its state
-    /// leaves 1 µs after and reaches the clock 2 µs after, from CPU 1.
-    fn deliver_timed(&mut self, j: usize, wake: u64, compute: u64) {
-        let (header, entries) = self.tick.clone().unwrap();
-        let woke = self.now + wake;
-        let agent = self.agents[j].as_mut().unwrap();
-        agent.on_tick(&header, entries.clone(), woke, &mut || woke + compute);
-        let out: Vec<StateSample> = agent.outbox().drain(..).collect();
-        for mut w in out {
-            w.t_sent_ns = woke + compute + 1_000;
-            w.cpu = 2;
-            self.clock.on_state(w, woke + compute + 3_000);
-        }
-        self.collect();
-    }
-
-    fn deliver_all(&mut self) {
-        for j in 0..self.scenario.agents {
-            self.deliver(j, 10_000);
-        }
-    }
-
-    /// Runs to the end in lockstep, every live agent answering every tick.
-    fn run_to_end(&mut self) {
-        loop {
-            match self.poll() {
-                Poll::Done => return,
-                Poll::Wait { until } => self.now = self.now.max(until),
-                Poll::Publish { .. } => {
-                    let header = self.publish();
-                    if header.flags & TICK_STOP == 0 {
-                        self.deliver_all();
-                    }
-                }
-                other => panic!("unexpected {other:?}"),
-            }
-        }
-    }
-}
-
-/// The model stepped directly, the way the in-process engine does: every agent's
-/// frames per step, with the kills of the schedule.
-fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
-    let n = s.agents;
-    let mut state = init::initial_state(s).unwrap();
-    let mut agents: Vec<Agent> = (0..n as u32)
-        .map(|i| Agent::new(i, s.agent_params()[i as usize], s.seed))
-        .collect();
-    let mut queues = SwarmQueues::new(n, s.max_delay_steps());
-    for (i, k) in state.iter().enumerate() {
-        let first = Sample {
-            step: 0,
-            p: k.p,
-            v: k.v,
-            u: DVec3::ZERO,
-        };
-        queues.push(i as u32, first);
-    }
-    let kills = s.kill_schedule();
-    let mut roster: Vec<u32> = (0..n as u32).collect();
-    let mut out = BTreeMap::new();
-    for k in 0..=s.steps() {
-        roster.retain(|&j| !kills.iter().any(|&(at, a)| at <= k && a as u32 == j));
-        let ctx = StepContext {
-            step: k,
-            dt: s.dt,
-            reading: s.reading,
-            noise: s.noise.as_ref(),
-            roster: &roster,
-        };
-        let mut frames = Vec::new();
-        let mut next = Vec::new();
-        for &i in &roster {
-            let a = &mut agents[i as usize];
-            let (u, kin) = a.step(&mut Flocking, &ctx, state[i as usize], &queues);
-            let now = state[i as usize];
-            frames.push(AgentFrame {
-                id: i,
-                p: now.p,
-                v: now.v,
-                u,
-            });
-            next.push((i, u, kin));
-        }
-        for (i, u, kin) in next {
-            state[i as usize] = kin;
-            let sample = Sample {
-                step: k + 1,
-                p: kin.p,
-                v: kin.v,
-                u,
-            };
-            queues.push(i, sample);
-        }
-        out.insert(k, frames);
-    }
-    out
-}
 
 #[test]
 fn the_cores_in_lockstep_step_exactly_like_the_model_loop() {
@@ -250,6 +19,7 @@ fn the_cores_in_lockstep_step_exactly_like_the_model_loop() {
         let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
         swarm.announce(0..4);
         swarm.run_to_end();
+        swarm.assert_replays();
         assert!(swarm.clock.completed());
         assert_eq!(swarm.rows, reference(&s), "kills {kills:?}");
     }
@@ -420,6 +190,7 @@ fn a_scheduled_kill_happens_at_the_step_boundary_before_the_tick() {
     swarm.deliver_all();
     assert!(swarm.clock.gathered(3));
     swarm.run_to_end();
+    swarm.assert_replays();
     assert!(swarm.rows[&1].iter().any(|f| f.id == 1));
     assert!(swarm.rows[&2].iter().all(|f| f.id != 1));
     assert_eq!(swarm.clock.report("r").faults.kills, 1);
@@ -466,6 +237,7 @@ fn a_death_reported_mid_gather_completes_the_step_without_that_agent() {
         ]
     );
     swarm.run_to_end();
+    swarm.assert_replays();
     // Agent 2 died before its control of step 0 reached the clock: that row is lost.
     assert_eq!(swarm.rows[&0].len(), 2);
     assert!(swarm.rows[&1].iter().all(|f| f.id != 2));
@@ -538,7 +310,7 @@ fn a_respawned_agent_resumes_from_its_last_sample_and_rejoins() {
     assert!(
         swarm.events.contains(&Event::Rejoin {
             agent: 2,
-            pid: 102,
+            pid: 202,
             step: 3
         }),
         "{:?}",
@@ -555,6 +327,7 @@ fn a_respawned_agent_resumes_from_its_last_sample_and_rejoins() {
         }
     )));
     swarm.run_to_end();
+    swarm.assert_replays();
     let has = |r: u64| swarm.rows[&r].iter().any(|f| f.id == 2);
     assert!(has(0) && !has(1) && !has(2) && has(3) && has(5));
     let report = swarm.clock.report("r");
@@ -643,6 +416,7 @@ fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
     // The impostor changed nothing: the run equals a run without it.
     swarm.deliver_all();
     swarm.run_to_end();
+    swarm.assert_replays();
     assert_eq!(swarm.rows, reference(&s));
     assert_eq!(swarm.clock.report("r").faults.refused, 1);
 }
@@ -829,6 +603,7 @@ fn exits_after_the_stop_tick_are_not_deaths() {
     let mut swarm = Swarm::new(scenario(2, &[]), Mode::Fast);
     swarm.announce(0..2);
     swarm.run_to_end();
+    swarm.assert_replays();
     let dead = Control::Dead {
         agent: 0,
         pid: 100,
@@ -935,6 +710,7 @@ fn an_injected_stall_freezes_at_its_step_and_thaws_after_its_wall_time() {
     assert_eq!(swarm.now, frozen_at + 50 * MS);
     swarm.deliver(1, 10_000);
     swarm.run_to_end();
+    swarm.assert_replays();
     assert_eq!(swarm.clock.report("r").faults.frozen, 1);
 }
 
@@ -960,6 +736,7 @@ fn a_slow_window_rides_in_the_tick_entries_of_its_steps() {
     }
     assert_eq!(extra, vec![(0, 0), (1500, 0), (1500, 0), (0, 0), (0, 0)]);
     swarm.run_to_end();
+    swarm.assert_replays();
     assert_eq!(swarm.clock.report("r").faults.slow_steps, 2);
 }
 
@@ -1011,6 +788,7 @@ fn a_host_cut_off_leaves_the_roster_and_rejoins_by_itself_when_ticks_return() {
         step: 4
     }));
     swarm.run_to_end();
+    swarm.assert_replays();
     assert!(swarm.clock.completed());
     let report = swarm.clock.report("r");
     assert_eq!((report.faults.deaths, report.faults.rejoins), (2, 2));
@@ -1079,6 +857,7 @@ fn a_rehearsal_before_the_run_changes_nothing_of_it() {
     for swarm in [&mut plain, &mut rehearsed] {
         swarm.announce(0..4);
         swarm.run_to_end();
+        swarm.assert_replays();
     }
     assert_eq!(plain.rows.len(), 6);
     assert_eq!(plain.rows, rehearsed.rows);

@@ -108,7 +108,7 @@ pub struct RunWriter {
     radius: Vec<f64>,
     trajectories: File,
     /// SHA-256 of trajectories.csv's whole steps.
-    hash: Sha256,
+    hash: TrajectoryHash,
     metrics: File,
     /// The files' lengths after the last whole step.
     lengths: (u64, u64),
@@ -138,10 +138,8 @@ impl RunWriter {
         };
         let trajectories = open("trajectories.csv", TRAJECTORIES_HEADER)?;
         let metrics = open("metrics.csv", METRICS_HEADER)?;
-        let mut hash = Sha256::new();
-        hash.update(format!("{TRAJECTORIES_HEADER}\n").as_bytes());
         Ok(RunWriter {
-            hash,
+            hash: TrajectoryHash::new(scenario.dt),
             lengths: (
                 TRAJECTORIES_HEADER.len() as u64 + 1,
                 METRICS_HEADER.len() as u64 + 1,
@@ -205,7 +203,7 @@ impl RunWriter {
             let _ = self.metrics.set_len(self.lengths.1);
             return Err(named(&self.dir.join(name), e));
         }
-        self.hash.update(self.line.as_bytes());
+        self.hash.add(&self.line);
         self.lengths.0 += self.line.len() as u64;
         self.lengths.1 += metrics_line.len() as u64;
         self.outcome.add(step, &m, agents);
@@ -233,13 +231,55 @@ impl RunWriter {
             dt: s.dt,
             seed: s.seed,
             outcome: self.outcome.outcome(),
-            trajectory_sha256: hex(&self.hash.finalize_reset()),
+            trajectory_sha256: self.hash.finish(),
             process: end.process,
             fault: end.fault,
             host: crate::summary::Host::this(),
+            journal: None,
+            replay: None,
         };
         write_summary(&self.dir, &summary).map_err(|e| named(&self.dir.join("summary.json"), e))?;
         Ok(summary)
+    }
+}
+
+/// The `trajectory_sha256` of rows, as [`RunWriter`] would write them, without writing
+/// them: for a run that checks that its journal replays to its own trajectory.
+pub struct TrajectoryHash {
+    dt: f64,
+    hash: Sha256,
+    line: String,
+}
+
+impl TrajectoryHash {
+    pub fn new(dt: f64) -> Self {
+        let mut hash = Sha256::new();
+        hash.update(format!("{TRAJECTORIES_HEADER}\n").as_bytes());
+        TrajectoryHash {
+            dt,
+            hash,
+            line: String::new(),
+        }
+    }
+
+    /// Adds the rows of `step`.
+    pub fn step(&mut self, step: u64, agents: &[AgentFrame]) {
+        let t = step_time(step, self.dt);
+        self.line.clear();
+        for a in agents {
+            schema::trajectory_line(&mut self.line, step, t, a);
+        }
+        self.hash.update(self.line.as_bytes());
+    }
+
+    /// Adds lines of trajectories.csv as written.
+    fn add(&mut self, lines: &str) {
+        self.hash.update(lines.as_bytes());
+    }
+
+    /// The digest, as summary.json writes it.
+    pub fn finish(self) -> String {
+        hex(&self.hash.finalize())
     }
 }
 

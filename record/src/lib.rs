@@ -7,6 +7,7 @@
 //! - [`summary`]: summary.json, typed;
 //! - [`event`]: events.jsonl, one typed line per event;
 //! - [`misses`]: misses.csv, one row per deadline miss with its parts and cause;
+//! - [`journal`]: journal.txt, what a replay needs of the run beyond its scenario;
 //! - [`latency`]: the HdrHistograms of the step stages and their files;
 //! - [`recorder`]: the writer thread that keeps file I/O off the step loop;
 //! - [`plotted`]: what the run's own figures draw, kept in memory as it is written;
@@ -17,6 +18,7 @@ pub mod audit;
 pub mod event;
 pub mod files;
 pub mod hlog;
+pub mod journal;
 pub mod latency;
 pub mod metrics;
 pub mod misses;
@@ -27,12 +29,14 @@ pub mod summary;
 pub mod timeline;
 
 pub use event::{Change, Detection, Event, EventRecord, Refusal};
-pub use files::{create_run_dir, default_run_dir, write_resolved_scenario, RunEnd, RunWriter};
+pub use files::{
+    create_run_dir, default_run_dir, write_resolved_scenario, RunEnd, RunWriter, TrajectoryHash,
+};
 pub use latency::{Latency, LatencyReport, Stage};
 pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};
 pub use plotted::Plotted;
 pub use recorder::Recorder;
 pub use summary::{
-    read_summary, recover_summary, write_summary, FaultReport, Host, ProcessReport,
-    RealtimeSettings, Summary,
+    read_summary, recover_summary, write_summary, FaultReport, Host, JournalReport, ProcessReport,
+    RealtimeSettings, ReplayReport, Summary,
 };

@@ -12,11 +12,13 @@ use crossbeam::channel::{bounded, Receiver, Sender};
 
 use crate::event::EventRecord;
 use crate::files::{RunEnd, RunWriter};
+use crate::journal::JournalWriter;
 use crate::metrics::{AgentFrame, StepMetrics};
 use crate::misses::{Miss, MissWriter};
 use crate::plotted::Plotted;
 use crate::summary::Summary;
 use crate::timeline::{Timeline, TraceWindow};
+use swarmrt_protocol::journal::{Header, Record};
 use swarmrt_protocol::Answer;
 
 /// What the writer thread reports back for each recorded step (for progress displays).
@@ -37,6 +39,9 @@ enum Msg {
     TimelineStep(u64, u64, u32, Vec<Answer>),
     /// The machine stood still (the probe): (start, end) ns.
     Stall(u64, u64),
+    /// Open journal.txt with this header.
+    JournalFile(Header),
+    Journal(Record),
 }
 
 /// A [`RunWriter`] running on its own thread.
@@ -84,9 +89,18 @@ impl Recorder {
         let mut events = Some(Self::events_file(writer.dir())?);
         let mut misses: Option<MissWriter> = None;
         let mut timeline: Option<Timeline> = None;
+        let mut journal: Option<JournalWriter> = None;
         let dt = writer.dt();
         for msg in rx {
             match msg {
+                Msg::JournalFile(header) => {
+                    journal = Some(JournalWriter::create(writer.dir(), &header)?)
+                }
+                Msg::Journal(r) => {
+                    if let Some(j) = journal.as_mut() {
+                        j.write(&r)?;
+                    }
+                }
                 Msg::Timeline(window) => timeline = Some(Timeline::new(window, dt)),
                 Msg::TimelineStep(step, published, expected, answers) => {
                     if let Some(t) = timeline.as_mut() {
@@ -141,6 +155,9 @@ impl Recorder {
         if let Some(w) = misses.as_mut() {
             w.flush()?;
         }
+        if let Some(j) = journal.as_mut() {
+            j.flush()?;
+        }
         if let Some(t) = timeline {
             t.write(writer.dir(), std::process::id())?;
         }
@@ -186,6 +203,16 @@ impl Recorder {
         self.tx
             .as_ref()
             .is_some_and(|tx| tx.send(Msg::Miss(miss)).is_ok())
+    }
+
+    /// Opens journal.txt with `header`: the records sent after go to it.
+    pub fn journal_file(&self, header: Header) -> bool {
+        self.send(Msg::JournalFile(header))
+    }
+
+    /// Queues one line of journal.txt.
+    pub fn journal(&self, r: Record) -> bool {
+        self.send(Msg::Journal(r))
     }
 
     /// Keeps a trace of `window` of the run, written as trace.json at the end.

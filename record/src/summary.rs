@@ -48,6 +48,41 @@ pub struct Summary {
     /// The machine the run ran on.
     #[serde(default)]
     pub host: Host,
+    /// A multi-process run's journal (journal.txt): its size, and whether it replays to
+    /// the run's own trajectory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub journal: Option<JournalReport>,
+    /// A replay's run directory: what it replayed, and with what changed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<ReplayReport>,
+}
+
+/// A run's journal, as summary.json reports it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JournalReport {
+    /// journal.txt's size, and its records (the header and the end aside).
+    pub bytes: u64,
+    pub records: u64,
+    /// bytes over the ticks run.
+    pub bytes_per_step: f64,
+    /// Whether the journal replays to `trajectory_sha256`; absent when the run did not
+    /// check (`swarmrt run --check-replay off`, or a swarm too large for `auto`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replays: Option<bool>,
+}
+
+/// What a replay's run directory is.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReplayReport {
+    /// The run directory replayed.
+    pub of: String,
+    /// What the replay changed, as given (`params.theta=0`, `controller=mine`); empty
+    /// for a plain replay.
+    pub what_if: Vec<String>,
+    /// The replayed run's `trajectory_sha256`.
+    pub original_sha256: String,
+    /// Whether this replay's trajectory equals the original's, bit for bit.
+    pub matches: bool,
 }
 
 /// The machine a run ran on.
@@ -159,6 +194,8 @@ pub fn recover_summary(
         process: None,
         fault: Some(fault.to_string()),
         host: Host::this(),
+        journal: None,
+        replay: None,
     };
     write_summary(dir, &summary)?;
     Ok(summary)

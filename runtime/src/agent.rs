@@ -133,6 +133,8 @@ pub fn run_agent(
     let mut shell = Shell {
         opts,
         core: rehearsed_core(scenario, opts, controllers)?,
+        controllers,
+        scenario,
         publisher: &publisher,
         wake: &services.wake,
         services: &services,
@@ -191,6 +193,9 @@ fn rehearsed_core(
 struct Shell<'a> {
     opts: &'a AgentOptions,
     core: AgentCore<ShellTick>,
+    /// For a new controller when the core starts over.
+    controllers: &'a ControllerFactory,
+    scenario: &'a Scenario,
     publisher: &'a Publisher<Svc, WireSample, ()>,
     wake: &'a Wakeups,
     services: &'a Services,
@@ -254,6 +259,10 @@ impl Shell<'_> {
         let (id, opts) = (self.opts.id, self.opts);
         let woke = monotonic_ns();
         let header = tick.user_header().0;
+        if self.core.must_restart(entries(tick.payload())) {
+            let params = self.scenario.controller_values(id as usize);
+            self.core.restart(self.controllers.make_with(id, &params));
+        }
         let reply = self
             .core
             .on_tick(&header, ShellTick::Borrowed(tick), woke, &mut monotonic_ns);

@@ -199,6 +199,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let initial = init::initial_state(scenario)?;
     let recorder = Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256);
     let mut core = core(scenario, opts);
+    recorder.journal_file(swarmrt_record::journal::header(scenario));
     let realtime = opts.mode == Mode::Realtime;
     if realtime {
         recorder.misses_file();
@@ -354,6 +355,9 @@ fn carry_out(action: Action, recorder: &Recorder, gamma: &mut f64, core: &Core, 
         }
         Action::Miss(m) => {
             recorder.miss(m);
+        }
+        Action::Journal(r) => {
+            recorder.journal(r);
         }
         Action::Timeline {
             step,

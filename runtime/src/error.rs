@@ -16,6 +16,9 @@ pub enum Error {
     Ipc(String),
     #[error("{0}")]
     Fault(String),
+    /// A journal that does not fit the run it came with.
+    #[error(transparent)]
+    Replay(#[from] swarmrt_protocol::replay::ReplayError),
     /// The run failed and one of its processes has already said why on stderr; the
     /// CLI adds nothing but the exit code.
     #[error("the run failed")]

@@ -6,6 +6,7 @@
 //! - [`clock`], [`agent`], [`supervisor`]: the three kinds of process, each a thin
 //!   shell around the pure rules of `swarmrt-protocol`;
 //! - [`host`]: `agent --ids`, the agents of one host of a run over several machines;
+//! - [`replay`]: a run recomputed from its journal, or a what-if under its timing;
 //! - [`probe`]: the machine-stall probe (as cyclictest), beside a realtime run's clock;
 //! - [`process`]: spawning, reaping, signals.
 //!
@@ -20,6 +21,7 @@ pub mod host;
 pub mod launch;
 pub mod probe;
 pub mod process;
+pub mod replay;
 pub mod rt;
 pub mod supervisor;
 pub mod transport;

@@ -316,6 +316,35 @@ pub struct TimingArgs {
     /// (the 5 worst steps with 2 either side; the default), `worst:K`, `8s..12s`, `all`.
     #[arg(long, value_name = "WINDOW", num_args = 0..=1, default_missing_value = "worst")]
     pub trace: Option<TraceWindow>,
+    /// After the run, replay its journal in this process and say (summary.json
+    /// `journal.replays`) whether it gives the run's own trajectory. auto: when
+    /// agents² × steps is at most 2·10⁷ (a few seconds of compute).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub check_replay: CheckArg,
+}
+
+/// Whether a run replays its journal at its end.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum CheckArg {
+    /// When the swarm is small enough for the replay to take seconds.
+    #[default]
+    Auto,
+    On,
+    Off,
+}
+
+impl CheckArg {
+    /// The most agents² × steps `auto` replays.
+    pub const AUTO_MAX: u64 = 20_000_000;
+
+    /// Whether a run of `agents` agents and `steps` steps checks its journal.
+    pub fn wanted(self, agents: usize, steps: u64) -> bool {
+        match self {
+            CheckArg::On => true,
+            CheckArg::Off => false,
+            CheckArg::Auto => (agents as u64).pow(2).saturating_mul(steps) <= Self::AUTO_MAX,
+        }
+    }
 }
 
 impl TimingArgs {

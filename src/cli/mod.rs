@@ -11,11 +11,13 @@ use crate::args::{
 use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
 
+mod replay;
 mod run;
 mod tools;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use replay::{replay_cmd, ReplayArgs};
 use run::{run_cmd, RunArgs};
 use swarmrt_agents::ControllerFactory;
 use swarmrt_runtime::engine::{simulate, simulate_plotted};
@@ -55,6 +57,10 @@ enum Command {
     /// Sweep scenario parameters over a grid on the in-process engine: CSVs, tables and
     /// maps of the outcome metrics.
     Sweep(SweepArgs),
+    /// Recompute a run from its journal, bit for bit, misses and faults included; or,
+    /// with --set or --controller, what another law would have done under the same
+    /// timing; or, with --until, one step laid open.
+    Replay(ReplayArgs),
     /// Compare runs: S, gamma, step latency and misses of each against the first, and
     /// their metrics and latency curves overlaid (compare-metrics.svg,
     /// compare-latency.svg, compare.csv).
@@ -258,6 +264,7 @@ fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
         Command::Sweep(args) => sweep_cmd(args, controller),
         Command::Clean => clean_cmd(),
         Command::Compare(args) => compare_cmd(args),
+        Command::Replay(args) => replay_cmd(args, controller),
         Command::Report { dir } => {
             draw(&dir)?;
             Ok(ExitCode::SUCCESS)

@@ -115,8 +115,15 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
         scenario.name, scenario.agents, mode, scenario.duration
     );
     let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet, &dir);
-    let report = supervisor::run(&scenario, &opts, &mut bar)?;
-    print_summary(&report.summary, &dir, started.elapsed().as_secs_f64());
+    let mut report = supervisor::run(&scenario, &opts, &mut bar)?;
+    let wall = started.elapsed().as_secs_f64();
+    super::replay::check_run(
+        &dir,
+        &mut report.summary,
+        controller,
+        args.timing.check_replay,
+    )?;
+    print_summary(&report.summary, &dir, wall);
     if let Some(p) = &report.summary.process {
         print_latency(p);
         print_faults(p);

@@ -204,8 +204,10 @@ pub fn check(rows: &[Row], thresholds: &[Threshold]) -> Vec<Broken> {
 }
 
 /// The first way run `r` is not like `first`: another scenario, swarm size, length,
-/// step, engine or budget. Such runs compare only under `--force`.
+/// step, engine or budget. Such runs compare only under `--force`. A replay is like any
+/// run of its scenario: it has the timing of the run it replays, and no latency.
 pub fn unlike(first: &Row, r: &Row) -> Option<String> {
+    let replay = first.engine == "replay" || r.engine == "replay";
     let pairs = [
         ("scenario", first.scenario.clone(), r.scenario.clone()),
         ("agents", first.agents.to_string(), r.agents.to_string()),
@@ -224,6 +226,7 @@ pub fn unlike(first: &Row, r: &Row) -> Option<String> {
     ];
     pairs
         .into_iter()
+        .filter(|(what, _, _)| !(replay && matches!(*what, "engine" | "budget (µs)")))
         .find(|(_, a, b)| a != b)
         .map(|(what, a, b)| {
             format!(

@@ -10,7 +10,7 @@
 //! - [`output`]: sweep.csv, cells.csv, sweep.md and the figures.
 
 pub mod output;
-mod params;
+pub(crate) mod params;
 pub mod run;
 pub mod spec;
 

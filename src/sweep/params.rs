@@ -14,7 +14,7 @@ pub(super) fn tree(s: &Scenario) -> toml::Value {
 }
 
 /// The value at a dotted path of the scenario, if it is a plain (non-table) field.
-pub(super) fn leaf(s: &Scenario, path: &str) -> Option<toml::Value> {
+pub(crate) fn leaf(s: &Scenario, path: &str) -> Option<toml::Value> {
     let mut v = tree(s);
     for key in path.split('.') {
         v = v.get(key)?.clone();

@@ -12,6 +12,7 @@ mod misbehave;
 mod misses;
 mod paper;
 mod processes;
+mod replay;
 mod simulate;
 mod sweep;
 mod timing;

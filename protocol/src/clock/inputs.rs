@@ -32,6 +32,9 @@ impl<M: Measure> ClockCore<M> {
             return;
         }
         self.roster.set_pid(j, w.pid);
+        if w.t_woke_ns != 0 {
+            self.journal.answered(j, w.pid, w.tick);
+        }
         if self.latest[j].is(flags::VALID) && w.step <= self.latest[j].step {
             return;
         }
@@ -416,6 +419,7 @@ impl<M: Measure> ClockCore<M> {
 
     pub(super) fn emit_rows(&mut self, current: u64, flush: bool, now: u64) {
         for (step, frames) in self.rows.emit(current, flush, &self.roster) {
+            self.journal.row(step, frames.iter().map(|f| f.id));
             self.actions.push(Action::Rows { step, frames });
         }
         for (agent, step, rows) in self.rows.take_gaps() {

@@ -18,6 +18,7 @@ use swarmrt_scenario::Mode;
 mod config;
 mod faults;
 mod inputs;
+mod journal;
 mod measure;
 mod misses;
 mod output;
@@ -140,6 +141,8 @@ pub struct ClockCore<M> {
     /// agents its tick went to.
     answers: Vec<Answer>,
     tick_expected: u32,
+    /// What the journal must hold of the run so far.
+    journal: journal::JournalTracker,
 }
 
 impl<M: Measure> ClockCore<M> {
@@ -181,6 +184,7 @@ impl<M: Measure> ClockCore<M> {
             last_answer: vec![(0, None); n],
             answers: Vec::new(),
             tick_expected: 0,
+            journal: journal::JournalTracker::new(n),
             phase: Phase::Startup { since: None },
             actions: Vec::new(),
             cfg,
@@ -199,9 +203,11 @@ impl<M: Measure> ClockCore<M> {
         &self.latency
     }
 
-    /// The actions queued since the last call, in order.
+    /// The actions queued since the last call, in order (the journal's records last).
     pub fn take_actions(&mut self) -> Vec<Action> {
-        std::mem::take(&mut self.actions)
+        let mut actions = std::mem::take(&mut self.actions);
+        actions.extend(self.journal.take().into_iter().map(Action::Journal));
+        actions
     }
 
     /// Whether the stop tick has gone out.

@@ -2,6 +2,7 @@
 //! ([`Action`]), and the stamps of an answer for a timeline ([`Answer`]).
 
 use crate::event::EventRecord;
+use crate::journal::Record;
 use crate::miss::Miss;
 use crate::rows::AgentFrame;
 
@@ -41,6 +42,9 @@ pub enum Action {
     StepDone { step: u64 },
     /// A late state or a step over budget, explained: a row of misses.csv.
     Miss(Miss),
+    /// A line of the journal (journal.txt): an input the trajectory depends on that
+    /// lockstep would not have had.
+    Journal(Record),
     /// With [`ClockConfig::timeline`](super::ClockConfig::timeline): tick `step` went out at `published_ns`, and these
     /// answers came in its gather (some may answer earlier ticks).
     Timeline {

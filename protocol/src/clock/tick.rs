@@ -67,6 +67,8 @@ impl<M: Measure> ClockCore<M> {
     pub fn published(&mut self, published_ns: u64) {
         match self.phase {
             Phase::Tick { step } => {
+                self.journal
+                    .tick(step, &self.latest, &self.roster, &self.partitioned);
                 self.ledger
                     .published(step, published_ns, self.roster.alive());
                 self.tick_published_ns = published_ns;
@@ -99,6 +101,7 @@ impl<M: Measure> ClockCore<M> {
                     // Interrupted: only complete steps, never a torn one.
                     self.emit_rows(step, false, published_ns);
                 }
+                self.journal.end();
                 self.phase = Phase::Done;
             }
             _ => {}

@@ -1,0 +1,180 @@
+//! `swarmrt replay`: a run directory recomputed from its journal in this one process
+//! ([`swarmrt_protocol::replay`]), into a run directory of its own; or, for a run
+//! checking itself, only the digest of the rows.
+
+use std::path::{Path, PathBuf};
+
+use swarmrt_agents::ControllerFactory;
+use swarmrt_protocol::journal::Journal;
+use swarmrt_protocol::replay::{AgentView, Replay, ReplayError};
+use swarmrt_record::journal::{self, scenario_digest};
+use swarmrt_record::{
+    create_run_dir, read_summary, AgentFrame, Plotted, Recorder, ReplayReport, RunEnd, RunWriter,
+    Summary, TrajectoryHash,
+};
+use swarmrt_scenario::{init, InputError, Scenario};
+
+use crate::error::{Error, Result};
+
+/// A run directory, ready to replay.
+pub struct Recorded {
+    pub dir: PathBuf,
+    /// Its scenario.toml.
+    pub scenario: Scenario,
+    pub journal: Journal,
+    pub summary: Summary,
+}
+
+impl Recorded {
+    /// Reads `dir`'s scenario, journal and summary, and checks that the journal is
+    /// this scenario's.
+    pub fn load(dir: &Path) -> Result<Recorded> {
+        let path = dir.join("scenario.toml");
+        if !path.is_file() {
+            return Err(InputError::Other(format!(
+                "{}: not a run directory (no scenario.toml)",
+                dir.display()
+            ))
+            .into());
+        }
+        let scenario = Scenario::from_file(&path)?;
+        let journal = journal::read(dir).map_err(|e| InputError::Other(e.to_string()))?;
+        let digest = scenario_digest(&scenario);
+        if journal.header.scenario_hash != digest {
+            return Err(InputError::Other(format!(
+                "{}: the journal is of scenario {:016x}, but {} is {digest:016x} (the files of two runs?)",
+                dir.join(journal::FILE).display(),
+                journal.header.scenario_hash,
+                path.display()
+            ))
+            .into());
+        }
+        if journal.header.seed != scenario.seed {
+            return Err(InputError::Other(format!(
+                "{}: the journal is of seed {}, but {} has seed {}",
+                dir.join(journal::FILE).display(),
+                journal.header.seed,
+                path.display(),
+                scenario.seed
+            ))
+            .into());
+        }
+        let summary = read_summary(dir)?;
+        Ok(Recorded {
+            dir: dir.to_path_buf(),
+            scenario,
+            journal,
+            summary,
+        })
+    }
+}
+
+/// How one replay goes.
+pub struct ReplayOptions<'a> {
+    /// The scenario to replay with: the run's, or a what-if of it (same agents and
+    /// steps).
+    pub scenario: &'a Scenario,
+    pub controller: &'a ControllerFactory,
+    /// Threads for one tick (results do not depend on it).
+    pub threads: usize,
+}
+
+impl ReplayOptions<'_> {
+    fn replay<'m>(&self, journal: &Journal, make: &'m MakeFn<'m>) -> Result<Replay<'m>> {
+        let initial = init::initial_state(self.scenario)?;
+        let replay = Replay::new(self.scenario, initial, journal, make).map_err(diverged)?;
+        Ok(replay.threads(self.threads))
+    }
+}
+
+type MakeFn<'a> = swarmrt_protocol::replay::MakeController<'a>;
+
+fn diverged(e: ReplayError) -> Error {
+    Error::from(e)
+}
+
+/// Each agent's controller, as the agent processes make it.
+fn maker<'a>(
+    scenario: &'a Scenario,
+    controller: &'a ControllerFactory,
+) -> impl Fn(u32) -> Box<dyn swarmrt_agents::Controller> + Sync + 'a {
+    move |j| controller.make_with(j, &scenario.controller_values(j as usize))
+}
+
+/// The digest of the rows `journal` replays to (a run checking itself).
+pub fn digest(journal: &Journal, opts: &ReplayOptions) -> Result<String> {
+    let make = maker(opts.scenario, opts.controller);
+    let mut replay = opts.replay(journal, &make)?;
+    let mut hash = TrajectoryHash::new(opts.scenario.dt);
+    replay
+        .run(|step, frames| -> Result<(), ReplayError> {
+            hash.step(step, frames);
+            Ok(())
+        })
+        .map_err(diverged)?;
+    Ok(hash.finish())
+}
+
+/// Replays `run` into the new run directory `out` (with the journal beside it, so the
+/// replay replays too); `what_if` names what `opts` changed. Returns its summary and
+/// what its figures draw.
+pub fn replay_into(
+    run: &Recorded,
+    out: &Path,
+    opts: &ReplayOptions,
+    what_if: Vec<String>,
+) -> Result<(Summary, Plotted)> {
+    let make = maker(opts.scenario, opts.controller);
+    let mut replay = opts.replay(&run.journal, &make)?;
+    let initial = init::initial_state(opts.scenario)?;
+    create_run_dir(out)?;
+    let writer = RunWriter::create(out, opts.scenario, &initial)?.keep_plotted();
+    let recorder = Recorder::spawn(writer, 64);
+    // A refused step means the writer failed; finish() reports its error.
+    let result = replay.run(|step, frames: &[AgentFrame]| -> Result<(), Error> {
+        if recorder.step(step, frames.to_vec()) {
+            Ok(())
+        } else {
+            Err(Error::Fault(
+                "the replay's run files could not be written".into(),
+            ))
+        }
+    });
+    let rows = run.journal.rows;
+    let (mut summary, plotted) = recorder.finish_plotted(RunEnd {
+        engine: "replay".into(),
+        controller: opts.controller.name().to_string(),
+        completed: result.is_ok() && rows == opts.scenario.steps() + 1,
+        process: None,
+        fault: result.as_ref().err().map(|e| e.to_string()),
+    })?;
+    // A journal copied beside the rows: the replay's timing is the run's.
+    let copy = run.journal.to_text();
+    std::fs::write(out.join(journal::FILE), copy)
+        .map_err(|e| Error::Fault(format!("{}: {e}", out.join(journal::FILE).display())))?;
+    summary.replay = Some(ReplayReport {
+        of: run.dir.display().to_string(),
+        matches: summary.trajectory_sha256 == run.summary.trajectory_sha256,
+        original_sha256: run.summary.trajectory_sha256.clone(),
+        what_if,
+    });
+    swarmrt_record::write_summary(out, &summary)?;
+    result?;
+    Ok((summary, plotted.unwrap_or_default()))
+}
+
+/// Replays `run` through tick `step` and returns every agent as it stands then.
+pub fn inspect(run: &Recorded, step: u64, opts: &ReplayOptions) -> Result<Vec<AgentView>> {
+    let last = run.journal.ticks.saturating_sub(1);
+    if step > last {
+        return Err(
+            InputError::range("--until", step, format!("must be a step in 0..={last}")).into(),
+        );
+    }
+    let make = maker(opts.scenario, opts.controller);
+    let mut replay = opts.replay(&run.journal, &make)?;
+    replay
+        .run_until(step, |_, _| -> Result<(), ReplayError> { Ok(()) })
+        .map_err(diverged)?;
+    Ok(replay.inspect(step))
+}

@@ -1,0 +1,309 @@
+//! `swarmrt replay`: a run recomputed from its journal, a what-if under its timing, or
+//! one step of it laid open.
+
+use std::io::Write;
+
+use super::*;
+use swarmrt_protocol::replay::AgentView;
+use swarmrt_runtime::replay::{self, Recorded, ReplayOptions};
+
+#[derive(Args)]
+pub(super) struct ReplayArgs {
+    /// The run directory to replay (it has journal.txt).
+    run: PathBuf,
+    /// Where the replay writes its run directory (default: RUN-replay, or
+    /// RUN-whatif); must be new or empty unless --force.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Overwrite the replay's files in an existing --out directory.
+    #[arg(long)]
+    force: bool,
+    /// What-if: replay the same timing with a scenario parameter set, as in sweeps
+    /// (`params.theta=0`, `noise.scale=0`, `controller.gain=2`); repeatable.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    sets: Vec<String>,
+    /// What-if: replay the same timing with another controller of this binary.
+    #[arg(long, value_name = "NAME")]
+    controller: Option<String>,
+    /// Stop at this step and print every agent's state and the samples it perceives
+    /// its neighbours by (no run directory is written).
+    #[arg(long, value_name = "STEP")]
+    until: Option<u64>,
+    /// With --until: write the agents and their perceived neighbours to this CSV
+    /// instead of printing them.
+    #[arg(long, value_name = "FILE", requires = "until")]
+    csv: Option<PathBuf>,
+    /// Threads for one step (results do not depend on it; default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+    threads: Option<u16>,
+    /// Do not draw the figures at the end.
+    #[arg(long)]
+    no_plots: bool,
+}
+
+/// Paths a what-if may not change: the journal's timing is of these.
+const FIXED: &[&str] = &["agents", "duration", "dt"];
+
+pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result<ExitCode> {
+    let run = Recorded::load(&args.run)?;
+    let controllers = [
+        binary.clone(),
+        swarmrt_runtime::engine::default_controller(),
+    ];
+    let (controller, mut what_if) =
+        pick_controller(&controllers, &run, args.controller.as_deref())?;
+    let mut scenario = run.scenario.clone();
+    for set in &args.sets {
+        scenario = set_param(&scenario, set)?;
+        what_if.push(set.clone());
+    }
+    let scenario = with_controller(scenario, controller)?;
+    let threads = args.threads.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        usize::from,
+    );
+    let opts = ReplayOptions {
+        scenario: &scenario,
+        controller,
+        threads,
+    };
+    if let Some(step) = args.until {
+        let agents = replay::inspect(&run, step, &opts)?;
+        match &args.csv {
+            Some(path) => {
+                write_views(path, step, &agents)?;
+                println!(
+                    "step {step}: {} agents written to {}",
+                    agents.len(),
+                    path.display()
+                );
+            }
+            None => print_views(step, &agents),
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let suffix = if what_if.is_empty() {
+        "replay"
+    } else {
+        "whatif"
+    };
+    let out = args.out.clone().unwrap_or_else(|| {
+        let name = args
+            .run
+            .file_name()
+            .map_or("run".into(), |n| n.to_string_lossy().to_string());
+        args.run.with_file_name(format!("{name}-{suffix}"))
+    });
+    out_dir(&out, args.force)?;
+    let j = &run.journal;
+    println!(
+        "swarmrt replay {}: {} agents, {} ticks and {} rows from {} journal records{}",
+        args.run.display(),
+        scenario.agents,
+        j.ticks,
+        j.rows,
+        j.records.len(),
+        if what_if.is_empty() {
+            String::new()
+        } else {
+            format!(", what-if {}", what_if.join(", "))
+        }
+    );
+    let started = Instant::now();
+    let (summary, plotted) = replay::replay_into(&run, &out, &opts, what_if.clone())?;
+    print_summary(&summary, &out, started.elapsed().as_secs_f64());
+    if !args.no_plots {
+        draw_of(&out, &swarmrt_figures::RunData::new(&summary, plotted))?;
+    }
+    let same = summary.replay.as_ref().is_some_and(|r| r.matches);
+    if what_if.is_empty() && !same {
+        return Err(swarmrt_runtime::Error::Fault(format!(
+            "the replay's trajectory {} is not the run's {} (the journal does not hold the run's timing)",
+            summary.trajectory_sha256, run.summary.trajectory_sha256
+        ))
+        .into());
+    }
+    if !what_if.is_empty() {
+        println!(
+            "  compare       swarmrt compare {} {}",
+            args.run.display(),
+            out.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The controller to replay with: `--controller`, or the run's own. A what-if names it.
+fn pick_controller<'a>(
+    controllers: &'a [ControllerFactory],
+    run: &Recorded,
+    asked: Option<&str>,
+) -> Result<(&'a ControllerFactory, Vec<String>)> {
+    let names: Vec<&str> = controllers.iter().map(|c| c.name()).collect();
+    let name = asked.unwrap_or(&run.summary.controller);
+    let Some(c) = controllers.iter().find(|c| c.name() == name) else {
+        let which = match asked {
+            Some(_) => "--controller".to_string(),
+            None => format!("the run's controller `{name}`"),
+        };
+        return Err(InputError::Other(format!(
+            "{which}: `{name}` is not a controller of this binary (it has: {}){}",
+            names.join(", "),
+            if asked.is_none() {
+                "; pass --controller NAME for a what-if with one of them"
+            } else {
+                ""
+            }
+        ))
+        .into());
+    };
+    let what_if = match asked {
+        Some(n) if n != run.summary.controller => vec![format!("controller={n}")],
+        _ => Vec::new(),
+    };
+    Ok((c, what_if))
+}
+
+/// `scenario` with `PATH=VALUE` set.
+fn set_param(scenario: &Scenario, set: &str) -> Result<Scenario> {
+    let Some((path, value)) = set.split_once('=') else {
+        return Err(InputError::Other(format!(
+            "--set: `{set}` must be PATH=VALUE, like params.theta=0"
+        ))
+        .into());
+    };
+    let path = path.trim();
+    if FIXED.contains(&path) {
+        return Err(InputError::Other(format!(
+            "--set {path}: a what-if keeps the run's timing, so `{path}` stays {}",
+            crate::sweep::params::leaf(scenario, path).map_or(String::new(), |v| v.to_string())
+        ))
+        .into());
+    }
+    let value = value.trim();
+    let v = match value.parse::<f64>() {
+        Ok(x) => crate::sweep::spec::Value::Num(x),
+        Err(_) => crate::sweep::spec::Value::Text(value.to_string()),
+    };
+    crate::sweep::params::apply(scenario, path, &v)
+        .map_err(|e| InputError::Other(format!("--set {path}: {e}")).into())
+}
+
+fn print_views(step: u64, agents: &[AgentView]) {
+    println!("step {step}: {} agents in the roster", agents.len());
+    for a in agents {
+        let o = a.state.unwrap_or(a.own);
+        println!(
+            "agent {}  state of step {}: p ({:.4}, {:.4}, {:.4}) v ({:.4}, {:.4}, {:.4})",
+            a.id, o.step, o.p.x, o.p.y, o.p.z, o.v.x, o.v.y, o.v.z
+        );
+        let u = a.own.u;
+        if a.own.step == step + 1 {
+            println!(
+                "  control applied to step {}: u ({:.4}, {:.4}, {:.4})",
+                step + 1,
+                u.x,
+                u.y,
+                u.z
+            );
+        } else {
+            println!(
+                "  took no tick of step {step} yet: its newest sample is of step {}",
+                a.own.step
+            );
+        }
+        println!(
+            "  perceives the others at step {} (before noise):",
+            a.looks_at
+        );
+        for (j, s) in &a.perceived {
+            match s {
+                Some(s) => println!(
+                    "    agent {j:>4}: sample of step {:>5} (stale by {} steps) p ({:.4}, {:.4}, {:.4}) distance {:.3} m",
+                    s.step,
+                    a.looks_at.saturating_sub(s.step),
+                    s.p.x,
+                    s.p.y,
+                    s.p.z,
+                    (s.p - o.p).length()
+                ),
+                None => println!("    agent {j:>4}: no sample yet"),
+            }
+        }
+    }
+}
+
+/// The header of `--until --csv`.
+pub const VIEWS_HEADER: &str = "step,agent,state_step,px,py,pz,vx,vy,vz,neighbour,looks_at,sample_step,stale_steps,npx,npy,npz,nvx,nvy,nvz,distance";
+
+fn write_views(path: &std::path::Path, step: u64, agents: &[AgentView]) -> Result<()> {
+    let named = |e: std::io::Error| InputError::Other(format!("{}: {e}", path.display()));
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(named)?);
+    writeln!(out, "{VIEWS_HEADER}").map_err(named)?;
+    for a in agents {
+        let o = a.state.unwrap_or(a.own);
+        for (j, s) in &a.perceived {
+            let own = format!(
+                "{step},{},{},{},{},{},{},{},{}",
+                a.id, o.step, o.p.x, o.p.y, o.p.z, o.v.x, o.v.y, o.v.z
+            );
+            match s {
+                Some(s) => writeln!(
+                    out,
+                    "{own},{j},{},{},{},{},{},{},{},{},{},{}",
+                    a.looks_at,
+                    s.step,
+                    a.looks_at.saturating_sub(s.step),
+                    s.p.x,
+                    s.p.y,
+                    s.p.z,
+                    s.v.x,
+                    s.v.y,
+                    s.v.z,
+                    (s.p - o.p).length()
+                ),
+                None => writeln!(out, "{own},{j},{},,,,,,,,,", a.looks_at),
+            }
+            .map_err(named)?;
+        }
+    }
+    out.flush().map_err(named)?;
+    Ok(())
+}
+
+/// A run checks itself: its journal's size, and (when `check` wants it) whether the
+/// journal replays to the run's own trajectory, into its summary.json.
+pub(super) fn check_run(
+    dir: &std::path::Path,
+    summary: &mut swarmrt_record::Summary,
+    controller: &ControllerFactory,
+    check: crate::args::CheckArg,
+) -> Result<()> {
+    let path = dir.join(swarmrt_record::journal::FILE);
+    let Ok(meta) = std::fs::metadata(&path) else {
+        return Ok(());
+    };
+    let run = Recorded::load(dir)?;
+    let replays = if check.wanted(run.scenario.agents, run.scenario.steps()) {
+        let scenario = with_controller(run.scenario.clone(), controller)?;
+        let opts = ReplayOptions {
+            scenario: &scenario,
+            controller,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        };
+        // A journal that does not fit is a failed check, not a failed run.
+        let digest = replay::digest(&run.journal, &opts).ok();
+        Some(digest.as_deref() == Some(summary.trajectory_sha256.as_str()))
+    } else {
+        None
+    };
+    let bytes = meta.len();
+    summary.journal = Some(swarmrt_record::JournalReport {
+        bytes,
+        records: run.journal.records.len() as u64,
+        bytes_per_step: bytes as f64 / run.journal.ticks.max(1) as f64,
+        replays,
+    });
+    swarmrt_record::write_summary(dir, summary)?;
+    Ok(())
+}
