@@ -38,6 +38,12 @@ struct Measured {
     probe: Option<ProbeReport>,
     /// Realtime runs: the late states by cause (summary.json's `misses`).
     misses_by_cause: std::collections::BTreeMap<String, u64>,
+    /// journal.txt's bytes over the ticks run.
+    journal_bytes_per_step: f64,
+    /// Realtime runs: the in-process replay of the journal, on every core (s), and
+    /// whether it gave the run's own trajectory.
+    replay_s: f64,
+    replays: Option<bool>,
 }
 
 /// The real-time priorities of the `realtime_fifo` runs: those of `swarmrt run
@@ -214,6 +220,22 @@ fn runtime(
         .ok_or_else(|| anyhow::anyhow!("the run's summary has no process report"))?;
     let latency = &process.latency;
     let step = latency.stages.get("step").cloned().unwrap_or_default();
+    let journal = swarmrt_record::journal::read(&out)?;
+    let journal_bytes = std::fs::metadata(out.join(swarmrt_record::journal::FILE))?.len();
+    let (replay_s, replays) = if mode == Mode::Realtime {
+        let t = Instant::now();
+        let law = swarmrt_runtime::engine::default_controller();
+        let opts = swarmrt_runtime::replay::ReplayOptions {
+            scenario: &s,
+            controller: &law,
+            threads: std::thread::available_parallelism().map_or(1, |c| c.get()),
+        };
+        let digest = swarmrt_runtime::replay::digest(&journal, &opts)?;
+        let same = digest == report.summary.trajectory_sha256;
+        (t.elapsed().as_secs_f64(), Some(same))
+    } else {
+        (0.0, None)
+    };
     let _ = std::fs::remove_dir_all(&out);
     Ok(Measured {
         p50: step.p50_us / 1000.0,
@@ -236,6 +258,9 @@ fn runtime(
             .collect(),
         startup_s: process.startup_s,
         compute_p50_us: latency.stages.get("compute").map_or(0.0, |c| c.p50_us),
+        journal_bytes_per_step: journal_bytes as f64 / journal.ticks.max(1) as f64,
+        replay_s,
+        replays,
     })
 }
 
@@ -290,8 +315,9 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
          SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
          Machine stall: the latest wake-up of probe threads at SCHED_FIFO 99, one pinned to each CPU, that ask to wake every 1 ms during the realtime run (as `cyclictest -t -a -p 99`), default / SCHED_FIFO run: how long the machine itself stopped a CPU.\n\n\
          Misses by cause: the late states of the realtime run, default / SCHED_FIFO, by the cause summary.json gives each (docs/latency.md); `machine_stall` are those the machine's own stall explains.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | misses by cause, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         Journal: journal.txt's bytes per tick of the realtime run, default / SCHED_FIFO, and whether its in-process replay on {cores} cores (`swarmrt replay`) gave the run's own trajectory, and in how long.\n\n\
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | misses by cause, default / SCHED_FIFO | journal, and its replay, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({
@@ -392,14 +418,27 @@ fn markdown_row(row: &Row) -> String {
             .collect();
         parts.join(", ")
     };
+    let journal = |m: &Measured| {
+        let check = match m.replays {
+            Some(true) => "replays",
+            Some(false) => "DOES NOT replay",
+            None => "not replayed",
+        };
+        format!(
+            "{:.1} B/step, {check} in {:.2} s",
+            m.journal_bytes_per_step, m.replay_s
+        )
+    };
     format!(
-        "| {} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
+        "| {} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {} / {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
         row.agents,
         rt.p50, rt.p99, rt.p999, rt.max,
         fifo.p50, fifo.p99, fifo.p999, fifo.max,
         fifo.misses,
         causes(rt),
         causes(fifo),
+        journal(rt),
+        journal(fifo),
         stall(rt),
         stall(fifo),
         base_rt.step_p50_us / 1000.0,

@@ -119,6 +119,11 @@ fn run(s: Scenario, faults: Faults, seed: u64) -> Swarm {
             other => panic!("unexpected {other:?}"),
         }
     }
+    // Answers still on their way after the stop tick: no input of the run.
+    for (t, w) in late {
+        swarm.clock.on_state(w, t);
+    }
+    swarm.collect();
     swarm
 }
 

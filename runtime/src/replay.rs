@@ -148,10 +148,16 @@ pub fn replay_into(
         process: None,
         fault: result.as_ref().err().map(|e| e.to_string()),
     })?;
-    // A journal copied beside the rows: the replay's timing is the run's.
-    let copy = run.journal.to_text();
-    std::fs::write(out.join(journal::FILE), copy)
-        .map_err(|e| Error::Fault(format!("{}: {e}", out.join(journal::FILE).display())))?;
+    // The journal and the events beside the rows: the replay's timing, its kills,
+    // deaths and rejoins, are the run's (and its figures mark them the same way).
+    let write = |name: &str, text: &str| {
+        std::fs::write(out.join(name), text)
+            .map_err(|e| Error::Fault(format!("{}: {e}", out.join(name).display())))
+    };
+    write(journal::FILE, &run.journal.to_text())?;
+    if let Ok(events) = std::fs::read_to_string(run.dir.join("events.jsonl")) {
+        write("events.jsonl", &events)?;
+    }
     summary.replay = Some(ReplayReport {
         of: run.dir.display().to_string(),
         matches: summary.trajectory_sha256 == run.summary.trajectory_sha256,

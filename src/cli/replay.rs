@@ -46,10 +46,12 @@ const FIXED: &[&str] = &["agents", "duration", "dt"];
 
 pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result<ExitCode> {
     let run = Recorded::load(&args.run)?;
-    let controllers = [
-        binary.clone(),
-        swarmrt_runtime::engine::default_controller(),
-    ];
+    // This binary's law, and the paper's, which every binary has.
+    let mut controllers = vec![binary.clone()];
+    let paper = swarmrt_runtime::engine::default_controller();
+    if paper.name() != binary.name() {
+        controllers.push(paper);
+    }
     let (controller, mut what_if) =
         pick_controller(&controllers, &run, args.controller.as_deref())?;
     let mut scenario = run.scenario.clone();
@@ -272,7 +274,8 @@ fn write_views(path: &std::path::Path, step: u64, agents: &[AgentView]) -> Resul
 }
 
 /// A run checks itself: its journal's size, and (when `check` wants it) whether the
-/// journal replays to the run's own trajectory, into its summary.json.
+/// journal replays to the run's own trajectory, into its summary.json. A journal that
+/// cannot be read or replayed is a failed check, said in one line, never a failed run.
 pub(super) fn check_run(
     dir: &std::path::Path,
     summary: &mut swarmrt_record::Summary,
@@ -283,25 +286,44 @@ pub(super) fn check_run(
     let Ok(meta) = std::fs::metadata(&path) else {
         return Ok(());
     };
-    let run = Recorded::load(dir)?;
-    let replays = if check.wanted(run.scenario.agents, run.scenario.steps()) {
-        let scenario = with_controller(run.scenario.clone(), controller)?;
-        let opts = ReplayOptions {
-            scenario: &scenario,
-            controller,
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-        };
-        // A journal that does not fit is a failed check, not a failed run.
-        let digest = replay::digest(&run.journal, &opts).ok();
-        Some(digest.as_deref() == Some(summary.trajectory_sha256.as_str()))
-    } else {
-        None
+    let wanted = check.wanted(summary.agents, summary.steps);
+    let (records, ticks, replays) = match Recorded::load(dir) {
+        Ok(run) => {
+            let replays = wanted.then(|| {
+                let digest = with_controller(run.scenario.clone(), controller)
+                    .map_err(anyhow::Error::from)
+                    .and_then(|scenario| {
+                        let opts = ReplayOptions {
+                            scenario: &scenario,
+                            controller,
+                            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+                        };
+                        Ok(replay::digest(&run.journal, &opts)?)
+                    });
+                match digest {
+                    Ok(d) => d == summary.trajectory_sha256,
+                    Err(e) => {
+                        eprintln!("swarmrt: warning: the run's journal does not replay: {e}");
+                        false
+                    }
+                }
+            });
+            (run.journal.records.len() as u64, run.journal.ticks, replays)
+        }
+        Err(e) => {
+            eprintln!("swarmrt: warning: the run's journal cannot be read: {e}");
+            (
+                0,
+                summary.last_step.map_or(0, |s| s + 1),
+                wanted.then_some(false),
+            )
+        }
     };
     let bytes = meta.len();
     summary.journal = Some(swarmrt_record::JournalReport {
         bytes,
-        records: run.journal.records.len() as u64,
-        bytes_per_step: bytes as f64 / run.journal.ticks.max(1) as f64,
+        records,
+        bytes_per_step: bytes as f64 / ticks.max(1) as f64,
         replays,
     });
     swarmrt_record::write_summary(dir, summary)?;

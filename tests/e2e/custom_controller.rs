@@ -237,3 +237,72 @@ fn a_bad_controller_parameter_gets_one_line_naming_it_and_its_range() {
     assert!(stderr(&o)
         .contains("controller `flocking` has no parameter `controller.gain` (it declares none)"));
 }
+
+/// A run of the stock flocking law, replayed by a binary with its own controller: as
+/// itself (every binary has flocking), and as a what-if with the binary's own law under
+/// the run's timing. The custom law's own realtime run checks itself too.
+#[test]
+fn a_custom_controller_replays_a_flocking_run_as_a_what_if() {
+    let tmp = tempdir();
+    let (o, run_dir, _) = run_to_end(
+        &tmp,
+        "whatif",
+        &[
+            "perturbed-fda",
+            "--duration",
+            "2",
+            "--slow",
+            "3@0.5s:0.5s:30",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = |n: &str| out(&tmp, n).to_str().unwrap().to_string();
+    let run_s = run_dir.to_str().unwrap();
+    let sha = |n: &str| summary(&out(&tmp, n))["trajectory_sha256"].clone();
+    let o = run_example(&["replay", run_s, "--no-plots", "--out", &dir("same")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(sha("same"), summary(&run_dir)["trajectory_sha256"]);
+    for n in ["mine", "mine-again"] {
+        let o = run_example(&[
+            "replay",
+            run_s,
+            "--controller",
+            "smooth-cohesion",
+            "--no-plots",
+            "--out",
+            &dir(n),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let mine = summary(&out(&tmp, "mine"));
+    assert_eq!(mine["controller"], "smooth-cohesion");
+    assert_eq!(
+        mine["replay"]["what_if"],
+        serde_json::json!(["controller=smooth-cohesion"])
+    );
+    assert_ne!(sha("mine"), summary(&run_dir)["trajectory_sha256"]);
+    assert_eq!(sha("mine"), sha("mine-again"));
+    // The stock binary has no smooth-cohesion: it says which it has.
+    let o = run(&["replay", dir("mine").as_str(), "--no-plots"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("the run's controller `smooth-cohesion`: `smooth-cohesion` is not a controller of this binary (it has: flocking)"),
+        "{}",
+        stderr(&o)
+    );
+    let name = unique("custom-rt");
+    let o = run_example(&[
+        "run",
+        "perturbed-fda",
+        "--duration",
+        "2",
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        &dir("own"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(summary(&out(&tmp, "own"))["journal"]["replays"], true);
+}

@@ -207,6 +207,8 @@ fn ctrl_c_stops_everything_within_a_second_and_keeps_complete_steps() {
         s["trajectory_sha256"],
         sha256(&dir.join("trajectories.csv"))
     );
+    // The journal of the steps done replays to them.
+    assert_eq!(s["journal"]["replays"], true, "{s}");
     assert_clean(&dir, &run_name);
 }
 

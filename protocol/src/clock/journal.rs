@@ -32,6 +32,8 @@ pub(super) struct JournalTracker {
     last_tick: Option<u64>,
     rows: u64,
     out: Vec<Record>,
+    /// The end is written: whatever comes after the stop tick is no input of the run.
+    ended: bool,
 }
 
 impl JournalTracker {
@@ -52,6 +54,7 @@ impl JournalTracker {
             last_tick: None,
             rows: 0,
             out: Vec::new(),
+            ended: false,
         }
     }
 
@@ -68,6 +71,9 @@ impl JournalTracker {
         roster: &Roster,
         partitioned: &[bool],
     ) {
+        if self.ended {
+            return;
+        }
         self.last_tick = Some(tick);
         for (j, a) in self.agents.iter_mut().enumerate() {
             let agent = j as u32;
@@ -104,6 +110,9 @@ impl JournalTracker {
 
     /// Agent j's process `pid` answered tick `tick` (an accepted sample).
     pub(super) fn answered(&mut self, j: usize, pid: u32, tick: u64) {
+        if self.ended {
+            return;
+        }
         let Some(a) = self.agents.get_mut(j) else {
             return;
         };
@@ -146,6 +155,9 @@ impl JournalTracker {
 
     /// Row `step` was written with these agents (ascending ids).
     pub(super) fn row(&mut self, step: u64, ids: impl Iterator<Item = u32>) {
+        if self.ended {
+            return;
+        }
         let mut ids = ids.peekable();
         for (j, a) in self.agents.iter_mut().enumerate() {
             let written = ids.next_if_eq(&(j as u32)).is_some();
@@ -164,6 +176,9 @@ impl JournalTracker {
     /// The run is over: every tick an agent was expected to take after its last answer
     /// was skipped, and the end.
     pub(super) fn end(&mut self) {
+        if std::mem::replace(&mut self.ended, true) {
+            return;
+        }
         let ticks = self.last_tick.map_or(0, |t| t + 1);
         for (j, a) in self.agents.iter().enumerate() {
             let from = a.taken.map_or(0, |t| t + 1);

@@ -268,32 +268,21 @@ pub fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
 impl Swarm {
     /// The run as its journal replays it: the rows, by step.
     pub fn replayed(&self) -> BTreeMap<u64, Vec<AgentFrame>> {
-        use swarmrt_protocol::journal::{Header, Journal, Record, FORMAT};
+        use swarmrt_protocol::journal::{Header, Journal, FORMAT};
         let s = &self.scenario;
-        let end = self.journal.iter().rev().find_map(|r| match *r {
-            Record::End { ticks, rows } => Some((ticks, rows)),
-            _ => None,
-        });
-        let (ticks, rows) = end.expect("the journal has its end");
-        let journal = Journal {
-            header: Header {
-                format: FORMAT,
-                scenario_hash: s.hash(),
-                seed: s.seed,
-                agents: s.agents as u32,
-                steps: s.steps(),
-            },
-            records: self
-                .journal
-                .iter()
-                .filter(|r| !matches!(r, Record::End { .. }))
-                .copied()
-                .collect(),
-            ticks,
-            rows,
+        let header = Header {
+            format: FORMAT,
+            scenario_hash: s.hash(),
+            seed: s.seed,
+            agents: s.agents as u32,
+            steps: s.steps(),
         };
-        // Through the text, as a replay reads it.
-        let journal = Journal::parse(&journal.to_text()).unwrap();
+        // The file as the recorder writes it: the header, then every record in order.
+        let mut text = header.line() + "\n";
+        for r in &self.journal {
+            text += &format!("{r}\n");
+        }
+        let journal = Journal::parse(&text).unwrap();
         let make = |_: u32| -> Box<dyn swarmrt_agents::Controller> { Box::new(Flocking) };
         let initial = init::initial_state(s).unwrap();
         let mut replay = replay::Replay::new(s, initial, &journal, &make).unwrap();
