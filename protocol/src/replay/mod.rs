@@ -7,7 +7,7 @@
 //! controller: the timing of the run is held fixed (which sample each tick carried,
 //! who took which tick, who was in the roster), the numbers are the new law's.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 use swarmrt_agents::{Controller, DVec3, Kinematics, Sample};
@@ -17,6 +17,12 @@ use crate::agent::{AgentConfig, AgentCore};
 use crate::journal::{Journal, Record};
 use crate::message::{flags, TickEntry, TickHeader};
 use crate::rows::AgentFrame;
+
+mod index;
+mod inspect;
+
+use index::Index;
+pub use inspect::AgentView;
 
 /// Makes agent `id`'s controller (a fresh one for each process of it).
 pub type MakeController<'a> = dyn Fn(u32) -> Box<dyn Controller> + Sync + 'a;
@@ -35,68 +41,6 @@ pub enum ReplayError {
     NoSample { tick: u64, agent: u32, step: u64 },
     #[error("replay diverged at row {step}: agent {agent} has no sample of step {missing}")]
     NoRow { step: u64, agent: u32, missing: u64 },
-}
-
-/// One agent of a replayed step, as `--until` shows it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AgentView {
-    pub id: u32,
-    /// Its sample of the step (its true state then), if it computed one.
-    pub state: Option<Sample>,
-    /// Its newest sample: of the next step when it took the step's tick (its `u` is the
-    /// control it applied from the step on).
-    pub own: Sample,
-    /// Each other roster agent as it perceives it at the step (before noise): the
-    /// sample its delay queue returns, or `None`.
-    pub perceived: Vec<(u32, Option<Sample>)>,
-    /// The step it perceives the others at (the step less its delay).
-    pub looks_at: u64,
-}
-
-/// The journal, by tick and by row.
-#[derive(Default)]
-struct Index {
-    /// Entries, flags, takes and spawns, by tick.
-    ticks: BTreeMap<u64, Vec<Record>>,
-    /// Per agent, the ranges of ticks [from, to) it skipped, in order.
-    skips: Vec<Vec<(u64, u64)>>,
-    rows: BTreeMap<u64, Vec<(u32, bool)>>,
-}
-
-impl Index {
-    fn new(journal: &Journal, agents: usize) -> Self {
-        let mut ix = Index {
-            skips: vec![Vec::new(); agents],
-            ..Default::default()
-        };
-        for r in &journal.records {
-            match *r {
-                Record::Skip { tick, agent, count } => {
-                    ix.skips[agent as usize].push((tick, tick + count))
-                }
-                Record::Row {
-                    step,
-                    agent,
-                    written,
-                } => ix.rows.entry(step).or_default().push((agent, written)),
-                Record::Entry { tick, .. }
-                | Record::Flags { tick, .. }
-                | Record::Take { tick, .. }
-                | Record::Spawn { tick, .. } => ix.ticks.entry(tick).or_default().push(*r),
-                Record::End { .. } => {}
-            }
-        }
-        for s in &mut ix.skips {
-            s.sort_unstable();
-        }
-        ix
-    }
-
-    fn skipped(&self, agent: usize, tick: u64) -> bool {
-        let s = &self.skips[agent];
-        let i = s.partition_point(|&(from, _)| from <= tick);
-        i > 0 && tick < s[i - 1].1
-    }
 }
 
 /// A replay of one run.
@@ -428,33 +372,6 @@ impl<'a> Replay<'a> {
                 q.pop_front();
             }
         }
-    }
-
-    /// Every agent as it stands after the last tick replayed: its own sample and the
-    /// samples it perceives the others by at `step` (before noise).
-    pub fn inspect(&self, step: u64) -> Vec<AgentView> {
-        let params = self.scenario.agent_params();
-        self.cores
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| self.entries[*j].is(flags::ALIVE))
-            .map(|(j, core)| {
-                let looks_at = step.saturating_sub(params[j].delay_steps(self.scenario.dt));
-                let perceived = core
-                    .roster()
-                    .iter()
-                    .filter(|&&i| i as usize != j)
-                    .map(|&i| (i, core.perceived(i, looks_at)))
-                    .collect();
-                AgentView {
-                    id: j as u32,
-                    state: self.sample(j, step),
-                    own: core.own(),
-                    perceived,
-                    looks_at,
-                }
-            })
-            .collect()
     }
 }
 
