@@ -316,11 +316,6 @@ pub struct TimingArgs {
     /// (the 5 worst steps with 2 either side; the default), `worst:K`, `8s..12s`, `all`.
     #[arg(long, value_name = "WINDOW", num_args = 0..=1, default_missing_value = "worst")]
     pub trace: Option<TraceWindow>,
-    /// After the run, replay its journal in this process and say (summary.json
-    /// `journal.replays`) whether it gives the run's own trajectory. auto: when
-    /// agents² × steps is at most 2·10⁷ (a few seconds of compute).
-    #[arg(long, value_enum, default_value = "auto")]
-    pub check_replay: CheckArg,
 }
 
 /// Whether a run replays its journal at its end.

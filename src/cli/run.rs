@@ -60,6 +60,11 @@ pub(super) struct RunArgs {
     listen: Option<String>,
     #[command(flatten)]
     timing: TimingArgs,
+    /// After the run, replay its journal in this process and say (summary.json
+    /// `journal.replays`) whether it gives the run's own trajectory. auto: when
+    /// agents² × steps is at most 2·10⁷ (a few seconds of compute).
+    #[arg(long, value_enum, default_value = "auto")]
+    check_replay: crate::args::CheckArg,
 }
 
 pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
@@ -117,12 +122,7 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
     let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet, &dir);
     let mut report = supervisor::run(&scenario, &opts, &mut bar)?;
     let wall = started.elapsed().as_secs_f64();
-    super::replay::check_run(
-        &dir,
-        &mut report.summary,
-        controller,
-        args.timing.check_replay,
-    )?;
+    super::replay::check_run(&dir, &mut report.summary, controller, args.check_replay)?;
     print_summary(&report.summary, &dir, wall);
     if let Some(p) = &report.summary.process {
         print_latency(p);
