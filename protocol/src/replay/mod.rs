@@ -132,16 +132,6 @@ impl<'a> Replay<'a> {
         AgentCore::new(s, hash, initial, controller, cfg)
     }
 
-    /// Ticks the run had (the stop tick aside), and rows it wrote.
-    pub fn len(&self) -> (u64, u64) {
-        (self.ticks, self.rows)
-    }
-
-    /// The next tick to replay.
-    pub fn next_tick(&self) -> u64 {
-        self.next_tick
-    }
-
     /// Replays every tick and hands each row to `sink` in order.
     pub fn run<E: From<ReplayError>>(
         &mut self,

@@ -1,8 +1,10 @@
 //! The rules of a step, driven without processes: a [`ClockCore`] and one [`AgentCore`]
 //! per agent wired together in memory, on a fake clock that a test moves by hand
-//! (`common`).
+//! (`common`); `replay`: runs with timing faults replayed from their journals. One test
+//! binary: one link.
 
 mod common;
+mod replay;
 
 use common::*;
 use swarmrt_agents::Flocking;

@@ -1,9 +1,7 @@
 //! A realtime run with every kind of timing fault, on the fake clock of `common`, and
 //! its journal replayed: the rows must be the run's, bit for bit.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use swarmrt_protocol::journal::Record;
 use swarmrt_protocol::*;
 use swarmrt_scenario::{init, Mode, Scenario};
