@@ -79,19 +79,24 @@ pub struct ReplayOptions<'a> {
     pub threads: usize,
 }
 
-impl ReplayOptions<'_> {
+impl<'a> ReplayOptions<'a> {
+    /// `scenario` with `controller`, on every core.
+    pub fn new(scenario: &'a Scenario, controller: &'a ControllerFactory) -> Self {
+        ReplayOptions {
+            scenario,
+            controller,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+    }
+
     fn replay<'m>(&self, journal: &Journal, make: &'m MakeFn<'m>) -> Result<Replay<'m>> {
         let initial = init::initial_state(self.scenario)?;
-        let replay = Replay::new(self.scenario, initial, journal, make).map_err(diverged)?;
+        let replay = Replay::new(self.scenario, initial, journal, make)?;
         Ok(replay.threads(self.threads))
     }
 }
 
 type MakeFn<'a> = swarmrt_protocol::replay::MakeController<'a>;
-
-fn diverged(e: ReplayError) -> Error {
-    Error::from(e)
-}
 
 /// Each agent's controller, as the agent processes make it.
 fn maker<'a>(
@@ -106,12 +111,10 @@ pub fn digest(journal: &Journal, opts: &ReplayOptions) -> Result<String> {
     let make = maker(opts.scenario, opts.controller);
     let mut replay = opts.replay(journal, &make)?;
     let mut hash = TrajectoryHash::new(opts.scenario.dt);
-    replay
-        .run(|step, frames| -> Result<(), ReplayError> {
-            hash.step(step, frames);
-            Ok(())
-        })
-        .map_err(diverged)?;
+    replay.run(|step, frames| -> Result<(), ReplayError> {
+        hash.step(step, frames);
+        Ok(())
+    })?;
     Ok(hash.finish())
 }
 
@@ -179,8 +182,6 @@ pub fn inspect(run: &Recorded, step: u64, opts: &ReplayOptions) -> Result<Vec<Ag
     }
     let make = maker(opts.scenario, opts.controller);
     let mut replay = opts.replay(&run.journal, &make)?;
-    replay
-        .run_until(step, |_, _| -> Result<(), ReplayError> { Ok(()) })
-        .map_err(diverged)?;
+    replay.run_until(step, |_, _| -> Result<(), ReplayError> { Ok(()) })?;
     Ok(replay.inspect(step))
 }

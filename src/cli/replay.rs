@@ -293,11 +293,7 @@ pub(super) fn check_run(
                 let digest = with_controller(run.scenario.clone(), controller)
                     .map_err(anyhow::Error::from)
                     .and_then(|scenario| {
-                        let opts = ReplayOptions {
-                            scenario: &scenario,
-                            controller,
-                            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-                        };
+                        let opts = ReplayOptions::new(&scenario, controller);
                         Ok(replay::digest(&run.journal, &opts)?)
                     });
                 match digest {

@@ -229,11 +229,7 @@ fn runtime(
     let (replay_s, replays) = if mode == Mode::Realtime {
         let t = Instant::now();
         let law = swarmrt_runtime::engine::default_controller();
-        let opts = swarmrt_runtime::replay::ReplayOptions {
-            scenario: &s,
-            controller: &law,
-            threads: std::thread::available_parallelism().map_or(1, |c| c.get()),
-        };
+        let opts = swarmrt_runtime::replay::ReplayOptions::new(&s, &law);
         let digest = swarmrt_runtime::replay::digest(&journal, &opts)?;
         let same = digest == report.summary.trajectory_sha256;
         (t.elapsed().as_secs_f64(), Some(same))

@@ -339,7 +339,9 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         let mine = entries.get(id as usize);
         self.extra_us = mine.map_or(0, |e| e.extra_us);
         self.counted = mine.is_some_and(|e| e.is(flags::ALIVE));
-        if first && self.cfg.rejoin || self.partitioned(entries) {
+        // A core whose host was cut off was started over by its shell
+        // ([`AgentCore::must_restart`]): it resumes on its first tick like a respawned one.
+        if first && self.cfg.rejoin {
             self.resume(k, entries);
         }
         // The roster only changes with the epoch: rebuild it then, not every tick.

@@ -166,6 +166,9 @@ impl<'a> Replay<'a> {
         let mut changed = false;
         // Per agent, the entry the journal gives this tick, if it gives one.
         let mut overridden: Vec<Option<Option<u64>>> = vec![None; n];
+        // Per agent, whether the journal says it took this tick (out of the roster), and
+        // as a new process.
+        let (mut listed, mut spawned) = (vec![false; n], vec![false; n]);
         for r in records {
             match *r {
                 Record::Flags {
@@ -182,6 +185,11 @@ impl<'a> Replay<'a> {
                     changed |= was != alive;
                 }
                 Record::Entry { agent, step, .. } => overridden[agent as usize] = Some(step),
+                Record::Take { agent, .. } => listed[agent as usize] = true,
+                Record::Spawn { agent, .. } => {
+                    listed[agent as usize] = true;
+                    spawned[agent as usize] = true;
+                }
                 _ => {}
             }
         }
@@ -224,12 +232,11 @@ impl<'a> Replay<'a> {
             agents: n as u32,
             ..TickHeader::default()
         };
-        let takers: Vec<usize> = (0..n).filter(|&j| self.takes(j, k, records)).collect();
+        let takers: Vec<usize> = (0..n)
+            .filter(|&j| listed[j] || (self.entries[j].is(flags::ALIVE) && !self.ix.skipped(j, k)))
+            .collect();
         for &j in &takers {
-            let spawned = records
-                .iter()
-                .any(|r| matches!(*r, Record::Spawn { agent, .. } if agent as usize == j));
-            if spawned {
+            if spawned[j] {
                 let initial = self.initial[j];
                 self.cores[j] = Self::core(
                     &self.scenario,
@@ -256,14 +263,6 @@ impl<'a> Replay<'a> {
         }
         self.next_tick += 1;
         Ok(())
-    }
-
-    /// Whether agent j took tick k.
-    fn takes(&self, j: usize, k: u64, records: &[Record]) -> bool {
-        let listed = records.iter().any(|r| {
-            matches!(*r, Record::Take { agent, .. } | Record::Spawn { agent, .. } if agent as usize == j)
-        });
-        listed || (self.entries[j].is(flags::ALIVE) && !self.ix.skipped(j, k))
     }
 
     /// The takers step on `tick` (split over the threads): what each computed.
