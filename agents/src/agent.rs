@@ -1,12 +1,12 @@
 //! One agent's whole step: perceive → control → integrate, as a pure function of its
-//! inputs.
+//! inputs (the agent's generator state included).
 
 use glam::DVec3;
 
-use crate::controller::{Controller, Perception};
+use crate::controller::{Controller, Observed, Perception};
 use crate::delay::{DelayQueues, StepView};
-use crate::noise::{Draws, NoiseKey, NoiseSchedule};
-use crate::observations::{observe, LateNoise, Observations, Others, SharedPerception, Vec3Column};
+use crate::noise::{NoiseSchedule, SeedStream};
+use crate::observations::{observe, Others, SharedPerception};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
 
@@ -35,28 +35,29 @@ impl StepContext<'_> {
     }
 }
 
-/// An agent: its id, parameters and noise key.
+/// An agent: its id, parameters, noise generator and scratch space.
 #[derive(Clone, Debug)]
 pub struct Agent {
     pub id: u32,
     pub params: AgentParams,
-    noise: NoiseKey,
+    rng: SeedStream,
 }
 
 thread_local! {
     /// The perception of the agent being stepped on this thread. One buffer per thread,
     /// not per agent: at n = 1000 a buffer per agent was 100 MB written per step, which
     /// no cache holds; one per thread stays in L2.
-    static OTHERS: std::cell::RefCell<(Observations, Draws)> = std::cell::RefCell::default();
+    static OTHERS: std::cell::RefCell<Vec<Observed>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 impl Agent {
     pub fn new(id: u32, params: AgentParams, seed: u64) -> Self {
-        Agent {
-            id,
-            params,
-            noise: NoiseKey::new(seed, id),
-        }
+        Self::with_rng(id, params, SeedStream::for_agent(seed, id))
+    }
+
+    /// An agent with its noise generator given (see [`SeedStream::for_agents`]).
+    pub fn with_rng(id: u32, params: AgentParams, rng: SeedStream) -> Self {
+        Agent { id, params, rng }
     }
 
     /// Runs step k: returns the control u_i[k] and the next state (p_i[k+1], v_i[k+1]).
@@ -64,7 +65,7 @@ impl Agent {
     /// `own` is the agent's true current state; `queues` holds every sample it has
     /// received (its own included), keyed by the step they were taken at.
     pub fn step(
-        &self,
+        &mut self,
         controller: &mut dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
@@ -76,7 +77,7 @@ impl Agent {
 
     /// Perceive and control, without integrating.
     pub fn control(
-        &self,
+        &mut self,
         controller: &mut dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
@@ -94,7 +95,7 @@ impl Agent {
     /// agent (no noise, the same step seen, built from these `queues`), else perceiving
     /// them itself. The result is the same either way, to the bit.
     pub fn control_sharing(
-        &self,
+        &mut self,
         controller: &mut dyn Controller,
         ctx: &StepContext<'_>,
         own: Kinematics,
@@ -123,15 +124,15 @@ impl Agent {
             return decide(shared.others_of(id));
         }
         let sigmas = ctx.noise.map(|n| n.sigmas(ctx.time()));
-        OTHERS.with_borrow_mut(|(others, draws)| {
-            let late = self.perceive(ctx, seen, sigmas, queues, others, draws);
-            decide(others.view_with(late))
+        OTHERS.with_borrow_mut(|others| {
+            self.perceive(ctx, seen, sigmas, queues, others);
+            decide(Others::from(&others[..]))
         })
     }
 
     /// Runs perceive → control of step `ctx.step` from `queues` and throws the result
-    /// away: the controller is `stand_in`, one made for the rehearsal (the agent's own
-    /// may keep state). What it leaves behind is a warm
+    /// away: the generator is a copy, and the controller is `stand_in`, one made for the
+    /// rehearsal (the agent's own may keep state). What it leaves behind is a warm
     /// process: the perception buffers grown to the roster, and the code of this very
     /// `queues` type and of the law paged in. An agent process rehearses once before the
     /// run, so its first real step costs what any other step costs.
@@ -142,23 +143,20 @@ impl Agent {
         own: Kinematics,
         queues: &impl DelayQueues,
     ) {
-        self.control(stand_in, ctx, own, queues);
+        self.clone().control(stand_in, ctx, own, queues);
     }
 
     /// Fills `others` with what this agent perceives of every other roster agent at
-    /// step `ctx.step`, from the samples of step `seen`: the samples first, then their
-    /// position noise, drawn in one batch into `draws` and added column by column. The
-    /// velocity and acceleration noise is returned, to be added as entries are read
-    /// ([`LateNoise`]). Each draw is a pure function, so only what is read is drawn.
+    /// step `ctx.step`, from the samples of step `seen`, noise drawn in roster order.
     fn perceive(
-        &self,
+        &mut self,
         ctx: &StepContext<'_>,
         seen: u64,
         sigmas: Option<(f64, f64, f64)>,
         queues: &impl DelayQueues,
-        others: &mut Observations,
-        draws: &mut Draws,
-    ) -> Option<LateNoise> {
+        others: &mut Vec<Observed>,
+    ) {
+        others.clear();
         let with_true = ctx.reading.neighbors == Neighbors::True;
         let at_seen = queues.at_step(seen);
         let at_now = queues.at_step(ctx.step);
@@ -166,38 +164,22 @@ impl Agent {
             ctx.roster.windows(2).all(|w| w[0] < w[1]),
             "roster must be ascending"
         );
-        others.resize(ctx.roster.len(), with_true);
-        let mut m = 0;
         for &j in ctx.roster {
             if j == self.id {
                 continue;
             }
+            // Draw first, whatever the sample: the generator stays in step with every
+            // other engine even when a sample is missing.
+            let noise = sigmas.map(|(sp, sv, su)| {
+                (
+                    self.rng.gaussian3(sp),
+                    self.rng.gaussian3(sv),
+                    self.rng.gaussian3(su),
+                )
+            });
             if let Some(sample) = at_seen.get(j) {
-                others.set(m, observe(j, &sample, &at_now, with_true));
-                m += 1;
+                others.push(observe(j, &sample, &at_now, with_true, noise));
             }
-        }
-        others.truncate(m);
-        let (sp, sigma_v, sigma_u) = sigmas?;
-        draws.fill(self.noise, ctx.step, &others.id, 0..1);
-        add_noise(&mut others.p, sp, draws.columns(0));
-        Some(LateNoise {
-            key: self.noise,
-            step: ctx.step,
-            sigma_v,
-            sigma_u,
-        })
-    }
-}
-
-/// `column[n] += sigma · z[n]`, coordinate by coordinate, in loops that vectorise.
-fn add_noise(column: &mut Vec3Column, sigma: f64, z: [&[f32]; 3]) {
-    for (c, z) in [&mut column.x, &mut column.y, &mut column.z]
-        .into_iter()
-        .zip(z)
-    {
-        for (c, &z) in c.iter_mut().zip(z) {
-            *c += sigma * f64::from(z);
         }
     }
 }
@@ -264,7 +246,7 @@ mod tests {
             queues.push(1, sample(s, DVec3::splat(s as f64)));
             queues.push(0, sample(s, DVec3::ZERO));
         }
-        let agent = Agent::new(0, params, 1);
+        let mut agent = Agent::new(0, params, 1);
         let roster = [0, 1];
         let ctx = |step| StepContext {
             step,
@@ -292,42 +274,48 @@ mod tests {
     }
 
     #[test]
-    fn noise_is_a_function_of_the_pair_and_step_not_of_the_roster() {
+    fn noise_is_drawn_for_every_roster_agent_in_id_order() {
         let params = AgentParams::PAPER_FDA;
         let noise = NoiseSchedule::PAPER;
-        let mut queues = SwarmQueues::new(4, 0);
-        // Agent 3 has no sample: it is not perceived.
+        let mut queues = SwarmQueues::new(3, 0);
         for j in 0..3 {
-            queues.push(j, sample(7, DVec3::splat(j as f64)));
+            queues.push(j, sample(0, DVec3::splat(j as f64)));
         }
+        let roster = [0, 1, 2];
+        let ctx = StepContext {
+            step: 0,
+            dt: 0.02,
+            reading: Reading::default(),
+            noise: Some(&noise),
+            roster: &roster,
+        };
         let own = Kinematics {
             p: DVec3::ZERO,
             v: DVec3::ZERO,
         };
-        let perceive = |roster: &[u32]| {
-            let ctx = StepContext {
-                step: 7,
-                dt: 0.02,
-                reading: Reading::default(),
-                noise: Some(&noise),
-                roster,
-            };
-            let mut seen = Seen(Vec::new());
-            Agent::new(0, params, 42).control(&mut seen, &ctx, own, &queues);
-            seen.0
-        };
-        let all = perceive(&[0, 1, 2, 3]);
-        assert_eq!(all.iter().map(|o| o.id).collect::<Vec<_>>(), [1, 2]);
-        let (sp, sv, su) = noise.sigmas(7.0 * 0.02);
-        for o in &all {
-            let z = NoiseKey::new(42, 0).normals(o.id, 7).map(f64::from);
-            let j = o.id as f64;
-            assert_eq!(o.p, DVec3::splat(j) + sp * DVec3::new(z[0], z[1], z[2]));
-            assert_eq!(o.v, sv * DVec3::new(z[3], z[4], z[5]));
-            assert_eq!(o.u, su * DVec3::new(z[6], z[7], z[8]));
+        // Agent 0 perceives 1 then 2; agent 0's generator: p, v, u of 1, then of 2.
+        struct All;
+        impl Controller for All {
+            fn name(&self) -> &str {
+                "all"
+            }
+            fn control(&mut self, _: &AgentParams, view: &Perception<'_>) -> DVec3 {
+                assert_eq!(view.others.len(), 2);
+                let others: Vec<_> = view.others.iter().collect();
+                assert_eq!(others[0].id, 1);
+                others[1].u
+            }
         }
-        // Without agent 1 in the roster, agent 2 is perceived with the same noise.
-        assert_eq!(perceive(&[0, 2]), all[1..]);
+        let mut agent = Agent::new(0, params, 42);
+        let got = agent.control(&mut All, &ctx, own, &queues);
+        let (sp, sv, su) = noise.sigmas(0.0);
+        // The second other's u-noise is the 6th triple: p1 v1 u1 p2 v2 u2.
+        let mut rng = SeedStream::for_agent(42, 0);
+        let triples: Vec<DVec3> = [sp, sv, su, sp, sv, su]
+            .iter()
+            .map(|&s| rng.gaussian3(s))
+            .collect();
+        assert_eq!(got, triples[5]);
     }
 
     /// Keeps what it perceived.
@@ -390,7 +378,7 @@ mod tests {
                             p: DVec3::new(i as f64 * 0.2, 1.0, 0.0),
                             v: DVec3::X,
                         };
-                        let a = Agent::new(i, params, 1);
+                        let mut a = Agent::new(i, params, 1);
                         let (mut alone, mut sharing) = (Seen(Vec::new()), Seen(Vec::new()));
                         a.control(&mut alone, &ctx, own, &queues);
                         a.control_sharing(&mut sharing, &ctx, own, &queues, Some(&shared));

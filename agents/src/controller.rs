@@ -258,13 +258,11 @@ thread_local! {
 struct Scratch {
     squared: Vec<f64>,
     neighbors: Vec<u32>,
-    entries: Vec<Observed>,
 }
 
 impl Scratch {
     const fn new() -> Self {
         Scratch {
-            entries: Vec::new(),
             squared: Vec::new(),
             neighbors: Vec::new(),
         }
@@ -314,8 +312,8 @@ impl Controller for Flocking {
             let mut cohesion = DVec3::ZERO;
             let mut alignment = DVec3::ZERO;
             let mut predicted = DVec3::ZERO;
-            others.entries(&s.neighbors, &mut s.entries);
-            for o in &s.entries {
+            for &i in &s.neighbors {
+                let o = others.entry(i as usize);
                 let offset = o.p - view.p;
                 let dist = offset.length();
                 if dist > 0.0 {

@@ -31,9 +31,7 @@ pub use controller::{
 pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SnapshotRow, StepView, SwarmQueues};
 pub use glam::DVec3;
 pub use noise::{NoiseSchedule, SeedStream, Sine};
-pub use observations::{
-    distances, within, LateNoise, Observations, Others, SharedPerception, Vec3Column,
-};
+pub use observations::{distances, within, Observations, Others, SharedPerception, Vec3Column};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};
 pub use sample::Sample;
 pub use sat::sat;

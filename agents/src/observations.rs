@@ -2,47 +2,22 @@
 //! controller gets, over records or columns.
 //!
 //! A law's first pass reads the position of every other agent to find its neighbours;
-//! the rest of what it perceives matters for the few it finds. So perceptions are kept
-//! as one column per coordinate ([`Observations`]), which that pass reads laid out for
-//! it, and which vectorises. Without noise, every perceiver with the same delay sees
-//! the same others, and the in-process engine builds them once a step for all
-//! ([`SharedPerception`]). With noise, each agent's others are its own: the position
-//! noise is added to every entry, and the velocity and acceleration noise only to the
-//! entries a law reads ([`LateNoise`]).
+//! the rest of what it perceives matters for the few it finds. Without noise, every
+//! perceiver with the same delay sees the same others, so the in-process engine builds
+//! them once a step for all ([`SharedPerception`]), as one column per coordinate: that
+//! pass then reads 24 bytes a pair laid out for it, and vectorises. Before, every agent
+//! copied each perceived sample into a 104-byte record of its own and scanned those
+//! (measured at n = 1000: 62 % of the engine's CPU). With noise, each agent's others are
+//! its own, and a record per pair, written as the normals are drawn, stays the
+//! cheapest: columns written entry by entry made the noisy n = 1000 run 7-12 % slower.
 
 use glam::DVec3;
 
 use crate::agent::StepContext;
 use crate::controller::Observed;
 use crate::delay::{DelayQueues, StepView};
-use crate::noise::{Draws, NoiseKey};
 use crate::params::Neighbors;
 use crate::sample::Sample;
-
-thread_local! {
-    /// Whom [`Others::entries`] draws late noise for, and the draws.
-    static LATE: std::cell::RefCell<(Vec<u32>, Draws)> = std::cell::RefCell::default();
-}
-
-/// The velocity and acceleration noise of one agent's perception, added when an entry
-/// is read rather than when it is perceived. The position noise is needed for every
-/// pair, to find the neighbours; the paper's law reads v and u of its few neighbours
-/// only, and since a draw is a pure function, drawing it late gives the same bits.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LateNoise {
-    pub key: NoiseKey,
-    pub step: u64,
-    pub sigma_v: f64,
-    pub sigma_u: f64,
-}
-
-impl LateNoise {
-    #[inline]
-    fn add(&self, o: &mut Observed, zv: [f32; 3], zu: [f32; 3]) {
-        o.v += self.sigma_v * DVec3::from_array(zv.map(f64::from));
-        o.u += self.sigma_u * DVec3::from_array(zu.map(f64::from));
-    }
-}
 
 /// One 3-vector per agent, one column per coordinate.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -77,19 +52,6 @@ impl Vec3Column {
         self.x.clear();
         self.y.clear();
         self.z.clear();
-    }
-
-    fn resize(&mut self, n: usize) {
-        self.x.resize(n, 0.0);
-        self.y.resize(n, 0.0);
-        self.z.resize(n, 0.0);
-    }
-
-    #[inline(always)]
-    fn set(&mut self, i: usize, v: DVec3) {
-        self.x[i] = v.x;
-        self.y[i] = v.y;
-        self.z[i] = v.z;
     }
 
     /// `out[i] = ‖self[i] − from‖²`, the sum of squares whose square root is
@@ -185,40 +147,6 @@ impl Observations {
         self.p_true.clear();
     }
 
-    /// Room for `n` entries, each column `n` long, to be written by [`Self::set`] and
-    /// cut by [`Self::truncate`]: a loop that writes by index does not grow ten vectors
-    /// entry by entry.
-    pub(crate) fn resize(&mut self, n: usize, with_true: bool) {
-        self.id.resize(n, 0);
-        for c in [&mut self.p, &mut self.v, &mut self.u] {
-            c.resize(n);
-        }
-        self.p_true.resize(if with_true { n } else { 0 });
-    }
-
-    /// Writes entry `m` (< the length [`Self::resize`] gave).
-    #[inline(always)]
-    pub(crate) fn set(&mut self, m: usize, o: Observed) {
-        self.id[m] = o.id;
-        self.p.set(m, o.p);
-        self.v.set(m, o.v);
-        self.u.set(m, o.u);
-        if !self.p_true.is_empty() {
-            self.p_true.set(m, o.p_true);
-        }
-    }
-
-    /// Keeps the first `m` entries.
-    pub(crate) fn truncate(&mut self, m: usize) {
-        self.id.truncate(m);
-        for c in [&mut self.p, &mut self.v, &mut self.u] {
-            c.resize(m);
-        }
-        if !self.p_true.is_empty() {
-            self.p_true.resize(m);
-        }
-    }
-
     /// Adds one observed agent; its `p_true` is kept only if `with_true`.
     #[inline(always)]
     pub fn push(&mut self, o: Observed, with_true: bool) {
@@ -259,17 +187,6 @@ impl Observations {
         Others(Layout::Columns {
             all: self,
             skip: skip.unwrap_or(usize::MAX),
-            late: None,
-        })
-    }
-
-    /// All of them, with `late` noise still to add to each entry's v and u as it is
-    /// read.
-    pub fn view_with(&self, late: Option<LateNoise>) -> Others<'_> {
-        Others(Layout::Columns {
-            all: self,
-            skip: usize::MAX,
-            late,
         })
     }
 }
@@ -293,8 +210,10 @@ impl FromIterator<Observed> for Observations {
 /// ([`Others::squared_distances`]), picks its neighbours from those, and reads only
 /// their entries ([`Others::entry`]), leaving out [`Others::own_index`].
 ///
-/// Two storages behind one view: records, for perceptions built by hand (tests, tools),
-/// and [`Observations`] columns, which the agents perceive into.
+/// Two storages behind one view, each the fast one where it is used: one agent's own
+/// perception is a slice of records, written once per pair as it is perceived (with
+/// noise, the normals are drawn there); the perception the in-process engine shares
+/// among noise-free perceivers is [`Observations`] columns, built once a step for all.
 #[derive(Clone, Copy, Debug)]
 pub struct Others<'a>(Layout<'a>);
 
@@ -305,7 +224,6 @@ enum Layout<'a> {
         all: &'a Observations,
         /// Index in `all` of the perceiver's own entry, or `usize::MAX`.
         skip: usize,
-        late: Option<LateNoise>,
     },
 }
 
@@ -320,7 +238,7 @@ impl<'a> Others<'a> {
     pub fn len(&self) -> usize {
         match self.0 {
             Layout::Records(r) => r.len(),
-            Layout::Columns { all, skip, .. } => all.len() - usize::from(skip < all.len()),
+            Layout::Columns { all, skip } => all.len() - usize::from(skip < all.len()),
         }
     }
 
@@ -350,36 +268,7 @@ impl<'a> Others<'a> {
     pub fn entry(&self, k: usize) -> Observed {
         match self.0 {
             Layout::Records(r) => r[k],
-            Layout::Columns { all, late, .. } => {
-                let mut o = all.get(k);
-                if let Some(n) = late {
-                    let (j, step) = (o.id, n.step);
-                    n.add(&mut o, n.key.triple(j, step, 1), n.key.triple(j, step, 2));
-                }
-                o
-            }
-        }
-    }
-
-    /// Stored entries `ks`, in that order, into `out`: what [`Self::entry`] gives for
-    /// each, with any late noise drawn for them in one batch.
-    pub fn entries(&self, ks: &[u32], out: &mut Vec<Observed>) {
-        out.clear();
-        match self.0 {
-            Layout::Columns {
-                all, late: Some(n), ..
-            } => {
-                out.extend(ks.iter().map(|&k| all.get(k as usize)));
-                LATE.with_borrow_mut(|(ids, draws)| {
-                    ids.clear();
-                    ids.extend(out.iter().map(|o| o.id));
-                    draws.fill(n.key, n.step, ids, 1..3);
-                    for (i, o) in out.iter_mut().enumerate() {
-                        n.add(o, draws.get(1, i), draws.get(2, i));
-                    }
-                });
-            }
-            _ => out.extend(ks.iter().map(|&k| self.entry(k as usize))),
+            Layout::Columns { all, .. } => all.get(k),
         }
     }
 
@@ -388,7 +277,7 @@ impl<'a> Others<'a> {
     pub fn own_index(&self) -> Option<usize> {
         match self.0 {
             Layout::Records(_) => None,
-            Layout::Columns { all, skip, .. } => (skip < all.len()).then_some(skip),
+            Layout::Columns { all, skip } => (skip < all.len()).then_some(skip),
         }
     }
 
@@ -442,7 +331,7 @@ impl SharedPerception {
         for &j in ctx.roster {
             if let Some(sample) = at_seen.get(j) {
                 self.all
-                    .push(observe(j, &sample, &at_now, with_true), with_true);
+                    .push(observe(j, &sample, &at_now, with_true, None), with_true);
             }
         }
     }
@@ -461,25 +350,30 @@ impl SharedPerception {
     }
 }
 
-/// What is observed of agent `j` from its sample, before noise; `p_true` from `at_now`
-/// when the reading needs it.
+/// What is observed of agent `j` from its sample, with `noise` added to (p, v, u);
+/// `p_true` from `at_now` when the reading needs it.
 #[inline(always)]
 pub(crate) fn observe(
     j: u32,
     sample: &Sample,
     at_now: &impl StepView,
     with_true: bool,
+    noise: Option<(DVec3, DVec3, DVec3)>,
 ) -> Observed {
     let p_true = if with_true {
         at_now.get(j).map_or(sample.p, |s| s.p)
     } else {
         sample.p
     };
+    let (p, v, u) = match noise {
+        Some((np, nv, nu)) => (sample.p + np, sample.v + nv, sample.u + nu),
+        None => (sample.p, sample.v, sample.u),
+    };
     Observed {
         id: j,
-        p: sample.p,
-        v: sample.v,
-        u: sample.u,
+        p,
+        v,
+        u,
         p_true,
     }
 }
@@ -496,34 +390,6 @@ mod tests {
             u: DVec3::splat(-x),
             p_true: DVec3::splat(2.0 * x),
         }
-    }
-
-    #[test]
-    fn late_noise_is_the_same_read_one_by_one_or_in_a_batch() {
-        let all: Observations = (0..40).map(|j| obs(j * 2 + 1, j as f64)).collect();
-        let late = LateNoise {
-            key: NoiseKey::new(3, 0),
-            step: 17,
-            sigma_v: 0.2,
-            sigma_u: 0.1,
-        };
-        let view = all.view_with(Some(late));
-        let ks: Vec<u32> = vec![
-            39, 0, 5, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 2,
-        ];
-        let mut batch = Vec::new();
-        view.entries(&ks, &mut batch);
-        for (o, &k) in batch.iter().zip(&ks) {
-            let one = view.entry(k as usize);
-            assert_eq!(*o, one);
-            let plain = all.get(k as usize);
-            assert_eq!(o.p, plain.p, "position noise is not late");
-            let zv = late.key.triple(plain.id, 17, 1).map(f64::from);
-            assert_eq!(o.v, plain.v + 0.2 * DVec3::from_array(zv));
-        }
-        // Without late noise, the entries are the stored ones.
-        all.view().entries(&ks, &mut batch);
-        assert_eq!(batch[0], all.get(39));
     }
 
     #[test]

@@ -126,7 +126,7 @@ impl Plan {
     /// Trial `trial`'s plan, from its own seed stream; over `hosts` hosts, a third of
     /// the blows hit a bridge.
     fn draw(trial: usize, duration: f64, hosts: u32) -> Self {
-        let mut g = SeedStream::jumped(trial as u64, 4243);
+        let mut g = SeedStream::for_agent(trial as u64, 4242);
         let rng = g.rng();
         let target = match rng.random_range(0..10) {
             _ if hosts > 1 && rng.random_bool(1.0 / 3.0) => {

@@ -50,7 +50,7 @@ fn trial_scenario(trial: usize, duration: f64) -> Result<Scenario> {
 
 /// External kills: 1 or 2 agents not on the schedule, at random wall times (s), sorted.
 fn external_plan(s: &Scenario, trial: usize, duration: f64) -> Vec<(usize, f64)> {
-    let mut g = SeedStream::jumped(trial as u64, 1000);
+    let mut g = SeedStream::for_agent(trial as u64, 999);
     let rng = g.rng();
     let scheduled: Vec<usize> = s.kills.iter().map(|k| k.agent).collect();
     let mut victims: Vec<usize> = (0..s.agents).filter(|a| !scheduled.contains(a)).collect();

@@ -12,7 +12,7 @@ use std::path::Path;
 use swarmrt_agents::agent::integrate;
 use swarmrt_agents::{
     Agent, AgentParams, Controller, ControllerFactory, DVec3, DelayQueues, Flocking, Kinematics,
-    Sample, SharedPerception, SnapshotQueue, StepContext,
+    Sample, SeedStream, SharedPerception, SnapshotQueue, StepContext,
 };
 
 use swarmrt_protocol::kills::KillSchedule;
@@ -68,8 +68,9 @@ impl Engine {
         let params: Vec<AgentParams> = scenario.agent_params();
         let agents = params
             .iter()
+            .zip(SeedStream::for_agents(scenario.seed, n))
             .enumerate()
-            .map(|(i, p)| Agent::new(i as u32, *p, scenario.seed))
+            .map(|(i, (p, rng))| Agent::with_rng(i as u32, *p, rng))
             .collect();
         // No perceiver is "own": an agent's own delayed state is in the rows too.
         let mut queues = SnapshotQueue::new(n, scenario.max_delay_steps(), u32::MAX);

@@ -130,8 +130,7 @@ fn paper_table_agrees_with_per_run_summaries() {
             ("default", "not reproduced"),
             ("neighbors=true", "partly"),
             ("own_state=delayed", "not reproduced"),
-            // Over these 3 seeds; over 100 it is "reproduced" (docs/paper.md).
-            ("both", "partly"),
+            ("both", "reproduced"),
         ]
     );
     // The S-ratio verdict follows its rule (a median in 1.3..=1.5 reproduces the paper's

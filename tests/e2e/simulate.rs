@@ -383,7 +383,7 @@ fn unwritable_output_directory_is_an_input_error() {
 }
 
 /// The trajectory of every built-in scenario at seed 0, pinned: a change to the model's
-/// numbers (or to the noise draws) is a decision made here, visibly.
+/// numbers (or to the noise streams) is a decision made here, visibly.
 #[test]
 fn builtin_trajectories_are_pinned() {
     let tmp = tempdir();
@@ -398,11 +398,11 @@ fn builtin_trajectories_are_pinned() {
         ),
         (
             "perturbed-reactive",
-            "f3f1c1a07d6d153614b4ac3db304884518852b862a7cdadc9fd1c395f319b47d",
+            "eb38a373481e7220d9d178061f9e68ec374030105a297ca3be7ef2fe37e82efd",
         ),
         (
             "perturbed-fda",
-            "243ffb28368d6122aa616a4263a2cfc59a465ad75e7d5e5f582d01db24bfa02a",
+            "876a609263c40ea22f2b33a17594c09c1251cd10f143c7b40248b65018bbe894",
         ),
     ] {
         let dir = out(&tmp, name);
