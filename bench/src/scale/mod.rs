@@ -15,6 +15,7 @@ use crate::memory::{cpu_seconds, sample_memory};
 
 mod table;
 
+use swarmrt_protocol::miss::Cause;
 use swarmrt_runtime::probe::ProbeReport;
 use table::{cpu_model, markdown_row};
 
@@ -42,12 +43,41 @@ struct Measured {
     probe: Option<ProbeReport>,
     /// Realtime runs: the late states by cause (summary.json's `misses`).
     misses_by_cause: std::collections::BTreeMap<String, u64>,
+    /// Realtime runs: the steps over budget, and of them those the machine's own stall
+    /// explains (their last state's cause is `machine_stall`).
+    over_budget: OverBudget,
     /// journal.txt's bytes over the ticks run.
     journal_bytes_per_step: f64,
     /// Realtime runs: the in-process replay of the journal, on every core (s), and
     /// whether it gave the run's own trajectory.
     replay_s: f64,
     replays: Option<bool>,
+}
+
+/// A run's steps over budget, told apart by whether a stall of the machine itself
+/// (longer than the state's slack) explains them: the runtime's own are the rest.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+struct OverBudget {
+    steps: u64,
+    behind_machine_stall: u64,
+}
+
+impl OverBudget {
+    /// From summary.json's steps over budget by the cause of their last state.
+    fn of(steps_by_cause: &std::collections::BTreeMap<Cause, u64>) -> Self {
+        OverBudget {
+            steps: steps_by_cause.values().sum(),
+            behind_machine_stall: steps_by_cause
+                .get(&Cause::MachineStall)
+                .copied()
+                .unwrap_or(0),
+        }
+    }
+
+    /// The steps over budget the machine's stalls do not explain.
+    fn own(&self) -> u64 {
+        self.steps - self.behind_machine_stall
+    }
 }
 
 /// The real-time priorities of the `realtime_fifo` runs: those of `swarmrt run
@@ -256,6 +286,7 @@ fn runtime(
             .filter(|(_, &n)| n > 0)
             .map(|(c, &n)| (c.name().to_string(), n))
             .collect(),
+        over_budget: OverBudget::of(&process.misses.steps_by_cause),
         startup_s: process.startup_s,
         compute_p50_us: latency.stages.get("compute").map_or(0.0, |c| c.p50_us),
         journal_bytes_per_step: journal_bytes as f64 / journal.ticks.max(1) as f64,
@@ -314,10 +345,11 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
          Floor: the limit with recording, with N times that compute p50 in place of the engine's step: what is left after the agents' own compute and the recording is the runtime's protocol.\n\n\
          SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
          Machine stall: the latest wake-up of probe threads at SCHED_FIFO 99, one pinned to each CPU, that ask to wake every 1 ms during the realtime run (as `cyclictest -t -a -p 99`), default / SCHED_FIFO run: how long the machine itself stopped a CPU.\n\n\
+         Steps over budget: those of the realtime run, default / SCHED_FIFO, and in brackets the runtime's own, that is all but those whose last state's cause is `machine_stall` (the machine itself stopped longer than the state's slack).\n\n\
          Misses by cause: the late states of the realtime run, default / SCHED_FIFO, by the cause summary.json gives each (docs/latency.md); `machine_stall` are those the machine's own stall explains.\n\n\
          Journal: journal.txt's bytes per tick of the realtime run, default / SCHED_FIFO, and whether its in-process replay on {cores} cores (`swarmrt replay`) gave the run's own trajectory, and in how long.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | misses by cause, default / SCHED_FIFO | journal, and its replay, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | steps over budget (own), default / SCHED_FIFO | misses by cause, default / SCHED_FIFO | journal, and its replay, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({
@@ -411,6 +443,21 @@ mod tests {
         // Zero cores reported: one.
         let one = Limits::of(0.4, 0.3, 0.1, 100, 4.6, 0);
         assert!((one.limit - 1e3 / 0.7).abs() < 1e-9, "{one:?}");
+    }
+
+    #[test]
+    fn steps_over_budget_are_told_apart_by_the_machine_stall() {
+        let by_cause = [
+            (Cause::ComputeOverrun, 2),
+            (Cause::MachineStall, 5),
+            (Cause::LateWake, 1),
+            (Cause::Frozen, 0),
+        ]
+        .into_iter()
+        .collect();
+        let o = OverBudget::of(&by_cause);
+        assert_eq!((o.steps, o.behind_machine_stall, o.own()), (8, 5, 3));
+        assert_eq!(OverBudget::of(&Default::default()).own(), 0);
     }
 
     #[test]

@@ -23,6 +23,10 @@ pub(super) fn markdown_row(row: &Row) -> String {
             .collect();
         parts.join(", ")
     };
+    let over = |m: &Measured| {
+        let o = &m.over_budget;
+        format!("{} ({} own)", o.steps, o.own())
+    };
     let journal = |m: &Measured| {
         let check = match m.replays {
             Some(true) => "replays",
@@ -35,11 +39,13 @@ pub(super) fn markdown_row(row: &Row) -> String {
         )
     };
     format!(
-        "| {} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {} / {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
+        "| {} | {:.3} / {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} / {:.3} | {} | {} / {} | {} / {} | {} / {} | {} / {} | {:.3} | **{:.2}** | {:.0} | {:.0} | {:.0} | **{:.2}** | {:.0} | **{:.2}** | {:.2} | {:.0} | **{:.2}** | {:.2} | {} | {} | {:.2} | {:.1} / {:.1} / {:.1} | {:.2} |",
         row.agents,
         rt.p50, rt.p99, rt.p999, rt.max,
         fifo.p50, fifo.p99, fifo.p999, fifo.max,
         fifo.misses,
+        over(rt),
+        over(fifo),
         causes(rt),
         causes(fifo),
         journal(rt),
