@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use swarmrt_runtime::supervisor::{self, Hosts, Quiet, RunOptions};
+use swarmrt_runtime::supervisor::{Hosts, RunOptions};
 use swarmrt_scenario::{Mode, Scenario};
 
 /// One run's figures.
@@ -50,16 +50,7 @@ fn measure(n: usize, hosts: usize, mode: Mode, duration: f64, work: &Path) -> Re
     } else {
         Hosts::One
     };
-    let report = supervisor::run(&s, &opts, &mut Quiet)?;
-    anyhow::ensure!(
-        report.leftovers.is_empty(),
-        "run left iceoryx2 files: {:?}",
-        report.leftovers
-    );
-    let p = report
-        .summary
-        .process
-        .ok_or_else(|| anyhow::anyhow!("the run's summary has no process report"))?;
+    let (_, p) = crate::run_clean(&s, &opts)?;
     let stage = |name: &str| p.latency.stages.get(name).cloned().unwrap_or_default();
     let (step, tick, state) = (stage("step"), stage("network_tick"), stage("network_state"));
     let _ = std::fs::remove_dir_all(&out);

@@ -118,6 +118,30 @@ enum Command {
     },
 }
 
+/// A supervised run that must leave nothing behind and report on its processes: its
+/// report, and the process report taken out of its summary.
+pub fn run_clean(
+    s: &swarmrt_scenario::Scenario,
+    opts: &swarmrt_runtime::supervisor::RunOptions,
+) -> anyhow::Result<(
+    swarmrt_runtime::supervisor::RunReport,
+    swarmrt_record::ProcessReport,
+)> {
+    use swarmrt_runtime::supervisor::{run, Quiet};
+    let mut report = run(s, opts, &mut Quiet)?;
+    anyhow::ensure!(
+        report.leftovers.is_empty(),
+        "run left iceoryx2 files: {:?}",
+        report.leftovers
+    );
+    let process = report
+        .summary
+        .process
+        .take()
+        .ok_or_else(|| anyhow::anyhow!("the run's summary has no process report"))?;
+    Ok((report, process))
+}
+
 /// Today's UTC date, for the "measured on" line of a result file.
 pub fn today() -> String {
     time::OffsetDateTime::now_utc()

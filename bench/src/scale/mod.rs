@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use swarmrt_runtime::supervisor::{self, Quiet, RunOptions};
+use swarmrt_runtime::supervisor::RunOptions;
 use swarmrt_scenario::{Mode, Scenario};
 
 use crate::baseline::{baseline, BaselineResult};
@@ -63,7 +63,9 @@ struct OverBudget {
 }
 
 impl OverBudget {
-    /// From summary.json's steps over budget by the cause of their last state.
+    /// From summary.json's steps over budget by the cause of their last state (the step
+    /// records of misses.csv; the latency report's `steps_over_budget` counts the step
+    /// histogram above the budget instead).
     fn of(steps_by_cause: &std::collections::BTreeMap<Cause, u64>) -> Self {
         OverBudget {
             steps: steps_by_cause.values().sum(),
@@ -239,19 +241,11 @@ fn runtime(
         mode.name(),
         std::process::id()
     ));
-    let report = supervisor::run(&s, &opts, &mut Quiet)?;
+    let run = crate::run_clean(&s, &opts);
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - cpu0;
     let (rss, pss, private) = sampler.join().unwrap_or((0.0, 0.0, 0.0));
-    anyhow::ensure!(
-        report.leftovers.is_empty(),
-        "run left iceoryx2 files: {:?}",
-        report.leftovers
-    );
-    let process = report
-        .summary
-        .process
-        .ok_or_else(|| anyhow::anyhow!("the run's summary has no process report"))?;
+    let (report, process) = run?;
     let latency = &process.latency;
     let step = latency.stages.get("step").cloned().unwrap_or_default();
     let journal = swarmrt_record::journal::read(&out)?;
@@ -345,7 +339,7 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
          Floor: the limit with recording, with N times that compute p50 in place of the engine's step: what is left after the agents' own compute and the recording is the runtime's protocol.\n\n\
          SCHED_FIFO: the same realtime run with `--priority {CLOCK_PRIORITY} --agent-priority {AGENT_PRIORITY}` (the clock above its agents, as cyclictest's `-p`).\n\n\
          Machine stall: the latest wake-up of probe threads at SCHED_FIFO 99, one pinned to each CPU, that ask to wake every 1 ms during the realtime run (as `cyclictest -t -a -p 99`), default / SCHED_FIFO run: how long the machine itself stopped a CPU.\n\n\
-         Steps over budget: those of the realtime run, default / SCHED_FIFO, and in brackets the runtime's own, that is all but those whose last state's cause is `machine_stall` (the machine itself stopped longer than the state's slack).\n\n\
+         Steps over budget: the step records of the realtime run's misses.csv, default / SCHED_FIFO, and in brackets the runtime's own, that is all but those whose last state's cause is `machine_stall` (the machine itself stopped longer than the state's slack).\n\n\
          Misses by cause: the late states of the realtime run, default / SCHED_FIFO, by the cause summary.json gives each (docs/latency.md); `machine_stall` are those the machine's own stall explains.\n\n\
          Journal: journal.txt's bytes per tick of the realtime run, default / SCHED_FIFO, and whether its in-process replay on {cores} cores (`swarmrt replay`) gave the run's own trajectory, and in how long.\n\n\
          | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | steps over budget (own), default / SCHED_FIFO | misses by cause, default / SCHED_FIFO | journal, and its replay, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
