@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
-# Where the CPU goes in a fast run of N agent processes: `perf record -a` for a few
-# seconds in the middle of the run, every sample put in one bucket by its thread (the
-# clock, its recorder thread, the agents, idle) and by its symbol.
+# Where the CPU goes in a run of N agent processes: `perf record -a` for a few seconds in
+# the middle of the run, every sample put in one bucket by its thread (the clock, its
+# recorder thread, the agents, idle) and by its symbol.
 #
-#   bench/profile.sh [N] [SECONDS] [runtime|baseline]
+#   bench/profile.sh [N] [SECONDS] [runtime|baseline] [fast|realtime]
 #
-# runtime (the default): `swarmrt run perturbed-fda --mode fast`; baseline: the bare
-# iceoryx2 pattern of `swarmrt-bench scale` (same processes, same wake-ups, no model and
-# no recording). Defaults: 100 agents, 3 s. Needs perf, and root for `perf record -a`;
-# run it from the repository after `cargo build --release --workspace`.
+# runtime (the default): `swarmrt run perturbed-fda`; baseline: the bare iceoryx2 pattern
+# of `swarmrt-bench scale` (same processes, same wake-ups, no model and no recording).
+# fast (the default) steps as fast as the agents answer; realtime steps every 20 ms, so
+# each agent sleeps between its steps and wakes to cold caches. Defaults: 100 agents,
+# 3 s. Needs perf, and root for `perf record -a`; run it from the repository after
+# `cargo build --release --workspace`.
 #
 # Prints a markdown table: each bucket's share of the CPUs, and its CPU time per step
 # and per agent step at the run's own pace. bench/results/profile.md holds both modes.
@@ -16,6 +18,7 @@ set -euo pipefail
 n=${1:-100}
 secs=${2:-3}
 mode=${3:-runtime}
+pace_mode=${4:-fast}
 release=${RELEASE:-target/release}
 command -v perf >/dev/null || { echo "bench/profile.sh: perf is not installed" >&2; exit 2; }
 [ -x "$release/swarmrt" ] && [ -x "$release/swarmrt-bench" ] || {
@@ -24,6 +27,14 @@ command -v perf >/dev/null || { echo "bench/profile.sh: perf is not installed" >
 }
 [[ "$n" =~ ^[0-9]+$ ]] && [ "$n" -ge 2 ] || { echo "bench/profile.sh: N must be an integer >= 2, not \`$n\`" >&2; exit 2; }
 [[ "$secs" =~ ^[0-9]+$ ]] && [ "$secs" -ge 1 ] || { echo "bench/profile.sh: SECONDS must be an integer >= 1, not \`$secs\`" >&2; exit 2; }
+case "$pace_mode" in
+fast) run_flags=(--mode fast) bench_flags=() ;;
+realtime) run_flags=(--mode realtime) bench_flags=(--realtime) ;;
+*)
+    echo "bench/profile.sh: the pace must be fast or realtime, not \`$pace_mode\`" >&2
+    exit 2
+    ;;
+esac
 run="profile-$mode-$$"
 work=$(mktemp -d)
 pids=()
@@ -41,14 +52,14 @@ trap cleanup EXIT
 
 case "$mode" in
 runtime)
-    "$release/swarmrt" run perturbed-fda --agents "$n" --mode fast --duration 2000 \
+    "$release/swarmrt" run perturbed-fda --agents "$n" "${run_flags[@]}" --duration 2000 \
         --out "$work/run" --run "$run" --quiet >"$work/log" 2>&1 &
     pids+=($!)
     ;;
 baseline)
     # Long enough to outlast the profile; stopped below once it is taken.
     "$release/swarmrt-bench" baseline-clock --run "$run" --agents "$n" --steps 100000000 \
-        --out "$work/base.json" &
+        "${bench_flags[@]}" --out "$work/base.json" &
     pids+=($!)
     for ((id = 0; id < n; id++)); do
         "$release/swarmrt-bench" baseline-agent --run "$run" --agents "$n" --id "$id" &
@@ -62,7 +73,8 @@ baseline)
 esac
 # Past the start-up: the clock is stepping.
 sleep 4
-clock=$(pgrep -f "(swarmrt clock|baseline-clock) .*--run $run( |$)" | head -1 || true)
+# (the runtime's clock runs as `swarmrt launched clock RUN`, the baseline's with --run)
+clock=$(pgrep -f "(swarmrt launched clock|baseline-clock .*--run) $run( |$)" | head -1 || true)
 if [ -z "$clock" ]; then
     echo "bench/profile.sh: the run's clock is not running 4 s after the start" >&2
     tail -5 "$work/log" >&2 2>/dev/null || true
@@ -91,7 +103,7 @@ steps=$((pace * secs))
 perf report -i "$work/perf.data" --no-children -n --sort pid,comm,dso,sym -g none -t ';' \
     2>/dev/null | grep -v '^#' | grep -v '^$' |
     awk -F';' -v clock="$clock" -v steps="$steps" -v n="$n" -v cores="$cores" -v secs="$secs" \
-        -v mode="$mode" '
+        -v mode="$mode" -v pace_mode="$pace_mode" '
     function trim(s) { gsub(/^ +| +$/, "", s); return s }
     {
         count = trim($2); split(trim($3), t, ":"); tid = t[1]; comm = trim($4)
@@ -110,8 +122,8 @@ perf report -i "$work/perf.data" --no-children -n --sort pid,comm,dso,sym -g non
         got[b] += count; total += count
     }
     END {
-        printf "%s, N = %d, %.0f steps/s (its own pace), %d CPUs, %d samples in %d s\n\n", \
-            mode, n, steps / secs, cores, total, secs
+        printf "%s, %s, N = %d, %.0f steps/s (its own pace), %d CPUs, %d samples in %d s\n\n", \
+            mode, pace_mode, n, steps / secs, cores, total, secs
         print "| where | share of the CPUs | CPU µs per step | per agent step (µs) |"
         print "| --- | --- | --- | --- |"
         order = "sort -t \"|\" -k3 -rn"
