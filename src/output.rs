@@ -284,15 +284,7 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
     );
     println!("  trajectory    sha256 {}", s.trajectory_sha256);
     if let Some(j) = &s.journal {
-        let check = match j.replays {
-            Some(true) => "; it replays to this trajectory, bit for bit",
-            Some(false) => "; it does NOT replay to this trajectory (please report it)",
-            None => "; replay not checked (`swarmrt replay DIR` checks it)",
-        };
-        println!(
-            "  journal       {} records, {} bytes ({:.1} B/step){check}",
-            j.records, j.bytes, j.bytes_per_step
-        );
+        println!("  journal       {}", journal_line(j));
     }
     if let Some(r) = &s.replay {
         let what = if r.what_if.is_empty() {
@@ -311,9 +303,51 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
     println!("  run files     {}  ({wall:.3} s wall)", dir.display());
 }
 
+/// The journal's size and what its replay check found.
+fn journal_line(j: &swarmrt_record::JournalReport) -> String {
+    let check = match j.replays {
+        Some(true) => "it replays to this trajectory, bit for bit".to_string(),
+        Some(false) if j.lost_ticks > 0 => format!(
+            "it cannot be replayed: the agents took {} ticks the clock never heard of (a full queue dropped every answer to them; docs/replay.md)",
+            j.lost_ticks
+        ),
+        Some(false) => "it does NOT replay to this trajectory (please report it)".to_string(),
+        None => "replay not checked (`swarmrt replay DIR` checks it)".to_string(),
+    };
+    format!(
+        "{} records, {} bytes ({:.1} B/step); {check}",
+        j.records, j.bytes, j.bytes_per_step
+    )
+}
+
 #[cfg(test)]
 mod tests {
-    use super::pid_range;
+    use super::{journal_line, pid_range};
+
+    #[test]
+    fn the_journal_line_says_why_a_run_cannot_be_replayed() {
+        let mut j = swarmrt_record::JournalReport {
+            bytes: 840,
+            records: 12,
+            bytes_per_step: 0.7,
+            replays: Some(true),
+            lost_ticks: 0,
+        };
+        assert_eq!(
+            journal_line(&j),
+            "12 records, 840 bytes (0.7 B/step); it replays to this trajectory, bit for bit"
+        );
+        j.replays = Some(false);
+        assert!(journal_line(&j).ends_with("(please report it)"));
+        j.lost_ticks = 3;
+        let line = journal_line(&j);
+        assert!(
+            line.contains("cannot be replayed: the agents took 3 ticks"),
+            "{line}"
+        );
+        j.replays = None;
+        assert!(journal_line(&j).ends_with("(`swarmrt replay DIR` checks it)"));
+    }
 
     #[test]
     fn pid_lists_are_ranges_short_lists_or_their_ends() {

@@ -215,7 +215,7 @@ mod tests {
         // Field sums: a size above them would mean padding bytes on the wire.
         assert_eq!(
             size_of::<StateSample>(),
-            4 + 4 + 8 + 72 + 4 + 4 + 8 + 8 * 4 + 4 + 4
+            4 + 4 + 8 + 72 + 4 + 4 + 8 + 8 * 6 + 4 + 4
         );
         assert_eq!(size_of::<TickEntry>(), 4 + 4 + 8 + 72 + 4 + 4);
         assert_eq!(size_of::<TickHeader>(), 4 * 8 + 4 * 4);

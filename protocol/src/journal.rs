@@ -73,6 +73,10 @@ pub enum Record {
     Take { tick: u64, agent: u32 },
     /// A new process of `agent` (a respawn) took tick `tick` as its first.
     Spawn { tick: u64, agent: u32 },
+    /// `agent`'s process took `count` ticks before tick `tick`, after the last take
+    /// the clock knew of, and no answer of any reached the clock (a full queue dropped
+    /// them): what they carried is not known, so the run cannot be replayed.
+    Lost { tick: u64, agent: u32, count: u64 },
     /// From row `step` on, `agent` has a row (`written`) or not. Before the first such
     /// record every agent has one.
     Row {
@@ -101,6 +105,7 @@ impl fmt::Display for Record {
             Record::Skip { tick, agent, count } => write!(f, "skip {tick} {agent} {count}"),
             Record::Take { tick, agent } => write!(f, "take {tick} {agent}"),
             Record::Spawn { tick, agent } => write!(f, "spawn {tick} {agent}"),
+            Record::Lost { tick, agent, count } => write!(f, "lost {tick} {agent} {count}"),
             Record::Row {
                 step,
                 agent,
@@ -316,6 +321,14 @@ fn parse_record(line: &str) -> Result<Record, String> {
                 agent: agent(1)?,
             }
         }
+        "lost" => {
+            want(3)?;
+            Record::Lost {
+                tick: num(0)?,
+                agent: agent(1)?,
+                count: num(2)?,
+            }
+        }
         "row" => {
             want(3)?;
             Record::Row {
@@ -331,11 +344,9 @@ fn parse_record(line: &str) -> Result<Record, String> {
                 rows: num(1)?,
             }
         }
-        other => {
-            return Err(format!(
-                "unknown record `{other}` (expected entry, flags, skip, take, spawn, row or end)"
-            ))
-        }
+        other => return Err(format!(
+            "unknown record `{other}` (expected entry, flags, skip, take, spawn, lost, row or end)"
+        )),
     })
 }
 
@@ -345,7 +356,8 @@ fn check(h: &Header, r: &Record, line: usize) -> Result<(), JournalError> {
         Record::Entry { tick, agent, .. }
         | Record::Flags { tick, agent, .. }
         | Record::Take { tick, agent }
-        | Record::Spawn { tick, agent } => (tick, Some(agent)),
+        | Record::Spawn { tick, agent }
+        | Record::Lost { tick, agent, .. } => (tick, Some(agent)),
         Record::Skip { tick, agent, count } => (tick.saturating_add(count.max(1) - 1), Some(agent)),
         Record::Row { step, agent, .. } => (step, Some(agent)),
         Record::End { ticks, rows } => (ticks.max(rows).saturating_sub(1), None),
@@ -404,6 +416,11 @@ mod tests {
                 },
                 Record::Take { tick: 30, agent: 1 },
                 Record::Spawn { tick: 31, agent: 2 },
+                Record::Lost {
+                    tick: 40,
+                    agent: 3,
+                    count: 2,
+                },
                 Record::Row {
                     step: 20,
                     agent: 1,
@@ -451,7 +468,7 @@ mod tests {
         let e = Journal::parse(&text.replace("row 20 1 0", "row 200 1 0")).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "line 8: step 200 is past the run's last step 100"
+            "line 9: step 200 is past the run's last step 100"
         );
         let e = Journal::parse(&format!("{text}entry 1 1 1\n")).unwrap_err();
         assert!(e.to_string().contains("after the `end` line"), "{e}");

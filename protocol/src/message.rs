@@ -42,6 +42,13 @@ pub struct StateSample {
     pub token: u64,
     /// The tick this sample answers.
     pub tick: u64,
+    /// The tick this process took before `tick` (`tick` itself at its first). A full
+    /// queue drops an agent's oldest samples, so every answer of a take can be lost;
+    /// the next answer still tells the clock of that take (its journal needs every one).
+    pub prev_tick: u64,
+    /// The ticks this process has taken, `tick` included: a gap of more than one take
+    /// between two answers is takes the clock cannot know of (journal: `lost`).
+    pub takes: u64,
     /// The agent woke and read the tick.
     pub t_woke_ns: u64,
     /// The agent finished perceive → control → integrate.
@@ -91,7 +98,7 @@ impl StateSample {
 /// One agent's entry in a tick: its newest state and what the clock tells it.
 ///
 /// It is a [`StateSample`] without what only the clock needs of a state (the token,
-/// the tick it answered, the agent's and the bridges' stamps): 88 bytes instead of 144.
+/// the ticks it tells of, the agent's and the bridges' stamps): 88 bytes instead of 160.
 /// Every agent reads the whole tick at every step, and maps the ticks its delay queue
 /// holds, so this is the size of what the swarm reads and maps.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

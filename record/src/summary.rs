@@ -69,6 +69,14 @@ pub struct JournalReport {
     /// check (`swarmrt run --check-replay off`, or a swarm too large for `auto`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replays: Option<bool>,
+    /// Ticks agents took that the clock never heard of (the journal's `lost` records: a
+    /// full queue dropped every answer to them). A run with any cannot be replayed.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lost_ticks: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// What a replay's run directory is.

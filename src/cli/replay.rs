@@ -4,6 +4,7 @@
 use std::io::Write;
 
 use super::*;
+use swarmrt_protocol::journal::Record;
 use swarmrt_protocol::replay::AgentView;
 use swarmrt_runtime::replay::{self, Recorded, ReplayOptions};
 
@@ -287,9 +288,22 @@ pub(super) fn check_run(
         return Ok(());
     };
     let wanted = check.wanted(summary.agents, summary.steps);
-    let (records, ticks, replays) = match Recorded::load(dir) {
+    let (records, ticks, replays, lost_ticks) = match Recorded::load(dir) {
         Ok(run) => {
-            let replays = wanted.then(|| {
+            let lost_ticks: u64 = run
+                .journal
+                .records
+                .iter()
+                .map(|r| match r {
+                    Record::Lost { count, .. } => *count,
+                    _ => 0,
+                })
+                .sum();
+            // Such a run cannot be replayed; the summary says why (no warning besides).
+            let replays = (wanted || lost_ticks > 0).then(|| {
+                if lost_ticks > 0 {
+                    return false;
+                }
                 let digest = with_controller(run.scenario.clone(), controller)
                     .map_err(anyhow::Error::from)
                     .and_then(|scenario| {
@@ -304,7 +318,12 @@ pub(super) fn check_run(
                     }
                 }
             });
-            (run.journal.records.len() as u64, run.journal.ticks, replays)
+            (
+                run.journal.records.len() as u64,
+                run.journal.ticks,
+                replays,
+                lost_ticks,
+            )
         }
         Err(e) => {
             eprintln!("swarmrt: warning: the run's journal cannot be read: {e}");
@@ -312,6 +331,7 @@ pub(super) fn check_run(
                 0,
                 summary.last_step.map_or(0, |s| s + 1),
                 wanted.then_some(false),
+                0,
             )
         }
     };
@@ -321,6 +341,7 @@ pub(super) fn check_run(
         records,
         bytes_per_step: bytes as f64 / ticks.max(1) as f64,
         replays,
+        lost_ticks,
     });
     swarmrt_record::write_summary(dir, summary)?;
     Ok(())

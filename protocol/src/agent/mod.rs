@@ -112,6 +112,27 @@ pub struct AgentCore<T = Vec<TickEntry>> {
     extra_us: u32,
     /// The last tick had this agent in the roster: the clock counts on its answer.
     counted: bool,
+    /// This process's takes: how many, the newest, and the one before it, which its
+    /// answers tell the clock (see [`StateSample::prev_tick`]). A restart keeps them:
+    /// they are the process's, not the core's.
+    takes: Takes,
+}
+
+/// The ticks a process has taken, as its answers tell them.
+#[derive(Clone, Copy, Debug, Default)]
+struct Takes {
+    count: u64,
+    last: Option<u64>,
+    prev: u64,
+}
+
+impl Takes {
+    /// Tick `k` is taken.
+    fn take(&mut self, k: u64) {
+        self.prev = self.last.unwrap_or(k);
+        self.last = Some(k);
+        self.count += 1;
+    }
 }
 
 impl<T: AsRef<[TickEntry]>> AgentCore<T> {
@@ -158,6 +179,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             outbox: Vec::new(),
             extra_us: 0,
             counted: false,
+            takes: Takes::default(),
             cfg,
         }
     }
@@ -215,6 +237,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             rejoin: true,
             ..self.cfg.clone()
         };
+        let takes = self.takes;
         *self = AgentCore::new(
             &self.scenario,
             self.scenario_hash,
@@ -222,6 +245,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             controller,
             cfg,
         );
+        self.takes = takes;
     }
 
     /// The newest own sample (step, state).
@@ -352,6 +376,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             self.roster.extend(alive.map(|e| e.id));
         }
         self.queues.push_snapshot(k, Tick(tick));
+        self.takes.take(k);
         if self.own_sample.step > k {
             return TickReply::Ignored;
         }
@@ -426,6 +451,8 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         self.queues.push_own(self.own_sample);
         let mut w = self.wire(&self.own_sample);
         w.tick = tick;
+        w.prev_tick = self.takes.prev;
+        w.takes = self.takes.count;
         w.t_woke_ns = woke_ns;
         w
     }

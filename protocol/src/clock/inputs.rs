@@ -33,7 +33,7 @@ impl<M: Measure> ClockCore<M> {
         }
         self.roster.set_pid(j, w.pid);
         if w.t_woke_ns != 0 {
-            self.journal.answered(j, w.pid, w.tick);
+            self.journal.answered(j, &w);
         }
         if self.latest[j].is(flags::VALID) && w.step <= self.latest[j].step {
             return;

@@ -18,6 +18,8 @@ struct Agent {
     alive_from: Vec<(u64, u64)>,
     /// The newest tick its process took, as its answers tell.
     taken: Option<u64>,
+    /// How many ticks that process had taken then (its answers count them).
+    takes: u64,
     /// That process (0: none answered yet).
     pid: u32,
     /// Whether it had a row in the last row written.
@@ -46,6 +48,7 @@ impl JournalTracker {
                     partitioned: false,
                     alive_from: vec![(0, u64::MAX)],
                     taken: None,
+                    takes: 0,
                     pid: 0,
                     row: true,
                 };
@@ -108,11 +111,39 @@ impl JournalTracker {
         }
     }
 
-    /// Agent j's process `pid` answered tick `tick` (an accepted sample).
-    pub(super) fn answered(&mut self, j: usize, pid: u32, tick: u64) {
+    /// Agent j's process answered a tick: `w`, an accepted sample. Its answers reach
+    /// the clock in order, but a full queue drops the oldest, so a take may have lost
+    /// every answer: the next answer names the take before its own (`prev_tick`) and
+    /// counts them (`takes`). One take unheard of is recovered; more are `lost`.
+    pub(super) fn answered(&mut self, j: usize, w: &StateSample) {
         if self.ended {
             return;
         }
+        let Some(a) = self.agents.get(j) else {
+            return;
+        };
+        let same = a.pid == w.pid;
+        if same && a.taken.is_some_and(|t| w.tick <= t) {
+            return;
+        }
+        // A new process has told of none of its takes yet.
+        let known = if same { a.takes } else { 0 };
+        let unheard = w.takes.saturating_sub(known + 1);
+        if unheard > 0 && w.prev_tick < w.tick {
+            if unheard > 1 {
+                self.out.push(Record::Lost {
+                    tick: w.prev_tick,
+                    agent: j as u32,
+                    count: unheard - 1,
+                });
+            }
+            self.took(j, w.pid, w.prev_tick, w.takes - 1);
+        }
+        self.took(j, w.pid, w.tick, w.takes);
+    }
+
+    /// Agent j's process `pid` took tick `tick`, its `takes`-th.
+    fn took(&mut self, j: usize, pid: u32, tick: u64, takes: u64) {
         let Some(a) = self.agents.get_mut(j) else {
             return;
         };
@@ -135,6 +166,7 @@ impl JournalTracker {
             });
         }
         a.taken = Some(tick);
+        a.takes = takes;
         a.pid = pid;
     }
 

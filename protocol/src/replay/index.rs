@@ -35,7 +35,8 @@ impl Index {
                 | Record::Flags { tick, .. }
                 | Record::Take { tick, .. }
                 | Record::Spawn { tick, .. } => ix.ticks.entry(tick).or_default().push(*r),
-                Record::End { .. } => {}
+                // Refused before an index is made (ReplayError::Lost).
+                Record::Lost { .. } | Record::End { .. } => {}
             }
         }
         for s in &mut ix.skips {

@@ -41,6 +41,8 @@ pub enum ReplayError {
     NoSample { tick: u64, agent: u32, step: u64 },
     #[error("replay diverged at row {step}: agent {agent} has no sample of step {missing}")]
     NoRow { step: u64, agent: u32, missing: u64 },
+    #[error("the run cannot be replayed: agent {agent}'s process took {count} ticks before tick {tick} that the clock never heard of (a full queue dropped every answer to them), so what they carried is not known")]
+    Lost { tick: u64, agent: u32, count: u64 },
 }
 
 /// A replay of one run.
@@ -82,6 +84,13 @@ impl<'a> Replay<'a> {
                 agents: n,
                 scenario_steps: scenario.steps(),
             });
+        }
+        if let Some(&Record::Lost { tick, agent, count }) = journal
+            .records
+            .iter()
+            .find(|r| matches!(r, Record::Lost { .. }))
+        {
+            return Err(ReplayError::Lost { tick, agent, count });
         }
         // Any one digest will do, so long as ticks and agents agree on it.
         let hash = h.scenario_hash;

@@ -268,6 +268,11 @@ pub fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
 impl Swarm {
     /// The run as its journal replays it: the rows, by step.
     pub fn replayed(&self) -> BTreeMap<u64, Vec<AgentFrame>> {
+        self.try_replay().unwrap()
+    }
+
+    /// The journal's replay, or why it cannot be made.
+    pub fn try_replay(&self) -> Result<BTreeMap<u64, Vec<AgentFrame>>, replay::ReplayError> {
         use swarmrt_protocol::journal::{Header, Journal, FORMAT};
         let s = &self.scenario;
         let header = Header {
@@ -285,15 +290,13 @@ impl Swarm {
         let journal = Journal::parse(&text).unwrap();
         let make = |_: u32| -> Box<dyn swarmrt_agents::Controller> { Box::new(Flocking) };
         let initial = init::initial_state(s).unwrap();
-        let mut replay = replay::Replay::new(s, initial, &journal, &make).unwrap();
+        let mut replay = replay::Replay::new(s, initial, &journal, &make)?;
         let mut out = BTreeMap::new();
-        replay
-            .run(|step, frames| -> Result<(), replay::ReplayError> {
-                out.insert(step, frames.to_vec());
-                Ok(())
-            })
-            .unwrap();
-        out
+        replay.run(|step, frames| -> Result<(), replay::ReplayError> {
+            out.insert(step, frames.to_vec());
+            Ok(())
+        })?;
+        Ok(out)
     }
 
     /// Asserts that the journal replays to the rows the clock wrote, bit for bit.

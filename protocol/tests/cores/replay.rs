@@ -26,6 +26,12 @@ struct Faults {
     late: u64,
     /// Per cent of ticks an agent sleeps through.
     oversleep: u64,
+    /// Per cent of takes whose every answer a full queue drops (never two in a row of
+    /// one agent: the next answer tells of one such take, not of two).
+    lost: u64,
+    /// (agent, tick): that agent's answers to this tick and to its next take are all
+    /// dropped, two takes in a row the clock cannot know of.
+    lost_twice: Option<(usize, u64)>,
     /// (agent, tick killed by the scenario, tick its new process takes).
     respawn: Option<(usize, u64)>,
     /// (agent, from tick, ticks cut off).
@@ -54,6 +60,9 @@ fn run(s: Scenario, faults: Faults, seed: u64) -> Swarm {
     // them, as over iceoryx2 and a bridge.
     let mut late: Vec<(u64, StateSample)> = Vec::new();
     let mut last_arrival = vec![0u64; s.agents];
+    // Whether the agent's last take lost its answers, and how many more to lose.
+    let mut lost_last = vec![false; s.agents];
+    let mut lose_next = vec![0u32; s.agents];
     loop {
         // Stable: one agent's samples keep their order.
         late.sort_by_key(|(t, _)| *t);
@@ -100,6 +109,20 @@ fn run(s: Scenario, faults: Faults, seed: u64) -> Swarm {
                     restart_if_cut_off(agent, &entries);
                     let woke = swarm.now + 100_000;
                     agent.on_tick(&header, entries.clone(), woke, &mut || woke + 50_000);
+                    if faults.lost_twice == Some((j, k)) {
+                        lose_next[j] = 2;
+                    }
+                    let lose = if lose_next[j] > 0 {
+                        lose_next[j] -= 1;
+                        true
+                    } else {
+                        !lost_last[j] && rng.below(100) < faults.lost
+                    };
+                    lost_last[j] = lose;
+                    if lose {
+                        agent.outbox().clear();
+                        continue;
+                    }
                     let arrive = if rng.below(100) < faults.late {
                         // Past the next tick, sometimes past two.
                         swarm.now + DT + DT / 2 + rng.below(2) * DT
@@ -169,6 +192,63 @@ fn late_and_overslept_answers_replay_bit_for_bit() {
 }
 
 #[test]
+fn a_take_whose_every_answer_was_dropped_replays_bit_for_bit() {
+    for seed in 1..=4 {
+        let s = long_scenario(6, &[]);
+        let faults = Faults {
+            late: 10,
+            oversleep: 20,
+            lost: 15,
+            ..Faults::default()
+        };
+        let swarm = run(s.clone(), faults, seed);
+        assert!(swarm.clock.completed());
+        // The clock heard of each such take from the answer after it.
+        assert_eq!(count(&swarm, |r| matches!(r, Record::Lost { .. })), 0);
+        assert_ne!(swarm.rows, reference(&s), "the losses changed the run");
+        swarm.assert_replays();
+    }
+}
+
+#[test]
+fn two_takes_in_a_row_without_an_answer_are_journalled_and_refused() {
+    let s = long_scenario(6, &[]);
+    let faults = Faults {
+        lost_twice: Some((3, 20)),
+        ..Faults::default()
+    };
+    let swarm = run(s, faults, 5);
+    assert!(swarm.clock.completed());
+    let lost: Vec<&Record> = swarm
+        .journal
+        .iter()
+        .filter(|r| matches!(r, Record::Lost { .. }))
+        .collect();
+    // Ticks 20 and 21 lost every answer: the answer to 22 names 21, and counts 20.
+    assert_eq!(
+        lost,
+        [&Record::Lost {
+            tick: 21,
+            agent: 3,
+            count: 1
+        }]
+    );
+    let e = swarm.try_replay().unwrap_err();
+    assert!(
+        matches!(
+            e,
+            replay::ReplayError::Lost {
+                agent: 3,
+                tick: 21,
+                count: 1
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("never heard of"), "{e}");
+}
+
+#[test]
 fn kills_respawns_and_a_host_cut_off_replay_bit_for_bit() {
     let s = long_scenario(6, &[(2, 0.3)]);
     let faults = Faults {
@@ -176,6 +256,7 @@ fn kills_respawns_and_a_host_cut_off_replay_bit_for_bit() {
         oversleep: 5,
         respawn: Some((2, 40)),
         partition: Some((4, 60, 8)),
+        ..Faults::default()
     };
     let swarm = run(s, faults, 7);
     assert!(swarm.clock.completed());
