@@ -31,6 +31,9 @@ enum Command {
         /// Agent counts to measure.
         #[arg(long, value_delimiter = ',', default_value = "10,50,100,200,500")]
         agents: Vec<usize>,
+        /// The built-in scenario every run steps.
+        #[arg(long, default_value = "perturbed-fda")]
+        scenario: String,
         /// Seconds of each realtime run.
         #[arg(long, default_value_t = 25.0)]
         duration: f64,
@@ -153,10 +156,11 @@ fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Command::Scale {
             agents,
+            scenario,
             duration,
             fast_duration,
             out,
-        } => scale::scale(&agents, duration, fast_duration, &out).map(|t| {
+        } => scale::scale(&agents, &scenario, duration, fast_duration, &out).map(|t| {
             println!("{t}");
             eprintln!("written to {}", out.display());
         }),

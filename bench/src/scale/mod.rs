@@ -103,8 +103,11 @@ struct Row {
     baseline_fast_runs_steps_per_s: Vec<f64>,
     baseline_realtime: BaselineResult,
     baseline_fast: BaselineResult,
-    /// The in-process engine's step at this N, on one thread (ms).
+    /// The in-process engine's mean step at this N over the fast runs' steps, on one
+    /// thread (ms).
     engine_step_ms: f64,
+    /// The same over the realtime runs' steps (ms).
+    engine_step_realtime_ms: f64,
     /// Recording one step at this N in-process, on one thread (ms): what the runtime's
     /// recorder does for each step (the CSV rows, the metrics, the hash).
     record_step_ms: f64,
@@ -127,6 +130,15 @@ struct Row {
     floor_steps_per_s: f64,
     /// runtime fast steps/s ÷ the floor: what the runtime's own protocol leaves of it.
     fast_vs_floor: f64,
+    /// The realtime run's step p50 ÷ its limit (see [`realtime_vs_limit`]).
+    realtime_vs_limit: f64,
+}
+
+/// A realtime step p50 against what the machine allows at best in realtime: one bare
+/// baseline step (the same processes and wake-ups, realtime too) plus the in-process
+/// engine's step spread over the cores. All in ms.
+fn realtime_vs_limit(step_p50_ms: f64, baseline_p50_ms: f64, engine_ms: f64, cores: usize) -> f64 {
+    step_p50_ms / (baseline_p50_ms + engine_ms / cores.max(1) as f64)
 }
 
 /// What the fast mode could reach at best at one N, in steps/s, from costs measured in
@@ -165,36 +177,64 @@ impl Limits {
     }
 }
 
-/// The in-process engine at `n` agents on one thread, over at least 0.5 s of
-/// stepping: its mean step (ms), and the mean time to record a step (ms) with the
-/// writer the runtime's recorder uses, into a run directory under `work`.
-fn engine_and_record_ms(n: usize, work: &Path) -> Result<(f64, f64)> {
-    let mut s = Scenario::builtin("perturbed-fda").context("built-in")?;
+/// The in-process engine's cost at one N, on one thread (ms): its mean step and the
+/// mean time to record a step (with the writer the runtime's recorder uses), over the
+/// same steps as the runs, since a step's cost changes along a run (the swarm starts
+/// packed, every agent a neighbour of every other, then spreads out).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct EngineCost {
+    step_ms: f64,
+    record_ms: f64,
+}
+
+/// [`EngineCost`] over the first `steps` steps of `scenario` at `n` agents, for each of
+/// `spans` (the fast runs' steps, the realtime runs' steps), from one pass over the
+/// longest; passes repeat until 0.5 s of stepping, so that a small N is not one
+/// clock tick. The run files go to a directory under `work`.
+fn engine_cost(n: usize, scenario: &str, spans: &[u64], work: &Path) -> Result<Vec<EngineCost>> {
+    let mut s = builtin(scenario)?;
     s.agents = n;
-    s.duration = 1000.0;
+    let longest = spans.iter().copied().max().unwrap_or(1).max(1);
+    s.duration = longest as f64 * s.dt;
     s.validate()?;
     let initial = swarmrt_scenario::init::initial_state(&s)?;
-    let dir = work.join(format!("engine-{n}"));
-    std::fs::create_dir_all(&dir)?;
-    let mut writer = swarmrt_record::RunWriter::create(&dir, &s, &initial)?;
     let factory = swarmrt_runtime::engine::default_controller();
-    let mut engine = swarmrt_runtime::engine::Engine::new(&s, initial, &factory).threads(1);
-    let (mut stepping, mut recording) = (Duration::ZERO, Duration::ZERO);
-    let mut k = 0;
-    while k < 30 || stepping < Duration::from_millis(500) {
-        let t0 = Instant::now();
-        engine.step(k);
-        let frames = engine.advance(k);
-        let t1 = Instant::now();
-        writer.step(k, frames)?;
-        stepping += t1 - t0;
-        recording += t1.elapsed();
-        k += 1;
+    let dir = work.join(format!("engine-{n}"));
+    // Per span: time stepping, time recording, steps.
+    let mut sums = vec![(Duration::ZERO, Duration::ZERO, 0u64); spans.len()];
+    let mut stepped = Duration::ZERO;
+    while stepped < Duration::from_millis(500) {
+        std::fs::create_dir_all(&dir)?;
+        let mut writer = swarmrt_record::RunWriter::create(&dir, &s, &initial)?;
+        let mut engine =
+            swarmrt_runtime::engine::Engine::new(&s, initial.clone(), &factory).threads(1);
+        let (mut stepping, mut recording) = (Duration::ZERO, Duration::ZERO);
+        for k in 0..longest {
+            let t0 = Instant::now();
+            engine.step(k);
+            let frames = engine.advance(k);
+            let t1 = Instant::now();
+            writer.step(k, frames)?;
+            stepping += t1 - t0;
+            recording += t1.elapsed();
+            for (sum, &span) in sums.iter_mut().zip(spans) {
+                if k + 1 == span {
+                    *sum = (sum.0 + stepping, sum.1 + recording, sum.2 + span);
+                }
+            }
+        }
+        stepped += stepping;
+        drop(writer);
+        let _ = std::fs::remove_dir_all(&dir);
     }
-    drop(writer);
-    let _ = std::fs::remove_dir_all(&dir);
-    let ms = |d: Duration| d.as_secs_f64() * 1e3 / k as f64;
-    Ok((ms(stepping), ms(recording)))
+    let ms = |d: Duration, steps: u64| d.as_secs_f64() * 1e3 / steps.max(1) as f64;
+    Ok(sums
+        .iter()
+        .map(|&(step, record, steps)| EngineCost {
+            step_ms: ms(step, steps),
+            record_ms: ms(record, steps),
+        })
+        .collect())
 }
 
 /// The scheduling of a runtime run.
@@ -208,13 +248,14 @@ enum Policy {
 
 fn runtime(
     n: usize,
+    scenario: &str,
     mode: Mode,
     policy: Policy,
     duration: f64,
     work: &Path,
     tag: &str,
 ) -> Result<Measured> {
-    let mut s = Scenario::builtin("perturbed-fda").context("built-in")?;
+    let mut s = builtin(scenario)?;
     s.agents = n;
     s.duration = duration;
     s.name = format!("scale-{tag}");
@@ -313,16 +354,47 @@ fn fast_sim_s(n: usize, fast_duration: f64) -> f64 {
     fast_duration.max(steps as f64 * 0.02)
 }
 
-/// Runs the benchmark and writes `out` (markdown) and, beside it, the same name in
-/// `.json`.
-pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) -> Result<String> {
+/// The built-in scenario `name`, or an error that names the ones there are.
+fn builtin(name: &str) -> Result<Scenario> {
+    Scenario::builtin(name).with_context(|| {
+        format!(
+            "--scenario: no built-in scenario `{name}` (one of {})",
+            swarmrt_scenario::BUILTINS
+                .iter()
+                .map(|(n, _)| *n)
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })
+}
+
+/// A built-in scenario's one-line description.
+fn described(name: &str) -> &'static str {
+    swarmrt_scenario::BUILTINS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map_or("", |(_, d)| *d)
+}
+
+/// Runs the benchmark of the built-in `scenario` and writes `out` (markdown) and,
+/// beside it, the same name in `.json`.
+pub fn scale(
+    agents: &[usize],
+    scenario: &str,
+    duration: f64,
+    fast_duration: f64,
+    out: &Path,
+) -> Result<String> {
+    // Before any run: a wrong name fails at once, not after the first N.
+    builtin(scenario)?;
+    let described = described(scenario);
     let work = std::env::temp_dir().join(format!("swarmrt-scale-{}", std::process::id()));
     std::fs::create_dir_all(&work)?;
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     let mut rows = Vec::new();
     let mut json_rows = Vec::new();
     for &n in agents {
-        let row = measure(n, duration, fast_duration, cores, &work)?;
+        let row = measure(n, scenario, duration, fast_duration, cores, &work)?;
         rows.push(markdown_row(&row));
         eprintln!("{}", rows.last().map(String::as_str).unwrap_or(""));
         json_rows.push(row);
@@ -331,9 +403,9 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
     let host = cpu_model();
     let date = crate::today();
     let table = format!(
-        "Measured {date} on {cores} cores ({host}), scenario perturbed-fda (delay + noise), dt = 20 ms.\n\
+        "Measured {date} on {cores} cores ({host}), scenario {scenario} ({described}), dt = 20 ms.\n\
          Realtime: {duration} s per run; fast: {fast_duration} s of sim time, or more for at least {MIN_FAST_AGENT_STEPS} agent steps (N = 10: 20,000 steps), so that one stall of the machine does not decide a short run; {FAST_REPEATS} fast runs of the runtime and of the baseline per N, alternating, and the median run of each in the table.\n\n\
-         Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's step on one thread / {cores} cores), measured in the same run. \
+         Limit: the fast-mode steps/s the machine allows at best, 1 / (baseline step p50 + the in-process engine's mean step over the fast runs' steps on one thread / {cores} cores), measured in the same run (a step costs more while the swarm is packed, at the start). \
          Limit with recording: the same with the in-process recording of each step (CSV rows, metrics, hash; the runtime's recorder does it for every step) added to the engine's step. \
          Compute, process ÷ engine: an agent's compute p50 in its own process in the fast run, against the engine's step per agent. \
          Floor: the limit with recording, with N times that compute p50 in place of the engine's step: what is left after the agents' own compute and the recording is the runtime's protocol.\n\n\
@@ -341,16 +413,17 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
          Machine stall: the latest wake-up of probe threads at SCHED_FIFO 99, one pinned to each CPU, that ask to wake every 1 ms during the realtime run (as `cyclictest -t -a -p 99`), default / SCHED_FIFO run: how long the machine itself stopped a CPU.\n\n\
          Steps over budget: the step records of the realtime run's misses.csv, default / SCHED_FIFO, and in brackets the runtime's own, that is all but those whose last state's cause is `machine_stall` (the machine itself stopped longer than the state's slack).\n\n\
          Misses by cause: the late states of the realtime run, default / SCHED_FIFO, by the cause summary.json gives each (docs/latency.md); `machine_stall` are those the machine's own stall explains.\n\n\
+         Realtime ÷ limit: the realtime run's step p50 against the baseline's realtime step p50 plus the in-process engine's mean step over the same steps on one thread / {cores} cores, all measured in the same run: 1.00 would be the bare pattern plus the model's computation spread over the cores, with nothing else.\n\n\
          Journal: journal.txt's bytes per tick of the realtime run, default / SCHED_FIFO, and whether its in-process replay on {cores} cores (`swarmrt replay`) gave the run's own trajectory, and in how long.\n\n\
-         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | steps over budget (own), default / SCHED_FIFO | misses by cause, default / SCHED_FIFO | journal, and its replay, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
+         | N | runtime step p50 / p99 / p99.9 / max, realtime (ms) | the same, SCHED_FIFO (ms) | deadline misses in {duration} s, SCHED_FIFO | steps over budget (own), default / SCHED_FIFO | misses by cause, default / SCHED_FIFO | journal, and its replay, default / SCHED_FIFO | machine stall max, realtime / SCHED_FIFO run (ms) | baseline step p50, realtime (ms) | overhead ratio, realtime | realtime ÷ limit | runtime steps/s, fast | baseline steps/s, fast | limit steps/s | fast ÷ limit | limit with recording steps/s | fast ÷ limit with recording | compute, process ÷ engine | floor steps/s | fast ÷ floor | overhead ratio, fast | deadline misses in {duration} s (runtime) | (baseline) | CPU (cores), realtime | RSS / PSS / private per agent (MiB) | start-up (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{}\n",
         rows.join("\n")
     );
     let json = serde_json::json!({
         "date": date,
         "cores": cores,
         "cpu": host,
-        "scenario": "perturbed-fda",
+        "scenario": scenario,
         "realtime_s": duration,
         "fast_sim_s_min": fast_duration,
         "rows": json_rows,
@@ -367,7 +440,14 @@ pub fn scale(agents: &[usize], duration: f64, fast_duration: f64, out: &Path) ->
 
 /// Every run of the table at N agents: fast runs of the runtime and the baseline in
 /// turn, the realtime runs, and the in-process engine's step.
-fn measure(n: usize, duration: f64, fast_duration: f64, cores: usize, work: &Path) -> Result<Row> {
+fn measure(
+    n: usize,
+    scenario: &str,
+    duration: f64,
+    fast_duration: f64,
+    cores: usize,
+    work: &Path,
+) -> Result<Row> {
     let steps_rt = (duration / 0.02).round() as u64 + 1;
     let fast_duration = fast_sim_s(n, fast_duration);
     let steps_fast = (fast_duration / 0.02).round() as u64 + 1;
@@ -378,6 +458,7 @@ fn measure(n: usize, duration: f64, fast_duration: f64, cores: usize, work: &Pat
         );
         fasts.push(runtime(
             n,
+            scenario,
             Mode::Fast,
             Policy::Default,
             fast_duration,
@@ -392,13 +473,31 @@ fn measure(n: usize, duration: f64, fast_duration: f64, cores: usize, work: &Pat
     let fast = median_by(fasts, |m| m.steps_per_s);
     let base_fast = median_by(base_fasts, |b| b.steps_per_s);
     eprintln!("N = {n}: runtime realtime ({duration} s) ...");
-    let rt = runtime(n, Mode::Realtime, Policy::Default, duration, work, "rt")?;
+    let rt = runtime(
+        n,
+        scenario,
+        Mode::Realtime,
+        Policy::Default,
+        duration,
+        work,
+        "rt",
+    )?;
     eprintln!("N = {n}: runtime realtime, SCHED_FIFO ({duration} s) ...");
-    let fifo = runtime(n, Mode::Realtime, Policy::Fifo, duration, work, "rt")?;
+    let fifo = runtime(
+        n,
+        scenario,
+        Mode::Realtime,
+        Policy::Fifo,
+        duration,
+        work,
+        "rt",
+    )?;
     eprintln!("N = {n}: baseline realtime ({duration} s) ...");
     let base_rt = baseline(n, true, steps_rt, work)?;
-    eprintln!("N = {n}: in-process engine step ...");
-    let (engine_ms, record_ms) = engine_and_record_ms(n, work)?;
+    eprintln!("N = {n}: in-process engine step, over the fast and the realtime runs' steps ...");
+    let costs = engine_cost(n, scenario, &[steps_fast - 1, steps_rt - 1], work)?;
+    let (engine_fast, engine_rt) = (costs[0], costs[1]);
+    let (engine_ms, record_ms) = (engine_fast.step_ms, engine_fast.record_ms);
     let base_ms = base_fast.step_p50_us / 1000.0;
     let limits = Limits::of(base_ms, engine_ms, record_ms, n, fast.compute_p50_us, cores);
     Ok(Row {
@@ -415,6 +514,13 @@ fn measure(n: usize, duration: f64, fast_duration: f64, cores: usize, work: &Pat
         compute_process_vs_engine: fast.compute_p50_us / (engine_ms * 1e3 / n as f64),
         floor_steps_per_s: limits.floor,
         fast_vs_floor: fast.steps_per_s / limits.floor,
+        realtime_vs_limit: realtime_vs_limit(
+            rt.p50,
+            base_rt.step_p50_us / 1000.0,
+            engine_rt.step_ms,
+            cores,
+        ),
+        engine_step_realtime_ms: engine_rt.step_ms,
         realtime: rt,
         realtime_fifo: fifo,
         fast,
@@ -426,6 +532,27 @@ fn measure(n: usize, duration: f64, fast_duration: f64, cores: usize, work: &Pat
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn realtime_is_measured_against_a_baseline_step_plus_the_engine_over_the_cores() {
+        // 2 ms of bare pattern and 6 ms of engine over 2 cores: a limit of 5 ms.
+        assert_eq!(realtime_vs_limit(7.5, 2.0, 6.0, 2), 1.5);
+        assert_eq!(realtime_vs_limit(5.0, 2.0, 6.0, 2), 1.0);
+        // No core count is no division by zero.
+        assert_eq!(realtime_vs_limit(8.0, 2.0, 6.0, 0), 1.0);
+    }
+
+    #[test]
+    fn a_scenario_that_is_not_built_in_is_named_with_the_ones_there_are() {
+        let e = builtin("perturbed").unwrap_err().to_string();
+        assert!(e.contains("--scenario") && e.contains("`perturbed`"), "{e}");
+        assert!(
+            e.contains("nominal-fda") && e.contains("perturbed-fda"),
+            "{e}"
+        );
+        assert!(builtin("nominal-fda").is_ok());
+        assert!(described("nominal-fda").contains("no delay"));
+    }
 
     #[test]
     fn the_limits_spread_the_work_over_the_cores_after_one_baseline_step() {
