@@ -14,6 +14,8 @@
 #
 # Prints a markdown table: each bucket's share of the CPUs, and its CPU time per step
 # and per agent step at the run's own pace. bench/results/profile.md holds both modes.
+# With PERF_DATA=FILE the samples are kept there, for `perf report -i FILE --tid ...`
+# (the clock's thread id is printed on stderr).
 set -euo pipefail
 n=${1:-100}
 secs=${2:-3}
@@ -81,6 +83,10 @@ if [ -z "$clock" ]; then
     exit 1
 fi
 perf record -a -g -o "$work/perf.data" -- sleep "$secs" 2>/dev/null
+if [ -n "${PERF_DATA:-}" ]; then
+    cp "$work/perf.data" "$PERF_DATA"
+    echo "bench/profile.sh: samples in $PERF_DATA; the clock's thread is $clock" >&2
+fi
 # The pace over the profile: the run's own summary line (runtime), or the clock's
 # steps counted by its progress file (baseline: it writes its result only at the end).
 if [ "$mode" = runtime ]; then

@@ -344,9 +344,11 @@ fn parse_record(line: &str) -> Result<Record, String> {
                 rows: num(1)?,
             }
         }
-        other => return Err(format!(
+        other => {
+            return Err(format!(
             "unknown record `{other}` (expected entry, flags, skip, take, spawn, lost, row or end)"
-        )),
+        ))
+        }
     })
 }
 

@@ -195,7 +195,8 @@ pub struct Miss {
 /// The machine's stalls the probe reported, kept for a while: what overlapped a window.
 #[derive(Clone, Debug, Default)]
 pub struct Stalls {
-    /// (start, end) in ns, in the order reported.
+    /// (start, end) in ns, by end. The probe's threads (one per CPU) report in turn, so
+    /// a stall can end before the last one reported: it is put in its place.
     recent: std::collections::VecDeque<(u64, u64)>,
 }
 
@@ -205,20 +206,28 @@ impl Stalls {
 
     /// The machine stood still from `start` to `end`.
     pub fn add(&mut self, start: u64, end: u64) {
-        self.recent.push_back((start, end));
+        let at = self.recent.partition_point(|&(_, e)| e <= end);
+        self.recent.insert(at, (start, end));
+        let newest = self.recent.back().map_or(end, |&(_, e)| e);
         while self
             .recent
             .front()
-            .is_some_and(|&(_, e)| e + Self::KEEP_NS < end)
+            .is_some_and(|&(_, e)| e + Self::KEEP_NS < newest)
         {
             self.recent.pop_front();
         }
     }
 
     /// The longest part of one stall inside `from..to` (ns).
+    ///
+    /// Only the stalls that end after `from` can overlap, and they are the last ones:
+    /// a late state asks about its own step, so this looks at the few stalls of the
+    /// last steps, not at every stall of the last seconds (in a storm of misses on a
+    /// machine that stalls often, the clock asked this for every late state).
     pub fn worst_in(&self, from: u64, to: u64) -> u64 {
+        let first = self.recent.partition_point(|&(_, e)| e <= from);
         self.recent
-            .iter()
+            .range(first..)
             .map(|&(s, e)| e.min(to).saturating_sub(s.max(from)))
             .max()
             .unwrap_or(0)
@@ -423,6 +432,38 @@ mod tests {
         assert_eq!(s.worst_in(500, 900), 0);
         s.add(10_000_000_000, 10_000_000_001);
         assert_eq!(s.worst_in(0, 2_000), 0, "old stalls are forgotten");
+    }
+
+    #[test]
+    fn stalls_reported_out_of_order_are_found_as_a_scan_of_all_of_them_finds_them() {
+        // Two CPUs' probes report in turn: ends do not arrive in order, and a long
+        // stall can end after short ones that started later.
+        let mut s = Stalls::default();
+        let mut all = Vec::new();
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for k in 0..400u64 {
+            let start = k * 1_000_000 + next() % 3_000_000;
+            let end = start + 200_000 + next() % 8_000_000;
+            s.add(start, end);
+            all.push((start, end));
+        }
+        let scan = |from: u64, to: u64| {
+            all.iter()
+                .map(|&(s, e): &(u64, u64)| e.min(to).saturating_sub(s.max(from)))
+                .max()
+                .unwrap_or(0)
+        };
+        for _ in 0..2_000 {
+            let from = next() % 410_000_000;
+            let to = from + next() % 40_000_000;
+            assert_eq!(s.worst_in(from, to), scan(from, to), "{from}..{to}");
+        }
     }
 
     #[test]

@@ -6,6 +6,7 @@
 
 use std::thread::JoinHandle;
 
+use std::cell::RefCell;
 use std::sync::{Arc, OnceLock};
 
 use crossbeam::channel::{bounded, Receiver, Sender};
@@ -42,7 +43,12 @@ enum Msg {
     /// Open journal.txt with this header.
     JournalFile(Header),
     Journal(Record),
+    /// Messages held by [`Recorder::holding`], in their order.
+    Batch(Vec<Msg>),
 }
+
+/// The most messages a holding recorder keeps before it sends them anyway.
+const HOLD_MAX: usize = 4096;
 
 /// A [`RunWriter`] running on its own thread.
 pub struct Recorder {
@@ -51,6 +57,8 @@ pub struct Recorder {
     recorded: Receiver<Recorded>,
     /// The first write error, naming its file, as soon as it happens.
     failed: Arc<OnceLock<String>>,
+    /// Messages not yet sent, when holding ([`Recorder::holding`]).
+    held: Option<RefCell<Vec<Msg>>>,
 }
 
 impl Recorder {
@@ -76,7 +84,27 @@ impl Recorder {
             handle,
             recorded,
             failed,
+            held: None,
         }
+    }
+
+    /// Holds the messages until [`flush`](Self::flush), and sends them as one. A clock
+    /// that sends a miss record as each late state comes hands the channel hundreds of
+    /// messages a step when a step is late for every agent; one at a time, a full
+    /// channel woke the writer thread for each, and the clock spun in the send, on a
+    /// CPU the agents needed to catch up.
+    pub fn holding(mut self) -> Self {
+        self.held = Some(RefCell::new(Vec::new()));
+        self
+    }
+
+    /// Sends what is held, if anything (a recorder that does not hold has nothing).
+    pub fn flush(&self) -> bool {
+        let Some(held) = &self.held else {
+            return true;
+        };
+        let batch = std::mem::take(&mut *held.borrow_mut());
+        batch.is_empty() || self.send_now(Msg::Batch(batch))
     }
 
     /// The writer thread's loop.
@@ -85,83 +113,20 @@ impl Recorder {
         rx: Receiver<Msg>,
         rec_tx: Sender<Recorded>,
     ) -> std::io::Result<()> {
-        // events.jsonl is always there, empty when nothing happened.
-        let mut events = Some(Self::events_file(writer.dir())?);
-        let mut misses: Option<MissWriter> = None;
-        let mut timeline: Option<Timeline> = None;
-        let mut journal: Option<JournalWriter> = None;
-        let dt = writer.dt();
+        let mut files = Files {
+            // events.jsonl is always there, empty when nothing happened.
+            events: Some(Self::events_file(writer.dir())?),
+            misses: None,
+            timeline: None,
+            journal: None,
+            dt: writer.dt(),
+            writer,
+            rec_tx,
+        };
         for msg in rx {
-            match msg {
-                Msg::JournalFile(header) => {
-                    journal = Some(JournalWriter::create(writer.dir(), &header)?)
-                }
-                Msg::Journal(r) => {
-                    if let Some(j) = journal.as_mut() {
-                        j.write(&r)?;
-                    }
-                }
-                Msg::Timeline(window) => timeline = Some(Timeline::new(window, dt)),
-                Msg::TimelineStep(step, published, expected, answers) => {
-                    if let Some(t) = timeline.as_mut() {
-                        t.step(step, published, expected, answers);
-                    }
-                }
-                Msg::Stall(start, end) => {
-                    if let Some(t) = timeline.as_mut() {
-                        t.stall(start, end);
-                    }
-                }
-                Msg::Step(step, frames) => {
-                    let metrics = writer.step(step, &frames)?;
-                    // A full progress queue only means nobody is looking.
-                    let _ = rec_tx.try_send(Recorded { step, metrics });
-                }
-                Msg::Event(event) => {
-                    if let Some(t) = timeline.as_mut() {
-                        t.event(&event);
-                    }
-                    if events.is_none() {
-                        events = Some(Self::events_file(writer.dir())?);
-                    }
-                    if let Some(w) = events.as_mut() {
-                        use std::io::Write;
-                        let path = writer.dir().join("events.jsonl");
-                        let named = |e: std::io::Error| {
-                            std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
-                        };
-                        writeln!(w, "{}", crate::event::to_line(&event)).map_err(named)?;
-                        w.flush().map_err(named)?;
-                    }
-                }
-                Msg::MissesFile => {
-                    if misses.is_none() {
-                        misses = Some(MissWriter::create(writer.dir(), dt)?);
-                    }
-                }
-                Msg::Miss(m) => {
-                    if misses.is_none() {
-                        misses = Some(MissWriter::create(writer.dir(), dt)?);
-                    }
-                    if let Some(w) = misses.as_mut() {
-                        w.write(&m)?;
-                    }
-                    if let Some(t) = timeline.as_mut() {
-                        t.miss(&m);
-                    }
-                }
-            }
+            files.handle(msg)?;
         }
-        if let Some(w) = misses.as_mut() {
-            w.flush()?;
-        }
-        if let Some(j) = journal.as_mut() {
-            j.flush()?;
-        }
-        if let Some(t) = timeline {
-            t.write(writer.dir(), std::process::id())?;
-        }
-        Ok(())
+        files.close()
     }
 
     /// The first write error (it names the file), once the writer has failed.
@@ -179,30 +144,22 @@ impl Recorder {
     /// Queues step `step`. Fails only if the writer thread has stopped (an I/O error,
     /// reported by [`finish`](Self::finish)).
     pub fn step(&self, step: u64, frames: Vec<AgentFrame>) -> bool {
-        self.tx
-            .as_ref()
-            .is_some_and(|tx| tx.send(Msg::Step(step, frames)).is_ok())
+        self.send(Msg::Step(step, frames))
     }
 
     /// Queues one line of events.jsonl.
     pub fn event(&self, event: EventRecord) -> bool {
-        self.tx
-            .as_ref()
-            .is_some_and(|tx| tx.send(Msg::Event(event)).is_ok())
+        self.send(Msg::Event(event))
     }
 
     /// Opens misses.csv, so that a realtime run has one even when nothing was late.
     pub fn misses_file(&self) -> bool {
-        self.tx
-            .as_ref()
-            .is_some_and(|tx| tx.send(Msg::MissesFile).is_ok())
+        self.send(Msg::MissesFile)
     }
 
     /// Queues one row of misses.csv.
     pub fn miss(&self, miss: Miss) -> bool {
-        self.tx
-            .as_ref()
-            .is_some_and(|tx| tx.send(Msg::Miss(miss)).is_ok())
+        self.send(Msg::Miss(miss))
     }
 
     /// Opens journal.txt with `header`: the records sent after go to it.
@@ -238,6 +195,21 @@ impl Recorder {
     }
 
     fn send(&self, msg: Msg) -> bool {
+        match &self.held {
+            Some(held) => {
+                let full = {
+                    let mut held = held.borrow_mut();
+                    held.push(msg);
+                    held.len() >= HOLD_MAX
+                };
+                // Held, and sent once there are many: memory stays bounded.
+                !full || self.flush()
+            }
+            None => self.send_now(msg),
+        }
+    }
+
+    fn send_now(&self, msg: Msg) -> bool {
         self.tx.as_ref().is_some_and(|tx| tx.send(msg).is_ok())
     }
 
@@ -267,8 +239,10 @@ impl Recorder {
         result.map(|_| (summary, plotted))
     }
 
-    /// Drains the queue and returns the writer with how its writing went.
+    /// Sends what is held, drains the queue and returns the writer with how its
+    /// writing went.
     fn join(&mut self) -> std::io::Result<(RunWriter, std::io::Result<()>)> {
+        self.flush();
         drop(self.tx.take());
         match self.handle.take() {
             Some(h) => h
@@ -279,10 +253,182 @@ impl Recorder {
     }
 }
 
+/// The writer thread's files, open or not yet.
+struct Files<'a> {
+    writer: &'a mut RunWriter,
+    rec_tx: Sender<Recorded>,
+    events: Option<std::io::BufWriter<std::fs::File>>,
+    misses: Option<MissWriter>,
+    timeline: Option<Timeline>,
+    journal: Option<JournalWriter>,
+    dt: f64,
+}
+
+impl Files<'_> {
+    fn handle(&mut self, msg: Msg) -> std::io::Result<()> {
+        match msg {
+            Msg::JournalFile(header) => {
+                self.journal = Some(JournalWriter::create(self.writer.dir(), &header)?)
+            }
+            Msg::Journal(r) => {
+                if let Some(j) = self.journal.as_mut() {
+                    j.write(&r)?;
+                }
+            }
+            Msg::Timeline(window) => self.timeline = Some(Timeline::new(window, self.dt)),
+            Msg::TimelineStep(step, published, expected, answers) => {
+                if let Some(t) = self.timeline.as_mut() {
+                    t.step(step, published, expected, answers);
+                }
+            }
+            Msg::Stall(start, end) => {
+                if let Some(t) = self.timeline.as_mut() {
+                    t.stall(start, end);
+                }
+            }
+            Msg::Step(step, frames) => {
+                let metrics = self.writer.step(step, &frames)?;
+                // A full progress queue only means nobody is looking.
+                let _ = self.rec_tx.try_send(Recorded { step, metrics });
+            }
+            Msg::Event(event) => {
+                if let Some(t) = self.timeline.as_mut() {
+                    t.event(&event);
+                }
+                if self.events.is_none() {
+                    self.events = Some(Recorder::events_file(self.writer.dir())?);
+                }
+                if let Some(w) = self.events.as_mut() {
+                    use std::io::Write;
+                    let path = self.writer.dir().join("events.jsonl");
+                    let named = |e: std::io::Error| {
+                        std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+                    };
+                    writeln!(w, "{}", crate::event::to_line(&event)).map_err(named)?;
+                    w.flush().map_err(named)?;
+                }
+            }
+            Msg::Batch(msgs) => {
+                for m in msgs {
+                    self.handle(m)?;
+                }
+            }
+            Msg::MissesFile => {
+                if self.misses.is_none() {
+                    self.misses = Some(MissWriter::create(self.writer.dir(), self.dt)?);
+                }
+            }
+            Msg::Miss(m) => {
+                if self.misses.is_none() {
+                    self.misses = Some(MissWriter::create(self.writer.dir(), self.dt)?);
+                }
+                if let Some(w) = self.misses.as_mut() {
+                    w.write(&m)?;
+                }
+                if let Some(t) = self.timeline.as_mut() {
+                    t.miss(&m);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn close(self) -> std::io::Result<()> {
+        if let Some(mut w) = self.misses {
+            w.flush()?;
+        }
+        if let Some(mut j) = self.journal {
+            j.flush()?;
+        }
+        if let Some(t) = self.timeline {
+            t.write(self.writer.dir(), std::process::id())?;
+        }
+        Ok(())
+    }
+}
+
 impl Drop for Recorder {
     fn drop(&mut self) {
         if self.handle.is_some() {
             let _ = self.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::event::Event;
+    use crate::misses::{Cause, MissKind};
+    use swarmrt_scenario::Scenario;
+
+    fn miss(step: u64, agent: usize) -> Miss {
+        Miss {
+            kind: MissKind::State,
+            step,
+            agent,
+            late_ns: 1_000_000 + agent as u64,
+            parts: None,
+            cpu: Some(1),
+            stall_ns: 0,
+            cause: Cause::LateWake,
+        }
+    }
+
+    /// The run files of one recorder fed the same messages, with `flush` between steps.
+    fn record(holding: bool, dir: &std::path::Path) -> (String, String) {
+        let s = Scenario::builtin("nominal-fda").unwrap();
+        let initial = swarmrt_scenario::init::initial_state(&s).unwrap();
+        let mut r = Recorder::spawn(RunWriter::create(dir, &s, &initial).unwrap(), 4);
+        if holding {
+            r = r.holding();
+        }
+        assert!(r.misses_file());
+        for step in 0..20 {
+            for agent in 0..s.agents {
+                assert!(r.miss(miss(step, agent)));
+            }
+            let kill = Event::Kill {
+                agent: 3,
+                pid: 9,
+                step,
+            };
+            assert!(r.event(EventRecord::new(kill, s.dt, step)));
+            assert!(r.flush());
+        }
+        // Held and never flushed: finish sends it.
+        assert!(r.miss(miss(20, 0)));
+        r.finish(RunEnd {
+            engine: "test".into(),
+            controller: "fda".into(),
+            completed: true,
+            process: None,
+            fault: None,
+        })
+        .unwrap();
+        let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
+        (read("misses.csv"), read("events.jsonl"))
+    }
+
+    #[test]
+    fn a_holding_recorder_writes_what_one_that_sends_at_once_writes() {
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let (held, sent) = (record(true, a.path()), record(false, b.path()));
+        assert_eq!(held, sent);
+        assert_eq!(held.0.lines().count(), 1 + 20 * 10 + 1, "{}", held.0);
+        assert_eq!(held.1.lines().count(), 20);
+    }
+
+    #[test]
+    fn a_holding_recorder_sends_once_it_holds_many() {
+        let s = Scenario::builtin("nominal-fda").unwrap();
+        let initial = swarmrt_scenario::init::initial_state(&s).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let r = Recorder::spawn(RunWriter::create(dir.path(), &s, &initial).unwrap(), 4).holding();
+        for k in 0..(HOLD_MAX as u64 * 3 + 7) {
+            assert!(r.miss(miss(k, 0)));
+        }
+        let held = r.held.as_ref().map_or(0, |h| h.borrow().len());
+        assert_eq!(held, 7, "held messages are bounded");
     }
 }

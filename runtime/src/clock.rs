@@ -197,7 +197,10 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let services = Services::open(&node, &opts.run, Sizes::of(scenario))?;
     let ports = Ports::open(&node, &services, scenario.agents)?;
     let initial = init::initial_state(scenario)?;
-    let recorder = Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256);
+    // Holding: the records of one pass of the loop (a drain can explain hundreds of
+    // late states) go to the writer thread as one message.
+    let recorder =
+        Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256).holding();
     let mut core = core(scenario, opts);
     recorder.journal_file(swarmrt_record::journal::header(scenario));
     let realtime = opts.mode == Mode::Realtime;
@@ -242,6 +245,8 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         for action in core.take_actions() {
             carry_out(action, &recorder, &mut gamma, &core, &ports);
         }
+        // Before the clock waits or sleeps.
+        recorder.flush();
         match poll {
             Poll::Wait { until } => {
                 let left = until.saturating_sub(monotonic_ns());
@@ -268,6 +273,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         for action in core.take_actions() {
             carry_out(action, &recorder, &mut gamma, &core, &ports);
         }
+        recorder.flush();
         if done {
             break;
         }
