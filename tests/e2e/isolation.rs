@@ -529,6 +529,6 @@ fn another_user_runs_beside_and_can_neither_squat_nor_clean_a_run() {
 
     let _ = std::fs::remove_file(&page);
     let _ = std::fs::remove_dir_all(&other_out);
-    let _ = std::fs::remove_dir_all(format!("/tmp/swarmrt-{uid}"));
+    let _ = std::fs::remove_dir_all(format!("/dev/shm/swarmrt-{uid}"));
     let _ = std::fs::remove_dir_all(&bin);
 }

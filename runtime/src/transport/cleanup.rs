@@ -46,7 +46,12 @@ fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
     let mut stack: Vec<std::path::PathBuf> = std::iter::once("/dev/shm".into())
         .chain(root.clone())
         .collect();
+    // The root may be in /dev/shm itself (it is by default): each directory once.
+    let mut walked = std::collections::BTreeSet::new();
     while let Some(dir) = stack.pop() {
+        if !walked.insert(dir.clone()) {
+            continue;
+        }
         let Ok(entries) = std::fs::read_dir(&dir) else {
             continue;
         };
@@ -209,5 +214,26 @@ pub fn leave(
         Cleanup::Leave => Ok(Vec::new()),
         Cleanup::Run => finish_run(run, wait),
         Cleanup::Host(host) => finish_host(run, host, wait),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transport::{file_prefix, ipc_root};
+
+    #[test]
+    fn a_run_file_under_a_root_inside_dev_shm_is_listed_once() {
+        // The default root is in /dev/shm, which the walk also lists: each directory
+        // is walked once, so each file is found once.
+        let run = format!("leftover-once-{}", std::process::id());
+        let root = ipc_root().unwrap();
+        let nodes = root.join("nodes");
+        std::fs::create_dir_all(&nodes).unwrap();
+        let file = nodes.join(format!("{}node", file_prefix(&run)));
+        std::fs::write(&file, b"").unwrap();
+        let found = leftover_files(&run);
+        std::fs::remove_file(&file).unwrap();
+        assert_eq!(found, vec![file], "{root:?}");
     }
 }

@@ -1,7 +1,7 @@
 //! Whose files a run uses: every file of a run is its user's own.
 //!
 //! - iceoryx2's root (its node and service files) is a directory of the user's own,
-//!   `/tmp/swarmrt-<uid>` or `$SWARMRT_IPC_DIR`, made mode 0700 and refused if another
+//!   `/dev/shm/swarmrt-<uid>` or `$SWARMRT_IPC_DIR`, made mode 0700 and refused if another
 //!   user owns it or may enter it: two users' runs never share a directory, and no
 //!   user's directory modes keep another out.
 //! - /dev/shm is shared by every user. A file there with a run's prefix that another
@@ -48,7 +48,12 @@ pub fn user_name(uid: u32) -> String {
     }
 }
 
-/// The iceoryx2 root of this user's runs: `$SWARMRT_IPC_DIR`, or `/tmp/swarmrt-<uid>`.
+/// The iceoryx2 root of this user's runs: `$SWARMRT_IPC_DIR`, or `/dev/shm/swarmrt-<uid>`.
+///
+/// In memory (tmpfs), beside the run's shared memory, not on the disk: a run makes and
+/// removes about 14 files per process there, and on a disk's file system, after many
+/// runs had deleted many files, finding free inodes was most of a run's start-up (ext4's
+/// `recently_deleted` and `find_get_block_common` at the top of a `perf record` of it).
 /// Made (mode 0700) if missing; refused if it is not a directory of this user's that
 /// only this user may enter.
 pub fn ipc_root() -> Result<PathBuf> {
@@ -57,7 +62,7 @@ pub fn ipc_root() -> Result<PathBuf> {
     ROOT.get_or_init(|| {
         let dir = std::env::var_os(IPC_DIR_VAR)
             .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(format!("/tmp/swarmrt-{}", euid())));
+            .unwrap_or_else(|| PathBuf::from(format!("/dev/shm/swarmrt-{}", euid())));
         check_root(&dir).map(|()| dir)
     })
     .clone()
