@@ -21,8 +21,10 @@ use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_BRIDGED, TI
 use crate::timeouts::{ns, Timeouts};
 
 mod replies;
+mod takes;
 
 pub use replies::{Idle, TickReply};
+use takes::Takes;
 
 const MS: u64 = 1_000_000;
 
@@ -116,23 +118,6 @@ pub struct AgentCore<T = Vec<TickEntry>> {
     /// answers tell the clock (see [`StateSample::prev_tick`]). A restart keeps them:
     /// they are the process's, not the core's.
     takes: Takes,
-}
-
-/// The ticks a process has taken, as its answers tell them.
-#[derive(Clone, Copy, Debug, Default)]
-struct Takes {
-    count: u64,
-    last: Option<u64>,
-    prev: u64,
-}
-
-impl Takes {
-    /// Tick `k` is taken.
-    fn take(&mut self, k: u64) {
-        self.prev = self.last.unwrap_or(k);
-        self.last = Some(k);
-        self.count += 1;
-    }
 }
 
 impl<T: AsRef<[TickEntry]>> AgentCore<T> {
