@@ -293,13 +293,21 @@ mod tests {
 
     #[test]
     fn pair_pass_equals_the_naive_definition_bitwise() {
-        let state = swarmrt_scenario::init::random(60, 11, 10.0, 1.0);
+        // Packed (most pairs neighbours), spread out (few), and fewer agents than a
+        // vector's lanes.
+        for (n, side) in [(60, 10.0), (203, 120.0), (7, 10.0)] {
+            pair_pass_equals_the_naive_definition(n, side);
+        }
+    }
+
+    fn pair_pass_equals_the_naive_definition(n: usize, side: f64) {
+        let state = swarmrt_scenario::init::random(n, 11, side, 1.0);
         let agents: Vec<AgentFrame> = state
             .iter()
             .enumerate()
             .map(|(i, k)| agent(i as u32, k.p, k.v))
             .collect();
-        let radius: Vec<f64> = (0..60).map(|i| 3.0 + (i % 5) as f64).collect();
+        let radius: Vec<f64> = (0..n).map(|i| 3.0 + (i % 5) as f64).collect();
         let m = step_metrics(&agents, &radius);
         assert_eq!(m.gamma.to_bits(), naive_gamma(&agents, &radius).to_bits());
         // The distances, as a double loop over unordered pairs has them.
@@ -314,7 +322,9 @@ mod tests {
         }
         assert_eq!(m.dmin.to_bits(), lo.to_bits());
         assert_eq!(m.dmax.to_bits(), hi.to_bits());
-        assert_eq!(m.dmean.to_bits(), (sum / (60.0 * 59.0 / 2.0)).to_bits());
+        let pairs = (n * (n - 1) / 2) as f64;
+        assert_eq!(m.dmean.to_bits(), (sum / pairs).to_bits(), "n = {n}");
+        assert!(m.gamma.is_finite(), "n = {n}: some agent has a neighbour");
     }
 
     #[test]
