@@ -7,8 +7,8 @@
 #
 # runtime (the default): `swarmrt run perturbed-fda`; baseline: the bare iceoryx2 pattern
 # of `swarmrt-bench scale` (same processes, same wake-ups, no model and no recording).
-# fast (the default) steps as fast as the agents answer; realtime steps every 20 ms, so
-# each agent sleeps between its steps and wakes to cold caches. Defaults: 100 agents,
+# fast (the default) steps as fast as the agents answer; realtime steps every 20 ms, as
+# a real run does, so each agent sleeps between its steps. Defaults: 100 agents,
 # 3 s. Needs perf, and root for `perf record -a`; run it from the repository after
 # `cargo build --release --workspace`.
 #

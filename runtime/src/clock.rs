@@ -273,7 +273,8 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         for action in core.take_actions() {
             carry_out(action, &recorder, &mut gamma, &core, &ports);
         }
-        recorder.flush();
+        // What these held goes with the next pass's flush, before any wait, or with
+        // the recorder's finish.
         if done {
             break;
         }
