@@ -5,7 +5,7 @@ use glam::DVec3;
 
 use crate::controller::{Controller, Observed, Perception};
 use crate::delay::{DelayQueues, StepView};
-use crate::noise::{NoiseSchedule, SeedStream};
+use crate::noise::{NoiseSchedule, NoiseStream};
 use crate::observations::{observe, Others, SharedPerception};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
@@ -40,7 +40,7 @@ impl StepContext<'_> {
 pub struct Agent {
     pub id: u32,
     pub params: AgentParams,
-    rng: SeedStream,
+    rng: NoiseStream,
 }
 
 thread_local! {
@@ -48,15 +48,17 @@ thread_local! {
     /// not per agent: at n = 1000 a buffer per agent was 100 MB written per step, which
     /// no cache holds; one per thread stays in L2.
     static OTHERS: std::cell::RefCell<Vec<Observed>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// The step's block of standard normals, 9 per other roster agent, for the same reason.
+    static NORMALS: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 impl Agent {
     pub fn new(id: u32, params: AgentParams, seed: u64) -> Self {
-        Self::with_rng(id, params, SeedStream::for_agent(seed, id))
+        Self::with_rng(id, params, NoiseStream::for_agent(seed, id))
     }
 
-    /// An agent with its noise generator given (see [`SeedStream::for_agents`]).
-    pub fn with_rng(id: u32, params: AgentParams, rng: SeedStream) -> Self {
+    /// An agent with its noise generator given (see [`NoiseStream::for_agents`]).
+    pub fn with_rng(id: u32, params: AgentParams, rng: NoiseStream) -> Self {
         Agent { id, params, rng }
     }
 
@@ -164,23 +166,32 @@ impl Agent {
             ctx.roster.windows(2).all(|w| w[0] < w[1]),
             "roster must be ascending"
         );
-        for &j in ctx.roster {
-            if j == self.id {
-                continue;
+        let Some((sp, sv, su)) = sigmas else {
+            for &j in ctx.roster.iter().filter(|&&j| j != self.id) {
+                if let Some(sample) = at_seen.get(j) {
+                    others.push(observe(j, &sample, &at_now, with_true, None));
+                }
             }
-            // Draw first, whatever the sample: the generator stays in step with every
-            // other engine even when a sample is missing.
-            let noise = sigmas.map(|(sp, sv, su)| {
-                (
-                    self.rng.gaussian3(sp),
-                    self.rng.gaussian3(sv),
-                    self.rng.gaussian3(su),
-                )
-            });
-            if let Some(sample) = at_seen.get(j) {
-                others.push(observe(j, &sample, &at_now, with_true, noise));
+            return;
+        };
+        // One block for every other roster agent, whatever its sample: the generator
+        // stays in step with every other engine even when a sample is missing.
+        let m = ctx.roster.len() - usize::from(ctx.roster.binary_search(&self.id).is_ok());
+        NORMALS.with_borrow_mut(|block| {
+            block.resize(9 * m, 0.0);
+            self.rng.fill(block);
+            let others_of_roster = ctx.roster.iter().filter(|&&j| j != self.id);
+            for (&j, z) in others_of_roster.zip(block.chunks_exact(9)) {
+                if let Some(sample) = at_seen.get(j) {
+                    let noise = (
+                        sp * DVec3::new(z[0], z[1], z[2]),
+                        sv * DVec3::new(z[3], z[4], z[5]),
+                        su * DVec3::new(z[6], z[7], z[8]),
+                    );
+                    others.push(observe(j, &sample, &at_now, with_true, Some(noise)));
+                }
             }
-        }
+        });
     }
 }
 
@@ -308,14 +319,11 @@ mod tests {
         }
         let mut agent = Agent::new(0, params, 42);
         let got = agent.control(&mut All, &ctx, own, &queues);
-        let (sp, sv, su) = noise.sigmas(0.0);
-        // The second other's u-noise is the 6th triple: p1 v1 u1 p2 v2 u2.
-        let mut rng = SeedStream::for_agent(42, 0);
-        let triples: Vec<DVec3> = [sp, sv, su, sp, sv, su]
-            .iter()
-            .map(|&s| rng.gaussian3(s))
-            .collect();
-        assert_eq!(got, triples[5]);
+        let (_, _, su) = noise.sigmas(0.0);
+        // The second other's u-noise is the 6th triple of the block: p1 v1 u1 p2 v2 u2.
+        let mut block = [0.0; 18];
+        NoiseStream::for_agent(42, 0).fill(&mut block);
+        assert_eq!(got, su * DVec3::new(block[15], block[16], block[17]));
     }
 
     /// Keeps what it perceived.

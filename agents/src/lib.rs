@@ -3,7 +3,8 @@
 //! An agent step is *perceive → control → integrate*:
 //! - [`delay`] keeps the timestamped samples an agent received and answers
 //!   "what was the newest sample of agent j at or before step s";
-//! - [`noise`] corrupts what is perceived, from a per-agent generator, in a fixed draw order;
+//! - [`noise`] corrupts what is perceived, from a per-agent generator, in a fixed draw
+//!   order, and holds the run's other random streams;
 //! - [`observations`] holds what is perceived of the others ([`Others`], over records
 //!   or columns), and the perception the engine shares among noise-free perceivers;
 //! - [`controller`] turns a [`controller::Perception`] into an acceleration
@@ -30,7 +31,7 @@ pub use controller::{
 };
 pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SnapshotRow, StepView, SwarmQueues};
 pub use glam::DVec3;
-pub use noise::{NoiseSchedule, SeedStream, Sine};
+pub use noise::{NoiseSchedule, NoiseStream, SeedStream, Sine};
 pub use observations::{distances, within, Observations, Others, SharedPerception, Vec3Column};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};
 pub use sample::Sample;

@@ -1,15 +1,20 @@
-//! The sensor noise of one perceiver over 500 perceived agents, per pair: the current
-//! stream (one Xoshiro256++ per agent, 9 normals for every other agent, in roster
-//! order), against a candidate counter-based stream keyed by (seed, perceiver,
-//! perceived, step), which could leave out the velocity and acceleration noise of the
-//! pairs the law never reads (the non-neighbours). The candidate is not the model's
-//! noise: this measures what it would buy (bench/results/noise-keyed.md).
+//! The sensor noise of one perceiver per perceived agent (pair), over 500 and over 9
+//! perceived agents (N = 501 and the paper's n = 10):
+//! - the model's stream, [`NoiseStream`]: a block of 9 normals per pair from four
+//!   Xoshiro256++ lanes side by side (bench/results/noise-lanes.md);
+//! - the stream before it: one Xoshiro256++ per agent and `rand_distr`'s ziggurat, one
+//!   normal after the other;
+//! - a counter-based stream keyed by (seed, perceiver, perceived, step), which could
+//!   leave out the velocity and acceleration noise of the pairs the law never reads
+//!   (the non-neighbours); not the model's noise: this measures what it would buy
+//!   (bench/results/noise-keyed.md).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::DVec3;
 use rand_distr::{Distribution, StandardNormal};
+use rand_xoshiro::Xoshiro256PlusPlus;
 use std::hint::black_box;
-use swarmrt_agents::noise::SeedStream;
+use swarmrt_agents::noise::{NoiseStream, SeedStream};
 
 const PAIRS: usize = 500;
 const GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
@@ -42,7 +47,7 @@ impl rand::RngCore for Keyed {
 }
 
 #[inline(always)]
-fn normal3(rng: &mut Keyed, sigma: f64) -> DVec3 {
+fn normal3<R: rand::RngCore>(rng: &mut R, sigma: f64) -> DVec3 {
     let x: f64 = StandardNormal.sample(rng);
     let y: f64 = StandardNormal.sample(rng);
     let z: f64 = StandardNormal.sample(rng);
@@ -51,17 +56,44 @@ fn normal3(rng: &mut Keyed, sigma: f64) -> DVec3 {
 
 fn noise(c: &mut Criterion) {
     let mut group = c.benchmark_group("noise_per_pair");
+    for pairs in [PAIRS, 9] {
+        group.throughput(Throughput::Elements(pairs as u64));
+        let mut stream = NoiseStream::for_agent(7, 3);
+        let mut block = vec![0.0; 9 * pairs];
+        group.bench_with_input(
+            BenchmarkId::new("lanes (the model)", pairs),
+            &pairs,
+            |b, _| {
+                b.iter(|| {
+                    stream.fill(&mut block);
+                    let mut acc = DVec3::ZERO;
+                    for z in block.chunks_exact(9) {
+                        acc += 0.5 * DVec3::new(z[0], z[1], z[2])
+                            + 0.2 * DVec3::new(z[3], z[4], z[5])
+                            + 0.1 * DVec3::new(z[6], z[7], z[8]);
+                    }
+                    black_box(acc)
+                })
+            },
+        );
+        let mut before: Xoshiro256PlusPlus = SeedStream::for_agent(7, 3).into_rng();
+        group.bench_with_input(
+            BenchmarkId::new("one xoshiro, rand_distr ziggurat (before)", pairs),
+            &pairs,
+            |b, &pairs| {
+                b.iter(|| {
+                    let mut acc = DVec3::ZERO;
+                    for _ in 0..pairs {
+                        acc += normal3(&mut before, 0.5)
+                            + normal3(&mut before, 0.2)
+                            + normal3(&mut before, 0.1);
+                    }
+                    black_box(acc)
+                })
+            },
+        );
+    }
     group.throughput(Throughput::Elements(PAIRS as u64));
-    let mut stream = SeedStream::for_agent(7, 3);
-    group.bench_function("xoshiro, 9 normals for every pair", |b| {
-        b.iter(|| {
-            let mut acc = DVec3::ZERO;
-            for _ in 0..PAIRS {
-                acc += stream.gaussian3(0.5) + stream.gaussian3(0.2) + stream.gaussian3(0.1);
-            }
-            black_box(acc)
-        })
-    });
     // Every `every`-th pair a neighbour: 1 (all), 16 (about 6 %, perturbed-fda at
     // N = 1000 after 5 s), 100 (about 1 %, after 12.5 s).
     for every in [1usize, 16, 100] {

@@ -12,7 +12,7 @@ use std::path::Path;
 use swarmrt_agents::agent::integrate;
 use swarmrt_agents::{
     Agent, AgentParams, Controller, ControllerFactory, DVec3, DelayQueues, Flocking, Kinematics,
-    Sample, SeedStream, SharedPerception, SnapshotQueue, StepContext,
+    NoiseStream, Sample, SharedPerception, SnapshotQueue, StepContext,
 };
 
 use swarmrt_protocol::kills::KillSchedule;
@@ -68,7 +68,7 @@ impl Engine {
         let params: Vec<AgentParams> = scenario.agent_params();
         let agents = params
             .iter()
-            .zip(SeedStream::for_agents(scenario.seed, n))
+            .zip(NoiseStream::for_agents(scenario.seed, n))
             .enumerate()
             .map(|(i, (p, rng))| Agent::with_rng(i as u32, *p, rng))
             .collect();

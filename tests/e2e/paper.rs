@@ -127,10 +127,13 @@ fn paper_table_agrees_with_per_run_summaries() {
         vec![
             ("default", "reproduced"),
             ("default", "reproduced"),
-            ("default", "not reproduced"),
+            // Over 3 seeds the noisy claims read "partly" under the default and the
+            // `both` reading (over 100, docs/results/paper.md: not reproduced and
+            // reproduced).
+            ("default", "partly"),
             ("neighbors=true", "partly"),
             ("own_state=delayed", "not reproduced"),
-            ("both", "reproduced"),
+            ("both", "partly"),
         ]
     );
     // The S-ratio verdict follows its rule (a median in 1.3..=1.5 reproduces the paper's

@@ -398,11 +398,11 @@ fn builtin_trajectories_are_pinned() {
         ),
         (
             "perturbed-reactive",
-            "eb38a373481e7220d9d178061f9e68ec374030105a297ca3be7ef2fe37e82efd",
+            "180a58806a67a9a24e83847680e779d7357951a9d606b34803d96b1241d22001",
         ),
         (
             "perturbed-fda",
-            "876a609263c40ea22f2b33a17594c09c1251cd10f143c7b40248b65018bbe894",
+            "c017d3d4a3908d653fd3e1ae0510c8243498fce209b266c55e74b3e1a156af38",
         ),
     ] {
         let dir = out(&tmp, name);

@@ -1,0 +1,262 @@
+//! Four Xoshiro256++ generators stepped side by side, making the ziggurat's fast test
+//! for a block of normals: what lets the noise run in vector registers.
+//!
+//! The portable path and the AVX2 path give the same bits (integer operations, and IEEE
+//! multiplication and comparison, are exact in both), so the build target and the
+//! machine never change a run. The AVX2 path is chosen at run time.
+
+use super::ziggurat::{first_try, PAIRS};
+
+/// One Xoshiro256++ generator (Blackman and Vigna), state words s0..s3.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(super) struct Xoshiro([u64; 4]);
+
+impl Xoshiro {
+    /// The generator with state `s`; four zero words, which Xoshiro cannot leave, are
+    /// replaced by [1, 0, 0, 0].
+    pub(super) fn new(s: [u64; 4]) -> Self {
+        Xoshiro(if s == [0; 4] { [1, 0, 0, 0] } else { s })
+    }
+
+    #[inline(always)]
+    pub(super) fn next_u64(&mut self) -> u64 {
+        let s = &mut self.0;
+        let out = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
+        let t = s[1] << 17;
+        s[2] ^= s[0];
+        s[3] ^= s[1];
+        s[1] ^= s[2];
+        s[0] ^= s[3];
+        s[2] ^= t;
+        s[3] = s[3].rotate_left(45);
+        out
+    }
+}
+
+/// Four generators; `s[w][l]` is state word w of lane l (the layout of the vector path).
+#[derive(Clone, Debug)]
+pub(super) struct Lanes {
+    s: [[u64; 4]; 4],
+}
+
+impl Lanes {
+    pub(super) fn new(lanes: [Xoshiro; 4]) -> Self {
+        let mut s = [[0; 4]; 4];
+        for (l, g) in lanes.iter().enumerate() {
+            for (word, &v) in s.iter_mut().zip(&g.0) {
+                word[l] = v;
+            }
+        }
+        Lanes { s }
+    }
+
+    /// Makes the fast test for every slot of `out`: slot 4r + l from lane l's r-th word
+    /// of this call. An accepted slot holds its normal; a rejected one holds its word
+    /// (as the bits of an f64), and its index is pushed to `rejected`, in slot order.
+    /// Every lane makes ⌈len/4⌉ words; those of slots past the end are thrown away.
+    pub(super) fn first_tries(&mut self, out: &mut [f64], rejected: &mut Vec<u32>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            unsafe { avx2::first_tries(&mut self.s, out, rejected) };
+            return;
+        }
+        portable_first_tries(&mut self.s, out, rejected);
+    }
+}
+
+fn portable_first_tries(s: &mut [[u64; 4]; 4], out: &mut [f64], rejected: &mut Vec<u32>) {
+    for (r, chunk) in out.chunks_mut(4).enumerate() {
+        let mut words = [0u64; 4];
+        for (l, word) in words.iter_mut().enumerate() {
+            let mut g = Xoshiro([s[0][l], s[1][l], s[2][l], s[3][l]]);
+            *word = g.next_u64();
+            for (w, v) in g.0.into_iter().enumerate() {
+                s[w][l] = v;
+            }
+        }
+        for (l, slot) in chunk.iter_mut().enumerate() {
+            let (x, ok) = first_try(words[l]);
+            *slot = if ok { x } else { f64::from_bits(words[l]) };
+            if !ok {
+                rejected.push((4 * r + l) as u32);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::*;
+    use std::arch::x86_64::*;
+
+    /// [`portable_first_tries`] in 256-bit registers, one lane a 64-bit element.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn first_tries(
+        st: &mut [[u64; 4]; 4],
+        out: &mut [f64],
+        rejected: &mut Vec<u32>,
+    ) {
+        let n = out.len();
+        let whole = n / 4;
+        let load = |w: &[u64; 4]| _mm256_loadu_si256(w.as_ptr().cast());
+        let (mut s0, mut s1, mut s2, mut s3) =
+            (load(&st[0]), load(&st[1]), load(&st[2]), load(&st[3]));
+        let mut next = || {
+            // Xoshiro256++, four at a time (AVX2 has no 64-bit rotate: two shifts).
+            let sum = _mm256_add_epi64(s0, s3);
+            let rot = _mm256_or_si256(_mm256_slli_epi64::<23>(sum), _mm256_srli_epi64::<41>(sum));
+            let words = _mm256_add_epi64(rot, s0);
+            let t = _mm256_slli_epi64::<17>(s1);
+            s2 = _mm256_xor_si256(s2, s0);
+            s3 = _mm256_xor_si256(s3, s1);
+            s1 = _mm256_xor_si256(s1, s2);
+            s0 = _mm256_xor_si256(s0, s3);
+            s2 = _mm256_xor_si256(s2, t);
+            s3 = _mm256_or_si256(_mm256_slli_epi64::<45>(s3), _mm256_srli_epi64::<19>(s3));
+            words
+        };
+        let exponent = _mm256_set1_epi64x(0x4000_0000_0000_0000);
+        let three = _mm256_set1_pd(3.0);
+        let abs = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
+        let pairs = PAIRS.0.as_ptr().cast::<u8>();
+        let base = out.as_mut_ptr();
+        // Groups of 16 rounds (512 bytes, in L1): the lanes' words first, then the
+        // fast test. The words have a short dependency chain from round to round; the
+        // tests are independent of each other and so overlap in the CPU. Rejections are
+        // gathered as bits in a register, with no branch per round: one taken about
+        // once in 25 rounds mispredicts, and that flushed the overlap.
+        let mut first = 0;
+        while first < whole {
+            let end = (first + 16).min(whole);
+            for r in first..end {
+                _mm256_storeu_si256(base.add(4 * r).cast(), next());
+            }
+            // Bit 4(r - first) + l set: slot 4r + l failed the test.
+            let mut failed = 0u64;
+            for r in first..end {
+                let at_r = base.add(4 * r);
+                let words = _mm256_loadu_si256(at_r.cast());
+                // The layer's [x_i, x_{i+1}], one 16-byte load per lane: on the CPUs
+                // measured this beats two gathers. The layer is the low byte of the
+                // word, read back from memory: moving it out of the vector register
+                // took longer.
+                let layer = |l: usize| *at_r.cast::<u8>().add(8 * l) as usize;
+                let at = |l: usize| _mm_load_pd(pairs.add(16 * layer(l)).cast::<f64>());
+                let p02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(at(0)), at(2));
+                let p13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(at(1)), at(3));
+                let (x_i, x_next) = (_mm256_unpacklo_pd(p02, p13), _mm256_unpackhi_pd(p02, p13));
+                // signed_uniform, then the fast test, as in first_try.
+                let fraction = _mm256_or_si256(_mm256_srli_epi64::<12>(words), exponent);
+                let u = _mm256_sub_pd(_mm256_castsi256_pd(fraction), three);
+                let x = _mm256_mul_pd(u, x_i);
+                let ok = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_and_pd(x, abs), x_next);
+                _mm256_storeu_pd(at_r, _mm256_blendv_pd(_mm256_castsi256_pd(words), x, ok));
+                let bad = (!_mm256_movemask_pd(ok) & 0b1111) as u64;
+                failed |= bad << (4 * (r - first));
+            }
+            while failed != 0 {
+                rejected.push((4 * first) as u32 + failed.trailing_zeros());
+                failed &= failed - 1;
+            }
+            first = end;
+        }
+        // The last, partial round: its words past the end are thrown away.
+        let mut last = [0u64; 4];
+        if whole * 4 < n {
+            _mm256_storeu_si256(last.as_mut_ptr().cast(), next());
+        }
+        let store = |w: &mut [u64; 4], v| _mm256_storeu_si256(w.as_mut_ptr().cast(), v);
+        store(&mut st[0], s0);
+        store(&mut st[1], s1);
+        store(&mut st[2], s2);
+        store(&mut st[3], s3);
+        for (l, &w) in last.iter().enumerate().take(n - 4 * whole) {
+            let (x, ok) = first_try(w);
+            out[4 * whole + l] = if ok { x } else { f64::from_bits(w) };
+            if !ok {
+                rejected.push((4 * whole + l) as u32);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lanes() -> Lanes {
+        Lanes::new([
+            Xoshiro::new([1, 2, 3, 4]),
+            Xoshiro::new([5, 6, 7, 8]),
+            Xoshiro::new([9, 10, 11, 12]),
+            Xoshiro::new([13, 14, 15, 16]),
+        ])
+    }
+
+    #[test]
+    fn xoshiro_matches_rand_xoshiro() {
+        use rand::{RngCore, SeedableRng};
+        let mut seed = [0u8; 32];
+        for (w, chunk) in [1u64, 2, 3, 4].iter().zip(seed.chunks_mut(8)) {
+            chunk.copy_from_slice(&w.to_le_bytes());
+        }
+        let mut theirs = rand_xoshiro::Xoshiro256PlusPlus::from_seed(seed);
+        let mut ours = Xoshiro::new([1, 2, 3, 4]);
+        for _ in 0..100 {
+            assert_eq!(ours.next_u64(), theirs.next_u64());
+        }
+    }
+
+    #[test]
+    fn slot_4r_plus_l_is_lane_l_word_r() {
+        let mut block = vec![0.0; 10];
+        let mut rejected = Vec::new();
+        lanes().first_tries(&mut block, &mut rejected);
+        let mut gens = [
+            Xoshiro::new([1, 2, 3, 4]),
+            Xoshiro::new([5, 6, 7, 8]),
+            Xoshiro::new([9, 10, 11, 12]),
+            Xoshiro::new([13, 14, 15, 16]),
+        ];
+        for r in 0..3 {
+            for (l, g) in gens.iter_mut().enumerate() {
+                let w = g.next_u64();
+                let Some(&slot) = block.get(4 * r + l) else {
+                    continue;
+                };
+                let (x, ok) = first_try(w);
+                assert_eq!(
+                    slot.to_bits(),
+                    if ok { x.to_bits() } else { w },
+                    "slot {}",
+                    4 * r + l
+                );
+                assert_eq!(rejected.contains(&((4 * r + l) as u32)), !ok);
+            }
+        }
+    }
+
+    #[test]
+    fn every_path_gives_the_same_bits() {
+        // Lengths that end mid-round, blocks long enough to hold rejections, and the
+        // state carried from one call to the next.
+        let (mut a, mut b) = (lanes(), lanes());
+        for len in [0usize, 1, 3, 4, 5, 81, 1000, 8991] {
+            let (mut xa, mut xb) = (vec![0.0; len], vec![0.0; len]);
+            let (mut ra, mut rb) = (Vec::new(), Vec::new());
+            a.first_tries(&mut xa, &mut ra);
+            portable_first_tries(&mut b.s, &mut xb, &mut rb);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&xa), bits(&xb), "len {len}");
+            assert_eq!(ra, rb, "len {len}");
+            assert_eq!(a.s, b.s, "state after len {len}");
+            if len == 8991 {
+                assert!(!ra.is_empty(), "about 1 % of slots fail the fast test");
+            }
+        }
+    }
+}
