@@ -126,9 +126,9 @@ mod avx2 {
         let base = out.as_mut_ptr();
         // Groups of 16 rounds (512 bytes, in L1): the lanes' words first, then the
         // fast test. The words have a short dependency chain from round to round; the
-        // tests are independent of each other and so overlap in the CPU. Rejections are
-        // gathered as bits in a register, with no branch per round: one taken about
-        // once in 25 rounds mispredicts, and that flushed the overlap.
+        // tests are independent of each other and so can overlap in the CPU. Rejections
+        // are gathered as bits in a register, with no branch per round (one taken about
+        // once in 25 rounds would mispredict).
         let mut first = 0;
         while first < whole {
             let end = (first + 16).min(whole);
@@ -140,10 +140,10 @@ mod avx2 {
             for r in first..end {
                 let at_r = base.add(4 * r);
                 let words = _mm256_loadu_si256(at_r.cast());
-                // The layer's [x_i, x_{i+1}], one 16-byte load per lane: on the CPUs
-                // measured this beats two gathers. The layer is the low byte of the
-                // word, read back from memory: moving it out of the vector register
-                // took longer.
+                // The layer's [x_i, x_{i+1}], one 16-byte load per lane, where AVX2
+                // would need two gathers (slower on the CPU measured). The layer is the
+                // word's low byte, read back from memory, which moves nothing out of
+                // the vector register.
                 let layer = |l: usize| *at_r.cast::<u8>().add(8 * l) as usize;
                 let at = |l: usize| _mm_load_pd(pairs.add(16 * layer(l)).cast::<f64>());
                 let p02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(at(0)), at(2));
