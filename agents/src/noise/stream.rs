@@ -120,6 +120,22 @@ mod tests {
     }
 
     #[test]
+    fn fills_of_whole_rounds_make_one_block() {
+        // As perception draws a block: 576 normals at a time, then the rest.
+        let (mut a, mut b) = (NoiseStream::for_agent(6, 5), NoiseStream::for_agent(6, 5));
+        let len = 3 * 576 + 101;
+        let mut whole = vec![0.0; len];
+        a.fill(&mut whole);
+        assert!(!a.rejected.is_empty(), "the block must hold rejections");
+        let mut parts = vec![0.0; len];
+        for part in parts.chunks_mut(576) {
+            b.fill(part);
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&whole), bits(&parts));
+    }
+
+    #[test]
     fn blocks_continue_the_stream() {
         // Blocks of 8 are whole rounds, so two fills of 8 are one fill of 16.
         let (mut a, mut b) = (NoiseStream::for_agent(4, 1), NoiseStream::for_agent(4, 1));
