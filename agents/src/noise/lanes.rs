@@ -128,7 +128,7 @@ mod avx2 {
         // fast test. The words have a short dependency chain from round to round; the
         // tests are independent of each other and so can overlap in the CPU. Rejections
         // are gathered as bits in a register, with no branch per round (one taken about
-        // once in 25 rounds would mispredict).
+        // once in 17 rounds would mispredict).
         let mut first = 0;
         while first < whole {
             let end = (first + 16).min(whole);
@@ -255,7 +255,7 @@ mod tests {
             assert_eq!(ra, rb, "len {len}");
             assert_eq!(a.s, b.s, "state after len {len}");
             if len == 8991 {
-                assert!(!ra.is_empty(), "about 1 % of slots fail the fast test");
+                assert!(!ra.is_empty(), "1.5 % of slots fail the fast test");
             }
         }
     }

@@ -7,7 +7,7 @@ use rand::RngCore;
 
 /// Agent i's noise generator: four Xoshiro256++ lanes that make the ziggurat's fast
 /// test for a whole block side by side, and a fifth generator, the tail, that finishes
-/// the few slots (about 1 %) the fast test rejects, in slot order.
+/// the few slots (1.5 %) the fast test rejects, in slot order.
 ///
 /// Its five states are the first 20 words of [`SeedStream::for_agent`]`(seed, i)`:
 /// words 4l..4l+3 are lane l's s0..s3, words 16..19 the tail's (docs/model.md, "Random
@@ -121,7 +121,7 @@ mod tests {
 
     #[test]
     fn fills_of_whole_rounds_make_one_block() {
-        // As perception draws a block: 576 normals at a time, then the rest.
+        // Fills of 576 normals (whole rounds), then the rest.
         let (mut a, mut b) = (NoiseStream::for_agent(6, 5), NoiseStream::for_agent(6, 5));
         let len = 3 * 576 + 101;
         let mut whole = vec![0.0; len];

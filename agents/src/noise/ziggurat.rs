@@ -2,7 +2,7 @@
 //!
 //! A draw starts from one 64-bit word w: its low 8 bits pick layer i, its high 52 bits
 //! a uniform u in [-1, 1), and x = u·x_i is the result when |x| < x_{i+1} (the fast
-//! test, about 99 % of words). The rest is finished from the tail generator: the wedge
+//! test, 98.5 % of words). The rest is finished from the tail generator: the wedge
 //! test, or the tail beyond R for layer 0, or a new word. [`first_try`] is the fast
 //! test alone, so the lanes can make it for a whole block before any tail draw.
 
@@ -205,12 +205,12 @@ fn open_uniform(tail: &mut Xoshiro) -> f64 {
 /// The normal drawn from word w, further words and uniforms coming from `tail`.
 pub(super) fn draw(mut w: u64, tail: &mut Xoshiro) -> f64 {
     loop {
-        let i = (w & 0xff) as usize;
-        let u = signed_uniform(w);
-        let x = u * X[i];
-        if x.abs() < X[i + 1] {
+        let (x, accepted) = first_try(w);
+        if accepted {
             return x;
         }
+        let i = (w & 0xff) as usize;
+        let u = signed_uniform(w);
         if i == 0 {
             // Beyond R (Marsaglia's tail method).
             let (mut t, mut y) = (1.0f64, 0.0f64);
@@ -274,6 +274,18 @@ mod tests {
         assert!(!first_try(edge).1);
         assert!(!first_try(7).1, "u = -1 is the other edge");
         assert_eq!(first_try((1 << 63) | 7), (0.0, true), "u = 0");
+    }
+
+    #[test]
+    fn the_fast_test_accepts_985_words_in_1000() {
+        // In theory the mean of x_{i+1} / x_i over the 256 layers: 0.98508.
+        let theory = (0..256).map(|i| X[i + 1] / X[i]).sum::<f64>() / 256.0;
+        assert!((theory - 0.98508).abs() < 1e-5, "{theory}");
+        let mut g = Xoshiro::new([3, 1, 4, 1]);
+        let n = 1 << 20;
+        let accepted = (0..n).filter(|_| first_try(g.next_u64()).1).count() as f64 / n as f64;
+        // Binomial standard error at 2^20 words: 0.00012.
+        assert!((accepted - theory).abs() < 0.0006, "{accepted}");
     }
 
     #[test]
