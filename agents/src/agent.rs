@@ -6,7 +6,7 @@ use glam::DVec3;
 use crate::controller::{Controller, Observed, Perception};
 use crate::delay::{DelayQueues, StepView};
 use crate::noise::{NoiseSchedule, NoiseStream};
-use crate::observations::{observe, Others, SharedPerception};
+use crate::observations::{Others, SharedPerception};
 use crate::params::{AgentParams, Neighbors, OwnState, Reading};
 use crate::sat::sat;
 
@@ -158,41 +158,88 @@ impl Agent {
         queues: &impl DelayQueues,
         others: &mut Vec<Observed>,
     ) {
-        others.clear();
-        let with_true = ctx.reading.neighbors == Neighbors::True;
-        let at_seen = queues.at_step(seen);
-        let at_now = queues.at_step(ctx.step);
         debug_assert!(
             ctx.roster.windows(2).all(|w| w[0] < w[1]),
             "roster must be ascending"
         );
+        let m = ctx.roster.len() - usize::from(ctx.roster.binary_search(&self.id).is_ok());
         let Some((sp, sv, su)) = sigmas else {
-            for &j in ctx.roster.iter().filter(|&&j| j != self.id) {
-                if let Some(sample) = at_seen.get(j) {
-                    others.push(observe(j, &sample, &at_now, with_true, None));
-                }
-            }
+            write_records(ctx, self.id, seen, queues, m, others, |_, o| o);
             return;
         };
         // One block for every other roster agent, whatever its sample: the generator
         // stays in step with every other engine even when a sample is missing.
-        let m = ctx.roster.len() - usize::from(ctx.roster.binary_search(&self.id).is_ok());
         NORMALS.with_borrow_mut(|block| {
             block.resize(9 * m, 0.0);
             self.rng.fill(block);
-            let others_of_roster = ctx.roster.iter().filter(|&&j| j != self.id);
-            for (&j, z) in others_of_roster.zip(block.chunks_exact(9)) {
-                if let Some(sample) = at_seen.get(j) {
-                    let noise = (
-                        sp * DVec3::new(z[0], z[1], z[2]),
-                        sv * DVec3::new(z[3], z[4], z[5]),
-                        su * DVec3::new(z[6], z[7], z[8]),
-                    );
-                    others.push(observe(j, &sample, &at_now, with_true, Some(noise)));
+            write_records(ctx, self.id, seen, queues, m, others, |k, o| {
+                let z = &block[9 * k..9 * k + 9];
+                Observed {
+                    p: o.p + sp * DVec3::new(z[0], z[1], z[2]),
+                    v: o.v + sv * DVec3::new(z[3], z[4], z[5]),
+                    u: o.u + su * DVec3::new(z[6], z[7], z[8]),
+                    ..o
                 }
-            }
+            });
         });
     }
+}
+
+/// What a perception buffer is grown with before it is written.
+const BLANK: Observed = Observed {
+    id: 0,
+    p: DVec3::ZERO,
+    v: DVec3::ZERO,
+    u: DVec3::ZERO,
+    p_true: DVec3::ZERO,
+};
+
+/// Sets `others` to the records of the other roster agents (there are `m`) that have a
+/// sample of step `seen`, each passed through `finish(k, record)` with k its place
+/// among those `m`.
+///
+/// The records are written by index into a buffer already as long as the roster, not
+/// pushed: a push may grow the buffer, so each record went through the stack first.
+#[inline(always)]
+fn write_records(
+    ctx: &StepContext<'_>,
+    own_id: u32,
+    seen: u64,
+    queues: &impl DelayQueues,
+    m: usize,
+    others: &mut Vec<Observed>,
+    mut finish: impl FnMut(usize, Observed) -> Observed,
+) {
+    let with_true = ctx.reading.neighbors == Neighbors::True;
+    let at_seen = queues.at_step(seen);
+    let at_now = queues.at_step(ctx.step);
+    if others.len() < m {
+        others.resize(m, BLANK);
+    }
+    let out = &mut others[..m];
+    let mut n = 0;
+    let others_of_roster = ctx.roster.iter().filter(|&&j| j != own_id);
+    for (k, &j) in others_of_roster.enumerate() {
+        // The true position first: a lookup may call out of line, and no sample field
+        // should be live across a call (every vector register would go to the stack).
+        let now_p = if with_true {
+            at_now.get(j).map(|now| now.p)
+        } else {
+            None
+        };
+        if let Some(s) = at_seen.get(j) {
+            let record = Observed {
+                id: j,
+                p: s.p,
+                v: s.v,
+                u: s.u,
+                p_true: now_p.unwrap_or(s.p),
+            };
+            out[n] = finish(k, record);
+            n += 1;
+        }
+    }
+    others.truncate(n);
 }
 
 /// Semi-implicit Euler: v[k+1] = sat(v[k] + dt·u[k], v_max), p[k+1] = p[k] + dt·v[k+1].
@@ -324,6 +371,45 @@ mod tests {
         let mut block = [0.0; 18];
         NoiseStream::for_agent(42, 0).fill(&mut block);
         assert_eq!(got, su * DVec3::new(block[15], block[16], block[17]));
+    }
+
+    #[test]
+    fn a_missing_sample_keeps_its_place_in_the_block() {
+        // Agent 1 has no sample: agent 0 perceives only 2, with the block's second
+        // 9 normals, as if 1 had been perceived too.
+        let noise = NoiseSchedule::PAPER;
+        let mut queues = SwarmQueues::new(3, 0);
+        for j in [0, 2] {
+            queues.push(j, sample(0, DVec3::splat(j as f64)));
+        }
+        let roster = [0, 1, 2];
+        let ctx = StepContext {
+            step: 0,
+            dt: 0.02,
+            reading: Reading::default(),
+            noise: Some(&noise),
+            roster: &roster,
+        };
+        let own = Kinematics {
+            p: DVec3::ZERO,
+            v: DVec3::ZERO,
+        };
+        let mut seen = Seen(Vec::new());
+        Agent::new(0, AgentParams::PAPER_FDA, 42).control(&mut seen, &ctx, own, &queues);
+        let mut block = [0.0; 18];
+        NoiseStream::for_agent(42, 0).fill(&mut block);
+        let (sp, sv, su) = noise.sigmas(0.0);
+        let z = |i: usize| DVec3::new(block[i], block[i + 1], block[i + 2]);
+        assert_eq!(
+            seen.0,
+            [Observed {
+                id: 2,
+                p: DVec3::splat(2.0) + sp * z(9),
+                v: sv * z(12),
+                u: su * z(15),
+                p_true: DVec3::splat(2.0),
+            }]
+        );
     }
 
     /// Keeps what it perceived.

@@ -317,21 +317,26 @@ impl<R: SnapshotRow> StepView for SnapshotAt<'_, R> {
                 return Some(e);
             }
         }
-        self.search(j)
+        // The search gives the snapshot, not the sample: a sample returned from a call
+        // comes back through memory, and the pair loop's sample would then go through
+        // the stack on the usual path too.
+        let slot = self.search(j)?;
+        q.ticks[slot].1.entry(j)
     }
 }
 
 impl<R: SnapshotRow> SnapshotAt<'_, R> {
-    /// The newest sample of agent `j` at or before the view's step, snapshot by snapshot
-    /// (a late sample of j comes in a later snapshot, still stamped ≤ the step).
+    /// Index in the queue of the snapshot holding the newest sample of agent `j` at or
+    /// before the view's step, snapshot by snapshot (a late sample of j comes in a later
+    /// snapshot, still stamped ≤ the step).
     #[inline(never)]
-    fn search(&self, j: usize) -> Option<Sample> {
+    fn search(&self, j: usize) -> Option<usize> {
         let (q, step) = (self.queue, self.step);
         if j >= q.agents {
             return None;
         }
         let mut best = None;
-        for (_, row) in q.ticks.range(self.start..) {
+        for (slot, (_, row)) in (self.start..).zip(q.ticks.range(self.start..)) {
             let Some(e) = row.entry(j) else {
                 continue;
             };
@@ -339,9 +344,9 @@ impl<R: SnapshotRow> SnapshotAt<'_, R> {
                 break; // a snapshot's entries only get newer
             }
             if e.step == step {
-                return Some(e); // nothing later can be newer and still ≤ step
+                return Some(slot); // nothing later can be newer and still ≤ step
             }
-            best = Some(e);
+            best = Some(slot);
         }
         best
     }

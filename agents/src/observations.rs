@@ -331,7 +331,7 @@ impl SharedPerception {
         for &j in ctx.roster {
             if let Some(sample) = at_seen.get(j) {
                 self.all
-                    .push(observe(j, &sample, &at_now, with_true, None), with_true);
+                    .push(observe(j, &sample, &at_now, with_true), with_true);
             }
         }
     }
@@ -350,30 +350,26 @@ impl SharedPerception {
     }
 }
 
-/// What is observed of agent `j` from its sample, with `noise` added to (p, v, u);
-/// `p_true` from `at_now` when the reading needs it.
+/// What is observed of agent `j` from its sample, without noise; `p_true` from `at_now`
+/// when the reading needs it. (A noisy perception adds the noise as it writes its
+/// records: `Agent::perceive`.)
 #[inline(always)]
 pub(crate) fn observe(
     j: u32,
     sample: &Sample,
     at_now: &impl StepView,
     with_true: bool,
-    noise: Option<(DVec3, DVec3, DVec3)>,
 ) -> Observed {
     let p_true = if with_true {
         at_now.get(j).map_or(sample.p, |s| s.p)
     } else {
         sample.p
     };
-    let (p, v, u) = match noise {
-        Some((np, nv, nu)) => (sample.p + np, sample.v + nv, sample.u + nu),
-        None => (sample.p, sample.v, sample.u),
-    };
     Observed {
         id: j,
-        p,
-        v,
-        u,
+        p: sample.p,
+        v: sample.v,
+        u: sample.u,
         p_true,
     }
 }
