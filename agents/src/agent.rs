@@ -267,6 +267,23 @@ mod tests {
         }
     }
 
+    /// A control call at the origin, standing still.
+    const AT_REST: Kinematics = Kinematics {
+        p: DVec3::ZERO,
+        v: DVec3::ZERO,
+    };
+
+    /// Step 0 with the noise on, so a test can predict the draws from the block.
+    fn noisy_step_zero<'a>(noise: &'a NoiseSchedule, roster: &'a [u32]) -> StepContext<'a> {
+        StepContext {
+            step: 0,
+            dt: 0.02,
+            reading: Reading::default(),
+            noise: Some(noise),
+            roster,
+        }
+    }
+
     /// A controller that reports what it perceived, to test perception alone.
     struct Spy;
     impl Controller for Spy {
@@ -340,17 +357,8 @@ mod tests {
             queues.push(j, sample(0, DVec3::splat(j as f64)));
         }
         let roster = [0, 1, 2];
-        let ctx = StepContext {
-            step: 0,
-            dt: 0.02,
-            reading: Reading::default(),
-            noise: Some(&noise),
-            roster: &roster,
-        };
-        let own = Kinematics {
-            p: DVec3::ZERO,
-            v: DVec3::ZERO,
-        };
+        let ctx = noisy_step_zero(&noise, &roster);
+        let own = AT_REST;
         // Agent 0 perceives 1 then 2; agent 0's generator: p, v, u of 1, then of 2.
         struct All;
         impl Controller for All {
@@ -383,17 +391,8 @@ mod tests {
             queues.push(j, sample(0, DVec3::splat(j as f64)));
         }
         let roster = [0, 1, 2];
-        let ctx = StepContext {
-            step: 0,
-            dt: 0.02,
-            reading: Reading::default(),
-            noise: Some(&noise),
-            roster: &roster,
-        };
-        let own = Kinematics {
-            p: DVec3::ZERO,
-            v: DVec3::ZERO,
-        };
+        let ctx = noisy_step_zero(&noise, &roster);
+        let own = AT_REST;
         let mut seen = Seen(Vec::new());
         Agent::new(0, AgentParams::PAPER_FDA, 42).control(&mut seen, &ctx, own, &queues);
         let mut block = [0.0; 18];
