@@ -239,12 +239,8 @@ impl Observer for Bar {
         });
     }
 
-    fn bridge_gave_up(&mut self, host: u32, tries: u32, code: i32) {
-        self.say(|| {
-            eprintln!(
-                "swarmrt: the bridge of host {host} died {tries} times in a row soon after its start (last exit {code}): no new one starts, and the run stops"
-            )
-        });
+    fn failed(&mut self, failure: &swarmrt_protocol::supervise::Failure) {
+        self.say(|| eprintln!("swarmrt: {failure}"));
     }
 
     fn respawn_failed(&mut self, id: usize, error: &Error) {

@@ -177,6 +177,7 @@ fn down_loop(
     let n = scenario.agents;
     let config = transport::config_in(&opts.run, opts.host)?;
     let node = transport::node(&config, "bridge-down")?;
+    transport::private_global_mgmt(&config);
     let services = Services::open_in(&node, &opts.run, opts.host, Sizes::of(scenario))?;
     let mut shell = DownShell {
         core: Downstream::new(
@@ -345,6 +346,7 @@ fn up_loop(
 ) -> Result<()> {
     let config = transport::config_in(&opts.run, opts.host)?;
     let node = transport::node(&config, "bridge-up")?;
+    transport::private_global_mgmt(&config);
     let services = Services::open_in(&node, &opts.run, opts.host, sizes)?;
     let states = services.state_subscribers(&node)?;
     let put = |u: Up| up.put(u.encode()).wait().map_err(zerr("put"));

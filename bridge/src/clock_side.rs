@@ -59,7 +59,15 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     )?;
     if let Some(path) = &opts.endpoint_file {
         let endpoint = link::listening_endpoint(&opts.endpoint)?;
-        std::fs::write(path, format!("{endpoint}\n"))?;
+        // A new file, never one (or a symlink) already there.
+        use std::io::Write as _;
+        use std::os::unix::fs::OpenOptionsExt as _;
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(path)?
+            .write_all(format!("{endpoint}\n").as_bytes())?;
     }
     let stop = stop_flag();
     let run = opts.run.clone();

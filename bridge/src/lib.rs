@@ -34,7 +34,12 @@ use swarmrt_scenario::Scenario;
 /// other side is lost for good (Err).
 pub fn run_bridge(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     swarmrt_runtime::transport::check_run_name(&opts.run)?;
-    swarmrt_runtime::transport::check_no_foreign_files(&opts.run)?;
+    if swarmrt_runtime::process::token().is_none() {
+        // Started by hand. A supervised bridge's run was checked once at its start; a
+        // successor must not fail on a stray file another user made since (the files it
+        // opens are checked one by one, as every process of the run checks them).
+        swarmrt_runtime::transport::check_no_foreign_files(&opts.run)?;
+    }
     let n = scenario.agents;
     if opts.ids.start >= opts.ids.end || opts.ids.end > n {
         return Err(swarmrt_runtime::InputError::range(

@@ -1,17 +1,19 @@
-//! When a dead bridge is started again, and when the supervisor stops trying.
+//! When a dead process is started again, and when the supervisor stops trying: one
+//! policy for agents and bridges.
 //!
-//! A bridge that dies after it ran for a while (killed by hand, by a fault) is worth a
-//! new one: its successor heals the partition. A bridge that dies soon after each start
-//! (its port is taken, its peer is gone, its files are refused) would be restarted for
-//! ever, and the hosts behind it would stay cut off while the run went on as if nothing
-//! happened. So a host whose bridge died [`Respawns::TRIES`] times in a row, each time
-//! within [`Timeouts::bridge_settle`] of its start, is given up, and the run fails.
+//! A process that dies after it ran for a while (killed by hand, by a fault) is worth a
+//! new one: an agent rejoins, a bridge's successor heals the partition. One that dies
+//! soon after each start (its files refused, its run directory gone, its law failing at
+//! start, its port taken) would be restarted for ever while the run went on as if
+//! nothing happened. So a process that died [`Respawns::TRIES`] times in a row, each
+//! time within [`Timeouts::respawn_settle`] of its start, is given up, and the run
+//! fails.
 
 use std::collections::BTreeMap;
 
 use crate::timeouts::{ns, Timeouts};
 
-/// What to do about a dead bridge.
+/// What to do about a dead process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Respawn {
     /// Start a new one at `at` (ns).
@@ -20,34 +22,40 @@ pub enum Respawn {
     GiveUp { tries: u32 },
 }
 
-/// The respawn rule's state: per host, the last start and the quick deaths in a row.
-#[derive(Clone, Debug, Default)]
-pub struct Respawns {
+/// The respawn rule's state: per process (an agent's id, a bridge's host), the last
+/// start and the quick deaths in a row.
+#[derive(Clone, Debug)]
+pub struct Respawns<K> {
     timeouts: Timeouts,
-    hosts: BTreeMap<u32, (u64, u32)>,
+    starts: BTreeMap<K, (u64, u32)>,
 }
 
-impl Respawns {
-    /// Quick deaths in a row after which a host's bridge is given up.
+impl<K: Ord + Copy> Respawns<K> {
+    /// Quick deaths in a row after which a process is given up.
     pub const TRIES: u32 = 3;
 
     pub fn new(timeouts: Timeouts) -> Self {
         Respawns {
             timeouts,
-            hosts: BTreeMap::new(),
+            starts: BTreeMap::new(),
         }
     }
 
-    /// The bridge of `host` was started at `now`.
-    pub fn started(&mut self, host: u32, now: u64) {
-        self.hosts.entry(host).or_default().0 = now;
+    /// `key` was started at `now`.
+    pub fn started(&mut self, key: K, now: u64) {
+        self.starts.entry(key).or_default().0 = now;
     }
 
-    /// The bridge of `host` died at `now`.
-    pub fn died(&mut self, host: u32, now: u64) -> Respawn {
+    /// `key` was ended on purpose (a scheduled kill): not a failed start.
+    pub fn ended(&mut self, key: K) {
+        self.starts.entry(key).or_default().1 = 0;
+    }
+
+    /// `key` died at `now`; a new one would start `after` ns later.
+    pub fn died(&mut self, key: K, now: u64, after: u64) -> Respawn {
         let t = self.timeouts;
-        let (since, quick) = self.hosts.entry(host).or_default();
-        if now.saturating_sub(*since) < ns(t.bridge_settle) {
+        let (since, quick) = self.starts.entry(key).or_default();
+        if now.saturating_sub(*since) < ns(t.respawn_settle) {
             *quick += 1;
         } else {
             *quick = 1;
@@ -55,7 +63,7 @@ impl Respawns {
         if *quick >= Self::TRIES {
             Respawn::GiveUp { tries: *quick }
         } else {
-            Respawn::At(now + ns(t.bridge_respawn))
+            Respawn::At(now.saturating_add(after))
         }
     }
 }
@@ -66,15 +74,43 @@ pub enum Failure {
     /// The bridge of `host` died `tries` times in a row soon after its start (the last
     /// time with exit `code`): the hosts behind it were cut off for good.
     BridgeGaveUp { host: u32, tries: u32, code: i32 },
+    /// Agent `id` died `tries` times in a row soon after its start (the last time with
+    /// exit `code`): its respawns cannot succeed.
+    AgentGaveUp { id: usize, tries: u32, code: i32 },
+    /// The clock (process `pid`) did nothing for `silent_ms`: SIGSTOPped (`stopped`)
+    /// or hung. It was killed, and the run stopped.
+    ClockStuck {
+        pid: u32,
+        stopped: bool,
+        silent_ms: u64,
+    },
 }
 
 impl std::fmt::Display for Failure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let settle = Timeouts::DEFAULT.respawn_settle;
         match self {
             Failure::BridgeGaveUp { host, tries, code } => write!(
                 f,
-                "the bridge of host {host} died {tries} times in a row within {:?} of its start (last exit {code}); its agents were cut off for good, so the run was stopped",
-                Timeouts::DEFAULT.bridge_settle
+                "the bridge of host {host} died {tries} times in a row within {settle:?} of its start (last exit {code}); its agents were cut off for good, so the run was stopped"
+            ),
+            Failure::AgentGaveUp { id, tries, code } => write!(
+                f,
+                "agent {id} died {tries} times in a row within {settle:?} of its start (last exit {code}, see its lines on stderr); its respawns cannot succeed, so the run was stopped"
+            ),
+            Failure::ClockStuck {
+                pid,
+                stopped,
+                silent_ms,
+            } => write!(
+                f,
+                "the clock (pid {pid}) {} for {:.1} s; it was killed and the run stopped",
+                if *stopped {
+                    "was stopped (SIGSTOP) and made no progress"
+                } else {
+                    "hung: it made no progress"
+                },
+                *silent_ms as f64 / 1e3
             ),
         }
     }
@@ -88,38 +124,54 @@ mod tests {
 
     #[test]
     fn a_bridge_that_ran_for_a_while_is_always_restarted() {
-        let mut r = Respawns::new(Timeouts::DEFAULT);
+        let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
         let mut now = 0;
         for _ in 0..10 {
             r.started(0, now);
             now += 3_000 * MS;
-            assert_eq!(r.died(0, now), Respawn::At(now + 200 * MS));
+            assert_eq!(r.died(0, now, 200 * MS), Respawn::At(now + 200 * MS));
         }
     }
 
     #[test]
     fn three_quick_deaths_in_a_row_give_the_host_up() {
-        let mut r = Respawns::new(Timeouts::DEFAULT);
+        let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
         r.started(1, 0);
         r.started(0, 0);
         // A long life, then two quick ones: the first death counts as one.
-        assert_eq!(r.died(0, 5_000 * MS), Respawn::At(5_200 * MS));
+        assert_eq!(r.died(0, 5_000 * MS, 200 * MS), Respawn::At(5_200 * MS));
         r.started(0, 5_200 * MS);
-        assert_eq!(r.died(0, 5_300 * MS), Respawn::At(5_500 * MS));
+        assert_eq!(r.died(0, 5_300 * MS, 200 * MS), Respawn::At(5_500 * MS));
         r.started(0, 5_500 * MS);
-        assert_eq!(r.died(0, 5_600 * MS), Respawn::GiveUp { tries: 3 });
+        assert_eq!(
+            r.died(0, 5_600 * MS, 200 * MS),
+            Respawn::GiveUp { tries: 3 }
+        );
         // Another host has its own count.
-        assert_eq!(r.died(1, 5_600 * MS), Respawn::At(5_800 * MS));
+        assert_eq!(r.died(1, 5_600 * MS, 200 * MS), Respawn::At(5_800 * MS));
     }
 
     #[test]
     fn a_bridge_that_settles_resets_the_count() {
-        let mut r = Respawns::new(Timeouts::DEFAULT);
+        let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
         r.started(0, 0);
-        assert_eq!(r.died(0, 10 * MS), Respawn::At(210 * MS));
+        assert_eq!(r.died(0, 10 * MS, 200 * MS), Respawn::At(210 * MS));
         r.started(0, 210 * MS);
-        assert_eq!(r.died(0, 5_000 * MS), Respawn::At(5_200 * MS));
+        assert_eq!(r.died(0, 5_000 * MS, 200 * MS), Respawn::At(5_200 * MS));
         r.started(0, 5_200 * MS);
-        assert_eq!(r.died(0, 5_210 * MS), Respawn::At(5_410 * MS));
+        assert_eq!(r.died(0, 5_210 * MS, 200 * MS), Respawn::At(5_410 * MS));
+    }
+
+    #[test]
+    fn a_scheduled_end_is_not_a_failed_start() {
+        let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
+        r.started(4, 0);
+        assert_eq!(r.died(4, 10 * MS, 0), Respawn::At(10 * MS));
+        r.started(4, 10 * MS);
+        assert_eq!(r.died(4, 20 * MS, 0), Respawn::At(20 * MS));
+        r.ended(4);
+        r.started(4, 20 * MS);
+        // Counted from the scheduled end: one, not three.
+        assert_eq!(r.died(4, 30 * MS, 0), Respawn::At(30 * MS));
     }
 }

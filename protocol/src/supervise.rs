@@ -10,8 +10,11 @@
 //! - an agent's exit is a scheduled kill (the clock's doing), a stop, or a loss to show;
 //! - a dead bridge is a partition: the clock host's cuts off every other host, so
 //!   their agents leave the roster at once; a new bridge starts
-//!   [`Timeouts::bridge_respawn`] later, unless it keeps dying at its start
-//!   ([`crate::respawn`]): then the run stops and fails;
+//!   [`Timeouts::bridge_respawn`] later;
+//! - an agent or a bridge that keeps dying at its start is given up
+//!   ([`crate::respawn`]): the run stops and fails;
+//! - a clock that shows no sign of life (its loop's beat) for
+//!   [`SupervisorConfig::clock_stuck_ns`] is killed, and the run fails;
 //! - Ctrl-C: the stop is repeated every [`Timeouts::stop_resend`] and the clock killed
 //!   after [`Timeouts::stop_kill`];
 //! - once the clock is gone the others get [`Timeouts::wind_down`] to exit, then are
@@ -61,9 +64,12 @@ pub enum Order {
     },
     /// Show that the bridge of `host` exited with `code`: a partition, healed by a new one.
     BridgeDied { host: u32, pid: u32, code: i32 },
-    /// Show that the bridge of `host` died `tries` times in a row soon after its start:
-    /// no new one starts, and the run stops (see [`SupervisorCore::failure`]).
-    BridgeGaveUp { host: u32, tries: u32, code: i32 },
+    /// Show that the run failed as it went on, and stops (see
+    /// [`SupervisorCore::failure`]): a process given up, or a stuck clock.
+    Failed(Failure),
+    /// The clock has shown no sign of life for `silent_ns`: look at process `pid` and
+    /// answer with [`SupervisorCore::clock_stuck`].
+    InspectClock { pid: u32, silent_ns: u64 },
 }
 
 /// How an agent's exit reads.
@@ -101,8 +107,14 @@ pub struct SupervisorConfig {
     /// The agents on other hosts than the clock's: the clock host's bridge is their
     /// only way to the clock.
     pub remote_agents: std::ops::Range<usize>,
+    /// A clock whose beat has not moved for this long is stuck (0: never).
+    pub clock_stuck_ns: u64,
     pub timeouts: Timeouts,
 }
+
+/// The clock's beat once it has left its loop to write its files: from then on its
+/// silence is no sign of a hang.
+pub const BEAT_FINISHING: u64 = u64::MAX;
 
 /// Where the wind-down stands.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -139,8 +151,12 @@ pub struct SupervisorCore {
     /// Agents that died before the clock's first report: (id, pid, exit code, when).
     /// The report's first-tick time tells whether they died before the first tick.
     early_deaths: Vec<(usize, u32, i32, u64)>,
-    respawns: Respawns,
-    /// Why the run failed while it went on: a host given up.
+    respawns: Respawns<Child>,
+    /// The clock's beat as last read, and when it last moved; `None` before its first.
+    beat: Option<(u64, u64)>,
+    /// Asked the shell to look at the clock.
+    inspecting: bool,
+    /// Why the run failed while it went on: a process given up, a stuck clock.
     failure: Option<Failure>,
     /// The wind-down's deadline and whether it forced the stragglers already.
     winding: Option<(u64, bool)>,
@@ -153,6 +169,8 @@ impl SupervisorCore {
     pub fn new(cfg: SupervisorConfig) -> Self {
         SupervisorCore {
             respawns: Respawns::new(cfg.timeouts),
+            beat: None,
+            inspecting: false,
             failure: None,
             cfg,
             who: BTreeMap::new(),
@@ -181,6 +199,7 @@ impl SupervisorCore {
     /// restarted agent is announced to the clock, so that it accepts the new process.
     pub fn started(&mut self, child: Child, pid: u32, now: u64) {
         self.who.insert(pid, child);
+        self.respawns.started(child, now);
         match child {
             Child::Clock => self.clock = Some(pid),
             Child::Agent(id) => {
@@ -195,7 +214,6 @@ impl SupervisorCore {
             Child::Bridge(host) => {
                 self.bridges.insert(host, pid);
                 self.bridges_alive += 1;
-                self.respawns.started(host, now);
             }
         }
     }
@@ -233,7 +251,8 @@ impl SupervisorCore {
                     return;
                 }
                 let scheduled = self.cfg.scheduled_kills.contains(&id);
-                let died = classify(code, scheduled, self.interrupted) == AgentExit::Died;
+                let exit = classify(code, scheduled, self.interrupted);
+                let died = exit == AgentExit::Died;
                 if died && !self.running {
                     // Before the first tick, the run fails as a failed spawn does; the
                     // clock's first report says (fast runs end steps before it comes).
@@ -245,17 +264,39 @@ impl SupervisorCore {
                     pid,
                     exited_ns: at,
                 }));
-                let respawn_ns = self.cfg.respawn_ns.filter(|_| !self.interrupted);
-                if let Some(after) = respawn_ns {
-                    self.restarts.push((now + after, child));
+                // An agent that ended quietly (exit 0: the run's end) is not restarted.
+                let after = self.cfg.respawn_ns.filter(|_| {
+                    !self.interrupted && exit != AgentExit::Quiet && self.failure.is_none()
+                });
+                let mut gave_up = None;
+                let next = match after {
+                    None => None,
+                    Some(after) if !died => {
+                        // A scheduled kill: the agent ran as it should.
+                        self.respawns.ended(child);
+                        Some(now.saturating_add(after))
+                    }
+                    Some(after) => match self.respawns.died(child, now, after) {
+                        Respawn::At(when) => Some(when),
+                        Respawn::GiveUp { tries } => {
+                            gave_up = Some(tries);
+                            None
+                        }
+                    },
+                };
+                if let Some(when) = next {
+                    self.restarts.push((when, child));
                 }
                 if died {
                     self.orders.push(Order::AgentDied {
                         id,
                         pid,
                         code,
-                        respawn_ns,
+                        respawn_ns: after.filter(|_| next.is_some()),
                     });
+                }
+                if let Some(tries) = gave_up {
+                    self.fail(Failure::AgentGaveUp { id, tries, code });
                 }
             }
         }
@@ -273,14 +314,72 @@ impl SupervisorCore {
                     .push(Order::Tell(Control::Partitioned { agent }));
             }
         }
-        match self.respawns.died(host, now) {
-            Respawn::At(when) => self.restarts.push((when, Child::Bridge(host))),
-            Respawn::GiveUp { tries } => {
-                self.failure = Some(Failure::BridgeGaveUp { host, tries, code });
-                self.orders.push(Order::BridgeGaveUp { host, tries, code });
-                self.orders.push(Order::Tell(Control::Stop));
-            }
+        let child = Child::Bridge(host);
+        match self
+            .respawns
+            .died(child, now, ns(self.cfg.timeouts.bridge_respawn))
+        {
+            Respawn::At(when) => self.restarts.push((when, child)),
+            Respawn::GiveUp { tries } => self.fail(Failure::BridgeGaveUp { host, tries, code }),
         }
+    }
+
+    /// The run fails as it goes on: no restart comes, and the clock is told to stop.
+    fn fail(&mut self, failure: Failure) {
+        if self.failure.is_some() {
+            return;
+        }
+        self.failure = Some(failure);
+        self.restarts.clear();
+        self.orders.push(Order::Failed(failure));
+        self.orders.push(Order::Tell(Control::Stop));
+    }
+
+    /// The clock's beat (a counter its loop bumps, [`BEAT_FINISHING`] once it writes its
+    /// files) read at `now`. A beat that has not moved for
+    /// [`SupervisorConfig::clock_stuck_ns`] asks the shell to look at the clock.
+    pub fn on_clock_beat(&mut self, beat: u64, now: u64) {
+        if beat == 0 {
+            // Not yet in its loop: the start-up timeout covers that time.
+            return;
+        }
+        let moved = match self.beat {
+            Some((last, _)) => last != beat,
+            None => true,
+        };
+        if moved {
+            self.beat = Some((beat, now));
+            return;
+        }
+        let Some((_, since)) = self.beat else { return };
+        let watched = self.cfg.clock_stuck_ns > 0
+            && beat != BEAT_FINISHING
+            && self.clock_exit.is_none()
+            && !self.inspecting
+            && self.failure.is_none();
+        let silent_ns = now.saturating_sub(since);
+        if let (true, Some(pid)) = (watched && silent_ns > self.cfg.clock_stuck_ns, self.clock) {
+            self.inspecting = true;
+            self.orders.push(Order::InspectClock { pid, silent_ns });
+        }
+    }
+
+    /// The answer to [`Order::InspectClock`]: whether the clock is stopped (SIGSTOP)
+    /// rather than running. It is killed either way, and the run fails.
+    pub fn clock_stuck(&mut self, stopped: bool, now: u64) {
+        let (Some(pid), Some((_, since))) = (self.clock, self.beat) else {
+            return;
+        };
+        let silent_ms = now.saturating_sub(since) / 1_000_000;
+        self.fail(Failure::ClockStuck {
+            pid,
+            stopped,
+            silent_ms,
+        });
+        self.orders.push(Order::Signal {
+            pid,
+            sig: Sig::Kill,
+        });
     }
 
     /// Time passes: restarts that are due. A new bridge of the clock's host rejoins (the
@@ -701,11 +800,11 @@ mod tests {
                     code: 1
                 },
                 Order::Tell(Control::Partitioned { agent: 2 }),
-                Order::BridgeGaveUp {
+                Order::Failed(Failure::BridgeGaveUp {
                     host: 0,
                     tries: 3,
                     code: 1
-                },
+                }),
                 Order::Tell(Control::Stop),
             ]
         );
@@ -837,6 +936,117 @@ mod tests {
             c.on_exit(pid, 143, 3 * MS, 3 * MS);
         }
         assert_eq!(c.wind_down(3 * MS), WindDown::Done);
+        assert!(c.take_orders().is_empty());
+    }
+    #[test]
+    fn an_agent_that_keeps_dying_at_its_start_fails_the_run_loudly() {
+        let mut c = core(respawning(200), false);
+        let mut pid = 101;
+        let mut now = 5_000 * MS;
+        for i in 0..3 {
+            c.on_exit(pid, 2, now, now);
+            let orders = c.take_orders();
+            if i < 2 {
+                c.on_tick(now + 200 * MS);
+                assert!(c.take_orders().contains(&Order::Restart {
+                    child: Child::Agent(1),
+                    rejoin: true,
+                }));
+                pid = 300 + i;
+                now += 200 * MS;
+                c.started(Child::Agent(1), pid, now);
+                assert_eq!(
+                    c.take_orders(),
+                    vec![Order::Tell(Control::Respawned { agent: 1, pid })]
+                );
+                now += 50 * MS;
+            } else {
+                let failure = Failure::AgentGaveUp {
+                    id: 1,
+                    tries: 3,
+                    code: 2,
+                };
+                assert!(orders.contains(&Order::Failed(failure)), "{orders:?}");
+                assert!(orders.contains(&Order::Tell(Control::Stop)));
+                assert_eq!(c.failure(), Some(failure));
+            }
+        }
+        c.on_tick(now + 10_000 * MS);
+        assert!(c.take_orders().is_empty(), "no new agent");
+    }
+
+    #[test]
+    fn a_quiet_exit_is_never_respawned() {
+        let mut c = core(respawning(0), false);
+        c.on_exit(101, 0, 10 * MS, 10 * MS);
+        c.on_tick(20 * MS);
+        assert!(!c
+            .take_orders()
+            .iter()
+            .any(|o| matches!(o, Order::Restart { .. })));
+    }
+
+    #[test]
+    fn a_clock_whose_beat_stops_is_inspected_once_then_killed() {
+        let mut c = core(
+            SupervisorConfig {
+                clock_stuck_ns: 3_000 * MS,
+                ..SupervisorConfig::default()
+            },
+            false,
+        );
+        // Not yet beating: never inspected.
+        c.on_clock_beat(0, 100_000 * MS);
+        assert!(c.take_orders().is_empty());
+        c.on_clock_beat(1, 0);
+        c.on_clock_beat(7, 1_000 * MS);
+        c.on_clock_beat(7, 3_900 * MS);
+        assert!(
+            c.take_orders().is_empty(),
+            "2.9 s silent is within the limit"
+        );
+        c.on_clock_beat(7, 4_100 * MS);
+        assert_eq!(
+            c.take_orders(),
+            vec![Order::InspectClock {
+                pid: 10,
+                silent_ns: 3_100 * MS
+            }]
+        );
+        c.on_clock_beat(7, 4_200 * MS);
+        assert!(c.take_orders().is_empty(), "asked once");
+        c.clock_stuck(true, 4_300 * MS);
+        let failure = Failure::ClockStuck {
+            pid: 10,
+            stopped: true,
+            silent_ms: 3_300,
+        };
+        assert_eq!(
+            c.take_orders(),
+            vec![
+                Order::Failed(failure),
+                Order::Tell(Control::Stop),
+                Order::Signal {
+                    pid: 10,
+                    sig: Sig::Kill
+                }
+            ]
+        );
+        assert!(failure.to_string().contains("stopped (SIGSTOP)"));
+    }
+
+    #[test]
+    fn a_clock_writing_its_files_is_not_stuck() {
+        let mut c = core(
+            SupervisorConfig {
+                clock_stuck_ns: 3_000 * MS,
+                ..SupervisorConfig::default()
+            },
+            false,
+        );
+        c.on_clock_beat(5, 0);
+        c.on_clock_beat(BEAT_FINISHING, 1_000 * MS);
+        c.on_clock_beat(BEAT_FINISHING, 60_000 * MS);
         assert!(c.take_orders().is_empty());
     }
 }

@@ -27,11 +27,14 @@ pub struct Timeouts {
     /// After the stop tick, the clock host's bridge waits this long for the other hosts'
     /// bridges to end, and an agent host's bridge for its agents to exit.
     pub bridge_linger: Duration,
-    /// The supervisor starts a new bridge this long after one died ...
+    /// The supervisor starts a new bridge this long after one died.
     pub bridge_respawn: Duration,
-    /// ... and counts a death this soon after a start as a failed start (see
-    /// [`crate::respawn`]).
-    pub bridge_settle: Duration,
+    /// The supervisor counts an agent's or a bridge's death this soon after its start
+    /// as a failed start (see [`crate::respawn`]).
+    pub respawn_settle: Duration,
+    /// The supervisor kills a clock that has shown no sign of life (its loop's beat on
+    /// the wake-up page) for this long, or for the stall timeout if that is longer.
+    pub clock_stuck: Duration,
     /// After Ctrl-C the supervisor repeats its stop this often (a clock still starting
     /// may not listen yet) ...
     pub stop_resend: Duration,
@@ -55,7 +58,8 @@ impl Timeouts {
         bridge_clock_silence: Duration::from_millis(200),
         bridge_linger: Duration::from_secs(2),
         bridge_respawn: Duration::from_millis(200),
-        bridge_settle: Duration::from_secs(2),
+        respawn_settle: Duration::from_secs(2),
+        clock_stuck: Duration::from_secs(3),
         stop_resend: Duration::from_millis(100),
         stop_kill: Duration::from_millis(800),
         wind_down: Duration::from_secs(2),

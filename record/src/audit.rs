@@ -103,9 +103,15 @@ fn audit(
 
 /// Reads events.jsonl (an absent file has no events).
 fn read_events(path: &Path) -> Result<Vec<EventRecord>, InputError> {
-    let Ok(text) = std::fs::read_to_string(path) else {
+    if std::fs::symlink_metadata(path).is_err() {
         return Ok(Vec::new());
-    };
+    }
+    let text = crate::safe::read_to_string(path, crate::safe::LARGE_FILE).map_err(|source| {
+        InputError::Read {
+            path: path.to_path_buf(),
+            source,
+        }
+    })?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())

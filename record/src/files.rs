@@ -6,6 +6,7 @@
 
 use std::fs::File;
 use std::io::{self, Write};
+use std::os::unix::fs::DirBuilderExt;
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
@@ -14,34 +15,80 @@ use swarmrt_scenario::{init, InputError, Scenario};
 
 use crate::metrics::{step_metrics, step_time, AgentFrame, OutcomeAcc, StepMetrics};
 use crate::plotted::Plotted;
+use crate::safe;
 use crate::schema::{self, METRICS_HEADER, TRAJECTORIES_HEADER};
 use crate::summary::{hex, write_summary, ProcessReport, Summary};
 
 /// Creates `dir` (and parents). An existing non-empty directory is refused so that a
-/// run never mixes its files with another's.
+/// run never mixes its files with another's; so is one that is not this user's own or
+/// that other users may write to ([`safe::check_dir`]).
 pub fn create_run_dir(dir: &Path) -> Result<(), InputError> {
+    prepare_dir(dir, false)
+}
+
+/// What [`create_run_dir`] would refuse, checked without creating anything: for a
+/// command to say so before it starts.
+pub fn check_out_dir(dir: &Path) -> Result<(), InputError> {
     let err = |source| InputError::OutputDir {
         path: dir.to_path_buf(),
         source,
     };
-    if dir.exists() {
+    if std::fs::symlink_metadata(dir).is_err() {
+        return safe::check_parents(dir).map_err(err);
+    }
+    safe::check_dir(dir).map_err(err)?;
+    if std::fs::read_dir(dir).map_err(err)?.next().is_some() {
+        return Err(err(io::Error::new(
+            io::ErrorKind::AlreadyExists,
+            "exists and is not empty (choose another --out)",
+        )));
+    }
+    Ok(())
+}
+
+/// [`create_run_dir`], with `reuse`: an existing directory of this user's may hold files
+/// already (a command's `--force`, which overwrites its own files there).
+pub fn prepare_dir(dir: &Path, reuse: bool) -> Result<(), InputError> {
+    let err = |source| InputError::OutputDir {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let exists = std::fs::symlink_metadata(dir).is_ok();
+    if exists {
         if !dir.is_dir() {
             return Err(err(io::Error::new(
                 io::ErrorKind::AlreadyExists,
                 "exists and is not a directory",
             )));
         }
-        if std::fs::read_dir(dir).map_err(err)?.next().is_some() {
+        // Whose it is comes first: a stranger's directory is refused whatever it holds.
+        safe::check_dir(dir).map_err(err)?;
+        if !reuse && std::fs::read_dir(dir).map_err(err)?.next().is_some() {
             return Err(err(io::Error::new(
                 io::ErrorKind::AlreadyExists,
                 "exists and is not empty (choose another --out)",
             )));
         }
+    } else {
+        safe::check_parents(dir).map_err(err)?;
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o755)
+            .create(dir)
+            .map_err(err)?;
+        if let Err(e) = safe::check_dir(dir) {
+            // Nothing half-made is left: the directory was new.
+            let _ = std::fs::remove_dir(dir);
+            return Err(err(e));
+        }
     }
-    std::fs::create_dir_all(dir).map_err(err)?;
     // Probe writability now rather than after the run.
     let probe = dir.join(".swarmrt-write-test");
-    File::create(&probe).map_err(err)?;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map_err(err)?;
     let _ = std::fs::remove_file(probe);
     Ok(())
 }
@@ -85,17 +132,7 @@ pub fn write_resolved_scenario(
     Ok(path)
 }
 
-/// Replaces `path` by a file holding `bytes`, in one rename: a reader opens either the old
-/// file or the new one, never a truncated one. (A plain `fs::write` truncates first: an
-/// agent that read scenario.toml in that moment found it empty and exited, and its run
-/// went on without it.)
-fn write_whole(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let mut file = tempfile::NamedTempFile::new_in(dir).map_err(|e| named(path, e))?;
-    file.write_all(bytes).map_err(|e| named(path, e))?;
-    file.persist(path).map_err(|e| named(path, e.error))?;
-    Ok(())
-}
+use crate::safe::write_whole;
 
 /// Writes a run directory step by step.
 ///
@@ -119,10 +156,7 @@ pub struct RunWriter {
     plotted: Option<Plotted>,
 }
 
-/// An I/O error that names its file.
-fn named(path: &Path, e: io::Error) -> io::Error {
-    io::Error::new(e.kind(), format!("{}: {e}", path.display()))
-}
+use crate::safe::named;
 
 impl RunWriter {
     /// Writes scenario.toml (and init.csv, so the resolved scenario reruns the same
@@ -131,7 +165,7 @@ impl RunWriter {
         write_resolved_scenario(dir, scenario, initial)?;
         let open = |name: &str, header: &str| -> io::Result<File> {
             let path = dir.join(name);
-            let mut f = File::create(&path).map_err(|e| named(&path, e))?;
+            let mut f = safe::create(&path)?;
             f.write_all(format!("{header}\n").as_bytes())
                 .map_err(|e| named(&path, e))?;
             Ok(f)

@@ -97,8 +97,8 @@ impl Intervals {
             if self.closed.iter().all(|c| c.stages[i].is_none()) {
                 continue;
             }
-            let mut out = io::BufWriter::new(std::fs::File::create(
-                dir.join(format!("{}.hlog", stage.name())),
+            let mut out = io::BufWriter::new(crate::safe::create(
+                &dir.join(format!("{}.hlog", stage.name())),
             )?);
             let mut serializer = V2DeflateSerializer::new();
             let mut log = IntervalLogWriterBuilder::new()
@@ -149,7 +149,7 @@ pub struct IntervalStats {
 pub fn read_intervals(path: &Path) -> Result<Vec<IntervalStats>, String> {
     use base64::Engine as _;
     use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = crate::safe::read(path, crate::safe::LARGE_FILE).map_err(|e| e.to_string())?;
     let mut deserializer = Deserializer::new();
     let mut out = Vec::new();
     for (i, entry) in IntervalLogIterator::new(&bytes).enumerate() {

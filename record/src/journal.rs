@@ -43,7 +43,7 @@ impl JournalWriter {
     /// Creates `dir/journal.txt` with its header line.
     pub fn create(dir: &Path, header: &Header) -> io::Result<Self> {
         let path = dir.join(FILE);
-        let file = File::create(&path).map_err(|e| named(&path, e))?;
+        let file = crate::safe::create(&path)?;
         let mut w = JournalWriter {
             out: BufWriter::new(file),
             path,
@@ -83,9 +83,11 @@ pub enum ReadError {
 /// Reads `dir/journal.txt`.
 pub fn read(dir: &Path) -> Result<Journal, ReadError> {
     let path = dir.join(FILE);
-    let text = std::fs::read_to_string(&path).map_err(|source| ReadError::Io {
-        path: path.clone(),
-        source,
+    let text = crate::safe::read_to_string(&path, crate::safe::LARGE_FILE).map_err(|source| {
+        ReadError::Io {
+            path: path.clone(),
+            source,
+        }
     })?;
     Journal::parse(&text).map_err(|source| ReadError::Journal { path, source })
 }

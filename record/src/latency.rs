@@ -214,20 +214,20 @@ impl Latency {
     /// into the run directory.
     pub fn write(&self, dir: &Path) -> std::io::Result<()> {
         let dir = dir.join("latency");
-        std::fs::create_dir_all(&dir)?;
+        crate::safe::create_dir(&dir)?;
         self.intervals.write(&dir, std::time::SystemTime::now())?;
         for s in Stage::ALL {
             let h = self.stage(s);
             if h.is_empty() {
                 continue;
             }
-            let mut f = std::io::BufWriter::new(std::fs::File::create(
-                dir.join(format!("{}.hgrm", s.name())),
+            let mut f = std::io::BufWriter::new(crate::safe::create(
+                &dir.join(format!("{}.hgrm", s.name())),
             )?);
             write_percentile_distribution(&mut f, h, 1000.0)?;
             f.flush()?;
         }
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join("agents.csv"))?);
+        let mut f = std::io::BufWriter::new(crate::safe::create(&dir.join("agents.csv"))?);
         writeln!(
             f,
             "id,count,response_p50_us,response_p99_us,response_max_us,wake_p99_us,compute_p99_us,misses"

@@ -12,7 +12,8 @@
 //! - [`recorder`]: the writer thread that keeps file I/O off the step loop;
 //! - [`plotted`]: what the run's own figures draw, kept in memory as it is written;
 //! - [`timeline`]: trace.json, a window of a run for the Perfetto UI;
-//! - [`audit`]: whether a run directory explains every row it lacks.
+//! - [`audit`]: whether a run directory explains every row it lacks;
+//! - [`safe`]: how every file here is opened, so that no other user can redirect one.
 
 pub mod audit;
 pub mod event;
@@ -24,13 +25,15 @@ pub mod metrics;
 pub mod misses;
 pub mod plotted;
 pub mod recorder;
+pub mod safe;
 pub mod schema;
 pub mod summary;
 pub mod timeline;
 
 pub use event::{Change, Detection, Event, EventRecord, Refusal};
 pub use files::{
-    create_run_dir, default_run_dir, write_resolved_scenario, RunEnd, RunWriter, TrajectoryHash,
+    check_out_dir, create_run_dir, default_run_dir, prepare_dir, write_resolved_scenario, RunEnd,
+    RunWriter, TrajectoryHash,
 };
 pub use latency::{Latency, LatencyReport, Stage};
 pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};

@@ -55,7 +55,7 @@ impl MissWriter {
     pub fn create(dir: &Path, dt: f64) -> io::Result<Self> {
         let path = dir.join("misses.csv");
         let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", path.display()));
-        let mut file = io::BufWriter::new(std::fs::File::create(&path).map_err(named)?);
+        let mut file = io::BufWriter::new(crate::safe::create(&path)?);
         writeln!(file, "{MISSES_HEADER}").map_err(named)?;
         Ok(MissWriter { file, dt, path })
     }
@@ -86,7 +86,8 @@ pub struct MissRow {
 
 /// Reads misses.csv; an error names the line and the field.
 pub fn read_misses(path: &Path) -> Result<Vec<MissRow>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text =
+        crate::safe::read_to_string(path, crate::safe::LARGE_FILE).map_err(|e| e.to_string())?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let at = |what: &str| format!("{}: line {}: {what}", path.display(), i + 1);

@@ -105,10 +105,12 @@ fn read_rows<T: for<'de> Deserialize<'de>>(
     header: &str,
 ) -> Result<Vec<T>, InputError> {
     let file = path.display().to_string();
-    let mut reader = csv::Reader::from_path(path).map_err(|e| InputError::Read {
-        path: path.to_path_buf(),
-        source: std::io::Error::other(e.to_string()),
-    })?;
+    let mut reader = csv::Reader::from_reader(
+        crate::safe::open(path, crate::safe::LARGE_FILE).map_err(|source| InputError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?,
+    );
     let found = reader
         .headers()
         .map_err(|e| InputError::Parse {

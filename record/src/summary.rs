@@ -126,23 +126,19 @@ impl Host {
 
 /// Writes `summary.json` atomically (write, then rename), so a reader never sees half.
 pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<()> {
-    let tmp = dir.join(".summary.json.tmp");
     let mut text = serde_json::to_string_pretty(summary).map_err(io::Error::other)?;
     text.push('\n');
-    let written =
-        std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, dir.join("summary.json")));
-    if written.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    written
+    crate::safe::write_whole(&dir.join("summary.json"), text.as_bytes())
 }
 
 /// Reads a run directory's summary.json.
 pub fn read_summary(dir: &Path) -> Result<Summary, InputError> {
     let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path).map_err(|source| InputError::Read {
-        path: path.clone(),
-        source,
+    let text = crate::safe::read_to_string(&path, crate::safe::SMALL_FILE).map_err(|source| {
+        InputError::Read {
+            path: path.clone(),
+            source,
+        }
     })?;
     serde_json::from_str(&text).map_err(|e| InputError::Parse {
         file: path.display().to_string(),
@@ -152,10 +148,10 @@ pub fn read_summary(dir: &Path) -> Result<Summary, InputError> {
 
 /// Cuts a torn last line (a writer killed mid-write) off a file.
 fn cut_torn_line(path: &Path) -> io::Result<()> {
-    let text = std::fs::read(path).unwrap_or_default();
+    let text = crate::safe::read(path, crate::safe::LARGE_FILE).unwrap_or_default();
     if !text.is_empty() && !text.ends_with(b"\n") {
         let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        std::fs::write(path, &text[..keep])?;
+        crate::safe::write_whole(path, &text[..keep])?;
     }
     Ok(())
 }
@@ -185,7 +181,8 @@ pub fn recover_summary(
         outcome.add(row.step, &row.metrics(), step_frames);
         last_step = Some(row.step);
     }
-    let bytes = std::fs::read(dir.join("trajectories.csv")).unwrap_or_default();
+    let bytes = crate::safe::read(&dir.join("trajectories.csv"), crate::safe::LARGE_FILE)
+        .unwrap_or_default();
     let summary = Summary {
         scenario: scenario.name.clone(),
         engine: engine.to_string(),

@@ -419,7 +419,7 @@ impl Timeline {
 fn write_json(dir: &Path, events: &[Value]) -> io::Result<()> {
     let path = dir.join("trace.json");
     let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", path.display()));
-    let mut f = io::BufWriter::new(std::fs::File::create(&path).map_err(named)?);
+    let mut f = io::BufWriter::new(crate::safe::create(&path)?);
     let doc = json!({"displayTimeUnit":"ms","traceEvents":events});
     serde_json::to_writer(&mut f, &doc).map_err(|e| named(io::Error::other(e)))?;
     f.flush().map_err(named)

@@ -166,6 +166,10 @@ impl Ports {
     }
 }
 
+/// The longest the clock waits in one pass of its loop, so that its beat (the
+/// supervisor's watchdog) moves while it waits for agents.
+const BEAT_EVERY: Duration = Duration::from_millis(100);
+
 /// The clock core of `scenario` as `opts` configure it.
 fn core(scenario: &Scenario, opts: &ClockOptions) -> Core {
     let mut cfg = ClockConfig::new(scenario, scenario.hash(), opts.mode);
@@ -194,6 +198,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     transport::raise_fd_limit();
     let config = transport::config(&opts.run)?;
     let node = transport::node(&config, "clock")?;
+    transport::private_global_mgmt(&config);
     let services = Services::open(&node, &opts.run, Sizes::of(scenario))?;
     let ports = Ports::open(&node, &services, scenario.agents)?;
     let initial = init::initial_state(scenario)?;
@@ -216,6 +221,9 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let mut failure = None;
     let wake = &services.wake;
     loop {
+        // The supervisor's watchdog sees each pass; every wait below is bounded, so a
+        // clock that is merely waiting still beats.
+        wake.beat();
         // Read before draining: whoever wakes the clock after this read makes the wait
         // below return at once.
         let seen = wake.gather_seen();
@@ -250,7 +258,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         match poll {
             Poll::Wait { until } => {
                 let left = until.saturating_sub(monotonic_ns());
-                wake.wait_gather(seen, Duration::from_nanos(left));
+                wake.wait_gather(seen, Duration::from_nanos(left).min(BEAT_EVERY));
             }
             Poll::Publish { at } => {
                 if let Some(at) = at {
@@ -279,6 +287,8 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
             break;
         }
     }
+    // Writing the files takes what it takes: no longer a sign of life to watch.
+    wake.set_beat(swarmrt_protocol::supervise::BEAT_FINISHING);
     let probe = probe.map(Probe::stop);
     finish(core, recorder, opts, failure, probe)
 }

@@ -157,6 +157,19 @@ fn start(mut cmd: Command) -> Result<u32> {
     Ok(child.id())
 }
 
+/// Whether process `pid` is stopped (SIGSTOP, or a debugger's).
+pub fn stopped(pid: u32) -> bool {
+    process_state(pid) == Some('T')
+}
+
+/// The state letter of /proc/PID/stat (R, S, D, T, Z, ...).
+fn process_state(pid: u32) -> Option<char> {
+    // "pid (comm) state ...": the comm may hold spaces and parentheses.
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let (_, rest) = stat.rsplit_once(')')?;
+    rest.trim_start().chars().next()
+}
+
 /// Whether process `pid` is gone: it does not exist, or it is a zombie (dead, not yet
 /// reaped by its parent).
 ///

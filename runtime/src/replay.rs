@@ -37,7 +37,12 @@ impl Recorded {
             ))
             .into());
         }
-        let scenario = Scenario::from_file(&path)?;
+        let text = swarmrt_record::safe::read_to_string(&path, swarmrt_record::safe::SMALL_FILE)
+            .map_err(|source| InputError::Read {
+                path: path.clone(),
+                source,
+            })?;
+        let scenario = Scenario::from_file_text(&text, &path)?;
         let journal = journal::read(dir).map_err(|e| InputError::Other(e.to_string()))?;
         let digest = scenario_digest(&scenario);
         if journal.header.scenario_hash != digest {
@@ -154,11 +159,14 @@ pub fn replay_into(
     // The journal and the events beside the rows: the replay's timing, its kills,
     // deaths and rejoins, are the run's (and its figures mark them the same way).
     let write = |name: &str, text: &str| {
-        std::fs::write(out.join(name), text)
+        swarmrt_record::safe::write_whole(&out.join(name), text.as_bytes())
             .map_err(|e| Error::Fault(format!("{}: {e}", out.join(name).display())))
     };
     write(journal::FILE, &run.journal.to_text())?;
-    if let Ok(events) = std::fs::read_to_string(run.dir.join("events.jsonl")) {
+    if let Ok(events) = swarmrt_record::safe::read_to_string(
+        &run.dir.join("events.jsonl"),
+        swarmrt_record::safe::LARGE_FILE,
+    ) {
         write("events.jsonl", &events)?;
     }
     summary.replay = Some(ReplayReport {

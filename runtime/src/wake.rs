@@ -41,6 +41,9 @@ struct Page {
     /// Answers the gatherer waits for at the current tick.
     expected: Line<AtomicU32>,
     gather: Line<AtomicU32>,
+    /// The clock's loop passes, for the supervisor's watchdog (see
+    /// [`Wakeups::clock_beat`]).
+    beat: Line<AtomicU64>,
 }
 
 /// The mapped page.
@@ -151,6 +154,23 @@ impl Wakeups {
     fn page(&self) -> &Page {
         // SAFETY: see the Send/Sync note: a live shared mapping, accessed atomically.
         unsafe { &*self.page }
+    }
+
+    /// The clock: one more pass of its loop ...
+    pub fn beat(&self) {
+        self.page().beat.0.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// ... or, with [`swarmrt_protocol::supervise::BEAT_FINISHING`], out of its loop
+    /// for good (writing its files).
+    pub fn set_beat(&self, beat: u64) {
+        self.page().beat.0.store(beat, Ordering::Relaxed);
+    }
+
+    /// The clock's beat: 0 before its loop starts. A beat that stops moving is a clock
+    /// that stopped or hung.
+    pub fn clock_beat(&self) -> u64 {
+        self.page().beat.0.load(Ordering::Relaxed)
     }
 
     /// The tick sequence number now; take it before looking for a tick, and wait on it.

@@ -242,11 +242,28 @@ impl Scenario {
 
     /// Parses and validates a scenario file; a relative init file is made relative to it.
     pub fn from_file(path: &Path) -> Result<Scenario, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
+        let read = |source| InputError::Read {
             path: path.to_path_buf(),
             source,
-        })?;
-        let mut s = Self::from_toml(&text, &path.display().to_string())?;
+        };
+        // Not a FIFO or a device, which would block or never end.
+        let meta = std::fs::metadata(path).map_err(read)?;
+        if !meta.is_file() || meta.len() > Self::MAX_FILE {
+            return Err(read(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("not a regular file of at most {} bytes", Self::MAX_FILE),
+            )));
+        }
+        let text = std::fs::read_to_string(path).map_err(read)?;
+        Self::from_file_text(&text, path)
+    }
+
+    /// The most a scenario file may hold.
+    pub const MAX_FILE: u64 = 64 << 20;
+
+    /// [`Scenario::from_file`] of text already read from `path`.
+    pub fn from_file_text(text: &str, path: &Path) -> Result<Scenario, InputError> {
+        let mut s = Self::from_toml(text, &path.display().to_string())?;
         if let Some(file) = &s.init.file {
             if file.is_relative() {
                 let base = path.parent().unwrap_or(Path::new("."));

@@ -237,7 +237,7 @@ pub fn seconds_arg(s: &str) -> Result<f64, String> {
 pub struct StallArgs {
     /// An agent silent this long is stalled: a `stall` event (default: 1 s in lockstep
     /// and fast, 5 steps in realtime).
-    #[arg(long, value_name = "T", value_parser = positive_seconds_arg)]
+    #[arg(long, value_name = "T", value_parser = timeout_arg)]
     pub stall_timeout: Option<f64>,
     /// wait: keep waiting for a stalled agent (lockstep stays deterministic); drop:
     /// take it out of the roster and go on.
@@ -266,6 +266,38 @@ pub fn positive_seconds_arg(s: &str) -> Result<f64, String> {
     parse_seconds(s)
         .filter(|t| *t > 0.0)
         .ok_or_else(|| format!("`{s}`: expected a time > 0, e.g. 1s or 200ms"))
+}
+
+/// The longest timeout a flag takes (s): an hour. Longer is a typo, and would overflow
+/// the nanosecond arithmetic of the deadlines.
+pub const MAX_TIMEOUT_S: f64 = 3600.0;
+
+/// clap value parser: a timeout in (0, [`MAX_TIMEOUT_S`]] s.
+pub fn timeout_arg(s: &str) -> Result<f64, String> {
+    parse_seconds(s)
+        .filter(|t| *t > 0.0 && *t <= MAX_TIMEOUT_S)
+        .ok_or_else(|| {
+            format!("`{s}`: expected a time in (0, {MAX_TIMEOUT_S}] s, e.g. 1s or 200ms")
+        })
+}
+
+/// `--NAME T`: a time of the run, checked to lie in [0, T) of `scenario` (`upto`:
+/// [0, T]), so that it can happen, and no step arithmetic on it overflows.
+pub fn within_run(name: &str, t: f64, scenario: &Scenario, upto: bool) -> Result<f64, InputError> {
+    let end = scenario.duration;
+    let inside = if upto { t <= end } else { t < end };
+    if t.is_finite() && t >= 0.0 && inside {
+        Ok(t)
+    } else {
+        Err(InputError::range(
+            name,
+            t,
+            format!(
+                "must be in [0, {end}{} s (the run's duration is {end} s)",
+                if upto { "]" } else { ")" }
+            ),
+        ))
+    }
 }
 
 /// One process's real-time settings, as cyclictest's `-p`, `-a` and `-m`.

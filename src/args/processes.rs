@@ -19,10 +19,7 @@ use swarmrt_runtime::launch::{
 use swarmrt_runtime::{transport, Result};
 use swarmrt_scenario::InputError;
 
-use super::{
-    budget, budget_arg, seconds_arg, ModeArg, ModelArgs, RtArgs, ScenarioArgs, StallArgs,
-    TimingArgs,
-};
+use super::{budget, budget_arg, ModeArg, ModelArgs, RtArgs, ScenarioArgs, StallArgs, TimingArgs};
 
 /// The clock process of a run.
 #[derive(Args, Clone, Debug)]
@@ -35,7 +32,7 @@ pub struct ClockArgs {
     #[arg(long)]
     pub run: String,
     /// How long to wait for every agent to start (s).
-    #[arg(long, default_value = "60", value_parser = seconds_arg)]
+    #[arg(long, default_value = "60", value_parser = crate::args::timeout_arg)]
     pub startup_timeout: f64,
     #[command(flatten)]
     pub stall: StallArgs,
@@ -253,7 +250,7 @@ pub struct BridgeArgs {
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Option<String>,
     /// Give up if --connect reaches nobody within this (s).
-    #[arg(long, default_value = "5", value_parser = seconds_arg)]
+    #[arg(long, default_value = "5", value_parser = crate::args::timeout_arg)]
     pub connect_timeout: f64,
     /// A Zenoh config file (JSON5) to start from, e.g. for TLS; --listen/--connect are
     /// applied on top.

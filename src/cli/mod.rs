@@ -298,15 +298,7 @@ fn exit(completed: bool) -> ExitCode {
 /// Out of `--out` and `--force`: the directory to write into, created and empty unless
 /// `force` allows files of an earlier run there.
 fn out_dir(out: &std::path::Path, force: bool) -> Result<()> {
-    if force {
-        std::fs::create_dir_all(out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
-            path: out.to_path_buf(),
-            source,
-        })?;
-    } else {
-        swarmrt_record::create_run_dir(out)?;
-    }
-    Ok(())
+    Ok(swarmrt_record::prepare_dir(out, force)?)
 }
 
 fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<ExitCode> {

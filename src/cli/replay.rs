@@ -241,7 +241,7 @@ pub const VIEWS_HEADER: &str = "step,agent,state_step,px,py,pz,vx,vy,vz,neighbou
 
 fn write_views(path: &std::path::Path, step: u64, agents: &[AgentView]) -> Result<()> {
     let named = |e: std::io::Error| InputError::Other(format!("{}: {e}", path.display()));
-    let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(named)?);
+    let mut out = std::io::BufWriter::new(swarmrt_record::safe::create(path).map_err(named)?);
     writeln!(out, "{VIEWS_HEADER}").map_err(named)?;
     for a in agents {
         let o = a.state.unwrap_or(a.own);

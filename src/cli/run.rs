@@ -43,7 +43,7 @@ pub(super) struct RunArgs {
     budget: Option<f64>,
     /// How long the clock waits for every agent's first state (s); agents that never
     /// appear are named.
-    #[arg(long, value_name = "S", value_parser = seconds_arg)]
+    #[arg(long, value_name = "S", value_parser = crate::args::timeout_arg)]
     startup_timeout: Option<f64>,
     /// Split the swarm over K hosts on this machine: K sets of iceoryx2 files, each joined
     /// to the others only by its bridge over Zenoh (loopback TCP).
@@ -74,8 +74,12 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
     let started = Instant::now();
     let mut opts = RunOptions::new(mode, &dir, &std::env::current_exe()?);
     opts.run = args.run;
-    opts.respawn = args.respawn.map(Duration::from_secs_f64);
-    opts.kill_clock_at = args.kill_clock_at;
+    let within = |name, t: Option<f64>, upto| {
+        t.map(|t| crate::args::within_run(name, t, &scenario, upto))
+            .transpose()
+    };
+    opts.respawn = within("--respawn", args.respawn, true)?.map(Duration::from_secs_f64);
+    opts.kill_clock_at = within("--kill-clock-at", args.kill_clock_at, false)?;
     opts.controller = controller.name().to_string();
     opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
     opts.stall_policy = args.stall.stall_policy.into();
@@ -97,13 +101,9 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
         (k, _, _) => Hosts::Local { k: k.into() },
     };
     opts.hosts.check(scenario.agents)?;
-    if let Some(t) = args.startup_timeout {
-        if t <= 0.0 {
-            return Err(InputError::range("--startup-timeout", t, "must be > 0 s").into());
-        }
-        opts.startup_timeout = Some(Duration::from_secs_f64(t));
-    }
+    opts.startup_timeout = args.startup_timeout.map(Duration::from_secs_f64);
     // Before the banner: a setting this machine refuses is the only line printed.
+    swarmrt_record::check_out_dir(&dir)?;
     opts.clock_rt.check("--priority", "--affinity")?;
     opts.agent_rt
         .check("--agent-priority", "--agent-affinity")?;

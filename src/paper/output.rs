@@ -73,10 +73,7 @@ pub fn markdown(r: &PaperReport) -> String {
 /// the study overwrites its own files there, so `--out docs/results --force`
 /// regenerates the committed results.
 pub fn paper(seeds: u64, out: &Path, threads: usize) -> Result<(PaperReport, Vec<PathBuf>)> {
-    std::fs::create_dir_all(out).map_err(|source| swarmrt_scenario::InputError::OutputDir {
-        path: out.to_path_buf(),
-        source,
-    })?;
+    swarmrt_record::prepare_dir(out, true)?;
     let report = study(seeds, threads)?;
     let mut files = Vec::new();
     let md = markdown(&report);

@@ -325,7 +325,7 @@ pub fn write(sweep: &Sweep, results: &Results, out: &Path) -> Result<Vec<PathBuf
         ("sweep.md", markdown(sweep, results)),
     ] {
         let path = out.join(name);
-        std::fs::write(&path, text)?;
+        swarmrt_record::safe::write_whole(&path, text.as_bytes())?;
         files.push(path);
     }
     for metric in &sweep.spec.metrics {

@@ -17,6 +17,7 @@ use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::supervise::{Child, Order, Sig, SupervisorConfig, SupervisorCore, WindDown};
 use swarmrt_protocol::timeouts::ns;
 use swarmrt_protocol::{Control, ControlMessage, StallPolicy, Timeouts};
+use swarmrt_record::safe::RunDirHandle;
 use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
@@ -157,6 +158,9 @@ impl<'a> Supervision<'a> {
             kill_clock_at_step: opts.kill_clock_at.map(|t| first_step_at(t, scenario.dt)),
             scheduled_kills: scenario.kills.iter().map(|k| k.agent).collect(),
             remote_agents: opts.hosts.remote_agents(scenario.agents),
+            clock_stuck_ns: ns(Timeouts::DEFAULT
+                .clock_stuck
+                .max(opts.stall_timeout.unwrap_or_default())),
             timeouts: Timeouts::DEFAULT,
         });
         Supervision {
@@ -251,8 +255,10 @@ impl<'a> Supervision<'a> {
                         respawn_ns,
                     } => ui.agent_died(id, pid, code, respawn_ns.map(Duration::from_nanos)),
                     Order::BridgeDied { host, pid, code } => ui.bridge_died(host, pid, code),
-                    Order::BridgeGaveUp { host, tries, code } => {
-                        ui.bridge_gave_up(host, tries, code)
+                    Order::Failed(failure) => ui.failed(&failure),
+                    Order::InspectClock { pid, .. } => {
+                        let stopped = crate::process::stopped(pid);
+                        self.core.clock_stuck(stopped, monotonic_ns());
                     }
                     Order::Restart { child, rejoin } => match self.start_child(child, rejoin) {
                         Ok(pid) => {
@@ -280,6 +286,7 @@ impl<'a> Supervision<'a> {
         &mut self,
         reaper: &Receiver<Exit>,
         progress: &ProgressSubscriber,
+        wake: &crate::wake::Wakeups,
         stop: &AtomicBool,
         tell: &impl Fn(Control),
         ui: &mut dyn Observer,
@@ -293,6 +300,7 @@ impl<'a> Supervision<'a> {
                 },
                 recv(ticker) -> _ => {
                     self.core.on_tick(monotonic_ns());
+                    self.core.on_clock_beat(wake.clock_beat(), monotonic_ns());
                     let mut newest = None;
                     while let Ok(Some(p)) = progress.receive() {
                         newest = Some(p.0);
@@ -330,12 +338,16 @@ impl<'a> Supervision<'a> {
     }
 }
 
-/// The first step whose sim time reaches `t`.
+/// The first step whose sim time reaches `t` (`u64::MAX` for a time no step reaches).
 fn first_step_at(t: f64, dt: f64) -> u64 {
     let mut k = (t / dt).floor().max(0.0) as u64;
     k = k.saturating_sub(1);
+    // A step count near u64::MAX is never reached: no loop up to it.
     while (k as f64) * dt < t {
-        k += 1;
+        match k.checked_add(1) {
+            Some(next) if next < u64::MAX / 2 => k = next,
+            _ => return u64::MAX,
+        }
     }
     k
 }
@@ -360,11 +372,14 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     let bridge_exe = checks::check(scenario, opts, &run, &config)?;
     let initial = init::initial_state(scenario)?;
     create_run_dir(&opts.out)?;
+    // Held open to tell, at the end, whether the path still names it.
+    let held = RunDirHandle::open(&opts.out)?;
     let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;
     // A crashed earlier run of the same name may have left resources.
     transport::cleanup_run(&run)?;
     let stop = crate::process::stop_flag();
     let node = transport::node(&config, "supervisor")?;
+    transport::private_global_mgmt(&config);
     let services = Services::open(&node, &run, Sizes::of(scenario))?;
     let progress = services
         .progress
@@ -407,7 +422,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     write_pids(&opts.out, &sup.pids)?;
     ui.started(&sup.pids);
 
-    sup.watch(&reaper, &progress, &stop, &tell, ui);
+    sup.watch(&reaper, &progress, &services.wake, &stop, &tell, ui);
     ui.finished();
     sup.wind_down(&reaper, &tell);
     let agents_gone_ns = sup.core.agents_gone_ns();
@@ -425,5 +440,24 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             "agent {id} (pid {pid}) exited with {code} before the run's first step; every process of the run was stopped and its run directory removed"
         )));
     }
+    if let Some(gone) = held.vanished() {
+        return Err(Error::Fault(format!(
+            "{gone}: its files are lost, and the run is failed (the processes were stopped as usual)"
+        )));
+    }
     conclude(sup, agents_gone_ns, leftovers)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_step_at;
+
+    #[test]
+    fn the_first_step_at_a_time_never_loops_or_overflows() {
+        assert_eq!(first_step_at(0.0, 0.02), 0);
+        assert_eq!(first_step_at(1.0, 0.02), 50);
+        assert_eq!(first_step_at(1.01, 0.02), 51);
+        assert_eq!(first_step_at(1e18, 0.02), u64::MAX);
+        assert_eq!(first_step_at(f64::MAX, 0.02), u64::MAX);
+    }
 }

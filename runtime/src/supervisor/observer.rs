@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use swarmrt_protocol::supervise::Child;
+use swarmrt_protocol::supervise::{Child, Failure};
 use swarmrt_protocol::Progress;
 
 use crate::error::Error;
@@ -39,9 +39,9 @@ pub trait Observer {
     /// The bridge of `host` exited with `code` while the run went on: a partition.
     /// It is restarted.
     fn bridge_died(&mut self, _host: u32, _pid: u32, _code: i32) {}
-    /// The bridge of `host` died `tries` times in a row soon after its start: the run
-    /// stops, and fails.
-    fn bridge_gave_up(&mut self, _host: u32, _tries: u32, _code: i32) {}
+    /// The run failed as it went on (a process that keeps dying at its start, a stuck
+    /// clock): it stops, and fails.
+    fn failed(&mut self, _failure: &Failure) {}
     /// The clock is gone; the run is winding down.
     fn finished(&mut self) {}
 }

@@ -20,6 +20,29 @@ pub(super) fn conclude(
     if clock_exit == Some(1) {
         return Err(Error::Reported);
     }
+    if let Some(failure) = sup.core.failure() {
+        // The clock stopped as told and wrote a summary of a stopped run, or was killed
+        // for being stuck and wrote none: either way it must not read as a run that
+        // merely ended early.
+        if opts.out.join("summary.json").exists() {
+            let mut summary = read_summary(&opts.out)?;
+            summary.fault = Some(failure.to_string());
+            write_summary(&opts.out, &summary)?;
+        } else {
+            let engine = format!("run {}", opts.mode.name());
+            recover_summary(
+                &opts.out,
+                sup.scenario,
+                &engine,
+                &opts.controller,
+                &failure.to_string(),
+            )?;
+        }
+        return Err(Error::Fault(format!(
+            "{failure}; the run files in {} keep every complete step",
+            opts.out.display()
+        )));
+    }
     if let Some((code, died_ns)) = sup.core.clock_exit().filter(|(c, _)| *c != 0 && *c != 130) {
         // The clock died: keep what it wrote, and say so.
         let after_ms = agents_gone_ns.saturating_sub(died_ns) as f64 / 1e6;
@@ -41,17 +64,6 @@ pub(super) fn conclude(
             opts.out.display()
         )));
     }
-    if let Some(failure) = sup.core.failure() {
-        // The clock stopped as told and wrote a summary of a stopped run: it must not
-        // read as a run that merely ended early.
-        let mut summary = read_summary(&opts.out)?;
-        summary.fault = Some(failure.to_string());
-        write_summary(&opts.out, &summary)?;
-        return Err(Error::Fault(format!(
-            "{failure}; the run files in {} keep every complete step",
-            opts.out.display()
-        )));
-    }
     Ok(RunReport {
         summary: read_summary(&opts.out)?,
         pids: sup.pids,
@@ -66,12 +78,9 @@ pub(super) fn conclude(
 /// never sees it half written.
 pub(super) fn write_pids(dir: &Path, pids: &Pids) -> Result<()> {
     let text = serde_json::to_string_pretty(pids).map_err(|e| Error::Fault(e.to_string()))?;
-    let new = dir.join(".pids.json.new");
-    let written =
-        std::fs::write(&new, text).and_then(|_| std::fs::rename(&new, dir.join("pids.json")));
-    if written.is_err() {
-        // A full disk: no half-written file of ours is left beside the run's.
-        let _ = std::fs::remove_file(&new);
-    }
-    Ok(written?)
+    // On a full disk the temporary goes with the error: nothing half-written is left.
+    Ok(swarmrt_record::safe::write_whole(
+        &dir.join("pids.json"),
+        text.as_bytes(),
+    )?)
 }

@@ -155,3 +155,36 @@ pub fn node(config: &Config, name: &str) -> Result<Node<Svc>> {
         .create::<Svc>()
         .map_err(ipc("create node"))
 }
+
+/// iceoryx2 creates its node counter (`<prefix>…global_mgmt`, 16 bytes) 0666, so that
+/// any user could write it and make every later node of the run fail to start. Once it
+/// exists (after the first node of the run: the supervisor's, a hand-started clock's,
+/// or an agent host's bridge's), the run's own user makes it 0600 (only the owner can;
+/// a counter of another user's is the squat check's business).
+pub fn private_global_mgmt(config: &Config) {
+    let prefix = config.global.prefix.to_string();
+    let prefix = prefix.as_str();
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    // SAFETY: geteuid cannot fail.
+    let me = unsafe { libc::geteuid() };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if !(name.starts_with(prefix) && name.ends_with("global_mgmt")) {
+            continue;
+        }
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
+            .open(entry.path());
+        if let Ok(file) = file {
+            let mine = file.metadata().is_ok_and(|m| m.is_file() && m.uid() == me);
+            if mine {
+                let _ = file.set_permissions(std::fs::Permissions::from_mode(0o600));
+            }
+        }
+    }
+}
