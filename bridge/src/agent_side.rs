@@ -27,6 +27,7 @@ use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+use crate::auth::{HostKey, Opener, Sealer};
 use crate::claims::{self, Claim};
 use crate::downstream::{Downstream, End};
 use crate::frame::{Down as DownFrame, StateStamps, Up};
@@ -65,7 +66,7 @@ struct Shared {
     done: AtomicBool,
 }
 
-pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
+pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()> {
     private_files();
     // A bridge that died holds its ports until someone reaps it (runs turn off
     // iceoryx2's own reaping: it costs O(N²) at start-up), and the services allow one
@@ -82,8 +83,8 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         host: opts.host,
         ids: opts.ids.clone(),
     };
-    check_claim(&session, &run, &own, opts.connect_timeout)?;
-    let _token = claims::declare(&session, &run, &own)?;
+    check_claim(&session, &run, &own, opts.connect_timeout, &key)?;
+    let _token = claims::declare(&session, &run, &own, &key)?;
     let (tx, rx) = channel::unbounded();
     let frames = tx.clone();
     let _down = session
@@ -93,12 +94,16 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         })
         .wait()
         .map_err(zerr("down subscriber"))?;
+    let (r, k) = (run.clone(), key.clone());
     let _clock_host = session
         .liveliness()
         .declare_subscriber(format!("swarmrt/{run}/bridge/0/**"))
         .history(true)
         .callback(move |s| {
-            let _ = tx.send(Inbound::ClockHost(s.kind() == SampleKind::Put));
+            // Only the run's own clock-host bridge: a token without the key is no news.
+            if let Some(Ok(_)) = claims::parse(&r, s.key_expr().as_str(), &k) {
+                let _ = tx.send(Inbound::ClockHost(s.kind() == SampleKind::Put));
+            }
         })
         .wait()
         .map_err(zerr("liveliness subscriber"))?;
@@ -116,12 +121,13 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         let (opts, shared) = (opts.clone(), shared.clone());
         let sizes = Sizes::of(scenario);
         let up_pub = link::publisher(&session, link::up_key(&run, opts.host))?;
+        let sealer = Sealer::new(key.clone());
         std::thread::Builder::new()
             .name("bridge-up".into())
-            .spawn(move || up_loop(sizes, &opts, &up_pub, &shared))
+            .spawn(move || up_loop(sizes, &opts, &up_pub, &shared, sealer))
             .map_err(Error::Io)?
     };
-    let result = down_loop(scenario, opts, &rx, &shared, &stop);
+    let result = down_loop(scenario, opts, &rx, &shared, &stop, Opener::new(key));
     shared.done.store(true, Ordering::SeqCst);
     let up_result = up
         .join()
@@ -135,7 +141,13 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
 
 /// Refuses to start if another bridge of the run already claims this host or any of
 /// these agents.
-fn check_claim(session: &zenoh::Session, run: &str, own: &Claim, wait: Duration) -> Result<()> {
+fn check_claim(
+    session: &zenoh::Session,
+    run: &str,
+    own: &Claim,
+    wait: Duration,
+    key: &HostKey,
+) -> Result<()> {
     let replies = session
         .liveliness()
         .get(claims::tokens(run))
@@ -144,7 +156,8 @@ fn check_claim(session: &zenoh::Session, run: &str, own: &Claim, wait: Duration)
         .map_err(zerr("liveliness query"))?;
     while let Ok(reply) = replies.recv() {
         let Ok(sample) = reply.result() else { continue };
-        let Some(other) = claims::parse(run, sample.key_expr().as_str()) else {
+        // A claim without the run's key is nobody's: it neither blocks nor counts.
+        let Some(Ok(other)) = claims::parse(run, sample.key_expr().as_str(), key) else {
             continue;
         };
         let overlap = claims::overlap(&other, own);
@@ -173,6 +186,7 @@ fn down_loop(
     rx: &channel::Receiver<Inbound>,
     shared: &Shared,
     stop: &AtomicBool,
+    opener: Opener,
 ) -> Result<()> {
     let n = scenario.agents;
     let config = transport::config_in(&opts.run, opts.host)?;
@@ -193,6 +207,8 @@ fn down_loop(
         agents: n,
         me: std::process::id(),
         boot: link::boot_id(),
+        opener,
+        refused: false,
     };
     let end = loop {
         if stop.load(Ordering::SeqCst) {
@@ -228,10 +244,25 @@ struct DownShell<'a> {
     agents: usize,
     me: u32,
     boot: u64,
+    opener: Opener,
+    /// A refused frame was reported (once is enough).
+    refused: bool,
 }
 
 impl DownShell<'_> {
     fn on_frame(&mut self, bytes: &[u8]) -> Result<Option<End>> {
+        let bytes = match self.opener.open(0, bytes) {
+            Ok(frame) => frame,
+            Err(e) => {
+                if !std::mem::replace(&mut self.refused, true) {
+                    eprintln!(
+                        "bridge: host {}: {e} on the run's down key; refused",
+                        self.opts.host
+                    );
+                }
+                return Ok(None);
+            }
+        };
         match DownFrame::decode(bytes).map_err(|e| Error::Fault(e.to_string()))? {
             DownFrame::Tick {
                 header,
@@ -343,13 +374,18 @@ fn up_loop(
     opts: &BridgeOptions,
     up: &zenoh::pubsub::Publisher<'static>,
     shared: &Shared,
+    mut sealer: Sealer,
 ) -> Result<()> {
     let config = transport::config_in(&opts.run, opts.host)?;
     let node = transport::node(&config, "bridge-up")?;
     transport::private_global_mgmt(&config);
     let services = Services::open_in(&node, &opts.run, opts.host, sizes)?;
     let states = services.state_subscribers(&node)?;
-    let put = |u: Up| up.put(u.encode()).wait().map_err(zerr("put"));
+    let mut put = |u: Up| {
+        up.put(sealer.seal(u.encode(), monotonic_ns()))
+            .wait()
+            .map_err(zerr("put"))
+    };
     let mut last_check = Instant::now();
     while !shared.done.load(Ordering::SeqCst) {
         let seen = services.wake.gather_seen();

@@ -1,8 +1,12 @@
 //! Which host has which agents: each bridge claims its host's ids with a Zenoh
-//! liveliness token, `swarmrt/<run>/bridge/<host>/<first>/<end>`, that lives as long
-//! as the bridge. The token's end is what tells the clock host a host was cut off.
+//! liveliness token, `swarmrt/<run>/bridge/<host>/<first>/<end>/<tag>`, that lives as
+//! long as the bridge. The token's end is what tells the clock host a host was cut off.
+//! The tag is the run's host key's over the claim ([`crate::auth`]): a token without
+//! the right one is no claim.
 
 use std::ops::Range;
+
+use crate::auth::HostKey;
 
 /// One bridge's claim.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -11,11 +15,14 @@ pub struct Claim {
     pub ids: Range<usize>,
 }
 
-/// The token key of a claim.
-pub fn token_key(run: &str, claim: &Claim) -> String {
+/// The token key of a claim, tagged with the run's host key.
+pub fn token_key(run: &str, claim: &Claim, key: &HostKey) -> String {
     format!(
-        "swarmrt/{run}/bridge/{}/{}/{}",
-        claim.host, claim.ids.start, claim.ids.end
+        "swarmrt/{run}/bridge/{}/{}/{}/{}",
+        claim.host,
+        claim.ids.start,
+        claim.ids.end,
+        key.claim_tag(run, claim.host, &claim.ids)
     )
 }
 
@@ -24,11 +31,12 @@ pub fn declare(
     session: &zenoh::Session,
     run: &str,
     claim: &Claim,
+    key: &HostKey,
 ) -> swarmrt_runtime::Result<zenoh::liveliness::LivelinessToken> {
     use zenoh::Wait;
     session
         .liveliness()
-        .declare_token(token_key(run, claim))
+        .declare_token(token_key(run, claim, key))
         .wait()
         .map_err(crate::link::zerr("liveliness token"))
 }
@@ -38,17 +46,25 @@ pub fn tokens(run: &str) -> String {
     format!("swarmrt/{run}/bridge/**")
 }
 
-/// The claim a token key makes, if it is one.
-pub fn parse(run: &str, key: &str) -> Option<Claim> {
-    let rest = key.strip_prefix(&format!("swarmrt/{run}/bridge/"))?;
+/// The claim a token key makes, if it is one: `Ok` when its tag is the run's host
+/// key's, `Err` (a claim to refuse and report) when it is not.
+pub fn parse(run: &str, token: &str, key: &HostKey) -> Option<Result<Claim, Claim>> {
+    let rest = token.strip_prefix(&format!("swarmrt/{run}/bridge/"))?;
     let f: Vec<&str> = rest.split('/').collect();
-    match f[..] {
-        [h, a, b] => Some(Claim {
-            host: h.parse().ok()?,
-            ids: a.parse().ok()?..b.parse().ok()?,
-        }),
-        _ => None,
-    }
+    let (h, a, b, tag) = match f[..] {
+        [h, a, b, tag] => (h, a, b, tag),
+        [h, a, b] => (h, a, b, ""),
+        _ => return None,
+    };
+    let claim = Claim {
+        host: h.parse().ok()?,
+        ids: a.parse().ok()?..b.parse().ok()?,
+    };
+    Some(if key.claim_holds(run, claim.host, &claim.ids, tag) {
+        Ok(claim)
+    } else {
+        Err(claim)
+    })
 }
 
 /// The claims alive now.
@@ -101,16 +117,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_token_key_round_trips() {
+    fn a_token_key_round_trips_and_an_untagged_claim_is_refused() {
         let c = Claim {
             host: 2,
             ids: 5..10,
         };
-        let key = token_key("r-1", &c);
-        assert_eq!(key, "swarmrt/r-1/bridge/2/5/10");
-        assert_eq!(parse("r-1", &key), Some(c));
-        assert_eq!(parse("r-2", &key), None);
-        assert_eq!(parse("r-1", "swarmrt/r-1/bridge/2/x/10"), None);
+        let k = HostKey::new([3; 32]);
+        let token = token_key("r-1", &c, &k);
+        assert!(token.starts_with("swarmrt/r-1/bridge/2/5/10/"), "{token}");
+        assert_eq!(parse("r-1", &token, &k), Some(Ok(c.clone())));
+        assert_eq!(parse("r-2", &token, &k), None);
+        assert_eq!(parse("r-1", "swarmrt/r-1/bridge/2/x/10", &k), None);
+        // Without a tag, with another key's, or with another claim's: refused.
+        assert_eq!(
+            parse("r-1", "swarmrt/r-1/bridge/2/5/10", &k),
+            Some(Err(c.clone()))
+        );
+        let other = token_key("r-1", &c, &HostKey::new([4; 32]));
+        assert_eq!(parse("r-1", &other, &k), Some(Err(c.clone())));
+        let tag = token.rsplit('/').next().unwrap();
+        let wider = format!("swarmrt/r-1/bridge/2/0/10/{tag}");
+        assert!(matches!(parse("r-1", &wider, &k), Some(Err(_))));
     }
 
     #[test]

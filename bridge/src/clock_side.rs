@@ -24,6 +24,7 @@ use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+use crate::auth::{HostKey, Opener, Sealer};
 use crate::claims::{self, Claim, Claims};
 use crate::frame::{Down, StateStamps, TickStamps, Up};
 use crate::link::{self, zerr};
@@ -32,9 +33,14 @@ use crate::BridgeOptions;
 
 /// What the Zenoh callbacks hand the up thread.
 enum Inbound {
-    Frame { host: u32, bytes: Vec<u8> },
+    Frame {
+        host: u32,
+        bytes: Vec<u8>,
+    },
     Claimed(Claim),
     Unclaimed(Claim),
+    /// A claim whose tag is not the run's host key's: refused.
+    Forged(Claim),
 }
 
 /// How long after the last tick the bridge checks that the clock still exists.
@@ -46,7 +52,7 @@ const LINGER: Duration = Timeouts::DEFAULT.bridge_linger;
 /// A bridge that finds no clock of its run this long after its start gives up.
 const RUN_ABSENT: Duration = Timeouts::DEFAULT.run_absent;
 
-pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
+pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()> {
     private_files();
     // A bridge that died holds its ports until someone reaps it (runs turn off
     // iceoryx2's own reaping: it costs O(N²) at start-up), and the services allow one
@@ -77,7 +83,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         host: 0,
         ids: opts.ids.clone(),
     };
-    let _token = claims::declare(&session, &run, &own)?;
+    let _token = claims::declare(&session, &run, &own, &key)?;
     let frames = tx.clone();
     let _up = session
         .declare_subscriber(link::up_all(&run))
@@ -89,17 +95,21 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         })
         .wait()
         .map_err(zerr("up subscriber"))?;
-    let r = run.clone();
+    let (r, k) = (run.clone(), key.clone());
     let _bridges = session
         .liveliness()
         .declare_subscriber(claims::tokens(&run))
         .history(true)
         .callback(move |s| {
-            if let Some(c) = claims::parse(&r, s.key_expr().as_str()).filter(|c| c.host != 0) {
-                let _ = tx.send(match s.kind() {
-                    SampleKind::Put => Inbound::Claimed(c),
-                    SampleKind::Delete => Inbound::Unclaimed(c),
-                });
+            let inbound = match (claims::parse(&r, s.key_expr().as_str(), &k), s.kind()) {
+                (Some(Ok(c)), _) if c.host == 0 => None,
+                (Some(Ok(c)), SampleKind::Put) => Some(Inbound::Claimed(c)),
+                (Some(Ok(c)), SampleKind::Delete) => Some(Inbound::Unclaimed(c)),
+                (Some(Err(c)), SampleKind::Put) => Some(Inbound::Forged(c)),
+                _ => None,
+            };
+            if let Some(i) = inbound {
+                let _ = tx.send(i);
             }
         })
         .wait()
@@ -109,12 +119,13 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
     let up = {
         let (scenario, opts, claims, done) =
             (scenario.clone(), opts.clone(), claims.clone(), done.clone());
+        let opener = Opener::new(key.clone());
         std::thread::Builder::new()
             .name("bridge-up".into())
-            .spawn(move || up_loop(&scenario, &opts, &rx, &claims, &done))
+            .spawn(move || up_loop(&scenario, &opts, &rx, &claims, &done, opener))
             .map_err(Error::Io)?
     };
-    let result = down_loop(scenario, opts, &session, &claims, &stop);
+    let result = down_loop(scenario, opts, &session, &claims, &stop, Sealer::new(key));
     done.store(true, Ordering::SeqCst);
     // The up thread sees `done` within 50 ms, unless the clock is gone and it waits on
     // the clock's full queue for good: then the process ends without it (and its node
@@ -145,6 +156,7 @@ fn down_loop(
     session: &zenoh::Session,
     claims: &Mutex<Claims>,
     stop: &AtomicBool,
+    mut sealer: Sealer,
 ) -> Result<()> {
     let config = transport::config_in(&opts.run, 0)?;
     let node = transport::node(&config, "bridge-down")?;
@@ -156,7 +168,11 @@ fn down_loop(
         .create()
         .map_err(ipc("signal subscriber"))?;
     let down = link::publisher(session, link::down_key(&opts.run))?;
-    let put = |d: Down| down.put(d.encode()).wait().map_err(zerr("put"));
+    let mut put = |d: Down| {
+        down.put(sealer.seal(d.encode(), monotonic_ns()))
+            .wait()
+            .map_err(zerr("put"))
+    };
     let boot = link::boot_id();
     let wake = &services.wake;
     let mut seen = wake.current();
@@ -235,6 +251,7 @@ fn up_loop(
     rx: &Receiver<Inbound>,
     claims: &Mutex<Claims>,
     done: &AtomicBool,
+    mut opener: Opener,
 ) -> Result<()> {
     let config = transport::config_in(&opts.run, 0)?;
     let node = transport::node(&config, "bridge-up")?;
@@ -263,17 +280,28 @@ fn up_loop(
             Err(RecvTimeoutError::Disconnected) => break,
         };
         match inbound {
-            Inbound::Frame { host, bytes } => match Up::decode(&bytes) {
-                Ok(Up::State { sample, stamps }) => up.on_state(host, sample, stamps)?,
-                Ok(Up::Gone { agent, pid }) => up.on_gone(host, agent, pid),
-                Err(e) => {
-                    if up.rules.on_bad_frame(host) {
-                        eprintln!("bridge: host {host}: {e}");
+            Inbound::Frame { host, bytes } => {
+                let frame = opener.open(host, &bytes).map_err(|e| e.to_string());
+                match frame.and_then(|f| Up::decode(f).map_err(|e| e.to_string())) {
+                    Ok(Up::State { sample, stamps }) => up.on_state(host, sample, stamps)?,
+                    Ok(Up::Gone { agent, pid }) => up.on_gone(host, agent, pid),
+                    Err(e) => {
+                        if up.rules.on_bad_frame(host) {
+                            eprintln!("bridge: host {host}: {e}; refused");
+                        }
                     }
                 }
-            },
+            }
             Inbound::Claimed(c) => up.on_claimed(c),
             Inbound::Unclaimed(c) => up.on_unclaimed(&c),
+            Inbound::Forged(c) => {
+                if up.rules.on_bad_frame(c.host) {
+                    eprintln!(
+                        "bridge: refused a bridge that claims host {}, agents {}..{}, without the run's host key",
+                        c.host, c.ids.start, c.ids.end
+                    );
+                }
+            }
         }
     }
     Ok(())

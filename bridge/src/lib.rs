@@ -13,10 +13,12 @@
 //!   clock's kills, freezes and thaws of its agents, and reports the ones that die.
 //!
 //! The bytes on the wire are the protocol's fixed-size `#[repr(C)]` messages
-//! ([`frame`]); the rules of each piece are pure and tested ([`frame`], [`offset`],
-//! [`claims`], [`upstream`], [`downstream`]); the two sides are thin shells around them.
+//! ([`frame`]), sealed with the run's host key ([`auth`]); the rules of each piece are
+//! pure and tested ([`frame`], [`auth`], [`offset`], [`claims`], [`upstream`],
+//! [`downstream`]); the two sides are thin shells around them.
 
 pub mod agent_side;
+pub mod auth;
 pub mod claims;
 pub mod clock_side;
 pub mod downstream;
@@ -49,9 +51,11 @@ pub fn run_bridge(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         )
         .into());
     }
+    let key = auth::HostKey::load(opts.key_file.as_deref())
+        .map_err(|e| swarmrt_runtime::InputError::Other(e.to_string()))?;
     if opts.host == 0 {
-        clock_side::run(scenario, opts)
+        clock_side::run(scenario, opts, key)
     } else {
-        agent_side::run(scenario, opts)
+        agent_side::run(scenario, opts, key)
     }
 }

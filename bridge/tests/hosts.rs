@@ -44,6 +44,23 @@ fn start_host(what: &str, host_args: &[&str], extra: &[&str]) -> std::process::C
         .unwrap()
 }
 
+/// The host key of the run writing into `dir`, once it is there (`swarmrt run` writes
+/// it before it starts the bridges): what a user copies to the run's other hosts.
+fn run_key(dir: &std::path::Path) -> String {
+    let key = dir.join("host-key");
+    wait_for(|| key.exists().then_some(())).expect("the run's host key");
+    key.to_str().unwrap().to_string()
+}
+
+/// A host key of no run (0600), for bridges whose key is not what is tested.
+fn any_key(tmp: &tempfile::TempDir, byte: u8) -> String {
+    use std::os::unix::fs::PermissionsExt;
+    let path = tmp.path().join(format!("key-{byte}"));
+    std::fs::write(&path, format!("{byte:02x}").repeat(32)).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
 fn hash(dir: &std::path::Path) -> String {
     summary(dir)["trajectory_sha256"]
         .as_str()
@@ -369,7 +386,12 @@ fn hand_started_hosts_join_a_run_over_a_listening_bridge() {
         "--host",
         "1",
     ];
-    let mut bridge = start_host("bridge", &host1, &["--ids", "6..10", "--connect", &listen]);
+    let key = run_key(&dir);
+    let mut bridge = start_host(
+        "bridge",
+        &host1,
+        &["--ids", "6..10", "--connect", &listen, "--key-file", &key],
+    );
     let mut agents = start_host("agent", &host1, &["--ids", "6..10"]);
     let o = run_child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
@@ -386,12 +408,15 @@ fn hand_started_hosts_join_a_run_over_a_listening_bridge() {
 fn bad_hosts_each_get_one_clear_line() {
     let tmp = tempdir();
     let name = unique("bad");
+    let key = any_key(&tmp, 1);
     // Nobody listens there: the bridge gives up after --connect-timeout.
     let unreachable = format!("tcp/127.0.0.1:{}", free_port());
     let t0 = Instant::now();
     let o = run(&[
         "bridge",
         "perturbed-fda",
+        "--key-file",
+        &key,
         "--run",
         &name,
         "--host",
@@ -415,6 +440,8 @@ fn bad_hosts_each_get_one_clear_line() {
     let o = run(&[
         "bridge",
         "perturbed-fda",
+        "--key-file",
+        &key,
         "--run",
         &name,
         "--ids",
@@ -434,6 +461,8 @@ fn bad_hosts_each_get_one_clear_line() {
     let o = run(&[
         "bridge",
         "perturbed-fda",
+        "--key-file",
+        &key,
         "--run",
         &name,
         "--ids",
@@ -454,6 +483,8 @@ fn bad_hosts_each_get_one_clear_line() {
     let o = run(&[
         "bridge",
         "perturbed-fda",
+        "--key-file",
+        &key,
         "--run",
         &name,
         "--ids",
@@ -499,6 +530,7 @@ fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refuse
     let tmp = tempdir();
     let (mut run_child, dir, name, listen) =
         start_clock_host(&tmp, "claims", "6..10", &["--startup-timeout", "4"]);
+    let key = run_key(&dir);
     let bridge = |host: &str, ids: &str, seed: &str| {
         let host_args = [
             "perturbed-fda",
@@ -509,7 +541,11 @@ fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refuse
             "--seed",
             seed,
         ];
-        start_host("bridge", &host_args, &["--ids", ids, "--connect", &listen])
+        start_host(
+            "bridge",
+            &host_args,
+            &["--ids", ids, "--connect", &listen, "--key-file", &key],
+        )
     };
     let mut first = bridge("1", "6..10", "0");
     std::thread::sleep(Duration::from_millis(1500));
@@ -547,7 +583,12 @@ fn a_second_bridge_for_the_same_agents_and_a_host_of_another_scenario_are_refuse
         "--seed",
         "7",
     ];
-    let mismatched = start_host("bridge", &host1, &["--ids", "9..10", "--connect", &listen]);
+    let key = run_key(&dir);
+    let mismatched = start_host(
+        "bridge",
+        &host1,
+        &["--ids", "9..10", "--connect", &listen, "--key-file", &key],
+    );
     let agents = start_host("agent", &host1, &["--ids", "9..10"]);
     let b = mismatched.wait_with_output().unwrap();
     assert_eq!(b.status.code(), Some(1));
@@ -617,6 +658,8 @@ fn without_the_bridge_binary_a_run_over_hosts_is_refused_before_it_starts() {
 /// in one line after 10 s and leaves nothing.
 #[test]
 fn bridges_of_a_run_that_does_not_exist_say_so_and_leave_nothing() {
+    let tmp = tempdir();
+    let key = any_key(&tmp, 2);
     let (run0, run1) = (unique("nobody"), unique("nobody"));
     let listen = format!("tcp/127.0.0.1:{}", free_port());
     let started = Instant::now();
@@ -631,7 +674,7 @@ fn bridges_of_a_run_that_does_not_exist_say_so_and_leave_nothing() {
             "--ids",
             "0..5",
         ],
-        &["--listen", &listen],
+        &["--listen", &listen, "--key-file", &key],
     );
     std::thread::sleep(Duration::from_millis(500));
     let host1 = start_host(
@@ -645,7 +688,7 @@ fn bridges_of_a_run_that_does_not_exist_say_so_and_leave_nothing() {
             "--ids",
             "5..10",
         ],
-        &["--connect", &listen],
+        &["--connect", &listen, "--key-file", &key],
     );
     for (child, says) in [
         (host0, format!("no clock for run `{run0}` after 10 s")),
@@ -677,11 +720,103 @@ fn bridges_of_a_run_that_does_not_exist_say_so_and_leave_nothing() {
             "--ids",
             "0..5",
         ],
-        &["--listen", &format!("tcp/127.0.0.1:{}", free_port())],
+        &[
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--key-file",
+            &key,
+        ],
     );
     wait_for(|| (!leftovers(&run2).is_empty()).then_some(())).expect("its files");
     // SAFETY: SIGTERM to the bridge this test started.
     unsafe { libc::kill(host0.id() as i32, libc::SIGTERM) };
     wait_timeout(&mut host0, Duration::from_secs(10));
     assert!(leftovers(&run2).is_empty(), "{:?}", leftovers(&run2));
+}
+
+/// A host that reaches the run's port but does not hold its host key (another user who
+/// read the run name from /dev/shm, or any peer on the network) is refused: its claim
+/// and its states change nothing, the run says so, and its agents never join. Without
+/// any key a bridge does not start at all.
+#[test]
+fn a_host_without_the_runs_key_is_refused_and_joins_nothing() {
+    let tmp = tempdir();
+    let (mut run_child, dir, name, listen) = start_clock_host(
+        &tmp,
+        "intruder",
+        "6..10",
+        &["--startup-timeout", "4", "--duration", "1"],
+    );
+    let host1 = [
+        "perturbed-fda",
+        "--duration",
+        "1",
+        "--run",
+        &name,
+        "--host",
+        "1",
+    ];
+    // The run's key file is its user's alone.
+    let real = run_key(&dir);
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(&real).unwrap().permissions().mode();
+    assert_eq!(mode & 0o077, 0, "host-key mode {mode:o}");
+    let wrong = any_key(&tmp, 9);
+    let mut bridge = start_host(
+        "bridge",
+        &host1,
+        &["--ids", "6..10", "--connect", &listen, "--key-file", &wrong],
+    );
+    let mut agents = start_host("agent", &host1, &["--ids", "6..10"]);
+    let status = wait_timeout(&mut run_child, Duration::from_secs(40));
+    let mut err = String::new();
+    use std::io::Read;
+    run_child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(
+            "refused a bridge that claims host 1, agents 6..10, without the run's host key"
+        ),
+        "{err}"
+    );
+    let ev = events(&dir);
+    assert!(
+        ev.iter()
+            .any(|e| e["event"] == "startup_timeout"
+                && e["missing"] == serde_json::json!([6, 7, 8, 9])),
+        "{ev:?}"
+    );
+    // The intruder's own host stops cleanly when told, and leaves nothing either.
+    for p in [&bridge, &agents] {
+        // SAFETY: SIGTERM to a process this test started.
+        unsafe { libc::kill(p.id() as i32, libc::SIGTERM) };
+    }
+    wait_timeout(&mut bridge, Duration::from_secs(15));
+    wait_timeout(&mut agents, Duration::from_secs(15));
+    assert_clean(&dir, &name);
+    // No key at all: one line, exit 2, before it connects anywhere.
+    let o = run(&[
+        "bridge",
+        "perturbed-fda",
+        "--run",
+        &name,
+        "--host",
+        "1",
+        "--ids",
+        "6..10",
+        "--connect",
+        &listen,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no host key: give the bridge the run's host key with --key-file"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
 }

@@ -83,6 +83,9 @@ pub struct BridgeOptions {
     /// A listening bridge writes the endpoint it listens on here (with the port the
     /// kernel picked for port 0), then a newline.
     pub endpoint_file: Option<PathBuf>,
+    /// The run's host key (64 hex digits, mode 0600), which every bridge of the run
+    /// must hold; without it, `SWARMRT_HOST_KEY`.
+    pub key_file: Option<PathBuf>,
 }
 
 impl BridgeOptions {
@@ -96,6 +99,7 @@ impl BridgeOptions {
             connect_timeout: Duration::from_secs(5),
             rejoin: false,
             endpoint_file: None,
+            key_file: None,
         }
     }
 }

@@ -256,6 +256,10 @@ pub struct BridgeArgs {
     /// applied on top.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
+    /// The run's host key: a copy of `<run dir>/host-key`, which `swarmrt run` writes
+    /// (mode 0600). Without it, the SWARMRT_HOST_KEY environment variable (hex).
+    #[arg(long, value_name = "FILE")]
+    pub key_file: Option<PathBuf>,
 }
 
 impl BridgeArgs {
@@ -282,6 +286,7 @@ impl BridgeArgs {
         }
         let mut options = BridgeOptions::new(&self.run, self.host, self.ids.clone(), endpoint);
         options.zenoh_config = self.zenoh_config.clone();
+        options.key_file = self.key_file.clone();
         options.connect_timeout = Duration::from_secs_f64(self.connect_timeout);
         Ok(BridgeLaunch {
             scenario: self.scenario.source(),

@@ -119,6 +119,12 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
         "swarmrt run {}: {} agent processes + clock{hosts}, {} mode, T = {} s",
         scenario.name, scenario.agents, mode, scenario.duration
     );
+    if let Hosts::Remote { .. } = &opts.hosts {
+        println!(
+            "  host key: {} (copy it to each other host and start its bridge with --key-file FILE)",
+            swarmrt_runtime::supervisor::key_file(&dir).display()
+        );
+    }
     let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet, &dir);
     let mut report = supervisor::run(&scenario, &opts, &mut bar)?;
     let wall = started.elapsed().as_secs_f64();

@@ -308,3 +308,55 @@ pub fn trace_track(events: &[serde_json::Value], prefix: &str) -> serde_json::Va
         .unwrap_or_else(|| panic!("no track named `{prefix}…`"))["pid"]
         .clone()
 }
+
+/// Another local user, as CI can make one: its name, uid and gid.
+pub fn other_user() -> Option<(String, String, String)> {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        return None;
+    }
+    let user = "swarmrt-other";
+    let _ = std::process::Command::new("useradd")
+        .args([
+            "--system",
+            "--no-create-home",
+            "--shell",
+            "/usr/sbin/nologin",
+            user,
+        ])
+        .stderr(std::process::Stdio::null())
+        .status();
+    let id = |flag: &str| {
+        let o = std::process::Command::new("id")
+            .args([flag, user])
+            .output()
+            .ok()?;
+        o.status
+            .success()
+            .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    Some((user.to_string(), id("-u")?, id("-g")?))
+}
+
+/// `program args…` as the user `uid`/`gid` (from [`other_user`]), its output.
+pub fn as_user(uid: &str, gid: &str, program: &Path, args: &[&str]) -> Output {
+    Command::new("setpriv")
+        .args(["--reuid", uid, "--regid", gid, "--clear-groups", "--"])
+        .arg(program)
+        .args(args)
+        .env("HOME", "/tmp")
+        .env_remove(swarmrt_runtime::transport::IPC_DIR_VAR)
+        .output()
+        .unwrap()
+}
+
+/// `sh -c script` as the user `uid`/`gid`, with umask 0: it must succeed.
+pub fn sh_as_user(uid: &str, gid: &str, script: &str) {
+    let o = as_user(
+        uid,
+        gid,
+        Path::new("sh"),
+        &["-c", &format!("umask 0; {script}")],
+    );
+    assert!(o.status.success(), "{script}: {}", stderr(&o));
+}

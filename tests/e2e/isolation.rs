@@ -418,35 +418,6 @@ fn an_agent_of_a_run_that_does_not_exist_says_so_and_leaves_nothing() {
     assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
 }
 
-/// Another local user, as CI can make one: its name, uid and gid.
-fn other_user() -> Option<(String, String, String)> {
-    // SAFETY: geteuid cannot fail.
-    if unsafe { libc::geteuid() } != 0 {
-        return None;
-    }
-    let user = "swarmrt-other";
-    let _ = std::process::Command::new("useradd")
-        .args([
-            "--system",
-            "--no-create-home",
-            "--shell",
-            "/usr/sbin/nologin",
-            user,
-        ])
-        .stderr(std::process::Stdio::null())
-        .status();
-    let id = |flag: &str| {
-        let o = std::process::Command::new("id")
-            .args([flag, user])
-            .output()
-            .ok()?;
-        o.status
-            .success()
-            .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    Some((user.to_string(), id("-u")?, id("-g")?))
-}
-
 /// Another user's files and runs: that user runs swarmrt beside root, its `clean`
 /// leaves root's live run alone, and a run name it squats in /dev/shm is refused with
 /// one line naming the file and its owner.

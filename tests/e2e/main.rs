@@ -16,3 +16,4 @@ mod replay;
 mod simulate;
 mod sweep;
 mod timing;
+mod trust;

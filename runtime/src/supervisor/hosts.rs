@@ -73,6 +73,38 @@ impl Hosts {
     }
 }
 
+/// The run's host key, which every bridge of a run over hosts must hold: written once
+/// per run into its directory, mode 0600, for the supervised bridges to read and for
+/// the user to copy to the run's other machines.
+pub fn key_file(out: &Path) -> PathBuf {
+    out.join("host-key")
+}
+
+/// Makes the run's host key (32 random bytes, in hex) in [`key_file`].
+pub(super) fn write_host_key(out: &Path) -> Result<PathBuf> {
+    use std::io::Write as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let mut key = [0u8; 32];
+    // SAFETY: getrandom fills the buffer we own.
+    let n = unsafe { libc::getrandom(key.as_mut_ptr().cast(), key.len(), 0) };
+    if n != key.len() as isize {
+        return Err(Error::Fault(
+            "no entropy for the run's host key (getrandom failed)".into(),
+        ));
+    }
+    let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+    let path = key_file(out);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(&path)
+        .and_then(|mut f| f.write_all(format!("{hex}\n").as_bytes()))
+        .map_err(|e| Error::Fault(format!("{}: {e}", path.display())))?;
+    Ok(path)
+}
+
 /// Where the clock host's bridge of a `Hosts::Local` run writes the endpoint it
 /// listens on: it binds port 0 and the kernel picks, so two runs never race for a port.
 pub(super) fn endpoint_file(out: &Path) -> PathBuf {

@@ -53,6 +53,7 @@ impl Supervision<'_> {
         let mut options = BridgeOptions::new(&self.pids.run, host, ids, endpoint);
         options.rejoin = rejoin;
         options.endpoint_file = endpoint_file;
+        options.key_file = Some(super::hosts::key_file(&self.opts.out));
         Launch::Bridge(BridgeLaunch {
             scenario: self.scenario_file.clone(),
             options,

@@ -37,7 +37,7 @@ mod observer;
 mod report;
 
 use hosts::read_endpoint;
-pub use hosts::Hosts;
+pub use hosts::{key_file, Hosts};
 pub use observer::{Observer, Pids, Quiet};
 use report::{conclude, write_pids};
 
@@ -375,6 +375,9 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     // Held open to tell, at the end, whether the path still names it.
     let held = RunDirHandle::open(&opts.out)?;
     let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;
+    if opts.hosts != Hosts::One {
+        hosts::write_host_key(&opts.out)?;
+    }
     // A crashed earlier run of the same name may have left resources.
     transport::cleanup_run(&run)?;
     let stop = crate::process::stop_flag();
