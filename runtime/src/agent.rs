@@ -125,6 +125,12 @@ pub fn run_agent(
     let sizes = Sizes::of(scenario);
     transport::size_agent_connections(&mut config, sizes);
     let node = transport::node(&config, &format!("agent-{id}"))?;
+    if opts.host != 0 {
+        // On another host than the clock's, an agent may make the host's first node
+        // (before its bridge, which waits for Zenoh): the counter it makes is private
+        // from the start. (On the clock's host the supervisor's node is the first.)
+        transport::private_global_mgmt(&config);
+    }
     let services = Services::open_in(&node, &opts.run, opts.host, sizes)?;
     // Attach to the ticks before announcing ourselves: a tick sent before a subscriber
     // exists is lost.
