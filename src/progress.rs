@@ -214,7 +214,8 @@ impl Observer for Bar {
             None => "the run goes on without it".into(),
         };
         // Printed even without a bar: a lost agent is news.
-        self.say(|| eprintln!("swarmrt: agent {id} (pid {pid}) exited with {code}; {next}"));
+        let why = swarmrt_runtime::process::sigbus_note(code);
+        self.say(|| eprintln!("swarmrt: agent {id} (pid {pid}) exited with {code}{why}; {next}"));
     }
 
     fn restarted(&mut self, child: Child, pid: u32) {

@@ -820,3 +820,99 @@ fn a_host_without_the_runs_key_is_refused_and_joins_nothing() {
     );
     assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
 }
+
+/// `swarmrt run ARGS` under a unique name with stderr piped.
+fn spawn_run(
+    tmp: &tempfile::TempDir,
+    prefix: &str,
+    args: &[&str],
+) -> (std::process::Child, std::path::PathBuf, String) {
+    let name = unique(prefix);
+    let dir = out(tmp, &name);
+    let child = swarmrt()
+        .arg("run")
+        .args(args)
+        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    (child, dir, name)
+}
+
+fn finish(mut child: std::process::Child, limit: Duration) -> (Option<i32>, String) {
+    let status = wait_timeout(&mut child, limit);
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    (status.code(), err)
+}
+
+/// Another user cannot write the run's node counter (iceoryx2 makes it 0666; the run
+/// makes it 0600), and a file of theirs named like the run that appears after the
+/// start does not stop a bridge's successor.
+#[test]
+fn the_node_counter_is_private_and_a_stray_file_does_not_stop_a_successor() {
+    // Here, not among tests/e2e: a killed bridge's half-made files must not meet the
+    // `swarmrt clean` of a test running beside it.
+    let Some((_user, uid, gid)) = other_user() else {
+        eprintln!("skipped: making another user needs root");
+        return;
+    };
+    let tmp = tempdir();
+    let (child, dir, name) = spawn_run(
+        &tmp,
+        "counter",
+        &[
+            "nominal-fda",
+            "--duration",
+            "5",
+            "--hosts",
+            "2",
+            "--mode",
+            "lockstep",
+        ],
+    );
+    let pids = wait_for(|| {
+        let text = std::fs::read_to_string(dir.join("pids.json")).ok()?;
+        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+        v["bridges"]["1"].as_u64()
+    })
+    .expect("bridge 1's pid");
+    let counters: Vec<String> = leftovers(&name)
+        .into_iter()
+        .filter(|f| f.ends_with("global_mgmt"))
+        .collect();
+    assert!(!counters.is_empty(), "{:?}", leftovers(&name));
+    use std::os::unix::fs::PermissionsExt;
+    for c in &counters {
+        let mode = std::fs::metadata(c).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o600, "{c}: {mode:o}");
+        let o = as_user(
+            &uid,
+            &gid,
+            std::path::Path::new("sh"),
+            &["-c", &format!("printf xxxxxxxxxxxxxxxx > {c}")],
+        );
+        assert!(!o.status.success(), "another user wrote {c}");
+    }
+    // A junk file of the other user's with host 1's prefix, then host 1's bridge dies.
+    let junk = format!("/dev/shm/iox2_swarmrt1_{name}.zz");
+    sh_as_user(&uid, &gid, &format!(": > {junk}"));
+    // SAFETY: SIGKILL to a bridge of the run this test started.
+    unsafe { libc::kill(pids as i32, libc::SIGKILL) };
+    let (code, err) = finish(child, Duration::from_secs(40));
+    let _ = std::fs::remove_file(&junk);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("runs again as pid"), "{err}");
+    assert!(!err.contains("belongs to"), "{err}");
+    let s = summary(&dir);
+    assert_eq!(s["completed"], true);
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+}

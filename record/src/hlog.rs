@@ -149,7 +149,8 @@ pub struct IntervalStats {
 pub fn read_intervals(path: &Path) -> Result<Vec<IntervalStats>, String> {
     use base64::Engine as _;
     use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
-    let bytes = crate::safe::read(path, crate::safe::LARGE_FILE).map_err(|e| e.to_string())?;
+    let bytes = crate::safe::read(path, crate::safe::LARGE_FILE)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     let mut deserializer = Deserializer::new();
     let mut out = Vec::new();
     for (i, entry) in IntervalLogIterator::new(&bytes).enumerate() {

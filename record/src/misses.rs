@@ -86,8 +86,8 @@ pub struct MissRow {
 
 /// Reads misses.csv; an error names the line and the field.
 pub fn read_misses(path: &Path) -> Result<Vec<MissRow>, String> {
-    let text =
-        crate::safe::read_to_string(path, crate::safe::LARGE_FILE).map_err(|e| e.to_string())?;
+    let text = crate::safe::read_to_string(path, crate::safe::LARGE_FILE)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let at = |what: &str| format!("{}: line {}: {what}", path.display(), i + 1);

@@ -225,34 +225,30 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> io::Result<()> {
 }
 
 /// Opens `path` for reading: a regular file of at most `cap` bytes, not a symlink,
-/// and never a FIFO that would block.
+/// and never a FIFO that would block. The error does not name the file: the callers,
+/// which read files of several kinds, do.
 pub fn open(path: &Path, cap: u64) -> io::Result<File> {
+    let no = |why: String| io::Error::new(io::ErrorKind::InvalidInput, why);
     let file = options()
         .read(true)
         .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC | libc::O_NONBLOCK)
         .open(path)
         .map_err(|e| {
             if e.raw_os_error() == Some(libc::ELOOP) {
-                refused(
-                    path,
-                    "a symlink: a run's files are read only as they are".into(),
-                )
+                no("a symlink: a run's files are read only as they are".into())
             } else {
-                named(path, e)
+                e
             }
         })?;
     let meta = file.metadata()?;
     if !meta.is_file() {
-        return Err(refused(path, "not a regular file".into()));
+        return Err(no("not a regular file".into()));
     }
     if meta.len() > cap {
-        return Err(refused(
-            path,
-            format!(
-                "{} bytes: more than the {cap} a run's file may hold",
-                meta.len()
-            ),
-        ));
+        return Err(no(format!(
+            "{} bytes: more than the {cap} a run's file may hold",
+            meta.len()
+        )));
     }
     Ok(file)
 }
@@ -262,12 +258,10 @@ pub fn read(path: &Path, cap: u64) -> io::Result<Vec<u8>> {
     let file = open(path, cap)?;
     let mut bytes = Vec::new();
     // A file that grows while it is read stops at the cap.
-    file.take(cap + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| named(path, e))?;
+    file.take(cap + 1).read_to_end(&mut bytes)?;
     if bytes.len() as u64 > cap {
-        return Err(refused(
-            path,
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
             format!("more than the {cap} bytes a run's file may hold"),
         ));
     }
@@ -276,12 +270,8 @@ pub fn read(path: &Path, cap: u64) -> io::Result<Vec<u8>> {
 
 /// The text of `path`, as [`open`] allows.
 pub fn read_to_string(path: &Path, cap: u64) -> io::Result<String> {
-    String::from_utf8(read(path, cap)?).map_err(|_| {
-        io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!("{}: not UTF-8 text", path.display()),
-        )
-    })
+    String::from_utf8(read(path, cap)?)
+        .map_err(|_| io::Error::new(io::ErrorKind::InvalidData, "not UTF-8 text"))
 }
 
 /// An I/O error that names its file.

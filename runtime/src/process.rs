@@ -132,6 +132,11 @@ pub fn spawn_args(exe: &Path, args: &[String]) -> Result<u32> {
 
 fn start(mut cmd: Command) -> Result<u32> {
     let parent = std::process::id() as libc::pid_t;
+    // Every process of the run uses the iceoryx2 root this one does (a fallback, when
+    // the default one was taken, is found by no other way).
+    if let Ok(root) = crate::transport::ipc_root() {
+        cmd.env(crate::transport::IPC_DIR_VAR, root);
+    }
     let exe = cmd.get_program().to_owned();
     cmd.stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -274,4 +279,29 @@ pub fn preflight(agents: usize) -> Result<()> {
         .into());
     }
     Ok(())
+}
+
+/// Why a process of the run that exited with `code` died, when that was SIGBUS and
+/// /dev/shm is (nearly) full: a write to a shared-memory page the kernel could not
+/// back. Empty otherwise.
+pub fn sigbus_note(code: i32) -> String {
+    if code != 128 + libc::SIGBUS {
+        return String::new();
+    }
+    let path = c"/dev/shm";
+    // SAFETY: statvfs into a struct we own, on a NUL-terminated path.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(path.as_ptr(), &mut st) } != 0 {
+        return String::new();
+    }
+    let free = st.f_bavail as u64 * st.f_frsize as u64;
+    let size = st.f_blocks as u64 * st.f_frsize as u64;
+    if free * 20 > size && free > 1 << 20 {
+        return String::new();
+    }
+    format!(
+        " (SIGBUS: /dev/shm is full, {} KiB free of {} KiB, so a shared-memory page of the run could not be backed: free space there, or run fewer agents)",
+        free >> 10,
+        size >> 10
+    )
 }

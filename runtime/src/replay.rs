@@ -9,8 +9,8 @@ use swarmrt_protocol::journal::Journal;
 use swarmrt_protocol::replay::{AgentView, Replay, ReplayError};
 use swarmrt_record::journal::{self, scenario_digest};
 use swarmrt_record::{
-    create_run_dir, read_summary, AgentFrame, Plotted, Recorder, ReplayReport, RunEnd, RunWriter,
-    Summary, TrajectoryHash,
+    read_summary, AgentFrame, Plotted, Recorder, ReplayReport, RunEnd, RunWriter, Summary,
+    TrajectoryHash,
 };
 use swarmrt_scenario::{init, InputError, Scenario};
 
@@ -123,8 +123,10 @@ pub fn digest(journal: &Journal, opts: &ReplayOptions) -> Result<String> {
     Ok(hash.finish())
 }
 
-/// Replays `run` into the new run directory `out` (with the journal beside it, so the
-/// replay replays too); `what_if` names what `opts` changed. Returns its summary and
+/// Replays `run` into the run directory `out` (with the journal beside it, so the
+/// replay replays too); `out` is made if missing, and one of the user's own that holds
+/// files is written over (the CLI refuses that without `--force`); `what_if` names what
+/// `opts` changed. Returns its summary and
 /// what its figures draw.
 pub fn replay_into(
     run: &Recorded,
@@ -135,7 +137,7 @@ pub fn replay_into(
     let make = maker(opts.scenario, opts.controller);
     let mut replay = opts.replay(&run.journal, &make)?;
     let initial = init::initial_state(opts.scenario)?;
-    create_run_dir(out)?;
+    swarmrt_record::prepare_dir(out, true)?;
     let writer = RunWriter::create(out, opts.scenario, &initial)?.keep_plotted();
     let recorder = Recorder::spawn(writer, 64);
     // A refused step means the writer failed; finish() reports its error.

@@ -56,6 +56,14 @@ pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result
     let (controller, mut what_if) =
         pick_controller(&controllers, &run, args.controller.as_deref())?;
     let mut scenario = run.scenario.clone();
+    if controller.name() != run.summary.controller {
+        // The recorded `[controller]` values are the run's law's, not this one's: the
+        // what-if's law starts from its own defaults (and --set controller.NAME).
+        scenario.controller = Default::default();
+        for o in &mut scenario.overrides {
+            o.controller = Default::default();
+        }
+    }
     for set in &args.sets {
         scenario = set_param(&scenario, set)?;
         what_if.push(set.clone());

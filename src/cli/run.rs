@@ -115,6 +115,10 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
             remote.start, remote.end
         ),
     };
+    swarmrt_runtime::transport::ipc_root()?;
+    if let Some(note) = swarmrt_runtime::transport::ipc_root_note() {
+        eprintln!("swarmrt: warning: {note}");
+    }
     println!(
         "swarmrt run {}: {} agent processes + clock{hosts}, {} mode, T = {} s",
         scenario.name, scenario.agents, mode, scenario.duration

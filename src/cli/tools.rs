@@ -86,14 +86,17 @@ pub(super) fn compare_cmd(args: CompareArgs) -> Result<ExitCode> {
 /// remove (exit 1 then).
 pub(super) fn clean_cmd() -> Result<ExitCode> {
     let c = swarmrt_runtime::transport::clean_all()?;
-    if c.runs.is_empty() {
+    if c.removed == 0 && c.stuck.is_empty() {
         println!("nothing to remove: no run of yours left files behind");
-    } else {
+    } else if !c.runs.is_empty() {
         println!(
             "removed every file of {} runs: {}",
             c.runs.len(),
             c.runs.join(", ")
         );
+    }
+    if !c.stuck.is_empty() && c.removed > 0 {
+        println!("removed {} files; some could not be removed", c.removed);
     }
     if !c.live.is_empty() {
         println!("left alone, still running: {}", c.live.join(", "));

@@ -148,6 +148,13 @@ pub fn figure(r: &Row, metric: &str) -> Option<f64> {
     }
 }
 
+/// `factor` times `reference`, read as a change of its size: 0.9x is 10 % below the
+/// reference and 1.25x 25 % above it, whatever the reference's sign (a plain product
+/// would put 0.9x of −0.02 above it, and a run at 0.99x below).
+fn scaled(reference: f64, factor: f64) -> f64 {
+    reference + (factor - 1.0) * reference.abs()
+}
+
 /// One broken threshold: which run, and why.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Broken {
@@ -176,7 +183,7 @@ pub fn check(rows: &[Row], thresholds: &[Threshold]) -> Vec<Broken> {
             let (bound, against) = if t.ratio {
                 match reference {
                     Some(reference) => (
-                        t.value * reference,
+                        scaled(reference, t.value),
                         format!(" ({:.2}x the reference's {reference})", v / reference),
                     ),
                     None => {
@@ -325,5 +332,20 @@ mod tests {
             ..row("c", 1.0, 0)
         };
         assert!(unlike(&a, &c).unwrap().contains("engine"));
+    }
+
+    #[test]
+    fn a_ratio_of_a_negative_reference_keeps_its_direction() {
+        assert_eq!(scaled(2.0, 1.25), 2.5);
+        assert_eq!(scaled(2.0, 0.9), 1.8);
+        // gamma −0.0218: 0.9x is 10 % lower, not 10 % nearer 0.
+        let bound = scaled(-0.0218, 0.9);
+        assert!((bound - -0.02398).abs() < 1e-12, "{bound}");
+        let op = parse_threshold("final_gamma < 0.9x").unwrap().op;
+        assert!(
+            !op.holds(-0.0218 * 0.99, bound),
+            "a run at 0.99x of the reference passes"
+        );
+        assert!(op.holds(-0.03, bound));
     }
 }

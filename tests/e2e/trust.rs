@@ -357,63 +357,201 @@ fn run_files_that_are_not_regular_files_are_refused_at_once() {
     }
 }
 
-/// Another user cannot write the run's node counter (iceoryx2 makes it 0666; the run
-/// makes it 0600), and a file of theirs named like the run that appears after the
-/// start does not stop a bridge's successor.
+/// The smaller ones: `replay --force` into its own earlier output, a what-if with the
+/// paper's law of a run of another law, an --out in /dev/shm named like a run's file
+/// (the run's own clean-up and `clean` once removed it), and `clean`'s report.
 #[test]
-fn the_node_counter_is_private_and_a_stray_file_does_not_stop_a_successor() {
-    let Some((_user, uid, gid)) = other_user() else {
+fn force_other_laws_and_an_out_in_dev_shm_work_as_documented() {
+    let tmp = tempdir();
+    let (o, dir, _) = run_to_end(
+        &tmp,
+        "small",
+        &["nominal-fda", "--duration", "1", "--mode", "fast"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = dir.to_str().unwrap();
+    let again = out(&tmp, "again");
+    let a = again.to_str().unwrap();
+    assert!(run(&["replay", d, "--out", a]).status.success());
+    let o = run(&["replay", d, "--out", a, "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(summary(&again)["replay"]["matches"], true);
+    // A consensus run replayed with the paper's law (each law's parameters are its own).
+    let consensus = swarmrt_exe().with_file_name("examples").join("consensus");
+    if consensus.is_file() {
+        let c = out(&tmp, "consensus");
+        let o = std::process::Command::new(&consensus)
+            .args([
+                "run",
+                "nominal-fda",
+                "--duration",
+                "1",
+                "--mode",
+                "fast",
+                "--quiet",
+                "--no-plots",
+                "--out",
+            ])
+            .arg(&c)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let w = out(&tmp, "what-if");
+        let o = std::process::Command::new(&consensus)
+            .args([
+                "replay",
+                c.to_str().unwrap(),
+                "--controller",
+                "flocking",
+                "--out",
+            ])
+            .arg(&w)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(summary(&w)["controller"], "flocking");
+    }
+    // --out /dev/shm/iox2_swarmrt_<run>.x: kept by the run's clean-up and by `clean`.
+    let name = unique("shmout");
+    let shm_out = format!("/dev/shm/iox2_swarmrt_{name}.x");
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--duration",
+        "1",
+        "--mode",
+        "fast",
+        "--quiet",
+        "--no-plots",
+        "--run",
+        &name,
+        "--out",
+        &shm_out,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::path::Path::new(&shm_out)
+        .join("summary.json")
+        .is_file());
+    let o = run(&["clean"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::path::Path::new(&shm_out)
+            .join("summary.json")
+            .is_file(),
+        "clean removed a run directory"
+    );
+    let _ = std::fs::remove_dir_all(&shm_out);
+}
+
+/// Another user made `/dev/shm/swarmrt-<uid>` before its user did (anyone can, for
+/// every uid): that user's runs still run, in a private root of their own, say so, and
+/// leave nothing. A root path iceoryx2 could not hold is refused in one line.
+#[test]
+fn a_squatted_ipc_root_is_side_stepped_and_a_long_one_refused() {
+    let Some((_attacker, ..)) = other_user() else {
         eprintln!("skipped: making another user needs root");
         return;
     };
-    let tmp = tempdir();
-    let (child, dir, name) = spawn_run(
-        &tmp,
-        "counter",
+    // A victim of its own, so that no other test's user is disturbed.
+    let victim = "swarmrt-victim";
+    let _ = std::process::Command::new("useradd")
+        .args([
+            "--system",
+            "--no-create-home",
+            "--shell",
+            "/usr/sbin/nologin",
+            victim,
+        ])
+        .stderr(std::process::Stdio::null())
+        .status();
+    let id = |flag: &str| {
+        let o = std::process::Command::new("id")
+            .args([flag, victim])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&o.stdout).trim().to_string()
+    };
+    let (uid, gid) = (id("-u"), id("-g"));
+    let squat = format!("/dev/shm/swarmrt-{uid}");
+    let _ = std::fs::remove_dir_all(&squat);
+    // Root squats it here (another user would do the same with `mkdir`).
+    std::fs::create_dir(&squat).unwrap();
+    let bin = std::path::PathBuf::from(format!("/tmp/swarmrt-victim-bin-{}", std::process::id()));
+    std::fs::create_dir_all(&bin).unwrap();
+    let exe = bin.join("swarmrt");
+    std::fs::copy(swarmrt_exe(), &exe).unwrap();
+    let victim_out = format!("/tmp/swarmrt-victim-run-{}", std::process::id());
+    let o = as_user(
+        &uid,
+        &gid,
+        &exe,
         &[
+            "run",
             "nominal-fda",
             "--duration",
-            "5",
-            "--hosts",
-            "2",
-            "--mode",
-            "lockstep",
+            "1",
+            "--quiet",
+            "--no-plots",
+            "--out",
+            &victim_out,
         ],
     );
-    let pids = wait_for(|| {
-        let text = std::fs::read_to_string(dir.join("pids.json")).ok()?;
-        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-        v["bridges"]["1"].as_u64()
-    })
-    .expect("bridge 1's pid");
-    let counters: Vec<String> = leftovers(&name)
-        .into_iter()
-        .filter(|f| f.ends_with("global_mgmt"))
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains(&format!("{squat} belongs to root")), "{err}");
+    assert!(err.contains("this run uses /dev/shm/swarmrt-"), "{err}");
+    let fallbacks: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(&format!("swarmrt-{uid}-"))
+        })
         .collect();
-    assert!(!counters.is_empty(), "{:?}", leftovers(&name));
-    use std::os::unix::fs::PermissionsExt;
-    for c in &counters {
-        let mode = std::fs::metadata(c).unwrap().permissions().mode();
-        assert_eq!(mode & 0o777, 0o600, "{c}: {mode:o}");
-        let o = as_user(
-            &uid,
-            &gid,
-            std::path::Path::new("sh"),
-            &["-c", &format!("printf xxxxxxxxxxxxxxxx > {c}")],
-        );
-        assert!(!o.status.success(), "another user wrote {c}");
+    assert!(
+        fallbacks.is_empty(),
+        "the private root was left: {:?}",
+        fallbacks.len()
+    );
+    let _ = std::fs::remove_dir_all(&squat);
+    let _ = std::fs::remove_dir_all(&victim_out);
+    let _ = std::fs::remove_dir_all(&bin);
+    // A root longer than iceoryx2's paths allow.
+    let long = format!("/tmp/{}", "r".repeat(80));
+    let o = swarmrt()
+        .args(["run", "nominal-fda", "--duration", "1", "--quiet"])
+        .env(swarmrt_runtime::transport::IPC_DIR_VAR, &long)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("must be at most 64"), "{}", stderr(&o));
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+}
+
+/// A /dev/shm too small for the run (another user filled it): the agents that die of
+/// SIGBUS say why. In a private mount namespace with a 300 KiB /dev/shm.
+#[test]
+fn a_full_dev_shm_is_named_as_the_cause() {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: a private /dev/shm needs root");
+        return;
     }
-    // A junk file of the other user's with host 1's prefix, then host 1's bridge dies.
-    let junk = format!("/dev/shm/iox2_swarmrt1_{name}.zz");
-    sh_as_user(&uid, &gid, &format!(": > {junk}"));
-    // SAFETY: SIGKILL to a bridge of the run this test started.
-    unsafe { libc::kill(pids as i32, libc::SIGKILL) };
-    let (code, err) = finish(child, Duration::from_secs(40));
-    let _ = std::fs::remove_file(&junk);
-    assert_eq!(code, Some(0), "{err}");
-    assert!(err.contains("runs again as pid"), "{err}");
-    assert!(!err.contains("belongs to"), "{err}");
-    let s = summary(&dir);
-    assert_eq!(s["completed"], true);
-    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+    let tmp = tempdir();
+    let dir = out(&tmp, "full");
+    let script = format!(
+        "mount -t tmpfs -o size=300k tmpfs /dev/shm && exec {} run nominal-fda --duration 1 --quiet --no-plots --out {}",
+        swarmrt_exe().display(),
+        dir.display()
+    );
+    let o = std::process::Command::new("unshare")
+        .args(["-m", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(
+        err.contains("exited with 135 (SIGBUS: /dev/shm is full"),
+        "{err}"
+    );
 }

@@ -383,13 +383,30 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     let stop = crate::process::stop_flag();
     let node = transport::node(&config, "supervisor")?;
     transport::private_global_mgmt(&config);
-    let services = Services::open(&node, &run, Sizes::of(scenario))?;
-    let progress = services
-        .progress
-        .subscriber_builder()
-        .create()
-        .map_err(ipc("progress subscriber"))?;
-    let to_clock = services.control_publisher()?;
+    let opened = Services::open(&node, &run, Sizes::of(scenario)).and_then(|services| {
+        let progress = services
+            .progress
+            .subscriber_builder()
+            .create()
+            .map_err(ipc("progress subscriber"))?;
+        let to_clock = services.control_publisher()?;
+        Ok((services, progress, to_clock))
+    });
+    let (services, progress, to_clock) = match opened {
+        Ok(opened) => opened,
+        Err(e) => {
+            // Refused (a wake-up page another user made, say): the node's files and
+            // the new run directory go with it, nothing half-made is left.
+            drop(node);
+            let _ = transport::leave(
+                cleanup(Leaving::Supervisor),
+                &run,
+                Timeouts::DEFAULT.cleanup,
+            );
+            let _ = std::fs::remove_dir_all(&opts.out);
+            return Err(e);
+        }
+    };
     let mut sup = Supervision::new(scenario, opts, &run, &scenario_file);
     sup.bridge_exe = bridge_exe;
     let token = sup.token;
@@ -443,6 +460,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             "agent {id} (pid {pid}) exited with {code} before the run's first step; every process of the run was stopped and its run directory removed"
         )));
     }
+    transport::remove_fallback_root();
     if let Some(gone) = held.vanished() {
         return Err(Error::Fault(format!(
             "{gone}: its files are lost, and the run is failed (the processes were stopped as usual)"

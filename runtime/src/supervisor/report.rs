@@ -46,10 +46,11 @@ pub(super) fn conclude(
     if let Some((code, died_ns)) = sup.core.clock_exit().filter(|(c, _)| *c != 0 && *c != 130) {
         // The clock died: keep what it wrote, and say so.
         let after_ms = agents_gone_ns.saturating_sub(died_ns) as f64 / 1e6;
-        let fault = format!(
+        let mut fault = format!(
             "the clock died (exit {code}) near step {}; every agent had exited {after_ms:.0} ms after it",
             sup.core.last_step()
         );
+        fault.push_str(&crate::process::sigbus_note(code));
         if !opts.out.join("summary.json").exists() {
             let engine = format!("run {}", opts.mode.name());
             recover_summary(&opts.out, sup.scenario, &engine, &opts.controller, &fault)?;

@@ -57,13 +57,17 @@ fn leftovers(which: impl Fn(&str, u32) -> bool) -> Vec<std::path::PathBuf> {
         };
         for e in entries.flatten() {
             let path = e.path();
-            let picked =
-                parse_file_name(&e.file_name().to_string_lossy()).is_some_and(|(r, d)| which(r, d));
+            // Directly in /dev/shm iceoryx2 makes files only: a directory named like a
+            // run's file (an --out there, say) is nobody's to remove.
+            let in_root = root.as_ref().is_some_and(|r| path.starts_with(r));
+            let file = e.file_type().is_ok_and(|t| t.is_file());
+            let picked = (file || in_root)
+                && parse_file_name(&e.file_name().to_string_lossy())
+                    .is_some_and(|(r, d)| which(r, d));
             if picked && is_own(&path) {
                 // A file of the run, or its node directory (with whatever is in it).
                 found.push(path);
-            } else if !picked && path.is_dir() && root.as_ref().is_some_and(|r| path.starts_with(r))
-            {
+            } else if !picked && path.is_dir() && in_root {
                 stack.push(path);
             }
         }
@@ -163,6 +167,8 @@ pub struct Cleaned {
     pub live: Vec<String>,
     /// Files that could not be removed.
     pub stuck: Vec<std::path::PathBuf>,
+    /// How many files (and node directories) were removed.
+    pub removed: usize,
 }
 
 /// Every run of this user that has files in /dev/shm or the iceoryx2 root but no live
@@ -186,7 +192,9 @@ pub fn clean_all() -> Result<Cleaned> {
             out.live.push(run);
             continue;
         }
+        let before = leftover_files(&run).len();
         let left = finish_run(&run, std::time::Duration::ZERO)?;
+        out.removed += before.saturating_sub(left.len());
         if left.is_empty() {
             out.runs.push(run);
         } else {

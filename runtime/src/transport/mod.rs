@@ -33,8 +33,8 @@ pub use cleanup::{
 };
 pub use names::*;
 pub use owner::{
-    check_no_foreign_files, check_own_fd, euid, foreign_files, ipc_root, is_own, user_name,
-    IPC_DIR_VAR,
+    check_no_foreign_files, check_own_fd, euid, foreign_files, ipc_root, ipc_root_note, is_own,
+    remove_fallback_root, user_name, IPC_DIR_VAR,
 };
 
 pub type Svc = ipc::Service;

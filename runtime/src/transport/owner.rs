@@ -56,24 +56,94 @@ pub fn user_name(uid: u32) -> String {
 /// `recently_deleted` and `find_get_block_common` at the top of a `perf record` of it).
 /// Made (mode 0700) if missing; refused if it is not a directory of this user's that
 /// only this user may enter.
+///
+/// Anyone may make `/dev/shm/swarmrt-<uid>` for every uid before its user does. A
+/// default root that is another user's (or not a directory) is not used: the root is
+/// then `$XDG_RUNTIME_DIR/swarmrt` (the user's own tmpfs, where a login session has
+/// one), or else a new directory `/dev/shm/swarmrt-<uid>-<random>` that nobody can
+/// guess. Every process a run starts is told the root it uses ([`IPC_DIR_VAR`]).
 pub fn ipc_root() -> Result<PathBuf> {
     static ROOT: std::sync::OnceLock<std::result::Result<PathBuf, String>> =
         std::sync::OnceLock::new();
     ROOT.get_or_init(|| {
-        let dir = std::env::var_os(IPC_DIR_VAR)
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(format!("/dev/shm/swarmrt-{}", euid())));
-        check_root(&dir).map(|()| dir)
+        if let Some(dir) = std::env::var_os(IPC_DIR_VAR).map(PathBuf::from) {
+            return check_root(&dir).map(|()| dir);
+        }
+        let default = PathBuf::from(format!("/dev/shm/swarmrt-{}", euid()));
+        match check_root(&default) {
+            Ok(()) => Ok(default),
+            Err(refused) => {
+                let dir = fallback_root().ok_or_else(|| refused.clone())?;
+                let _ = FALLBACK.set(format!(
+                    "{refused}; this run uses {} instead (start a process of it by hand with {IPC_DIR_VAR}={0})",
+                    dir.display()
+                ));
+                Ok(dir)
+            }
+        }
     })
     .clone()
     .map_err(|e| InputError::Other(e).into())
 }
+
+/// Why the root is not the default one, when it is not: for the CLI to say.
+static FALLBACK: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// Why [`ipc_root`] is a fallback, if it is.
+pub fn ipc_root_note() -> Option<&'static str> {
+    FALLBACK.get().map(String::as_str)
+}
+
+/// Removes a fallback root made for this run (`/dev/shm/swarmrt-<uid>-<random>`) once
+/// it holds nothing but iceoryx2's empty directories.
+pub fn remove_fallback_root() {
+    let Ok(root) = ipc_root() else { return };
+    if FALLBACK.get().is_none() || !root.starts_with("/dev/shm") {
+        return;
+    }
+    for sub in ["nodes", "services"] {
+        let _ = std::fs::remove_dir(root.join(sub));
+    }
+    let _ = std::fs::remove_dir(&root);
+}
+
+/// The root when the default one is taken: see [`ipc_root`].
+fn fallback_root() -> Option<PathBuf> {
+    if let Some(xdg) = std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from) {
+        let owned = std::fs::symlink_metadata(&xdg)
+            .is_ok_and(|m| m.is_dir() && m.uid() == euid() && m.mode() & 0o077 == 0);
+        let dir = xdg.join("swarmrt");
+        if owned && check_root(&dir).is_ok() {
+            return Some(dir);
+        }
+    }
+    for _ in 0..8 {
+        let random = crate::process::new_token() & 0xffff_ffff;
+        let dir = PathBuf::from(format!("/dev/shm/swarmrt-{}-{random:08x}", euid()));
+        // A new directory only: one that exists already is someone else's guess.
+        if std::fs::DirBuilder::new().mode(0o700).create(&dir).is_ok() && check_root(&dir).is_ok() {
+            return Some(dir);
+        }
+    }
+    None
+}
+
+/// The limit on the root's path: iceoryx2's paths under it hold up to about 150 more
+/// characters, and a longer one failed inside iceoryx2 with an error of its own.
+pub const MAX_ROOT: usize = 64;
 
 /// Makes `dir` (0700) if it is missing, then checks it is this user's own.
 fn check_root(dir: &Path) -> std::result::Result<(), String> {
     if !dir.is_absolute() {
         return Err(format!(
             "{IPC_DIR_VAR} = {}: must be an absolute path",
+            dir.display()
+        ));
+    }
+    let len = dir.as_os_str().len();
+    if len > MAX_ROOT {
+        return Err(format!(
+            "{IPC_DIR_VAR} = {}: {len} characters, must be at most {MAX_ROOT} (iceoryx2's file paths go below it)",
             dir.display()
         ));
     }
