@@ -5,6 +5,7 @@
 mod baseline;
 mod chaos;
 mod engine;
+mod hostile;
 mod hosts;
 mod memory;
 mod scale;
@@ -82,6 +83,15 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         hosts: u32,
         #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/chaos.md"))]
+        out: PathBuf,
+    },
+    /// Hostile soak: runs against a shared --out with planted symlinks, a run directory
+    /// removed or renamed mid-run, and a host with the wrong host key; counts files
+    /// written outside the run directory, foreign hosts accepted and hangs.
+    Hostile {
+        #[arg(long, default_value_t = 50)]
+        trials: usize,
+        #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/results/hostile.md"))]
         out: PathBuf,
     },
     /// In-process engine timings: the paper study and n = 1000 runs.
@@ -195,6 +205,10 @@ fn main() -> ExitCode {
             &out,
         )
         .map(|t| {
+            println!("{t}");
+            eprintln!("written to {}", out.display());
+        }),
+        Command::Hostile { trials, out } => hostile::hostile(trials, &out).map(|t| {
             println!("{t}");
             eprintln!("written to {}", out.display());
         }),

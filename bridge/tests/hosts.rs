@@ -799,6 +799,39 @@ fn a_host_without_the_runs_key_is_refused_and_joins_nothing() {
     wait_timeout(&mut bridge, Duration::from_secs(15));
     wait_timeout(&mut agents, Duration::from_secs(15));
     assert_clean(&dir, &name);
+    // A second bridge of the clock's host, with the right key: refused in the run's
+    // terms (iceoryx2's `ExceedsMaxSupportedPublishers` before).
+    let (mut second_run, dir2, name2, listen2) = start_clock_host(
+        &tmp,
+        "second",
+        "6..10",
+        &["--startup-timeout", "3", "--duration", "1"],
+    );
+    let key2 = run_key(&dir2);
+    wait_for(|| dir2.join("pids.json").exists().then_some(())).expect("the run's pids");
+    let o = run(&[
+        "bridge",
+        "perturbed-fda",
+        "--duration",
+        "1",
+        "--run",
+        &name2,
+        "--host",
+        "0",
+        "--ids",
+        "0..6",
+        "--listen",
+        &format!("tcp/127.0.0.1:{}", free_port()),
+        "--key-file",
+        &key2,
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("is already running for it"), "{err}");
+    assert!(!err.contains("iceoryx2:"), "{err}");
+    let _ = listen2;
+    wait_timeout(&mut second_run, Duration::from_secs(30));
+    assert_clean(&dir2, &name2);
     // No key at all: one line, exit 2, before it connects anywhere.
     let o = run(&[
         "bridge",
@@ -819,39 +852,6 @@ fn a_host_without_the_runs_key_is_refused_and_joins_nothing() {
         stderr(&o)
     );
     assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
-}
-
-/// `swarmrt run ARGS` under a unique name with stderr piped.
-fn spawn_run(
-    tmp: &tempfile::TempDir,
-    prefix: &str,
-    args: &[&str],
-) -> (std::process::Child, std::path::PathBuf, String) {
-    let name = unique(prefix);
-    let dir = out(tmp, &name);
-    let child = swarmrt()
-        .arg("run")
-        .args(args)
-        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
-        .arg(&dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    (child, dir, name)
-}
-
-fn finish(mut child: std::process::Child, limit: Duration) -> (Option<i32>, String) {
-    let status = wait_timeout(&mut child, limit);
-    let mut err = String::new();
-    use std::io::Read;
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
-    (status.code(), err)
 }
 
 /// Another user cannot write the run's node counter (iceoryx2 makes it 0666; the run

@@ -27,9 +27,14 @@ fn x_of(q: f64) -> f64 {
 /// Stage `stage` of run `dir`, if it has an `.hgrm` file.
 pub fn read_curve(dir: &Path, stage: Stage) -> Result<Option<Vec<(f64, f64, u64)>>> {
     let path = dir.join("latency").join(format!("{}.hgrm", stage.name()));
-    let Ok(text) = std::fs::read_to_string(&path) else {
+    if std::fs::symlink_metadata(&path).is_err() {
         return Ok(None);
-    };
+    }
+    let text = swarmrt_record::safe::read_to_string(&path, swarmrt_record::safe::LARGE_FILE)
+        .map_err(|source| InputError::Read {
+            path: path.clone(),
+            source,
+        })?;
     let rows = parse_percentile_distribution(&text).map_err(|message| InputError::Parse {
         file: path.display().to_string(),
         message,

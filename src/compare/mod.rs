@@ -280,7 +280,7 @@ fn params_field(p: &std::collections::BTreeMap<String, f64>) -> String {
 
 /// `compare.csv`: one row per run.
 pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
-    let mut w = csv::Writer::from_path(path)?;
+    let mut w = csv::Writer::from_writer(swarmrt_record::safe::create(path)?);
     w.write_record([
         "run",
         "dir",

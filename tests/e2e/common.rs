@@ -360,3 +360,38 @@ pub fn sh_as_user(uid: &str, gid: &str, script: &str) {
     );
     assert!(o.status.success(), "{script}: {}", stderr(&o));
 }
+
+/// `swarmrt run ARGS --quiet --no-plots` under a unique name, stderr piped: for a test
+/// that reads what the run says ([`finish`]).
+pub fn spawn_run(
+    tmp: &tempfile::TempDir,
+    prefix: &str,
+    args: &[&str],
+) -> (std::process::Child, std::path::PathBuf, String) {
+    let name = unique(prefix);
+    let dir = out(tmp, &name);
+    let child = swarmrt()
+        .arg("run")
+        .args(args)
+        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    (child, dir, name)
+}
+
+/// Waits for a run of [`spawn_run`] (at most `limit`): its exit code and stderr.
+pub fn finish(mut child: std::process::Child, limit: Duration) -> (Option<i32>, String) {
+    let status = wait_timeout(&mut child, limit);
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    (status.code(), err)
+}

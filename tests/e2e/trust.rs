@@ -2,43 +2,9 @@
 //! directory, hang it, or make it report success when it failed. (The hosts' key is
 //! tested with the bridges, bridge/tests/hosts.rs.)
 
-use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use crate::common::*;
-
-/// `swarmrt run ARGS` under a unique name with stderr piped.
-fn spawn_run(
-    tmp: &tempfile::TempDir,
-    prefix: &str,
-    args: &[&str],
-) -> (std::process::Child, std::path::PathBuf, String) {
-    let name = unique(prefix);
-    let dir = out(tmp, &name);
-    let child = swarmrt()
-        .arg("run")
-        .args(args)
-        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
-        .arg(&dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    (child, dir, name)
-}
-
-fn finish(mut child: std::process::Child, limit: Duration) -> (Option<i32>, String) {
-    let status = wait_timeout(&mut child, limit);
-    let mut err = String::new();
-    use std::io::Read;
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
-    (status.code(), err)
-}
 
 /// An --out that another user made (`mkdir -m 777`), or that anyone may write to, or a
 /// symlink of theirs on the way, or a directory below one of theirs: refused in one
@@ -554,4 +520,31 @@ fn a_full_dev_shm_is_named_as_the_cause() {
         err.contains("exited with 135 (SIGBUS: /dev/shm is full"),
         "{err}"
     );
+}
+
+/// A hand-started agent of another swarm size than its run's: one line in the run's
+/// terms, exit 2 (iceoryx2's own `DoesNotSupportRequestedAmountOfNodes` before).
+#[test]
+fn an_agent_of_another_swarm_size_says_so_in_one_line() {
+    let tmp = tempdir();
+    let (child, dir, name) = spawn_run(&tmp, "size", &["nominal-fda", "--duration", "3"]);
+    wait_for_pids(&dir);
+    let o = run(&[
+        "agent",
+        "nominal-fda",
+        "--agents",
+        "12",
+        "--run",
+        &name,
+        "--id",
+        "3",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("made for another swarm"), "{err}");
+    assert!(!err.contains("iceoryx2:"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    let (code, err) = finish(child, Duration::from_secs(30));
+    assert_eq!(code, Some(0), "{err}");
+    assert_clean(&dir, &name);
 }

@@ -161,7 +161,31 @@ impl StateSubscribers {
 
 /// Map any iceoryx2 error into ours, with context.
 pub fn ipc<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Error + '_ {
-    move |e| Error::Ipc(format!("{what}: {e:?}"))
+    move |e| {
+        let raw = format!("{e:?}");
+        match plain_reason(&raw) {
+            Some(why) => crate::error::InputError::Other(format!("{what}: {why}")).into(),
+            None => Error::Ipc(format!("{what}: {raw}")),
+        }
+    }
+}
+
+/// What iceoryx2's errors that a user's own mistake causes mean, in the run's terms.
+fn plain_reason(raw: &str) -> Option<&'static str> {
+    if raw.contains("DoesNotSupportRequestedAmountOf") || raw.contains("IncompatibleTypes") {
+        Some("the run's services were made for another swarm (another number of agents or another scenario): start this process with the run's scenario and flags")
+    } else if raw.contains("ExceedsMaxSupportedPublishers")
+        || raw.contains("ExceedsMaxSupportedSubscribers")
+    {
+        Some("every place on this service of the run is taken: a process of this kind (a second bridge of the same host?) is already running for it")
+    } else if raw.contains("InsufficientMemory")
+        || raw.contains("OutOfMemory")
+        || raw.contains("NoSpace")
+    {
+        Some("/dev/shm has no room for the run's shared memory: free space there, or run fewer agents")
+    } else {
+        None
+    }
 }
 
 /// How many samples per agent the clock's state subscriber buffers (a late agent may
