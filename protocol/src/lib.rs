@@ -8,7 +8,8 @@
 //!   overslept ticks, rejoin, stop;
 //! - [`supervise`]: [`supervise::SupervisorCore`], the supervisor's rules: restarts,
 //!   partitions, stop escalation, wind-down;
-//! - [`respawn`]: when a dead bridge is started again, and when the run gives up;
+//! - [`respawn`]: when a dead agent or bridge is started again, and when the run gives
+//!   up; [`watchdog`]: whether the clock still beats;
 //! - [`cleanup`]: who removes a run's iceoryx2 files as it leaves;
 //! - [`miss`]: why a deadline was missed: the record of each miss, its cause, the tally;
 //! - [`journal`]: what a run's trajectory depends on beyond lockstep, as the clock
@@ -39,6 +40,7 @@ pub mod roster;
 pub mod rows;
 pub mod supervise;
 pub mod timeouts;
+pub mod watchdog;
 
 pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply};
 pub use clock::{Action, Answer, ClockConfig, ClockCore, Measure, Poll, StallPolicy};

@@ -25,75 +25,11 @@ use std::collections::BTreeMap;
 use crate::message::Control;
 pub use crate::respawn::Failure;
 use crate::respawn::{Respawn, Respawns};
+pub use orders::{classify, AgentExit, Child, Order, Sig, WindDown, KILLED};
+
+mod orders;
 use crate::timeouts::{ns, Timeouts};
-
-/// The exit code of a process that SIGKILL ended.
-pub const KILLED: i32 = 128 + 9;
-
-/// A process of a run, as the supervisor knows it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Child {
-    Clock,
-    Agent(usize),
-    Bridge(u32),
-}
-
-/// A signal the core asks the shell to send.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Sig {
-    Term,
-    Kill,
-}
-
-/// What the core asks the shell to do.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Order {
-    /// Send this control message to the clock.
-    Tell(Control),
-    /// Start this child again; report with [`SupervisorCore::started`] (or leave it).
-    Restart { child: Child, rejoin: bool },
-    /// Signal process `pid`.
-    Signal { pid: u32, sig: Sig },
-    /// Show that agent `id` (process `pid`) exited with `code` on its own; a new
-    /// process starts `respawn_ns` later if the run respawns agents.
-    AgentDied {
-        id: usize,
-        pid: u32,
-        code: i32,
-        respawn_ns: Option<u64>,
-    },
-    /// Show that the bridge of `host` exited with `code`: a partition, healed by a new one.
-    BridgeDied { host: u32, pid: u32, code: i32 },
-    /// Show that the run failed as it went on, and stops (see
-    /// [`SupervisorCore::failure`]): a process given up, or a stuck clock.
-    Failed(Failure),
-    /// The clock has shown no sign of life for `silent_ns`: look at process `pid` and
-    /// answer with [`SupervisorCore::clock_stuck`].
-    InspectClock { pid: u32, silent_ns: u64 },
-}
-
-/// How an agent's exit reads.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum AgentExit {
-    /// SIGKILLed by a kill the scenario schedules: the clock did it, and knows.
-    Scheduled,
-    /// Exited with 0, or during a stop: nothing to report.
-    Quiet,
-    /// Died on its own, or killed by someone else: show it.
-    Died,
-}
-
-/// The rule behind [`AgentExit`]: a SIGKILL of an agent with a scheduled kill is the
-/// clock's; any other non-zero exit outside a stop is news.
-pub fn classify(code: i32, scheduled: bool, stopping: bool) -> AgentExit {
-    if code == KILLED && scheduled {
-        AgentExit::Scheduled
-    } else if code == 0 || stopping {
-        AgentExit::Quiet
-    } else {
-        AgentExit::Died
-    }
-}
+use crate::watchdog::Watchdog;
 
 /// What the supervisor of one run is told at its start.
 #[derive(Clone, Debug, Default)]
@@ -112,18 +48,7 @@ pub struct SupervisorConfig {
     pub timeouts: Timeouts,
 }
 
-/// The clock's beat once it has left its loop to write its files: from then on its
-/// silence is no sign of a hang.
-pub const BEAT_FINISHING: u64 = u64::MAX;
-
-/// Where the wind-down stands.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum WindDown {
-    /// Wait for exits until `until` (ns), then call [`SupervisorCore::wind_down`] again.
-    Wait { until: u64 },
-    /// Every process is gone, or the forced wait is over.
-    Done,
-}
+pub use crate::watchdog::BEAT_FINISHING;
 
 /// The supervisor of one run, without I/O.
 #[derive(Clone, Debug)]
@@ -152,10 +77,8 @@ pub struct SupervisorCore {
     /// The report's first-tick time tells whether they died before the first tick.
     early_deaths: Vec<(usize, u32, i32, u64)>,
     respawns: Respawns<Child>,
-    /// The clock's beat as last read, and when it last moved; `None` before its first.
-    beat: Option<(u64, u64)>,
-    /// Asked the shell to look at the clock.
-    inspecting: bool,
+    /// Whether the clock still beats ([`crate::watchdog`]).
+    watchdog: Watchdog,
     /// Why the run failed while it went on: a process given up, a stuck clock.
     failure: Option<Failure>,
     /// The wind-down's deadline and whether it forced the stragglers already.
@@ -169,8 +92,7 @@ impl SupervisorCore {
     pub fn new(cfg: SupervisorConfig) -> Self {
         SupervisorCore {
             respawns: Respawns::new(cfg.timeouts),
-            beat: None,
-            inspecting: false,
+            watchdog: Watchdog::new(cfg.clock_stuck_ns),
             failure: None,
             cfg,
             who: BTreeMap::new(),
@@ -339,27 +261,10 @@ impl SupervisorCore {
     /// files) read at `now`. A beat that has not moved for
     /// [`SupervisorConfig::clock_stuck_ns`] asks the shell to look at the clock.
     pub fn on_clock_beat(&mut self, beat: u64, now: u64) {
-        if beat == 0 {
-            // Not yet in its loop: the start-up timeout covers that time.
-            return;
-        }
-        let moved = match self.beat {
-            Some((last, _)) => last != beat,
-            None => true,
-        };
-        if moved {
-            self.beat = Some((beat, now));
-            return;
-        }
-        let Some((_, since)) = self.beat else { return };
-        let watched = self.cfg.clock_stuck_ns > 0
-            && beat != BEAT_FINISHING
-            && self.clock_exit.is_none()
-            && !self.inspecting
-            && self.failure.is_none();
-        let silent_ns = now.saturating_sub(since);
-        if let (true, Some(pid)) = (watched && silent_ns > self.cfg.clock_stuck_ns, self.clock) {
-            self.inspecting = true;
+        let running = self.clock_exit.is_none() && self.failure.is_none();
+        if let (Some(silent_ns), Some(pid), true) =
+            (self.watchdog.on_beat(beat, now), self.clock, running)
+        {
             self.orders.push(Order::InspectClock { pid, silent_ns });
         }
     }
@@ -367,7 +272,7 @@ impl SupervisorCore {
     /// The answer to [`Order::InspectClock`]: whether the clock is stopped (SIGSTOP)
     /// rather than running. It is killed either way, and the run fails.
     pub fn clock_stuck(&mut self, stopped: bool, now: u64) {
-        let (Some(pid), Some((_, since))) = (self.clock, self.beat) else {
+        let (Some(pid), Some(since)) = (self.clock, self.watchdog.since()) else {
             return;
         };
         let silent_ms = now.saturating_sub(since) / 1_000_000;

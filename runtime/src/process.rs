@@ -162,6 +162,16 @@ fn start(mut cmd: Command) -> Result<u32> {
     Ok(child.id())
 }
 
+/// Sends the core's signal `sig` to process `pid` (a child of ours).
+pub fn send(pid: u32, sig: swarmrt_protocol::supervise::Sig) {
+    let signal = match sig {
+        swarmrt_protocol::supervise::Sig::Term => libc::SIGTERM,
+        swarmrt_protocol::supervise::Sig::Kill => libc::SIGKILL,
+    };
+    // SAFETY: plain syscall on our own child.
+    unsafe { libc::kill(pid as libc::pid_t, signal) };
+}
+
 /// Whether process `pid` is stopped (SIGSTOP, or a debugger's).
 pub fn stopped(pid: u32) -> bool {
     process_state(pid) == Some('T')

@@ -20,4 +20,4 @@ pub use error::InputError;
 pub use fault::{Fault, FreezeAt, SlowWindow};
 pub use flags::{ScenarioFlags, ScenarioSource};
 pub use mode::Mode;
-pub use scenario::{step_time, AgentOverride, Init, Kill, Scenario, BUILTINS};
+pub use scenario::{first_step_at, step_time, AgentOverride, Init, Kill, Scenario, BUILTINS};

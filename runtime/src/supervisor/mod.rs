@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use crossbeam::channel::{self, Receiver};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
-use swarmrt_protocol::supervise::{Child, Order, Sig, SupervisorConfig, SupervisorCore, WindDown};
+use swarmrt_protocol::supervise::{Child, Order, SupervisorConfig, SupervisorCore, WindDown};
 use swarmrt_protocol::timeouts::ns;
 use swarmrt_protocol::{Control, ControlMessage, StallPolicy, Timeouts};
 use swarmrt_record::safe::RunDirHandle;
@@ -128,11 +128,6 @@ pub fn default_run_name(scenario: &str) -> String {
     format!("{base}-{}-{random:06x}", std::process::id())
 }
 
-fn kill(pid: u32, signal: i32) {
-    // SAFETY: plain syscall on our own child.
-    unsafe { libc::kill(pid as libc::pid_t, signal) };
-}
-
 /// One running run, as the supervisor sees it: the rules are its [`SupervisorCore`];
 /// this shell spawns, signals, talks to the clock and shows.
 struct Supervision<'a> {
@@ -155,7 +150,9 @@ impl<'a> Supervision<'a> {
     fn new(scenario: &'a Scenario, opts: &'a RunOptions, run: &str, scenario_file: &Path) -> Self {
         let core = SupervisorCore::new(SupervisorConfig {
             respawn_ns: opts.respawn.map(ns),
-            kill_clock_at_step: opts.kill_clock_at.map(|t| first_step_at(t, scenario.dt)),
+            kill_clock_at_step: opts
+                .kill_clock_at
+                .map(|t| swarmrt_scenario::first_step_at(t, scenario.dt)),
             scheduled_kills: scenario.kills.iter().map(|k| k.agent).collect(),
             remote_agents: opts.hosts.remote_agents(scenario.agents),
             clock_stuck_ns: ns(Timeouts::DEFAULT
@@ -207,7 +204,7 @@ impl<'a> Supervision<'a> {
             self.core.start_failed();
             for order in self.core.take_orders() {
                 if let Order::Signal { pid, sig } = order {
-                    kill(pid, signal_number(sig));
+                    crate::process::send(pid, sig);
                 }
             }
         }
@@ -247,7 +244,7 @@ impl<'a> Supervision<'a> {
             for order in orders {
                 match order {
                     Order::Tell(c) => tell(c),
-                    Order::Signal { pid, sig } => kill(pid, signal_number(sig)),
+                    Order::Signal { pid, sig } => crate::process::send(pid, sig),
                     Order::AgentDied {
                         id,
                         pid,
@@ -335,27 +332,6 @@ impl<'a> Supervision<'a> {
                 self.core.on_exit(pid, code, at, monotonic_ns());
             }
         }
-    }
-}
-
-/// The first step whose sim time reaches `t` (`u64::MAX` for a time no step reaches).
-fn first_step_at(t: f64, dt: f64) -> u64 {
-    let mut k = (t / dt).floor().max(0.0) as u64;
-    k = k.saturating_sub(1);
-    // A step count near u64::MAX is never reached: no loop up to it.
-    while (k as f64) * dt < t {
-        match k.checked_add(1) {
-            Some(next) if next < u64::MAX / 2 => k = next,
-            _ => return u64::MAX,
-        }
-    }
-    k
-}
-
-fn signal_number(sig: Sig) -> i32 {
-    match sig {
-        Sig::Term => libc::SIGTERM,
-        Sig::Kill => libc::SIGKILL,
     }
 }
 
@@ -467,18 +443,4 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
         )));
     }
     conclude(sup, agents_gone_ns, leftovers)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::first_step_at;
-
-    #[test]
-    fn the_first_step_at_a_time_never_loops_or_overflows() {
-        assert_eq!(first_step_at(0.0, 0.02), 0);
-        assert_eq!(first_step_at(1.0, 0.02), 50);
-        assert_eq!(first_step_at(1.01, 0.02), 51);
-        assert_eq!(first_step_at(1e18, 0.02), u64::MAX);
-        assert_eq!(first_step_at(f64::MAX, 0.02), u64::MAX);
-    }
 }
