@@ -5,7 +5,7 @@
 //! whose exit code does not match what happened to them, runs whose record does not
 //! explain a row it lacks, and runs that report success after losing agents for good.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -338,15 +338,7 @@ pub fn chaos(soak: Soak, out: &Path) -> Result<String> {
     let Soak {
         trials, duration, ..
     } = soak;
-    let exe: PathBuf = std::env::current_exe()?
-        .parent()
-        .map(|d| d.join("swarmrt"))
-        .context("no directory of the benchmark binary")?;
-    anyhow::ensure!(
-        exe.is_file(),
-        "{} not found: `cargo build --release` first",
-        exe.display()
-    );
+    let exe = crate::swarmrt_beside()?;
     let work = std::env::temp_dir().join(format!("swarmrt-chaos-{}", std::process::id()));
     std::fs::create_dir_all(&work)?;
     let mut t = Tally::default();

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use rand::Rng;
 use swarmrt_agents::SeedStream;
 use swarmrt_runtime::transport;
@@ -239,15 +239,7 @@ fn trial(exe: &Path, work: &Path, trial: usize, t: &mut Tally) -> Result<()> {
 
 /// Runs the hostile soak with the `swarmrt` binary beside this one; writes the report.
 pub fn hostile(trials: usize, out: &Path) -> Result<String> {
-    let exe: PathBuf = std::env::current_exe()?
-        .parent()
-        .map(|d| d.join("swarmrt"))
-        .context("no directory of the benchmark binary")?;
-    anyhow::ensure!(
-        exe.is_file(),
-        "{} not found: `cargo build --release --workspace` first",
-        exe.display()
-    );
+    let exe = crate::swarmrt_beside()?;
     // Its own directory, only this user's: the trials make theirs 0777 inside it.
     let work = std::env::temp_dir().join(format!("swarmrt-hostile-{}", std::process::id()));
     std::fs::create_dir_all(&work)?;

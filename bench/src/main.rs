@@ -162,6 +162,21 @@ pub fn today() -> String {
         .unwrap_or_default()
 }
 
+/// The `swarmrt` binary beside this one, which the soaks run.
+pub fn swarmrt_beside() -> anyhow::Result<PathBuf> {
+    use anyhow::Context;
+    let exe = std::env::current_exe()?
+        .parent()
+        .map(|d| d.join("swarmrt"))
+        .context("no directory of the benchmark binary")?;
+    anyhow::ensure!(
+        exe.is_file(),
+        "{} not found: `cargo build --release --workspace` first",
+        exe.display()
+    );
+    Ok(exe)
+}
+
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Command::Scale {

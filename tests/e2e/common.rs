@@ -311,12 +311,18 @@ pub fn trace_track(events: &[serde_json::Value], prefix: &str) -> serde_json::Va
 
 /// Another local user, as CI can make one: its name, uid and gid.
 pub fn other_user() -> Option<(String, String, String)> {
+    let user = "swarmrt-other";
+    let (uid, gid) = make_user(user)?;
+    Some((user.to_string(), uid, gid))
+}
+
+/// Makes the system user `user` if it is missing (as root): its uid and gid.
+pub fn make_user(user: &str) -> Option<(String, String)> {
     // SAFETY: geteuid cannot fail.
     if unsafe { libc::geteuid() } != 0 {
         return None;
     }
-    let user = "swarmrt-other";
-    let _ = std::process::Command::new("useradd")
+    let _ = Command::new("useradd")
         .args([
             "--system",
             "--no-create-home",
@@ -327,15 +333,12 @@ pub fn other_user() -> Option<(String, String, String)> {
         .stderr(std::process::Stdio::null())
         .status();
     let id = |flag: &str| {
-        let o = std::process::Command::new("id")
-            .args([flag, user])
-            .output()
-            .ok()?;
+        let o = Command::new("id").args([flag, user]).output().ok()?;
         o.status
             .success()
             .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
     };
-    Some((user.to_string(), id("-u")?, id("-g")?))
+    Some((id("-u")?, id("-g")?))
 }
 
 /// `program args…` as the user `uid`/`gid` (from [`other_user`]), its output.

@@ -419,25 +419,9 @@ fn a_squatted_ipc_root_is_side_stepped_and_a_long_one_refused() {
         return;
     };
     // A victim of its own, so that no other test's user is disturbed.
-    let victim = "swarmrt-victim";
-    let _ = std::process::Command::new("useradd")
-        .args([
-            "--system",
-            "--no-create-home",
-            "--shell",
-            "/usr/sbin/nologin",
-            victim,
-        ])
-        .stderr(std::process::Stdio::null())
-        .status();
-    let id = |flag: &str| {
-        let o = std::process::Command::new("id")
-            .args([flag, victim])
-            .output()
-            .unwrap();
-        String::from_utf8_lossy(&o.stdout).trim().to_string()
+    let Some((uid, gid)) = make_user("swarmrt-victim") else {
+        return;
     };
-    let (uid, gid) = (id("-u"), id("-g"));
     let squat = format!("/dev/shm/swarmrt-{uid}");
     let _ = std::fs::remove_dir_all(&squat);
     // Root squats it here (another user would do the same with `mkdir`).

@@ -335,6 +335,13 @@ impl<'a> Supervision<'a> {
     }
 }
 
+/// A run that never started: its iceoryx2 files and its run directory go (the
+/// directory was new or empty: `create_run_dir`), so nothing half-made is left.
+fn abandon(run: &str, out: &Path) {
+    let _ = transport::leave(cleanup(Leaving::Supervisor), run, Timeouts::DEFAULT.cleanup);
+    let _ = std::fs::remove_dir_all(out);
+}
+
 /// Runs `scenario` as separate processes into the new directory `opts.out`, showing it
 /// to `ui`.
 pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Result<RunReport> {
@@ -374,12 +381,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             // Refused (a wake-up page another user made, say): the node's files and
             // the new run directory go with it, nothing half-made is left.
             drop(node);
-            let _ = transport::leave(
-                cleanup(Leaving::Supervisor),
-                &run,
-                Timeouts::DEFAULT.cleanup,
-            );
-            let _ = std::fs::remove_dir_all(&opts.out);
+            abandon(&run, &opts.out);
             return Err(e);
         }
     };
@@ -404,14 +406,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             unsafe { libc::waitpid(-1, std::ptr::null_mut(), libc::WNOHANG) };
         }
         drop((progress, to_clock, services, node));
-        let _ = transport::leave(
-            cleanup(Leaving::Supervisor),
-            &run,
-            Timeouts::DEFAULT.cleanup,
-        );
-        // A run that never started leaves no half-made run directory (it was new or
-        // empty: `create_run_dir`).
-        let _ = std::fs::remove_dir_all(&opts.out);
+        abandon(&run, &opts.out);
         return Err(e);
     }
     let reaper = spawn_reaper();
