@@ -194,9 +194,13 @@ fn print_misses(p: &ProcessReport) {
 pub fn print_faults(p: &ProcessReport) {
     let f = &p.faults;
     if f.frozen + f.slow_steps + f.stalls > 0 {
+        let n = |k: u64, one: &str, many: &str| format!("{k} {}", if k == 1 { one } else { many });
         println!(
-            "  timing faults {} freezes, {} slow agent-steps, {} stalls detected ({:.2} s waited)",
-            f.frozen, f.slow_steps, f.stalls, f.stalled_s
+            "  timing faults {}, {}, {} detected ({:.2} s waited)",
+            n(f.frozen, "freeze", "freezes"),
+            n(f.slow_steps, "slow agent-step", "slow agent-steps"),
+            n(f.stalls, "stall", "stalls"),
+            f.stalled_s
         );
     }
     if f.deaths > 0 {

@@ -10,14 +10,17 @@ use crate::latency::{draw_latency, read_curve, Curve};
 use crate::{draw_metrics_row, load, plot_err, Result};
 
 /// Draws `compare-metrics.svg` and (when any run has latency data)
-/// `compare-latency.svg` into `out`, each run labelled as in `labels`.
+/// `compare-latency.svg` into `out`, each run labelled as in `labels`. A run directory
+/// with no trajectories.csv (a baseline kept as its summary.json alone) is left out of
+/// the metrics panels.
 pub fn compare_figures(out: &Path, dirs: &[PathBuf], labels: &[String]) -> Result<Vec<PathBuf>> {
-    let runs = dirs
-        .iter()
-        .map(|d| load(d))
-        .collect::<Result<Vec<_>, _>>()?;
-    let named: Vec<(&str, &crate::RunData)> =
-        labels.iter().map(String::as_str).zip(runs.iter()).collect();
+    let mut runs = Vec::new();
+    for (d, label) in dirs.iter().zip(labels) {
+        if d.join("trajectories.csv").exists() {
+            runs.push((label.as_str(), load(d)?));
+        }
+    }
+    let named: Vec<(&str, &crate::RunData)> = runs.iter().map(|(l, r)| (*l, r)).collect();
     let metrics = out.join("compare-metrics.svg");
     {
         let root = SVGBackend::new(&metrics, (1500, 480)).into_drawing_area();

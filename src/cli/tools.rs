@@ -48,6 +48,9 @@ pub(super) fn compare_cmd(args: CompareArgs) -> Result<ExitCode> {
             }
             eprintln!("swarmrt: warning: {why}");
         }
+        if let Some(why) = crate::compare::gate::other_machine(&rows[0], r) {
+            eprintln!("swarmrt: warning: {why}");
+        }
     }
     let out = args
         .out
@@ -74,6 +77,10 @@ pub(super) fn compare_cmd(args: CompareArgs) -> Result<ExitCode> {
     }
     for b in &broken {
         eprintln!("swarmrt: {}: fails `{}`: {}", b.run, b.threshold, b.why);
+    }
+    if broken.is_empty() && !args.fail_if.is_empty() && !args.json {
+        let held: Vec<String> = args.fail_if.iter().map(|t| format!("`{t}`")).collect();
+        println!("gate passed: no run fails {}", held.join(", "));
     }
     Ok(if broken.is_empty() {
         ExitCode::SUCCESS

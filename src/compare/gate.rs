@@ -85,10 +85,12 @@ fn is_metric(metric: &str) -> bool {
 /// Parses `METRIC OP VALUE[x]`, e.g. `step.p99 > 1.10x`; the message names what is wrong.
 pub fn parse_threshold(s: &str) -> Result<Threshold, String> {
     let names: Vec<&str> = METRICS.iter().map(|(m, _)| *m).collect();
+    let causes: Vec<&str> = Cause::ALL.iter().map(|c| c.name()).collect();
     let form = || {
         format!(
-            "`{s}`: expected METRIC OP VALUE, e.g. 'step.p99 > 1.10x' or 'misses > 0', with METRIC one of {}, misses.CAUSE, {NOT_MACHINE}, and OP one of > >= < <=",
-            names.join(", ")
+            "`{s}`: expected METRIC OP VALUE with spaces between them, e.g. 'step.p99 > 1.10x' or 'misses > 0', with METRIC one of {}, misses.CAUSE (CAUSE one of {}), {NOT_MACHINE}, and OP one of > >= < <=",
+            names.join(", "),
+            causes.join(", ")
         )
     };
     let parts: Vec<&str> = s.split_whitespace().collect();
@@ -213,6 +215,18 @@ pub fn check(rows: &[Row], thresholds: &[Threshold]) -> Vec<Broken> {
 /// The first way run `r` is not like `first`: another scenario, swarm size, length,
 /// step, engine or budget. Such runs compare only under `--force`. A replay is like any
 /// run of its scenario: it has the timing of the run it replays, and no latency.
+/// Whether `r` ran on another machine than `first` (another CPU model or CPU count):
+/// its latency figures then compare the machines as much as the builds.
+pub fn other_machine(first: &Row, r: &Row) -> Option<String> {
+    let known = !first.host_cpu.is_empty() && !r.host_cpu.is_empty();
+    (known && (first.host_cpu != r.host_cpu || first.host_cores != r.host_cores)).then(|| {
+        format!(
+            "{} ran on another machine than {}: {} with {} CPUs against {} with {} CPUs; its latency compares the machines as much as the runs",
+            r.label, first.label, r.host_cpu, r.host_cores, first.host_cpu, first.host_cores
+        )
+    })
+}
+
 pub fn unlike(first: &Row, r: &Row) -> Option<String> {
     let replay = first.engine == "replay" || r.engine == "replay";
     let pairs = [
@@ -347,5 +361,16 @@ mod tests {
             "a run at 0.99x of the reference passes"
         );
         assert!(op.holds(-0.03, bound));
+    }
+
+    #[test]
+    fn a_bad_threshold_says_spaces_are_needed_and_lists_the_causes() {
+        let e = parse_threshold("misses>0").unwrap_err();
+        assert!(e.contains("with spaces between them"), "{e}");
+        let e = parse_threshold("misses.compute > 0").unwrap_err();
+        assert!(
+            e.contains("compute_overrun") && e.contains("late_wake"),
+            "{e}"
+        );
     }
 }

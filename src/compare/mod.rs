@@ -41,6 +41,9 @@ pub struct Row {
     /// The controller and its own parameters.
     pub controller: String,
     pub controller_params: std::collections::BTreeMap<String, f64>,
+    /// The machine it ran on (summary.json's `host`): its CPU model and CPU count.
+    pub host_cpu: String,
+    pub host_cores: usize,
 }
 
 impl Row {
@@ -50,6 +53,8 @@ impl Row {
         let step = stage("step");
         Row {
             label,
+            host_cpu: s.host.cpu.clone(),
+            host_cores: s.host.cores,
             scenario: s.scenario.clone(),
             engine: s.engine.clone(),
             agents: s.agents,

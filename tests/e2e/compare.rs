@@ -157,3 +157,57 @@ fn compare_gates_a_slow_run_and_refuses_unlike_runs() {
         stderr(&o)
     );
 }
+
+/// The CI recipe of docs/latency.md as written: a baseline kept as its summary.json
+/// alone gates a candidate run (it failed on the missing trajectories.csv, exit 2), and
+/// a baseline from another machine is compared with a warning that says so.
+#[test]
+fn a_baseline_of_its_summary_alone_gates_and_another_machine_is_named() {
+    let tmp = tempdir();
+    let (o, full, _) = run_to_end(&tmp, "base", &["nominal-fda", "--duration", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let base = out(&tmp, "baseline");
+    std::fs::create_dir(&base).unwrap();
+    std::fs::copy(full.join("summary.json"), base.join("summary.json")).unwrap();
+    let (o, cand, _) = run_to_end(&tmp, "cand", &["nominal-fda", "--duration", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let gate = |base: &std::path::Path, fail_if: &str| {
+        run(&[
+            "compare",
+            base.to_str().unwrap(),
+            cand.to_str().unwrap(),
+            "--out",
+            out(&tmp, &unique("gate")).to_str().unwrap(),
+            "--fail-if",
+            fail_if,
+        ])
+    };
+    let o = gate(&base, "misses > 1000");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("reference"), "{}", stdout(&o));
+    assert!(
+        stdout(&o).contains("gate passed: no run fails `misses > 1000`"),
+        "{}",
+        stdout(&o)
+    );
+    let o = gate(&base, "misses >= 0");
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("fails `misses >= 0`"), "{}", stderr(&o));
+    // The baseline's host edited to a 64-core machine.
+    let mut s = summary(&base);
+    s["host"]["cores"] = serde_json::json!(64);
+    s["host"]["cpu"] = serde_json::json!("Some Other CPU");
+    std::fs::write(
+        base.join("summary.json"),
+        serde_json::to_string(&s).unwrap(),
+    )
+    .unwrap();
+    let o = gate(&base, "misses > 1000");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("ran on another machine than")
+            && stderr(&o).contains("Some Other CPU with 64 CPUs"),
+        "{}",
+        stderr(&o)
+    );
+}
