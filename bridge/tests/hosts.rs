@@ -627,7 +627,7 @@ fn without_the_bridge_binary_a_run_over_hosts_is_refused_before_it_starts() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
         err.contains("needs the swarmrt-bridge binary")
-            && err.contains("cargo build --release -p swarmrt-bridge"),
+            && err.contains("cargo build --release --workspace"),
         "{err}"
     );
     assert!(!dir.exists(), "nothing is created");

@@ -4,51 +4,30 @@
 //! messages and shows progress. It tells the core what happened, stamped with the time
 //! ([`SupervisorCore::started`], [`SupervisorCore::on_exit`], [`SupervisorCore::on_tick`],
 //! [`SupervisorCore::on_stop_signal`], ...), and carries out the [`Order`]s it queues.
-//! The rules live here:
-//! - a dead agent is reported to the clock at once, and restarted after the respawn
-//!   delay if there is one;
-//! - an agent's exit is a scheduled kill (the clock's doing), a stop, or a loss to show;
+//! The rules live here (every wait is a field of [`crate::timeouts::Timeouts`]):
+//! - a dead agent is told to the clock at once, and restarted after the respawn delay;
+//! - an agent's exit is a scheduled kill (the clock's), a stop, or a loss to show;
 //! - a dead bridge is a partition: the clock host's cuts off every other host, so
-//!   their agents leave the roster at once; a new bridge starts
-//!   [`Timeouts::bridge_respawn`] later;
+//!   their agents leave the roster at once; a new bridge starts `bridge_respawn` later;
 //! - an agent or a bridge that keeps dying at its start is given up
 //!   ([`crate::respawn`]): the run stops and fails;
 //! - a clock that shows no sign of life (its loop's beat) for
 //!   [`SupervisorConfig::clock_stuck_ns`] is killed, and the run fails;
-//! - Ctrl-C: the stop is repeated every [`Timeouts::stop_resend`] and the clock killed
-//!   after [`Timeouts::stop_kill`];
-//! - once the clock is gone the others get [`Timeouts::wind_down`] to exit, then are
-//!   SIGKILLed and reaped for [`Timeouts::wind_down_forced`] more.
+//! - Ctrl-C: the stop is repeated every `stop_resend`, the clock killed after `stop_kill`;
+//! - once the clock is gone the others get `wind_down` to exit, then are SIGKILLed and
+//!   reaped for `wind_down_forced` more.
 
 use std::collections::BTreeMap;
+
+mod orders;
 
 use crate::message::Control;
 pub use crate::respawn::Failure;
 use crate::respawn::{Respawn, Respawns};
-pub use orders::{classify, AgentExit, Child, Order, Sig, WindDown, KILLED};
-
-mod orders;
-use crate::timeouts::{ns, Timeouts};
+use crate::timeouts::ns;
 use crate::watchdog::Watchdog;
-
-/// What the supervisor of one run is told at its start.
-#[derive(Clone, Debug, Default)]
-pub struct SupervisorConfig {
-    /// Restart a dead agent this long after its death (ns).
-    pub respawn_ns: Option<u64>,
-    /// SIGKILL the clock once the clock reports this step (fault injection).
-    pub kill_clock_at_step: Option<u64>,
-    /// Agents the scenario kills on schedule.
-    pub scheduled_kills: Vec<usize>,
-    /// The agents on other hosts than the clock's: the clock host's bridge is their
-    /// only way to the clock.
-    pub remote_agents: std::ops::Range<usize>,
-    /// A clock whose beat has not moved for this long is stuck (0: never).
-    pub clock_stuck_ns: u64,
-    pub timeouts: Timeouts,
-}
-
 pub use crate::watchdog::BEAT_FINISHING;
+pub use orders::{classify, AgentExit, Child, Order, Sig, SupervisorConfig, WindDown, KILLED};
 
 /// The supervisor of one run, without I/O.
 #[derive(Clone, Debug)]
@@ -79,6 +58,8 @@ pub struct SupervisorCore {
     respawns: Respawns<Child>,
     /// Whether the clock still beats ([`crate::watchdog`]).
     watchdog: Watchdog,
+    /// Bridges that exited with 0 while the run went on: (host, pid, when).
+    quiet_bridges: Vec<(u32, u32, u64)>,
     /// Why the run failed while it went on: a process given up, a stuck clock.
     failure: Option<Failure>,
     /// The wind-down's deadline and whether it forced the stragglers already.
@@ -93,6 +74,7 @@ impl SupervisorCore {
         SupervisorCore {
             respawns: Respawns::new(cfg.timeouts),
             watchdog: Watchdog::new(cfg.clock_stuck_ns),
+            quiet_bridges: Vec::new(),
             failure: None,
             cfg,
             who: BTreeMap::new(),
@@ -161,7 +143,15 @@ impl SupervisorCore {
             Child::Clock => self.clock_exit = Some((code, at)),
             Child::Bridge(host) => {
                 self.bridges_alive -= 1;
-                if !self.interrupted && self.winding.is_none() && self.failure.is_none() {
+                if self.interrupted || self.winding.is_some() || self.failure.is_some() {
+                    return;
+                }
+                if code == 0 {
+                    // Most likely a bridge that saw the stop tick and ended just before
+                    // the clock's own exit: news only if the clock is still there a
+                    // moment later (a bridge stopped by hand also exits 0).
+                    self.quiet_bridges.push((host, pid, now));
+                } else {
                     self.bridge_died(host, pid, code, now);
                 }
             }
@@ -290,6 +280,16 @@ impl SupervisorCore {
     /// Time passes: restarts that are due. A new bridge of the clock's host rejoins (the
     /// other hosts' states of the ticks it missed are lost).
     pub fn on_tick(&mut self, now: u64) {
+        let wait = ns(self.cfg.timeouts.bridge_respawn);
+        let (due, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.quiet_bridges)
+            .into_iter()
+            .partition(|(.., at)| now.saturating_sub(*at) >= wait);
+        self.quiet_bridges = later;
+        for (host, pid, at) in due {
+            if self.clock_exit.is_none() && self.winding.is_none() && self.failure.is_none() {
+                self.bridge_died(host, pid, 0, at.max(now.saturating_sub(wait)));
+            }
+        }
         let (due, later): (Vec<_>, Vec<_>) =
             self.restarts.drain(..).partition(|(when, _)| *when <= now);
         self.restarts = later;
@@ -953,5 +953,30 @@ mod tests {
         c.on_clock_beat(BEAT_FINISHING, 1_000 * MS);
         c.on_clock_beat(BEAT_FINISHING, 60_000 * MS);
         assert!(c.take_orders().is_empty());
+    }
+
+    #[test]
+    fn a_bridge_that_ends_cleanly_with_the_run_is_no_partition() {
+        let mut c = core(on_two_hosts(), true);
+        c.on_exit(201, 0, 5_000 * MS, 5_000 * MS);
+        c.on_tick(5_100 * MS);
+        assert!(c.take_orders().is_empty(), "not news yet");
+        // The clock ends the run within the moment: nothing to report.
+        c.on_exit(10, 0, 5_150 * MS, 5_150 * MS);
+        c.on_tick(6_000 * MS);
+        assert!(c.take_orders().is_empty(), "no partition, no new bridge");
+        // Exit 0 while the clock goes on (stopped by hand) is a partition after all.
+        let mut c = core(on_two_hosts(), true);
+        c.on_exit(201, 0, 5_000 * MS, 5_000 * MS);
+        c.on_tick(5_300 * MS);
+        let orders = c.take_orders();
+        assert!(
+            orders.contains(&Order::BridgeDied {
+                host: 1,
+                pid: 201,
+                code: 0
+            }),
+            "{orders:?}"
+        );
     }
 }

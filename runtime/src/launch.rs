@@ -105,8 +105,9 @@ impl BridgeOptions {
 }
 
 /// The name of the bridge's own binary, built beside `swarmrt` (`cargo build --release
-/// -p swarmrt-bridge`, or `--workspace`): only runs over several hosts need it, so only
-/// it links Zenoh.
+/// --workspace`; `-p swarmrt-bridge` resolves other features than the workspace build
+/// and rebuilds Zenoh and the runtime): only runs over several hosts need it, so only it
+/// links Zenoh.
 pub const BRIDGE_BIN: &str = "swarmrt-bridge";
 
 /// The bridge binary for a run started by `exe`: beside it, or one directory up (an
@@ -120,7 +121,7 @@ pub fn bridge_exe(exe: &std::path::Path) -> std::result::Result<PathBuf, InputEr
         .find(|p| p.is_file())
         .ok_or_else(|| {
             InputError::Other(format!(
-                "a run over several hosts needs the {BRIDGE_BIN} binary beside {} (build it with `cargo build --release -p swarmrt-bridge`)",
+                "a run over several hosts needs the {BRIDGE_BIN} binary beside {} (build it with `cargo build --release --workspace`)",
                 exe.display()
             ))
         })

@@ -1,8 +1,10 @@
-//! The supervisor core's vocabulary: the processes it knows, the orders it queues for
-//! its shell, how an agent's exit reads, and where the wind-down stands.
+//! The supervisor core's vocabulary: what it is told at its start, the processes it
+//! knows, the orders it queues for its shell, how an agent's exit reads, and where the
+//! wind-down stands.
 
 use crate::message::Control;
 use crate::respawn::Failure;
+use crate::timeouts::Timeouts;
 
 #[cfg(doc)]
 use super::SupervisorCore;
@@ -82,4 +84,21 @@ pub enum WindDown {
     Wait { until: u64 },
     /// Every process is gone, or the forced wait is over.
     Done,
+}
+
+/// What the supervisor of one run is told at its start.
+#[derive(Clone, Debug, Default)]
+pub struct SupervisorConfig {
+    /// Restart a dead agent this long after its death (ns).
+    pub respawn_ns: Option<u64>,
+    /// SIGKILL the clock once the clock reports this step (fault injection).
+    pub kill_clock_at_step: Option<u64>,
+    /// Agents the scenario kills on schedule.
+    pub scheduled_kills: Vec<usize>,
+    /// The agents on other hosts than the clock's: the clock host's bridge is their
+    /// only way to the clock.
+    pub remote_agents: std::ops::Range<usize>,
+    /// A clock whose beat has not moved for this long is stuck (0: never).
+    pub clock_stuck_ns: u64,
+    pub timeouts: Timeouts,
 }
