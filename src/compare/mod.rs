@@ -41,6 +41,8 @@ pub struct Row {
     /// The controller and its own parameters.
     pub controller: String,
     pub controller_params: std::collections::BTreeMap<String, f64>,
+    /// A replay's what-if: what it changed (`params.theta=0`, `controller=consensus`).
+    pub what_if: Vec<String>,
     /// The machine it ran on (summary.json's `host`): its CPU model and CPU count.
     pub host_cpu: String,
     pub host_cores: usize,
@@ -53,6 +55,10 @@ impl Row {
         let step = stage("step");
         Row {
             label,
+            what_if: s
+                .replay
+                .as_ref()
+                .map_or_else(Vec::new, |r| r.what_if.clone()),
             host_cpu: s.host.cpu.clone(),
             host_cores: s.host.cores,
             scenario: s.scenario.clone(),
@@ -232,10 +238,20 @@ pub fn table(rows: &[Row]) -> String {
     }
     let differ: Vec<String> = rows[1..]
         .iter()
-        .filter_map(|r| law_difference(r, first).map(|d| format!("  {:<w$}  {d}", r.label)))
+        .filter_map(|r| {
+            let what_if =
+                (!r.what_if.is_empty()).then(|| format!("what-if {}", r.what_if.join(", ")));
+            let law = law_difference(r, first);
+            let both: Vec<String> = what_if.into_iter().chain(law).collect();
+            (!both.is_empty()).then(|| format!("  {:<w$}  {}", r.label, both.join("; ")))
+        })
         .collect();
     if !differ.is_empty() {
-        let _ = writeln!(out, "controller differences from {}:", first.label);
+        let _ = writeln!(
+            out,
+            "what differs from {} in law or parameters:",
+            first.label
+        );
         for line in differ {
             let _ = writeln!(out, "{line}");
         }
@@ -308,6 +324,7 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
         "deaths",
         "rows_lost",
         "misses_by_cause",
+        "what_if",
     ])?;
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
     for (r, d) in rows.iter().zip(dirs) {
@@ -336,6 +353,7 @@ pub fn write_csv(path: &Path, rows: &[Row], dirs: &[PathBuf]) -> Result<()> {
             r.deaths.map_or(String::new(), |m| m.to_string()),
             r.rows_lost.map_or(String::new(), |m| m.to_string()),
             causes_field(&r.misses_by_cause, ";"),
+            r.what_if.join(";"),
         ])?;
     }
     w.flush()?;

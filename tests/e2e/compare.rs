@@ -211,3 +211,48 @@ fn a_baseline_of_its_summary_alone_gates_and_another_machine_is_named() {
         stderr(&o)
     );
 }
+
+/// A what-if replay beside its run: compare names what it changed, in the table and
+/// in compare.csv (the row said only `differs`).
+#[test]
+fn compare_names_what_a_what_if_changed() {
+    let tmp = tempdir();
+    let (o, dir, _) = run_to_end(
+        &tmp,
+        "wi",
+        &["nominal-fda", "--duration", "1", "--mode", "fast"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let what_if = out(&tmp, "theta0");
+    let o = run(&[
+        "replay",
+        dir.to_str().unwrap(),
+        "--set",
+        "params.theta=0",
+        "--out",
+        what_if.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cmp = out(&tmp, "cmp");
+    let o = run(&[
+        "compare",
+        dir.to_str().unwrap(),
+        what_if.to_str().unwrap(),
+        "--out",
+        cmp.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("what-if params.theta=0"),
+        "{}",
+        stdout(&o)
+    );
+    let csv = std::fs::read_to_string(cmp.join("compare.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == "what_if")
+        .expect("a what_if column");
+    let row: Vec<&str> = csv.lines().nth(2).unwrap().split(',').collect();
+    assert_eq!(row[col], "params.theta=0", "{csv}");
+}
