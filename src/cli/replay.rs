@@ -242,6 +242,18 @@ fn print_views(step: u64, agents: &[AgentView]) {
             }
         }
     }
+    // With a delay, what was late at this step is perceived only later.
+    if let Some(d) = agents
+        .iter()
+        .map(|a| step.saturating_sub(a.looks_at))
+        .max()
+        .filter(|d| *d > 0)
+    {
+        println!(
+            "(the agents perceive the others {d} steps late: a sample stale at step {step} shows as stale only from --until {})",
+            step + d
+        );
+    }
 }
 
 /// The header of `--until --csv`.

@@ -131,6 +131,11 @@ fn a_realtime_run_with_misses_kills_and_freezes_replays_to_its_own_trajectory() 
         text.contains("perceives the others at step 20 (before noise)"),
         "{text}"
     );
+    // Where a miss of this step shows: τ = 20 steps later.
+    assert!(
+        text.contains("a sample stale at step 40 shows as stale only from --until 60"),
+        "{text}"
+    );
     let csv = out(&tmp, "step40.csv");
     let o = replay(&[s(&dir), "--until", "40", "--csv", s(&csv)]);
     assert!(o.status.success(), "{}", stderr(&o));
