@@ -291,9 +291,9 @@ pub fn preflight(agents: usize) -> Result<()> {
     Ok(())
 }
 
-/// Why a process of the run that exited with `code` died, when that was SIGBUS and
-/// /dev/shm is (nearly) full: a write to a shared-memory page the kernel could not
-/// back. Empty otherwise.
+/// Why a process of the run that exited with `code` died, when that was SIGBUS: a
+/// write to a shared-memory page the kernel could not back, which is what a full
+/// /dev/shm does (another user can fill it). Empty for any other code.
 pub fn sigbus_note(code: i32) -> String {
     if code != 128 + libc::SIGBUS {
         return String::new();
@@ -301,17 +301,14 @@ pub fn sigbus_note(code: i32) -> String {
     let path = c"/dev/shm";
     // SAFETY: statvfs into a struct we own, on a NUL-terminated path.
     let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
-    if unsafe { libc::statvfs(path.as_ptr(), &mut st) } != 0 {
-        return String::new();
-    }
-    let free = st.f_bavail as u64 * st.f_frsize as u64;
-    let size = st.f_blocks as u64 * st.f_frsize as u64;
-    if free * 20 > size && free > 1 << 20 {
-        return String::new();
-    }
+    let now = if unsafe { libc::statvfs(path.as_ptr(), &mut st) } == 0 {
+        let free = st.f_bavail as u64 * st.f_frsize as u64;
+        let size = st.f_blocks as u64 * st.f_frsize as u64;
+        format!("; it has {} KiB free of {} KiB now", free >> 10, size >> 10)
+    } else {
+        String::new()
+    };
     format!(
-        " (SIGBUS: /dev/shm is full, {} KiB free of {} KiB, so a shared-memory page of the run could not be backed: free space there, or run fewer agents)",
-        free >> 10,
-        size >> 10
+        " (SIGBUS: a page of the run's shared memory could not be backed, as when /dev/shm is full{now}: free space there, or run fewer agents)"
     )
 }

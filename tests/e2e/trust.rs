@@ -500,10 +500,13 @@ fn a_full_dev_shm_is_named_as_the_cause() {
         .output()
         .unwrap();
     let err = stderr(&o);
+    // An agent, or the clock, whichever touched a page first, says why.
     assert!(
-        err.contains("exited with 135 (SIGBUS: /dev/shm is full"),
+        err.contains("exited with 135 (SIGBUS: a page of the run's shared memory")
+            || err.contains("the clock died (exit 135)"),
         "{err}"
     );
+    assert!(err.contains("as when /dev/shm is full"), "{err}");
 }
 
 /// A hand-started agent of another swarm size than its run's: one line in the run's
