@@ -290,7 +290,7 @@ fn check_record(what: &str, dir: &Path, healed_in_time: bool, t: &mut Tally) {
 
 /// The exit code of `child` (128 + signal if a signal ended it), if it exits within
 /// `limit`.
-fn exit_within(child: &mut std::process::Child, limit: Duration) -> Result<Option<i32>> {
+pub(crate) fn exit_within(child: &mut std::process::Child, limit: Duration) -> Result<Option<i32>> {
     let until = Instant::now() + limit;
     loop {
         if let Some(status) = child.try_wait()? {

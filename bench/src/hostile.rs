@@ -26,22 +26,15 @@ struct Tally {
     by_case: std::collections::BTreeMap<&'static str, usize>,
 }
 
-/// Waits for `child`, at most `limit`; its exit code (128 + signal), or `None` (killed).
+/// Waits for `child`, at most `limit`: its exit code (128 + signal), or `None` after
+/// killing it.
 fn exit_within(child: &mut Child, limit: Duration) -> Result<Option<i32>> {
-    let until = Instant::now() + limit;
-    loop {
-        if let Some(status) = child.try_wait()? {
-            return Ok(Some(status.code().unwrap_or_else(|| {
-                128 + std::os::unix::process::ExitStatusExt::signal(&status).unwrap_or(0)
-            })));
-        }
-        if Instant::now() > until {
-            let _ = child.kill();
-            let _ = child.wait();
-            return Ok(None);
-        }
-        std::thread::sleep(Duration::from_millis(10));
+    let code = crate::chaos::exit_within(child, limit)?;
+    if code.is_none() {
+        let _ = child.kill();
+        let _ = child.wait();
     }
+    Ok(code)
 }
 
 fn run_cmd(exe: &Path, run: &str, dir: &Path, flags: &[&str]) -> Command {

@@ -38,18 +38,35 @@ fn refused(path: &Path, why: String) -> io::Error {
     )
 }
 
-/// Who owns `uid`, for a message: the user name where /etc/passwd has it.
+/// The name of user `uid` and its number (`alice (uid 1000)`), or the number alone.
 pub fn user_name(uid: u32) -> String {
-    std::fs::read_to_string("/etc/passwd")
-        .ok()
-        .and_then(|text| {
-            text.lines().find_map(|l| {
-                let mut f = l.split(':');
-                let name = f.next()?;
-                (f.nth(1)?.parse::<u32>().ok()? == uid).then(|| name.to_string())
-            })
-        })
-        .unwrap_or_else(|| format!("uid {uid}"))
+    match login_name(uid) {
+        Some(name) => format!("{name} (uid {uid})"),
+        None => format!("uid {uid}"),
+    }
+}
+
+/// The login name of user `uid`, if the user database has one.
+fn login_name(uid: u32) -> Option<String> {
+    let mut buf = vec![0u8; 4096];
+    // SAFETY: a plain C struct; zero is a valid value for every field.
+    let mut pwd: libc::passwd = unsafe { std::mem::zeroed() };
+    let mut found: *mut libc::passwd = std::ptr::null_mut();
+    // SAFETY: getpwuid_r writes into buffers we own, sized as passed.
+    let rc = unsafe {
+        libc::getpwuid_r(
+            uid,
+            &mut pwd,
+            buf.as_mut_ptr().cast(),
+            buf.len(),
+            &mut found,
+        )
+    };
+    (rc == 0 && !found.is_null()).then(|| {
+        // SAFETY: on success pw_name points at a NUL-terminated name inside `buf`.
+        let name = unsafe { std::ffi::CStr::from_ptr(pwd.pw_name) };
+        name.to_string_lossy().into_owned()
+    })
 }
 
 /// Checks that nobody but this user (and root) can change what names inside `dir`
@@ -68,7 +85,7 @@ pub fn check_dir(dir: &Path) -> io::Result<()> {
                 return Err(refused(
                     &walked,
                     format!(
-                        "a symlink of {}'s on the way to the run directory (use the path it points to, or another --out)",
+                        "a symlink of {}, on the way to the run directory (use the path it points to, or another --out)",
                         user_name(meta.uid())
                     ),
                 ));
@@ -157,7 +174,9 @@ fn private_group(meta: &std::fs::Metadata) -> bool {
     if meta.gid() != gid {
         return false;
     }
-    let me = user_name(euid());
+    let Some(me) = login_name(euid()) else {
+        return false;
+    };
     std::fs::read_to_string("/etc/group").is_ok_and(|text| {
         text.lines().any(|l| {
             let f: Vec<&str> = l.split(':').collect();

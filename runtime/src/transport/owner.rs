@@ -24,29 +24,7 @@ pub fn euid() -> u32 {
     unsafe { libc::geteuid() }
 }
 
-/// The name of user `uid`, or its number.
-pub fn user_name(uid: u32) -> String {
-    let mut buf = vec![0u8; 4096];
-    let mut pwd: libc::passwd = unsafe { std::mem::zeroed() };
-    let mut found: *mut libc::passwd = std::ptr::null_mut();
-    // SAFETY: getpwuid_r writes into buffers we own, sized as passed.
-    let rc = unsafe {
-        libc::getpwuid_r(
-            uid,
-            &mut pwd,
-            buf.as_mut_ptr().cast(),
-            buf.len(),
-            &mut found,
-        )
-    };
-    if rc == 0 && !found.is_null() {
-        // SAFETY: on success pw_name points at a NUL-terminated name inside `buf`.
-        let name = unsafe { std::ffi::CStr::from_ptr(pwd.pw_name) };
-        format!("{} (uid {uid})", name.to_string_lossy())
-    } else {
-        format!("uid {uid}")
-    }
-}
+pub use swarmrt_record::safe::user_name;
 
 /// The iceoryx2 root of this user's runs: `$SWARMRT_IPC_DIR`, or `/dev/shm/swarmrt-<uid>`.
 ///
