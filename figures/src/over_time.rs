@@ -1,12 +1,17 @@
 //! `latency-time.svg`: a realtime run's latency over time, per interval of its `.hlog`
 //! files (the step's and the agents' own response, max and p99, against the budget), and
-//! below it the late states of each interval by cause, from misses.csv. It shows
+//! below it the late states of each second by cause, from misses.csv. It shows
 //! *when* the loop missed, which the percentile figure cannot.
+//!
+//! Each interval's value is drawn flat over the interval it covers (a staircase, not a
+//! line through midpoints), so nothing seems to begin before it did; the injected
+//! faults of events.jsonl are shaded over both charts, each named with its agent.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
+use swarmrt_record::event::{read_events, Event};
 use swarmrt_record::hlog::{read_intervals, IntervalStats};
 use swarmrt_record::misses::{read_misses, Cause, MissKind};
 use swarmrt_record::read_summary;
@@ -58,6 +63,7 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
         .iter()
         .map(|i| i.start_s + i.length_s)
         .fold(1.0, f64::max);
+    let faults = fault_windows(dir, summary.as_ref().map_or(0.02, |s| s.dt), t1)?;
     let path = dir.join("latency-time.svg");
     {
         let root = SVGBackend::new(&path, (960, 640)).into_drawing_area();
@@ -86,7 +92,10 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
             .margin_right(45)
             .x_label_area_size(35)
             .y_label_area_size(75)
-            .build_cartesian_2d(0.0..t1, ((lo / 3.0).max(FLOOR_US)..hi * 20.0).log_scale())
+            .build_cartesian_2d(
+                0.0..t1,
+                ((lo / 3.0).max(FLOOR_US)..hi * 20.0).log_scale(),
+            )
             .map_err(plot_err)?;
         chart
             .configure_mesh()
@@ -96,6 +105,8 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
             .light_line_style(BLACK.mix(0.05))
             .draw()
             .map_err(plot_err)?;
+        let (y0, y1) = ((lo / 3.0).max(FLOOR_US), hi * 20.0);
+        shade(&mut chart, &faults, y0, y1, true)?;
         // Max solid, p99 dashed in the same colour: with 50 steps an interval, the two
         // are often one line.
         let series = [
@@ -107,9 +118,9 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
         for (label, ivs, max, colour) in series {
             let pts: Vec<(f64, f64)> = ivs
                 .iter()
-                .map(|i| {
-                    let v = if max { i.max_ns } else { i.p99_ns };
-                    (i.start_s + i.length_s / 2.0, us(v))
+                .flat_map(|i| {
+                    let v = us(if max { i.max_ns } else { i.p99_ns });
+                    [(i.start_s, v), (i.start_s + i.length_s, v)]
                 })
                 .collect();
             let c = palette(colour);
@@ -127,7 +138,7 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
         }
         budget_line(&mut chart, t1, budget_us)?;
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-        draw_causes(&bottom, &misses, t1, process.latency.deadline_misses)?;
+        draw_causes(&bottom, &misses, &faults, t1, process.latency.deadline_misses)?;
         root.present().map_err(plot_err)?;
     }
     Ok(Some(path))
@@ -137,6 +148,7 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
 fn draw_causes(
     area: &crate::Area<'_>,
     misses: &[swarmrt_record::misses::MissRow],
+    faults: &[Fault],
     t1: f64,
     total: u64,
 ) -> Result<()> {
@@ -180,6 +192,7 @@ fn draw_causes(
         .light_line_style(BLACK.mix(0.05))
         .draw()
         .map_err(plot_err)?;
+    shade(&mut chart, faults, 0.0, y1 as f64, false)?;
     for (ci, cause) in Cause::ALL.iter().enumerate() {
         let bars: Vec<Rectangle<(f64, f64)>> = bins
             .iter()
@@ -205,6 +218,88 @@ fn draw_causes(
     }
     if !bins.is_empty() {
         legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    }
+    Ok(())
+}
+
+/// One injected fault, over [from_s, to_s] of sim time (a kill: from_s = to_s).
+#[derive(Debug, PartialEq)]
+struct Fault {
+    from_s: f64,
+    to_s: f64,
+    label: String,
+}
+
+/// The injected faults of events.jsonl: slow windows, freezes and kills.
+fn fault_windows(dir: &Path, dt: f64, t1: f64) -> Result<Vec<Fault>> {
+    let events = read_events(&dir.join("events.jsonl"))?;
+    let mut out = Vec::new();
+    for r in &events {
+        let t = r.t.unwrap_or(0.0);
+        let (to_s, label) = match &r.event {
+            Event::Slow {
+                agent,
+                steps,
+                extra_ms,
+                ..
+            } => (
+                t + *steps as f64 * dt,
+                format!("agent {agent} slow +{extra_ms} ms"),
+            ),
+            Event::Freeze {
+                agent, duration_ms, ..
+            } => (t + duration_ms / 1000.0, format!("agent {agent} frozen")),
+            Event::Kill { agent, .. } => (t, format!("agent {agent} killed")),
+            _ => continue,
+        };
+        out.push(Fault {
+            from_s: t,
+            to_s: to_s.min(t1),
+            label,
+        });
+    }
+    Ok(out)
+}
+
+/// Shades each fault's window over a chart (a kill is a line); `named`: with its label.
+fn shade<CT>(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, CT>,
+    faults: &[Fault],
+    y0: f64,
+    y1: f64,
+    named: bool,
+) -> Result<()>
+where
+    CT: CoordTranslate<From = (f64, f64)>,
+{
+    let grey = RGBColor(120, 120, 120);
+    for (k, f) in faults.iter().enumerate() {
+        if f.to_s > f.from_s {
+            chart
+                .draw_series([Rectangle::new(
+                    [(f.from_s, y0), (f.to_s, y1)],
+                    grey.mix(0.12).filled(),
+                )])
+                .map_err(plot_err)?;
+        } else {
+            chart
+                .draw_series([PathElement::new(
+                    vec![(f.from_s, y0), (f.from_s, y1)],
+                    grey.stroke_width(2),
+                )])
+                .map_err(plot_err)?;
+        }
+        if named {
+            // At the foot of the chart, clear of the legend; labels of overlapping
+            // windows step up, so that none covers another.
+            let style = ("sans-serif", 13).into_font().color(&grey);
+            let offset = (4, -18 - 16 * (k as i32 % 3));
+            chart
+                .draw_series([
+                    EmptyElement::at((f.from_s, y0)) + Text::new(f.label.clone(), offset, style)
+                ])
+                .map_err(plot_err)?;
+        }
     }
     Ok(())
 }

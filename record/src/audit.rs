@@ -7,7 +7,7 @@ use std::path::Path;
 
 use swarmrt_scenario::InputError;
 
-use crate::event::{Change, Event, EventRecord};
+use crate::event::{read_events, Change, Event, EventRecord};
 use crate::schema::read_trajectories;
 
 /// A row the record does not account for.
@@ -101,29 +101,6 @@ fn audit(
     out
 }
 
-/// Reads events.jsonl (an absent file has no events).
-fn read_events(path: &Path) -> Result<Vec<EventRecord>, InputError> {
-    if std::fs::symlink_metadata(path).is_err() {
-        return Ok(Vec::new());
-    }
-    let text = crate::safe::read_to_string(path, crate::safe::LARGE_FILE).map_err(|source| {
-        InputError::Read {
-            path: path.to_path_buf(),
-            source,
-        }
-    })?;
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|e| InputError::Line {
-                file: path.display().to_string(),
-                line: i + 1,
-                message: e.to_string(),
-            })
-        })
-        .collect()
-}
 
 #[cfg(test)]
 mod tests {

@@ -2,7 +2,35 @@
 //! roster or the deadline. The events themselves are the protocol's
 //! ([`swarmrt_protocol::event`]); this module writes them.
 
+use std::path::Path;
+
+use swarmrt_scenario::InputError;
+
 pub use swarmrt_protocol::event::{Change, Detection, Event, EventRecord, Refusal};
+
+/// Reads events.jsonl (an absent file has no events).
+pub fn read_events(path: &Path) -> Result<Vec<EventRecord>, InputError> {
+    if std::fs::symlink_metadata(path).is_err() {
+        return Ok(Vec::new());
+    }
+    let text = crate::safe::read_to_string(path, crate::safe::LARGE_FILE).map_err(|source| {
+        InputError::Read {
+            path: path.to_path_buf(),
+            source,
+        }
+    })?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| InputError::Line {
+                file: path.display().to_string(),
+                line: i + 1,
+                message: e.to_string(),
+            })
+        })
+        .collect()
+}
 
 /// The JSON line of `record` (without the newline).
 pub fn to_line(record: &EventRecord) -> String {

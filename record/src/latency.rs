@@ -120,10 +120,13 @@ impl Measure for Latency {
         }
     }
 
-    fn record_skipped(&mut self, id: usize, ns: u64) {
-        if let Some(h) = self.per_agent.get_mut(id) {
-            h.response.saturating_record(ns.max(100));
-        }
+    fn record_skipped(&mut self, id: usize, parts: &Breakdown) {
+        self.record(Stage::Wake, parts.wake_ns);
+        self.record(Stage::Compute, parts.compute_ns);
+        self.record(Stage::Send, parts.send_ns);
+        self.record(Stage::Collect, parts.collect_ns);
+        self.record(Stage::Response, parts.response_ns());
+        self.record_agent(id, parts);
     }
 
     fn miss(&mut self, id: usize) {

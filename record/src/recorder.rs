@@ -18,9 +18,8 @@ use crate::metrics::{AgentFrame, StepMetrics};
 use crate::misses::{Miss, MissWriter};
 use crate::plotted::Plotted;
 use crate::summary::Summary;
-use crate::timeline::{Timeline, TraceWindow};
+use crate::timeline::{Timeline, TimelineStep, TraceWindow};
 use swarmrt_protocol::journal::{Header, Record};
-use swarmrt_protocol::Answer;
 
 /// What the writer thread reports back for each recorded step (for progress displays).
 #[derive(Clone, Copy, Debug)]
@@ -37,7 +36,7 @@ enum Msg {
     Miss(Miss),
     /// Keep a trace of this window of the run (trace.json).
     Timeline(TraceWindow),
-    TimelineStep(u64, u64, u32, Vec<Answer>),
+    TimelineStep(TimelineStep),
     /// The machine stood still (the probe): (start, end) ns.
     Stall(u64, u64),
     /// Open journal.txt with this header.
@@ -177,16 +176,9 @@ impl Recorder {
         self.send(Msg::Timeline(window))
     }
 
-    /// Tick `step` went out at `published_ns` to `expected` agents; `answers` came in
-    /// its gather.
-    pub fn timeline_step(
-        &self,
-        step: u64,
-        published_ns: u64,
-        expected: u32,
-        answers: Vec<Answer>,
-    ) -> bool {
-        self.send(Msg::TimelineStep(step, published_ns, expected, answers))
+    /// One step's gather, for the trace.
+    pub fn timeline_step(&self, step: TimelineStep) -> bool {
+        self.send(Msg::TimelineStep(step))
     }
 
     /// The machine stood still from `start` to `end` (ns), for the trace.
@@ -276,9 +268,9 @@ impl Files<'_> {
                 }
             }
             Msg::Timeline(window) => self.timeline = Some(Timeline::new(window, self.dt)),
-            Msg::TimelineStep(step, published, expected, answers) => {
+            Msg::TimelineStep(s) => {
                 if let Some(t) = self.timeline.as_mut() {
-                    t.step(step, published, expected, answers);
+                    t.step(s);
                 }
             }
             Msg::Stall(start, end) => {

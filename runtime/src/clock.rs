@@ -13,7 +13,7 @@ use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
 use swarmrt_protocol::{
     Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage, StallPolicy,
 };
-use swarmrt_record::timeline::TraceWindow;
+use swarmrt_record::timeline::{TimelineStep, TraceWindow};
 use swarmrt_record::{Detection, Latency, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
@@ -381,8 +381,15 @@ fn carry_out(action: Action, recorder: &Recorder, gamma: &mut f64, core: &Core, 
             published_ns,
             expected,
             answers,
+            settled,
         } => {
-            recorder.timeline_step(step, published_ns, expected, answers);
+            recorder.timeline_step(TimelineStep {
+                step,
+                published_ns,
+                expected,
+                answers,
+                settled,
+            });
         }
         Action::StepDone { step } => {
             if let Some(r) = recorder.recorded().last() {

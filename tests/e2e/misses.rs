@@ -126,6 +126,120 @@ fn a_slow_and_a_frozen_agent_stand_out_and_their_misses_carry_their_causes() {
     assert!(dir.join("latency-time.svg").exists());
 }
 
+/// Complete events on one thread of trace.json that overlap without nesting (Perfetto
+/// drops them): (thread, one span, the other).
+fn unnested(events: &[serde_json::Value]) -> Vec<String> {
+    use std::collections::BTreeMap;
+    let mut by_thread: BTreeMap<(u64, u64), Vec<(f64, f64, String)>> = BTreeMap::new();
+    for e in events.iter().filter(|e| e["ph"] == "X") {
+        let ts = e["ts"].as_f64().unwrap();
+        let end = ts + e["dur"].as_f64().unwrap();
+        let thread = (e["pid"].as_u64().unwrap(), e["tid"].as_u64().unwrap());
+        let name = format!("{} {}", e["name"], e["args"]["step"]);
+        by_thread.entry(thread).or_default().push((ts, end, name));
+    }
+    let mut bad = Vec::new();
+    // 1 ns of slack: ts and dur are µs with three decimals.
+    let eps = 1e-3;
+    for (thread, mut spans) in by_thread {
+        spans.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
+        let mut open: Vec<(f64, f64, String)> = Vec::new();
+        for s in spans {
+            while open.last().is_some_and(|o| o.1 <= s.0 + eps) {
+                open.pop();
+            }
+            if let Some(o) = open.last() {
+                if s.1 > o.1 + eps {
+                    bad.push(format!("{thread:?}: {o:?} and {s:?}"));
+                }
+            }
+            open.push(s);
+        }
+    }
+    bad
+}
+
+#[test]
+fn the_stage_table_the_trace_and_the_figure_agree_on_a_frozen_agent() {
+    let tmp = tempdir();
+    let name = unique("omit");
+    let dir = out(&tmp, &name);
+    // Agent 3 computes 30 ms more from 1 s for 0.5 s; agent 7 is frozen at 2 s for
+    // 0.8 s, 40 ticks it sleeps through.
+    let o = run(&[
+        "run",
+        "perturbed-fda",
+        "--duration",
+        "4",
+        "--slow",
+        "3@1s:0.5s:30",
+        "--freeze",
+        "7@2s:0.8s",
+        "--trace",
+        "worst",
+        "--quiet",
+        "--run",
+        &name,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_clean(&dir, &name);
+    let s = summary(&dir);
+    let stages = &s["latency"]["stages"];
+    // Every tick owed counts once in each agent stage: the ticks slept through too.
+    let ticks = stages["step"]["count"].as_u64().unwrap();
+    for stage in ["wake", "compute", "send", "collect", "response"] {
+        assert_eq!(
+            stages[stage]["count"].as_u64().unwrap(),
+            ticks * 10,
+            "{stage}: {stages}"
+        );
+    }
+    // The combined response max is the frozen agent's own (3 against 2 digits).
+    let agents = std::fs::read_to_string(dir.join("latency/agents.csv")).unwrap();
+    let own_max: f64 = agents
+        .lines()
+        .find(|l| l.starts_with("7,"))
+        .map(|l| l.split(',').nth(4).unwrap().parse().unwrap())
+        .unwrap();
+    let max = stages["response"]["max_us"].as_f64().unwrap();
+    assert!(own_max > 700_000.0, "agent 7's own max {own_max} µs");
+    assert!((max - own_max).abs() < own_max * 0.01, "{max} against {own_max}");
+    // The trace: every complete event nests on its thread, the worst step is in it,
+    // drawn as long as the clock measured it.
+    let trace = json(&dir.join("trace.json"));
+    let events = trace["traceEvents"].as_array().unwrap();
+    let bad = unnested(events);
+    assert!(bad.is_empty(), "{} unnested: {:?}", bad.len(), &bad[..bad.len().min(5)]);
+    let worst = &s["misses"]["worst"];
+    assert_eq!(worst["agent"], 7, "{worst}");
+    let budget_us = s["latency"]["budget_us"].as_f64().unwrap();
+    let late_us = worst["late_ns"].as_f64().unwrap() / 1e3;
+    let span = events
+        .iter()
+        .find(|e| e["cat"] == "step" && e["args"]["step"] == worst["step"])
+        .unwrap_or_else(|| panic!("the worst step {} is not in the trace", worst["step"]));
+    let dur = span["dur"].as_f64().unwrap();
+    assert!(
+        (dur - (late_us + budget_us)).abs() < 1.0,
+        "step span {dur} µs against {late_us} µs over a {budget_us} µs budget"
+    );
+    // The slow agent's next wake overlaps its compute: it went to a lane of its own.
+    assert!(
+        events.iter().any(|e| e["name"] == "thread_name"
+            && e["args"]["name"]
+                .as_str()
+                .is_some_and(|n| n.starts_with("overlapping"))),
+        "no lane"
+    );
+    // latency-time.svg names both faults over their windows.
+    let svg = std::fs::read_to_string(dir.join("latency-time.svg")).unwrap();
+    for label in ["agent 3 slow +30 ms", "agent 7 frozen"] {
+        assert!(svg.contains(label), "latency-time.svg lacks {label}");
+    }
+}
+
 #[test]
 fn a_clean_realtime_run_has_an_empty_misses_file_and_bad_windows_are_refused() {
     let tmp = tempdir();

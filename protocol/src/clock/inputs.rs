@@ -254,9 +254,14 @@ impl<M: Measure> ClockCore<M> {
         let latency = &mut self.latency;
         let budget = self.cfg.budget_ns;
         let mut over = Vec::new();
+        let settled = self.cfg.timeline.then_some(&mut self.settled);
+        let mut settled = settled;
         self.ledger.settle(j, through, |step, published| {
             let ns = now.saturating_sub(published);
             latency.record(Stage::Step, ns);
+            if let Some(s) = settled.as_mut() {
+                s.push((step, ns));
+            }
             if ns > budget {
                 over.push((step, published));
             }

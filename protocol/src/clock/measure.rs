@@ -19,8 +19,10 @@ pub trait Measure {
     fn record(&mut self, stage: Stage, ns: u64);
     /// Agent `id`'s own timing of one answer, from its stamps.
     fn record_agent(&mut self, id: usize, parts: &Breakdown);
-    /// Agent `id` slept through a tick: its response to it was at most `ns`.
-    fn record_skipped(&mut self, id: usize, ns: u64);
+    /// Agent `id` slept through a tick: `parts` time its next answer against that
+    /// tick's publication. Recorded in the combined stages as well as the agent's own,
+    /// so that every tick owed counts once (no coordinated omission).
+    fn record_skipped(&mut self, id: usize, parts: &Breakdown);
     /// Agent `id` missed a deadline.
     fn miss(&mut self, id: usize);
     /// `count` live agents' states were not in even by the next tick.

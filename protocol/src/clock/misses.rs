@@ -123,9 +123,9 @@ impl<M: Measure> ClockCore<M> {
                 let sent_late = w.t_sent_ns > p.miss_at;
                 Outcome::Answered { parts, sent_late }
             } else {
-                // Its answer to the tick it slept through is this send, at the latest.
+                // Its answer to the tick it slept through is this one, at the latest.
                 self.latency
-                    .record_skipped(j, w.t_sent_ns.saturating_sub(p.published));
+                    .record_skipped(j, &Breakdown::of(w, p.published, now));
                 Outcome::Overtaken
             };
             let answer = (p.step == w.tick && p.published == published).then_some(w);

@@ -141,6 +141,9 @@ pub struct ClockCore<M> {
     /// agents its tick went to.
     answers: Vec<Answer>,
     tick_expected: u32,
+    /// With [`ClockConfig::timeline`]: the steps whose latency became known in the
+    /// current gather, with it (ns).
+    settled: Vec<(u64, u64)>,
     /// What the journal must hold of the run so far.
     journal: journal::JournalTracker,
 }
@@ -183,6 +186,7 @@ impl<M: Measure> ClockCore<M> {
             misses: MissAnalysis::default(),
             last_answer: vec![(0, None); n],
             answers: Vec::new(),
+            settled: Vec::new(),
             tick_expected: 0,
             journal: journal::JournalTracker::new(n),
             phase: Phase::Startup { since: None },
@@ -426,6 +430,7 @@ impl<M: Measure> ClockCore<M> {
                 published_ns: self.tick_published_ns,
                 expected: self.tick_expected,
                 answers: std::mem::take(&mut self.answers),
+                settled: std::mem::take(&mut self.settled),
             });
         }
         self.latency.roll_interval(now, false);

@@ -53,6 +53,10 @@ pub enum Action {
         /// How many agents the tick went to (in the roster).
         expected: u32,
         answers: Vec<Answer>,
+        /// Steps whose latency (tick published → the last live agent's state in) became
+        /// known in this gather, with it in ns: what the clock measured, which the
+        /// trace draws and ranks by.
+        settled: Vec<(u64, u64)>,
     },
 }
 
