@@ -52,7 +52,7 @@ pub fn compare_figures(out: &Path, dirs: &[PathBuf], labels: &[String]) -> Resul
             root.fill(&WHITE).map_err(plot_err)?;
             let cells = root.split_evenly((rows, 2));
             for (cell, (stage, curves)) in cells.iter().zip(&panels) {
-                let title = format!("{}: {}", stage.name(), stage.describe());
+                let title = format!("{}: {}", stage.name(), stage.headline());
                 // The budget line only where it means something: the step stage.
                 let budget = (*stage == Stage::Step)
                     .then(|| budget_of(&dirs[0]))
@@ -70,4 +70,23 @@ fn budget_of(dir: &Path) -> Option<f64> {
     swarmrt_record::read_summary(dir)
         .ok()
         .and_then(|s| s.process.map(|p| p.latency.budget_us))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A generous width of `text` in sans-serif at `px` (0.6 em a character; plotters
+    /// measures no text without its ttf feature).
+    fn width(text: &str, px: f64) -> f64 {
+        text.chars().count() as f64 * 0.6 * px
+    }
+
+    #[test]
+    fn every_latency_panel_title_fits_its_half_of_the_figure() {
+        for stage in Stage::ALL {
+            let title = format!("{}: {}", stage.name(), stage.headline());
+            assert!(width(&title, 18.0) <= 1500.0 / 2.0 - 60.0, "{title}");
+        }
+    }
 }

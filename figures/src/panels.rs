@@ -80,14 +80,19 @@ fn chart_3d<'a, 'b>(
         p.scale = scale;
         p.into_matrix()
     });
-    let one_decimal = |v: &f64| format!("{v:.1}");
+    // Enough decimals that five ticks over the axis' span differ (a short path spans
+    // centimetres).
+    let digits = |span: f64| ((-(span / 5.0).log10()).ceil().clamp(1.0, 4.0)) as usize;
+    let (xd, yd, zd) = (digits(x1 - x0), digits(y1 - y0), digits(z1 - z0));
+    let x_ticks = move |v: &f64| format!("{v:.xd$}");
+    let z_ticks = move |v: &f64| format!("{v:.zd$}");
     // The y axis (plotters' third) ends at the corner where the x axis ends: its last
     // tick would print over x's.
-    let y_ticks = |v: &f64| {
+    let y_ticks = move |v: &f64| {
         if (y1 - v).abs() < 0.05 * (y1 - y0) {
             String::new()
         } else {
-            format!("{v:.1}")
+            format!("{v:.yd$}")
         }
     };
     chart
@@ -97,8 +102,8 @@ fn chart_3d<'a, 'b>(
         .x_labels(5)
         .y_labels(5)
         .z_labels(5)
-        .x_formatter(&one_decimal)
-        .y_formatter(&one_decimal)
+        .x_formatter(&x_ticks)
+        .y_formatter(&z_ticks)
         .z_formatter(&y_ticks)
         .draw()
         .map_err(plot_err)?;
@@ -362,14 +367,11 @@ pub fn draw_metrics_row(area: &Area<'_>, prefix: &str, runs: &[(&str, &RunData)]
         &format!("{prefix}(b) inter-agent distance"),
         runs,
     )?;
-    let s = match runs {
-        [(_, r)] => format!("S = {:.2} m", r.path_length),
-        _ => runs
-            .iter()
-            .map(|(l, r)| format!("{l} {:.2} m", r.path_length))
-            .collect::<Vec<_>>()
-            .join(", "),
+    // Several runs' S are in the legend: the title stays short enough for its panel.
+    let title = match runs {
+        [(_, r)] => format!("{prefix}(c) centroid path, S = {:.2} m", r.path_length),
+        _ => format!("{prefix}(c) centroid path"),
     };
-    draw_centroids(&panels[2], &format!("{prefix}(c) centroid path, {s}"), runs)?;
+    draw_centroids(&panels[2], &title, runs)?;
     Ok(())
 }

@@ -48,6 +48,21 @@ impl Stage {
     }
 
     /// From what to what the stage measures.
+    /// A figure panel's title: what [`Stage::describe`] says, in a few words.
+    pub fn headline(self) -> &'static str {
+        match self {
+            Stage::Wake => "tick out -> agent awake",
+            Stage::Compute => "perceive, control, integrate",
+            Stage::Send => "compute done -> state to iceoryx2",
+            Stage::Collect => "state sent -> the clock has it",
+            Stage::Response => "the agent's own, tick out -> state sent",
+            Stage::Step => "tick out -> the last state in",
+            Stage::TickJitter => "tick out - its deadline",
+            Stage::NetworkTick => "tick, bridge in -> bridge out",
+            Stage::NetworkState => "state, bridge in -> bridge out",
+        }
+    }
+
     pub fn describe(self) -> &'static str {
         match self {
             Stage::Wake => "tick published -> the agent has woken and read it (less network_tick)",
