@@ -3,10 +3,12 @@
 //! checking itself, only the digest of the rows.
 
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
-use swarmrt_agents::ControllerFactory;
+use swarmrt_agents::controller::Perception;
+use swarmrt_agents::{AgentParams, Controller, ControllerFactory, DVec3};
 use swarmrt_protocol::journal::Journal;
-use swarmrt_protocol::replay::{AgentView, Replay, ReplayError};
+use swarmrt_protocol::replay::{AgentView, Received, Replay, ReplayError};
 use swarmrt_record::journal::{self, scenario_digest};
 use swarmrt_record::{
     read_summary, AgentFrame, Plotted, Recorder, ReplayReport, RunEnd, RunWriter, Summary,
@@ -182,7 +184,8 @@ pub fn replay_into(
     Ok((summary, plotted.unwrap_or_default()))
 }
 
-/// Replays `run` through tick `step` and returns every agent as it stands then.
+/// Replays `run` through tick `step` and returns every agent as it stands then, with
+/// what its law received at the step.
 pub fn inspect(run: &Recorded, step: u64, opts: &ReplayOptions) -> Result<Vec<AgentView>> {
     let last = run.journal.ticks.saturating_sub(1);
     if step > last {
@@ -190,8 +193,55 @@ pub fn inspect(run: &Recorded, step: u64, opts: &ReplayOptions) -> Result<Vec<Ag
             InputError::range("--until", step, format!("must be a step in 0..={last}")).into(),
         );
     }
-    let make = maker(opts.scenario, opts.controller);
+    let inner = maker(opts.scenario, opts.controller);
+    let seen: Watched = Arc::new(Mutex::new(vec![None; opts.scenario.agents]));
+    let make = |j: u32| -> Box<dyn Controller> {
+        Box::new(Watch {
+            inner: inner(j),
+            agent: j as usize,
+            step,
+            seen: Arc::clone(&seen),
+        })
+    };
     let mut replay = opts.replay(&run.journal, &make)?;
     replay.run_until(step, |_, _| -> Result<(), ReplayError> { Ok(()) })?;
-    Ok(replay.inspect(step))
+    let mut views = replay.inspect(step);
+    let seen = seen.lock().map(|s| s.clone()).unwrap_or_default();
+    for v in &mut views {
+        v.received = seen.get(v.id as usize).cloned().flatten();
+    }
+    Ok(views)
+}
+
+/// Per agent, what its law received at the watched step.
+type Watched = Arc<Mutex<Vec<Option<Received>>>>;
+
+/// A law that keeps what it is handed at one step, and otherwise is the law it wraps.
+struct Watch {
+    inner: Box<dyn Controller>,
+    agent: usize,
+    step: u64,
+    seen: Watched,
+}
+
+impl Controller for Watch {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn control(&mut self, params: &AgentParams, perception: &Perception<'_>) -> DVec3 {
+        if perception.step == self.step {
+            let received = Received {
+                p: perception.p,
+                v: perception.v,
+                others: perception.others.iter().collect(),
+            };
+            if let Ok(mut seen) = self.seen.lock() {
+                if let Some(slot) = seen.get_mut(self.agent) {
+                    *slot = Some(received);
+                }
+            }
+        }
+        self.inner.control(params, perception)
+    }
 }

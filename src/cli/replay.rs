@@ -223,10 +223,32 @@ fn print_views(step: u64, agents: &[AgentView]) {
                 a.own.step
             );
         }
+        let received = a.received.as_ref();
+        // Without noise the law gets the samples as they are: one line each says it all.
+        let noisy = received.is_some_and(|r| {
+            r.others.iter().any(|g| {
+                a.perceived
+                    .iter()
+                    .any(|(j, s)| *j == g.id && s.is_some_and(|s| s.p != g.p || s.v != g.v))
+            })
+        });
         println!(
-            "  perceives the others at step {} (before noise):",
-            a.looks_at
+            "  perceives the others at step {}: `sample` is what its delay queue holds{}",
+            a.looks_at,
+            if noisy {
+                ", `received` what its law was handed (noise added)"
+            } else if received.is_some() {
+                "; no noise: its law was handed these samples as they are"
+            } else {
+                ""
+            }
         );
+        if let Some(r) = received.filter(|_| noisy) {
+            println!(
+                "    own        received p ({:.4}, {:.4}, {:.4}) v ({:.4}, {:.4}, {:.4})",
+                r.p.x, r.p.y, r.p.z, r.v.x, r.v.y, r.v.z
+            );
+        }
         for (j, s) in &a.perceived {
             match s {
                 Some(s) => println!(
@@ -239,6 +261,15 @@ fn print_views(step: u64, agents: &[AgentView]) {
                     (s.p - o.p).length()
                 ),
                 None => println!("    agent {j:>4}: no sample yet"),
+            }
+            if let Some(g) = received
+                .filter(|_| noisy)
+                .and_then(|r| r.others.iter().find(|g| g.id == *j))
+            {
+                println!(
+                    "                received p ({:.4}, {:.4}, {:.4}) v ({:.4}, {:.4}, {:.4})",
+                    g.p.x, g.p.y, g.p.z, g.v.x, g.v.y, g.v.z
+                );
             }
         }
     }
@@ -257,7 +288,7 @@ fn print_views(step: u64, agents: &[AgentView]) {
 }
 
 /// The header of `--until --csv`.
-pub const VIEWS_HEADER: &str = "step,agent,state_step,px,py,pz,vx,vy,vz,neighbour,looks_at,sample_step,stale_steps,npx,npy,npz,nvx,nvy,nvz,distance";
+pub const VIEWS_HEADER: &str = "step,agent,state_step,px,py,pz,vx,vy,vz,neighbour,looks_at,sample_step,stale_steps,npx,npy,npz,nvx,nvy,nvz,distance,rpx,rpy,rpz,rvx,rvy,rvz";
 
 fn write_views(path: &std::path::Path, step: u64, agents: &[AgentView]) -> Result<()> {
     let named = |e: std::io::Error| InputError::Other(format!("{}: {e}", path.display()));
@@ -270,10 +301,21 @@ fn write_views(path: &std::path::Path, step: u64, agents: &[AgentView]) -> Resul
                 "{step},{},{},{},{},{},{},{},{}",
                 a.id, o.step, o.p.x, o.p.y, o.p.z, o.v.x, o.v.y, o.v.z
             );
+            // What the law was handed of j (noise added), empty when it had no sample.
+            let got = a
+                .received
+                .as_ref()
+                .and_then(|r| r.others.iter().find(|g| g.id == *j))
+                .map_or(",,,,,".to_string(), |g| {
+                    format!(
+                        "{},{},{},{},{},{}",
+                        g.p.x, g.p.y, g.p.z, g.v.x, g.v.y, g.v.z
+                    )
+                });
             match s {
                 Some(s) => writeln!(
                     out,
-                    "{own},{j},{},{},{},{},{},{},{},{},{},{}",
+                    "{own},{j},{},{},{},{},{},{},{},{},{},{},{got}",
                     a.looks_at,
                     s.step,
                     a.looks_at.saturating_sub(s.step),
@@ -285,7 +327,7 @@ fn write_views(path: &std::path::Path, step: u64, agents: &[AgentView]) -> Resul
                     s.v.z,
                     (s.p - o.p).length()
                 ),
-                None => writeln!(out, "{own},{j},{},,,,,,,,,", a.looks_at),
+                None => writeln!(out, "{own},{j},{},,,,,,,,,,{got}", a.looks_at),
             }
             .map_err(named)?;
         }

@@ -127,10 +127,12 @@ fn a_realtime_run_with_misses_kills_and_freezes_replays_to_its_own_trajectory() 
         text.starts_with("step 40: 10 agents in the roster"),
         "{text}"
     );
+    // The sample its delay queue holds, and what the law was handed: noise added.
     assert!(
-        text.contains("perceives the others at step 20 (before noise)"),
+        text.contains("perceives the others at step 20: `sample` is what its delay queue holds, `received` what its law was handed (noise added)"),
         "{text}"
     );
+    assert_eq!(text.matches("received p (").count(), 10 * 10, "{text}");
     // Where a miss of this step shows: τ = 20 steps later.
     assert!(
         text.contains("a sample stale at step 40 shows as stale only from --until 60"),
@@ -141,11 +143,19 @@ fn a_realtime_run_with_misses_kills_and_freezes_replays_to_its_own_trajectory() 
     assert!(o.status.success(), "{}", stderr(&o));
     let rows = std::fs::read_to_string(&csv).unwrap();
     let mut lines = rows.lines();
-    assert!(lines
-        .next()
-        .unwrap()
-        .starts_with("step,agent,state_step,px"));
-    assert_eq!(lines.count(), 10 * 9);
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("step,agent,state_step,px"), "{header}");
+    assert!(header.ends_with(",distance,rpx,rpy,rpz,rvx,rvy,rvz"), "{header}");
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect())
+        .collect();
+    assert_eq!(rows.len(), 10 * 9);
+    // Received = sample + noise: near the sample, never it.
+    for r in &rows {
+        let (sample, got) = (&r[13..16], &r[20..23]);
+        let off = (0..3).map(|i| (got[i] - sample[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(off > 0.0 && off < 5.0, "{r:?}");
+    }
     // Agent 4 overran its budget in steps 25..75: the steps it caught up in one batch
     // were never in a tick, so at some step its neighbours perceive an older sample.
     let stale_of_4 = (45..=95).step_by(5).any(|step| {

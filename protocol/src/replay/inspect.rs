@@ -1,7 +1,8 @@
-//! One replayed step laid open (`swarmrt replay --until`): each agent's state and the
-//! samples it perceives the others by.
+//! One replayed step laid open (`swarmrt replay --until`): each agent's state, the
+//! samples it perceives the others by, and what its law received from them.
 
-use swarmrt_agents::Sample;
+use swarmrt_agents::controller::Observed;
+use swarmrt_agents::{DVec3, Sample};
 
 use super::Replay;
 use crate::message::flags;
@@ -20,6 +21,18 @@ pub struct AgentView {
     pub perceived: Vec<(u32, Option<Sample>)>,
     /// The step it perceives the others at (the step less its delay).
     pub looks_at: u64,
+    /// What its law was handed at the step (noise added), when the shell watched the
+    /// law's calls: the replay itself does not keep it.
+    pub received: Option<Received>,
+}
+
+/// What a law was handed at one step: its own position and velocity as it uses them,
+/// and the others as it perceived them (delayed and noisy), in roster order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Received {
+    pub p: DVec3,
+    pub v: DVec3,
+    pub others: Vec<Observed>,
 }
 
 impl Replay<'_> {
@@ -45,6 +58,7 @@ impl Replay<'_> {
                     own: core.own(),
                     perceived,
                     looks_at,
+                    received: None,
                 }
             })
             .collect()

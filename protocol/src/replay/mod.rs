@@ -22,7 +22,7 @@ mod index;
 mod inspect;
 
 use index::Index;
-pub use inspect::AgentView;
+pub use inspect::{AgentView, Received};
 
 /// Makes agent `id`'s controller (a fresh one for each process of it).
 pub type MakeController<'a> = dyn Fn(u32) -> Box<dyn Controller> + Sync + 'a;
