@@ -19,6 +19,7 @@ use swarmrt_runtime::Result;
 use swarmrt_scenario::{Fault, InputError, Kill, Mode, Scenario, ScenarioFlags, ScenarioSource};
 
 pub mod processes;
+pub mod sets;
 mod times;
 
 pub use times::*;
@@ -118,6 +119,10 @@ pub struct ScenarioArgs {
     /// (`RATE:DUR:MS`), drawn from the seed.
     #[arg(long, value_name = "RATE:DUR:MS", value_parser = parse_slow_random)]
     pub slow_random: Option<(f64, f64, f64)>,
+    /// Set a scenario field by its sweep path, after the file and the flags above:
+    /// `params.theta=0`, `noise.scale=0.5`, `controller.gain=2`. Repeatable.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub sets: Vec<String>,
 }
 
 impl ScenarioArgs {
@@ -139,7 +144,7 @@ impl ScenarioArgs {
 
     /// The validated scenario and the run directory.
     pub fn resolve(&self) -> Result<(Scenario, PathBuf), InputError> {
-        let scenario = self.source().resolve()?;
+        let scenario = sets::apply_sets(self.source().resolve()?, &self.sets)?;
         let dir = self
             .out
             .clone()

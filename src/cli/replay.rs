@@ -175,15 +175,9 @@ fn pick_controller<'a>(
     Ok((c, what_if))
 }
 
-/// `scenario` with `PATH=VALUE` set.
+/// `scenario` with `PATH=VALUE` set, but not a path the journal's timing is of.
 fn set_param(scenario: &Scenario, set: &str) -> Result<Scenario> {
-    let Some((path, value)) = set.split_once('=') else {
-        return Err(InputError::Other(format!(
-            "--set: `{set}` must be PATH=VALUE, like params.theta=0"
-        ))
-        .into());
-    };
-    let path = path.trim();
+    let (path, value) = crate::args::sets::parse_set(set)?;
     if FIXED.contains(&path) {
         return Err(InputError::Other(format!(
             "--set {path}: a what-if keeps the run's timing, so `{path}` stays {}",
@@ -191,13 +185,7 @@ fn set_param(scenario: &Scenario, set: &str) -> Result<Scenario> {
         ))
         .into());
     }
-    let value = value.trim();
-    let v = match value.parse::<f64>() {
-        Ok(x) => crate::sweep::spec::Value::Num(x),
-        Err(_) => crate::sweep::spec::Value::Text(value.to_string()),
-    };
-    crate::sweep::params::apply(scenario, path, &v)
-        .map_err(|e| InputError::Other(format!("--set {path}: {e}")).into())
+    Ok(crate::args::sets::apply_set(scenario, path, value)?)
 }
 
 fn print_views(step: u64, agents: &[AgentView]) {

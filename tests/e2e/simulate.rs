@@ -546,3 +546,34 @@ fn a_runs_own_figures_equal_those_report_draws_from_its_files() {
         assert!(drawn == *own, "{f} differs from the one simulate drew");
     }
 }
+
+#[test]
+fn set_changes_a_field_in_simulate_and_run_alike_and_a_bad_one_is_refused() {
+    let tmp = tempdir();
+    let base = ["perturbed-fda", "--duration", "1"];
+    let plain = simulate_hash(&tmp, &base);
+    let set = [&base[..], &["--set", "params.theta=0"]].concat();
+    let reactive = simulate_hash(&tmp, &set);
+    assert_ne!(plain, reactive, "params.theta=0 is another law");
+    // The agent processes take the resolved scenario: lockstep gives simulate's hash.
+    let (o, dir, name) = run_to_end(&tmp, "set", &[&set[..], &["--mode", "lockstep"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_clean(&dir, &name);
+    assert_eq!(summary(&dir)["trajectory_sha256"], reactive.as_str());
+    let toml = std::fs::read_to_string(dir.join("scenario.toml")).unwrap();
+    assert!(toml.contains("theta = 0.0"), "{toml}");
+    // A bad one: one line naming it, exit 2, no run directory.
+    for (bad, says) in [
+        ("params.theta=x", "--set params.theta"),
+        ("theta", "must be PATH=VALUE"),
+        ("base=nominal-fda", "--set base"),
+    ] {
+        let dir = out(&tmp, &unique("bad"));
+        let o = run(&["simulate", "perturbed-fda", "--set", bad, "--out", dir.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        let e = stderr(&o);
+        assert_eq!(e.lines().count(), 1, "{e}");
+        assert!(e.contains(says), "{bad}: {e}");
+        assert!(!dir.exists(), "{bad}");
+    }
+}

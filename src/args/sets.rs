@@ -1,0 +1,64 @@
+//! `--set PATH=VALUE`: one scenario field set on the command line, by the path a sweep
+//! names it by (`params.theta`, `noise.scale`, `controller.gain`).
+
+use swarmrt_scenario::{InputError, Scenario};
+
+use crate::sweep::spec::Value;
+
+/// `PATH=VALUE` split, both trimmed.
+pub fn parse_set(set: &str) -> Result<(&str, &str), InputError> {
+    match set.split_once('=') {
+        Some((path, value)) if !path.trim().is_empty() => Ok((path.trim(), value.trim())),
+        _ => Err(InputError::Other(format!(
+            "--set: `{set}` must be PATH=VALUE, like params.theta=0"
+        ))),
+    }
+}
+
+/// `scenario` with `path` set to `value` (a number, or else a word), validated.
+pub fn apply_set(scenario: &Scenario, path: &str, value: &str) -> Result<Scenario, InputError> {
+    let v = match value.parse::<f64>() {
+        Ok(x) => Value::Num(x),
+        Err(_) => Value::Text(value.to_string()),
+    };
+    crate::sweep::params::apply(scenario, path, &v)
+        .map_err(|e| InputError::Other(format!("--set {path}: {e}")))
+}
+
+/// A run's scenario with each of `sets` applied in order (`run`, `simulate`). `base`,
+/// which swaps the whole scenario, is the scenario argument's job.
+pub fn apply_sets(mut scenario: Scenario, sets: &[String]) -> Result<Scenario, InputError> {
+    for set in sets {
+        let (path, value) = parse_set(set)?;
+        if path == "base" {
+            return Err(InputError::Other(
+                "--set base: name the scenario as the first argument instead".into(),
+            ));
+        }
+        scenario = apply_set(&scenario, path, value)?;
+    }
+    Ok(scenario)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_set_changes_its_field_and_a_bad_one_names_it() {
+        let s = Scenario::load("perturbed-fda").unwrap();
+        let t = apply_sets(s.clone(), &["params.theta=0".into(), "agents=12".into()]).unwrap();
+        assert_eq!(t.params.theta, 0.0);
+        assert_eq!(t.agents, 12);
+        for (bad, says) in [
+            ("theta", "must be PATH=VALUE"),
+            ("=3", "must be PATH=VALUE"),
+            ("base=nominal-fda", "--set base: name the scenario"),
+            ("params.nope=1", "--set params.nope"),
+            ("agents=1", "--set agents"),
+        ] {
+            let e = apply_sets(s.clone(), &[bad.into()]).unwrap_err().to_string();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
+}
