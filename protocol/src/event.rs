@@ -123,6 +123,12 @@ pub enum Event {
     },
     /// The run ended early: `reason`.
     RunFailed { reason: String },
+    /// `--break-on`: step `step` broke `rule` (`why` says how); the run stops there.
+    Break {
+        rule: String,
+        step: u64,
+        why: String,
+    },
     /// Realtime: the agent's state of step `step + 1` was not in by the deadline of the
     /// tick of `step`; its neighbours perceive its previous (stale) sample.
     DeadlineMiss { agent: usize, step: u64 },
@@ -152,7 +158,8 @@ impl Event {
             | Event::Respawn { step, .. }
             | Event::Rejoin { step, .. }
             | Event::DeadlineMiss { step, .. }
-            | Event::RowsLost { step, .. } => Some(*step),
+            | Event::RowsLost { step, .. }
+            | Event::Break { step, .. } => Some(*step),
         }
     }
 }

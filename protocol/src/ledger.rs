@@ -54,6 +54,14 @@ impl TickLedger {
             .map(|t| t.published_ns)
     }
 
+    /// The oldest tick still owed an answer: (step, published_ns).
+    pub fn oldest_owed(&self) -> Option<(u64, u64)> {
+        self.ticks
+            .iter()
+            .find(|t| t.left > 0)
+            .map(|t| (t.step, t.published_ns))
+    }
+
     /// Agent j has answered every tick up to `through`: calls `complete(step,
     /// published_ns)` for each tick that this answer completes.
     pub fn settle(&mut self, j: usize, through: u64, mut complete: impl FnMut(u64, u64)) {
@@ -88,5 +96,9 @@ mod tests {
         l.settle(0, 1, |_, p| done.push(p));
         assert_eq!(done, vec![100, 200]);
         assert_eq!(l.published_ns(1), Some(200));
+        assert_eq!(l.oldest_owed(), None);
+        l.published(2, 300, &[true, true, false]);
+        l.settle(0, 2, |_, _| {});
+        assert_eq!(l.oldest_owed(), Some((2, 300)));
     }
 }

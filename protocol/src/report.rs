@@ -188,6 +188,9 @@ pub struct ProcessReport {
     /// The machine-stall probe, when it ran.
     #[serde(default)]
     pub probe: Option<ProbeReport>,
+    /// `--break-on`: the break that stopped the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub broke: Option<crate::clock::Broke>,
 }
 
 /// The real-time settings of a run (`--priority`, `--affinity`, `--mlockall`,

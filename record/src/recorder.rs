@@ -37,6 +37,7 @@ enum Msg {
     /// Keep a trace of this window of the run (trace.json).
     Timeline(TraceWindow),
     TimelineStep(TimelineStep),
+    TimelineEnd(u64),
     /// The machine stood still (the probe): (start, end) ns.
     Stall(u64, u64),
     /// Open journal.txt with this header.
@@ -181,6 +182,11 @@ impl Recorder {
         self.send(Msg::TimelineStep(step))
     }
 
+    /// The run stopped at `ended_ns`, for the trace.
+    pub fn timeline_end(&self, ended_ns: u64) -> bool {
+        self.send(Msg::TimelineEnd(ended_ns))
+    }
+
     /// The machine stood still from `start` to `end` (ns), for the trace.
     pub fn stall(&self, start: u64, end: u64) -> bool {
         self.send(Msg::Stall(start, end))
@@ -271,6 +277,11 @@ impl Files<'_> {
             Msg::TimelineStep(s) => {
                 if let Some(t) = self.timeline.as_mut() {
                     t.step(s);
+                }
+            }
+            Msg::TimelineEnd(ns) => {
+                if let Some(t) = self.timeline.as_mut() {
+                    t.end(ns);
                 }
             }
             Msg::Stall(start, end) => {

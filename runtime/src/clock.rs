@@ -10,6 +10,7 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
+use swarmrt_protocol::clock::BreakOn;
 use swarmrt_protocol::{
     Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage, StallPolicy,
 };
@@ -62,6 +63,9 @@ pub struct ClockOptions {
     /// Write trace.json of this window of the run.
     #[serde(default)]
     pub trace: Option<TraceWindow>,
+    /// Stop the run at the first step that breaks this rule.
+    #[serde(default)]
+    pub break_on: Option<BreakOn>,
 }
 
 impl ClockOptions {
@@ -80,6 +84,7 @@ impl ClockOptions {
             budget: None,
             probe: false,
             trace: None,
+            break_on: None,
         }
     }
 }
@@ -185,6 +190,7 @@ fn core(scenario: &Scenario, opts: &ClockOptions) -> Core {
     cfg.token = token();
     cfg.pid = std::process::id();
     cfg.timeline = opts.trace.is_some();
+    cfg.break_on = opts.break_on;
     Core::new(cfg)
 }
 
@@ -390,6 +396,9 @@ fn carry_out(action: Action, recorder: &Recorder, gamma: &mut f64, core: &Core, 
                 answers,
                 settled,
             });
+        }
+        Action::TimelineEnd { ended_ns } => {
+            recorder.timeline_end(ended_ns);
         }
         Action::StepDone { step } => {
             if let Some(r) = recorder.recorded().last() {

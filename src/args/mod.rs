@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use clap::{Args, ValueEnum};
 use swarmrt_agents::{ControllerFactory, ParamError};
+use swarmrt_protocol::clock::BreakOn;
 use swarmrt_protocol::StallPolicy;
 use swarmrt_record::default_run_dir;
 use swarmrt_record::timeline::TraceWindow;
@@ -298,6 +299,21 @@ pub struct TimingArgs {
     /// (the 5 worst steps with 2 either side; the default), `worst:K`, `8s..12s`, `all`.
     #[arg(long, value_name = "WINDOW", num_args = 0..=1, default_missing_value = "worst")]
     pub trace: Option<TraceWindow>,
+    /// Stop the run at the first step that breaks RULE, keep its files and (unless
+    /// --trace says otherwise) the trace of its worst steps, and exit 1, as cyclictest
+    /// -b: `step > 25ms` (a step's latency) or `misses > N` (late states in all).
+    #[arg(long, value_name = "RULE")]
+    pub break_on: Option<BreakOn>,
+}
+
+impl TimingArgs {
+    /// The trace to keep: `--trace`'s, or the worst steps' when a break may stop the
+    /// run (the step that broke it is among them).
+    pub fn trace(&self) -> Option<TraceWindow> {
+        self.trace.or(self
+            .break_on
+            .map(|_| TraceWindow::Worst { k: 5, around: 2 }))
+    }
 }
 
 /// Whether a run replays its journal at its end.

@@ -68,7 +68,8 @@ impl ClockArgs {
         options.agent_rt.mlockall = self.rt.mlockall;
         options.budget = budget(self.budget, &scenario)?;
         options.probe = self.timing.probe(options.mode)?;
-        options.trace = self.timing.trace;
+        options.trace = self.timing.trace();
+        options.break_on = self.timing.break_on;
         Ok(ClockLaunch {
             scenario: self.scenario.source(),
             options,

@@ -65,6 +65,11 @@ pub(super) struct RunArgs {
     /// agents² × steps is at most 2·10⁷ (a few seconds of compute).
     #[arg(long, value_enum, default_value = "auto")]
     check_replay: crate::args::CheckArg,
+    /// Exit 1 when the run's own figures break THRESHOLD, as `compare --fail-if` but
+    /// with bounds only: `misses > 0`, `step.p99 > 5000` (µs),
+    /// `misses.not_machine > 0`. Repeatable.
+    #[arg(long = "fail-if", value_name = "THRESHOLD", value_parser = crate::compare::gate::parse_absolute)]
+    fail_if: Vec<crate::compare::gate::Threshold>,
 }
 
 pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
@@ -91,7 +96,8 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
     };
     opts.budget = budget(args.budget, &scenario)?;
     opts.probe = args.timing.probe(mode)?;
-    opts.trace = args.timing.trace;
+    opts.trace = args.timing.trace();
+    opts.break_on = args.timing.break_on;
     opts.hosts = match (args.hosts, args.remote, args.listen) {
         (_, Some(remote), Some(listen)) => {
             swarmrt_runtime::launch::check_endpoint("--listen", &listen)?;
@@ -147,8 +153,37 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
             report.leftovers.len()
         );
     }
-    if report.interrupted || !report.summary.completed {
+    let broke = report.summary.process.as_ref().and_then(|p| p.broke.as_ref());
+    if let Some(b) = broke {
+        eprintln!(
+            "swarmrt: break on `{}`: {}; the run stopped there, its files in {} (trace.json holds its worst steps)",
+            b.rule,
+            b.why,
+            dir.display()
+        );
+    } else if report.interrupted || !report.summary.completed {
         eprintln!("swarmrt: run interrupted; the run files hold every completed step");
     }
+    let gate_held = gate(&report.summary, &args.fail_if);
+    if broke.is_some() || !gate_held {
+        return Ok(ExitCode::from(1));
+    }
     Ok(exit(!report.interrupted && report.summary.completed))
+}
+
+/// `--fail-if` on the run's own summary: says what held or what broke; whether it held.
+fn gate(summary: &swarmrt_record::Summary, thresholds: &[crate::compare::gate::Threshold]) -> bool {
+    if thresholds.is_empty() {
+        return true;
+    }
+    let row = crate::compare::Row::of("run".into(), summary);
+    let broken = crate::compare::gate::check_alone(&row, thresholds);
+    for b in &broken {
+        eprintln!("swarmrt: the run fails `{}`: {}", b.threshold, b.why);
+    }
+    if broken.is_empty() {
+        let held: Vec<String> = thresholds.iter().map(|t| format!("`{t}`")).collect();
+        println!("gate passed: the run fails none of {}", held.join(", "));
+    }
+    broken.is_empty()
 }

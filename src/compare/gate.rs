@@ -170,46 +170,57 @@ pub fn check(rows: &[Row], thresholds: &[Threshold]) -> Vec<Broken> {
     let Some((first, rest)) = rows.split_first() else {
         return Vec::new();
     };
-    let mut broken = Vec::new();
-    for r in rest {
-        for t in thresholds {
-            let reference = figure(first, &t.metric);
-            let Some(v) = figure(r, &t.metric) else {
-                broken.push(Broken {
-                    run: r.label.clone(),
-                    threshold: t.to_string(),
-                    why: format!("it has no {} (a run of `simulate`?)", t.metric),
-                });
-                continue;
-            };
-            let (bound, against) = if t.ratio {
-                match reference {
-                    Some(reference) => (
-                        scaled(reference, t.value),
-                        format!(" ({:.2}x the reference's {reference})", v / reference),
-                    ),
-                    None => {
-                        broken.push(Broken {
-                            run: r.label.clone(),
-                            threshold: t.to_string(),
-                            why: format!("the reference has no {}", t.metric),
-                        });
-                        continue;
-                    }
-                }
-            } else {
-                (t.value, String::new())
-            };
-            if t.op.holds(v, bound) {
-                broken.push(Broken {
-                    run: r.label.clone(),
-                    threshold: t.to_string(),
-                    why: format!("{} = {v}{against}", t.metric),
-                });
-            }
-        }
+    rest.iter()
+        .flat_map(|r| thresholds.iter().filter_map(|t| judge(r, Some(first), t)))
+        .collect()
+}
+
+/// One run against absolute thresholds (`run --fail-if`): a ratio has no reference and
+/// is refused when parsed ([`parse_absolute`]).
+pub fn check_alone(r: &Row, thresholds: &[Threshold]) -> Vec<Broken> {
+    thresholds
+        .iter()
+        .filter_map(|t| judge(r, None, t))
+        .collect()
+}
+
+/// [`parse_threshold`] of a threshold with no reference run: `VALUEx` is refused.
+pub fn parse_absolute(s: &str) -> Result<Threshold, String> {
+    let t = parse_threshold(s)?;
+    if t.ratio {
+        return Err(format!(
+            "`{s}`: a ratio needs a reference run: gate it with `swarmrt compare BASELINE RUN --fail-if '{s}'`, or give a bound ('step.p99 > 5000')"
+        ));
     }
-    broken
+    Ok(t)
+}
+
+/// Whether run `r` breaks `t` (a ratio against `reference`), and why.
+fn judge(r: &Row, reference: Option<&Row>, t: &Threshold) -> Option<Broken> {
+    let broken = |why: String| Broken {
+        run: r.label.clone(),
+        threshold: t.to_string(),
+        why,
+    };
+    let Some(v) = figure(r, &t.metric) else {
+        return Some(broken(format!(
+            "it has no {} (a run of `simulate`?)",
+            t.metric
+        )));
+    };
+    let (bound, against) = if t.ratio {
+        match reference.and_then(|f| figure(f, &t.metric)) {
+            Some(reference) => (
+                scaled(reference, t.value),
+                format!(" ({:.2}x the reference's {reference})", v / reference),
+            ),
+            None => return Some(broken(format!("the reference has no {}", t.metric))),
+        }
+    } else {
+        (t.value, String::new())
+    };
+    t.op.holds(v, bound)
+        .then(|| broken(format!("{} = {v}{against}", t.metric)))
 }
 
 /// The first way run `r` is not like `first`: another scenario, swarm size, length,

@@ -49,7 +49,7 @@ pub struct Row {
 }
 
 impl Row {
-    fn of(label: String, s: &Summary) -> Row {
+    pub fn of(label: String, s: &Summary) -> Row {
         let p = s.process.as_ref();
         let stage = |name: &str| p.and_then(|p| p.latency.stages.get(name));
         let step = stage("step");

@@ -274,3 +274,100 @@ fn a_clean_realtime_run_has_an_empty_misses_file_and_bad_windows_are_refused() {
         assert!(first.contains(says), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn break_on_stops_the_run_at_the_bad_step_and_keeps_its_files_and_trace() {
+    let tmp = tempdir();
+    // Agent 3 is frozen at 1 s for 0.5 s: step 50 waits, and the rule breaks 100 ms on.
+    let (o, dir, name) = run_to_end(
+        &tmp,
+        "break",
+        &[
+            "perturbed-fda",
+            "--duration",
+            "10",
+            "--freeze",
+            "3@1s:0.5s",
+            "--break-on",
+            "step > 100ms",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_clean(&dir, &name);
+    let e = stderr(&o);
+    assert!(
+        e.contains("break on `step > 100ms`: step 50 still waited for a state"),
+        "{e}"
+    );
+    let s = summary(&dir);
+    assert_eq!(s["completed"], false);
+    assert_eq!(s["broke"]["step"], 50, "{}", s["broke"]);
+    assert!(s["last_step"].as_u64().unwrap() < 60, "{}", s["last_step"]);
+    assert!(events(&dir).iter().any(|e| e["event"] == "break" && e["step"] == 50));
+    // The trace was kept without --trace, with the step that broke the rule in it, at
+    // least as long as the rule.
+    let trace = json(&dir.join("trace.json"));
+    let step = trace["traceEvents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["cat"] == "step" && e["args"]["step"] == 50)
+        .cloned()
+        .expect("step 50 in trace.json");
+    assert!(step["dur"].as_f64().unwrap() >= 100_000.0, "{step}");
+    // A bad rule: one line, exit 2, before anything starts.
+    for bad in ["step>100ms", "step > 100", "misses > -1"] {
+        let o = run(&["run", "--break-on", bad, "--out", out(&tmp, "x").to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        // clap's first line names the flag and the form; then its usage hint.
+        let first = stderr(&o).lines().next().unwrap_or_default().to_string();
+        assert!(first.contains("--break-on") && first.contains(bad), "{first}");
+    }
+    assert!(!out(&tmp, "x").exists());
+}
+
+#[test]
+fn run_fail_if_gates_the_run_on_its_own_figures() {
+    let tmp = tempdir();
+    // A bound every run holds, and one every run breaks (a step p50 over 1 µs).
+    let (o, dir, name) = run_to_end(
+        &tmp,
+        "gate",
+        &[
+            "nominal-fda",
+            "--duration",
+            "1",
+            "--fail-if",
+            "misses > 100000",
+            "--fail-if",
+            "step.p50 > 1",
+            "--check-replay",
+            "off",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_clean(&dir, &name);
+    let e = stderr(&o);
+    assert!(e.contains("the run fails `step.p50 > 1`: step.p50 = "), "{e}");
+    assert!(!e.contains("misses > 100000"), "{e}");
+    assert!(dir.join("summary.json").exists(), "the files are kept");
+    let (o, _, _) = run_to_end(
+        &tmp,
+        "gate",
+        &["nominal-fda", "--duration", "1", "--fail-if", "misses.not_machine > 100000"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("gate passed: the run fails none of `misses.not_machine > 100000`"),
+        "{}",
+        stdout(&o)
+    );
+    // A ratio has no reference here: refused in one line that says where it works.
+    let o = run(&["run", "--fail-if", "step.p99 > 1.1x"]);
+    assert_eq!(o.status.code(), Some(2));
+    let first = stderr(&o).lines().next().unwrap_or_default().to_string();
+    assert!(
+        first.contains("a ratio needs a reference run: gate it with `swarmrt compare"),
+        "{first}"
+    );
+}

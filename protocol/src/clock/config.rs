@@ -42,6 +42,8 @@ pub struct ClockConfig {
     /// Hand every answer's stamps to the shell, once a step ([`super::Action::Timeline`]):
     /// for a timeline trace.
     pub timeline: bool,
+    /// Stop the run at the first step that breaks this rule.
+    pub break_on: Option<super::BreakOn>,
 }
 
 /// What the clock does with a stalled agent.
@@ -87,6 +89,7 @@ impl ClockConfig {
             respawn: false,
             pid: 0,
             timeline: false,
+            break_on: None,
         }
     }
 

@@ -254,13 +254,20 @@ impl<M: Measure> ClockCore<M> {
         let latency = &mut self.latency;
         let budget = self.cfg.budget_ns;
         let mut over = Vec::new();
-        let settled = self.cfg.timeline.then_some(&mut self.settled);
-        let mut settled = settled;
+        let mut settled = self.cfg.timeline.then_some(&mut self.settled);
+        let break_over = match self.cfg.break_on {
+            Some(super::BreakOn::Step { over_ns }) => over_ns,
+            _ => u64::MAX,
+        };
+        let mut breaking = None;
         self.ledger.settle(j, through, |step, published| {
             let ns = now.saturating_sub(published);
             latency.record(Stage::Step, ns);
             if let Some(s) = settled.as_mut() {
                 s.push((step, ns));
+            }
+            if ns > break_over && breaking.is_none() {
+                breaking = Some((step, ns));
             }
             if ns > budget {
                 over.push((step, published));
@@ -268,6 +275,9 @@ impl<M: Measure> ClockCore<M> {
         });
         for (step, published) in over {
             self.step_over_budget(j, step, published, why, now);
+        }
+        if let Some((step, ns)) = breaking {
+            self.check_step_break(step, ns, now);
         }
     }
 
@@ -314,6 +324,7 @@ impl<M: Measure> ClockCore<M> {
         for j in 0..self.cfg.agents {
             if self.roster.is_alive(j) && !self.has(j, step) {
                 self.latency.miss(j);
+                self.check_miss_break(step - 1, now);
                 self.miss_pending(j, step - 1, miss_at);
                 self.event(
                     Event::DeadlineMiss {

@@ -73,6 +73,7 @@ impl<M: Measure> ClockCore<M> {
         };
         if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
             self.latency.miss(j);
+            self.check_miss_break(step, now);
             self.event(Event::DeadlineMiss { agent: j, step }, now);
             return self.late_state(j, w, miss_at, now);
         }

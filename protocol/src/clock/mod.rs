@@ -15,6 +15,7 @@
 
 use swarmrt_scenario::Mode;
 
+mod breaks;
 mod config;
 mod faults;
 mod inputs;
@@ -26,6 +27,7 @@ mod queries;
 mod report;
 mod tick;
 
+pub use breaks::{BreakOn, Broke};
 pub use config::{ClockConfig, StallPolicy};
 pub use measure::Measure;
 pub use output::{Action, Answer, Poll};
@@ -107,6 +109,8 @@ pub struct ClockCore<M> {
     /// Each agent's extra compute in this tick (µs): the slow fault.
     extra_us: Vec<u32>,
     stop_requested: bool,
+    /// `--break-on`: the break that stopped the run.
+    broke: Option<Broke>,
     /// When step 0's tick was due, and when the run ended.
     t0: Option<u64>,
     /// When the run's first tick was due (t0 before any re-anchoring): the pace's start.
@@ -169,6 +173,7 @@ impl<M: Measure> ClockCore<M> {
             partitioned: vec![false; n],
             confirmed: vec![false; n],
             stop_requested: false,
+            broke: None,
             t0: None,
             started_ns: None,
             startup_ns: 0,
@@ -195,37 +200,11 @@ impl<M: Measure> ClockCore<M> {
         }
     }
 
-    pub fn config(&self) -> &ClockConfig {
-        &self.cfg
-    }
-
-    pub fn roster(&self) -> &Roster {
-        &self.roster
-    }
-
-    pub fn latency(&self) -> &M {
-        &self.latency
-    }
-
     /// The actions queued since the last call, in order (the journal's records last).
     pub fn take_actions(&mut self) -> Vec<Action> {
         let mut actions = std::mem::take(&mut self.actions);
         actions.extend(self.journal.take().into_iter().map(Action::Journal));
         actions
-    }
-
-    /// Whether the stop tick has gone out.
-    fn is_over(&self) -> bool {
-        self.phase == Phase::Done
-    }
-
-    /// The step whose states are being gathered (deaths count from it).
-    fn gathering(&self) -> u64 {
-        match self.phase {
-            Phase::Gather { step, .. } => step + 1,
-            Phase::Tick { step } | Phase::Stopping { step, .. } => step,
-            Phase::Startup { .. } | Phase::Done => 0,
-        }
     }
 
     /// What to do next, at time `now`.
@@ -312,6 +291,7 @@ impl<M: Measure> ClockCore<M> {
         else {
             return None;
         };
+        self.check_waiting_break(now);
         if self.stop_requested {
             self.stop(step, false, now);
             return None;
@@ -407,16 +387,14 @@ impl<M: Measure> ClockCore<M> {
         self.stop(step, false, now);
     }
 
-    /// Why the run ended early, if it did (every agent dead).
-    pub fn failure(&self) -> Option<&str> {
-        self.failure.as_deref()
-    }
-
     fn stop(&mut self, step: u64, completed: bool, now: u64) {
         self.give_up_old_misses(u64::MAX, now);
         self.thaw_due(now, true);
         self.latency.roll_interval(now, true);
         self.ended_ns = now;
+        if self.cfg.timeline {
+            self.actions.push(Action::TimelineEnd { ended_ns: now });
+        }
         self.ran = step;
         self.completed = completed;
         self.phase = Phase::Stopping { step, completed };

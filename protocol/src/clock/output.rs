@@ -58,6 +58,9 @@ pub enum Action {
         /// trace draws and ranks by.
         settled: Vec<(u64, u64)>,
     },
+    /// With [`ClockConfig::timeline`](super::ClockConfig::timeline): the run stopped at
+    /// `ended_ns`; a step still owed a state lasted at least until then.
+    TimelineEnd { ended_ns: u64 },
 }
 
 /// One agent's answer to a tick, with every stamp of its way: a timeline's spans.

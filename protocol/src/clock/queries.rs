@@ -1,5 +1,5 @@
-//! What the clock's rules and its shell ask of a gather: who has answered, who is
-//! missing, who has been silent long enough to look for.
+//! What the clock's rules and its shell ask of the core: who has answered, who is
+//! missing, who has been silent long enough to look for, and where the run stands.
 
 use super::*;
 
@@ -33,5 +33,36 @@ impl<M: Measure> ClockCore<M> {
             .filter(|&j| !self.is_remote(j))
             .map(|j| (j, self.roster.pid(j)))
             .collect()
+    }
+
+    pub fn config(&self) -> &ClockConfig {
+        &self.cfg
+    }
+
+    pub fn roster(&self) -> &Roster {
+        &self.roster
+    }
+
+    pub fn latency(&self) -> &M {
+        &self.latency
+    }
+
+    /// Whether the stop tick has gone out.
+    pub(super) fn is_over(&self) -> bool {
+        self.phase == Phase::Done
+    }
+
+    /// The step whose states are being gathered (deaths count from it).
+    pub(super) fn gathering(&self) -> u64 {
+        match self.phase {
+            Phase::Gather { step, .. } => step + 1,
+            Phase::Tick { step } | Phase::Stopping { step, .. } => step,
+            Phase::Startup { .. } | Phase::Done => 0,
+        }
+    }
+
+    /// Why the run ended early, if it did (every agent dead).
+    pub fn failure(&self) -> Option<&str> {
+        self.failure.as_deref()
     }
 }

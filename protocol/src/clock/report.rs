@@ -71,6 +71,7 @@ impl<M: Measure> ClockCore<M> {
             },
             misses: self.misses.clone().finished(),
             probe: None,
+            broke: self.broke.clone(),
         }
     }
 }

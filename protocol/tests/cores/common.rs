@@ -94,7 +94,7 @@ impl Swarm {
                 }
                 Action::Freeze { agent, pid } => self.signals.push(("stop", agent, pid)),
                 Action::Thaw { agent, pid } => self.signals.push(("cont", agent, pid)),
-                Action::StepDone { .. } | Action::Timeline { .. } => {}
+                Action::StepDone { .. } | Action::Timeline { .. } | Action::TimelineEnd { .. } => {}
                 Action::Miss(m) => self.misses.push(m),
                 Action::Journal(r) => self.journal.push(r),
             }

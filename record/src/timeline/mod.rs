@@ -104,6 +104,8 @@ struct Step {
     measured_ns: Option<u64>,
     /// Worst mode: it has been ranked.
     ranked: bool,
+    /// The run ended with the step still owed an answer: its span lasts to the end.
+    unfinished: bool,
 }
 
 impl Step {
@@ -157,6 +159,8 @@ pub struct Timeline {
     stalls: Vec<(u64, u64)>,
     /// The first tick of the run: time zero of the trace.
     origin_ns: Option<u64>,
+    /// When the run stopped, once it has.
+    ended_ns: Option<u64>,
     /// Worst mode: the newest ranked step longer than dt, and its incident.
     last_over: Option<(u64, u64)>,
     incidents: u64,
@@ -174,6 +178,7 @@ impl Timeline {
             misses: Vec::new(),
             stalls: Vec::new(),
             origin_ns: None,
+            ended_ns: None,
             last_over: None,
             incidents: 0,
         }
@@ -377,6 +382,11 @@ impl Timeline {
         self.misses.push(*m);
     }
 
+    /// The run stopped at `ns`: steps still owed a state lasted at least until then.
+    pub fn end(&mut self, ns: u64) {
+        self.ended_ns = Some(ns);
+    }
+
     /// The machine stood still from `start` to `end` (the probe).
     pub fn stall(&mut self, start: u64, end: u64) {
         self.stalls.push((start, end));
@@ -385,7 +395,14 @@ impl Timeline {
     /// The steps the trace keeps, once the run is over: the last ones are ranked as
     /// they are, with the neighbours they have.
     fn finish_steps(&mut self) -> BTreeMap<u64, Step> {
-        let now = self.open.back().map_or(0, |(_, s)| s.published_ns);
+        let newest = self.open.back().map_or(0, |(_, s)| s.published_ns);
+        let now = self.ended_ns.unwrap_or(newest).max(newest);
+        for (_, s) in self.open.iter_mut() {
+            if s.measured_ns.is_none() && s.answers.len() < s.expected as usize {
+                s.answered_ns = s.latency_at(now);
+                s.unfinished = true;
+            }
+        }
         if let TraceWindow::Worst { around, .. } = self.window {
             let unranked: Vec<u64> = self
                 .open

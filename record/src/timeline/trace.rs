@@ -153,7 +153,12 @@ impl Timeline {
                 "step",
                 s.published_ns,
                 s.published_ns + latency,
-                json!({"step":k,"latency_ms":latency as f64/1e6}),
+                if s.unfinished {
+                    json!({"step":k,"latency_ms":latency as f64/1e6,
+                        "unfinished":"still owed a state when the run ended: at least this long"})
+                } else {
+                    json!({"step":k,"latency_ms":latency as f64/1e6})
+                },
             ));
             for a in &s.answers {
                 let pid = agent_track(u64::from(a.agent));

@@ -70,6 +70,7 @@ impl Supervision<'_> {
         options.budget = self.opts.budget;
         options.probe = self.opts.probe;
         options.trace = self.opts.trace;
+        options.break_on = self.opts.break_on;
         if let Some(t) = self.opts.startup_timeout {
             options.startup_timeout = t;
         }

@@ -73,6 +73,8 @@ pub struct RunOptions {
     pub probe: bool,
     /// Passed to the clock: write trace.json of this window (realtime).
     pub trace: Option<swarmrt_record::timeline::TraceWindow>,
+    /// Passed to the clock: stop the run at the first step that breaks this rule.
+    pub break_on: Option<swarmrt_protocol::clock::BreakOn>,
 }
 
 impl RunOptions {
@@ -94,6 +96,7 @@ impl RunOptions {
             startup_timeout: None,
             probe: false,
             trace: None,
+            break_on: None,
         }
     }
 }
