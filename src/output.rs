@@ -269,7 +269,10 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
         s.agents,
         s.dt,
         s.seed,
-        match (s.completed, s.process.as_ref().and_then(|p| p.broke.as_ref())) {
+        match (
+            s.completed,
+            s.process.as_ref().and_then(|p| p.broke.as_ref())
+        ) {
             (true, _) => String::new(),
             (false, Some(b)) => format!(" — STOPPED: break on `{}` at step {}", b.rule, b.step),
             (false, None) => " — INTERRUPTED".to_string(),

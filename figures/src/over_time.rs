@@ -92,10 +92,7 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
             .margin_right(45)
             .x_label_area_size(35)
             .y_label_area_size(75)
-            .build_cartesian_2d(
-                0.0..t1,
-                ((lo / 3.0).max(FLOOR_US)..hi * 20.0).log_scale(),
-            )
+            .build_cartesian_2d(0.0..t1, ((lo / 3.0).max(FLOOR_US)..hi * 20.0).log_scale())
             .map_err(plot_err)?;
         chart
             .configure_mesh()
@@ -138,7 +135,13 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
         }
         budget_line(&mut chart, t1, budget_us)?;
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-        draw_causes(&bottom, &misses, &faults, t1, process.latency.deadline_misses)?;
+        draw_causes(
+            &bottom,
+            &misses,
+            &faults,
+            t1,
+            process.latency.deadline_misses,
+        )?;
         root.present().map_err(plot_err)?;
     }
     Ok(Some(path))

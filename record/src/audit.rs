@@ -101,7 +101,6 @@ fn audit(
     out
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,9 +10,10 @@ use swarmrt_agents::{AgentParams, Controller, ControllerFactory, DVec3};
 use swarmrt_protocol::journal::Journal;
 use swarmrt_protocol::replay::{AgentView, Received, Replay, ReplayError};
 use swarmrt_record::journal::{self, scenario_digest};
+use swarmrt_record::metrics::step_metrics;
 use swarmrt_record::{
-    read_summary, AgentFrame, Plotted, Recorder, ReplayReport, RunEnd, RunWriter, Summary,
-    TrajectoryHash,
+    read_summary, AgentFrame, Outcome, OutcomeAcc, Plotted, Recorder, ReplayReport, RunEnd,
+    RunWriter, Summary, TrajectoryHash,
 };
 use swarmrt_scenario::{init, InputError, Scenario};
 
@@ -111,6 +112,20 @@ fn maker<'a>(
     controller: &'a ControllerFactory,
 ) -> impl Fn(u32) -> Box<dyn swarmrt_agents::Controller> + Sync + 'a {
     move |j| controller.make_with(j, &scenario.controller_values(j as usize))
+}
+
+/// The outcome (γ, S, distances…) `journal` replays to under `opts`, in memory: one
+/// cell of a what-if sweep (`swarmrt sweep SPEC --replay RUN_DIR`).
+pub fn outcome(journal: &Journal, opts: &ReplayOptions) -> Result<Outcome> {
+    let make = maker(opts.scenario, opts.controller);
+    let mut replay = opts.replay(journal, &make)?;
+    let radius: Vec<f64> = opts.scenario.agent_params().iter().map(|p| p.r).collect();
+    let mut acc = OutcomeAcc::new(opts.scenario.steps(), opts.scenario.dt);
+    replay.run(|step, frames| -> Result<(), ReplayError> {
+        acc.add(step, &step_metrics(frames, &radius), frames);
+        Ok(())
+    })?;
+    Ok(acc.outcome())
 }
 
 /// The digest of the rows `journal` replays to (a run checking itself).

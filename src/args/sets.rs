@@ -57,7 +57,9 @@ mod tests {
             ("params.nope=1", "--set params.nope"),
             ("agents=1", "--set agents"),
         ] {
-            let e = apply_sets(s.clone(), &[bad.into()]).unwrap_err().to_string();
+            let e = apply_sets(s.clone(), &[bad.into()])
+                .unwrap_err()
+                .to_string();
             assert!(e.contains(says), "{bad}: {e}");
         }
     }

@@ -156,6 +156,10 @@ struct SweepArgs {
     /// Print the spec's TOML (to save and edit) instead of running it.
     #[arg(long)]
     show: bool,
+    /// A what-if sweep: every cell replays this run directory's journal (its timing,
+    /// misses and faults) with the cell's parameters, instead of running the engine.
+    #[arg(long, value_name = "RUN_DIR")]
+    replay: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -340,14 +344,34 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let sweep = crate::sweep::Sweep::load(&args.spec, controller)?;
+    let recorded = match &args.replay {
+        Some(dir) => Some(replay::recorded_for(dir, controller)?),
+        None => None,
+    };
+    let sweep = match &recorded {
+        Some(r) => crate::sweep::Sweep {
+            replay_of: Some(r.dir.display().to_string()),
+            ..crate::sweep::Sweep::load_replay(&args.spec, controller, &r.scenario)?
+        },
+        None => crate::sweep::Sweep::load(&args.spec, controller)?,
+    };
     let (out, threads) = args.output.resolve(&format!("sweep-{}", sweep.spec.name))?;
-    let runs = sweep.cells.len() as u64 * sweep.spec.seeds;
+    let seeds: Vec<u64> = match &recorded {
+        Some(r) => (0..sweep.spec.seeds)
+            .map(|k| r.scenario.seed.wrapping_add(k))
+            .collect(),
+        None => (0..sweep.spec.seeds).collect(),
+    };
+    let runs = sweep.cells.len() as u64 * seeds.len() as u64;
+    let what = match &recorded {
+        Some(r) => format!(" as what-ifs of {}'s timing", r.dir.display()),
+        None => String::new(),
+    };
     println!(
-        "swarmrt sweep {}: {} cells × {} seeds{} on {threads} threads",
+        "swarmrt sweep {}{what}: {} cells × {} seeds{} on {threads} threads",
         sweep.spec.name,
         sweep.cells.len(),
-        sweep.spec.seeds,
+        seeds.len(),
         sweep
             .spec
             .reference
@@ -356,9 +380,22 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
     );
     let bar = crate::progress::counter();
     let started = Instant::now();
+    let engine = crate::sweep::run::engine(controller);
+    let replay_job = |s: &Scenario| match &recorded {
+        Some(r) => swarmrt_runtime::replay::outcome(
+            &r.journal,
+            &swarmrt_runtime::replay::ReplayOptions {
+                scenario: s,
+                controller,
+                threads: 1,
+            },
+        ),
+        None => engine(s),
+    };
     let results = crate::sweep::run(
         &sweep,
-        controller,
+        &seeds,
+        &replay_job,
         threads,
         &mut |n| bar.set_length(n as u64),
         &|| bar.inc(1),

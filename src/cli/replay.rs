@@ -45,6 +45,25 @@ pub(super) struct ReplayArgs {
 /// Paths a what-if may not change: the journal's timing is of these.
 const FIXED: &[&str] = &["agents", "duration", "dt"];
 
+/// `dir`'s recorded run, for a what-if sweep of this binary's law: a run of another
+/// law is refused (its `[controller]` values are that law's).
+pub(super) fn recorded_for(
+    dir: &std::path::Path,
+    controller: &ControllerFactory,
+) -> Result<Recorded> {
+    let run = Recorded::load(dir)?;
+    if run.summary.controller != controller.name() {
+        return Err(InputError::Other(format!(
+            "--replay {}: the run's controller is {}, this binary's {}: sweep it with the binary that ran it",
+            dir.display(),
+            run.summary.controller,
+            controller.name()
+        ))
+        .into());
+    }
+    Ok(run)
+}
+
 pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result<ExitCode> {
     let run = Recorded::load(&args.run)?;
     // This binary's law, and the paper's, which every binary has.

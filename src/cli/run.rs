@@ -153,7 +153,11 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
             report.leftovers.len()
         );
     }
-    let broke = report.summary.process.as_ref().and_then(|p| p.broke.as_ref());
+    let broke = report
+        .summary
+        .process
+        .as_ref()
+        .and_then(|p| p.broke.as_ref());
     if let Some(b) = broke {
         eprintln!(
             "swarmrt: break on `{}`: {}; the run stopped there, its files in {} (trace.json holds its worst steps)",

@@ -9,6 +9,7 @@
 //! - [`run`]: every run of every cell, in parallel, each distinct scenario once;
 //! - [`output`]: sweep.csv, cells.csv, sweep.md and the figures.
 
+mod load;
 pub mod output;
 pub(crate) mod params;
 pub mod run;

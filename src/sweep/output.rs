@@ -92,7 +92,7 @@ pub fn sweep_csv(sweep: &Sweep, results: &Results) -> String {
     let reference = sweep.spec.reference.as_ref().map(|r| r.label.as_str());
     for (c, cell) in sweep.cells.iter().enumerate() {
         let axes: Vec<String> = sweep.values(cell).into_iter().map(csv_field).collect();
-        for (seed, run) in results.runs[c].iter().enumerate() {
+        for (&seed, run) in results.seeds.iter().zip(&results.runs[c]) {
             let roles = [
                 (sweep.spec.label.as_str(), Some(&run.0)),
                 (reference.unwrap_or(""), run.1.as_ref()),
@@ -173,11 +173,16 @@ fn describe(sweep: &Sweep, metric: &str) -> String {
 /// one table per value of axis 3).
 pub fn markdown(sweep: &Sweep, results: &Results) -> String {
     let s = &sweep.spec;
+    let over = match &sweep.replay_of {
+        Some(dir) => format!(
+            "What-ifs of the run `{dir}`: each cell replays its journal (its scenario, misses and faults) with the cell's parameters, {} seeds per cell from the run's",
+            s.seeds
+        ),
+        None => format!("Base scenario `{}`, {} seeds per cell", s.base, s.seeds),
+    };
     let mut md = format!(
-        "# Sweep `{}`\n\nBase scenario `{}`, {} seeds per cell, {} cells; ",
+        "# Sweep `{}`\n\n{over}, {} cells; ",
         s.name,
-        s.base,
-        s.seeds,
         sweep.cells.len()
     );
     let axes: Vec<String> = sweep

@@ -21,19 +21,30 @@ pub struct Results {
     pub runs: Vec<Vec<(Outcome, Option<Outcome>)>>,
     /// Distinct scenarios actually run.
     pub distinct: usize,
+    /// The seed of each place of `runs[cell]`.
+    pub seeds: Vec<u64>,
 }
 
-/// Runs every cell of `sweep` for every seed with `controller` on `threads` threads. `total` hears how
-/// many distinct runs there are before they start, `tick` each one that finishes (for a
-/// progress bar).
+/// How one scenario of a sweep is run: by the in-process engine, or as a what-if
+/// replay of one recorded run's timing.
+pub type Job<'a> = dyn Fn(&Scenario) -> Result<Outcome> + Sync + 'a;
+
+/// Each scenario on the in-process engine with `controller`.
+pub fn engine(controller: &ControllerFactory) -> impl Fn(&Scenario) -> Result<Outcome> + Sync + '_ {
+    move |s| outcome_threads(s, 1, controller)
+}
+
+/// Runs every cell of `sweep` for each of `seeds` with `job` on `threads` threads.
+/// `total` hears how many distinct runs there are before they start, `tick` each one
+/// that finishes (for a progress bar).
 pub fn run(
     sweep: &Sweep,
-    controller: &ControllerFactory,
+    seeds: &[u64],
+    job: &Job<'_>,
     threads: usize,
     total: &mut dyn FnMut(usize),
     tick: &(dyn Fn() + Sync),
 ) -> Result<Results> {
-    let seeds = sweep.spec.seeds;
     // Each distinct (scenario, seed) once, in a fixed order.
     let mut jobs: Vec<Scenario> = Vec::new();
     let mut index: HashMap<u64, usize> = HashMap::new();
@@ -47,8 +58,9 @@ pub fn run(
     };
     let mut map = Vec::with_capacity(sweep.cells.len());
     for cell in &sweep.cells {
-        let per_seed: Vec<(usize, Option<usize>)> = (0..seeds)
-            .map(|seed| {
+        let per_seed: Vec<(usize, Option<usize>)> = seeds
+            .iter()
+            .map(|&seed| {
                 let a = slot(&cell.scenario, seed);
                 (a, cell.reference.as_ref().map(|r| slot(r, seed)))
             })
@@ -56,7 +68,7 @@ pub fn run(
         map.push(per_seed);
     }
     total(jobs.len());
-    let outcomes = run_jobs(&jobs, controller, threads, tick)?;
+    let outcomes = run_jobs(&jobs, job, threads, tick)?;
     let runs = map
         .into_iter()
         .map(|per_seed| {
@@ -69,13 +81,14 @@ pub fn run(
     Ok(Results {
         runs,
         distinct: jobs.len(),
+        seeds: seeds.to_vec(),
     })
 }
 
 /// The outcome of every job, in job order; threads take the next job as they finish.
 fn run_jobs(
     jobs: &[Scenario],
-    controller: &ControllerFactory,
+    job: &Job<'_>,
     threads: usize,
     tick: &(dyn Fn() + Sync),
 ) -> Result<Vec<Outcome>> {
@@ -87,7 +100,7 @@ fn run_jobs(
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(s) = jobs.get(i) else { break };
-                match outcome_threads(s, 1, controller) {
+                match job(s) {
                     Ok(o) => {
                         if let Ok(mut d) = done.lock() {
                             d[i] = Some(o);

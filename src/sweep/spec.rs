@@ -4,7 +4,6 @@
 //! anything runs, so a bad axis is one line naming it and nothing is run.
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use serde::Deserialize;
 use swarmrt_agents::ControllerFactory;
@@ -147,6 +146,8 @@ pub struct Sweep {
     pub axes: Vec<Axis>,
     /// Every combination of axis values, the last axis fastest.
     pub cells: Vec<Cell>,
+    /// A what-if sweep: the run directory whose journal every cell replays.
+    pub replay_of: Option<String>,
 }
 
 fn err(field: impl Into<String>, value: impl ToString, expected: impl Into<String>) -> InputError {
@@ -154,43 +155,19 @@ fn err(field: impl Into<String>, value: impl ToString, expected: impl Into<Strin
 }
 
 impl Sweep {
-    /// Reads a spec file, or a built-in spec by name, for a sweep of `controller`.
-    pub fn load(spec: &str, controller: &ControllerFactory) -> Result<Sweep, InputError> {
-        let text = match super::builtin(spec) {
-            Some(text) => text.to_string(),
-            None if Path::new(spec).is_file() => {
-                std::fs::read_to_string(spec).map_err(|source| InputError::Read {
-                    path: spec.into(),
-                    source,
-                })?
-            }
-            None => {
-                let names: Vec<&str> = super::BUILTINS.iter().map(|(n, _, _)| *n).collect();
-                return Err(InputError::Other(format!(
-                    "unknown sweep `{spec}`: not a file, and not a built-in ({})",
-                    names.join(", ")
-                )));
-            }
-        };
-        Self::from_toml(&text, spec, controller)
-    }
-
-    /// Parses and expands a spec; `label` names it in errors.
-    pub fn from_toml(
-        text: &str,
-        label: &str,
-        controller: &ControllerFactory,
-    ) -> Result<Sweep, InputError> {
-        let spec: SweepSpec = toml::from_str(text).map_err(|e| InputError::Parse {
-            file: label.to_string(),
-            message: e.message().to_string(),
-        })?;
-        Self::expand(spec, controller)
-    }
-
     /// Checks the spec against `controller` (an axis of a parameter it neither
     /// declares nor reads is refused) and builds every cell.
     pub fn expand(spec: SweepSpec, controller: &ControllerFactory) -> Result<Sweep, InputError> {
+        let base = crate::args::with_controller(Scenario::load(&spec.base)?, controller)?;
+        Self::expand_on(spec, controller, base)
+    }
+
+    /// [`Sweep::expand`] over `base` instead of the spec's.
+    pub(super) fn expand_on(
+        spec: SweepSpec,
+        controller: &ControllerFactory,
+        base: Scenario,
+    ) -> Result<Sweep, InputError> {
         if !(1..=3).contains(&spec.axes.len()) {
             return Err(err(
                 "axis",
@@ -202,7 +179,6 @@ impl Sweep {
             return Err(err("seeds", spec.seeds, "must be in 1..=10000"));
         }
         check_metrics(&spec)?;
-        let base = crate::args::with_controller(Scenario::load(&spec.base)?, controller)?;
         let axes = spec
             .axes
             .iter()
@@ -230,7 +206,12 @@ impl Sweep {
                 .map_err(|e| InputError::Other(format!("{}: {e}", axis_names(&axes))))?;
             cells.push(c);
         }
-        Ok(Sweep { spec, axes, cells })
+        Ok(Sweep {
+            spec,
+            axes,
+            cells,
+            replay_of: None,
+        })
     }
 
     /// The axis values of a cell.

@@ -205,13 +205,21 @@ fn the_stage_table_the_trace_and_the_figure_agree_on_a_frozen_agent() {
         .unwrap();
     let max = stages["response"]["max_us"].as_f64().unwrap();
     assert!(own_max > 700_000.0, "agent 7's own max {own_max} µs");
-    assert!((max - own_max).abs() < own_max * 0.01, "{max} against {own_max}");
+    assert!(
+        (max - own_max).abs() < own_max * 0.01,
+        "{max} against {own_max}"
+    );
     // The trace: every complete event nests on its thread, the worst step is in it,
     // drawn as long as the clock measured it.
     let trace = json(&dir.join("trace.json"));
     let events = trace["traceEvents"].as_array().unwrap();
     let bad = unnested(events);
-    assert!(bad.is_empty(), "{} unnested: {:?}", bad.len(), &bad[..bad.len().min(5)]);
+    assert!(
+        bad.is_empty(),
+        "{} unnested: {:?}",
+        bad.len(),
+        &bad[..bad.len().min(5)]
+    );
     let worst = &s["misses"]["worst"];
     assert_eq!(worst["agent"], 7, "{worst}");
     let budget_us = s["latency"]["budget_us"].as_f64().unwrap();
@@ -303,7 +311,9 @@ fn break_on_stops_the_run_at_the_bad_step_and_keeps_its_files_and_trace() {
     assert_eq!(s["completed"], false);
     assert_eq!(s["broke"]["step"], 50, "{}", s["broke"]);
     assert!(s["last_step"].as_u64().unwrap() < 60, "{}", s["last_step"]);
-    assert!(events(&dir).iter().any(|e| e["event"] == "break" && e["step"] == 50));
+    assert!(events(&dir)
+        .iter()
+        .any(|e| e["event"] == "break" && e["step"] == 50));
     // The trace was kept without --trace, with the step that broke the rule in it, at
     // least as long as the rule.
     let trace = json(&dir.join("trace.json"));
@@ -317,11 +327,20 @@ fn break_on_stops_the_run_at_the_bad_step_and_keeps_its_files_and_trace() {
     assert!(step["dur"].as_f64().unwrap() >= 100_000.0, "{step}");
     // A bad rule: one line, exit 2, before anything starts.
     for bad in ["step>100ms", "step > 100", "misses > -1"] {
-        let o = run(&["run", "--break-on", bad, "--out", out(&tmp, "x").to_str().unwrap()]);
+        let o = run(&[
+            "run",
+            "--break-on",
+            bad,
+            "--out",
+            out(&tmp, "x").to_str().unwrap(),
+        ]);
         assert_eq!(o.status.code(), Some(2), "{bad}");
         // clap's first line names the flag and the form; then its usage hint.
         let first = stderr(&o).lines().next().unwrap_or_default().to_string();
-        assert!(first.contains("--break-on") && first.contains(bad), "{first}");
+        assert!(
+            first.contains("--break-on") && first.contains(bad),
+            "{first}"
+        );
     }
     assert!(!out(&tmp, "x").exists());
 }
@@ -348,13 +367,22 @@ fn run_fail_if_gates_the_run_on_its_own_figures() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert_clean(&dir, &name);
     let e = stderr(&o);
-    assert!(e.contains("the run fails `step.p50 > 1`: step.p50 = "), "{e}");
+    assert!(
+        e.contains("the run fails `step.p50 > 1`: step.p50 = "),
+        "{e}"
+    );
     assert!(!e.contains("misses > 100000"), "{e}");
     assert!(dir.join("summary.json").exists(), "the files are kept");
     let (o, _, _) = run_to_end(
         &tmp,
         "gate",
-        &["nominal-fda", "--duration", "1", "--fail-if", "misses.not_machine > 100000"],
+        &[
+            "nominal-fda",
+            "--duration",
+            "1",
+            "--fail-if",
+            "misses.not_machine > 100000",
+        ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(

@@ -145,15 +145,25 @@ fn a_realtime_run_with_misses_kills_and_freezes_replays_to_its_own_trajectory() 
     let mut lines = rows.lines();
     let header = lines.next().unwrap();
     assert!(header.starts_with("step,agent,state_step,px"), "{header}");
-    assert!(header.ends_with(",distance,rpx,rpy,rpz,rvx,rvy,rvz"), "{header}");
+    assert!(
+        header.ends_with(",distance,rpx,rpy,rpz,rvx,rvy,rvz"),
+        "{header}"
+    );
     let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect())
+        .map(|l| {
+            l.split(',')
+                .map(|f| f.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
         .collect();
     assert_eq!(rows.len(), 10 * 9);
     // Received = sample + noise: near the sample, never it.
     for r in &rows {
         let (sample, got) = (&r[13..16], &r[20..23]);
-        let off = (0..3).map(|i| (got[i] - sample[i]).powi(2)).sum::<f64>().sqrt();
+        let off = (0..3)
+            .map(|i| (got[i] - sample[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         assert!(off > 0.0 && off < 5.0, "{r:?}");
     }
     // Agent 4 overran its budget in steps 25..75: the steps it caught up in one batch

@@ -569,7 +569,14 @@ fn set_changes_a_field_in_simulate_and_run_alike_and_a_bad_one_is_refused() {
         ("base=nominal-fda", "--set base"),
     ] {
         let dir = out(&tmp, &unique("bad"));
-        let o = run(&["simulate", "perturbed-fda", "--set", bad, "--out", dir.to_str().unwrap()]);
+        let o = run(&[
+            "simulate",
+            "perturbed-fda",
+            "--set",
+            bad,
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
         assert_eq!(o.status.code(), Some(2), "{bad}");
         let e = stderr(&o);
         assert_eq!(e.lines().count(), 1, "{e}");

@@ -155,3 +155,85 @@ fn a_built_in_spec_prints_as_editable_toml() {
     assert!(o.status.success());
     assert!(stdout(&o).contains("param = \"noise.scale\""));
 }
+
+#[test]
+fn a_what_if_sweep_replays_one_recorded_timing_per_cell() {
+    let tmp = tempdir();
+    // A realtime run in which agent 4 overruns: its misses are the timing every cell keeps.
+    let (o, dir, name) = run_to_end(
+        &tmp,
+        "wis",
+        &[
+            "perturbed-fda",
+            "--duration",
+            "2",
+            "--slow",
+            "4@0.5s:0.5s:30",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_clean(&dir, &name);
+    let spec = tmp.path().join("whatif.toml");
+    let text = "name = \"wi\"\nbase = \"nominal-fda\"\nseeds = 1\nmetrics = [\"path_length\", \"gamma_last5s_mean\"]\n\n[[axis]]\nparam = \"params.theta\"\nvalues = [0.0, 0.8]\n";
+    std::fs::write(&spec, text).unwrap();
+    let sweep = out(&tmp, "wi-out");
+    let o = run(&[
+        "sweep",
+        spec.to_str().unwrap(),
+        "--replay",
+        dir.to_str().unwrap(),
+        "--out",
+        sweep.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("as what-ifs of"), "{}", stdout(&o));
+    // theta = 0.8 is the run's own law: the run's figures, to the bit; theta = 0 is
+    // `replay --set params.theta=0`'s.
+    let what_if = out(&tmp, "wi-replay");
+    let o = run(&[
+        "replay",
+        dir.to_str().unwrap(),
+        "--set",
+        "params.theta=0",
+        "--no-plots",
+        "--out",
+        what_if.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(sweep.join("sweep.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    for (row, against) in [(&rows[1], summary(&dir)), (&rows[0], summary(&what_if))] {
+        for metric in ["path_length", "gamma_last5s_mean"] {
+            let v: f64 = row[col(metric)].parse().unwrap();
+            assert_eq!(v, against[metric].as_f64().unwrap(), "{metric}: {row:?}");
+        }
+    }
+    // What the journal's timing is of stays the run's: refused in one line.
+    for (bad, says) in [
+        (
+            text.replace("seeds = 1", "seeds = 1\nset = { agents = 5 }"),
+            "set agents: a what-if sweep keeps the run's timing",
+        ),
+        (
+            text.replace("params.theta", "duration"),
+            "axis 1 (duration): a what-if sweep keeps the run's timing",
+        ),
+    ] {
+        let text = bad;
+        std::fs::write(&spec, &text).unwrap();
+        let o = run(&[
+            "sweep",
+            spec.to_str().unwrap(),
+            "--replay",
+            dir.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{text}");
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+    }
+}

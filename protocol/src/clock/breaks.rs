@@ -152,9 +152,25 @@ mod tests {
     #[test]
     fn rules_parse_print_back_and_bad_ones_say_the_form() {
         for (text, rule, shown) in [
-            ("step > 25ms", BreakOn::Step { over_ns: 25_000_000 }, "step > 25ms"),
-            ("step > 500us", BreakOn::Step { over_ns: 500_000 }, "step > 500us"),
-            ("step > 1s", BreakOn::Step { over_ns: 1_000_000_000 }, "step > 1000ms"),
+            (
+                "step > 25ms",
+                BreakOn::Step {
+                    over_ns: 25_000_000,
+                },
+                "step > 25ms",
+            ),
+            (
+                "step > 500us",
+                BreakOn::Step { over_ns: 500_000 },
+                "step > 500us",
+            ),
+            (
+                "step > 1s",
+                BreakOn::Step {
+                    over_ns: 1_000_000_000,
+                },
+                "step > 1000ms",
+            ),
             ("  misses  >  0 ", BreakOn::Misses { over: 0 }, "misses > 0"),
         ] {
             let parsed: BreakOn = text.parse().unwrap();
@@ -162,11 +178,23 @@ mod tests {
             assert_eq!(parsed.to_string(), shown);
             assert_eq!(shown.parse::<BreakOn>().unwrap(), rule);
         }
-        for bad in ["step>25ms", "step > 25", "step < 1ms", "misses > -1", "x > 1"] {
+        for bad in [
+            "step>25ms",
+            "step > 25",
+            "step < 1ms",
+            "misses > -1",
+            "x > 1",
+        ] {
             let e = bad.parse::<BreakOn>().unwrap_err();
             assert!(e.starts_with(&format!("`{bad}`")), "{e}");
-            assert!(e.contains("expected 'step > DURATION'") || e.contains("must be"), "{e}");
+            assert!(
+                e.contains("expected 'step > DURATION'") || e.contains("must be"),
+                "{e}"
+            );
         }
-        assert!("step > 0ms".parse::<BreakOn>().unwrap_err().contains("[1 ns, 3600 s]"));
+        assert!("step > 0ms"
+            .parse::<BreakOn>()
+            .unwrap_err()
+            .contains("[1 ns, 3600 s]"));
     }
 }

@@ -302,7 +302,10 @@ impl Timeline {
                     .iter()
                     .take_while(|(k, _)| *k <= front + around)
                     .any(|(_, s)| !s.ranked),
-                _ => self.open.front().is_some_and(|(_, s)| s.measured_ns.is_none()),
+                _ => self
+                    .open
+                    .front()
+                    .is_some_and(|(_, s)| s.measured_ns.is_none()),
             };
             if waited_for && self.open.len() <= MAX_OPEN {
                 return;

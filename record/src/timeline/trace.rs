@@ -108,9 +108,7 @@ impl Timeline {
                 json!({"ph":"M","name":"process_sort_index","pid":pid,"tid":pid,"args":{"sort_index":order}}),
             ]
         };
-        let thread = |pid: u64, tid: u64, name: String| {
-            json!({"ph":"M","name":"thread_name","pid":pid,"tid":tid,"args":{"name":name}})
-        };
+        let thread = |pid: u64, tid: u64, name: String| json!({"ph":"M","name":"thread_name","pid":pid,"tid":tid,"args":{"name":name}});
         out.extend(track(format!("clock (pid {clock_pid})"), CLOCK, 0));
         out.push(thread(CLOCK, CLOCK, "steps".into()));
         out.extend(track("machine (probe)".into(), MACHINE, 1));
@@ -232,7 +230,14 @@ impl Timeline {
             );
         }
         for &(a, b) in self.stalls.iter().filter(|(a, b)| inside(*a) || inside(*b)) {
-            spans.push(Span::on(MACHINE, "machine stall", "machine", a, b, Value::Null));
+            spans.push(Span::on(
+                MACHINE,
+                "machine stall",
+                "machine",
+                a,
+                b,
+                Value::Null,
+            ));
         }
         let fault_threads: BTreeSet<(u64, u64)> = spans
             .iter()
@@ -244,11 +249,7 @@ impl Timeline {
         }
         for (pid, tid, of, lane) in nest(&mut spans) {
             let base = if of == pid { "" } else { "faults, " };
-            out.push(thread(
-                pid,
-                tid,
-                format!("{base}overlapping (lane {lane})"),
-            ));
+            out.push(thread(pid, tid, format!("{base}overlapping (lane {lane})")));
         }
         for s in spans {
             let mut e = json!({"ph":"X","name":s.name,"cat":s.cat,"pid":s.pid,"tid":s.tid,
@@ -294,6 +295,9 @@ mod tests {
         let opened = nest(&mut spans);
         let tids: Vec<u64> = spans.iter().map(|s| s.tid).collect();
         assert_eq!(tids, [7, 7, 7, 7 + LANE, 7, 7 + LANE]);
-        assert_eq!(opened.into_iter().collect::<Vec<_>>(), [(7, 7 + LANE, 7, 1)]);
+        assert_eq!(
+            opened.into_iter().collect::<Vec<_>>(),
+            [(7, 7 + LANE, 7, 1)]
+        );
     }
 }
