@@ -8,7 +8,11 @@
 //! - [`progress`]: the progress bar of a multi-process run (a supervisor observer);
 //! - [`output`]: the summary, latency table and figures printed at the end of a run;
 //! - [`paper`]: the paper study;
-//! - [`sweep`]: parameter sweeps as tables and maps.
+//! - [`sweep`]: parameter sweeps as tables and maps;
+//! - [`agents`]: the model crate (`Controller`, `ControllerFactory`, `Perception`…),
+//!   so that a law in a crate of its own needs this one dependency.
+
+pub use swarmrt_agents as agents;
 
 pub mod args;
 pub mod cli;

@@ -120,10 +120,6 @@ pub struct ScenarioArgs {
     /// (`RATE:DUR:MS`), drawn from the seed.
     #[arg(long, value_name = "RATE:DUR:MS", value_parser = parse_slow_random)]
     pub slow_random: Option<(f64, f64, f64)>,
-    /// Set a scenario field by its sweep path, after the file and the flags above:
-    /// `params.theta=0`, `noise.scale=0.5`, `controller.gain=2`. Repeatable.
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    pub sets: Vec<String>,
 }
 
 impl ScenarioArgs {
@@ -145,7 +141,7 @@ impl ScenarioArgs {
 
     /// The validated scenario and the run directory.
     pub fn resolve(&self) -> Result<(Scenario, PathBuf), InputError> {
-        let scenario = sets::apply_sets(self.source().resolve()?, &self.sets)?;
+        let scenario = self.source().resolve()?;
         let dir = self
             .out
             .clone()

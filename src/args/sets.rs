@@ -1,9 +1,37 @@
 //! `--set PATH=VALUE`: one scenario field set on the command line, by the path a sweep
 //! names it by (`params.theta`, `noise.scale`, `controller.gain`).
 
+use clap::Args;
+use swarmrt_agents::ControllerFactory;
 use swarmrt_scenario::{InputError, Scenario};
 
 use crate::sweep::spec::Value;
+
+/// `--set` of `run` and `simulate`.
+#[derive(Args, Clone, Debug, Default)]
+pub struct SetArgs {
+    /// Set a scenario field by its sweep path, after the file and the other flags:
+    /// `params.theta=0`, `noise.scale=0.5`, `controller.gain=2`. Repeatable.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub sets: Vec<String>,
+}
+
+impl SetArgs {
+    /// `scenario` for `controller`, with every `--set` applied and checked.
+    pub fn apply(
+        &self,
+        scenario: Scenario,
+        controller: &ControllerFactory,
+    ) -> Result<Scenario, InputError> {
+        let scenario = super::with_controller(scenario, controller)?;
+        if self.sets.is_empty() {
+            return Ok(scenario);
+        }
+        // The controller's parameters are in the scenario now, so `controller.NAME`
+        // names a field; the law checks the values set once more.
+        super::with_controller(apply_sets(scenario, &self.sets)?, controller)
+    }
+}
 
 /// `PATH=VALUE` split, both trimmed.
 pub fn parse_set(set: &str) -> Result<(&str, &str), InputError> {

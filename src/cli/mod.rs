@@ -99,6 +99,8 @@ enum Command {
 struct SimulateArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    sets: crate::args::sets::SetArgs,
     /// Do not draw the figures at the end.
     #[arg(long)]
     no_plots: bool,
@@ -307,7 +309,7 @@ fn out_dir(out: &std::path::Path, force: bool) -> Result<()> {
 
 fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
-    let scenario = with_controller(scenario, controller)?;
+    let scenario = args.sets.apply(scenario, controller)?;
     let started = Instant::now();
     let threads = args.threads.map(usize::from);
     if args.no_plots {

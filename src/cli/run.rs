@@ -6,6 +6,8 @@ use super::*;
 pub(super) struct RunArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    sets: crate::args::sets::SetArgs,
     /// lockstep: wait for every agent (equals `simulate`); realtime: paced at dt,
     /// late states are deadline misses; fast: lockstep, unpaced.
     #[arg(long, value_enum, default_value = "realtime")]
@@ -74,7 +76,7 @@ pub(super) struct RunArgs {
 
 pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
-    let scenario = crate::args::with_controller(scenario, controller)?;
+    let scenario = args.sets.apply(scenario, controller)?;
     let mode = Mode::from(args.mode);
     let started = Instant::now();
     let mut opts = RunOptions::new(mode, &dir, &std::env::current_exe()?);

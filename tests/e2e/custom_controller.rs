@@ -306,3 +306,84 @@ fn a_custom_controller_replays_a_flocking_run_as_a_what_if() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(summary(&out(&tmp, "own"))["journal"]["replays"], true);
 }
+
+/// examples/own-crate, a law in a crate outside swarmrt's workspace that depends on it
+/// by path, built from its own manifest into a target directory of its own (`.ci/run`
+/// builds it before the tests; here it is then up to date).
+fn own_crate() -> PathBuf {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let target = repo.join("target").join("own-crate");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let o = Command::new(cargo)
+        .args(["build", "--locked", "--manifest-path"])
+        .arg(repo.join("examples/own-crate/Cargo.toml"))
+        .arg("--target-dir")
+        .arg(&target)
+        // As a user would build it: none of this build's wrappers and flags.
+        .env_remove("RUSTFLAGS")
+        .env_remove("RUSTC_WORKSPACE_WRAPPER")
+        .env_remove("RUSTC_WRAPPER")
+        .env_remove("CARGO_TARGET_DIR")
+        .output()
+        .expect("cannot start cargo");
+    assert!(o.status.success(), "{}", stderr(&o));
+    target.join("debug").join("my-law")
+}
+
+#[test]
+fn a_law_in_a_crate_of_its_own_builds_by_path_and_runs_alike_in_one_process_and_many() {
+    let exe = own_crate();
+    let my_law = |args: &[&str]| Command::new(&exe).args(args).output().unwrap();
+    let o = my_law(&["scenario", "show", "nominal-fda"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("[controller]\ngain = 1.0"),
+        "{}",
+        stdout(&o)
+    );
+    let tmp = tempdir();
+    let hash = |dir: &std::path::Path| {
+        let s = summary(dir);
+        assert_eq!(s["controller"], "cohesion");
+        s["trajectory_sha256"].as_str().unwrap().to_string()
+    };
+    let base = ["nominal-fda", "--duration", "1", "--no-plots"];
+    let (plain, gain2) = (out(&tmp, "plain"), out(&tmp, "gain2"));
+    for (dir, set) in [(&plain, "controller.gain=1"), (&gain2, "controller.gain=2")] {
+        let o = my_law(
+            &[
+                &["simulate"],
+                &base[..],
+                &["--set", set, "--out", dir.to_str().unwrap()],
+            ]
+            .concat(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_ne!(
+        hash(&plain),
+        hash(&gain2),
+        "controller.gain reaches the law"
+    );
+    // Its own processes: the clock and every agent are `my-law`.
+    let name = unique("own");
+    let dir = out(&tmp, &name);
+    let o = my_law(
+        &[
+            &["run"],
+            &base[..],
+            &[
+                "--mode",
+                "lockstep",
+                "--quiet",
+                "--set",
+                "controller.gain=2",
+            ],
+            &["--run", &name, "--out", dir.to_str().unwrap()],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_clean(&dir, &name);
+    assert_eq!(hash(&dir), hash(&gain2));
+}
