@@ -6,6 +6,7 @@ mod common;
 
 mod compare;
 mod custom_controller;
+mod docs;
 mod faults;
 mod isolation;
 mod misbehave;
