@@ -126,11 +126,14 @@ fn a_slow_and_a_frozen_agent_stand_out_and_their_misses_carry_their_causes() {
     assert!(dir.join("latency-time.svg").exists());
 }
 
+/// A complete event of trace.json: start, end (µs) and what it is.
+type Span = (f64, f64, String);
+
 /// Complete events on one thread of trace.json that overlap without nesting (Perfetto
 /// drops them): (thread, one span, the other).
 fn unnested(events: &[serde_json::Value]) -> Vec<String> {
     use std::collections::BTreeMap;
-    let mut by_thread: BTreeMap<(u64, u64), Vec<(f64, f64, String)>> = BTreeMap::new();
+    let mut by_thread: BTreeMap<(u64, u64), Vec<Span>> = BTreeMap::new();
     for e in events.iter().filter(|e| e["ph"] == "X") {
         let ts = e["ts"].as_f64().unwrap();
         let end = ts + e["dur"].as_f64().unwrap();
@@ -143,7 +146,7 @@ fn unnested(events: &[serde_json::Value]) -> Vec<String> {
     let eps = 1e-3;
     for (thread, mut spans) in by_thread {
         spans.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
-        let mut open: Vec<(f64, f64, String)> = Vec::new();
+        let mut open: Vec<Span> = Vec::new();
         for s in spans {
             while open.last().is_some_and(|o| o.1 <= s.0 + eps) {
                 open.pop();
