@@ -14,6 +14,9 @@ pub struct StepMetrics {
     pub dmean: f64,
     pub dmax: f64,
     pub centroid: DVec3,
+    /// The agents in the step's rows: where it changes (a death, a freeze's lost rows),
+    /// the centroid and the distances are of another set of agents.
+    pub agents: usize,
 }
 
 /// The metrics of the live agents of one step. `radius[id]` is agent id's r.
@@ -97,6 +100,7 @@ pub fn step_metrics(agents: &[AgentFrame], radius: &[f64]) -> StepMetrics {
         dmean: nan_if_none(dsum / pairs.max(1) as f64),
         dmax: nan_if_none(dmax),
         centroid,
+        agents: n,
     }
 }
 
@@ -400,6 +404,7 @@ mod tests {
                 dmean: 3.0,
                 dmax: 4.0,
                 centroid: DVec3::new(k as f64 * 0.1, 0.0, 0.0),
+                agents: 10,
             };
             acc.add(k, &m, &[]);
         }

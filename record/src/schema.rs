@@ -17,7 +17,7 @@ use crate::metrics::{AgentFrame, StepMetrics};
 /// trajectories.csv: one row per agent per step; u is the control applied from k to k+1.
 pub const TRAJECTORIES_HEADER: &str = "step,t,id,px,py,pz,vx,vy,vz,ux,uy,uz";
 /// metrics.csv: one row per step.
-pub const METRICS_HEADER: &str = "step,t,gamma,dmin,dmean,dmax,cx,cy,cz";
+pub const METRICS_HEADER: &str = "step,t,gamma,dmin,dmean,dmax,cx,cy,cz,agents";
 
 /// Appends one trajectories.csv line.
 pub fn trajectory_line(out: &mut String, step: u64, t: f64, a: &AgentFrame) {
@@ -32,8 +32,8 @@ pub fn trajectory_line(out: &mut String, step: u64, t: f64, a: &AgentFrame) {
 pub fn metrics_line(out: &mut String, step: u64, t: f64, m: &StepMetrics) {
     let _ = writeln!(
         out,
-        "{step},{t},{},{},{},{},{},{},{}",
-        m.gamma, m.dmin, m.dmean, m.dmax, m.centroid.x, m.centroid.y, m.centroid.z
+        "{step},{t},{},{},{},{},{},{},{},{}",
+        m.gamma, m.dmin, m.dmean, m.dmax, m.centroid.x, m.centroid.y, m.centroid.z, m.agents
     );
 }
 
@@ -81,6 +81,8 @@ pub struct MetricsRow {
     pub cx: f64,
     pub cy: f64,
     pub cz: f64,
+    /// The agents in the step's rows.
+    pub agents: usize,
 }
 
 impl MetricsRow {
@@ -95,6 +97,7 @@ impl MetricsRow {
             dmean: self.dmean,
             dmax: self.dmax,
             centroid: self.centroid(),
+            agents: self.agents,
         }
     }
 }
@@ -170,6 +173,7 @@ mod tests {
             dmean: 2.0,
             dmax: 2.5,
             centroid: DVec3::new(1.0, 2.0, 3.0),
+            agents: 9,
         };
         let (mut t, mut mt) = (
             format!("{TRAJECTORIES_HEADER}\n"),
@@ -188,6 +192,7 @@ mod tests {
         let rows = read_metrics(&dir.path().join("m.csv")).unwrap();
         assert!(rows[0].gamma.is_nan());
         assert_eq!(rows[0].centroid(), m.centroid);
+        assert_eq!(rows[0].agents, 9);
     }
 
     #[test]
@@ -196,7 +201,7 @@ mod tests {
         let path = dir.path().join("m.csv");
         std::fs::write(
             &path,
-            format!("{METRICS_HEADER}\n0,0,1,1,1,1,0,0,0\n1,0.02,x,1,1,1,0,0,0\n"),
+            format!("{METRICS_HEADER}\n0,0,1,1,1,1,0,0,0,2\n1,0.02,x,1,1,1,0,0,0,2\n"),
         )
         .unwrap();
         let e = read_metrics(&path).unwrap_err().to_string();

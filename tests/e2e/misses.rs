@@ -244,6 +244,16 @@ fn the_stage_table_the_trace_and_the_figure_agree_on_a_frozen_agent() {
                 .is_some_and(|n| n.starts_with("overlapping"))),
         "no lane"
     );
+    // metrics.csv says how many agents each row is of: the rows lost to the freeze
+    // (and to any late state) are the agents missing from it.
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let missing: u64 = metrics
+        .lines()
+        .skip(1)
+        .map(|l| 10 - l.rsplit(',').next().unwrap().parse::<u64>().unwrap())
+        .sum();
+    assert!(missing > 0, "the freeze lost rows");
+    assert_eq!(missing, s["faults"]["rows_lost"].as_u64().unwrap());
     // latency-time.svg names both faults over their windows.
     let svg = std::fs::read_to_string(dir.join("latency-time.svg")).unwrap();
     for label in ["agent 3 slow +30 ms", "agent 7 frozen"] {

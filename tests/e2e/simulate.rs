@@ -52,7 +52,7 @@ fn builtins_write_every_run_file() {
         let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
         assert_eq!(
             metrics.lines().next(),
-            Some("step,t,gamma,dmin,dmean,dmax,cx,cy,cz")
+            Some("step,t,gamma,dmin,dmean,dmax,cx,cy,cz,agents")
         );
         assert_eq!(metrics.lines().count(), 1 + 1251);
         assert!(stdout(&o).contains("path length"), "{}", stdout(&o));
