@@ -98,7 +98,8 @@ impl StateSample {
 /// One agent's entry in a tick: its newest state and what the clock tells it.
 ///
 /// It is a [`StateSample`] without what only the clock needs of a state (the token,
-/// the ticks it tells of, the agent's and the bridges' stamps): 88 bytes instead of 160.
+/// the ticks it tells of, the agent's and the bridges' stamps): [`TICK_ENTRY_BYTES`]
+/// instead of [`STATE_SAMPLE_BYTES`].
 /// Every agent reads the whole tick at every step, and maps the ticks its delay queue
 /// holds, so this is the size of what the swarm reads and maps.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -117,6 +118,13 @@ pub struct TickEntry {
     /// fault.
     pub extra_us: u32,
 }
+
+/// The wire sizes the docs quote (docs/architecture.md, docs/runtime.md), held to by the
+/// compiler: a field added or retyped fails the build until the docs follow.
+pub const STATE_SAMPLE_BYTES: usize = 160;
+pub const TICK_ENTRY_BYTES: usize = 96;
+const _: () = assert!(std::mem::size_of::<StateSample>() == STATE_SAMPLE_BYTES);
+const _: () = assert!(std::mem::size_of::<TickEntry>() == TICK_ENTRY_BYTES);
 
 impl TickEntry {
     pub fn is(&self, flag: u32) -> bool {
