@@ -13,9 +13,10 @@ use swarmrt_protocol::timeouts::ns;
 use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickEntry, TickReply, Timeouts};
 use swarmrt_scenario::{init, InputError, Scenario};
 
+pub use crate::options::AgentOptions;
+
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
-use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes, Svc};
 use crate::wake::Wakeups;
 use crate::wire::{entries, monotonic_ns, WireEntry, WireSample, WireTick};
@@ -27,35 +28,6 @@ pub enum AgentExit {
     Stopped,
     /// SIGINT / SIGTERM to this process.
     Interrupted,
-}
-
-/// How an agent process behaves.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct AgentOptions {
-    pub run: String,
-    pub id: u32,
-    /// Resume from the last sample the clock has of this agent, and rejoin the roster.
-    pub rejoin: bool,
-    /// Give up if no clock ever appears within this time.
-    pub startup_timeout: Duration,
-    /// Real-time settings, applied first thing.
-    pub rt: RtSettings,
-    /// This agent's host, which picks its iceoryx2 files (0: the clock's; see
-    /// [`crate::transport::file_prefix_in`]).
-    pub host: u32,
-}
-
-impl AgentOptions {
-    pub fn new(run: &str, id: u32) -> Self {
-        AgentOptions {
-            run: run.to_string(),
-            id,
-            rejoin: false,
-            startup_timeout: Duration::from_secs(60),
-            rt: RtSettings::default(),
-            host: 0,
-        }
-    }
 }
 
 /// The `slow` fault: spins (not sleeps) for `d`, as a heavier controller would, so the

@@ -5,23 +5,20 @@
 //! kills go to the OS, rows and events to the recorder thread (the step loop does no
 //! file I/O), progress to the supervisor.
 
-use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
-use swarmrt_protocol::clock::BreakOn;
-use swarmrt_protocol::{
-    Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage, StallPolicy,
-};
-use swarmrt_record::timeline::{TimelineStep, TraceWindow};
+use swarmrt_protocol::{Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage};
+use swarmrt_record::timeline::TimelineStep;
 use swarmrt_record::{Detection, Latency, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
+
+pub use crate::options::ClockOptions;
 
 use crate::error::{Error, Result};
 use crate::probe::{Probe, ProbeReport};
 use crate::process::{pid_gone, private_files, stop_flag, token};
-use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes, StateSubscribers, Svc};
 use crate::wake::Wakeups;
 use crate::wire::{
@@ -32,62 +29,6 @@ use iceoryx2::node::Node;
 
 /// The clock's core, measuring into the run's HdrHistograms.
 type Core = ClockCore<Latency>;
-
-/// How the clock process behaves.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ClockOptions {
-    pub run: String,
-    pub mode: Mode,
-    /// The run directory (it exists; see [`swarmrt_record::create_run_dir`]).
-    pub out: PathBuf,
-    /// How long to wait for every agent's first sample.
-    pub startup_timeout: Duration,
-    /// The controller's name, for the summary.
-    pub controller: String,
-    /// An agent silent this long is stalled (default: 1 s in lockstep and fast, 5 steps
-    /// in realtime).
-    pub stall_timeout: Option<Duration>,
-    pub stall_policy: StallPolicy,
-    /// Dead agents will be restarted: a run whose agents are all dead waits for them.
-    pub respawn: bool,
-    /// The clock's own real-time settings, applied first thing.
-    pub rt: RtSettings,
-    /// The agents' settings, for the summary (the supervisor hands them to the agents).
-    pub agent_rt: RtSettings,
-    /// A realtime state later than this after its tick was due is a deadline miss
-    /// (default and most: dt).
-    pub budget: Option<Duration>,
-    /// Realtime: run the machine-stall probe ([`crate::probe`]) beside the clock.
-    #[serde(default)]
-    pub probe: bool,
-    /// Write trace.json of this window of the run.
-    #[serde(default)]
-    pub trace: Option<TraceWindow>,
-    /// Stop the run at the first step that breaks this rule.
-    #[serde(default)]
-    pub break_on: Option<BreakOn>,
-}
-
-impl ClockOptions {
-    pub fn new(run: &str, mode: Mode, out: &Path) -> Self {
-        ClockOptions {
-            run: run.to_string(),
-            mode,
-            out: out.to_path_buf(),
-            startup_timeout: Duration::from_secs(60),
-            controller: "flocking".into(),
-            stall_timeout: None,
-            stall_policy: StallPolicy::Wait,
-            respawn: false,
-            rt: RtSettings::default(),
-            agent_rt: RtSettings::default(),
-            budget: None,
-            probe: false,
-            trace: None,
-            break_on: None,
-        }
-    }
-}
 
 /// The clock's ports.
 struct Ports {

@@ -13,9 +13,8 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use swarmrt_scenario::ScenarioSource;
 
-use crate::agent::AgentOptions;
-use crate::clock::ClockOptions;
 use crate::error::{Error, Result};
+use crate::options::{AgentOptions, ClockOptions};
 use crate::InputError;
 
 /// The environment variable that carries a spawned process's [`Launch`], as JSON.

@@ -19,6 +19,8 @@ pub mod engine;
 pub mod error;
 pub mod host;
 pub mod launch;
+pub mod options;
+pub mod os;
 pub mod probe;
 pub mod process;
 pub mod replay;

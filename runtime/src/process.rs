@@ -213,17 +213,7 @@ pub const TOKEN_VAR: &str = "SWARMRT_TOKEN";
 
 /// A fresh random run secret (never 0, which means "none").
 pub fn new_token() -> u64 {
-    let mut buf = [0u8; 8];
-    // SAFETY: getrandom fills the buffer we own; a short read leaves zeros, handled below.
-    let n = unsafe { libc::getrandom(buf.as_mut_ptr().cast(), buf.len(), 0) };
-    let t = u64::from_le_bytes(buf);
-    if n == 8 && t != 0 {
-        t
-    } else {
-        // No entropy source: a weaker secret from the clock and pid, still unguessable
-        // to a process that was not started with it.
-        monotonic_ns() ^ ((std::process::id() as u64) << 32) | 1
-    }
+    crate::os::random_nonzero()
 }
 
 /// This process's run secret, if the supervisor started it with one.
@@ -241,33 +231,11 @@ pub fn private_files() {
     unsafe { libc::umask(0o077) };
 }
 
-/// Raises the soft limit of `resource` to its hard limit; returns the soft limit now.
-/// Children inherit it.
-pub fn raise_to_hard(resource: libc::__rlimit_resource_t) -> u64 {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: get/setrlimit on a struct we own.
-    unsafe {
-        if libc::getrlimit(resource, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            let want = libc::rlimit {
-                rlim_cur: lim.rlim_max,
-                rlim_max: lim.rlim_max,
-            };
-            if libc::setrlimit(resource, &want) == 0 {
-                lim = want;
-            }
-        }
-    }
-    lim.rlim_cur
-}
-
 /// Checks that this machine's limits allow a run of `agents` agent processes: open
 /// files for the clock (raised to the hard limit first) and processes for the user.
 pub fn preflight(agents: usize) -> Result<()> {
-    let files = crate::transport::raise_fd_limit();
-    let need = crate::transport::files_needed(agents);
+    let files = crate::os::raise_fd_limit();
+    let need = crate::os::files_needed(agents);
     if files < need {
         return Err(swarmrt_scenario::InputError::range(
             "agents",
@@ -278,7 +246,7 @@ pub fn preflight(agents: usize) -> Result<()> {
         )
         .into());
     }
-    let procs = raise_to_hard(libc::RLIMIT_NPROC);
+    let procs = crate::os::raise_to_hard(libc::RLIMIT_NPROC);
     let need = agents as u64 + 8;
     if procs != libc::RLIM_INFINITY && procs < need {
         return Err(swarmrt_scenario::InputError::range(

@@ -400,18 +400,7 @@ pub fn connect_ticks(ticks: &TickPublisher) {
     let _ = ticks.update_connections();
 }
 
-/// Open files the clock of a run of `agents` agents needs: about five per agent (ports
-/// and event sockets), plus the run files and a margin.
-pub fn files_needed(agents: usize) -> u64 {
-    6 * agents as u64 + 64
-}
-
-/// Raises this process's open-file limit to its hard limit. The clock holds about five
-/// descriptors per agent, so N = 200 already exceeds the usual soft limit of 1024.
-/// Children inherit it. Returns the new soft limit.
-pub fn raise_fd_limit() -> u64 {
-    crate::process::raise_to_hard(libc::RLIMIT_NOFILE)
-}
+pub use crate::os::{files_needed, raise_fd_limit};
 
 #[cfg(test)]
 mod tests {

@@ -96,7 +96,7 @@ fn fallback_root() -> Option<PathBuf> {
         }
     }
     for _ in 0..8 {
-        let random = crate::process::new_token() & 0xffff_ffff;
+        let random = crate::os::random_nonzero() & 0xffff_ffff;
         let dir = PathBuf::from(format!("/dev/shm/swarmrt-{}-{random:08x}", euid()));
         // A new directory only: one that exists already is someone else's guess.
         if std::fs::DirBuilder::new().mode(0o700).create(&dir).is_ok() && check_root(&dir).is_ok() {
