@@ -75,66 +75,7 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
             summary.as_ref().map_or(0, |s| s.agents),
             step.first().map_or(1.0, |i| i.length_s).round()
         );
-        let us = |ns: u64| (ns as f64 / 1e3).max(FLOOR_US);
-        let hi = step
-            .iter()
-            .chain(&response)
-            .map(|i| us(i.max_ns))
-            .fold(budget_us, f64::max);
-        let lo = step
-            .iter()
-            .chain(&response)
-            .map(|i| us(i.p99_ns))
-            .fold(budget_us, f64::min);
-        let mut chart = ChartBuilder::on(&top)
-            .caption(title, ("sans-serif", 18))
-            .margin(15)
-            .margin_right(45)
-            .x_label_area_size(35)
-            .y_label_area_size(75)
-            .build_cartesian_2d(0.0..t1, ((lo / 3.0).max(FLOOR_US)..hi * 20.0).log_scale())
-            .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("time since the first tick (s)")
-            .y_desc("latency (ms)")
-            .y_label_formatter(&|y| format_ms(*y / 1000.0))
-            .light_line_style(BLACK.mix(0.05))
-            .draw()
-            .map_err(plot_err)?;
-        let (y0, y1) = ((lo / 3.0).max(FLOOR_US), hi * 20.0);
-        shade(&mut chart, &faults, y0, y1, true)?;
-        // Max solid, p99 dashed in the same colour: with 50 steps an interval, the two
-        // are often one line.
-        let series = [
-            ("step max", &step, true, 3),
-            ("step p99 (dashed)", &step, false, 3),
-            ("response max, the agents' own", &response, true, 0),
-            ("response p99 (dashed)", &response, false, 0),
-        ];
-        for (label, ivs, max, colour) in series {
-            let pts: Vec<(f64, f64)> = ivs
-                .iter()
-                .flat_map(|i| {
-                    let v = us(if max { i.max_ns } else { i.p99_ns });
-                    [(i.start_s, v), (i.start_s + i.length_s, v)]
-                })
-                .collect();
-            let c = palette(colour);
-            if max {
-                labelled_line(&mut chart, pts, c, label)?;
-            } else {
-                chart
-                    .draw_series(DashedLineSeries::new(pts, 8, 5, c.stroke_width(2)))
-                    .map_err(plot_err)?
-                    .label(label)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 7, y)], c.stroke_width(2))
-                    });
-            }
-        }
-        budget_line(&mut chart, t1, budget_us)?;
-        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        draw_latency(&top, &title, &step, &response, &faults, t1, budget_us)?;
         draw_causes(
             &bottom,
             &misses,
@@ -145,6 +86,80 @@ pub fn latency_time_figure(dir: &Path) -> Result<Option<PathBuf>> {
         root.present().map_err(plot_err)?;
     }
     Ok(Some(path))
+}
+
+/// The top chart: the step's and the agents' own response, max and p99 per interval,
+/// each flat over its interval, the budget, and the faults shaded.
+fn draw_latency(
+    top: &crate::Area<'_>,
+    title: &str,
+    step: &[IntervalStats],
+    response: &[IntervalStats],
+    faults: &[Fault],
+    t1: f64,
+    budget_us: f64,
+) -> Result<()> {
+    let us = |ns: u64| (ns as f64 / 1e3).max(FLOOR_US);
+    let hi = step
+        .iter()
+        .chain(response)
+        .map(|i| us(i.max_ns))
+        .fold(budget_us, f64::max);
+    let lo = step
+        .iter()
+        .chain(response)
+        .map(|i| us(i.p99_ns))
+        .fold(budget_us, f64::min);
+    let mut chart = ChartBuilder::on(top)
+        .caption(title, ("sans-serif", 18))
+        .margin(15)
+        .margin_right(45)
+        .x_label_area_size(35)
+        .y_label_area_size(75)
+        .build_cartesian_2d(0.0..t1, ((lo / 3.0).max(FLOOR_US)..hi * 20.0).log_scale())
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("time since the first tick (s)")
+        .y_desc("latency (ms)")
+        .y_label_formatter(&|y| format_ms(*y / 1000.0))
+        .light_line_style(BLACK.mix(0.05))
+        .draw()
+        .map_err(plot_err)?;
+    let (y0, y1) = ((lo / 3.0).max(FLOOR_US), hi * 20.0);
+    shade(&mut chart, faults, y0, y1, true)?;
+    // Max solid, p99 dashed in the same colour: with 50 steps an interval, the two
+    // are often one line.
+    let series = [
+        ("step max", step, true, 3),
+        ("step p99 (dashed)", step, false, 3),
+        ("response max, the agents' own", response, true, 0),
+        ("response p99 (dashed)", response, false, 0),
+    ];
+    for (label, ivs, max, colour) in series {
+        let pts: Vec<(f64, f64)> = ivs
+            .iter()
+            .flat_map(|i| {
+                let v = us(if max { i.max_ns } else { i.p99_ns });
+                [(i.start_s, v), (i.start_s + i.length_s, v)]
+            })
+            .collect();
+        let c = palette(colour);
+        if max {
+            labelled_line(&mut chart, pts, c, label)?;
+        } else {
+            chart
+                .draw_series(DashedLineSeries::new(pts, 8, 5, c.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 7, y)], c.stroke_width(2))
+                });
+        }
+    }
+    budget_line(&mut chart, t1, budget_us)?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    Ok(())
 }
 
 /// The late states of each second, stacked by cause.

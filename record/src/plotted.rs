@@ -40,7 +40,7 @@ impl Plotted {
             cx: m.centroid.x,
             cy: m.centroid.y,
             cz: m.centroid.z,
-            agents: m.agents,
+            agents: Some(m.agents),
         });
     }
 }

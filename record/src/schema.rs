@@ -18,6 +18,8 @@ use crate::metrics::{AgentFrame, StepMetrics};
 pub const TRAJECTORIES_HEADER: &str = "step,t,id,px,py,pz,vx,vy,vz,ux,uy,uz";
 /// metrics.csv: one row per step.
 pub const METRICS_HEADER: &str = "step,t,gamma,dmin,dmean,dmax,cx,cy,cz,agents";
+/// metrics.csv of a run recorded before it had `agents`: still read (drawn, compared).
+const METRICS_HEADER_WITHOUT_AGENTS: &str = "step,t,gamma,dmin,dmean,dmax,cx,cy,cz";
 
 /// Appends one trajectories.csv line.
 pub fn trajectory_line(out: &mut String, step: u64, t: f64, a: &AgentFrame) {
@@ -81,8 +83,9 @@ pub struct MetricsRow {
     pub cx: f64,
     pub cy: f64,
     pub cz: f64,
-    /// The agents in the step's rows.
-    pub agents: usize,
+    /// The agents in the step's rows (None in a file from before the column).
+    #[serde(default)]
+    pub agents: Option<usize>,
 }
 
 impl MetricsRow {
@@ -97,7 +100,7 @@ impl MetricsRow {
             dmean: self.dmean,
             dmax: self.dmax,
             centroid: self.centroid(),
-            agents: self.agents,
+            agents: self.agents.unwrap_or(0),
         }
     }
 }
@@ -105,7 +108,7 @@ impl MetricsRow {
 /// Reads every row of a CSV file with `header`, naming the file and line of a bad row.
 fn read_rows<T: for<'de> Deserialize<'de>>(
     path: &Path,
-    header: &str,
+    headers: &[&str],
 ) -> Result<Vec<T>, InputError> {
     let file = path.display().to_string();
     let mut reader = csv::Reader::from_reader(
@@ -123,11 +126,11 @@ fn read_rows<T: for<'de> Deserialize<'de>>(
         .iter()
         .collect::<Vec<_>>()
         .join(",");
-    if found != header {
+    if !headers.contains(&found.as_str()) {
         return Err(InputError::Line {
             file,
             line: 1,
-            message: format!("header `{found}`, expected `{header}`"),
+            message: format!("header `{found}`, expected `{}`", headers[0]),
         });
     }
     let mut rows = Vec::new();
@@ -146,12 +149,12 @@ fn read_rows<T: for<'de> Deserialize<'de>>(
 
 /// Reads a run's trajectories.csv.
 pub fn read_trajectories(path: &Path) -> Result<Vec<TrajectoryRow>, InputError> {
-    read_rows(path, TRAJECTORIES_HEADER)
+    read_rows(path, &[TRAJECTORIES_HEADER])
 }
 
 /// Reads a run's metrics.csv.
 pub fn read_metrics(path: &Path) -> Result<Vec<MetricsRow>, InputError> {
-    read_rows(path, METRICS_HEADER)
+    read_rows(path, &[METRICS_HEADER, METRICS_HEADER_WITHOUT_AGENTS])
 }
 
 #[cfg(test)]
@@ -192,7 +195,15 @@ mod tests {
         let rows = read_metrics(&dir.path().join("m.csv")).unwrap();
         assert!(rows[0].gamma.is_nan());
         assert_eq!(rows[0].centroid(), m.centroid);
-        assert_eq!(rows[0].agents, 9);
+        assert_eq!(rows[0].agents, Some(9));
+        // A file from before the agents column still reads.
+        let old = dir.path().join("old.csv");
+        std::fs::write(
+            &old,
+            "step,t,gamma,dmin,dmean,dmax,cx,cy,cz\n0,0,1,1,1,1,0,0,0\n",
+        )
+        .unwrap();
+        assert_eq!(read_metrics(&old).unwrap()[0].agents, None);
     }
 
     #[test]
