@@ -79,37 +79,7 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
     let scenario = args.sets.apply(scenario, controller)?;
     let mode = Mode::from(args.mode);
     let started = Instant::now();
-    let mut opts = RunOptions::new(mode, &dir, &std::env::current_exe()?);
-    opts.run = args.run;
-    let within = |name, t: Option<f64>, upto| {
-        t.map(|t| crate::args::within_run(name, t, &scenario, upto))
-            .transpose()
-    };
-    opts.respawn = within("--respawn", args.respawn, true)?.map(Duration::from_secs_f64);
-    opts.kill_clock_at = within("--kill-clock-at", args.kill_clock_at, false)?;
-    opts.controller = controller.name().to_string();
-    opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
-    opts.stall_policy = args.stall.stall_policy.into();
-    opts.clock_rt = args.rt.settings();
-    opts.agent_rt = RtSettings {
-        priority: args.agent_priority,
-        affinity: args.agent_affinity,
-        mlockall: args.rt.mlockall,
-    };
-    opts.budget = budget(args.budget, &scenario)?;
-    opts.probe = args.timing.probe(mode)?;
-    opts.trace = args.timing.trace();
-    opts.break_on = args.timing.break_on;
-    opts.hosts = match (args.hosts, args.remote, args.listen) {
-        (_, Some(remote), Some(listen)) => {
-            swarmrt_runtime::launch::check_endpoint("--listen", &listen)?;
-            Hosts::Remote { listen, remote }
-        }
-        (1, _, _) => Hosts::One,
-        (k, _, _) => Hosts::Local { k: k.into() },
-    };
-    opts.hosts.check(scenario.agents)?;
-    opts.startup_timeout = args.startup_timeout.map(Duration::from_secs_f64);
+    let opts = run_options(&args, &scenario, controller, &dir)?;
     // Before the banner: a setting this machine refuses is the only line printed.
     swarmrt_record::check_out_dir(&dir)?;
     opts.clock_rt.check("--priority", "--affinity")?;
@@ -175,6 +145,48 @@ pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<E
         return Ok(ExitCode::from(1));
     }
     Ok(exit(!report.interrupted && report.summary.completed))
+}
+
+/// The supervisor's options from `run`'s flags, each checked against `scenario`.
+fn run_options(
+    args: &RunArgs,
+    scenario: &Scenario,
+    controller: &ControllerFactory,
+    dir: &std::path::Path,
+) -> Result<RunOptions> {
+    let mode = Mode::from(args.mode);
+    let mut opts = RunOptions::new(mode, dir, &std::env::current_exe()?);
+    opts.run = args.run.clone();
+    let within = |name, t: Option<f64>, upto| {
+        t.map(|t| crate::args::within_run(name, t, scenario, upto))
+            .transpose()
+    };
+    opts.respawn = within("--respawn", args.respawn, true)?.map(Duration::from_secs_f64);
+    opts.kill_clock_at = within("--kill-clock-at", args.kill_clock_at, false)?;
+    opts.controller = controller.name().to_string();
+    opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
+    opts.stall_policy = args.stall.stall_policy.into();
+    opts.clock_rt = args.rt.settings();
+    opts.agent_rt = RtSettings {
+        priority: args.agent_priority,
+        affinity: args.agent_affinity.clone(),
+        mlockall: args.rt.mlockall,
+    };
+    opts.budget = budget(args.budget, scenario)?;
+    opts.probe = args.timing.probe(mode)?;
+    opts.trace = args.timing.trace();
+    opts.break_on = args.timing.break_on;
+    opts.hosts = match (args.hosts, args.remote.clone(), args.listen.clone()) {
+        (_, Some(remote), Some(listen)) => {
+            swarmrt_runtime::launch::check_endpoint("--listen", &listen)?;
+            Hosts::Remote { listen, remote }
+        }
+        (1, _, _) => Hosts::One,
+        (k, _, _) => Hosts::Local { k: k.into() },
+    };
+    opts.hosts.check(scenario.agents)?;
+    opts.startup_timeout = args.startup_timeout.map(Duration::from_secs_f64);
+    Ok(opts)
 }
 
 /// `--fail-if` on the run's own summary: says what held or what broke; whether it held.
