@@ -230,55 +230,7 @@ fn print_views(step: u64, agents: &[AgentView]) {
                 a.own.step
             );
         }
-        let received = a.received.as_ref();
-        // Without noise the law gets the samples as they are: one line each says it all.
-        let noisy = received.is_some_and(|r| {
-            r.others.iter().any(|g| {
-                a.perceived
-                    .iter()
-                    .any(|(j, s)| *j == g.id && s.is_some_and(|s| s.p != g.p || s.v != g.v))
-            })
-        });
-        println!(
-            "  perceives the others at step {}: `sample` is what its delay queue holds{}",
-            a.looks_at,
-            if noisy {
-                ", `received` what its law was handed (noise added)"
-            } else if received.is_some() {
-                "; no noise: its law was handed these samples as they are"
-            } else {
-                ""
-            }
-        );
-        if let Some(r) = received.filter(|_| noisy) {
-            println!(
-                "    own        received p ({:.4}, {:.4}, {:.4}) v ({:.4}, {:.4}, {:.4})",
-                r.p.x, r.p.y, r.p.z, r.v.x, r.v.y, r.v.z
-            );
-        }
-        for (j, s) in &a.perceived {
-            match s {
-                Some(s) => println!(
-                    "    agent {j:>4}: sample of step {:>5} (stale by {} steps) p ({:.4}, {:.4}, {:.4}) distance {:.3} m",
-                    s.step,
-                    a.looks_at.saturating_sub(s.step),
-                    s.p.x,
-                    s.p.y,
-                    s.p.z,
-                    (s.p - o.p).length()
-                ),
-                None => println!("    agent {j:>4}: no sample yet"),
-            }
-            if let Some(g) = received
-                .filter(|_| noisy)
-                .and_then(|r| r.others.iter().find(|g| g.id == *j))
-            {
-                println!(
-                    "                received p ({:.4}, {:.4}, {:.4}) v ({:.4}, {:.4}, {:.4})",
-                    g.p.x, g.p.y, g.p.z, g.v.x, g.v.y, g.v.z
-                );
-            }
-        }
+        print_perceived(a, &o);
     }
     // With a delay, what was late at this step is perceived only later.
     if let Some(d) = agents
@@ -291,6 +243,60 @@ fn print_views(step: u64, agents: &[AgentView]) {
             "(the agents perceive the others {d} steps late: a sample stale at step {step} shows as stale only from --until {})",
             step + d
         );
+    }
+}
+
+/// What agent `a` (its state `o`) perceives of each other agent: the sample its delay
+/// queue holds and, under noise, what its law received.
+fn print_perceived(a: &AgentView, o: &swarmrt_agents::Sample) {
+    let received = a.received.as_ref();
+    // Without noise the law gets the samples as they are: one line each says it all.
+    let noisy = received.is_some_and(|r| {
+        r.others.iter().any(|g| {
+            a.perceived
+                .iter()
+                .any(|(j, s)| *j == g.id && s.is_some_and(|s| s.p != g.p || s.v != g.v))
+        })
+    });
+    println!(
+        "  perceives the others at step {}: `sample` is what its delay queue holds{}",
+        a.looks_at,
+        if noisy {
+            ", `received` what its law was handed (noise added)"
+        } else if received.is_some() {
+            "; no noise: its law was handed these samples as they are"
+        } else {
+            ""
+        }
+    );
+    if let Some(r) = received.filter(|_| noisy) {
+        println!(
+            "    own        received p ({:.4}, {:.4}, {:.4}) v ({:.4}, {:.4}, {:.4})",
+            r.p.x, r.p.y, r.p.z, r.v.x, r.v.y, r.v.z
+        );
+    }
+    for (j, s) in &a.perceived {
+        match s {
+            Some(s) => println!(
+                "    agent {j:>4}: sample of step {:>5} (stale by {} steps) p ({:.4}, {:.4}, {:.4}) distance {:.3} m",
+                s.step,
+                a.looks_at.saturating_sub(s.step),
+                s.p.x,
+                s.p.y,
+                s.p.z,
+                (s.p - o.p).length()
+            ),
+            None => println!("    agent {j:>4}: no sample yet"),
+        }
+        if let Some(g) = received
+            .filter(|_| noisy)
+            .and_then(|r| r.others.iter().find(|g| g.id == *j))
+        {
+            println!(
+                "                received p ({:.4}, {:.4}, {:.4}) v ({:.4}, {:.4}, {:.4})",
+                g.p.x, g.p.y, g.p.z, g.v.x, g.v.y, g.v.z
+            );
+        }
     }
 }
 
