@@ -45,8 +45,8 @@ pub struct Agent {
 
 thread_local! {
     /// The perception of the agent being stepped on this thread. One buffer per thread,
-    /// not per agent: at n = 1000 a buffer per agent was 100 MB written per step, which
-    /// no cache holds; one per thread stays in L2.
+    /// not per agent: a buffer per agent is N² records written per step, which no cache
+    /// holds at large N; one per thread stays in L2.
     static OTHERS: std::cell::RefCell<Vec<Observed>> = const { std::cell::RefCell::new(Vec::new()) };
     /// The step's block of standard normals, 9 per other roster agent, for the same reason.
     static NORMALS: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };

@@ -199,11 +199,11 @@ impl SnapshotRow for Vec<Option<Sample>> {
 /// The snapshots are kept as they came, not copied: an agent process keeps the tick
 /// samples themselves, which live once in shared memory for the whole swarm. Copying
 /// each snapshot into a private history cost N² samples per step in all, and N private
-/// histories that no cache holds (measured at N = 500: 36 % of all CPU in the copy and
-/// the lookups of private rows).
+/// histories that no cache holds (the copy and the lookups of private rows were the
+/// largest share of a profile at N = 500).
 ///
 /// Not one queue per other agent either: scattering N samples into N queues costs about
-/// N cache misses per tick (measured: 21 % of all CPU at N = 200). The lookup, the newest
+/// N cache misses per tick. The lookup, the newest
 /// sample of j whose step is ≤ s, reads the snapshot of tick s and, only if a later
 /// snapshot brought a late sample of j still stamped ≤ s, the ones after.
 #[derive(Clone, Debug)]

@@ -6,10 +6,11 @@
 //! perceiver with the same delay sees the same others, so the in-process engine builds
 //! them once a step for all ([`SharedPerception`]), as one column per coordinate: that
 //! pass then reads 24 bytes a pair laid out for it, and vectorises. Before, every agent
-//! copied each perceived sample into a 104-byte record of its own and scanned those
-//! (measured at n = 1000: 62 % of the engine's CPU). With noise, each agent's others are
-//! its own, and a record per pair, written as the normals are drawn, stays the
-//! cheapest: columns written entry by entry made the noisy n = 1000 run 7-12 % slower.
+//! copied each perceived sample into a 104-byte record of its own and scanned those,
+//! which dominated the engine's CPU at large N. With noise, each agent's others are its
+//! own, and a record per pair, written as the normals are drawn, stays the cheapest:
+//! columns written entry by entry made the noisy run slower (the figures are in the
+//! commit that chose this, and bench/results).
 
 use glam::DVec3;
 
@@ -67,8 +68,8 @@ impl Vec3Column {
 ///
 /// A neighbour test `‖p_j − p_i‖ ≤ r` then costs a comparison of the sum of squares,
 /// not a square root: `sqrt` is monotonic, so the `s` that pass are all those up to one
-/// bound, and this finds it from `r²` in a step or two. Dropping the square root per
-/// pair took `simulate nominal-fda --agents 1000` from 4.8 to 4.2-4.4 s.
+/// bound, and this finds it from `r²` in a step or two: the pass over all pairs needs
+/// no square root at all.
 pub fn within(r: f64) -> f64 {
     if r.is_nan() {
         return f64::NAN;

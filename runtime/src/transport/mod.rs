@@ -1,7 +1,7 @@
 //! iceoryx2 transport: one run's services, their limits, and cleanup.
 //!
-//! Topology (measured: a full mesh of N² connections does not scale past about 100
-//! agents, while a star through the clock does):
+//! Topology: a star through the clock, because a full mesh of N² connections does not
+//! scale to hundreds of agents:
 //! - `state/<shard>`: every agent publishes its sample to its shard's service; only the
 //!   clock subscribes (N connections in all, [`SHARD`] per service).
 //! - `control`: the supervisor tells the clock of deaths, respawns and stops; one
@@ -201,8 +201,8 @@ fn bridge_state_buffer(agents: usize) -> usize {
 const SPARE: usize = 4;
 
 /// Agents per state service. An iceoryx2 `receive()` scans every publisher's connection
-/// from the first, so draining one service of N publishers costs O(N²): 1.1 ms of the
-/// clock's step at N = 500 (perf, realtime). Shards of 32 keep the drain O(N).
+/// from the first, so draining one service of N publishers costs O(N²), a visible share
+/// of the clock's step at N = 500 under perf. Shards of 32 keep the drain O(N).
 pub const SHARD: usize = 32;
 
 /// How many state services a run of `agents` has.
@@ -370,8 +370,8 @@ impl Services {
     /// The tick publisher. Its pool is iceoryx2's default: room for every subscriber to
     /// keep `held_ticks` ticks of its own, because a frozen or lagging agent keeps the
     /// ticks it had (a pool sized for agents in step ran out under three stalls). It is
-    /// address space more than memory: 945 MB at N = 500, of which only the ticks in use
-    /// are ever touched (the pool hands the most recently returned chunk out first).
+    /// address space more than memory (it grows with N²): only the ticks in use are ever
+    /// touched (the pool hands the most recently returned chunk out first).
     pub fn tick_publisher(&self, agents: usize) -> Result<TickPublisher> {
         self.tick
             .publisher_builder()
@@ -390,10 +390,9 @@ impl Services {
 }
 
 /// Connects `ticks` to every tick subscriber there is now. iceoryx2 connects a
-/// publisher to new subscribers at its next send otherwise: for tick 0 at N = 500
-/// that was 500 shared-memory opens and maps on the clock's critical path (`perf` in
-/// that step's window; step 0 under SCHED_FIFO took 36 ms with them, 20 ms without,
-/// against 13 to 15 ms for a later step). Cheap when
+/// publisher to new subscribers at its next send otherwise: for tick 0 that is one
+/// shared-memory open and map per agent on the clock's critical path, which made the
+/// first step of a large run the slowest. Cheap when
 /// nothing changed: a counter compare. Best effort: a connection that cannot be made
 /// fails the next send, which reports it, as it did before.
 pub fn connect_ticks(ticks: &TickPublisher) {

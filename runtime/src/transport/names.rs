@@ -73,8 +73,8 @@ pub(crate) fn parse_file_name(name: &str) -> Option<(&str, u32)> {
 /// The iceoryx2 config of a run: defaults, with the run's own file prefix, and no
 /// search for dead nodes when a node is created or dropped or a service opened.
 ///
-/// That search scans every node of the run, so N processes starting cost O(N²): 500
-/// agents took about 40 s to start with it and 2 s without. The run reaps its dead
+/// That search scans every node of the run, so N processes starting cost O(N²), which
+/// dominated the start-up of hundreds of agents. The run reaps its dead
 /// itself: a respawned agent cleans as it starts ([`config_cleaning`]), and the last
 /// process out removes everything ([`finish_run`]).
 pub fn config(run: &str) -> Result<Config> {
