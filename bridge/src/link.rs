@@ -23,9 +23,9 @@ use zenoh::{Config, Session, Wait};
 
 pub use swarmrt_runtime::launch::Endpoint;
 
-/// All of Zenoh's runtimes on one thread handed over to the caller: in the loopback
-/// measurements that preceded this bridge (shared/zenoh-notes), it lowered the
-/// round-trip latency more than any QoS flag did.
+/// All of Zenoh's runtimes on one thread handed over to the caller: in loopback
+/// measurements made before this bridge was written, it lowered the round-trip latency
+/// more than any QoS flag did.
 const RUNTIME: &str =
     "(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app))";
 
