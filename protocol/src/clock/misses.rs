@@ -37,7 +37,7 @@ pub(super) enum Settled<'a> {
 impl<M: Measure> ClockCore<M> {
     /// The probe saw the machine stand still from `start` to `end` (ns).
     pub fn on_machine_stall(&mut self, start: u64, end: u64) {
-        self.stalls.add(start, end);
+        self.machine_stalls.add(start, end);
     }
 
     /// Agent j's state for tick `step` was not in by `miss_at`.
@@ -229,7 +229,7 @@ impl<M: Measure> ClockCore<M> {
         now: u64,
     ) -> Cause {
         let end = w.map_or(now, |w| w.t_sent_ns.max(p.miss_at));
-        let stall_ns = self.stalls.worst_in(p.published, end);
+        let stall_ns = self.machine_stalls.worst_in(p.published, end);
         let late_ns = now.saturating_sub(p.miss_at);
         let busy = self.busy(p.agent, p.published);
         let miss = Miss {

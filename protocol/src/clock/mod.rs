@@ -127,7 +127,7 @@ pub struct ClockCore<M> {
     /// (agent, pid) of refused senders (agent usize::MAX: a control sender), logged once.
     refused: Vec<(usize, u32)>,
     /// When each stalled agent's stall began.
-    stalled: Vec<Option<u64>>,
+    stall_began: Vec<Option<u64>>,
     /// Wall time spent on stalls.
     stalled_ns: u64,
     /// Why the run ended early, if it did.
@@ -136,7 +136,7 @@ pub struct ClockCore<M> {
     /// yet, in step order.
     pending: Vec<Vec<misses::Pending>>,
     /// The machine's stalls, as the probe reported them.
-    stalls: Stalls,
+    machine_stalls: Stalls,
     /// The misses explained so far.
     misses: MissAnalysis,
     /// Each agent's newest answer: when it was sent, and its miss's cause if late.
@@ -183,11 +183,11 @@ impl<M: Measure> ClockCore<M> {
             tick_published_ns: 0,
             last_reap_ns: 0,
             refused: Vec::new(),
-            stalled: vec![None; n],
+            stall_began: vec![None; n],
             stalled_ns: 0,
             failure: None,
             pending: vec![Vec::new(); n],
-            stalls: Stalls::default(),
+            machine_stalls: Stalls::default(),
             misses: MissAnalysis::default(),
             last_answer: vec![(0, None); n],
             answers: Vec::new(),

@@ -27,7 +27,7 @@ impl<M: Measure> ClockCore<M> {
     /// Wall time lost to stalls, those still going at the end included.
     fn stalled_s(&self) -> f64 {
         let ongoing: u64 = self
-            .stalled
+            .stall_began
             .iter()
             .flatten()
             .map(|since| self.ended_ns.saturating_sub(*since))
