@@ -74,20 +74,7 @@ pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result
     }
     let (controller, mut what_if) =
         pick_controller(&controllers, &run, args.controller.as_deref())?;
-    let mut scenario = run.scenario.clone();
-    if controller.name() != run.summary.controller {
-        // The recorded `[controller]` values are the run's law's, not this one's: the
-        // what-if's law starts from its own defaults (and --set controller.NAME).
-        scenario.controller = Default::default();
-        for o in &mut scenario.overrides {
-            o.controller = Default::default();
-        }
-    }
-    for set in &args.sets {
-        scenario = set_param(&scenario, set)?;
-        what_if.push(set.clone());
-    }
-    let scenario = with_controller(scenario, controller)?;
+    let scenario = what_if_scenario(&run, controller, &args.sets, &mut what_if)?;
     let threads = args.threads.map_or_else(
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         usize::from,
@@ -98,19 +85,7 @@ pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result
         threads,
     };
     if let Some(step) = args.until {
-        let agents = replay::inspect(&run, step, &opts)?;
-        match &args.csv {
-            Some(path) => {
-                write_views(path, step, &agents)?;
-                println!(
-                    "step {step}: {} agents written to {}",
-                    agents.len(),
-                    path.display()
-                );
-            }
-            None => print_views(step, &agents),
-        }
-        return Ok(ExitCode::SUCCESS);
+        return until(&run, step, &opts, args.csv.as_deref());
     }
     let suffix = if what_if.is_empty() {
         "replay"
@@ -159,6 +134,52 @@ pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result
             args.run.display(),
             out.display()
         );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The scenario to replay `run` with under `controller`: the run's, its `[controller]`
+/// values left out for another law, with each `--set` applied (and named in `what_if`).
+fn what_if_scenario(
+    run: &Recorded,
+    controller: &ControllerFactory,
+    sets: &[String],
+    what_if: &mut Vec<String>,
+) -> Result<Scenario> {
+    let mut scenario = run.scenario.clone();
+    if controller.name() != run.summary.controller {
+        // The recorded `[controller]` values are the run's law's, not this one's: the
+        // what-if's law starts from its own defaults (and --set controller.NAME).
+        scenario.controller = Default::default();
+        for o in &mut scenario.overrides {
+            o.controller = Default::default();
+        }
+    }
+    for set in sets {
+        scenario = set_param(&scenario, set)?;
+        what_if.push(set.clone());
+    }
+    Ok(with_controller(scenario, controller)?)
+}
+
+/// `--until STEP`: the step laid open, printed or (`csv`) written.
+fn until(
+    run: &Recorded,
+    step: u64,
+    opts: &ReplayOptions,
+    csv: Option<&std::path::Path>,
+) -> Result<ExitCode> {
+    let agents = replay::inspect(run, step, opts)?;
+    match csv {
+        Some(path) => {
+            write_views(path, step, &agents)?;
+            println!(
+                "step {step}: {} agents written to {}",
+                agents.len(),
+                path.display()
+            );
+        }
+        None => print_views(step, &agents),
     }
     Ok(ExitCode::SUCCESS)
 }
