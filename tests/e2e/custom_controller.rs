@@ -314,7 +314,11 @@ fn own_crate() -> PathBuf {
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let target = repo.join("target").join("own-crate");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let o = Command::new(cargo)
+    // At the lowest priority: when it is not built yet, this build shares the machine
+    // with the timing-sensitive tests.
+    let o = Command::new("nice")
+        .args(["-n", "19"])
+        .arg(cargo)
         .args(["build", "--locked", "--manifest-path"])
         .arg(repo.join("examples/own-crate/Cargo.toml"))
         .arg("--target-dir")
