@@ -28,7 +28,7 @@ use crate::auth::{HostKey, Opener, Sealer};
 use crate::claims::{self, Claim, Claims};
 use crate::frame::{Down, StateStamps, TickStamps, Up};
 use crate::link::{self, zerr};
-use crate::upstream::{gone, partitioned, rejoined, Upstream, Verdict};
+use crate::upstream::{gone, partitioned, rejoined, Admission, Upstream};
 use crate::BridgeOptions;
 
 /// What the Zenoh callbacks hand the up thread.
@@ -342,20 +342,20 @@ impl UpShell<'_> {
                 self.rules
                     .on_state(&claims, host, sample, stamps, token, now)
             }
-            Err(_) => Verdict::Refuse { report: false },
+            Err(_) => Admission::Refuse { report: false },
         };
         match verdict {
-            Verdict::Pass(sample) => {
+            Admission::Pass(sample) => {
                 let loan = self.states.loan_uninit().map_err(ipc("loan state"))?;
                 loan.write_payload(WireSample(sample))
                     .send()
                     .map_err(ipc("send state"))?;
                 self.wake.wake_gatherer();
             }
-            Verdict::Refuse { report: true } => eprintln!(
+            Admission::Refuse { report: true } => eprintln!(
                 "bridge: host {host} sent a state of agent {id}, which it does not claim; refused"
             ),
-            Verdict::Refuse { report: false } => {}
+            Admission::Refuse { report: false } => {}
         }
         Ok(())
     }

@@ -24,7 +24,7 @@ use crate::offset::Offset;
 
 /// What to do with a state from another host.
 #[derive(Clone, Debug, PartialEq)]
-pub enum Verdict {
+pub enum Admission {
     /// Publish this, restamped, on the clock's state service.
     Pass(StateSample),
     /// Drop it. `report`: this is the first refusal of that agent from that host.
@@ -48,10 +48,10 @@ impl Upstream {
         stamps: StateStamps,
         token: u64,
         out_ns: u64,
-    ) -> Verdict {
+    ) -> Admission {
         if !claims.owns(host, sample.id as usize) {
             let report = self.refused.insert((host, sample.id));
-            return Verdict::Refuse { report };
+            return Admission::Refuse { report };
         }
         sample.flags |= flags::REMOTE;
         sample.token = token;
@@ -72,7 +72,7 @@ impl Upstream {
                 *t = t.saturating_add_signed(ways.shift_ns);
             }
         }
-        Verdict::Pass(sample)
+        Admission::Pass(sample)
     }
 
     /// A frame from `host` that would not decode: report it once per host.
@@ -142,18 +142,18 @@ mod tests {
         let mut up = Upstream::default();
         let c = claims();
         let none = StateStamps::default();
-        let Verdict::Pass(s) = up.on_state(&c, 1, sample(6), none, 42, 9_000) else {
+        let Admission::Pass(s) = up.on_state(&c, 1, sample(6), none, 42, 9_000) else {
             panic!("host 1 has agent 6");
         };
         assert!(s.is(flags::REMOTE));
         assert_eq!(s.token, 42, "the run's secret, not the host's");
         assert_eq!(
             up.on_state(&c, 2, sample(6), none, 42, 9_000),
-            Verdict::Refuse { report: true }
+            Admission::Refuse { report: true }
         );
         assert_eq!(
             up.on_state(&c, 2, sample(6), none, 42, 9_000),
-            Verdict::Refuse { report: false },
+            Admission::Refuse { report: false },
             "reported once"
         );
         assert!(up.on_bad_frame(3) && !up.on_bad_frame(3));
@@ -170,7 +170,7 @@ mod tests {
             same_clock: 1,
             ..StateStamps::default()
         };
-        let Verdict::Pass(s) = up.on_state(&claims(), 1, sample(5), stamps, 0, 10_250_000) else {
+        let Admission::Pass(s) = up.on_state(&claims(), 1, sample(5), stamps, 0, 10_250_000) else {
             panic!()
         };
         assert_eq!((s.net_tick_ns, s.net_state_ns), (300_000, 250_000));

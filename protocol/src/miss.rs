@@ -100,7 +100,7 @@ impl Breakdown {
 
 /// How a late state's wait ended.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Outcome {
+pub enum WaitEnd {
     /// It came, with these parts; `sent_late`: it left the agent after the deadline.
     Answered { parts: Breakdown, sent_late: bool },
     /// The agent answered a later tick instead: it slept through this one.
@@ -125,13 +125,13 @@ pub enum Outcome {
 ///    wake late too;
 /// 7. nothing came: `unanswered`.
 pub fn cause(
-    outcome: Outcome,
+    outcome: WaitEnd,
     frozen: bool,
     stall_ns: u64,
     late_ns: u64,
     busy: Option<Cause>,
 ) -> Cause {
-    if let Outcome::Left(how) = outcome {
+    if let WaitEnd::Left(how) = outcome {
         return match how {
             Detection::Partition => Cause::Partitioned,
             Detection::Stalled => Cause::Unanswered,
@@ -146,10 +146,10 @@ pub fn cause(
     }
     let late_wake = busy.unwrap_or(Cause::LateWake);
     match outcome {
-        Outcome::Answered {
+        WaitEnd::Answered {
             sent_late: false, ..
         } => Cause::Publish,
-        Outcome::Answered { parts: b, .. } => {
+        WaitEnd::Answered { parts: b, .. } => {
             if b.compute_ns >= b.wake_ns && b.compute_ns >= b.send_ns {
                 Cause::ComputeOverrun
             } else if b.wake_ns >= b.send_ns {
@@ -158,8 +158,8 @@ pub fn cause(
                 Cause::Publish
             }
         }
-        Outcome::Overtaken => late_wake,
-        Outcome::Unanswered | Outcome::Left(_) => Cause::Unanswered,
+        WaitEnd::Overtaken => late_wake,
+        WaitEnd::Unanswered | WaitEnd::Left(_) => Cause::Unanswered,
     }
 }
 
@@ -333,8 +333,8 @@ mod tests {
         }
     }
 
-    fn answered(b: Breakdown) -> Outcome {
-        Outcome::Answered {
+    fn answered(b: Breakdown) -> WaitEnd {
+        WaitEnd::Answered {
             parts: b,
             sent_late: true,
         }
@@ -355,17 +355,17 @@ mod tests {
             Cause::Publish
         );
         // Left in time, came late: the way to the clock.
-        let in_time = Outcome::Answered {
+        let in_time = WaitEnd::Answered {
             parts: parts(5, 1, 0),
             sent_late: false,
         };
         assert_eq!(cause(in_time, false, 0, MS, None), Cause::Publish);
         assert_eq!(
-            cause(Outcome::Overtaken, false, 0, MS, None),
+            cause(WaitEnd::Overtaken, false, 0, MS, None),
             Cause::LateWake
         );
         assert_eq!(
-            cause(Outcome::Unanswered, false, 0, MS, None),
+            cause(WaitEnd::Unanswered, false, 0, MS, None),
             Cause::Unanswered
         );
         // Still busy with its own overrun: the late wake and the skipped tick are it.
@@ -375,7 +375,7 @@ mod tests {
             Cause::ComputeOverrun
         );
         assert_eq!(
-            cause(Outcome::Overtaken, false, 0, MS, busy),
+            cause(WaitEnd::Overtaken, false, 0, MS, busy),
             Cause::ComputeOverrun
         );
         assert_eq!(
@@ -387,7 +387,7 @@ mod tests {
     #[test]
     fn leaving_the_roster_and_a_freeze_come_before_the_timing_and_a_long_stall_before_the_parts() {
         let slow = answered(parts(1, 30, 0));
-        let left = |d| cause(Outcome::Left(d), true, 99 * MS, MS, None);
+        let left = |d| cause(WaitEnd::Left(d), true, 99 * MS, MS, None);
         assert_eq!(left(Detection::Supervisor), Cause::Dead);
         assert_eq!(left(Detection::Scheduled), Cause::Dead);
         assert_eq!(left(Detection::Partition), Cause::Partitioned);

@@ -23,7 +23,7 @@ use swarmrt_protocol::journal::{Header, Record};
 
 /// What the writer thread reports back for each recorded step (for progress displays).
 #[derive(Clone, Copy, Debug)]
-pub struct Recorded {
+pub struct StepRecorded {
     pub step: u64,
     pub metrics: StepMetrics,
 }
@@ -54,7 +54,7 @@ const HOLD_MAX: usize = 4096;
 pub struct Recorder {
     tx: Option<Sender<Msg>>,
     handle: Option<JoinHandle<(RunWriter, std::io::Result<()>)>>,
-    recorded: Receiver<Recorded>,
+    recorded: Receiver<StepRecorded>,
     /// The first write error, naming its file, as soon as it happens.
     failed: Arc<OnceLock<String>>,
     /// Messages not yet sent, when holding ([`Recorder::holding`]).
@@ -66,7 +66,7 @@ impl Recorder {
     /// (back-pressure rather than unbounded memory).
     pub fn spawn(mut writer: RunWriter, depth: usize) -> Self {
         let (tx, rx) = bounded::<Msg>(depth);
-        let (rec_tx, recorded) = bounded::<Recorded>(1024);
+        let (rec_tx, recorded) = bounded::<StepRecorded>(1024);
         let failed = Arc::new(OnceLock::new());
         let fail = failed.clone();
         let handle = std::thread::Builder::new()
@@ -111,7 +111,7 @@ impl Recorder {
     fn work(
         writer: &mut RunWriter,
         rx: Receiver<Msg>,
-        rec_tx: Sender<Recorded>,
+        rec_tx: Sender<StepRecorded>,
     ) -> std::io::Result<()> {
         let mut files = Files {
             // events.jsonl is always there, empty when nothing happened.
@@ -212,7 +212,7 @@ impl Recorder {
     }
 
     /// Steps recorded since the last call (newest last).
-    pub fn recorded(&self) -> impl Iterator<Item = Recorded> + '_ {
+    pub fn recorded(&self) -> impl Iterator<Item = StepRecorded> + '_ {
         self.recorded.try_iter()
     }
 
@@ -254,7 +254,7 @@ impl Recorder {
 /// The writer thread's files, open or not yet.
 struct Files<'a> {
     writer: &'a mut RunWriter,
-    rec_tx: Sender<Recorded>,
+    rec_tx: Sender<StepRecorded>,
     events: Option<std::io::BufWriter<std::fs::File>>,
     misses: Option<MissWriter>,
     timeline: Option<Timeline>,
@@ -292,7 +292,7 @@ impl Files<'_> {
             Msg::Step(step, frames) => {
                 let metrics = self.writer.step(step, &frames)?;
                 // A full progress queue only means nobody is looking.
-                let _ = self.rec_tx.try_send(Recorded { step, metrics });
+                let _ = self.rec_tx.try_send(StepRecorded { step, metrics });
             }
             Msg::Event(event) => {
                 if let Some(t) = self.timeline.as_mut() {

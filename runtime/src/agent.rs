@@ -23,7 +23,7 @@ use crate::wire::{entries, monotonic_ns, WireEntry, WireSample, WireTick};
 
 /// How an agent process ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum AgentExit {
+pub enum AgentEnd {
     /// The clock said stop (end of run or Ctrl-C on `run`).
     Stopped,
     /// SIGINT / SIGTERM to this process.
@@ -79,7 +79,7 @@ pub fn run_agent(
     scenario: &Scenario,
     opts: &AgentOptions,
     controllers: &ControllerFactory,
-) -> Result<AgentExit> {
+) -> Result<AgentEnd> {
     let id = opts.id;
     let n = scenario.agents;
     if id as usize >= n {
@@ -127,7 +127,7 @@ pub fn run_agent(
         // read bumps it, so the next wait returns at once.
         seen = shell.wake.current();
         if stop.load(Ordering::SeqCst) {
-            return Ok(AgentExit::Interrupted);
+            return Ok(AgentEnd::Interrupted);
         }
         // Newest tick only: with a buffer of two, an older one is a tick we overslept.
         let mut newest = None;
@@ -188,7 +188,7 @@ impl Shell<'_> {
     }
 
     /// No new tick: announce again, give up waiting for a clock, or notice it is gone.
-    fn on_idle(&mut self) -> Result<Option<AgentExit>> {
+    fn on_idle(&mut self) -> Result<Option<AgentEnd>> {
         let (id, opts) = (self.opts.id, self.opts);
         match self.core.on_idle(monotonic_ns()) {
             Idle::Wait => {}
@@ -233,7 +233,7 @@ impl Shell<'_> {
     }
 
     /// A tick: perceive, compute and answer it, or stop.
-    fn on_tick(&mut self, tick: Sample<Svc, [WireEntry], WireTick>) -> Result<Option<AgentExit>> {
+    fn on_tick(&mut self, tick: Sample<Svc, [WireEntry], WireTick>) -> Result<Option<AgentEnd>> {
         let (id, opts) = (self.opts.id, self.opts);
         let woke = monotonic_ns();
         let header = tick.user_header().0;
@@ -245,7 +245,7 @@ impl Shell<'_> {
             .core
             .on_tick(&header, ShellTick::Borrowed(tick), woke, &mut monotonic_ns);
         match reply {
-            TickReply::Stop => return Ok(Some(AgentExit::Stopped)),
+            TickReply::Stop => return Ok(Some(AgentEnd::Stopped)),
             TickReply::WrongScenario => {
                 return Err(Error::Fault(format!(
                     "agent {id}: this agent's scenario differs from the clock's (give both the same scenario and flags)"
@@ -264,7 +264,7 @@ impl Shell<'_> {
     }
 
     /// Sends what the tick of `step` made, after the slow fault's extra compute.
-    fn answer(&mut self, step: u64) -> Result<Option<AgentExit>> {
+    fn answer(&mut self, step: u64) -> Result<Option<AgentEnd>> {
         let extra_us = self.core.extra_compute_us();
         let out = self.core.outbox();
         if extra_us > 0 && !out.is_empty() {

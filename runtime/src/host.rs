@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use swarmrt_scenario::Scenario;
 
-use crate::agent::AgentExit;
+use crate::agent::AgentEnd;
 use crate::error::{Error, InputError, Result};
 use crate::launch::{AgentLaunch, Launch};
 use crate::process::{spawn, spawn_reaper, stop_flag};
@@ -26,7 +26,7 @@ pub struct HostAgents {
 }
 
 /// Starts every agent of `h` and waits for them. Ok when each ended cleanly.
-pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
+pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentEnd> {
     if h.ids.end > scenario.agents {
         return Err(InputError::range(
             "--ids",
@@ -80,10 +80,10 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentExit> {
     let rule = cleanup(Leaving::HostProcess { host });
     let _ = transport::leave(rule, run, swarmrt_protocol::Timeouts::DEFAULT.cleanup);
     if forwarded {
-        return Ok(AgentExit::Interrupted);
+        return Ok(AgentEnd::Interrupted);
     }
     if failed.is_empty() {
-        Ok(AgentExit::Stopped)
+        Ok(AgentEnd::Stopped)
     } else {
         let list: Vec<String> = failed
             .iter()

@@ -11,7 +11,7 @@ use swarmrt_agents::ControllerFactory;
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::Timeouts;
 use swarmrt_record::{create_run_dir, Summary};
-use swarmrt_runtime::agent::{run_agent, AgentExit, AgentOptions};
+use swarmrt_runtime::agent::{run_agent, AgentEnd, AgentOptions};
 use swarmrt_runtime::clock::{run_clock, ClockOptions};
 use swarmrt_runtime::launch::{
     AgentLaunch, BridgeLaunch, BridgeOptions, ClockLaunch, Endpoint, Launch,
@@ -113,7 +113,7 @@ pub fn execute_agent(
     launch: &AgentLaunch,
     controller: &ControllerFactory,
     supervised: bool,
-) -> Result<AgentExit> {
+) -> Result<AgentEnd> {
     let scenario = super::with_controller(launch.scenario.resolve()?, controller)?;
     let opts = &launch.options;
     if !supervised {
@@ -127,7 +127,7 @@ pub fn execute_agent(
     let parent_alive = unsafe { libc::getppid() } == parent;
     let rule = cleanup(Leaving::Agent {
         host: opts.host,
-        stopped: matches!(result, Ok(AgentExit::Stopped)),
+        stopped: matches!(result, Ok(AgentEnd::Stopped)),
         supervised: supervised && parent_alive,
     });
     let _ = transport::leave(rule, &opts.run, Duration::ZERO);
@@ -209,7 +209,7 @@ impl AgentArgs {
 
     /// Runs the agent with its controller from `controller` until the clock stops it;
     /// with `--ids`, starts one process per agent and waits for them all.
-    pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentExit> {
+    pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentEnd> {
         match &self.ids {
             None => execute_agent(&self.launch(), controller, false),
             Some(ids) => {

@@ -9,7 +9,7 @@
 
 use crate::event::{Detection, Event};
 use crate::message::StateSample;
-use crate::miss::{cause, Breakdown, Cause, Miss, MissKind, Outcome};
+use crate::miss::{cause, Breakdown, Cause, Miss, MissKind, WaitEnd};
 use crate::rows::GRACE;
 use swarmrt_scenario::Mode;
 
@@ -98,7 +98,7 @@ impl<M: Measure> ClockCore<M> {
             frozen: self.is_frozen(j, w.tick),
         };
         let parts = Breakdown::of(w, published, now);
-        let outcome = Outcome::Answered {
+        let outcome = WaitEnd::Answered {
             parts,
             sent_late: true,
         };
@@ -122,12 +122,12 @@ impl<M: Measure> ClockCore<M> {
         for p in done {
             let outcome = if p.step == w.tick {
                 let sent_late = w.t_sent_ns > p.miss_at;
-                Outcome::Answered { parts, sent_late }
+                WaitEnd::Answered { parts, sent_late }
             } else {
                 // Its answer to the tick it slept through is this one, at the latest.
                 self.latency
                     .record_skipped(j, &Breakdown::of(w, p.published, now));
-                Outcome::Overtaken
+                WaitEnd::Overtaken
             };
             let answer = (p.step == w.tick && p.published == published).then_some(w);
             let c = self.explain(p, outcome, answer, now);
@@ -149,7 +149,7 @@ impl<M: Measure> ClockCore<M> {
     pub(super) fn miss_left(&mut self, j: usize, how: Detection, now: u64) {
         let done = std::mem::take(&mut self.pending[j]);
         for p in done {
-            self.explain(p, Outcome::Left(how), None, now);
+            self.explain(p, WaitEnd::Left(how), None, now);
         }
     }
 
@@ -163,7 +163,7 @@ impl<M: Measure> ClockCore<M> {
             }
             let done: Vec<Pending> = self.pending[j].drain(..old).collect();
             for p in done {
-                self.explain(p, Outcome::Unanswered, None, now);
+                self.explain(p, WaitEnd::Unanswered, None, now);
             }
         }
     }
@@ -179,7 +179,7 @@ impl<M: Measure> ClockCore<M> {
     fn explain(
         &mut self,
         p: Pending,
-        outcome: Outcome,
+        outcome: WaitEnd,
         w: Option<&StateSample>,
         now: u64,
     ) -> Cause {
@@ -211,10 +211,10 @@ impl<M: Measure> ClockCore<M> {
             Settled::Answer(w) if w.tick == step => {
                 let parts = Breakdown::of(w, published, now);
                 let sent_late = w.t_sent_ns > p.miss_at;
-                (Outcome::Answered { parts, sent_late }, Some(w))
+                (WaitEnd::Answered { parts, sent_late }, Some(w))
             }
-            Settled::Answer(_) => (Outcome::Overtaken, None),
-            Settled::Left(how) => (Outcome::Left(how), None),
+            Settled::Answer(_) => (WaitEnd::Overtaken, None),
+            Settled::Left(how) => (WaitEnd::Left(how), None),
         };
         self.record(MissKind::Step, p, outcome, w, now);
     }
@@ -224,7 +224,7 @@ impl<M: Measure> ClockCore<M> {
         &mut self,
         kind: MissKind,
         p: Pending,
-        outcome: Outcome,
+        outcome: WaitEnd,
         w: Option<&StateSample>,
         now: u64,
     ) -> Cause {
@@ -238,7 +238,7 @@ impl<M: Measure> ClockCore<M> {
             agent: p.agent,
             late_ns,
             parts: match outcome {
-                Outcome::Answered { parts, .. } => Some(parts),
+                WaitEnd::Answered { parts, .. } => Some(parts),
                 _ => None,
             },
             cpu: w.and_then(|w| w.cpu.checked_sub(1)),
