@@ -330,7 +330,13 @@ fn own_crate() -> PathBuf {
         .env_remove("CARGO_TARGET_DIR")
         .output()
         .expect("cannot start cargo");
-    assert!(o.status.success(), "{}", stderr(&o));
+    // Its Cargo.lock is a copy of the workspace's: after a dependency change, copy it again
+    // (`cp Cargo.lock examples/own-crate/`) and build once without --locked.
+    assert!(
+        o.status.success(),
+        "{}\n(if the lock is stale: cp Cargo.lock examples/own-crate/)",
+        stderr(&o)
+    );
     target.join("debug").join("my-law")
 }
 
