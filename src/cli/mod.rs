@@ -383,7 +383,7 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
     let bar = crate::progress::counter();
     let started = Instant::now();
     let engine = crate::sweep::run::engine(controller);
-    let replay_job = |s: &Scenario| match &recorded {
+    let job = |s: &Scenario| match &recorded {
         Some(r) => swarmrt_runtime::replay::outcome(
             &r.journal,
             &swarmrt_runtime::replay::ReplayOptions {
@@ -397,7 +397,7 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
     let results = crate::sweep::run(
         &sweep,
         &seeds,
-        &replay_job,
+        &job,
         threads,
         &mut |n| bar.set_length(n as u64),
         &|| bar.inc(1),
