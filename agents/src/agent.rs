@@ -114,6 +114,7 @@ impl Agent {
             let perception = Perception {
                 step: ctx.step,
                 t: ctx.time(),
+                dt: ctx.dt,
                 p,
                 v,
                 p_true: own.p,
@@ -192,6 +193,7 @@ const BLANK: Observed = Observed {
     v: DVec3::ZERO,
     u: DVec3::ZERO,
     p_true: DVec3::ZERO,
+    age: 0,
 };
 
 /// Sets `others` to the records of the other roster agents (there are `m`) that have a
@@ -234,12 +236,19 @@ fn write_records(
                 v: s.v,
                 u: s.u,
                 p_true: now_p.unwrap_or(s.p),
+                age: age(ctx.step, s.step),
             };
             out[n] = finish(k, record);
             n += 1;
         }
     }
     others.truncate(n);
+}
+
+/// Steps from a sample's step to the step of perception, as [`Observed::age`] keeps it.
+#[inline(always)]
+pub(crate) fn age(step: u64, sample_step: u64) -> u32 {
+    u32::try_from(step.saturating_sub(sample_step)).unwrap_or(u32::MAX)
 }
 
 /// Semi-implicit Euler: v[k+1] = sat(v[k] + dt·u[k], v_max), p[k+1] = p[k] + dt·v[k+1].
@@ -407,6 +416,7 @@ mod tests {
                 v: sv * z(12),
                 u: su * z(15),
                 p_true: DVec3::splat(2.0),
+                age: 0,
             }]
         );
     }

@@ -26,6 +26,9 @@ pub struct Observed {
     /// True current position p_j[k], for the `neighbors = "true"` reading only (under
     /// the perceived reading, the sample's position, before any noise).
     pub p_true: DVec3,
+    /// The sample's age: steps from the step its state was taken at to the step of
+    /// perception (at least the delay; more when samples went missing).
+    pub age: u32,
 }
 
 /// Everything a controller may use at one step.
@@ -34,6 +37,8 @@ pub struct Perception<'a> {
     pub step: u64,
     /// t = step · dt, the time of perception.
     pub t: f64,
+    /// The step's length (s).
+    pub dt: f64,
     /// Own position as the law uses it (current, or delayed under `own_state = "delayed"`).
     pub p: DVec3,
     /// Own velocity as the law uses it.
@@ -57,6 +62,13 @@ pub trait Controller: Send {
     fn name(&self) -> &str;
     /// The control u_i[k] applied from step k to k + 1.
     fn control(&mut self, params: &AgentParams, perception: &Perception<'_>) -> DVec3;
+    /// Why the law failed at its last [`Controller::control`] call, if it did, taken
+    /// once: a law that cannot go on (an exception raised in a Python law, a value that
+    /// is not a control). Its agent leaves the run with cause `law_error`, as after a
+    /// crash; the returned control is not used. A Rust law panics instead, or never fails.
+    fn law_error(&mut self) -> Option<String> {
+        None
+    }
 }
 
 /// A number a controller takes from the scenario's `[controller]` table (and each
@@ -356,6 +368,7 @@ mod tests {
             v: DVec3::ZERO,
             u: DVec3::ZERO,
             p_true: p,
+            age: 0,
         }
     }
 
@@ -367,6 +380,7 @@ mod tests {
         Perception {
             step: 0,
             t: 0.0,
+            dt: 0.02,
             p: DVec3::ZERO,
             v: DVec3::ZERO,
             p_true: DVec3::ZERO,

@@ -129,6 +129,8 @@ pub struct Observations {
     pub u: Vec3Column,
     /// True current positions p_j[k]: empty unless the reading is `neighbors = "true"`.
     pub p_true: Vec3Column,
+    /// The samples' ages in steps ([`Observed::age`]).
+    pub age: Vec<u32>,
 }
 
 impl Observations {
@@ -146,6 +148,7 @@ impl Observations {
         self.v.clear();
         self.u.clear();
         self.p_true.clear();
+        self.age.clear();
     }
 
     /// Adds one observed agent; its `p_true` is kept only if `with_true`.
@@ -155,6 +158,7 @@ impl Observations {
         self.p.push(o.p);
         self.v.push(o.v);
         self.u.push(o.u);
+        self.age.push(o.age);
         if with_true {
             self.p_true.push(o.p_true);
         }
@@ -174,6 +178,7 @@ impl Observations {
             } else {
                 self.p_true.get(i)
             },
+            age: self.age[i],
         }
     }
 
@@ -332,7 +337,7 @@ impl SharedPerception {
         for &j in ctx.roster {
             if let Some(sample) = at_seen.get(j) {
                 self.all
-                    .push(observe(j, &sample, &at_now, with_true), with_true);
+                    .push(observe(j, &sample, ctx.step, &at_now, with_true), with_true);
             }
         }
     }
@@ -351,13 +356,14 @@ impl SharedPerception {
     }
 }
 
-/// What is observed of agent `j` from its sample, without noise; `p_true` from `at_now`
+/// What is observed at step `step` of agent `j` from its sample, without noise; `p_true` from `at_now`
 /// when the reading needs it. (A noisy perception adds the noise as it writes its
 /// records: `Agent::perceive`.)
 #[inline(always)]
 pub(crate) fn observe(
     j: u32,
     sample: &Sample,
+    step: u64,
     at_now: &impl StepView,
     with_true: bool,
 ) -> Observed {
@@ -372,6 +378,7 @@ pub(crate) fn observe(
         v: sample.v,
         u: sample.u,
         p_true,
+        age: crate::agent::age(step, sample.step),
     }
 }
 
@@ -386,6 +393,7 @@ mod tests {
             v: DVec3::splat(x),
             u: DVec3::splat(-x),
             p_true: DVec3::splat(2.0 * x),
+            age: 0,
         }
     }
 

@@ -23,6 +23,8 @@ pub enum Detection {
     Stalled,
     /// Its host was cut off: the bridge of its host is gone.
     Partition,
+    /// Its law failed (an exception in a Python law); the clock killed it.
+    LawError,
 }
 
 /// Why the clock refused a sample or a control message.
@@ -91,6 +93,16 @@ pub enum Event {
     /// Agent `agent` published a non-finite state at `step`: no neighbour perceives it,
     /// and it leaves the roster.
     Faulty { agent: usize, pid: u32, step: u64 },
+    /// Agent `agent`'s law failed at `step` (an exception in a Python law): it leaves
+    /// the roster and is killed. `error`: the law's traceback, with file and line,
+    /// when the agent's host is the clock's (the agent leaves it in the run directory).
+    LawError {
+        agent: usize,
+        pid: u32,
+        step: u64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        error: Option<String>,
+    },
     /// Agent `agent` has not answered the tick of `step` for `waited_ms`.
     Stall {
         agent: usize,
@@ -146,6 +158,7 @@ impl Event {
             | Event::Refused { .. }
             | Event::RunFailed { .. } => None,
             Event::Faulty { step, .. }
+            | Event::LawError { step, .. }
             | Event::Stall { step, .. }
             | Event::StallEnd { step, .. }
             | Event::Freeze { step, .. }

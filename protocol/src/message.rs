@@ -20,6 +20,10 @@ pub mod flags {
     /// In a tick: the agent left the roster because its host was cut off (its bridge
     /// was lost). It may rejoin by itself once ticks reach it again.
     pub const PARTITIONED: u32 = 1 << 4;
+    /// The agent's law failed at this sample's tick (an exception in a Python law): the
+    /// state is the one before it, and the agent answers no more. The clock takes it
+    /// out of the roster with cause `law_error`.
+    pub const LAW_ERROR: u32 = 1 << 5;
 }
 
 /// One agent's state sample: what an agent publishes each step. A tick carries a

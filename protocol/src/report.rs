@@ -238,6 +238,9 @@ pub struct FaultReport {
     /// Agents that published a non-finite state.
     #[serde(default)]
     pub faulty: u64,
+    /// Agents whose law failed (an exception in a Python law): cause `law_error`.
+    #[serde(default)]
+    pub law_errors: u64,
     /// Samples or control messages refused (wrong secret, duplicate agent), counted once
     /// per process.
     #[serde(default)]

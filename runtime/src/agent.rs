@@ -258,9 +258,29 @@ impl Shell<'_> {
                     std::process::id()
                 )))
             }
+            TickReply::LawError => self.law_failed(header.step),
             TickReply::Answered | TickReply::Ignored => {}
         }
         self.answer(header.step)
+    }
+
+    /// The law failed at the tick of `step`: says so once on stderr and leaves the
+    /// traceback for the clock, before the flagged sample goes out. The clock takes
+    /// the agent out and kills it; until then it answers nothing.
+    fn law_failed(&self, step: u64) {
+        let (id, pid) = (self.opts.id, std::process::id());
+        let text = self.core.law_error().unwrap_or_default();
+        eprintln!(
+            "swarmrt: agent {id} (pid {pid}): law error at step {step}, it leaves the run:\n{text}"
+        );
+        if let Some(out) = &self.opts.out {
+            if let Err(e) = crate::law_error::leave(out, id, pid, text) {
+                eprintln!(
+                    "swarmrt: agent {id}: cannot leave its law error in {}: {e}",
+                    out.display()
+                );
+            }
+        }
     }
 
     /// Sends what the tick of `step` made, after the slow fault's extra compute.

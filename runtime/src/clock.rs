@@ -5,11 +5,14 @@
 //! kills go to the OS, rows and events to the recorder thread (the step loop does no
 //! file I/O), progress to the supervisor.
 
+use std::path::Path;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
-use swarmrt_protocol::{Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage};
+use swarmrt_protocol::{
+    event::Event, Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage,
+};
 use swarmrt_record::timeline::TimelineStep;
 use swarmrt_record::{Detection, Latency, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
@@ -198,7 +201,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         let done = poll == Poll::Done;
         // Kills and freezes happen at the step boundary: before the tick goes out.
         for action in core.take_actions() {
-            carry_out(action, &recorder, &mut gamma, &core, &ports);
+            carry_out(action, &recorder, &mut gamma, &core, &ports, &opts.out);
         }
         // Before the clock waits or sleeps.
         recorder.flush();
@@ -226,7 +229,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
             Poll::Done => {}
         }
         for action in core.take_actions() {
-            carry_out(action, &recorder, &mut gamma, &core, &ports);
+            carry_out(action, &recorder, &mut gamma, &core, &ports, &opts.out);
         }
         // What these held goes with the next pass's flush, before any wait, or with
         // the recorder's finish.
@@ -296,7 +299,14 @@ fn report(core: &Core, opts: &ClockOptions) -> ProcessReport {
 }
 
 /// Does what the core asked.
-fn carry_out(action: Action, recorder: &Recorder, gamma: &mut f64, core: &Core, ports: &Ports) {
+fn carry_out(
+    action: Action,
+    recorder: &Recorder,
+    gamma: &mut f64,
+    core: &Core,
+    ports: &Ports,
+    out: &Path,
+) {
     // An agent on another host: its pid means nothing here; its host's bridge signals
     // it. The message goes out before the tick, on the bridge's way in order.
     let remote = |agent: usize, what: Signal| {
@@ -314,7 +324,13 @@ fn carry_out(action: Action, recorder: &Recorder, gamma: &mut f64, core: &Core, 
         Action::Rows { step, frames } => {
             recorder.step(step, frames);
         }
-        Action::Event(e) => {
+        Action::Event(mut e) => {
+            if let Event::LawError {
+                agent, pid, error, ..
+            } = &mut e.event
+            {
+                *error = crate::law_error::take(out, *agent, *pid);
+            }
             recorder.event(e);
         }
         Action::Miss(m) => {

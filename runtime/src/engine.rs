@@ -15,6 +15,7 @@ use swarmrt_agents::{
     NoiseStream, Sample, SharedPerception, SnapshotQueue, StepContext,
 };
 
+use swarmrt_protocol::event::{Event, EventRecord};
 use swarmrt_protocol::kills::KillSchedule;
 use swarmrt_record::{create_run_dir, AgentFrame, Plotted, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Scenario};
@@ -52,6 +53,18 @@ pub struct Engine {
     kills: KillSchedule,
     threads: usize,
     frames: Vec<AgentFrame>,
+    /// Laws that failed, not yet taken ([`Engine::take_law_errors`]).
+    law_errors: Vec<LawFailure>,
+}
+
+/// An agent whose law failed at `step` (an exception in a Python law): it leaves the
+/// roster before that step's integration, as its process leaves a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LawFailure {
+    pub agent: u32,
+    pub step: u64,
+    /// The law's traceback.
+    pub error: String,
 }
 
 impl Engine {
@@ -100,6 +113,7 @@ impl Engine {
             kills,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             frames: Vec::with_capacity(n),
+            law_errors: Vec::new(),
         }
     }
 
@@ -175,6 +189,29 @@ impl Engine {
         } else {
             work(&mut self.agents, &mut self.control, &mut self.controllers);
         }
+        self.drop_failed_laws(k);
+    }
+
+    /// Takes out of the roster every agent whose law failed in step k.
+    fn drop_failed_laws(&mut self, k: u64) {
+        let before = self.law_errors.len();
+        for &i in &self.roster {
+            if let Some(error) = self.controllers[i as usize].law_error() {
+                self.law_errors.push(LawFailure {
+                    agent: i,
+                    step: k,
+                    error,
+                });
+            }
+        }
+        for f in &self.law_errors[before..] {
+            self.roster.retain(|&j| j != f.agent);
+        }
+    }
+
+    /// The laws that failed since the last call, in step and agent order.
+    pub fn take_law_errors(&mut self) -> Vec<LawFailure> {
+        std::mem::take(&mut self.law_errors)
     }
 
     /// Integrate every live agent from step k to k + 1 and publish its sample; returns
@@ -285,6 +322,19 @@ fn simulate_into(
             Err(())
         }
     });
+    for f in engine.take_law_errors() {
+        eprintln!(
+            "swarmrt: agent {}: law error at step {}, it leaves the run:\n{}",
+            f.agent, f.step, f.error
+        );
+        let event = Event::LawError {
+            agent: f.agent as usize,
+            pid: std::process::id(),
+            step: f.step,
+            error: Some(f.error),
+        };
+        recorder.event(EventRecord::new(event, scenario.dt, 0));
+    }
     Ok(recorder.finish_plotted(RunEnd {
         engine: "simulate".into(),
         controller: name,

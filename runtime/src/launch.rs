@@ -27,6 +27,9 @@ pub enum Launch {
     Clock(ClockLaunch),
     Agent(AgentLaunch),
     Bridge(BridgeLaunch),
+    /// The process that forks the agents, when the binary starts them that way
+    /// ([`crate::zygote`]).
+    Zygote(crate::zygote::ZygoteLaunch),
 }
 
 /// The clock process.
@@ -152,6 +155,7 @@ impl Launch {
             Launch::Clock(c) => &c.options.run,
             Launch::Agent(a) => &a.options.run,
             Launch::Bridge(b) => &b.options.run,
+            Launch::Zygote(z) => &z.run,
         }
     }
 
@@ -162,6 +166,7 @@ impl Launch {
             Launch::Clock(_) => "clock".into(),
             Launch::Agent(a) => format!("agent-{}", a.options.id),
             Launch::Bridge(b) => format!("bridge-{}", b.options.host),
+            Launch::Zygote(_) => "zygote".into(),
         }
     }
 
@@ -270,6 +275,7 @@ mod tests {
                 scenario,
                 options: bridge,
             }),
+            Launch::Zygote(crate::zygote::ZygoteLaunch { run: "r-1".into() }),
         ]
     }
 
@@ -292,6 +298,6 @@ mod tests {
     #[test]
     fn labels_name_the_process() {
         let labels: Vec<String> = every_kind().iter().map(Launch::label).collect();
-        assert_eq!(labels, ["clock", "agent-4", "bridge-1"]);
+        assert_eq!(labels, ["clock", "agent-4", "bridge-1", "zygote"]);
     }
 }

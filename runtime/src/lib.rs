@@ -19,6 +19,7 @@ pub mod engine;
 pub mod error;
 pub mod host;
 pub mod launch;
+pub mod law_error;
 pub mod options;
 pub mod os;
 pub mod probe;
@@ -29,5 +30,6 @@ pub mod supervisor;
 pub mod transport;
 pub mod wake;
 pub mod wire;
+pub mod zygote;
 
 pub use error::{Error, InputError, Result};

@@ -82,6 +82,10 @@ pub struct AgentOptions {
     /// This agent's host, which picks its iceoryx2 files (0: the clock's; see
     /// [`crate::transport::file_prefix_in`]).
     pub host: u32,
+    /// The run directory, where a failed law leaves its traceback for the clock
+    /// ([`crate::law_error`]); none for an agent started by hand.
+    #[serde(default)]
+    pub out: Option<PathBuf>,
 }
 
 impl AgentOptions {
@@ -93,6 +97,7 @@ impl AgentOptions {
             startup_timeout: Duration::from_secs(60),
             rt: RtSettings::default(),
             host: 0,
+            out: None,
         }
     }
 }

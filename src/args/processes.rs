@@ -16,7 +16,7 @@ use swarmrt_runtime::clock::{run_clock, ClockOptions};
 use swarmrt_runtime::launch::{
     AgentLaunch, BridgeLaunch, BridgeOptions, ClockLaunch, Endpoint, Launch,
 };
-use swarmrt_runtime::{transport, Result};
+use swarmrt_runtime::{transport, zygote, Result};
 use swarmrt_scenario::InputError;
 
 use super::{budget, budget_arg, ModeArg, ModelArgs, RtArgs, ScenarioArgs, StallArgs, TimingArgs};
@@ -147,10 +147,29 @@ pub fn execute_bridge(launch: &BridgeLaunch) -> Result<()> {
 /// The process this one was started as by `swarmrt run` (`<exe> launched`): its
 /// [`Launch`] is in the environment. Returns whether it ran to its end.
 pub fn execute_launched(controller: &ControllerFactory) -> Result<bool> {
+    execute_launched_with(controller, zygote::plain_fork)
+}
+
+/// [`execute_launched`], forking agents with `fork` if this process is a zygote
+/// ([`swarmrt_runtime::zygote`]).
+pub fn execute_launched_with(controller: &ControllerFactory, fork: zygote::Fork) -> Result<bool> {
     match Launch::from_env()? {
         Launch::Clock(l) => Ok(execute_clock(&l)?.completed),
         Launch::Agent(l) => execute_agent(&l, controller, true).map(|_| true),
         Launch::Bridge(l) => execute_bridge(&l).map(|()| true),
+        Launch::Zygote(_) => {
+            // Each forked process is a spawned one from here on: its launch is in its
+            // environment.
+            let mut become_child = || match execute_launched_with(controller, fork) {
+                Ok(_) => 0,
+                Err(e) => {
+                    eprintln!("swarmrt: error: {e:#}");
+                    1
+                }
+            };
+            zygote::serve(fork, &mut become_child)?;
+            Ok(true)
+        }
     }
 }
 

@@ -5,8 +5,9 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use crate::args::{
-    budget, budget_arg, execute_clock, execute_launched, parse_ids, seconds_arg, with_controller,
-    AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs, TimingArgs,
+    budget, budget_arg, execute_clock, execute_launched_with, parse_ids, seconds_arg,
+    with_controller, AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
+    TimingArgs,
 };
 use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
@@ -179,10 +180,22 @@ enum ScenarioAction {
 /// binary is `main(default_controller())`, and a binary of your own with your
 /// controller gets every command, mode, file and figure the same way.
 pub fn main(controller: ControllerFactory) -> ExitCode {
+    main_with(controller, std::env::args_os().collect(), None)
+}
+
+/// [`main`] over the command line `args` (the program's name first); with `zygote`,
+/// `run` forks its agents from one process that has made itself ready, with `zygote`
+/// as the fork that its runtime needs ([`swarmrt_runtime::zygote`]): how `swarmrt-py`
+/// starts a hundred Python agents in the time one interpreter takes to start.
+pub fn main_with(
+    controller: ControllerFactory,
+    args: Vec<std::ffi::OsString>,
+    zygote: Option<swarmrt_runtime::zygote::Fork>,
+) -> ExitCode {
     // Piped into `head`: end quietly, as Unix tools do, instead of panicking on EPIPE.
     // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
     unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
-    match dispatch(&controller) {
+    match dispatch(&controller, args, zygote) {
         Ok(code) => code,
         Err(e) if matches!(e.downcast_ref::<Error>(), Some(Error::Reported)) => ExitCode::from(1),
         Err(e) => {
@@ -223,8 +236,12 @@ fn message(e: &anyhow::Error) -> String {
     out
 }
 
-fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
-    let cli = match Cli::try_parse() {
+fn dispatch(
+    controller: &ControllerFactory,
+    args: Vec<std::ffi::OsString>,
+    zygote: Option<swarmrt_runtime::zygote::Fork>,
+) -> Result<ExitCode> {
+    let cli = match Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {
             // --help and --version
@@ -240,14 +257,17 @@ fn dispatch(controller: &ControllerFactory) -> Result<ExitCode> {
     };
     match cli.command {
         Command::Simulate(args) => simulate_cmd(args, controller),
-        Command::Run(args) => run_cmd(args, controller),
+        Command::Run(args) => run_cmd(args, controller, zygote.is_some()),
         Command::Clock(args) => {
             let launch = args.launch(controller.name())?;
             let summary = execute_clock(&launch)?;
             print_summary(&summary, &launch.options.out, 0.0);
             Ok(exit(summary.completed))
         }
-        Command::Launched { .. } => Ok(exit(execute_launched(controller)?)),
+        Command::Launched { .. } => {
+            let fork = zygote.unwrap_or(swarmrt_runtime::zygote::plain_fork);
+            Ok(exit(execute_launched_with(controller, fork)?))
+        }
         Command::Agent(args) => {
             args.execute(controller)?;
             Ok(ExitCode::SUCCESS)

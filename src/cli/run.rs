@@ -74,12 +74,17 @@ pub(super) struct RunArgs {
     fail_if: Vec<crate::compare::gate::Threshold>,
 }
 
-pub(super) fn run_cmd(args: RunArgs, controller: &ControllerFactory) -> Result<ExitCode> {
+pub(super) fn run_cmd(
+    args: RunArgs,
+    controller: &ControllerFactory,
+    zygote: bool,
+) -> Result<ExitCode> {
     let (scenario, dir) = args.scenario.resolve()?;
     let scenario = args.sets.apply(scenario, controller)?;
     let mode = Mode::from(args.mode);
     let started = Instant::now();
-    let opts = run_options(&args, &scenario, controller, &dir)?;
+    let mut opts = run_options(&args, &scenario, controller, &dir)?;
+    opts.zygote = zygote;
     // Before the banner: a setting this machine refuses is the only line printed.
     swarmrt_record::check_out_dir(&dir)?;
     opts.clock_rt.check("--priority", "--affinity")?;

@@ -118,6 +118,8 @@ pub struct AgentCore<T = Vec<TickEntry>> {
     /// answers tell the clock (see [`StateSample::prev_tick`]). A restart keeps them:
     /// they are the process's, not the core's.
     takes: Takes,
+    /// Why the law failed, once it has: the core answers no more.
+    law_error: Option<String>,
 }
 
 impl<T: AsRef<[TickEntry]>> AgentCore<T> {
@@ -165,6 +167,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             extra_us: 0,
             counted: false,
             takes: Takes::default(),
+            law_error: None,
             cfg,
         }
     }
@@ -231,6 +234,11 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             cfg,
         );
         self.takes = takes;
+    }
+
+    /// Why the law failed (a Python traceback), once it has: see [`TickReply::LawError`].
+    pub fn law_error(&self) -> Option<&str> {
+        self.law_error.as_deref()
     }
 
     /// The newest own sample (step, state).
@@ -345,6 +353,9 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         if let Some(owner) = self.owner(entries) {
             return TickReply::Duplicate { owner };
         }
+        if self.law_error.is_some() {
+            return TickReply::Ignored;
+        }
         let mine = entries.get(id as usize);
         self.extra_us = mine.map_or(0, |e| e.extra_us);
         self.counted = mine.is_some_and(|e| e.is(flags::ALIVE));
@@ -372,6 +383,9 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             w.t_computed_ns = now();
             self.outbox.push(w);
             self.rejoin_flag = 0;
+            if self.law_error.is_some() {
+                return TickReply::LawError;
+            }
         }
         TickReply::Answered
     }
@@ -426,6 +440,18 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         let (u, next) = self
             .agent
             .step(self.controller.as_mut(), &ctx, self.own, &self.queues);
+        if let Some(e) = self.controller.law_error() {
+            // Nothing of the failed step is kept: the sample says so with the state
+            // before it, which the clock already has.
+            self.law_error = Some(e);
+            let mut w = self.wire(&self.own_sample);
+            w.flags |= flags::LAW_ERROR;
+            w.tick = tick;
+            w.prev_tick = self.takes.prev;
+            w.takes = self.takes.count;
+            w.t_woke_ns = woke_ns;
+            return w;
+        }
         self.own = next;
         self.own_sample = Sample {
             step: self.own_sample.step + 1,

@@ -16,6 +16,9 @@ pub enum TickReply {
     WrongScenario,
     /// Another process (`owner`) already is this agent: this one must not take part.
     Duplicate { owner: u32 },
+    /// The law failed ([`super::AgentCore::law_error`] says how): the queued sample
+    /// tells the clock, and the core answers no more ticks.
+    LawError,
 }
 
 /// What to do while no tick arrives.

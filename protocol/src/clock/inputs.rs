@@ -27,6 +27,10 @@ impl<M: Measure> ClockCore<M> {
         if !self.roster.is_alive(j) {
             return;
         }
+        if w.is(flags::LAW_ERROR) {
+            self.law_error(j, &w, now);
+            return;
+        }
         if !w.is_finite() {
             self.faulty(j, &w, now);
             return;
@@ -141,6 +145,27 @@ impl<M: Measure> ClockCore<M> {
         });
         self.roster.set_killed(j, now);
         self.mark_dead(j, self.gathering(), Detection::Faulty, now, now);
+    }
+
+    /// Agent j's law failed: as a faulty state, it leaves the roster and is killed.
+    /// The traceback is the shell's to add (the core does no IO).
+    fn law_error(&mut self, j: usize, w: &StateSample, now: u64) {
+        self.faults.law_errors += 1;
+        self.event(
+            Event::LawError {
+                agent: j,
+                pid: w.pid,
+                step: w.step,
+                error: None,
+            },
+            now,
+        );
+        self.actions.push(Action::Kill {
+            agent: j,
+            pid: w.pid,
+        });
+        self.roster.set_killed(j, now);
+        self.mark_dead(j, self.gathering(), Detection::LawError, now, now);
     }
 
     /// A control message arrived at `now`: obeyed only with the run's secret.
@@ -404,7 +429,7 @@ impl<M: Measure> ClockCore<M> {
                 false
             }
             // Counted where they happen: kills and faulty states.
-            Detection::Scheduled | Detection::Faulty => false,
+            Detection::Scheduled | Detection::Faulty | Detection::LawError => false,
         };
         let detection_ms =
             (noticed && died_ns > 0).then(|| now.saturating_sub(died_ns) as f64 / 1e6);

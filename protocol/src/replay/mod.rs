@@ -283,7 +283,9 @@ impl<'a> Replay<'a> {
     ) -> Vec<(usize, Vec<Sample>)> {
         let take = |core: &mut AgentCore<Arc<[TickEntry]>>| -> Vec<Sample> {
             core.on_tick(header, tick.clone(), 0, &mut || 0);
-            core.outbox().drain(..).map(|w| w.sample()).collect()
+            // A failed law's sample carries the state before it, already kept.
+            let made = core.outbox().drain(..).filter(|w| !w.is(flags::LAW_ERROR));
+            made.map(|w| w.sample()).collect()
         };
         let mut chosen: Vec<(usize, &mut AgentCore<Arc<[TickEntry]>>)> = self
             .cores

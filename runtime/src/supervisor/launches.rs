@@ -15,6 +15,7 @@ impl Supervision<'_> {
         options.rejoin = rejoin;
         options.host = self.host_of(id);
         options.rt = self.opts.agent_rt.clone();
+        options.out = Some(self.opts.out.clone());
         Launch::Agent(AgentLaunch {
             scenario: self.scenario_file.clone(),
             options,

@@ -75,6 +75,9 @@ pub struct RunOptions {
     pub trace: Option<swarmrt_record::timeline::TraceWindow>,
     /// Passed to the clock: stop the run at the first step that breaks this rule.
     pub break_on: Option<swarmrt_protocol::clock::BreakOn>,
+    /// Fork the agents from one zygote process of `exe` ([`crate::zygote`]) instead of
+    /// starting `exe` once per agent: for a law whose start-up is costly (Python).
+    pub zygote: bool,
 }
 
 impl RunOptions {
@@ -97,6 +100,7 @@ impl RunOptions {
             probe: false,
             trace: None,
             break_on: None,
+            zygote: false,
         }
     }
 }
@@ -146,6 +150,8 @@ struct Supervision<'a> {
     listen: String,
     /// The bridge binary, for a run over several hosts.
     bridge_exe: Option<PathBuf>,
+    /// What forks the agents, if they are forked ([`RunOptions::zygote`]).
+    zygote: Option<crate::zygote::Zygote>,
     core: SupervisorCore,
 }
 
@@ -176,6 +182,7 @@ impl<'a> Supervision<'a> {
             blocks: opts.hosts.blocks(scenario.agents),
             listen: String::new(),
             bridge_exe: None,
+            zygote: None,
             core,
         }
     }
@@ -191,7 +198,10 @@ impl<'a> Supervision<'a> {
             (Child::Bridge(_), Some(bridge)) => bridge,
             _ => &self.opts.exe,
         };
-        let pid = spawn(exe, &launch, Some(self.token))?;
+        let pid = match (&mut self.zygote, child) {
+            (Some(zygote), Child::Agent(_)) => zygote.spawn(&launch, Some(self.token))?,
+            _ => spawn(exe, &launch, Some(self.token))?,
+        };
         self.core.started(child, pid, monotonic_ns());
         self.pids.clock = self.core.clock_pid().unwrap_or(0);
         self.pids.agents = self.core.agent_pids().clone();
@@ -229,6 +239,13 @@ impl<'a> Supervision<'a> {
                 self.listen = listen.clone();
                 self.start_child(Child::Bridge(0), false)?;
             }
+        }
+        if self.opts.zygote {
+            crate::zygote::adopt_orphans()?;
+            self.zygote = Some(crate::zygote::Zygote::start(
+                &self.opts.exe,
+                &self.pids.run,
+            )?);
         }
         let local: Vec<usize> = self.blocks.iter().flat_map(|b| b.clone()).collect();
         for id in local {

@@ -1,0 +1,60 @@
+//! The law's first call, before any process of a run starts: a law that cannot give a
+//! control is refused in one line, not found out by its agents.
+
+use swarmrt_agents::{AgentParams, ControllerFactory, DVec3, Neighbors, Observed, Perception};
+
+use crate::law::LawError;
+
+/// Calls agent 0's law once, at rest among two others, with every parameter at its
+/// default: it must return three finite floats.
+pub fn probe(factory: &ControllerFactory, file: &str) -> Result<(), LawError> {
+    let mut law = factory.make(0);
+    let at = |id: u32, x: f64, age: u32| Observed {
+        id,
+        p: DVec3::new(x, 0.5 * x, 0.0),
+        v: DVec3::new(0.1, 0.0, 0.0),
+        u: DVec3::ZERO,
+        p_true: DVec3::new(x, 0.5 * x, 0.0),
+        age,
+    };
+    let others = [at(1, 1.0, 3), at(2, -2.0, 3)];
+    let view = Perception {
+        step: 0,
+        t: 0.0,
+        dt: 0.02,
+        p: DVec3::ZERO,
+        v: DVec3::ZERO,
+        p_true: DVec3::ZERO,
+        neighbors: Neighbors::Perceived,
+        others: others[..].into(),
+    };
+    let _ = law.control(&AgentParams::PAPER_FDA, &view);
+    match law.law_error() {
+        None => Ok(()),
+        Some(e) => Err(LawError(format!(
+            "{file}: its first call (agent 0, at rest beside two others) failed: {}",
+            last_line(&e)
+        ))),
+    }
+}
+
+/// The line that says what went wrong, with the law file's line before it: a
+/// traceback's last frame in `file` and its last line, or the message itself.
+pub fn last_line(text: &str) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    let Some(last) = lines.last() else {
+        return String::new();
+    };
+    let frame = lines
+        .iter()
+        .rev()
+        .find(|l| l.trim_start().starts_with("File \""))
+        .and_then(|l| {
+            let l = l.trim_start().strip_prefix("File \"")?;
+            let (file, rest) = l.split_once("\", line ")?;
+            let line = rest.split(',').next()?;
+            Some(format!("{file}:{line}: "))
+        })
+        .unwrap_or_default();
+    format!("{frame}{}", last.trim())
+}
