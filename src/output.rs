@@ -229,6 +229,10 @@ fn roster_losses(f: &swarmrt_record::FaultReport) -> String {
         (f.partitioned, "cut off by a lost bridge".to_string()),
         (f.dropped, "dropped as stalled".to_string()),
         (f.faulty, "killed for a non-finite state".to_string()),
+        (
+            f.law_errors,
+            "killed for a law error (its traceback is in events.jsonl)".to_string(),
+        ),
     ]
     .into_iter()
     .filter(|(n, _)| *n > 0)

@@ -22,7 +22,7 @@ class Me:
     """The agent itself at one step: its id, the step and its time, its own state as
     the law uses it, and its [params]."""
 
-    __slots__ = ("id", "step", "t", "dt", "p", "v", "p_true", "params")
+    __slots__ = ("id", "step", "t", "dt", "p", "v", "p_true", "params", "neighbors")
 
 
 class Others:
@@ -56,9 +56,9 @@ def one_line(error):
     return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
-def format_error(error):
+def format_error(error, tb):
     """The whole traceback of an exception raised in a law, as Python prints it."""
-    return "".join(traceback.format_exception(error)).rstrip()
+    return "".join(traceback.format_exception(type(error), error, tb)).rstrip()
 
 
 def load(path, class_name):
@@ -187,10 +187,12 @@ def new_views(agent):
     return me, Others()
 
 
-def set_params(me, dt, *values):
-    """Sets what stays the same over a run: dt, and the agent's [params] (in the
-    order of PARAMS_FIELDS)."""
+def set_params(me, dt, neighbors, *values):
+    """Sets what stays the same over a run: dt, which positions decide the
+    neighbourhood ("perceived" or "true"), and the agent's [params] (in the order of
+    PARAMS_FIELDS)."""
     me.dt = dt
+    me.neighbors = neighbors
     p = Params()
     for f, v in zip(PARAMS_FIELDS, values):
         setattr(p, f, v)

@@ -31,19 +31,22 @@ pub fn probe(factory: &ControllerFactory, file: &str) -> Result<(), LawError> {
     let _ = law.control(&AgentParams::PAPER_FDA, &view);
     match law.law_error() {
         None => Ok(()),
-        Some(e) => Err(LawError(format!(
-            "{file}: its first call (agent 0, at rest beside two others) failed: {}",
-            last_line(&e)
-        ))),
+        Some(e) => {
+            let (at, what) = last_line(&e);
+            let at = at.unwrap_or_else(|| file.to_string());
+            Err(LawError(format!(
+                "{at}: the law's first call (agent 0, at rest beside two others) failed: {what}"
+            )))
+        }
     }
 }
 
-/// The line that says what went wrong, with the law file's line before it: a
-/// traceback's last frame in `file` and its last line, or the message itself.
-pub fn last_line(text: &str) -> String {
+/// Where a traceback says it went wrong (`FILE:LINE` of its last frame, if it has
+/// one) and its last line, which says what.
+pub fn last_line(text: &str) -> (Option<String>, String) {
     let lines: Vec<&str> = text.lines().collect();
     let Some(last) = lines.last() else {
-        return String::new();
+        return (None, String::new());
     };
     let frame = lines
         .iter()
@@ -53,8 +56,7 @@ pub fn last_line(text: &str) -> String {
             let l = l.trim_start().strip_prefix("File \"")?;
             let (file, rest) = l.split_once("\", line ")?;
             let line = rest.split(',').next()?;
-            Some(format!("{file}:{line}: "))
-        })
-        .unwrap_or_default();
-    format!("{frame}{}", last.trim())
+            Some(format!("{file}:{line}"))
+        });
+    (frame, last.trim().to_string())
 }

@@ -9,7 +9,7 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PySlice;
 use pyo3::{intern, Py, PyAny};
-use swarmrt_agents::{AgentParams, Controller, DVec3, Perception};
+use swarmrt_agents::{AgentParams, Controller, DVec3, Neighbors, Perception};
 
 /// The arrays one agent's law is handed, and the views of their first `m` rows.
 struct Buffers {
@@ -96,8 +96,12 @@ impl PyLaw {
         if self.params != Some(*params) {
             self.params = Some(*params);
             let p = params;
+            let neighbors = match view.neighbors {
+                Neighbors::Perceived => "perceived",
+                Neighbors::True => "true",
+            };
             let values = (
-                me, view.dt, p.r, p.delta, p.theta, p.t_ph, p.tau, p.v_max, p.u_max,
+                me, view.dt, neighbors, p.r, p.delta, p.theta, p.t_ph, p.tau, p.v_max, p.u_max,
             );
             self.loader
                 .bind(py)
@@ -225,7 +229,7 @@ impl Controller for PyLaw {
 /// The traceback of `e`, as Python prints it.
 pub fn traceback(py: Python<'_>, loader: &Bound<'_, PyModule>, e: &PyErr) -> String {
     loader
-        .call_method1(intern!(py, "format_error"), (e.value(py),))
+        .call_method1(intern!(py, "format_error"), (e.value(py), e.traceback(py)))
         .and_then(|t| t.extract::<String>())
         .unwrap_or_else(|_| e.to_string())
 }
