@@ -130,6 +130,7 @@ pub fn all_pids(dir: &Path) -> Vec<i32> {
     if let Some(bridges) = v.get("bridges").and_then(|b| b.as_object()) {
         p.extend(bridges.values().map(|x| x.as_i64().unwrap() as i32));
     }
+    p.extend(v["zygote"].as_i64().map(|z| z as i32));
     p
 }
 

@@ -13,6 +13,7 @@ mod misbehave;
 mod misses;
 mod paper;
 mod processes;
+mod python;
 mod replay;
 mod simulate;
 mod sweep;

@@ -242,10 +242,9 @@ impl<'a> Supervision<'a> {
         }
         if self.opts.zygote {
             crate::zygote::adopt_orphans()?;
-            self.zygote = Some(crate::zygote::Zygote::start(
-                &self.opts.exe,
-                &self.pids.run,
-            )?);
+            let zygote = crate::zygote::Zygote::start(&self.opts.exe, &self.pids.run)?;
+            self.pids.zygote = Some(zygote.pid());
+            self.zygote = Some(zygote);
         }
         let local: Vec<usize> = self.blocks.iter().flat_map(|b| b.clone()).collect();
         for id in local {

@@ -18,6 +18,10 @@ pub struct Pids {
     /// Host → its bridge's current process (runs over several hosts).
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub bridges: std::collections::BTreeMap<u32, u32>,
+    /// The process that forks the agents, when they are forked
+    /// ([`crate::zygote`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zygote: Option<u32>,
 }
 
 /// What a person may want to see of a run while it goes. Every method has a default
