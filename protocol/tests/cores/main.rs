@@ -1001,3 +1001,94 @@ fn a_late_wake_behind_the_agents_own_overrun_is_that_overrun() {
     let wake = swarm.misses.last().unwrap().parts.unwrap().wake_ns;
     assert_eq!(wake, 12 * MS, "its parts stay what they were");
 }
+
+/// A law that fails at step `at` (as a Python law that raises).
+struct FailsAt {
+    at: u64,
+    failed: Option<String>,
+}
+
+impl swarmrt_agents::Controller for FailsAt {
+    fn name(&self) -> &str {
+        "fails-at"
+    }
+    fn control(
+        &mut self,
+        params: &swarmrt_agents::AgentParams,
+        view: &swarmrt_agents::Perception<'_>,
+    ) -> swarmrt_agents::DVec3 {
+        if view.step == self.at {
+            self.failed = Some("Traceback\nRuntimeError: no".into());
+        }
+        Flocking.control(params, view)
+    }
+    fn law_error(&mut self) -> Option<String> {
+        self.failed.take()
+    }
+}
+
+#[test]
+fn a_failed_law_leaves_the_roster_with_cause_law_error_and_answers_no_more() {
+    let s = scenario(3, &[]);
+    let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
+    let initial = init::initial_state(&s).unwrap();
+    let law = Box::new(FailsAt {
+        at: 1,
+        failed: None,
+    });
+    swarm.agents[2] = Some(AgentCore::new(
+        &s,
+        s.hash(),
+        initial[2],
+        law,
+        AgentConfig::new(2, 102),
+    ));
+    swarm.announce(0..3);
+    swarm.publish();
+    swarm.deliver_all();
+    swarm.collect();
+    swarm.publish();
+    assert_eq!(swarm.deliver(0, 0), Some(TickReply::Answered));
+    assert_eq!(swarm.deliver(1, 0), Some(TickReply::Answered));
+    let (header, entries) = swarm.tick.clone().unwrap();
+    let failing = swarm.agents[2].as_mut().unwrap();
+    let reply = failing.on_tick(&header, entries.clone(), swarm.now, &mut || swarm.now);
+    assert_eq!(reply, TickReply::LawError);
+    assert_eq!(failing.law_error(), Some("Traceback\nRuntimeError: no"));
+    let out: Vec<StateSample> = failing.outbox().drain(..).collect();
+    assert_eq!(out.len(), 1);
+    let w = out[0];
+    assert!(w.is(flags::LAW_ERROR));
+    // The state before the failed step, which the clock has already.
+    assert_eq!(w.step, 1);
+    assert_eq!(w.p, entries[2].p);
+    // Asked again, it answers nothing.
+    assert_eq!(
+        failing.on_tick(&header, entries.clone(), swarm.now, &mut || swarm.now),
+        TickReply::Ignored
+    );
+    assert!(failing.outbox().is_empty());
+    swarm.clock.on_state(w, swarm.now);
+    swarm.collect();
+    assert!(swarm.kills.contains(&(2, 102)));
+    assert!(swarm.events.contains(&Event::LawError {
+        agent: 2,
+        pid: 102,
+        step: 1,
+        error: None,
+    }));
+    assert!(swarm.events.iter().any(|e| matches!(
+        e,
+        Event::DeathDetected {
+            agent: 2,
+            detected_by: Detection::LawError,
+            ..
+        }
+    )));
+    assert!(swarm.clock.gathered(1));
+    swarm.publish();
+    let (_, entries) = swarm.tick.clone().unwrap();
+    assert!(!entries[2].is(flags::ALIVE));
+    let faults = swarm.clock.report("r").faults;
+    assert_eq!((faults.law_errors, faults.faulty), (1, 0));
+}
