@@ -358,3 +358,49 @@ fn a_respawned_python_agent_replays_bit_for_bit() {
         stdout(&o)
     );
 }
+
+/// A law that checks what it is handed, and raises if anything is off.
+const CHECKS_ITS_INPUTS: &str = "\
+import numpy as np
+
+class Checks:
+    def control(self, me, others):
+        ids = others.id.tolist()
+        assert ids == sorted(ids) and me.id not in ids, ids
+        assert others.p.shape == others.v.shape == others.u.shape == (len(others), 3)
+        assert me.p.shape == (3,) and me.dt == 0.02
+        assert abs(me.t - me.step * me.dt) < 1e-12, (me.t, me.step)
+        if me.step >= 5:
+            # Every sample is the one of 5 steps ago (tau = 0.1 s), none missing.
+            assert len(others) == 9 and np.allclose(others.age, 0.1), others.age
+        return (0.0, 0.0, 0.0)
+";
+
+#[test]
+fn a_python_law_is_handed_its_state_and_its_neighbours_ages_in_id_order() {
+    let tmp = tempdir();
+    let law = tmp.path().join("checks.py");
+    std::fs::write(&law, CHECKS_ITS_INPUTS).unwrap();
+    let dir = out(&tmp, "checks");
+    let o = py(
+        law.to_str().unwrap(),
+        &[
+            "simulate",
+            "nominal-fda",
+            "--duration",
+            "1",
+            "--set",
+            "params.tau=0.1",
+            "--out",
+            dir.to_str().unwrap(),
+            "--no-plots",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("law error"), "{}", stderr(&o));
+    assert!(
+        !events_of(&dir).contains("law_error"),
+        "{}",
+        events_of(&dir)
+    );
+}
