@@ -79,6 +79,9 @@ fn the_output_the_docs_quote_is_what_the_commands_print() {
     let checks: Vec<Check> = docs().iter().flat_map(|d| checks_of(d)).collect();
     assert!(checks.len() >= 3, "the doc-check blocks were not found");
     let tmp = tempdir();
+    // The commands run as from a clone's root: `examples/…` names its files.
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    std::os::unix::fs::symlink(examples, tmp.path().join("examples")).unwrap();
     let mut wrong = Vec::new();
     for c in &checks {
         let o = Command::new("sh")
