@@ -125,6 +125,14 @@ impl Zygote {
         };
         writeln!(requests, "{line}").map_err(gone)?;
         requests.flush().map_err(gone)?;
+        if self.replies.buffer().is_empty() && !readable(&self.replies, ANSWER_WITHIN) {
+            return Err(Error::Fault(format!(
+                "the zygote (pid {}) did not answer within {} s: it is stuck, or too busy to fork {}",
+                self.pid,
+                ANSWER_WITHIN.as_secs(),
+                launch.label()
+            )));
+        }
         let mut reply = String::new();
         let read = self.replies.read_line(&mut reply).map_err(gone)?;
         if read == 0 {
@@ -138,6 +146,28 @@ impl Zygote {
                 launch.label()
             ))
         })
+    }
+}
+
+/// How long the zygote may take to answer one request: a fork takes milliseconds, so a
+/// zygote this late is stuck, and the run must not wait on it for ever.
+const ANSWER_WITHIN: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// Whether `pipe` has something to read (or is closed) within `within`.
+fn readable(pipe: &BufReader<ChildStdout>, within: std::time::Duration) -> bool {
+    use std::os::fd::AsRawFd;
+    let mut fds = libc::pollfd {
+        fd: pipe.get_ref().as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ms = libc::c_int::try_from(within.as_millis()).unwrap_or(libc::c_int::MAX);
+    loop {
+        // SAFETY: one pollfd we own, for our own pipe.
+        match unsafe { libc::poll(&mut fds, 1, ms) } {
+            -1 if std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR) => continue,
+            n => return n > 0,
+        }
     }
 }
 

@@ -84,6 +84,10 @@ fn the_output_the_docs_quote_is_what_the_commands_print() {
     std::os::unix::fs::symlink(examples, tmp.path().join("examples")).unwrap();
     let mut wrong = Vec::new();
     for c in &checks {
+        // As tests/e2e/python.rs: a machine without Python's shared library skips them.
+        if c.command.starts_with("swarmrt-py ") && std::env::var_os("SWARMRT_NO_PYTHON").is_some() {
+            continue;
+        }
         let o = Command::new("sh")
             .args(["-c", &c.command])
             .current_dir(tmp.path())

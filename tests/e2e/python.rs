@@ -9,6 +9,17 @@ use crate::common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// Whether the Python tests are to be skipped: on a machine without Python's shared
+/// library, `SWARMRT_NO_PYTHON=1 cargo test --release --workspace --exclude swarmrt-py`
+/// runs every other test (docs/python.md). CI sets nothing, so there they run.
+fn without_python() -> bool {
+    let skip = std::env::var_os("SWARMRT_NO_PYTHON").is_some();
+    if skip {
+        eprintln!("skipped: SWARMRT_NO_PYTHON is set");
+    }
+    skip
+}
+
 /// The `swarmrt-py` binary, which `cargo test --workspace` builds beside `swarmrt`.
 fn swarmrt_py() -> PathBuf {
     let exe = swarmrt_exe().with_file_name("swarmrt-py");
@@ -61,6 +72,9 @@ fn run_py(law: &str, args: &[&str], dir: &Path) -> (Output, String) {
 
 #[test]
 fn a_python_law_gives_one_trajectory_in_simulate_lockstep_fast_and_replay() {
+    if without_python() {
+        return;
+    }
     let tmp = tempdir();
     let law = example("consensus.py");
     let base = ["nominal-fda", "--duration", "2"];
@@ -99,6 +113,9 @@ fn a_python_law_gives_one_trajectory_in_simulate_lockstep_fast_and_replay() {
 
 #[test]
 fn the_paper_law_in_plain_python_gives_the_rust_laws_trajectory_bit_for_bit() {
+    if without_python() {
+        return;
+    }
     let tmp = tempdir();
     let law = example("flocking.py");
     for scenario in ["nominal-fda", "perturbed-fda"] {
@@ -135,6 +152,9 @@ fn the_paper_law_in_plain_python_gives_the_rust_laws_trajectory_bit_for_bit() {
 
 #[test]
 fn a_python_laws_parameter_is_shown_checked_recorded_and_swept() {
+    if without_python() {
+        return;
+    }
     let tmp = tempdir();
     let law = example("consensus.py");
     let o = py(&law, &["scenario", "show", "nominal-fda"]);
@@ -207,6 +227,9 @@ class Later:
 
 #[test]
 fn a_law_that_raises_leaves_with_law_error_and_its_traceback_and_the_run_goes_on() {
+    if without_python() {
+        return;
+    }
     let tmp = tempdir();
     let law = tmp.path().join("later.py");
     std::fs::write(&law, RAISES_LATER).unwrap();
@@ -279,6 +302,9 @@ fn events_of(dir: &Path) -> String {
 
 #[test]
 fn each_bad_law_file_is_refused_in_one_line_with_exit_2_and_nothing_made() {
+    if without_python() {
+        return;
+    }
     let tmp = tempdir();
     let cases: [(&str, &str, &str); 8] = [
         ("missing", "", "no such file"),
@@ -332,6 +358,9 @@ fn each_bad_law_file_is_refused_in_one_line_with_exit_2_and_nothing_made() {
 
 #[test]
 fn a_respawned_python_agent_replays_bit_for_bit() {
+    if without_python() {
+        return;
+    }
     let tmp = tempdir();
     let law = example("consensus.py");
     let dir = out(&tmp, "respawn");
@@ -378,6 +407,9 @@ class Checks:
 
 #[test]
 fn a_python_law_is_handed_its_state_and_its_neighbours_ages_in_id_order() {
+    if without_python() {
+        return;
+    }
     let tmp = tempdir();
     let law = tmp.path().join("checks.py");
     std::fs::write(&law, CHECKS_ITS_INPUTS).unwrap();
@@ -403,4 +435,78 @@ fn a_python_law_is_handed_its_state_and_its_neighbours_ages_in_id_order() {
         "{}",
         events_of(&dir)
     );
+}
+
+/// A law that spins 45 ms in the steps 30..33 of agent 2: more than the budget.
+const SLOW_AT_TIMES: &str = "\
+import time
+
+class Slow:
+    def __init__(self, agent, params):
+        self.agent = agent
+
+    def control(self, me, others):
+        if self.agent == 2 and 30 <= me.step < 33:
+            until = time.perf_counter() + 0.045
+            while time.perf_counter() < until:
+                pass
+        return (0.0, 0.0, 0.0)
+";
+
+#[test]
+fn a_slow_python_law_shows_as_compute_overrun_and_a_python_law_is_a_what_if() {
+    if without_python() {
+        return;
+    }
+    let tmp = tempdir();
+    let law = tmp.path().join("slow.py");
+    std::fs::write(&law, SLOW_AT_TIMES).unwrap();
+    let dir = out(&tmp, "slow");
+    let (o, name) = run_py(
+        law.to_str().unwrap(),
+        &["nominal-fda", "--duration", "1.5"],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let misses = std::fs::read_to_string(dir.join("misses.csv")).unwrap();
+    let overruns: Vec<&str> = misses
+        .lines()
+        .filter(|l| l.contains(",compute_overrun,"))
+        .collect();
+    assert!(
+        overruns.iter().any(|l| l.split(',').nth(3) == Some("2")),
+        "agent 2's slow steps are compute overruns: {misses}"
+    );
+    assert_clean(&dir, &name);
+    // A run of the paper's law, replayed with the Python law under its timing.
+    let flocking = out(&tmp, "flocking");
+    let o = run(&[
+        "run",
+        "nominal-fda",
+        "--duration",
+        "1",
+        "--mode",
+        "fast",
+        "--run",
+        &unique("pyw"),
+        "--out",
+        flocking.to_str().unwrap(),
+        "--no-plots",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = py(
+        &example("consensus.py"),
+        &[
+            "replay",
+            flocking.to_str().unwrap(),
+            "--controller",
+            "consensus-py",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let whatif = out(&tmp, "flocking-whatif");
+    let s = summary(&whatif);
+    assert_eq!(s["controller"], "consensus-py");
+    assert_ne!(hash(&whatif), hash(&flocking));
 }
