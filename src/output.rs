@@ -206,6 +206,15 @@ pub fn print_faults(p: &ProcessReport) {
     if f.deaths > 0 {
         println!("  faults        {}", roster_losses(f));
     }
+    if let Some(first) = &f.law_error {
+        let more = f.law_errors.saturating_sub(1);
+        let more = if more > 0 {
+            format!(" (and {more} more)")
+        } else {
+            String::new()
+        };
+        println!("  law error     {first}{more}");
+    }
     if f.rows_lost > 0 {
         println!(
             "  rows lost     {}: steps written without an agent of the roster, which had no state for them (docs/model.md, Rows)",

@@ -241,6 +241,10 @@ pub struct FaultReport {
     /// Agents whose law failed (an exception in a Python law): cause `law_error`.
     #[serde(default)]
     pub law_errors: u64,
+    /// The first of them, in one line: the agent, the step, and what the law raised
+    /// where (its whole traceback is in events.jsonl).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub law_error: Option<String>,
     /// Samples or control messages refused (wrong secret, duplicate agent), counted once
     /// per process.
     #[serde(default)]

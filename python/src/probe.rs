@@ -32,31 +32,11 @@ pub fn probe(factory: &ControllerFactory, file: &str) -> Result<(), LawError> {
     match law.law_error() {
         None => Ok(()),
         Some(e) => {
-            let (at, what) = last_line(&e);
+            let (at, what) = swarmrt_runtime::law_error::origin(&e);
             let at = at.unwrap_or_else(|| file.to_string());
             Err(LawError(format!(
                 "{at}: the law's first call (agent 0, at rest beside two others) failed: {what}"
             )))
         }
     }
-}
-
-/// Where a traceback says it went wrong (`FILE:LINE` of its last frame, if it has
-/// one) and its last line, which says what.
-pub fn last_line(text: &str) -> (Option<String>, String) {
-    let lines: Vec<&str> = text.lines().collect();
-    let Some(last) = lines.last() else {
-        return (None, String::new());
-    };
-    let frame = lines
-        .iter()
-        .rev()
-        .find(|l| l.trim_start().starts_with("File \""))
-        .and_then(|l| {
-            let l = l.trim_start().strip_prefix("File \"")?;
-            let (file, rest) = l.split_once("\", line ")?;
-            let line = rest.split(',').next()?;
-            Some(format!("{file}:{line}"))
-        });
-    (frame, last.trim().to_string())
 }

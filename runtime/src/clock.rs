@@ -167,7 +167,10 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     }
     // After the clock's own settings: the probe's threads set their own.
     let probe = (realtime && opts.probe).then(Probe::start);
-    let mut gamma = f64::NAN;
+    let mut kept = Kept {
+        gamma: f64::NAN,
+        law_error: None,
+    };
     let mut failure = None;
     let wake = &services.wake;
     loop {
@@ -201,7 +204,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         let done = poll == Poll::Done;
         // Kills and freezes happen at the step boundary: before the tick goes out.
         for action in core.take_actions() {
-            carry_out(action, &recorder, &mut gamma, &core, &ports, &opts.out);
+            carry_out(action, &recorder, &mut kept, &core, &ports, &opts.out);
         }
         // Before the clock waits or sleeps.
         recorder.flush();
@@ -229,7 +232,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
             Poll::Done => {}
         }
         for action in core.take_actions() {
-            carry_out(action, &recorder, &mut gamma, &core, &ports, &opts.out);
+            carry_out(action, &recorder, &mut kept, &core, &ports, &opts.out);
         }
         // What these held goes with the next pass's flush, before any wait, or with
         // the recorder's finish.
@@ -240,7 +243,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     // Writing the files takes what it takes: no longer a sign of life to watch.
     wake.set_beat(swarmrt_protocol::supervise::BEAT_FINISHING);
     let probe = probe.map(Probe::stop);
-    finish(core, recorder, opts, failure, probe)
+    finish(core, recorder, opts, failure, probe, kept.law_error)
 }
 
 /// Writes the latency files and the summary; returns the run's failure, if any.
@@ -250,11 +253,13 @@ fn finish(
     opts: &ClockOptions,
     failure: Option<Error>,
     probe: Option<ProbeReport>,
+    law_error: Option<String>,
 ) -> Result<Summary> {
     let failure = failure.or_else(|| core.failure().map(|f| Error::Fault(f.to_string())));
     let latency = core.latency().write(&opts.out);
     let mut process = report(&core, opts);
     process.probe = probe;
+    process.faults.law_error = law_error;
     let summary = recorder.finish(RunEnd {
         engine: format!("run {}", opts.mode.name()),
         controller: opts.controller.clone(),
@@ -298,11 +303,19 @@ fn report(core: &Core, opts: &ClockOptions) -> ProcessReport {
     report
 }
 
+/// What the shell keeps of the actions it carried out.
+struct Kept {
+    /// The newest row's gamma, for the progress line.
+    gamma: f64,
+    /// The run's first law error, in one line, for the summary.
+    law_error: Option<String>,
+}
+
 /// Does what the core asked.
 fn carry_out(
     action: Action,
     recorder: &Recorder,
-    gamma: &mut f64,
+    kept: &mut Kept,
     core: &Core,
     ports: &Ports,
     out: &Path,
@@ -325,11 +338,19 @@ fn carry_out(
             recorder.step(step, frames);
         }
         Action::Event(mut e) => {
+            let step = e.event.step().unwrap_or(0);
             if let Event::LawError {
                 agent, pid, error, ..
             } = &mut e.event
             {
                 *error = crate::law_error::take(out, *agent, *pid);
+                if kept.law_error.is_none() {
+                    let what = error.as_deref().map_or_else(
+                        || "its traceback is on its own host".to_string(),
+                        crate::law_error::headline,
+                    );
+                    kept.law_error = Some(format!("agent {agent} at step {step}: {what}"));
+                }
             }
             recorder.event(e);
         }
@@ -359,11 +380,11 @@ fn carry_out(
         }
         Action::StepDone { step } => {
             if let Some(r) = recorder.recorded().last() {
-                *gamma = r.metrics.gamma;
+                kept.gamma = r.metrics.gamma;
             }
             let _ = ports
                 .progress
-                .send_copy(WireProgress(core.progress(step, *gamma)));
+                .send_copy(WireProgress(core.progress(step, kept.gamma)));
         }
     }
 }

@@ -31,9 +31,43 @@ pub fn take(out: &Path, agent: usize, pid: u32) -> Option<String> {
     Some(text)
 }
 
+/// A traceback in one line: its last line (what was raised), and where, from its last
+/// `File "…", line N` frame: `RuntimeError: no (law.py:7)`.
+pub fn headline(traceback: &str) -> String {
+    let (at, what) = origin(traceback);
+    match at {
+        Some(at) => format!("{what} ({at})"),
+        None => what,
+    }
+}
+
+/// Where a traceback says it went wrong (`FILE:LINE` of its last frame, if it has one)
+/// and its last line, which says what.
+pub fn origin(traceback: &str) -> (Option<String>, String) {
+    let lines: Vec<&str> = traceback.lines().collect();
+    let what = lines.last().map_or("", |l| l.trim()).to_string();
+    let at = lines.iter().rev().find_map(|l| {
+        let l = l.trim_start().strip_prefix("File \"")?;
+        let (file, rest) = l.split_once("\", line ")?;
+        let line = rest.split(',').next()?;
+        Some(format!("{file}:{line}"))
+    });
+    (at, what)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_traceback_in_one_line_says_what_and_where() {
+        let tb = "Traceback (most recent call last):\n  File \"/x/loader.py\", line 3, in call\n  File \"/tmp/law.py\", line 7, in control\n    raise RuntimeError(\"no\")\nRuntimeError: no";
+        assert_eq!(headline(tb), "RuntimeError: no (/tmp/law.py:7)");
+        assert_eq!(
+            headline("control returned (1, 2): expected three floats"),
+            "control returned (1, 2): expected three floats"
+        );
+    }
 
     #[test]
     fn the_text_goes_from_agent_to_clock_once() {

@@ -264,6 +264,17 @@ fn a_law_that_raises_leaves_with_law_error_and_its_traceback_and_the_run_goes_on
     let s = summary(&dir);
     assert_eq!(s["completed"], true);
     assert_eq!(s["faults"]["law_errors"], 1, "{}", s["faults"]);
+    let first = s["faults"]["law_error"].as_str().unwrap_or_default();
+    assert!(
+        first.starts_with("agent 3 at step 25: RuntimeError: agent 3 gave up at t = 0.50 (")
+            && first.ends_with("later.py:7)"),
+        "{first}"
+    );
+    assert!(
+        stdout(&o).contains(&format!("  law error     {first}")),
+        "{}",
+        stdout(&o)
+    );
     assert_eq!(s["live_at_end"], 9);
     // The traceback moved into events.jsonl: no file of it is left.
     let left: Vec<_> = std::fs::read_dir(&dir)
