@@ -167,10 +167,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     }
     // After the clock's own settings: the probe's threads set their own.
     let probe = (realtime && opts.probe).then(Probe::start);
-    let mut kept = Kept {
-        gamma: f64::NAN,
-        law_error: None,
-    };
+    let mut kept = Kept::default();
     let mut failure = None;
     let wake = &services.wake;
     loop {
@@ -309,6 +306,15 @@ struct Kept {
     gamma: f64,
     /// The run's first law error, in one line, for the summary.
     law_error: Option<String>,
+}
+
+impl Default for Kept {
+    fn default() -> Self {
+        Kept {
+            gamma: f64::NAN,
+            law_error: None,
+        }
+    }
 }
 
 /// Does what the core asked.

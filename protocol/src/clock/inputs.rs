@@ -8,7 +8,7 @@ use swarmrt_scenario::Mode;
 
 use super::misses::Settled;
 use super::{Action, ClockCore, Measure, StallPolicy};
-use crate::message::{flags, Control, ControlMessage, StateSample};
+use crate::message::{flags, StateSample};
 
 impl<M: Measure> ClockCore<M> {
     /// A state sample arrived at `now`.
@@ -27,12 +27,7 @@ impl<M: Measure> ClockCore<M> {
         if !self.roster.is_alive(j) {
             return;
         }
-        if w.is(flags::LAW_ERROR) {
-            self.law_error(j, &w, now);
-            return;
-        }
-        if !w.is_finite() {
-            self.faulty(j, &w, now);
+        if self.ends_its_agent(j, &w, now) {
             return;
         }
         self.roster.set_pid(j, w.pid);
@@ -127,6 +122,18 @@ impl<M: Measure> ClockCore<M> {
         );
     }
 
+    /// A state that takes its agent out: its law failed, or the state is not finite.
+    fn ends_its_agent(&mut self, j: usize, w: &StateSample, now: u64) -> bool {
+        if w.is(flags::LAW_ERROR) {
+            self.law_error(j, w, now);
+        } else if !w.is_finite() {
+            self.faulty(j, w, now);
+        } else {
+            return false;
+        }
+        true
+    }
+
     /// Agent j published a non-finite state: nobody perceives it, it leaves the roster
     /// and is killed.
     fn faulty(&mut self, j: usize, w: &StateSample, now: u64) {
@@ -168,21 +175,6 @@ impl<M: Measure> ClockCore<M> {
         self.mark_dead(j, self.gathering(), Detection::LawError, now, now);
     }
 
-    /// A control message arrived at `now`: obeyed only with the run's secret.
-    pub fn on_control_message(&mut self, m: &ControlMessage, now: u64) {
-        if self.cfg.token.is_some_and(|t| t != m.token) {
-            if !self.refused.contains(&(usize::MAX, m.sender)) {
-                self.refused.push((usize::MAX, m.sender));
-                self.faults.refused += 1;
-                self.event(Event::ControlRefused { pid: m.sender }, now);
-            }
-            return;
-        }
-        if let Some(c) = m.control() {
-            self.on_control(c, now);
-        }
-    }
-
     /// Agents silent past the stall timeout in the gather of `step`: a `stall` event
     /// each, and under [`StallPolicy::Drop`] they leave the roster.
     pub(super) fn find_stalls(&mut self, step: u64, now: u64) {
@@ -220,48 +212,6 @@ impl<M: Measure> ClockCore<M> {
                     self.stalled_ns += now.saturating_sub(since);
                 }
                 self.mark_dead(j, step, Detection::Stalled, 0, now);
-            }
-        }
-    }
-
-    /// A control message from the supervisor arrived at `now`.
-    pub fn on_control(&mut self, c: Control, now: u64) {
-        if self.is_over() {
-            // After the stop tick agents exit because they were told to: not news.
-            return;
-        }
-        match c {
-            Control::Stop => self.stop_requested = true,
-            Control::Dead {
-                agent, exited_ns, ..
-            } => {
-                let j = agent as usize;
-                if j < self.cfg.agents {
-                    // It was in the tick before the gathered step: it leaves from that step.
-                    let died = self.roster.killed_ns(j).unwrap_or(exited_ns);
-                    self.mark_dead(j, self.gathering(), Detection::Supervisor, died, now);
-                }
-            }
-            Control::Partitioned { agent } => {
-                let j = agent as usize;
-                if j < self.cfg.agents {
-                    self.partitioned[j] = true;
-                    self.mark_dead(j, self.gathering(), Detection::Partition, now, now);
-                }
-            }
-            Control::Respawned { agent, pid } => {
-                if (agent as usize) < self.cfg.agents {
-                    self.faults.respawns += 1;
-                    let step = self.gathering();
-                    self.event(
-                        Event::Respawn {
-                            agent: agent as usize,
-                            pid,
-                            step,
-                        },
-                        now,
-                    );
-                }
             }
         }
     }

@@ -17,6 +17,7 @@ use swarmrt_scenario::Mode;
 
 mod breaks;
 mod config;
+mod control;
 mod faults;
 mod inputs;
 mod journal;

@@ -22,7 +22,7 @@ use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
 use crate::error::{Error, Result};
-use crate::process::{new_token, private_files, spawn, spawn_reaper, Exit};
+use crate::process::{new_token, private_files, spawn_reaper, Exit};
 use crate::rt::RtSettings;
 use crate::transport::{self, ipc, Services, Sizes};
 use crate::wire::{monotonic_ns, WireControl, WireProgress};
@@ -35,8 +35,8 @@ mod hosts;
 mod launches;
 mod observer;
 mod report;
+mod start;
 
-use hosts::read_endpoint;
 pub use hosts::{key_file, Hosts};
 pub use observer::{Observer, Pids, Quiet};
 use report::{conclude, write_pids};
@@ -185,72 +185,6 @@ impl<'a> Supervision<'a> {
             zygote: None,
             core,
         }
-    }
-
-    /// Starts (or restarts) `child`, and tells the core.
-    fn start_child(&mut self, child: Child, rejoin: bool) -> Result<u32> {
-        let launch = match child {
-            Child::Clock => self.clock_launch(),
-            Child::Agent(id) => self.agent_launch(id, rejoin),
-            Child::Bridge(host) => self.bridge_launch(host, rejoin),
-        };
-        let exe = match (child, &self.bridge_exe) {
-            (Child::Bridge(_), Some(bridge)) => bridge,
-            _ => &self.opts.exe,
-        };
-        let pid = match (&mut self.zygote, child) {
-            (Some(zygote), Child::Agent(_)) => zygote.spawn(&launch, Some(self.token))?,
-            _ => spawn(exe, &launch, Some(self.token))?,
-        };
-        self.core.started(child, pid, monotonic_ns());
-        self.pids.clock = self.core.clock_pid().unwrap_or(0);
-        self.pids.agents = self.core.agent_pids().clone();
-        self.pids.bridges = self.core.bridge_pids().clone();
-        Ok(pid)
-    }
-
-    /// Starts the clock, the bridges and every agent. If any fails to start, the ones
-    /// started are killed before the error returns.
-    fn start(&mut self) -> Result<()> {
-        let started = self.start_all();
-        if started.is_err() {
-            self.core.start_failed();
-            for order in self.core.take_orders() {
-                if let Order::Signal { pid, sig } = order {
-                    crate::process::send(pid, sig);
-                }
-            }
-        }
-        started
-    }
-
-    fn start_all(&mut self) -> Result<()> {
-        self.start_child(Child::Clock, false)?;
-        match &self.opts.hosts {
-            Hosts::One => {}
-            Hosts::Local { k } => {
-                let bridge = self.start_child(Child::Bridge(0), false)?;
-                self.listen = read_endpoint(&self.opts.out, bridge)?;
-                for host in 1..*k as u32 {
-                    self.start_child(Child::Bridge(host), false)?;
-                }
-            }
-            Hosts::Remote { listen, .. } => {
-                self.listen = listen.clone();
-                self.start_child(Child::Bridge(0), false)?;
-            }
-        }
-        if self.opts.zygote {
-            crate::zygote::adopt_orphans()?;
-            let zygote = crate::zygote::Zygote::start(&self.opts.exe, &self.pids.run)?;
-            self.pids.zygote = Some(zygote.pid());
-            self.zygote = Some(zygote);
-        }
-        let local: Vec<usize> = self.blocks.iter().flat_map(|b| b.clone()).collect();
-        for id in local {
-            self.start_child(Child::Agent(id), false)?;
-        }
-        Ok(())
     }
 
     /// Carries out what the core ordered, and what that makes it order in turn.
