@@ -21,11 +21,10 @@ pub mod agent_side;
 pub mod auth;
 pub mod claims;
 pub mod clock_side;
-pub mod downstream;
-pub mod frame;
 pub mod link;
-pub mod offset;
-pub mod upstream;
+
+// The rules of each side are the protocol's: pure, and tested without Zenoh.
+pub use swarmrt_protocol::bridge::{downstream, frame, offset, upstream};
 
 pub use link::Endpoint;
 pub use swarmrt_runtime::launch::BridgeOptions;
@@ -51,7 +50,7 @@ pub fn run_bridge(scenario: &Scenario, opts: &BridgeOptions) -> Result<()> {
         )
         .into());
     }
-    let key = auth::HostKey::load(opts.key_file.as_deref())
+    let key = auth::load(opts.key_file.as_deref())
         .map_err(|e| swarmrt_runtime::InputError::Other(e.to_string()))?;
     if opts.host == 0 {
         clock_side::run(scenario, opts, key)

@@ -25,6 +25,7 @@
 //! below drive whole runs with a fake clock.
 
 pub mod agent;
+pub mod bridge;
 pub mod cleanup;
 pub mod clock;
 pub mod event;

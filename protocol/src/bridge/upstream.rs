@@ -16,11 +16,11 @@
 use std::collections::{HashMap, HashSet};
 use std::ops::Range;
 
-use swarmrt_protocol::{flags, Control, StateSample};
+use crate::{flags, Control, StateSample};
 
-use crate::claims::Claims;
-use crate::frame::StateStamps;
-use crate::offset::Offset;
+use super::claims::Claims;
+use super::frame::StateStamps;
+use super::offset::Offset;
 
 /// What to do with a state from another host.
 #[derive(Clone, Debug, PartialEq)]
@@ -114,7 +114,7 @@ pub fn rejoined(own: &Range<usize>, agents: usize) -> Vec<Control> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::claims::Claim;
+    use crate::bridge::claims::Claim;
 
     fn claims() -> Claims {
         let mut c = Claims::default();

@@ -14,12 +14,12 @@
 //! - A kill, freeze or thaw is carried out only on this host's own agents, and only once
 //!   their process is known.
 //!
-//! [`Timeouts::agent_bridge_patience`]: swarmrt_protocol::Timeouts
-//! [`Timeouts::run_absent`]: swarmrt_protocol::Timeouts
+//! [`Timeouts::agent_bridge_patience`]: crate::Timeouts
+//! [`Timeouts::run_absent`]: crate::Timeouts
 
 use std::ops::Range;
 
-use swarmrt_protocol::{flags, Signal, TickEntry, TickHeader, TICK_STOP};
+use crate::{flags, Signal, TickEntry, TickHeader, TICK_STOP};
 
 /// How an agent host's bridge ends.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -95,9 +95,7 @@ impl Downstream {
             gone_since: None,
             started: None,
             heard: false,
-            run_absent_ns: swarmrt_protocol::timeouts::ns(
-                swarmrt_protocol::Timeouts::DEFAULT.run_absent,
-            ),
+            run_absent_ns: crate::timeouts::ns(crate::Timeouts::DEFAULT.run_absent),
         }
     }
 

@@ -6,7 +6,7 @@
 //! - down (clock host → every agent host): [`Down`], ticks, signals and stop;
 //! - up (one agent host → clock host): [`Up`], states and deaths.
 
-use swarmrt_protocol::{SignalMessage, StateSample, TickEntry, TickHeader};
+use crate::{SignalMessage, StateSample, TickEntry, TickHeader};
 
 /// Bumped at any change of a frame's layout: a bridge of another build refuses it.
 pub const VERSION: u8 = 2;
@@ -208,7 +208,7 @@ impl Up {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarmrt_protocol::Signal;
+    use crate::Signal;
 
     #[test]
     fn the_plain_types_have_no_padding() {
