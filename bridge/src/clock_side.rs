@@ -13,6 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
+use swarmrt_protocol::bridge::clock_watch::{ClockWatch, Watch};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, Timeouts, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
@@ -43,14 +44,11 @@ enum Inbound {
     Forged(Claim),
 }
 
-/// How long after the last tick the bridge checks that the clock still exists.
-const CLOCK_SILENCE: Duration = Timeouts::DEFAULT.bridge_clock_silence;
+/// How soon the down loop notices its stop flag (a signal sets it; nothing wakes it).
+const STOP_LATENCY: Duration = Duration::from_millis(50);
 
 /// After the stop tick, how long the bridge waits for the other hosts' bridges to end.
 const LINGER: Duration = Timeouts::DEFAULT.bridge_linger;
-
-/// A bridge that finds no clock of its run this long after its start gives up.
-const RUN_ABSENT: Duration = Timeouts::DEFAULT.run_absent;
 
 pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()> {
     private_files();
@@ -176,12 +174,13 @@ fn down_loop(
     let boot = link::boot_id();
     let wake = &services.wake;
     let mut seen = wake.current();
-    let started = Instant::now();
-    let mut last_tick = started;
-    let mut clock_pid = 0;
-    let mut run_checked = false;
+    let mut watch = ClockWatch::new(monotonic_ns(), &Timeouts::DEFAULT);
     loop {
-        wake.wait(seen, Duration::from_millis(50));
+        // Until the watch's next deadline, and at most the stop flag's latency.
+        let left = watch.poll_timeout().map_or(STOP_LATENCY, |t| {
+            Duration::from_nanos(t.saturating_sub(monotonic_ns()))
+        });
+        wake.wait(seen, left.min(STOP_LATENCY));
         seen = wake.current();
         if stop.load(Ordering::SeqCst) {
             return Ok(());
@@ -194,23 +193,24 @@ fn down_loop(
             newest = Some(t);
         }
         let Some(tick) = newest else {
-            // No tick yet, long after the start: is there a clock of this run at all?
-            if clock_pid == 0 && !run_checked && started.elapsed() > RUN_ABSENT {
-                run_checked = true;
-                if !services.has_ticker() {
+            match watch.on_idle(monotonic_ns()) {
+                Watch::Wait => {}
+                Watch::CheckRun { waited_ns } if !services.has_ticker() => {
                     return Err(Error::Fault(format!(
                         "no clock for run `{}` after {:.0} s (start it with `swarmrt run --remote`, or check --run)",
                         opts.run,
-                        RUN_ABSENT.as_secs_f64()
+                        waited_ns as f64 / 1e9
                     )));
                 }
-            }
-            if clock_pid != 0 && last_tick.elapsed() > CLOCK_SILENCE && pid_gone(clock_pid) {
-                put(Down::Stop)?;
-                linger(claims);
-                return Err(Error::Fault(format!(
-                    "the clock (process {clock_pid}) is gone; the other hosts were told to stop"
-                )));
+                Watch::CheckRun { .. } => {}
+                Watch::CheckClock { clock_pid, .. } if pid_gone(clock_pid) => {
+                    put(Down::Stop)?;
+                    linger(claims);
+                    return Err(Error::Fault(format!(
+                        "the clock (process {clock_pid}) is gone; the other hosts were told to stop"
+                    )));
+                }
+                Watch::CheckClock { .. } => {}
             }
             continue;
         };
@@ -218,8 +218,7 @@ fn down_loop(
         let header = tick.user_header().0;
         let entries: Vec<TickEntry> = wire::entries(tick.payload()).to_vec();
         drop(tick);
-        clock_pid = header.clock_pid;
-        last_tick = Instant::now();
+        watch.on_tick(header.clock_pid, bridge_in_ns);
         put(Down::Tick {
             header,
             stamps: TickStamps { bridge_in_ns, boot },

@@ -8,9 +8,11 @@
 //! - [`claims`]: which host has which agents, from the bridges' liveliness tokens;
 //! - [`offset`]: the hosts' clock offset, from the fastest round trip;
 //! - [`upstream`]: the clock host's side (whose states pass, partitions);
+//! - [`clock_watch`]: the clock host's bridge watching its clock (a run absent, a clock gone);
 //! - [`downstream`]: an agent host's side (ticks, the stop, a lost clock).
 
 pub mod claims;
+pub mod clock_watch;
 pub mod downstream;
 pub mod frame;
 pub mod offset;
