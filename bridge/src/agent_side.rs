@@ -228,7 +228,7 @@ fn down_loop(
         }
     };
     shell.finish(&end)?;
-    match end.message(opts.host) {
+    match crate::ends::message(&end, opts.host) {
         None => Ok(()),
         Some(m) => Err(Error::Fault(m)),
     }

@@ -21,6 +21,7 @@ pub mod agent_side;
 pub mod auth;
 pub mod claims;
 pub mod clock_side;
+pub mod ends;
 pub mod link;
 
 // The rules of each side are the protocol's: pure, and tested without Zenoh.

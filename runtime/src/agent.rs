@@ -9,8 +9,7 @@ use std::time::Duration;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::sample::Sample;
 use swarmrt_agents::ControllerFactory;
-use swarmrt_protocol::timeouts::ns;
-use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickEntry, TickReply, Timeouts};
+use swarmrt_protocol::{AgentConfig, AgentCore, Idle, StateSample, TickEntry, TickReply};
 use swarmrt_scenario::{init, InputError, Scenario};
 
 pub use crate::options::AgentOptions;
@@ -219,11 +218,14 @@ impl Shell<'_> {
                 clock_pid,
                 bridged,
             } => {
-                // A lost bridge is a partition: a new one may come and bring ticks.
-                let patient = bridged && silent_ns < ns(Timeouts::DEFAULT.agent_bridge_patience);
-                if clock_pid != 0 && pid_gone(clock_pid) && !patient {
+                if clock_pid != 0 && pid_gone(clock_pid) {
+                    let what = if bridged {
+                        "this host's bridge is gone, and no new one came"
+                    } else {
+                        "the clock is gone"
+                    };
                     return Err(Error::Fault(format!(
-                        "agent {id}: the clock is gone (no tick for {} ms and its process {clock_pid} has exited)",
+                        "agent {id}: {what} (no tick for {} ms and its process {clock_pid} has exited)",
                         silent_ns / 1_000_000
                     )));
                 }

@@ -45,6 +45,9 @@ pub struct AgentConfig {
     pub run_absent_ns: u64,
     /// No tick for this long: ask the shell whether the clock is still there.
     pub clock_timeout_ns: u64,
+    /// Ticks that came through this host's bridge: a lost bridge is a partition, and a
+    /// new one may come and bring ticks, so the agent waits this long before it asks.
+    pub bridge_patience_ns: u64,
     /// Before the first tick, repeat the step-0 sample this often (the clock may start
     /// after the agent).
     pub announce_every_ns: u64,
@@ -61,6 +64,7 @@ impl AgentConfig {
             startup_timeout_ns: 60_000 * MS,
             run_absent_ns: ns(Timeouts::DEFAULT.run_absent),
             clock_timeout_ns: ns(Timeouts::DEFAULT.agent_clock_silence),
+            bridge_patience_ns: ns(Timeouts::DEFAULT.agent_bridge_patience),
             announce_every_ns: ns(Timeouts::DEFAULT.agent_announce_every),
             token: 0,
         }
@@ -279,7 +283,9 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             }
             Some(last) => {
                 let silent_ns = now.saturating_sub(last);
-                if silent_ns > self.cfg.clock_timeout_ns {
+                // A lost bridge is a partition: a new one may come and bring ticks.
+                let patient = self.bridged && silent_ns < self.cfg.bridge_patience_ns;
+                if silent_ns > self.cfg.clock_timeout_ns && !patient {
                     Idle::CheckClock {
                         silent_ns,
                         clock_pid: self.clock_pid,

@@ -35,7 +35,9 @@ pub enum Idle {
     CheckRun { waited_ns: u64 },
     /// No tick for a while: check that the clock's process `clock_pid` still exists;
     /// if it does not, exit. `bridged`: the ticks came through the bridge of this
-    /// agent's host, and `clock_pid` is that bridge: a new bridge may take its place.
+    /// agent's host, and `clock_pid` is that bridge; the core asks only once a new
+    /// bridge has had its time to take the lost one's place
+    /// ([`super::AgentConfig::bridge_patience_ns`]).
     CheckClock {
         silent_ns: u64,
         clock_pid: u32,

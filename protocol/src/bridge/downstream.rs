@@ -44,27 +44,6 @@ impl End {
             End::ClockGone | End::ClockHostGone { .. } | End::NoClockHost { .. }
         )
     }
-
-    /// The line the bridge ends with, or `None` for a quiet end.
-    pub fn message(&self, host: u32) -> Option<String> {
-        match self {
-            End::Finished => None,
-            End::ClockGone => Some(format!(
-                "host {host}: the clock is gone; this host's agents were stopped"
-            )),
-            End::ClockHostGone { patience_ns } => Some(format!(
-                "host {host}: the clock host's bridge has been gone for {:?}; its agents were stopped",
-                std::time::Duration::from_nanos(*patience_ns)
-            )),
-            End::ScenarioDiffers => Some(format!(
-                "host {host}: this host's scenario differs from the clock's (give every host the same scenario and flags)"
-            )),
-            End::NoClockHost { waited_ns } => Some(format!(
-                "host {host}: no bridge of the clock's host for this run after {:.0} s (is `swarmrt run --remote` running with this --run, at the --connect endpoint?)",
-                *waited_ns as f64 / 1e9
-            )),
-        }
-    }
 }
 
 /// The rules' state: the last tick republished, and since when the clock host's bridge
@@ -227,12 +206,11 @@ mod tests {
         let mut stop = tick(7);
         stop.flags |= TICK_STOP;
         assert_eq!(d.after_tick(stop), Some(End::Finished));
-        assert!(!End::Finished.stops_agents() && End::Finished.message(1).is_none());
+        assert!(!End::Finished.stops_agents());
         let mut foreign = tick(8);
         foreign.scenario_hash = HASH + 1;
         let end = core().after_tick(foreign).unwrap();
         assert_eq!(end, End::ScenarioDiffers);
-        assert!(end.message(2).unwrap().contains("scenario differs"));
     }
 
     #[test]

@@ -1092,3 +1092,30 @@ fn a_failed_law_leaves_the_roster_with_cause_law_error_and_answers_no_more() {
     let faults = swarm.clock.report("r").faults;
     assert_eq!((faults.law_errors, faults.faulty), (1, 0));
 }
+
+#[test]
+fn an_agent_behind_a_bridge_waits_out_the_bridge_patience_before_it_looks_for_the_clock() {
+    let s = scenario(2, &[]);
+    let mut swarm = Swarm::new(s, Mode::Lockstep);
+    swarm.announce(0..2);
+    swarm.publish();
+    // The tick came through this host's bridge, as on another host than the clock's.
+    if let Some((header, _)) = swarm.tick.as_mut() {
+        header.flags |= TICK_BRIDGED;
+    }
+    swarm.deliver(0, 0);
+    let woke = swarm.now;
+    let patience = timeouts::ns(Timeouts::DEFAULT.agent_bridge_patience);
+    let a = swarm.agents[0].as_mut().unwrap();
+    // Past the clock's silence but within the patience: a new bridge may come.
+    assert_eq!(a.on_idle(woke + 600 * MS), Idle::Wait);
+    assert_eq!(a.on_idle(woke + patience - 1), Idle::Wait);
+    assert_eq!(
+        a.on_idle(woke + patience),
+        Idle::CheckClock {
+            silent_ns: patience,
+            clock_pid: 0,
+            bridged: true,
+        }
+    );
+}
