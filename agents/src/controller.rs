@@ -121,6 +121,8 @@ pub struct ControllerFactory {
     name: String,
     specs: Vec<ParamSpec>,
     reads: Option<Vec<&'static str>>,
+    /// The law's calls take turns, whatever the thread (see [`ControllerFactory::serial`]).
+    serial: bool,
     make: Arc<Make>,
 }
 
@@ -143,6 +145,7 @@ impl ControllerFactory {
             name,
             specs,
             reads: None,
+            serial: false,
             make: Arc::new(make),
         }
     }
@@ -152,6 +155,20 @@ impl ControllerFactory {
     pub fn reads(mut self, fields: &[&'static str]) -> Self {
         self.reads = Some(fields.to_vec());
         self
+    }
+
+    /// Declares that the law's calls take turns, whatever thread makes them (a law in an
+    /// interpreter with one lock, as Python's): the in-process engine, replays and
+    /// sweeps then run it on one thread unless told otherwise, since more would only
+    /// wait on each other.
+    pub fn serial(mut self) -> Self {
+        self.serial = true;
+        self
+    }
+
+    /// Whether the law's calls take turns ([`ControllerFactory::serial`]).
+    pub fn is_serial(&self) -> bool {
+        self.serial
     }
 
     /// Every agent gets a copy of `controller` (for a law without state, or whose

@@ -99,7 +99,9 @@ impl Law {
             Python::attach(|py| {
                 Box::new(make(py, &name, loader.bind(py), law.bind(py), id, params))
             })
-        });
+        })
+        // One interpreter, one lock: more threads would only wait on each other.
+        .serial();
         match &self.reads {
             Some(r) => factory.reads(r),
             None => factory,

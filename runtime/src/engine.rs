@@ -111,7 +111,7 @@ impl Engine {
             shared: Vec::new(),
             shared_len: 0,
             kills,
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            threads: default_threads(controller),
             frames: Vec::with_capacity(n),
             law_errors: Vec::new(),
         }
@@ -342,6 +342,15 @@ fn simulate_into(
         process: None,
         fault: None,
     })?)
+}
+
+/// The threads a run of `controller` uses unless told: every core, or one for a law
+/// whose calls take turns ([`ControllerFactory::serial`]).
+pub fn default_threads(controller: &ControllerFactory) -> usize {
+    if controller.is_serial() {
+        return 1;
+    }
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// The paper's controller, for every agent.

@@ -93,7 +93,7 @@ impl<'a> ReplayOptions<'a> {
         ReplayOptions {
             scenario,
             controller,
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            threads: crate::engine::default_threads(controller),
         }
     }
 

@@ -377,7 +377,10 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         },
         None => crate::sweep::Sweep::load(&args.spec, controller)?,
     };
-    let (out, threads) = args.output.resolve(&format!("sweep-{}", sweep.spec.name))?;
+    let (out, mut threads) = args.output.resolve(&format!("sweep-{}", sweep.spec.name))?;
+    if args.output.threads.is_none() {
+        threads = swarmrt_runtime::engine::default_threads(controller);
+    }
     let seeds: Vec<u64> = match &recorded {
         Some(r) => (0..sweep.spec.seeds)
             .map(|k| r.scenario.seed.wrapping_add(k))
@@ -390,7 +393,7 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         None => String::new(),
     };
     println!(
-        "swarmrt sweep {}{what}: {} cells × {} seeds{} on {threads} threads",
+        "swarmrt sweep {}{what}: {} cells × {} seeds{} on {threads} thread{}",
         sweep.spec.name,
         sweep.cells.len(),
         seeds.len(),
@@ -399,6 +402,7 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
             .reference
             .as_ref()
             .map_or(String::new(), |r| format!(", each against {}", r.label)),
+        if threads == 1 { "" } else { "s" },
     );
     let bar = crate::progress::counter();
     let started = Instant::now();

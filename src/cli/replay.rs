@@ -76,7 +76,7 @@ pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result
         pick_controller(&controllers, &run, args.controller.as_deref())?;
     let scenario = what_if_scenario(&run, controller, &args.sets, &mut what_if)?;
     let threads = args.threads.map_or_else(
-        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        || swarmrt_runtime::engine::default_threads(controller),
         usize::from,
     );
     let opts = ReplayOptions {

@@ -207,6 +207,8 @@ fn a_python_laws_parameter_is_shown_checked_recorded_and_swept() {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
+    // One interpreter, one lock: the cells run on one thread unless told.
+    assert!(stdout(&o).contains(" on 1 thread\n"), "{}", stdout(&o));
     let cells = std::fs::read_to_string(sweep.join("cells.csv")).unwrap();
     let lengths: Vec<&str> = cells.lines().skip(1).collect();
     assert_eq!(lengths.len(), 2, "{cells}");
