@@ -330,11 +330,11 @@ fn own_crate() -> PathBuf {
         .env_remove("CARGO_TARGET_DIR")
         .output()
         .expect("cannot start cargo");
-    // Its Cargo.lock is a copy of the workspace's: after a dependency change, copy it again
-    // (`cp Cargo.lock examples/own-crate/`) and build once without --locked.
+    // Its Cargo.lock is the workspace's plus its own entry: after a dependency change,
+    // copy it again and let cargo add that entry, every version kept.
     assert!(
         o.status.success(),
-        "{}\n(if the lock is stale: cp Cargo.lock examples/own-crate/)",
+        "{}\n(if the lock is stale: cp Cargo.lock examples/own-crate/ && cargo tree --offline --manifest-path examples/own-crate/Cargo.toml >/dev/null)",
         stderr(&o)
     );
     target.join("debug").join("my-law")
