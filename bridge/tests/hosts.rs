@@ -916,3 +916,115 @@ fn the_node_counter_is_private_and_a_stray_file_does_not_stop_a_successor() {
     assert_eq!(s["completed"], true);
     assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
 }
+
+/// swarmrt-py, beside swarmrt (`cargo test --workspace` builds it), with `--law LAW`.
+fn swarmrt_py(law: &str) -> std::process::Command {
+    let exe = swarmrt_exe().with_file_name("swarmrt-py");
+    assert!(exe.is_file(), "no swarmrt-py at {}", exe.display());
+    let mut c = std::process::Command::new(exe);
+    c.args(["--law", law]);
+    c
+}
+
+/// A Python law over two hosts started by hand, as on two machines: the agents of the
+/// other host are forked from that host's own zygote, and the run steps as `simulate`.
+#[test]
+fn a_python_law_runs_over_hand_started_hosts_with_each_hosts_agents_forked() {
+    if std::env::var_os("SWARMRT_NO_PYTHON").is_some() {
+        eprintln!("skipped: SWARMRT_NO_PYTHON is set");
+        return;
+    }
+    let law = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples/python/consensus.py")
+        .display()
+        .to_string();
+    let tmp = tempdir();
+    let name = unique("pyremote");
+    let dir = out(&tmp, &name);
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let model = ["nominal-fda", "--duration", "1"];
+    let run_child = swarmrt_py(&law)
+        .arg("run")
+        .args(model)
+        .args([
+            "--mode", "lockstep", "--remote", "6..10", "--listen", &listen,
+        ])
+        .args([
+            "--run",
+            &name,
+            "--quiet",
+            "--no-plots",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let host1 = [&model[..], &["--run", &name, "--host", "1"]].concat();
+    let key = run_key(&dir);
+    let mut bridge = swarmrt_py(&law)
+        .arg("bridge")
+        .args(&host1)
+        .args(["--ids", "6..10", "--connect", &listen, "--key-file", &key])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut agents = swarmrt_py(&law)
+        .arg("agent")
+        .args(&host1)
+        .args(["--ids", "6..10"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Host 1's agents are the `agent --ids` process's children, forked from a zygote:
+    // their command line is the zygote's.
+    let host_pid = agents.id();
+    let forked = wait_for(|| {
+        let kids: Vec<String> = std::fs::read_dir("/proc")
+            .ok()?
+            .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+            .filter(|pid| {
+                std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+                    s.rsplit_once(')')
+                        .and_then(|(_, r)| r.split_whitespace().nth(1)?.parse::<u32>().ok())
+                        == Some(host_pid)
+                })
+            })
+            .filter_map(|pid| std::fs::read_to_string(format!("/proc/{pid}/cmdline")).ok())
+            .filter(|c| c.contains("launched\0agent"))
+            .collect();
+        let zygoted = std::fs::read_dir("/proc")
+            .ok()?
+            .filter_map(|e| e.ok())
+            .any(|e| {
+                std::fs::read_to_string(e.path().join("cmdline"))
+                    .is_ok_and(|c| c.contains("launched\0zygote\0") && c.contains(&name))
+            });
+        (kids.is_empty() && zygoted).then_some(())
+    });
+    assert!(
+        forked.is_some(),
+        "host 1's agents were not forked from a zygote"
+    );
+    let o = run_child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bridged = wait_timeout(&mut bridge, Duration::from_secs(10));
+    let mut said = String::new();
+    if let Some(mut e) = bridge.stderr.take() {
+        use std::io::Read;
+        let _ = e.read_to_string(&mut said);
+    }
+    assert!(bridged.success(), "{said}");
+    assert!(wait_timeout(&mut agents, Duration::from_secs(10)).success());
+    let sim = out(&tmp, "simulate");
+    let o = swarmrt_py(&law)
+        .arg("simulate")
+        .args(model)
+        .args(["--no-plots", "--out", sim.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(hash(&dir), hash(&sim));
+    assert_clean(&dir, &name);
+}

@@ -23,6 +23,9 @@ pub struct HostAgents {
     pub ids: Range<usize>,
     /// What every agent process is to do (run, host, ...); each gets its own id.
     pub agent: AgentLaunch,
+    /// Fork them from one zygote of this binary ([`crate::zygote`]), as `run` does for
+    /// a binary that asks for it.
+    pub zygote: bool,
 }
 
 /// Starts every agent of `h` and waits for them. Ok when each ended cleanly.
@@ -38,11 +41,22 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentEnd> {
     crate::transport::check_no_foreign_files(&h.agent.options.run)?;
     let exe = std::env::current_exe()?;
     let stop = stop_flag();
+    let mut zygote = if h.zygote {
+        crate::zygote::adopt_orphans()?;
+        Some(crate::zygote::Zygote::start(&exe, &h.agent.options.run)?)
+    } else {
+        None
+    };
     let mut children = BTreeMap::new();
     for id in h.ids.clone() {
         let mut agent = h.agent.clone();
         agent.options.id = id as u32;
-        match spawn(&exe, &Launch::Agent(agent), None) {
+        let launch = Launch::Agent(agent);
+        let started = match zygote.as_mut() {
+            Some(z) => z.spawn(&launch, None),
+            None => spawn(&exe, &launch, None),
+        };
+        match started {
             Ok(pid) => {
                 children.insert(pid, id);
             }

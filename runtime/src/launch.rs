@@ -237,6 +237,7 @@ mod tests {
                 }],
                 freeze_random: Some((0.2, 1.0)),
                 slow_random: None,
+                controller: [("gain".to_string(), 2.5)].into(),
             },
         };
         let rt = RtSettings {

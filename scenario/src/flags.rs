@@ -26,6 +26,11 @@ pub struct ScenarioFlags {
     pub freeze_random: Option<(f64, f64)>,
     /// `--slow-random RATE:DUR:MS`: rate, window length (s), extra compute (ms).
     pub slow_random: Option<(f64, f64, f64)>,
+    /// The law's `[controller]` values, resolved, set over the scenario's: for a process
+    /// that does not run the law (a bridge started by hand) but must see the scenario,
+    /// and its hash, as the processes that run it do.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub controller: std::collections::BTreeMap<String, f64>,
 }
 
 /// Where a process gets its scenario: a TOML file or a built-in name, and the flags
@@ -84,6 +89,8 @@ impl Scenario {
             self.init.file = Some(file.clone());
         }
         self.kills.extend(o.kills.iter().copied());
+        self.controller
+            .extend(o.controller.iter().map(|(k, v)| (k.clone(), *v)));
         if let Some(rate) = o.kill_random {
             if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
                 return Err(InputError::range(

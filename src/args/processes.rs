@@ -227,8 +227,9 @@ impl AgentArgs {
     }
 
     /// Runs the agent with its controller from `controller` until the clock stops it;
-    /// with `--ids`, starts one process per agent and waits for them all.
-    pub fn execute(&self, controller: &ControllerFactory) -> Result<AgentEnd> {
+    /// with `--ids`, starts one process per agent (forked from a zygote, with `zygote`:
+    /// see [`swarmrt_runtime::zygote`]) and waits for them all.
+    pub fn execute(&self, controller: &ControllerFactory, zygote: bool) -> Result<AgentEnd> {
         match &self.ids {
             None => execute_agent(&self.launch(), controller, false),
             Some(ids) => {
@@ -236,6 +237,7 @@ impl AgentArgs {
                 let host = swarmrt_runtime::host::HostAgents {
                     ids: ids.clone(),
                     agent: self.launch(),
+                    zygote,
                 };
                 swarmrt_runtime::host::run_agents(&scenario, &host)
             }
@@ -314,7 +316,13 @@ impl BridgeArgs {
         })
     }
 
-    pub fn execute(&self) -> Result<()> {
-        execute_bridge(&self.launch()?)
+    /// Runs the bridge (its own binary, which runs no law): the scenario it is told
+    /// carries `controller`'s resolved parameters, so that it hashes the scenario as
+    /// the clock and the agents, which run the law, do.
+    pub fn execute(&self, controller: &ControllerFactory) -> Result<()> {
+        let mut launch = self.launch()?;
+        let resolved = super::with_controller(launch.scenario.resolve()?, controller)?;
+        launch.scenario.flags.controller = resolved.controller;
+        execute_bridge(&launch)
     }
 }

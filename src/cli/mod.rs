@@ -269,11 +269,11 @@ fn dispatch(
             Ok(exit(execute_launched_with(controller, fork)?))
         }
         Command::Agent(args) => {
-            args.execute(controller)?;
+            args.execute(controller, zygote.is_some())?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bridge(args) => {
-            args.execute()?;
+            args.execute(controller)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Paper(args) => {
