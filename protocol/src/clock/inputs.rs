@@ -122,57 +122,34 @@ impl<M: Measure> ClockCore<M> {
         );
     }
 
-    /// A state that takes its agent out: its law failed, or the state is not finite.
+    /// A state that takes its agent out, if it is one: its law failed, or the state is
+    /// not finite. Nobody perceives it; the agent leaves the roster and is killed. (A
+    /// failed law's traceback is the shell's to add to its event: the core does no IO.)
     fn ends_its_agent(&mut self, j: usize, w: &StateSample, now: u64) -> bool {
-        if w.is(flags::LAW_ERROR) {
-            self.law_error(j, w, now);
+        let (agent, pid, step) = (j, w.pid, w.step);
+        let (event, how) = if w.is(flags::LAW_ERROR) {
+            self.faults.law_errors += 1;
+            let error = None;
+            (
+                Event::LawError {
+                    agent,
+                    pid,
+                    step,
+                    error,
+                },
+                Detection::LawError,
+            )
         } else if !w.is_finite() {
-            self.faulty(j, w, now);
+            self.faults.faulty += 1;
+            (Event::Faulty { agent, pid, step }, Detection::Faulty)
         } else {
             return false;
-        }
+        };
+        self.event(event, now);
+        self.actions.push(Action::Kill { agent, pid });
+        self.roster.set_killed(j, now);
+        self.mark_dead(j, self.gathering(), how, now, now);
         true
-    }
-
-    /// Agent j published a non-finite state: nobody perceives it, it leaves the roster
-    /// and is killed.
-    fn faulty(&mut self, j: usize, w: &StateSample, now: u64) {
-        self.faults.faulty += 1;
-        self.event(
-            Event::Faulty {
-                agent: j,
-                pid: w.pid,
-                step: w.step,
-            },
-            now,
-        );
-        self.actions.push(Action::Kill {
-            agent: j,
-            pid: w.pid,
-        });
-        self.roster.set_killed(j, now);
-        self.mark_dead(j, self.gathering(), Detection::Faulty, now, now);
-    }
-
-    /// Agent j's law failed: as a faulty state, it leaves the roster and is killed.
-    /// The traceback is the shell's to add (the core does no IO).
-    fn law_error(&mut self, j: usize, w: &StateSample, now: u64) {
-        self.faults.law_errors += 1;
-        self.event(
-            Event::LawError {
-                agent: j,
-                pid: w.pid,
-                step: w.step,
-                error: None,
-            },
-            now,
-        );
-        self.actions.push(Action::Kill {
-            agent: j,
-            pid: w.pid,
-        });
-        self.roster.set_killed(j, now);
-        self.mark_dead(j, self.gathering(), Detection::LawError, now, now);
     }
 
     /// Agents silent past the stall timeout in the gather of `step`: a `stall` event
