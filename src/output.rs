@@ -1,6 +1,14 @@
 //! What a run prints at its end: the summary, the latency stage table, the faults and
 //! the figures.
 
+macro_rules! w {
+    ($out:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        // Writing into a String cannot fail.
+        let _ = writeln!($out, $($arg)*);
+    }};
+}
+
 use std::path::Path;
 
 use anyhow::Result;
@@ -48,17 +56,31 @@ pub fn pid_range(pids: &[u32]) -> String {
 
 /// The stage table printed at the end of a multi-process run.
 pub fn print_latency(p: &ProcessReport) {
+    print!("{}", latency_text(p));
+}
+
+/// [`print_latency`]'s lines.
+pub fn latency_text(p: &ProcessReport) -> String {
+    let mut out = String::new();
     let l: &LatencyReport = &p.latency;
-    println!(
+    w!(
+        out,
         "  latency (µs)  {:<12} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "stage", "count", "p50", "p90", "p99", "p99.9", "max"
+        "stage",
+        "count",
+        "p50",
+        "p90",
+        "p99",
+        "p99.9",
+        "max"
     );
     // In the order of a state's way, not the names' order.
     for stage in swarmrt_record::Stage::ALL {
         let Some(s) = l.stages.get(stage.name()) else {
             continue;
         };
-        println!(
+        w!(
+            out,
             "                {:<12} {:>7} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
             stage.name(),
             s.count,
@@ -69,7 +91,7 @@ pub fn print_latency(p: &ProcessReport) {
             s.max_us
         );
     }
-    println!(
+    w!(out,
         "  budget        step p99 uses {:.1}% of the {} ms budget; steps over it: {}; deadline misses (late agent states): {}, stale at the next tick: {}",
         100.0 * l.step_p99_budget_share,
         l.budget_us / 1000.0,
@@ -78,14 +100,15 @@ pub fn print_latency(p: &ProcessReport) {
         l.stale_samples
     );
     if p.mode == swarmrt_scenario::Mode::Realtime {
-        print_misses(p);
+        misses_text(&mut out, p);
     }
     let rt = &p.realtime;
     if rt.priority.is_some() || rt.agent_priority.is_some() || rt.affinity.is_some() || rt.mlockall
     {
         let prio = |p: Option<u8>| p.map_or("SCHED_OTHER".into(), |p| format!("SCHED_FIFO {p}"));
         let cpus = |c: &Option<String>| c.clone().unwrap_or_else(|| "any".into());
-        println!(
+        w!(
+            out,
             "  real time     clock {} on CPUs {}, agents {} on CPUs {}{}",
             prio(rt.priority),
             cpus(&rt.affinity),
@@ -94,15 +117,16 @@ pub fn print_latency(p: &ProcessReport) {
             if rt.mlockall { ", memory locked" } else { "" }
         );
     }
-    println!(
+    w!(out,
         "  pace          {:.0} steps/s, {:.2}x real time; start-up {:.2} s (clock start to first tick)",
         p.steps_per_s, p.realtime_factor, p.startup_s
     );
+    out
 }
 
 /// The auto-analysis of a realtime run's misses: causes, the worst step, the agents
 /// that stand out, the machine.
-fn print_misses(p: &ProcessReport) {
+fn misses_text(out: &mut String, p: &ProcessReport) {
     let a = &p.misses;
     let ms = |ns: u64| ns as f64 / 1e6;
     if a.states() > 0 {
@@ -111,7 +135,8 @@ fn print_misses(p: &ProcessReport) {
             .iter()
             .map(|(c, n, share)| format!("{} {:.0}% ({n})", c.name(), 100.0 * share))
             .collect();
-        println!(
+        w!(
+            out,
             "  misses        {} late states: {}",
             a.states(),
             shares.join(", ")
@@ -124,7 +149,8 @@ fn print_misses(p: &ProcessReport) {
         .map(|(c, n)| format!("{} {n}", c.name()))
         .collect();
     if !steps.is_empty() {
-        println!(
+        w!(
+            out,
             "                steps over budget by the cause of their last state: {}",
             steps.join(", ")
         );
@@ -143,7 +169,8 @@ fn print_misses(p: &ProcessReport) {
                 ms(b.collect_ns)
             )
         });
-        println!(
+        w!(
+            out,
             "  worst {kind:<7} step {} {:.2} ms over: agent {}, {}{parts}",
             w.step,
             ms(w.late_ns),
@@ -164,7 +191,8 @@ fn print_misses(p: &ProcessReport) {
             .take(3)
             .map(|t| format!("{} {:.2} ms", t.agent, t.response_p99_us / 1e3))
             .collect();
-        println!(
+        w!(
+            out,
             "  worst agents  by misses: {}; by own response p99: {} (median agent {:.2} ms)",
             if by_misses.is_empty() {
                 "none".to_string()
@@ -176,7 +204,8 @@ fn print_misses(p: &ProcessReport) {
         );
     }
     if let Some(probe) = &p.probe {
-        println!(
+        w!(
+            out,
             "  machine       probe: {} CPUs{}, latest wake-up {:.2} ms, {} wake-ups over 1 ms",
             probe.cpus,
             if probe.fifo {
@@ -192,10 +221,17 @@ fn print_misses(p: &ProcessReport) {
 
 /// The faults line, when anything happened.
 pub fn print_faults(p: &ProcessReport) {
+    print!("{}", faults_text(p));
+}
+
+/// [`print_faults`]'s lines.
+pub fn faults_text(p: &ProcessReport) -> String {
+    let mut out = String::new();
     let f = &p.faults;
     if f.frozen + f.slow_steps + f.stalls > 0 {
         let n = |k: u64, one: &str, many: &str| format!("{k} {}", if k == 1 { one } else { many });
-        println!(
+        w!(
+            out,
             "  timing faults {}, {}, {} detected ({:.2} s waited)",
             n(f.frozen, "freeze", "freezes"),
             n(f.slow_steps, "slow agent-step", "slow agent-steps"),
@@ -204,7 +240,7 @@ pub fn print_faults(p: &ProcessReport) {
         );
     }
     if f.deaths > 0 {
-        println!("  faults        {}", roster_losses(f));
+        w!(out, "  faults        {}", roster_losses(f));
     }
     if let Some(first) = &f.law_error {
         let more = f.law_errors.saturating_sub(1);
@@ -213,14 +249,15 @@ pub fn print_faults(p: &ProcessReport) {
         } else {
             String::new()
         };
-        println!("  law error     {first}{more}");
+        w!(out, "  law error     {first}{more}");
     }
     if f.rows_lost > 0 {
-        println!(
+        w!(out,
             "  rows lost     {}: steps written without an agent of the roster, which had no state for them (docs/model.md, Rows)",
             f.rows_lost
         );
     }
+    out
 }
 
 /// "3 left the roster: 1 killed on schedule, 2 died (...); 1 respawn, 1 rejoin".
@@ -268,13 +305,20 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 
 /// The human summary printed at the end of a run.
 pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
+    print!("{}", summary_text(s, dir, wall));
+}
+
+/// [`print_summary`]'s lines.
+pub fn summary_text(s: &Summary, dir: &Path, wall: f64) -> String {
+    let mut out = String::new();
     let o = &s.outcome;
     // K steps of dt planned (states 0..=K); an interrupted run says how far it got.
     let steps = match (s.completed, s.last_step) {
         (true, _) => format!("{} steps", s.steps),
         (false, last) => format!("{} of {} steps", last.unwrap_or(0), s.steps),
     };
-    println!(
+    w!(
+        out,
         "{} ({}, controller {}): {} agents, {steps} of {} s, seed {}{}",
         s.scenario,
         s.engine,
@@ -291,24 +335,27 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
             (false, None) => " — INTERRUPTED".to_string(),
         }
     );
-    println!(
+    w!(
+        out,
         "  alignment     final gamma {}, mean over the last 5 s {}, gamma >= 0.95 {}",
         fmt_opt(o.final_gamma, 4),
         fmt_opt(o.gamma_last5s_mean, 4),
         o.t_gamma95
             .map_or("not reached".to_string(), |t| format!("at t = {t:.2} s")),
     );
-    println!(
+    w!(
+        out,
         "  path length   S = {:.3} m (flock centroid)",
         o.path_length
     );
-    println!(
+    w!(
+        out,
         "  distance      min over the run {} m",
         fmt_opt(o.dmin_run, 3)
     );
-    println!("  trajectory    sha256 {}", s.trajectory_sha256);
+    w!(out, "  trajectory    sha256 {}", s.trajectory_sha256);
     if let Some(j) = &s.journal {
-        println!("  journal       {}", journal_line(j));
+        w!(out, "  journal       {}", journal_line(j));
     }
     if let Some(r) = &s.replay {
         let what = if r.what_if.is_empty() {
@@ -322,9 +369,10 @@ pub fn print_summary(s: &Summary, dir: &Path, wall: f64) {
             (true, false) => "the same trajectory as the run",
             (false, false) => "a trajectory other than the run's, under its timing",
         };
-        println!("  {what:<13} of {}: {verdict}", r.of);
+        w!(out, "  {what:<13} of {}: {verdict}", r.of);
     }
-    println!("  run files     {}  ({wall:.3} s wall)", dir.display());
+    w!(out, "  run files     {}  ({wall:.3} s wall)", dir.display());
+    out
 }
 
 /// The journal's size and what its replay check found.

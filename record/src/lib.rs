@@ -28,6 +28,7 @@ pub mod recorder;
 pub mod safe;
 pub mod schema;
 pub mod summary;
+pub mod tap;
 pub mod timeline;
 
 pub use event::{Change, Detection, Event, EventRecord, Refusal};

@@ -18,6 +18,7 @@ use crate::metrics::{AgentFrame, StepMetrics};
 use crate::misses::{Miss, MissWriter};
 use crate::plotted::Plotted;
 use crate::summary::Summary;
+use crate::tap::Tap;
 use crate::timeline::{Timeline, TimelineStep, TraceWindow};
 use swarmrt_protocol::journal::{Header, Record};
 
@@ -64,7 +65,12 @@ pub struct Recorder {
 impl Recorder {
     /// Starts the writer thread. Up to `depth` steps may be queued before `step` blocks
     /// (back-pressure rather than unbounded memory).
-    pub fn spawn(mut writer: RunWriter, depth: usize) -> Self {
+    pub fn spawn(writer: RunWriter, depth: usize) -> Self {
+        Self::spawn_tapped(writer, depth, None)
+    }
+
+    /// [`spawn`](Self::spawn), with `tap` told of everything written.
+    pub fn spawn_tapped(mut writer: RunWriter, depth: usize, tap: Option<Box<dyn Tap>>) -> Self {
         let (tx, rx) = bounded::<Msg>(depth);
         let (rec_tx, recorded) = bounded::<StepRecorded>(1024);
         let failed = Arc::new(OnceLock::new());
@@ -72,7 +78,7 @@ impl Recorder {
         let handle = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || {
-                let result = Self::work(&mut writer, rx, rec_tx);
+                let result = Self::work(&mut writer, rx, rec_tx, tap);
                 if let Err(e) = &result {
                     let _ = fail.set(e.to_string());
                 }
@@ -112,6 +118,7 @@ impl Recorder {
         writer: &mut RunWriter,
         rx: Receiver<Msg>,
         rec_tx: Sender<StepRecorded>,
+        tap: Option<Box<dyn Tap>>,
     ) -> std::io::Result<()> {
         let mut files = Files {
             // events.jsonl is always there, empty when nothing happened.
@@ -122,6 +129,7 @@ impl Recorder {
             dt: writer.dt(),
             writer,
             rec_tx,
+            tap,
         };
         for msg in rx {
             files.handle(msg)?;
@@ -260,6 +268,7 @@ struct Files<'a> {
     timeline: Option<Timeline>,
     journal: Option<JournalWriter>,
     dt: f64,
+    tap: Option<Box<dyn Tap>>,
 }
 
 impl Files<'_> {
@@ -271,6 +280,9 @@ impl Files<'_> {
             Msg::Journal(r) => {
                 if let Some(j) = self.journal.as_mut() {
                     j.write(&r)?;
+                }
+                if let Some(tap) = self.tap.as_mut() {
+                    tap.journal(&r);
                 }
             }
             Msg::Timeline(window) => self.timeline = Some(Timeline::new(window, self.dt)),
@@ -291,6 +303,9 @@ impl Files<'_> {
             }
             Msg::Step(step, frames) => {
                 let metrics = self.writer.step(step, &frames)?;
+                if let Some(tap) = self.tap.as_mut() {
+                    tap.step(step, &frames, &metrics);
+                }
                 // A full progress queue only means nobody is looking.
                 let _ = self.rec_tx.try_send(StepRecorded { step, metrics });
             }
@@ -309,6 +324,9 @@ impl Files<'_> {
                     };
                     writeln!(w, "{}", crate::event::to_line(&event)).map_err(named)?;
                     w.flush().map_err(named)?;
+                }
+                if let Some(tap) = self.tap.as_mut() {
+                    tap.event(&event);
                 }
             }
             Msg::Batch(msgs) => {
@@ -330,6 +348,9 @@ impl Files<'_> {
                 }
                 if let Some(t) = self.timeline.as_mut() {
                     t.miss(&m);
+                }
+                if let Some(tap) = self.tap.as_mut() {
+                    tap.miss(&m);
                 }
             }
         }

@@ -151,20 +151,9 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     transport::private_global_mgmt(&config);
     let services = Services::open(&node, &opts.run, Sizes::of(scenario))?;
     let ports = Ports::open(&node, &services, scenario.agents)?;
-    let initial = init::initial_state(scenario)?;
-    // Holding: the records of one pass of the loop (a drain can explain hundreds of
-    // late states) go to the writer thread as one message.
-    let recorder =
-        Recorder::spawn(RunWriter::create(&opts.out, scenario, &initial)?, 256).holding();
+    let (recorder, live) = recorder(scenario, opts)?;
     let mut core = core(scenario, opts);
-    recorder.journal_file(swarmrt_record::journal::header(scenario));
     let realtime = opts.mode == Mode::Realtime;
-    if realtime {
-        recorder.misses_file();
-    }
-    if let Some(window) = opts.trace {
-        recorder.timeline(window);
-    }
     // After the clock's own settings: the probe's threads set their own.
     let probe = (realtime && opts.probe).then(Probe::start);
     let mut kept = Kept::default();
@@ -240,7 +229,34 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     // Writing the files takes what it takes: no longer a sign of life to watch.
     wake.set_beat(swarmrt_protocol::supervise::BEAT_FINISHING);
     let probe = probe.map(Probe::stop);
-    finish(core, recorder, opts, failure, probe, kept.law_error)
+    let summary = finish(core, recorder, opts, failure, probe, kept.law_error);
+    if let Some(live) = live {
+        live.finish(&opts.out, crate::live::END_PATIENCE);
+    }
+    summary
+}
+
+/// The recorder thread of the run's files, with the files `opts` ask for opened, and
+/// the live page's server when there is one (fed by the recorder).
+fn recorder(
+    scenario: &Scenario,
+    opts: &ClockOptions,
+) -> Result<(Recorder, Option<crate::live::Live>)> {
+    let initial = init::initial_state(scenario)?;
+    let writer = RunWriter::create(&opts.out, scenario, &initial)?;
+    let (live, tap) = crate::live::start(scenario, opts)?.unzip();
+    let tap = tap.map(|t| Box::new(t) as Box<dyn swarmrt_record::tap::Tap>);
+    // Holding: the records of one pass of the loop (a drain can explain hundreds of
+    // late states) go to the writer thread as one message.
+    let recorder = Recorder::spawn_tapped(writer, 256, tap).holding();
+    recorder.journal_file(swarmrt_record::journal::header(scenario));
+    if opts.mode == Mode::Realtime {
+        recorder.misses_file();
+    }
+    if let Some(window) = opts.trace {
+        recorder.timeline(window);
+    }
+    Ok((recorder, live))
 }
 
 /// Writes the latency files and the summary; returns the run's failure, if any.

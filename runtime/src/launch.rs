@@ -159,6 +159,15 @@ impl Launch {
         }
     }
 
+    /// A descriptor this process is to inherit: the live page's socket, for a clock
+    /// that serves it.
+    pub fn inherited_fd(&self) -> Option<i32> {
+        match self {
+            Launch::Clock(c) => c.options.live_fd,
+            _ => None,
+        }
+    }
+
     /// What `ps` shows after `launched`, before the run's name: `clock`, `agent-3`,
     /// `bridge-1`.
     pub fn label(&self) -> String {

@@ -20,6 +20,7 @@ pub mod error;
 pub mod host;
 pub mod launch;
 pub mod law_error;
+pub mod live;
 pub mod options;
 pub mod os;
 pub mod probe;

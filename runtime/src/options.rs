@@ -45,6 +45,10 @@ pub struct ClockOptions {
     /// Stop the run at the first step that breaks this rule.
     #[serde(default)]
     pub break_on: Option<BreakOn>,
+    /// Serve the live page (`run --live`) on this listening socket, which the
+    /// supervisor bound and kept open across the exec ([`crate::live`]).
+    #[serde(default)]
+    pub live_fd: Option<i32>,
 }
 
 impl ClockOptions {
@@ -64,6 +68,7 @@ impl ClockOptions {
             probe: false,
             trace: None,
             break_on: None,
+            live_fd: None,
         }
     }
 }

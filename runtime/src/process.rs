@@ -107,7 +107,7 @@ pub fn spawn(exe: &Path, launch: &Launch, token: Option<u64>) -> Result<u32> {
     };
     cmd.env(LAUNCH_VAR, launch.to_json())
         .args(["launched", &launch.label(), launch.run()]);
-    start(cmd)
+    start(cmd, launch.inherited_fd())
 }
 
 /// Becomes `<exe> launched <label> <run>` with `launch` in its environment, as [`spawn`]
@@ -127,10 +127,11 @@ pub fn exec(exe: &Path, launch: &Launch) -> Error {
 pub fn spawn_args(exe: &Path, args: &[String]) -> Result<u32> {
     let mut cmd = Command::new(exe);
     cmd.env_remove(TOKEN_VAR).env_remove(LAUNCH_VAR).args(args);
-    start(cmd)
+    start(cmd, None)
 }
 
-fn start(mut cmd: Command) -> Result<u32> {
+/// Starts `cmd`; `keep`, a descriptor of ours, stays open in the child across its exec.
+fn start(mut cmd: Command, keep: Option<i32>) -> Result<u32> {
     let parent = std::process::id() as libc::pid_t;
     // Every process of the run uses the iceoryx2 root this one does (a fallback, when
     // the default one was taken, is found by no other way).
@@ -151,6 +152,12 @@ fn start(mut cmd: Command) -> Result<u32> {
             // The parent may have died before prctl took effect.
             if libc::getppid() != parent {
                 libc::_exit(1);
+            }
+            if let Some(fd) = keep {
+                // Only in the child: the parent's copy stays close-on-exec.
+                if libc::fcntl(fd, libc::F_SETFD, 0) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
             }
             Ok(())
         });

@@ -14,19 +14,23 @@ use crate::progress::Bar;
 
 mod replay;
 mod run;
+mod simulate;
 mod tools;
+mod until;
+mod view;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use replay::{replay_cmd, ReplayArgs};
 use run::{run_cmd, RunArgs};
+use simulate::{simulate_cmd, SimulateArgs};
 use swarmrt_agents::ControllerFactory;
-use swarmrt_runtime::engine::{simulate, simulate_plotted};
 use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::supervisor::{self, Hosts, RunOptions};
 use swarmrt_runtime::{Error, InputError};
 use swarmrt_scenario::{Mode, Scenario, BUILTINS};
 use tools::{clean_cmd, compare_cmd, CompareArgs};
+use view::{export_cmd, view_cmd, ExportArgs, ViewArgs};
 
 #[derive(Parser)]
 #[command(
@@ -66,6 +70,11 @@ enum Command {
     /// their metrics and latency curves overlaid (compare-metrics.svg,
     /// compare-latency.svg, compare.csv).
     Compare(CompareArgs),
+    /// Write a run directory's page (view.html): the swarm in 3D over a timeline of its
+    /// metrics, latency, misses and faults, one file that works offline.
+    View(ViewArgs),
+    /// Export a run directory for other tools: `--mcap`, for Foxglove and ROS 2 tools.
+    Export(ExportArgs),
     /// Draw a run directory's figures: trajectories.svg, metrics.svg, latency.svg.
     Report {
         /// The run directory.
@@ -94,20 +103,6 @@ enum Command {
         #[command(subcommand)]
         action: ScenarioAction,
     },
-}
-
-#[derive(Args)]
-struct SimulateArgs {
-    #[command(flatten)]
-    scenario: ScenarioArgs,
-    #[command(flatten)]
-    sets: crate::args::sets::SetArgs,
-    /// Do not draw the figures at the end.
-    #[arg(long)]
-    no_plots: bool,
-    /// Threads for one step (results do not depend on it; default: all cores).
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
-    threads: Option<u16>,
 }
 
 #[derive(Args)]
@@ -213,6 +208,8 @@ fn is_input_error(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
         c.downcast_ref::<InputError>().is_some()
             || matches!(c.downcast_ref::<Error>(), Some(Error::Input(_)))
+            || c.downcast_ref::<swarmrt_view::ViewError>()
+                .is_some_and(|v| v.is_input())
             || matches!(
                 c.downcast_ref::<swarmrt_figures::Error>(),
                 Some(swarmrt_figures::Error::Input(_))
@@ -257,6 +254,8 @@ fn dispatch(
     };
     match cli.command {
         Command::Simulate(args) => simulate_cmd(args, controller),
+        Command::View(args) => view_cmd(args),
+        Command::Export(args) => export_cmd(args),
         Command::Run(args) => run_cmd(args, controller, zygote.is_some()),
         Command::Clock(args) => {
             let launch = args.launch(controller.name())?;
@@ -325,22 +324,6 @@ fn exit(completed: bool) -> ExitCode {
 /// `force` allows files of an earlier run there.
 fn out_dir(out: &std::path::Path, force: bool) -> Result<()> {
     Ok(swarmrt_record::prepare_dir(out, force)?)
-}
-
-fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -> Result<ExitCode> {
-    let (scenario, dir) = args.scenario.resolve()?;
-    let scenario = args.sets.apply(scenario, controller)?;
-    let started = Instant::now();
-    let threads = args.threads.map(usize::from);
-    if args.no_plots {
-        let summary = simulate(&scenario, &dir, controller, threads)?;
-        print_summary(&summary, &dir, started.elapsed().as_secs_f64());
-    } else {
-        let (summary, plotted) = simulate_plotted(&scenario, &dir, controller, threads)?;
-        print_summary(&summary, &dir, started.elapsed().as_secs_f64());
-        draw_of(&dir, &swarmrt_figures::RunData::new(&summary, plotted))?;
-    }
-    Ok(ExitCode::SUCCESS)
 }
 
 fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {

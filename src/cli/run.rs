@@ -72,6 +72,15 @@ pub(super) struct RunArgs {
     /// `misses.not_machine > 0`. Repeatable.
     #[arg(long = "fail-if", value_name = "THRESHOLD", value_parser = crate::compare::gate::parse_absolute)]
     fail_if: Vec<crate::compare::gate::Threshold>,
+    /// Serve the run's page while it runs (docs/view.md): `--live` on 127.0.0.1 and a
+    /// free port, `--live=HOST` or `--live=HOST:PORT` elsewhere. The address is printed
+    /// at the start; anyone who can reach it sees the run.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
+          default_missing_value = "127.0.0.1")]
+    live: Option<String>,
+    /// Write the run's page (view.html) at the end, as `swarmrt view` does.
+    #[arg(long)]
+    view: bool,
 }
 
 pub(super) fn run_cmd(
@@ -98,6 +107,13 @@ pub(super) fn run_cmd(
             remote.start, remote.end
         ),
     };
+    // Bound here, before any process starts: a busy port is the only line printed.
+    let live = args
+        .live
+        .as_deref()
+        .map(swarmrt_view::live::listen)
+        .transpose()?;
+    opts.live_fd = live.as_ref().map(std::os::fd::AsRawFd::as_raw_fd);
     swarmrt_runtime::transport::ipc_root()?;
     if let Some(note) = swarmrt_runtime::transport::ipc_root_note() {
         eprintln!("swarmrt: warning: {note}");
@@ -112,6 +128,9 @@ pub(super) fn run_cmd(
             swarmrt_runtime::supervisor::key_file(&dir).display()
         );
     }
+    if let Some(l) = &live {
+        println!("{}", live_line(l)?);
+    }
     let mut bar = Bar::new(scenario.steps(), scenario.dt, !args.quiet, &dir);
     let mut report = supervisor::run(&scenario, &opts, &mut bar)?;
     let wall = started.elapsed().as_secs_f64();
@@ -121,8 +140,12 @@ pub(super) fn run_cmd(
         print_latency(p);
         print_faults(p);
     }
+    drop(live);
     if !args.no_plots {
         draw(&dir)?;
+    }
+    if args.view || args.live.is_some() {
+        super::view::write_view(&dir)?;
     }
     if !report.leftovers.is_empty() {
         eprintln!(
@@ -150,6 +173,17 @@ pub(super) fn run_cmd(
         return Ok(ExitCode::from(1));
     }
     Ok(exit(!report.interrupted && report.summary.completed))
+}
+
+/// The line that says where the live page is, and who can reach it.
+fn live_line(listener: &std::net::TcpListener) -> Result<String> {
+    let addr = listener.local_addr()?;
+    let reach = if addr.ip().is_loopback() {
+        "this machine only"
+    } else {
+        "NOT loopback: anyone who reaches this address sees the run"
+    };
+    Ok(format!("  live view     http://{addr}/  ({reach})"))
 }
 
 /// The supervisor's options from `run`'s flags, each checked against `scenario`.

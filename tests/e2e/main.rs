@@ -19,3 +19,4 @@ mod simulate;
 mod sweep;
 mod timing;
 mod trust;
+mod view;

@@ -72,6 +72,7 @@ impl Supervision<'_> {
         options.probe = self.opts.probe;
         options.trace = self.opts.trace;
         options.break_on = self.opts.break_on;
+        options.live_fd = self.opts.live_fd;
         if let Some(t) = self.opts.startup_timeout {
             options.startup_timeout = t;
         }

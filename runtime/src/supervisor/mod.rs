@@ -78,6 +78,9 @@ pub struct RunOptions {
     /// Fork the agents from one zygote process of `exe` ([`crate::zygote`]) instead of
     /// starting `exe` once per agent: for a law whose start-up is costly (Python).
     pub zygote: bool,
+    /// Passed to the clock: serve the live page on this listening socket, which the
+    /// caller bound and keeps open until the run ends (`run --live`).
+    pub live_fd: Option<i32>,
 }
 
 impl RunOptions {
@@ -101,6 +104,7 @@ impl RunOptions {
             trace: None,
             break_on: None,
             zygote: false,
+            live_fd: None,
         }
     }
 }
