@@ -371,7 +371,12 @@ pub fn summary_text(s: &Summary, dir: &Path, wall: f64) -> String {
         };
         w!(out, "  {what:<13} of {}: {verdict}", r.of);
     }
-    w!(out, "  run files     {}  ({wall:.3} s wall)", dir.display());
+    if wall > 0.0 {
+        w!(out, "  run files     {}  ({wall:.3} s wall)", dir.display());
+    } else {
+        // Not known: the summary of a run read back, which recorded no wall time.
+        w!(out, "  run files     {}", dir.display());
+    }
     out
 }
 

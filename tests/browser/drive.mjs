@@ -4,7 +4,8 @@
 //   node drive.mjs PLAN_JSON
 //
 // PLAN: { url, width?, height?, steps?: [k…], click_miss?: bool, watch?: {agent, step},
-//         screenshot?: file, fps_seconds?: s, live?: bool, live_timeout_s?: s }
+//         screenshot?: file, screenshot_step?: k, pick?: agent, fps_seconds?: s, fps_speed?: x (4),
+//         live?: bool, live_timeout_s?: s, wait_for_server?: bool }
 import { chromium } from "playwright-core";
 
 const plan = JSON.parse(process.argv[2]);
@@ -20,15 +21,21 @@ try {
   page.on("console", (m) => { if (m.type() === "error") out.errors.push(m.text()); });
   const requests = [];
   page.on("request", (r) => requests.push(r.url()));
-  await page.goto(plan.url);
-  await page.waitForFunction(() => window.swarmView && window.swarmView.ready, null, { timeout: 60000 });
+  // A live run's server may not be up yet (the benchmark starts the browser first).
+  for (let tries = 0; ; tries++) {
+    try { await page.goto(plan.url); break; } catch (e) {
+      if (!plan.wait_for_server || tries > 600) throw e;
+      await new Promise((r) => setTimeout(r, 100));
+    }
+  }
+  await page.waitForFunction(() => window.swarmView && window.swarmView.ready, null, { timeout: 60000, polling: 100 });
   if (plan.live) {
     // Steps arrive while the run runs, then the end.
-    await page.waitForFunction(() => window.swarmView.steps >= 10, null, { timeout: 60000 });
+    await page.waitForFunction(() => window.swarmView.steps >= 10, null, { timeout: 60000, polling: 250 });
     out.live_steps_seen = await page.evaluate(() => window.swarmView.steps);
     out.live_ended_then = await page.evaluate(() => window.swarmView.ended);
-    await page.waitForFunction(() => window.swarmView.ended, null, { timeout: (plan.live_timeout_s || 60) * 1000 });
-    out.live_final = await page.evaluate(() => ({ steps: window.swarmView.steps, step: window.swarmView.step }));
+    await page.waitForFunction(() => window.swarmView.ended, null, { timeout: (plan.live_timeout_s || 60) * 1000, polling: 250 });
+    out.live_final = await page.evaluate(() => ({ steps: window.swarmView.steps, step: window.swarmView.step, frames: window.swarmView.frames }));
   }
   const info = () => page.evaluate(() => ({ agents: window.swarmView.agents, steps: window.swarmView.steps, drawn: window.swarmView.drawn, step: window.swarmView.step }));
   Object.assign(out, await info());
@@ -83,7 +90,7 @@ try {
     };
   }
   if (plan.fps_seconds) {
-    await page.evaluate(() => { window.swarmView.setStep(0); window.swarmView.play(1); });
+    await page.evaluate((v) => { window.swarmView.setStep(0); window.swarmView.play(v); }, plan.fps_speed || 4);
     const f0 = await page.evaluate(() => window.swarmView.frames);
     const t0 = Date.now();
     await page.waitForTimeout(plan.fps_seconds * 1000);
@@ -94,6 +101,7 @@ try {
   if (plan.screenshot) {
     await page.evaluate(() => { window.swarmView.pause(); });
     if (plan.screenshot_step != null) await page.evaluate((k) => window.swarmView.setStep(k), plan.screenshot_step);
+    if (plan.pick != null) await page.evaluate((i) => window.swarmView.pick(i), plan.pick);
     await page.screenshot({ path: plan.screenshot });
   }
   out.outside_requests = requests.filter((u) => !u.startsWith("file:") && !u.startsWith("data:") && !u.startsWith(new URL(plan.url).origin)).length;

@@ -277,8 +277,22 @@ fn simulate_and_replay_write_the_page_on_request_and_it_loads() {
         what_if.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // Over two hosts the run's MCAP has every step too.
+    let x = run(&["export", dir.to_str().unwrap(), "--mcap"]);
+    assert!(x.status.success(), "{}", stderr(&x));
+    assert!(stdout(&x).contains("messages"), "{}", stdout(&x));
+    // Fast mode with --live: the run is over before a browser could look, and still
+    // serves, ends and leaves its page.
+    let (o, fast, name) = run_to_end(
+        &tmp,
+        "fast",
+        &["nominal-fda", "--duration", "2", "--mode", "fast", "--live"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_clean(&fast, &name);
+    assert!(fast.join("view.html").is_file());
     let Some(script) = driver() else { return };
-    for d in [&sim, &dir, &what_if] {
+    for d in [&sim, &dir, &what_if, &fast] {
         if d == &dir {
             assert!(run(&["view", d.to_str().unwrap()]).status.success());
         }

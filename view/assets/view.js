@@ -18,6 +18,7 @@
   const CAUSE_COLOURS = ["#f59e29", "#e0563b", "#d8c34a", "#4aa8ff", "#a77ce8", "#62c3b4", "#c0c0c0", "#ff7fb0"];
   const TRAIL = Math.max(2, Math.round(1 / meta.dt)); // a second of each agent's path
   const TEX_W = 4096;
+  const TRAIL_SEGMENTS = 12000;
 
   // ---- the data: positions (steps × N × 3 floats), speeds, statuses ----
   let capacity = meta.steps; // steps the buffers hold
@@ -62,23 +63,27 @@
     const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("gzip"));
     const raw = new Uint8Array(await new Response(stream).arrayBuffer());
     const K = meta.steps, sc = meta.scale;
-    const dv = new DataView(raw.buffer);
-    const acc = new Uint16Array(N * 4);
-    let o = 0;
+    // Zigzag-coded 16-bit differences, low bytes then high bytes (pack.rs, Planes).
+    const unzig = (lo, hi) => { const z = lo | (hi << 8); return (z >>> 1) ^ -(z & 1); };
+    const acc = new Int32Array(N * 4);
+    const P = K * N * 3, V = K * N;
     for (let k = 0; k < K; k++) {
       for (let i = 0; i < N; i++) {
         for (let a = 0; a < 3; a++) {
-          acc[i * 4 + a] = (acc[i * 4 + a] + dv.getUint16(o, true)) & 0xffff; o += 2;
-          pos[(k * N + i) * 3 + a] = sc.min[a] + acc[i * 4 + a] * sc.step[a];
+          const x = (k * N + i) * 3 + a;
+          acc[i * 4 + a] = (acc[i * 4 + a] + unzig(raw[x], raw[P + x])) & 0xffff;
+          pos[x] = sc.min[a] + acc[i * 4 + a] * sc.step[a];
         }
       }
     }
     for (let k = 0; k < K; k++) {
       for (let i = 0; i < N; i++) {
-        acc[i * 4 + 3] = (acc[i * 4 + 3] + dv.getUint16(o, true)) & 0xffff; o += 2;
-        speed[k * N + i] = acc[i * 4 + 3] * sc.speed_step;
+        const x = k * N + i;
+        acc[i * 4 + 3] = (acc[i * 4 + 3] + unzig(raw[2 * P + x], raw[2 * P + V + x])) & 0xffff;
+        speed[x] = acc[i * 4 + 3] * sc.speed_step;
       }
     }
+    const o = 2 * P + 2 * V;
     status.set(raw.subarray(o, o + K * N));
     have = K;
     for (let k = 0; k < K; k++) computeCentroid(k);
@@ -86,9 +91,16 @@
 
   // ---- WebGL ----
   const canvas = document.getElementById("scene");
-  const gl = canvas.getContext("webgl2", { antialias: true, preserveDrawingBuffer: true });
+  const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: true });
   const note = document.getElementById("note");
   if (!gl) { note.textContent = "this browser has no WebGL 2: the swarm cannot be drawn (the timeline still works)"; }
+
+  const software = (() => {
+    if (!gl) return false;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER);
+    return /swiftshader|llvmpipe|software/i.test(String(name));
+  })();
 
   function shader(type, src) {
     const s = gl.createShader(type);
@@ -133,11 +145,13 @@
       }`);
     trailProg = program(`#version 300 es
       ${FETCH} ${PALETTE_GLSL}
-      uniform mat4 uM; uniform int uK; uniform int uL;
+      uniform mat4 uM; uniform int uK; uniform int uL; uniform int uStride;
       out vec4 vCol;
       void main() {
-        int i = gl_InstanceID; int j = gl_VertexID;
-        int k = max(uK - uL + 1 + j, 0);
+        // One LINES draw: vertex v is an end of segment v / 2, of agent seg / (uL - 1).
+        int seg = gl_VertexID / 2; int i = seg / (uL - 1);
+        int j = seg % (uL - 1) + gl_VertexID % 2;
+        int k = max(uK - (uL - 1 - j) * uStride, 0);
         vec3 p = texelFetch(uPos, at(k, i), 0).xyz;
         uint s = texelFetch(uStat, at(uK, i), 0).r;
         float a = float(j) / float(uL);
@@ -148,7 +162,13 @@
     lineProg = program(`#version 300 es
       uniform mat4 uM; in vec3 aP; uniform float uSize;
       void main() { gl_Position = uM * vec4(aP, 1.0); gl_PointSize = uSize; }`, `#version 300 es
-      precision mediump float; uniform vec4 uC; out vec4 o; void main() { o = uC; }`);
+      precision mediump float; uniform vec4 uC; uniform int uRing; out vec4 o;
+      void main() {
+        // Points drawn as rings (a picked agent's neighbours), or as they are.
+        float r = length(gl_PointCoord - 0.5);
+        if (uRing == 1 && (r > 0.5 || r < 0.36)) discard;
+        o = uC;
+      }`);
   }
 
   function makeTextures() {
@@ -169,6 +189,15 @@
       gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     }
     upload(0, have);
+  }
+
+  // Steps received but not yet in the textures: written at the next frame drawn, in one
+  // upload, rather than one upload per message.
+  let dirtyFrom = Infinity, dirtyTo = -1;
+  function pending(k) { dirtyFrom = Math.min(dirtyFrom, k); dirtyTo = Math.max(dirtyTo, k + 1); }
+  function flush() {
+    if (dirtyTo > dirtyFrom) upload(dirtyFrom, dirtyTo);
+    dirtyFrom = Infinity; dirtyTo = -1;
   }
 
   // Writes steps [k0, k1) into the textures (texels k·N + i, in rows of TEX_W).
@@ -251,8 +280,9 @@
   // ---- drawing ----
   let step = 0, playing = false, picked = -1, hovered = -1, frames = 0, drawn = 0;
   const lineBuf = gl && gl.createBuffer();
-  function drawLines(m, data, mode, colour, size) {
+  function drawLines(m, data, mode, colour, size, ring) {
     gl.useProgram(lineProg);
+    gl.uniform1i(gl.getUniformLocation(lineProg, "uRing"), ring ? 1 : 0);
     gl.uniformMatrix4fv(gl.getUniformLocation(lineProg, "uM"), false, m);
     gl.uniform4fv(gl.getUniformLocation(lineProg, "uC"), colour);
     gl.uniform1f(gl.getUniformLocation(lineProg, "uSize"), size || 1);
@@ -281,11 +311,22 @@
     for (let s = 0; s < 7; s++) flat.push(...PALETTE[s]);
     gl.uniform3fv(loc, flat);
   }
+  let textDrawn = 0;
   function draw() {
     frames++;
-    drawTimeline();
+    // While a live run runs, the page's text and timeline change twice a second: each
+    // change is laid out and painted again, in software on a machine without a GPU.
+    const now = performance.now();
+    if (!meta.live || ended || now - textDrawn >= 500) {
+      textDrawn = now;
+      if (meta.live) { slider.max = Math.max(have - 1, 0); slider.value = step; panel(); }
+      drawTimeline();
+    }
     if (!gl || !posTex || have === 0) return;
-    const dpr = window.devicePixelRatio || 1;
+    flush();
+    // A software renderer (no GPU) draws a live run's frames at half resolution: their
+    // cost is per pixel, and the CPUs are the run's.
+    const dpr = (window.devicePixelRatio || 1) * (software && meta.live && !ended ? 0.5 : 1);
     const r = canvas.getBoundingClientRect();
     const w = Math.max(1, Math.round(r.width * dpr)), h = Math.max(1, Math.round(r.height * dpr));
     if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
@@ -309,9 +350,14 @@
     }
     if (document.getElementById("trails").checked && k > 0) {
       gl.useProgram(trailProg);
-      const L = Math.min(TRAIL, k + 1);
+      // A second of path, in at most TRAIL_SEGMENTS segments over all agents (every
+      // stride-th step): a software renderer draws lines slowly, and one LINES draw
+      // is cheaper there than one instance per agent.
+      const stride = Math.max(1, Math.ceil(TRAIL / Math.max(4, Math.floor(TRAIL_SEGMENTS / N))));
+      const L = Math.min(Math.floor(TRAIL / stride), Math.floor(k / stride)) + 1;
       gl.uniform1i(gl.getUniformLocation(trailProg, "uL"), L);
-      gl.drawArraysInstanced(gl.LINE_STRIP, 0, L, N);
+      gl.uniform1i(gl.getUniformLocation(trailProg, "uStride"), stride);
+      if (L > 1) gl.drawArrays(gl.LINES, 0, N * (L - 1) * 2);
     }
     if (document.getElementById("centroid").checked) {
       drawLines(m, centroid.subarray(0, (k + 1) * 3), gl.LINE_STRIP, [1, 1, 1, 0.7]);
@@ -320,7 +366,7 @@
     if (picked >= 0) {
       const ring = [];
       for (const j of neighbours(picked, k)) ring.push(...at(k, j));
-      if (ring.length) drawLines(m, new Float32Array(ring), gl.POINTS, [1, 1, 1, 0.35], 16 * dpr);
+      if (ring.length) drawLines(m, new Float32Array(ring), gl.POINTS, [1, 1, 1, 0.8], 18 * dpr, true);
     }
     gl.enable(gl.DEPTH_TEST);
     gl.clear(gl.DEPTH_BUFFER_BIT);
@@ -460,11 +506,11 @@
   }
   slider.addEventListener("input", () => setStep(+slider.value));
   const playBtn = document.getElementById("play");
-  function setPlaying(p) { playing = p; playBtn.textContent = p ? "❚❚" : "▶"; last = performance.now(); acc = 0; }
+  function setPlaying(p) { playing = p; playBtn.textContent = p ? "❚❚" : "▶"; last = performance.now(); acc = 0; if (p) schedule(); }
   playBtn.addEventListener("click", () => { if (!playing && step >= have - 1 && ended) setStep(0); setPlaying(!playing); });
-  document.getElementById("top").addEventListener("click", () => { resetView(true); draw(); });
-  document.getElementById("reset").addEventListener("click", () => { resetView(false); draw(); });
-  for (const id of ["trails", "centroid"]) document.getElementById(id).addEventListener("change", draw);
+  document.getElementById("top").addEventListener("click", () => { resetView(true); redraw(); });
+  document.getElementById("reset").addEventListener("click", () => { resetView(false); redraw(); });
+  for (const id of ["trails", "centroid"]) document.getElementById(id).addEventListener("change", redraw);
   window.addEventListener("keydown", (e) => {
     if (e.target.tagName === "SELECT") return;
     const n = e.shiftKey ? 10 : 1;
@@ -473,14 +519,14 @@
     else if (e.key === "ArrowLeft") setStep(step - n);
     else if (e.key === "Home") setStep(0);
     else if (e.key === "End") setStep(have - 1);
-    else if (e.key === "t") { resetView(true); draw(); }
-    else if (e.key === "r") { resetView(false); draw(); }
+    else if (e.key === "t") { resetView(true); redraw(); }
+    else if (e.key === "r") { resetView(false); redraw(); }
   });
   let drag = null;
   canvas.addEventListener("contextmenu", (e) => e.preventDefault());
   canvas.addEventListener("mousedown", (e) => { drag = { x: e.clientX, y: e.clientY, pan: e.button !== 0 || e.shiftKey, moved: false }; });
   window.addEventListener("mouseup", (e) => {
-    if (drag && !drag.moved && e.target === canvas) { picked = nearest(e) ; panel(); draw(); }
+    if (drag && !drag.moved && e.target === canvas) { picked = nearest(e); panel(); redraw(); }
     drag = null;
   });
   canvas.addEventListener("mousemove", (e) => {
@@ -496,7 +542,7 @@
       } else {
         cam.yaw -= dx * 0.008; cam.pitch = Math.max(-1.55, Math.min(1.55, cam.pitch + dy * 0.008));
       }
-      draw(); return;
+      redraw(); return;
     }
     hovered = nearest(e);
     const tip = document.getElementById("tip");
@@ -505,8 +551,9 @@
     tip.hidden = false; tip.textContent = describe(hovered, Math.min(step, have - 1));
     tip.style.left = (e.clientX - r.left + 14) + "px"; tip.style.top = (e.clientY - r.top + 10) + "px";
   });
+  window.addEventListener("resize", redraw);
   canvas.addEventListener("mouseleave", () => { document.getElementById("tip").hidden = true; });
-  canvas.addEventListener("wheel", (e) => { cam.dist *= Math.exp(e.deltaY * 0.001); e.preventDefault(); draw(); }, { passive: false });
+  canvas.addEventListener("wheel", (e) => { cam.dist *= Math.exp(e.deltaY * 0.001); e.preventDefault(); redraw(); }, { passive: false });
   function nearest(e) {
     if (have === 0) return -1;
     const r = canvas.getBoundingClientRect(), x = e.clientX - r.left, y = e.clientY - r.top;
@@ -520,20 +567,37 @@
   }
 
   // ---- playback: steps advance at dt × speed of wall time ----
-  let last = performance.now(), acc = 0;
+  // A frame is drawn only when something changed; while a live run runs, at most
+  // LIVE_FPS times a second, so that a browser on the run's own machine leaves its
+  // CPUs to the agents.
+  const LIVE_FPS = 10;
+  let last = performance.now(), acc = 0, dirty = true, lastDraw = 0, queued = false, timer = 0;
+  // A frame is asked for only when there is something to draw: an idle page costs nothing.
+  function schedule() {
+    if (queued || timer) return;
+    const wait = meta.live && !ended && !playing ? 1000 / LIVE_FPS - (performance.now() - lastDraw) : 0;
+    if (wait > 0) {
+      timer = setTimeout(() => { timer = 0; schedule(); }, wait);
+      return;
+    }
+    queued = true;
+    requestAnimationFrame(frame);
+  }
+  function redraw() { dirty = true; schedule(); }
   function frame(now) {
+    queued = false;
     if (playing) {
       acc += (now - last) / 1000 * (+document.getElementById("speed").value);
       const n = Math.floor(acc / meta.dt);
       if (n > 0) {
         acc -= n * meta.dt;
         if (step + n >= have - 1) { step = have - 1; if (ended) setPlaying(false); } else step += n;
-        slider.value = step; panel();
+        slider.value = step; panel(); dirty = true;
       }
     }
     last = now;
-    draw();
-    requestAnimationFrame(frame);
+    if (dirty) { dirty = false; lastDraw = now; draw(); }
+    if (playing) schedule();
   }
 
   // ---- the live feed ----
@@ -548,14 +612,14 @@
       computeCentroid(k);
       const first = have === 0;
       if (k + 1 > have) have = k + 1;
-      upload(k, k + 1);
+      pending(k);
       if (first) resetView(false);
       if (following) step = have - 1;
-      slider.max = Math.max(have - 1, 0); slider.value = step; panel();
+      redraw();
     });
     src.addEventListener("patch", (e) => {
       const d = JSON.parse(e.data);
-      if (d.k < have) { status[d.k * N + d.a] = d.s; upload(d.k, d.k + 1); }
+      if (d.k < have) { status[d.k * N + d.a] = d.s; pending(d.k); redraw(); }
     });
     src.addEventListener("marker", (e) => meta.markers.push(JSON.parse(e.data)));
     src.addEventListener("miss", (e) => {
@@ -589,6 +653,7 @@
     get drawn() { return drawn; },
     setStep, play: (speedValue) => { document.getElementById("speed").value = String(speedValue); setPlaying(true); },
     pause: () => setPlaying(false),
+    pick: (i) => { picked = i; panel(); draw(); },
     position: (i, k) => at(k == null ? step : k, i),
     status: (i, k) => statusName[status[(k == null ? step : k) * N + i]],
     colour: (name) => { const c = meta.statuses.find((s) => s[1] === name); return c ? PALETTE[c[0]].map((x) => Math.round(x * 255)) : null; },
@@ -609,7 +674,7 @@
     resetView(false);
     setStep(meta.live ? Math.max(have - 1, 0) : 0);
     window.swarmView.ready = true;
-    requestAnimationFrame(frame);
+    schedule();
   }
   start().catch((e) => { note.textContent = "the page could not load its data: " + e; console.error(e); });
 })();

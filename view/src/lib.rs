@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 pub mod live;
 pub mod mcap;
+mod meta;
 pub mod pack;
 mod page;
 pub mod run;

@@ -476,6 +476,57 @@ mod tests {
     }
 
     #[test]
+    fn a_browser_that_stops_reading_holds_up_neither_the_recorder_nor_the_end() {
+        use std::io::{Read, Write};
+        let listener = listen("127.0.0.1").unwrap();
+        let addr = listener.local_addr().unwrap();
+        let meta = Meta::live(crate::run::LiveRun {
+            name: "t",
+            engine: "run realtime",
+            controller: "flocking",
+            agents: 1000,
+            steps: 100_000,
+            dt: 0.02,
+            r: 8.0,
+            budget_ms: 20.0,
+            scenario: String::new(),
+        });
+        let (live, mut tap) = Live::start(listener, &meta).unwrap();
+        let mut stuck = std::net::TcpStream::connect(addr).unwrap();
+        stuck
+            .write_all(b"GET /feed HTTP/1.1\r\nHost: x\r\n\r\n")
+            .unwrap();
+        let mut head = [0u8; 15];
+        stuck.read_exact(&mut head).unwrap();
+        assert_eq!(&head, b"HTTP/1.1 200 OK");
+        // Then it reads no more, while the run sends far more than the socket buffers.
+        let m = StepMetrics {
+            gamma: 1.0,
+            dmin: 1.0,
+            dmean: 1.0,
+            dmax: 1.0,
+            centroid: DVec3::ZERO,
+            agents: 1000,
+        };
+        let frames = frames(1000, 0.0);
+        let started = Instant::now();
+        for k in 0..2_000 {
+            tap.step(k, &frames, &m);
+        }
+        let sending = started.elapsed();
+        let ending = Instant::now();
+        live.finish(Path::new("/nonexistent"), Duration::from_millis(300));
+        let ended = ending.elapsed();
+        // Bounds that only a wait on the browser could break (they are no speed target).
+        assert!(sending < Duration::from_secs(60), "{sending:?}");
+        assert!(
+            ended < Duration::from_secs(30),
+            "the end waited {ended:?} for a stuck browser"
+        );
+        drop(stuck);
+    }
+
+    #[test]
     fn a_busy_port_is_one_line_that_says_so() {
         let first = listen("127.0.0.1").unwrap();
         let port = first.local_addr().unwrap().port();

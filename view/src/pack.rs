@@ -27,8 +27,9 @@ pub struct Scale {
 #[derive(Clone, Debug)]
 pub struct Packed {
     pub scale: Scale,
-    /// gzip of positions (steps × agents × 3 u16, delta-coded), speeds (steps × agents
-    /// u16, delta-coded), then statuses (steps × agents u8).
+    /// gzip of positions (steps × agents × 3 differences, [`Planes`]: low bytes, then
+    /// high bytes), speeds (steps × agents, the same), then statuses (steps × agents
+    /// bytes).
     pub gzip: Vec<u8>,
 }
 
@@ -39,6 +40,36 @@ impl Packed {
 }
 
 const LEVELS: f64 = 65_535.0;
+
+/// 16-bit differences, zigzag-coded (a small step back is a small number too) and split
+/// into a plane of low bytes and one of high bytes: the high bytes are nearly all zero,
+/// which gzip packs to almost nothing (smaller than the bytes interleaved).
+struct Planes {
+    low: Vec<u8>,
+    high: Vec<u8>,
+}
+
+impl Planes {
+    fn with_capacity(n: usize) -> Self {
+        Planes {
+            low: Vec::with_capacity(n),
+            high: Vec::with_capacity(n),
+        }
+    }
+
+    fn push(&mut self, delta: u16) {
+        let d = delta as i16;
+        let zz = ((d << 1) ^ (d >> 15)) as u16;
+        self.low.push(zz as u8);
+        self.high.push((zz >> 8) as u8);
+    }
+}
+
+/// Undoes [`Planes::push`]'s zigzag: the signed difference as a wrapping u16.
+#[cfg(test)]
+fn unzigzag(zz: u16) -> u16 {
+    (zz >> 1) ^ (zz & 1).wrapping_neg()
+}
 
 /// Packs `frames` (one per step, each of `agents` entries) and `status` (one byte per
 /// agent per step). An agent without a row keeps the position it had last (the page
@@ -75,8 +106,8 @@ pub fn pack(frames: &[Frame], status: &[Vec<u8>], agents: usize) -> Packed {
         }
     };
     let steps = frames.len();
-    let mut pos = Vec::with_capacity(steps * agents * 6);
-    let mut speed = Vec::with_capacity(steps * agents * 2);
+    let mut pos = Planes::with_capacity(steps * agents * 3);
+    let mut speed = Planes::with_capacity(steps * agents);
     let mut last = vec![([0u16; 3], 0u16); agents];
     for frame in frames {
         for (i, prev) in last.iter_mut().enumerate() {
@@ -92,16 +123,17 @@ pub fn pack(frames: &[Frame], status: &[Vec<u8>], agents: usize) -> Packed {
                 None => *prev,
             };
             for a in 0..3 {
-                pos.extend_from_slice(&now.0[a].wrapping_sub(prev.0[a]).to_le_bytes());
+                pos.push(now.0[a].wrapping_sub(prev.0[a]));
             }
-            speed.extend_from_slice(&now.1.wrapping_sub(prev.1).to_le_bytes());
+            speed.push(now.1.wrapping_sub(prev.1));
             *prev = now;
         }
     }
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
     // Writing into a Vec cannot fail.
-    let _ = gz.write_all(&pos);
-    let _ = gz.write_all(&speed);
+    for plane in [&pos.low, &pos.high, &speed.low, &speed.high] {
+        let _ = gz.write_all(plane);
+    }
     for row in status {
         let mut row = row.clone();
         row.resize(agents, 0);
@@ -130,11 +162,12 @@ mod tests {
             .unwrap();
         let mut acc = vec![[0u16; 3]; agents];
         let mut out = Vec::new();
+        let plane = steps * agents * 3;
         for k in 0..steps {
             for (i, a) in acc.iter_mut().enumerate() {
                 for (x, ax) in a.iter_mut().enumerate() {
-                    let o = ((k * agents + i) * 3 + x) * 2;
-                    let d = u16::from_le_bytes([raw[o], raw[o + 1]]);
+                    let o = (k * agents + i) * 3 + x;
+                    let d = unzigzag(u16::from_le_bytes([raw[o], raw[plane + o]]));
                     *ax = ax.wrapping_add(d);
                 }
                 let s = &p.scale;
