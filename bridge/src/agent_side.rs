@@ -17,8 +17,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, RecvTimeoutError};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
-use swarmrt_protocol::timeouts::ns;
-use swarmrt_protocol::{Signal, TickEntry, TickHeader, Timeouts, TICK_BRIDGED};
+use swarmrt_protocol::{Signal, TickEntry, TickHeader, TICK_BRIDGED};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
 use swarmrt_runtime::wire::{monotonic_ns, WireEntry, WireTick};
@@ -135,7 +134,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
     drop((_down, _clock_host, _token, session));
     // The last process of this host out removes its files.
     let rule = cleanup(Leaving::HostProcess { host: opts.host });
-    let _ = transport::leave(rule, &opts.run, Timeouts::DEFAULT.cleanup);
+    let _ = transport::leave(rule, &opts.run, opts.timeouts.cleanup);
     result.and(up_result)
 }
 
@@ -194,12 +193,7 @@ fn down_loop(
     transport::private_global_mgmt(&config);
     let services = Services::open_in(&node, &opts.run, opts.host, Sizes::of(scenario))?;
     let mut shell = DownShell {
-        core: Downstream::new(
-            opts.ids.clone(),
-            n,
-            scenario.hash(),
-            ns(Timeouts::DEFAULT.agent_bridge_patience),
-        ),
+        core: Downstream::new(opts.ids.clone(), n, scenario.hash(), &opts.timeouts),
         ticks: services.tick_publisher(n)?,
         services: &services,
         opts,
@@ -347,15 +341,20 @@ impl DownShell<'_> {
             self.publish(self.core.stop_tick(), &[], 0, false)?;
         }
         if end.stops_agents() || *end == End::Finished {
-            wait_for_agents(&self.opts.ids, self.shared);
+            wait_for_agents(
+                &self.opts.ids,
+                self.shared,
+                self.opts.timeouts.bridge_linger,
+            );
         }
         Ok(())
     }
 }
 
-/// After a stop tick: until every agent seen on this host has exited (up to 2 s).
-fn wait_for_agents(ids: &Range<usize>, shared: &Shared) {
-    let until = Instant::now() + Timeouts::DEFAULT.bridge_linger;
+/// After a stop tick: until every agent seen on this host has exited (up to `patience`,
+/// the bridge linger).
+fn wait_for_agents(ids: &Range<usize>, shared: &Shared, patience: Duration) {
+    let until = Instant::now() + patience;
     while Instant::now() < until {
         let alive = ids.clone().any(|j| {
             let pid = shared.pids[j].load(Ordering::SeqCst);

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
 use swarmrt_protocol::bridge::clock_watch::{ClockWatch, Watch};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
-use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, Timeouts, TICK_STOP};
+use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
 use swarmrt_runtime::transport::{self, ipc, ControlPublisher, Services, Sizes, StatePublisher};
 use swarmrt_runtime::wake::Wakeups;
@@ -46,9 +46,6 @@ enum Inbound {
 
 /// How soon the down loop notices its stop flag (a signal sets it; nothing wakes it).
 const STOP_LATENCY: Duration = Duration::from_millis(50);
-
-/// After the stop tick, how long the bridge waits for the other hosts' bridges to end.
-const LINGER: Duration = Timeouts::DEFAULT.bridge_linger;
 
 pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()> {
     private_files();
@@ -174,7 +171,7 @@ fn down_loop(
     let boot = link::boot_id();
     let wake = &services.wake;
     let mut seen = wake.current();
-    let mut watch = ClockWatch::new(monotonic_ns(), &Timeouts::DEFAULT);
+    let mut watch = ClockWatch::new(monotonic_ns(), &opts.timeouts);
     loop {
         // Until the watch's next deadline, and at most the stop flag's latency.
         let left = watch.poll_timeout().map_or(STOP_LATENCY, |t| {
@@ -205,7 +202,7 @@ fn down_loop(
                 Watch::CheckRun { .. } => {}
                 Watch::CheckClock { clock_pid, .. } if pid_gone(clock_pid) => {
                     put(Down::Stop)?;
-                    linger(claims);
+                    linger(claims, opts.timeouts.bridge_linger);
                     return Err(Error::Fault(format!(
                         "the clock (process {clock_pid}) is gone; the other hosts were told to stop"
                     )));
@@ -225,7 +222,7 @@ fn down_loop(
             entries,
         })?;
         if header.flags & TICK_STOP != 0 {
-            linger(claims);
+            linger(claims, opts.timeouts.bridge_linger);
             return Ok(());
         }
     }
@@ -233,8 +230,8 @@ fn down_loop(
 
 /// After the stop: waits for the other hosts' bridges to end (they do once their
 /// agents have), so the stop has reached them before this session closes.
-fn linger(claims: &Mutex<Claims>) {
-    let until = Instant::now() + LINGER;
+fn linger(claims: &Mutex<Claims>, patience: Duration) {
+    let until = Instant::now() + patience;
     while Instant::now() < until {
         if claims.lock().map(|c| c.is_empty()).unwrap_or(true) {
             return;

@@ -73,10 +73,21 @@ impl<K: Ord + Copy> Respawns<K> {
 pub enum Failure {
     /// The bridge of `host` died `tries` times in a row soon after its start (the last
     /// time with exit `code`): the hosts behind it were cut off for good.
-    BridgeGaveUp { host: u32, tries: u32, code: i32 },
+    /// `settle_ms`: the [`Timeouts::respawn_settle`] its deaths came within.
+    BridgeGaveUp {
+        host: u32,
+        tries: u32,
+        code: i32,
+        settle_ms: u64,
+    },
     /// Agent `id` died `tries` times in a row soon after its start (the last time with
     /// exit `code`): its respawns cannot succeed.
-    AgentGaveUp { id: usize, tries: u32, code: i32 },
+    AgentGaveUp {
+        id: usize,
+        tries: u32,
+        code: i32,
+        settle_ms: u64,
+    },
     /// The clock (process `pid`) did nothing for `silent_ms`: SIGSTOPped (`stopped`)
     /// or hung. It was killed, and the run stopped.
     ClockStuck {
@@ -88,15 +99,27 @@ pub enum Failure {
 
 impl std::fmt::Display for Failure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let settle = Timeouts::DEFAULT.respawn_settle;
+        let settle = |ms: &u64| std::time::Duration::from_millis(*ms);
         match self {
-            Failure::BridgeGaveUp { host, tries, code } => write!(
+            Failure::BridgeGaveUp {
+                host,
+                tries,
+                code,
+                settle_ms,
+            } => write!(
                 f,
-                "the bridge of host {host} died {tries} times in a row within {settle:?} of its start (last exit {code}); its agents were cut off for good, so the run was stopped"
+                "the bridge of host {host} died {tries} times in a row within {:?} of its start (last exit {code}); its agents were cut off for good, so the run was stopped",
+                settle(settle_ms)
             ),
-            Failure::AgentGaveUp { id, tries, code } => write!(
+            Failure::AgentGaveUp {
+                id,
+                tries,
+                code,
+                settle_ms,
+            } => write!(
                 f,
-                "agent {id} died {tries} times in a row within {settle:?} of its start (last exit {code}, see its lines on stderr); its respawns cannot succeed, so the run was stopped"
+                "agent {id} died {tries} times in a row within {:?} of its start (last exit {code}, see its lines on stderr); its respawns cannot succeed, so the run was stopped",
+                settle(settle_ms)
             ),
             Failure::ClockStuck {
                 pid,

@@ -208,7 +208,13 @@ impl SupervisorCore {
                     });
                 }
                 if let Some(tries) = gave_up {
-                    self.fail(Failure::AgentGaveUp { id, tries, code });
+                    let settle_ms = self.cfg.timeouts.respawn_settle.as_millis() as u64;
+                    self.fail(Failure::AgentGaveUp {
+                        id,
+                        tries,
+                        code,
+                        settle_ms,
+                    });
                 }
             }
         }
@@ -232,7 +238,15 @@ impl SupervisorCore {
             .died(child, now, ns(self.cfg.timeouts.bridge_respawn))
         {
             Respawn::At(when) => self.restarts.push((when, child)),
-            Respawn::GiveUp { tries } => self.fail(Failure::BridgeGaveUp { host, tries, code }),
+            Respawn::GiveUp { tries } => {
+                let settle_ms = self.cfg.timeouts.respawn_settle.as_millis() as u64;
+                self.fail(Failure::BridgeGaveUp {
+                    host,
+                    tries,
+                    code,
+                    settle_ms,
+                })
+            }
         }
     }
 
@@ -708,7 +722,8 @@ mod tests {
                 Order::Failed(Failure::BridgeGaveUp {
                     host: 0,
                     tries: 3,
-                    code: 1
+                    code: 1,
+                    settle_ms: 2000,
                 }),
                 Order::Tell(Control::Stop),
             ]
@@ -720,7 +735,8 @@ mod tests {
             Some(Failure::BridgeGaveUp {
                 host: 0,
                 tries: 3,
-                code: 1
+                code: 1,
+                settle_ms: 2000,
             })
         );
         // The other host's bridge dying now is no news: the run is stopping.
@@ -870,6 +886,7 @@ mod tests {
                     id: 1,
                     tries: 3,
                     code: 2,
+                    settle_ms: 2000,
                 };
                 assert!(orders.contains(&Order::Failed(failure)), "{orders:?}");
                 assert!(orders.contains(&Order::Tell(Control::Stop)));

@@ -8,7 +8,8 @@
 use std::time::Duration;
 
 /// How long each process waits before it acts on another's silence or absence.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct Timeouts {
     /// An agent with no tick for this long asks whether the clock is still there.
     pub agent_clock_silence: Duration,

@@ -151,7 +151,7 @@ fn rehearsed_core(
 ) -> Result<AgentCore<ShellTick>> {
     let id = opts.id;
     let initial = init::initial_state(scenario)?[id as usize];
-    let mut cfg = AgentConfig::new(id, std::process::id());
+    let mut cfg = AgentConfig::new(id, std::process::id(), &opts.timeouts);
     cfg.rejoin = opts.rejoin;
     cfg.token = token().unwrap_or(0);
     cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;

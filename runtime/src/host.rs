@@ -92,7 +92,7 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentEnd> {
     }
     let (run, host) = (&h.agent.options.run, h.agent.options.host);
     let rule = cleanup(Leaving::HostProcess { host });
-    let _ = transport::leave(rule, run, swarmrt_protocol::Timeouts::DEFAULT.cleanup);
+    let _ = transport::leave(rule, run, h.agent.options.timeouts.cleanup);
     if forwarded {
         return Ok(AgentEnd::Interrupted);
     }

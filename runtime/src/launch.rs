@@ -88,6 +88,9 @@ pub struct BridgeOptions {
     /// The run's host key (64 hex digits, mode 0600), which every bridge of the run
     /// must hold; without it, `SWARMRT_HOST_KEY`.
     pub key_file: Option<PathBuf>,
+    /// How long it waits for the clock, the other hosts and its agents.
+    #[serde(default)]
+    pub timeouts: swarmrt_protocol::Timeouts,
 }
 
 impl BridgeOptions {
@@ -102,6 +105,7 @@ impl BridgeOptions {
             rejoin: false,
             endpoint_file: None,
             key_file: None,
+            timeouts: swarmrt_protocol::Timeouts::default(),
         }
     }
 }
@@ -260,10 +264,19 @@ mod tests {
         clock.respawn = true;
         clock.budget = Some(Duration::from_micros(5_500));
         clock.rt = rt.clone();
+        // Waits other than the defaults, as a test of a run's timing might give them.
+        let timeouts = swarmrt_protocol::Timeouts {
+            run_absent: Duration::from_millis(1_500),
+            bridge_linger: Duration::from_millis(300),
+            cleanup: Duration::from_millis(700),
+            ..Default::default()
+        };
+        clock.timeouts = timeouts;
         let mut agent = AgentOptions::new("r-1", 4);
         agent.rejoin = true;
         agent.rt = rt;
         agent.host = 2;
+        agent.timeouts = timeouts;
         let mut bridge = BridgeOptions::new(
             "r-1",
             1,
@@ -271,6 +284,7 @@ mod tests {
             Endpoint::Connect("tcp/127.0.0.1:7447".into()),
         );
         bridge.endpoint_file = Some("runs/x/.bridge-endpoint".into());
+        bridge.timeouts = timeouts;
         vec![
             Launch::Clock(ClockLaunch {
                 scenario: scenario.clone(),

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use swarmrt_protocol::clock::BreakOn;
-use swarmrt_protocol::StallPolicy;
+use swarmrt_protocol::{StallPolicy, Timeouts};
 use swarmrt_record::timeline::TraceWindow;
 use swarmrt_scenario::Mode;
 
@@ -49,6 +49,9 @@ pub struct ClockOptions {
     /// supervisor bound and kept open across the exec ([`crate::live`]).
     #[serde(default)]
     pub live_fd: Option<i32>,
+    /// How long it waits for the other processes at the end (its clean-up).
+    #[serde(default)]
+    pub timeouts: Timeouts,
 }
 
 impl ClockOptions {
@@ -69,6 +72,7 @@ impl ClockOptions {
             trace: None,
             break_on: None,
             live_fd: None,
+            timeouts: Timeouts::default(),
         }
     }
 }
@@ -91,6 +95,9 @@ pub struct AgentOptions {
     /// ([`crate::law_error`]); none for an agent started by hand.
     #[serde(default)]
     pub out: Option<PathBuf>,
+    /// How long it waits for the clock, the run and its host's bridge.
+    #[serde(default)]
+    pub timeouts: Timeouts,
 }
 
 impl AgentOptions {
@@ -103,6 +110,7 @@ impl AgentOptions {
             rt: RtSettings::default(),
             host: 0,
             out: None,
+            timeouts: Timeouts::default(),
         }
     }
 }

@@ -9,7 +9,6 @@ use clap::Args;
 
 use swarmrt_agents::ControllerFactory;
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
-use swarmrt_protocol::Timeouts;
 use swarmrt_record::{create_run_dir, Summary};
 use swarmrt_runtime::agent::{run_agent, AgentEnd, AgentOptions};
 use swarmrt_runtime::clock::{run_clock, ClockOptions};
@@ -104,7 +103,7 @@ pub fn execute_clock(launch: &ClockLaunch) -> Result<Summary> {
         supervised: launch.supervised,
         supervisor_alive,
     });
-    transport::leave(rule, &opts.run, Timeouts::DEFAULT.cleanup)?;
+    transport::leave(rule, &opts.run, opts.timeouts.cleanup)?;
     summary
 }
 

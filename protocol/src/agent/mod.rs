@@ -56,16 +56,17 @@ pub struct AgentConfig {
 }
 
 impl AgentConfig {
-    pub fn new(id: u32, pid: u32) -> Self {
+    /// Agent `id` (process `pid`), waiting as `t` says.
+    pub fn new(id: u32, pid: u32, t: &Timeouts) -> Self {
         AgentConfig {
             id,
             pid,
             rejoin: false,
             startup_timeout_ns: 60_000 * MS,
-            run_absent_ns: ns(Timeouts::DEFAULT.run_absent),
-            clock_timeout_ns: ns(Timeouts::DEFAULT.agent_clock_silence),
-            bridge_patience_ns: ns(Timeouts::DEFAULT.agent_bridge_patience),
-            announce_every_ns: ns(Timeouts::DEFAULT.agent_announce_every),
+            run_absent_ns: ns(t.run_absent),
+            clock_timeout_ns: ns(t.agent_clock_silence),
+            bridge_patience_ns: ns(t.agent_bridge_patience),
+            announce_every_ns: ns(t.agent_announce_every),
             token: 0,
         }
     }

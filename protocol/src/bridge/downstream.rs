@@ -63,18 +63,19 @@ pub struct Downstream {
 }
 
 impl Downstream {
-    /// For the bridge of agents `ids` of a run of `agents` agents with scenario `hash`.
-    pub fn new(ids: Range<usize>, agents: usize, hash: u64, patience_ns: u64) -> Self {
+    /// For the bridge of agents `ids` of a run of `agents` agents with scenario `hash`,
+    /// waiting as `t` says.
+    pub fn new(ids: Range<usize>, agents: usize, hash: u64, t: &crate::Timeouts) -> Self {
         Downstream {
             ids,
             hash,
             agents: agents as u32,
-            patience_ns,
+            patience_ns: crate::timeouts::ns(t.agent_bridge_patience),
             last: None,
             gone_since: None,
             started: None,
             heard: false,
-            run_absent_ns: crate::timeouts::ns(crate::Timeouts::DEFAULT.run_absent),
+            run_absent_ns: crate::timeouts::ns(t.run_absent),
         }
     }
 
@@ -150,7 +151,7 @@ mod tests {
     const SECOND: u64 = 1_000_000_000;
 
     fn core() -> Downstream {
-        Downstream::new(5..10, 10, HASH, 10 * SECOND)
+        Downstream::new(5..10, 10, HASH, &crate::Timeouts::DEFAULT)
     }
 
     fn tick(step: u64) -> TickHeader {

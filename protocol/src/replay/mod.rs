@@ -136,7 +136,8 @@ impl<'a> Replay<'a> {
         id: u32,
         rejoin: bool,
     ) -> AgentCore<Arc<[TickEntry]>> {
-        let mut cfg = AgentConfig::new(id, 0);
+        // A replay waits for nothing: the waits of a live agent are never consulted.
+        let mut cfg = AgentConfig::new(id, 0, &crate::Timeouts::default());
         cfg.rejoin = rejoin;
         AgentCore::new(s, hash, initial, controller, cfg)
     }

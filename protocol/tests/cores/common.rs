@@ -75,7 +75,7 @@ impl Swarm {
     ) -> AgentCore {
         // A respawned agent is another process.
         let pid = if rejoin { 200 } else { 100 } + j as u32;
-        let mut cfg = AgentConfig::new(j as u32, pid);
+        let mut cfg = AgentConfig::new(j as u32, pid, &swarmrt_protocol::Timeouts::DEFAULT);
         cfg.rejoin = rejoin;
         AgentCore::new(s, s.hash(), at, Box::new(Flocking), cfg)
     }

@@ -388,11 +388,40 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
 }
 
 #[test]
+fn an_agent_waits_as_the_timeouts_it_was_given_say() {
+    let s = scenario(2, &[]);
+    let initial = init::initial_state(&s).unwrap()[0];
+    let t = Timeouts {
+        run_absent: std::time::Duration::from_millis(1_500),
+        agent_announce_every: std::time::Duration::from_millis(400),
+        ..Timeouts::DEFAULT
+    };
+    let mut a: AgentCore = AgentCore::new(
+        &s,
+        s.hash(),
+        initial,
+        Box::new(Flocking),
+        AgentConfig::new(0, 7, &t),
+    );
+    let at = 1_000 * MS;
+    assert!(a.announce(at).is_some());
+    assert_eq!(a.on_idle(at + 150 * MS), Idle::Wait, "not every 100 ms now");
+    assert!(matches!(a.on_idle(at + 450 * MS), Idle::Announce(_)));
+    assert_eq!(
+        a.on_idle(at + 1_501 * MS),
+        Idle::CheckRun {
+            waited_ns: 1_501 * MS
+        },
+        "the run is checked after 1.5 s, not the default 10 s"
+    );
+}
+
+#[test]
 fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
     let s = scenario(3, &[]);
     let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
     let initial = init::initial_state(&s).unwrap()[1];
-    let mut cfg = AgentConfig::new(1, 999);
+    let mut cfg = AgentConfig::new(1, 999, &swarmrt_protocol::Timeouts::DEFAULT);
     cfg.token = 0;
     let mut impostor = AgentCore::new(&s, s.hash(), initial, Box::new(Flocking), cfg);
     swarm.announce(0..3);
@@ -432,7 +461,7 @@ fn with_a_secret_samples_and_control_without_it_are_refused() {
     let initial = init::initial_state(&s).unwrap();
     let mut agents: Vec<AgentCore> = (0..2)
         .map(|j| {
-            let mut c = AgentConfig::new(j, 100 + j);
+            let mut c = AgentConfig::new(j, 100 + j, &swarmrt_protocol::Timeouts::DEFAULT);
             c.token = 42;
             AgentCore::new(&s, s.hash(), initial[j as usize], Box::new(Flocking), c)
         })
@@ -1041,7 +1070,7 @@ fn a_failed_law_leaves_the_roster_with_cause_law_error_and_answers_no_more() {
         s.hash(),
         initial[2],
         law,
-        AgentConfig::new(2, 102),
+        AgentConfig::new(2, 102, &swarmrt_protocol::Timeouts::DEFAULT),
     ));
     swarm.announce(0..3);
     swarm.publish();

@@ -12,6 +12,7 @@ impl Supervision<'_> {
     /// What agent `id`'s process is to do; `rejoin`: it replaces a dead one.
     pub(super) fn agent_launch(&self, id: usize, rejoin: bool) -> Launch {
         let mut options = AgentOptions::new(&self.pids.run, id as u32);
+        options.timeouts = self.opts.timeouts;
         options.rejoin = rejoin;
         options.host = self.host_of(id);
         options.rt = self.opts.agent_rt.clone();
@@ -55,6 +56,7 @@ impl Supervision<'_> {
         options.rejoin = rejoin;
         options.endpoint_file = endpoint_file;
         options.key_file = Some(super::hosts::key_file(&self.opts.out));
+        options.timeouts = self.opts.timeouts;
         Launch::Bridge(BridgeLaunch {
             scenario: self.scenario_file.clone(),
             options,
@@ -73,6 +75,7 @@ impl Supervision<'_> {
         options.trace = self.opts.trace;
         options.break_on = self.opts.break_on;
         options.live_fd = self.opts.live_fd;
+        options.timeouts = self.opts.timeouts;
         if let Some(t) = self.opts.startup_timeout {
             options.startup_timeout = t;
         }

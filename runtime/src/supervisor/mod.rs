@@ -81,6 +81,9 @@ pub struct RunOptions {
     /// Passed to the clock: serve the live page on this listening socket, which the
     /// caller bound and keeps open until the run ends (`run --live`).
     pub live_fd: Option<i32>,
+    /// Every wait of the run's processes: the supervisor's own, and handed to each
+    /// process it starts.
+    pub timeouts: Timeouts,
 }
 
 impl RunOptions {
@@ -105,6 +108,7 @@ impl RunOptions {
             break_on: None,
             zygote: false,
             live_fd: None,
+            timeouts: Timeouts::default(),
         }
     }
 }
@@ -168,10 +172,11 @@ impl<'a> Supervision<'a> {
                 .map(|t| swarmrt_scenario::first_step_at(t, scenario.dt)),
             scheduled_kills: scenario.kills.iter().map(|k| k.agent).collect(),
             remote_agents: opts.hosts.remote_agents(scenario.agents),
-            clock_stuck_ns: ns(Timeouts::DEFAULT
+            clock_stuck_ns: ns(opts
+                .timeouts
                 .clock_stuck
                 .max(opts.stall_timeout.unwrap_or_default())),
-            timeouts: Timeouts::DEFAULT,
+            timeouts: opts.timeouts,
         });
         Supervision {
             scenario,
@@ -294,8 +299,8 @@ impl<'a> Supervision<'a> {
 
 /// A run that never started: its iceoryx2 files and its run directory go (the
 /// directory was new or empty: `create_run_dir`), so nothing half-made is left.
-fn abandon(run: &str, out: &Path) {
-    let _ = transport::leave(cleanup(Leaving::Supervisor), run, Timeouts::DEFAULT.cleanup);
+fn abandon(run: &str, out: &Path, timeouts: &Timeouts) {
+    let _ = transport::leave(cleanup(Leaving::Supervisor), run, timeouts.cleanup);
     let _ = std::fs::remove_dir_all(out);
 }
 
@@ -338,7 +343,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             // Refused (a wake-up page another user made, say): the node's files and
             // the new run directory go with it, nothing half-made is left.
             drop(node);
-            abandon(&run, &opts.out);
+            abandon(&run, &opts.out, &opts.timeouts);
             return Err(e);
         }
     };
@@ -363,7 +368,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             unsafe { libc::waitpid(-1, std::ptr::null_mut(), libc::WNOHANG) };
         }
         drop((progress, to_clock, services, node));
-        abandon(&run, &opts.out);
+        abandon(&run, &opts.out, &opts.timeouts);
         return Err(e);
     }
     let reaper = spawn_reaper();
@@ -377,11 +382,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     // Respawned pids; a full disk must not hide what the clock reports.
     let _ = write_pids(&opts.out, &sup.pids);
     drop((progress, to_clock, services, node));
-    let leftovers = transport::leave(
-        cleanup(Leaving::Supervisor),
-        &run,
-        Timeouts::DEFAULT.cleanup,
-    )?;
+    let leftovers = transport::leave(cleanup(Leaving::Supervisor), &run, opts.timeouts.cleanup)?;
     if let Some((id, pid, code)) = sup.core.start_failure() {
         let _ = std::fs::remove_dir_all(&opts.out);
         return Err(Error::Fault(format!(
