@@ -166,6 +166,16 @@ fn the_live_page_receives_steps_while_the_run_runs_and_shows_its_last() {
     let tmp = tempdir();
     let name = unique("live");
     let dir = out(&tmp, &name);
+    // The browser starts first and waits for the run's server, as a user's browser is
+    // open already: a loaded machine's slow browser start cannot miss the run.
+    let port = free_port();
+    let url = format!("http://127.0.0.1:{port}/");
+    let browser = driver().map(|script| {
+        let url = url.clone();
+        std::thread::spawn(move || {
+            drive(&script, serde_json::json!({ "url": url, "live": true, "live_timeout_s": 90, "wait_for_server": true }))
+        })
+    });
     let mut child = swarmrt()
         .args([
             "run",
@@ -173,46 +183,36 @@ fn the_live_page_receives_steps_while_the_run_runs_and_shows_its_last() {
             "8",
             "--duration",
             "12",
-            "--live",
-            "--quiet",
-            "--no-plots",
-            "--run",
-            &name,
-            "--out",
+            &format!("--live=127.0.0.1:{port}"),
         ])
+        .args(["--quiet", "--no-plots", "--run", &name, "--out"])
         .arg(&dir)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
-    let url = lines
+    let line = lines
         .by_ref()
         .map_while(Result::ok)
-        .find_map(|l| {
-            l.split_whitespace()
-                .find(|w| w.starts_with("http://"))
-                .map(str::to_string)
-        })
+        .find(|l| l.contains("live view"))
         .expect("run --live prints its address");
     assert!(
-        url.starts_with("http://127.0.0.1:"),
-        "loopback by default: {url}"
+        line.contains(&url) && line.contains("(this machine only)"),
+        "{line}"
     );
     // The rest of its output, so the pipe never fills.
     let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-    let Some(script) = driver() else {
-        let _ = wait_timeout(&mut child, Duration::from_secs(60));
-        return;
-    };
-    let seen = drive(
-        &script,
-        serde_json::json!({ "url": url, "live": true, "live_timeout_s": 60 }),
-    );
-    let status = wait_timeout(&mut child, Duration::from_secs(60));
+    let status = wait_timeout(&mut child, Duration::from_secs(90));
     assert!(status.success());
     let _ = rest.join();
     assert_clean(&dir, &name);
+    assert!(
+        dir.join("view.html").is_file(),
+        "--live writes the page at the end too"
+    );
+    let Some(browser) = browser else { return };
+    let seen = browser.join().expect("the driver");
     assert_eq!(
         seen["live_ended_then"], false,
         "steps came while the run ran: {seen}"
@@ -227,10 +227,6 @@ fn the_live_page_receives_steps_while_the_run_runs_and_shows_its_last() {
         "the page shows the last step at the end: {seen}"
     );
     assert_eq!(seen["drawn"], 8);
-    assert!(
-        dir.join("view.html").is_file(),
-        "--live writes the page at the end too"
-    );
 }
 
 #[test]
@@ -291,6 +287,11 @@ fn simulate_and_replay_write_the_page_on_request_and_it_loads() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_clean(&fast, &name);
     assert!(fast.join("view.html").is_file());
+    let said = stdout(&o);
+    assert!(
+        said.contains("live view     http://127.0.0.1:") && said.contains("(this machine only)"),
+        "--live alone is loopback and a free port, and says so: {said}"
+    );
     let Some(script) = driver() else { return };
     for d in [&sim, &dir, &what_if, &fast] {
         if d == &dir {
