@@ -101,6 +101,7 @@ pub fn latency_text(p: &ProcessReport) -> String {
     );
     if p.mode == swarmrt_scenario::Mode::Realtime {
         misses_text(&mut out, p);
+        standouts_text(&mut out, p);
     }
     let rt = &p.realtime;
     if rt.priority.is_some() || rt.agent_priority.is_some() || rt.affinity.is_some() || rt.mlockall
@@ -178,6 +179,11 @@ fn misses_text(out: &mut String, p: &ProcessReport) {
             w.cause.name()
         );
     }
+}
+
+/// The agents that stand out (most misses, highest response p99) and what the machine-stall
+/// probe saw.
+fn standouts_text(out: &mut String, p: &ProcessReport) {
     let worst = &p.latency.worst_agents;
     if !worst.by_p99.is_empty() {
         let by_misses: Vec<String> = worst

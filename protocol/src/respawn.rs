@@ -97,6 +97,30 @@ pub enum Failure {
     },
 }
 
+impl Failure {
+    /// The bridge of `host` gave up after `tries` quick deaths, judged by `t`.
+    pub fn bridge_gave_up(host: u32, tries: u32, code: i32, t: &Timeouts) -> Self {
+        let settle_ms = t.respawn_settle.as_millis() as u64;
+        Failure::BridgeGaveUp {
+            host,
+            tries,
+            code,
+            settle_ms,
+        }
+    }
+
+    /// Agent `id` gave up after `tries` quick deaths, judged by `t`.
+    pub fn agent_gave_up(id: usize, tries: u32, code: i32, t: &Timeouts) -> Self {
+        let settle_ms = t.respawn_settle.as_millis() as u64;
+        Failure::AgentGaveUp {
+            id,
+            tries,
+            code,
+            settle_ms,
+        }
+    }
+}
+
 impl std::fmt::Display for Failure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let settle = |ms: &u64| std::time::Duration::from_millis(*ms);

@@ -208,13 +208,7 @@ impl SupervisorCore {
                     });
                 }
                 if let Some(tries) = gave_up {
-                    let settle_ms = self.cfg.timeouts.respawn_settle.as_millis() as u64;
-                    self.fail(Failure::AgentGaveUp {
-                        id,
-                        tries,
-                        code,
-                        settle_ms,
-                    });
+                    self.fail(Failure::agent_gave_up(id, tries, code, &self.cfg.timeouts));
                 }
             }
         }
@@ -232,21 +226,10 @@ impl SupervisorCore {
                     .push(Order::Tell(Control::Partitioned { agent }));
             }
         }
-        let child = Child::Bridge(host);
-        match self
-            .respawns
-            .died(child, now, ns(self.cfg.timeouts.bridge_respawn))
-        {
+        let (child, t) = (Child::Bridge(host), self.cfg.timeouts);
+        match self.respawns.died(child, now, ns(t.bridge_respawn)) {
             Respawn::At(when) => self.restarts.push((when, child)),
-            Respawn::GiveUp { tries } => {
-                let settle_ms = self.cfg.timeouts.respawn_settle.as_millis() as u64;
-                self.fail(Failure::BridgeGaveUp {
-                    host,
-                    tries,
-                    code,
-                    settle_ms,
-                })
-            }
+            Respawn::GiveUp { tries } => self.fail(Failure::bridge_gave_up(host, tries, code, &t)),
         }
     }
 
