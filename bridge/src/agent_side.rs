@@ -138,6 +138,9 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
     result.and(up_result)
 }
 
+/// The longest the claim check asks the other bridges for their claims.
+const CLAIM_QUERY_MAX: Duration = Duration::from_secs(2);
+
 /// Refuses to start if another bridge of the run already claims this host or any of
 /// these agents.
 fn check_claim(
@@ -150,7 +153,7 @@ fn check_claim(
     let replies = session
         .liveliness()
         .get(claims::tokens(run))
-        .timeout(wait.min(Duration::from_secs(2)))
+        .timeout(wait.min(CLAIM_QUERY_MAX))
         .wait()
         .map_err(zerr("liveliness query"))?;
     while let Ok(reply) = replies.recv() {

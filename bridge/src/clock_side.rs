@@ -44,6 +44,9 @@ enum Inbound {
     Forged(Claim),
 }
 
+/// How long the bridge waits for its up thread at the end, before it ends without it.
+const UP_JOIN: Duration = Duration::from_secs(1);
+
 /// How soon the down loop notices its stop flag (a signal sets it; nothing wakes it).
 const STOP_LATENCY: Duration = Duration::from_millis(50);
 
@@ -125,7 +128,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
     // The up thread sees `done` within 50 ms, unless the clock is gone and it waits on
     // the clock's full queue for good: then the process ends without it (and its node
     // with the process).
-    let until = Instant::now() + Duration::from_secs(1);
+    let until = Instant::now() + UP_JOIN;
     while !up.is_finished() && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(5));
     }

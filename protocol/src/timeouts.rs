@@ -28,6 +28,9 @@ pub struct Timeouts {
     /// After the stop tick, the clock host's bridge waits this long for the other hosts'
     /// bridges to end, and an agent host's bridge for its agents to exit.
     pub bridge_linger: Duration,
+    /// The supervisor waits this long for the clock host's bridge to say where it
+    /// listens (its endpoint file) before it fails the run's start.
+    pub bridge_listen: Duration,
     /// The supervisor starts a new bridge this long after one died.
     pub bridge_respawn: Duration,
     /// The supervisor counts an agent's or a bridge's death this soon after its start
@@ -58,6 +61,7 @@ impl Timeouts {
         agent_bridge_patience: Duration::from_secs(10),
         bridge_clock_silence: Duration::from_millis(200),
         bridge_linger: Duration::from_secs(2),
+        bridge_listen: Duration::from_secs(10),
         bridge_respawn: Duration::from_millis(200),
         respawn_settle: Duration::from_secs(2),
         clock_stuck: Duration::from_secs(3),

@@ -249,6 +249,10 @@ fn go_between(
     unsafe { libc::_exit(0) }
 }
 
+/// How long a forked agent waits for the supervisor (a child subreaper) to adopt it
+/// once its go-between has exited.
+const ADOPT_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+
 /// In the forked process: waits to be the supervisor's child, then becomes what a
 /// spawned process is (own process group, SIGTERM when the supervisor dies, no stdin
 /// or stdout, the launch and the secret in its environment).
@@ -258,7 +262,7 @@ fn adopted(request: &Request, supervisor: libc::pid_t) -> std::io::Result<()> {
         libc::setpgid(0, 0);
         let started = std::time::Instant::now();
         while libc::getppid() != supervisor {
-            if started.elapsed() > std::time::Duration::from_secs(5) {
+            if started.elapsed() > ADOPT_WAIT {
                 return Err(std::io::Error::other(
                     "its supervisor did not adopt it (is it a child subreaper?)",
                 ));

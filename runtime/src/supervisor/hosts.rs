@@ -112,8 +112,8 @@ pub(super) fn endpoint_file(out: &Path) -> PathBuf {
 }
 
 /// Waits for the endpoint the clock host's bridge listens on.
-pub(super) fn read_endpoint(out: &Path, bridge: u32) -> Result<String> {
-    let until = Instant::now() + Duration::from_secs(10);
+pub(super) fn read_endpoint(out: &Path, bridge: u32, patience: Duration) -> Result<String> {
+    let until = Instant::now() + patience;
     loop {
         if let Ok(text) = std::fs::read_to_string(endpoint_file(out)) {
             if text.ends_with('\n') {
@@ -127,9 +127,9 @@ pub(super) fn read_endpoint(out: &Path, bridge: u32) -> Result<String> {
             ));
         }
         if Instant::now() > until {
-            return Err(Error::Fault(
-                "the clock host's bridge did not listen within 10 s".into(),
-            ));
+            return Err(Error::Fault(format!(
+                "the clock host's bridge did not listen within {patience:?}"
+            )));
         }
         std::thread::sleep(Duration::from_millis(5));
     }

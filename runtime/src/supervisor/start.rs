@@ -53,7 +53,8 @@ impl Supervision<'_> {
             Hosts::One => {}
             Hosts::Local { k } => {
                 let bridge = self.start_child(Child::Bridge(0), false)?;
-                self.listen = read_endpoint(&self.opts.out, bridge)?;
+                self.listen =
+                    read_endpoint(&self.opts.out, bridge, self.opts.timeouts.bridge_listen)?;
                 for host in 1..*k as u32 {
                     self.start_child(Child::Bridge(host), false)?;
                 }
