@@ -424,6 +424,17 @@ mod tests {
             .collect()
     }
 
+    fn metrics(agents: usize) -> StepMetrics {
+        StepMetrics {
+            gamma: 1.0,
+            dmin: 1.0,
+            dmean: 1.0,
+            dmax: 1.0,
+            centroid: DVec3::ZERO,
+            agents,
+        }
+    }
+
     fn messages(shared: &Shared) -> Vec<String> {
         shared
             .log
@@ -439,14 +450,7 @@ mod tests {
     fn a_late_state_learnt_after_its_step_was_sent_comes_as_a_patch() {
         let shared = Arc::new(Shared::default());
         let mut tap = LiveTap::new(shared.clone(), 2, 0.02);
-        let m = StepMetrics {
-            gamma: 1.0,
-            dmin: 1.0,
-            dmean: 1.0,
-            dmax: 1.0,
-            centroid: DVec3::ZERO,
-            agents: 2,
-        };
+        let m = metrics(2);
         tap.step(0, &frames(2, 0.0), &m);
         tap.step(1, &frames(2, 0.5), &m);
         let sent = messages(&shared);
@@ -500,14 +504,7 @@ mod tests {
         stuck.read_exact(&mut head).unwrap();
         assert_eq!(&head, b"HTTP/1.1 200 OK");
         // Then it reads no more, while the run sends far more than the socket buffers.
-        let m = StepMetrics {
-            gamma: 1.0,
-            dmin: 1.0,
-            dmean: 1.0,
-            dmax: 1.0,
-            centroid: DVec3::ZERO,
-            agents: 1000,
-        };
+        let m = metrics(1000);
         let frames = frames(1000, 0.0);
         let started = Instant::now();
         for k in 0..2_000 {

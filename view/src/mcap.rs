@@ -63,6 +63,7 @@ pub fn export(dir: &Path, out: &Path, force: bool) -> Result<Report, ViewError> 
     if rows.is_empty() {
         return Err(ViewError::NoTrajectories(dir.to_path_buf()));
     }
+    let path = crate::run::path_so_far(&crate::run::frames(&rows, summary.agents, &trajectories)?);
     let metrics = swarmrt_record::schema::read_metrics(&dir.join("metrics.csv"))?;
     let events = swarmrt_record::event::read_events(&dir.join("events.jsonl"))?;
     let misses = match dir.join("misses.csv") {
@@ -87,7 +88,7 @@ pub fn export(dir: &Path, out: &Path, force: bool) -> Result<Report, ViewError> 
         };
         x.metadata(dir, &summary)?;
         x.agents(&rows, summary.agents)?;
-        x.metrics(&metrics, &rows)?;
+        x.metrics(&metrics, &path)?;
         x.latency(dir)?;
         x.misses(&misses, summary.dt)?;
         x.events(&events)?;
@@ -244,7 +245,7 @@ impl<W: Write + Seek> Export<'_, W> {
     fn metrics(
         &mut self,
         metrics: &[swarmrt_record::schema::MetricsRow],
-        rows: &[swarmrt_record::schema::TrajectoryRow],
+        path: &[f64],
     ) -> Result<(), ViewError> {
         let ch = self.channel(
             "/swarm/metrics",
@@ -263,7 +264,6 @@ impl<W: Write + Seek> Export<'_, W> {
                 ("path", "number"),
             ]),
         )?;
-        let path = crate::run::path_so_far(&frames_of(rows));
         let num = |x: f64| {
             if x.is_finite() {
                 json!(x)
@@ -374,19 +374,6 @@ impl<W: Write + Seek> Export<'_, W> {
         }
         Ok(())
     }
-}
-
-fn frames_of(rows: &[swarmrt_record::schema::TrajectoryRow]) -> Vec<crate::pack::Frame> {
-    let n = rows.iter().map(|r| r.id as usize + 1).max().unwrap_or(0);
-    let mut frames: Vec<crate::pack::Frame> = Vec::new();
-    for r in rows {
-        let k = r.step as usize;
-        if k >= frames.len() {
-            frames.resize_with(k + 1, || vec![None; n]);
-        }
-        frames[k][r.id as usize] = Some(([r.px, r.py, r.pz], 0.0));
-    }
-    frames
 }
 
 fn object_schema(fields: &[(&str, &str)]) -> serde_json::Value {

@@ -28,22 +28,8 @@ pub fn load(dir: &Path, summary_lines: &str) -> Result<RunView, ViewError> {
         return Err(ViewError::NoTrajectories(dir.to_path_buf()));
     }
     let n = summary.agents;
-    let mut frames: Vec<Frame> = Vec::new();
-    for row in swarmrt_record::schema::read_trajectories(&trajectories)? {
-        let k = row.step as usize;
-        let id = row.id as usize;
-        if id >= n {
-            return Err(ViewError::Data(format!(
-                "{}: step {k}: agent {id} is not below the run's {n} agents",
-                trajectories.display()
-            )));
-        }
-        if k >= frames.len() {
-            frames.resize_with(k + 1, || vec![None; n]);
-        }
-        let v = (row.vx * row.vx + row.vy * row.vy + row.vz * row.vz).sqrt();
-        frames[k][id] = Some(([row.px, row.py, row.pz], v));
-    }
+    let rows = swarmrt_record::schema::read_trajectories(&trajectories)?;
+    let frames = frames(&rows, n, &trajectories)?;
     if frames.is_empty() {
         return Err(ViewError::NoTrajectories(dir.to_path_buf()));
     }
@@ -66,6 +52,31 @@ pub fn load(dir: &Path, summary_lines: &str) -> Result<RunView, ViewError> {
         packed.scale.clone(),
     )?;
     Ok(RunView { meta, packed })
+}
+
+/// trajectories.csv's rows (of `file`) as one frame per step of `n` agents: each agent's
+/// position and speed, `None` where the step has no row of it.
+pub fn frames(
+    rows: &[swarmrt_record::schema::TrajectoryRow],
+    n: usize,
+    file: &Path,
+) -> Result<Vec<Frame>, ViewError> {
+    let mut frames: Vec<Frame> = Vec::new();
+    for row in rows {
+        let (k, id) = (row.step as usize, row.id as usize);
+        if id >= n {
+            return Err(ViewError::Data(format!(
+                "{}: step {k}: agent {id} is not below the run's {n} agents",
+                file.display()
+            )));
+        }
+        if k >= frames.len() {
+            frames.resize_with(k + 1, || vec![None; n]);
+        }
+        let v = (row.vx * row.vx + row.vy * row.vy + row.vz * row.vz).sqrt();
+        frames[k][id] = Some(([row.px, row.py, row.pz], v));
+    }
+    Ok(frames)
 }
 
 /// The statuses' tracker, fed events.jsonl, misses.csv and journal.txt; and the late
