@@ -5,6 +5,7 @@
 //! - [`args`]: the clap arguments of a scenario, and the `clock` and `agent`
 //!   subcommands that `run` spawns;
 //! - [`compare`]: the table of `swarmrt compare`;
+//! - [`margin`]: the critical delay of `swarmrt margin`, from the law's linearisation;
 //! - [`progress`]: the progress bar of a multi-process run (a supervisor observer);
 //! - [`output`]: the summary, latency table and figures printed at the end of a run;
 //! - [`paper`]: the paper study;
@@ -17,6 +18,7 @@ pub use swarmrt_agents as agents;
 pub mod args;
 pub mod cli;
 pub mod compare;
+pub mod margin;
 pub mod output;
 pub mod paper;
 pub mod progress;

@@ -363,6 +363,9 @@ pub fn summary_text(s: &Summary, dir: &Path, wall: f64) -> String {
     if let Some(j) = &s.journal {
         w!(out, "  journal       {}", journal_line(j));
     }
+    if let Some(m) = &s.margin {
+        w!(out, "  delay margin  {}", crate::margin::summary_line(m));
+    }
     if let Some(r) = &s.replay {
         let what = if r.what_if.is_empty() {
             "replay".to_string()

@@ -17,6 +17,11 @@ pub struct Grid {
     pub y_label: String,
     pub y: Vec<String>,
     pub z: Vec<Vec<f64>>,
+    /// A predicted line across the map: for each row (y), the x where it crosses, in
+    /// cells (cell i spans i..i + 1; NaN: none in that row). Empty: no line.
+    pub line: Vec<f64>,
+    /// What the line is, for its label.
+    pub line_label: String,
 }
 
 /// One line over the axis values, with its interquartile band.
@@ -26,6 +31,8 @@ pub struct Series {
     pub median: Vec<f64>,
     pub q1: Vec<f64>,
     pub q3: Vec<f64>,
+    /// A predicted x for this series, drawn as a vertical line in its colour.
+    pub predicted: Option<f64>,
 }
 
 /// The colour of `z` in `[lo, hi]`: viridis, or blue–white–red around 0 when diverging.
@@ -144,6 +151,53 @@ fn heatmap(area: &crate::Area<'_>, g: &Grid, (lo, hi): (f64, f64), diverging: bo
             }
         }
     }
+    predicted_line(&chart.plotting_area().strip_coord_spec(), g, (nx, ny))
+}
+
+/// [`Grid::line`] over the map's plotting area, in pixels: a white line with a black
+/// edge, which shows over any colour, and its label at the top.
+fn predicted_line(area: &crate::Area<'_>, g: &Grid, (nx, ny): (i32, i32)) -> Result<()> {
+    let (w, h) = area.dim_in_pixel();
+    let at = |x: f64, y: f64| {
+        (
+            (x / nx as f64 * w as f64).round() as i32,
+            (h as f64 - y / ny as f64 * h as f64).round() as i32,
+        )
+    };
+    let mut runs: Vec<Vec<(i32, i32)>> = vec![Vec::new()];
+    for (row, &x) in g.line.iter().enumerate() {
+        if x.is_finite() && (0.0..=nx as f64).contains(&x) {
+            let last = runs.last_mut().expect("one run");
+            last.push(at(x, row as f64));
+            last.push(at(x, row as f64 + 1.0));
+        } else if !runs.last().is_some_and(|r| r.is_empty()) {
+            runs.push(Vec::new());
+        }
+    }
+    let mut top: Option<(i32, i32)> = None;
+    for run in runs.iter().filter(|r| !r.is_empty()) {
+        area.draw(&PathElement::new(run.clone(), BLACK.stroke_width(5)))
+            .map_err(plot_err)?;
+        area.draw(&PathElement::new(run.clone(), WHITE.stroke_width(2)))
+            .map_err(plot_err)?;
+        let high = run.iter().min_by_key(|p| p.1).copied();
+        top = top.or(high);
+    }
+    if let Some((x, y)) = top {
+        let style = ("sans-serif", 13)
+            .into_font()
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Left, VPos::Top));
+        let text = format!(" {}", g.line_label);
+        area.draw(&Text::new(
+            text.clone(),
+            (x + 4, y + 5),
+            style.color(&WHITE),
+        ))
+        .map_err(plot_err)?;
+        area.draw(&Text::new(text, (x + 3, y + 4), style))
+            .map_err(plot_err)?;
+    }
     Ok(())
 }
 
@@ -224,7 +278,9 @@ pub fn lines(
         .x_labels(if is_numeric { 10 } else { x.len() })
         .x_label_formatter(&|v| {
             if is_numeric {
-                format!("{v}")
+                // Ten decimals at most: 0.1 + 0.2 is labelled 0.3.
+                let t = format!("{v:.10}");
+                t.trim_end_matches('0').trim_end_matches('.').to_string()
             } else {
                 labels
                     .get(v.round().max(0.0) as usize)
@@ -237,6 +293,15 @@ pub fn lines(
         .map_err(plot_err)?;
     for (i, s) in series.iter().enumerate() {
         median_and_band(&mut chart, &xs, s, palette(i))?;
+        if let Some(x) = s.predicted.filter(|x| (x0 - xpad..=x1 + xpad).contains(x)) {
+            let (a, b) = (y0 - pad, y1 + pad);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(x, a), (x, b)],
+                    palette(i).mix(0.8).stroke_width(2),
+                )))
+                .map_err(plot_err)?;
+        }
     }
     let points: Vec<(f64, f64)> = series
         .iter()

@@ -271,6 +271,7 @@ impl RunWriter {
             host: crate::summary::Host::this(),
             journal: None,
             replay: None,
+            margin: None,
         };
         write_summary(&self.dir, &summary).map_err(|e| named(&self.dir.join("summary.json"), e))?;
         Ok(summary)

@@ -55,6 +55,28 @@ pub struct Summary {
     /// A replay's run directory: what it replayed, and with what changed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replay: Option<ReplayReport>,
+    /// A run with delay: how close its delay is to the predicted critical one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin: Option<MarginReport>,
+}
+
+/// A run's delay beside its law's predicted critical delay (`swarmrt margin`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MarginReport {
+    /// The largest delay of the run's agents (s).
+    pub tau: f64,
+    /// The predicted critical delay (s); absent when there is no crossing up to
+    /// `max_delay`, or no prediction (`unknown` says why).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau_c: Option<f64>,
+    /// tau / tau_c.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ratio: Option<f64>,
+    /// The delays searched (s).
+    pub max_delay: f64,
+    /// Why there is no prediction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unknown: Option<String>,
 }
 
 /// A run's journal, as summary.json reports it.
@@ -201,6 +223,7 @@ pub fn recover_summary(
         host: Host::this(),
         journal: None,
         replay: None,
+        margin: None,
     };
     write_summary(dir, &summary)?;
     Ok(summary)

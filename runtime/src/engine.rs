@@ -209,6 +209,11 @@ impl Engine {
         }
     }
 
+    /// Every agent's state now (after [`Engine::advance`] of step k: step k + 1's).
+    pub fn state(&self) -> &[Kinematics] {
+        &self.state
+    }
+
     /// The laws that failed since the last call, in step and agent order.
     pub fn take_law_errors(&mut self) -> Vec<LawFailure> {
         std::mem::take(&mut self.law_errors)

@@ -12,6 +12,7 @@ use crate::args::{
 use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;
 
+mod margin;
 mod replay;
 mod run;
 mod simulate;
@@ -21,6 +22,7 @@ mod view;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use margin::{margin_cmd, MarginArgs};
 use replay::{replay_cmd, ReplayArgs};
 use run::{run_cmd, RunArgs};
 use simulate::{simulate_cmd, SimulateArgs};
@@ -70,6 +72,11 @@ enum Command {
     /// their metrics and latency curves overlaid (compare-metrics.svg,
     /// compare-latency.svg, compare.csv).
     Compare(CompareArgs),
+    /// Predict the critical delay of a scenario's law: linearised at the equilibrium
+    /// its nominal run ends in, the smallest common delay tau_c at which the flock turns
+    /// unstable, and the mode that grows.
+    #[command(allow_negative_numbers = true)]
+    Margin(MarginArgs),
     /// Write a run directory's page (view.html): the swarm in 3D over a timeline of its
     /// metrics, latency, misses and faults, one file that works offline.
     View(ViewArgs),
@@ -254,6 +261,7 @@ fn dispatch(
     };
     match cli.command {
         Command::Simulate(args) => simulate_cmd(args, controller),
+        Command::Margin(args) => margin_cmd(args, controller),
         Command::View(args) => view_cmd(args),
         Command::Export(args) => export_cmd(args),
         Command::Run(args) => run_cmd(args, controller, zygote.is_some()),
@@ -401,7 +409,7 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         ),
         None => engine(s),
     };
-    let results = crate::sweep::run(
+    let mut results = crate::sweep::run(
         &sweep,
         &seeds,
         &job,
@@ -410,6 +418,14 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
         &|| bar.inc(1),
     )?;
     bar.finish_and_clear();
+    if recorded.is_none() && crate::sweep::predict::is_delay_sweep(&sweep) {
+        let p = crate::sweep::predict::predict(&sweep, &seeds, controller, threads);
+        println!(
+            "  predicted tau_c: {} linearisations, {} without a steady, smooth nominal state",
+            p.distinct, p.failed
+        );
+        results.predicted = Some(p);
+    }
     let files = crate::sweep::output::write(&sweep, &results, &out)?;
     println!(
         "  {runs} cell runs ({} distinct runs) in {:.2} s; files in {}: {}",

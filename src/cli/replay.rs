@@ -116,8 +116,10 @@ pub(super) fn replay_cmd(args: ReplayArgs, binary: &ControllerFactory) -> Result
         }
     );
     let started = Instant::now();
-    let (summary, plotted) = replay::replay_into(&run, &out, &opts, what_if.clone())?;
-    print_summary(&summary, &out, started.elapsed().as_secs_f64());
+    let (mut summary, plotted) = replay::replay_into(&run, &out, &opts, what_if.clone())?;
+    let wall = started.elapsed().as_secs_f64();
+    crate::margin::annotate(&mut summary, &out, opts.scenario, opts.controller)?;
+    print_summary(&summary, &out, wall);
     if !args.no_plots {
         draw_of(&out, &swarmrt_figures::RunData::new(&summary, plotted))?;
     }

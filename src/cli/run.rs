@@ -135,6 +135,7 @@ pub(super) fn run_cmd(
     let mut report = supervisor::run(&scenario, &opts, &mut bar)?;
     let wall = started.elapsed().as_secs_f64();
     super::replay::check_run(&dir, &mut report.summary, controller, args.check_replay)?;
+    crate::margin::annotate(&mut report.summary, &dir, &scenario, controller)?;
     print_summary(&report.summary, &dir, wall);
     if let Some(p) = &report.summary.process {
         print_latency(p);

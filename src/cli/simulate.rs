@@ -34,11 +34,15 @@ pub(super) fn simulate_cmd(args: SimulateArgs, controller: &ControllerFactory) -
     let started = Instant::now();
     let threads = args.threads.map(usize::from);
     if args.no_plots {
-        let summary = simulate(&scenario, &dir, controller, threads)?;
-        print_summary(&summary, &dir, started.elapsed().as_secs_f64());
+        let mut summary = simulate(&scenario, &dir, controller, threads)?;
+        let wall = started.elapsed().as_secs_f64();
+        crate::margin::annotate(&mut summary, &dir, &scenario, controller)?;
+        print_summary(&summary, &dir, wall);
     } else {
-        let (summary, plotted) = simulate_plotted(&scenario, &dir, controller, threads)?;
-        print_summary(&summary, &dir, started.elapsed().as_secs_f64());
+        let (mut summary, plotted) = simulate_plotted(&scenario, &dir, controller, threads)?;
+        let wall = started.elapsed().as_secs_f64();
+        crate::margin::annotate(&mut summary, &dir, &scenario, controller)?;
+        print_summary(&summary, &dir, wall);
         draw_of(&dir, &swarmrt_figures::RunData::new(&summary, plotted))?;
     }
     if args.view {

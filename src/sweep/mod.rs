@@ -7,11 +7,13 @@
 //!
 //! - [`spec`]: the TOML spec, expanded into validated cells;
 //! - [`run`]: every run of every cell, in parallel, each distinct scenario once;
+//! - [`predict`]: a delay sweep's predicted critical delay (`swarmrt margin` per cell);
 //! - [`output`]: sweep.csv, cells.csv, sweep.md and the figures.
 
 mod load;
 pub mod output;
 pub(crate) mod params;
+pub mod predict;
 pub mod run;
 pub mod spec;
 

@@ -12,7 +12,7 @@ use swarmrt_record::Outcome;
 use swarmrt_runtime::{Error, Result};
 
 use super::spec::{split_metric, Value, METRICS};
-use super::{Results, Sweep};
+use super::{predict, Results, Sweep};
 use crate::paper::Spread;
 
 /// A metric of one outcome; a time never reached is +inf, a missing value NaN.
@@ -88,19 +88,30 @@ fn axis_header(sweep: &Sweep) -> String {
 
 /// sweep.csv: one row per run (cell, seed, and which run), every outcome metric.
 pub fn sweep_csv(sweep: &Sweep, results: &Results) -> String {
-    let mut out = format!("{},seed,run,{}\n", axis_header(sweep), METRICS.join(","));
+    let p = results.predicted.as_ref();
+    let tau_c = if p.is_some() { ",tau_c" } else { "" };
+    let mut out = format!(
+        "{},seed,run,{}{tau_c}\n",
+        axis_header(sweep),
+        METRICS.join(",")
+    );
     let reference = sweep.spec.reference.as_ref().map(|r| r.label.as_str());
     for (c, cell) in sweep.cells.iter().enumerate() {
         let axes: Vec<String> = sweep.values(cell).into_iter().map(csv_field).collect();
-        for (&seed, run) in results.seeds.iter().zip(&results.runs[c]) {
+        for (k, (&seed, run)) in results.seeds.iter().zip(&results.runs[c]).enumerate() {
             let roles = [
-                (sweep.spec.label.as_str(), Some(&run.0)),
-                (reference.unwrap_or(""), run.1.as_ref()),
+                (sweep.spec.label.as_str(), Some(&run.0), p.map(|p| &p.cell)),
+                (
+                    reference.unwrap_or(""),
+                    run.1.as_ref(),
+                    p.map(|p| &p.reference),
+                ),
             ];
-            for (label, o) in roles.into_iter().filter(|(l, _)| !l.is_empty()) {
+            for (label, o, predicted) in roles.into_iter().filter(|(l, ..)| !l.is_empty()) {
                 let Some(o) = o else { continue };
                 let m: Vec<String> = METRICS.iter().map(|m| num(base_value(o, m))).collect();
-                let _ = writeln!(out, "{},{seed},{label},{}", axes.join(","), m.join(","));
+                let t = predicted.map_or(String::new(), |t| format!(",{}", num(t[c][k])));
+                let _ = writeln!(out, "{},{seed},{label},{}{t}", axes.join(","), m.join(","));
             }
         }
     }
@@ -110,20 +121,37 @@ pub fn sweep_csv(sweep: &Sweep, results: &Results) -> String {
 /// cells.csv: per cell, the runs and the median, q1 and q3 of every metric.
 pub fn cells_csv(sweep: &Sweep, results: &Results) -> String {
     let metrics = all_metrics(sweep);
-    let cols: Vec<String> = metrics
+    let p = results.predicted.as_ref();
+    let mut predicted = Vec::new();
+    if p.is_some() {
+        predicted.push(("tau_c", false));
+        if sweep.spec.reference.is_some() {
+            predicted.push(("tau_c_ref", true));
+        }
+    }
+    let names = metrics
         .iter()
+        .map(String::as_str)
+        .chain(predicted.iter().map(|x| x.0));
+    let cols: Vec<String> = names
         .flat_map(|m| [format!("{m}_median"), format!("{m}_q1"), format!("{m}_q3")])
         .collect();
     let mut out = format!("{},seeds,{}\n", axis_header(sweep), cols.join(","));
     for (c, cell) in sweep.cells.iter().enumerate() {
         let axes: Vec<String> = sweep.values(cell).into_iter().map(csv_field).collect();
-        let stats: Vec<String> = metrics
+        let three = |s: Option<Spread>| match s {
+            Some(s) => [num(s.median), num(s.q1), num(s.q3)],
+            None => [String::new(), String::new(), String::new()],
+        };
+        let mut stats: Vec<String> = metrics
             .iter()
-            .flat_map(|m| match spread(results, c, m) {
-                Some(s) => [num(s.median), num(s.q1), num(s.q3)],
-                None => [String::new(), String::new(), String::new()],
-            })
+            .flat_map(|m| three(spread(results, c, m)))
             .collect();
+        if let Some(p) = p {
+            for &(_, reference) in &predicted {
+                stats.extend(three(predict::spread(p, c, reference)));
+            }
+        }
         let _ = writeln!(
             out,
             "{},{},{}",
@@ -209,6 +237,9 @@ pub fn markdown(sweep: &Sweep, results: &Results) -> String {
             md.push('\n');
         }
     }
+    if let Some(p) = &results.predicted {
+        md.push_str(&predict::markdown(sweep, p));
+    }
     md
 }
 
@@ -255,6 +286,7 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
         |e: swarmrt_figures::Error| Error::Fault(format!("figure {}: {e}", path.display()));
     let lines_plot =
         sweep.axes.len() == 1 || (sweep.axes.len() == 2 && sweep.axes[1].values.len() <= 4);
+    let tau_on_x = a.param == "params.tau";
     if lines_plot {
         let groups = sweep.axes.get(1).map_or(1, |b| b.values.len());
         let series: Vec<Series> = (0..groups)
@@ -275,13 +307,27 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
                         .map(|s| s.as_ref().map_or(f64::NAN, f))
                         .collect()
                 };
+                let first = cell_at(
+                    sweep,
+                    &if sweep.axes.len() > 1 {
+                        vec![0, j]
+                    } else {
+                        vec![0]
+                    },
+                );
+                let predicted = predicted_at(sweep, results, metric, first).filter(|_| tau_on_x);
+                let label = sweep.axes.get(1).map_or(metric.to_string(), |b| {
+                    format!("{} = {}", b.param, b.values[j])
+                });
                 Series {
-                    label: sweep.axes.get(1).map_or(metric.to_string(), |b| {
-                        format!("{} = {}", b.param, b.values[j])
-                    }),
+                    label: match predicted {
+                        Some(t) => format!("{label}; predicted τ_c {t:.3} s (vertical)"),
+                        None => label,
+                    },
                     median: pick(|s| s.median),
                     q1: pick(|s| s.q1),
                     q3: pick(|s| s.q3),
+                    predicted,
                 }
             })
             .collect();
@@ -291,11 +337,34 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
     }
     let b = &sweep.axes[1];
     let pages = sweep.axes.get(2).map_or(1, |c| c.values.len());
+    let at = |i: usize, j: usize, page: usize| {
+        let mut index = vec![i, j];
+        if sweep.axes.len() > 2 {
+            index.push(page);
+        }
+        cell_at(sweep, &index)
+    };
+    let x_values: Vec<f64> = a
+        .values
+        .iter()
+        .map(|v| v.num().unwrap_or(f64::NAN))
+        .collect();
     let grids: Vec<Grid> = (0..pages)
         .map(|page| Grid {
             title: sweep.axes.get(2).map_or(String::new(), |c| {
                 format!("{} = {}", c.param, c.values[page])
-            }),
+            }) + &predicted_title(sweep, results, metric, at(0, 0, page), tau_on_x),
+            line: if tau_on_x && results.predicted.is_some() {
+                (0..b.values.len())
+                    .map(|j| {
+                        predicted_at(sweep, results, metric, at(0, j, page))
+                            .map_or(f64::NAN, |t| predict::position(&x_values, t))
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
+            line_label: format!("predicted τ_c ({})", law_of(sweep, metric)),
             x_label: with_unit(&a.param),
             x: a.values.iter().map(|v| v.to_string()).collect(),
             y_label: with_unit(&b.param),
@@ -318,6 +387,53 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
         .collect();
     let diverging = split_metric(metric).1 == Some("diff");
     heatmaps(path, &title, &with_unit(metric), &grids, diverging).map_err(draw_err)
+}
+
+/// The median predicted τ_c of `cell` that a map of `metric` shows.
+fn predicted_at(sweep: &Sweep, results: &Results, metric: &str, cell: usize) -> Option<f64> {
+    let _ = sweep;
+    let p = results.predicted.as_ref()?;
+    predict::spread(p, cell, predict::of_reference(metric)).map(|s| s.median)
+}
+
+/// Whose prediction a map of `metric` shows.
+fn law_of<'a>(sweep: &'a Sweep, metric: &str) -> &'a str {
+    match (&sweep.spec.reference, predict::of_reference(metric)) {
+        (Some(r), true) => &r.label,
+        _ => &sweep.spec.label,
+    }
+}
+
+/// A panel title's note of a prediction off the map's delay range.
+fn predicted_title(
+    sweep: &Sweep,
+    results: &Results,
+    metric: &str,
+    cell: usize,
+    tau_on_x: bool,
+) -> String {
+    let Some(t) = predicted_at(sweep, results, metric, cell).filter(|_| tau_on_x) else {
+        return String::new();
+    };
+    let (lo, hi) = sweep.axes[0]
+        .values
+        .iter()
+        .filter_map(Value::num)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if (lo..=hi).contains(&t) {
+        return String::new();
+    }
+    let t = if t.is_finite() {
+        format!("{t:.2} s")
+    } else {
+        "∞".into()
+    };
+    format!(
+        " · predicted τ_c ({}) = {t}, off the map",
+        law_of(sweep, metric)
+    )
 }
 
 /// Writes sweep.csv, cells.csv, sweep.md and `<metric>.svg` into `out`; returns the

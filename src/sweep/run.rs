@@ -23,6 +23,8 @@ pub struct Results {
     pub distinct: usize,
     /// The seed of each place of `runs[cell]`.
     pub seeds: Vec<u64>,
+    /// A delay sweep's predicted critical delays ([`super::predict`]).
+    pub predicted: Option<super::predict::Predicted>,
 }
 
 /// How one scenario of a sweep is run: by the in-process engine, or as a what-if
@@ -82,6 +84,7 @@ pub fn run(
         runs,
         distinct: jobs.len(),
         seeds: seeds.to_vec(),
+        predicted: None,
     })
 }
 

@@ -29,6 +29,12 @@ pub fn swarmrt_exe() -> PathBuf {
 }
 
 /// A name no other test (in this or a parallel test process) uses.
+/// An example binary (examples/NAME.rs): cargo builds them next to the binaries for
+/// `cargo test`.
+pub fn example(name: &str) -> PathBuf {
+    swarmrt_exe().parent().unwrap().join("examples").join(name)
+}
+
 pub fn unique(prefix: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
     format!(

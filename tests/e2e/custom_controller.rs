@@ -7,12 +7,6 @@ use crate::common::*;
 use std::path::PathBuf;
 use std::process::Command;
 
-fn example(name: &str) -> PathBuf {
-    // cargo builds examples next to the binaries for `cargo test`.
-    let bin = PathBuf::from(env!("CARGO_BIN_EXE_swarmrt"));
-    bin.parent().unwrap().join("examples").join(name)
-}
-
 fn run_named(name: &str, args: &[&str]) -> std::process::Output {
     let exe = example(name);
     assert!(exe.is_file(), "example not built at {}", exe.display());

@@ -9,6 +9,7 @@ mod custom_controller;
 mod docs;
 mod faults;
 mod isolation;
+mod margin;
 mod misbehave;
 mod misses;
 mod paper;

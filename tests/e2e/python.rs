@@ -523,3 +523,34 @@ fn a_slow_python_law_shows_as_compute_overrun_and_a_python_law_is_a_what_if() {
     assert_eq!(s["controller"], "consensus-py");
     assert_ne!(hash(&whatif), hash(&flocking));
 }
+
+#[test]
+fn a_python_law_has_the_margin_of_its_rust_twin() {
+    if without_python() {
+        return;
+    }
+    let flags = [
+        "--set",
+        "reading.own_state=delayed",
+        "--set",
+        "params.r=100",
+        "--json",
+    ];
+    let mut args = vec!["margin", "nominal-fda"];
+    args.extend(flags);
+    let o = py(&example("consensus.py"), &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let python: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let o = Command::new(crate::common::example("consensus"))
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rust: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(python["controller"], "consensus-py");
+    let (a, b) = (
+        python["tau_c"].as_f64().unwrap(),
+        rust["tau_c"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 1e-6 * b, "python {a}, rust {b}");
+}

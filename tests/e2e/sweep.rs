@@ -237,3 +237,73 @@ fn a_what_if_sweep_replays_one_recorded_timing_per_cell() {
         assert!(stderr(&o).contains(says), "{}", stderr(&o));
     }
 }
+
+#[test]
+fn a_delay_sweep_predicts_tau_c_beside_its_measurements() {
+    let tmp = tempdir();
+    let spec = tmp.path().join("delay.toml");
+    std::fs::write(
+        &spec,
+        r#"name = "delay"
+base = "nominal-reactive"
+seeds = 2
+metrics = ["gamma_last5s_mean"]
+set = { reading = "both" }
+
+[[axis]]
+param = "params.tau"
+values = [0.0, 0.3, 0.6]
+"#,
+    )
+    .unwrap();
+    let dir = out(&tmp, "sweep");
+    let o = run(&[
+        "sweep",
+        spec.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == "tau_c")
+        .expect("a tau_c column");
+    for seed in ["0", "1"] {
+        let o = run(&[
+            "margin",
+            "nominal-reactive",
+            "--set",
+            "reading=both",
+            "--seed",
+            seed,
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let want = m["tau_c"].as_f64().unwrap();
+        // Every delay of the seed shares one prediction: the margin of its scenario.
+        for line in csv
+            .lines()
+            .skip(1)
+            .filter(|l| l.split(',').nth(1) == Some(seed))
+        {
+            let got: f64 = line.split(',').nth(col).unwrap().parse().unwrap();
+            assert_eq!(got, want, "{line}");
+        }
+    }
+    let cells = std::fs::read_to_string(dir.join("cells.csv")).unwrap();
+    assert!(cells
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with("tau_c_median,tau_c_q1,tau_c_q3"));
+    let md = std::fs::read_to_string(dir.join("sweep.md")).unwrap();
+    assert!(md.contains("## Predicted critical delay"), "{md}");
+    let svg = std::fs::read_to_string(dir.join("gamma_last5s_mean.svg")).unwrap();
+    assert!(
+        svg.contains("predicted τ_c 0.4"),
+        "the predicted line's legend"
+    );
+}
