@@ -419,10 +419,13 @@ fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode
     )?;
     bar.finish_and_clear();
     if recorded.is_none() && crate::sweep::predict::is_delay_sweep(&sweep) {
+        let runs_took = started.elapsed().as_secs_f64();
         let p = crate::sweep::predict::predict(&sweep, &seeds, controller, threads);
         println!(
-            "  predicted tau_c: {} linearisations, {} without a steady, smooth nominal state",
-            p.distinct, p.failed
+            "  predicted tau_c: {} linearisations in {:.2} s (the runs took {runs_took:.2} s), {} without a steady, smooth nominal state",
+            p.distinct,
+            started.elapsed().as_secs_f64() - runs_took,
+            p.failed
         );
         results.predicted = Some(p);
     }
