@@ -203,18 +203,21 @@ fn a_run_with_delay_reports_its_ratio_to_tau_c() {
 #[test]
 fn bad_input_is_one_line_and_exit_2() {
     let tmp = tempdir();
-    // Two agents exactly r apart: the neighbour set jumps under any nudge.
+    // Two FDA agents at rest at their spacing (ψ = 0 at δ·|N| = 1 m), with r = 1 m:
+    // the neighbour leaves under any outward nudge, and the slope drops from 1 to 0.
     let edge = tmp.path().join("edge.csv");
     std::fs::write(
         &edge,
-        "id,px,py,pz,vx,vy,vz\n0,0,0,0,0,0,0\n1,7.5,0,0,0,0,0\n",
+        "id,px,py,pz,vx,vy,vz\n0,0,0,0,0,0,0\n1,1,0,0,0,0,0\n",
     )
     .unwrap();
-    let o = consensus(&[
+    let o = run(&[
         "margin",
         "nominal-fda",
         "--agents",
         "2",
+        "--set",
+        "params.r=1",
         "--equilibrium",
         edge.to_str().unwrap(),
     ]);
