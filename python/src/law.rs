@@ -60,6 +60,7 @@ impl Law {
         }
         Python::attach(|py| {
             let loader = loader(py)?;
+            need_numpy(py)?;
             let law = loader
                 .call_method1(intern!(py, "load"), (file.display().to_string(), class))
                 .map_err(|e| load_error(py, &loader, &e))?;
@@ -145,6 +146,21 @@ fn loader(py: Python<'_>) -> Result<Bound<'_, PyModule>, LawError> {
         .map_err(|e| LawError(format!("swarmrt-py's loader failed: {e}")))?;
     honour_virtual_env(py);
     Ok(module)
+}
+
+/// swarmrt-py hands a law its state and its neighbours as numpy arrays, whether or not
+/// the law imports numpy itself: without it, no law can run.
+fn need_numpy(py: Python<'_>) -> Result<(), LawError> {
+    match py.import("numpy") {
+        Ok(_) => Ok(()),
+        Err(e) => Err(LawError(format!(
+            "swarmrt-py needs numpy, and importing it raised {}{}",
+            e.value(py)
+                .repr()
+                .map_or_else(|_| e.to_string(), |r| r.to_string()),
+            interpreter(py)
+        ))),
+    }
 }
 
 /// An embedded interpreter does not look at `VIRTUAL_ENV` as `python3` started from a

@@ -370,6 +370,46 @@ fn each_bad_law_file_is_refused_in_one_line_with_exit_2_and_nothing_made() {
 }
 
 #[test]
+fn without_numpy_a_law_is_refused_in_one_line_that_says_how_to_install_it() {
+    if without_python() {
+        return;
+    }
+    // A numpy that cannot be imported, ahead of any installed one on the path.
+    let tmp = tempdir();
+    let shadow = tmp.path().join("shadow/numpy");
+    std::fs::create_dir_all(&shadow).unwrap();
+    std::fs::write(
+        shadow.join("__init__.py"),
+        "raise ModuleNotFoundError(\"No module named 'numpy'\")\n",
+    )
+    .unwrap();
+    // A law that does not import numpy itself: swarmrt-py's own arrays need it.
+    let law = tmp.path().join("plain.py");
+    std::fs::write(
+        &law,
+        "class L:\n    def control(self, me, others):\n        return (0.0, 0.0, 0.0)\n",
+    )
+    .unwrap();
+    let dir = out(&tmp, "out");
+    let o = Command::new(swarmrt_py())
+        .args(["--law", law.to_str().unwrap(), "simulate", "nominal-fda"])
+        .args(["--out", dir.to_str().unwrap()])
+        .env("PYTHONPATH", tmp.path().join("shadow"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    assert!(
+        err.starts_with("swarmrt-py: error: swarmrt-py needs numpy")
+            && err.contains("No module named 'numpy'")
+            && err.contains("-m pip install"),
+        "{err}"
+    );
+    assert!(!dir.exists(), "{} was made", dir.display());
+}
+
+#[test]
 fn a_respawned_python_agent_replays_bit_for_bit() {
     if without_python() {
         return;
