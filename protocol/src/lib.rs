@@ -43,7 +43,7 @@ pub mod supervise;
 pub mod timeouts;
 pub mod watchdog;
 
-pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply};
+pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply, RECHECK_CLOCK_NS};
 pub use clock::{Action, Answer, ClockConfig, ClockCore, Measure, Poll, StallPolicy};
 pub use message::{
     flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickEntry,

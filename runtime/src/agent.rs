@@ -121,7 +121,13 @@ pub fn run_agent(
     }
     let mut seen = shell.wake.current();
     loop {
-        shell.wake.wait(seen, Duration::from_millis(100));
+        // Until the core's next deadline or the next tick: the core says when.
+        let now = monotonic_ns();
+        let silence = shell.opts.timeouts.agent_clock_silence.as_nanos() as u64;
+        let until = shell.core.poll_timeout().unwrap_or(now + silence);
+        shell
+            .wake
+            .wait(seen, Duration::from_nanos(until.saturating_sub(now)));
         // Read the sequence before looking for the tick: a tick published after this
         // read bumps it, so the next wait returns at once.
         seen = shell.wake.current();

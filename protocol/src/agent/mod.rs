@@ -20,9 +20,12 @@ use swarmrt_scenario::Scenario;
 use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP};
 use crate::timeouts::{ns, Timeouts};
 
+mod idle;
 mod rehearsal;
 mod replies;
 mod takes;
+
+pub use idle::RECHECK_CLOCK_NS;
 
 pub use replies::{Idle, TickReply};
 use takes::Takes;
@@ -115,6 +118,8 @@ pub struct AgentCore<T = Vec<TickEntry>> {
     clock_pid: u32,
     bridged: bool,
     last_announce_ns: u64,
+    /// When [`Idle::CheckClock`] was last asked (0: never).
+    last_check_ns: u64,
     outbox: Vec<StateSample>,
     /// Extra compute the last tick asked for (µs): the slow fault.
     extra_us: u32,
@@ -169,6 +174,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             clock_pid: 0,
             bridged: false,
             last_announce_ns: 0,
+            last_check_ns: 0,
             outbox: Vec::new(),
             extra_us: 0,
             counted: false,
@@ -259,44 +265,6 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         w.flags |= self.rejoin_flag;
         w.token = self.cfg.token;
         w
-    }
-
-    /// Nothing arrived by `now`.
-    pub fn on_idle(&mut self, now: u64) -> Idle {
-        let started = *self.started_ns.get_or_insert(now);
-        match self.last_tick_ns {
-            None => {
-                let waited_ns = now.saturating_sub(started);
-                if waited_ns > self.cfg.startup_timeout_ns {
-                    return Idle::StartupTimeout;
-                }
-                if waited_ns > self.cfg.run_absent_ns && !self.run_checked {
-                    self.run_checked = true;
-                    return Idle::CheckRun { waited_ns };
-                }
-                if !self.cfg.rejoin
-                    && now.saturating_sub(self.last_announce_ns) > self.cfg.announce_every_ns
-                {
-                    self.last_announce_ns = now;
-                    return Idle::Announce(self.wire(&self.own_sample));
-                }
-                Idle::Wait
-            }
-            Some(last) => {
-                let silent_ns = now.saturating_sub(last);
-                // A lost bridge is a partition: a new one may come and bring ticks.
-                let patient = self.bridged && silent_ns < self.cfg.bridge_patience_ns;
-                if silent_ns > self.cfg.clock_timeout_ns && !patient {
-                    Idle::CheckClock {
-                        silent_ns,
-                        clock_pid: self.clock_pid,
-                        bridged: self.bridged,
-                    }
-                } else {
-                    Idle::Wait
-                }
-            }
-        }
     }
 
     /// The newest tick arrived; the agent woke at `woke_ns`. `now` reads the clock

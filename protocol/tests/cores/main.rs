@@ -388,6 +388,37 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
 }
 
 #[test]
+fn an_idle_agent_says_when_it_next_has_something_to_do() {
+    let s = scenario(2, &[]);
+    let initial = init::initial_state(&s).unwrap()[0];
+    let mut a = Swarm::agent(&s, initial, 0, false);
+    assert_eq!(a.poll_timeout(), None, "nothing to do before its start");
+    let t = 1_000 * MS;
+    assert!(a.announce(t).is_some());
+    // The next announcement, then (once it has been sent) the one after it.
+    assert_eq!(a.poll_timeout(), Some(t + 100 * MS + 1));
+    assert!(matches!(a.on_idle(t + 100 * MS + 1), Idle::Announce(_)));
+    assert_eq!(a.poll_timeout(), Some(t + 200 * MS + 2));
+    let mut swarm = Swarm::new(s, Mode::Lockstep);
+    swarm.announce(0..2);
+    swarm.publish();
+    swarm.deliver(0, 0);
+    let woke = swarm.now;
+    let a = swarm.agents[0].as_mut().unwrap();
+    // A silent clock: checked once its 500 ms are up, then every 100 ms, never sooner.
+    let first = woke + 500 * MS + 1;
+    assert_eq!(a.poll_timeout(), Some(first));
+    assert_eq!(a.on_idle(first - 1), Idle::Wait);
+    assert!(matches!(a.on_idle(first), Idle::CheckClock { .. }));
+    assert_eq!(a.poll_timeout(), Some(first + RECHECK_CLOCK_NS));
+    assert_eq!(a.on_idle(first + RECHECK_CLOCK_NS - 1), Idle::Wait);
+    assert!(matches!(
+        a.on_idle(first + RECHECK_CLOCK_NS),
+        Idle::CheckClock { .. }
+    ));
+}
+
+#[test]
 fn an_agent_waits_as_the_timeouts_it_was_given_say() {
     let s = scenario(2, &[]);
     let initial = init::initial_state(&s).unwrap()[0];
