@@ -131,9 +131,7 @@ pub fn predict_steady(
     let values: Vec<_> = (0..s.agents).map(|i| s.controller_values(i)).collect();
     let steps = s.steps();
     let limit = settled(&s);
-    // x[m] and u[m] of the last d + 2 steps, x[0] first.
-    let mut states: VecDeque<Vec<Kinematics>> = VecDeque::from([initial]);
-    let mut applied: VecDeque<Vec<DVec3>> = VecDeque::new();
+    let mut history = History::new(d, initial);
     let mut last: Option<String> = None;
     for k in 0..=steps * EXTEND {
         engine.step(k);
@@ -144,18 +142,11 @@ pub fn predict_steady(
                 engine.take_law_errors().first().map_or(0, |f| f.agent)
             )));
         }
-        states.push_back(engine.state().to_vec());
-        applied.push_back(controls);
-        while states.len() > d + 2 {
-            states.pop_front();
-            applied.pop_front();
-        }
+        history.push(engine.state().to_vec(), controls);
         if k < steps {
             continue;
         }
-        // Step k + 1's perception: the samples of step k + 1 − d, carrying u[k − d].
-        let seen = &states[states.len() - 1 - d];
-        let carried = &applied[applied.len() - 1 - d];
+        let (seen, carried) = history.perceived();
         let at = Point {
             state: engine.state(),
             params: &params,
@@ -177,9 +168,9 @@ pub fn predict_steady(
         }
         let eq = Equilibrium {
             state: engine.state().to_vec(),
-            seen: Some(seen.clone()),
+            seen: Some(seen.to_vec()),
             age: d as u32,
-            controls: carried.clone(),
+            controls: carried.to_vec(),
             step: k + 1,
             source: Source::Nominal {
                 t: (k + 1) as f64 * s.dt,
@@ -202,6 +193,42 @@ pub fn predict_steady(
         (steps * EXTEND + 1) as f64 * s.dt,
         last.unwrap_or_default(),
     )))
+}
+
+/// The states x[m] and controls u[m] of a run's last d + 2 steps: what a delay of d
+/// steps has its agents perceive.
+struct History {
+    d: usize,
+    states: VecDeque<Vec<Kinematics>>,
+    applied: VecDeque<Vec<DVec3>>,
+}
+
+impl History {
+    fn new(d: usize, initial: Vec<Kinematics>) -> Self {
+        History {
+            d,
+            states: VecDeque::from([initial]),
+            applied: VecDeque::new(),
+        }
+    }
+
+    /// x[k + 1] and u[k], after step k.
+    fn push(&mut self, state: Vec<Kinematics>, controls: Vec<DVec3>) {
+        self.states.push_back(state);
+        self.applied.push_back(controls);
+        while self.states.len() > self.d + 2 {
+            self.states.pop_front();
+            self.applied.pop_front();
+        }
+    }
+
+    /// Step k + 1's perception: the samples of step k + 1 − d, carrying u[k − d].
+    fn perceived(&self) -> (&[Kinematics], &[DVec3]) {
+        (
+            &self.states[self.states.len() - 1 - self.d],
+            &self.applied[self.applied.len() - 1 - self.d],
+        )
+    }
 }
 
 /// `max_delay` as a number of steps the search can take.

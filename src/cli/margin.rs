@@ -109,42 +109,7 @@ pub fn report(p: &Prediction, tau: f64) -> String {
         ),
     );
     match &p.margin.critical {
-        Some(c) => {
-            let steps = c.delay_steps;
-            line(
-                &mut out,
-                format!(
-                    "  tau_c         {:.4} s ({steps:.2} steps): the linearised flock is unstable from tau = {:.2} s ({} steps) on",
-                    steps * p.dt,
-                    steps.ceil() * p.dt,
-                    steps.ceil()
-                ),
-            );
-            if tau > 0.0 {
-                line(
-                    &mut out,
-                    format!("  the scenario's tau = {tau} s is {:.2} tau_c", tau / (steps * p.dt)),
-                );
-            }
-            let hz = c.omega / (std::f64::consts::TAU * p.dt);
-            let mut top: Vec<(usize, f64)> = c.amplitude.iter().copied().enumerate().collect();
-            top.sort_by(|a, b| b.1.total_cmp(&a.1));
-            let moving = c.amplitude.iter().filter(|a| **a >= 0.5).count();
-            let names: Vec<String> = top
-                .iter()
-                .take(5)
-                .map(|(i, a)| format!("{i} ({a:.2})"))
-                .collect();
-            line(
-                &mut out,
-                format!(
-                    "  mode at tau_c {hz:.3} Hz (period {:.2} s); {moving} of {} agents move at least half as much as the most: {}",
-                    1.0 / hz,
-                    c.amplitude.len(),
-                    names.join(", ")
-                ),
-            );
-        }
+        Some(c) => critical(&mut out, p, c, tau),
         None => line(
             &mut out,
             format!(
@@ -154,6 +119,42 @@ pub fn report(p: &Prediction, tau: f64) -> String {
         ),
     }
     out
+}
+
+/// The report's lines of the first crossing: τ_c, the run's ratio, the mode.
+fn critical(out: &mut String, p: &Prediction, c: &swarmrt_margin::Crossing, tau: f64) {
+    let steps = c.delay_steps;
+    let mut line = |s: String| {
+        out.push_str(&s);
+        out.push('\n');
+    };
+    line(format!(
+        "  tau_c         {:.4} s ({steps:.2} steps): the linearised flock is unstable from tau = {:.2} s ({} steps) on",
+        steps * p.dt,
+        steps.ceil() * p.dt,
+        steps.ceil()
+    ));
+    if tau > 0.0 {
+        line(format!(
+            "  the scenario's tau = {tau} s is {:.2} tau_c",
+            tau / (steps * p.dt)
+        ));
+    }
+    let hz = c.omega / (std::f64::consts::TAU * p.dt);
+    let mut top: Vec<(usize, f64)> = c.amplitude.iter().copied().enumerate().collect();
+    top.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let moving = c.amplitude.iter().filter(|a| **a >= 0.5).count();
+    let names: Vec<String> = top
+        .iter()
+        .take(5)
+        .map(|(i, a)| format!("{i} ({a:.2})"))
+        .collect();
+    line(format!(
+        "  mode at tau_c {hz:.3} Hz (period {:.2} s); {moving} of {} agents move at least half as much as the most: {}",
+        1.0 / hz,
+        c.amplitude.len(),
+        names.join(", ")
+    ));
 }
 
 fn word<T: serde::Serialize>(v: &T) -> String {

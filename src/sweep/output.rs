@@ -286,154 +286,112 @@ fn figure(sweep: &Sweep, results: &Results, metric: &str, path: &Path) -> Result
         |e: swarmrt_figures::Error| Error::Fault(format!("figure {}: {e}", path.display()));
     let lines_plot =
         sweep.axes.len() == 1 || (sweep.axes.len() == 2 && sweep.axes[1].values.len() <= 4);
-    let tau_on_x = a.param == "params.tau";
     if lines_plot {
-        let groups = sweep.axes.get(1).map_or(1, |b| b.values.len());
-        let series: Vec<Series> = (0..groups)
-            .map(|j| {
-                let stats: Vec<Option<Spread>> = (0..a.values.len())
-                    .map(|i| {
-                        let index = if sweep.axes.len() > 1 {
-                            vec![i, j]
-                        } else {
-                            vec![i]
-                        };
-                        spread(results, cell_at(sweep, &index), metric)
-                    })
-                    .collect();
-                let pick = |f: fn(&Spread) -> f64| {
-                    stats
-                        .iter()
-                        .map(|s| s.as_ref().map_or(f64::NAN, f))
-                        .collect()
-                };
-                let first = cell_at(
-                    sweep,
-                    &if sweep.axes.len() > 1 {
-                        vec![0, j]
-                    } else {
-                        vec![0]
-                    },
-                );
-                let predicted = predicted_at(sweep, results, metric, first).filter(|_| tau_on_x);
-                let label = sweep.axes.get(1).map_or(metric.to_string(), |b| {
-                    format!("{} = {}", b.param, b.values[j])
-                });
-                Series {
-                    label: match predicted {
-                        Some(t) => format!("{label}; predicted τ_c {t:.3} s (vertical)"),
-                        None => label,
-                    },
-                    median: pick(|s| s.median),
-                    q1: pick(|s| s.q1),
-                    q3: pick(|s| s.q3),
-                    predicted,
-                }
-            })
-            .collect();
         let x: Vec<String> = a.values.iter().map(|v| v.to_string()).collect();
         let (x_label, y_label) = (with_unit(&a.param), with_unit(metric));
+        let series = line_series(sweep, results, metric);
         return lines(path, &title, &x_label, &y_label, &x, &series).map_err(draw_err);
     }
-    let b = &sweep.axes[1];
     let pages = sweep.axes.get(2).map_or(1, |c| c.values.len());
-    let at = |i: usize, j: usize, page: usize| {
-        let mut index = vec![i, j];
-        if sweep.axes.len() > 2 {
-            index.push(page);
-        }
-        cell_at(sweep, &index)
-    };
-    let x_values: Vec<f64> = a
-        .values
-        .iter()
-        .map(|v| v.num().unwrap_or(f64::NAN))
-        .collect();
     let grids: Vec<Grid> = (0..pages)
-        .map(|page| Grid {
-            title: sweep.axes.get(2).map_or(String::new(), |c| {
-                format!("{} = {}", c.param, c.values[page])
-            }) + &predicted_title(sweep, results, metric, at(0, 0, page), tau_on_x),
-            line: if tau_on_x && results.predicted.is_some() {
-                (0..b.values.len())
-                    .map(|j| {
-                        predicted_at(sweep, results, metric, at(0, j, page))
-                            .map_or(f64::NAN, |t| predict::position(&x_values, t))
-                    })
-                    .collect()
-            } else {
-                Vec::new()
-            },
-            line_label: format!("predicted τ_c ({})", law_of(sweep, metric)),
-            x_label: with_unit(&a.param),
-            x: a.values.iter().map(|v| v.to_string()).collect(),
-            y_label: with_unit(&b.param),
-            y: b.values.iter().map(|v| v.to_string()).collect(),
-            z: (0..b.values.len())
-                .map(|j| {
-                    (0..a.values.len())
-                        .map(|i| {
-                            let mut index = vec![i, j];
-                            if sweep.axes.len() > 2 {
-                                index.push(page);
-                            }
-                            spread(results, cell_at(sweep, &index), metric)
-                                .map_or(f64::NAN, |s| s.median)
-                        })
-                        .collect()
-                })
-                .collect(),
-        })
+        .map(|page| grid(sweep, results, metric, page))
         .collect();
     let diverging = split_metric(metric).1 == Some("diff");
     heatmaps(path, &title, &with_unit(metric), &grids, diverging).map_err(draw_err)
 }
 
-/// The median predicted τ_c of `cell` that a map of `metric` shows.
-fn predicted_at(sweep: &Sweep, results: &Results, metric: &str, cell: usize) -> Option<f64> {
-    let _ = sweep;
-    let p = results.predicted.as_ref()?;
-    predict::spread(p, cell, predict::of_reference(metric)).map(|s| s.median)
+/// The cell at axis-1 index `i`, axis-2 index `j` (if there is an axis 2) and axis-3
+/// index `page` (if there is an axis 3).
+fn cell_of(sweep: &Sweep, i: usize, j: usize, page: usize) -> usize {
+    let index = [i, j, page];
+    cell_at(sweep, &index[..sweep.axes.len().min(3)])
 }
 
-/// Whose prediction a map of `metric` shows.
-fn law_of<'a>(sweep: &'a Sweep, metric: &str) -> &'a str {
-    match (&sweep.spec.reference, predict::of_reference(metric)) {
-        (Some(r), true) => &r.label,
-        _ => &sweep.spec.label,
-    }
+/// One line per value of axis 2 (or one): its medians and IQR over axis 1, and a
+/// delay sweep's predicted τ_c.
+fn line_series(sweep: &Sweep, results: &Results, metric: &str) -> Vec<Series> {
+    let a = &sweep.axes[0];
+    let tau_on_x = a.param == "params.tau";
+    let groups = sweep.axes.get(1).map_or(1, |b| b.values.len());
+    (0..groups)
+        .map(|j| {
+            let stats: Vec<Option<Spread>> = (0..a.values.len())
+                .map(|i| spread(results, cell_of(sweep, i, j, 0), metric))
+                .collect();
+            let pick = |f: fn(&Spread) -> f64| {
+                stats
+                    .iter()
+                    .map(|s| s.as_ref().map_or(f64::NAN, f))
+                    .collect()
+            };
+            let predicted =
+                predict::median_at(results.predicted.as_ref(), metric, cell_of(sweep, 0, j, 0))
+                    .filter(|_| tau_on_x);
+            let label = sweep.axes.get(1).map_or(metric.to_string(), |b| {
+                format!("{} = {}", b.param, b.values[j])
+            });
+            Series {
+                label: match predicted {
+                    Some(t) => format!("{label}; predicted τ_c {t:.3} s (vertical)"),
+                    None => label,
+                },
+                median: pick(|s| s.median),
+                q1: pick(|s| s.q1),
+                q3: pick(|s| s.q3),
+                predicted,
+            }
+        })
+        .collect()
 }
 
-/// A panel title's note of a prediction off the map's delay range.
-fn predicted_title(
-    sweep: &Sweep,
-    results: &Results,
-    metric: &str,
-    cell: usize,
-    tau_on_x: bool,
-) -> String {
-    let Some(t) = predicted_at(sweep, results, metric, cell).filter(|_| tau_on_x) else {
-        return String::new();
-    };
-    let (lo, hi) = sweep.axes[0]
+/// The heatmap of one value of axis 3: medians over axes 1 × 2, and a delay sweep's
+/// predicted τ_c as a line (or, off the map, in its title).
+fn grid(sweep: &Sweep, results: &Results, metric: &str, page: usize) -> Grid {
+    let (a, b) = (&sweep.axes[0], &sweep.axes[1]);
+    let tau_on_x = a.param == "params.tau";
+    let predicted = results.predicted.as_ref();
+    let x_values: Vec<f64> = a
         .values
         .iter()
-        .filter_map(Value::num)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
-    if (lo..=hi).contains(&t) {
-        return String::new();
+        .map(|v| v.num().unwrap_or(f64::NAN))
+        .collect();
+    let off = predict::off_the_map(
+        sweep,
+        predicted,
+        metric,
+        cell_of(sweep, 0, 0, page),
+        tau_on_x,
+    );
+    Grid {
+        title: sweep.axes.get(2).map_or(String::new(), |c| {
+            format!("{} = {}", c.param, c.values[page])
+        }) + &off,
+        line: if tau_on_x && predicted.is_some() {
+            (0..b.values.len())
+                .map(|j| {
+                    predict::median_at(predicted, metric, cell_of(sweep, 0, j, page))
+                        .map_or(f64::NAN, |t| predict::position(&x_values, t))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        },
+        line_label: format!("predicted τ_c ({})", predict::law_of(sweep, metric)),
+        x_label: with_unit(&a.param),
+        x: a.values.iter().map(|v| v.to_string()).collect(),
+        y_label: with_unit(&b.param),
+        y: b.values.iter().map(|v| v.to_string()).collect(),
+        z: (0..b.values.len())
+            .map(|j| {
+                (0..a.values.len())
+                    .map(|i| {
+                        spread(results, cell_of(sweep, i, j, page), metric)
+                            .map_or(f64::NAN, |s| s.median)
+                    })
+                    .collect()
+            })
+            .collect(),
     }
-    let t = if t.is_finite() {
-        format!("{t:.2} s")
-    } else {
-        "∞".into()
-    };
-    format!(
-        " · predicted τ_c ({}) = {t}, off the map",
-        law_of(sweep, metric)
-    )
 }
 
 /// Writes sweep.csv, cells.csv, sweep.md and `<metric>.svg` into `out`; returns the

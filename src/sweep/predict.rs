@@ -138,6 +138,51 @@ pub fn position(values: &[f64], tau_c: f64) -> f64 {
     f64::NAN
 }
 
+/// The median predicted τ_c of `cell` that a map of `metric` shows.
+pub fn median_at(p: Option<&Predicted>, metric: &str, cell: usize) -> Option<f64> {
+    spread(p?, cell, of_reference(metric)).map(|s| s.median)
+}
+
+/// Whose prediction a map of `metric` shows.
+pub fn law_of<'a>(sweep: &'a Sweep, metric: &str) -> &'a str {
+    match (&sweep.spec.reference, of_reference(metric)) {
+        (Some(r), true) => &r.label,
+        _ => &sweep.spec.label,
+    }
+}
+
+/// A panel title's note of a prediction off the map's delay range.
+pub fn off_the_map(
+    sweep: &Sweep,
+    p: Option<&Predicted>,
+    metric: &str,
+    cell: usize,
+    tau_on_x: bool,
+) -> String {
+    let Some(t) = median_at(p, metric, cell).filter(|_| tau_on_x) else {
+        return String::new();
+    };
+    let (lo, hi) = sweep.axes[0]
+        .values
+        .iter()
+        .filter_map(super::spec::Value::num)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if (lo..=hi).contains(&t) {
+        return String::new();
+    }
+    let t = if t.is_finite() {
+        format!("{t:.2} s")
+    } else {
+        "∞".into()
+    };
+    format!(
+        " · predicted τ_c ({}) = {t}, off the map",
+        law_of(sweep, metric)
+    )
+}
+
 /// sweep.md's section: per cell of the first τ value, the predicted τ_c's median and
 /// IQR over the seeds, for the law and its reference.
 pub fn markdown(sweep: &Sweep, p: &Predicted) -> String {
