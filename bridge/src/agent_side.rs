@@ -74,7 +74,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
     let session = link::session(
         &opts.endpoint,
         opts.zenoh_config.as_deref(),
-        opts.connect_timeout,
+        opts.timeouts.bridge_connect,
     )?;
     let stop = stop_flag();
     let run = opts.run.clone();
@@ -82,7 +82,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
         host: opts.host,
         ids: opts.ids.clone(),
     };
-    check_claim(&session, &run, &own, opts.connect_timeout, &key)?;
+    check_claim(&session, &run, &own, opts.timeouts.bridge_connect, &key)?;
     let _token = claims::declare(&session, &run, &own, &key)?;
     let (tx, rx) = channel::unbounded();
     let frames = tx.clone();

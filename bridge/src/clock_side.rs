@@ -59,7 +59,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
     let session = link::session(
         &opts.endpoint,
         opts.zenoh_config.as_deref(),
-        opts.connect_timeout,
+        opts.timeouts.bridge_connect,
     )?;
     if let Some(path) = &opts.endpoint_file {
         let endpoint = link::listening_endpoint(&opts.endpoint)?;

@@ -11,6 +11,9 @@ use std::time::Duration;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct Timeouts {
+    /// The clock waits this long for every agent's first state, and an agent this long
+    /// for its first tick, before the run's start fails.
+    pub startup: Duration,
     /// An agent with no tick for this long asks whether the clock is still there.
     pub agent_clock_silence: Duration,
     /// Before its first tick, an agent repeats its step-0 sample this often.
@@ -28,6 +31,9 @@ pub struct Timeouts {
     /// After the stop tick, the clock host's bridge waits this long for the other hosts'
     /// bridges to end, and an agent host's bridge for its agents to exit.
     pub bridge_linger: Duration,
+    /// A bridge that connects to the clock host's gives up if it reaches nobody, or no
+    /// claim of the run answers, within this.
+    pub bridge_connect: Duration,
     /// The supervisor waits this long for the clock host's bridge to say where it
     /// listens (its endpoint file) before it fails the run's start.
     pub bridge_listen: Duration,
@@ -55,12 +61,14 @@ pub struct Timeouts {
 
 impl Timeouts {
     pub const DEFAULT: Timeouts = Timeouts {
+        startup: Duration::from_secs(60),
         agent_clock_silence: Duration::from_millis(500),
         agent_announce_every: Duration::from_millis(100),
         run_absent: Duration::from_secs(10),
         agent_bridge_patience: Duration::from_secs(10),
         bridge_clock_silence: Duration::from_millis(200),
         bridge_linger: Duration::from_secs(2),
+        bridge_connect: Duration::from_secs(5),
         bridge_listen: Duration::from_secs(10),
         bridge_respawn: Duration::from_millis(200),
         respawn_settle: Duration::from_secs(2),

@@ -160,7 +160,6 @@ fn rehearsed_core(
     let mut cfg = AgentConfig::new(id, std::process::id(), &opts.timeouts);
     cfg.rejoin = opts.rejoin;
     cfg.token = token().unwrap_or(0);
-    cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
     let hash = scenario.hash();
     let params = scenario.controller_values(id as usize);
     let law = controllers.make_with(id, &params);
@@ -201,7 +200,7 @@ impl Shell<'_> {
             Idle::StartupTimeout => {
                 return Err(Error::Fault(format!(
                     "agent {id}: no tick from a clock within {:?} (is `swarmrt clock --run {}` running?)",
-                    opts.startup_timeout, opts.run
+                    opts.timeouts.startup, opts.run
                 )))
             }
             Idle::CheckRun { waited_ns } => {

@@ -11,13 +11,14 @@ use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
 use swarmrt_protocol::{
-    event::Event, Action, ClockConfig, ClockCore, Control, Poll, Signal, SignalMessage,
+    event::Event, timeouts::ns, Action, ClockConfig, ClockCore, Control, Poll, Signal,
+    SignalMessage,
 };
 use swarmrt_record::timeline::TimelineStep;
 use swarmrt_record::{Detection, Latency, ProcessReport, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Mode, Scenario};
 
-pub use crate::options::ClockOptions;
+pub use crate::options::{ClockOptions, ClockSettings};
 
 use crate::error::{Error, Result};
 use crate::probe::{Probe, ProbeReport};
@@ -121,20 +122,20 @@ const BEAT_EVERY: Duration = Duration::from_millis(100);
 
 /// The clock core of `scenario` as `opts` configure it.
 fn core(scenario: &Scenario, opts: &ClockOptions) -> Core {
-    let mut cfg = ClockConfig::new(scenario, scenario.hash(), opts.mode);
-    cfg.startup_timeout_ns = opts.startup_timeout.as_nanos() as u64;
-    if let Some(t) = opts.stall_timeout {
-        cfg.stall_timeout_ns = t.as_nanos() as u64;
+    let set = &opts.settings;
+    let mut cfg = ClockConfig::new(scenario, scenario.hash(), opts.mode, &opts.timeouts);
+    if let Some(t) = set.stall_timeout {
+        cfg.stall_timeout_ns = ns(t);
     }
-    cfg.stall_policy = opts.stall_policy;
+    cfg.stall_policy = set.stall_policy;
     cfg.respawn = opts.respawn;
-    if let Some(b) = opts.budget {
-        cfg.budget_ns = b.as_nanos() as u64;
+    if let Some(b) = set.budget {
+        cfg.budget_ns = ns(b);
     }
     cfg.token = token();
     cfg.pid = std::process::id();
-    cfg.timeline = opts.trace.is_some();
-    cfg.break_on = opts.break_on;
+    cfg.timeline = set.trace.is_some();
+    cfg.break_on = set.break_on;
     Core::new(cfg)
 }
 
@@ -142,7 +143,7 @@ fn core(scenario: &Scenario, opts: &ClockOptions) -> Core {
 /// it wrote to `opts.out`. A run that ended early (every agent dead, the run files not
 /// writable, agents that never started) still writes its summary, then returns the error.
 pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
-    opts.rt.apply("--priority", "--affinity")?;
+    opts.settings.rt.apply("--priority", "--affinity")?;
     private_files();
     let stop = stop_flag();
     transport::raise_fd_limit();
@@ -155,7 +156,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
     let mut core = core(scenario, opts);
     let realtime = opts.mode == Mode::Realtime;
     // After the clock's own settings: the probe's threads set their own.
-    let probe = (realtime && opts.probe).then(Probe::start);
+    let probe = (realtime && opts.settings.probe).then(Probe::start);
     let mut kept = Kept::default();
     let mut failure = None;
     let wake = &services.wake;
@@ -211,7 +212,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
                 failure = Some(Error::Fault(format!(
                     "agents {} did not start within {:?} (start them with `swarmrt agent --run {} --id I`)",
                     shown.join(", "),
-                    opts.startup_timeout,
+                    opts.timeouts.startup,
                     opts.run
                 )));
             }
@@ -253,7 +254,7 @@ fn recorder(
     if opts.mode == Mode::Realtime {
         recorder.misses_file();
     }
-    if let Some(window) = opts.trace {
+    if let Some(window) = opts.settings.trace {
         recorder.timeline(window);
     }
     Ok((recorder, live))
@@ -308,11 +309,12 @@ fn finish(
 fn report(core: &Core, opts: &ClockOptions) -> ProcessReport {
     let mut report = core.report(&opts.run);
     let rt = &mut report.realtime;
-    rt.priority = opts.rt.priority;
+    let own = &opts.settings.rt;
+    rt.priority = own.priority;
     rt.agent_priority = opts.agent_rt.priority;
-    rt.affinity = opts.rt.affinity.as_ref().map(|c| c.to_string());
+    rt.affinity = own.affinity.as_ref().map(|c| c.to_string());
     rt.agent_affinity = opts.agent_rt.affinity.as_ref().map(|c| c.to_string());
-    rt.mlockall = opts.rt.mlockall;
+    rt.mlockall = own.mlockall;
     report
 }
 

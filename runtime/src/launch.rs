@@ -3,12 +3,11 @@
 //! `swarmrt run` starts each clock, agent and bridge process as
 //! `<exe> launched <label> <run>` with a [`Launch`] serialised in its environment
 //! ([`LAUNCH_VAR`]); the label and the run's name are only for `ps`. A process started by hand parses its flags into the same value. One definition
-//! serves both ways in, with one unit per quantity (durations are [`Duration`]s), so a
+//! serves both ways in, with one unit per quantity (durations are `Duration`s), so a
 //! renamed or retyped option breaks the build, not a run.
 
 use std::ops::Range;
 use std::path::PathBuf;
-use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use swarmrt_scenario::ScenarioSource;
@@ -77,8 +76,6 @@ pub struct BridgeOptions {
     /// A Zenoh config file to start from (TLS, other transports); the endpoint and
     /// scouting settings are applied on top.
     pub zenoh_config: Option<PathBuf>,
-    /// A `Connect` that reaches nobody within this is an error.
-    pub connect_timeout: Duration,
     /// The clock host's bridge restarted after a crash: the other hosts' states of the
     /// ticks it missed are lost, so their agents leave the roster and rejoin.
     pub rejoin: bool,
@@ -88,7 +85,8 @@ pub struct BridgeOptions {
     /// The run's host key (64 hex digits, mode 0600), which every bridge of the run
     /// must hold; without it, `SWARMRT_HOST_KEY`.
     pub key_file: Option<PathBuf>,
-    /// How long it waits for the clock, the other hosts and its agents.
+    /// How long it waits for the clock, the other hosts (a `Connect` that reaches nobody
+    /// within `bridge_connect` is an error) and its agents.
     #[serde(default)]
     pub timeouts: swarmrt_protocol::Timeouts,
 }
@@ -101,7 +99,6 @@ impl BridgeOptions {
             ids,
             endpoint,
             zenoh_config: None,
-            connect_timeout: Duration::from_secs(5),
             rejoin: false,
             endpoint_file: None,
             key_file: None,
@@ -211,6 +208,7 @@ impl Launch {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     #[test]
     fn endpoints_are_tcp_host_and_port() {
@@ -228,8 +226,10 @@ mod tests {
             assert!(e.starts_with(&format!("--listen = {bad}")), "{e}");
         }
     }
+    use crate::options::ClockSettings;
     use crate::rt::{CpuList, RtSettings};
     use swarmrt_protocol::StallPolicy;
+    use swarmrt_record::timeline::TraceWindow;
     use swarmrt_scenario::{Fault, Kill, Mode, ScenarioFlags};
 
     fn every_kind() -> Vec<Launch> {
@@ -259,13 +259,20 @@ mod tests {
             mlockall: true,
         };
         let mut clock = ClockOptions::new("r-1", Mode::Fast, &PathBuf::from("runs/x"));
-        clock.stall_timeout = Some(Duration::from_millis(250));
-        clock.stall_policy = StallPolicy::Drop;
+        clock.settings = ClockSettings {
+            stall_timeout: Some(Duration::from_millis(250)),
+            stall_policy: StallPolicy::Drop,
+            budget: Some(Duration::from_micros(5_500)),
+            probe: true,
+            trace: Some(TraceWindow::Worst { k: 3, around: 1 }),
+            break_on: Some("step > 25ms".parse().unwrap()),
+            rt: rt.clone(),
+        };
         clock.respawn = true;
-        clock.budget = Some(Duration::from_micros(5_500));
-        clock.rt = rt.clone();
         // Waits other than the defaults, as a test of a run's timing might give them.
         let timeouts = swarmrt_protocol::Timeouts {
+            startup: Duration::from_secs(90),
+            bridge_connect: Duration::from_millis(2_500),
             run_absent: Duration::from_millis(1_500),
             bridge_linger: Duration::from_millis(300),
             cleanup: Duration::from_millis(700),

@@ -41,6 +41,7 @@ pub fn start(scenario: &Scenario, opts: &ClockOptions) -> Result<Option<(Live, L
         dt: scenario.dt,
         r: scenario.params.r,
         budget_ms: opts
+            .settings
             .budget
             .map_or(scenario.dt * 1e3, |b| b.as_secs_f64() * 1e3),
         scenario: std::fs::read_to_string(opts.out.join("scenario.toml")).unwrap_or_default(),

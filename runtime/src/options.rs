@@ -12,44 +12,66 @@ use swarmrt_scenario::Mode;
 
 use crate::rt::RtSettings;
 
-/// How the clock process behaves.
+/// What a person chooses of how a clock behaves: `run`'s and `clock`'s flags, as one
+/// value that travels unchanged from the command line into the clock process. Every
+/// default is written here once (the waits are in [`Timeouts`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct ClockSettings {
+    /// An agent silent this long is stalled (none: 1 s in lockstep and fast, 5 steps in
+    /// realtime; see `ClockConfig::default_stall_timeout_ns`).
+    pub stall_timeout: Option<Duration>,
+    pub stall_policy: StallPolicy,
+    /// A realtime state later than this after its tick was due is a deadline miss
+    /// (none, and at most: dt).
+    pub budget: Option<Duration>,
+    /// Realtime: run the machine-stall probe ([`crate::probe`]) beside the clock.
+    pub probe: bool,
+    /// Write trace.json of this window of the run.
+    pub trace: Option<TraceWindow>,
+    /// Stop the run at the first step that breaks this rule.
+    pub break_on: Option<BreakOn>,
+    /// The clock's own real-time settings, applied first thing.
+    pub rt: RtSettings,
+}
+
+impl Default for ClockSettings {
+    fn default() -> Self {
+        ClockSettings {
+            stall_timeout: None,
+            stall_policy: StallPolicy::Wait,
+            budget: None,
+            probe: false,
+            trace: None,
+            break_on: None,
+            rt: RtSettings::default(),
+        }
+    }
+}
+
+/// How the clock process behaves: which run it ticks, where it records, and the
+/// settings and waits it was given.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ClockOptions {
     pub run: String,
     pub mode: Mode,
     /// The run directory (it exists; see [`swarmrt_record::create_run_dir`]).
     pub out: PathBuf,
-    /// How long to wait for every agent's first sample.
-    pub startup_timeout: Duration,
     /// The controller's name, for the summary.
     pub controller: String,
-    /// An agent silent this long is stalled (default: 1 s in lockstep and fast, 5 steps
-    /// in realtime).
-    pub stall_timeout: Option<Duration>,
-    pub stall_policy: StallPolicy,
     /// Dead agents will be restarted: a run whose agents are all dead waits for them.
     pub respawn: bool,
-    /// The clock's own real-time settings, applied first thing.
-    pub rt: RtSettings,
-    /// The agents' settings, for the summary (the supervisor hands them to the agents).
+    /// The agents' real-time settings, for the summary (the supervisor hands them to
+    /// the agents).
     pub agent_rt: RtSettings,
-    /// A realtime state later than this after its tick was due is a deadline miss
-    /// (default and most: dt).
-    pub budget: Option<Duration>,
-    /// Realtime: run the machine-stall probe ([`crate::probe`]) beside the clock.
-    #[serde(default)]
-    pub probe: bool,
-    /// Write trace.json of this window of the run.
-    #[serde(default)]
-    pub trace: Option<TraceWindow>,
-    /// Stop the run at the first step that breaks this rule.
-    #[serde(default)]
-    pub break_on: Option<BreakOn>,
     /// Serve the live page (`run --live`) on this listening socket, which the
     /// supervisor bound and kept open across the exec ([`crate::live`]).
     #[serde(default)]
     pub live_fd: Option<i32>,
-    /// How long it waits for the other processes at the end (its clean-up).
+    #[serde(default)]
+    pub settings: ClockSettings,
+    /// How long it waits for the agents at the start and for the other processes at
+    /// the end (its clean-up).
     #[serde(default)]
     pub timeouts: Timeouts,
 }
@@ -60,18 +82,11 @@ impl ClockOptions {
             run: run.to_string(),
             mode,
             out: out.to_path_buf(),
-            startup_timeout: Duration::from_secs(60),
             controller: "flocking".into(),
-            stall_timeout: None,
-            stall_policy: StallPolicy::Wait,
             respawn: false,
-            rt: RtSettings::default(),
             agent_rt: RtSettings::default(),
-            budget: None,
-            probe: false,
-            trace: None,
-            break_on: None,
             live_fd: None,
+            settings: ClockSettings::default(),
             timeouts: Timeouts::default(),
         }
     }
@@ -84,8 +99,6 @@ pub struct AgentOptions {
     pub id: u32,
     /// Resume from the last sample the clock has of this agent, and rejoin the roster.
     pub rejoin: bool,
-    /// Give up if no clock ever appears within this time.
-    pub startup_timeout: Duration,
     /// Real-time settings, applied first thing.
     pub rt: RtSettings,
     /// This agent's host, which picks its iceoryx2 files (0: the clock's; see
@@ -95,7 +108,8 @@ pub struct AgentOptions {
     /// ([`crate::law_error`]); none for an agent started by hand.
     #[serde(default)]
     pub out: Option<PathBuf>,
-    /// How long it waits for the clock, the run and its host's bridge.
+    /// How long it waits for the clock (its first tick, its silence), the run and its
+    /// host's bridge.
     #[serde(default)]
     pub timeouts: Timeouts,
 }
@@ -106,7 +120,6 @@ impl AgentOptions {
             run: run.to_string(),
             id,
             rejoin: false,
-            startup_timeout: Duration::from_secs(60),
             rt: RtSettings::default(),
             host: 0,
             out: None,

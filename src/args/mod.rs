@@ -19,12 +19,14 @@ use swarmrt_runtime::rt::{parse_priority, CpuList, RtSettings};
 use swarmrt_runtime::Result;
 use swarmrt_scenario::{Fault, InputError, Kill, Mode, Scenario, ScenarioFlags, ScenarioSource};
 
+mod clock;
 pub mod processes;
 pub mod sets;
 mod times;
 
 pub use times::*;
 
+pub use clock::ClockFlags;
 pub use processes::*;
 
 /// `--mode`: how the clock paces the steps.

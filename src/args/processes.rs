@@ -18,7 +18,7 @@ use swarmrt_runtime::launch::{
 use swarmrt_runtime::{transport, zygote, Result};
 use swarmrt_scenario::InputError;
 
-use super::{budget, budget_arg, ModeArg, ModelArgs, RtArgs, ScenarioArgs, StallArgs, TimingArgs};
+use super::{ModeArg, ModelArgs, RtArgs, ScenarioArgs};
 
 /// The clock process of a run.
 #[derive(Args, Clone, Debug)]
@@ -30,19 +30,8 @@ pub struct ClockArgs {
     /// The run name shared by the clock and its agents.
     #[arg(long)]
     pub run: String,
-    /// How long to wait for every agent to start (s).
-    #[arg(long, default_value = "60", value_parser = crate::args::timeout_arg)]
-    pub startup_timeout: f64,
     #[command(flatten)]
-    pub stall: StallArgs,
-    #[command(flatten)]
-    pub rt: RtArgs,
-    /// A realtime state later than MS after its tick was due is a deadline miss
-    /// (default: dt).
-    #[arg(long, value_name = "MS", value_parser = budget_arg)]
-    pub budget: Option<f64>,
-    #[command(flatten)]
-    pub timing: TimingArgs,
+    pub clock: super::ClockFlags,
 }
 
 impl ClockArgs {
@@ -50,25 +39,18 @@ impl ClockArgs {
     /// summary.
     pub fn launch(&self, controller: &str) -> Result<ClockLaunch> {
         let (scenario, dir) = self.scenario.resolve()?;
-        let mut options = ClockOptions::new(&self.run, self.mode.into(), &dir);
-        options.controller = controller.to_string();
-        if self.startup_timeout <= 0.0 {
-            return Err(InputError::range(
-                "--startup-timeout",
-                self.startup_timeout,
-                "must be > 0 s",
-            )
-            .into());
-        }
-        options.startup_timeout = Duration::from_secs_f64(self.startup_timeout);
-        options.stall_timeout = self.stall.stall_timeout.map(Duration::from_secs_f64);
-        options.stall_policy = self.stall.stall_policy.into();
-        options.rt = self.rt.settings();
-        options.agent_rt.mlockall = self.rt.mlockall;
-        options.budget = budget(self.budget, &scenario)?;
-        options.probe = self.timing.probe(options.mode)?;
-        options.trace = self.timing.trace();
-        options.break_on = self.timing.break_on;
+        let mode = self.mode.into();
+        let options = ClockOptions {
+            controller: controller.to_string(),
+            // For the summary, as `run` reports it: --mlockall is every process's.
+            agent_rt: swarmrt_runtime::rt::RtSettings {
+                mlockall: self.clock.rt.mlockall,
+                ..Default::default()
+            },
+            settings: self.clock.settings(mode, &scenario)?,
+            timeouts: self.clock.timeouts(),
+            ..ClockOptions::new(&self.run, mode, &dir)
+        };
         Ok(ClockLaunch {
             scenario: self.scenario.source(),
             options,
@@ -271,7 +253,8 @@ pub struct BridgeArgs {
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Option<String>,
     /// Give up if --connect reaches nobody within this (s).
-    #[arg(long, default_value = "5", value_parser = crate::args::timeout_arg)]
+    #[arg(long, value_parser = crate::args::timeout_arg,
+          default_value_t = swarmrt_protocol::Timeouts::default().bridge_connect.as_secs_f64())]
     pub connect_timeout: f64,
     /// A Zenoh config file (JSON5) to start from, e.g. for TLS; --listen/--connect are
     /// applied on top.
@@ -297,18 +280,10 @@ impl BridgeArgs {
             )
             .into());
         }
-        if self.connect_timeout <= 0.0 {
-            return Err(InputError::range(
-                "--connect-timeout",
-                self.connect_timeout,
-                "must be > 0 s",
-            )
-            .into());
-        }
         let mut options = BridgeOptions::new(&self.run, self.host, self.ids.clone(), endpoint);
         options.zenoh_config = self.zenoh_config.clone();
         options.key_file = self.key_file.clone();
-        options.connect_timeout = Duration::from_secs_f64(self.connect_timeout);
+        options.timeouts.bridge_connect = Duration::from_secs_f64(self.connect_timeout);
         Ok(BridgeLaunch {
             scenario: self.scenario.source(),
             options,

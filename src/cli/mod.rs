@@ -5,9 +5,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use crate::args::{
-    budget, budget_arg, execute_clock, execute_launched_with, parse_ids, seconds_arg,
-    with_controller, AgentArgs, BridgeArgs, ClockArgs, ModeArg, RtArgs, ScenarioArgs, StallArgs,
-    TimingArgs,
+    execute_clock, execute_launched_with, parse_ids, seconds_arg, with_controller, AgentArgs,
+    BridgeArgs, ClockArgs, ModeArg, ScenarioArgs,
 };
 use crate::output::{draw, draw_of, file_names, print_faults, print_latency, print_summary};
 use crate::progress::Bar;

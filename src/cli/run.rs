@@ -30,23 +30,13 @@ pub(super) struct RunArgs {
     #[arg(long, value_name = "T", value_parser = seconds_arg)]
     kill_clock_at: Option<f64>,
     #[command(flatten)]
-    stall: StallArgs,
-    #[command(flatten)]
-    rt: RtArgs,
+    clock: crate::args::ClockFlags,
     /// SCHED_FIFO priority P (1..=99) for every agent process.
     #[arg(long, value_name = "P", value_parser = parse_priority)]
     agent_priority: Option<u8>,
     /// Run the agent processes only on these CPUs: `0`, `0,2`, `1-3`.
     #[arg(long, value_name = "CPUS")]
     agent_affinity: Option<CpuList>,
-    /// A realtime state later than MS after its tick was due is a deadline miss
-    /// (default: dt). Every mode reports the steps over it.
-    #[arg(long, value_name = "MS", value_parser = budget_arg)]
-    budget: Option<f64>,
-    /// How long the clock waits for every agent's first state (s); agents that never
-    /// appear are named.
-    #[arg(long, value_name = "S", value_parser = crate::args::timeout_arg)]
-    startup_timeout: Option<f64>,
     /// Split the swarm over K hosts on this machine: K sets of iceoryx2 files, each joined
     /// to the others only by its bridge over Zenoh (loopback TCP).
     #[arg(long, value_name = "K", default_value_t = 1, conflicts_with = "remote",
@@ -60,8 +50,6 @@ pub(super) struct RunArgs {
     /// tcp/0.0.0.0:7447.
     #[arg(long, value_name = "ENDPOINT", requires = "remote")]
     listen: Option<String>,
-    #[command(flatten)]
-    timing: TimingArgs,
     /// After the run, replay its journal in this process and say (summary.json
     /// `journal.replays`) whether it gives the run's own trajectory. auto: when
     /// agents² × steps is at most 2·10⁷ (a few seconds of compute).
@@ -96,7 +84,7 @@ pub(super) fn run_cmd(
     opts.zygote = zygote;
     // Before the banner: a setting this machine refuses is the only line printed.
     swarmrt_record::check_out_dir(&dir)?;
-    opts.clock_rt.check("--priority", "--affinity")?;
+    opts.clock.rt.check("--priority", "--affinity")?;
     opts.agent_rt
         .check("--agent-priority", "--agent-affinity")?;
     let hosts = match &opts.hosts {
@@ -204,18 +192,13 @@ fn run_options(
     opts.respawn = within("--respawn", args.respawn, true)?.map(Duration::from_secs_f64);
     opts.kill_clock_at = within("--kill-clock-at", args.kill_clock_at, false)?;
     opts.controller = controller.name().to_string();
-    opts.stall_timeout = args.stall.stall_timeout.map(Duration::from_secs_f64);
-    opts.stall_policy = args.stall.stall_policy.into();
-    opts.clock_rt = args.rt.settings();
+    opts.clock = args.clock.settings(mode, scenario)?;
+    opts.timeouts = args.clock.timeouts();
     opts.agent_rt = RtSettings {
         priority: args.agent_priority,
         affinity: args.agent_affinity.clone(),
-        mlockall: args.rt.mlockall,
+        mlockall: args.clock.rt.mlockall,
     };
-    opts.budget = budget(args.budget, scenario)?;
-    opts.probe = args.timing.probe(mode)?;
-    opts.trace = args.timing.trace();
-    opts.break_on = args.timing.break_on;
     opts.hosts = match (args.hosts, args.remote.clone(), args.listen.clone()) {
         (_, Some(remote), Some(listen)) => {
             swarmrt_runtime::launch::check_endpoint("--listen", &listen)?;
@@ -225,7 +208,6 @@ fn run_options(
         (k, _, _) => Hosts::Local { k: k.into() },
     };
     opts.hosts.check(scenario.agents)?;
-    opts.startup_timeout = args.startup_timeout.map(Duration::from_secs_f64);
     Ok(opts)
 }
 

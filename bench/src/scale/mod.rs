@@ -171,9 +171,9 @@ fn runtime(
     let cpu0 = cpu_seconds();
     let t0 = Instant::now();
     let mut opts = RunOptions::new(mode, &out, &std::env::current_exe()?);
-    opts.probe = mode == Mode::Realtime;
+    opts.clock.probe = mode == Mode::Realtime;
     if policy == Policy::Fifo {
-        opts.clock_rt.priority = Some(CLOCK_PRIORITY);
+        opts.clock.rt.priority = Some(CLOCK_PRIORITY);
         opts.agent_rt.priority = Some(AGENT_PRIORITY);
     }
     opts.run = Some(format!(

@@ -65,7 +65,7 @@ impl AgentConfig {
             id,
             pid,
             rejoin: false,
-            startup_timeout_ns: 60_000 * MS,
+            startup_timeout_ns: ns(t.startup),
             run_absent_ns: ns(t.run_absent),
             clock_timeout_ns: ns(t.agent_clock_silence),
             bridge_patience_ns: ns(t.agent_bridge_patience),

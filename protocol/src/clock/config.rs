@@ -3,6 +3,7 @@
 use swarmrt_scenario::{FreezeAt, Mode, Scenario, SlowWindow};
 
 use super::MS;
+use crate::timeouts::{ns, Timeouts};
 
 /// What the clock of one run needs to know.
 #[derive(Clone, Debug)]
@@ -68,9 +69,9 @@ impl std::str::FromStr for StallPolicy {
 }
 
 impl ClockConfig {
-    /// The clock of `scenario` in `mode`, with the default timeouts. `scenario_hash`
-    /// is the scenario's digest (`Scenario::hash`), which every tick carries.
-    pub fn new(scenario: &Scenario, scenario_hash: u64, mode: Mode) -> Self {
+    /// The clock of `scenario` in `mode`, waiting as `t` says. `scenario_hash` is the
+    /// scenario's digest (`Scenario::hash`), which every tick carries.
+    pub fn new(scenario: &Scenario, scenario_hash: u64, mode: Mode, t: &Timeouts) -> Self {
         ClockConfig {
             agents: scenario.agents,
             last: scenario.steps(),
@@ -81,7 +82,7 @@ impl ClockConfig {
             freezes: scenario.freeze_schedule(),
             slows: scenario.slow_schedule(),
             budget_ns: (scenario.dt * 1e9).round() as u64,
-            startup_timeout_ns: 60_000 * MS,
+            startup_timeout_ns: ns(t.startup),
             reap_after_ns: 100 * MS,
             stall_timeout_ns: Self::default_stall_timeout_ns(mode, scenario.dt),
             stall_policy: StallPolicy::Wait,

@@ -47,7 +47,12 @@ pub struct Swarm {
 
 impl Swarm {
     pub fn new(scenario: Scenario, mode: Mode) -> Self {
-        let clock = ClockCore::new(ClockConfig::new(&scenario, scenario.hash(), mode));
+        let clock = ClockCore::new(ClockConfig::new(
+            &scenario,
+            scenario.hash(),
+            mode,
+            &swarmrt_protocol::Timeouts::DEFAULT,
+        ));
         let initial = init::initial_state(&scenario).unwrap();
         let agents = (0..scenario.agents)
             .map(|j| Some(Self::agent(&scenario, initial[j], j, false)))

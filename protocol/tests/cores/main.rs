@@ -425,6 +425,7 @@ fn an_agent_waits_as_the_timeouts_it_was_given_say() {
     let t = Timeouts {
         run_absent: std::time::Duration::from_millis(1_500),
         agent_announce_every: std::time::Duration::from_millis(400),
+        startup: std::time::Duration::from_secs(3),
         ..Timeouts::DEFAULT
     };
     let mut a: AgentCore = AgentCore::new(
@@ -445,6 +446,28 @@ fn an_agent_waits_as_the_timeouts_it_was_given_say() {
         },
         "the run is checked after 1.5 s, not the default 10 s"
     );
+    assert_eq!(
+        a.on_idle(at + 3_001 * MS),
+        Idle::StartupTimeout,
+        "the start-up given (`run --startup-timeout`), not the default 60 s"
+    );
+}
+
+#[test]
+fn a_clock_waits_for_its_agents_as_long_as_it_was_given() {
+    let s = scenario(2, &[]);
+    let t = Timeouts {
+        startup: std::time::Duration::from_secs(3),
+        ..Timeouts::DEFAULT
+    };
+    let cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep, &t);
+    assert_eq!(cfg.startup_timeout_ns, 3_000 * MS);
+    let mut clock: ClockCore<Latency> = ClockCore::new(cfg);
+    assert!(matches!(clock.poll(1_000 * MS), Poll::Wait { .. }));
+    assert!(matches!(
+        clock.poll(4_001 * MS),
+        Poll::StartupTimeout { .. }
+    ));
 }
 
 #[test]
@@ -486,7 +509,7 @@ fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
 #[test]
 fn with_a_secret_samples_and_control_without_it_are_refused() {
     let s = scenario(2, &[]);
-    let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep);
+    let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep, &Timeouts::DEFAULT);
     cfg.token = Some(42);
     let mut clock = ClockCore::<Latency>::new(cfg);
     let initial = init::initial_state(&s).unwrap();
@@ -581,7 +604,7 @@ fn a_stalled_agent_is_reported_then_waited_for_or_dropped() {
     for policy in [StallPolicy::Wait, StallPolicy::Drop] {
         let s = scenario(2, &[]);
         let mut swarm = Swarm::new(s.clone(), Mode::Lockstep);
-        let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep);
+        let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep, &Timeouts::DEFAULT);
         cfg.stall_policy = policy;
         swarm.clock = ClockCore::new(cfg);
         swarm.announce(0..2);
@@ -626,7 +649,7 @@ fn a_stalled_agent_is_reported_then_waited_for_or_dropped() {
 fn a_run_whose_agents_are_all_dead_ends_at_once_unless_a_respawn_comes() {
     for respawn in [false, true] {
         let s = scenario(2, &[]);
-        let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep);
+        let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep, &Timeouts::DEFAULT);
         cfg.respawn = respawn;
         let mut swarm = Swarm::new(s, Mode::Lockstep);
         swarm.clock = ClockCore::new(cfg);
@@ -685,7 +708,7 @@ fn exits_after_the_stop_tick_are_not_deaths() {
 fn a_budget_shorter_than_dt_counts_a_state_sent_after_it_as_a_miss() {
     let mut s = scenario(2, &[]);
     s.duration = 0.06;
-    let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Realtime);
+    let mut cfg = ClockConfig::new(&s, s.hash(), Mode::Realtime, &Timeouts::DEFAULT);
     cfg.budget_ns = 5 * MS;
     let mut swarm = Swarm::new(s, Mode::Realtime);
     swarm.clock = ClockCore::new(cfg);

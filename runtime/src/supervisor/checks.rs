@@ -34,7 +34,7 @@ pub(super) fn check(
         check_listen(listen)?;
     }
     preflight(scenario.agents)?;
-    opts.clock_rt.check("--priority", "--affinity")?;
+    opts.clock.rt.check("--priority", "--affinity")?;
     opts.agent_rt
         .check("--agent-priority", "--agent-affinity")?;
     Ok(bridge_exe)

@@ -65,22 +65,16 @@ impl Supervision<'_> {
 
     /// What the clock's process is to do.
     pub(super) fn clock_launch(&self) -> Launch {
-        let mut options = ClockOptions::new(&self.pids.run, self.opts.mode, &self.opts.out);
-        options.controller = self.opts.controller.clone();
-        options.stall_timeout = self.opts.stall_timeout;
-        options.stall_policy = self.opts.stall_policy;
-        options.respawn = self.opts.respawn.is_some();
-        options.budget = self.opts.budget;
-        options.probe = self.opts.probe;
-        options.trace = self.opts.trace;
-        options.break_on = self.opts.break_on;
-        options.live_fd = self.opts.live_fd;
-        options.timeouts = self.opts.timeouts;
-        if let Some(t) = self.opts.startup_timeout {
-            options.startup_timeout = t;
-        }
-        options.rt = self.opts.clock_rt.clone();
-        options.agent_rt = self.opts.agent_rt.clone();
+        let opts = self.opts;
+        let options = ClockOptions {
+            controller: opts.controller.clone(),
+            respawn: opts.respawn.is_some(),
+            agent_rt: opts.agent_rt.clone(),
+            live_fd: opts.live_fd,
+            settings: opts.clock.clone(),
+            timeouts: opts.timeouts,
+            ..ClockOptions::new(&self.pids.run, opts.mode, &opts.out)
+        };
         Launch::Clock(ClockLaunch {
             scenario: self.scenario_file.clone(),
             options,

@@ -16,11 +16,12 @@ use crossbeam::channel::{self, Receiver};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::supervise::{Child, Order, SupervisorConfig, SupervisorCore, WindDown};
 use swarmrt_protocol::timeouts::ns;
-use swarmrt_protocol::{Control, ControlMessage, StallPolicy, Timeouts};
+use swarmrt_protocol::{Control, ControlMessage, Timeouts};
 use swarmrt_record::safe::RunDirHandle;
 use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
 
+use crate::clock::ClockSettings;
 use crate::error::{Error, Result};
 use crate::process::{new_token, private_files, spawn_reaper, Exit};
 use crate::rt::RtSettings;
@@ -56,33 +57,20 @@ pub struct RunOptions {
     pub kill_clock_at: Option<f64>,
     /// The controller's name, for a summary recovered after the clock died.
     pub controller: String,
-    /// Passed to the clock: see [`crate::clock::ClockOptions`].
-    pub stall_timeout: Option<Duration>,
-    pub stall_policy: StallPolicy,
-    /// The clock's and the agents' real-time settings ([`crate::rt`]).
-    pub clock_rt: RtSettings,
+    /// The clock's settings, handed to it as they are.
+    pub clock: ClockSettings,
+    /// The agents' real-time settings ([`crate::rt`]).
     pub agent_rt: RtSettings,
-    /// Passed to the clock: the deadline-miss budget (default dt).
-    pub budget: Option<Duration>,
     /// How the swarm is split over hosts (one by default): see [`Hosts`].
     pub hosts: Hosts,
-    /// Passed to the clock: how long to wait for every agent's first state (default
-    /// 60 s).
-    pub startup_timeout: Option<Duration>,
-    /// Passed to the clock: run the machine-stall probe (realtime).
-    pub probe: bool,
-    /// Passed to the clock: write trace.json of this window (realtime).
-    pub trace: Option<swarmrt_record::timeline::TraceWindow>,
-    /// Passed to the clock: stop the run at the first step that breaks this rule.
-    pub break_on: Option<swarmrt_protocol::clock::BreakOn>,
     /// Fork the agents from one zygote process of `exe` ([`crate::zygote`]) instead of
     /// starting `exe` once per agent: for a law whose start-up is costly (Python).
     pub zygote: bool,
     /// Passed to the clock: serve the live page on this listening socket, which the
     /// caller bound and keeps open until the run ends (`run --live`).
     pub live_fd: Option<i32>,
-    /// Every wait of the run's processes: the supervisor's own, and handed to each
-    /// process it starts.
+    /// Every wait of the run's processes (the start-up's among them): the supervisor's
+    /// own, and handed to each process it starts.
     pub timeouts: Timeouts,
 }
 
@@ -96,16 +84,9 @@ impl RunOptions {
             respawn: None,
             kill_clock_at: None,
             controller: "flocking".into(),
-            stall_timeout: None,
-            stall_policy: StallPolicy::Wait,
-            clock_rt: RtSettings::default(),
+            clock: ClockSettings::default(),
             agent_rt: RtSettings::default(),
-            budget: None,
             hosts: Hosts::One,
-            startup_timeout: None,
-            probe: false,
-            trace: None,
-            break_on: None,
             zygote: false,
             live_fd: None,
             timeouts: Timeouts::default(),
@@ -175,7 +156,7 @@ impl<'a> Supervision<'a> {
             clock_stuck_ns: ns(opts
                 .timeouts
                 .clock_stuck
-                .max(opts.stall_timeout.unwrap_or_default())),
+                .max(opts.clock.stall_timeout.unwrap_or_default())),
             timeouts: opts.timeouts,
         });
         Supervision {
