@@ -10,8 +10,8 @@ use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use swarmrt_protocol::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
 use swarmrt_runtime::process;
+use swarmrt_runtime::transport::wake::Wakeups;
 use swarmrt_runtime::transport::{self, Services, Sizes};
-use swarmrt_runtime::wake::Wakeups;
 use swarmrt_runtime::wire::{monotonic_ns, sleep_until_ns, WireEntry, WireSample, WireTick};
 
 /// What a baseline clock measured.

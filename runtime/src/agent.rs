@@ -16,8 +16,8 @@ pub use crate::options::AgentOptions;
 
 use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
+use crate::transport::wake::Wakeups;
 use crate::transport::{self, ipc, Services, Sizes, Svc};
-use crate::wake::Wakeups;
 use crate::wire::{entries, monotonic_ns, WireEntry, WireSample, WireTick};
 
 /// How an agent process ended.
@@ -59,7 +59,7 @@ impl AsRef<[TickEntry]> for ShellTick {
 }
 
 /// Sends one sample to the clock, stamped as it leaves. Waking the clock is the
-/// caller's: once per tick, not per sample (see [`crate::wake`]).
+/// caller's: once per tick, not per sample (see [`crate::transport::wake`]).
 fn send(publisher: &Publisher<Svc, WireSample, ()>, mut w: StateSample) -> Result<()> {
     let loan = publisher.loan_uninit().map_err(ipc("loan state sample"))?;
     // SAFETY: plain call (the vDSO's getcpu), no arguments.

@@ -23,8 +23,8 @@ pub use crate::options::{ClockOptions, ClockSettings};
 use crate::error::{Error, Result};
 use crate::probe::{Probe, ProbeReport};
 use crate::process::{pid_gone, private_files, stop_flag, token};
+use crate::transport::wake::Wakeups;
 use crate::transport::{self, ipc, Services, Sizes, StateSubscribers, Svc};
-use crate::wake::Wakeups;
 use crate::wire::{
     monotonic_ns, sleep_until_ns, WireControl, WireEntry, WireProgress, WireSample, WireSignal,
     WireTick,

@@ -28,7 +28,7 @@ pub enum Launch {
     Bridge(BridgeLaunch),
     /// The process that forks the agents, when the binary starts them that way
     /// ([`crate::zygote`]).
-    Zygote(crate::zygote::ZygoteLaunch),
+    Zygote(ZygoteLaunch),
 }
 
 /// The clock process.
@@ -52,6 +52,13 @@ pub struct AgentLaunch {
 pub struct BridgeLaunch {
     pub scenario: ScenarioSource,
     pub options: BridgeOptions,
+}
+
+/// The process that forks a run's agents: its run, for `ps` (the agents' launches come
+/// on its pipe, one per agent).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ZygoteLaunch {
+    pub run: String,
 }
 
 /// Where a bridge meets the others over Zenoh.
@@ -306,7 +313,7 @@ mod tests {
                 scenario,
                 options: bridge,
             }),
-            Launch::Zygote(crate::zygote::ZygoteLaunch { run: "r-1".into() }),
+            Launch::Zygote(ZygoteLaunch { run: "r-1".into() }),
         ]
     }
 

@@ -29,7 +29,6 @@ pub mod replay;
 pub mod rt;
 pub mod supervisor;
 pub mod transport;
-pub mod wake;
 pub mod wire;
 pub mod zygote;
 

@@ -23,18 +23,12 @@ use std::process::{ChildStdin, ChildStdout, Command, Stdio};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::launch::{Launch, LAUNCH_VAR};
+use crate::launch::{Launch, ZygoteLaunch, LAUNCH_VAR};
 use crate::process::TOKEN_VAR;
 
 /// Forks this process as its runtime needs (an embedded interpreter must be told of a
 /// fork): the child's pid to the parent, 0 to the child.
 pub type Fork = fn() -> std::io::Result<libc::pid_t>;
-
-/// What the `launched` process of a zygote is told: its run, for `ps`.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ZygoteLaunch {
-    pub run: String,
-}
 
 /// One request: start the process `launch`, with the run's secret.
 #[derive(Debug, Serialize, Deserialize)]

@@ -226,7 +226,7 @@ impl<'a> Supervision<'a> {
         &mut self,
         reaper: &Receiver<Exit>,
         progress: &ProgressSubscriber,
-        wake: &crate::wake::Wakeups,
+        wake: &crate::transport::wake::Wakeups,
         stop: &AtomicBool,
         tell: &impl Fn(Control),
         ui: &mut dyn Observer,

@@ -8,7 +8,7 @@
 //!   publisher.
 //! - `tick`: the clock publishes one slice per step, the swarm snapshot (every agent's
 //!   newest sample and roster flag), to N subscribers.
-//! - the wake-up page beside the services ([`crate::wake`]): one futex broadcast wakes
+//! - the wake-up page beside the services ([`crate::transport::wake`]): one futex broadcast wakes
 //!   the agents for a tick, and the last agent in wakes the clock. Nobody polls.
 //! - `progress`: the clock reports to the supervisor.
 //!
@@ -26,6 +26,7 @@ use crate::wire::{WireControl, WireEntry, WireProgress, WireSample, WireSignal, 
 mod cleanup;
 mod names;
 mod owner;
+pub mod wake;
 
 pub use cleanup::{
     any_node_alive, clean_all, cleanup_run, finish_host, finish_run, leave, leftover_files,
@@ -244,8 +245,8 @@ pub struct Services {
     sizes: Sizes,
     pub control: Factory<WireControl>,
     pub tick: Factory<[WireEntry], WireTick>,
-    /// Wakes the agents for a tick, and the clock for their states (see [`crate::wake`]).
-    pub wake: crate::wake::Wakeups,
+    /// Wakes the agents for a tick, and the clock for their states (see [`crate::transport::wake`]).
+    pub wake: crate::transport::wake::Wakeups,
     pub progress: Factory<WireProgress>,
     /// The other hosts' states, from the clock host's bridge to the clock.
     pub bridge_state: Factory<WireSample>,
@@ -268,7 +269,7 @@ impl Services {
             run: run.to_string(),
             control: open_control(node, run, nodes)?,
             tick: open_tick(node, run, sizes)?,
-            wake: crate::wake::Wakeups::open_in(run, host)?,
+            wake: crate::transport::wake::Wakeups::open_in(run, host)?,
             progress: open_progress(node, run, nodes)?,
             signal: open_signal(node, run, sizes.agents)?,
             bridge_control: open_bridge_control(node, run, sizes.agents)?,

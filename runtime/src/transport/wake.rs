@@ -25,8 +25,8 @@ use std::ffi::CString;
 use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::time::Duration;
 
+use super::names::file_prefix_in;
 use crate::error::{Error, Result};
-use crate::transport::file_prefix_in;
 
 /// The page's layout: each word on a cache line of its own, so the agents' counting
 /// does not slow the tick word every agent reads.
@@ -124,7 +124,7 @@ impl Wakeups {
             // A page another user made in advance would let them read and write the
             // run's wake-ups: it is refused, never used.
             let path = format!("/dev/shm/{}", page_name(run, host));
-            if let Err(e) = crate::transport::check_own_fd(fd, &path) {
+            if let Err(e) = super::owner::check_own_fd(fd, &path) {
                 libc::close(fd);
                 return Err(e);
             }
