@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crossbeam::channel::{self, RecvTimeoutError};
+use crossbeam::channel;
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::{Signal, TickEntry, TickHeader, TICK_BRIDGED};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
@@ -181,6 +181,11 @@ fn check_claim(
     Ok(())
 }
 
+/// While no frame comes, how often the down side connects this host's new tick
+/// subscribers (agents starting or respawned), so that the first tick after them does
+/// not do it on its way.
+const CONNECT_EVERY: Duration = Duration::from_millis(100);
+
 /// Zenoh → iceoryx2: ticks and signals, by the rules of [`Downstream`].
 fn down_loop(
     scenario: &Scenario,
@@ -207,18 +212,30 @@ fn down_loop(
         opener,
         refused: false,
     };
+    let notices = swarmrt_runtime::process::stop_notices();
     let end = loop {
         if stop.load(Ordering::SeqCst) {
             return Ok(());
         }
-        let end = match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(Inbound::ClockHost(alive)) => {
-                shell.core.on_clock_host(alive, monotonic_ns());
-                None
-            }
-            Ok(Inbound::Frame(bytes)) => shell.on_frame(&bytes)?,
-            Err(RecvTimeoutError::Timeout) => shell.on_idle(),
-            Err(RecvTimeoutError::Disconnected) => return Ok(()),
+        // Until a frame, a stop, the rules' next deadline, or the next look for new
+        // subscribers.
+        let now = monotonic_ns();
+        let wait = (shell.core.poll_timeout())
+            .map_or(CONNECT_EVERY, |at| {
+                Duration::from_nanos(at.saturating_sub(now))
+            })
+            .min(CONNECT_EVERY);
+        let end = channel::select! {
+            recv(rx) -> inbound => match inbound {
+                Ok(Inbound::ClockHost(alive)) => {
+                    shell.core.on_clock_host(alive, monotonic_ns());
+                    None
+                }
+                Ok(Inbound::Frame(bytes)) => shell.on_frame(&bytes)?,
+                Err(_) => return Ok(()),
+            },
+            recv(notices) -> _ => None,
+            default(wait) => shell.on_idle(),
         };
         if let Some(end) = end {
             break end;

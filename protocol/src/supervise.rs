@@ -300,6 +300,29 @@ impl SupervisorCore {
         }
     }
 
+    /// When the core next has something to do if nothing happens first (no exit, no
+    /// report, no signal): a restart that falls due, a quiet bridge's successor, after
+    /// Ctrl-C the stop to repeat and the clock to kill, and the moment at which a clock
+    /// beat that has not moved is news. The shell calls [`SupervisorCore::on_tick`] (and
+    /// reads the beat) then at the latest; `None`: nothing is due.
+    pub fn poll_timeout(&self) -> Option<u64> {
+        let t = self.cfg.timeouts;
+        let restarts = self.restarts.iter().map(|(when, _)| *when);
+        let bridges = (self.quiet_bridges.iter()).map(|(.., at)| at + ns(t.bridge_respawn));
+        let stopping = self.clock_exit.is_none() && self.interrupted;
+        let resend = (self.stop_last.filter(|_| stopping)).map(|l| l + ns(t.stop_resend) + 1);
+        let kill = (self.stop_first.filter(|_| stopping && self.clock.is_some()))
+            .map(|f| f + ns(t.stop_kill) + 1);
+        let running = self.clock_exit.is_none() && self.failure.is_none();
+        let watch = self.watchdog.deadline().filter(|_| running);
+        restarts
+            .chain(bridges)
+            .chain(resend)
+            .chain(kill)
+            .chain(watch)
+            .min()
+    }
+
     /// The clock reported step `step`; its first tick went out at `first_tick_ns`.
     pub fn on_progress(&mut self, step: u64, first_tick_ns: u64) {
         self.last_step = step;
@@ -977,6 +1000,55 @@ mod tests {
                 code: 0
             }),
             "{orders:?}"
+        );
+    }
+
+    #[test]
+    fn the_supervisor_says_when_it_next_has_something_to_do() {
+        let mut c = core(
+            SupervisorConfig {
+                clock_stuck_ns: 3_000 * MS,
+                ..respawning(500)
+            },
+            false,
+        );
+        assert_eq!(c.poll_timeout(), None, "nothing is due, nothing is watched");
+        c.on_exit(101, 1, 10 * MS, 10 * MS);
+        c.take_orders();
+        assert_eq!(c.poll_timeout(), Some(510 * MS), "agent 1's restart");
+        c.on_tick(509 * MS);
+        assert!(c.take_orders().is_empty(), "not before");
+        c.on_tick(510 * MS);
+        assert!(matches!(c.take_orders()[..], [Order::Restart { .. }]));
+        assert_eq!(c.poll_timeout(), None);
+        c.on_clock_beat(4, 1_000 * MS);
+        assert_eq!(
+            c.poll_timeout(),
+            Some(4_000 * MS + 1),
+            "the beat, unmoved, is news just past the limit"
+        );
+        c.on_clock_beat(4, 4_000 * MS + 1);
+        assert!(matches!(c.take_orders()[..], [Order::InspectClock { .. }]));
+        assert_eq!(c.poll_timeout(), None, "asked once");
+        let t = crate::Timeouts::default();
+        let mut c = core(SupervisorConfig::default(), false);
+        c.on_stop_signal(2_000 * MS);
+        c.take_orders();
+        assert_eq!(
+            c.poll_timeout(),
+            Some(2_000 * MS + ns(t.stop_resend) + 1),
+            "the stop, repeated"
+        );
+        c.on_stop_signal(2_000 * MS + ns(t.stop_kill) + 1);
+        assert!(c.take_orders().contains(&Order::Signal {
+            pid: 10,
+            sig: Sig::Kill
+        }));
+        c.on_exit(10, KILLED, 2_900 * MS, 2_900 * MS);
+        assert_eq!(
+            c.poll_timeout(),
+            None,
+            "the clock is gone: the wind-down's turn"
         );
     }
 }

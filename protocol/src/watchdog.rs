@@ -51,6 +51,14 @@ impl Watchdog {
         None
     }
 
+    /// When a beat that has not moved by then is news: the shell reads the beat at the
+    /// latest then (`None`: nothing is watched now).
+    pub fn deadline(&self) -> Option<u64> {
+        let (beat, since) = self.last?;
+        let watched = self.limit_ns > 0 && beat != BEAT_FINISHING && !self.fired;
+        watched.then(|| since + self.limit_ns + 1)
+    }
+
     /// When the beat last moved.
     pub fn since(&self) -> Option<u64> {
         self.last.map(|(_, at)| at)

@@ -14,15 +14,45 @@ use crate::wire::monotonic_ns;
 
 /// Installs SIGINT/SIGTERM handling once per process; returns the flag it sets.
 pub fn stop_flag() -> Arc<AtomicBool> {
-    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
-    FLAG.get_or_init(|| {
+    stop_handler().flag.clone()
+}
+
+/// A channel that receives one message per SIGINT/SIGTERM from now on (and the flag
+/// of [`stop_flag`] is set): for a shell that waits on channels, so that it hears a
+/// stop at once instead of looking at the flag now and then.
+pub fn stop_notices() -> Receiver<()> {
+    let (tx, rx) = channel::bounded(1);
+    if let Ok(mut senders) = stop_handler().notify.lock() {
+        senders.push(tx);
+    }
+    rx
+}
+
+struct StopHandler {
+    flag: Arc<AtomicBool>,
+    notify: Arc<std::sync::Mutex<Vec<channel::Sender<()>>>>,
+}
+
+fn stop_handler() -> &'static StopHandler {
+    static HANDLER: std::sync::OnceLock<StopHandler> = std::sync::OnceLock::new();
+    HANDLER.get_or_init(|| {
         let flag = Arc::new(AtomicBool::new(false));
-        let f = flag.clone();
+        let notify = Arc::new(std::sync::Mutex::new(Vec::<channel::Sender<()>>::new()));
+        let (f, n) = (flag.clone(), notify.clone());
+        // ctrlc runs this on a thread of its own, not in the signal handler: it may lock.
         // If a handler is already installed (a library user's), we just never see the flag.
-        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
-        flag
+        let _ = ctrlc::set_handler(move || {
+            f.store(true, Ordering::SeqCst);
+            if let Ok(mut senders) = n.lock() {
+                // A full channel has a notice waiting already; a disconnected one's
+                // shell has gone.
+                senders.retain(|tx| {
+                    !matches!(tx.try_send(()), Err(channel::TrySendError::Disconnected(_)))
+                });
+            }
+        });
+        StopHandler { flag, notify }
     })
-    .clone()
 }
 
 /// Gives back what start-up left resident: freed heap (`malloc_trim`), and the pages

@@ -98,6 +98,18 @@ impl Downstream {
         })
     }
 
+    /// When [`Downstream::on_idle`] next has something to decide if nothing comes
+    /// first: the run's absence (until the clock host's bridge is first heard), or the
+    /// end of the patience with a clock host's bridge that is gone. `None`: no deadline
+    /// (or the rules have not started: call `on_idle` once).
+    pub fn poll_timeout(&self) -> Option<u64> {
+        let absent = (self.started)
+            .filter(|_| !self.heard)
+            .map(|s| s + self.run_absent_ns + 1);
+        let gone = self.gone_since.map(|s| s + self.patience_ns + 1);
+        absent.into_iter().chain(gone).min()
+    }
+
     /// A tick was republished (the shell sends it first): whether the bridge ends now.
     pub fn after_tick(&mut self, header: TickHeader) -> Option<End> {
         self.heard = true;
@@ -198,6 +210,27 @@ mod tests {
         c.on_idle(0);
         c.on_clock_host(true, SECOND);
         assert_eq!(c.on_idle(60 * SECOND), None);
+    }
+
+    #[test]
+    fn the_bridge_says_when_its_rules_next_decide() {
+        let mut c = core();
+        assert_eq!(c.poll_timeout(), None, "not started");
+        c.on_idle(SECOND);
+        assert_eq!(c.poll_timeout(), Some(11 * SECOND + 1), "the run's absence");
+        assert_eq!(c.on_idle(11 * SECOND), None);
+        assert!(c.on_idle(11 * SECOND + 1).is_some());
+        let mut c = core();
+        c.on_idle(0);
+        c.on_clock_host(true, SECOND);
+        assert_eq!(c.poll_timeout(), None, "heard and there: nothing to decide");
+        c.on_clock_host(false, 3 * SECOND);
+        assert_eq!(
+            c.poll_timeout(),
+            Some(13 * SECOND + 1),
+            "the patience's end"
+        );
+        assert!(c.on_idle(13 * SECOND + 1).is_some());
     }
 
     #[test]

@@ -25,8 +25,13 @@ use crate::clock::ClockSettings;
 use crate::error::{Error, Result};
 use crate::process::{new_token, private_files, spawn_reaper, Exit};
 use crate::rt::RtSettings;
+use crate::transport::wake::Wakeups;
 use crate::transport::{self, ipc, Services, Sizes};
 use crate::wire::{monotonic_ns, WireControl, WireProgress};
+
+/// How often the supervisor reads the clock's progress (it comes on a subscriber that
+/// nothing wakes): `--kill-clock-at` lands within this of its step, and the bar moves.
+const PROGRESS_EVERY: Duration = Duration::from_millis(10);
 
 /// Where the supervisor hears of the clock's steps.
 type ProgressSubscriber = iceoryx2::port::subscriber::Subscriber<transport::Svc, WireProgress, ()>;
@@ -221,36 +226,35 @@ impl<'a> Supervision<'a> {
     }
 
     /// Until the clock exits: reaps, ticks the core, forwards progress and Ctrl-C, and
-    /// carries out the core's orders.
+    /// carries out the core's orders. It wakes for an exit, a stop signal, the core's
+    /// next deadline ([`SupervisorCore::poll_timeout`]), or to read the clock's
+    /// progress, which nothing notifies: every [`PROGRESS_EVERY`].
     fn watch(
         &mut self,
         reaper: &Receiver<Exit>,
         progress: &ProgressSubscriber,
-        wake: &crate::transport::wake::Wakeups,
+        wake: &Wakeups,
         stop: &AtomicBool,
         tell: &impl Fn(Control),
         ui: &mut dyn Observer,
     ) {
-        let ticker = channel::tick(Duration::from_millis(10));
+        let notices = crate::process::stop_notices();
         while self.core.clock_exit().is_none() {
+            let now = monotonic_ns();
+            let until = (self.core.poll_timeout())
+                .map_or(PROGRESS_EVERY, |at| {
+                    Duration::from_nanos(at.saturating_sub(now))
+                })
+                .min(PROGRESS_EVERY);
             channel::select! {
                 recv(*reaper) -> msg => match msg {
                     Ok((pid, code, at)) => self.core.on_exit(pid, code, at, monotonic_ns()),
                     Err(_) => break,
                 },
-                recv(ticker) -> _ => {
-                    self.core.on_tick(monotonic_ns());
-                    self.core.on_clock_beat(wake.clock_beat(), monotonic_ns());
-                    let mut newest = None;
-                    while let Ok(Some(p)) = progress.receive() {
-                        newest = Some(p.0);
-                    }
-                    if let Some(p) = newest {
-                        self.core.on_progress(p.step, p.first_tick_ns);
-                        ui.progress(&p);
-                    }
-                }
+                recv(notices) -> _ => {}
+                default(until) => {}
             }
+            self.look(progress, wake, ui);
             if stop.load(Ordering::SeqCst) {
                 if !self.core.interrupted() {
                     ui.interrupted();
@@ -258,6 +262,20 @@ impl<'a> Supervision<'a> {
                 self.core.on_stop_signal(monotonic_ns());
             }
             self.carry_out(&tell, ui);
+        }
+    }
+
+    /// Time has passed: the core's deadlines, the clock's beat, its newest progress.
+    fn look(&mut self, progress: &ProgressSubscriber, wake: &Wakeups, ui: &mut dyn Observer) {
+        self.core.on_tick(monotonic_ns());
+        self.core.on_clock_beat(wake.clock_beat(), monotonic_ns());
+        let mut newest = None;
+        while let Ok(Some(p)) = progress.receive() {
+            newest = Some(p.0);
+        }
+        if let Some(p) = newest {
+            self.core.on_progress(p.step, p.first_tick_ns);
+            ui.progress(&p);
         }
     }
 
