@@ -62,16 +62,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
         opts.timeouts.bridge_connect,
     )?;
     if let Some(path) = &opts.endpoint_file {
-        let endpoint = link::listening_endpoint(&opts.endpoint)?;
-        // A new file, never one (or a symlink) already there.
-        use std::io::Write as _;
-        use std::os::unix::fs::OpenOptionsExt as _;
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .custom_flags(libc::O_NOFOLLOW)
-            .open(path)?
-            .write_all(format!("{endpoint}\n").as_bytes())?;
+        write_endpoint(path, &link::listening_endpoint(&opts.endpoint)?)?;
     }
     let stop = stop_flag();
     let run = opts.run.clone();
@@ -82,9 +73,54 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
         ids: opts.ids.clone(),
     };
     let _token = claims::declare(&session, &run, &own, &key)?;
+    let (_up, _bridges) = subscribe(&session, &run, &key, tx)?;
+
+    let done = Arc::new(AtomicBool::new(false));
+    let up = {
+        let (scenario, opts, claims, done) =
+            (scenario.clone(), opts.clone(), claims.clone(), done.clone());
+        let opener = Opener::new(key.clone());
+        std::thread::Builder::new()
+            .name("bridge-up".into())
+            .spawn(move || up_loop(&scenario, &opts, &rx, &claims, &done, opener))
+            .map_err(Error::Io)?
+    };
+    let result = down_loop(scenario, opts, &session, &claims, &stop, Sealer::new(key));
+    done.store(true, Ordering::SeqCst);
+    let result = result.and(join_up(up));
+    drop((_up, _bridges, _token, session));
+    // Removes this host's files if it is the last process out (a bridge with no
+    // run); with a supervisor alive, its node keeps them, and it removes them itself.
+    let rule = cleanup(Leaving::HostProcess { host: 0 });
+    let _ = transport::leave(rule, &opts.run, Duration::ZERO);
+    result
+}
+
+/// Writes where the bridge listens to `path`: a new file, never one (or a symlink)
+/// already there.
+fn write_endpoint(path: &std::path::Path, endpoint: &str) -> Result<()> {
+    use std::io::Write as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(path)?
+        .write_all(format!("{endpoint}\n").as_bytes())?;
+    Ok(())
+}
+
+/// The other hosts' frames and their bridges' claims, each into `tx`; they come as
+/// long as the two subscribers live.
+fn subscribe(
+    session: &zenoh::Session,
+    run: &str,
+    key: &HostKey,
+    tx: channel::Sender<Inbound>,
+) -> Result<(zenoh::pubsub::Subscriber<()>, zenoh::pubsub::Subscriber<()>)> {
     let frames = tx.clone();
-    let _up = session
-        .declare_subscriber(link::up_all(&run))
+    let up = session
+        .declare_subscriber(link::up_all(run))
         .callback(move |s| {
             if let Some(host) = link::host_of_up_key(s.key_expr().as_str()) {
                 let bytes = s.payload().to_bytes().into_owned();
@@ -93,10 +129,10 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
         })
         .wait()
         .map_err(zerr("up subscriber"))?;
-    let (r, k) = (run.clone(), key.clone());
-    let _bridges = session
+    let (r, k) = (run.to_string(), key.clone());
+    let bridges = session
         .liveliness()
-        .declare_subscriber(claims::tokens(&run))
+        .declare_subscriber(claims::tokens(run))
         .history(true)
         .callback(move |s| {
             let inbound = match (claims::parse(&r, s.key_expr().as_str(), &k), s.kind()) {
@@ -112,39 +148,22 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
         })
         .wait()
         .map_err(zerr("liveliness subscriber"))?;
+    Ok((up, bridges))
+}
 
-    let done = Arc::new(AtomicBool::new(false));
-    let up = {
-        let (scenario, opts, claims, done) =
-            (scenario.clone(), opts.clone(), claims.clone(), done.clone());
-        let opener = Opener::new(key.clone());
-        std::thread::Builder::new()
-            .name("bridge-up".into())
-            .spawn(move || up_loop(&scenario, &opts, &rx, &claims, &done, opener))
-            .map_err(Error::Io)?
-    };
-    let result = down_loop(scenario, opts, &session, &claims, &stop, Sealer::new(key));
-    done.store(true, Ordering::SeqCst);
-    // The up thread sees `done` within 50 ms, unless the clock is gone and it waits on
-    // the clock's full queue for good: then the process ends without it (and its node
-    // with the process).
+/// The up thread sees `done` within 50 ms, unless the clock is gone and it waits on the
+/// clock's full queue for good: then the process ends without it (and its node with the
+/// process).
+fn join_up(up: std::thread::JoinHandle<Result<()>>) -> Result<()> {
     let until = Instant::now() + UP_JOIN;
     while !up.is_finished() && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(5));
     }
-    let up_result = if up.is_finished() {
-        up.join()
-            .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())))
-    } else {
-        Ok(())
-    };
-    let result = result.and(up_result);
-    drop((_up, _bridges, _token, session));
-    // Removes this host's files if it is the last process out (a bridge with no
-    // run); with a supervisor alive, its node keeps them, and it removes them itself.
-    let rule = cleanup(Leaving::HostProcess { host: 0 });
-    let _ = transport::leave(rule, &opts.run, Duration::ZERO);
-    result
+    if !up.is_finished() {
+        return Ok(());
+    }
+    up.join()
+        .unwrap_or_else(|_| Err(Error::Fault("bridge-up panicked".into())))
 }
 
 /// Ticks and signals, iceoryx2 → Zenoh.
@@ -193,24 +212,12 @@ fn down_loop(
             newest = Some(t);
         }
         let Some(tick) = newest else {
-            match watch.on_idle(monotonic_ns()) {
-                Watch::Wait => {}
-                Watch::CheckRun { waited_ns } if !services.has_ticker() => {
-                    return Err(Error::Fault(format!(
-                        "no clock for run `{}` after {:.0} s (start it with `swarmrt run --remote`, or check --run)",
-                        opts.run,
-                        waited_ns as f64 / 1e9
-                    )));
-                }
-                Watch::CheckRun { .. } => {}
-                Watch::CheckClock { clock_pid, .. } if pid_gone(clock_pid) => {
-                    put(Down::Stop)?;
-                    linger(claims, opts.timeouts.bridge_linger);
-                    return Err(Error::Fault(format!(
-                        "the clock (process {clock_pid}) is gone; the other hosts were told to stop"
-                    )));
-                }
-                Watch::CheckClock { .. } => {}
+            if let Some(clock_pid) = unticked(&mut watch, &services, &opts.run)? {
+                put(Down::Stop)?;
+                linger(claims, opts.timeouts.bridge_linger);
+                return Err(Error::Fault(format!(
+                    "the clock (process {clock_pid}) is gone; the other hosts were told to stop"
+                )));
             }
             continue;
         };
@@ -228,6 +235,19 @@ fn down_loop(
             linger(claims, opts.timeouts.bridge_linger);
             return Ok(());
         }
+    }
+}
+
+/// No tick came by now: the watch's verdict, checked against the machine. An error if
+/// the run has no clock; the clock's process if it is gone.
+fn unticked(watch: &mut ClockWatch, services: &Services, run: &str) -> Result<Option<u32>> {
+    match watch.on_idle(monotonic_ns()) {
+        Watch::CheckRun { waited_ns } if !services.has_ticker() => Err(Error::Fault(format!(
+            "no clock for run `{run}` after {:.0} s (start it with `swarmrt run --remote`, or check --run)",
+            waited_ns as f64 / 1e9
+        ))),
+        Watch::CheckClock { clock_pid, .. } if pid_gone(clock_pid) => Ok(Some(clock_pid)),
+        Watch::Wait | Watch::CheckRun { .. } | Watch::CheckClock { .. } => Ok(None),
     }
 }
 

@@ -249,107 +249,110 @@ fn parse_header(line: &str) -> Result<Header, JournalError> {
     })
 }
 
+/// The record kinds, as an error names them.
+const KINDS: &str = "expected entry, flags, skip, take, spawn, lost, row or end";
+
 fn parse_record(line: &str) -> Result<Record, String> {
-    let words: Vec<&str> = line.split_whitespace().collect();
-    let (kind, args) = words.split_first().ok_or("an empty record")?;
-    let want = |n: usize| {
-        if args.len() == n {
-            Ok(())
-        } else {
-            Err(format!(
-                "`{kind}` takes {n} numbers, found {}: `{line}`",
-                args.len()
-            ))
+    let mut words = line.split_whitespace();
+    let kind = words.next().ok_or("an empty record")?;
+    let w = Words {
+        line,
+        kind,
+        args: words.collect(),
+    };
+    let arity = match kind {
+        "take" | "spawn" | "end" => 2,
+        "entry" | "skip" | "lost" | "row" => 3,
+        "flags" => 4,
+        other => return Err(format!("unknown record `{other}` ({KINDS})")),
+    };
+    w.want(arity)?;
+    let (tick, agent) = (|| w.num(0), || w.agent(1));
+    Ok(match kind {
+        "entry" => Record::Entry {
+            tick: tick()?,
+            agent: agent()?,
+            step: match w.args[2] {
+                "-" => None,
+                _ => Some(w.num(2)?),
+            },
+        },
+        "flags" => Record::Flags {
+            tick: tick()?,
+            agent: agent()?,
+            alive: w.flag(2)?,
+            partitioned: w.flag(3)?,
+        },
+        "skip" => Record::Skip {
+            tick: tick()?,
+            agent: agent()?,
+            count: w.num(2)?,
+        },
+        "take" => Record::Take {
+            tick: tick()?,
+            agent: agent()?,
+        },
+        "spawn" => Record::Spawn {
+            tick: tick()?,
+            agent: agent()?,
+        },
+        "lost" => Record::Lost {
+            tick: tick()?,
+            agent: agent()?,
+            count: w.num(2)?,
+        },
+        "row" => Record::Row {
+            step: w.num(0)?,
+            agent: agent()?,
+            written: w.flag(2)?,
+        },
+        _ => Record::End {
+            ticks: w.num(0)?,
+            rows: w.num(1)?,
+        },
+    })
+}
+
+/// A record's words after its kind, read with the line at hand for the errors.
+struct Words<'a> {
+    line: &'a str,
+    kind: &'a str,
+    args: Vec<&'a str>,
+}
+
+impl Words<'_> {
+    fn want(&self, n: usize) -> Result<(), String> {
+        if self.args.len() == n {
+            return Ok(());
         }
-    };
-    let num = |i: usize| -> Result<u64, String> {
-        args[i]
-            .parse()
-            .map_err(|_| format!("`{}` is not a whole number in `{line}`", args[i]))
-    };
-    let agent = |i: usize| -> Result<u32, String> {
-        u32::try_from(num(i)?).map_err(|_| format!("agent `{}` is too large", args[i]))
-    };
-    let flag = |i: usize| -> Result<bool, String> {
-        match args[i] {
+        Err(format!(
+            "`{}` takes {n} numbers, found {}: `{}`",
+            self.kind,
+            self.args.len(),
+            self.line
+        ))
+    }
+
+    fn num(&self, i: usize) -> Result<u64, String> {
+        self.args[i].parse().map_err(|_| {
+            format!(
+                "`{}` is not a whole number in `{}`",
+                self.args[i], self.line
+            )
+        })
+    }
+
+    fn agent(&self, i: usize) -> Result<u32, String> {
+        u32::try_from(self.num(i)?).map_err(|_| format!("agent `{}` is too large", self.args[i]))
+    }
+
+    fn flag(&self, i: usize) -> Result<bool, String> {
+        match self.args[i] {
             "0" => Ok(false),
             "1" => Ok(true),
-            w => Err(format!("`{w}` must be 0 or 1 in `{line}`")),
+            w => Err(format!("`{w}` must be 0 or 1 in `{}`", self.line)),
         }
-    };
-    Ok(match *kind {
-        "entry" => {
-            want(3)?;
-            let step = match args[2] {
-                "-" => None,
-                _ => Some(num(2)?),
-            };
-            Record::Entry {
-                tick: num(0)?,
-                agent: agent(1)?,
-                step,
-            }
-        }
-        "flags" => {
-            want(4)?;
-            Record::Flags {
-                tick: num(0)?,
-                agent: agent(1)?,
-                alive: flag(2)?,
-                partitioned: flag(3)?,
-            }
-        }
-        "skip" => {
-            want(3)?;
-            Record::Skip {
-                tick: num(0)?,
-                agent: agent(1)?,
-                count: num(2)?,
-            }
-        }
-        "take" => {
-            want(2)?;
-            Record::Take {
-                tick: num(0)?,
-                agent: agent(1)?,
-            }
-        }
-        "spawn" => {
-            want(2)?;
-            Record::Spawn {
-                tick: num(0)?,
-                agent: agent(1)?,
-            }
-        }
-        "lost" => {
-            want(3)?;
-            Record::Lost {
-                tick: num(0)?,
-                agent: agent(1)?,
-                count: num(2)?,
-            }
-        }
-        "row" => {
-            want(3)?;
-            Record::Row {
-                step: num(0)?,
-                agent: agent(1)?,
-                written: flag(2)?,
-            }
-        }
-        "end" => {
-            want(2)?;
-            Record::End {
-                ticks: num(0)?,
-                rows: num(1)?,
-            }
-        }
-        other => {
-            return Err(format!(
-            "unknown record `{other}` (expected entry, flags, skip, take, spawn, lost, row or end)"
-        ))
-        }
-    })
+    }
 }
 
 /// A record must name one of the run's agents and a step of the run.

@@ -19,6 +19,7 @@
 
 use std::collections::BTreeMap;
 
+mod ending;
 mod orders;
 
 use crate::message::Control;
@@ -342,69 +343,6 @@ impl SupervisorCore {
                     sig: Sig::Kill,
                 });
                 self.clock_killed = true;
-            }
-        }
-    }
-
-    /// Ctrl-C (or SIGTERM) is in force at `now`: call on every turn of the loop while it
-    /// is, until the clock has exited.
-    pub fn on_stop_signal(&mut self, now: u64) {
-        let t = self.cfg.timeouts;
-        let first = *self.stop_first.get_or_insert(now);
-        let resend = self
-            .stop_last
-            .is_none_or(|last| now.saturating_sub(last) > ns(t.stop_resend));
-        if !self.interrupted || resend {
-            self.interrupted = true;
-            self.orders.push(Order::Tell(Control::Stop));
-            self.stop_last = Some(now);
-        }
-        if now.saturating_sub(first) > ns(t.stop_kill) {
-            if let Some(pid) = self.clock {
-                self.orders.push(Order::Signal {
-                    pid,
-                    sig: Sig::Kill,
-                });
-            }
-        }
-    }
-
-    /// The clock is gone: how the others' exit is waited for. The first call starts
-    /// the wind-down (after a stop, agents still starting never saw a tick, so they are
-    /// sent SIGTERM); call again at each `until` or exit.
-    pub fn wind_down(&mut self, now: u64) -> WindDown {
-        let t = self.cfg.timeouts;
-        let (deadline, forced) = match self.winding {
-            Some(w) => w,
-            None => {
-                if self.interrupted {
-                    self.signal_others(Sig::Term);
-                }
-                let w = (now + ns(t.wind_down), false);
-                self.winding = Some(w);
-                w
-            }
-        };
-        if self.alive + self.bridges_alive == 0 {
-            return WindDown::Done;
-        }
-        if now < deadline {
-            return WindDown::Wait { until: deadline };
-        }
-        if forced {
-            return WindDown::Done;
-        }
-        self.signal_others(Sig::Kill);
-        let until = now + ns(t.wind_down_forced);
-        self.winding = Some((until, true));
-        WindDown::Wait { until }
-    }
-
-    /// Signals every live agent and bridge.
-    fn signal_others(&mut self, sig: Sig) {
-        for (&pid, child) in &self.who {
-            if *child != Child::Clock {
-                self.orders.push(Order::Signal { pid, sig });
             }
         }
     }

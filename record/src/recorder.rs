@@ -309,26 +309,7 @@ impl Files<'_> {
                 // A full progress queue only means nobody is looking.
                 let _ = self.rec_tx.try_send(StepRecorded { step, metrics });
             }
-            Msg::Event(event) => {
-                if let Some(t) = self.timeline.as_mut() {
-                    t.event(&event);
-                }
-                if self.events.is_none() {
-                    self.events = Some(Recorder::events_file(self.writer.dir())?);
-                }
-                if let Some(w) = self.events.as_mut() {
-                    use std::io::Write;
-                    let path = self.writer.dir().join("events.jsonl");
-                    let named = |e: std::io::Error| {
-                        std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
-                    };
-                    writeln!(w, "{}", crate::event::to_line(&event)).map_err(named)?;
-                    w.flush().map_err(named)?;
-                }
-                if let Some(tap) = self.tap.as_mut() {
-                    tap.event(&event);
-                }
-            }
+            Msg::Event(event) => self.event(&event)?,
             Msg::Batch(msgs) => {
                 for m in msgs {
                     self.handle(m)?;
@@ -339,20 +320,47 @@ impl Files<'_> {
                     self.misses = Some(MissWriter::create(self.writer.dir(), self.dt)?);
                 }
             }
-            Msg::Miss(m) => {
-                if self.misses.is_none() {
-                    self.misses = Some(MissWriter::create(self.writer.dir(), self.dt)?);
-                }
-                if let Some(w) = self.misses.as_mut() {
-                    w.write(&m)?;
-                }
-                if let Some(t) = self.timeline.as_mut() {
-                    t.miss(&m);
-                }
-                if let Some(tap) = self.tap.as_mut() {
-                    tap.miss(&m);
-                }
-            }
+            Msg::Miss(m) => self.miss(&m)?,
+        }
+        Ok(())
+    }
+
+    /// An event: on the timeline, a line of events.jsonl (opened at the first), the tap.
+    fn event(&mut self, event: &EventRecord) -> std::io::Result<()> {
+        if let Some(t) = self.timeline.as_mut() {
+            t.event(event);
+        }
+        if self.events.is_none() {
+            self.events = Some(Recorder::events_file(self.writer.dir())?);
+        }
+        if let Some(w) = self.events.as_mut() {
+            use std::io::Write;
+            let path = self.writer.dir().join("events.jsonl");
+            let named = |e: std::io::Error| {
+                std::io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+            };
+            writeln!(w, "{}", crate::event::to_line(event)).map_err(named)?;
+            w.flush().map_err(named)?;
+        }
+        if let Some(tap) = self.tap.as_mut() {
+            tap.event(event);
+        }
+        Ok(())
+    }
+
+    /// A late state: a row of misses.csv (opened at the first), on the timeline, the tap.
+    fn miss(&mut self, m: &Miss) -> std::io::Result<()> {
+        if self.misses.is_none() {
+            self.misses = Some(MissWriter::create(self.writer.dir(), self.dt)?);
+        }
+        if let Some(w) = self.misses.as_mut() {
+            w.write(m)?;
+        }
+        if let Some(t) = self.timeline.as_mut() {
+            t.miss(m);
+        }
+        if let Some(tap) = self.tap.as_mut() {
+            tap.miss(m);
         }
         Ok(())
     }

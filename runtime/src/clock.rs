@@ -167,18 +167,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         // Read before draining: whoever wakes the clock after this read makes the wait
         // below return at once.
         let seen = wake.gather_seen();
-        // The machine's stalls first: a state late because of one finds it known.
-        for (start, end) in probe.iter().flat_map(Probe::stalls) {
-            core.on_machine_stall(start, end);
-            recorder.stall(start, end);
-        }
-        ports.drain(&mut core)?;
-        if core.before_first_tick() {
-            // An agent subscribes to the ticks before it announces itself: every
-            // subscriber of tick 0 is connected before that tick goes out. (Later, the
-            // send connects a respawned agent's subscriber: one, not N.)
-            transport::connect_ticks(&ports.ticks);
-        }
+        take_in(&mut core, &ports, probe.as_ref(), &recorder)?;
         if stop.load(Ordering::SeqCst) {
             core.on_control(Control::Stop, monotonic_ns());
         }
@@ -207,15 +196,7 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
                 ports.publish(&mut core, wake)?;
             }
             Poll::FindDead { step } => find_dead(&mut core, step),
-            Poll::StartupTimeout { missing } => {
-                let shown: Vec<String> = missing.iter().take(10).map(|j| j.to_string()).collect();
-                failure = Some(Error::Fault(format!(
-                    "agents {} did not start within {:?} (start them with `swarmrt agent --run {} --id I`)",
-                    shown.join(", "),
-                    opts.timeouts.startup,
-                    opts.run
-                )));
-            }
+            Poll::StartupTimeout { missing } => failure = Some(not_started(&missing, opts)),
             Poll::Done => {}
         }
         for action in core.take_actions() {
@@ -235,6 +216,39 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         live.finish(&opts.out, crate::live::END_PATIENCE);
     }
     summary
+}
+
+/// What came since the last pass, into the core: the machine's stalls first (a state
+/// late because of one finds it known), then the agents' states and control messages.
+fn take_in(
+    core: &mut Core,
+    ports: &Ports,
+    probe: Option<&Probe>,
+    recorder: &Recorder,
+) -> Result<()> {
+    for (start, end) in probe.into_iter().flat_map(Probe::stalls) {
+        core.on_machine_stall(start, end);
+        recorder.stall(start, end);
+    }
+    ports.drain(core)?;
+    if core.before_first_tick() {
+        // An agent subscribes to the ticks before it announces itself: every subscriber
+        // of tick 0 is connected before that tick goes out. (Later, the send connects a
+        // respawned agent's subscriber: one, not N.)
+        transport::connect_ticks(&ports.ticks);
+    }
+    Ok(())
+}
+
+/// Agents `missing` never sent their first state.
+fn not_started(missing: &[usize], opts: &ClockOptions) -> Error {
+    let shown: Vec<String> = missing.iter().take(10).map(|j| j.to_string()).collect();
+    Error::Fault(format!(
+        "agents {} did not start within {:?} (start them with `swarmrt agent --run {} --id I`)",
+        shown.join(", "),
+        opts.timeouts.startup,
+        opts.run
+    ))
 }
 
 /// The recorder thread of the run's files, with the files `opts` ask for opened, and

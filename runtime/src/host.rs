@@ -5,8 +5,7 @@
 
 use std::collections::BTreeMap;
 use std::ops::Range;
-use std::sync::atomic::Ordering;
-use std::time::Duration;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use swarmrt_scenario::Scenario;
 
@@ -28,6 +27,72 @@ pub struct HostAgents {
     pub zygote: bool,
 }
 
+/// Starts one process per agent of `h`: pid → agent id. If one cannot start, those
+/// started are stopped.
+fn spawn_all(
+    h: &HostAgents,
+    exe: &std::path::Path,
+    mut zygote: Option<&mut crate::zygote::Zygote>,
+) -> Result<BTreeMap<u32, usize>> {
+    let mut children = BTreeMap::new();
+    for id in h.ids.clone() {
+        let mut agent = h.agent.clone();
+        agent.options.id = id as u32;
+        let launch = Launch::Agent(agent);
+        let started = match zygote.as_deref_mut() {
+            Some(z) => z.spawn(&launch, None),
+            None => spawn(exe, &launch, None),
+        };
+        match started {
+            Ok(pid) => {
+                children.insert(pid, id);
+            }
+            Err(e) => {
+                terminate(&children);
+                return Err(e);
+            }
+        }
+    }
+    Ok(children)
+}
+
+/// Waits for every child to exit, handing a stop signal on to them: the agents that
+/// failed (id, exit code), and whether a stop was handed on.
+fn wait_all(children: &BTreeMap<u32, usize>, stop: &AtomicBool) -> (Vec<(usize, i32)>, bool) {
+    let reaper = spawn_reaper();
+    let notices = crate::process::stop_notices();
+    let mut failed = Vec::new();
+    let mut forwarded = false;
+    let mut left = children.len();
+    while left > 0 {
+        if stop.load(Ordering::SeqCst) && !forwarded {
+            forwarded = true;
+            terminate(children);
+        }
+        crossbeam::channel::select! {
+            recv(reaper) -> exit => {
+                let Ok((pid, code, _)) = exit else { break };
+                if let Some(id) = children.get(&pid) {
+                    left -= 1;
+                    if code != 0 && code != 130 {
+                        failed.push((*id, code));
+                    }
+                }
+            }
+            recv(notices) -> _ => {}
+        }
+    }
+    (failed, forwarded)
+}
+
+/// SIGTERM to each child.
+fn terminate(children: &BTreeMap<u32, usize>) {
+    for pid in children.keys() {
+        // SAFETY: plain syscall on our own child.
+        unsafe { libc::kill(*pid as libc::pid_t, libc::SIGTERM) };
+    }
+}
+
 /// Starts every agent of `h` and waits for them. Ok when each ended cleanly.
 pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentEnd> {
     if h.ids.end > scenario.agents {
@@ -47,49 +112,8 @@ pub fn run_agents(scenario: &Scenario, h: &HostAgents) -> Result<AgentEnd> {
     } else {
         None
     };
-    let mut children = BTreeMap::new();
-    for id in h.ids.clone() {
-        let mut agent = h.agent.clone();
-        agent.options.id = id as u32;
-        let launch = Launch::Agent(agent);
-        let started = match zygote.as_mut() {
-            Some(z) => z.spawn(&launch, None),
-            None => spawn(&exe, &launch, None),
-        };
-        match started {
-            Ok(pid) => {
-                children.insert(pid, id);
-            }
-            Err(e) => {
-                for pid in children.keys() {
-                    // SAFETY: plain syscall on our own child.
-                    unsafe { libc::kill(*pid as libc::pid_t, libc::SIGTERM) };
-                }
-                return Err(e);
-            }
-        }
-    }
-    let reaper = spawn_reaper();
-    let mut failed = Vec::new();
-    let mut forwarded = false;
-    let mut left = children.len();
-    while left > 0 {
-        if stop.load(Ordering::SeqCst) && !forwarded {
-            forwarded = true;
-            for pid in children.keys() {
-                // SAFETY: as above.
-                unsafe { libc::kill(*pid as libc::pid_t, libc::SIGTERM) };
-            }
-        }
-        if let Ok((pid, code, _)) = reaper.recv_timeout(Duration::from_millis(50)) {
-            if let Some(id) = children.get(&pid) {
-                left -= 1;
-                if code != 0 && code != 130 {
-                    failed.push((*id, code));
-                }
-            }
-        }
-    }
+    let children = spawn_all(h, &exe, zygote.as_mut())?;
+    let (failed, forwarded) = wait_all(&children, &stop);
     let (run, host) = (&h.agent.options.run, h.agent.options.host);
     let rule = cleanup(Leaving::HostProcess { host });
     let _ = transport::leave(rule, run, h.agent.options.timeouts.cleanup);

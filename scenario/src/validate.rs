@@ -9,39 +9,7 @@ use crate::scenario::{Scenario, MAX_AGENTS, MAX_STEPS};
 impl Scenario {
     /// Checks every field; the error names the field and the accepted range.
     pub fn validate(&self) -> Result<(), InputError> {
-        let name_ok = !self.name.is_empty()
-            && self.name.len() <= 64
-            && self
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
-        if !name_ok {
-            return Err(InputError::range(
-                "name",
-                format!("{:?}", self.name),
-                "must be 1 to 64 characters of A-Z a-z 0-9 . _ -",
-            ));
-        }
-        if !(2..=MAX_AGENTS).contains(&self.agents) {
-            return Err(InputError::range(
-                "agents",
-                self.agents,
-                format!("must be an integer in 2..={MAX_AGENTS}"),
-            ));
-        }
-        within("dt", self.dt, Range::above(0.0, MAX_DT), "s")?;
-        positive("duration", self.duration)?;
-        let k = self.duration / self.dt;
-        if !(0.5..=MAX_STEPS as f64).contains(&k) {
-            return Err(InputError::range(
-                "duration",
-                self.duration,
-                format!(
-                    "duration / dt must round to 1..={MAX_STEPS} steps (dt = {})",
-                    self.dt
-                ),
-            ));
-        }
+        self.check_shape()?;
         check_params("params", &self.params)?;
         self.check_delay("params", &self.params)?;
         for (i, o) in self.overrides.iter().enumerate() {
@@ -79,6 +47,49 @@ impl Scenario {
                 "m/s",
             )?;
         }
+        self.check_faults()
+    }
+
+    /// The name, the swarm's size, dt and the duration.
+    fn check_shape(&self) -> Result<(), InputError> {
+        let name_ok = !self.name.is_empty()
+            && self.name.len() <= 64
+            && self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+        if !name_ok {
+            return Err(InputError::range(
+                "name",
+                format!("{:?}", self.name),
+                "must be 1 to 64 characters of A-Z a-z 0-9 . _ -",
+            ));
+        }
+        if !(2..=MAX_AGENTS).contains(&self.agents) {
+            return Err(InputError::range(
+                "agents",
+                self.agents,
+                format!("must be an integer in 2..={MAX_AGENTS}"),
+            ));
+        }
+        within("dt", self.dt, Range::above(0.0, MAX_DT), "s")?;
+        positive("duration", self.duration)?;
+        let k = self.duration / self.dt;
+        if !(0.5..=MAX_STEPS as f64).contains(&k) {
+            return Err(InputError::range(
+                "duration",
+                self.duration,
+                format!(
+                    "duration / dt must round to 1..={MAX_STEPS} steps (dt = {})",
+                    self.dt
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The scheduled kills and the timing faults: of the run's agents, within its time.
+    fn check_faults(&self) -> Result<(), InputError> {
         for (i, kill) in self.kills.iter().enumerate() {
             if kill.agent >= self.agents {
                 return Err(InputError::range(

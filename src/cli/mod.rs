@@ -15,6 +15,7 @@ mod margin;
 mod replay;
 mod run;
 mod simulate;
+mod sweep;
 mod tools;
 mod until;
 mod view;
@@ -62,7 +63,7 @@ enum Command {
     Paper(PaperArgs),
     /// Sweep scenario parameters over a grid on the in-process engine: CSVs, tables and
     /// maps of the outcome metrics.
-    Sweep(SweepArgs),
+    Sweep(sweep::SweepArgs),
     /// Recompute a run from its journal, bit for bit, misses and faults included; or,
     /// with --set or --controller, what another law would have done under the same
     /// timing; or, with --until, one step laid open.
@@ -149,21 +150,6 @@ impl OutputArgs {
         );
         Ok((out, threads))
     }
-}
-
-#[derive(Args)]
-struct SweepArgs {
-    /// A sweep spec (TOML) or a built-in: delay-noise, prediction, scale.
-    spec: String,
-    #[command(flatten)]
-    output: OutputArgs,
-    /// Print the spec's TOML (to save and edit) instead of running it.
-    #[arg(long)]
-    show: bool,
-    /// A what-if sweep: every cell replays this run directory's journal (its timing,
-    /// misses and faults) with the cell's parameters, instead of running the engine.
-    #[arg(long, value_name = "RUN_DIR")]
-    replay: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -293,7 +279,7 @@ fn dispatch(
             }
             paper_cmd(args)
         }
-        Command::Sweep(args) => sweep_cmd(args, controller),
+        Command::Sweep(args) => sweep::sweep_cmd(args, controller),
         Command::Clean => clean_cmd(),
         Command::Compare(args) => compare_cmd(args),
         Command::Replay(args) => replay_cmd(args, controller),
@@ -341,97 +327,6 @@ fn paper_cmd(args: PaperArgs) -> Result<ExitCode> {
     println!(
         "\n{} runs in {:.2} s; files in {}: {}",
         report.rows.len(),
-        started.elapsed().as_secs_f64(),
-        out.display(),
-        file_names(&files)
-    );
-    Ok(ExitCode::SUCCESS)
-}
-
-fn sweep_cmd(args: SweepArgs, controller: &ControllerFactory) -> Result<ExitCode> {
-    if args.show {
-        match crate::sweep::builtin(&args.spec) {
-            Some(text) => print!("{text}"),
-            None => print!("{}", std::fs::read_to_string(&args.spec)?),
-        }
-        return Ok(ExitCode::SUCCESS);
-    }
-    let recorded = match &args.replay {
-        Some(dir) => Some(replay::recorded_for(dir, controller)?),
-        None => None,
-    };
-    let sweep = match &recorded {
-        Some(r) => crate::sweep::Sweep {
-            replay_of: Some(r.dir.display().to_string()),
-            ..crate::sweep::Sweep::load_replay(&args.spec, controller, &r.scenario)?
-        },
-        None => crate::sweep::Sweep::load(&args.spec, controller)?,
-    };
-    let (out, mut threads) = args.output.resolve(&format!("sweep-{}", sweep.spec.name))?;
-    if args.output.threads.is_none() {
-        threads = swarmrt_runtime::engine::default_threads(controller);
-    }
-    let seeds: Vec<u64> = match &recorded {
-        Some(r) => (0..sweep.spec.seeds)
-            .map(|k| r.scenario.seed.wrapping_add(k))
-            .collect(),
-        None => (0..sweep.spec.seeds).collect(),
-    };
-    let runs = sweep.cells.len() as u64 * seeds.len() as u64;
-    let what = match &recorded {
-        Some(r) => format!(" as what-ifs of {}'s timing", r.dir.display()),
-        None => String::new(),
-    };
-    println!(
-        "swarmrt sweep {}{what}: {} cells × {} seeds{} on {threads} thread{}",
-        sweep.spec.name,
-        sweep.cells.len(),
-        seeds.len(),
-        sweep
-            .spec
-            .reference
-            .as_ref()
-            .map_or(String::new(), |r| format!(", each against {}", r.label)),
-        if threads == 1 { "" } else { "s" },
-    );
-    let bar = crate::progress::counter();
-    let started = Instant::now();
-    let engine = crate::sweep::run::engine(controller);
-    let job = |s: &Scenario| match &recorded {
-        Some(r) => swarmrt_runtime::replay::outcome(
-            &r.journal,
-            &swarmrt_runtime::replay::ReplayOptions {
-                scenario: s,
-                controller,
-                threads: 1,
-            },
-        ),
-        None => engine(s),
-    };
-    let mut results = crate::sweep::run(
-        &sweep,
-        &seeds,
-        &job,
-        threads,
-        &mut |n| bar.set_length(n as u64),
-        &|| bar.inc(1),
-    )?;
-    bar.finish_and_clear();
-    if recorded.is_none() && crate::sweep::predict::is_delay_sweep(&sweep) {
-        let runs_took = started.elapsed().as_secs_f64();
-        let p = crate::sweep::predict::predict(&sweep, &seeds, controller, threads);
-        println!(
-            "  predicted tau_c: {} linearisations in {:.2} s (the runs took {runs_took:.2} s), {} without a steady, smooth nominal state",
-            p.distinct,
-            started.elapsed().as_secs_f64() - runs_took,
-            p.failed
-        );
-        results.predicted = Some(p);
-    }
-    let files = crate::sweep::output::write(&sweep, &results, &out)?;
-    println!(
-        "  {runs} cell runs ({} distinct runs) in {:.2} s; files in {}: {}",
-        results.distinct,
         started.elapsed().as_secs_f64(),
         out.display(),
         file_names(&files)

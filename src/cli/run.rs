@@ -142,6 +142,16 @@ pub(super) fn run_cmd(
             report.leftovers.len()
         );
     }
+    Ok(verdict(&report, &dir, &args.fail_if))
+}
+
+/// How the run ended, said on stderr, and the exit code it gives: 1 for a break or a
+/// failed gate, else whether the run completed.
+fn verdict(
+    report: &swarmrt_runtime::supervisor::RunReport,
+    dir: &std::path::Path,
+    fail_if: &[crate::compare::gate::Threshold],
+) -> ExitCode {
     let broke = report
         .summary
         .process
@@ -157,11 +167,11 @@ pub(super) fn run_cmd(
     } else if report.interrupted || !report.summary.completed {
         eprintln!("swarmrt: run interrupted; the run files hold every completed step");
     }
-    let gate_held = gate(&report.summary, &args.fail_if);
+    let gate_held = gate(&report.summary, fail_if);
     if broke.is_some() || !gate_held {
-        return Ok(ExitCode::from(1));
+        return ExitCode::from(1);
     }
-    Ok(exit(!report.interrupted && report.summary.completed))
+    exit(!report.interrupted && report.summary.completed)
 }
 
 /// The line that says where the live page is, and who can reach it.

@@ -219,6 +219,14 @@ pub fn table(rows: &[Row]) -> String {
             count(r.deaths),
         );
     }
+    notes(&mut out, rows, w);
+    out
+}
+
+/// Below the table: each run's late states by cause, and what differs from the first
+/// run in law or parameters.
+fn notes(out: &mut String, rows: &[Row], w: usize) {
+    let first = &rows[0];
     let causes: Vec<String> = rows
         .iter()
         .filter(|r| !r.misses_by_cause.is_empty())
@@ -256,7 +264,6 @@ pub fn table(rows: &[Row]) -> String {
             let _ = writeln!(out, "{line}");
         }
     }
-    out
 }
 
 /// How run `r`'s controller or its parameters differ from `first`'s, if they do.

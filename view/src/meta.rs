@@ -99,11 +99,28 @@ pub struct AgentStat {
 
 /// The marker of an event, if the timeline shows it.
 pub fn marker(event: &swarmrt_record::Event) -> Option<Marker> {
+    if let swarmrt_record::Event::Break { rule, step, why } = event {
+        return Some(Marker {
+            step: *step,
+            kind: "break",
+            agent: None,
+            text: format!("break on {rule}: {why}"),
+        });
+    }
+    let (step, kind, agent, text) = agent_marker(event)?;
+    Some(Marker {
+        step,
+        kind,
+        agent: Some(agent),
+        text,
+    })
+}
+
+/// An event of one agent that the timeline shows: its step, kind, agent and text.
+fn agent_marker(event: &swarmrt_record::Event) -> Option<(u64, &'static str, usize, String)> {
     use swarmrt_record::Event as E;
-    let (step, kind, agent, text) = match event {
-        E::Kill { agent, step, .. } => {
-            (*step, "kill", Some(*agent), format!("agent {agent} killed"))
-        }
+    Some(match event {
+        E::Kill { agent, step, .. } => (*step, "kill", *agent, format!("agent {agent} killed")),
         E::DeathDetected {
             agent,
             step,
@@ -117,22 +134,19 @@ pub fn marker(event: &swarmrt_record::Event) -> Option<Marker> {
             (
                 *step,
                 "death",
-                Some(*agent),
+                *agent,
                 format!("agent {agent} left the roster ({by})"),
             )
         }
         E::Respawn { agent, step, pid } => (
             *step,
             "respawn",
-            Some(*agent),
+            *agent,
             format!("agent {agent} respawned (pid {pid})"),
         ),
-        E::Rejoin { agent, step, .. } => (
-            *step,
-            "rejoin",
-            Some(*agent),
-            format!("agent {agent} rejoined"),
-        ),
+        E::Rejoin { agent, step, .. } => {
+            (*step, "rejoin", *agent, format!("agent {agent} rejoined"))
+        }
         E::Freeze {
             agent,
             step,
@@ -140,10 +154,10 @@ pub fn marker(event: &swarmrt_record::Event) -> Option<Marker> {
         } => (
             *step,
             "freeze",
-            Some(*agent),
+            *agent,
             format!("agent {agent} frozen for {duration_ms} ms"),
         ),
-        E::Thaw { agent, step } => (*step, "thaw", Some(*agent), format!("agent {agent} thawed")),
+        E::Thaw { agent, step } => (*step, "thaw", *agent, format!("agent {agent} thawed")),
         E::Slow {
             agent,
             step,
@@ -152,7 +166,7 @@ pub fn marker(event: &swarmrt_record::Event) -> Option<Marker> {
         } => (
             *step,
             "slow",
-            Some(*agent),
+            *agent,
             format!("agent {agent} slow: +{extra_ms} ms for {steps} steps"),
         ),
         E::Stall {
@@ -162,29 +176,22 @@ pub fn marker(event: &swarmrt_record::Event) -> Option<Marker> {
         } => (
             *step,
             "stall",
-            Some(*agent),
+            *agent,
             format!("agent {agent} stalled ({waited_ms} ms silent)"),
         ),
         E::LawError { agent, step, .. } => (
             *step,
             "law_error",
-            Some(*agent),
+            *agent,
             format!("agent {agent}: its law failed"),
         ),
         E::Faulty { agent, step, .. } => (
             *step,
             "faulty",
-            Some(*agent),
+            *agent,
             format!("agent {agent}: a non-finite state"),
         ),
-        E::Break { rule, step, why } => (*step, "break", None, format!("break on {rule}: {why}")),
         _ => return None,
-    };
-    Some(Marker {
-        step,
-        kind,
-        agent,
-        text,
     })
 }
 

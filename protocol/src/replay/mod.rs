@@ -172,13 +172,49 @@ impl<'a> Replay<'a> {
     fn tick(&mut self) -> Result<(), ReplayError> {
         let k = self.next_tick;
         let n = self.cores.len();
+        let said = self.journal_of(k);
+        self.set_entries(k, said.entries)?;
+        let tick: Arc<[TickEntry]> = self.entries.clone().into();
+        let header = TickHeader {
+            step: k,
+            epoch: self.epoch,
+            scenario_hash: self.hash,
+            agents: n as u32,
+            ..TickHeader::default()
+        };
+        let takers: Vec<usize> = (0..n)
+            .filter(|&j| {
+                said.listed[j] || (self.entries[j].is(flags::ALIVE) && !self.ix.skipped(j, k))
+            })
+            .collect();
+        self.start_over(&takers, &said.spawned, &tick);
+        let produced = self.take_all(&takers, &header, &tick);
+        for (j, out) in produced {
+            let q = &mut self.samples[j];
+            for s in out {
+                // A process that started over computes its steps anew: the newest wins.
+                while q.back().is_some_and(|b| b.step >= s.step) {
+                    q.pop_back();
+                }
+                q.push_back(s);
+            }
+        }
+        self.next_tick += 1;
+        Ok(())
+    }
+
+    /// What the journal says of tick `k`: the roster flags (applied to the entries, the
+    /// epoch moved when the roster did), and per agent the entry it gives, whether the
+    /// agent took the tick out of the roster, and whether as a new process.
+    fn journal_of(&mut self, k: u64) -> Said {
+        let n = self.cores.len();
         let records = self.ix.ticks.get(&k).map_or(&[][..], |v| &v[..]);
+        let mut said = Said {
+            entries: vec![None; n],
+            listed: vec![false; n],
+            spawned: vec![false; n],
+        };
         let mut changed = false;
-        // Per agent, the entry the journal gives this tick, if it gives one.
-        let mut overridden: Vec<Option<Option<u64>>> = vec![None; n];
-        // Per agent, whether the journal says it took this tick (out of the roster), and
-        // as a new process.
-        let (mut listed, mut spawned) = (vec![false; n], vec![false; n]);
         for r in records {
             match *r {
                 Record::Flags {
@@ -194,11 +230,11 @@ impl<'a> Replay<'a> {
                         | if partitioned { flags::PARTITIONED } else { 0 };
                     changed |= was != alive;
                 }
-                Record::Entry { agent, step, .. } => overridden[agent as usize] = Some(step),
-                Record::Take { agent, .. } => listed[agent as usize] = true,
+                Record::Entry { agent, step, .. } => said.entries[agent as usize] = Some(step),
+                Record::Take { agent, .. } => said.listed[agent as usize] = true,
                 Record::Spawn { agent, .. } => {
-                    listed[agent as usize] = true;
-                    spawned[agent as usize] = true;
+                    said.listed[agent as usize] = true;
+                    said.spawned[agent as usize] = true;
                 }
                 _ => {}
             }
@@ -206,7 +242,13 @@ impl<'a> Replay<'a> {
         if changed {
             self.epoch += 1;
         }
-        for (j, given) in overridden.into_iter().enumerate() {
+        said
+    }
+
+    /// Tick `k`'s entries: the one the journal gives, else a roster member's own sample
+    /// of step `k`.
+    fn set_entries(&mut self, k: u64, given: Vec<Option<Option<u64>>>) -> Result<(), ReplayError> {
+        for (j, given) in given.into_iter().enumerate() {
             let e = &self.entries[j];
             let step = match given {
                 Some(step) => step,
@@ -234,18 +276,13 @@ impl<'a> Replay<'a> {
                 }
             };
         }
-        let tick: Arc<[TickEntry]> = self.entries.clone().into();
-        let header = TickHeader {
-            step: k,
-            epoch: self.epoch,
-            scenario_hash: self.hash,
-            agents: n as u32,
-            ..TickHeader::default()
-        };
-        let takers: Vec<usize> = (0..n)
-            .filter(|&j| listed[j] || (self.entries[j].is(flags::ALIVE) && !self.ix.skipped(j, k)))
-            .collect();
-        for &j in &takers {
+        Ok(())
+    }
+
+    /// A taker that is a new process starts from its initial state; one whose tick
+    /// says it must start over (a rejoin) restarts its law.
+    fn start_over(&mut self, takers: &[usize], spawned: &[bool], tick: &Arc<[TickEntry]>) {
+        for &j in takers {
             if spawned[j] {
                 let initial = self.initial[j];
                 self.cores[j] = Self::core(
@@ -256,23 +293,10 @@ impl<'a> Replay<'a> {
                     j as u32,
                     true,
                 );
-            } else if self.cores[j].must_restart(&tick) {
+            } else if self.cores[j].must_restart(tick) {
                 self.cores[j].restart((self.make)(j as u32));
             }
         }
-        let produced = self.take_all(&takers, &header, &tick);
-        for (j, out) in produced {
-            let q = &mut self.samples[j];
-            for s in out {
-                // A process that started over computes its steps anew: the newest wins.
-                while q.back().is_some_and(|b| b.step >= s.step) {
-                    q.pop_back();
-                }
-                q.push_back(s);
-            }
-        }
-        self.next_tick += 1;
-        Ok(())
     }
 
     /// The takers step on `tick` (split over the threads): what each computed.
@@ -398,4 +422,14 @@ fn entry(j: usize, s: &Sample) -> TickEntry {
         pid: 0,
         extra_us: 0,
     }
+}
+/// What the journal says of one tick, per agent (see `Replay::journal_of`).
+struct Said {
+    /// The entry it gives: `Some(None)` none (an empty entry), `Some(Some(step))` the
+    /// sample of that step.
+    entries: Vec<Option<Option<u64>>>,
+    /// The agent took the tick out of the roster.
+    listed: Vec<bool>,
+    /// ... as a new process.
+    spawned: Vec<bool>,
 }

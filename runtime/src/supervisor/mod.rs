@@ -315,13 +315,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     let config = transport::config(&run)?;
     let bridge_exe = checks::check(scenario, opts, &run, &config)?;
     let initial = init::initial_state(scenario)?;
-    create_run_dir(&opts.out)?;
-    // Held open to tell, at the end, whether the path still names it.
-    let held = RunDirHandle::open(&opts.out)?;
-    let scenario_file = write_resolved_scenario(&opts.out, scenario, &initial)?;
-    if opts.hosts != Hosts::One {
-        hosts::write_host_key(&opts.out)?;
-    }
+    let (held, scenario_file) = make_run_dir(scenario, opts, &initial)?;
     // A crashed earlier run of the same name may have left resources.
     transport::cleanup_run(&run)?;
     let stop = crate::process::stop_flag();
@@ -382,8 +376,32 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     let _ = write_pids(&opts.out, &sup.pids);
     drop((progress, to_clock, services, node));
     let leftovers = transport::leave(cleanup(Leaving::Supervisor), &run, opts.timeouts.cleanup)?;
+    failed_start_or_lost_dir(&sup, &opts.out, &held)?;
+    conclude(sup, agents_gone_ns, leftovers)
+}
+
+/// The run directory, new, with the resolved scenario (whose path is returned) and the
+/// host key of a run over hosts; held open to tell, at the end, whether the path still
+/// names it.
+fn make_run_dir(
+    scenario: &Scenario,
+    opts: &RunOptions,
+    initial: &[swarmrt_agents::Kinematics],
+) -> Result<(RunDirHandle, PathBuf)> {
+    create_run_dir(&opts.out)?;
+    let held = RunDirHandle::open(&opts.out)?;
+    let scenario_file = write_resolved_scenario(&opts.out, scenario, initial)?;
+    if opts.hosts != Hosts::One {
+        hosts::write_host_key(&opts.out)?;
+    }
+    Ok((held, scenario_file))
+}
+
+/// After the run: an agent that died before the first step fails it (and its directory
+/// goes), and so does a run directory that another process moved away meanwhile.
+fn failed_start_or_lost_dir(sup: &Supervision, out: &Path, held: &RunDirHandle) -> Result<()> {
     if let Some((id, pid, code)) = sup.core.start_failure() {
-        let _ = std::fs::remove_dir_all(&opts.out);
+        let _ = std::fs::remove_dir_all(out);
         return Err(Error::Fault(format!(
             "agent {id} (pid {pid}) exited with {code} before the run's first step; every process of the run was stopped and its run directory removed"
         )));
@@ -394,5 +412,5 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
             "{gone}: its files are lost, and the run is failed (the processes were stopped as usual)"
         )));
     }
-    conclude(sup, agents_gone_ns, leftovers)
+    Ok(())
 }
