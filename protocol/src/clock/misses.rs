@@ -9,23 +9,11 @@
 
 use crate::event::{Detection, Event};
 use crate::message::StateSample;
-use crate::miss::{cause, Breakdown, Cause, Miss, MissKind, WaitEnd};
-use crate::rows::GRACE;
+use crate::miss::{Breakdown, Cause, MissKind, WaitEnd};
 use swarmrt_scenario::Mode;
 
+use super::miss_tracker::Pending;
 use super::{Action, ClockCore, Measure};
-
-/// A state missing at its deadline, not yet explained (kept per agent, in step order).
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Pending {
-    agent: usize,
-    /// The tick it should have answered.
-    step: u64,
-    published: u64,
-    miss_at: u64,
-    /// The run had frozen the agent at the deadline.
-    frozen: bool,
-}
 
 /// Why an agent owes no more answers (for the record of a step it completes).
 #[derive(Clone, Copy, Debug)]
@@ -37,14 +25,14 @@ pub(super) enum Settled<'a> {
 impl<M: Measure> ClockCore<M> {
     /// The probe saw the machine stand still from `start` to `end` (ns).
     pub fn on_machine_stall(&mut self, start: u64, end: u64) {
-        self.machine_stalls.add(start, end);
+        self.misses.machine_stall(start, end);
     }
 
     /// Agent j's state for tick `step` was not in by `miss_at`.
     pub(super) fn miss_pending(&mut self, j: usize, step: u64, miss_at: u64) {
         let frozen = self.is_frozen(j, step);
         let published = self.ledger.published_ns(step).unwrap_or(miss_at);
-        self.pending[j].push(Pending {
+        self.misses.pend(Pending {
             agent: j,
             step,
             published,
@@ -115,40 +103,24 @@ impl<M: Measure> ClockCore<M> {
         parts: Breakdown,
         now: u64,
     ) -> Option<Cause> {
-        let mut this = None;
-        // Each agent's pending misses are in step order: those up to this tick lead.
-        let up_to = self.pending[j].partition_point(|p| p.step <= w.tick);
-        let done: Vec<Pending> = self.pending[j].drain(..up_to).collect();
-        for p in done {
-            let outcome = if p.step == w.tick {
-                let sent_late = w.t_sent_ns > p.miss_at;
-                WaitEnd::Answered { parts, sent_late }
-            } else {
-                // Its answer to the tick it slept through is this one, at the latest.
-                self.latency
-                    .record_skipped(j, &Breakdown::of(w, p.published, now));
-                WaitEnd::Overtaken
-            };
-            let answer = (p.step == w.tick && p.published == published).then_some(w);
-            let c = self.explain(p, outcome, answer, now);
-            if p.step == w.tick {
-                this = Some(c);
-            }
-        }
-        this
+        let (latency, actions) = (&mut self.latency, &mut self.actions);
+        self.misses.answered(
+            j,
+            w,
+            (published, parts, now),
+            &mut |b| latency.record_skipped(j, b),
+            &mut |m| actions.push(Action::Miss(m)),
+        )
     }
 
-    /// Agent j's answer sent at `sent_ns` is its newest, late for `cause` if it was: what
-    /// its next late wake is checked against. (Set once every miss of this answer is
-    /// explained: each is judged against the answer before.)
+    /// Agent j's answer sent at `sent_ns` is its newest, late for `cause` if it was.
     pub(super) fn note_answer(&mut self, j: usize, sent_ns: u64, cause: Option<Cause>) {
-        self.last_answer[j] = (sent_ns, cause);
+        self.misses.note_answer(j, sent_ns, cause);
     }
 
     /// Agent j left the roster: its pending misses are explained by how.
     pub(super) fn miss_left(&mut self, j: usize, how: Detection, now: u64) {
-        let done = std::mem::take(&mut self.pending[j]);
-        for p in done {
+        for p in self.misses.take(j) {
             self.explain(p, WaitEnd::Left(how), None, now);
         }
     }
@@ -156,23 +128,9 @@ impl<M: Measure> ClockCore<M> {
     /// Misses older than the ledger keeps, before the deadline of tick `step`, and
     /// every one left at the end (`step` u64::MAX): nothing came.
     pub(super) fn give_up_old_misses(&mut self, step: u64, now: u64) {
-        for j in 0..self.pending.len() {
-            let old = self.pending[j].partition_point(|p| p.step.saturating_add(GRACE) < step);
-            if old == 0 {
-                continue;
-            }
-            let done: Vec<Pending> = self.pending[j].drain(..old).collect();
-            for p in done {
-                self.explain(p, WaitEnd::Unanswered, None, now);
-            }
-        }
-    }
-
-    /// The cause of a late answer agent j was still busy with when tick `published`
-    /// went out, if it was.
-    fn busy(&self, j: usize, published: u64) -> Option<Cause> {
-        let (sent, cause) = self.last_answer[j];
-        cause.filter(|_| sent > published)
+        let actions = &mut self.actions;
+        self.misses
+            .give_up(step, now, &mut |m| actions.push(Action::Miss(m)));
     }
 
     /// The record of a late state whose wait ended at `now`; returns its cause.
@@ -228,24 +186,7 @@ impl<M: Measure> ClockCore<M> {
         w: Option<&StateSample>,
         now: u64,
     ) -> Cause {
-        let end = w.map_or(now, |w| w.t_sent_ns.max(p.miss_at));
-        let stall_ns = self.machine_stalls.worst_in(p.published, end);
-        let late_ns = now.saturating_sub(p.miss_at);
-        let busy = self.busy(p.agent, p.published);
-        let miss = Miss {
-            kind,
-            step: p.step,
-            agent: p.agent,
-            late_ns,
-            parts: match outcome {
-                WaitEnd::Answered { parts, .. } => Some(parts),
-                _ => None,
-            },
-            cpu: w.and_then(|w| w.cpu.checked_sub(1)),
-            stall_ns,
-            cause: cause(outcome, p.frozen, stall_ns, late_ns, busy),
-        };
-        self.misses.add(&miss);
+        let miss = self.misses.record(kind, p, outcome, w, now);
         self.actions.push(Action::Miss(miss));
         miss.cause
     }

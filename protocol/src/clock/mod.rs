@@ -22,6 +22,7 @@ mod faults;
 mod inputs;
 mod journal;
 mod measure;
+mod miss_tracker;
 mod misses;
 mod output;
 mod queries;
@@ -37,7 +38,6 @@ use crate::event::Event;
 use crate::kills::KillSchedule;
 use crate::ledger::TickLedger;
 use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
-use crate::miss::{MissAnalysis, Stalls};
 use crate::report::{FaultReport, Stage};
 use crate::roster::Roster;
 use crate::rows::{RowAssembler, GRACE};
@@ -133,15 +133,8 @@ pub struct ClockCore<M> {
     stalled_ns: u64,
     /// Why the run ended early, if it did.
     failure: Option<String>,
-    /// Realtime: by agent, its states missing at their deadline whose cause is not known
-    /// yet, in step order.
-    pending: Vec<Vec<misses::Pending>>,
-    /// The machine's stalls, as the probe reported them.
-    machine_stalls: Stalls,
-    /// The misses explained so far.
-    misses: MissAnalysis,
-    /// Each agent's newest answer: when it was sent, and its miss's cause if late.
-    last_answer: Vec<(u64, Option<crate::miss::Cause>)>,
+    /// Realtime: the misses as they unfold, and every one explained.
+    misses: miss_tracker::MissTracker,
     /// With [`ClockConfig::timeline`]: the answers of the current gather, and how many
     /// agents its tick went to.
     answers: Vec<Answer>,
@@ -187,10 +180,7 @@ impl<M: Measure> ClockCore<M> {
             stall_began: vec![None; n],
             stalled_ns: 0,
             failure: None,
-            pending: vec![Vec::new(); n],
-            machine_stalls: Stalls::default(),
-            misses: MissAnalysis::default(),
-            last_answer: vec![(0, None); n],
+            misses: miss_tracker::MissTracker::new(n),
             answers: Vec::new(),
             settled: Vec::new(),
             tick_expected: 0,

@@ -69,7 +69,7 @@ impl<M: Measure> ClockCore<M> {
                 budget_ms: self.cfg.budget_ns as f64 / 1e6,
                 ..RealtimeSettings::default()
             },
-            misses: self.misses.clone().finished(),
+            misses: self.misses.analysis().clone().finished(),
             probe: None,
             broke: self.broke.clone(),
         }
