@@ -7,63 +7,35 @@ use crate::event::Event;
 
 use super::{Action, ClockCore, Measure};
 
-/// An agent the clock froze, and when to let it go.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Frozen {
-    until_ns: u64,
-    pub(super) agent: usize,
-    pid: u32,
-}
-
 impl<M: Measure> ClockCore<M> {
     /// At the boundary of `step` (before its tick): freezes the agents whose freeze
     /// starts here, and sets every agent's extra compute for this tick.
     pub(super) fn timing_faults(&mut self, step: u64, now: u64) {
-        while let Some(&s) = self.cfg.freezes.get(self.next_freeze) {
-            if s.step > step {
-                break;
-            }
-            self.next_freeze += 1;
-            let pid = self.roster.pid(s.agent);
-            if !self.roster.is_alive(s.agent) || pid == 0 {
-                continue;
-            }
-            self.frozen.push(Frozen {
-                until_ns: now + s.duration_ns,
-                agent: s.agent,
-                pid,
-            });
+        let roster = &self.roster;
+        let started = self.timing.at_boundary(
+            (step, now),
+            (&self.cfg.freezes, &self.cfg.slows),
+            |j| Some(roster.pid(j)).filter(|&pid| roster.is_alive(j) && pid != 0),
+            |j| roster.is_alive(j),
+        );
+        for (f, duration_ns) in started.frozen {
             self.faults.frozen += 1;
             self.actions.push(Action::Freeze {
-                agent: s.agent,
-                pid,
+                agent: f.agent,
+                pid: f.pid,
             });
-            let duration_ms = s.duration_ns as f64 / 1e6;
+            let duration_ms = duration_ns as f64 / 1e6;
             self.event(
                 Event::Freeze {
-                    agent: s.agent,
+                    agent: f.agent,
                     step,
                     duration_ms,
                 },
                 now,
             );
         }
-        if self.cfg.slows.is_empty() {
-            return;
-        }
-        self.extra_us.fill(0);
-        let mut started = Vec::new();
-        for w in &self.cfg.slows {
-            if w.from <= step && step < w.to && self.roster.is_alive(w.agent) {
-                let e = &mut self.extra_us[w.agent];
-                *e = e.saturating_add(w.extra_us);
-                if w.from == step {
-                    started.push(*w);
-                }
-            }
-        }
-        self.faults.slow_steps += self.extra_us.iter().filter(|&&e| e > 0).count() as u64;
-        for w in started {
+        self.faults.slow_steps += started.slow_agents;
+        for w in started.slow {
             let event = Event::Slow {
                 agent: w.agent,
                 step,
@@ -78,14 +50,7 @@ impl<M: Measure> ClockCore<M> {
     /// run is stopping, and a frozen agent could not hear the stop).
     pub(super) fn thaw_due(&mut self, now: u64, all: bool) {
         let step = self.gathering();
-        let mut i = 0;
-        while i < self.frozen.len() {
-            let f = self.frozen[i];
-            if !all && f.until_ns > now {
-                i += 1;
-                continue;
-            }
-            self.frozen.swap_remove(i);
+        for f in self.timing.thaw_due(now, all) {
             self.actions.push(Action::Thaw {
                 agent: f.agent,
                 pid: f.pid,
@@ -98,10 +63,5 @@ impl<M: Measure> ClockCore<M> {
                 now,
             );
         }
-    }
-
-    /// When the next frozen agent is due to go on.
-    pub(super) fn next_thaw_ns(&self) -> Option<u64> {
-        self.frozen.iter().map(|f| f.until_ns).min()
     }
 }

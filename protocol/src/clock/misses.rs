@@ -194,7 +194,7 @@ impl<M: Measure> ClockCore<M> {
     /// Whether agent j is frozen now, or an injected freeze of it covered tick `step`.
     fn is_frozen(&self, j: usize, step: u64) -> bool {
         let dt = self.dt_ns.max(1);
-        self.frozen.iter().any(|f| f.agent == j)
+        self.timing.is_frozen(j)
             || self.cfg.freezes.iter().any(|f| {
                 f.agent == j && f.step <= step && step <= f.step + f.duration_ns.div_ceil(dt)
             })

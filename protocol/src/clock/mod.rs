@@ -28,6 +28,7 @@ mod output;
 mod queries;
 mod report;
 mod tick;
+mod timing_faults;
 
 pub use breaks::{BreakOn, Broke};
 pub use config::{ClockConfig, StallPolicy};
@@ -99,16 +100,12 @@ pub struct ClockCore<M> {
     detection_ms: Vec<f64>,
     /// `cfg.kills`, taken as the run reaches them.
     kills: KillSchedule,
-    /// Index into `cfg.freezes` of the next freeze.
-    next_freeze: usize,
-    /// Agents frozen by an injected freeze.
-    frozen: Vec<faults::Frozen>,
+    /// The injected freezes and slow windows in force.
+    timing: timing_faults::TimingFaults,
     /// Agents out of the roster because their host was cut off (they may rejoin).
     partitioned: Vec<bool>,
     /// Agents whose exit after leaving the roster was confirmed (logged once).
     confirmed: Vec<bool>,
-    /// Each agent's extra compute in this tick (µs): the slow fault.
-    extra_us: Vec<u32>,
     stop_requested: bool,
     /// `--break-on`: the break that stopped the run.
     broke: Option<Broke>,
@@ -161,9 +158,7 @@ impl<M: Measure> ClockCore<M> {
             faults: FaultReport::default(),
             detection_ms: Vec::new(),
             kills: KillSchedule::new(cfg.kills.clone()),
-            next_freeze: 0,
-            frozen: Vec::new(),
-            extra_us: vec![0; n],
+            timing: timing_faults::TimingFaults::new(n),
             partitioned: vec![false; n],
             confirmed: vec![false; n],
             stop_requested: false,
@@ -200,12 +195,12 @@ impl<M: Measure> ClockCore<M> {
 
     /// What to do next, at time `now`.
     pub fn poll(&mut self, now: u64) -> Poll {
-        if !self.frozen.is_empty() {
+        if self.timing.any_frozen() {
             self.thaw_due(now, false);
         }
         match self.poll_phase(now) {
             Poll::Wait { until } => Poll::Wait {
-                until: self.next_thaw_ns().map_or(until, |t| until.min(t)),
+                until: self.timing.next_thaw_ns().map_or(until, |t| until.min(t)),
             },
             p => p,
         }

@@ -40,7 +40,7 @@ impl<M: Measure> ClockCore<M> {
                 } else {
                     0
                 },
-            extra_us: self.extra_us[j],
+            extra_us: self.timing.extra_us(j),
             ..TickEntry::from(w)
         }
     }
