@@ -12,6 +12,10 @@ pub struct Roster {
     epoch: u64,
     /// When the clock killed agent j (scheduled kill), CLOCK_MONOTONIC ns.
     killed_ns: Vec<Option<u64>>,
+    /// Agent j is out because its host was cut off (it may rejoin).
+    partitioned: Vec<bool>,
+    /// Agent j's exit, after it left, was confirmed (told once).
+    confirmed: Vec<bool>,
 }
 
 impl Roster {
@@ -23,6 +27,8 @@ impl Roster {
             pids: vec![0; agents],
             epoch: 0,
             killed_ns: vec![None; agents],
+            partitioned: vec![false; agents],
+            confirmed: vec![false; agents],
         }
     }
 
@@ -59,6 +65,20 @@ impl Roster {
         self.killed_ns[j] = Some(at_ns);
     }
 
+    /// Agent j's host was cut off: it leaves (see [`Roster::leave`]) as partitioned.
+    pub fn set_partitioned(&mut self, j: usize) {
+        self.partitioned[j] = true;
+    }
+
+    pub fn is_partitioned(&self, j: usize) -> bool {
+        self.partitioned[j]
+    }
+
+    /// Agent j's exit is confirmed: true the first time since it (re)joined.
+    pub fn confirm_exit(&mut self, j: usize) -> bool {
+        !std::mem::replace(&mut self.confirmed[j], true)
+    }
+
     /// Agent j leaves from `step`. Returns false if it was out already.
     pub fn leave(&mut self, j: usize, step: u64) -> bool {
         if !self.alive[j] {
@@ -80,6 +100,8 @@ impl Roster {
             last.1 = step;
         }
         self.killed_ns[j] = None;
+        self.partitioned[j] = false;
+        self.confirmed[j] = false;
         self.epoch += 1;
         true
     }
@@ -105,5 +127,18 @@ mod tests {
         assert!((10..20).all(|s| !r.in_row(1, s)));
         assert!(r.in_row(1, 20));
         assert_eq!((r.live(), r.epoch()), (3, 2));
+    }
+
+    #[test]
+    fn a_partitioned_agent_that_rejoins_is_in_again_and_its_next_exit_is_news() {
+        let mut r = Roster::new(2);
+        r.set_partitioned(1);
+        assert!(r.leave(1, 4));
+        assert!(r.is_partitioned(1) && !r.is_partitioned(0));
+        assert!(r.confirm_exit(1), "the first confirmation is news");
+        assert!(!r.confirm_exit(1), "once");
+        assert!(r.join(1, 9));
+        assert!(!r.is_partitioned(1));
+        assert!(r.confirm_exit(1), "a new process's exit is news again");
     }
 }

@@ -43,7 +43,7 @@ impl<M: Measure> ClockCore<M> {
             Control::Partitioned { agent } => {
                 let j = agent as usize;
                 if j < self.cfg.agents {
-                    self.partitioned[j] = true;
+                    self.roster.set_partitioned(j);
                     self.mark_dead(j, self.gathering(), Detection::Partition, now, now);
                 }
             }

@@ -244,8 +244,6 @@ impl<M: Measure> ClockCore<M> {
             return;
         }
         self.faults.rejoins += 1;
-        self.partitioned[j] = false;
-        self.confirmed[j] = false;
         // Its old samples are history: rows restart from the rejoin step.
         self.rows.clear(j);
         self.latest[j] = StateSample::default();
@@ -275,16 +273,8 @@ impl<M: Measure> ClockCore<M> {
         self.give_up_old_misses(step - 1, now);
         for j in 0..self.cfg.agents {
             if self.roster.is_alive(j) && !self.has(j, step) {
-                self.latency.miss(j);
-                self.check_miss_break(step - 1, now);
+                self.missed(j, step - 1, now);
                 self.miss_pending(j, step - 1, miss_at);
-                self.event(
-                    Event::DeadlineMiss {
-                        agent: j,
-                        step: step - 1,
-                    },
-                    now,
-                );
             }
         }
     }
@@ -324,7 +314,7 @@ impl<M: Measure> ClockCore<M> {
         if !self.roster.leave(j, step) {
             // Out already (a scheduled kill): the supervisor confirms the exit, once
             // (an agent on another host is reported by its bridge too).
-            if how == Detection::Supervisor && !std::mem::replace(&mut self.confirmed[j], true) {
+            if how == Detection::Supervisor && self.roster.confirm_exit(j) {
                 let exit_ms = now.saturating_sub(died_ns) as f64 / 1e6;
                 self.event(
                     Event::ExitConfirmed {

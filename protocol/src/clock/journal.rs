@@ -67,26 +67,20 @@ impl JournalTracker {
     }
 
     /// Tick `tick` went out with `latest` as its entries.
-    pub(super) fn tick(
-        &mut self,
-        tick: u64,
-        latest: &[StateSample],
-        roster: &Roster,
-        partitioned: &[bool],
-    ) {
+    pub(super) fn tick(&mut self, tick: u64, latest: &[StateSample], roster: &Roster) {
         if self.ended {
             return;
         }
         self.last_tick = Some(tick);
         for (j, a) in self.agents.iter_mut().enumerate() {
             let agent = j as u32;
-            let alive = roster.is_alive(j);
-            if (alive, partitioned[j]) != (a.alive, a.partitioned) {
+            let (alive, partitioned) = (roster.is_alive(j), roster.is_partitioned(j));
+            if (alive, partitioned) != (a.alive, a.partitioned) {
                 self.out.push(Record::Flags {
                     tick,
                     agent,
                     alive,
-                    partitioned: partitioned[j],
+                    partitioned,
                 });
                 if alive && !a.alive {
                     a.alive_from.push((tick, u64::MAX));
@@ -95,7 +89,7 @@ impl JournalTracker {
                         last.1 = tick;
                     }
                 }
-                (a.alive, a.partitioned) = (alive, partitioned[j]);
+                (a.alive, a.partitioned) = (alive, partitioned);
             }
             let w = &latest[j];
             let entry = w.is(flags::VALID).then_some(w.step);

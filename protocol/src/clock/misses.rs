@@ -60,12 +60,19 @@ impl<M: Measure> ClockCore<M> {
             return None;
         };
         if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
-            self.latency.miss(j);
-            self.check_miss_break(step, now);
-            self.event(Event::DeadlineMiss { agent: j, step }, now);
+            self.missed(j, step, now);
             return self.late_state(j, w, miss_at, now);
         }
         None
+    }
+
+    /// Agent j's state for tick `step` missed its deadline, as the clock saw at `now`:
+    /// the one place a miss is counted when it happens (the latency's count, the break
+    /// rule on it, its event). Its cause comes when its wait ends (`MissTracker`).
+    pub(super) fn missed(&mut self, j: usize, step: u64, now: u64) {
+        self.latency.miss(j);
+        self.check_miss_break(step, now);
+        self.event(Event::DeadlineMiss { agent: j, step }, now);
     }
 
     /// A state that left its agent after the deadline, though the clock took it in

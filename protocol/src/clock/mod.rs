@@ -102,10 +102,6 @@ pub struct ClockCore<M> {
     kills: KillSchedule,
     /// The injected freezes and slow windows in force.
     timing: timing_faults::TimingFaults,
-    /// Agents out of the roster because their host was cut off (they may rejoin).
-    partitioned: Vec<bool>,
-    /// Agents whose exit after leaving the roster was confirmed (logged once).
-    confirmed: Vec<bool>,
     stop_requested: bool,
     /// `--break-on`: the break that stopped the run.
     broke: Option<Broke>,
@@ -159,8 +155,6 @@ impl<M: Measure> ClockCore<M> {
             detection_ms: Vec::new(),
             kills: KillSchedule::new(cfg.kills.clone()),
             timing: timing_faults::TimingFaults::new(n),
-            partitioned: vec![false; n],
-            confirmed: vec![false; n],
             stop_requested: false,
             broke: None,
             t0: None,

@@ -35,7 +35,7 @@ impl<M: Measure> ClockCore<M> {
                 } else {
                     0
                 }
-                | if self.partitioned[j] {
+                | if self.roster.is_partitioned(j) {
                     flags::PARTITIONED
                 } else {
                     0
@@ -67,8 +67,7 @@ impl<M: Measure> ClockCore<M> {
     pub fn published(&mut self, published_ns: u64) {
         match self.phase {
             Phase::Tick { step } => {
-                self.journal
-                    .tick(step, &self.latest, &self.roster, &self.partitioned);
+                self.journal.tick(step, &self.latest, &self.roster);
                 self.ledger
                     .published(step, published_ns, self.roster.alive());
                 self.tick_published_ns = published_ns;
