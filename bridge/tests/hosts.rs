@@ -615,7 +615,7 @@ fn without_the_bridge_binary_a_run_over_hosts_is_refused_before_it_starts() {
     let tmp = tempdir();
     let lone = tmp.path().join("bin").join("swarmrt");
     std::fs::create_dir_all(lone.parent().unwrap()).unwrap();
-    std::fs::copy(swarmrt_exe(), &lone).unwrap();
+    copy_exe(&swarmrt_exe(), &lone);
     let dir = out(&tmp, "hosts");
     let o = std::process::Command::new(&lone)
         .args(["run", "nominal-fda", "--hosts", "2", "--quiet", "--out"])
@@ -1027,4 +1027,16 @@ fn a_python_law_runs_over_hand_started_hosts_with_each_hosts_agents_forked() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(hash(&dir), hash(&sim));
     assert_clean(&dir, &name);
+}
+
+/// Copies the binary at `from` to `to`, by a `cp` of its own: the copy's write
+/// descriptor then lives only in that process, never in this one, where a test running
+/// in parallel could fork while it is open and make the copy's exec fail with ETXTBSY.
+fn copy_exe(from: &std::path::Path, to: &std::path::Path) {
+    let ok = std::process::Command::new("cp")
+        .arg(from)
+        .arg(to)
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "cannot copy {} to {}", from.display(), to.display());
 }

@@ -405,3 +405,15 @@ pub fn finish(mut child: std::process::Child, limit: Duration) -> (Option<i32>, 
         .unwrap();
     (status.code(), err)
 }
+
+/// Copies the binary at `from` to `to`, by a `cp` of its own: the copy's write
+/// descriptor then lives only in that process, never in this one, where a test running
+/// in parallel could fork while it is open and make the copy's exec fail with ETXTBSY.
+pub fn copy_exe(from: &std::path::Path, to: &std::path::Path) {
+    let ok = std::process::Command::new("cp")
+        .arg(from)
+        .arg(to)
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "cannot copy {} to {}", from.display(), to.display());
+}

@@ -431,7 +431,7 @@ fn another_user_runs_beside_and_can_neither_squat_nor_clean_a_run() {
     let bin = std::path::PathBuf::from(format!("/tmp/swarmrt-bin-{}", std::process::id()));
     std::fs::create_dir_all(&bin).unwrap();
     let exe = bin.join("swarmrt");
-    std::fs::copy(swarmrt_exe(), &exe).unwrap();
+    copy_exe(&swarmrt_exe(), &exe);
     let as_other = |args: &[&str]| {
         std::process::Command::new("setpriv")
             .args(["--reuid", &uid, "--regid", &gid, "--clear-groups", "--"])

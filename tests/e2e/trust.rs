@@ -429,7 +429,7 @@ fn a_squatted_ipc_root_is_side_stepped_and_a_long_one_refused() {
     let bin = std::path::PathBuf::from(format!("/tmp/swarmrt-victim-bin-{}", std::process::id()));
     std::fs::create_dir_all(&bin).unwrap();
     let exe = bin.join("swarmrt");
-    std::fs::copy(swarmrt_exe(), &exe).unwrap();
+    copy_exe(&swarmrt_exe(), &exe);
     let victim_out = format!("/tmp/swarmrt-victim-run-{}", std::process::id());
     let o = as_user(
         &uid,
