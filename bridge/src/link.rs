@@ -30,7 +30,7 @@ const RUNTIME: &str =
     "(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app))";
 
 /// Checks an endpoint flag: Zenoh's own parser, so any transport Zenoh has is accepted.
-pub fn check_endpoint(flag: &str, e: &str) -> Result<(), InputError> {
+pub fn check_zenoh_endpoint(flag: &str, e: &str) -> Result<(), InputError> {
     e.parse::<EndPoint>().map(|_| ()).map_err(|_| {
         InputError::range(
             flag,
@@ -69,12 +69,12 @@ pub fn session(
     // one host (who claims which agents?) reaches every other through it.
     match endpoint {
         Endpoint::Listen(e) => {
-            check_endpoint("--listen", e)?;
+            check_zenoh_endpoint("--listen", e)?;
             set(&mut c, "mode", "\"router\"".into())?;
             set(&mut c, "listen/endpoints", format!("[\"{e}\"]"))?;
         }
         Endpoint::Connect(e) => {
-            check_endpoint("--connect", e)?;
+            check_zenoh_endpoint("--connect", e)?;
             set(&mut c, "mode", "\"client\"".into())?;
             set(&mut c, "connect/endpoints", format!("[\"{e}\"]"))?;
             set(

@@ -139,7 +139,7 @@ pub fn bridge_exe(exe: &std::path::Path) -> std::result::Result<PathBuf, InputEr
 
 /// Checks a bridge endpoint flag before any process starts: `tcp/HOST:PORT`, the one
 /// transport the bridge is built with.
-pub fn check_endpoint(flag: &str, e: &str) -> std::result::Result<(), InputError> {
+pub fn check_tcp_endpoint(flag: &str, e: &str) -> std::result::Result<(), InputError> {
     let ok = e.strip_prefix("tcp/").is_some_and(|addr| {
         addr.rsplit_once(':').is_some_and(|(host, port)| {
             !host.is_empty() && !host.contains('/') && port.parse::<u16>().is_ok()
@@ -220,7 +220,7 @@ mod tests {
     #[test]
     fn endpoints_are_tcp_host_and_port() {
         for good in ["tcp/127.0.0.1:7447", "tcp/[::]:7447", "tcp/host.example:1"] {
-            assert!(check_endpoint("--listen", good).is_ok(), "{good}");
+            assert!(check_tcp_endpoint("--listen", good).is_ok(), "{good}");
         }
         for bad in [
             "127.0.0.1:7447",
@@ -229,7 +229,7 @@ mod tests {
             "tcp/x:99999",
             "tcp/x",
         ] {
-            let e = check_endpoint("--listen", bad).unwrap_err().to_string();
+            let e = check_tcp_endpoint("--listen", bad).unwrap_err().to_string();
             assert!(e.starts_with(&format!("--listen = {bad}")), "{e}");
         }
     }

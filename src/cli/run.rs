@@ -211,7 +211,7 @@ fn run_options(
     };
     opts.hosts = match (args.hosts, args.remote.clone(), args.listen.clone()) {
         (_, Some(remote), Some(listen)) => {
-            swarmrt_runtime::launch::check_endpoint("--listen", &listen)?;
+            swarmrt_runtime::launch::check_tcp_endpoint("--listen", &listen)?;
             Hosts::Remote { listen, remote }
         }
         (1, _, _) => Hosts::One,
