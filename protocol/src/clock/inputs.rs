@@ -37,9 +37,8 @@ impl<M: Measure> ClockCore<M> {
         if self.latest[j].is(flags::VALID) && w.step <= self.latest[j].step {
             return;
         }
-        if let Some(since) = self.stall_began[j].take() {
-            let stalled_ms = now.saturating_sub(since) as f64 / 1e6;
-            self.stalled_ns += now.saturating_sub(since);
+        if let Some(lasted) = self.stalls.end(j, now) {
+            let stalled_ms = lasted as f64 / 1e6;
             self.event(
                 Event::StallEnd {
                     agent: j,
@@ -157,7 +156,7 @@ impl<M: Measure> ClockCore<M> {
     pub(super) fn find_stalls(&mut self, step: u64, now: u64) {
         let realtime_steps = self.cfg.stall_timeout_ns.div_ceil(self.dt_ns.max(1)).max(1);
         for j in 0..self.cfg.agents {
-            if !self.roster.is_alive(j) || self.has(j, step) || self.stall_began[j].is_some() {
+            if !self.roster.is_alive(j) || self.has(j, step) || self.stalls.is_stalled(j) {
                 continue;
             }
             let waited_ns = match self.cfg.mode {
@@ -174,7 +173,7 @@ impl<M: Measure> ClockCore<M> {
                 continue;
             }
             self.faults.stalls += 1;
-            self.stall_began[j] = Some(now.saturating_sub(waited_ns));
+            self.stalls.begin(j, now.saturating_sub(waited_ns));
             let waited_ms = waited_ns as f64 / 1e6;
             self.event(
                 Event::Stall {
@@ -185,9 +184,7 @@ impl<M: Measure> ClockCore<M> {
                 now,
             );
             if self.cfg.stall_policy == StallPolicy::Drop {
-                if let Some(since) = self.stall_began[j].take() {
-                    self.stalled_ns += now.saturating_sub(since);
-                }
+                self.stalls.end(j, now);
                 self.mark_dead(j, step, Detection::Stalled, 0, now);
             }
         }

@@ -30,7 +30,7 @@ pub(super) struct MissTracker {
     /// Each agent's newest answer: when it was sent, and its miss's cause if late.
     last_answer: Vec<(u64, Option<Cause>)>,
     /// The machine's stalls, as the probe reported them.
-    stalls: Stalls,
+    machine_stalls: Stalls,
     /// The misses explained so far.
     analysis: MissAnalysis,
 }
@@ -40,14 +40,14 @@ impl MissTracker {
         MissTracker {
             pending: vec![Vec::new(); agents],
             last_answer: vec![(0, None); agents],
-            stalls: Stalls::default(),
+            machine_stalls: Stalls::default(),
             analysis: MissAnalysis::default(),
         }
     }
 
     /// The probe saw the machine stand still from `start` to `end` (ns).
     pub fn machine_stall(&mut self, start: u64, end: u64) {
-        self.stalls.add(start, end);
+        self.machine_stalls.add(start, end);
     }
 
     /// A state missing at its deadline: its cause waits for its wait's end.
@@ -125,7 +125,7 @@ impl MissTracker {
         now: u64,
     ) -> Miss {
         let end = w.map_or(now, |w| w.t_sent_ns.max(p.miss_at));
-        let stall_ns = self.stalls.worst_in(p.published, end);
+        let stall_ns = self.machine_stalls.worst_in(p.published, end);
         let late_ns = now.saturating_sub(p.miss_at);
         // Was the agent still busy with a late answer when this tick went out?
         let (sent, last) = self.last_answer[p.agent];

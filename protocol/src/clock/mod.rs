@@ -27,6 +27,7 @@ mod misses;
 mod output;
 mod queries;
 mod report;
+mod stall_watch;
 mod tick;
 mod timing_faults;
 
@@ -120,10 +121,8 @@ pub struct ClockCore<M> {
     actions: Vec<Action>,
     /// (agent, pid) of refused senders (agent usize::MAX: a control sender), logged once.
     refused: Vec<(usize, u32)>,
-    /// When each stalled agent's stall began.
-    stall_began: Vec<Option<u64>>,
-    /// Wall time spent on stalls.
-    stalled_ns: u64,
+    /// The stalls detected: each stalled agent's silence, the time lost to them.
+    stalls: stall_watch::StallWatch,
     /// Why the run ended early, if it did.
     failure: Option<String>,
     /// Realtime: the misses as they unfold, and every one explained.
@@ -166,8 +165,7 @@ impl<M: Measure> ClockCore<M> {
             tick_published_ns: 0,
             last_reap_ns: 0,
             refused: Vec::new(),
-            stall_began: vec![None; n],
-            stalled_ns: 0,
+            stalls: stall_watch::StallWatch::new(n),
             failure: None,
             misses: miss_tracker::MissTracker::new(n),
             answers: Vec::new(),

@@ -26,13 +26,7 @@ impl<M: Measure> ClockCore<M> {
 
     /// Wall time lost to stalls, those still going at the end included.
     fn stalled_s(&self) -> f64 {
-        let ongoing: u64 = self
-            .stall_began
-            .iter()
-            .flatten()
-            .map(|since| self.ended_ns.saturating_sub(*since))
-            .sum();
-        (self.stalled_ns + ongoing) as f64 / 1e9
+        self.stalls.lost_ns(self.ended_ns) as f64 / 1e9
     }
 
     /// What summary.json records of the processes of run `run`.
