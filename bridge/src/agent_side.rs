@@ -371,6 +371,13 @@ impl DownShell<'_> {
     }
 }
 
+/// How often the bridge looks whether this host's agents still exist: they are not its
+/// children, so their exits wake nothing. Also the up loop's longest wait for states.
+const AGENTS_LOOK_EVERY: Duration = Duration::from_millis(50);
+
+/// How often, after a stop tick, the bridge looks whether its agents have exited.
+const EXIT_LOOK_EVERY: Duration = Duration::from_millis(10);
+
 /// After a stop tick: until every agent seen on this host has exited (up to `patience`,
 /// the bridge linger).
 fn wait_for_agents(ids: &Range<usize>, shared: &Shared, patience: Duration) {
@@ -383,7 +390,7 @@ fn wait_for_agents(ids: &Range<usize>, shared: &Shared, patience: Duration) {
         if !alive {
             return;
         }
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(EXIT_LOOK_EVERY);
     }
 }
 
@@ -430,7 +437,7 @@ fn up_loop(
             })?;
         }
         // Nobody reaps a hand-started agent: its bridge looks for it.
-        if last_check.elapsed() > Duration::from_millis(50) {
+        if last_check.elapsed() > AGENTS_LOOK_EVERY {
             last_check = Instant::now();
             for j in opts.ids.clone() {
                 let pid = shared.pids[j].load(Ordering::SeqCst);
@@ -443,7 +450,7 @@ fn up_loop(
                 }
             }
         }
-        services.wake.wait_gather(seen, Duration::from_millis(50));
+        services.wake.wait_gather(seen, AGENTS_LOOK_EVERY);
     }
     Ok(())
 }

@@ -44,10 +44,16 @@ enum Inbound {
     Forged(Claim),
 }
 
-/// How long the bridge waits for its up thread at the end, before it ends without it.
+/// How long the bridge waits for its up thread at the end, before it ends without it
+/// ...
 const UP_JOIN: Duration = Duration::from_secs(1);
 
-/// How soon the down loop notices its stop flag (a signal sets it; nothing wakes it).
+/// ... looking this often whether it has finished (a thread's end wakes nobody), and
+/// how often the linger after the stop looks whether the other hosts' claims are gone.
+const LOOK_EVERY: Duration = Duration::from_millis(5);
+
+/// How soon each loop notices its flag (a signal sets the down loop's, the down loop's
+/// end the up loop's; neither wakes them).
 const STOP_LATENCY: Duration = Duration::from_millis(50);
 
 pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()> {
@@ -151,13 +157,13 @@ fn subscribe(
     Ok((up, bridges))
 }
 
-/// The up thread sees `done` within 50 ms, unless the clock is gone and it waits on the
+/// The up thread sees `done` within `STOP_LATENCY`, unless the clock is gone and it waits on the
 /// clock's full queue for good: then the process ends without it (and its node with the
 /// process).
 fn join_up(up: std::thread::JoinHandle<Result<()>>) -> Result<()> {
     let until = Instant::now() + UP_JOIN;
     while !up.is_finished() && Instant::now() < until {
-        std::thread::sleep(Duration::from_millis(5));
+        std::thread::sleep(LOOK_EVERY);
     }
     if !up.is_finished() {
         return Ok(());
@@ -259,7 +265,7 @@ fn linger(claims: &Mutex<Claims>, patience: Duration) {
         if claims.lock().map(|c| c.is_empty()).unwrap_or(true) {
             return;
         }
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(LOOK_EVERY);
     }
 }
 
@@ -293,7 +299,7 @@ fn up_loop(
         up.tell(rejoined(&opts.ids, up.agents));
     }
     while !done.load(Ordering::SeqCst) {
-        let inbound = match rx.recv_timeout(Duration::from_millis(50)) {
+        let inbound = match rx.recv_timeout(STOP_LATENCY) {
             Ok(i) => i,
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => break,

@@ -111,6 +111,10 @@ pub(super) fn endpoint_file(out: &Path) -> PathBuf {
     out.join(".bridge-endpoint")
 }
 
+/// How often the supervisor looks for the endpoint file while the bridge starts: a
+/// file's appearance wakes nobody.
+const ENDPOINT_LOOK_EVERY: Duration = Duration::from_millis(5);
+
 /// Waits for the endpoint the clock host's bridge listens on.
 pub(super) fn read_endpoint(out: &Path, bridge: u32, patience: Duration) -> Result<String> {
     let until = Instant::now() + patience;
@@ -131,6 +135,6 @@ pub(super) fn read_endpoint(out: &Path, bridge: u32, patience: Duration) -> Resu
                 "the clock host's bridge did not listen within {patience:?}"
             )));
         }
-        std::thread::sleep(Duration::from_millis(5));
+        std::thread::sleep(ENDPOINT_LOOK_EVERY);
     }
 }
