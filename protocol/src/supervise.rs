@@ -47,6 +47,8 @@ pub struct SupervisorCore {
     interrupted: bool,
     stop_first: Option<u64>,
     stop_last: Option<u64>,
+    /// The stop was not obeyed in time: the clock was sent SIGKILL (once).
+    stop_killed: bool,
     clock_killed: bool,
     last_step: u64,
     /// The clock has reported a step: the run got past its start-up.
@@ -89,6 +91,7 @@ impl SupervisorCore {
             interrupted: false,
             stop_first: None,
             stop_last: None,
+            stop_killed: false,
             clock_killed: false,
             last_step: 0,
             running: false,
@@ -312,8 +315,10 @@ impl SupervisorCore {
         let bridges = (self.quiet_bridges.iter()).map(|(.., at)| at + ns(t.bridge_respawn));
         let stopping = self.clock_exit.is_none() && self.interrupted;
         let resend = (self.stop_last.filter(|_| stopping)).map(|l| l + ns(t.stop_resend) + 1);
-        let kill = (self.stop_first.filter(|_| stopping && self.clock.is_some()))
-            .map(|f| f + ns(t.stop_kill) + 1);
+        let kill = (self
+            .stop_first
+            .filter(|_| stopping && !self.stop_killed && self.clock.is_some()))
+        .map(|f| f + ns(t.stop_kill) + 1);
         let running = self.clock_exit.is_none() && self.failure.is_none();
         let watch = self.watchdog.deadline().filter(|_| running);
         restarts
@@ -982,6 +987,11 @@ mod tests {
             pid: 10,
             sig: Sig::Kill
         }));
+        assert_eq!(
+            c.poll_timeout(),
+            Some(2_000 * MS + ns(t.stop_kill) + 1 + ns(t.stop_resend) + 1),
+            "the kill is sent once: only the stop's repeat is due"
+        );
         c.on_exit(10, KILLED, 2_900 * MS, 2_900 * MS);
         assert_eq!(
             c.poll_timeout(),

@@ -19,12 +19,13 @@ impl SupervisorCore {
             self.orders.push(Order::Tell(Control::Stop));
             self.stop_last = Some(now);
         }
-        if now.saturating_sub(first) > ns(t.stop_kill) {
+        if now.saturating_sub(first) > ns(t.stop_kill) && !self.stop_killed {
             if let Some(pid) = self.clock {
                 self.orders.push(Order::Signal {
                     pid,
                     sig: Sig::Kill,
                 });
+                self.stop_killed = true;
             }
         }
     }
