@@ -21,7 +21,7 @@ use swarmrt_protocol::{Signal, TickEntry, TickHeader, TICK_BRIDGED};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
 use swarmrt_runtime::wire::{monotonic_ns, WireEntry, WireTick};
-use swarmrt_runtime::{Error, InputError, Result};
+use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
@@ -82,7 +82,7 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
         host: opts.host,
         ids: opts.ids.clone(),
     };
-    check_claim(&session, &run, &own, opts.timeouts.bridge_connect, &key)?;
+    claims::check_unclaimed(&session, &run, &own, opts.timeouts.bridge_connect, &key)?;
     let _token = claims::declare(&session, &run, &own, &key)?;
     let (tx, rx) = channel::unbounded();
     let frames = tx.clone();
@@ -136,49 +136,6 @@ pub fn run(scenario: &Scenario, opts: &BridgeOptions, key: HostKey) -> Result<()
     let rule = cleanup(Leaving::HostProcess { host: opts.host });
     let _ = transport::leave(rule, &opts.run, opts.timeouts.cleanup);
     result.and(up_result)
-}
-
-/// The longest the claim check asks the other bridges for their claims.
-const CLAIM_QUERY_MAX: Duration = Duration::from_secs(2);
-
-/// Refuses to start if another bridge of the run already claims this host or any of
-/// these agents.
-fn check_claim(
-    session: &zenoh::Session,
-    run: &str,
-    own: &Claim,
-    wait: Duration,
-    key: &HostKey,
-) -> Result<()> {
-    let replies = session
-        .liveliness()
-        .get(claims::tokens(run))
-        .timeout(wait.min(CLAIM_QUERY_MAX))
-        .wait()
-        .map_err(zerr("liveliness query"))?;
-    while let Ok(reply) = replies.recv() {
-        let Ok(sample) = reply.result() else { continue };
-        // A claim without the run's key is nobody's: it neither blocks nor counts.
-        let Some(Ok(other)) = claims::parse(run, sample.key_expr().as_str(), key) else {
-            continue;
-        };
-        let overlap = claims::overlap(&other, own);
-        if other.host == own.host || (overlap && other.host != 0) {
-            return Err(InputError::Other(format!(
-                "--ids {}..{}: host {} of run `{run}` already bridges agents {}..{} (give each host its own --host and --ids)",
-                own.ids.start, own.ids.end, other.host, other.ids.start, other.ids.end
-            ))
-            .into());
-        }
-        if overlap {
-            return Err(InputError::Other(format!(
-                "--ids {}..{}: the clock's host runs agents {}..{} itself",
-                own.ids.start, own.ids.end, other.ids.start, other.ids.end
-            ))
-            .into());
-        }
-    }
-    Ok(())
 }
 
 /// While no frame comes, how often the down side connects this host's new tick
