@@ -227,27 +227,17 @@ mod tests {
         let mut t = MissTracker::new(1);
         // The answer to tick 4 left at 120 ms, late for a freeze, after tick 5 went out.
         t.note_answer(0, 120 * MS, Some(Cause::Frozen));
-        let m = t.record(
-            MissKind::State,
-            pending(0, 5),
-            WaitEnd::Unanswered,
-            None,
-            200 * MS,
-        );
+        let unanswered = |t: &mut MissTracker| {
+            let p = pending(0, 5);
+            t.record(MissKind::State, p, WaitEnd::Unanswered, None, 200 * MS)
+        };
         assert_eq!(
-            m.cause,
+            unanswered(&mut t).cause,
             cause(WaitEnd::Unanswered, false, 0, 80 * MS, Some(Cause::Frozen))
         );
         t.note_answer(0, 90 * MS, Some(Cause::Frozen));
-        let m = t.record(
-            MissKind::State,
-            pending(0, 5),
-            WaitEnd::Unanswered,
-            None,
-            200 * MS,
-        );
         assert_eq!(
-            m.cause,
+            unanswered(&mut t).cause,
             Cause::Unanswered,
             "its answer left before the tick"
         );

@@ -97,7 +97,7 @@ impl<M: Measure> ClockCore<M> {
             parts,
             sent_late: true,
         };
-        Some(self.explain(p, outcome, Some(w), now))
+        Some(self.record(MissKind::State, p, outcome, Some(w), now))
     }
 
     /// Agent j answered tick `w.tick`: its pending misses of that tick and of the ticks
@@ -128,7 +128,7 @@ impl<M: Measure> ClockCore<M> {
     /// Agent j left the roster: its pending misses are explained by how.
     pub(super) fn miss_left(&mut self, j: usize, how: Detection, now: u64) {
         for p in self.misses.take(j) {
-            self.explain(p, WaitEnd::Left(how), None, now);
+            self.record(MissKind::State, p, WaitEnd::Left(how), None, now);
         }
     }
 
@@ -138,17 +138,6 @@ impl<M: Measure> ClockCore<M> {
         let actions = &mut self.actions;
         self.misses
             .give_up(step, now, &mut |m| actions.push(Action::Miss(m)));
-    }
-
-    /// The record of a late state whose wait ended at `now`; returns its cause.
-    fn explain(
-        &mut self,
-        p: Pending,
-        outcome: WaitEnd,
-        w: Option<&StateSample>,
-        now: u64,
-    ) -> Cause {
-        self.record(MissKind::State, p, outcome, w, now)
     }
 
     /// Tick `step`, published at `published`, completed over budget when agent j owed no
