@@ -132,7 +132,22 @@ fn a_realtime_run_with_misses_kills_and_freezes_replays_to_its_own_trajectory() 
         text.contains("perceives the others at step 20: `sample` is what its delay queue holds, `received` what its law was handed (noise added)"),
         "{text}"
     );
-    assert_eq!(text.matches("received p (").count(), 10 * 10, "{text}");
+    // Each agent that took tick 40 shows what its law received of itself and of the 9
+    // others. Agent 4, slowed past its budget then, may not have taken it yet: the
+    // timing of a real-time run decides, so it is the one allowed to be behind.
+    let took = text.matches("control applied to step 41").count();
+    let behind = text.matches("took no tick of step 40 yet").count();
+    assert_eq!(took + behind, 10, "{text}");
+    let block_of_4 = text
+        .split("\nagent ")
+        .find(|b| b.starts_with("4 "))
+        .unwrap();
+    assert_eq!(
+        behind,
+        usize::from(block_of_4.contains("took no tick of step 40 yet")),
+        "{text}"
+    );
+    assert_eq!(text.matches("received p (").count(), 10 * took, "{text}");
     // Where a miss of this step shows: τ = 20 steps later.
     assert!(
         text.contains("a sample stale at step 40 shows as stale only from --until 60"),
