@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
-use swarmrt_protocol::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
+use swarmrt_protocol::{flags, AgentState, StateSample, TickEntry, TickHeader, TICK_STOP};
 use swarmrt_runtime::process;
 use swarmrt_runtime::transport::wake::Wakeups;
 use swarmrt_runtime::transport::{self, Services, Sizes};
@@ -55,7 +55,7 @@ fn wait_for_agents(states: &States, wake: &Wakeups, n: usize) -> Result<Vec<Stat
     while have.iter().any(|h| !h) {
         let seen = wake.gather_seen();
         while let Some(s) = states.receive()? {
-            let id = s.id as usize;
+            let id = s.state.id as usize;
             if id < n {
                 have[id] = true;
                 latest[id] = s;
@@ -97,7 +97,7 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
         });
         let s = loan.write_from_fn(|j| {
             let mut e = TickEntry::from(&latest[j]);
-            e.flags |= flags::ALIVE;
+            e.state.flags |= flags::ALIVE;
             WireEntry(e)
         });
         s.send().map_err(ipc)?;
@@ -114,9 +114,9 @@ pub fn clock(run: &str, n: usize, steps: u64, realtime: bool, out: &std::path::P
         loop {
             let woken = wake.gather_seen();
             while let Some(s) = states.receive()? {
-                let id = s.id as usize;
-                if id < n && s.step > seen[id] {
-                    seen[id] = s.step;
+                let id = s.state.id as usize;
+                if id < n && s.state.step > seen[id] {
+                    seen[id] = s.state.step;
                     latest[id] = s;
                     last = monotonic_ns();
                 }
@@ -156,9 +156,12 @@ pub fn agent(run: &str, n: usize, id: u32) -> Result<()> {
     let states = services.state_publisher(&node, id)?;
     let send = |step: u64| -> Result<()> {
         let w = WireSample(StateSample {
-            id,
-            flags: flags::VALID,
-            step,
+            state: AgentState {
+                id,
+                flags: flags::VALID,
+                step,
+                ..Default::default()
+            },
             ..Default::default()
         });
         states

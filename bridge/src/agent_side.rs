@@ -374,7 +374,7 @@ fn up_loop(
         let seen = services.wake.gather_seen();
         while let Some(w) = states.receive()? {
             let bridge_in_ns = monotonic_ns();
-            let j = w.id as usize;
+            let j = w.state.id as usize;
             if !opts.ids.contains(&j) {
                 continue;
             }

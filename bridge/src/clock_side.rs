@@ -360,7 +360,7 @@ impl UpShell<'_> {
     }
 
     fn on_state(&mut self, host: u32, sample: StateSample, stamps: StateStamps) -> Result<()> {
-        let id = sample.id;
+        let id = sample.state.id;
         let verdict = match self.claims.lock() {
             Ok(claims) => {
                 let (token, now) = (self.token, monotonic_ns());

@@ -46,8 +46,8 @@ pub mod watchdog;
 pub use agent::{held_ticks, AgentConfig, AgentCore, Idle, Tick, TickReply, RECHECK_CLOCK_NS};
 pub use clock::{Action, Answer, ClockConfig, ClockCore, Measure, Poll, StallPolicy};
 pub use message::{
-    flags, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample, TickEntry,
-    TickHeader, TICK_BRIDGED, TICK_STOP,
+    flags, AgentState, Control, ControlMessage, Progress, Signal, SignalMessage, StateSample,
+    TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP,
 };
 pub use report::Stage;
 pub use roster::Roster;

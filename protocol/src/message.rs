@@ -26,11 +26,12 @@ pub mod flags {
     pub const LAW_ERROR: u32 = 1 << 5;
 }
 
-/// One agent's state sample: what an agent publishes each step. A tick carries a
-/// shorter [`TickEntry`] of every agent.
+/// What every record of an agent's state on the wire begins with: its id, its flags and
+/// its state at one step. A [`StateSample`] and a [`TickEntry`] both embed it first, so
+/// one state is one type, and copying it from a sample into a tick copies one field.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C)]
-pub struct StateSample {
+pub struct AgentState {
     pub id: u32,
     pub flags: u32,
     /// The step the state was taken at: p[step], v[step], u[step - 1].
@@ -38,6 +39,51 @@ pub struct StateSample {
     pub p: [f64; 3],
     pub v: [f64; 3],
     pub u: [f64; 3],
+}
+
+impl AgentState {
+    /// Agent `id`'s state `s`, with `flags`.
+    pub fn new(id: u32, flags: u32, s: &Sample) -> Self {
+        AgentState {
+            id,
+            flags,
+            step: s.step,
+            p: s.p.to_array(),
+            v: s.v.to_array(),
+            u: s.u.to_array(),
+        }
+    }
+
+    pub fn is(&self, flag: u32) -> bool {
+        self.flags & flag != 0
+    }
+
+    /// The model's view of the state.
+    pub fn sample(&self) -> Sample {
+        Sample {
+            step: self.step,
+            p: DVec3::from_array(self.p),
+            v: DVec3::from_array(self.v),
+            u: DVec3::from_array(self.u),
+        }
+    }
+
+    /// Whether every number of the state is finite.
+    pub fn is_finite(&self) -> bool {
+        self.p
+            .iter()
+            .chain(&self.v)
+            .chain(&self.u)
+            .all(|x| x.is_finite())
+    }
+}
+
+/// One agent's state sample: what an agent publishes each step. A tick carries a
+/// shorter [`TickEntry`] of every agent.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+pub struct StateSample {
+    pub state: AgentState,
     /// The sending agent's process id (the clock's kills go to it).
     pub pid: u32,
     /// The CPU the agent sent it from, plus one (0: not known).
@@ -68,34 +114,20 @@ pub struct StateSample {
 
 impl StateSample {
     pub fn is(&self, flag: u32) -> bool {
-        self.flags & flag != 0
+        self.state.is(flag)
     }
 
     pub fn sample(&self) -> Sample {
-        TickEntry::from(self).sample()
+        self.state.sample()
     }
 
     /// A valid sample of agent `id`, sent by process `pid`.
     pub fn new(id: u32, pid: u32, s: &Sample) -> Self {
         StateSample {
-            id,
-            flags: flags::VALID,
-            step: s.step,
-            p: s.p.to_array(),
-            v: s.v.to_array(),
-            u: s.u.to_array(),
+            state: AgentState::new(id, flags::VALID, s),
             pid,
             ..Default::default()
         }
-    }
-
-    /// Whether every number of the state is finite.
-    pub fn is_finite(&self) -> bool {
-        self.p
-            .iter()
-            .chain(&self.v)
-            .chain(&self.u)
-            .all(|x| x.is_finite())
     }
 }
 
@@ -109,13 +141,7 @@ impl StateSample {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C)]
 pub struct TickEntry {
-    pub id: u32,
-    pub flags: u32,
-    /// The step the state was taken at: p[step], v[step], u[step - 1].
-    pub step: u64,
-    pub p: [f64; 3],
-    pub v: [f64; 3],
-    pub u: [f64; 3],
+    pub state: AgentState,
     /// The process the clock accepts for this agent.
     pub pid: u32,
     /// Extra compute (µs) the clock asks this agent to burn this step: the `slow`
@@ -127,35 +153,30 @@ pub struct TickEntry {
 /// compiler: a field added or retyped fails the build until the docs follow.
 pub const STATE_SAMPLE_BYTES: usize = 160;
 pub const TICK_ENTRY_BYTES: usize = 96;
+pub const AGENT_STATE_BYTES: usize = 88;
+const _: () = assert!(std::mem::size_of::<AgentState>() == AGENT_STATE_BYTES);
 const _: () = assert!(std::mem::size_of::<StateSample>() == STATE_SAMPLE_BYTES);
 const _: () = assert!(std::mem::size_of::<TickEntry>() == TICK_ENTRY_BYTES);
+// The state comes first in both, so their bytes begin alike.
+const _: () = assert!(std::mem::offset_of!(StateSample, pid) == AGENT_STATE_BYTES);
+const _: () = assert!(std::mem::offset_of!(TickEntry, pid) == AGENT_STATE_BYTES);
 
 impl TickEntry {
     pub fn is(&self, flag: u32) -> bool {
-        self.flags & flag != 0
+        self.state.is(flag)
     }
 
     pub fn sample(&self) -> Sample {
-        Sample {
-            step: self.step,
-            p: DVec3::from_array(self.p),
-            v: DVec3::from_array(self.v),
-            u: DVec3::from_array(self.u),
-        }
+        self.state.sample()
     }
 }
 
-/// The state a sample carries, as a tick entry: its id, flags, step, state and pid; no
-/// extra compute asked.
+/// The state a sample carries, as a tick entry: its state and pid; no extra compute
+/// asked.
 impl From<&StateSample> for TickEntry {
     fn from(w: &StateSample) -> Self {
         TickEntry {
-            id: w.id,
-            flags: w.flags,
-            step: w.step,
-            p: w.p,
-            v: w.v,
-            u: w.u,
+            state: w.state,
             pid: w.pid,
             extra_us: 0,
         }

@@ -100,7 +100,7 @@ impl RowAssembler {
     }
 
     fn find(q: &VecDeque<StateSample>, step: u64) -> Option<StateSample> {
-        q.iter().find(|w| w.step == step).copied()
+        q.iter().find(|w| w.state.step == step).copied()
     }
 
     /// Every row up to `current` that is complete (or has waited long enough), as
@@ -144,7 +144,7 @@ impl RowAssembler {
                 }
             }
             for q in &mut self.pending {
-                while q.front().is_some_and(|w| w.step < r) {
+                while q.front().is_some_and(|w| w.state.step < r) {
                     q.pop_front();
                 }
             }
@@ -163,14 +163,18 @@ impl RowAssembler {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::message::AgentState;
 
     fn at(id: u32, step: u64, x: f64) -> StateSample {
         StateSample {
-            id,
-            step,
-            p: [x, 0.0, 0.0],
-            u: [step as f64, 0.0, 0.0],
-            flags: crate::message::flags::VALID,
+            state: AgentState {
+                id,
+                step,
+                p: [x, 0.0, 0.0],
+                u: [step as f64, 0.0, 0.0],
+                flags: crate::message::flags::VALID,
+                ..Default::default()
+            },
             ..Default::default()
         }
     }

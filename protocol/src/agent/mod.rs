@@ -262,7 +262,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
 
     fn wire(&self, s: &Sample) -> StateSample {
         let mut w = StateSample::new(self.cfg.id, self.cfg.pid, s);
-        w.flags |= self.rejoin_flag;
+        w.state.flags |= self.rejoin_flag;
         w.token = self.cfg.token;
         w
     }
@@ -309,7 +309,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             self.roster_epoch = Some(header.epoch);
             self.roster.clear();
             let alive = entries.iter().filter(|e| e.is(flags::ALIVE));
-            self.roster.extend(alive.map(|e| e.id));
+            self.roster.extend(alive.map(|e| e.state.id));
         }
         self.queues.push_snapshot(k, Tick(tick));
         self.takes.take(k);
@@ -385,7 +385,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             // before it, which the clock already has.
             self.law_error = Some(e);
             let mut w = self.wire(&self.own_sample);
-            w.flags |= flags::LAW_ERROR;
+            w.state.flags |= flags::LAW_ERROR;
             w.tick = tick;
             w.prev_tick = self.takes.prev;
             w.takes = self.takes.count;

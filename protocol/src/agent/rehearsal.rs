@@ -37,7 +37,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         (0..self.scenario.agents as u32)
             .map(|j| {
                 let mut w = TickEntry::from(&StateSample::new(j, 0, &self.own_sample));
-                w.flags |= flags::ALIVE;
+                w.state.flags |= flags::ALIVE;
                 w
             })
             .collect()

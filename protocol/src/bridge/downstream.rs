@@ -281,7 +281,7 @@ mod tests {
         let d = core();
         let mut entries = vec![TickEntry::default(); 10];
         for j in [1, 5, 6, 9] {
-            entries[j].flags = flags::VALID | flags::ALIVE;
+            entries[j].state.flags = flags::VALID | flags::ALIVE;
         }
         assert_eq!(d.answers(&entries), 3);
         assert_eq!(d.answers(&entries[..6]), 1, "a short tick");

@@ -208,6 +208,7 @@ impl Up {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::AgentState;
     use crate::Signal;
 
     #[test]
@@ -226,10 +227,14 @@ mod tests {
 
     #[test]
     fn every_frame_round_trips_and_a_torn_one_is_refused() {
-        let mut e = StateSample {
+        let state = AgentState {
             id: 3,
             step: 7,
             p: [1.5, -2.0, f64::MIN_POSITIVE],
+            ..Default::default()
+        };
+        let mut e = StateSample {
+            state,
             t_sent_ns: 99,
             ..Default::default()
         };
@@ -247,9 +252,7 @@ mod tests {
             },
             entries: vec![
                 TickEntry {
-                    id: 3,
-                    step: 7,
-                    p: [1.5, -2.0, f64::MIN_POSITIVE],
+                    state,
                     extra_us: 9,
                     ..Default::default()
                 },

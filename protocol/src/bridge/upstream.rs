@@ -49,11 +49,11 @@ impl Upstream {
         token: u64,
         out_ns: u64,
     ) -> Admission {
-        if !claims.owns(host, sample.id as usize) {
-            let report = self.refused.insert((host, sample.id));
+        if !claims.owns(host, sample.state.id as usize) {
+            let report = self.refused.insert((host, sample.state.id));
             return Admission::Refuse { report };
         }
-        sample.flags |= flags::REMOTE;
+        sample.state.flags |= flags::REMOTE;
         sample.token = token;
         if stamps.tick_raw_ns != 0 {
             let state_raw = out_ns as i64 - stamps.bridge_in_ns as i64;
@@ -115,6 +115,7 @@ pub fn rejoined(own: &Range<usize>, agents: usize) -> Vec<Control> {
 mod tests {
     use super::*;
     use crate::bridge::claims::Claim;
+    use crate::AgentState;
 
     fn claims() -> Claims {
         let mut c = Claims::default();
@@ -129,7 +130,10 @@ mod tests {
 
     fn sample(id: u32) -> StateSample {
         StateSample {
-            id,
+            state: AgentState {
+                id,
+                ..AgentState::default()
+            },
             t_woke_ns: 1_000,
             t_computed_ns: 2_000,
             t_sent_ns: 3_000,

@@ -13,7 +13,7 @@ use crate::message::{flags, StateSample};
 impl<M: Measure> ClockCore<M> {
     /// A state sample arrived at `now`.
     pub fn on_state(&mut self, w: StateSample, now: u64) {
-        let j = w.id as usize;
+        let j = w.state.id as usize;
         if j >= self.cfg.agents || !w.is(flags::VALID) {
             return;
         }
@@ -34,7 +34,7 @@ impl<M: Measure> ClockCore<M> {
         if w.t_woke_ns != 0 {
             self.journal.answered(j, &w);
         }
-        if self.latest[j].is(flags::VALID) && w.step <= self.latest[j].step {
+        if self.latest[j].is(flags::VALID) && w.state.step <= self.latest[j].state.step {
             return;
         }
         if let Some(lasted) = self.stalls.end(j, now) {
@@ -42,7 +42,7 @@ impl<M: Measure> ClockCore<M> {
             self.event(
                 Event::StallEnd {
                     agent: j,
-                    step: w.step.saturating_sub(1),
+                    step: w.state.step.saturating_sub(1),
                     stalled_ms,
                 },
                 now,
@@ -52,7 +52,7 @@ impl<M: Measure> ClockCore<M> {
         self.rows.push(j, w);
         // The answer to a tick (not a catch-up step): record it against that tick, late
         // or not, so a miss shows in the histograms instead of vanishing.
-        if w.step == w.tick + 1 && w.t_woke_ns != 0 {
+        if w.state.step == w.tick + 1 && w.t_woke_ns != 0 {
             let mut late = None;
             if let Some(published) = self.ledger.published_ns(w.tick) {
                 let l = &mut self.latency;
@@ -72,7 +72,7 @@ impl<M: Measure> ClockCore<M> {
                 late = self.answered(j, &w, published, parts, now);
                 if self.cfg.timeline {
                     self.answers.push(super::Answer {
-                        agent: w.id,
+                        agent: w.state.id,
                         pid: w.pid,
                         tick: w.tick,
                         woke_ns: w.t_woke_ns,
@@ -125,7 +125,7 @@ impl<M: Measure> ClockCore<M> {
     /// not finite. Nobody perceives it; the agent leaves the roster and is killed. (A
     /// failed law's traceback is the shell's to add to its event: the core does no IO.)
     fn ends_its_agent(&mut self, j: usize, w: &StateSample, now: u64) -> bool {
-        let (agent, pid, step) = (j, w.pid, w.step);
+        let (agent, pid, step) = (j, w.pid, w.state.step);
         let (event, how) = if w.is(flags::LAW_ERROR) {
             self.faults.law_errors += 1;
             let error = None;
@@ -138,7 +138,7 @@ impl<M: Measure> ClockCore<M> {
                 },
                 Detection::LawError,
             )
-        } else if !w.is_finite() {
+        } else if !w.state.is_finite() {
             self.faults.faulty += 1;
             (Event::Faulty { agent, pid, step }, Detection::Faulty)
         } else {
@@ -161,7 +161,7 @@ impl<M: Measure> ClockCore<M> {
             }
             let waited_ns = match self.cfg.mode {
                 Mode::Realtime => {
-                    let behind = step.saturating_sub(self.latest[j].step + 1);
+                    let behind = step.saturating_sub(self.latest[j].state.step + 1);
                     if behind < realtime_steps {
                         continue;
                     }
@@ -237,7 +237,7 @@ impl<M: Measure> ClockCore<M> {
 
     /// A respawned agent's first sample: it is in the roster again from its step.
     pub(super) fn rejoin(&mut self, j: usize, w: &StateSample, now: u64) {
-        if !self.roster.join(j, w.step) {
+        if !self.roster.join(j, w.state.step) {
             return;
         }
         self.faults.rejoins += 1;
@@ -249,7 +249,7 @@ impl<M: Measure> ClockCore<M> {
             Event::Rejoin {
                 agent: j,
                 pid: w.pid,
-                step: w.step,
+                step: w.state.step,
             },
             now,
         );
@@ -257,7 +257,7 @@ impl<M: Measure> ClockCore<M> {
             Event::RosterChange {
                 agent: j,
                 change: Change::Joined,
-                step: w.step,
+                step: w.state.step,
                 epoch,
                 live,
             },

@@ -92,7 +92,7 @@ impl JournalTracker {
                 (a.alive, a.partitioned) = (alive, partitioned);
             }
             let w = &latest[j];
-            let entry = w.is(flags::VALID).then_some(w.step);
+            let entry = w.is(flags::VALID).then_some(w.state.step);
             let expected = if alive { Some(tick) } else { a.entry };
             if entry != expected {
                 self.out.push(Record::Entry {

@@ -39,7 +39,7 @@ pub use output::{Action, Answer, Poll};
 use crate::event::Event;
 use crate::kills::KillSchedule;
 use crate::ledger::TickLedger;
-use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_STOP};
+use crate::message::{flags, AgentState, StateSample, TickEntry, TickHeader, TICK_STOP};
 use crate::report::{FaultReport, Stage};
 use crate::roster::Roster;
 use crate::rows::{RowAssembler, GRACE};

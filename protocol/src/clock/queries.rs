@@ -17,12 +17,13 @@ impl<M: Measure> ClockCore<M> {
     }
 
     pub(super) fn has(&self, j: usize, step: u64) -> bool {
-        self.latest[j].is(flags::VALID) && self.latest[j].step >= step
+        self.latest[j].is(flags::VALID) && self.latest[j].state.step >= step
     }
 
     /// Whether a live agent's newest state is more than `steps` behind `step`.
     pub(super) fn silent_for(&self, step: u64, steps: u64) -> bool {
-        (0..self.cfg.agents).any(|j| self.roster.is_alive(j) && self.latest[j].step + steps < step)
+        (0..self.cfg.agents)
+            .any(|j| self.roster.is_alive(j) && self.latest[j].state.step + steps < step)
     }
 
     /// Live agents whose process may have died unseen: known pid, state of `step`

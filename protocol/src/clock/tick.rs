@@ -27,21 +27,25 @@ impl<M: Measure> ClockCore<M> {
     /// and whether it is in the roster.
     pub fn tick_entry(&self, j: usize) -> TickEntry {
         let w = &self.latest[j];
+        let flags = (w.state.flags & flags::VALID)
+            | if self.roster.is_alive(j) {
+                flags::ALIVE
+            } else {
+                0
+            }
+            | if self.roster.is_partitioned(j) {
+                flags::PARTITIONED
+            } else {
+                0
+            };
         TickEntry {
-            id: j as u32,
-            flags: (w.flags & flags::VALID)
-                | if self.roster.is_alive(j) {
-                    flags::ALIVE
-                } else {
-                    0
-                }
-                | if self.roster.is_partitioned(j) {
-                    flags::PARTITIONED
-                } else {
-                    0
-                },
+            state: AgentState {
+                id: j as u32,
+                flags,
+                ..w.state
+            },
+            pid: w.pid,
             extra_us: self.timing.extra_us(j),
-            ..TickEntry::from(w)
         }
     }
 

@@ -15,7 +15,7 @@ use swarmrt_scenario::Scenario;
 
 use crate::agent::{AgentConfig, AgentCore};
 use crate::journal::{Journal, Record};
-use crate::message::{flags, TickEntry, TickHeader};
+use crate::message::{flags, AgentState, TickEntry, TickHeader};
 use crate::rows::AgentFrame;
 
 mod index;
@@ -225,7 +225,7 @@ impl<'a> Replay<'a> {
                 } => {
                     let e = &mut self.entries[agent as usize];
                     let was = e.is(flags::ALIVE);
-                    e.flags = (e.flags & flags::VALID)
+                    e.state.flags = (e.state.flags & flags::VALID)
                         | if alive { flags::ALIVE } else { 0 }
                         | if partitioned { flags::PARTITIONED } else { 0 };
                     changed |= was != alive;
@@ -255,14 +255,17 @@ impl<'a> Replay<'a> {
                 None if e.is(flags::ALIVE) => Some(k),
                 None => continue,
             };
-            let keep = e.flags & (flags::ALIVE | flags::PARTITIONED);
+            let keep = e.state.flags & (flags::ALIVE | flags::PARTITIONED);
             self.entries[j] = match step {
                 None => TickEntry {
-                    id: j as u32,
-                    flags: keep,
+                    state: AgentState {
+                        id: j as u32,
+                        flags: keep,
+                        ..AgentState::default()
+                    },
                     ..TickEntry::default()
                 },
-                Some(s) if s == e.step && e.is(flags::VALID) => continue,
+                Some(s) if s == e.state.step && e.is(flags::VALID) => continue,
                 Some(s) => {
                     let sample = self.sample(j, s).ok_or(ReplayError::NoSample {
                         tick: k,
@@ -270,8 +273,8 @@ impl<'a> Replay<'a> {
                         step: s,
                     })?;
                     TickEntry {
-                        flags: flags::VALID | keep,
-                        ..entry(j, &sample)
+                        state: AgentState::new(j as u32, flags::VALID | keep, &sample),
+                        ..TickEntry::default()
                     }
                 }
             };
@@ -389,7 +392,7 @@ impl<'a> Replay<'a> {
         for (j, q) in self.samples.iter_mut().enumerate() {
             let e = &self.entries[j];
             let keep_from = if e.is(flags::VALID) {
-                self.next_row.min(e.step)
+                self.next_row.min(e.state.step)
             } else {
                 self.next_row
             };
@@ -413,14 +416,8 @@ fn first(k: &Kinematics) -> Sample {
 /// Agent j's tick entry of `s`, in the roster.
 fn entry(j: usize, s: &Sample) -> TickEntry {
     TickEntry {
-        id: j as u32,
-        flags: flags::VALID | flags::ALIVE,
-        step: s.step,
-        p: s.p.to_array(),
-        v: s.v.to_array(),
-        u: s.u.to_array(),
-        pid: 0,
-        extra_us: 0,
+        state: AgentState::new(j as u32, flags::VALID | flags::ALIVE, s),
+        ..TickEntry::default()
     }
 }
 /// What the journal says of one tick, per agent (see `Replay::journal_of`).

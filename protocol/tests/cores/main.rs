@@ -105,7 +105,7 @@ fn a_late_agent_misses_its_deadline_and_its_neighbours_perceive_the_stale_sample
     );
     // Tick 1 carries agent 2's step-0 sample: stale, still in the roster.
     let (_, entries) = swarm.tick.clone().unwrap();
-    assert_eq!(entries[2].step, 0);
+    assert_eq!(entries[2].state.step, 0);
     assert!(entries[2].is(flags::ALIVE));
     swarm.deliver(0, 10_000);
     let perceived = swarm.agents[0].as_ref().unwrap().perceived(2, 1).unwrap();
@@ -148,7 +148,7 @@ fn an_overslept_tick_is_caught_up_on_the_true_path() {
         a1.on_tick(&h2, e2.clone(), 5, &mut || 6),
         TickReply::Answered
     );
-    let steps: Vec<u64> = a1.outbox().drain(..).map(|w| w.step).collect();
+    let steps: Vec<u64> = a1.outbox().drain(..).map(|w| w.state.step).collect();
     assert_eq!(steps, vec![2, 3]);
     // An older tick after that is ignored.
     assert_eq!(
@@ -272,7 +272,7 @@ fn a_respawned_agent_resumes_from_its_last_sample_and_rejoins() {
     swarm.publish();
     swarm.deliver_all();
     let last = swarm.clock.tick_entry(2);
-    assert_eq!(last.step, 1);
+    assert_eq!(last.state.step, 1);
     // Agent 2 dies in the gather of step 2.
     swarm.publish();
     swarm.deliver(0, 0);
@@ -359,7 +359,7 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
     let t = 1_000 * MS;
     assert!(a.announce(t).is_some());
     assert_eq!(a.on_idle(t + 50 * MS), Idle::Wait);
-    assert!(matches!(a.on_idle(t + 150 * MS), Idle::Announce(w) if w.step == 0));
+    assert!(matches!(a.on_idle(t + 150 * MS), Idle::Announce(w) if w.state.step == 0));
     // After 10 s without a tick, once: is there a clock of this run at all?
     assert!(matches!(a.on_idle(t + 9_950 * MS), Idle::Announce(_)));
     assert_eq!(
@@ -570,17 +570,17 @@ fn a_non_finite_state_is_never_perceived_and_its_agent_leaves() {
     swarm.deliver(1, 0);
     let last = swarm.clock.tick_entry(2);
     let mut bad = StateSample {
-        id: 2,
-        flags: flags::VALID,
-        step: 1,
+        state: AgentState {
+            id: 2,
+            flags: flags::VALID,
+            step: 1,
+            ..last.state
+        },
         tick: 0,
         pid: 102,
-        p: last.p,
-        v: last.v,
-        u: last.u,
         ..Default::default()
     };
-    bad.p[0] = f64::NAN;
+    bad.state.p[0] = f64::NAN;
     swarm.clock.on_state(bad, swarm.now);
     swarm.collect();
     assert!(swarm.kills.contains(&(2, 102)));
@@ -592,9 +592,13 @@ fn a_non_finite_state_is_never_perceived_and_its_agent_leaves() {
     assert!(swarm.clock.gathered(1));
     swarm.publish();
     let (_, entries) = swarm.tick.clone().unwrap();
-    assert!(entries
+    assert!(entries.iter().all(|e| e
+        .state
+        .p
         .iter()
-        .all(|e| e.p.iter().chain(&e.v).chain(&e.u).all(|x| x.is_finite())));
+        .chain(&e.state.v)
+        .chain(&e.state.u)
+        .all(|x| x.is_finite())));
     assert!(!entries[2].is(flags::ALIVE));
     assert_eq!(swarm.clock.report("r").faults.faulty, 1);
 }
@@ -733,7 +737,7 @@ fn a_budget_shorter_than_dt_counts_a_state_sent_after_it_as_a_miss() {
     swarm.deliver(1, 8 * MS);
     assert_eq!(swarm.clock.latency().total_misses(), 1);
     swarm.publish();
-    assert_eq!(swarm.tick.as_ref().unwrap().1[1].step, 1, "not stale");
+    assert_eq!(swarm.tick.as_ref().unwrap().1[1].state.step, 1, "not stale");
     // A starved clock that takes in a late state before it looks still counts it, by
     // the state's send stamp.
     swarm.deliver(0, MS);
@@ -895,7 +899,7 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
         for mut w in agent.outbox().drain(..) {
             w.t_sent_ns = woke + 2000;
             if j == 1 {
-                w.flags |= flags::REMOTE;
+                w.state.flags |= flags::REMOTE;
                 w.net_tick_ns = 300_000;
                 w.net_state_ns = 250_000;
             }
@@ -921,7 +925,7 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
     assert_eq!(swarm.clock.suspects(2), vec![(0, 100)]);
     // The tick carries no remote flag (and a tick entry has no network stamps).
     let (_, entries) = swarm.tick.clone().unwrap();
-    assert_eq!(entries[1].flags & flags::REMOTE, 0);
+    assert_eq!(entries[1].state.flags & flags::REMOTE, 0);
 }
 
 #[test]
@@ -1143,8 +1147,8 @@ fn a_failed_law_leaves_the_roster_with_cause_law_error_and_answers_no_more() {
     let w = out[0];
     assert!(w.is(flags::LAW_ERROR));
     // The state before the failed step, which the clock has already.
-    assert_eq!(w.step, 1);
-    assert_eq!(w.p, entries[2].p);
+    assert_eq!(w.state.step, 1);
+    assert_eq!(w.state.p, entries[2].state.p);
     // Asked again, it answers nothing.
     assert_eq!(
         failing.on_tick(&header, entries.clone(), swarm.now, &mut || swarm.now),
