@@ -16,11 +16,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam::channel;
+use swarmrt_protocol::bridge::linger::{Linger, Lingering};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
-use swarmrt_protocol::{Signal, TickEntry, TickHeader, TICK_BRIDGED};
+use swarmrt_protocol::{Signal, TickEntry, TickHeader, Timeouts, TICK_BRIDGED};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
-use swarmrt_runtime::wire::{monotonic_ns, WireEntry, WireTick};
+use swarmrt_runtime::wire::{monotonic_ns, wait_for, WireEntry, WireTick};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
@@ -176,12 +177,7 @@ fn down_loop(
         }
         // Until a frame, a stop, the rules' next deadline, or the next look for new
         // subscribers.
-        let now = monotonic_ns();
-        let wait = (shell.core.poll_timeout())
-            .map_or(CONNECT_EVERY, |at| {
-                Duration::from_nanos(at.saturating_sub(now))
-            })
-            .min(CONNECT_EVERY);
+        let wait = wait_for(shell.core.poll_timeout(), CONNECT_EVERY);
         let end = channel::select! {
             recv(rx) -> inbound => match inbound {
                 Ok(Inbound::ClockHost(alive)) => {
@@ -318,11 +314,7 @@ impl DownShell<'_> {
             self.publish(self.core.stop_tick(), &[], 0, false)?;
         }
         if end.stops_agents() || *end == End::Finished {
-            wait_for_agents(
-                &self.opts.ids,
-                self.shared,
-                self.opts.timeouts.bridge_linger,
-            );
+            wait_for_agents(&self.opts.ids, self.shared, &self.opts.timeouts);
         }
         Ok(())
     }
@@ -335,19 +327,22 @@ const AGENTS_LOOK_EVERY: Duration = Duration::from_millis(50);
 /// How often, after a stop tick, the bridge looks whether its agents have exited.
 const EXIT_LOOK_EVERY: Duration = Duration::from_millis(10);
 
-/// After a stop tick: until every agent seen on this host has exited (up to `patience`,
-/// the bridge linger).
-fn wait_for_agents(ids: &Range<usize>, shared: &Shared, patience: Duration) {
-    let until = Instant::now() + patience;
-    while Instant::now() < until {
-        let alive = ids.clone().any(|j| {
-            let pid = shared.pids[j].load(Ordering::SeqCst);
-            pid != 0 && !pid_gone(pid)
-        });
-        if !alive {
-            return;
+/// After a stop tick: until every agent seen on this host has exited, as long as
+/// [`Linger`] says.
+fn wait_for_agents(ids: &Range<usize>, shared: &Shared, timeouts: &Timeouts) {
+    let linger = Linger::new(monotonic_ns(), timeouts);
+    loop {
+        let left = ids
+            .clone()
+            .filter(|&j| {
+                let pid = shared.pids[j].load(Ordering::SeqCst);
+                pid != 0 && !pid_gone(pid)
+            })
+            .count();
+        match linger.on_look(monotonic_ns(), left) {
+            Lingering::Wait { until } => std::thread::sleep(wait_for(Some(until), EXIT_LOOK_EVERY)),
+            Lingering::Done | Lingering::GaveUp { .. } => return,
         }
-        std::thread::sleep(EXIT_LOOK_EVERY);
     }
 }
 

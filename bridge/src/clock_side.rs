@@ -14,12 +14,13 @@ use std::time::{Duration, Instant};
 
 use crossbeam::channel::{self, Receiver, RecvTimeoutError};
 use swarmrt_protocol::bridge::clock_watch::{ClockWatch, Watch};
+use swarmrt_protocol::bridge::linger::{Linger, Lingering};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
-use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, TICK_STOP};
+use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, Timeouts, TICK_STOP};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
 use swarmrt_runtime::transport::wake::Wakeups;
 use swarmrt_runtime::transport::{self, ipc, ControlPublisher, Services, Sizes, StatePublisher};
-use swarmrt_runtime::wire::{self, monotonic_ns, WireControl, WireSample};
+use swarmrt_runtime::wire::{self, monotonic_ns, wait_for, WireControl, WireSample};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
@@ -202,10 +203,7 @@ fn down_loop(
     let mut watch = ClockWatch::new(monotonic_ns(), &opts.timeouts);
     loop {
         // Until the watch's next deadline, and at most the stop flag's latency.
-        let left = watch.poll_timeout().map_or(STOP_LATENCY, |t| {
-            Duration::from_nanos(t.saturating_sub(monotonic_ns()))
-        });
-        wake.wait(seen, left.min(STOP_LATENCY));
+        wake.wait(seen, wait_for(watch.poll_timeout(), STOP_LATENCY));
         seen = wake.current();
         if stop.load(Ordering::SeqCst) {
             return Ok(());
@@ -220,7 +218,7 @@ fn down_loop(
         let Some(tick) = newest else {
             if let Some(clock_pid) = unticked(&mut watch, &services, &opts.run)? {
                 put(Down::Stop)?;
-                linger(claims, opts.timeouts.bridge_linger);
+                linger(claims, &opts.timeouts);
                 return Err(Error::Fault(format!(
                     "the clock (process {clock_pid}) is gone; the other hosts were told to stop"
                 )));
@@ -238,7 +236,7 @@ fn down_loop(
             entries,
         })?;
         if header.flags & TICK_STOP != 0 {
-            linger(claims, opts.timeouts.bridge_linger);
+            linger(claims, &opts.timeouts);
             return Ok(());
         }
     }
@@ -258,14 +256,16 @@ fn unticked(watch: &mut ClockWatch, services: &Services, run: &str) -> Result<Op
 }
 
 /// After the stop: waits for the other hosts' bridges to end (they do once their
-/// agents have), so the stop has reached them before this session closes.
-fn linger(claims: &Mutex<Claims>, patience: Duration) {
-    let until = Instant::now() + patience;
-    while Instant::now() < until {
-        if claims.lock().map(|c| c.is_empty()).unwrap_or(true) {
-            return;
+/// agents have), so the stop has reached them before this session closes. The rule is
+/// [`Linger`]'s; the claims' ends come on the up thread, which wakes nobody.
+fn linger(claims: &Mutex<Claims>, timeouts: &Timeouts) {
+    let linger = Linger::new(monotonic_ns(), timeouts);
+    loop {
+        let left = claims.lock().map_or(0, |c| c.len());
+        match linger.on_look(monotonic_ns(), left) {
+            Lingering::Wait { until } => std::thread::sleep(wait_for(Some(until), LOOK_EVERY)),
+            Lingering::Done | Lingering::GaveUp { .. } => return,
         }
-        std::thread::sleep(LOOK_EVERY);
     }
 }
 

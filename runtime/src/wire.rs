@@ -4,6 +4,8 @@
 //! `#[repr(transparent)]`, so what iceoryx2 maps into shared memory is byte for byte what
 //! the cores read: a tick's payload is borrowed as `&[TickEntry]` without a copy.
 
+use std::time::Duration;
+
 use iceoryx2::prelude::ZeroCopySend;
 use swarmrt_protocol::{
     ControlMessage, Progress, SignalMessage, StateSample, TickEntry, TickHeader,
@@ -74,6 +76,14 @@ pub fn monotonic_ns() -> u64 {
     // SAFETY: clock_gettime writes into the timespec we own; CLOCK_MONOTONIC always exists.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// How long a shell waits to wake at its core's next deadline `at` (absolute
+/// CLOCK_MONOTONIC ns; `None`: the core has none), and no later than `at_most` from now.
+pub fn wait_for(at: Option<u64>, at_most: Duration) -> Duration {
+    at.map_or(at_most, |at| {
+        Duration::from_nanos(at.saturating_sub(monotonic_ns())).min(at_most)
+    })
 }
 
 /// Sleeps until the absolute CLOCK_MONOTONIC time `deadline_ns` (no drift accumulates).

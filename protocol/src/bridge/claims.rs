@@ -90,6 +90,11 @@ impl Claims {
     pub fn is_empty(&self) -> bool {
         self.live.is_empty()
     }
+
+    /// How many claims are alive.
+    pub fn len(&self) -> usize {
+        self.live.len()
+    }
 }
 
 /// Whether two claims share an agent.

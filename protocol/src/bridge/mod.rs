@@ -9,12 +9,14 @@
 //! - [`offset`]: the hosts' clock offset, from the fastest round trip;
 //! - [`upstream`]: the clock host's side (whose states pass, partitions);
 //! - [`clock_watch`]: the clock host's bridge watching its clock (a run absent, a clock gone);
-//! - [`downstream`]: an agent host's side (ticks, the stop, a lost clock).
+//! - [`downstream`]: an agent host's side (ticks, the stop, a lost clock);
+//! - [`linger`]: either bridge after the stop, waiting for the other bridges or its agents.
 
 pub mod claims;
 pub mod clock_watch;
 pub mod downstream;
 pub mod frame;
+pub mod linger;
 pub mod offset;
 pub mod seal;
 pub mod upstream;

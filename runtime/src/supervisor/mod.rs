@@ -27,7 +27,7 @@ use crate::process::{new_token, private_files, spawn_reaper, Exit};
 use crate::rt::RtSettings;
 use crate::transport::wake::Wakeups;
 use crate::transport::{self, ipc, Services, Sizes};
-use crate::wire::{monotonic_ns, WireControl, WireProgress};
+use crate::wire::{monotonic_ns, wait_for, WireControl, WireProgress};
 
 /// How often the supervisor reads the clock's progress (it comes on a subscriber that
 /// nothing wakes): `--kill-clock-at` lands within this of its step, and the bar moves.
@@ -240,12 +240,7 @@ impl<'a> Supervision<'a> {
     ) {
         let notices = crate::process::stop_notices();
         while self.core.clock_exit().is_none() {
-            let now = monotonic_ns();
-            let until = (self.core.poll_timeout())
-                .map_or(PROGRESS_EVERY, |at| {
-                    Duration::from_nanos(at.saturating_sub(now))
-                })
-                .min(PROGRESS_EVERY);
+            let until = wait_for(self.core.poll_timeout(), PROGRESS_EVERY);
             channel::select! {
                 recv(*reaper) -> msg => match msg {
                     Ok((pid, code, at)) => self.core.on_exit(pid, code, at, monotonic_ns()),
