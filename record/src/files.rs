@@ -268,7 +268,7 @@ impl RunWriter {
             trajectory_sha256: self.hash.finish(),
             process: end.process,
             fault: end.fault,
-            host: crate::summary::Host::this(),
+            machine: crate::summary::Machine::this(),
             journal: None,
             replay: None,
             margin: None,

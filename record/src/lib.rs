@@ -41,6 +41,6 @@ pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};
 pub use plotted::Plotted;
 pub use recorder::Recorder;
 pub use summary::{
-    read_summary, recover_summary, write_summary, FaultReport, Host, JournalReport, MarginReport,
-    ProcessReport, RealtimeSettings, ReplayReport, Summary,
+    read_summary, recover_summary, write_summary, FaultReport, JournalReport, Machine,
+    MarginReport, ProcessReport, RealtimeSettings, ReplayReport, Summary,
 };

@@ -47,7 +47,10 @@ pub struct Summary {
     pub fault: Option<String>,
     /// The machine the run ran on.
     #[serde(default)]
-    pub host: Host,
+    /// Read also as `host`, the key of summaries written before it was named for
+    /// what it is (a run has hosts of its own: `--hosts K`).
+    #[serde(alias = "host")]
+    pub machine: Machine,
     /// A multi-process run's journal (journal.txt): its size, and whether it replays to
     /// the run's own trajectory.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -117,7 +120,7 @@ pub struct ReplayReport {
 
 /// The machine a run ran on.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Host {
+pub struct Machine {
     /// The kernel release (`uname -r`).
     pub kernel: String,
     /// The CPU model, as /proc/cpuinfo names it.
@@ -126,9 +129,9 @@ pub struct Host {
     pub cores: usize,
 }
 
-impl Host {
+impl Machine {
     /// This machine (fields it cannot read stay empty).
-    pub fn this() -> Host {
+    pub fn this() -> Machine {
         let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
         let cpu = read("/proc/cpuinfo")
             .lines()
@@ -138,7 +141,7 @@ impl Host {
                     .map(|(_, v)| v.trim().to_string())
             })
             .unwrap_or_default();
-        Host {
+        Machine {
             kernel: read("/proc/sys/kernel/osrelease").trim().to_string(),
             cpu,
             cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
@@ -220,7 +223,7 @@ pub fn recover_summary(
         trajectory_sha256: hex(&Sha256::digest(&bytes)),
         process: None,
         fault: Some(fault.to_string()),
-        host: Host::this(),
+        machine: Machine::this(),
         journal: None,
         replay: None,
         margin: None,

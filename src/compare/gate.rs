@@ -229,11 +229,11 @@ fn judge(r: &Row, reference: Option<&Row>, t: &Threshold) -> Option<Broken> {
 /// Whether `r` ran on another machine than `first` (another CPU model or CPU count):
 /// its latency figures then compare the machines as much as the builds.
 pub fn other_machine(first: &Row, r: &Row) -> Option<String> {
-    let known = !first.host_cpu.is_empty() && !r.host_cpu.is_empty();
-    (known && (first.host_cpu != r.host_cpu || first.host_cores != r.host_cores)).then(|| {
+    let known = !first.machine_cpu.is_empty() && !r.machine_cpu.is_empty();
+    (known && (first.machine_cpu != r.machine_cpu || first.machine_cores != r.machine_cores)).then(|| {
         format!(
             "{} ran on another machine than {}: {} with {} CPUs against {} with {} CPUs; its latency compares the machines as much as the runs",
-            r.label, first.label, r.host_cpu, r.host_cores, first.host_cpu, first.host_cores
+            r.label, first.label, r.machine_cpu, r.machine_cores, first.machine_cpu, first.machine_cores
         )
     })
 }

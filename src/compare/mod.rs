@@ -43,9 +43,9 @@ pub struct Row {
     pub controller_params: std::collections::BTreeMap<String, f64>,
     /// A replay's what-if: what it changed (`params.theta=0`, `controller=consensus`).
     pub what_if: Vec<String>,
-    /// The machine it ran on (summary.json's `host`): its CPU model and CPU count.
-    pub host_cpu: String,
-    pub host_cores: usize,
+    /// The machine it ran on (summary.json's `machine`): its CPU model and CPU count.
+    pub machine_cpu: String,
+    pub machine_cores: usize,
 }
 
 impl Row {
@@ -59,8 +59,8 @@ impl Row {
                 .replay
                 .as_ref()
                 .map_or_else(Vec::new, |r| r.what_if.clone()),
-            host_cpu: s.host.cpu.clone(),
-            host_cores: s.host.cores,
+            machine_cpu: s.machine.cpu.clone(),
+            machine_cores: s.machine.cores,
             scenario: s.scenario.clone(),
             engine: s.engine.clone(),
             agents: s.agents,

@@ -193,10 +193,13 @@ fn a_baseline_of_its_summary_alone_gates_and_another_machine_is_named() {
     let o = gate(&base, "misses >= 0");
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("fails `misses >= 0`"), "{}", stderr(&o));
-    // The baseline's host edited to a 64-core machine.
+    // The baseline's machine edited to a 64-core one, under the key that summaries
+    // written before `machine` have (`host`): compare still reads it.
     let mut s = summary(&base);
-    s["host"]["cores"] = serde_json::json!(64);
-    s["host"]["cpu"] = serde_json::json!("Some Other CPU");
+    let mut machine = s.as_object_mut().unwrap().remove("machine").unwrap();
+    machine["cores"] = serde_json::json!(64);
+    machine["cpu"] = serde_json::json!("Some Other CPU");
+    s["host"] = machine;
     std::fs::write(
         base.join("summary.json"),
         serde_json::to_string(&s).unwrap(),
