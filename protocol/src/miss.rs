@@ -299,6 +299,11 @@ impl MissAnalysis {
         self
     }
 
+    /// Agent `agent`'s late states.
+    pub fn late_states_of(&self, agent: usize) -> u64 {
+        self.by_agent.get(&agent).copied().unwrap_or(0)
+    }
+
     /// Late states in all.
     pub fn states(&self) -> u64 {
         self.states_by_cause.values().sum()

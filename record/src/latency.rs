@@ -78,7 +78,6 @@ fn p99_us(h: &Histogram<u32>) -> f64 {
 pub struct Latency {
     stages: Vec<Histogram<u64>>,
     per_agent: Vec<AgentHistograms>,
-    misses: Vec<u64>,
     stale: u64,
     budget_ns: u64,
     intervals: Intervals,
@@ -89,7 +88,6 @@ impl Measure for Latency {
         Latency {
             stages: Stage::ALL.iter().map(|_| histogram(3)).collect(),
             per_agent: (0..agents).map(|_| AgentHistograms::new()).collect(),
-            misses: vec![0; agents],
             stale: 0,
             budget_ns,
             intervals: Intervals::new(|| histogram(3)),
@@ -129,20 +127,10 @@ impl Measure for Latency {
         self.record_agent(id, parts);
     }
 
-    fn miss(&mut self, id: usize) {
-        if let Some(m) = self.misses.get_mut(id) {
-            *m += 1;
-        }
-    }
-
     /// `count` live agents' states missed the next tick (realtime): it carries their
     /// previous sample.
     fn stale(&mut self, count: u64) {
         self.stale += count;
-    }
-
-    fn total_misses(&self) -> u64 {
-        self.misses.iter().sum()
     }
 
     fn worst_step_ns(&self) -> u64 {
@@ -150,7 +138,7 @@ impl Measure for Latency {
     }
 
     /// The summary.json `latency` object.
-    fn report(&self) -> LatencyReport {
+    fn report(&self, late_states: &[u64]) -> LatencyReport {
         let step_h = self.stage(Stage::Step);
         let step = stage_stats(step_h);
         let over = if step_h.max() > self.budget_ns {
@@ -161,7 +149,7 @@ impl Measure for Latency {
         LatencyReport {
             budget_us: self.budget_ns as f64 / 1000.0,
             step_p99_budget_share: step.p99_us * 1000.0 / self.budget_ns as f64,
-            deadline_misses: self.total_misses(),
+            deadline_misses: late_states.iter().sum(),
             steps_over_budget: over,
             stale_samples: self.stale,
             stages: Stage::ALL
@@ -169,7 +157,7 @@ impl Measure for Latency {
                 .map(|s| (s.name().to_string(), stage_stats(self.stage(*s))))
                 .filter(|(_, st)| st.count > 0)
                 .collect(),
-            worst_agents: self.worst_agents(),
+            worst_agents: self.worst_agents(late_states),
         }
     }
 }
@@ -179,12 +167,12 @@ impl Latency {
         &self.stages[stage as usize]
     }
 
-    /// Agent `id`'s own timing.
-    pub fn agent(&self, id: usize) -> AgentTiming {
+    /// Agent `id`'s own timing, beside its `misses` (late states).
+    pub fn agent(&self, id: usize, misses: u64) -> AgentTiming {
         let h = &self.per_agent[id];
         AgentTiming {
             agent: id,
-            misses: self.misses[id],
+            misses,
             response_p99_us: p99_us(&h.response),
             wake_p99_us: p99_us(&h.wake),
             compute_p99_us: p99_us(&h.compute),
@@ -192,10 +180,11 @@ impl Latency {
     }
 
     /// The agents that stand out, by misses and by their own response p99.
-    fn worst_agents(&self) -> WorstAgents {
+    fn worst_agents(&self, late_states: &[u64]) -> WorstAgents {
+        let late = |j: usize| late_states.get(j).copied().unwrap_or(0);
         let all: Vec<AgentTiming> = (0..self.per_agent.len())
-            .filter(|&j| !self.per_agent[j].response.is_empty() || self.misses[j] > 0)
-            .map(|j| self.agent(j))
+            .filter(|&j| !self.per_agent[j].response.is_empty() || late(j) > 0)
+            .map(|j| self.agent(j, late(j)))
             .collect();
         let mut by_misses: Vec<AgentTiming> =
             all.iter().filter(|a| a.misses > 0).cloned().collect();
@@ -214,8 +203,8 @@ impl Latency {
     }
 
     /// Writes `latency/<stage>.hgrm`, `latency/<stage>.hlog` and `latency/agents.csv`
-    /// into the run directory.
-    pub fn write(&self, dir: &Path) -> std::io::Result<()> {
+    /// (with each agent's `late_states`) into the run directory.
+    pub fn write(&self, dir: &Path, late_states: &[u64]) -> std::io::Result<()> {
         let dir = dir.join("latency");
         crate::safe::create_dir(&dir)?;
         self.intervals.write(&dir, std::time::SystemTime::now())?;
@@ -243,7 +232,7 @@ impl Latency {
             } else {
                 (us(r.value_at_quantile(0.5)), us(r.max()))
             };
-            let a = self.agent(id);
+            let a = self.agent(id, late_states.get(id).copied().unwrap_or(0));
             writeln!(
                 f,
                 "{id},{},{p50},{},{max},{},{},{}",
@@ -356,9 +345,10 @@ mod tests {
             };
             l.record_agent((i % 3) as usize, &parts);
         }
-        l.miss(1);
+        // Agent 1 was late once (the clock core counts it).
+        let late = [0, 1, 0];
         let dir = tempfile::tempdir().unwrap();
-        l.write(dir.path()).unwrap();
+        l.write(dir.path(), &late).unwrap();
         let text = std::fs::read_to_string(dir.path().join("latency/step.hgrm")).unwrap();
         let rows = parse_percentile_distribution(&text).unwrap();
         let (max_value, last_q, total) = *rows.last().unwrap();
@@ -372,7 +362,7 @@ mod tests {
         let p50 = rows.iter().find(|r| r.1 >= 0.5).unwrap().0;
         assert!((p50 - 500.0).abs() < 2.0, "p50 {p50}");
         assert!(text.contains("#[Max") && text.contains("SubBuckets     =         2048"));
-        let report = l.report();
+        let report = l.report(&late);
         assert_eq!(report.deadline_misses, 1);
         assert_eq!(report.stages["step"].count, 1000);
         assert!((report.step_p99_budget_share - 990.0 / 20_000.0).abs() < 0.001);

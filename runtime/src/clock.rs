@@ -284,7 +284,7 @@ fn finish(
     law_error: Option<String>,
 ) -> Result<Summary> {
     let failure = failure.or_else(|| core.failure().map(|f| Error::Fault(f.to_string())));
-    let latency = core.latency().write(&opts.out);
+    let latency = core.latency().write(&opts.out, &core.late_states());
     let mut process = report(&core, opts);
     process.probe = probe;
     process.faults.law_error = law_error;

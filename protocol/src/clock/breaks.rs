@@ -110,7 +110,7 @@ impl<M: Measure> ClockCore<M> {
     /// A late state of step `step` was counted: a break if a misses rule says so.
     pub(super) fn check_miss_break(&mut self, step: u64, now: u64) {
         if let Some(rule @ BreakOn::Misses { over }) = self.cfg.break_on {
-            let misses = self.latency.total_misses();
+            let misses = self.misses.late_total();
             if misses > over {
                 let why = format!("{misses} late states by step {step}");
                 self.broke(rule, step, why, now);

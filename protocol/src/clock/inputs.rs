@@ -270,8 +270,8 @@ impl<M: Measure> ClockCore<M> {
         self.give_up_old_misses(step - 1, now);
         for j in 0..self.cfg.agents {
             if self.roster.is_alive(j) && !self.has(j, step) {
-                self.missed(j, step - 1, now);
                 self.miss_pending(j, step - 1, miss_at);
+                self.missed(j, step - 1, now);
             }
         }
     }

@@ -2,9 +2,11 @@
 //! missing (pending, per agent in step order), each agent's newest answer, the
 //! machine's stalls, and the tally of every miss explained.
 //!
-//! A miss is recorded here once, when its wait ends ([`MissTracker::record`]): its
-//! cause is decided then, the tally counts it, and the record is handed back for the
-//! shell to write. Nothing else counts a miss again.
+//! A miss lives here once: from its deadline as a pending wait, then, when the wait
+//! ends, as its record ([`MissTracker::record`]): its cause is decided then, the tally
+//! counts it, and the record is handed back for the shell to write. Every count of
+//! late states (the run's, each agent's, the progress's, the break rule's) is derived
+//! from the two ([`MissTracker::late_states`]); nothing else counts a miss.
 
 use crate::message::StateSample;
 use crate::miss::{cause, Breakdown, Cause, Miss, MissAnalysis, MissKind, Stalls, WaitEnd};
@@ -151,6 +153,18 @@ impl MissTracker {
     pub fn analysis(&self) -> &MissAnalysis {
         &self.analysis
     }
+
+    /// Each agent's late states so far: those explained and those still waiting.
+    pub fn late_states(&self) -> Vec<u64> {
+        (0..self.pending.len())
+            .map(|j| self.analysis.late_states_of(j) + self.pending[j].len() as u64)
+            .collect()
+    }
+
+    /// Late states so far, over all agents.
+    pub fn late_total(&self) -> u64 {
+        self.analysis.states() + self.pending.iter().map(|p| p.len() as u64).sum::<u64>()
+    }
 }
 
 #[cfg(test)]
@@ -204,6 +218,29 @@ mod tests {
             "each counted once"
         );
         assert_eq!(t.take(1), [pending(1, 6)]);
+    }
+
+    #[test]
+    fn a_miss_counts_once_while_it_waits_and_once_recorded() {
+        let mut t = MissTracker::new(2);
+        t.pend(pending(1, 3));
+        t.pend(pending(1, 4));
+        assert_eq!((t.late_states(), t.late_total()), (vec![0, 2], 2));
+        // The answer to tick 3 ends its wait: recorded, and no longer pending.
+        let mut out = Vec::new();
+        let parts = Breakdown::default();
+        t.answered(
+            1,
+            &answer(3, 90 * MS),
+            (60 * MS, parts, 91 * MS),
+            &mut |_| {},
+            &mut |m| out.push(m),
+        );
+        assert_eq!(out.len(), 1);
+        assert_eq!((t.late_states(), t.late_total()), (vec![0, 2], 2));
+        t.give_up(u64::MAX, 900 * MS, &mut |m| out.push(m));
+        assert_eq!((t.late_states(), t.late_total()), (vec![0, 2], 2));
+        assert_eq!(t.analysis().states(), 2);
     }
 
     #[test]

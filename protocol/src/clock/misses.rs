@@ -9,7 +9,7 @@
 
 use crate::event::{Detection, Event};
 use crate::message::StateSample;
-use crate::miss::{Breakdown, Cause, MissKind, WaitEnd};
+use crate::miss::{Breakdown, Cause, Miss, MissKind, WaitEnd};
 use swarmrt_scenario::Mode;
 
 use super::miss_tracker::Pending;
@@ -60,30 +60,25 @@ impl<M: Measure> ClockCore<M> {
             return None;
         };
         if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
+            let miss = self.late_state(j, w, miss_at, now)?;
             self.missed(j, step, now);
-            return self.late_state(j, w, miss_at, now);
+            self.actions.push(Action::Miss(miss));
+            return Some(miss.cause);
         }
         None
     }
 
-    /// Agent j's state for tick `step` missed its deadline, as the clock saw at `now`:
-    /// the one place a miss is counted when it happens (the latency's count, the break
-    /// rule on it, its event). Its cause comes when its wait ends (`MissTracker`).
+    /// Agent j's state for tick `step` missed its deadline, as the clock saw at `now`,
+    /// and the tracker holds it (pending, or recorded at once): what follows from it,
+    /// the break rule on the count and the miss's event.
     pub(super) fn missed(&mut self, j: usize, step: u64, now: u64) {
-        self.latency.miss(j);
         self.check_miss_break(step, now);
         self.event(Event::DeadlineMiss { agent: j, step }, now);
     }
 
     /// A state that left its agent after the deadline, though the clock took it in
-    /// before it looked: a miss explained at once; returns its cause.
-    pub(super) fn late_state(
-        &mut self,
-        j: usize,
-        w: &StateSample,
-        miss_at: u64,
-        now: u64,
-    ) -> Option<Cause> {
+    /// before it looked: a miss explained at once; returns its record.
+    fn late_state(&mut self, j: usize, w: &StateSample, miss_at: u64, now: u64) -> Option<Miss> {
         let published = self.ledger.published_ns(w.tick)?;
         let p = Pending {
             agent: j,
@@ -97,7 +92,10 @@ impl<M: Measure> ClockCore<M> {
             parts,
             sent_late: true,
         };
-        Some(self.record(MissKind::State, p, outcome, Some(w), now))
+        Some(
+            self.misses
+                .record(MissKind::State, p, outcome, Some(w), now),
+        )
     }
 
     /// Agent j answered tick `w.tick`: its pending misses of that tick and of the ticks

@@ -11,12 +11,22 @@ impl<M: Measure> ClockCore<M> {
         Progress {
             step: step.min(self.cfg.last),
             gamma,
-            misses: self.latency.total_misses(),
+            misses: self.misses.late_total(),
             worst_step_ns: self.latency.worst_step_ns(),
             first_tick_ns: self.started_ns.unwrap_or(0),
             live: self.roster.live() as u32,
             _pad: 0,
         }
+    }
+
+    /// Each agent's late states so far (explained, or still waiting for their cause).
+    pub fn late_states(&self) -> Vec<u64> {
+        self.misses.late_states()
+    }
+
+    /// Late states so far, over all agents: the run's deadline misses.
+    pub fn deadline_misses(&self) -> u64 {
+        self.misses.late_total()
     }
 
     /// Whether the run went to its last step.
@@ -51,7 +61,7 @@ impl<M: Measure> ClockCore<M> {
             startup_s: self.startup_ns as f64 / 1e9,
             live_at_end: self.roster.live(),
             roster_epoch: self.roster.epoch(),
-            latency: self.latency.report(),
+            latency: self.latency.report(&self.misses.late_states()),
             faults: FaultReport {
                 detection_ms_max: det.last().copied(),
                 detection_ms_p50: det.get(det.len() / 2).copied(),

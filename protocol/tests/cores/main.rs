@@ -93,9 +93,9 @@ fn a_late_agent_misses_its_deadline_and_its_neighbours_perceive_the_stale_sample
     swarm.now = deadline;
     let tick1 = swarm.publish();
     assert_eq!(tick1.step, 1);
-    assert_eq!(swarm.clock.latency().total_misses(), 1);
+    assert_eq!(swarm.clock.deadline_misses(), 1);
     assert_eq!(
-        swarm.clock.latency().report().stale_samples,
+        swarm.clock.latency().report(&[]).stale_samples,
         1,
         "missed the next tick, not only the budget"
     );
@@ -735,17 +735,26 @@ fn a_budget_shorter_than_dt_counts_a_state_sent_after_it_as_a_miss() {
     );
     // Agent 1's state comes at 8 ms: counted once, and still in tick 1.
     swarm.deliver(1, 8 * MS);
-    assert_eq!(swarm.clock.latency().total_misses(), 1);
+    assert_eq!(swarm.clock.deadline_misses(), 1);
     swarm.publish();
     assert_eq!(swarm.tick.as_ref().unwrap().1[1].state.step, 1, "not stale");
     // A starved clock that takes in a late state before it looks still counts it, by
     // the state's send stamp.
     swarm.deliver(0, MS);
     swarm.deliver(1, 6 * MS);
-    assert_eq!(swarm.clock.latency().total_misses(), 2);
-    let report = swarm.clock.report("r").latency;
-    assert_eq!(report.budget_us, 5000.0);
-    assert_eq!(report.stale_samples, 0, "every state made its next tick");
+    assert_eq!(swarm.clock.deadline_misses(), 2);
+    let report = swarm.clock.report("r");
+    assert_eq!(report.latency.budget_us, 5000.0);
+    assert_eq!(
+        report.latency.stale_samples, 0,
+        "every state made its next tick"
+    );
+    // Each count is the one miss record's: the run's, agent 1's, and the causes'.
+    assert_eq!(report.latency.deadline_misses, 2);
+    assert_eq!(swarm.clock.late_states(), [0, 2]);
+    assert_eq!(report.latency.worst_agents.by_misses[0].misses, 2);
+    assert_eq!(report.misses.states(), 2);
+    assert_eq!(report.misses.most_late, [(1, 2)]);
 }
 
 #[test]
