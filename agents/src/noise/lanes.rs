@@ -90,6 +90,79 @@ mod avx2 {
     use super::*;
     use std::arch::x86_64::*;
 
+    /// The four lanes' Xoshiro256++ states in 256-bit registers: register w holds word
+    /// w of every lane's state.
+    struct Lanes([__m256i; 4]);
+
+    impl Lanes {
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn load(st: &[[u64; 4]; 4]) -> Lanes {
+            // SAFETY: each row is 4 u64s, 32 bytes, read unaligned.
+            let load = |w: &[u64; 4]| unsafe { _mm256_loadu_si256(w.as_ptr().cast()) };
+            Lanes([load(&st[0]), load(&st[1]), load(&st[2]), load(&st[3])])
+        }
+
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn store(&self, st: &mut [[u64; 4]; 4]) {
+            for (w, v) in st.iter_mut().zip(self.0) {
+                // SAFETY: as in `load`, written unaligned.
+                unsafe { _mm256_storeu_si256(w.as_mut_ptr().cast(), v) };
+            }
+        }
+
+        /// Each lane's next word: Xoshiro256++, four at a time (AVX2 has no 64-bit
+        /// rotate: two shifts).
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn next(&mut self) -> __m256i {
+            let [s0, s1, s2, s3] = &mut self.0;
+            let sum = _mm256_add_epi64(*s0, *s3);
+            let rot = _mm256_or_si256(_mm256_slli_epi64::<23>(sum), _mm256_srli_epi64::<41>(sum));
+            let words = _mm256_add_epi64(rot, *s0);
+            let t = _mm256_slli_epi64::<17>(*s1);
+            *s2 = _mm256_xor_si256(*s2, *s0);
+            *s3 = _mm256_xor_si256(*s3, *s1);
+            *s1 = _mm256_xor_si256(*s1, *s2);
+            *s0 = _mm256_xor_si256(*s0, *s3);
+            *s2 = _mm256_xor_si256(*s2, t);
+            *s3 = _mm256_or_si256(_mm256_slli_epi64::<45>(*s3), _mm256_srli_epi64::<19>(*s3));
+            words
+        }
+    }
+
+    /// The fast test of one round in place: the four words at `at_r` become their
+    /// normals where they pass (and stay where they fail, as f64 bits). Returns the
+    /// lanes that failed, as bits 0 to 3.
+    ///
+    /// # Safety
+    /// `at_r` must point at 4 writable f64s that hold the round's words.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn test_round(at_r: *mut f64) -> u64 {
+        let exponent = _mm256_set1_epi64x(0x4000_0000_0000_0000);
+        let three = _mm256_set1_pd(3.0);
+        let abs = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
+        let pairs = PAIRS.0.as_ptr().cast::<u8>();
+        let words = _mm256_loadu_si256(at_r.cast());
+        // The layer's [x_i, x_{i+1}], one 16-byte load per lane, where AVX2 would need
+        // two gathers (slower on the CPU measured). The layer is the word's low byte,
+        // read back from memory, which moves nothing out of the vector register.
+        let layer = |l: usize| *at_r.cast::<u8>().add(8 * l) as usize;
+        let at = |l: usize| _mm_load_pd(pairs.add(16 * layer(l)).cast::<f64>());
+        let p02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(at(0)), at(2));
+        let p13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(at(1)), at(3));
+        let (x_i, x_next) = (_mm256_unpacklo_pd(p02, p13), _mm256_unpackhi_pd(p02, p13));
+        // signed_uniform, then the fast test, as in first_try.
+        let fraction = _mm256_or_si256(_mm256_srli_epi64::<12>(words), exponent);
+        let u = _mm256_sub_pd(_mm256_castsi256_pd(fraction), three);
+        let x = _mm256_mul_pd(u, x_i);
+        let ok = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_and_pd(x, abs), x_next);
+        _mm256_storeu_pd(at_r, _mm256_blendv_pd(_mm256_castsi256_pd(words), x, ok));
+        (!_mm256_movemask_pd(ok) & 0b1111) as u64
+    }
+
     /// [`portable_first_tries`] in 256-bit registers, one lane a 64-bit element.
     ///
     /// # Safety
@@ -102,27 +175,7 @@ mod avx2 {
     ) {
         let n = out.len();
         let whole = n / 4;
-        let load = |w: &[u64; 4]| _mm256_loadu_si256(w.as_ptr().cast());
-        let (mut s0, mut s1, mut s2, mut s3) =
-            (load(&st[0]), load(&st[1]), load(&st[2]), load(&st[3]));
-        let mut next = || {
-            // Xoshiro256++, four at a time (AVX2 has no 64-bit rotate: two shifts).
-            let sum = _mm256_add_epi64(s0, s3);
-            let rot = _mm256_or_si256(_mm256_slli_epi64::<23>(sum), _mm256_srli_epi64::<41>(sum));
-            let words = _mm256_add_epi64(rot, s0);
-            let t = _mm256_slli_epi64::<17>(s1);
-            s2 = _mm256_xor_si256(s2, s0);
-            s3 = _mm256_xor_si256(s3, s1);
-            s1 = _mm256_xor_si256(s1, s2);
-            s0 = _mm256_xor_si256(s0, s3);
-            s2 = _mm256_xor_si256(s2, t);
-            s3 = _mm256_or_si256(_mm256_slli_epi64::<45>(s3), _mm256_srli_epi64::<19>(s3));
-            words
-        };
-        let exponent = _mm256_set1_epi64x(0x4000_0000_0000_0000);
-        let three = _mm256_set1_pd(3.0);
-        let abs = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
-        let pairs = PAIRS.0.as_ptr().cast::<u8>();
+        let mut lanes = Lanes::load(st);
         let base = out.as_mut_ptr();
         // Groups of 16 rounds (512 bytes, in L1): the lanes' words first, then the
         // fast test. The words have a short dependency chain from round to round; the
@@ -133,30 +186,12 @@ mod avx2 {
         while first < whole {
             let end = (first + 16).min(whole);
             for r in first..end {
-                _mm256_storeu_si256(base.add(4 * r).cast(), next());
+                _mm256_storeu_si256(base.add(4 * r).cast(), lanes.next());
             }
             // Bit 4(r - first) + l set: slot 4r + l failed the test.
             let mut failed = 0u64;
             for r in first..end {
-                let at_r = base.add(4 * r);
-                let words = _mm256_loadu_si256(at_r.cast());
-                // The layer's [x_i, x_{i+1}], one 16-byte load per lane, where AVX2
-                // would need two gathers (slower on the CPU measured). The layer is the
-                // word's low byte, read back from memory, which moves nothing out of
-                // the vector register.
-                let layer = |l: usize| *at_r.cast::<u8>().add(8 * l) as usize;
-                let at = |l: usize| _mm_load_pd(pairs.add(16 * layer(l)).cast::<f64>());
-                let p02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(at(0)), at(2));
-                let p13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(at(1)), at(3));
-                let (x_i, x_next) = (_mm256_unpacklo_pd(p02, p13), _mm256_unpackhi_pd(p02, p13));
-                // signed_uniform, then the fast test, as in first_try.
-                let fraction = _mm256_or_si256(_mm256_srli_epi64::<12>(words), exponent);
-                let u = _mm256_sub_pd(_mm256_castsi256_pd(fraction), three);
-                let x = _mm256_mul_pd(u, x_i);
-                let ok = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_and_pd(x, abs), x_next);
-                _mm256_storeu_pd(at_r, _mm256_blendv_pd(_mm256_castsi256_pd(words), x, ok));
-                let bad = (!_mm256_movemask_pd(ok) & 0b1111) as u64;
-                failed |= bad << (4 * (r - first));
+                failed |= test_round(base.add(4 * r)) << (4 * (r - first));
             }
             while failed != 0 {
                 rejected.push((4 * first) as u32 + failed.trailing_zeros());
@@ -167,13 +202,9 @@ mod avx2 {
         // The last, partial round: its words past the end are thrown away.
         let mut last = [0u64; 4];
         if whole * 4 < n {
-            _mm256_storeu_si256(last.as_mut_ptr().cast(), next());
+            _mm256_storeu_si256(last.as_mut_ptr().cast(), lanes.next());
         }
-        let store = |w: &mut [u64; 4], v| _mm256_storeu_si256(w.as_mut_ptr().cast(), v);
-        store(&mut st[0], s0);
-        store(&mut st[1], s1);
-        store(&mut st[2], s2);
-        store(&mut st[3], s3);
+        lanes.store(st);
         for (l, &w) in last.iter().enumerate().take(n - 4 * whole) {
             let (x, ok) = first_try(w);
             out[4 * whole + l] = if ok { x } else { f64::from_bits(w) };
