@@ -15,7 +15,7 @@ use swarmrt_margin::{
     critical_delay, linearise, steady_controls, unsteadiness, Margin, MarginError, Point, Search,
 };
 use swarmrt_record::metrics::step_metrics;
-use swarmrt_record::{AgentFrame, MarginReport, Summary};
+use swarmrt_record::{AgentRow, MarginReport, Summary};
 use swarmrt_runtime::engine::Engine;
 use swarmrt_scenario::{init, InputError, Scenario};
 
@@ -329,11 +329,11 @@ pub fn predict(
         ..Search::default()
     };
     let margin = critical_delay(&lin, search)?;
-    let frames: Vec<AgentFrame> = eq
+    let frames: Vec<AgentRow> = eq
         .state
         .iter()
         .enumerate()
-        .map(|(i, k)| AgentFrame {
+        .map(|(i, k)| AgentRow {
             id: i as u32,
             p: k.p,
             v: k.v,

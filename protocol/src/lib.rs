@@ -51,5 +51,5 @@ pub use message::{
 };
 pub use report::Stage;
 pub use roster::Roster;
-pub use rows::AgentFrame;
+pub use rows::AgentRow;
 pub use timeouts::Timeouts;

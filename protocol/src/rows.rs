@@ -15,20 +15,20 @@ use crate::roster::Roster;
 
 /// One agent's row of a step: its true state and the control it applied from k to k+1.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AgentFrame {
+pub struct AgentRow {
     pub id: u32,
     pub p: DVec3,
     pub v: DVec3,
     pub u: DVec3,
 }
 
-impl AgentFrame {
+impl AgentRow {
     /// Agent `id`'s row of step r, from its samples of steps r (`at`) and r + 1
     /// (`next`): the state of r, and the control applied from r to r + 1, which the
     /// sample of r + 1 carries. The in-process engine builds its rows with it too.
     pub fn row(id: u32, at: &Sample, next: &Sample) -> Self {
         debug_assert_eq!(next.step, at.step + 1);
-        AgentFrame {
+        AgentRow {
             id,
             p: at.p,
             v: at.v,
@@ -110,7 +110,7 @@ impl RowAssembler {
         current: u64,
         flush: bool,
         roster: &Roster,
-    ) -> Vec<(u64, Vec<AgentFrame>)> {
+    ) -> Vec<(u64, Vec<AgentRow>)> {
         let mut out = Vec::new();
         while self.next_row <= self.last && self.next_row <= current {
             let r = self.next_row;
@@ -135,7 +135,7 @@ impl RowAssembler {
                 ) {
                     (Some(a), Some(b)) => {
                         self.close_gap(j);
-                        frames.push(AgentFrame::row(j as u32, &a.sample(), &b.sample()))
+                        frames.push(AgentRow::row(j as u32, &a.sample(), &b.sample()))
                     }
                     _ => {
                         self.lost += 1;

@@ -13,7 +13,7 @@ use sha2::{Digest, Sha256};
 use swarmrt_agents::Kinematics;
 use swarmrt_scenario::{init, InputError, Scenario};
 
-use crate::metrics::{step_metrics, step_time, AgentFrame, OutcomeAcc, StepMetrics};
+use crate::metrics::{step_metrics, step_time, AgentRow, OutcomeAcc, StepMetrics};
 use crate::plotted::Plotted;
 use crate::safe;
 use crate::schema::{self, METRICS_HEADER, TRAJECTORIES_HEADER};
@@ -212,7 +212,7 @@ impl RunWriter {
     }
 
     /// Records step `step`: the live agents in ascending id order.
-    pub fn step(&mut self, step: u64, agents: &[AgentFrame]) -> io::Result<StepMetrics> {
+    pub fn step(&mut self, step: u64, agents: &[AgentRow]) -> io::Result<StepMetrics> {
         let t = step_time(step, self.scenario.dt);
         let line = &mut self.line;
         line.clear();
@@ -298,7 +298,7 @@ impl TrajectoryHash {
     }
 
     /// Adds the rows of `step`.
-    pub fn step(&mut self, step: u64, agents: &[AgentFrame]) {
+    pub fn step(&mut self, step: u64, agents: &[AgentRow]) {
         let t = step_time(step, self.dt);
         self.line.clear();
         for a in agents {

@@ -37,7 +37,7 @@ pub use files::{
     RunWriter, TrajectoryHash,
 };
 pub use latency::{Latency, LatencyReport, Stage};
-pub use metrics::{AgentFrame, Outcome, OutcomeAcc, StepMetrics};
+pub use metrics::{AgentRow, Outcome, OutcomeAcc, StepMetrics};
 pub use plotted::Plotted;
 pub use recorder::Recorder;
 pub use summary::{

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 use swarmrt_agents::{distances, DVec3, Vec3Column};
-pub use swarmrt_protocol::rows::AgentFrame;
+pub use swarmrt_protocol::rows::AgentRow;
 pub use swarmrt_scenario::step_time;
 
 /// docs/model.md's metrics of one step.
@@ -27,7 +27,7 @@ pub struct StepMetrics {
 /// contributions of j < i arrive, in order, before i's own row), and the distance sum
 /// adds the pairs in the same order as the naive double loop, so the result equals it
 /// bit for bit.
-pub fn step_metrics(agents: &[AgentFrame], radius: &[f64]) -> StepMetrics {
+pub fn step_metrics(agents: &[AgentRow], radius: &[f64]) -> StepMetrics {
     let n = agents.len();
     let speed: Vec<f64> = agents.iter().map(|a| a.v.length()).collect();
     let r: Vec<f64> = agents.iter().map(|a| radius[a.id as usize]).collect();
@@ -163,7 +163,7 @@ pub struct OutcomeAcc {
 /// The centroid displacement from `prev` to `now` over the agents in both (each sorted
 /// by id): a roster change moves the centroid of the live set, and that jump is no
 /// motion of the flock.
-fn common_displacement(prev: &[(u32, DVec3)], now: &[AgentFrame]) -> Option<DVec3> {
+fn common_displacement(prev: &[(u32, DVec3)], now: &[AgentRow]) -> Option<DVec3> {
     let (mut a, mut b) = (DVec3::ZERO, DVec3::ZERO);
     let (mut i, mut j, mut n) = (0, 0, 0usize);
     while i < prev.len() && j < now.len() {
@@ -197,7 +197,7 @@ impl OutcomeAcc {
     }
 
     /// Step `step`'s metrics `m`, of the live agents `frames` (sorted by id).
-    pub fn add(&mut self, step: u64, m: &StepMetrics, frames: &[AgentFrame]) {
+    pub fn add(&mut self, step: u64, m: &StepMetrics, frames: &[AgentRow]) {
         self.out.final_gamma = m.gamma.is_finite().then_some(m.gamma);
         if m.gamma.is_finite() {
             self.all.0 += m.gamma;
@@ -243,8 +243,8 @@ impl OutcomeAcc {
 mod tests {
     use super::*;
 
-    fn agent(id: u32, p: DVec3, v: DVec3) -> AgentFrame {
-        AgentFrame {
+    fn agent(id: u32, p: DVec3, v: DVec3) -> AgentRow {
+        AgentRow {
             id,
             p,
             v,
@@ -271,7 +271,7 @@ mod tests {
     }
 
     /// docs/model.md's definition, literally: the fast pass must equal it bit for bit.
-    fn naive_gamma(agents: &[AgentFrame], radius: &[f64]) -> f64 {
+    fn naive_gamma(agents: &[AgentRow], radius: &[f64]) -> f64 {
         let cos = |a: DVec3, b: DVec3| {
             let (na, nb) = (a.length(), b.length());
             if na == 0.0 || nb == 0.0 {
@@ -306,7 +306,7 @@ mod tests {
 
     fn pair_pass_equals_the_naive_definition(n: usize, side: f64) {
         let state = swarmrt_scenario::init::random(n, 11, side, 1.0);
-        let agents: Vec<AgentFrame> = state
+        let agents: Vec<AgentRow> = state
             .iter()
             .enumerate()
             .map(|(i, k)| agent(i as u32, k.p, k.v))
@@ -363,7 +363,7 @@ mod tests {
     #[test]
     fn path_length_counts_only_agents_alive_at_both_ends_of_a_step() {
         // Three agents moving +x by 0.1 a step; agent 2, far off, leaves at step 3.
-        let frames = |k: u64, n: u32| -> Vec<AgentFrame> {
+        let frames = |k: u64, n: u32| -> Vec<AgentRow> {
             (0..n)
                 .map(|id| {
                     let x = k as f64 * 0.1 + if id == 2 { 30.0 } else { id as f64 };

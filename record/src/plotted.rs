@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 
 use swarmrt_agents::DVec3;
 
-use crate::metrics::{AgentFrame, StepMetrics};
+use crate::metrics::{AgentRow, StepMetrics};
 use crate::schema::MetricsRow;
 
 /// Positions by agent and metrics by step, as trajectories.csv and metrics.csv have them.
@@ -26,7 +26,7 @@ pub struct Plotted {
 
 impl Plotted {
     /// Adds step `step` at time `t`: what the writer puts in both files.
-    pub fn add(&mut self, step: u64, t: f64, agents: &[AgentFrame], m: &StepMetrics) {
+    pub fn add(&mut self, step: u64, t: f64, agents: &[AgentRow], m: &StepMetrics) {
         for a in agents {
             self.paths.entry(a.id).or_default().push((t, a.p));
         }

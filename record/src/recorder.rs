@@ -14,7 +14,7 @@ use crossbeam::channel::{bounded, Receiver, Sender};
 use crate::event::EventRecord;
 use crate::files::{RunEnd, RunWriter};
 use crate::journal::JournalWriter;
-use crate::metrics::{AgentFrame, StepMetrics};
+use crate::metrics::{AgentRow, StepMetrics};
 use crate::misses::{Miss, MissWriter};
 use crate::plotted::Plotted;
 use crate::summary::Summary;
@@ -30,7 +30,7 @@ pub struct StepRecorded {
 }
 
 enum Msg {
-    Step(u64, Vec<AgentFrame>),
+    Step(u64, Vec<AgentRow>),
     Event(EventRecord),
     /// Open misses.csv (a realtime run has one, even with no row).
     MissesFile,
@@ -151,7 +151,7 @@ impl Recorder {
 
     /// Queues step `step`. Fails only if the writer thread has stopped (an I/O error,
     /// reported by [`finish`](Self::finish)).
-    pub fn step(&self, step: u64, frames: Vec<AgentFrame>) -> bool {
+    pub fn step(&self, step: u64, frames: Vec<AgentRow>) -> bool {
         self.send(Msg::Step(step, frames))
     }
 

@@ -12,7 +12,7 @@ use serde::Deserialize;
 use swarmrt_agents::DVec3;
 use swarmrt_scenario::InputError;
 
-use crate::metrics::{AgentFrame, StepMetrics};
+use crate::metrics::{AgentRow, StepMetrics};
 
 /// trajectories.csv: one row per agent per step; u is the control applied from k to k+1.
 pub const TRAJECTORIES_HEADER: &str = "step,t,id,px,py,pz,vx,vy,vz,ux,uy,uz";
@@ -22,7 +22,7 @@ pub const METRICS_HEADER: &str = "step,t,gamma,dmin,dmean,dmax,cx,cy,cz,agents";
 const METRICS_HEADER_WITHOUT_AGENTS: &str = "step,t,gamma,dmin,dmean,dmax,cx,cy,cz";
 
 /// Appends one trajectories.csv line.
-pub fn trajectory_line(out: &mut String, step: u64, t: f64, a: &AgentFrame) {
+pub fn trajectory_line(out: &mut String, step: u64, t: f64, a: &AgentRow) {
     let _ = writeln!(
         out,
         "{step},{t},{},{},{},{},{},{},{},{},{},{}",
@@ -61,8 +61,8 @@ impl TrajectoryRow {
         DVec3::new(self.px, self.py, self.pz)
     }
 
-    pub fn frame(&self) -> AgentFrame {
-        AgentFrame {
+    pub fn frame(&self) -> AgentRow {
+        AgentRow {
             id: self.id,
             p: self.p(),
             v: DVec3::new(self.vx, self.vy, self.vz),
@@ -164,7 +164,7 @@ mod tests {
     #[test]
     fn rows_written_here_read_back_to_the_same_numbers() {
         let dir = tempfile::tempdir().unwrap();
-        let a = AgentFrame {
+        let a = AgentRow {
             id: 4,
             p: DVec3::new(0.1, -2.5e-9, 3.0),
             v: DVec3::new(1.0 / 3.0, 0.0, -0.0),

@@ -13,7 +13,7 @@ use swarmrt_scenario::{InputError, Scenario};
 
 pub use swarmrt_protocol::report::{FaultReport, ProcessReport, RealtimeSettings};
 
-use crate::metrics::{AgentFrame, Outcome, OutcomeAcc};
+use crate::metrics::{AgentRow, Outcome, OutcomeAcc};
 use crate::schema;
 
 /// summary.json.
@@ -197,7 +197,7 @@ pub fn recover_summary(
     let mut last_step = None;
     // Files that cannot be read back recover as an empty run.
     let rows = schema::read_trajectories(&dir.join("trajectories.csv")).unwrap_or_default();
-    let mut frames: std::collections::BTreeMap<u64, Vec<AgentFrame>> = Default::default();
+    let mut frames: std::collections::BTreeMap<u64, Vec<AgentRow>> = Default::default();
     for r in rows {
         frames.entry(r.step).or_default().push(r.frame());
     }

@@ -2,7 +2,7 @@
 //! run as it goes (the live page), on the recorder's thread, never the step loop's.
 
 use crate::event::EventRecord;
-use crate::metrics::{AgentFrame, StepMetrics};
+use crate::metrics::{AgentRow, StepMetrics};
 use crate::misses::Miss;
 use swarmrt_protocol::journal::Record;
 
@@ -11,7 +11,7 @@ use swarmrt_protocol::journal::Record;
 /// and hands the rest to its own threads.
 pub trait Tap: Send {
     /// Step `step`'s rows were written, with their metrics.
-    fn step(&mut self, _step: u64, _frames: &[AgentFrame], _metrics: &StepMetrics) {}
+    fn step(&mut self, _step: u64, _frames: &[AgentRow], _metrics: &StepMetrics) {}
     /// An event was written to events.jsonl.
     fn event(&mut self, _event: &EventRecord) {}
     /// A row was written to misses.csv.

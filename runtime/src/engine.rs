@@ -3,7 +3,7 @@
 //! It is the reference the multi-process runtime is checked against: both call the same
 //! [`Agent::step`](swarmrt_agents::Agent) on the same delay queues, both take out
 //! killed agents by the same [`KillSchedule`], and both build rows with
-//! [`AgentFrame::row`], so lockstep runs are bit-identical.
+//! [`AgentRow::row`], so lockstep runs are bit-identical.
 //! For large swarms the agents of a step are split over threads; each agent owns its
 //! generator and its controller, so the split never changes a number.
 
@@ -17,7 +17,7 @@ use swarmrt_agents::{
 
 use swarmrt_protocol::event::{Event, EventRecord};
 use swarmrt_protocol::kills::KillSchedule;
-use swarmrt_record::{create_run_dir, AgentFrame, Plotted, Recorder, RunEnd, RunWriter, Summary};
+use swarmrt_record::{create_run_dir, AgentRow, Plotted, Recorder, RunEnd, RunWriter, Summary};
 use swarmrt_scenario::{init, Scenario};
 
 use crate::error::Result;
@@ -52,7 +52,7 @@ pub struct Engine {
     /// The scheduled kills, taken at the step boundaries.
     kills: KillSchedule,
     threads: usize,
-    frames: Vec<AgentFrame>,
+    frames: Vec<AgentRow>,
     /// Laws that failed, not yet taken ([`Engine::take_law_errors`]).
     law_errors: Vec<LawFailure>,
 }
@@ -127,7 +127,7 @@ impl Engine {
     /// first error.
     pub fn run<E>(
         &mut self,
-        mut sink: impl FnMut(u64, &[AgentFrame]) -> Result<(), E>,
+        mut sink: impl FnMut(u64, &[AgentRow]) -> Result<(), E>,
     ) -> Result<(), E> {
         for k in 0..=self.scenario.steps() {
             self.step(k);
@@ -221,7 +221,7 @@ impl Engine {
 
     /// Integrate every live agent from step k to k + 1 and publish its sample; returns
     /// the rows of step k (the live agents', in id order).
-    pub fn advance(&mut self, k: u64) -> &[AgentFrame] {
+    pub fn advance(&mut self, k: u64) -> &[AgentRow] {
         let mut snapshot = vec![None; self.state.len()];
         self.frames.clear();
         for &i in &self.roster {
@@ -241,7 +241,7 @@ impl Engine {
                 v: next.v,
                 u,
             };
-            self.frames.push(AgentFrame::row(i as u32, &at, &sample));
+            self.frames.push(AgentRow::row(i as u32, &at, &sample));
             snapshot[i] = Some(sample);
         }
         self.queues.push_snapshot(k + 1, snapshot);
@@ -390,7 +390,7 @@ mod tests {
         }
     }
 
-    fn run(agents: usize, threads: usize) -> Vec<AgentFrame> {
+    fn run(agents: usize, threads: usize) -> Vec<AgentRow> {
         let mut s = Scenario::builtin("nominal-fda").unwrap();
         s.agents = agents;
         s.duration = 0.2;

@@ -12,7 +12,7 @@ use swarmrt_protocol::replay::{AgentView, Received, Replay, ReplayError};
 use swarmrt_record::journal::{self, scenario_digest};
 use swarmrt_record::metrics::step_metrics;
 use swarmrt_record::{
-    read_summary, AgentFrame, Outcome, OutcomeAcc, Plotted, Recorder, ReplayReport, RunEnd,
+    read_summary, AgentRow, Outcome, OutcomeAcc, Plotted, Recorder, ReplayReport, RunEnd,
     RunWriter, Summary, TrajectoryHash,
 };
 use swarmrt_scenario::{init, InputError, Scenario};
@@ -158,7 +158,7 @@ pub fn replay_into(
     let writer = RunWriter::create(out, opts.scenario, &initial)?.keep_plotted();
     let recorder = Recorder::spawn(writer, 64);
     // A refused step means the writer failed; finish() reports its error.
-    let result = replay.run(|step, frames: &[AgentFrame]| -> Result<(), Error> {
+    let result = replay.run(|step, frames: &[AgentRow]| -> Result<(), Error> {
         if recorder.step(step, frames.to_vec()) {
             Ok(())
         } else {

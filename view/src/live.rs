@@ -16,7 +16,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use swarmrt_protocol::journal::Record;
-use swarmrt_record::metrics::{AgentFrame, StepMetrics};
+use swarmrt_record::metrics::{AgentRow, StepMetrics};
 use swarmrt_record::misses::{Miss, MissKind};
 use swarmrt_record::tap::Tap;
 use swarmrt_record::EventRecord;
@@ -304,7 +304,7 @@ fn num(out: &mut String, x: f64) {
 }
 
 impl Tap for LiveTap {
-    fn step(&mut self, step: u64, frames: &[AgentFrame], metrics: &StepMetrics) {
+    fn step(&mut self, step: u64, frames: &[AgentRow], metrics: &StepMetrics) {
         let k = step as usize;
         let n = self.agents;
         let mut rows = vec![false; n];
@@ -413,9 +413,9 @@ mod tests {
     use super::*;
     use swarmrt_agents::DVec3;
 
-    fn frames(n: u32, x: f64) -> Vec<AgentFrame> {
+    fn frames(n: u32, x: f64) -> Vec<AgentRow> {
         (0..n)
-            .map(|id| AgentFrame {
+            .map(|id| AgentRow {
                 id,
                 p: DVec3::new(x + id as f64, 0.0, 0.0),
                 v: DVec3::new(1.0, 0.0, 0.0),

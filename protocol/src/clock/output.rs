@@ -4,7 +4,7 @@
 use crate::event::EventRecord;
 use crate::journal::Record;
 use crate::miss::Miss;
-use crate::rows::AgentFrame;
+use crate::rows::AgentRow;
 
 /// What the shell should do next.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -35,7 +35,7 @@ pub enum Action {
     /// SIGCONT agent `agent`, process `pid` (the freeze is over).
     Thaw { agent: usize, pid: u32 },
     /// Record the rows of `step`.
-    Rows { step: u64, frames: Vec<AgentFrame> },
+    Rows { step: u64, frames: Vec<AgentRow> },
     /// Append a line to events.jsonl.
     Event(EventRecord),
     /// Step `step` is done: report progress.

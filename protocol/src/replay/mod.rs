@@ -16,7 +16,7 @@ use swarmrt_scenario::Scenario;
 use crate::agent::{AgentConfig, AgentCore};
 use crate::journal::{Journal, Record};
 use crate::message::{flags, AgentState, TickEntry, TickHeader};
-use crate::rows::AgentFrame;
+use crate::rows::AgentRow;
 
 mod index;
 mod inspect;
@@ -145,7 +145,7 @@ impl<'a> Replay<'a> {
     /// Replays every tick and hands each row to `sink` in order.
     pub fn run<E: From<ReplayError>>(
         &mut self,
-        mut sink: impl FnMut(u64, &[AgentFrame]) -> Result<(), E>,
+        mut sink: impl FnMut(u64, &[AgentRow]) -> Result<(), E>,
     ) -> Result<(), E> {
         while self.next_tick < self.ticks {
             self.tick()?;
@@ -159,7 +159,7 @@ impl<'a> Replay<'a> {
     pub fn run_until<E: From<ReplayError>>(
         &mut self,
         step: u64,
-        mut sink: impl FnMut(u64, &[AgentFrame]) -> Result<(), E>,
+        mut sink: impl FnMut(u64, &[AgentRow]) -> Result<(), E>,
     ) -> Result<(), E> {
         while self.next_tick < self.ticks && self.next_tick <= step {
             self.tick()?;
@@ -355,7 +355,7 @@ impl<'a> Replay<'a> {
     fn rows_ready<E: From<ReplayError>>(
         &mut self,
         last: bool,
-        sink: &mut impl FnMut(u64, &[AgentFrame]) -> Result<(), E>,
+        sink: &mut impl FnMut(u64, &[AgentRow]) -> Result<(), E>,
     ) -> Result<(), E> {
         while self.next_row < self.rows {
             let r = self.next_row;
@@ -366,7 +366,7 @@ impl<'a> Replay<'a> {
             let mut frames = Vec::with_capacity(row_in.len());
             for (j, _) in row_in.iter().enumerate().filter(|(_, w)| **w) {
                 match (self.sample(j, r), self.sample(j, r + 1)) {
-                    (Some(a), Some(b)) => frames.push(AgentFrame::row(j as u32, &a, &b)),
+                    (Some(a), Some(b)) => frames.push(AgentRow::row(j as u32, &a, &b)),
                     // A late agent's samples come with a later tick.
                     _ if !last => return Ok(()),
                     (a, _) => {

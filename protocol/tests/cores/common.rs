@@ -35,7 +35,7 @@ pub struct Swarm {
     pub agents: Vec<Option<AgentCore>>,
     pub now: u64,
     pub tick: Option<(TickHeader, Vec<TickEntry>)>,
-    pub rows: BTreeMap<u64, Vec<AgentFrame>>,
+    pub rows: BTreeMap<u64, Vec<AgentRow>>,
     pub events: Vec<Event>,
     pub kills: Vec<(usize, u32)>,
     /// SIGSTOP / SIGCONT the clock asked for: (signal, agent, pid).
@@ -213,7 +213,7 @@ pub fn restart_if_cut_off(agent: &mut AgentCore, entries: &[TickEntry]) {
 
 /// The model stepped directly, the way the in-process engine does: every agent's
 /// frames per step, with the kills of the schedule.
-pub fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
+pub fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentRow>> {
     let n = s.agents;
     let mut state = init::initial_state(s).unwrap();
     let mut agents: Vec<Agent> = (0..n as u32)
@@ -247,7 +247,7 @@ pub fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
             let a = &mut agents[i as usize];
             let (u, kin) = a.step(&mut Flocking, &ctx, state[i as usize], &queues);
             let now = state[i as usize];
-            frames.push(AgentFrame {
+            frames.push(AgentRow {
                 id: i,
                 p: now.p,
                 v: now.v,
@@ -272,12 +272,12 @@ pub fn reference(s: &Scenario) -> BTreeMap<u64, Vec<AgentFrame>> {
 
 impl Swarm {
     /// The run as its journal replays it: the rows, by step.
-    pub fn replayed(&self) -> BTreeMap<u64, Vec<AgentFrame>> {
+    pub fn replayed(&self) -> BTreeMap<u64, Vec<AgentRow>> {
         self.try_replay().unwrap()
     }
 
     /// The journal's replay, or why it cannot be made.
-    pub fn try_replay(&self) -> Result<BTreeMap<u64, Vec<AgentFrame>>, replay::ReplayError> {
+    pub fn try_replay(&self) -> Result<BTreeMap<u64, Vec<AgentRow>>, replay::ReplayError> {
         use swarmrt_protocol::journal::{Header, Journal, FORMAT};
         let s = &self.scenario;
         let header = Header {
