@@ -1,10 +1,11 @@
 //! Where the clock's core puts what it measures.
 //!
 //! The core decides *what* is measured and when (a step's latency when its last state
-//! is in, an interval boundary once a step); the shell
-//! decides how it is kept. In the clock process that is `swarmrt_record::Latency`, whose
-//! HdrHistograms and interval logs the shell writes at the end. Keeping the histograms
-//! behind this trait keeps hdrhistogram and file writing out of the protocol crate.
+//! is in, an interval boundary once a step); the shell decides how it is kept. In the
+//! clock process that is `swarmrt_record::Latency`, whose HdrHistograms and interval
+//! logs the shell writes at the end. Keeping the histograms behind this trait keeps
+//! hdrhistogram and file writing out of the protocol crate. Misses are not measured
+//! here: the core counts them (`ClockCore::late_states`).
 
 use crate::miss::Breakdown;
 use crate::report::{LatencyReport, Stage};
