@@ -21,7 +21,7 @@ use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::{Signal, TickEntry, TickHeader, Timeouts, TICK_BRIDGED};
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag};
 use swarmrt_runtime::transport::{self, ipc, Services, Sizes};
-use swarmrt_runtime::wire::{monotonic_ns, wait_for, WireEntry, WireTick};
+use swarmrt_runtime::wire::{monotonic_ns, now, wait_for, WireEntry, WireTick};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
@@ -181,7 +181,7 @@ fn down_loop(
         let end = channel::select! {
             recv(rx) -> inbound => match inbound {
                 Ok(Inbound::ClockHost(alive)) => {
-                    shell.core.on_clock_host(alive, monotonic_ns());
+                    shell.core.on_clock_host(alive, now());
                     None
                 }
                 Ok(Inbound::Frame(bytes)) => shell.on_frame(&bytes)?,
@@ -270,7 +270,7 @@ impl DownShell<'_> {
         // This host's agents subscribe before they announce themselves: connect them
         // while idle, not on the first tick's critical path.
         transport::connect_ticks(&self.ticks);
-        self.core.on_idle(monotonic_ns())
+        self.core.on_idle(now())
     }
 
     /// Republishes a tick as this host's clock would. `bridge_in_ns`: the clock host's
@@ -330,7 +330,7 @@ const EXIT_LOOK_EVERY: Duration = Duration::from_millis(10);
 /// After a stop tick: until every agent seen on this host has exited, as long as
 /// [`Linger`] says.
 fn wait_for_agents(ids: &Range<usize>, shared: &Shared, timeouts: &Timeouts) {
-    let linger = Linger::new(monotonic_ns(), timeouts);
+    let linger = Linger::new(now(), timeouts);
     loop {
         let left = ids
             .clone()
@@ -339,7 +339,7 @@ fn wait_for_agents(ids: &Range<usize>, shared: &Shared, timeouts: &Timeouts) {
                 pid != 0 && !pid_gone(pid)
             })
             .count();
-        match linger.on_look(monotonic_ns(), left) {
+        match linger.on_look(now(), left) {
             Lingering::Wait { until } => std::thread::sleep(wait_for(Some(until), EXIT_LOOK_EVERY)),
             Lingering::Done | Lingering::GaveUp { .. } => return,
         }
@@ -360,7 +360,7 @@ fn up_loop(
     let services = Services::open_in(&node, &opts.run, opts.host, sizes)?;
     let states = services.state_subscribers(&node)?;
     let mut put = |u: Up| {
-        up.put(sealer.seal(u.encode(), monotonic_ns()))
+        up.put(sealer.seal(u.encode(), now()))
             .wait()
             .map_err(zerr("put"))
     };

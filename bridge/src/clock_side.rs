@@ -20,7 +20,7 @@ use swarmrt_protocol::{Control, ControlMessage, StateSample, TickEntry, Timeouts
 use swarmrt_runtime::process::{pid_gone, private_files, stop_flag, token};
 use swarmrt_runtime::transport::wake::Wakeups;
 use swarmrt_runtime::transport::{self, ipc, ControlPublisher, Services, Sizes, StatePublisher};
-use swarmrt_runtime::wire::{self, monotonic_ns, wait_for, WireControl, WireSample};
+use swarmrt_runtime::wire::{self, now, wait_for, WireControl, WireSample};
 use swarmrt_runtime::{Error, Result};
 use swarmrt_scenario::Scenario;
 use zenoh::sample::SampleKind;
@@ -193,14 +193,14 @@ fn down_loop(
         .map_err(ipc("signal subscriber"))?;
     let down = link::publisher(session, link::down_key(&opts.run))?;
     let mut put = |d: Down| {
-        down.put(sealer.seal(d.encode(), monotonic_ns()))
+        down.put(sealer.seal(d.encode(), now()))
             .wait()
             .map_err(zerr("put"))
     };
     let boot = link::boot_id();
     let wake = &services.wake;
     let mut seen = wake.current();
-    let mut watch = ClockWatch::new(monotonic_ns(), &opts.timeouts);
+    let mut watch = ClockWatch::new(now(), &opts.timeouts);
     loop {
         // Until the watch's next deadline, and at most the stop flag's latency.
         wake.wait(seen, wait_for(watch.poll_timeout(), STOP_LATENCY));
@@ -225,14 +225,17 @@ fn down_loop(
             }
             continue;
         };
-        let bridge_in_ns = monotonic_ns();
+        let bridge_in = now();
         let header = tick.user_header().0;
         let entries: Vec<TickEntry> = wire::entries(tick.payload()).to_vec();
         drop(tick);
-        watch.on_tick(header.clock_pid, bridge_in_ns);
+        watch.on_tick(header.clock_pid, bridge_in);
         put(Down::Tick {
             header,
-            stamps: TickStamps { bridge_in_ns, boot },
+            stamps: TickStamps {
+                bridge_in_ns: bridge_in.as_ns(),
+                boot,
+            },
             entries,
         })?;
         if header.flags & TICK_STOP != 0 {
@@ -245,7 +248,7 @@ fn down_loop(
 /// No tick came by now: the watch's verdict, checked against the machine. An error if
 /// the run has no clock; the clock's process if it is gone.
 fn unticked(watch: &mut ClockWatch, services: &Services, run: &str) -> Result<Option<u32>> {
-    match watch.on_idle(monotonic_ns()) {
+    match watch.on_idle(now()) {
         Watch::CheckRun { waited_ns } if !services.has_ticker() => Err(Error::Fault(format!(
             "no clock for run `{run}` after {:.0} s (start it with `swarmrt run --remote`, or check --run)",
             waited_ns as f64 / 1e9
@@ -259,10 +262,10 @@ fn unticked(watch: &mut ClockWatch, services: &Services, run: &str) -> Result<Op
 /// agents have), so the stop has reached them before this session closes. The rule is
 /// [`Linger`]'s; the claims' ends come on the up thread, which wakes nobody.
 fn linger(claims: &Mutex<Claims>, timeouts: &Timeouts) {
-    let linger = Linger::new(monotonic_ns(), timeouts);
+    let linger = Linger::new(now(), timeouts);
     loop {
         let left = claims.lock().map_or(0, |c| c.len());
-        match linger.on_look(monotonic_ns(), left) {
+        match linger.on_look(now(), left) {
             Lingering::Wait { until } => std::thread::sleep(wait_for(Some(until), LOOK_EVERY)),
             Lingering::Done | Lingering::GaveUp { .. } => return,
         }
@@ -362,11 +365,9 @@ impl UpShell<'_> {
     fn on_state(&mut self, host: u32, sample: StateSample, stamps: StateStamps) -> Result<()> {
         let id = sample.state.id;
         let verdict = match self.claims.lock() {
-            Ok(claims) => {
-                let (token, now) = (self.token, monotonic_ns());
-                self.rules
-                    .on_state(&claims, host, sample, stamps, token, now)
-            }
+            Ok(claims) => self
+                .rules
+                .on_state(&claims, host, sample, stamps, self.token, now()),
             Err(_) => Admission::Refuse { report: false },
         };
         match verdict {
@@ -390,7 +391,7 @@ impl UpShell<'_> {
             .claims
             .lock()
             .ok()
-            .and_then(|c| gone(&c, host, agent, pid, monotonic_ns()));
+            .and_then(|c| gone(&c, host, agent, pid, now()));
         if let Some(dead) = dead {
             self.tell(vec![dead]);
         }

@@ -6,11 +6,13 @@
 
 use std::collections::VecDeque;
 
+use crate::time::Nanos;
+
 /// One published tick awaiting its answers.
 #[derive(Clone, Debug)]
 struct Track {
     step: u64,
-    published_ns: u64,
+    published: Nanos,
     /// Agents that still owe an answer.
     owed: Vec<bool>,
     left: usize,
@@ -32,12 +34,12 @@ impl TickLedger {
         }
     }
 
-    /// Tick `step` was published at `published_ns` to the agents marked in `alive`.
-    pub fn published(&mut self, step: u64, published_ns: u64, alive: &[bool]) {
+    /// Tick `step` was published at `published` to the agents marked in `alive`.
+    pub fn published(&mut self, step: u64, published: Nanos, alive: &[bool]) {
         let left = alive.iter().filter(|a| **a).count();
         self.ticks.push_back(Track {
             step,
-            published_ns,
+            published,
             owed: alive.to_vec(),
             left,
         });
@@ -47,30 +49,30 @@ impl TickLedger {
     }
 
     /// When tick `step` was published, if it is still remembered.
-    pub fn published_ns(&self, step: u64) -> Option<u64> {
+    pub fn published_at(&self, step: u64) -> Option<Nanos> {
         self.ticks
             .iter()
             .find(|t| t.step == step)
-            .map(|t| t.published_ns)
+            .map(|t| t.published)
     }
 
-    /// The oldest tick still owed an answer: (step, published_ns).
-    pub fn oldest_owed(&self) -> Option<(u64, u64)> {
+    /// The oldest tick still owed an answer: (step, published).
+    pub fn oldest_owed(&self) -> Option<(u64, Nanos)> {
         self.ticks
             .iter()
             .find(|t| t.left > 0)
-            .map(|t| (t.step, t.published_ns))
+            .map(|t| (t.step, t.published))
     }
 
     /// Agent j has answered every tick up to `through`: calls `complete(step,
-    /// published_ns)` for each tick that this answer completes.
-    pub fn settle(&mut self, j: usize, through: u64, mut complete: impl FnMut(u64, u64)) {
+    /// published)` for each tick that this answer completes.
+    pub fn settle(&mut self, j: usize, through: u64, mut complete: impl FnMut(u64, Nanos)) {
         for t in self.ticks.iter_mut().filter(|t| t.step <= through) {
             if t.owed.get(j).copied().unwrap_or(false) {
                 t.owed[j] = false;
                 t.left -= 1;
                 if t.left == 0 {
-                    complete(t.step, t.published_ns);
+                    complete(t.step, t.published);
                 }
             }
         }
@@ -81,24 +83,28 @@ impl TickLedger {
 mod tests {
     use super::*;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     #[test]
     fn a_tick_completes_with_its_last_owed_answer_and_an_answer_settles_older_ticks() {
         let mut l = TickLedger::new(4);
-        l.published(0, 100, &[true, true, false]);
-        l.published(1, 200, &[true, true, false]);
+        l.published(0, at(100), &[true, true, false]);
+        l.published(1, at(200), &[true, true, false]);
         let mut done = Vec::new();
-        l.settle(0, 0, |_, p| done.push(p));
+        l.settle(0, 0, |_, p| done.push(p.as_ns()));
         assert!(done.is_empty());
         // Agent 1 overslept tick 0: its answer to tick 1 settles both.
-        l.settle(1, 1, |_, p| done.push(p));
+        l.settle(1, 1, |_, p| done.push(p.as_ns()));
         assert_eq!(done, vec![100]);
-        l.settle(2, 1, |_, p| done.push(p)); // owes nothing
-        l.settle(0, 1, |_, p| done.push(p));
+        l.settle(2, 1, |_, p| done.push(p.as_ns())); // owes nothing
+        l.settle(0, 1, |_, p| done.push(p.as_ns()));
         assert_eq!(done, vec![100, 200]);
-        assert_eq!(l.published_ns(1), Some(200));
+        assert_eq!(l.published_at(1), Some(at(200)));
         assert_eq!(l.oldest_owed(), None);
-        l.published(2, 300, &[true, true, false]);
+        l.published(2, at(300), &[true, true, false]);
         l.settle(0, 2, |_, _| {});
-        assert_eq!(l.oldest_owed(), Some((2, 300)));
+        assert_eq!(l.oldest_owed(), Some((2, at(300))));
     }
 }

@@ -40,6 +40,7 @@ pub mod respawn;
 pub mod roster;
 pub mod rows;
 pub mod supervise;
+pub mod time;
 pub mod timeouts;
 pub mod watchdog;
 
@@ -52,4 +53,5 @@ pub use message::{
 pub use report::Stage;
 pub use roster::Roster;
 pub use rows::AgentRow;
+pub use time::Nanos;
 pub use timeouts::Timeouts;

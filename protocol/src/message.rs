@@ -6,6 +6,8 @@
 
 use swarmrt_agents::{DVec3, Sample};
 
+use crate::time::Nanos;
+
 /// Flags of a [`StateSample`] and of a [`TickEntry`].
 pub mod flags {
     /// The entry holds a sample (in a tick: the agent has published at least once).
@@ -119,6 +121,11 @@ impl StateSample {
 
     pub fn sample(&self) -> Sample {
         self.state.sample()
+    }
+
+    /// When the agent handed it to the transport (`t_sent_ns`).
+    pub fn sent_at(&self) -> Nanos {
+        Nanos::from_ns(self.t_sent_ns)
     }
 
     /// A valid sample of agent `id`, sent by process `pid`.

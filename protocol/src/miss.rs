@@ -10,6 +10,7 @@
 //!
 //! The rule ([`cause`]) is documented in docs/latency.md ("Why a deadline was missed").
 
+use crate::time::Nanos;
 use serde::{Deserialize, Serialize};
 
 use crate::event::Detection;
@@ -80,14 +81,14 @@ impl Breakdown {
     /// The parts of state `w`, answering a tick published at `published`, collected by
     /// the clock at `collected`. Another host's network legs are left out of wake and
     /// collect (they are their own stages).
-    pub fn of(w: &StateSample, published: u64, collected: u64) -> Self {
-        let wake = w.t_woke_ns.saturating_sub(published);
+    pub fn of(w: &StateSample, published: Nanos, collected: Nanos) -> Self {
+        let wake = w.t_woke_ns.saturating_sub(published.as_ns());
         Breakdown {
             wake_ns: wake.saturating_sub(u64::from(w.net_tick_ns)),
             compute_ns: w.t_computed_ns.saturating_sub(w.t_woke_ns),
             send_ns: w.t_sent_ns.saturating_sub(w.t_computed_ns),
             collect_ns: collected
-                .saturating_sub(w.t_sent_ns)
+                .since(Nanos::from_ns(w.t_sent_ns))
                 .saturating_sub(u64::from(w.net_state_ns)),
         }
     }
@@ -195,9 +196,9 @@ pub struct Miss {
 /// The machine's stalls the probe reported, kept for a while: what overlapped a window.
 #[derive(Clone, Debug, Default)]
 pub struct Stalls {
-    /// (start, end) in ns, by end. The probe's threads (one per CPU) report in turn, so
-    /// a stall can end before the last one reported: it is put in its place.
-    recent: std::collections::VecDeque<(u64, u64)>,
+    /// (start, end), by end. The probe's threads (one per CPU) report in turn, so a
+    /// stall can end before the last one reported: it is put in its place.
+    recent: std::collections::VecDeque<(Nanos, Nanos)>,
 }
 
 impl Stalls {
@@ -205,7 +206,7 @@ impl Stalls {
     const KEEP_NS: u64 = 5_000_000_000;
 
     /// The machine stood still from `start` to `end`.
-    pub fn add(&mut self, start: u64, end: u64) {
+    pub fn add(&mut self, start: Nanos, end: Nanos) {
         let at = self.recent.partition_point(|&(_, e)| e <= end);
         self.recent.insert(at, (start, end));
         let newest = self.recent.back().map_or(end, |&(_, e)| e);
@@ -224,11 +225,11 @@ impl Stalls {
     /// a late state asks about its own step, so this looks at the few stalls of the
     /// last steps, not at every stall of the last seconds (in a storm of misses on a
     /// machine that stalls often, the clock asked this for every late state).
-    pub fn worst_in(&self, from: u64, to: u64) -> u64 {
+    pub fn worst_in(&self, from: Nanos, to: Nanos) -> u64 {
         let first = self.recent.partition_point(|&(_, e)| e <= from);
         self.recent
             .range(first..)
-            .map(|&(s, e)| e.min(to).saturating_sub(s.max(from)))
+            .map(|&(s, e)| e.min(to).since(s.max(from)))
             .max()
             .unwrap_or(0)
     }
@@ -327,6 +328,10 @@ impl MissAnalysis {
 mod tests {
     use super::*;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     const MS: u64 = 1_000_000;
 
     fn parts(wake: u64, compute: u64, send: u64) -> Breakdown {
@@ -419,7 +424,7 @@ mod tests {
             net_state_ns: 100,
             ..Default::default()
         };
-        let b = Breakdown::of(&w, 1_000, 2_000);
+        let b = Breakdown::of(&w, at(1_000), at(2_000));
         assert_eq!(
             (b.wake_ns, b.compute_ns, b.send_ns, b.collect_ns),
             (300, 300, 50, 50)
@@ -430,13 +435,13 @@ mod tests {
     #[test]
     fn stalls_give_their_longest_overlap_with_a_window_and_age_out() {
         let mut s = Stalls::default();
-        s.add(100, 400);
-        s.add(1_000, 1_100);
-        assert_eq!(s.worst_in(300, 2_000), 100);
-        assert_eq!(s.worst_in(0, 350), 250);
-        assert_eq!(s.worst_in(500, 900), 0);
-        s.add(10_000_000_000, 10_000_000_001);
-        assert_eq!(s.worst_in(0, 2_000), 0, "old stalls are forgotten");
+        s.add(at(100), at(400));
+        s.add(at(1_000), at(1_100));
+        assert_eq!(s.worst_in(at(300), at(2_000)), 100);
+        assert_eq!(s.worst_in(at(0), at(350)), 250);
+        assert_eq!(s.worst_in(at(500), at(900)), 0);
+        s.add(at(10_000_000_000), at(10_000_000_001));
+        assert_eq!(s.worst_in(at(0), at(2_000)), 0, "old stalls are forgotten");
     }
 
     #[test]
@@ -455,7 +460,7 @@ mod tests {
         for k in 0..400u64 {
             let start = k * 1_000_000 + next() % 3_000_000;
             let end = start + 200_000 + next() % 8_000_000;
-            s.add(start, end);
+            s.add(at(start), at(end));
             all.push((start, end));
         }
         let scan = |from: u64, to: u64| {
@@ -467,7 +472,7 @@ mod tests {
         for _ in 0..2_000 {
             let from = next() % 410_000_000;
             let to = from + next() % 40_000_000;
-            assert_eq!(s.worst_in(from, to), scan(from, to), "{from}..{to}");
+            assert_eq!(s.worst_in(at(from), at(to)), scan(from, to), "{from}..{to}");
         }
     }
 

@@ -11,13 +11,14 @@
 
 use std::collections::BTreeMap;
 
+use crate::time::Nanos;
 use crate::timeouts::{ns, Timeouts};
 
 /// What to do about a dead process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Respawn {
-    /// Start a new one at `at` (ns).
-    At(u64),
+    /// Start a new one at this moment.
+    At(Nanos),
     /// Stop trying: it died this many times in a row, each soon after its start.
     GiveUp { tries: u32 },
 }
@@ -27,7 +28,7 @@ pub enum Respawn {
 #[derive(Clone, Debug)]
 pub struct Respawns<K> {
     timeouts: Timeouts,
-    starts: BTreeMap<K, (u64, u32)>,
+    starts: BTreeMap<K, (Nanos, u32)>,
 }
 
 impl<K: Ord + Copy> Respawns<K> {
@@ -42,7 +43,7 @@ impl<K: Ord + Copy> Respawns<K> {
     }
 
     /// `key` was started at `now`.
-    pub fn started(&mut self, key: K, now: u64) {
+    pub fn started(&mut self, key: K, now: Nanos) {
         self.starts.entry(key).or_default().0 = now;
     }
 
@@ -52,10 +53,10 @@ impl<K: Ord + Copy> Respawns<K> {
     }
 
     /// `key` died at `now`; a new one would start `after` ns later.
-    pub fn died(&mut self, key: K, now: u64, after: u64) -> Respawn {
+    pub fn died(&mut self, key: K, now: Nanos, after: u64) -> Respawn {
         let t = self.timeouts;
         let (since, quick) = self.starts.entry(key).or_default();
-        if now.saturating_sub(*since) < ns(t.respawn_settle) {
+        if now.since(*since) < ns(t.respawn_settle) {
             *quick += 1;
         } else {
             *quick = 1;
@@ -63,7 +64,7 @@ impl<K: Ord + Copy> Respawns<K> {
         if *quick >= Self::TRIES {
             Respawn::GiveUp { tries: *quick }
         } else {
-            Respawn::At(now.saturating_add(after))
+            Respawn::At(now + after)
         }
     }
 }
@@ -169,10 +170,14 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     #[test]
     fn a_bridge_that_ran_for_a_while_is_always_restarted() {
         let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
-        let mut now = 0;
+        let mut now = Nanos::ZERO;
         for _ in 0..10 {
             r.started(0, now);
             now += 3_000 * MS;
@@ -183,42 +188,57 @@ mod tests {
     #[test]
     fn three_quick_deaths_in_a_row_give_the_host_up() {
         let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
-        r.started(1, 0);
-        r.started(0, 0);
+        r.started(1, at(0));
+        r.started(0, at(0));
         // A long life, then two quick ones: the first death counts as one.
-        assert_eq!(r.died(0, 5_000 * MS, 200 * MS), Respawn::At(5_200 * MS));
-        r.started(0, 5_200 * MS);
-        assert_eq!(r.died(0, 5_300 * MS, 200 * MS), Respawn::At(5_500 * MS));
-        r.started(0, 5_500 * MS);
         assert_eq!(
-            r.died(0, 5_600 * MS, 200 * MS),
+            r.died(0, at(5_000 * MS), 200 * MS),
+            Respawn::At(at(5_200 * MS))
+        );
+        r.started(0, at(5_200 * MS));
+        assert_eq!(
+            r.died(0, at(5_300 * MS), 200 * MS),
+            Respawn::At(at(5_500 * MS))
+        );
+        r.started(0, at(5_500 * MS));
+        assert_eq!(
+            r.died(0, at(5_600 * MS), 200 * MS),
             Respawn::GiveUp { tries: 3 }
         );
         // Another host has its own count.
-        assert_eq!(r.died(1, 5_600 * MS, 200 * MS), Respawn::At(5_800 * MS));
+        assert_eq!(
+            r.died(1, at(5_600 * MS), 200 * MS),
+            Respawn::At(at(5_800 * MS))
+        );
     }
 
     #[test]
     fn a_bridge_that_settles_resets_the_count() {
         let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
-        r.started(0, 0);
-        assert_eq!(r.died(0, 10 * MS, 200 * MS), Respawn::At(210 * MS));
-        r.started(0, 210 * MS);
-        assert_eq!(r.died(0, 5_000 * MS, 200 * MS), Respawn::At(5_200 * MS));
-        r.started(0, 5_200 * MS);
-        assert_eq!(r.died(0, 5_210 * MS, 200 * MS), Respawn::At(5_410 * MS));
+        r.started(0, at(0));
+        assert_eq!(r.died(0, at(10 * MS), 200 * MS), Respawn::At(at(210 * MS)));
+        r.started(0, at(210 * MS));
+        assert_eq!(
+            r.died(0, at(5_000 * MS), 200 * MS),
+            Respawn::At(at(5_200 * MS))
+        );
+        r.started(0, at(5_200 * MS));
+        assert_eq!(
+            r.died(0, at(5_210 * MS), 200 * MS),
+            Respawn::At(at(5_410 * MS))
+        );
     }
 
     #[test]
     fn a_scheduled_end_is_not_a_failed_start() {
         let mut r = Respawns::<u32>::new(Timeouts::DEFAULT);
-        r.started(4, 0);
-        assert_eq!(r.died(4, 10 * MS, 0), Respawn::At(10 * MS));
-        r.started(4, 10 * MS);
-        assert_eq!(r.died(4, 20 * MS, 0), Respawn::At(20 * MS));
+        r.started(4, at(0));
+        assert_eq!(r.died(4, at(10 * MS), 0), Respawn::At(at(10 * MS)));
+        r.started(4, at(10 * MS));
+        assert_eq!(r.died(4, at(20 * MS), 0), Respawn::At(at(20 * MS)));
         r.ended(4);
-        r.started(4, 20 * MS);
+        r.started(4, at(20 * MS));
         // Counted from the scheduled end: one, not three.
-        assert_eq!(r.died(4, 30 * MS, 0), Respawn::At(30 * MS));
+        assert_eq!(r.died(4, at(30 * MS), 0), Respawn::At(at(30 * MS)));
     }
 }

@@ -1,5 +1,7 @@
 //! The roster: which agents are in the run, since when, and as which process.
 
+use crate::time::Nanos;
+
 /// Per-agent membership, kept by the clock.
 #[derive(Clone, Debug)]
 pub struct Roster {
@@ -10,8 +12,8 @@ pub struct Roster {
     pids: Vec<u32>,
     /// Goes up at every change.
     epoch: u64,
-    /// When the clock killed agent j (scheduled kill), CLOCK_MONOTONIC ns.
-    killed_ns: Vec<Option<u64>>,
+    /// When the clock killed agent j (scheduled kill).
+    killed: Vec<Option<Nanos>>,
     /// Agent j is out because its host was cut off (it may rejoin).
     partitioned: Vec<bool>,
     /// Agent j's exit, after it left, was confirmed (told once).
@@ -26,7 +28,7 @@ impl Roster {
             absent: vec![Vec::new(); agents],
             pids: vec![0; agents],
             epoch: 0,
-            killed_ns: vec![None; agents],
+            killed: vec![None; agents],
             partitioned: vec![false; agents],
             confirmed: vec![false; agents],
         }
@@ -57,12 +59,12 @@ impl Roster {
         self.pids[j] = pid;
     }
 
-    pub fn killed_ns(&self, j: usize) -> Option<u64> {
-        self.killed_ns[j]
+    pub fn killed_at(&self, j: usize) -> Option<Nanos> {
+        self.killed[j]
     }
 
-    pub fn set_killed(&mut self, j: usize, at_ns: u64) {
-        self.killed_ns[j] = Some(at_ns);
+    pub fn set_killed(&mut self, j: usize, at: Nanos) {
+        self.killed[j] = Some(at);
     }
 
     /// Agent j's host was cut off: it leaves (see [`Roster::leave`]) as partitioned.
@@ -99,7 +101,7 @@ impl Roster {
         if let Some(last) = self.absent[j].last_mut() {
             last.1 = step;
         }
-        self.killed_ns[j] = None;
+        self.killed[j] = None;
         self.partitioned[j] = false;
         self.confirmed[j] = false;
         self.epoch += 1;

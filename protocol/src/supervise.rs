@@ -25,6 +25,7 @@ mod orders;
 use crate::message::Control;
 pub use crate::respawn::Failure;
 use crate::respawn::{Respawn, Respawns};
+use crate::time::Nanos;
 use crate::timeouts::ns;
 use crate::watchdog::Watchdog;
 pub use crate::watchdog::BEAT_FINISHING;
@@ -41,12 +42,12 @@ pub struct SupervisorCore {
     alive: usize,
     bridges_alive: usize,
     clock: Option<u32>,
-    clock_exit: Option<(i32, u64)>,
+    clock_exit: Option<(i32, Nanos)>,
     /// (when, child) of restarts to come.
-    restarts: Vec<(u64, Child)>,
+    restarts: Vec<(Nanos, Child)>,
     interrupted: bool,
-    stop_first: Option<u64>,
-    stop_last: Option<u64>,
+    stop_first: Option<Nanos>,
+    stop_last: Option<Nanos>,
     /// The stop was not obeyed in time: the clock was sent SIGKILL (once).
     stop_killed: bool,
     clock_killed: bool,
@@ -57,18 +58,18 @@ pub struct SupervisorCore {
     start_failure: Option<(usize, u32, i32)>,
     /// Agents that died before the clock's first report: (id, pid, exit code, when).
     /// The report's first-tick time tells whether they died before the first tick.
-    early_deaths: Vec<(usize, u32, i32, u64)>,
+    early_deaths: Vec<(usize, u32, i32, Nanos)>,
     respawns: Respawns<Child>,
     /// Whether the clock still beats ([`crate::watchdog`]).
     watchdog: Watchdog,
     /// Bridges that exited with 0 while the run went on: (host, pid, when).
-    quiet_bridges: Vec<(u32, u32, u64)>,
+    quiet_bridges: Vec<(u32, u32, Nanos)>,
     /// Why the run failed while it went on: a process given up, a stuck clock.
     failure: Option<Failure>,
     /// The wind-down's deadline and whether it forced the stragglers already.
-    winding: Option<(u64, bool)>,
+    winding: Option<(Nanos, bool)>,
     /// When the last agent exited.
-    agents_gone_ns: u64,
+    agents_gone: Nanos,
     orders: Vec<Order>,
 }
 
@@ -98,14 +99,14 @@ impl SupervisorCore {
             start_failure: None,
             early_deaths: Vec::new(),
             winding: None,
-            agents_gone_ns: 0,
+            agents_gone: Nanos::ZERO,
             orders: Vec::new(),
         }
     }
 
     /// `child` runs as process `pid` since `now` (a first start or a restart). A
     /// restarted agent is announced to the clock, so that it accepts the new process.
-    pub fn started(&mut self, child: Child, pid: u32, now: u64) {
+    pub fn started(&mut self, child: Child, pid: u32, now: Nanos) {
         self.who.insert(pid, child);
         self.respawns.started(child, now);
         match child {
@@ -138,8 +139,8 @@ impl SupervisorCore {
         }
     }
 
-    /// Process `pid` exited with `code` at `at` (ns); `now` is the supervisor's time.
-    pub fn on_exit(&mut self, pid: u32, code: i32, at: u64, now: u64) {
+    /// Process `pid` exited with `code` at `at`; `now` is the supervisor's time.
+    pub fn on_exit(&mut self, pid: u32, code: i32, at: Nanos, now: Nanos) {
         let Some(child) = self.who.remove(&pid) else {
             return;
         };
@@ -161,7 +162,7 @@ impl SupervisorCore {
             }
             Child::Agent(id) => {
                 self.alive -= 1;
-                self.agents_gone_ns = at;
+                self.agents_gone = at;
                 if self.winding.is_some() || self.start_failure.is_some() {
                     // Winding down, or killed with the rest of a run that failed to start.
                     return;
@@ -178,7 +179,7 @@ impl SupervisorCore {
                 self.orders.push(Order::Tell(Control::Dead {
                     agent: id as u32,
                     pid,
-                    exited_ns: at,
+                    exited_ns: at.as_ns(),
                 }));
                 // An agent that ended quietly (exit 0: the run's end) is not restarted.
                 let after = self.cfg.respawn_ns.filter(|_| {
@@ -190,7 +191,7 @@ impl SupervisorCore {
                     Some(after) if !died => {
                         // A scheduled kill: the agent ran as it should.
                         self.respawns.ended(child);
-                        Some(now.saturating_add(after))
+                        Some(now + after)
                     }
                     Some(after) => match self.respawns.died(child, now, after) {
                         Respawn::At(when) => Some(when),
@@ -219,7 +220,7 @@ impl SupervisorCore {
     }
 
     /// The bridge of `host` (process `pid`) exited with `code` while the run went on.
-    fn bridge_died(&mut self, host: u32, pid: u32, code: i32, now: u64) {
+    fn bridge_died(&mut self, host: u32, pid: u32, code: i32, now: Nanos) {
         self.orders.push(Order::BridgeDied { host, pid, code });
         if host == 0 {
             // Nobody else can tell the clock: the other hosts' agents are cut off now,
@@ -251,7 +252,7 @@ impl SupervisorCore {
     /// The clock's beat (a counter its loop bumps, [`BEAT_FINISHING`] once it writes its
     /// files) read at `now`. A beat that has not moved for
     /// [`SupervisorConfig::clock_stuck_ns`] asks the shell to look at the clock.
-    pub fn on_clock_beat(&mut self, beat: u64, now: u64) {
+    pub fn on_clock_beat(&mut self, beat: u64, now: Nanos) {
         let running = self.clock_exit.is_none() && self.failure.is_none();
         if let (Some(silent_ns), Some(pid), true) =
             (self.watchdog.on_beat(beat, now), self.clock, running)
@@ -262,11 +263,11 @@ impl SupervisorCore {
 
     /// The answer to [`Order::InspectClock`]: whether the clock is stopped (SIGSTOP)
     /// rather than running. It is killed either way, and the run fails.
-    pub fn clock_stuck(&mut self, stopped: bool, now: u64) {
+    pub fn clock_stuck(&mut self, stopped: bool, now: Nanos) {
         let (Some(pid), Some(since)) = (self.clock, self.watchdog.since()) else {
             return;
         };
-        let silent_ms = now.saturating_sub(since) / 1_000_000;
+        let silent_ms = now.since(since) / 1_000_000;
         self.fail(Failure::ClockStuck {
             pid,
             stopped,
@@ -280,15 +281,15 @@ impl SupervisorCore {
 
     /// Time passes: restarts that are due. A new bridge of the clock's host rejoins (the
     /// other hosts' states of the ticks it missed are lost).
-    pub fn on_tick(&mut self, now: u64) {
+    pub fn on_tick(&mut self, now: Nanos) {
         let wait = ns(self.cfg.timeouts.bridge_respawn);
         let (due, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.quiet_bridges)
             .into_iter()
-            .partition(|(.., at)| now.saturating_sub(*at) >= wait);
+            .partition(|(.., at)| now.since(*at) >= wait);
         self.quiet_bridges = later;
         for (host, pid, at) in due {
             if self.clock_exit.is_none() && self.winding.is_none() && self.failure.is_none() {
-                self.bridge_died(host, pid, 0, at.max(now.saturating_sub(wait)));
+                self.bridge_died(host, pid, 0, at.max(now - wait));
             }
         }
         let (due, later): (Vec<_>, Vec<_>) =
@@ -309,10 +310,10 @@ impl SupervisorCore {
     /// Ctrl-C the stop to repeat and the clock to kill, and the moment at which a clock
     /// beat that has not moved is news. The shell calls [`SupervisorCore::on_tick`] (and
     /// reads the beat) then at the latest; `None`: nothing is due.
-    pub fn poll_timeout(&self) -> Option<u64> {
+    pub fn poll_timeout(&self) -> Option<Nanos> {
         let t = self.cfg.timeouts;
         let restarts = self.restarts.iter().map(|(when, _)| *when);
-        let bridges = (self.quiet_bridges.iter()).map(|(.., at)| at + ns(t.bridge_respawn));
+        let bridges = (self.quiet_bridges.iter()).map(|(.., at)| *at + t.bridge_respawn);
         let stopping = self.clock_exit.is_none() && self.interrupted;
         let resend = (self.stop_last.filter(|_| stopping)).map(|l| l + ns(t.stop_resend) + 1);
         let kill = (self
@@ -329,12 +330,12 @@ impl SupervisorCore {
             .min()
     }
 
-    /// The clock reported step `step`; its first tick went out at `first_tick_ns`.
-    pub fn on_progress(&mut self, step: u64, first_tick_ns: u64) {
+    /// The clock reported step `step`; its first tick went out at `first_tick`.
+    pub fn on_progress(&mut self, step: u64, first_tick: Nanos) {
         self.last_step = step;
         self.running = true;
         let early = std::mem::take(&mut self.early_deaths);
-        let first = early.into_iter().find(|(.., at)| *at < first_tick_ns);
+        let first = early.into_iter().find(|(.., at)| *at < first_tick);
         if let Some((id, pid, code, _)) = first.filter(|_| self.start_failure.is_none()) {
             // The swarm never ran as asked.
             self.start_failure = Some((id, pid, code));
@@ -390,7 +391,7 @@ impl SupervisorCore {
     }
 
     /// The clock's exit code and time, once it exited.
-    pub fn clock_exit(&self) -> Option<(i32, u64)> {
+    pub fn clock_exit(&self) -> Option<(i32, Nanos)> {
         self.clock_exit
     }
 
@@ -404,8 +405,8 @@ impl SupervisorCore {
     }
 
     /// When the last agent exited (ns).
-    pub fn agents_gone_ns(&self) -> u64 {
-        self.agents_gone_ns
+    pub fn agents_gone(&self) -> Nanos {
+        self.agents_gone
     }
 }
 
@@ -415,29 +416,33 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     /// A clock (pid 10), agents 0..3 (pids 100..103) and, with `bridges`, bridges of
     /// hosts 0 and 1 (pids 200, 201).
     fn core(cfg: SupervisorConfig, bridges: bool) -> SupervisorCore {
         let mut c = SupervisorCore::new(cfg);
-        c.started(Child::Clock, 10, 0);
+        c.started(Child::Clock, 10, at(0));
         for id in 0..3 {
-            c.started(Child::Agent(id), 100 + id as u32, 0);
+            c.started(Child::Agent(id), 100 + id as u32, at(0));
         }
         if bridges {
-            c.started(Child::Bridge(0), 200, 0);
-            c.started(Child::Bridge(1), 201, 0);
+            c.started(Child::Bridge(0), 200, at(0));
+            c.started(Child::Bridge(1), 201, at(0));
         }
         assert!(c.take_orders().is_empty(), "a first start is no news");
-        c.on_progress(0, 0);
+        c.on_progress(0, at(0));
         c
     }
 
     /// [`core`] before the clock's first step.
     fn starting(cfg: SupervisorConfig) -> SupervisorCore {
         let mut c = SupervisorCore::new(cfg);
-        c.started(Child::Clock, 10, 0);
+        c.started(Child::Clock, 10, at(0));
         for id in 0..3 {
-            c.started(Child::Agent(id), 100 + id as u32, 0);
+            c.started(Child::Agent(id), 100 + id as u32, at(0));
         }
         c
     }
@@ -452,7 +457,7 @@ mod tests {
     #[test]
     fn a_dead_agent_is_told_at_once_and_restarted_after_the_delay() {
         let mut c = core(respawning(500), false);
-        c.on_exit(101, KILLED, 7 * MS, 8 * MS);
+        c.on_exit(101, KILLED, at(7 * MS), at(8 * MS));
         assert_eq!(
             c.take_orders(),
             vec![
@@ -469,9 +474,9 @@ mod tests {
                 },
             ]
         );
-        c.on_tick(507 * MS);
+        c.on_tick(at(507 * MS));
         assert!(c.take_orders().is_empty(), "not before the delay");
-        c.on_tick(508 * MS);
+        c.on_tick(at(508 * MS));
         assert_eq!(
             c.take_orders(),
             vec![Order::Restart {
@@ -479,7 +484,7 @@ mod tests {
                 rejoin: true
             }]
         );
-        c.started(Child::Agent(1), 111, 0);
+        c.started(Child::Agent(1), 111, at(0));
         assert_eq!(
             c.take_orders(),
             vec![Order::Tell(Control::Respawned { agent: 1, pid: 111 })]
@@ -507,10 +512,10 @@ mod tests {
     #[test]
     fn a_start_that_fails_midway_kills_every_process_already_started() {
         let mut c = SupervisorCore::new(SupervisorConfig::default());
-        c.started(Child::Clock, 10, 0);
-        c.started(Child::Bridge(0), 11, 0);
-        c.started(Child::Agent(0), 20, 0);
-        c.started(Child::Agent(1), 21, 0);
+        c.started(Child::Clock, 10, at(0));
+        c.started(Child::Bridge(0), 11, at(0));
+        c.started(Child::Agent(0), 20, at(0));
+        c.started(Child::Agent(1), 21, at(0));
         assert!(c.take_orders().is_empty());
         // The spawn of agent 2 failed.
         c.start_failed();
@@ -520,7 +525,7 @@ mod tests {
     #[test]
     fn an_agent_dead_before_the_first_step_fails_the_run() {
         let mut c = starting(SupervisorConfig::default());
-        c.on_exit(101, 101, 5, 5);
+        c.on_exit(101, 101, at(5), at(5));
         // The clock is told at once (its start-up barrier stops waiting for it) ...
         assert!(matches!(
             c.take_orders()[..],
@@ -531,15 +536,15 @@ mod tests {
         ));
         assert_eq!(c.start_failure(), None, "not yet known");
         // ... and its first report says the agent died before tick 0.
-        c.on_progress(0, 6);
+        c.on_progress(0, at(6));
         assert_eq!(c.start_failure(), Some((1, 101, 101)));
         assert_eq!(only_kills(&mut c), [10, 100, 102]);
         // A death after tick 0 that the first report finds is one the run survives (a
         // fast run may be far along by then).
         let mut c = starting(SupervisorConfig::default());
-        c.on_exit(101, KILLED, 50, 50);
+        c.on_exit(101, KILLED, at(50), at(50));
         c.take_orders();
-        c.on_progress(40, 6);
+        c.on_progress(40, at(6));
         assert_eq!(c.start_failure(), None);
         assert!(c.take_orders().is_empty());
         // A scheduled kill at step 0 is no start failure, and once the run has a step a
@@ -548,18 +553,18 @@ mod tests {
             scheduled_kills: vec![1],
             ..SupervisorConfig::default()
         });
-        c.on_exit(101, KILLED, 5, 5);
+        c.on_exit(101, KILLED, at(5), at(5));
         assert_eq!(c.start_failure(), None);
         let mut c = core(SupervisorConfig::default(), false);
-        c.on_exit(101, 101, 5, 5);
+        c.on_exit(101, 101, at(5), at(5));
         assert_eq!(c.start_failure(), None);
     }
 
     #[test]
     fn without_respawn_a_dead_agent_stays_dead() {
         let mut c = core(SupervisorConfig::default(), false);
-        c.on_exit(100, 1, MS, MS);
-        c.on_tick(3_600_000 * MS);
+        c.on_exit(100, 1, at(MS), at(MS));
+        c.on_tick(at(3_600_000 * MS));
         assert!(!c
             .take_orders()
             .iter()
@@ -582,7 +587,7 @@ mod tests {
             ..SupervisorConfig::default()
         };
         let mut c = core(cfg, false);
-        c.on_exit(102, KILLED, MS, MS);
+        c.on_exit(102, KILLED, at(MS), at(MS));
         let orders = c.take_orders();
         assert!(matches!(
             orders[..],
@@ -593,8 +598,8 @@ mod tests {
     #[test]
     fn a_dead_bridge_is_a_partition_healed_after_the_bridge_respawn() {
         let mut c = core(on_two_hosts(), true);
-        c.on_exit(200, KILLED, 5 * MS, 5 * MS);
-        c.on_exit(201, KILLED, 5 * MS, 5 * MS);
+        c.on_exit(200, KILLED, at(5 * MS), at(5 * MS));
+        c.on_exit(201, KILLED, at(5 * MS), at(5 * MS));
         assert_eq!(
             c.take_orders(),
             vec![
@@ -612,9 +617,9 @@ mod tests {
                 },
             ]
         );
-        c.on_tick(204 * MS);
+        c.on_tick(at(204 * MS));
         assert!(c.take_orders().is_empty());
-        c.on_tick(205 * MS);
+        c.on_tick(at(205 * MS));
         assert_eq!(
             c.take_orders(),
             vec![
@@ -644,7 +649,7 @@ mod tests {
     fn a_bridge_that_keeps_dying_at_its_start_fails_the_run_loudly() {
         let mut c = core(on_two_hosts(), true);
         let mut pid = 200;
-        let mut now = 5_000 * MS;
+        let mut now = at(5_000 * MS);
         for _ in 0..2 {
             c.on_exit(pid, 1, now, now);
             c.on_tick(now + 200 * MS);
@@ -699,7 +704,7 @@ mod tests {
         let mut stops = 0;
         let mut kills = 0;
         for t in (0..=900).step_by(10) {
-            c.on_stop_signal(1_000 * MS + t * MS);
+            c.on_stop_signal(at(1_000 * MS + t * MS));
             for o in c.take_orders() {
                 match o {
                     Order::Tell(Control::Stop) => stops += 1,
@@ -714,8 +719,8 @@ mod tests {
         assert_eq!(stops, 9, "at 0, 110, 220, ... 880 ms");
         assert!(kills >= 1 && c.interrupted());
         // During a stop a dead agent is not restarted, and its exit is no news.
-        c.on_exit(100, 143, 2_000 * MS, 2_000 * MS);
-        c.on_tick(9_000 * MS);
+        c.on_exit(100, 143, at(2_000 * MS), at(2_000 * MS));
+        c.on_tick(at(9_000 * MS));
         assert_eq!(
             c.take_orders(),
             vec![Order::Tell(Control::Dead {
@@ -733,10 +738,10 @@ mod tests {
             ..SupervisorConfig::default()
         };
         let mut c = core(cfg, false);
-        c.on_progress(49, 0);
+        c.on_progress(49, at(0));
         assert!(c.take_orders().is_empty());
-        c.on_progress(50, 0);
-        c.on_progress(51, 0);
+        c.on_progress(50, at(0));
+        c.on_progress(51, at(0));
         assert_eq!(
             c.take_orders(),
             vec![Order::Signal {
@@ -750,9 +755,9 @@ mod tests {
     #[test]
     fn wind_down_waits_two_seconds_then_forces_and_gives_up_a_second_later() {
         let mut c = core(respawning(100), true);
-        c.on_exit(10, 0, MS, MS);
-        assert_eq!(c.clock_exit(), Some((0, MS)));
-        let t0 = 10 * MS;
+        c.on_exit(10, 0, at(MS), at(MS));
+        assert_eq!(c.clock_exit(), Some((0, at(MS))));
+        let t0 = at(10 * MS);
         assert_eq!(
             c.wind_down(t0),
             WindDown::Wait {
@@ -787,32 +792,32 @@ mod tests {
             .iter()
             .all(|o| matches!(o, Order::Signal { sig: Sig::Kill, .. })));
         assert_eq!(c.wind_down(forced + 1_000 * MS), WindDown::Done);
-        assert_eq!(c.agents_gone_ns(), t0 + 5 * MS);
+        assert_eq!(c.agents_gone(), t0 + 5 * MS);
     }
 
     #[test]
     fn an_interrupted_wind_down_terms_everyone_and_ends_when_all_are_gone() {
         let mut c = core(SupervisorConfig::default(), false);
-        c.on_stop_signal(0);
-        c.on_exit(10, 130, MS, MS);
+        c.on_stop_signal(at(0));
+        c.on_exit(10, 130, at(MS), at(MS));
         c.take_orders();
-        assert!(matches!(c.wind_down(2 * MS), WindDown::Wait { .. }));
+        assert!(matches!(c.wind_down(at(2 * MS)), WindDown::Wait { .. }));
         let terms = c.take_orders();
         assert_eq!(terms.len(), 3);
         assert!(terms
             .iter()
             .all(|o| matches!(o, Order::Signal { sig: Sig::Term, .. })));
         for pid in 100..103 {
-            c.on_exit(pid, 143, 3 * MS, 3 * MS);
+            c.on_exit(pid, 143, at(3 * MS), at(3 * MS));
         }
-        assert_eq!(c.wind_down(3 * MS), WindDown::Done);
+        assert_eq!(c.wind_down(at(3 * MS)), WindDown::Done);
         assert!(c.take_orders().is_empty());
     }
     #[test]
     fn an_agent_that_keeps_dying_at_its_start_fails_the_run_loudly() {
         let mut c = core(respawning(200), false);
         let mut pid = 101;
-        let mut now = 5_000 * MS;
+        let mut now = at(5_000 * MS);
         for i in 0..3 {
             c.on_exit(pid, 2, now, now);
             let orders = c.take_orders();
@@ -849,8 +854,8 @@ mod tests {
     #[test]
     fn a_quiet_exit_is_never_respawned() {
         let mut c = core(respawning(0), false);
-        c.on_exit(101, 0, 10 * MS, 10 * MS);
-        c.on_tick(20 * MS);
+        c.on_exit(101, 0, at(10 * MS), at(10 * MS));
+        c.on_tick(at(20 * MS));
         assert!(!c
             .take_orders()
             .iter()
@@ -867,16 +872,16 @@ mod tests {
             false,
         );
         // Not yet beating: never inspected.
-        c.on_clock_beat(0, 100_000 * MS);
+        c.on_clock_beat(0, at(100_000 * MS));
         assert!(c.take_orders().is_empty());
-        c.on_clock_beat(1, 0);
-        c.on_clock_beat(7, 1_000 * MS);
-        c.on_clock_beat(7, 3_900 * MS);
+        c.on_clock_beat(1, at(0));
+        c.on_clock_beat(7, at(1_000 * MS));
+        c.on_clock_beat(7, at(3_900 * MS));
         assert!(
             c.take_orders().is_empty(),
             "2.9 s silent is within the limit"
         );
-        c.on_clock_beat(7, 4_100 * MS);
+        c.on_clock_beat(7, at(4_100 * MS));
         assert_eq!(
             c.take_orders(),
             vec![Order::InspectClock {
@@ -884,9 +889,9 @@ mod tests {
                 silent_ns: 3_100 * MS
             }]
         );
-        c.on_clock_beat(7, 4_200 * MS);
+        c.on_clock_beat(7, at(4_200 * MS));
         assert!(c.take_orders().is_empty(), "asked once");
-        c.clock_stuck(true, 4_300 * MS);
+        c.clock_stuck(true, at(4_300 * MS));
         let failure = Failure::ClockStuck {
             pid: 10,
             stopped: true,
@@ -915,26 +920,26 @@ mod tests {
             },
             false,
         );
-        c.on_clock_beat(5, 0);
-        c.on_clock_beat(BEAT_FINISHING, 1_000 * MS);
-        c.on_clock_beat(BEAT_FINISHING, 60_000 * MS);
+        c.on_clock_beat(5, at(0));
+        c.on_clock_beat(BEAT_FINISHING, at(1_000 * MS));
+        c.on_clock_beat(BEAT_FINISHING, at(60_000 * MS));
         assert!(c.take_orders().is_empty());
     }
 
     #[test]
     fn a_bridge_that_ends_cleanly_with_the_run_is_no_partition() {
         let mut c = core(on_two_hosts(), true);
-        c.on_exit(201, 0, 5_000 * MS, 5_000 * MS);
-        c.on_tick(5_100 * MS);
+        c.on_exit(201, 0, at(5_000 * MS), at(5_000 * MS));
+        c.on_tick(at(5_100 * MS));
         assert!(c.take_orders().is_empty(), "not news yet");
         // The clock ends the run within the moment: nothing to report.
-        c.on_exit(10, 0, 5_150 * MS, 5_150 * MS);
-        c.on_tick(6_000 * MS);
+        c.on_exit(10, 0, at(5_150 * MS), at(5_150 * MS));
+        c.on_tick(at(6_000 * MS));
         assert!(c.take_orders().is_empty(), "no partition, no new bridge");
         // Exit 0 while the clock goes on (stopped by hand) is a partition after all.
         let mut c = core(on_two_hosts(), true);
-        c.on_exit(201, 0, 5_000 * MS, 5_000 * MS);
-        c.on_tick(5_300 * MS);
+        c.on_exit(201, 0, at(5_000 * MS), at(5_000 * MS));
+        c.on_tick(at(5_300 * MS));
         let orders = c.take_orders();
         assert!(
             orders.contains(&Order::BridgeDied {
@@ -956,43 +961,43 @@ mod tests {
             false,
         );
         assert_eq!(c.poll_timeout(), None, "nothing is due, nothing is watched");
-        c.on_exit(101, 1, 10 * MS, 10 * MS);
+        c.on_exit(101, 1, at(10 * MS), at(10 * MS));
         c.take_orders();
-        assert_eq!(c.poll_timeout(), Some(510 * MS), "agent 1's restart");
-        c.on_tick(509 * MS);
+        assert_eq!(c.poll_timeout(), Some(at(510 * MS)), "agent 1's restart");
+        c.on_tick(at(509 * MS));
         assert!(c.take_orders().is_empty(), "not before");
-        c.on_tick(510 * MS);
+        c.on_tick(at(510 * MS));
         assert!(matches!(c.take_orders()[..], [Order::Restart { .. }]));
         assert_eq!(c.poll_timeout(), None);
-        c.on_clock_beat(4, 1_000 * MS);
+        c.on_clock_beat(4, at(1_000 * MS));
         assert_eq!(
             c.poll_timeout(),
-            Some(4_000 * MS + 1),
+            Some(at(4_000 * MS + 1)),
             "the beat, unmoved, is news just past the limit"
         );
-        c.on_clock_beat(4, 4_000 * MS + 1);
+        c.on_clock_beat(4, at(4_000 * MS + 1));
         assert!(matches!(c.take_orders()[..], [Order::InspectClock { .. }]));
         assert_eq!(c.poll_timeout(), None, "asked once");
         let t = crate::Timeouts::default();
         let mut c = core(SupervisorConfig::default(), false);
-        c.on_stop_signal(2_000 * MS);
+        c.on_stop_signal(at(2_000 * MS));
         c.take_orders();
         assert_eq!(
             c.poll_timeout(),
-            Some(2_000 * MS + ns(t.stop_resend) + 1),
+            Some(at(2_000 * MS + ns(t.stop_resend) + 1)),
             "the stop, repeated"
         );
-        c.on_stop_signal(2_000 * MS + ns(t.stop_kill) + 1);
+        c.on_stop_signal(at(2_000 * MS + ns(t.stop_kill) + 1));
         assert!(c.take_orders().contains(&Order::Signal {
             pid: 10,
             sig: Sig::Kill
         }));
         assert_eq!(
             c.poll_timeout(),
-            Some(2_000 * MS + ns(t.stop_kill) + 1 + ns(t.stop_resend) + 1),
+            Some(at(2_000 * MS + ns(t.stop_kill) + 1 + ns(t.stop_resend) + 1)),
             "the kill is sent once: only the stop's repeat is due"
         );
-        c.on_exit(10, KILLED, 2_900 * MS, 2_900 * MS);
+        c.on_exit(10, KILLED, at(2_900 * MS), at(2_900 * MS));
         assert_eq!(
             c.poll_timeout(),
             None,

@@ -7,6 +7,8 @@
 //! the start-up timeout covers that) or that has left its loop for good
 //! ([`BEAT_FINISHING`]: it writes its files, which takes what it takes) is not watched.
 
+use crate::time::Nanos;
+
 /// The clock's beat once it has left its loop to write its files.
 pub const BEAT_FINISHING: u64 = u64::MAX;
 
@@ -16,7 +18,7 @@ pub struct Watchdog {
     /// A beat unmoved for this long is a stuck clock (0: never).
     limit_ns: u64,
     /// The beat as last read, and when it last moved; `None` before the first.
-    last: Option<(u64, u64)>,
+    last: Option<(u64, Nanos)>,
     /// Said once already.
     fired: bool,
 }
@@ -31,7 +33,7 @@ impl Watchdog {
 
     /// The beat read at `now`: `Some(silent_ns)` the first time it has not moved for
     /// more than the limit.
-    pub fn on_beat(&mut self, beat: u64, now: u64) -> Option<u64> {
+    pub fn on_beat(&mut self, beat: u64, now: Nanos) -> Option<u64> {
         if beat == 0 {
             return None;
         }
@@ -42,7 +44,7 @@ impl Watchdog {
                 return None;
             }
         }
-        let silent_ns = now.saturating_sub(self.since()?);
+        let silent_ns = now.since(self.since()?);
         let watched = self.limit_ns > 0 && beat != BEAT_FINISHING && !self.fired;
         if watched && silent_ns > self.limit_ns {
             self.fired = true;
@@ -53,14 +55,14 @@ impl Watchdog {
 
     /// When a beat that has not moved by then is news: the shell reads the beat at the
     /// latest then (`None`: nothing is watched now).
-    pub fn deadline(&self) -> Option<u64> {
+    pub fn deadline(&self) -> Option<Nanos> {
         let (beat, since) = self.last?;
         let watched = self.limit_ns > 0 && beat != BEAT_FINISHING && !self.fired;
         watched.then(|| since + self.limit_ns + 1)
     }
 
     /// When the beat last moved.
-    pub fn since(&self) -> Option<u64> {
+    pub fn since(&self) -> Option<Nanos> {
         self.last.map(|(_, at)| at)
     }
 }
@@ -71,26 +73,30 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     #[test]
     fn a_beat_that_stops_fires_once_past_the_limit() {
         let mut w = Watchdog::new(3_000 * MS);
-        assert_eq!(w.on_beat(0, 100_000 * MS), None, "not beating yet");
-        assert_eq!(w.on_beat(1, 0), None);
-        assert_eq!(w.on_beat(7, 1_000 * MS), None);
-        assert_eq!(w.on_beat(7, 3_900 * MS), None, "2.9 s is within");
-        assert_eq!(w.on_beat(7, 4_100 * MS), Some(3_100 * MS));
-        assert_eq!(w.on_beat(7, 9_000 * MS), None, "once");
-        assert_eq!(w.since(), Some(1_000 * MS));
+        assert_eq!(w.on_beat(0, at(100_000 * MS)), None, "not beating yet");
+        assert_eq!(w.on_beat(1, at(0)), None);
+        assert_eq!(w.on_beat(7, at(1_000 * MS)), None);
+        assert_eq!(w.on_beat(7, at(3_900 * MS)), None, "2.9 s is within");
+        assert_eq!(w.on_beat(7, at(4_100 * MS)), Some(3_100 * MS));
+        assert_eq!(w.on_beat(7, at(9_000 * MS)), None, "once");
+        assert_eq!(w.since(), Some(at(1_000 * MS)));
     }
 
     #[test]
     fn a_finishing_clock_and_a_limit_of_zero_are_never_stuck() {
         let mut w = Watchdog::new(3_000 * MS);
-        w.on_beat(5, 0);
-        w.on_beat(BEAT_FINISHING, 1_000 * MS);
-        assert_eq!(w.on_beat(BEAT_FINISHING, 60_000 * MS), None);
+        w.on_beat(5, at(0));
+        w.on_beat(BEAT_FINISHING, at(1_000 * MS));
+        assert_eq!(w.on_beat(BEAT_FINISHING, at(60_000 * MS)), None);
         let mut off = Watchdog::new(0);
-        off.on_beat(5, 0);
-        assert_eq!(off.on_beat(5, 60_000 * MS), None);
+        off.on_beat(5, at(0));
+        assert_eq!(off.on_beat(5, at(60_000 * MS)), None);
     }
 }

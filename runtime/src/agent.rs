@@ -18,7 +18,7 @@ use crate::error::{Error, Result};
 use crate::process::{pid_gone, private_files, stop_flag, token, trim_startup_memory};
 use crate::transport::wake::Wakeups;
 use crate::transport::{self, ipc, Services, Sizes, Svc};
-use crate::wire::{entries, monotonic_ns, WireEntry, WireSample, WireTick};
+use crate::wire::{entries, monotonic_ns, now, WireEntry, WireSample, WireTick};
 
 /// How an agent process ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -116,18 +116,18 @@ pub fn run_agent(
         wake: &services.wake,
         services: &services,
     };
-    if let Some(w) = shell.core.announce(monotonic_ns()) {
+    if let Some(w) = shell.core.announce(now()) {
         shell.announce(w)?;
     }
     let mut seen = shell.wake.current();
     loop {
         // Until the core's next deadline or the next tick: the core says when.
-        let now = monotonic_ns();
-        let silence = shell.opts.timeouts.agent_clock_silence.as_nanos() as u64;
+        let now = now();
+        let silence = shell.opts.timeouts.agent_clock_silence;
         let until = shell.core.poll_timeout().unwrap_or(now + silence);
         shell
             .wake
-            .wait(seen, Duration::from_nanos(until.saturating_sub(now)));
+            .wait(seen, Duration::from_nanos(until.since(now)));
         // Read the sequence before looking for the tick: a tick published after this
         // read bumps it, so the next wait returns at once.
         seen = shell.wake.current();
@@ -194,7 +194,7 @@ impl Shell<'_> {
     /// No new tick: announce again, give up waiting for a clock, or notice it is gone.
     fn on_idle(&mut self) -> Result<Option<AgentEnd>> {
         let (id, opts) = (self.opts.id, self.opts);
-        match self.core.on_idle(monotonic_ns()) {
+        match self.core.on_idle(now()) {
             Idle::Wait => {}
             Idle::Announce(w) => self.announce(w)?,
             Idle::StartupTimeout => {
@@ -242,7 +242,7 @@ impl Shell<'_> {
     /// A tick: perceive, compute and answer it, or stop.
     fn on_tick(&mut self, tick: Sample<Svc, [WireEntry], WireTick>) -> Result<Option<AgentEnd>> {
         let (id, opts) = (self.opts.id, self.opts);
-        let woke = monotonic_ns();
+        let woke = now();
         let header = tick.user_header().0;
         if self.core.must_restart(entries(tick.payload())) {
             let params = self.scenario.controller_values(id as usize);
@@ -250,7 +250,7 @@ impl Shell<'_> {
         }
         let reply = self
             .core
-            .on_tick(&header, ShellTick::Borrowed(tick), woke, &mut monotonic_ns);
+            .on_tick(&header, ShellTick::Borrowed(tick), woke, &mut now);
         match reply {
             TickReply::Stop => return Ok(Some(AgentEnd::Stopped)),
             TickReply::WrongScenario => {

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use iceoryx2::port::{publisher::Publisher, subscriber::Subscriber};
 use swarmrt_protocol::{
-    event::Event, timeouts::ns, Action, ClockConfig, ClockCore, Control, Poll, Signal,
+    event::Event, timeouts::ns, Action, ClockConfig, ClockCore, Control, Nanos, Poll, Signal,
     SignalMessage,
 };
 use swarmrt_record::timeline::TimelineStep;
@@ -26,7 +26,7 @@ use crate::process::{pid_gone, private_files, stop_flag, token};
 use crate::transport::wake::Wakeups;
 use crate::transport::{self, ipc, Services, Sizes, StateSubscribers, Svc};
 use crate::wire::{
-    monotonic_ns, sleep_until_ns, WireControl, WireEntry, WireProgress, WireSample, WireSignal,
+    now, sleep_until_ns, wait_for, WireControl, WireEntry, WireProgress, WireSample, WireSignal,
     WireTick,
 };
 use iceoryx2::node::Node;
@@ -76,16 +76,16 @@ impl Ports {
     /// with the time the clock looked, once: they were all in by then (the last one in
     /// woke it), and the drain's own length is not theirs.
     fn drain(&self, core: &mut Core) -> Result<()> {
-        let looked = monotonic_ns();
+        let looked = now();
         while let Some(c) = self.control.receive().map_err(ipc("receive control"))? {
-            core.on_control_message(&c.0, monotonic_ns());
+            core.on_control_message(&c.0, now());
         }
         while let Some(c) = self
             .bridge_control
             .receive()
             .map_err(ipc("receive control"))?
         {
-            core.on_control_message(&c.0, monotonic_ns());
+            core.on_control_message(&c.0, now());
         }
         while let Some(w) = self.states.receive()? {
             core.on_state(w, looked);
@@ -104,7 +104,7 @@ impl Ports {
     fn publish(&self, core: &mut Core, wake: &Wakeups) -> Result<()> {
         let n = core.config().agents;
         let mut loan = self.ticks.loan_slice_uninit(n).map_err(ipc("loan tick"))?;
-        let published = monotonic_ns();
+        let published = now();
         let header = core.tick_header(published);
         wake.expect(header.step, core.local_answers());
         *loan.user_header_mut() = WireTick(header);
@@ -169,14 +169,14 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         let seen = wake.gather_seen();
         take_in(&mut core, &ports, probe.as_ref(), &recorder)?;
         if stop.load(Ordering::SeqCst) {
-            core.on_control(Control::Stop, monotonic_ns());
+            core.on_control(Control::Stop, now());
         }
         if let Some(e) = recorder.error().filter(|_| failure.is_none()) {
             // A write error stops the run at once; the record keeps whole steps.
             failure = Some(Error::Fault(format!("cannot write the run files: {e}")));
-            core.on_control(Control::Stop, monotonic_ns());
+            core.on_control(Control::Stop, now());
         }
-        let poll = core.poll(monotonic_ns());
+        let poll = core.poll(now());
         let done = poll == Poll::Done;
         // Kills and freezes happen at the step boundary: before the tick goes out.
         for action in core.take_actions() {
@@ -186,12 +186,11 @@ pub fn run_clock(scenario: &Scenario, opts: &ClockOptions) -> Result<Summary> {
         recorder.flush();
         match poll {
             Poll::Wait { until } => {
-                let left = until.saturating_sub(monotonic_ns());
-                wake.wait_gather(seen, Duration::from_nanos(left).min(BEAT_EVERY));
+                wake.wait_gather(seen, wait_for(Some(until), BEAT_EVERY));
             }
             Poll::Publish { at } => {
                 if let Some(at) = at {
-                    sleep_until_ns(at);
+                    sleep_until_ns(at.as_ns());
                 }
                 ports.publish(&mut core, wake)?;
             }
@@ -227,7 +226,7 @@ fn take_in(
     recorder: &Recorder,
 ) -> Result<()> {
     for (start, end) in probe.into_iter().flat_map(Probe::stalls) {
-        core.on_machine_stall(start, end);
+        core.on_machine_stall(Nanos::from_ns(start), Nanos::from_ns(end));
         recorder.stall(start, end);
     }
     ports.drain(core)?;
@@ -437,7 +436,7 @@ fn signal(pid: u32, sig: libc::c_int) {
 fn find_dead(core: &mut Core, step: u64) {
     for (j, pid) in core.suspects(step) {
         if pid_gone(pid) {
-            core.on_death(j, step, Detection::PidGone, monotonic_ns());
+            core.on_death(j, step, Detection::PidGone, now());
         }
     }
 }

@@ -10,7 +10,8 @@ use crossbeam::channel::{self, Receiver};
 
 use crate::error::{Error, Result};
 use crate::launch::{Launch, LAUNCH_VAR};
-use crate::wire::monotonic_ns;
+use crate::wire::now;
+use swarmrt_protocol::Nanos;
 
 /// Installs SIGINT/SIGTERM handling once per process; returns the flag it sets.
 pub fn stop_flag() -> Arc<AtomicBool> {
@@ -92,7 +93,7 @@ pub fn trim_startup_memory() -> u64 {
 }
 
 /// A child exit seen by the reaper: pid, exit code (or 128 + signal), when.
-pub type Exit = (u32, i32, u64);
+pub type Exit = (u32, i32, Nanos);
 
 /// A thread that reaps every child and reports (pid, exit code, when).
 pub fn spawn_reaper() -> Receiver<Exit> {
@@ -116,7 +117,7 @@ pub fn spawn_reaper() -> Receiver<Exit> {
             } else {
                 continue;
             };
-            if tx.send((pid as u32, code, monotonic_ns())).is_err() {
+            if tx.send((pid as u32, code, now())).is_err() {
                 break;
             }
         })

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::ZeroCopySend;
 use swarmrt_protocol::{
-    ControlMessage, Progress, SignalMessage, StateSample, TickEntry, TickHeader,
+    ControlMessage, Nanos, Progress, SignalMessage, StateSample, TickEntry, TickHeader,
 };
 
 macro_rules! wire_type {
@@ -78,11 +78,16 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// How long a shell waits to wake at its core's next deadline `at` (absolute
-/// CLOCK_MONOTONIC ns; `None`: the core has none), and no later than `at_most` from now.
-pub fn wait_for(at: Option<u64>, at_most: Duration) -> Duration {
+/// Now, as the cores' moment ([`Nanos`]: CLOCK_MONOTONIC).
+pub fn now() -> Nanos {
+    Nanos::from_ns(monotonic_ns())
+}
+
+/// How long a shell waits to wake at its core's next deadline `at` (`None`: the core
+/// has none), and no later than `at_most` from now.
+pub fn wait_for(at: Option<Nanos>, at_most: Duration) -> Duration {
     at.map_or(at_most, |at| {
-        Duration::from_nanos(at.saturating_sub(monotonic_ns())).min(at_most)
+        Duration::from_nanos(at.since(now())).min(at_most)
     })
 }
 

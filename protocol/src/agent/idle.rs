@@ -3,6 +3,7 @@
 
 use super::{AgentCore, Idle, MS};
 use crate::message::TickEntry;
+use crate::time::Nanos;
 
 /// While the clock is silent past its timeout, how often [`AgentCore::on_idle`] asks
 /// the shell again whether the clock's process still exists.
@@ -10,11 +11,11 @@ pub const RECHECK_CLOCK_NS: u64 = 100 * MS;
 
 impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     /// Nothing arrived by `now`.
-    pub fn on_idle(&mut self, now: u64) -> Idle {
-        let started = *self.started_ns.get_or_insert(now);
-        match self.last_tick_ns {
+    pub fn on_idle(&mut self, now: Nanos) -> Idle {
+        let started = *self.started.get_or_insert(now);
+        match self.last_tick {
             None => {
-                let waited_ns = now.saturating_sub(started);
+                let waited_ns = now.since(started);
                 if waited_ns > self.cfg.startup_timeout_ns {
                     return Idle::StartupTimeout;
                 }
@@ -22,18 +23,16 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
                     self.run_checked = true;
                     return Idle::CheckRun { waited_ns };
                 }
-                if !self.cfg.rejoin
-                    && now.saturating_sub(self.last_announce_ns) > self.cfg.announce_every_ns
-                {
-                    self.last_announce_ns = now;
+                if !self.cfg.rejoin && now.since(self.last_announce) > self.cfg.announce_every_ns {
+                    self.last_announce = now;
                     return Idle::Announce(self.wire(&self.own_sample));
                 }
                 Idle::Wait
             }
             Some(last) => {
-                let silent_ns = now.saturating_sub(last);
+                let silent_ns = now.since(last);
                 if now >= self.clock_check_at(last) {
-                    self.last_check_ns = now;
+                    self.last_check = now;
                     Idle::CheckClock {
                         silent_ns,
                         clock_pid: self.clock_pid,
@@ -49,16 +48,16 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     /// When [`AgentCore::on_idle`] next has something to do if no tick arrives first
     /// (`None` before [`AgentCore::announce`]): the shell sleeps until then, or until a
     /// tick wakes it.
-    pub fn poll_timeout(&self) -> Option<u64> {
-        let started = self.started_ns?;
-        Some(match self.last_tick_ns {
+    pub fn poll_timeout(&self) -> Option<Nanos> {
+        let started = self.started?;
+        Some(match self.last_tick {
             None => {
                 let mut at = started + self.cfg.startup_timeout_ns + 1;
                 if !self.run_checked {
                     at = at.min(started + self.cfg.run_absent_ns + 1);
                 }
                 if !self.cfg.rejoin {
-                    at = at.min(self.last_announce_ns + self.cfg.announce_every_ns + 1);
+                    at = at.min(self.last_announce + self.cfg.announce_every_ns + 1);
                 }
                 at
             }
@@ -69,13 +68,13 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     /// The first time at which the clock, silent since `last`, is to be checked: past
     /// its timeout, and (a lost bridge being a partition that a new bridge may end) past
     /// the bridge's patience; again every [`RECHECK_CLOCK_NS`] after.
-    fn clock_check_at(&self, last: u64) -> u64 {
+    fn clock_check_at(&self, last: Nanos) -> Nanos {
         let mut at = last + self.cfg.clock_timeout_ns + 1;
         if self.bridged {
             at = at.max(last + self.cfg.bridge_patience_ns);
         }
-        if self.last_check_ns > last {
-            at = at.max(self.last_check_ns + RECHECK_CLOCK_NS);
+        if self.last_check > last {
+            at = at.max(self.last_check + RECHECK_CLOCK_NS);
         }
         at
     }

@@ -18,6 +18,7 @@ use swarmrt_agents::{
 use swarmrt_scenario::Scenario;
 
 use crate::message::{flags, StateSample, TickEntry, TickHeader, TICK_BRIDGED, TICK_STOP};
+use crate::time::Nanos;
 use crate::timeouts::{ns, Timeouts};
 
 mod idle;
@@ -110,16 +111,16 @@ pub struct AgentCore<T = Vec<TickEntry>> {
     roster_epoch: Option<u64>,
     /// Set on the samples until the clock has seen the rejoin.
     rejoin_flag: u32,
-    started_ns: Option<u64>,
+    started: Option<Nanos>,
     /// [`Idle::CheckRun`] was asked.
     run_checked: bool,
-    last_tick_ns: Option<u64>,
+    last_tick: Option<Nanos>,
     /// The clock's process, from its ticks (or the bridge's, when `bridged`).
     clock_pid: u32,
     bridged: bool,
-    last_announce_ns: u64,
-    /// When [`Idle::CheckClock`] was last asked (0: never).
-    last_check_ns: u64,
+    last_announce: Nanos,
+    /// When [`Idle::CheckClock`] was last asked (zero: never).
+    last_check: Nanos,
     outbox: Vec<StateSample>,
     /// Extra compute the last tick asked for (µs): the slow fault.
     extra_us: u32,
@@ -168,13 +169,13 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             roster: Vec::with_capacity(n),
             roster_epoch: None,
             rejoin_flag: 0,
-            started_ns: None,
+            started: None,
             run_checked: false,
-            last_tick_ns: None,
+            last_tick: None,
             clock_pid: 0,
             bridged: false,
-            last_announce_ns: 0,
-            last_check_ns: 0,
+            last_announce: Nanos::ZERO,
+            last_check: Nanos::ZERO,
             outbox: Vec::new(),
             extra_us: 0,
             counted: false,
@@ -191,7 +192,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     /// it computed while cut off never reached the clock, and a replay (which knows
     /// only what reached it) must be able to recompute everything after.
     pub fn must_restart(&self, entries: &[TickEntry]) -> bool {
-        self.last_tick_ns.is_some() && self.partitioned(entries)
+        self.last_tick.is_some() && self.partitioned(entries)
     }
 
     /// Starts over as a respawned agent with a new `controller`: initial generator,
@@ -254,9 +255,9 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
 
     /// The first sample to send: step 0, announcing the agent (none when rejoining: the
     /// run is under way and the clock has its last sample).
-    pub fn announce(&mut self, now: u64) -> Option<StateSample> {
-        self.started_ns.get_or_insert(now);
-        self.last_announce_ns = now;
+    pub fn announce(&mut self, now: Nanos) -> Option<StateSample> {
+        self.started.get_or_insert(now);
+        self.last_announce = now;
         (!self.cfg.rejoin).then(|| self.wire(&self.own_sample))
     }
 
@@ -267,22 +268,22 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         w
     }
 
-    /// The newest tick arrived; the agent woke at `woke_ns`. `now` reads the clock
+    /// The newest tick arrived; the agent woke at `woke`. `now` reads the clock
     /// (each answer is stamped when its compute finished). The core keeps `tick` as long
     /// as its delay queue needs it.
     pub fn on_tick(
         &mut self,
         header: &TickHeader,
         tick: T,
-        woke_ns: u64,
-        now: &mut dyn FnMut() -> u64,
+        woke: Nanos,
+        now: &mut dyn FnMut() -> Nanos,
     ) -> TickReply {
         let entries = tick.as_ref();
         if header.scenario_hash != self.scenario_hash {
             return TickReply::WrongScenario;
         }
-        let first = self.last_tick_ns.is_none();
-        self.last_tick_ns = Some(woke_ns);
+        let first = self.last_tick.is_none();
+        self.last_tick = Some(woke);
         self.clock_pid = header.clock_pid;
         self.bridged = header.flags & TICK_BRIDGED != 0;
         if header.flags & TICK_STOP != 0 {
@@ -319,8 +320,8 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         // Normally one step; more if ticks were overslept (realtime), to stay on the
         // true path.
         while self.own_sample.step <= k {
-            let mut w = self.step(k, woke_ns);
-            w.t_computed_ns = now();
+            let mut w = self.step(k, woke);
+            w.t_computed_ns = now().as_ns();
             self.outbox.push(w);
             self.rejoin_flag = 0;
             if self.law_error.is_some() {
@@ -368,7 +369,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
     }
 
     /// One step from `own_sample.step`, answering tick `tick`: the sample to send.
-    fn step(&mut self, tick: u64, woke_ns: u64) -> StateSample {
+    fn step(&mut self, tick: u64, woke: Nanos) -> StateSample {
         let s = &self.scenario;
         let ctx = StepContext {
             step: self.own_sample.step,
@@ -389,7 +390,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
             w.tick = tick;
             w.prev_tick = self.takes.prev;
             w.takes = self.takes.count;
-            w.t_woke_ns = woke_ns;
+            w.t_woke_ns = woke.as_ns();
             return w;
         }
         self.own = next;
@@ -404,7 +405,7 @@ impl<T: AsRef<[TickEntry]>> AgentCore<T> {
         w.tick = tick;
         w.prev_tick = self.takes.prev;
         w.takes = self.takes.count;
-        w.t_woke_ns = woke_ns;
+        w.t_woke_ns = woke.as_ns();
         w
     }
 }

@@ -3,6 +3,7 @@
 //! ([`crate::Idle`]), on the same nanosecond time base, decided here and answered by
 //! the shell (which looks at the processes).
 
+use crate::time::Nanos;
 use crate::timeouts::{ns, Timeouts};
 
 /// What the bridge should look at while no tick arrives.
@@ -21,8 +22,8 @@ pub enum Watch {
 /// The clock host's bridge's view of its clock.
 #[derive(Clone, Debug)]
 pub struct ClockWatch {
-    started_ns: u64,
-    last_tick_ns: Option<u64>,
+    started: Nanos,
+    last_tick: Option<Nanos>,
     clock_pid: u32,
     run_checked: bool,
     run_absent_ns: u64,
@@ -30,11 +31,11 @@ pub struct ClockWatch {
 }
 
 impl ClockWatch {
-    /// A bridge that started at `started_ns`.
-    pub fn new(started_ns: u64, timeouts: &Timeouts) -> Self {
+    /// A bridge that started at `started`.
+    pub fn new(started: Nanos, timeouts: &Timeouts) -> Self {
         ClockWatch {
-            started_ns,
-            last_tick_ns: None,
+            started,
+            last_tick: None,
             clock_pid: 0,
             run_checked: false,
             run_absent_ns: ns(timeouts.run_absent),
@@ -43,16 +44,16 @@ impl ClockWatch {
     }
 
     /// A tick of the clock `clock_pid` arrived at `now`.
-    pub fn on_tick(&mut self, clock_pid: u32, now: u64) {
+    pub fn on_tick(&mut self, clock_pid: u32, now: Nanos) {
         self.clock_pid = clock_pid;
-        self.last_tick_ns = Some(now);
+        self.last_tick = Some(now);
     }
 
     /// Nothing arrived by `now`.
-    pub fn on_idle(&mut self, now: u64) -> Watch {
-        match self.last_tick_ns {
+    pub fn on_idle(&mut self, now: Nanos) -> Watch {
+        match self.last_tick {
             None => {
-                let waited_ns = now.saturating_sub(self.started_ns);
+                let waited_ns = now.since(self.started);
                 if !self.run_checked && waited_ns > self.run_absent_ns {
                     self.run_checked = true;
                     return Watch::CheckRun { waited_ns };
@@ -60,7 +61,7 @@ impl ClockWatch {
                 Watch::Wait
             }
             Some(last) => {
-                let silent_ns = now.saturating_sub(last);
+                let silent_ns = now.since(last);
                 if self.clock_pid != 0 && silent_ns > self.clock_silence_ns {
                     Watch::CheckClock {
                         silent_ns,
@@ -74,11 +75,11 @@ impl ClockWatch {
     }
 
     /// When [`ClockWatch::on_idle`] will next have something to say, if no tick comes
-    /// first (ns; `None`: never, the run was checked and no tick came yet).
-    pub fn poll_timeout(&self) -> Option<u64> {
-        match self.last_tick_ns {
+    /// first (`None`: never, the run was checked and no tick came yet).
+    pub fn poll_timeout(&self) -> Option<Nanos> {
+        match self.last_tick {
             None if self.run_checked => None,
-            None => Some(self.started_ns + self.run_absent_ns + 1),
+            None => Some(self.started + self.run_absent_ns + 1),
             Some(last) => Some(last + self.clock_silence_ns + 1),
         }
     }
@@ -90,20 +91,28 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     #[test]
     fn a_run_with_no_clock_is_checked_once_after_the_run_absent_time() {
         let t = Timeouts::DEFAULT;
-        let mut w = ClockWatch::new(5 * MS, &t);
+        let mut w = ClockWatch::new(at(5 * MS), &t);
         let absent = ns(t.run_absent);
-        assert_eq!(w.on_idle(5 * MS + absent), Watch::Wait);
-        assert_eq!(w.poll_timeout(), Some(5 * MS + absent + 1));
+        assert_eq!(w.on_idle(at(5 * MS + absent)), Watch::Wait);
+        assert_eq!(w.poll_timeout(), Some(at(5 * MS + absent + 1)));
         assert_eq!(
-            w.on_idle(5 * MS + absent + 1),
+            w.on_idle(at(5 * MS + absent + 1)),
             Watch::CheckRun {
                 waited_ns: absent + 1
             }
         );
-        assert_eq!(w.on_idle(5 * MS + 2 * absent), Watch::Wait, "asked once");
+        assert_eq!(
+            w.on_idle(at(5 * MS + 2 * absent)),
+            Watch::Wait,
+            "asked once"
+        );
         assert_eq!(w.poll_timeout(), None);
     }
 
@@ -111,22 +120,22 @@ mod tests {
     fn a_silent_clock_is_looked_at_after_the_silence_and_a_tick_resets_it() {
         let t = Timeouts::DEFAULT;
         let silence = ns(t.bridge_clock_silence);
-        let mut w = ClockWatch::new(0, &t);
-        w.on_tick(4242, 100 * MS);
-        assert_eq!(w.on_idle(100 * MS + silence), Watch::Wait);
-        assert_eq!(w.poll_timeout(), Some(100 * MS + silence + 1));
+        let mut w = ClockWatch::new(Nanos::ZERO, &t);
+        w.on_tick(4242, at(100 * MS));
+        assert_eq!(w.on_idle(at(100 * MS + silence)), Watch::Wait);
+        assert_eq!(w.poll_timeout(), Some(at(100 * MS + silence + 1)));
         assert_eq!(
-            w.on_idle(100 * MS + silence + 1),
+            w.on_idle(at(100 * MS + silence + 1)),
             Watch::CheckClock {
                 silent_ns: silence + 1,
                 clock_pid: 4242
             }
         );
-        w.on_tick(4242, 400 * MS);
-        assert_eq!(w.on_idle(400 * MS + silence), Watch::Wait);
+        w.on_tick(4242, at(400 * MS));
+        assert_eq!(w.on_idle(at(400 * MS + silence)), Watch::Wait);
         // A run that ticked is never "absent", however long it then stays silent.
         assert!(matches!(
-            w.on_idle(400 * MS + ns(t.run_absent) * 2),
+            w.on_idle(at(400 * MS + ns(t.run_absent) * 2)),
             Watch::CheckClock { .. }
         ));
     }

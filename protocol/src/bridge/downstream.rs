@@ -17,6 +17,7 @@
 //! [`Timeouts::agent_bridge_patience`]: crate::Timeouts
 //! [`Timeouts::run_absent`]: crate::Timeouts
 
+use crate::time::Nanos;
 use std::ops::Range;
 
 use crate::{flags, Signal, TickEntry, TickHeader, TICK_STOP};
@@ -55,9 +56,9 @@ pub struct Downstream {
     agents: u32,
     patience_ns: u64,
     last: Option<TickHeader>,
-    gone_since: Option<u64>,
+    gone_since: Option<Nanos>,
     /// When the rules first ran, and whether the clock host's bridge was ever heard.
-    started: Option<u64>,
+    started: Option<Nanos>,
     heard: bool,
     run_absent_ns: u64,
 }
@@ -80,20 +81,20 @@ impl Downstream {
     }
 
     /// The clock host's bridge's liveliness changed at `now`.
-    pub fn on_clock_host(&mut self, alive: bool, now: u64) {
+    pub fn on_clock_host(&mut self, alive: bool, now: Nanos) {
         self.heard |= alive;
         self.gone_since = if alive { None } else { Some(now) };
     }
 
     /// Nothing came for a while: whether to give up on the clock host's bridge.
-    pub fn on_idle(&mut self, now: u64) -> Option<End> {
+    pub fn on_idle(&mut self, now: Nanos) -> Option<End> {
         let started = *self.started.get_or_insert(now);
-        let waited_ns = now.saturating_sub(started);
+        let waited_ns = now.since(started);
         if !self.heard && waited_ns > self.run_absent_ns {
             return Some(End::NoClockHost { waited_ns });
         }
         let since = self.gone_since?;
-        (now.saturating_sub(since) > self.patience_ns).then_some(End::ClockHostGone {
+        (now.since(since) > self.patience_ns).then_some(End::ClockHostGone {
             patience_ns: self.patience_ns,
         })
     }
@@ -102,7 +103,7 @@ impl Downstream {
     /// first: the run's absence (until the clock host's bridge is first heard), or the
     /// end of the patience with a clock host's bridge that is gone. `None`: no deadline
     /// (or the rules have not started: call `on_idle` once).
-    pub fn poll_timeout(&self) -> Option<u64> {
+    pub fn poll_timeout(&self) -> Option<Nanos> {
         let absent = (self.started)
             .filter(|_| !self.heard)
             .map(|s| s + self.run_absent_ns + 1);
@@ -162,6 +163,10 @@ mod tests {
     const HASH: u64 = 0xabc;
     const SECOND: u64 = 1_000_000_000;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     fn core() -> Downstream {
         Downstream::new(5..10, 10, HASH, &crate::Timeouts::DEFAULT)
     }
@@ -178,10 +183,10 @@ mod tests {
     #[test]
     fn a_lost_clock_host_bridge_is_waited_for_then_given_up() {
         let mut d = core();
-        assert_eq!(d.on_idle(100 * SECOND), None, "never lost");
-        d.on_clock_host(false, SECOND);
-        assert_eq!(d.on_idle(11 * SECOND), None, "exactly the patience");
-        let end = d.on_idle(11 * SECOND + 1).unwrap();
+        assert_eq!(d.on_idle(at(100 * SECOND)), None, "never lost");
+        d.on_clock_host(false, at(SECOND));
+        assert_eq!(d.on_idle(at(11 * SECOND)), None, "exactly the patience");
+        let end = d.on_idle(at(11 * SECOND + 1)).unwrap();
         assert_eq!(
             end,
             End::ClockHostGone {
@@ -190,47 +195,51 @@ mod tests {
         );
         assert!(end.stops_agents());
         // A new bridge in time resets the wait.
-        d.on_clock_host(true, 5 * SECOND);
-        assert_eq!(d.on_idle(100 * SECOND), None);
+        d.on_clock_host(true, at(5 * SECOND));
+        assert_eq!(d.on_idle(at(100 * SECOND)), None);
     }
 
     #[test]
     fn without_a_clock_host_bridge_in_ten_seconds_the_run_does_not_exist() {
         let mut c = core();
-        assert_eq!(c.on_idle(SECOND), None);
-        assert_eq!(c.on_idle(10 * SECOND), None);
+        assert_eq!(c.on_idle(at(SECOND)), None);
+        assert_eq!(c.on_idle(at(10 * SECOND)), None);
         assert_eq!(
-            c.on_idle(11 * SECOND + 1),
+            c.on_idle(at(11 * SECOND + 1)),
             Some(End::NoClockHost {
                 waited_ns: 10 * SECOND + 1
             })
         );
         // Heard once, it is waited for by the patience rule instead.
         let mut c = core();
-        c.on_idle(0);
-        c.on_clock_host(true, SECOND);
-        assert_eq!(c.on_idle(60 * SECOND), None);
+        c.on_idle(at(0));
+        c.on_clock_host(true, at(SECOND));
+        assert_eq!(c.on_idle(at(60 * SECOND)), None);
     }
 
     #[test]
     fn the_bridge_says_when_its_rules_next_decide() {
         let mut c = core();
         assert_eq!(c.poll_timeout(), None, "not started");
-        c.on_idle(SECOND);
-        assert_eq!(c.poll_timeout(), Some(11 * SECOND + 1), "the run's absence");
-        assert_eq!(c.on_idle(11 * SECOND), None);
-        assert!(c.on_idle(11 * SECOND + 1).is_some());
-        let mut c = core();
-        c.on_idle(0);
-        c.on_clock_host(true, SECOND);
-        assert_eq!(c.poll_timeout(), None, "heard and there: nothing to decide");
-        c.on_clock_host(false, 3 * SECOND);
+        c.on_idle(at(SECOND));
         assert_eq!(
             c.poll_timeout(),
-            Some(13 * SECOND + 1),
+            Some(at(11 * SECOND + 1)),
+            "the run's absence"
+        );
+        assert_eq!(c.on_idle(at(11 * SECOND)), None);
+        assert!(c.on_idle(at(11 * SECOND + 1)).is_some());
+        let mut c = core();
+        c.on_idle(at(0));
+        c.on_clock_host(true, at(SECOND));
+        assert_eq!(c.poll_timeout(), None, "heard and there: nothing to decide");
+        c.on_clock_host(false, at(3 * SECOND));
+        assert_eq!(
+            c.poll_timeout(),
+            Some(at(13 * SECOND + 1)),
             "the patience's end"
         );
-        assert!(c.on_idle(13 * SECOND + 1).is_some());
+        assert!(c.on_idle(at(13 * SECOND + 1)).is_some());
     }
 
     #[test]

@@ -4,16 +4,17 @@
 //! their agents have), so the stop has reached them before its session closes; an agent
 //! host's bridge waits for its agents to exit. Neither event wakes the bridge (the
 //! claims go on another thread, the agents are not its children), so its shell looks
-//! again and again; this core says, on the cores' nanosecond time base, whether to go
+//! again and again; this core says, on the cores' time, whether to go
 //! on waiting.
 
-use crate::timeouts::{ns, Timeouts};
+use crate::time::Nanos;
+use crate::timeouts::Timeouts;
 
 /// What the bridge does after it looked at what it waits on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Lingering {
     /// Some are still there and the patience lasts: look again no later than `until`.
-    Wait { until: u64 },
+    Wait { until: Nanos },
     /// Nothing is left to wait for: end now.
     Done,
     /// The patience ran out with `left` still there: end anyway.
@@ -23,19 +24,19 @@ pub enum Lingering {
 /// The wait after the stop of one bridge.
 #[derive(Clone, Copy, Debug)]
 pub struct Linger {
-    until: u64,
+    until: Nanos,
 }
 
 impl Linger {
     /// The stop was seen at `now`; the bridge waits at most `timeouts.bridge_linger`.
-    pub fn new(now: u64, timeouts: &Timeouts) -> Self {
+    pub fn new(now: Nanos, timeouts: &Timeouts) -> Self {
         Linger {
-            until: now.saturating_add(ns(timeouts.bridge_linger)),
+            until: now + timeouts.bridge_linger,
         }
     }
 
     /// At `now`, `left` of what the bridge waits on are still there.
-    pub fn on_look(&self, now: u64, left: usize) -> Lingering {
+    pub fn on_look(&self, now: Nanos, left: usize) -> Lingering {
         if left == 0 {
             Lingering::Done
         } else if now >= self.until {
@@ -46,7 +47,7 @@ impl Linger {
     }
 
     /// When the patience runs out.
-    pub fn poll_timeout(&self) -> Option<u64> {
+    pub fn poll_timeout(&self) -> Option<Nanos> {
         Some(self.until)
     }
 }
@@ -58,42 +59,46 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn at(ms: u64) -> Nanos {
+        Nanos::from_ns(ms * MS)
+    }
+
     fn linger(patience_ms: u64) -> Linger {
         let t = Timeouts {
             bridge_linger: Duration::from_millis(patience_ms),
             ..Timeouts::default()
         };
-        Linger::new(1_000 * MS, &t)
+        Linger::new(at(1_000), &t)
     }
 
     #[test]
     fn it_ends_as_soon_as_nothing_is_left() {
         let l = linger(2_000);
-        assert_eq!(l.on_look(1_000 * MS, 0), Lingering::Done);
+        assert_eq!(l.on_look(at(1_000), 0), Lingering::Done);
         assert_eq!(
-            l.on_look(1_500 * MS, 2),
-            Lingering::Wait { until: 3_000 * MS }
+            l.on_look(at(1_500), 2),
+            Lingering::Wait { until: at(3_000) }
         );
-        assert_eq!(l.on_look(1_600 * MS, 0), Lingering::Done);
+        assert_eq!(l.on_look(at(1_600), 0), Lingering::Done);
     }
 
     #[test]
     fn it_gives_up_when_the_patience_runs_out_and_says_how_many_were_left() {
         let l = linger(2_000);
-        assert_eq!(l.poll_timeout(), Some(3_000 * MS));
+        assert_eq!(l.poll_timeout(), Some(at(3_000)));
         assert_eq!(
-            l.on_look(3_000 * MS - 1, 1),
-            Lingering::Wait { until: 3_000 * MS }
+            l.on_look(at(3_000) - 1, 1),
+            Lingering::Wait { until: at(3_000) }
         );
-        assert_eq!(l.on_look(3_000 * MS, 3), Lingering::GaveUp { left: 3 });
+        assert_eq!(l.on_look(at(3_000), 3), Lingering::GaveUp { left: 3 });
         // Nothing left wins over a patience run out: that is a clean end.
-        assert_eq!(l.on_look(9_000 * MS, 0), Lingering::Done);
+        assert_eq!(l.on_look(at(9_000), 0), Lingering::Done);
     }
 
     #[test]
     fn no_patience_looks_once() {
         let l = linger(0);
-        assert_eq!(l.on_look(1_000 * MS, 1), Lingering::GaveUp { left: 1 });
-        assert_eq!(l.on_look(1_000 * MS, 0), Lingering::Done);
+        assert_eq!(l.on_look(at(1_000), 1), Lingering::GaveUp { left: 1 });
+        assert_eq!(l.on_look(at(1_000), 0), Lingering::Done);
     }
 }

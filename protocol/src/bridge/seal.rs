@@ -16,6 +16,7 @@
 //! the endpoint can read the ticks and states (a Zenoh TLS config, `--zenoh-config`,
 //! or a private network keeps them from it).
 
+use crate::time::Nanos;
 use std::collections::HashMap;
 
 use hmac::{Hmac, Mac};
@@ -128,9 +129,9 @@ impl Sealer {
         Sealer { key, last: 0 }
     }
 
-    /// `frame` with its stamp (at least `now_ns`, and newer than the last) and tag.
-    pub fn seal(&mut self, mut frame: Vec<u8>, now_ns: u64) -> Vec<u8> {
-        let stamp = now_ns.max(self.last + 1);
+    /// `frame` with its stamp (at least `now`, and newer than the last) and tag.
+    pub fn seal(&mut self, mut frame: Vec<u8>, now: Nanos) -> Vec<u8> {
+        let stamp = now.as_ns().max(self.last + 1);
         self.last = stamp;
         frame.extend_from_slice(&stamp.to_le_bytes());
         let tag = self.key.mac(&[&frame]).finalize().into_bytes();
@@ -179,6 +180,10 @@ impl Opener {
 mod tests {
     use super::*;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     fn key(b: u8) -> HostKey {
         HostKey::new([b; 32])
     }
@@ -187,8 +192,8 @@ mod tests {
     fn a_sealed_frame_opens_once_and_only_with_its_key() {
         let mut s = Sealer::new(key(1));
         let mut o = Opener::new(key(1));
-        let a = s.seal(b"tick 1".to_vec(), 100);
-        let b = s.seal(b"tick 2".to_vec(), 100);
+        let a = s.seal(b"tick 1".to_vec(), at(100));
+        let b = s.seal(b"tick 2".to_vec(), at(100));
         assert_eq!(o.open(0, &a), Ok(&b"tick 1"[..]));
         assert_eq!(
             o.open(0, &b),
@@ -201,10 +206,10 @@ mod tests {
         // Another key, a changed byte, a short frame: forged.
         let mut other = Sealer::new(key(2));
         assert_eq!(
-            o.open(0, &other.seal(b"kill".to_vec(), 500)),
+            o.open(0, &other.seal(b"kill".to_vec(), at(500))),
             Err(SealError::Forged)
         );
-        let mut c = s.seal(b"kill 3".to_vec(), 600);
+        let mut c = s.seal(b"kill 3".to_vec(), at(600));
         c[5] ^= 1;
         assert_eq!(o.open(0, &c), Err(SealError::Forged));
         assert_eq!(o.open(0, b"short"), Err(SealError::Forged));

@@ -16,7 +16,7 @@
 use std::collections::{HashMap, HashSet};
 use std::ops::Range;
 
-use crate::{flags, Control, StateSample};
+use crate::{flags, Control, Nanos, StateSample};
 
 use super::claims::Claims;
 use super::frame::StateStamps;
@@ -39,7 +39,9 @@ pub struct Upstream {
 }
 
 impl Upstream {
-    /// A state of agent `sample.id` from `host`, leaving this bridge at `out_ns`.
+    /// A state of agent `sample.id` from `host`, leaving this bridge at `out`. The
+    /// stamps it restamps are other hosts' too: their arithmetic is on the wire's
+    /// nanoseconds.
     pub fn on_state(
         &mut self,
         claims: &Claims,
@@ -47,8 +49,9 @@ impl Upstream {
         mut sample: StateSample,
         stamps: StateStamps,
         token: u64,
-        out_ns: u64,
+        out: Nanos,
     ) -> Admission {
+        let out_ns = out.as_ns();
         if !claims.owns(host, sample.state.id as usize) {
             let report = self.refused.insert((host, sample.state.id));
             return Admission::Refuse { report };
@@ -83,11 +86,11 @@ impl Upstream {
 
 /// `host` says agent `agent` (process `pid`) is gone: the clock's news only if the
 /// agent is that host's.
-pub fn gone(claims: &Claims, host: u32, agent: u32, pid: u32, now_ns: u64) -> Option<Control> {
+pub fn gone(claims: &Claims, host: u32, agent: u32, pid: u32, now: Nanos) -> Option<Control> {
     claims.owns(host, agent as usize).then_some(Control::Dead {
         agent,
         pid,
-        exited_ns: now_ns,
+        exited_ns: now.as_ns(),
     })
 }
 
@@ -114,6 +117,10 @@ pub fn rejoined(own: &Range<usize>, agents: usize) -> Vec<Control> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
     use crate::bridge::claims::Claim;
     use crate::AgentState;
 
@@ -146,17 +153,17 @@ mod tests {
         let mut up = Upstream::default();
         let c = claims();
         let none = StateStamps::default();
-        let Admission::Pass(s) = up.on_state(&c, 1, sample(6), none, 42, 9_000) else {
+        let Admission::Pass(s) = up.on_state(&c, 1, sample(6), none, 42, at(9_000)) else {
             panic!("host 1 has agent 6");
         };
         assert!(s.is(flags::REMOTE));
         assert_eq!(s.token, 42, "the run's secret, not the host's");
         assert_eq!(
-            up.on_state(&c, 2, sample(6), none, 42, 9_000),
+            up.on_state(&c, 2, sample(6), none, 42, at(9_000)),
             Admission::Refuse { report: true }
         );
         assert_eq!(
-            up.on_state(&c, 2, sample(6), none, 42, 9_000),
+            up.on_state(&c, 2, sample(6), none, 42, at(9_000)),
             Admission::Refuse { report: false },
             "reported once"
         );
@@ -174,7 +181,8 @@ mod tests {
             same_clock: 1,
             ..StateStamps::default()
         };
-        let Admission::Pass(s) = up.on_state(&claims(), 1, sample(5), stamps, 0, 10_250_000) else {
+        let Admission::Pass(s) = up.on_state(&claims(), 1, sample(5), stamps, 0, at(10_250_000))
+        else {
             panic!()
         };
         assert_eq!((s.net_tick_ns, s.net_state_ns), (300_000, 250_000));
@@ -188,14 +196,14 @@ mod tests {
     fn gone_counts_only_from_the_agents_host() {
         let c = claims();
         assert_eq!(
-            gone(&c, 1, 7, 77, 5),
+            gone(&c, 1, 7, 77, at(5)),
             Some(Control::Dead {
                 agent: 7,
                 pid: 77,
                 exited_ns: 5
             })
         );
-        assert_eq!(gone(&c, 2, 7, 77, 5), None);
+        assert_eq!(gone(&c, 2, 7, 77, at(5)), None);
     }
 
     #[test]

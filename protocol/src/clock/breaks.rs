@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{ClockCore, Measure};
 use crate::event::Event;
+use crate::time::Nanos;
 
 /// A rule whose first break stops the run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -81,7 +82,7 @@ pub struct Broke {
 
 impl<M: Measure> ClockCore<M> {
     /// Step `step` took `ns`: a break if a step rule says so.
-    pub(super) fn check_step_break(&mut self, step: u64, ns: u64, now: u64) {
+    pub(super) fn check_step_break(&mut self, step: u64, ns: u64, now: Nanos) {
         if let Some(rule @ BreakOn::Step { over_ns }) = self.cfg.break_on {
             if ns > over_ns {
                 let why = format!("step {step} took {:.2} ms", ns as f64 / 1e6);
@@ -92,10 +93,10 @@ impl<M: Measure> ClockCore<M> {
 
     /// A step still owed answers `over_ns` after its tick breaks a step rule now: a
     /// frozen agent's step need not end for the run to stop.
-    pub(super) fn check_waiting_break(&mut self, now: u64) {
+    pub(super) fn check_waiting_break(&mut self, now: Nanos) {
         if let Some(rule @ BreakOn::Step { over_ns }) = self.cfg.break_on {
             if let Some((step, published)) = self.ledger.oldest_owed() {
-                let waited = now.saturating_sub(published);
+                let waited = now.since(published);
                 if waited > over_ns {
                     let why = format!(
                         "step {step} still waited for a state {:.2} ms after its tick",
@@ -108,7 +109,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// A late state of step `step` was counted: a break if a misses rule says so.
-    pub(super) fn check_miss_break(&mut self, step: u64, now: u64) {
+    pub(super) fn check_miss_break(&mut self, step: u64, now: Nanos) {
         if let Some(rule @ BreakOn::Misses { over }) = self.cfg.break_on {
             let misses = self.misses.late_total();
             if misses > over {
@@ -118,7 +119,7 @@ impl<M: Measure> ClockCore<M> {
         }
     }
 
-    fn broke(&mut self, rule: BreakOn, step: u64, why: String, now: u64) {
+    fn broke(&mut self, rule: BreakOn, step: u64, why: String, now: Nanos) {
         if self.broke.is_some() {
             return;
         }

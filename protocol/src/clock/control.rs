@@ -3,12 +3,13 @@
 
 use crate::event::{Detection, Event};
 use crate::message::{Control, ControlMessage};
+use crate::time::Nanos;
 
 use super::{ClockCore, Measure};
 
 impl<M: Measure> ClockCore<M> {
     /// A control message arrived at `now`: obeyed only with the run's secret.
-    pub fn on_control_message(&mut self, m: &ControlMessage, now: u64) {
+    pub fn on_control_message(&mut self, m: &ControlMessage, now: Nanos) {
         if self.cfg.token.is_some_and(|t| t != m.token) {
             if !self.refused.contains(&(usize::MAX, m.sender)) {
                 self.refused.push((usize::MAX, m.sender));
@@ -23,7 +24,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// A control message from the supervisor arrived at `now`.
-    pub fn on_control(&mut self, c: Control, now: u64) {
+    pub fn on_control(&mut self, c: Control, now: Nanos) {
         if self.is_over() {
             // After the stop tick agents exit because they were told to: not news.
             return;
@@ -36,7 +37,8 @@ impl<M: Measure> ClockCore<M> {
                 let j = agent as usize;
                 if j < self.cfg.agents {
                     // It was in the tick before the gathered step: it leaves from that step.
-                    let died = self.roster.killed_ns(j).unwrap_or(exited_ns);
+                    let exited = (exited_ns > 0).then(|| Nanos::from_ns(exited_ns));
+                    let died = self.roster.killed_at(j).or(exited);
                     self.mark_dead(j, self.gathering(), Detection::Supervisor, died, now);
                 }
             }
@@ -44,7 +46,7 @@ impl<M: Measure> ClockCore<M> {
                 let j = agent as usize;
                 if j < self.cfg.agents {
                     self.roster.set_partitioned(j);
-                    self.mark_dead(j, self.gathering(), Detection::Partition, now, now);
+                    self.mark_dead(j, self.gathering(), Detection::Partition, Some(now), now);
                 }
             }
             Control::Respawned { agent, pid } => {

@@ -4,13 +4,14 @@
 //! so lockstep stays bit-identical to a run without them.
 
 use crate::event::Event;
+use crate::time::Nanos;
 
 use super::{Action, ClockCore, Measure};
 
 impl<M: Measure> ClockCore<M> {
     /// At the boundary of `step` (before its tick): freezes the agents whose freeze
     /// starts here, and sets every agent's extra compute for this tick.
-    pub(super) fn timing_faults(&mut self, step: u64, now: u64) {
+    pub(super) fn timing_faults(&mut self, step: u64, now: Nanos) {
         let roster = &self.roster;
         let started = self.timing.at_boundary(
             (step, now),
@@ -48,7 +49,7 @@ impl<M: Measure> ClockCore<M> {
 
     /// Lets go of the frozen agents whose freeze is over, or of all of them (`all`: the
     /// run is stopping, and a frozen agent could not hear the stop).
-    pub(super) fn thaw_due(&mut self, now: u64, all: bool) {
+    pub(super) fn thaw_due(&mut self, now: Nanos, all: bool) {
         let step = self.gathering();
         for f in self.timing.thaw_due(now, all) {
             self.actions.push(Action::Thaw {

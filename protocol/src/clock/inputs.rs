@@ -4,6 +4,7 @@
 use crate::event::{Change, Detection, Event, EventRecord, Refusal};
 use crate::miss::Breakdown;
 use crate::report::Stage;
+use crate::time::Nanos;
 use swarmrt_scenario::Mode;
 
 use super::misses::Settled;
@@ -12,7 +13,7 @@ use crate::message::{flags, StateSample};
 
 impl<M: Measure> ClockCore<M> {
     /// A state sample arrived at `now`.
-    pub fn on_state(&mut self, w: StateSample, now: u64) {
+    pub fn on_state(&mut self, w: StateSample, now: Nanos) {
         let j = w.state.id as usize;
         if j >= self.cfg.agents || !w.is(flags::VALID) {
             return;
@@ -54,7 +55,7 @@ impl<M: Measure> ClockCore<M> {
         // or not, so a miss shows in the histograms instead of vanishing.
         if w.state.step == w.tick + 1 && w.t_woke_ns != 0 {
             let mut late = None;
-            if let Some(published) = self.ledger.published_ns(w.tick) {
+            if let Some(published) = self.ledger.published_at(w.tick) {
                 let l = &mut self.latency;
                 // Another host's state: its bridges measured the network on each way;
                 // wake and collect keep only the iceoryx2 hops and the bridges' wake-ups.
@@ -78,7 +79,7 @@ impl<M: Measure> ClockCore<M> {
                         woke_ns: w.t_woke_ns,
                         computed_ns: w.t_computed_ns,
                         sent_ns: w.t_sent_ns,
-                        collected_ns: now,
+                        collected_ns: now.as_ns(),
                         cpu: w.cpu,
                         net_tick_ns: w.net_tick_ns,
                         net_state_ns: w.net_state_ns,
@@ -88,7 +89,7 @@ impl<M: Measure> ClockCore<M> {
             late = late.or(self.late_by_its_stamp(j, &w, now));
             // It settles the tick it answers and any earlier one it overslept.
             self.settle(j, w.tick, Settled::Answer(&w), now);
-            self.note_answer(j, w.t_sent_ns, late);
+            self.note_answer(j, w.sent_at(), late);
         }
     }
 
@@ -105,7 +106,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// Logs a refused sender once per process.
-    fn refuse(&mut self, j: usize, pid: u32, reason: Refusal, now: u64) {
+    fn refuse(&mut self, j: usize, pid: u32, reason: Refusal, now: Nanos) {
         if self.refused.contains(&(j, pid)) {
             return;
         }
@@ -124,7 +125,7 @@ impl<M: Measure> ClockCore<M> {
     /// A state that takes its agent out, if it is one: its law failed, or the state is
     /// not finite. Nobody perceives it; the agent leaves the roster and is killed. (A
     /// failed law's traceback is the shell's to add to its event: the core does no IO.)
-    fn ends_its_agent(&mut self, j: usize, w: &StateSample, now: u64) -> bool {
+    fn ends_its_agent(&mut self, j: usize, w: &StateSample, now: Nanos) -> bool {
         let (agent, pid, step) = (j, w.pid, w.state.step);
         let (event, how) = if w.is(flags::LAW_ERROR) {
             self.faults.law_errors += 1;
@@ -147,13 +148,13 @@ impl<M: Measure> ClockCore<M> {
         self.event(event, now);
         self.actions.push(Action::Kill { agent, pid });
         self.roster.set_killed(j, now);
-        self.mark_dead(j, self.gathering(), how, now, now);
+        self.mark_dead(j, self.gathering(), how, Some(now), now);
         true
     }
 
     /// Agents silent past the stall timeout in the gather of `step`: a `stall` event
     /// each, and under [`StallPolicy::Drop`] they leave the roster.
-    pub(super) fn find_stalls(&mut self, step: u64, now: u64) {
+    pub(super) fn find_stalls(&mut self, step: u64, now: Nanos) {
         let realtime_steps = self.cfg.stall_timeout_ns.div_ceil(self.dt_ns.max(1)).max(1);
         for j in 0..self.cfg.agents {
             if !self.roster.is_alive(j) || self.has(j, step) || self.stalls.is_stalled(j) {
@@ -167,13 +168,13 @@ impl<M: Measure> ClockCore<M> {
                     }
                     behind * self.dt_ns
                 }
-                Mode::Lockstep | Mode::Fast => now.saturating_sub(self.tick_published_ns),
+                Mode::Lockstep | Mode::Fast => now.since(self.tick_published),
             };
             if waited_ns < self.cfg.stall_timeout_ns {
                 continue;
             }
             self.faults.stalls += 1;
-            self.stalls.begin(j, now.saturating_sub(waited_ns));
+            self.stalls.begin(j, now - waited_ns);
             let waited_ms = waited_ns as f64 / 1e6;
             self.event(
                 Event::Stall {
@@ -185,21 +186,21 @@ impl<M: Measure> ClockCore<M> {
             );
             if self.cfg.stall_policy == StallPolicy::Drop {
                 self.stalls.end(j, now);
-                self.mark_dead(j, step, Detection::Stalled, 0, now);
+                self.mark_dead(j, step, Detection::Stalled, None, now);
             }
         }
     }
 
     /// The shell found agent j gone (after [`Poll::FindDead`]); it leaves from `step`.
-    pub fn on_death(&mut self, j: usize, step: u64, how: Detection, now: u64) {
+    pub fn on_death(&mut self, j: usize, step: u64, how: Detection, now: Nanos) {
         if j < self.cfg.agents {
-            self.mark_dead(j, step, how, 0, now);
+            self.mark_dead(j, step, how, None, now);
         }
     }
 
     /// Agent j owes no more answers up to tick `through`: the ticks it completes get
     /// their step latency, and a step over the budget its record.
-    pub(super) fn settle(&mut self, j: usize, through: u64, why: Settled, now: u64) {
+    pub(super) fn settle(&mut self, j: usize, through: u64, why: Settled, now: Nanos) {
         let latency = &mut self.latency;
         let budget = self.cfg.budget_ns;
         let mut over = Vec::new();
@@ -210,7 +211,7 @@ impl<M: Measure> ClockCore<M> {
         };
         let mut breaking = None;
         self.ledger.settle(j, through, |step, published| {
-            let ns = now.saturating_sub(published);
+            let ns = now.since(published);
             latency.record(Stage::Step, ns);
             if let Some(s) = settled.as_mut() {
                 s.push((step, ns));
@@ -230,13 +231,13 @@ impl<M: Measure> ClockCore<M> {
         }
     }
 
-    pub(super) fn event(&mut self, e: Event, now: u64) {
+    pub(super) fn event(&mut self, e: Event, now: Nanos) {
         self.actions
-            .push(Action::Event(EventRecord::new(e, self.cfg.dt, now)));
+            .push(Action::Event(EventRecord::new(e, self.cfg.dt, now.as_ns())));
     }
 
     /// A respawned agent's first sample: it is in the roster again from its step.
-    pub(super) fn rejoin(&mut self, j: usize, w: &StateSample, now: u64) {
+    pub(super) fn rejoin(&mut self, j: usize, w: &StateSample, now: Nanos) {
         if !self.roster.join(j, w.state.step) {
             return;
         }
@@ -266,7 +267,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// Realtime: the states of `step` not in by the deadline.
-    pub(super) fn deadline_missed(&mut self, step: u64, miss_at: u64, now: u64) {
+    pub(super) fn deadline_missed(&mut self, step: u64, miss_at: Nanos, now: Nanos) {
         self.give_up_old_misses(step - 1, now);
         for j in 0..self.cfg.agents {
             if self.roster.is_alive(j) && !self.has(j, step) {
@@ -277,7 +278,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// Kills agent j (scheduled) and takes it out of the roster from `step`.
-    pub(super) fn kill(&mut self, j: usize, step: u64, now: u64) {
+    pub(super) fn kill(&mut self, j: usize, step: u64, now: Nanos) {
         if !self.roster.is_alive(j) {
             return;
         }
@@ -295,24 +296,24 @@ impl<M: Measure> ClockCore<M> {
             },
             now,
         );
-        self.mark_dead(j, step, Detection::Scheduled, now, now);
+        self.mark_dead(j, step, Detection::Scheduled, Some(now), now);
     }
 
-    /// Takes agent j out of the roster from `step`. `died_ns`: when it died (0: not
-    /// known), for the detection latency.
+    /// Takes agent j out of the roster from `step`. `died`: when it died (if known),
+    /// for the detection latency.
     pub(super) fn mark_dead(
         &mut self,
         j: usize,
         step: u64,
         how: Detection,
-        died_ns: u64,
-        now: u64,
+        died: Option<Nanos>,
+        now: Nanos,
     ) {
         if !self.roster.leave(j, step) {
             // Out already (a scheduled kill): the supervisor confirms the exit, once
             // (an agent on another host is reported by its bridge too).
             if how == Detection::Supervisor && self.roster.confirm_exit(j) {
-                let exit_ms = now.saturating_sub(died_ns) as f64 / 1e6;
+                let exit_ms = now.since(died.unwrap_or(Nanos::ZERO)) as f64 / 1e6;
                 self.event(
                     Event::ExitConfirmed {
                         agent: j,
@@ -345,8 +346,9 @@ impl<M: Measure> ClockCore<M> {
             // Counted where they happen: kills and faulty states.
             Detection::Scheduled | Detection::Faulty | Detection::LawError => false,
         };
-        let detection_ms =
-            (noticed && died_ns > 0).then(|| now.saturating_sub(died_ns) as f64 / 1e6);
+        let detection_ms = died
+            .filter(|_| noticed)
+            .map(|died| now.since(died) as f64 / 1e6);
         self.detection_ms.extend(detection_ms);
         let pid = self.roster.pid(j);
         self.event(
@@ -372,7 +374,7 @@ impl<M: Measure> ClockCore<M> {
         );
     }
 
-    pub(super) fn emit_rows(&mut self, current: u64, flush: bool, now: u64) {
+    pub(super) fn emit_rows(&mut self, current: u64, flush: bool, now: Nanos) {
         for (step, frames) in self.rows.emit(current, flush, &self.roster) {
             self.journal.row(step, frames.iter().map(|f| f.id));
             self.actions.push(Action::Rows { step, frames });

@@ -11,6 +11,7 @@
 use crate::message::StateSample;
 use crate::miss::{cause, Breakdown, Cause, Miss, MissAnalysis, MissKind, Stalls, WaitEnd};
 use crate::rows::GRACE;
+use crate::time::Nanos;
 
 /// A state missing at its deadline, not yet explained.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -18,8 +19,8 @@ pub(super) struct Pending {
     pub agent: usize,
     /// The tick it should have answered.
     pub step: u64,
-    pub published: u64,
-    pub miss_at: u64,
+    pub published: Nanos,
+    pub miss_at: Nanos,
     /// The run had frozen the agent at the deadline.
     pub frozen: bool,
 }
@@ -30,7 +31,7 @@ pub(super) struct MissTracker {
     /// By agent, its states missing at their deadline whose cause is not known yet.
     pending: Vec<Vec<Pending>>,
     /// Each agent's newest answer: when it was sent, and its miss's cause if late.
-    last_answer: Vec<(u64, Option<Cause>)>,
+    last_answer: Vec<(Nanos, Option<Cause>)>,
     /// The machine's stalls, as the probe reported them.
     machine_stalls: Stalls,
     /// The misses explained so far.
@@ -41,14 +42,14 @@ impl MissTracker {
     pub fn new(agents: usize) -> Self {
         MissTracker {
             pending: vec![Vec::new(); agents],
-            last_answer: vec![(0, None); agents],
+            last_answer: vec![(Nanos::ZERO, None); agents],
             machine_stalls: Stalls::default(),
             analysis: MissAnalysis::default(),
         }
     }
 
-    /// The probe saw the machine stand still from `start` to `end` (ns).
-    pub fn machine_stall(&mut self, start: u64, end: u64) {
+    /// The probe saw the machine stand still from `start` to `end`.
+    pub fn machine_stall(&mut self, start: Nanos, end: Nanos) {
         self.machine_stalls.add(start, end);
     }
 
@@ -65,7 +66,7 @@ impl MissTracker {
         &mut self,
         j: usize,
         w: &StateSample,
-        (published, parts, now): (u64, Breakdown, u64),
+        (published, parts, now): (Nanos, Breakdown, Nanos),
         skipped: &mut impl FnMut(&Breakdown),
         out: &mut impl FnMut(Miss),
     ) -> Option<Cause> {
@@ -75,7 +76,7 @@ impl MissTracker {
         let done: Vec<Pending> = self.pending[j].drain(..up_to).collect();
         for p in done {
             let outcome = if p.step == w.tick {
-                let sent_late = w.t_sent_ns > p.miss_at;
+                let sent_late = w.sent_at() > p.miss_at;
                 WaitEnd::Answered { parts, sent_late }
             } else {
                 // Its answer to the tick it slept through is this one, at the latest.
@@ -92,11 +93,11 @@ impl MissTracker {
         this
     }
 
-    /// Agent j's answer sent at `sent_ns` is its newest, late for `cause` if it was:
+    /// Agent j's answer sent at `sent` is its newest, late for `cause` if it was:
     /// what its next late wake is checked against. (Set once every miss of this answer
     /// is explained: each is judged against the answer before.)
-    pub fn note_answer(&mut self, j: usize, sent_ns: u64, cause: Option<Cause>) {
-        self.last_answer[j] = (sent_ns, cause);
+    pub fn note_answer(&mut self, j: usize, sent: Nanos, cause: Option<Cause>) {
+        self.last_answer[j] = (sent, cause);
     }
 
     /// Agent j's pending misses, all of them: it left the roster.
@@ -106,7 +107,7 @@ impl MissTracker {
 
     /// Misses older than the ledger keeps, before the deadline of tick `step` (every
     /// one at the end: `step` u64::MAX): nothing came, each handed to `out`.
-    pub fn give_up(&mut self, step: u64, now: u64, out: &mut impl FnMut(Miss)) {
+    pub fn give_up(&mut self, step: u64, now: Nanos, out: &mut impl FnMut(Miss)) {
         for j in 0..self.pending.len() {
             let old = self.pending[j].partition_point(|p| p.step.saturating_add(GRACE) < step);
             let done: Vec<Pending> = self.pending[j].drain(..old).collect();
@@ -124,11 +125,11 @@ impl MissTracker {
         p: Pending,
         outcome: WaitEnd,
         w: Option<&StateSample>,
-        now: u64,
+        now: Nanos,
     ) -> Miss {
-        let end = w.map_or(now, |w| w.t_sent_ns.max(p.miss_at));
+        let end = w.map_or(now, |w| w.sent_at().max(p.miss_at));
         let stall_ns = self.machine_stalls.worst_in(p.published, end);
-        let late_ns = now.saturating_sub(p.miss_at);
+        let late_ns = now.since(p.miss_at);
         // Was the agent still busy with a late answer when this tick went out?
         let (sent, last) = self.last_answer[p.agent];
         let busy = last.filter(|_| sent > p.published);
@@ -173,8 +174,12 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     fn pending(agent: usize, step: u64) -> Pending {
-        let published = step * 20 * MS;
+        let published = at(step * 20 * MS);
         Pending {
             agent,
             step,
@@ -204,7 +209,7 @@ mod tests {
         let this = t.answered(
             1,
             &w,
-            (80 * MS, parts, 111 * MS),
+            (at(80 * MS), parts, at(111 * MS)),
             &mut |_| skipped += 1,
             &mut |m| out.push(m),
         );
@@ -232,13 +237,13 @@ mod tests {
         t.answered(
             1,
             &answer(3, 90 * MS),
-            (60 * MS, parts, 91 * MS),
+            (at(60 * MS), parts, at(91 * MS)),
             &mut |_| {},
             &mut |m| out.push(m),
         );
         assert_eq!(out.len(), 1);
         assert_eq!((t.late_states(), t.late_total()), (vec![0, 2], 2));
-        t.give_up(u64::MAX, 900 * MS, &mut |m| out.push(m));
+        t.give_up(u64::MAX, at(900 * MS), &mut |m| out.push(m));
         assert_eq!((t.late_states(), t.late_total()), (vec![0, 2], 2));
         assert_eq!(t.analysis().states(), 2);
     }
@@ -249,12 +254,12 @@ mod tests {
         t.pend(pending(0, 2));
         t.pend(pending(0, 9));
         let mut out = Vec::new();
-        t.give_up(2 + GRACE, 500 * MS, &mut |m| out.push(m));
+        t.give_up(2 + GRACE, at(500 * MS), &mut |m| out.push(m));
         assert!(out.is_empty(), "within the grace");
-        t.give_up(3 + GRACE, 500 * MS, &mut |m| out.push(m));
+        t.give_up(3 + GRACE, at(500 * MS), &mut |m| out.push(m));
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].cause, Cause::Unanswered);
-        t.give_up(u64::MAX, 900 * MS, &mut |m| out.push(m));
+        t.give_up(u64::MAX, at(900 * MS), &mut |m| out.push(m));
         assert_eq!(out.len(), 2, "the end gives up on every one");
         assert_eq!(t.analysis().clone().finished(), MissAnalysis::of(&out));
     }
@@ -263,16 +268,16 @@ mod tests {
     fn a_tick_published_while_the_agent_was_still_late_is_charged_to_that_lateness() {
         let mut t = MissTracker::new(1);
         // The answer to tick 4 left at 120 ms, late for a freeze, after tick 5 went out.
-        t.note_answer(0, 120 * MS, Some(Cause::Frozen));
+        t.note_answer(0, at(120 * MS), Some(Cause::Frozen));
         let unanswered = |t: &mut MissTracker| {
             let p = pending(0, 5);
-            t.record(MissKind::State, p, WaitEnd::Unanswered, None, 200 * MS)
+            t.record(MissKind::State, p, WaitEnd::Unanswered, None, at(200 * MS))
         };
         assert_eq!(
             unanswered(&mut t).cause,
             cause(WaitEnd::Unanswered, false, 0, 80 * MS, Some(Cause::Frozen))
         );
-        t.note_answer(0, 90 * MS, Some(Cause::Frozen));
+        t.note_answer(0, at(90 * MS), Some(Cause::Frozen));
         assert_eq!(
             unanswered(&mut t).cause,
             Cause::Unanswered,

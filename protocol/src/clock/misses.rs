@@ -10,6 +10,7 @@
 use crate::event::{Detection, Event};
 use crate::message::StateSample;
 use crate::miss::{Breakdown, Cause, Miss, MissKind, WaitEnd};
+use crate::time::Nanos;
 use swarmrt_scenario::Mode;
 
 use super::miss_tracker::Pending;
@@ -23,15 +24,15 @@ pub(super) enum Settled<'a> {
 }
 
 impl<M: Measure> ClockCore<M> {
-    /// The probe saw the machine stand still from `start` to `end` (ns).
-    pub fn on_machine_stall(&mut self, start: u64, end: u64) {
+    /// The probe saw the machine stand still from `start` to `end`.
+    pub fn on_machine_stall(&mut self, start: Nanos, end: Nanos) {
         self.misses.machine_stall(start, end);
     }
 
     /// Agent j's state for tick `step` was not in by `miss_at`.
-    pub(super) fn miss_pending(&mut self, j: usize, step: u64, miss_at: u64) {
+    pub(super) fn miss_pending(&mut self, j: usize, step: u64, miss_at: Nanos) {
         let frozen = self.is_frozen(j, step);
-        let published = self.ledger.published_ns(step).unwrap_or(miss_at);
+        let published = self.ledger.published_at(step).unwrap_or(miss_at);
         self.misses.pend(Pending {
             agent: j,
             step,
@@ -48,7 +49,7 @@ impl<M: Measure> ClockCore<M> {
         &mut self,
         j: usize,
         w: &StateSample,
-        now: u64,
+        now: Nanos,
     ) -> Option<Cause> {
         let super::Phase::Gather {
             step,
@@ -59,7 +60,7 @@ impl<M: Measure> ClockCore<M> {
         else {
             return None;
         };
-        if self.cfg.mode == Mode::Realtime && w.tick == step && w.t_sent_ns > miss_at {
+        if self.cfg.mode == Mode::Realtime && w.tick == step && w.sent_at() > miss_at {
             let miss = self.late_state(j, w, miss_at, now)?;
             self.missed(j, step, now);
             self.actions.push(Action::Miss(miss));
@@ -71,15 +72,21 @@ impl<M: Measure> ClockCore<M> {
     /// Agent j's state for tick `step` missed its deadline, as the clock saw at `now`,
     /// and the tracker holds it (pending, or recorded at once): what follows from it,
     /// the break rule on the count and the miss's event.
-    pub(super) fn missed(&mut self, j: usize, step: u64, now: u64) {
+    pub(super) fn missed(&mut self, j: usize, step: u64, now: Nanos) {
         self.check_miss_break(step, now);
         self.event(Event::DeadlineMiss { agent: j, step }, now);
     }
 
     /// A state that left its agent after the deadline, though the clock took it in
     /// before it looked: a miss explained at once; returns its record.
-    fn late_state(&mut self, j: usize, w: &StateSample, miss_at: u64, now: u64) -> Option<Miss> {
-        let published = self.ledger.published_ns(w.tick)?;
+    fn late_state(
+        &mut self,
+        j: usize,
+        w: &StateSample,
+        miss_at: Nanos,
+        now: Nanos,
+    ) -> Option<Miss> {
+        let published = self.ledger.published_at(w.tick)?;
         let p = Pending {
             agent: j,
             step: w.tick,
@@ -104,9 +111,9 @@ impl<M: Measure> ClockCore<M> {
         &mut self,
         j: usize,
         w: &StateSample,
-        published: u64,
+        published: Nanos,
         parts: Breakdown,
-        now: u64,
+        now: Nanos,
     ) -> Option<Cause> {
         let (latency, actions) = (&mut self.latency, &mut self.actions);
         self.misses.answered(
@@ -118,13 +125,13 @@ impl<M: Measure> ClockCore<M> {
         )
     }
 
-    /// Agent j's answer sent at `sent_ns` is its newest, late for `cause` if it was.
-    pub(super) fn note_answer(&mut self, j: usize, sent_ns: u64, cause: Option<Cause>) {
-        self.misses.note_answer(j, sent_ns, cause);
+    /// Agent j's answer sent at `sent` is its newest, late for `cause` if it was.
+    pub(super) fn note_answer(&mut self, j: usize, sent: Nanos, cause: Option<Cause>) {
+        self.misses.note_answer(j, sent, cause);
     }
 
     /// Agent j left the roster: its pending misses are explained by how.
-    pub(super) fn miss_left(&mut self, j: usize, how: Detection, now: u64) {
+    pub(super) fn miss_left(&mut self, j: usize, how: Detection, now: Nanos) {
         for p in self.misses.take(j) {
             self.record(MissKind::State, p, WaitEnd::Left(how), None, now);
         }
@@ -132,7 +139,7 @@ impl<M: Measure> ClockCore<M> {
 
     /// Misses older than the ledger keeps, before the deadline of tick `step`, and
     /// every one left at the end (`step` u64::MAX): nothing came.
-    pub(super) fn give_up_old_misses(&mut self, step: u64, now: u64) {
+    pub(super) fn give_up_old_misses(&mut self, step: u64, now: Nanos) {
         let actions = &mut self.actions;
         self.misses
             .give_up(step, now, &mut |m| actions.push(Action::Miss(m)));
@@ -144,9 +151,9 @@ impl<M: Measure> ClockCore<M> {
         &mut self,
         j: usize,
         step: u64,
-        published: u64,
+        published: Nanos,
         why: Settled,
-        now: u64,
+        now: Nanos,
     ) {
         if self.cfg.mode != Mode::Realtime {
             return;
@@ -162,7 +169,7 @@ impl<M: Measure> ClockCore<M> {
         let (outcome, w) = match why {
             Settled::Answer(w) if w.tick == step => {
                 let parts = Breakdown::of(w, published, now);
-                let sent_late = w.t_sent_ns > p.miss_at;
+                let sent_late = w.sent_at() > p.miss_at;
                 (WaitEnd::Answered { parts, sent_late }, Some(w))
             }
             Settled::Answer(_) => (WaitEnd::Overtaken, None),
@@ -178,7 +185,7 @@ impl<M: Measure> ClockCore<M> {
         p: Pending,
         outcome: WaitEnd,
         w: Option<&StateSample>,
-        now: u64,
+        now: Nanos,
     ) -> Cause {
         let miss = self.misses.record(kind, p, outcome, w, now);
         self.actions.push(Action::Miss(miss));

@@ -43,6 +43,7 @@ use crate::message::{flags, AgentState, StateSample, TickEntry, TickHeader, TICK
 use crate::report::{FaultReport, Stage};
 use crate::roster::Roster;
 use crate::rows::{RowAssembler, GRACE};
+use crate::time::Nanos;
 
 const MS: u64 = 1_000_000;
 
@@ -62,7 +63,7 @@ const MAX_WAIT_NS: u64 = 50 * MS;
 enum Phase {
     /// Waiting for every agent's step-0 sample.
     Startup {
-        since: Option<u64>,
+        since: Option<Nanos>,
     },
     /// Tick `step` is next; its kills are done.
     Tick {
@@ -72,9 +73,9 @@ enum Phase {
     Gather {
         step: u64,
         /// Realtime: a state not in by then is a deadline miss (tick due + budget).
-        miss_at: u64,
+        miss_at: Nanos,
         /// Realtime: the next tick is due.
-        next_due: u64,
+        next_due: Nanos,
         missed: bool,
         reaped: bool,
     },
@@ -107,17 +108,17 @@ pub struct ClockCore<M> {
     /// `--break-on`: the break that stopped the run.
     broke: Option<Broke>,
     /// When step 0's tick was due, and when the run ended.
-    t0: Option<u64>,
+    t0: Option<Nanos>,
     /// When the run's first tick was due (t0 before any re-anchoring): the pace's start.
-    started_ns: Option<u64>,
+    started: Option<Nanos>,
     /// From the clock's first poll to the first tick: the start-up of every agent.
     startup_ns: u64,
-    ended_ns: u64,
+    ended: Nanos,
     /// Ticks run before the stop tick, and whether that was all of them.
     ran: u64,
     completed: bool,
-    tick_published_ns: u64,
-    last_reap_ns: u64,
+    tick_published: Nanos,
+    last_reap: Nanos,
     actions: Vec<Action>,
     /// (agent, pid) of refused senders (agent usize::MAX: a control sender), logged once.
     refused: Vec<(usize, u32)>,
@@ -157,13 +158,13 @@ impl<M: Measure> ClockCore<M> {
             stop_requested: false,
             broke: None,
             t0: None,
-            started_ns: None,
+            started: None,
             startup_ns: 0,
-            ended_ns: 0,
+            ended: Nanos::ZERO,
             ran: 0,
             completed: false,
-            tick_published_ns: 0,
-            last_reap_ns: 0,
+            tick_published: Nanos::ZERO,
+            last_reap: Nanos::ZERO,
             refused: Vec::new(),
             stalls: stall_watch::StallWatch::new(n),
             failure: None,
@@ -186,19 +187,19 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// What to do next, at time `now`.
-    pub fn poll(&mut self, now: u64) -> Poll {
+    pub fn poll(&mut self, now: Nanos) -> Poll {
         if self.timing.any_frozen() {
             self.thaw_due(now, false);
         }
         match self.poll_phase(now) {
             Poll::Wait { until } => Poll::Wait {
-                until: self.timing.next_thaw_ns().map_or(until, |t| until.min(t)),
+                until: self.timing.next_thaw().map_or(until, |t| until.min(t)),
             },
             p => p,
         }
     }
 
-    fn poll_phase(&mut self, now: u64) -> Poll {
+    fn poll_phase(&mut self, now: Nanos) -> Poll {
         loop {
             match self.phase {
                 Phase::Startup { since } => {
@@ -211,12 +212,12 @@ impl<M: Measure> ClockCore<M> {
                     let missing = self.missing();
                     if missing.is_empty() {
                         self.t0 = Some(now);
-                        self.started_ns = Some(now);
-                        self.startup_ns = now.saturating_sub(since);
+                        self.started = Some(now);
+                        self.startup_ns = now.since(since);
                         self.enter_tick(0, now);
                         continue;
                     }
-                    if now.saturating_sub(since) > self.cfg.startup_timeout_ns {
+                    if now.since(since) > self.cfg.startup_timeout_ns {
                         self.event(
                             Event::StartupTimeout {
                                 missing: missing.clone(),
@@ -258,7 +259,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// One look at a gather: `None` when the step ended (the phase moved on).
-    fn poll_gather(&mut self, step: u64, now: u64) -> Option<Poll> {
+    fn poll_gather(&mut self, step: u64, now: Nanos) -> Option<Poll> {
         let Phase::Gather {
             miss_at,
             next_due,
@@ -296,7 +297,7 @@ impl<M: Measure> ClockCore<M> {
                 // report it (started by hand): look, but rarely.
                 let look = !reaped
                     && self.silent_for(step + 1, SILENT_STEPS)
-                    && now.saturating_sub(self.last_reap_ns) > self.cfg.reap_after_ns;
+                    && now.since(self.last_reap) > self.cfg.reap_after_ns;
                 self.phase = Phase::Gather {
                     step,
                     miss_at,
@@ -305,7 +306,7 @@ impl<M: Measure> ClockCore<M> {
                     reaped: true,
                 };
                 if look {
-                    self.last_reap_ns = now;
+                    self.last_reap = now;
                     return Some(Poll::FindDead { step: step + 1 });
                 }
                 // Live agents whose state of step + 1 missed the next tick: it carries
@@ -323,12 +324,12 @@ impl<M: Measure> ClockCore<M> {
             Mode::Lockstep | Mode::Fast => {
                 // Only a gather older than the timeout can hold a stall: no O(N) look
                 // at every wake.
-                if now.saturating_sub(self.tick_published_ns) >= self.cfg.stall_timeout_ns {
+                if now.since(self.tick_published) >= self.cfg.stall_timeout_ns {
                     self.find_stalls(step + 1, now);
                 }
-                let stalled = now.saturating_sub(self.tick_published_ns) > self.cfg.reap_after_ns;
-                if stalled && now.saturating_sub(self.last_reap_ns) >= REAP_EVERY_NS {
-                    self.last_reap_ns = now;
+                let stalled = now.since(self.tick_published) > self.cfg.reap_after_ns;
+                if stalled && now.since(self.last_reap) >= REAP_EVERY_NS {
+                    self.last_reap = now;
                     return Some(Poll::FindDead { step: step + 1 });
                 }
                 Some(Poll::Wait {
@@ -339,13 +340,13 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// When tick `step` is due (paced modes).
-    fn due(&self, step: u64) -> u64 {
-        self.t0.unwrap_or(0) + step * self.dt_ns
+    fn due(&self, step: u64) -> Nanos {
+        self.t0.unwrap_or(Nanos::ZERO) + step * self.dt_ns
     }
 
     /// Moves to tick `step`, doing the kills scheduled for it first (at the step
     /// boundary: deterministic).
-    fn enter_tick(&mut self, step: u64, now: u64) {
+    fn enter_tick(&mut self, step: u64, now: Nanos) {
         while let Some(j) = self.kills.pop_due(step) {
             self.kill(j, step, now);
         }
@@ -354,7 +355,7 @@ impl<M: Measure> ClockCore<M> {
     }
 
     /// Ends the run early, with a reason for the summary and the log.
-    fn fail(&mut self, reason: &str, step: u64, now: u64) {
+    fn fail(&mut self, reason: &str, step: u64, now: Nanos) {
         self.failure = Some(reason.to_string());
         self.event(
             Event::RunFailed {
@@ -365,31 +366,33 @@ impl<M: Measure> ClockCore<M> {
         self.stop(step, false, now);
     }
 
-    fn stop(&mut self, step: u64, completed: bool, now: u64) {
+    fn stop(&mut self, step: u64, completed: bool, now: Nanos) {
         self.give_up_old_misses(u64::MAX, now);
         self.thaw_due(now, true);
-        self.latency.roll_interval(now, true);
-        self.ended_ns = now;
+        self.latency.roll_interval(now.as_ns(), true);
+        self.ended = now;
         if self.cfg.timeline {
-            self.actions.push(Action::TimelineEnd { ended_ns: now });
+            self.actions.push(Action::TimelineEnd {
+                ended_ns: now.as_ns(),
+            });
         }
         self.ran = step;
         self.completed = completed;
         self.phase = Phase::Stopping { step, completed };
     }
 
-    fn end_step(&mut self, step: u64, now: u64) {
+    fn end_step(&mut self, step: u64, now: Nanos) {
         self.emit_rows(step, false, now);
         if self.cfg.timeline {
             self.actions.push(Action::Timeline {
                 step,
-                published_ns: self.tick_published_ns,
+                published_ns: self.tick_published.as_ns(),
                 expected: self.tick_expected,
                 answers: std::mem::take(&mut self.answers),
                 settled: std::mem::take(&mut self.settled),
             });
         }
-        self.latency.roll_interval(now, false);
+        self.latency.roll_interval(now.as_ns(), false);
         self.actions.push(Action::StepDone { step });
         // A step whose agents all died ends with nobody gathered: checked once a step.
         if self.roster.live() == 0 && !self.cfg.respawn {

@@ -5,16 +5,17 @@ use crate::event::EventRecord;
 use crate::journal::Record;
 use crate::miss::Miss;
 use crate::rows::AgentRow;
+use crate::time::Nanos;
 
 /// What the shell should do next.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Poll {
-    /// Take what arrives (states, control) until `until` (ns), then poll again.
-    Wait { until: u64 },
+    /// Take what arrives (states, control) until `until`, then poll again.
+    Wait { until: Nanos },
     /// Publish a tick, after sleeping precisely until `at` if given: the header is
     /// [`ClockCore::tick_header`](super::ClockCore::tick_header), entry j is [`ClockCore::tick_entry`](super::ClockCore::tick_entry). Then call
     /// [`ClockCore::published`](super::ClockCore::published).
-    Publish { at: Option<u64> },
+    Publish { at: Option<Nanos> },
     /// Look for agents that died unseen (their process is gone), report them with
     /// [`ClockCore::on_death`](super::ClockCore::on_death) as leaving from `step`, then poll again.
     FindDead { step: u64 },

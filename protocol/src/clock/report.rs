@@ -1,6 +1,7 @@
 //! What the clock reports: progress after each step, and the run's process report.
 
 use crate::report::{FaultReport, ProcessReport, RealtimeSettings};
+use crate::time::Nanos;
 
 use super::{ClockCore, Measure};
 use crate::message::Progress;
@@ -13,7 +14,7 @@ impl<M: Measure> ClockCore<M> {
             gamma,
             misses: self.misses.late_total(),
             worst_step_ns: self.latency.worst_step_ns(),
-            first_tick_ns: self.started_ns.unwrap_or(0),
+            first_tick_ns: self.started.map_or(0, Nanos::as_ns),
             live: self.roster.live() as u32,
             _pad: 0,
         }
@@ -36,14 +37,12 @@ impl<M: Measure> ClockCore<M> {
 
     /// Wall time lost to stalls, those still going at the end included.
     fn stalled_s(&self) -> f64 {
-        self.stalls.lost_ns(self.ended_ns) as f64 / 1e9
+        self.stalls.lost_ns(self.ended) as f64 / 1e9
     }
 
     /// What summary.json records of the processes of run `run`.
     pub fn report(&self, run: &str) -> ProcessReport {
-        let wall_ns = self
-            .started_ns
-            .map_or(0, |t0| self.ended_ns.saturating_sub(t0));
+        let wall_ns = self.started.map_or(0, |t0| self.ended.since(t0));
         let wall_s = wall_ns as f64 / 1e9;
         let steps_per_s = if wall_s > 0.0 {
             self.ran as f64 / wall_s

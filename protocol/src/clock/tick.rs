@@ -5,7 +5,7 @@ use super::*;
 
 impl<M: Measure> ClockCore<M> {
     /// The header of the tick [`Poll::Publish`] asked for.
-    pub fn tick_header(&self, published_ns: u64) -> TickHeader {
+    pub fn tick_header(&self, published: Nanos) -> TickHeader {
         let (step, tick_flags) = match self.phase {
             Phase::Stopping { step, .. } => (step, TICK_STOP),
             Phase::Tick { step } => (step, 0),
@@ -14,7 +14,7 @@ impl<M: Measure> ClockCore<M> {
         TickHeader {
             step,
             epoch: self.roster.epoch(),
-            t_published_ns: published_ns,
+            t_published_ns: published.as_ns(),
             scenario_hash: self.cfg.scenario_hash,
             flags: tick_flags,
             agents: self.cfg.agents as u32,
@@ -64,29 +64,28 @@ impl<M: Measure> ClockCore<M> {
 
     /// Whether the run's first tick is still to come (the start-up barrier).
     pub fn before_first_tick(&self) -> bool {
-        self.started_ns.is_none()
+        self.started.is_none()
     }
 
-    /// The tick [`Poll::Publish`] asked for went out at `published_ns`.
-    pub fn published(&mut self, published_ns: u64) {
+    /// The tick [`Poll::Publish`] asked for went out at `published`.
+    pub fn published(&mut self, published: Nanos) {
         match self.phase {
             Phase::Tick { step } => {
                 self.journal.tick(step, &self.latest, &self.roster);
-                self.ledger
-                    .published(step, published_ns, self.roster.alive());
-                self.tick_published_ns = published_ns;
+                self.ledger.published(step, published, self.roster.alive());
+                self.tick_published = published;
                 self.tick_expected = self.roster.live() as u32;
-                self.latency.begin_intervals(published_ns);
+                self.latency.begin_intervals(published.as_ns());
                 // Lockstep after a stall: pace at dt from now on instead of rushing
                 // through the missed ticks, so the pace counts the time lost.
                 let due = self.due(step);
-                if self.cfg.mode == Mode::Lockstep && published_ns > due + self.dt_ns {
+                if self.cfg.mode == Mode::Lockstep && published > due + self.dt_ns {
                     if let Some(t0) = self.t0.as_mut() {
-                        *t0 += published_ns - due;
+                        *t0 += published.since(due);
                     }
                 }
                 if self.cfg.mode == Mode::Realtime {
-                    let late = published_ns.saturating_sub(self.due(step));
+                    let late = published.since(self.due(step));
                     self.latency.record(Stage::TickJitter, late);
                 }
                 self.phase = Phase::Gather {
@@ -99,10 +98,10 @@ impl<M: Measure> ClockCore<M> {
             }
             Phase::Stopping { step, completed } => {
                 if completed {
-                    self.emit_rows(self.cfg.last, true, published_ns);
+                    self.emit_rows(self.cfg.last, true, published);
                 } else {
                     // Interrupted: only complete steps, never a torn one.
-                    self.emit_rows(step, false, published_ns);
+                    self.emit_rows(step, false, published);
                 }
                 self.journal.end();
                 self.phase = Phase::Done;

@@ -5,10 +5,12 @@
 
 use swarmrt_scenario::{FreezeAt, SlowWindow};
 
+use crate::time::Nanos;
+
 /// An agent the clock froze, and when to let it go.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) struct Frozen {
-    pub until_ns: u64,
+    pub until: Nanos,
     pub agent: usize,
     pub pid: u32,
 }
@@ -48,7 +50,7 @@ impl TimingFaults {
     /// agent's extra compute for this tick from `slows`, for the agents `alive` says.
     pub fn at_boundary(
         &mut self,
-        (step, now): (u64, u64),
+        (step, now): (u64, Nanos),
         (freezes, slows): (&[FreezeAt], &[SlowWindow]),
         pid_of: impl Fn(usize) -> Option<u32>,
         alive: impl Fn(usize) -> bool,
@@ -61,7 +63,7 @@ impl TimingFaults {
             self.next_freeze += 1;
             let Some(pid) = pid_of(s.agent) else { continue };
             let f = Frozen {
-                until_ns: now + s.duration_ns,
+                until: now + s.duration_ns,
                 agent: s.agent,
                 pid,
             };
@@ -86,12 +88,12 @@ impl TimingFaults {
     }
 
     /// The frozen agents whose freeze is over by `now`, or all of them (`all`), let go.
-    pub fn thaw_due(&mut self, now: u64, all: bool) -> Vec<Frozen> {
+    pub fn thaw_due(&mut self, now: Nanos, all: bool) -> Vec<Frozen> {
         let mut thawed = Vec::new();
         let mut i = 0;
         while i < self.frozen.len() {
             let f = self.frozen[i];
-            if !all && f.until_ns > now {
+            if !all && f.until > now {
                 i += 1;
                 continue;
             }
@@ -102,8 +104,8 @@ impl TimingFaults {
     }
 
     /// When the next frozen agent is due to go on.
-    pub fn next_thaw_ns(&self) -> Option<u64> {
-        self.frozen.iter().map(|f| f.until_ns).min()
+    pub fn next_thaw(&self) -> Option<Nanos> {
+        self.frozen.iter().map(|f| f.until).min()
     }
 
     pub fn any_frozen(&self) -> bool {
@@ -127,6 +129,10 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+
     fn freeze(step: u64, agent: usize, ms: u64) -> FreezeAt {
         FreezeAt {
             step,
@@ -140,21 +146,21 @@ mod tests {
         let mut t = TimingFaults::new(3);
         let freezes = [freeze(2, 1, 300), freeze(2, 2, 100), freeze(5, 0, 50)];
         let pid = |j: usize| (j != 2).then_some(100 + j as u32);
-        let s = t.at_boundary((1, 0), (&freezes, &[]), pid, |_| true);
+        let s = t.at_boundary((1, at(0)), (&freezes, &[]), pid, |_| true);
         assert_eq!(s, Started::default(), "not yet");
-        let s = t.at_boundary((2, 1_000 * MS), (&freezes, &[]), pid, |_| true);
+        let s = t.at_boundary((2, at(1_000 * MS)), (&freezes, &[]), pid, |_| true);
         let f = Frozen {
-            until_ns: 1_300 * MS,
+            until: at(1_300 * MS),
             agent: 1,
             pid: 101,
         };
         assert_eq!(s.frozen, [(f, 300 * MS)], "agent 2 has no process: skipped");
         assert!(t.is_frozen(1) && !t.is_frozen(2));
-        let again = t.at_boundary((3, 1_020 * MS), (&freezes, &[]), pid, |_| true);
+        let again = t.at_boundary((3, at(1_020 * MS)), (&freezes, &[]), pid, |_| true);
         assert!(again.frozen.is_empty(), "once");
-        assert_eq!(t.next_thaw_ns(), Some(1_300 * MS));
-        assert!(t.thaw_due(1_299 * MS, false).is_empty());
-        assert_eq!(t.thaw_due(1_300 * MS, false), [f]);
+        assert_eq!(t.next_thaw(), Some(at(1_300 * MS)));
+        assert!(t.thaw_due(at(1_299 * MS), false).is_empty());
+        assert_eq!(t.thaw_due(at(1_300 * MS), false), [f]);
         assert!(!t.any_frozen());
     }
 
@@ -162,9 +168,14 @@ mod tests {
     fn a_stopping_run_lets_every_frozen_agent_go() {
         let mut t = TimingFaults::new(2);
         let freezes = [freeze(0, 0, 5_000), freeze(0, 1, 9_000)];
-        t.at_boundary((0, 0), (&freezes, &[]), |j| Some(j as u32 + 1), |_| true);
-        assert_eq!(t.thaw_due(10 * MS, true).len(), 2);
-        assert_eq!(t.next_thaw_ns(), None);
+        t.at_boundary(
+            (0, at(0)),
+            (&freezes, &[]),
+            |j| Some(j as u32 + 1),
+            |_| true,
+        );
+        assert_eq!(t.thaw_due(at(10 * MS), true).len(), 2);
+        assert_eq!(t.next_thaw(), None);
     }
 
     #[test]
@@ -178,14 +189,14 @@ mod tests {
         };
         let slows = [slow(2, 4, 0, 300), slow(3, 5, 0, 200), slow(3, 5, 2, 100)];
         let alive = |j: usize| j != 2;
-        let s = t.at_boundary((3, 0), (&[], &slows), |_| None, alive);
+        let s = t.at_boundary((3, at(0)), (&[], &slows), |_| None, alive);
         assert_eq!(t.extra_us(0), 500);
         assert_eq!(t.extra_us(2), 0, "a dead agent burns nothing");
         assert_eq!(s.slow, [slows[1]], "the window starting at step 3");
         assert_eq!(s.slow_agents, 1);
-        t.at_boundary((4, 0), (&[], &slows), |_| None, alive);
+        t.at_boundary((4, at(0)), (&[], &slows), |_| None, alive);
         assert_eq!(t.extra_us(0), 200, "the first window is over");
-        t.at_boundary((5, 0), (&[], &slows), |_| None, alive);
+        t.at_boundary((5, at(0)), (&[], &slows), |_| None, alive);
         assert_eq!(t.extra_us(0), 0);
     }
 }

@@ -17,6 +17,7 @@ use crate::agent::{AgentConfig, AgentCore};
 use crate::journal::{Journal, Record};
 use crate::message::{flags, AgentState, TickEntry, TickHeader};
 use crate::rows::AgentRow;
+use crate::time::Nanos;
 
 mod index;
 mod inspect;
@@ -310,7 +311,7 @@ impl<'a> Replay<'a> {
         tick: &Arc<[TickEntry]>,
     ) -> Vec<(usize, Vec<Sample>)> {
         let take = |core: &mut AgentCore<Arc<[TickEntry]>>| -> Vec<Sample> {
-            core.on_tick(header, tick.clone(), 0, &mut || 0);
+            core.on_tick(header, tick.clone(), Nanos::ZERO, &mut || Nanos::ZERO);
             // A failed law's sample carries the state before it, already kept.
             let made = core.outbox().drain(..).filter(|w| !w.is(flags::LAW_ERROR));
             made.map(|w| w.sample()).collect()

@@ -80,8 +80,8 @@ pub fn classify(code: i32, scheduled: bool, stopping: bool) -> AgentExit {
 /// Where the wind-down stands.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WindDown {
-    /// Wait for exits until `until` (ns), then call [`SupervisorCore::wind_down`] again.
-    Wait { until: u64 },
+    /// Wait for exits until `until`, then call [`SupervisorCore::wind_down`] again.
+    Wait { until: crate::time::Nanos },
     /// Every process is gone, or the forced wait is over.
     Done,
 }

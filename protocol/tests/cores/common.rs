@@ -33,7 +33,7 @@ pub struct Swarm {
     pub scenario: Scenario,
     pub clock: ClockCore<Latency>,
     pub agents: Vec<Option<AgentCore>>,
-    pub now: u64,
+    pub now: Nanos,
     pub tick: Option<(TickHeader, Vec<TickEntry>)>,
     pub rows: BTreeMap<u64, Vec<AgentRow>>,
     pub events: Vec<Event>,
@@ -61,7 +61,7 @@ impl Swarm {
             scenario,
             clock,
             agents,
-            now: 1_000 * MS,
+            now: Nanos::from_ns(1_000 * MS),
             tick: None,
             rows: BTreeMap::new(),
             events: Vec::new(),
@@ -129,7 +129,7 @@ impl Swarm {
         loop {
             match self.poll() {
                 Poll::Publish { at } => {
-                    self.now = self.now.max(at.unwrap_or(0));
+                    self.now = self.now.max(at.unwrap_or(Nanos::ZERO));
                     break;
                 }
                 Poll::Wait { until } => self.now = self.now.max(until),
@@ -156,7 +156,7 @@ impl Swarm {
         let reply = agent.on_tick(&header, entries.clone(), woke, &mut || woke + 1000);
         let out: Vec<StateSample> = agent.outbox().drain(..).collect();
         for mut w in out {
-            w.t_sent_ns = woke + 2000;
+            w.t_sent_ns = (woke + 2000).as_ns();
             self.clock.on_state(w, woke + 3000);
         }
         Some(reply)
@@ -172,7 +172,7 @@ impl Swarm {
         agent.on_tick(&header, entries.clone(), woke, &mut || woke + compute);
         let out: Vec<StateSample> = agent.outbox().drain(..).collect();
         for mut w in out {
-            w.t_sent_ns = woke + compute + 1_000;
+            w.t_sent_ns = (woke + compute + 1_000).as_ns();
             w.cpu = 2;
             self.clock.on_state(w, woke + compute + 3_000);
         }

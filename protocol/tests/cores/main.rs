@@ -145,14 +145,18 @@ fn an_overslept_tick_is_caught_up_on_the_true_path() {
     e2[0] = late.clock.tick_entry(0);
     let a1 = late.agents[1].as_mut().unwrap();
     assert_eq!(
-        a1.on_tick(&h2, e2.clone(), 5, &mut || 6),
+        a1.on_tick(&h2, e2.clone(), Nanos::from_ns(5), &mut || Nanos::from_ns(
+            6
+        )),
         TickReply::Answered
     );
     let steps: Vec<u64> = a1.outbox().drain(..).map(|w| w.state.step).collect();
     assert_eq!(steps, vec![2, 3]);
     // An older tick after that is ignored.
     assert_eq!(
-        a1.on_tick(&h1, e1.clone(), 7, &mut || 8),
+        a1.on_tick(&h1, e1.clone(), Nanos::from_ns(7), &mut || Nanos::from_ns(
+            8
+        )),
         TickReply::Ignored
     );
     assert_eq!(a1.outbox().drain(..).count(), 0);
@@ -212,7 +216,7 @@ fn a_death_reported_mid_gather_completes_the_step_without_that_agent() {
         Control::Dead {
             agent: 2,
             pid: 102,
-            exited_ns: exited,
+            exited_ns: exited.as_ns(),
         },
         swarm.now,
     );
@@ -281,7 +285,7 @@ fn a_respawned_agent_resumes_from_its_last_sample_and_rejoins() {
     let dead = Control::Dead {
         agent: 2,
         pid: 102,
-        exited_ns: swarm.now,
+        exited_ns: swarm.now.as_ns(),
     };
     swarm.clock.on_control(dead, swarm.now);
     swarm
@@ -346,7 +350,7 @@ fn an_agent_refuses_a_clock_of_another_scenario() {
     let (_, entries) = swarm.tick.clone().unwrap();
     let a = swarm.agents[0].as_mut().unwrap();
     assert_eq!(
-        a.on_tick(&header, entries.clone(), 0, &mut || 0),
+        a.on_tick(&header, entries.clone(), Nanos::ZERO, &mut || Nanos::ZERO),
         TickReply::WrongScenario
     );
 }
@@ -356,7 +360,7 @@ fn an_idle_agent_announces_until_the_first_tick_then_watches_the_clock() {
     let s = scenario(2, &[]);
     let initial = init::initial_state(&s).unwrap()[0];
     let mut a = Swarm::agent(&s, initial, 0, false);
-    let t = 1_000 * MS;
+    let t = Nanos::from_ns(1_000 * MS);
     assert!(a.announce(t).is_some());
     assert_eq!(a.on_idle(t + 50 * MS), Idle::Wait);
     assert!(matches!(a.on_idle(t + 150 * MS), Idle::Announce(w) if w.state.step == 0));
@@ -393,7 +397,7 @@ fn an_idle_agent_says_when_it_next_has_something_to_do() {
     let initial = init::initial_state(&s).unwrap()[0];
     let mut a = Swarm::agent(&s, initial, 0, false);
     assert_eq!(a.poll_timeout(), None, "nothing to do before its start");
-    let t = 1_000 * MS;
+    let t = Nanos::from_ns(1_000 * MS);
     assert!(a.announce(t).is_some());
     // The next announcement, then (once it has been sent) the one after it.
     assert_eq!(a.poll_timeout(), Some(t + 100 * MS + 1));
@@ -435,7 +439,7 @@ fn an_agent_waits_as_the_timeouts_it_was_given_say() {
         Box::new(Flocking),
         AgentConfig::new(0, 7, &t),
     );
-    let at = 1_000 * MS;
+    let at = Nanos::from_ns(1_000 * MS);
     assert!(a.announce(at).is_some());
     assert_eq!(a.on_idle(at + 150 * MS), Idle::Wait, "not every 100 ms now");
     assert!(matches!(a.on_idle(at + 450 * MS), Idle::Announce(_)));
@@ -463,9 +467,12 @@ fn a_clock_waits_for_its_agents_as_long_as_it_was_given() {
     let cfg = ClockConfig::new(&s, s.hash(), Mode::Lockstep, &t);
     assert_eq!(cfg.startup_timeout_ns, 3_000 * MS);
     let mut clock: ClockCore<Latency> = ClockCore::new(cfg);
-    assert!(matches!(clock.poll(1_000 * MS), Poll::Wait { .. }));
     assert!(matches!(
-        clock.poll(4_001 * MS),
+        clock.poll(Nanos::from_ns(1_000 * MS)),
+        Poll::Wait { .. }
+    ));
+    assert!(matches!(
+        clock.poll(Nanos::from_ns(4_001 * MS)),
         Poll::StartupTimeout { .. }
     ));
 }
@@ -495,7 +502,7 @@ fn an_impostor_with_a_taken_id_is_refused_and_told_so() {
     let (header, entries) = swarm.tick.clone().unwrap();
     assert_eq!(entries[1].pid, 101, "the tick names the accepted process");
     assert_eq!(
-        impostor.on_tick(&header, entries.clone(), 0, &mut || 0),
+        impostor.on_tick(&header, entries.clone(), Nanos::ZERO, &mut || Nanos::ZERO),
         TickReply::Duplicate { owner: 101 }
     );
     // The impostor changed nothing: the run equals a run without it.
@@ -521,14 +528,14 @@ fn with_a_secret_samples_and_control_without_it_are_refused() {
         })
         .collect();
     for a in &mut agents {
-        clock.on_state(a.announce(0).unwrap(), 0);
+        clock.on_state(a.announce(Nanos::ZERO).unwrap(), Nanos::ZERO);
     }
-    let mut stranger = agents[0].announce(0).unwrap();
+    let mut stranger = agents[0].announce(Nanos::ZERO).unwrap();
     stranger.token = 7;
     stranger.pid = 555;
-    clock.on_state(stranger, 0);
+    clock.on_state(stranger, Nanos::ZERO);
     let stop = ControlMessage::from(Control::Stop);
-    clock.on_control_message(&stop, 0);
+    clock.on_control_message(&stop, Nanos::ZERO);
     let events: Vec<Event> = clock
         .take_actions()
         .into_iter()
@@ -549,16 +556,19 @@ fn with_a_secret_samples_and_control_without_it_are_refused() {
         ]
     );
     // The forged stop was not obeyed: the run starts.
-    assert!(matches!(clock.poll(0), Poll::Publish { .. }));
+    assert!(matches!(clock.poll(Nanos::ZERO), Poll::Publish { .. }));
     let signed = ControlMessage {
         token: 42,
         ..ControlMessage::from(Control::Stop)
     };
-    clock.on_control_message(&signed, 0);
-    assert_eq!(clock.tick_header(0).flags, 0);
-    clock.published(0);
-    assert!(matches!(clock.poll(0), Poll::Publish { at: None }));
-    assert_eq!(clock.tick_header(0).flags, TICK_STOP);
+    clock.on_control_message(&signed, Nanos::ZERO);
+    assert_eq!(clock.tick_header(Nanos::ZERO).flags, 0);
+    clock.published(Nanos::ZERO);
+    assert!(matches!(
+        clock.poll(Nanos::ZERO),
+        Poll::Publish { at: None }
+    ));
+    assert_eq!(clock.tick_header(Nanos::ZERO).flags, TICK_STOP);
 }
 
 #[test]
@@ -663,7 +673,7 @@ fn a_run_whose_agents_are_all_dead_ends_at_once_unless_a_respawn_comes() {
             let dead = Control::Dead {
                 agent: j,
                 pid: 100 + j,
-                exited_ns: swarm.now,
+                exited_ns: swarm.now.as_ns(),
             };
             swarm.clock.on_control(dead, swarm.now);
         }
@@ -677,7 +687,7 @@ fn a_run_whose_agents_are_all_dead_ends_at_once_unless_a_respawn_comes() {
             assert_eq!(swarm.clock.failure(), None);
         } else {
             assert_eq!(p, Poll::Publish { at: None });
-            assert_eq!(swarm.clock.tick_header(0).flags, TICK_STOP);
+            assert_eq!(swarm.clock.tick_header(Nanos::ZERO).flags, TICK_STOP);
             assert!(swarm
                 .clock
                 .failure()
@@ -696,7 +706,7 @@ fn exits_after_the_stop_tick_are_not_deaths() {
     let dead = Control::Dead {
         agent: 0,
         pid: 100,
-        exited_ns: swarm.now,
+        exited_ns: swarm.now.as_ns(),
     };
     swarm.clock.on_control(dead, swarm.now);
     swarm.collect();
@@ -906,7 +916,7 @@ fn another_hosts_state_records_the_network_apart_and_is_never_a_local_suspect() 
         let agent = swarm.agents[j].as_mut().unwrap();
         agent.on_tick(&header, entries.clone(), woke, &mut || woke + 1000);
         for mut w in agent.outbox().drain(..) {
-            w.t_sent_ns = woke + 2000;
+            w.t_sent_ns = (woke + 2000).as_ns();
             if j == 1 {
                 w.state.flags |= flags::REMOTE;
                 w.net_tick_ns = 300_000;
@@ -990,7 +1000,7 @@ fn each_miss_is_explained_by_its_parts_a_death_a_freeze_or_the_machine() {
     );
     assert_eq!(
         m.late_ns,
-        published + 100_000 + 30 * MS + 3_000 - (published + DT)
+        (published + 100_000 + 30 * MS + 3_000).since(published + DT)
     );
     assert_eq!(m.cpu, Some(1));
     // Agent 2 says nothing by the deadline, then dies.
@@ -1002,7 +1012,7 @@ fn each_miss_is_explained_by_its_parts_a_death_a_freeze_or_the_machine() {
         Control::Dead {
             agent: 2,
             pid: 102,
-            exited_ns: swarm.now,
+            exited_ns: swarm.now.as_ns(),
         },
         swarm.now,
     );

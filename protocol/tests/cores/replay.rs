@@ -58,8 +58,8 @@ fn run(s: Scenario, faults: Faults, seed: u64) -> Swarm {
     swarm.announce(0..s.agents);
     // Answers on their way: (arrival, sample). One agent's arrive in the order it sent
     // them, as over iceoryx2 and a bridge.
-    let mut late: Vec<(u64, StateSample)> = Vec::new();
-    let mut last_arrival = vec![0u64; s.agents];
+    let mut late: Vec<(Nanos, StateSample)> = Vec::new();
+    let mut last_arrival = vec![Nanos::ZERO; s.agents];
     // Whether the agent's last take lost its answers, and how many more to lose.
     let mut lost_last = vec![false; s.agents];
     let mut lose_next = vec![0u32; s.agents];
@@ -78,7 +78,7 @@ fn run(s: Scenario, faults: Faults, seed: u64) -> Swarm {
             }
             Poll::FindDead { .. } => swarm.now += MS,
             Poll::Publish { at } => {
-                swarm.now = swarm.now.max(at.unwrap_or(0));
+                swarm.now = swarm.now.max(at.unwrap_or(Nanos::ZERO));
                 let header = swarm.publish();
                 if header.flags & TICK_STOP != 0 {
                     continue;
@@ -132,7 +132,7 @@ fn run(s: Scenario, faults: Faults, seed: u64) -> Swarm {
                     .max(*last);
                     *last = arrive;
                     for mut w in agent.outbox().drain(..) {
-                        w.t_sent_ns = arrive - 1_000;
+                        w.t_sent_ns = (arrive - 1_000).as_ns();
                         late.push((arrive, w));
                     }
                 }

@@ -16,7 +16,7 @@ use crossbeam::channel::{self, Receiver};
 use swarmrt_protocol::cleanup::{cleanup, Leaving};
 use swarmrt_protocol::supervise::{Child, Order, SupervisorConfig, SupervisorCore, WindDown};
 use swarmrt_protocol::timeouts::ns;
-use swarmrt_protocol::{Control, ControlMessage, Timeouts};
+use swarmrt_protocol::{Control, ControlMessage, Nanos, Timeouts};
 use swarmrt_record::safe::RunDirHandle;
 use swarmrt_record::{create_run_dir, write_resolved_scenario, Summary};
 use swarmrt_scenario::{init, Mode, Scenario, ScenarioSource};
@@ -27,7 +27,7 @@ use crate::process::{new_token, private_files, spawn_reaper, Exit};
 use crate::rt::RtSettings;
 use crate::transport::wake::Wakeups;
 use crate::transport::{self, ipc, Services, Sizes};
-use crate::wire::{monotonic_ns, wait_for, WireControl, WireProgress};
+use crate::wire::{now, wait_for, WireControl, WireProgress};
 
 /// How often the supervisor reads the clock's progress (it comes on a subscriber that
 /// nothing wakes): `--kill-clock-at` lands within this of its step, and the bar moves.
@@ -203,7 +203,7 @@ impl<'a> Supervision<'a> {
                     Order::Failed(failure) => ui.failed(&failure),
                     Order::InspectClock { pid, .. } => {
                         let stopped = crate::process::stopped(pid);
-                        self.core.clock_stuck(stopped, monotonic_ns());
+                        self.core.clock_stuck(stopped, now());
                     }
                     Order::Restart { child, rejoin } => match self.start_child(child, rejoin) {
                         Ok(pid) => {
@@ -243,7 +243,7 @@ impl<'a> Supervision<'a> {
             let until = wait_for(self.core.poll_timeout(), PROGRESS_EVERY);
             channel::select! {
                 recv(*reaper) -> msg => match msg {
-                    Ok((pid, code, at)) => self.core.on_exit(pid, code, at, monotonic_ns()),
+                    Ok((pid, code, at)) => self.core.on_exit(pid, code, at, now()),
                     Err(_) => break,
                 },
                 recv(notices) -> _ => {}
@@ -254,7 +254,7 @@ impl<'a> Supervision<'a> {
                 if !self.core.interrupted() {
                     ui.interrupted();
                 }
-                self.core.on_stop_signal(monotonic_ns());
+                self.core.on_stop_signal(now());
             }
             self.carry_out(&tell, ui);
         }
@@ -262,14 +262,15 @@ impl<'a> Supervision<'a> {
 
     /// Time has passed: the core's deadlines, the clock's beat, its newest progress.
     fn look(&mut self, progress: &ProgressSubscriber, wake: &Wakeups, ui: &mut dyn Observer) {
-        self.core.on_tick(monotonic_ns());
-        self.core.on_clock_beat(wake.clock_beat(), monotonic_ns());
+        self.core.on_tick(now());
+        self.core.on_clock_beat(wake.clock_beat(), now());
         let mut newest = None;
         while let Ok(Some(p)) = progress.receive() {
             newest = Some(p.0);
         }
         if let Some(p) = newest {
-            self.core.on_progress(p.step, p.first_tick_ns);
+            self.core
+                .on_progress(p.step, Nanos::from_ns(p.first_tick_ns));
             ui.progress(&p);
         }
     }
@@ -277,15 +278,14 @@ impl<'a> Supervision<'a> {
     /// The clock is gone: waits, as the core says, for every other process to exit.
     fn wind_down(&mut self, reaper: &Receiver<Exit>, tell: &impl Fn(Control)) {
         loop {
-            let now = monotonic_ns();
-            let until = match self.core.wind_down(now) {
+            let until = match self.core.wind_down(now()) {
                 WindDown::Done => return,
                 WindDown::Wait { until } => until,
             };
             self.carry_out(tell, &mut Quiet);
-            let wait = Duration::from_nanos(until.saturating_sub(now));
+            let wait = Duration::from_nanos(until.since(now()));
             if let Ok((pid, code, at)) = reaper.recv_timeout(wait) {
-                self.core.on_exit(pid, code, at, monotonic_ns());
+                self.core.on_exit(pid, code, at, now());
             }
         }
     }
@@ -366,13 +366,13 @@ pub fn run(scenario: &Scenario, opts: &RunOptions, ui: &mut dyn Observer) -> Res
     sup.watch(&reaper, &progress, &services.wake, &stop, &tell, ui);
     ui.finished();
     sup.wind_down(&reaper, &tell);
-    let agents_gone_ns = sup.core.agents_gone_ns();
+    let agents_gone = sup.core.agents_gone();
     // Respawned pids; a full disk must not hide what the clock reports.
     let _ = write_pids(&opts.out, &sup.pids);
     drop((progress, to_clock, services, node));
     let leftovers = transport::leave(cleanup(Leaving::Supervisor), &run, opts.timeouts.cleanup)?;
     failed_start_or_lost_dir(&sup, &opts.out, &held)?;
-    conclude(sup, agents_gone_ns, leftovers)
+    conclude(sup, agents_gone, leftovers)
 }
 
 /// The run directory, new, with the resolved scenario (whose path is returned) and the

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use swarmrt_protocol::Nanos;
 use swarmrt_record::{read_summary, recover_summary, write_summary};
 
 use super::{Pids, RunReport, Supervision};
@@ -10,7 +11,7 @@ use crate::error::{Error, Result};
 /// The report of a run whose clock has exited.
 pub(super) fn conclude(
     sup: Supervision<'_>,
-    agents_gone_ns: u64,
+    agents_gone: Nanos,
     leftovers: Vec<PathBuf>,
 ) -> Result<RunReport> {
     let opts = sup.opts;
@@ -43,9 +44,9 @@ pub(super) fn conclude(
             opts.out.display()
         )));
     }
-    if let Some((code, died_ns)) = sup.core.clock_exit().filter(|(c, _)| *c != 0 && *c != 130) {
+    if let Some((code, died)) = sup.core.clock_exit().filter(|(c, _)| *c != 0 && *c != 130) {
         // The clock died: keep what it wrote, and say so.
-        let after_ms = agents_gone_ns.saturating_sub(died_ns) as f64 / 1e6;
+        let after_ms = agents_gone.since(died) as f64 / 1e6;
         let mut fault = format!(
             "the clock died (exit {code}) near step {}; every agent had exited {after_ms:.0} ms after it",
             sup.core.last_step()

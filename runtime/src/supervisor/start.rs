@@ -7,7 +7,7 @@ use super::hosts::read_endpoint;
 use super::{Hosts, Supervision};
 use crate::error::Result;
 use crate::process::spawn;
-use crate::wire::monotonic_ns;
+use crate::wire::now;
 
 impl Supervision<'_> {
     /// Starts (or restarts) `child`, and tells the core.
@@ -25,7 +25,7 @@ impl Supervision<'_> {
             (Some(zygote), Child::Agent(_)) => zygote.spawn(&launch, Some(self.token))?,
             _ => spawn(exe, &launch, Some(self.token))?,
         };
-        self.core.started(child, pid, monotonic_ns());
+        self.core.started(child, pid, now());
         self.pids.clock = self.core.clock_pid().unwrap_or(0);
         self.pids.agents = self.core.agent_pids().clone();
         self.pids.bridges = self.core.bridge_pids().clone();
