@@ -3,11 +3,12 @@
 
 use glam::DVec3;
 
-use crate::controller::{Controller, Observed, Perception};
+use crate::context::StepContext;
+use crate::controller::{Controller, Perception};
 use crate::delay::{DelayQueues, StepView};
-use crate::noise::{NoiseSchedule, NoiseStream};
-use crate::observations::{Others, SharedPerception};
-use crate::params::{AgentParams, Neighbors, OwnState, Reading};
+use crate::noise::NoiseStream;
+use crate::observations::{age, Observed, Others, SharedPerception};
+use crate::params::{AgentParams, Neighbors, OwnState};
 use crate::sat::sat;
 
 /// Position and velocity.
@@ -15,24 +16,6 @@ use crate::sat::sat;
 pub struct Kinematics {
     pub p: DVec3,
     pub v: DVec3,
-}
-
-/// What is the same for every agent at one step.
-#[derive(Clone, Copy, Debug)]
-pub struct StepContext<'a> {
-    pub step: u64,
-    pub dt: f64,
-    pub reading: Reading,
-    pub noise: Option<&'a NoiseSchedule>,
-    /// The live agents, in ascending id order.
-    pub roster: &'a [u32],
-}
-
-impl StepContext<'_> {
-    /// t = step · dt.
-    pub fn time(&self) -> f64 {
-        self.step as f64 * self.dt
-    }
 }
 
 /// An agent: its id, parameters, noise generator and scratch space.
@@ -245,12 +228,6 @@ fn write_records(
     others.truncate(n);
 }
 
-/// Steps from a sample's step to the step of perception, as [`Observed::age`] keeps it.
-#[inline(always)]
-pub(crate) fn age(step: u64, sample_step: u64) -> u32 {
-    u32::try_from(step.saturating_sub(sample_step)).unwrap_or(u32::MAX)
-}
-
 /// Semi-implicit Euler: v[k+1] = sat(v[k] + dt·u[k], v_max), p[k+1] = p[k] + dt·v[k+1].
 pub fn integrate(own: Kinematics, u: DVec3, dt: f64, v_max: f64) -> Kinematics {
     let v = sat(own.v + dt * u, v_max);
@@ -265,6 +242,8 @@ mod tests {
     use super::*;
     use crate::controller::Flocking;
     use crate::delay::SwarmQueues;
+    use crate::noise::NoiseSchedule;
+    use crate::params::Reading;
     use crate::sample::Sample;
 
     fn sample(step: u64, p: DVec3) -> Sample {
@@ -422,7 +401,7 @@ mod tests {
     }
 
     /// Keeps what it perceived.
-    struct Seen(Vec<crate::controller::Observed>);
+    struct Seen(Vec<crate::observations::Observed>);
     impl Controller for Seen {
         fn name(&self) -> &str {
             "seen"

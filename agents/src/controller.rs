@@ -13,24 +13,6 @@ use crate::observations::{within, Others};
 use crate::params::{AgentParams, Neighbors};
 use crate::sat::sat;
 
-/// What agent i perceives of one other roster agent j at step k.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Observed {
-    pub id: u32,
-    /// Perceived (delayed, noisy) position p~_j.
-    pub p: DVec3,
-    /// Perceived velocity v~_j.
-    pub v: DVec3,
-    /// Perceived acceleration u~_j (the one j applied on the step before its sample).
-    pub u: DVec3,
-    /// True current position p_j[k], for the `neighbors = "true"` reading only (under
-    /// the perceived reading, the sample's position, before any noise).
-    pub p_true: DVec3,
-    /// The sample's age: steps from the step its state was taken at to the step of
-    /// perception (at least the delay; more when samples went missing).
-    pub age: u32,
-}
-
 /// Everything a controller may use at one step.
 #[derive(Clone, Copy, Debug)]
 pub struct Perception<'a> {
@@ -367,7 +349,7 @@ impl Controller for Flocking {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observations::Observations;
+    use crate::observations::{Observations, Observed};
 
     fn params(theta: f64) -> AgentParams {
         AgentParams {

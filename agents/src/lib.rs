@@ -16,6 +16,7 @@
 //! The exact semantics are those of `docs/model.md`.
 
 pub mod agent;
+pub mod context;
 pub mod controller;
 pub mod delay;
 pub mod noise;
@@ -24,15 +25,18 @@ pub mod params;
 pub mod sample;
 pub mod sat;
 
-pub use agent::{Agent, Kinematics, StepContext};
+pub use agent::{Agent, Kinematics};
+pub use context::StepContext;
 pub use controller::{
-    Controller, ControllerFactory, ControllerParams, Flocking, Observed, ParamError, ParamSpec,
-    Perception, FLOCKING_READS, MODEL_PARAMS,
+    Controller, ControllerFactory, ControllerParams, Flocking, ParamError, ParamSpec, Perception,
+    FLOCKING_READS, MODEL_PARAMS,
 };
 pub use delay::{DelayQueue, DelayQueues, SnapshotQueue, SnapshotRow, StepView, SwarmQueues};
 pub use glam::DVec3;
 pub use noise::{NoiseSchedule, NoiseStream, SeedStream, Sine};
-pub use observations::{distances, within, Observations, Others, SharedPerception, Vec3Column};
+pub use observations::{
+    distances, within, Observations, Observed, Others, SharedPerception, Vec3Column,
+};
 pub use params::{AgentParams, Neighbors, OwnState, Reading};
 pub use sample::Sample;
 pub use sat::sat;

@@ -14,11 +14,34 @@
 
 use glam::DVec3;
 
-use crate::agent::StepContext;
-use crate::controller::Observed;
+use crate::context::StepContext;
 use crate::delay::{DelayQueues, StepView};
 use crate::params::Neighbors;
 use crate::sample::Sample;
+
+/// What agent i perceives of one other roster agent j at step k.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observed {
+    pub id: u32,
+    /// Perceived (delayed, noisy) position p~_j.
+    pub p: DVec3,
+    /// Perceived velocity v~_j.
+    pub v: DVec3,
+    /// Perceived acceleration u~_j (the one j applied on the step before its sample).
+    pub u: DVec3,
+    /// True current position p_j[k], for the `neighbors = "true"` reading only (under
+    /// the perceived reading, the sample's position, before any noise).
+    pub p_true: DVec3,
+    /// The sample's age: steps from the step its state was taken at to the step of
+    /// perception (at least the delay; more when samples went missing).
+    pub age: u32,
+}
+
+/// Steps from a sample's step to the step of perception, as [`Observed::age`] keeps it.
+#[inline(always)]
+pub(crate) fn age(step: u64, sample_step: u64) -> u32 {
+    u32::try_from(step.saturating_sub(sample_step)).unwrap_or(u32::MAX)
+}
 
 /// One 3-vector per agent, one column per coordinate.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -378,7 +401,7 @@ pub(crate) fn observe(
         v: sample.v,
         u: sample.u,
         p_true,
-        age: crate::agent::age(step, sample.step),
+        age: age(step, sample.step),
     }
 }
 

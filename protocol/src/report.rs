@@ -190,7 +190,7 @@ pub struct ProcessReport {
     pub probe: Option<ProbeReport>,
     /// `--break-on`: the break that stopped the run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub broke: Option<crate::clock::Broke>,
+    pub broke: Option<Broke>,
 }
 
 /// The real-time settings of a run (`--priority`, `--affinity`, `--mlockall`,
@@ -261,4 +261,13 @@ pub struct FaultReport {
     /// Steps in which an agent was told to burn extra compute (`--slow`).
     #[serde(default)]
     pub slow_steps: u64,
+}
+
+/// The break that stopped a run (`--break-on`): the rule, the step that broke it, and
+/// how.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Broke {
+    pub rule: String,
+    pub step: u64,
+    pub why: String,
 }

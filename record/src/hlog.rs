@@ -14,7 +14,7 @@ use hdrhistogram::serialization::interval_log::IntervalLogWriterBuilder;
 use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer, V2Serializer};
 use hdrhistogram::Histogram;
 
-use crate::latency::Stage;
+use swarmrt_protocol::report::Stage;
 
 /// How long one interval of the logs is.
 pub const INTERVAL_NS: u64 = 1_000_000_000;

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::InputError;
-use crate::scenario::kill_step;
+use crate::steps::kill_step;
 
 /// The longest freeze a scenario may ask for (s of wall time).
 pub const MAX_FREEZE_S: f64 = 600.0;

@@ -14,10 +14,12 @@ pub mod flags;
 pub mod init;
 pub mod mode;
 pub mod scenario;
+pub mod steps;
 mod validate;
 
 pub use error::InputError;
 pub use fault::{Fault, FreezeAt, SlowWindow};
 pub use flags::{ScenarioFlags, ScenarioSource};
 pub use mode::Mode;
-pub use scenario::{first_step_at, step_time, AgentOverride, Init, Kill, Scenario, BUILTINS};
+pub use scenario::{AgentOverride, Init, Kill, Scenario, BUILTINS};
+pub use steps::{first_step_at, kill_step, step_time};

@@ -5,7 +5,7 @@ use clap::Args;
 use swarmrt_agents::ControllerFactory;
 use swarmrt_scenario::{InputError, Scenario};
 
-use crate::sweep::spec::Value;
+use crate::sweep::params::Value;
 
 /// `--set` of `run` and `simulate`.
 #[derive(Args, Clone, Debug, Default)]

@@ -11,7 +11,8 @@ use swarmrt_figures::sweep::{heatmaps, lines, Grid, Series};
 use swarmrt_record::Outcome;
 use swarmrt_runtime::{Error, Result};
 
-use super::spec::{split_metric, Value, METRICS};
+use super::params::Value;
+use super::spec::{split_metric, METRICS};
 use super::{predict, Results, Sweep};
 use crate::paper::Spread;
 

@@ -5,8 +5,45 @@
 use swarmrt_agents::{NoiseSchedule, Sine};
 use swarmrt_scenario::Scenario;
 
-use super::spec::{Value, SPECIAL};
 use crate::paper::READINGS;
+
+/// Parameters that are not a plain scenario field.
+pub(super) const SPECIAL: [&str; 3] = ["base", "reading", "noise.scale"];
+
+/// An axis value: a number or a word.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Num(f64),
+    Text(String),
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Num(x) => write!(f, "{x}"),
+            Value::Text(t) => f.write_str(t),
+        }
+    }
+}
+
+impl Value {
+    pub(super) fn of(v: &toml::Value) -> Option<Value> {
+        match v {
+            toml::Value::Float(x) => Some(Value::Num(*x)),
+            toml::Value::Integer(i) => Some(Value::Num(*i as f64)),
+            toml::Value::String(s) => Some(Value::Text(s.clone())),
+            toml::Value::Boolean(b) => Some(Value::Text(b.to_string())),
+            _ => None,
+        }
+    }
+
+    pub fn num(&self) -> Option<f64> {
+        match self {
+            Value::Num(x) => Some(*x),
+            Value::Text(_) => None,
+        }
+    }
+}
 
 /// The scenario as a TOML tree.
 pub(super) fn tree(s: &Scenario) -> toml::Value {

@@ -165,7 +165,7 @@ pub fn off_the_map(
     let (lo, hi) = sweep.axes[0]
         .values
         .iter()
-        .filter_map(super::spec::Value::num)
+        .filter_map(super::params::Value::num)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(v), b.max(v))
         });

@@ -9,7 +9,7 @@ use serde::Deserialize;
 use swarmrt_agents::ControllerFactory;
 use swarmrt_scenario::{InputError, Scenario};
 
-use super::params::{apply, known_params, leaf};
+use super::params::{apply, known_params, leaf, Value, SPECIAL};
 
 /// The outcome metrics a sweep can map (the fields of summary.json's outcome).
 pub const METRICS: [&str; 6] = [
@@ -20,9 +20,6 @@ pub const METRICS: [&str; 6] = [
     "path_length",
     "dmin_run",
 ];
-
-/// Parameters that are not a plain scenario field.
-pub(super) const SPECIAL: [&str; 3] = ["base", "reading", "noise.scale"];
 
 /// The spec as written.
 #[derive(Clone, Debug, Deserialize)]
@@ -87,41 +84,6 @@ pub struct RangeSpec {
 pub struct ReferenceSpec {
     pub label: String,
     pub set: BTreeMap<String, toml::Value>,
-}
-
-/// An axis value: a number or a word.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Value {
-    Num(f64),
-    Text(String),
-}
-
-impl std::fmt::Display for Value {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Value::Num(x) => write!(f, "{x}"),
-            Value::Text(t) => f.write_str(t),
-        }
-    }
-}
-
-impl Value {
-    fn of(v: &toml::Value) -> Option<Value> {
-        match v {
-            toml::Value::Float(x) => Some(Value::Num(*x)),
-            toml::Value::Integer(i) => Some(Value::Num(*i as f64)),
-            toml::Value::String(s) => Some(Value::Text(s.clone())),
-            toml::Value::Boolean(b) => Some(Value::Text(b.to_string())),
-            _ => None,
-        }
-    }
-
-    pub fn num(&self) -> Option<f64> {
-        match self {
-            Value::Num(x) => Some(*x),
-            Value::Text(_) => None,
-        }
-    }
 }
 
 /// A resolved axis.

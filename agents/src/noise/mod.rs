@@ -10,6 +10,7 @@
 mod lanes;
 mod seed;
 mod stream;
+mod xoshiro;
 mod ziggurat;
 
 pub use seed::SeedStream;

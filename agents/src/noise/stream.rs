@@ -1,7 +1,8 @@
 //! Agent i's generator of standard normals.
 
-use super::lanes::{Lanes, Xoshiro};
+use super::lanes::Lanes;
 use super::seed::SeedStream;
+use super::xoshiro::Xoshiro;
 use super::ziggurat::draw;
 use rand::RngCore;
 

@@ -6,7 +6,7 @@
 //! test, or the tail beyond R for layer 0, or a new word. [`first_try`] is the fast
 //! test alone, so the lanes can make it for a whole block before any tail draw.
 
-use super::lanes::Xoshiro;
+use super::xoshiro::Xoshiro;
 
 /// The right edge of the base layer.
 pub(super) const R: f64 = 3.654152885361009;

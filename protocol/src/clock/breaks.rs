@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{ClockCore, Measure};
 use crate::event::Event;
+use crate::report::Broke;
 use crate::time::Nanos;
 
 /// A rule whose first break stops the run.
@@ -70,14 +71,6 @@ impl std::fmt::Display for BreakOn {
             BreakOn::Misses { over } => write!(f, "misses > {over}"),
         }
     }
-}
-
-/// The break that stopped a run: the rule, the step that broke it, and how.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Broke {
-    pub rule: String,
-    pub step: u64,
-    pub why: String,
 }
 
 impl<M: Measure> ClockCore<M> {

@@ -31,7 +31,8 @@ mod stall_watch;
 mod tick;
 mod timing_faults;
 
-pub use breaks::{BreakOn, Broke};
+pub use crate::report::Broke;
+pub use breaks::BreakOn;
 pub use config::{ClockConfig, StallPolicy};
 pub use measure::Measure;
 pub use output::{Action, Answer, Poll};

@@ -1,7 +1,7 @@
 //! One replayed step laid open (`swarmrt replay --until`): each agent's state, the
 //! samples it perceives the others by, and what its law received from them.
 
-use swarmrt_agents::controller::Observed;
+use swarmrt_agents::Observed;
 use swarmrt_agents::{DVec3, Sample};
 
 use super::Replay;
