@@ -82,10 +82,7 @@ impl TickLedger {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
+    use crate::time::fake::at;
 
     #[test]
     fn a_tick_completes_with_its_last_owed_answer_and_an_answer_settles_older_ticks() {

@@ -327,10 +327,7 @@ impl MissAnalysis {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
 

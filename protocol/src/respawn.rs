@@ -167,12 +167,9 @@ impl std::fmt::Display for Failure {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     #[test]
     fn a_bridge_that_ran_for_a_while_is_always_restarted() {

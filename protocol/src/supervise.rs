@@ -413,12 +413,9 @@ impl SupervisorCore {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     /// A clock (pid 10), agents 0..3 (pids 100..103) and, with `bridges`, bridges of
     /// hosts 0 and 1 (pids 200, 201).

@@ -65,6 +65,17 @@ impl Sub<u64> for Nanos {
     }
 }
 
+/// The fake clock's moments, for the cores' unit tests.
+#[cfg(test)]
+pub(crate) mod fake {
+    use super::Nanos;
+
+    /// The moment `ns` nanoseconds after the fake clock's zero.
+    pub fn at(ns: u64) -> Nanos {
+        Nanos::from_ns(ns)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -70,12 +70,9 @@ impl Watchdog {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     #[test]
     fn a_beat_that_stops_fires_once_past_the_limit() {

@@ -88,12 +88,9 @@ impl ClockWatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     #[test]
     fn a_run_with_no_clock_is_checked_once_after_the_run_absent_time() {

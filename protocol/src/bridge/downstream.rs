@@ -159,13 +159,10 @@ impl Downstream {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const HASH: u64 = 0xabc;
     const SECOND: u64 = 1_000_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     fn core() -> Downstream {
         Downstream::new(5..10, 10, HASH, &crate::Timeouts::DEFAULT)

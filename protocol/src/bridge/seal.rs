@@ -179,10 +179,7 @@ impl Opener {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
+    use crate::time::fake::at;
 
     fn key(b: u8) -> HostKey {
         HostKey::new([b; 32])

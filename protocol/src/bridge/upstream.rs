@@ -117,10 +117,8 @@ pub fn rejoined(own: &Range<usize>, agents: usize) -> Vec<Control> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
     use crate::bridge::claims::Claim;
     use crate::AgentState;
 

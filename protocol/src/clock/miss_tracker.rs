@@ -171,12 +171,9 @@ impl MissTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     fn pending(agent: usize, step: u64) -> Pending {
         let published = at(step * 20 * MS);

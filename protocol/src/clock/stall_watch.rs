@@ -52,12 +52,9 @@ impl StallWatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     #[test]
     fn a_stall_lasts_from_the_silence_to_its_end_and_ongoing_ones_count_at_the_end() {

@@ -126,12 +126,9 @@ impl TimingFaults {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::time::fake::at;
 
     const MS: u64 = 1_000_000;
-
-    fn at(ns: u64) -> Nanos {
-        Nanos::from_ns(ns)
-    }
 
     fn freeze(step: u64, agent: usize, ms: u64) -> FreezeAt {
         FreezeAt {
