@@ -88,7 +88,7 @@ impl Breakdown {
             compute_ns: w.t_computed_ns.saturating_sub(w.t_woke_ns),
             send_ns: w.t_sent_ns.saturating_sub(w.t_computed_ns),
             collect_ns: collected
-                .since(Nanos::from_ns(w.t_sent_ns))
+                .since(w.sent_at())
                 .saturating_sub(u64::from(w.net_state_ns)),
         }
     }
